@@ -1,0 +1,99 @@
+"""Build every core of one run from a scenario, seed and run index, the same way everywhere.
+
+The in-process pipeline, the node graph's nodes and the Monte Carlo runner all call these
+functions, so that they draw the same random numbers (see :mod:`uav_geoloc_sim.streams`) and
+configure the same filters and policies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_msgs_py.geometry.states import NavState, TargetTruth
+
+from uav_geoloc_sim.scenario import Scenario
+from uav_geoloc_sim.sensor import CameraGimbal
+from uav_geoloc_sim.streams import make_streams
+from uav_geoloc_sim.world import NavigationSource, TargetField, UavKinematics
+from uav_planner.policy import PlanningContext
+from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad, initial_state
+
+FloatArray = NDArray[np.float64]
+
+
+def ekf_config(s: Scenario) -> EkfConfig:
+    """The filter's noise model from the scenario's noise values (R from the noise model)."""
+    nav, cam = s.navigation, s.camera.model()
+    return EkfConfig(
+        q_velocity=s.tracker.q_velocity,
+        q_range=s.tracker.q_range,
+        gps_sigma_ned_m=(nav.gps_sigma_m, nav.gps_sigma_m, nav.gps_sigma_down_m),
+        attitude_sigma_rad=(math.radians(nav.roll_sigma_deg), math.radians(nav.pitch_sigma_deg),
+                            math.radians(nav.yaw_sigma_deg)),
+        los_sigma_rad=camera_los_sigma_rad(cam.pixel_sigma_px, cam.focal_px,
+                                           math.radians(nav.gimbal_encoder_sigma_deg)),
+    )
+
+
+def planning_context(s: Scenario) -> PlanningContext:
+    cam = s.camera.model()
+    return PlanningContext(
+        camera=cam,
+        ekf=ekf_config(s),
+        uav_speed_mps=s.uav.speed_mps,
+        altitude_m=s.uav.altitude_m,
+        decision_period_s=s.decision.period_s,
+        slew_time_s=s.gimbal.slew_time_s,
+        slew_threshold_rad=s.gimbal.slew_threshold_fov_fraction * cam.fov_rad,
+        frame_period_s=s.dt_s,
+    )
+
+
+@dataclass(frozen=True)
+class Cues:
+    """The initial cue of every target: where the tracks start (ids, positions, velocities)."""
+
+    ids: NDArray[np.int64]
+    p_ne_m: FloatArray
+    v_ne_mps: FloatArray
+    sigma_p_m: float
+    sigma_v_mps: float
+
+
+def make_cues(s: Scenario, truth: TargetTruth, rng: np.random.Generator) -> Cues:
+    """Each track starts at truth + N(0, sigma_p) in position and + N(0, sigma_v) in velocity."""
+    sp, sv = s.tracker.cue_position_sigma_m, s.tracker.cue_velocity_sigma_mps
+    n = truth.ids.shape[0]
+    return Cues(truth.ids.copy(), truth.p_ne_m + sp * rng.standard_normal((n, 2)),
+                truth.v_ne_mps + sv * rng.standard_normal((n, 2)), sp, sv)
+
+
+def make_track_bank(s: Scenario, cues: Cues, nav0: NavState) -> TrackBank:
+    """One EKF per cued target, with P0 matching the cue and L from the geometry."""
+    x, P = initial_state(cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m, cues.sigma_v_mps, nav0.p_ned_m)
+    return TrackBank(cues.ids, x, P, nav0.t_s, ekf_config(s), s.camera.model().focal_px)
+
+
+@dataclass
+class World:
+    """The simulated world of one run: targets, UAV truth, navigation solution."""
+
+    targets: TargetField
+    uav: UavKinematics
+    navigation: NavigationSource
+
+
+def make_world(s: Scenario, seed: int, run: int = 0) -> tuple[World, dict[str, np.random.Generator]]:
+    rngs = make_streams(seed, run)
+    world = World(TargetField(s.targets, rngs["targets"]), UavKinematics(s.uav, rngs["uav"], s.substeps),
+                  NavigationSource(s.navigation, rngs["navigation"]))
+    return world, rngs
+
+
+def make_sensor(s: Scenario, rngs: dict[str, np.random.Generator]) -> CameraGimbal:
+    return CameraGimbal(s.camera.model(), s.gimbal, math.radians(s.navigation.gimbal_encoder_sigma_deg),
+                        rngs["pixels"], rngs["encoder"])

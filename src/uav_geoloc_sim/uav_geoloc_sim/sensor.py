@@ -1,0 +1,129 @@
+"""The camera-gimbal sensor: gimbal commands and dynamics (6)-(7), FOV and range, pixel noise.
+
+Per frame, :meth:`CameraGimbal.observe` looks at the targets with the gimbal's current pose
+and returns the noisy pixel detections and the encoder reading; :meth:`CameraGimbal.command`
+takes a new point of interest; :meth:`CameraGimbal.step` integrates the gimbal to the next frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_msgs_py.geometry.camera import CameraModel, in_view, pixels_from_camera_point
+from uav_msgs_py.geometry.rotations import (
+    R_GIMBAL_TO_CAMERA,
+    R_body_to_gimbal,
+    R_inertial_to_body,
+    gimbal_angles_from_los_body,
+)
+from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
+
+from uav_geoloc_sim.scenario import GimbalConfig
+
+FloatArray = NDArray[np.float64]
+
+
+def gimbal_command_angles(poi_ned_m: FloatArray, truth: NavState) -> tuple[float, float]:
+    """Eqs. (5) and (7): the azimuth and elevation that point the optical axis at a ground point.
+
+    The desired line of sight is the vector from the UAV to the point, rotated into the body
+    frame (the gimbal controller uses the platform attitude); (7) turns it into angles.
+    """
+    los_i = np.asarray(poi_ned_m, dtype=float) - truth.p_ned_m
+    los_b = R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad) @ los_i
+    az, el = gimbal_angles_from_los_body(los_b)
+    return float(az), float(el)
+
+
+def gimbal_p_control(alpha: float, alpha_c: float, gain_per_s: float, dt_s: float, wrap: bool) -> float:
+    """Eq. (6): ``alpha_dot = u = k (alpha_c - alpha)`` integrated over ``dt_s``.
+
+    A first-order P loop has the exact solution ``alpha_c + (alpha - alpha_c) exp(-k dt)``;
+    we use it (the limit of ever finer Euler sub-steps, and stable for any ``k dt``).
+    ``wrap`` takes the shortest way round (azimuth).
+    """
+    err = alpha_c - alpha
+    if wrap:
+        err = (err + math.pi) % (2.0 * math.pi) - math.pi
+    return alpha + err * (1.0 - math.exp(-gain_per_s * dt_s))
+
+
+def optical_axis_inertial(truth: NavState, azimuth: float, elevation: float) -> FloatArray:
+    """The optical axis (camera z = gimbal x) in NED for a gimbal pose."""
+    R_i_b = R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad)
+    return R_i_b.T @ R_body_to_gimbal(azimuth, elevation)[0]
+
+
+class CameraGimbal:
+    """A gimbaled camera with a limited FOV and range, with the 2 s pose change of DESIGN.md.
+
+    A new point of interest whose line of sight is more than ``slew_threshold_fov_fraction`` of
+    the FOV away from where the camera points now starts a pose change: for ``slew_time_s`` the
+    frames are unusable (no detections).  Smaller re-aims (following a target) are free.
+    """
+
+    def __init__(self, camera: CameraModel, cfg: GimbalConfig, encoder_sigma_rad: float,
+                 pixel_rng: np.random.Generator, encoder_rng: np.random.Generator) -> None:
+        self.camera = camera
+        self.cfg = cfg
+        self.encoder_sigma_rad = encoder_sigma_rad
+        self.pixel_rng = pixel_rng
+        self.encoder_rng = encoder_rng
+        self.azimuth_rad = 0.0
+        self.elevation_rad = math.pi / 2.0  # straight down in level flight
+        self.poi_ned_m: FloatArray | None = None
+        self.busy_until_s = -math.inf
+        self._threshold_rad = cfg.slew_threshold_fov_fraction * camera.fov_rad
+        self._R_g_c_rows = R_GIMBAL_TO_CAMERA
+
+    def usable(self, t_s: float) -> bool:
+        return t_s >= self.busy_until_s - 1e-9
+
+    def command(self, poi_ned_m: FloatArray | None, truth: NavState) -> bool:
+        """Take a new point of interest at ``truth.t_s``; True when it starts a pose change."""
+        if poi_ned_m is None:
+            return False
+        poi = np.asarray(poi_ned_m, dtype=float)
+        prev = self.poi_ned_m
+        self.poi_ned_m = poi
+        if prev is not None and np.array_equal(prev, poi):
+            return False
+        los = poi - truth.p_ned_m
+        axis = optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad)
+        cosang = float(axis @ los) / max(float(np.linalg.norm(los)), 1e-12)
+        if math.acos(max(-1.0, min(1.0, cosang))) > self._threshold_rad:
+            self.busy_until_s = truth.t_s + self.cfg.slew_time_s
+            return True
+        return False
+
+    def step(self, truth: NavState, dt_s: float) -> None:
+        """Integrate the gimbal from ``truth.t_s`` for ``dt_s`` toward the point of interest."""
+        if self.poi_ned_m is None:
+            return
+        az_c, el_c = gimbal_command_angles(self.poi_ned_m, truth)
+        k = self.cfg.gain_per_s
+        self.azimuth_rad = gimbal_p_control(self.azimuth_rad, az_c, k, dt_s, wrap=True)
+        self.elevation_rad = gimbal_p_control(self.elevation_rad, el_c, k, dt_s, wrap=False)
+
+    def observe(self, truth: NavState, targets: TargetTruth) -> tuple[Detections, GimbalState]:
+        """Detections of the targets in view (with pixel noise) and the encoder reading."""
+        t = truth.t_s
+        usable = self.usable(t)
+        enc = self.encoder_sigma_rad * self.encoder_rng.standard_normal(2)
+        gimbal = GimbalState(t, self.azimuth_rad + float(enc[0]), self.elevation_rad + float(enc[1]), usable)
+        if not usable or targets.ids.shape[0] == 0:
+            return Detections(t, np.zeros(0, dtype=np.int64), np.zeros((0, 2))), gimbal
+        R_i_c = (self._R_g_c_rows
+                 @ R_body_to_gimbal(self.azimuth_rad, self.elevation_rad)
+                 @ R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad))
+        rel = np.empty((targets.ids.shape[0], 3))
+        rel[:, :2] = targets.p_ne_m - truth.p_ned_m[:2]
+        rel[:, 2] = -truth.p_ned_m[2]
+        p_cam = rel @ R_i_c.T
+        seen = in_view(p_cam, self.camera)
+        eps = pixels_from_camera_point(p_cam[seen], self.camera.focal_px)
+        eps = eps + self.camera.pixel_sigma_px * self.pixel_rng.standard_normal(eps.shape)
+        return Detections(t, targets.ids[seen], eps), gimbal

@@ -1,0 +1,4 @@
+"""The ROS-free geometry of the graph: frames, rotations (1), (2), (9), the camera model (3)-(5).
+
+Cores may import this subpackage (and only this one) of :mod:`uav_msgs_py`.
+"""

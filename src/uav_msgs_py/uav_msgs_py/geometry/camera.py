@@ -1,0 +1,110 @@
+"""Pinhole camera on the gimbal: line of sight (3)-(5), projection, FOV and range test.
+
+Pixel coordinates ``(eps_x, eps_y)`` are measured from the image centre along the camera's x
+and y axes (the paper's epsilon), so the image centre is ``(0, 0)`` and maps to the optical
+axis ``k^c``.  All functions broadcast over leading dimensions (targets, candidates).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uav_msgs_py.geometry.rotations import R_CAMERA_TO_GIMBAL, R_gimbal_to_body
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """A square-pixel pinhole camera with a limited field of view and range.
+
+    Attributes:
+        fov_rad: full field of view across the image width (and height: the image is square
+            in the canonical scenario).
+        width_px, height_px: image size in pixels.
+        range_m: the largest slant range at which a target is detected (paper: 250 m).
+        pixel_sigma_px: 1-sigma pixel noise of a detection.
+    """
+
+    fov_rad: float
+    width_px: int
+    height_px: int
+    range_m: float
+    pixel_sigma_px: float
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length f in pixels, from the FOV: ``f = (W / 2) / tan(fov / 2)``."""
+        return focal_length_px(self.fov_rad, self.width_px)
+
+    @property
+    def half_width_px(self) -> float:
+        return self.width_px / 2.0
+
+    @property
+    def half_height_px(self) -> float:
+        return self.height_px / 2.0
+
+    @property
+    def half_fov_rad(self) -> float:
+        return self.fov_rad / 2.0
+
+
+def focal_length_px(fov_rad: float, width_px: float) -> float:
+    """Focal length in pixels of a pinhole whose full horizontal FOV is ``fov_rad``."""
+    return (width_px / 2.0) / math.tan(fov_rad / 2.0)
+
+
+def los_camera_from_pixels(eps_px: ArrayLike, focal_px: float) -> FloatArray:
+    """Eqs. (3)-(4): unit line of sight in the camera frame to a pixel.
+
+    ``l^c = [eps_x, eps_y, f] / F`` with ``F = sqrt(eps_x^2 + eps_y^2 + f^2)``.
+
+    Args:
+        eps_px: pixel coordinates from the image centre, shape (..., 2).
+        focal_px: focal length f in pixels.
+
+    Returns:
+        Unit vectors, shape (..., 3).
+    """
+    eps = np.asarray(eps_px, dtype=float)
+    v = np.concatenate([eps, np.full(eps.shape[:-1] + (1,), focal_px)], axis=-1)
+    F = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
+    return v / F
+
+
+def pixels_from_camera_point(p_cam: ArrayLike, focal_px: float) -> FloatArray:
+    """Pinhole projection, the inverse of Eq. (3): ``eps = f [x/z, y/z]`` (shape (..., 2))."""
+    p = np.asarray(p_cam, dtype=float)
+    return focal_px * p[..., :2] / p[..., 2:3]
+
+
+def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
+    """FOV and range test of points in camera coordinates, shape (..., 3) -> (...).
+
+    A point is seen when it is in front of the camera, projects inside the image, and its slant
+    range is at most ``camera.range_m``.
+    """
+    p = np.asarray(p_cam, dtype=float)
+    z = p[..., 2]
+    t = math.tan(camera.half_fov_rad)
+    t_y = t * camera.height_px / camera.width_px
+    rng = np.sqrt(np.sum(p * p, axis=-1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ok = (z > 0.0) & (np.abs(p[..., 0]) <= t * z) & (np.abs(p[..., 1]) <= t_y * z)
+    return ok & (rng <= camera.range_m)
+
+
+def los_body_from_camera(l_cam: ArrayLike, azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
+    """Eq. (5): a camera-frame line of sight expressed in the body frame, ``R_g^b R_c^g l^c``."""
+    R = R_gimbal_to_body(azimuth, elevation) @ R_CAMERA_TO_GIMBAL
+    return np.einsum("...ij,...j->...i", R, np.asarray(l_cam, dtype=float))
+
+
+def footprint_radius_m(slant_range_m: ArrayLike, camera: CameraModel) -> FloatArray:
+    """Radius of the ground disc the FOV covers at a slant range (a small-angle measure)."""
+    return np.asarray(slant_range_m, dtype=float) * math.tan(camera.half_fov_rad)

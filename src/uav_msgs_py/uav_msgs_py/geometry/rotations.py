@@ -1,0 +1,125 @@
+"""Rotations between the paper's frames: inertial (NED), body, gimbal, camera.
+
+Every function is named by its frames: ``R_a_to_b`` maps a vector's coordinates in frame ``a``
+to its coordinates in frame ``b`` (``v_b = R_a_to_b @ v_a``).  Angles are radians.  Every
+function broadcasts over leading dimensions, so the per-frame paths can work on many
+targets or many candidate poses at once.
+
+Paper ambiguities resolved here (DESIGN.md):
+
+* Eq. (9) is printed as ``R_b^i`` but its entries are those of the inertial-to-body rotation
+  (Beard and McLain Eq. 2.4); :func:`R_inertial_to_body` is the matrix as printed, and
+  :func:`R_body_to_inertial` is its transpose, which Eq. (8) needs.
+* Eq. (1) as printed is not inverted by Eq. (7): its elevation enters with the opposite sign.
+  We use Beard and McLain's Eq. (13.2), ``R_b^g = R_y(el) R_z(az)``, whose optical axis in the
+  body frame is ``[c_el c_az, c_el s_az, s_el]``; then Eq. (7) returns exactly the angles
+  that produced it, and a positive elevation points below the body's x-y plane (towards +z
+  body, i.e. down in level flight).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: Eq. (2): gimbal to camera. Camera x = gimbal y, camera y = gimbal z, camera z (the optical
+#: axis) = gimbal x.
+R_GIMBAL_TO_CAMERA: FloatArray = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+R_CAMERA_TO_GIMBAL: FloatArray = R_GIMBAL_TO_CAMERA.T.copy()
+
+
+def _scalars(*values: object) -> bool:
+    """True when every value is a plain number: then ``math`` is ~10x faster than numpy."""
+    return all(isinstance(v, (float, int, np.floating)) for v in values)
+
+
+def _trig(*angles: ArrayLike) -> list[tuple[FloatArray, FloatArray]]:
+    if _scalars(*angles):
+        return [(math.cos(a), math.sin(a)) for a in angles]  # type: ignore[arg-type]
+    return [(np.cos(a), np.sin(a)) for a in angles]
+
+
+def _stack(rows: list[list[FloatArray]]) -> FloatArray:
+    """Build (..., 3, 3) from nine broadcastable arrays (or nine plain numbers)."""
+    flat = [e for row in rows for e in row]
+    if _scalars(*flat):
+        return np.array(flat, dtype=float).reshape(3, 3)
+    arrs = np.broadcast_arrays(*[np.asarray(e, dtype=float) for row in rows for e in row])
+    out = np.stack(arrs, axis=-1)
+    return out.reshape(out.shape[:-1] + (3, 3))
+
+
+def R_inertial_to_body(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> FloatArray:
+    """Eq. (9) as printed: the rotation from the inertial (NED) frame to the body frame.
+
+    ZYX Euler angles (yaw psi, pitch theta, roll phi).  The paper labels this matrix ``R_b^i``;
+    its entries are those of the inertial-to-body rotation (see module docstring).
+    """
+    (cf, sf), (ct, st), (cp, sp) = _trig(roll, pitch, yaw)
+    return _stack(
+        [
+            [ct * cp, ct * sp, -st],
+            [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
+            [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct],
+        ]
+    )
+
+
+def R_body_to_inertial(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> FloatArray:
+    """Transpose of Eq. (9): body to inertial (NED), the ``R_b^i`` that Eq. (8) needs."""
+    return np.swapaxes(R_inertial_to_body(roll, pitch, yaw), -1, -2)
+
+
+def R_body_to_gimbal(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
+    """Eq. (1), in Beard and McLain's sign convention (see module docstring).
+
+    ``R_b^g = R_y(el) R_z(az)``: azimuth about the body z axis, then elevation about the
+    rotated y axis.  The gimbal x axis (the optical axis) is, in body coordinates, the first
+    row: ``[c_el c_az, c_el s_az, s_el]``.
+    """
+    (ca, sa), (ce, se) = _trig(azimuth, elevation)
+    zero = 0.0 if _scalars(ca, ce) else np.zeros_like(ca * ce)
+    return _stack(
+        [
+            [ce * ca, ce * sa, se],
+            [-sa, ca, zero],
+            [-se * ca, -se * sa, ce],
+        ]
+    )
+
+
+def R_gimbal_to_body(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
+    """Transpose of Eq. (1): gimbal to body (``R_g^b`` of Eq. (5) and (8))."""
+    return np.swapaxes(R_body_to_gimbal(azimuth, elevation), -1, -2)
+
+
+def R_camera_to_inertial(
+    roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike, azimuth: ArrayLike, elevation: ArrayLike
+) -> FloatArray:
+    """The chain of Eq. (8): ``R_b^i R_g^b R_c^g``, camera coordinates to inertial (NED)."""
+    return R_body_to_inertial(roll, pitch, yaw) @ R_gimbal_to_body(azimuth, elevation) @ R_CAMERA_TO_GIMBAL
+
+
+def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Eq. (7): commanded azimuth and elevation that put the optical axis along ``l_body``.
+
+    Args:
+        l_body: desired line of sight in body coordinates, shape (..., 3); need not be unit.
+
+    Returns:
+        ``(azimuth_rad, elevation_rad)``: ``atan2(l_y, l_x)`` and ``asin(l_z / |l|)``.
+    """
+    lb = np.asarray(l_body, dtype=float)
+    norm = np.linalg.norm(lb, axis=-1)
+    az = np.arctan2(lb[..., 1], lb[..., 0])
+    el = np.arcsin(np.clip(lb[..., 2] / norm, -1.0, 1.0))
+    return az, el
+
+
+def wrap_angle(a: ArrayLike) -> FloatArray:
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi

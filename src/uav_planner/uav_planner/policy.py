@@ -1,0 +1,183 @@
+"""The decision layer's contract: gimbal managers, path planners, policies and their registry.
+
+A *gimbal manager* chooses where the camera looks (a ground point of interest, NED); a *path
+planner* chooses where the UAV flies (a goal point, NED).  A *policy* is one of each, selected
+by one name: ``--planner NAME`` everywhere, or ``--planner package.module:Class`` for a user's
+class (a :class:`Policy` factory, or a path planner that is paired with the default manager).
+
+Both are policy objects in Stone Soup's sense: ``choose(tracks, nav, t)`` / ``plan(tracks, nav,
+poi, t)``, fed the tracker's batched :class:`TrackArrays` and the navigation solution, free to
+keep state between calls (the decision period, the target being followed).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_msgs_py.geometry.camera import CameraModel
+from uav_msgs_py.geometry.states import NavState, TrackArrays
+
+from uav_tracker.ekf import EkfConfig
+
+FloatArray = NDArray[np.float64]
+
+
+class PolicyError(ValueError):
+    """An unknown policy name, or a ``module:Class`` that cannot be loaded or used."""
+
+
+@dataclass(frozen=True)
+class PlanningContext:
+    """What a decision maker knows of the platform (built from the scenario by the caller).
+
+    Attributes:
+        camera: the camera model (FOV, range, pixel noise).
+        ekf: the tracker's noise model (for predicted covariances and information gains).
+        uav_speed_mps: airspeed V_a (Eqs. (21), (23)).
+        altitude_m: flight altitude above the ground plane.
+        decision_period_s: how often the gimbal manager re-decides.
+        slew_time_s: how long a gimbal pose change blinds the camera.
+        slew_threshold_rad: the re-aim angle above which a move is a pose change.
+        frame_period_s: the sensor's frame period Ts.
+    """
+
+    camera: CameraModel
+    ekf: EkfConfig
+    uav_speed_mps: float
+    altitude_m: float
+    decision_period_s: float
+    slew_time_s: float
+    slew_threshold_rad: float
+    frame_period_s: float
+
+
+class GimbalManager(Protocol):
+    def choose(self, tracks: TrackArrays, nav: NavState, t_s: float) -> FloatArray:
+        """The ground point (NED, shape (3,)) the camera should look at now."""
+        ...
+
+
+class PathPlanner(Protocol):
+    def plan(self, tracks: TrackArrays, nav: NavState, poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        """The point (NED, shape (3,)) the UAV should fly toward now."""
+        ...
+
+
+@dataclass
+class Policy:
+    """One complete decision layer: a gimbal manager and a path planner under one name."""
+
+    name: str
+    manager: GimbalManager
+    planner: PathPlanner
+
+
+def ground_point(p_ne_m: FloatArray) -> FloatArray:
+    """A point on the ground plane (``d = 0``) in NED."""
+    return np.array([float(p_ne_m[0]), float(p_ne_m[1]), 0.0])
+
+
+class MostUncertainManager:
+    """Baseline gimbal manager: look at the track with the largest horizontal covariance trace.
+
+    Every ``decision_period_s`` it picks the track whose ``tr(P_ne)`` is largest; between
+    decisions it follows that track's current estimate (small re-aims are free).
+    """
+
+    def __init__(self, ctx: PlanningContext) -> None:
+        self.ctx = ctx
+        self._target_id: int | None = None
+        self._next_decision_s = -math.inf
+
+    def choose(self, tracks: TrackArrays, nav: NavState, t_s: float) -> FloatArray:
+        if tracks.n == 0:
+            return ground_point(nav.p_ned_m[:2])
+        if t_s >= self._next_decision_s - 1e-9 or self._target_id not in tracks.ids:
+            tr = tracks.P[:, 0, 0] + tracks.P[:, 1, 1]
+            self._target_id = int(tracks.ids[int(np.argmax(tr))])
+            self._next_decision_s = t_s + self.ctx.decision_period_s
+        row = int(np.flatnonzero(tracks.ids == self._target_id)[0])
+        return ground_point(tracks.p_ne_m[row])
+
+
+class FlyToPoiPlanner:
+    """Fly toward where the gimbal points (the crude planner of the paper's "Method 1")."""
+
+    def __init__(self, ctx: PlanningContext) -> None:
+        self.ctx = ctx
+
+    def plan(self, tracks: TrackArrays, nav: NavState, poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        return np.asarray(poi_ned_m, dtype=float).copy()
+
+
+PolicyFactory = Callable[[PlanningContext], Policy]
+_REGISTRY: dict[str, PolicyFactory] = {}
+_DEFAULT_MANAGER: list[Callable[[PlanningContext], GimbalManager]] = [MostUncertainManager]
+
+
+def register(name: str) -> Callable[[PolicyFactory], PolicyFactory]:
+    """Decorator: register a policy factory under ``name``."""
+
+    def deco(factory: PolicyFactory) -> PolicyFactory:
+        _REGISTRY[name] = factory
+        return factory
+
+    return deco
+
+
+def set_default_manager(factory: Callable[[PlanningContext], GimbalManager]) -> None:
+    """The manager paired with a user's planner class given as ``module:Class``."""
+    _DEFAULT_MANAGER[0] = factory
+
+
+@register("baseline")
+def _baseline(ctx: PlanningContext) -> Policy:
+    """Gimbal at the most uncertain track; the UAV flies toward it."""
+    return Policy("baseline", MostUncertainManager(ctx), FlyToPoiPlanner(ctx))
+
+
+def _load_builtin_policies() -> None:
+    # modules that register more policies on import; absent ones are simply not there yet
+    for mod in ("uav_planner.paper_policies", "uav_planner.holdall"):
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+
+
+def policy_names() -> list[str]:
+    """Every registered policy name."""
+    _load_builtin_policies()
+    return sorted(_REGISTRY)
+
+
+def make_policy(name: str, ctx: PlanningContext) -> Policy:
+    """Build the policy called ``name``, or load ``package.module:Class``.
+
+    Raises:
+        PolicyError: for an unknown name or a class that cannot be imported or used.
+    """
+    _load_builtin_policies()
+    if name in _REGISTRY:
+        return _REGISTRY[name](ctx)
+    if ":" not in name:
+        raise PolicyError(f"unknown planner {name!r}; known: {', '.join(sorted(_REGISTRY))}, "
+                          "or package.module:Class")
+    mod_name, _, cls_name = name.partition(":")
+    try:
+        cls = getattr(importlib.import_module(mod_name), cls_name)
+    except (ImportError, AttributeError) as exc:
+        raise PolicyError(f"cannot load planner {name!r}: {exc}") from exc
+    obj = cls(ctx)
+    if isinstance(obj, Policy):
+        return obj
+    if not callable(getattr(obj, "plan", None)):
+        raise PolicyError(f"planner {name!r} is neither a Policy nor has a plan(tracks, nav, poi, t) method")
+    return Policy(name, _DEFAULT_MANAGER[0](ctx), obj)

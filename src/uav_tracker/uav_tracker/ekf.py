@@ -1,0 +1,264 @@
+"""One EKF per target, Eqs. (10)-(12), batched over targets (Beard and McLain's geolocation filter).
+
+State of target i: ``x_i = [x_n, x_e, v_n, v_e, L]`` (Eq. (10)): ground position and velocity
+in NED and the slant range L from the UAV.  Each frame every track is predicted (11); tracks
+with a detection are updated (12).
+
+Resolutions of the paper (DESIGN.md):
+
+* The measurement of Eq. (12) is the UAV's GPS position, with
+  ``h(x) = p_target - L l^i`` where ``l^i = R_b^i R_g^b R_c^g l^c`` is the measured unit line of
+  sight and ``p_target = [x_n, x_e, 0]`` (flat ground); ``H = dh/dx`` is its Jacobian with
+  respect to ``[x_n, x_e, v_n, v_e, L]``.
+* ``L_dot = (p_t - p_u) . (v_t - v_u) / L`` (Beard and McLain Eq. 13.19).
+* R comes from the noise model: GPS white noise plus the line-of-sight angle errors scaled by
+  L (attitude, gimbal encoder and pixel noise, linearised).  The slow Gauss-Markov GPS drift is
+  not white; it shows up as a common bias of all tracks that P does not describe.
+* The covariance update uses the Joseph form (stays symmetric positive definite).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uav_msgs_py.geometry.camera import los_camera_from_pixels
+from uav_msgs_py.geometry.rotations import R_body_to_inertial, R_camera_to_inertial
+from uav_msgs_py.geometry.states import LR, STATE_DIM, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
+
+FloatArray = NDArray[np.float64]
+_I5 = np.eye(STATE_DIM)
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """Noise model of the filter.
+
+    Attributes:
+        q_velocity: process noise spectral density on each velocity component, (m/s)^2/s.
+        q_range: process noise spectral density on L, m^2/s.
+        gps_sigma_ned_m: white GPS noise per axis (north, east, down), m.
+        attitude_sigma_rad: roll, pitch, yaw noise, rad.
+        los_sigma_rad: isotropic line-of-sight angle noise of the camera-gimbal (encoder and
+            pixel noise combined), rad.
+    """
+
+    q_velocity: float
+    q_range: float
+    gps_sigma_ned_m: tuple[float, float, float]
+    attitude_sigma_rad: tuple[float, float, float]
+    los_sigma_rad: float
+
+    def Q(self) -> FloatArray:
+        """Continuous process noise density of Eq. (11): ``diag(0, 0, q_v, q_v, q_L)``."""
+        return np.diag([0.0, 0.0, self.q_velocity, self.q_velocity, self.q_range])
+
+
+def camera_los_sigma_rad(pixel_sigma_px: float, focal_px: float, encoder_sigma_rad: float) -> float:
+    """Combined isotropic angle noise of the pixel (``sigma_px / f``) and the gimbal encoder."""
+    return math.sqrt((pixel_sigma_px / focal_px) ** 2 + encoder_sigma_rad**2)
+
+
+def state_derivative(x: FloatArray, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Eq. (10): ``y(x, u) = [v_n, v_e, 0, 0, L_dot]`` and its Jacobian ``A = dy/dx``.
+
+    Args:
+        x: states, shape (n, 5).
+        p_uav_ned_m, v_uav_ned_mps: the UAV's position and velocity, shape (3,).
+
+    Returns:
+        ``(y, A)`` with shapes (n, 5) and (n, 5, 5).
+    """
+    n = x.shape[0]
+    dn = x[:, XN] - p_uav_ned_m[0]
+    de = x[:, XE] - p_uav_ned_m[1]
+    dd = -p_uav_ned_m[2]
+    wn = x[:, VN] - v_uav_ned_mps[0]
+    we = x[:, VE] - v_uav_ned_mps[1]
+    wd = -v_uav_ned_mps[2]
+    L = x[:, LR]
+    L_dot = (dn * wn + de * we + dd * wd) / L
+    y = np.zeros((n, STATE_DIM))
+    y[:, XN] = x[:, VN]
+    y[:, XE] = x[:, VE]
+    y[:, LR] = L_dot
+    A = np.zeros((n, STATE_DIM, STATE_DIM))
+    A[:, XN, VN] = 1.0
+    A[:, XE, VE] = 1.0
+    A[:, LR, XN] = wn / L
+    A[:, LR, XE] = we / L
+    A[:, LR, VN] = dn / L
+    A[:, LR, VE] = de / L
+    A[:, LR, LR] = -L_dot / L
+    return y, A
+
+
+def predict(x: FloatArray, P: FloatArray, dt_s: float, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArray,
+            Q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Eq. (11): ``x <- x + Ts y(x, u)``, ``P <- P + Ts (A P + P A^T + Q)``, batched."""
+    y, A = state_derivative(x, p_uav_ned_m, v_uav_ned_mps)
+    AP = A @ P
+    P_new = P + dt_s * (AP + np.swapaxes(AP, -1, -2) + Q)
+    return x + dt_s * y, P_new
+
+
+def measurement_model(x: FloatArray, los_ned: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The measurement of Eq. (12): ``h(x) = [x_n, x_e, 0] - L l^i`` and ``H = dh/dx``.
+
+    Args:
+        x: states, shape (m, 5).
+        los_ned: unit lines of sight in NED, shape (m, 3).
+
+    Returns:
+        ``(h, H)``, shapes (m, 3) and (m, 3, 5).
+    """
+    m = x.shape[0]
+    L = x[:, LR:LR + 1]
+    h = -L * los_ned
+    h[:, 0] += x[:, XN]
+    h[:, 1] += x[:, XE]
+    H = np.zeros((m, 3, STATE_DIM))
+    H[:, 0, XN] = 1.0
+    H[:, 1, XE] = 1.0
+    H[:, :, LR] = -los_ned
+    return h, H
+
+
+def _skew(v: FloatArray) -> FloatArray:
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def measurement_covariance(L_m: FloatArray, los_ned: FloatArray, R_body_to_inertial: FloatArray,
+                           cfg: EkfConfig) -> FloatArray:
+    """R of Eq. (12) from the noise model, shape (m, 3, 3).
+
+    A small rotation error ``delta`` of the line of sight moves the measured point by
+    ``L (delta x l)``; with attitude errors (body axes, ``diag(sigma_roll^2, sigma_pitch^2,
+    sigma_yaw^2)``) and isotropic camera-gimbal errors ``sigma_los^2 I``, ``R = R_gps + L^2 [l]_x
+    Sigma_delta [l]_x^T``.
+    """
+    att = np.asarray(cfg.attitude_sigma_rad) ** 2
+    Sigma = (R_body_to_inertial * att) @ R_body_to_inertial.T + cfg.los_sigma_rad**2 * np.eye(3)
+    S = _skew(los_ned)
+    R = (L_m**2)[:, None, None] * (S @ Sigma @ np.swapaxes(S, -1, -2))
+    R += np.diag(np.asarray(cfg.gps_sigma_ned_m) ** 2)
+    return R
+
+
+def joseph_update(x: FloatArray, P: FloatArray, z: FloatArray, h: FloatArray, H: FloatArray,
+                  R: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Eq. (12) with the Joseph-form covariance, batched.
+
+    ``C = P H^T (R + H P H^T)^-1``, ``x <- x + C (z - h)``,
+    ``P <- (I - C H) P (I - C H)^T + C R C^T`` (algebraically Eq. (12)'s ``(I - C H) P`` for the
+    optimal gain, but symmetric positive definite by construction).
+    """
+    Ht = np.swapaxes(H, -1, -2)
+    PHt = P @ Ht
+    S = H @ PHt + R
+    C = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)  # P H^T S^-1, S symmetric
+    x_new = x + np.einsum("mij,mj->mi", C, z - h)
+    IKH = _I5 - C @ H
+    P_new = IKH @ P @ np.swapaxes(IKH, -1, -2) + C @ R @ np.swapaxes(C, -1, -2)
+    P_new = 0.5 * (P_new + np.swapaxes(P_new, -1, -2))
+    return x_new, P_new
+
+
+def initial_state(p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: float, sigma_v_mps: float,
+                  p_uav_ned_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Tracks from cues: ``x = [p, v, L(p)]`` with ``L = |p_t - p_u|`` and P0 by the Jacobian of L.
+
+    The range state is fully correlated with the cued position: ``P0 = G diag(sp^2, sp^2, sv^2,
+    sv^2) G^T`` with ``G = [I_4; dL/dp, 0]``.
+    """
+    p = np.atleast_2d(np.asarray(p_ne_m, dtype=float))
+    v = np.atleast_2d(np.asarray(v_ne_mps, dtype=float))
+    n = p.shape[0]
+    rel = np.column_stack([p - p_uav_ned_m[:2], np.full(n, -p_uav_ned_m[2])])
+    L = np.linalg.norm(rel, axis=1)
+    x = np.column_stack([p, v, L])
+    G = np.zeros((n, STATE_DIM, 4))
+    G[:, :4, :4] = np.eye(4)
+    G[:, LR, 0] = rel[:, 0] / L
+    G[:, LR, 1] = rel[:, 1] / L
+    D = np.diag([sigma_p_m**2, sigma_p_m**2, sigma_v_mps**2, sigma_v_mps**2])
+    P = G @ D @ np.swapaxes(G, -1, -2)
+    # a small floor keeps P0 strictly positive definite (L is otherwise a function of p)
+    P[:, LR, LR] += 1e-6 * sigma_p_m**2
+    return x, P
+
+
+class TrackBank:
+    """Every target's EKF as one batched object: ``predict_to`` each frame, ``update`` on detection.
+
+    Detections that cannot be used (an unknown id, a non-finite pixel, a line of sight above the
+    horizon) are dropped and counted in :attr:`rejected`; they never reach the filter.
+    """
+
+    def __init__(self, ids: ArrayLike, x: FloatArray, P: FloatArray, t_s: float, cfg: EkfConfig,
+                 focal_px: float) -> None:
+        self.ids = np.asarray(ids, dtype=np.int64)
+        self.x = np.array(x, dtype=float)
+        self.P = np.array(P, dtype=float)
+        self.t_s = float(t_s)
+        self.cfg = cfg
+        self.focal_px = focal_px
+        self.last_seen_s = np.full(self.ids.shape[0], -np.inf)
+        self.rejected = 0
+        self._Q = cfg.Q()
+        self._index = {int(i): k for k, i in enumerate(self.ids)}
+        self._sorted_ids = np.sort(self.ids)
+        self._order = np.argsort(self.ids)
+
+    def arrays(self) -> TrackArrays:
+        """A snapshot of every track (copies: the caller may keep it)."""
+        return TrackArrays(self.t_s, self.ids.copy(), self.x.copy(), self.P.copy(), self.last_seen_s.copy())
+
+    def predict_to(self, t_s: float, nav: NavState) -> None:
+        """Eq. (11) from the bank's time to ``t_s`` (nothing to do when ``t_s`` is not later)."""
+        dt = t_s - self.t_s
+        if dt <= 0.0:
+            return
+        self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
+        self.t_s = float(t_s)
+
+    def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        pos = np.searchsorted(self._sorted_ids, ids)
+        pos = np.clip(pos, 0, self._sorted_ids.shape[0] - 1)
+        known = self._sorted_ids[pos] == ids
+        return self._order[pos], known
+
+    def update(self, detections: Detections, nav: NavState, gimbal: GimbalState) -> int:
+        """Eq. (12) for every detected track; returns how many tracks were updated."""
+        if detections.ids.shape[0] == 0 or not gimbal.usable or self.ids.shape[0] == 0:
+            return 0
+        rows, ok = self._rows_of(detections.ids)
+        ok &= np.all(np.isfinite(detections.eps_px), axis=1)
+        R_c_i = R_camera_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad, gimbal.azimuth_rad,
+                                     gimbal.elevation_rad)
+        los = los_camera_from_pixels(detections.eps_px, self.focal_px) @ R_c_i.T
+        ok &= los[:, 2] > 0.0
+        # the same target twice in one frame: keep the first only
+        _, first = np.unique(rows, return_index=True)
+        unique = np.zeros_like(ok)
+        unique[first] = True
+        ok &= unique
+        self.rejected += int((~ok).sum())
+        if not ok.any():
+            return 0
+        rows, los = rows[ok], los[ok]
+        x, P = self.x[rows], self.P[rows]
+        h, H = measurement_model(x, los)
+        R_b_i = R_body_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
+        R = measurement_covariance(x[:, LR], los, R_b_i, self.cfg)
+        z = np.broadcast_to(nav.p_ned_m, h.shape)
+        self.x[rows], self.P[rows] = joseph_update(x, P, z, h, H, R)
+        self.last_seen_s[rows] = nav.t_s
+        return int(rows.shape[0])
