@@ -83,18 +83,25 @@ class CameraGimbal:
         return t_s >= self.busy_until_s - 1e-9
 
     def command(self, poi_ned_m: FloatArray | None, truth: NavState) -> bool:
-        """Take a new point of interest at ``truth.t_s``; True when it starts a pose change."""
+        """Take a new point of interest at ``truth.t_s``; True when it starts a pose change.
+
+        The move is measured as the angle, seen from the UAV, between the new point and the
+        point the gimbal was following (at start-up: the optical axis).
+        """
         if poi_ned_m is None:
             return False
         poi = np.asarray(poi_ned_m, dtype=float)
         prev = self.poi_ned_m
         self.poi_ned_m = poi
-        if prev is not None and np.array_equal(prev, poi):
-            return False
-        los = poi - truth.p_ned_m
-        axis = optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad)
-        cosang = float(axis @ los) / max(float(np.linalg.norm(los)), 1e-12)
-        if math.acos(max(-1.0, min(1.0, cosang))) > self._threshold_rad:
+        p = truth.p_ned_m
+        new = (poi[0] - p[0], poi[1] - p[1], poi[2] - p[2])
+        if prev is None:
+            old = tuple(optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad))
+        else:
+            old = (prev[0] - p[0], prev[1] - p[1], prev[2] - p[2])
+        dot = new[0] * old[0] + new[1] * old[1] + new[2] * old[2]
+        norms = math.sqrt((new[0] ** 2 + new[1] ** 2 + new[2] ** 2) * (old[0] ** 2 + old[1] ** 2 + old[2] ** 2))
+        if math.acos(max(-1.0, min(1.0, dot / max(norms, 1e-12)))) > self._threshold_rad:
             self.busy_until_s = truth.t_s + self.cfg.slew_time_s
             return True
         return False

@@ -98,11 +98,21 @@ def state_derivative(x: FloatArray, p_uav_ned_m: FloatArray, v_uav_ned_mps: Floa
 
 def predict(x: FloatArray, P: FloatArray, dt_s: float, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArray,
             Q: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Eq. (11): ``x <- x + Ts y(x, u)``, ``P <- P + Ts (A P + P A^T + Q)``, batched."""
+    """Eq. (11): ``x <- x + Ts y(x, u)``, ``P <- P + Ts (A P + P A^T + Q)``, batched.
+
+    ``A`` has two unit entries and one dense row (the range rate), so ``A P`` is formed from rows
+    of ``P`` rather than by a full 5x5 product: the same numbers, a third of the work.
+    """
     y, A = state_derivative(x, p_uav_ned_m, v_uav_ned_mps)
-    AP = A @ P
-    P_new = P + dt_s * (AP + np.swapaxes(AP, -1, -2) + Q)
-    return x + dt_s * y, P_new
+    AP = np.zeros_like(P)
+    AP[:, XN] = P[:, VN]
+    AP[:, XE] = P[:, VE]
+    AP[:, LR] = np.einsum("nk,nkj->nj", A[:, LR], P)
+    S = AP + np.swapaxes(AP, -1, -2)
+    S += Q
+    S *= dt_s
+    S += P
+    return x + dt_s * y, S
 
 
 def measurement_model(x: FloatArray, los_ned: FloatArray) -> tuple[FloatArray, FloatArray]:

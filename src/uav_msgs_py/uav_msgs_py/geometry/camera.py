@@ -94,8 +94,7 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
     t = math.tan(camera.half_fov_rad)
     t_y = t * camera.height_px / camera.width_px
     rng = np.sqrt(np.sum(p * p, axis=-1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ok = (z > 0.0) & (np.abs(p[..., 0]) <= t * z) & (np.abs(p[..., 1]) <= t_y * z)
+    ok = (z > 0.0) & (np.abs(p[..., 0]) <= t * z) & (np.abs(p[..., 1]) <= t_y * z)
     return ok & (rng <= camera.range_m)
 
 

@@ -32,13 +32,13 @@ R_GIMBAL_TO_CAMERA: FloatArray = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.
 R_CAMERA_TO_GIMBAL: FloatArray = R_GIMBAL_TO_CAMERA.T.copy()
 
 
-def _scalars(*values: object) -> bool:
-    """True when every value is a plain number: then ``math`` is ~10x faster than numpy."""
-    return all(isinstance(v, (float, int, np.floating)) for v in values)
+def _is_scalar(a: object) -> bool:
+    """True for a plain number (``np.float64`` is a ``float``): then ``math`` beats numpy ~10x."""
+    return isinstance(a, (float, int))
 
 
 def _trig(*angles: ArrayLike) -> list[tuple[FloatArray, FloatArray]]:
-    if _scalars(*angles):
+    if all(map(_is_scalar, angles)):
         return [(math.cos(a), math.sin(a)) for a in angles]  # type: ignore[arg-type]
     return [(np.cos(a), np.sin(a)) for a in angles]
 
@@ -46,9 +46,9 @@ def _trig(*angles: ArrayLike) -> list[tuple[FloatArray, FloatArray]]:
 def _stack(rows: list[list[FloatArray]]) -> FloatArray:
     """Build (..., 3, 3) from nine broadcastable arrays (or nine plain numbers)."""
     flat = [e for row in rows for e in row]
-    if _scalars(*flat):
+    if all(map(_is_scalar, flat)):
         return np.array(flat, dtype=float).reshape(3, 3)
-    arrs = np.broadcast_arrays(*[np.asarray(e, dtype=float) for row in rows for e in row])
+    arrs = np.broadcast_arrays(*[np.asarray(e, dtype=float) for e in flat])
     out = np.stack(arrs, axis=-1)
     return out.reshape(out.shape[:-1] + (3, 3))
 
@@ -82,7 +82,7 @@ def R_body_to_gimbal(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
     row: ``[c_el c_az, c_el s_az, s_el]``.
     """
     (ca, sa), (ce, se) = _trig(azimuth, elevation)
-    zero = 0.0 if _scalars(ca, ce) else np.zeros_like(ca * ce)
+    zero = 0.0 if _is_scalar(ca) and _is_scalar(ce) else np.zeros_like(ca * ce)
     return _stack(
         [
             [ce * ca, ce * sa, se],
@@ -114,6 +114,10 @@ def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArr
         ``(azimuth_rad, elevation_rad)``: ``atan2(l_y, l_x)`` and ``asin(l_z / |l|)``.
     """
     lb = np.asarray(l_body, dtype=float)
+    if lb.shape == (3,):  # one line of sight: math is ~10x faster than numpy on scalars
+        x, y, z = float(lb[0]), float(lb[1]), float(lb[2])
+        r = math.sqrt(x * x + y * y + z * z)
+        return math.atan2(y, x), math.asin(max(-1.0, min(1.0, z / r)))  # type: ignore[return-value]
     norm = np.linalg.norm(lb, axis=-1)
     az = np.arctan2(lb[..., 1], lb[..., 0])
     el = np.arcsin(np.clip(lb[..., 2] / norm, -1.0, 1.0))
