@@ -1,0 +1,80 @@
+# uav-geoloc: one entry point for set-up, run, test and benchmarks.
+# `make run` and `make test` are all a new machine needs (Python 3.11 with pip and venv).
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+.DELETE_ON_ERROR:
+
+PYTHON ?= python3
+VENV   := $(CURDIR)/.venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.stamp
+
+PKGS       := uav_msgs_py uav_tracker uav_planner uav_geoloc_sim
+PKG_FILES  := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
+LINT_PATHS := $(wildcard src bringup bench test)
+
+# --- environment of every recipe (see README.md, "Set-up notes") ---
+# Fast DDS, the one RMW the wheels ship.
+export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
+# The ROS wheels install an ament index into the venv prefix (share/ament_index);
+# ament_index_python (get_package_share_directory, ...) needs AMENT_PREFIX_PATH to find it.
+export AMENT_PREFIX_PATH := $(VENV)
+# LD_LIBRARY_PATH needs no setting: the wheels' ros_wheels_bootstrapper.pth re-executes the
+# venv's python once at start-up with LD_LIBRARY_PATH set to the wheels' libraries.
+# Results and logs stay inside the tree (out/ is git-ignored).
+export ROS_LOG_DIR := $(CURDIR)/out/ros_log
+export MPLBACKEND := Agg
+
+.PHONY: help venv run test lint bench colcon clean distclean
+
+help:
+	@echo "make venv       create .venv and install requirements.txt + the four src packages (editable)"
+	@echo "make run        one paper-scenario run (seed 1, 100 s, baseline planner)"
+	@echo "make test       pytest suites + ruff"
+	@echo "make lint       ruff + mypy"
+	@echo "make bench      benchmarks -> out/bench.json"
+	@echo "make colcon     colcon build --base-paths src (build/, install/, log/)"
+	@echo "make clean      remove build products and caches (keeps .venv); distclean also .venv"
+
+venv: $(STAMP)
+
+# Re-installs only when requirements.txt or a package's metadata changes. The src
+# packages are editable installs built with the venv's pinned setuptools and wheel
+# (--no-build-isolation): nothing unpinned is fetched, and it takes seconds.
+$(STAMP): requirements.txt $(PKG_FILES)
+	@test -x $(PY) || { echo "creating $(VENV) with $$($(PYTHON) --version)"; $(PYTHON) -m venv $(VENV); }
+	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation --use-pep517 \
+		$(foreach p,$(PKGS),-e src/$(p))
+	@touch $(VENV)/COLCON_IGNORE
+	@touch $@
+
+run: venv
+	$(PY) -m uav_geoloc_sim.pipeline --scenario paper --seed 1 --duration 100 --planner baseline
+
+test: venv
+	$(PY) -m pytest -q test
+	$(PY) -m ruff check $(LINT_PATHS)
+
+lint: venv
+	$(PY) -m ruff check $(LINT_PATHS)
+	$(PY) -m mypy $(foreach p,$(PKGS),-p $(p)) $(foreach d,$(wildcard bringup bench),-p $(d))
+
+bench: venv
+	@mkdir -p out
+	$(PY) -m bench --json out/bench.json
+
+# Builds the same packages as a ROS 2 workspace would (colcon.meta holds per-package
+# settings). Uses the venv's colcon and the venv's ROS wheels.
+colcon: venv
+	$(VENV)/bin/colcon build --base-paths src
+
+clean:
+	rm -rf build install log out .pytest_cache .ruff_cache .mypy_cache
+	find . -path ./.venv -prune -o -name __pycache__ -type d -prune -exec rm -rf {} + 2>/dev/null || true
+	find src -maxdepth 2 -name '*.egg-info' -type d -prune -exec rm -rf {} + 2>/dev/null || true
+
+distclean: clean
+	rm -rf $(VENV)
