@@ -36,6 +36,7 @@ def ekf_config(s: Scenario) -> EkfConfig:
                             math.radians(nav.yaw_sigma_deg)),
         los_sigma_rad=camera_los_sigma_rad(cam.pixel_sigma_px, cam.focal_px,
                                            math.radians(nav.gimbal_encoder_sigma_deg)),
+        floor_sigma_m=s.tracker.measurement_floor_m,
     )
 
 

@@ -85,6 +85,7 @@ class NavigationConfig:
 class TrackerConfig:
     q_velocity: float = _rng(0.0, None, unit="(m/s)^2/s")
     q_range: float = _rng(0.0, None, unit="m^2/s")
+    measurement_floor_m: float = _rng(0.0, None, lo_open=True, unit="m")
     cue_position_sigma_m: float = _rng(0.0, None, lo_open=True, unit="m")
     cue_velocity_sigma_mps: float = _rng(0.0, None, lo_open=True, unit="m/s")
 

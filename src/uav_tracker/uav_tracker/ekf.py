@@ -44,6 +44,10 @@ class EkfConfig:
         attitude_sigma_rad: roll, pitch, yaw noise, rad.
         los_sigma_rad: isotropic line-of-sight angle noise of the camera-gimbal (encoder and
             pixel noise combined), rad.
+        floor_sigma_m: isotropic noise floor of the measured point, m: what the model leaves
+            out (terrain that is not flat, a target's centroid above the ground).  It keeps R
+            positive definite where every other noise is zero (angle noise says nothing along
+            the line of sight).
     """
 
     q_velocity: float
@@ -51,6 +55,7 @@ class EkfConfig:
     gps_sigma_ned_m: tuple[float, float, float]
     attitude_sigma_rad: tuple[float, float, float]
     los_sigma_rad: float
+    floor_sigma_m: float
 
     def Q(self) -> FloatArray:
         """Continuous process noise density of Eq. (11): ``diag(0, 0, q_v, q_v, q_L)``."""
@@ -152,13 +157,13 @@ def measurement_covariance(L_m: FloatArray, los_ned: FloatArray, R_body_to_inert
     A small rotation error ``delta`` of the line of sight moves the measured point by
     ``L (delta x l)``; with attitude errors (body axes, ``diag(sigma_roll^2, sigma_pitch^2,
     sigma_yaw^2)``) and isotropic camera-gimbal errors ``sigma_los^2 I``, ``R = R_gps + L^2 [l]_x
-    Sigma_delta [l]_x^T``.
+    Sigma_delta [l]_x^T + sigma_floor^2 I``.
     """
     att = np.asarray(cfg.attitude_sigma_rad) ** 2
     Sigma = (R_body_to_inertial * att) @ R_body_to_inertial.T + cfg.los_sigma_rad**2 * np.eye(3)
     S = _skew(los_ned)
     R = (L_m**2)[:, None, None] * (S @ Sigma @ np.swapaxes(S, -1, -2))
-    R += np.diag(np.asarray(cfg.gps_sigma_ned_m) ** 2)
+    R += np.diag(np.asarray(cfg.gps_sigma_ned_m) ** 2 + cfg.floor_sigma_m**2)
     return R
 
 

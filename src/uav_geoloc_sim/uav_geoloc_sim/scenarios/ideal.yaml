@@ -46,6 +46,8 @@ navigation:
 tracker:
   q_velocity: 0.1            # process noise on velocity, (m/s)^2/s (tuned, documented)
   q_range: 1.0               # process noise on the range state L, m^2/s
+  measurement_floor_m: 0.1   # isotropic floor of R: unmodelled terrain / target height (chosen;
+                             # keeps R positive definite when every other noise is zero)
   cue_position_sigma_m: 20.0   # initial cue: truth + N(0, 20 m) (chosen)
   cue_velocity_sigma_mps: 2.0  # initial cue: truth + N(0, 2 m/s) (chosen)
 

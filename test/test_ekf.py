@@ -1,0 +1,179 @@
+"""The per-target EKF (10)-(12): convergence, positive definiteness, consistency (NEES)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from uav_msgs_py.geometry.camera import pixels_from_camera_point
+from uav_msgs_py.geometry.rotations import R_GIMBAL_TO_CAMERA, R_body_to_gimbal, R_inertial_to_body, gimbal_angles_from_los_body
+from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
+from uav_tracker.ekf import (
+    EkfConfig,
+    TrackBank,
+    initial_state,
+    joseph_update,
+    measurement_model,
+    predict,
+    state_derivative,
+)
+from uav_geoloc_sim.components import ekf_config
+from uav_geoloc_sim.scenario import load_scenario
+
+FOCAL = 320.0 / math.tan(math.radians(15.0))
+
+
+def _circle_nav(t, radius=150.0, speed=13.0, alt=100.0):
+    w = speed / radius
+    p = np.array([radius * math.cos(w * t), radius * math.sin(w * t), -alt])
+    v = np.array([-radius * w * math.sin(w * t), radius * w * math.cos(w * t), 0.0])
+    yaw = math.atan2(v[1], v[0])
+    roll = math.atan(speed * w / 9.81)
+    return NavState(t, p, v, roll, 0.0, yaw)
+
+
+def _observe(nav, p_target_ne, rng=None, sigma_px=0.0):
+    """Point the gimbal exactly at the target and return its pixel detection and the gimbal."""
+    rel = np.array([p_target_ne[0] - nav.p_ned_m[0], p_target_ne[1] - nav.p_ned_m[1], -nav.p_ned_m[2]])
+    R_i_b = R_inertial_to_body(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
+    # aim a little off the target so that its pixel is not exactly zero
+    az, el = gimbal_angles_from_los_body(R_i_b @ rel + np.array([3.0, -2.0, 0.0]))
+    p_cam = R_GIMBAL_TO_CAMERA @ R_body_to_gimbal(az, el) @ R_i_b @ rel
+    eps = pixels_from_camera_point(p_cam[None, :], FOCAL)
+    if rng is not None:
+        eps = eps + sigma_px * rng.standard_normal(eps.shape)
+    return Detections(nav.t_s, np.array([0]), eps), GimbalState(nav.t_s, float(az), float(el), True)
+
+
+def test_state_derivative_jacobian_matches_finite_differences():
+    rng = np.random.default_rng(5)
+    x = np.array([[30.0, -40.0, 3.0, -4.0, 150.0], [-80.0, 10.0, -5.0, 0.5, 170.0]])
+    pu, vu = np.array([5.0, 7.0, -100.0]), np.array([13.0, 0.0, 0.0])
+    _, A = state_derivative(x, pu, vu)
+    h = 1e-6
+    for j in range(5):
+        dx = np.zeros(5)
+        dx[j] = h
+        y_plus, _ = state_derivative(x + dx, pu, vu)
+        y_minus, _ = state_derivative(x - dx, pu, vu)
+        np.testing.assert_allclose(A[:, :, j], (y_plus - y_minus) / (2 * h), atol=1e-7)
+    del rng
+
+
+def test_measurement_jacobian_matches_finite_differences():
+    x = np.array([[30.0, -40.0, 3.0, -4.0, 150.0]])
+    los = np.array([[0.2, -0.3, 0.9]])
+    los /= np.linalg.norm(los)
+    h0, H = measurement_model(x, los)
+    for j in range(5):
+        dx = np.zeros(5)
+        dx[j] = 1e-3
+        h1, _ = measurement_model(x + dx, los)
+        np.testing.assert_allclose(H[0, :, j], (h1 - h0)[0] / 1e-3, atol=1e-9)
+
+
+def test_joseph_update_matches_textbook_form():
+    rng = np.random.default_rng(9)
+    M = rng.standard_normal((3, 5, 5))
+    P = M @ np.swapaxes(M, -1, -2) + 5 * np.eye(5)
+    H = rng.standard_normal((3, 3, 5))
+    R = np.tile(np.diag([1.0, 2.0, 3.0]), (3, 1, 1))
+    x, z, h = rng.standard_normal((3, 5)), rng.standard_normal((3, 3)), rng.standard_normal((3, 3))
+    x1, P1 = joseph_update(x, P, z, h, H, R)
+    for k in range(3):
+        S = H[k] @ P[k] @ H[k].T + R[k]
+        C = P[k] @ H[k].T @ np.linalg.inv(S)
+        np.testing.assert_allclose(x1[k], x[k] + C @ (z[k] - h[k]), atol=1e-10)
+        np.testing.assert_allclose(P1[k], (np.eye(5) - C @ H[k]) @ P[k], atol=1e-10)
+
+
+def test_exact_measurements_converge_on_a_stationary_target():
+    cfg = EkfConfig(q_velocity=1e-4, q_range=1e-4, gps_sigma_ned_m=(0.05, 0.05, 0.05),
+                    attitude_sigma_rad=(0.0, 0.0, 0.0), los_sigma_rad=1e-3, floor_sigma_m=0.01)
+    target = np.array([40.0, -25.0])
+    nav0 = _circle_nav(0.0)
+    x0, P0 = initial_state([target + [15.0, -12.0]], [[1.5, -1.0]], 20.0, 2.0, nav0.p_ned_m)
+    bank = TrackBank([0], x0, P0, 0.0, cfg, FOCAL)
+    for k in range(1, 600):
+        nav = _circle_nav(0.1 * k)
+        bank.predict_to(nav.t_s, nav)
+        det, gim = _observe(nav, target)
+        assert bank.update(det, nav, gim) == 1
+    x = bank.x[0]
+    np.testing.assert_allclose(x[:2], target, atol=0.05)
+    np.testing.assert_allclose(x[2:4], [0.0, 0.0], atol=0.05)
+    true_L = np.linalg.norm(np.array([*target, 0.0]) - nav.p_ned_m)
+    assert x[4] == pytest.approx(true_L, abs=0.1)
+
+
+def test_covariances_stay_symmetric_positive_definite_over_10000_frames():
+    s = load_scenario("paper")
+    cfg = ekf_config(s)
+    rng = np.random.default_rng(21)
+    n = 4
+    targets = rng.uniform(-150, 150, (n, 2))
+    nav0 = _circle_nav(0.0)
+    x0, P0 = initial_state(targets, np.zeros((n, 2)), 20.0, 2.0, nav0.p_ned_m)
+    bank = TrackBank(np.arange(n), x0, P0, 0.0, cfg, FOCAL)
+    for k in range(1, 10001):
+        nav = _circle_nav(0.1 * k)
+        bank.predict_to(nav.t_s, nav)
+        if rng.uniform() < 0.5:  # seen on half of the frames, one target at a time
+            i = int(rng.integers(n))
+            det, gim = _observe(nav, targets[i], rng, 2.0)
+            det = Detections(det.t_s, np.array([i]), det.eps_px)
+            bank.update(det, nav, gim)
+        if k % 50 == 0:
+            P = bank.P
+            np.testing.assert_allclose(P, np.swapaxes(P, -1, -2), atol=1e-9 * np.abs(P).max())
+            assert np.linalg.eigvalsh(P).min() > 0.0, f"P lost positive definiteness at frame {k}"
+
+
+def test_average_nees_on_ideal_lies_in_the_95_percent_chi_square_band():
+    """On `ideal` (exact navigation) with a truth that follows the filter's own motion model.
+
+    The targets' velocities random-walk with the filter's q_velocity; pixels get the scenario's
+    2 px noise.  The average NEES of the position-velocity state (4 dof) over M runs and the
+    frames after a burn-in must lie in the two-sided 95% chi-square band.
+    """
+    s = load_scenario("ideal")
+    cfg = ekf_config(s)
+    dt, q, M, K, burn = 0.1, cfg.q_velocity, 40, 400, 100
+    rng = np.random.default_rng(1234)
+    nees = []
+    for _ in range(M):
+        p = rng.uniform(-60, 60, 2)
+        v = rng.normal(0, 3, 2)
+        nav0 = _circle_nav(0.0)
+        x0, P0 = initial_state([p + rng.normal(0, 20.0, 2)], [v + rng.normal(0, 2.0, 2)], 20.0, 2.0, nav0.p_ned_m)
+        bank = TrackBank([0], x0, P0, 0.0, cfg, FOCAL)
+        for k in range(1, K):
+            p = p + dt * v
+            v = v + math.sqrt(q * dt) * rng.standard_normal(2)
+            nav = _circle_nav(0.1 * k)
+            bank.predict_to(nav.t_s, nav)
+            det, gim = _observe(nav, p, rng, s.camera.pixel_sigma_px)
+            bank.update(det, nav, gim)
+            if k >= burn:
+                e = bank.x[0, :4] - np.concatenate([p, v])
+                nees.append(float(e @ np.linalg.solve(bank.P[0, :4, :4], e)))
+    avg = np.mean(nees)
+    dof, runs = 4, M
+    lo, hi = stats.chi2.ppf([0.025, 0.975], dof * runs) / runs
+    print(f"average NEES {avg:.3f}, band [{lo:.3f}, {hi:.3f}]")
+    assert lo <= avg <= hi, f"average NEES {avg:.2f} outside the 95% band [{lo:.2f}, {hi:.2f}]"
+
+
+def test_predict_without_measurements_grows_the_position_covariance():
+    x = np.array([[0.0, 0.0, 5.0, 0.0, 150.0]])
+    P = np.diag([1.0, 1.0, 1.0, 1.0, 1.0])[None]
+    Q = np.diag([0, 0, 0.1, 0.1, 1.0])
+    pu, vu = np.array([0.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0])
+    x1, P1 = predict(x, P, 1.0, pu, vu, Q)
+    assert x1[0, 0] == pytest.approx(5.0)
+    assert P1[0, 2, 2] == pytest.approx(1.1)
+    # Euler form of (11): position variance grows through the position-velocity correlation
+    assert P1[0, 0, 2] == pytest.approx(1.0)
+    _, P2 = predict(x1, P1, 1.0, pu, vu, Q)
+    assert P2[0, 0, 0] == pytest.approx(3.0)
