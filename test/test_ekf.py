@@ -12,6 +12,7 @@ from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_tracker.ekf import (
     EkfConfig,
     TrackBank,
+    geolocation_update,
     initial_state,
     joseph_update,
     measurement_model,
@@ -86,6 +87,22 @@ def test_joseph_update_matches_textbook_form():
         C = P[k] @ H[k].T @ np.linalg.inv(S)
         np.testing.assert_allclose(x1[k], x[k] + C @ (z[k] - h[k]), atol=1e-10)
         np.testing.assert_allclose(P1[k], (np.eye(5) - C @ H[k]) @ P[k], atol=1e-10)
+
+
+def test_sparse_geolocation_update_equals_the_general_joseph_update():
+    rng = np.random.default_rng(4)
+    M = rng.standard_normal((6, 5, 5))
+    P = M @ np.swapaxes(M, -1, -2) + np.eye(5)
+    x = rng.standard_normal((6, 5)) + [0, 0, 0, 0, 150]
+    los = rng.standard_normal((6, 3)) + [0, 0, 2]
+    los /= np.linalg.norm(los, axis=1, keepdims=True)
+    R = np.tile(np.diag([0.5, 0.7, 0.9]), (6, 1, 1))
+    z = rng.standard_normal((6, 3))
+    h, H = measurement_model(x, los)
+    xa, Pa = joseph_update(x, P, z, h, H, R)
+    xb, Pb = geolocation_update(x, P, z, los, R)
+    np.testing.assert_allclose(xb, xa, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Pb, Pa, rtol=1e-12, atol=1e-12)
 
 
 def test_exact_measurements_converge_on_a_stationary_target():
