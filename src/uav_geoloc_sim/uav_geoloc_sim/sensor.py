@@ -126,10 +126,9 @@ class CameraGimbal:
         R_i_c = (self._R_g_c_rows
                  @ R_body_to_gimbal(self.azimuth_rad, self.elevation_rad)
                  @ R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad))
-        rel = np.empty((targets.ids.shape[0], 3))
-        rel[:, :2] = targets.p_ne_m - truth.p_ned_m[:2]
-        rel[:, 2] = -truth.p_ned_m[2]
-        p_cam = rel @ R_i_c.T
+        # camera coordinates of the targets: R_i^c (p_target - p_uav), p_target on the ground
+        p_cam = targets.p_ne_m @ R_i_c[:, :2].T
+        p_cam -= R_i_c @ truth.p_ned_m
         seen = in_view(p_cam, self.camera)
         eps = pixels_from_camera_point(p_cam[seen], self.camera.focal_px)
         eps = eps + self.camera.pixel_sigma_px * self.pixel_rng.standard_normal(eps.shape)

@@ -21,16 +21,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from uav_msgs_py.geometry.camera import los_camera_from_pixels
-from uav_msgs_py.geometry.rotations import R_body_to_inertial, R_camera_to_inertial
+from uav_msgs_py.geometry.rotations import R_CAMERA_TO_GIMBAL, R_body_to_inertial, R_gimbal_to_body
 from uav_msgs_py.geometry.states import LR, STATE_DIM, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
 
 FloatArray = NDArray[np.float64]
 _I5 = np.eye(STATE_DIM)
+_I3 = np.eye(3)
+_SMALL_BATCH = 16
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,17 @@ class EkfConfig:
     los_sigma_rad: float
     floor_sigma_m: float
 
+    @cached_property
+    def R_white(self) -> FloatArray:
+        """The part of R that does not depend on the geometry: GPS white noise and the floor."""
+        return np.diag(np.asarray(self.gps_sigma_ned_m) ** 2 + self.floor_sigma_m**2)
+
+    @cached_property
+    def attitude_var_rad2(self) -> FloatArray | None:
+        """Roll, pitch, yaw variances, or None when all are zero."""
+        var = np.asarray(self.attitude_sigma_rad, dtype=float) ** 2
+        return var if np.any(var > 0.0) else None
+
     def Q(self) -> FloatArray:
         """Continuous process noise density of Eq. (11): ``diag(0, 0, q_v, q_v, q_L)``."""
         return np.diag([0.0, 0.0, self.q_velocity, self.q_velocity, self.q_range])
@@ -78,46 +92,53 @@ def state_derivative(x: FloatArray, p_uav_ned_m: FloatArray, v_uav_ned_mps: Floa
         ``(y, A)`` with shapes (n, 5) and (n, 5, 5).
     """
     n = x.shape[0]
-    dn = x[:, XN] - p_uav_ned_m[0]
-    de = x[:, XE] - p_uav_ned_m[1]
-    dd = -p_uav_ned_m[2]
-    wn = x[:, VN] - v_uav_ned_mps[0]
-    we = x[:, VE] - v_uav_ned_mps[1]
-    wd = -v_uav_ned_mps[2]
-    L = x[:, LR]
-    L_dot = (dn * wn + de * we + dd * wd) / L
-    y = np.zeros((n, STATE_DIM))
-    y[:, XN] = x[:, VN]
-    y[:, XE] = x[:, VE]
-    y[:, LR] = L_dot
+    y, a = _range_rate(x, p_uav_ned_m, v_uav_ned_mps)
     A = np.zeros((n, STATE_DIM, STATE_DIM))
     A[:, XN, VN] = 1.0
     A[:, XE, VE] = 1.0
-    A[:, LR, XN] = wn / L
-    A[:, LR, XE] = we / L
-    A[:, LR, VN] = dn / L
-    A[:, LR, VE] = de / L
-    A[:, LR, LR] = -L_dot / L
+    A[:, LR] = a
     return y, A
+
+
+def _range_rate(x: FloatArray, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``y`` of Eq. (10) and the one dense row of its Jacobian, ``dL_dot/dx`` (n, 5).
+
+    ``L_dot = (p_t - p_u) . (v_t - v_u) / L`` with ``p_t = [x_n, x_e, 0]``, ``v_t = [v_n, v_e, 0]``:
+    ``dL_dot/d[x_n, x_e, v_n, v_e, L] = [w_n, w_e, d_n, d_e, -L_dot] / L``.
+    """
+    # row = [d_n, d_e, w_n, w_e] with d = p_t - p_u, w = v_t - v_u (horizontal)
+    dw = x[:, :4] - (p_uav_ned_m[0], p_uav_ned_m[1], v_uav_ned_mps[0], v_uav_ned_mps[1])
+    L = x[:, LR]
+    L_dot = (dw[:, 0] * dw[:, 2] + dw[:, 1] * dw[:, 3] + p_uav_ned_m[2] * v_uav_ned_mps[2]) / L
+    a = np.empty_like(x)
+    a[:, :2] = dw[:, 2:]
+    a[:, 2:4] = dw[:, :2]
+    a[:, LR] = -L_dot
+    a /= L[:, None]
+    y = np.zeros_like(x)
+    y[:, :2] = x[:, VN:VE + 1]
+    y[:, LR] = L_dot
+    return y, a
 
 
 def predict(x: FloatArray, P: FloatArray, dt_s: float, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArray,
             Q: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Eq. (11): ``x <- x + Ts y(x, u)``, ``P <- P + Ts (A P + P A^T + Q)``, batched.
 
-    ``A`` has two unit entries and one dense row (the range rate), so ``A P`` is formed from rows
-    of ``P`` rather than by a full 5x5 product: the same numbers, a third of the work.
+    ``A`` (:func:`state_derivative`) has two unit entries and one dense row (the range rate),
+    so ``A P`` is formed from rows of ``P`` rather than by a full 5x5 product: the same numbers.
     """
-    y, A = state_derivative(x, p_uav_ned_m, v_uav_ned_mps)
+    y, a = _range_rate(x, p_uav_ned_m, v_uav_ned_mps)
     AP = np.zeros_like(P)
-    AP[:, XN] = P[:, VN]
-    AP[:, XE] = P[:, VE]
-    AP[:, LR] = np.einsum("nk,nkj->nj", A[:, LR], P)
-    S = AP + np.swapaxes(AP, -1, -2)
+    AP[:, :2] = P[:, VN:VE + 1]
+    AP[:, LR] = (a[:, None, :] @ P)[:, 0]
+    S = AP + AP.swapaxes(-1, -2)
     S += Q
     S *= dt_s
     S += P
-    return x + dt_s * y, S
+    y *= dt_s
+    y += x
+    return y, S
 
 
 def measurement_model(x: FloatArray, los_ned: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -161,24 +182,27 @@ def measurement_covariance(L_m: FloatArray, los_ned: FloatArray, R_body_to_inert
     Sigma_delta [l]_x^T + sigma_floor^2 I``.  For a unit ``l`` the isotropic part is
     ``sigma_los^2 (I - l l^T)``.
     """
-    att = np.asarray(cfg.attitude_sigma_rad) ** 2
-    L2 = (L_m**2)[:, None, None]
-    R = (cfg.los_sigma_rad**2) * (np.eye(3) - los_ned[:, :, None] * los_ned[:, None, :])
-    if np.any(att > 0.0):
+    R = los_ned[:, :, None] * los_ned[:, None, :]
+    R -= _I3
+    R *= -(cfg.los_sigma_rad**2)
+    if cfg.attitude_var_rad2 is not None:
         S = _skew(los_ned)
-        Sigma_att = (R_body_to_inertial * att) @ R_body_to_inertial.T
-        R += S @ Sigma_att @ np.swapaxes(S, -1, -2)
-    R *= L2
-    R += np.diag(np.asarray(cfg.gps_sigma_ned_m) ** 2 + cfg.floor_sigma_m**2)
+        Sigma_att = (R_body_to_inertial * cfg.attitude_var_rad2) @ R_body_to_inertial.T
+        R += S @ Sigma_att @ S.swapaxes(-1, -2)
+    R *= (L_m * L_m)[:, None, None]
+    R += cfg.R_white
     return R
 
 
 def inv_sym3(S: FloatArray) -> FloatArray:
     """Inverse of symmetric positive definite 3x3 matrices, batched, by the adjugate.
 
-    Ten times faster than ``np.linalg.inv`` on (n, 3, 3) stacks, and exact to rounding for the
-    well-conditioned innovation covariances of Eq. (12) (R has a positive floor).
+    Several times faster than ``np.linalg.inv`` on large (n, 3, 3) stacks, and exact to rounding
+    for the well-conditioned innovation covariances of Eq. (12) (R has a positive floor); small
+    stacks, where numpy's per-call overhead dominates, go to ``np.linalg.inv``.
     """
+    if S.shape[0] <= _SMALL_BATCH:
+        return np.linalg.inv(S)
     a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 0, 2]
     d, e, f = S[:, 1, 1], S[:, 1, 2], S[:, 2, 2]
     A = d * f - e * e
@@ -204,7 +228,7 @@ def joseph_update(x: FloatArray, P: FloatArray, z: FloatArray, h: FloatArray, H:
     ``P <- (I - C H) P (I - C H)^T + C R C^T`` (algebraically Eq. (12)'s ``(I - C H) P`` for the
     optimal gain, but symmetric positive definite by construction).
     """
-    PHt = P @ np.swapaxes(H, -1, -2)
+    PHt = P @ H.swapaxes(-1, -2)
     return _joseph(x, P, z - h, PHt, H @ PHt + R, C_H=None, H=H, R=R)
 
 
@@ -213,10 +237,10 @@ def _joseph(x: FloatArray, P: FloatArray, innovation: FloatArray, PHt: FloatArra
     C = PHt @ inv_sym3(S)
     x_new = x + (C @ innovation[:, :, None])[:, :, 0]
     IKH = -(C @ H) if C_H is None else -C_H(C)
-    IKH[:, range(STATE_DIM), range(STATE_DIM)] += 1.0
-    P_new = IKH @ P @ np.swapaxes(IKH, -1, -2)
-    P_new += C @ R @ np.swapaxes(C, -1, -2)
-    P_new += np.swapaxes(P_new, -1, -2)
+    IKH += _I5
+    P_new = IKH @ P @ IKH.swapaxes(-1, -2)
+    P_new += C @ R @ C.swapaxes(-1, -2)
+    P_new += P_new.swapaxes(-1, -2)
     P_new *= 0.5
     return x_new, P_new
 
@@ -311,34 +335,39 @@ class TrackBank:
         self.t_s = float(t_s)
 
     def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-        pos = np.searchsorted(self._sorted_ids, ids)
-        pos = np.clip(pos, 0, self._sorted_ids.shape[0] - 1)
-        known = self._sorted_ids[pos] == ids
-        return self._order[pos], known
+        pos = np.minimum(np.searchsorted(self._sorted_ids, ids), self._sorted_ids.shape[0] - 1)
+        return self._order[pos], self._sorted_ids[pos] == ids
 
     def update(self, detections: Detections, nav: NavState, gimbal: GimbalState) -> int:
         """Eq. (12) for every detected track; returns how many tracks were updated."""
-        if detections.ids.shape[0] == 0 or not gimbal.usable or self.ids.shape[0] == 0:
+        m = detections.ids.shape[0]
+        if m == 0 or not gimbal.usable or self.ids.shape[0] == 0:
             return 0
         rows, ok = self._rows_of(detections.ids)
-        ok &= np.all(np.isfinite(detections.eps_px), axis=1)
-        R_c_i = R_camera_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad, gimbal.azimuth_rad,
-                                     gimbal.elevation_rad)
-        los = los_camera_from_pixels(detections.eps_px, self.focal_px) @ R_c_i.T
-        ok &= los[:, 2] > 0.0
-        # the same target twice in one frame: keep the first only
-        _, first = np.unique(rows, return_index=True)
-        unique = np.zeros_like(ok)
-        unique[first] = True
-        ok &= unique
-        self.rejected += int((~ok).sum())
-        if not ok.any():
-            return 0
-        rows, los = rows[ok], los[ok]
-        x, P = self.x[rows], self.P[rows]
+        eps = detections.eps_px
         R_b_i = R_body_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
+        R_c_i = R_b_i @ R_gimbal_to_body(gimbal.azimuth_rad, gimbal.elevation_rad) @ R_CAMERA_TO_GIMBAL
+        los = los_camera_from_pixels(eps, self.focal_px) @ R_c_i.T
+        # unusable: an unknown id, a non-finite pixel (NaN propagates into los), a line of sight
+        # at or above the horizon, or a target seen twice in one frame (the first is kept)
+        ok &= los[:, 2] > 0.0
+        if m > 1 and len(set(rows.tolist())) < m:
+            _, first = np.unique(rows, return_index=True)
+            once = np.zeros_like(ok)
+            once[first] = True
+            ok &= once
+        n_ok = int(np.count_nonzero(ok))
+        self.rejected += m - n_ok
+        if n_ok == 0:
+            return 0
+        if n_ok < m:
+            rows, los = rows[ok], los[ok]
+        x, P = self.x[rows], self.P[rows]
         R = measurement_covariance(x[:, LR], los, R_b_i, self.cfg)
-        z = np.broadcast_to(nav.p_ned_m, los.shape)
-        self.x[rows], self.P[rows] = geolocation_update(x, P, z, los, R)
+        if n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
+            h, H = measurement_model(x, los)
+            self.x[rows], self.P[rows] = joseph_update(x, P, nav.p_ned_m, h, H, R)
+        else:
+            self.x[rows], self.P[rows] = geolocation_update(x, P, nav.p_ned_m, los, R)
         self.last_seen_s[rows] = nav.t_s
-        return int(rows.shape[0])
+        return n_ok

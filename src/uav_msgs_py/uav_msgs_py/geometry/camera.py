@@ -72,9 +72,11 @@ def los_camera_from_pixels(eps_px: ArrayLike, focal_px: float) -> FloatArray:
         Unit vectors, shape (..., 3).
     """
     eps = np.asarray(eps_px, dtype=float)
-    v = np.concatenate([eps, np.full(eps.shape[:-1] + (1,), focal_px)], axis=-1)
-    F = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
-    return v / F
+    v = np.empty(eps.shape[:-1] + (3,))
+    v[..., :2] = eps
+    v[..., 2] = focal_px
+    v /= np.sqrt((v * v).sum(axis=-1, keepdims=True))
+    return v
 
 
 def pixels_from_camera_point(p_cam: ArrayLike, focal_px: float) -> FloatArray:
@@ -92,10 +94,11 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
     p = np.asarray(p_cam, dtype=float)
     z = p[..., 2]
     t = math.tan(camera.half_fov_rad)
-    t_y = t * camera.height_px / camera.width_px
-    rng = np.sqrt(np.sum(p * p, axis=-1))
-    ok = (z > 0.0) & (np.abs(p[..., 0]) <= t * z) & (np.abs(p[..., 1]) <= t_y * z)
-    return ok & (rng <= camera.range_m)
+    ok = np.abs(p[..., 0]) <= t * z  # also false behind the camera (z < 0)
+    ok &= np.abs(p[..., 1]) <= (t * camera.height_px / camera.width_px) * z
+    ok &= z > 0.0
+    ok &= (p * p).sum(axis=-1) <= camera.range_m**2
+    return ok
 
 
 def los_body_from_camera(l_cam: ArrayLike, azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:

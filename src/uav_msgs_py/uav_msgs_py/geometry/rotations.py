@@ -32,23 +32,14 @@ R_GIMBAL_TO_CAMERA: FloatArray = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.
 R_CAMERA_TO_GIMBAL: FloatArray = R_GIMBAL_TO_CAMERA.T.copy()
 
 
-def _is_scalar(a: object) -> bool:
-    """True for a plain number (``np.float64`` is a ``float``): then ``math`` beats numpy ~10x."""
-    return isinstance(a, (float, int))
-
-
-def _trig(*angles: ArrayLike) -> list[tuple[FloatArray, FloatArray]]:
-    if all(map(_is_scalar, angles)):
-        return [(math.cos(a), math.sin(a)) for a in angles]  # type: ignore[arg-type]
-    return [(np.cos(a), np.sin(a)) for a in angles]
+def _scalars(*values: object) -> bool:
+    """True for plain numbers (``np.float64`` is a ``float``): then ``math`` beats numpy ~10x."""
+    return all(isinstance(v, (float, int)) for v in values)
 
 
 def _stack(rows: list[list[FloatArray]]) -> FloatArray:
-    """Build (..., 3, 3) from nine broadcastable arrays (or nine plain numbers)."""
-    flat = [e for row in rows for e in row]
-    if all(map(_is_scalar, flat)):
-        return np.array(flat, dtype=float).reshape(3, 3)
-    arrs = np.broadcast_arrays(*[np.asarray(e, dtype=float) for e in flat])
+    """Build (..., 3, 3) from nine broadcastable arrays."""
+    arrs = np.broadcast_arrays(*[np.asarray(e, dtype=float) for row in rows for e in row])
     out = np.stack(arrs, axis=-1)
     return out.reshape(out.shape[:-1] + (3, 3))
 
@@ -59,7 +50,16 @@ def R_inertial_to_body(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> Flo
     ZYX Euler angles (yaw psi, pitch theta, roll phi).  The paper labels this matrix ``R_b^i``;
     its entries are those of the inertial-to-body rotation (see module docstring).
     """
-    (cf, sf), (ct, st), (cp, sp) = _trig(roll, pitch, yaw)
+    if _scalars(roll, pitch, yaw):
+        cf, sf = math.cos(roll), math.sin(roll)  # type: ignore[arg-type]
+        ct, st = math.cos(pitch), math.sin(pitch)  # type: ignore[arg-type]
+        cp, sp = math.cos(yaw), math.sin(yaw)  # type: ignore[arg-type]
+        return np.array([[ct * cp, ct * sp, -st],
+                         [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
+                         [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct]])
+    cf, sf = np.cos(roll), np.sin(roll)
+    ct, st = np.cos(pitch), np.sin(pitch)
+    cp, sp = np.cos(yaw), np.sin(yaw)
     return _stack(
         [
             [ct * cp, ct * sp, -st],
@@ -71,7 +71,7 @@ def R_inertial_to_body(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> Flo
 
 def R_body_to_inertial(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> FloatArray:
     """Transpose of Eq. (9): body to inertial (NED), the ``R_b^i`` that Eq. (8) needs."""
-    return np.swapaxes(R_inertial_to_body(roll, pitch, yaw), -1, -2)
+    return R_inertial_to_body(roll, pitch, yaw).swapaxes(-1, -2)
 
 
 def R_body_to_gimbal(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
@@ -81,12 +81,16 @@ def R_body_to_gimbal(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
     rotated y axis.  The gimbal x axis (the optical axis) is, in body coordinates, the first
     row: ``[c_el c_az, c_el s_az, s_el]``.
     """
-    (ca, sa), (ce, se) = _trig(azimuth, elevation)
-    zero = 0.0 if _is_scalar(ca) and _is_scalar(ce) else np.zeros_like(ca * ce)
+    if _scalars(azimuth, elevation):
+        ca, sa = math.cos(azimuth), math.sin(azimuth)  # type: ignore[arg-type]
+        ce, se = math.cos(elevation), math.sin(elevation)  # type: ignore[arg-type]
+        return np.array([[ce * ca, ce * sa, se], [-sa, ca, 0.0], [-se * ca, -se * sa, ce]])
+    ca, sa = np.cos(azimuth), np.sin(azimuth)
+    ce, se = np.cos(elevation), np.sin(elevation)
     return _stack(
         [
             [ce * ca, ce * sa, se],
-            [-sa, ca, zero],
+            [-sa, ca, np.zeros_like(ca * ce)],
             [-se * ca, -se * sa, ce],
         ]
     )
@@ -94,7 +98,7 @@ def R_body_to_gimbal(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
 
 def R_gimbal_to_body(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
     """Transpose of Eq. (1): gimbal to body (``R_g^b`` of Eq. (5) and (8))."""
-    return np.swapaxes(R_body_to_gimbal(azimuth, elevation), -1, -2)
+    return R_body_to_gimbal(azimuth, elevation).swapaxes(-1, -2)
 
 
 def R_camera_to_inertial(
