@@ -107,6 +107,11 @@ class RunResult:
         e = self.errors
         return float(e.held_20m.sum() / max(e.frames * len(self.ids), 1))
 
+    def per_target_held_20m(self) -> list[float]:
+        """Per target (in the order of ``ids``): the fraction of frames its error was under 20 m."""
+        e, f = self.errors, max(self.errors.frames, 1)
+        return [float(h / f) for h in e.held_20m]
+
     def to_json_dict(self) -> dict[str, Any]:
         """Exactly the keys of the pipeline's ``--json`` (and ``run_all --summary-json``)."""
         return {

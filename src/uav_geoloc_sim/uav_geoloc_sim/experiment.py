@@ -1,0 +1,490 @@
+"""The Monte Carlo experiment of the paper: many runs per planner, tables with CIs, figures.
+
+    python -m uav_geoloc_sim.experiment --scenario paper --runs 100 --duration 100 \
+        --planners method1 method2 --workers 2 --out out/paper [--seed S] \
+        [--dask-scheduler ADDRESS] [--sample-run K]
+
+Run indices ``0 .. runs-1`` are simulated for every planner with the same ``(seed, run)``, so
+every planner sees identical target motion, initial cues and sensor noise streams in run k
+(:mod:`uav_geoloc_sim.streams`); the experiment checks this (a digest of each run's true target
+trajectories must agree across planners) and records it as ``identical_target_motion``.
+
+Where the runs execute does not change the numbers: in process (``--workers 1``), on a local
+process pool (``--workers N``, the default 2), or on a Dask cluster (``--dask-scheduler
+tcp://host:8786``; its workers need this project's packages installed).  Results are sorted by
+(planner as named, run, target) before anything is written, so ``results.csv`` is identical
+byte for byte whatever ran it.
+
+Outputs in ``--out DIR`` (formats in :mod:`uav_geoloc_sim.report`):
+
+* ``results.csv``: one row per (planner, run, target), columns
+  :data:`~uav_geoloc_sim.report.RESULT_COLUMNS`;
+* ``summary.json``: overall and per-target means with 95 % CIs per planner, paired
+  differences against the first planner, the check of identical target motion, timing;
+* ``table.md``: the paper's Tables 1 and 2 with CIs, the paired difference and the paper's
+  numbers beside ours;
+* ``fig_errors_target_<id>.png`` (Figs 3-7 style, one per target), ``fig_errors.png`` (all
+  targets) and ``fig_trajectories.png`` (Fig. 8 style) for the sample run ``--sample-run``.
+
+Bad options are refused before anything runs: exit code 2 and a message on stderr.  A run that
+raises stops the experiment with exit code 1 and a message naming the planner, run and seed and
+the pipeline command that reproduces it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import multiprocessing
+import os
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uav_geoloc_sim import report
+from uav_geoloc_sim.components import planning_context
+from uav_geoloc_sim.pipeline import History, run_pipeline
+from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
+from uav_planner.policy import PolicyError, make_policy
+
+
+class ExperimentError(ValueError):
+    """An experiment option is not acceptable; the message names the option and what is allowed."""
+
+
+class RunFailed(RuntimeError):
+    """One simulation raised; the message names the planner, run and seed and how to rerun it."""
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One simulation to run: a planner on one run index (picklable, sent to workers)."""
+
+    scenario: Scenario
+    seed: int
+    planner: str
+    run: int
+    keep_history: bool = False
+
+
+@dataclass
+class RunOutcome:
+    """What a worker sends back: the run's result rows, a truth digest, and maybe its history.
+
+    Attributes
+    ----------
+    planner, run, seed
+        Which run this is.
+    rows
+        One :data:`~uav_geoloc_sim.report.RESULT_COLUMNS` row per target, ordered by id.
+    truth_digest
+        SHA-1 of the true target trajectories (equal across planners of one run index).
+    wall_s
+        The simulation's own wall time.
+    history
+        The per-frame record, only for the sample run (``None`` otherwise).
+    """
+
+    planner: str
+    run: int
+    seed: int
+    rows: list[dict[str, Any]]
+    truth_digest: str
+    wall_s: float
+    history: History | None = None
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """The options of one experiment (checked by :func:`validate`).
+
+    Attributes
+    ----------
+    scenario
+        A shipped scenario name or a YAML path.
+    runs
+        Monte Carlo runs per planner (run indices ``0 .. runs-1``).
+    duration_s
+        Seconds per run; ``None`` keeps the scenario's.
+    planners
+        Registered policy names or ``package.module:Class``; the first is the reference of the
+        paired differences.
+    seed
+        The scenario seed of :func:`uav_geoloc_sim.streams.make_streams`.
+    workers
+        Local processes; 1 runs in this process.  Ignored with ``dask_scheduler``.
+    sample_run
+        The run index whose histories are drawn.
+    dask_scheduler
+        A Dask scheduler address; ``None`` uses the local pool.
+    figures
+        Draw the sample-run figures.
+    """
+
+    scenario: str = "paper"
+    runs: int = 100
+    duration_s: float | None = None
+    planners: tuple[str, ...] = ("method1", "method2")
+    seed: int = 1
+    workers: int = 2
+    sample_run: int = 0
+    dask_scheduler: str | None = None
+    figures: bool = True
+
+
+@dataclass
+class ExperimentResult:
+    """Everything an experiment produced (also written to its output directory)."""
+
+    config: ExperimentConfig
+    scenario: Scenario
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+    outcomes: list[RunOutcome]
+    files: list[Path] = field(default_factory=list)
+    timing: dict[str, Any] = field(default_factory=dict)
+
+
+def validate(cfg: ExperimentConfig) -> Scenario:
+    """Check every option and build the scenario, before anything runs.
+
+    Returns
+    -------
+    Scenario
+        The scenario with the experiment's duration.
+
+    Raises
+    ------
+    ExperimentError
+        For a bad count, duration, seed, sample run, an unknown or duplicated planner, an
+        unknown scenario; the message says what is allowed.
+    """
+    if cfg.runs < 1:
+        raise ExperimentError(f"--runs must be at least 1, got {cfg.runs}")
+    if cfg.workers < 1:
+        raise ExperimentError(f"--workers must be at least 1, got {cfg.workers}")
+    if cfg.duration_s is not None and not (math.isfinite(cfg.duration_s) and cfg.duration_s > 0):
+        raise ExperimentError(f"--duration must be a positive number of seconds, got {cfg.duration_s:g}")
+    if cfg.seed < 0:
+        raise ExperimentError(f"--seed must be a non-negative integer, got {cfg.seed}")
+    if not 0 <= cfg.sample_run < cfg.runs:
+        raise ExperimentError(f"--sample-run must be a run index in [0, {cfg.runs - 1}], got {cfg.sample_run}")
+    if not cfg.planners:
+        raise ExperimentError("--planners needs at least one planner name")
+    dup = sorted({p for p in cfg.planners if cfg.planners.count(p) > 1})
+    if dup:
+        raise ExperimentError(f"--planners names {', '.join(dup)} more than once; name each planner once")
+    try:
+        scenario = load_scenario(cfg.scenario)
+        if cfg.duration_s is not None:
+            scenario = scenario.with_duration(cfg.duration_s)
+    except ScenarioError as exc:
+        raise ExperimentError(str(exc)) from exc
+    ctx = planning_context(scenario)
+    for p in cfg.planners:
+        try:
+            make_policy(p, ctx)  # unknown names and unloadable module:Class fail here, not in a worker
+        except PolicyError as exc:
+            raise ExperimentError(str(exc)) from exc
+    return scenario
+
+
+def make_tasks(scenario: Scenario, cfg: ExperimentConfig) -> list[RunTask]:
+    """Every (planner, run) task, planners in the given order, runs ascending."""
+    return [RunTask(scenario, cfg.seed, p, k, keep_history=(k == cfg.sample_run))
+            for p in cfg.planners for k in range(cfg.runs)]
+
+
+def run_task(task: RunTask) -> RunOutcome:
+    """Simulate one task and reduce it to result rows (runs in a worker).
+
+    The run is recorded (its cost is negligible) so that the longest time unseen and the truth
+    digest can be computed; the history is sent back only for the sample run.
+    """
+    try:
+        r = run_pipeline(task.scenario, task.seed, task.planner, run=task.run, record=True)
+    except Exception as exc:  # noqa: BLE001 - re-raised with the run's identity, picklable
+        raise RunFailed(
+            f"planner {task.planner!r}, run {task.run}, seed {task.seed} failed: {type(exc).__name__}: {exc}; "
+            f"rerun it alone with: python -m uav_geoloc_sim.pipeline --scenario {task.scenario.name} "
+            f"--planner {task.planner} --seed {task.seed} --run {task.run} "
+            f"--duration {task.scenario.duration_s:g}") from exc
+    h = r.history
+    assert h is not None
+    unseen = report.longest_unseen_s(h.detected, task.scenario.dt_s)
+    held = r.per_target_held_20m()
+    rows = []
+    for k, pt in enumerate(r.per_target()):
+        rows.append({"planner": task.planner, "run": task.run, "seed": task.seed, "target_id": pt["id"],
+                     "mean_abs_error_north_m": pt["mean_abs_error_north_m"],
+                     "mean_abs_error_east_m": pt["mean_abs_error_east_m"], "rmse_m": pt["rmse_m"],
+                     "frames_detected": pt["frames_detected"], "held_20m_fraction": held[k],
+                     "longest_unseen_s": float(unseen[k])})
+    digest = hashlib.sha1(np.ascontiguousarray(h.p_true_ne_m).tobytes()).hexdigest()
+    return RunOutcome(task.planner, task.run, task.seed, rows, digest, r.wall_s,
+                      h if task.keep_history else None)
+
+
+def _progress(total: int, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="runs", unit="run", disable=not enabled, dynamic_ncols=True)
+
+
+def _run_in_process(tasks: Sequence[RunTask], progress: bool) -> list[RunOutcome]:
+    out = []
+    with _progress(len(tasks), progress) as bar:
+        for t in tasks:
+            out.append(run_task(t))
+            bar.update(1)
+    return out
+
+
+def _run_on_pool(tasks: Sequence[RunTask], workers: int, progress: bool) -> list[RunOutcome]:
+    # forkserver, not fork: safe in a process that already runs threads (a Dask client, a test
+    # runner); each worker imports the simulator once (about 0.3 s) and then takes task after task
+    ctx = multiprocessing.get_context("forkserver")
+    out = []
+    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
+        futures = [pool.submit(run_task, t) for t in tasks]
+        try:
+            with _progress(len(tasks), progress) as bar:
+                for fut in as_completed(futures):
+                    out.append(fut.result())
+                    bar.update(1)
+        except BaseException:
+            for fut in futures:  # a failure or ^C: do not wait for the queued runs
+                fut.cancel()
+            raise
+    return out
+
+
+def _run_on_dask(tasks: Sequence[RunTask], address: str, progress: bool) -> list[RunOutcome]:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_as_completed
+    except ImportError as exc:  # pragma: no cover - pinned in requirements.txt
+        raise ExperimentError(f"--dask-scheduler needs dask.distributed: {exc}") from exc
+    try:
+        client = Client(address, timeout="20s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ExperimentError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from exc
+    out = []
+    try:
+        futures = client.map(run_task, list(tasks), pure=False)
+        try:
+            with _progress(len(tasks), progress) as bar:
+                for fut in dask_as_completed(futures, loop=client.loop):
+                    out.append(fut.result())
+                    bar.update(1)
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        client.close()
+    return out
+
+
+def execute(tasks: Sequence[RunTask], cfg: ExperimentConfig, progress: bool = True) -> tuple[list[RunOutcome], str]:
+    """Run the tasks on the configured backend and sort the outcomes by (planner, run).
+
+    Returns
+    -------
+    tuple
+        ``(outcomes, backend)`` with backend ``"in-process"``, ``"process-pool"`` or ``"dask"``.
+    """
+    if cfg.dask_scheduler:
+        outcomes, backend = _run_on_dask(tasks, cfg.dask_scheduler, progress), "dask"
+    elif cfg.workers == 1 or len(tasks) == 1:
+        outcomes, backend = _run_in_process(tasks, progress), "in-process"
+    else:
+        outcomes, backend = _run_on_pool(tasks, cfg.workers, progress), "process-pool"
+    order = {p: i for i, p in enumerate(cfg.planners)}
+    outcomes.sort(key=lambda o: (order[o.planner], o.run))
+    return outcomes, backend
+
+
+def identical_target_motion(outcomes: Iterable[RunOutcome]) -> bool:
+    """True when, for every run index, every planner saw the same true target trajectories."""
+    by_run: dict[int, set[str]] = {}
+    for o in outcomes:
+        by_run.setdefault(o.run, set()).add(o.truth_digest)
+    return all(len(v) == 1 for v in by_run.values())
+
+
+def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outcomes: Sequence[RunOutcome],
+                  extra: dict[str, Any]) -> tuple[list[dict[str, Any]], dict[str, Any], list[Path]]:
+    """Write results.csv, summary.json, table.md and the sample-run figures.
+
+    Returns
+    -------
+    tuple
+        ``(rows, summary, files)``.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = [r for o in outcomes for r in sorted(o.rows, key=lambda r: r["target_id"])]
+    files = [out_dir / "results.csv", out_dir / "summary.json", out_dir / "table.md"]
+    report.write_results_csv(files[0], rows)
+    summary = report.summarize(rows, cfg.planners, scenario=scenario.name, runs=cfg.runs,
+                               duration_s=scenario.duration_s, extra=extra)
+    report.write_summary_json(files[1], summary)
+    report.write_table_md(files[2], rows, cfg.planners, scenario=scenario.name, runs=cfg.runs,
+                          duration_s=scenario.duration_s, seed=cfg.seed,
+                          title=f"Monte Carlo experiment: {' vs '.join(cfg.planners)}")
+    if cfg.figures:
+        files += plot_sample_run(out_dir, [o for o in outcomes if o.history is not None], cfg.sample_run)
+    return rows, summary, files
+
+
+def plot_sample_run(out_dir: Path, outcomes: Sequence[RunOutcome], run: int) -> list[Path]:
+    """The sample run's error-vs-time figures (one per target and one of all) and trajectories."""
+    hist = {o.planner: o.history for o in outcomes if o.history is not None}
+    if not hist:
+        return []
+    first = next(iter(hist.values()))
+    t, ids = first.t_s, first.ids
+    err = {p: h.x_est[:, :, :2] - h.p_true_ne_m for p, h in hist.items()}
+    seen = {p: h.detected for p, h in hist.items()}
+    files = []
+    for k, tid in enumerate(ids):
+        f = out_dir / f"fig_errors_target_{int(tid)}.png"
+        report.plot_errors(f, t, {p: e[:, k, :] for p, e in err.items()}, target_id=int(tid),
+                           seen_by_planner={p: s[:, k] for p, s in seen.items()},
+                           title=f"Run {run}, target {int(tid)}: geolocation error (estimate - truth); "
+                                 "ticks: frames detected")
+        files.append(f)
+    f = out_dir / "fig_errors.png"
+    report.plot_errors_grid(f, t, err, ids, seen_by_planner=seen,
+                            title=f"Run {run}: geolocation error (estimate - truth) per target; "
+                                  "ticks: frames detected")
+    files.append(f)
+    f = out_dir / "fig_trajectories.png"
+    report.plot_trajectories(f, first.p_true_ne_m, {p: h.uav_ned_m[:, :2] for p, h in hist.items()}, ids,
+                             est_ne_by_planner={p: h.x_est[:, :, :2] for p, h in hist.items()},
+                             title=f"Run {run}: target and UAV trajectories")
+    files.append(f)
+    return files
+
+
+def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = True) -> ExperimentResult:
+    """Validate, run every (planner, run) task, and write every output file.
+
+    Parameters
+    ----------
+    cfg
+        The options.
+    out_dir
+        The output directory (created).
+    progress
+        Show a tqdm progress bar on stderr.
+
+    Raises
+    ------
+    ExperimentError
+        For bad options (before anything runs) or an unreachable Dask scheduler.
+    RunFailed
+        When a simulation raises (the first failure; nothing is written).
+    """
+    t0 = time.perf_counter()
+    scenario = validate(cfg)
+    tasks = make_tasks(scenario, cfg)
+    t1 = time.perf_counter()
+    outcomes, backend = execute(tasks, cfg, progress)
+    t2 = time.perf_counter()
+    same = identical_target_motion(outcomes)
+    if not same:
+        print("warning: planners saw different target motion in some run (streams not independent)",
+              file=sys.stderr)
+    timing = {"backend": backend, "workers": None if backend == "dask" else min(cfg.workers, len(tasks)),
+              "tasks": len(tasks), "run_wall_s": t2 - t1, "sum_of_run_wall_s": sum(o.wall_s for o in outcomes)}
+    extra = {"seed": cfg.seed, "planner_order": list(cfg.planners), "sample_run": cfg.sample_run,
+             "identical_target_motion": same, "timing": timing}
+    rows, summary, files = write_outputs(Path(out_dir), cfg, scenario, outcomes, extra)
+    t3 = time.perf_counter()
+    timing.update(report_wall_s=t3 - t2, total_wall_s=t3 - t0)
+    report.write_summary_json(Path(out_dir) / "summary.json", summary)  # with the final timing
+    return ExperimentResult(cfg, scenario, rows, summary, outcomes, files, timing)
+
+
+def format_overall(summary: dict[str, Any]) -> str:
+    """A few lines for the terminal: each planner's overall errors with CIs."""
+
+    def ci(v: list[float | None]) -> str:
+        return "n/a" if v[0] is None or v[1] is None else f"[{v[0]:.1f}, {v[1]:.1f}]"
+
+    lines = [f"{'planner':>12} {'north m':>8} {'95% CI':>16} {'east m':>8} {'95% CI':>16} {'held<20m':>8}"]
+    for p, d in summary["planners"].items():
+        o = d["overall"]
+        lines.append(f"{p:>12} {o['mean_abs_error_north_m']:>8.1f} {ci(d['ci95']['north_m']):>16} "
+                     f"{o['mean_abs_error_east_m']:>8.1f} {ci(d['ci95']['east_m']):>16} "
+                     f"{100 * o['held_20m_fraction']:>7.1f}%")
+    for key, d in summary.get("paired_differences", {}).items():
+        lines.append(f"{key:>12} {d['north_m']['mean']:>8.1f} {ci(d['north_m']['ci95']):>16} "
+                     f"{d['east_m']['mean']:>8.1f} {ci(d['east_m']['ci95']):>16}   (paired)")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m uav_geoloc_sim.experiment``."""
+    ap = argparse.ArgumentParser(prog="python -m uav_geoloc_sim.experiment",
+                                 description=(__doc__ or "").split("\n")[0])
+    ap.add_argument("--scenario", default="paper", help="scenario name (paper, ideal) or YAML path")
+    ap.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per planner (default 100)")
+    ap.add_argument("--duration", type=float, default=None, help="seconds per run (default: the scenario's)")
+    ap.add_argument("--planners", nargs="+", default=["method1", "method2"],
+                    help="policy names or package.module:Class; the first is the reference A of B - A")
+    ap.add_argument("--workers", type=int, default=2, help="local worker processes; 1 runs in process")
+    ap.add_argument("--out", type=Path, default=Path("out/experiment"), help="output directory")
+    ap.add_argument("--seed", type=int, default=1, help="scenario seed (default 1)")
+    ap.add_argument("--dask-scheduler", default=None, metavar="ADDRESS",
+                    help="run the tasks on this Dask scheduler (e.g. tcp://host:8786) instead of locally")
+    ap.add_argument("--sample-run", type=int, default=0, metavar="K", help="run index drawn in the figures")
+    ap.add_argument("--no-figures", action="store_true", help="skip the sample-run figures")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return ap
+
+
+def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
+    """The :class:`ExperimentConfig` of parsed command-line arguments."""
+    return ExperimentConfig(scenario=args.scenario, runs=args.runs, duration_s=args.duration,
+                            planners=tuple(args.planners), seed=args.seed, workers=args.workers,
+                            sample_run=args.sample_run, dask_scheduler=args.dask_scheduler,
+                            figures=not args.no_figures)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point; returns the exit code (2 for bad options)."""
+    args = build_parser().parse_args(argv)
+    cfg = config_from_args(args)
+    try:
+        res = run_experiment(cfg, args.out, progress=not args.no_progress)
+    except ExperimentError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except RunFailed as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    tm = res.timing
+    print(f"{res.scenario.name}: {cfg.runs} runs x {len(cfg.planners)} planners x {res.scenario.duration_s:g} s "
+          f"on {tm['backend']}" + (f" ({tm['workers']} workers)" if tm["workers"] else "")
+          + f": {tm['total_wall_s']:.1f} s wall ({tm['run_wall_s']:.1f} s running)")
+    print(format_overall(res.summary))
+    if not res.summary["identical_target_motion"]:
+        print("warning: target motion differed between planners", file=sys.stderr)
+    print(f"wrote {len(res.files)} files to {os.fspath(args.out)}")
+    return 0
+
+
+if __name__ == "__main__":
+    # run the module's own importable copy, so that pickled task functions refer to
+    # uav_geoloc_sim.experiment (importable in every worker), not to __main__
+    from uav_geoloc_sim import experiment as _experiment
+
+    sys.exit(_experiment.main())

@@ -1,0 +1,182 @@
+"""The Monte Carlo experiment: every output, identical results on every backend, bad options.
+
+The planners are method1 and method2 when they are registered, otherwise ``baseline`` and the
+same path planner loaded as ``package.module:Class`` (so the file runs before they land).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from uav_geoloc_sim import report
+from uav_geoloc_sim.experiment import ExperimentConfig, main, run_task, validate, make_tasks
+from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.scenario import load_scenario
+from uav_planner.policy import policy_names
+
+RUNS, DURATION = 3, 10.0
+
+
+def _planners() -> list[str]:
+    names = policy_names()
+    if "method1" in names and "method2" in names:
+        return ["method1", "method2"]
+    return ["baseline", "uav_planner.policy:FlyToPoiPlanner"]
+
+
+PLANNERS = _planners()
+BASE_ARGS = ["--scenario", "paper", "--runs", str(RUNS), "--duration", str(DURATION), "--seed", "4",
+             "--planners", *PLANNERS, "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def pool_out(tmp_path_factory):
+    """One 3-run x 10 s experiment on the local process pool (workers=2), with figures."""
+    out = tmp_path_factory.mktemp("pool")
+    assert main([*BASE_ARGS, "--workers", "2", "--out", str(out), "--sample-run", "1"]) == 0
+    return out
+
+
+def test_writes_every_output_file_with_the_documented_keys(pool_out):
+    n_targets = load_scenario("paper").targets.count
+    for name in ["results.csv", "summary.json", "table.md", "fig_errors.png", "fig_trajectories.png",
+                 *[f"fig_errors_target_{k}.png" for k in range(n_targets)]]:
+        f = pool_out / name
+        assert f.is_file() and f.stat().st_size > 0, name
+        if name.endswith(".png"):
+            assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    header = (pool_out / "results.csv").read_text().splitlines()[0].split(",")
+    assert tuple(header) == report.RESULT_COLUMNS
+    rows = report.read_results_csv(pool_out / "results.csv")
+    assert len(rows) == RUNS * n_targets * len(PLANNERS)
+    assert [(r["planner"], r["run"], r["target_id"]) for r in rows] == [
+        (p, k, i) for p in PLANNERS for k in range(RUNS) for i in range(n_targets)]
+    assert all(r["seed"] == 4 for r in rows)
+    assert all(0.0 <= r["held_20m_fraction"] <= 1.0 and 0.0 <= r["longest_unseen_s"] <= DURATION for r in rows)
+
+    s = json.loads((pool_out / "summary.json").read_text())
+    assert {"scenario", "runs", "duration_s", "planners"} <= set(s)
+    assert s["scenario"] == "paper" and s["runs"] == RUNS and s["duration_s"] == DURATION
+    assert list(s["planners"]) == PLANNERS
+    for d in s["planners"].values():
+        assert set(d) == {"overall", "ci95", "per_target"}
+        assert set(d["overall"]) == {"mean_abs_error_north_m", "mean_abs_error_east_m", "rmse_m",
+                                     "held_20m_fraction"}
+        assert set(d["ci95"]) == {"north_m", "east_m"}
+        lo, hi = d["ci95"]["north_m"]
+        assert lo <= d["overall"]["mean_abs_error_north_m"] <= hi
+        assert [t["id"] for t in d["per_target"]] == list(range(n_targets))
+    assert s["identical_target_motion"] is True
+    key = f"{PLANNERS[1]}-{PLANNERS[0]}"
+    assert set(s["paired_differences"][key]) >= {"north_m", "east_m", "difference_pct_north",
+                                                 "difference_pct_east"}
+
+    md = (pool_out / "table.md").read_text()
+    for text in ("Table 1", "Table 2", "925.7", "241.86", "67.4", "33.14", "no relation", "paired"):
+        assert text in md
+
+
+def test_summary_overall_is_the_mean_of_the_per_run_means(pool_out):
+    rows = report.read_results_csv(pool_out / "results.csv")
+    s = json.loads((pool_out / "summary.json").read_text())
+    for p in PLANNERS:
+        north = [np.mean([r["mean_abs_error_north_m"] for r in rows if r["planner"] == p and r["run"] == k])
+                 for k in range(RUNS)]
+        m, lo, hi = report.t_ci95(north)
+        assert s["planners"][p]["overall"]["mean_abs_error_north_m"] == pytest.approx(np.mean(north), rel=1e-12)
+        assert s["planners"][p]["ci95"]["north_m"] == pytest.approx([lo, hi], rel=1e-12)
+
+
+def test_rows_are_the_pipelines_numbers_and_the_array_route_agrees():
+    """A row equals RunResult.per_target(); target_rows_from_arrays (the bag route) agrees."""
+    cfg = ExperimentConfig(runs=2, duration_s=DURATION, planners=tuple(PLANNERS), seed=4, sample_run=1)
+    scen = validate(cfg)
+    task = make_tasks(scen, cfg)[1]  # first planner, run 1 (the sample run: history kept)
+    out = run_task(task)
+    ref = run_pipeline(scen, 4, task.planner, run=1)
+    for row, pt in zip(out.rows, ref.per_target()):
+        for key in ("mean_abs_error_north_m", "mean_abs_error_east_m", "rmse_m", "frames_detected"):
+            assert row[key] == pt[key]
+    h = out.history
+    assert h is not None
+    again = report.target_rows_from_arrays(task.planner, 1, 4, h.ids, h.x_est[:, :, :2], h.p_true_ne_m,
+                                           h.detected, scen.dt_s)
+    for a, b in zip(again, out.rows):
+        assert set(a) == set(report.RESULT_COLUMNS)
+        for key in report.RESULT_COLUMNS:
+            if isinstance(a[key], float):
+                assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-9), key
+            else:
+                assert a[key] == b[key], key
+
+
+def test_in_process_and_dask_give_the_pool_results_byte_for_byte(pool_out, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    ref = (pool_out / "results.csv").read_bytes()
+    assert main([*BASE_ARGS, "--workers", "1", "--out", str(tmp_path / "one"), "--no-figures"]) == 0
+    assert (tmp_path / "one" / "results.csv").read_bytes() == ref
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        assert main([*BASE_ARGS, "--out", str(tmp_path / "dask"), "--no-figures",
+                     "--dask-scheduler", cluster.scheduler_address]) == 0
+    assert (tmp_path / "dask" / "results.csv").read_bytes() == ref
+    s = json.loads((tmp_path / "dask" / "summary.json").read_text())
+    assert s["timing"]["backend"] == "dask"
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--planners", "baseline", "no_such_planner"], "unknown planner 'no_such_planner'"),
+    (["--planners", "no_such_module:Thing"], "cannot load planner"),
+    (["--planners", "baseline", "baseline"], "more than once"),
+    (["--runs", "0"], "--runs must be at least 1, got 0"),
+    (["--workers", "0"], "--workers must be at least 1, got 0"),
+    (["--duration", "0"], "--duration must be a positive number"),
+    (["--duration", "-5"], "--duration must be a positive number"),
+    (["--runs", "3", "--sample-run", "3"], "--sample-run must be a run index in [0, 2]"),
+    (["--seed", "-1"], "--seed must be a non-negative integer"),
+    (["--scenario", "nope"], "unknown scenario"),
+])
+def test_bad_options_are_refused_before_anything_runs(args, message, tmp_path, capsys):
+    out = tmp_path / "never"
+    assert main(["--planners", "baseline", *args, "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.startswith("error: ")
+    assert not out.exists()
+
+
+def test_longest_unseen_counts_stretches_at_both_ends():
+    det = np.zeros((10, 3), dtype=bool)
+    det[[2, 3, 8], 0] = True   # unseen 0-1 (2), 4-7 (4), 9 (1) -> 4 frames
+    det[:, 1] = True           # always seen -> 0
+    # column 2 never seen -> 10 frames
+    assert report.longest_unseen_s(det, 0.5) == pytest.approx([2.0, 0.0, 5.0])
+
+
+def test_t_interval_matches_the_t_table():
+    m, lo, hi = report.t_ci95([1.0, 2.0, 3.0])
+    # t(0.975, 2) in closed form (Student t with 2 dof: t_p = (2p - 1) / sqrt(2 p (1 - p)))
+    t975 = 0.95 / math.sqrt(2.0 * 0.975 * 0.025)
+    half = t975 * 1.0 / math.sqrt(3.0)  # t * s / sqrt(n), s = 1
+    assert (m, lo, hi) == pytest.approx((2.0, 2.0 - half, 2.0 + half), rel=1e-12)
+    m1, lo1, hi1 = report.t_ci95([5.0])
+    assert m1 == 5.0 and math.isnan(lo1) and math.isnan(hi1)
+
+
+def test_paired_difference_and_difference_pct():
+    rows = []
+    for k, (a, b) in enumerate([(10.0, 4.0), (20.0, 10.0), (30.0, 16.0)]):
+        for p, v in (("A", a), ("B", b)):
+            rows.append({"planner": p, "run": k, "seed": 1, "target_id": 0, "mean_abs_error_north_m": v,
+                         "mean_abs_error_east_m": v, "rmse_m": v, "frames_detected": 0,
+                         "held_20m_fraction": 0.0, "longest_unseen_s": 0.0})
+    d = report.paired_overall_difference(rows, "A", "B", "mean_abs_error_north_m")
+    assert d == pytest.approx([-6.0, -10.0, -14.0])
+    s = report.summarize(rows, ["A", "B"], scenario="x", runs=3, duration_s=1.0)
+    assert s["paired_differences"]["B-A"]["north_m"]["mean"] == pytest.approx(-10.0)
+    assert s["paired_differences"]["B-A"]["difference_pct_north"] == pytest.approx(50.0)
+    assert report.difference_pct(241.86, 67.4) == pytest.approx(72.13, abs=0.01)  # the paper's 72 %
