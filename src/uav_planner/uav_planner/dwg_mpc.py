@@ -1,0 +1,398 @@
+"""The paper's gimbal manager: Dynamic Weighted Graph (17) candidates, MPC criterion (18) choice.
+
+Every ``decision_period_s`` the manager
+
+1. builds the DWG ``G`` of Eq. (17) from the estimated positions and variances
+   (:func:`dwg_matrix`);
+2. takes the targets with the ``top_k`` largest column sums of ``G`` and, for each, the mean of
+   that target and its nearest neighbour as a candidate pointing (:func:`dwg_candidates`);
+3. tests, for every candidate, which targets the camera would hold in its FOV and range if the
+   gimbal pointed at the candidate from the UAV's current position (:func:`fov_membership`);
+4. scores each candidate with Eq. (18) (:func:`log_trace_criterion` by default) and points at
+   the best one.
+
+Between decisions it follows the chosen pair: the point of interest is the mean of the pair's
+*current* estimates, so the re-aims that follow the targets are small (free, not pose changes).
+
+Paper ambiguities resolved here (DESIGN.md, "Paper ambiguities and how they are resolved"):
+
+* Eq. (17)'s ``exp(-|d_ij|)`` with ``d`` in metres is zero beyond ~40 m, so ``|d_ij|`` is
+  divided by a length scale; ``length_scale_m=1`` is the literal paper, and the default is the
+  FOV footprint radius at the current slant range (:func:`footprint_length_scale_m`).
+* "the n largest column sums" is a top-k choice; ``top_k`` is a parameter (default: all).
+  With every target a candidate, the candidate *set* (each target with its nearest neighbour)
+  does not depend on ``G``: the DWG then only orders the candidates, which decides ties of the
+  criterion (every candidate holding no target).  ``G`` and its length scale matter for
+  ``top_k < n``.
+* A candidate points at the pair mean even when the pair is further apart than the footprint,
+  so that it may hold neither target (literal; in ``paper`` seed 1 every candidate held no
+  target at 10 of Method 1's 100 decisions and 59 of Method 2's).
+* Eq. (18)'s product of traces is minimised in log form (a sum of log traces): the same argmin
+  without overflow or underflow for many targets.
+* Eq. (18)'s ``H`` and ``R`` are the tracker's measurement model (Eq. (12) as resolved in
+  :mod:`uav_tracker.ekf`), evaluated on the predicted line of sight from the UAV to each
+  estimate; ``P`` is the full 5x5 covariance.
+* The paper does not say how often the gimbal re-decides; the scenario's ``decision.period_s``
+  does (1 s in ``paper``).  The 2 s pose change is *not* counted in the criterion: that is the
+  literal method (the manager counts the pose changes it predicts in :attr:`DwgMpcManager.stats`).
+* A track covariance that is not positive definite is repaired before Eq. (18)
+  (:func:`positive_definite`); the tracker is not changed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uav_msgs_py.geometry.camera import CameraModel, footprint_radius_m, in_view
+from uav_msgs_py.geometry.rotations import (
+    R_GIMBAL_TO_CAMERA,
+    R_body_to_gimbal,
+    R_body_to_inertial,
+    R_inertial_to_body,
+    gimbal_angles_from_los_body,
+)
+from uav_msgs_py.geometry.states import NavState, TrackArrays
+
+from uav_planner.policy import PlanningContext, ground_point
+from uav_tracker.ekf import EkfConfig, measurement_covariance, measurement_model
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: A pluggable MPC criterion: ``criterion(P_prior, P_post, in_fov) -> cost`` with the prior
+#: covariances (n, 5, 5), the covariances after one measurement (n, 5, 5), and the FOV
+#: membership of every candidate (C, n); returns the cost of every candidate (C,), lower is better.
+Criterion = Callable[[FloatArray, FloatArray, BoolArray], FloatArray]
+
+
+def _check_length_scale(length_scale_m: float) -> float:
+    s = float(length_scale_m)
+    if not (math.isfinite(s) and s > 0.0):
+        raise ValueError(f"length_scale_m must be a positive finite number of metres (1.0 is the literal "
+                         f"paper, None the FOV footprint radius), got {length_scale_m!r}")
+    return s
+
+
+def pairwise_distance_m(p_ne_m: FloatArray) -> FloatArray:
+    """Horizontal distances between every two estimated positions, shape (n, 2) -> (n, n)."""
+    diff = p_ne_m[:, None, :] - p_ne_m[None, :, :]
+    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+
+
+def dwg_matrix(p_ne_m: ArrayLike, var_n_m2: ArrayLike, var_e_m2: ArrayLike,
+               length_scale_m: float = 1.0, d_m: FloatArray | None = None) -> FloatArray:
+    """Eq. (17): the Dynamic Weighted Graph ``G = [g_ij]`` of the targets.
+
+    ``g_ij = exp(-|d_ij| / s) / sqrt((dx_i + dx_j)^2 + (dy_i + dy_j)^2)`` for ``i != j`` and
+    ``g_ii = 0``, with ``d_ij`` the estimated horizontal distance between targets i and j and
+    ``dx, dy`` their estimated position variances north and east (the paper's deltas are
+    variances, so the denominator is in m^2).  ``s`` is the length scale (see the module
+    docstring: ``s = 1 m`` is the literal paper).
+
+    Args:
+        p_ne_m: estimated horizontal positions, shape (n, 2), NED metres.
+        var_n_m2, var_e_m2: north and east position variances, shape (n,), m^2 (positive).
+        length_scale_m: ``s`` in metres, positive.
+        d_m: the distances of :func:`pairwise_distance_m`, when already at hand.
+
+    Returns:
+        ``G``, shape (n, n): symmetric, zero diagonal, non-negative.
+
+    Raises:
+        ValueError: for a length scale that is not a positive finite number, or mismatched shapes.
+    """
+    s = _check_length_scale(length_scale_m)
+    p = np.asarray(p_ne_m, dtype=float)
+    vn = np.asarray(var_n_m2, dtype=float)
+    ve = np.asarray(var_e_m2, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2 or vn.shape != (p.shape[0],) or ve.shape != (p.shape[0],):
+        raise ValueError(f"dwg_matrix needs positions (n, 2) and variances (n,), got {p.shape}, "
+                         f"{vn.shape}, {ve.shape}")
+    d = pairwise_distance_m(p) if d_m is None else d_m
+    sn = vn[:, None] + vn[None, :]
+    se = ve[:, None] + ve[None, :]
+    G = np.exp(-d / s) / np.sqrt(sn * sn + se * se)
+    np.fill_diagonal(G, 0.0)
+    return G
+
+
+def footprint_length_scale_m(nav: NavState, poi_ned_m: FloatArray | None, camera: CameraModel) -> float:
+    """The default length scale of Eq. (17): the FOV footprint radius at the current slant range.
+
+    The slant range is that from the UAV to the point the camera is following (the manager's
+    last point of interest), or the altitude when there is none yet (the gimbal starts looking
+    straight down); it is capped at the camera's range, beyond which nothing is seen.
+    """
+    if poi_ned_m is None:
+        slant = -float(nav.p_ned_m[2])
+    else:
+        r = np.asarray(poi_ned_m, dtype=float) - nav.p_ned_m
+        slant = math.sqrt(float(r @ r))
+    slant = min(max(slant, 1e-3), camera.range_m)
+    return float(footprint_radius_m(slant, camera))
+
+
+def dwg_candidates(G: FloatArray, p_ne_m: FloatArray, top_k: int | None = None,
+                   d_m: FloatArray | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
+    """Candidates of the gimbal pose from the DWG: the ``top_k`` largest column sums of ``G``.
+
+    For each selected target ``i`` the candidate pointing is the mean of the estimated positions
+    of ``i`` and of its nearest neighbour (smallest estimated distance, paper: "the mean between
+    the i-th target and its closest neighbor").  A lone target is its own neighbour.  Ties of
+    column sums keep the lower row first (a stable sort).
+
+    Args:
+        G: the DWG of Eq. (17), shape (n, n).
+        p_ne_m: estimated horizontal positions, shape (n, 2).
+        top_k: how many candidates (``None``: all n; more than n is n).
+        d_m: the distances of :func:`pairwise_distance_m`, when already at hand.
+
+    Returns:
+        ``(first, neighbour, points_ne_m)``: row indices (C,), their neighbours' rows (C,) and the
+        candidate points, shape (C, 2).
+    """
+    n = G.shape[0]
+    k = n if top_k is None else min(int(top_k), n)
+    col_sum = G.sum(axis=0)
+    first = np.argsort(-col_sum, kind="stable")[:k]
+    d = (pairwise_distance_m(p_ne_m) if d_m is None else d_m)[first]  # (k, n), a copy
+    d[np.arange(k), first] = np.inf
+    neighbour = np.argmin(d, axis=1) if n > 1 else first.copy()
+    points = 0.5 * (p_ne_m[first] + p_ne_m[neighbour])
+    return first, neighbour, points
+
+
+def fov_membership(points_ne_m: FloatArray, p_targets_ne_m: FloatArray, nav: NavState,
+                   camera: CameraModel) -> BoolArray:
+    """Which targets each candidate pose would hold in the FOV and range, batched (C, n).
+
+    For candidate ground point ``q_c`` the gimbal angles are those of Eqs. (5), (7) for the line
+    of sight from the UAV's current position to ``q_c`` (in the navigation solution's body
+    frame); each target's estimated ground position is then expressed in that pose's camera
+    frame, ``p^c = R_g^c R_b^g R_i^b (p_k - p_u)`` (the chain of Eqs. (1), (2), (9)), and tested
+    with :func:`uav_msgs_py.geometry.camera.in_view` (inside the image and within range).
+
+    Args:
+        points_ne_m: candidate ground points, shape (C, 2).
+        p_targets_ne_m: estimated target positions on the ground, shape (n, 2).
+        nav: the UAV's navigation solution (position and attitude).
+        camera: the camera model.
+
+    Returns:
+        Boolean membership, shape (C, n).
+    """
+    p_u = nav.p_ned_m
+    R_i_b = R_inertial_to_body(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
+    C = points_ne_m.shape[0]
+    los_i = np.empty((C, 3))
+    los_i[:, :2] = points_ne_m - p_u[:2]
+    los_i[:, 2] = -p_u[2]
+    az, el = gimbal_angles_from_los_body(los_i @ R_i_b.T)
+    R_i_c = R_GIMBAL_TO_CAMERA @ R_body_to_gimbal(az, el) @ R_i_b  # (C, 3, 3)
+    n = p_targets_ne_m.shape[0]
+    rel = np.empty((n, 3))
+    rel[:, :2] = p_targets_ne_m - p_u[:2]
+    rel[:, 2] = -p_u[2]
+    p_cam = rel @ np.swapaxes(R_i_c, -1, -2)  # (C, n, 3)
+    return in_view(p_cam, camera)
+
+
+def positive_definite(P: FloatArray, floor: float = 1e-6) -> FloatArray:
+    """``P`` itself when every matrix is positive definite, else with eigenvalues clipped at ``floor``.
+
+    A guard for Eq. (18): the trace of ``(P^-1 + H^T R^-1 H)^-1`` means nothing for an indefinite
+    ``P``, and the Kalman form of it then cancels to negative variances.  (The tracker's Euler
+    prediction (11) can make a long-unseen track's P slightly indefinite: it drops the
+    ``Ts^2 A P A^T`` term, and the range state is almost a function of the position.)
+    """
+    try:
+        np.linalg.cholesky(P)
+        return P
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(P)
+        return (V * np.maximum(w, floor)[:, None, :]) @ np.swapaxes(V, -1, -2)
+
+
+def measured_covariance(tracks: TrackArrays, nav: NavState, cfg: EkfConfig,
+                        P: FloatArray | None = None) -> FloatArray:
+    """The covariance of every track after one measurement: ``(P^-1 + H^T R^-1 H)^-1`` of Eq. (18).
+
+    ``H`` and ``R`` are the tracker's (Eq. (12), :func:`uav_tracker.ekf.measurement_model` and
+    :func:`~uav_tracker.ekf.measurement_covariance`) at the predicted unit line of sight from the
+    UAV to the estimate, ``l = (p_k - p_u) / |p_k - p_u|`` with range ``|p_k - p_u|``.  It is
+    computed in the equivalent Kalman form ``P - P H^T (H P H^T + R)^-1 H P`` (the matrix
+    inversion lemma), which never inverts ``P``: the tracker's P is nearly singular where the
+    range state is correlated with the position.
+
+    Args:
+        tracks: the tracks (estimates, and covariances unless ``P`` is given).
+        nav: the UAV's navigation solution.
+        cfg: the tracker's noise model.
+        P: covariances to use instead of ``tracks.P`` (e.g. from :func:`positive_definite`).
+
+    Returns:
+        Posterior covariances, shape (n, 5, 5).
+    """
+    n = tracks.n
+    rel = np.empty((n, 3))
+    rel[:, :2] = tracks.p_ne_m - nav.p_ned_m[:2]
+    rel[:, 2] = -nav.p_ned_m[2]
+    rng = np.sqrt(np.einsum("nk,nk->n", rel, rel))
+    los = rel / rng[:, None]
+    _, H = measurement_model(tracks.x, los)
+    R = measurement_covariance(rng, los, R_body_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
+    if P is None:
+        P = tracks.P
+    HP = H @ P  # (n, 3, 5)
+    S = HP @ np.swapaxes(H, -1, -2) + R
+    P_post = P - np.swapaxes(HP, -1, -2) @ np.linalg.solve(S, HP)
+    return 0.5 * (P_post + np.swapaxes(P_post, -1, -2))
+
+
+def log_trace_criterion(P_prior: FloatArray, P_post: FloatArray, in_fov: BoolArray) -> FloatArray:
+    """Eq. (18) in log form: ``J_c = sum_i log tr((P_i^-1 + a_ci H_i^T R_i^-1 H_i)^-1)``.
+
+    ``a_ci = 1`` when candidate c holds target i in its FOV.  The log of the paper's product of
+    traces has the same argmin and neither overflows nor underflows.  Since ``a`` is 0 or 1,
+    ``J = sum_i log tr P_i + a @ (log tr P_post_i - log tr P_i)``: one matrix-vector product.
+
+    Returns:
+        Costs, shape (C,).
+    """
+    lt_prior = np.log(np.trace(P_prior, axis1=-2, axis2=-1))
+    lt_post = np.log(np.trace(P_post, axis1=-2, axis2=-1))
+    return lt_prior.sum() + in_fov.astype(float) @ (lt_post - lt_prior)
+
+
+def product_trace_criterion(P_prior: FloatArray, P_post: FloatArray, in_fov: BoolArray) -> FloatArray:
+    """Eq. (18) as printed: ``prod_i tr(P_i^-1 + a_ci H^T R^-1 H)^-1`` (may overflow for many targets)."""
+    tr_prior = np.trace(P_prior, axis1=-2, axis2=-1)
+    tr_post = np.trace(P_post, axis1=-2, axis2=-1)
+    return np.prod(np.where(in_fov, tr_post, tr_prior), axis=-1)
+
+
+@dataclass(frozen=True)
+class DwgMpcDecision:
+    """One decision of :class:`DwgMpcManager`, kept for diagnostics and tests.
+
+    Attributes:
+        t_s: decision time.
+        length_scale_m: the length scale used in Eq. (17).
+        G: the DWG, shape (n, n).
+        first_ids, neighbour_ids: target ids of each candidate's pair, shape (C,).
+        points_ne_m: candidate pointings, shape (C, 2).
+        in_fov: FOV membership, shape (C, n) (columns in the order of ``tracks.ids``).
+        cost: the criterion of every candidate, shape (C,).
+        choice: index of the chosen candidate.
+    """
+
+    t_s: float
+    length_scale_m: float
+    G: FloatArray
+    first_ids: NDArray[np.int64]
+    neighbour_ids: NDArray[np.int64]
+    points_ne_m: FloatArray
+    in_fov: BoolArray
+    cost: FloatArray
+    choice: int
+
+
+class DwgMpcManager:
+    """The paper's gimbal manager: DWG (17) candidates, MPC (18) choice, re-decided periodically.
+
+    Args:
+        ctx: the planning context (camera, EKF noise model, decision period, slew threshold).
+        length_scale_m: the length scale of Eq. (17) in metres; ``None`` (default) is the FOV
+            footprint radius at the current slant range, ``1.0`` the literal paper.
+        top_k: how many of the largest DWG column sums become candidates (``None``: all).
+        criterion: the MPC criterion (default :func:`log_trace_criterion`, Eq. (18)).
+
+    Raises:
+        ValueError: for a length scale that is not positive, or ``top_k < 1``.
+
+    Attributes:
+        last_decision: the latest :class:`DwgMpcDecision` (``None`` before the first).
+        stats: counts of ``decisions``, ``switches`` (the chosen pair changed) and
+            ``predicted_pose_changes`` (the new pointing is more than the slew threshold away, seen
+            from the UAV, from the point being followed: the sensor will be blind for the slew time).
+    """
+
+    def __init__(self, ctx: PlanningContext, length_scale_m: float | None = None, top_k: int | None = None,
+                 criterion: Criterion = log_trace_criterion) -> None:
+        if length_scale_m is not None:
+            _check_length_scale(length_scale_m)
+        if top_k is not None and (int(top_k) != top_k or top_k < 1):
+            raise ValueError(f"top_k must be a whole number >= 1 (or None for every target), got {top_k!r}")
+        if not callable(criterion):
+            raise ValueError(f"criterion must be callable (P_prior, P_post, in_fov) -> cost, got {criterion!r}")
+        self.ctx = ctx
+        self.length_scale_m = None if length_scale_m is None else float(length_scale_m)
+        self.top_k = None if top_k is None else int(top_k)
+        self.criterion = criterion
+        self.last_decision: DwgMpcDecision | None = None
+        self.stats = {"decisions": 0, "switches": 0, "predicted_pose_changes": 0}
+        self._pair: tuple[int, int] | None = None
+        self._poi_ned_m: FloatArray | None = None
+        self._next_decision_s = -math.inf
+
+    def decide(self, tracks: TrackArrays, nav: NavState, t_s: float) -> DwgMpcDecision:
+        """One decision, Eqs. (17)-(18): candidates, FOV test, criterion, argmin.
+
+        Needs at least one track.  Batched over targets and candidates (no Python loops).
+        """
+        p = tracks.p_ne_m
+        scale = (footprint_length_scale_m(nav, self._poi_ned_m, self.ctx.camera)
+                 if self.length_scale_m is None else self.length_scale_m)
+        d = pairwise_distance_m(p)
+        G = dwg_matrix(p, tracks.P[:, 0, 0], tracks.P[:, 1, 1], scale, d)
+        first, neighbour, points = dwg_candidates(G, p, self.top_k, d)
+        in_fov = fov_membership(points, p, nav, self.ctx.camera)
+        P = positive_definite(tracks.P)
+        cost = np.asarray(self.criterion(P, measured_covariance(tracks, nav, self.ctx.ekf, P), in_fov))
+        choice = int(np.argmin(cost))
+        return DwgMpcDecision(t_s, scale, G, tracks.ids[first], tracks.ids[neighbour], points, in_fov, cost, choice)
+
+    def choose(self, tracks: TrackArrays, nav: NavState, t_s: float) -> FloatArray:
+        """The point of interest (NED, (3,)): re-decided every decision period, followed between."""
+        if tracks.n == 0:
+            self._pair = None
+            self._poi_ned_m = ground_point(nav.p_ned_m[:2])
+            return self._poi_ned_m.copy()
+        rows = self._rows(tracks)
+        if t_s >= self._next_decision_s - 1e-9 or rows is None:
+            dec = self.decide(tracks, nav, t_s)
+            pair = (int(dec.first_ids[dec.choice]), int(dec.neighbour_ids[dec.choice]))
+            self._count(pair, dec.points_ne_m[dec.choice], nav)
+            self.last_decision = dec
+            self._pair = pair
+            self._next_decision_s = t_s + self.ctx.decision_period_s
+            rows = self._rows(tracks)
+            assert rows is not None
+        p = tracks.p_ne_m
+        self._poi_ned_m = ground_point(0.5 * (p[rows[0]] + p[rows[1]]))
+        return self._poi_ned_m.copy()
+
+    def _rows(self, tracks: TrackArrays) -> tuple[int, int] | None:
+        if self._pair is None:
+            return None
+        ra = np.flatnonzero(tracks.ids == self._pair[0])
+        rb = np.flatnonzero(tracks.ids == self._pair[1])
+        if ra.size == 0 or rb.size == 0:
+            return None
+        return int(ra[0]), int(rb[0])
+
+    def _count(self, pair: tuple[int, int], point_ne_m: FloatArray, nav: NavState) -> None:
+        self.stats["decisions"] += 1
+        if self._pair is not None and set(pair) != set(self._pair):
+            self.stats["switches"] += 1
+        if self._poi_ned_m is not None:
+            new = ground_point(point_ne_m) - nav.p_ned_m
+            old = self._poi_ned_m - nav.p_ned_m
+            c = float(new @ old) / max(math.sqrt(float(new @ new) * float(old @ old)), 1e-12)
+            if math.acos(max(-1.0, min(1.0, c))) > self.ctx.slew_threshold_rad:
+                self.stats["predicted_pose_changes"] += 1
