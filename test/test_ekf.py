@@ -189,8 +189,23 @@ def test_predict_without_measurements_grows_the_position_covariance():
     pu, vu = np.array([0.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0])
     x1, P1 = predict(x, P, 1.0, pu, vu, Q)
     assert x1[0, 0] == pytest.approx(5.0)
+    # F P F^T + Ts Q with F = I + Ts A: per axis [[1, 1], [0, 1]] I [[1, 0], [1, 1]] + Q
     assert P1[0, 2, 2] == pytest.approx(1.1)
-    # Euler form of (11): position variance grows through the position-velocity correlation
     assert P1[0, 0, 2] == pytest.approx(1.0)
-    _, P2 = predict(x1, P1, 1.0, pu, vu, Q)
-    assert P2[0, 0, 0] == pytest.approx(3.0)
+    assert P1[0, 0, 0] == pytest.approx(2.0)
+
+
+def test_predict_matches_the_dense_discrete_form_and_stays_positive_definite():
+    rng = np.random.default_rng(8)
+    n = 50
+    x = np.column_stack([rng.uniform(-200, 200, (n, 2)), rng.normal(0, 5, (n, 2)), rng.uniform(100, 250, n)])
+    pu, vu = np.array([10.0, -20.0, -100.0]), np.array([0.0, 0.0, 0.0])
+    _, P = initial_state(x[:, :2], x[:, 2:4], 20.0, 2.0, pu)  # nearly singular: L ~ f(position)
+    Q = np.diag([0, 0, 0.1, 0.1, 1.0])
+    _, A = state_derivative(x, pu, vu)
+    F = np.eye(5) + 0.1 * A
+    _, P1 = predict(x, P, 0.1, pu, vu, Q)
+    np.testing.assert_allclose(P1, F @ P @ np.swapaxes(F, -1, -2) + 0.1 * Q, rtol=1e-12, atol=1e-9)
+    for _ in range(1000):  # 100 s without a measurement (targets drift 500 m)
+        x, P = predict(x, P, 0.1, pu, vu, Q)
+    assert np.linalg.eigvalsh(P).min() > 0.0

@@ -121,24 +121,38 @@ def _range_rate(x: FloatArray, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArra
     return y, a
 
 
+def _apply_A(a: FloatArray, M: FloatArray) -> FloatArray:
+    """``A M`` for the Jacobian of Eq. (10): rows ``v_n, v_e`` of M, zeros, and ``a M`` (n, 5, 5)."""
+    AM = np.zeros_like(M)
+    AM[:, :2] = M[:, VN:VE + 1]
+    AM[:, LR] = (a[:, None, :] @ M)[:, 0]
+    return AM
+
+
 def predict(x: FloatArray, P: FloatArray, dt_s: float, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArray,
             Q: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Eq. (11): ``x <- x + Ts y(x, u)``, ``P <- P + Ts (A P + P A^T + Q)``, batched.
+    """Eq. (11), batched: ``x <- x + Ts y(x, u)``, ``P <- F P F^T + Ts Q`` with ``F = I + Ts A``.
 
-    ``A`` (:func:`state_derivative`) has two unit entries and one dense row (the range rate),
-    so ``A P`` is formed from rows of ``P`` rather than by a full 5x5 product: the same numbers.
+    Eq. (11) prints ``P + Ts (A P + P A^T + Q)``, the first-order Euler step of the covariance
+    ODE.  ``F P F^T + Ts Q`` equals it to first order in Ts (it adds ``Ts^2 A P A^T``) and, unlike
+    it, keeps P positive semidefinite: the literal form loses definiteness when P is nearly
+    singular, which the range state makes it (L is almost a function of the position), and
+    seen here within a few 100 s runs.  ``A`` (:func:`state_derivative`) has two unit entries and
+    one dense row, so ``A M`` is formed from rows of M rather than by full 5x5 products.
     """
     y, a = _range_rate(x, p_uav_ned_m, v_uav_ned_mps)
-    AP = np.zeros_like(P)
-    AP[:, :2] = P[:, VN:VE + 1]
-    AP[:, LR] = (a[:, None, :] @ P)[:, 0]
-    S = AP + AP.swapaxes(-1, -2)
-    S += Q
-    S *= dt_s
-    S += P
+    FP = _apply_A(a, P)
+    FP *= dt_s
+    FP += P
+    FPFt = _apply_A(a, FP.swapaxes(-1, -2)).swapaxes(-1, -2)
+    FPFt *= dt_s
+    FPFt += FP
+    FPFt += dt_s * Q
+    FPFt += FPFt.swapaxes(-1, -2)
+    FPFt *= 0.5
     y *= dt_s
     y += x
-    return y, S
+    return y, FPFt
 
 
 def measurement_model(x: FloatArray, los_ned: FloatArray) -> tuple[FloatArray, FloatArray]:
