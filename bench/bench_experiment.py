@@ -12,6 +12,8 @@ From the pool run it extrapolates the full experiment (100 runs x 2 planners x 1
 fixed part (validation, pool start, report and figures) plus ten times the running part.  The
 target is under 60 s on 2 cores.  The planners are ``method1`` and ``method2`` when they are
 registered, otherwise ``baseline`` and the same path planner loaded as ``module:Class``.
+Both runs use ``keep_going`` so that a run that raises is counted (``failed_runs``), not fatal.
+The pool's running time includes starting its workers, so the extrapolation is conservative.
 """
 
 from __future__ import annotations
@@ -41,17 +43,18 @@ def run() -> dict:
         "pool": {"workers", "total_wall_s", "run_wall_s", "report_wall_s", "runs_per_s"},
         "in_process": {"total_wall_s", "run_wall_s", "runs_per_s"},
         "pool_speedup_vs_in_process"`` (in-process running time / pool running time),
-        ``"extrapolated_100_runs_s", "target_s", "meets_target"}``.
+        ``"extrapolated_100_runs_s", "failed_runs", "target_s", "meets_target"}``.
     """
     planners = _planners()
     out: dict = {"planners": list(planners), "runs": RUNS, "duration_s": DURATION_S,
                  "cpu_count": os.cpu_count(), "load_average_1min": os.getloadavg()[0]}
     with tempfile.TemporaryDirectory(prefix="bench_experiment_") as tmp:
         cfg = ExperimentConfig(scenario="paper", runs=RUNS, duration_s=DURATION_S, planners=planners,
-                               workers=WORKERS, figures=True)
-        pool = run_experiment(cfg, Path(tmp) / "pool", progress=False).timing
+                               workers=WORKERS, figures=True, keep_going=True)
+        pool_res = run_experiment(cfg, Path(tmp) / "pool", progress=False)
+        pool = pool_res.timing
         cfg1 = ExperimentConfig(scenario="paper", runs=RUNS, duration_s=DURATION_S, planners=planners,
-                                workers=1, figures=False)
+                                workers=1, figures=False, keep_going=True)
         one = run_experiment(cfg1, Path(tmp) / "one", progress=False).timing
     tasks = RUNS * len(planners)
     out["pool"] = {"workers": pool["workers"], "total_wall_s": pool["total_wall_s"],
@@ -62,6 +65,7 @@ def run() -> dict:
     out["pool_speedup_vs_in_process"] = one["run_wall_s"] / pool["run_wall_s"]
     fixed = pool["total_wall_s"] - pool["run_wall_s"]
     out["extrapolated_100_runs_s"] = fixed + pool["run_wall_s"] * FULL_RUNS / RUNS
+    out["failed_runs"] = len(pool_res.summary["failed_runs"])
     out["target_s"] = TARGET_S
     out["meets_target"] = out["extrapolated_100_runs_s"] < TARGET_S
     return out

@@ -180,3 +180,44 @@ def test_paired_difference_and_difference_pct():
     assert s["paired_differences"]["B-A"]["north_m"]["mean"] == pytest.approx(-10.0)
     assert s["paired_differences"]["B-A"]["difference_pct_north"] == pytest.approx(50.0)
     assert report.difference_pct(241.86, 67.4) == pytest.approx(72.13, abs=0.01)  # the paper's 72 %
+
+
+def _fail_on_run_1(planner):
+    """A run_pipeline that raises for ``planner`` on run 1 (in-process runs only)."""
+    from uav_geoloc_sim import experiment
+
+    real = experiment.run_pipeline
+
+    def fake(scenario, seed, name, run=0, **kw):
+        if name == planner and run == 1:
+            raise FloatingPointError("injected failure")
+        return real(scenario, seed, name, run=run, **kw)
+
+    return fake
+
+
+def test_a_failing_run_stops_the_experiment_and_names_it(tmp_path, capsys, monkeypatch):
+    from uav_geoloc_sim import experiment
+
+    monkeypatch.setattr(experiment, "run_pipeline", _fail_on_run_1(PLANNERS[1]))
+    out = tmp_path / "x"
+    assert main([*BASE_ARGS, "--workers", "1", "--out", str(out), "--no-figures"]) == 1
+    err = capsys.readouterr().err
+    assert f"planner '{PLANNERS[1]}', run 1, seed 4 failed: FloatingPointError: injected failure" in err
+    assert "--run 1" in err and not (out / "results.csv").exists()
+
+
+def test_keep_going_leaves_the_failed_run_out_for_every_planner(tmp_path, capsys, monkeypatch):
+    from uav_geoloc_sim import experiment
+
+    monkeypatch.setattr(experiment, "run_pipeline", _fail_on_run_1(PLANNERS[1]))
+    out = tmp_path / "x"
+    assert main([*BASE_ARGS, "--workers", "1", "--out", str(out), "--no-figures", "--keep-going"]) == 0
+    assert "run 1 is left out for every planner" in capsys.readouterr().err
+    rows = report.read_results_csv(out / "results.csv")
+    assert {r["run"] for r in rows} == {0, 2}
+    assert {r["planner"] for r in rows} == set(PLANNERS)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["runs"] == 2 and s["runs_requested"] == RUNS and s["excluded_runs"] == [1]
+    assert s["failed_runs"][0]["planner"] == PLANNERS[1] and s["failed_runs"][0]["run"] == 1
+    assert "were left out" in (out / "table.md").read_text()

@@ -2,7 +2,7 @@
 
     python -m uav_geoloc_sim.experiment --scenario paper --runs 100 --duration 100 \
         --planners method1 method2 --workers 2 --out out/paper [--seed S] \
-        [--dask-scheduler ADDRESS] [--sample-run K]
+        [--dask-scheduler ADDRESS] [--sample-run K] [--keep-going] [--no-figures]
 
 Run indices ``0 .. runs-1`` are simulated for every planner with the same ``(seed, run)``, so
 every planner sees identical target motion, initial cues and sensor noise streams in run k
@@ -28,7 +28,8 @@ Outputs in ``--out DIR`` (formats in :mod:`uav_geoloc_sim.report`):
 
 Bad options are refused before anything runs: exit code 2 and a message on stderr.  A run that
 raises stops the experiment with exit code 1 and a message naming the planner, run and seed and
-the pipeline command that reproduces it.
+the pipeline command that reproduces it; with ``--keep-going`` it is recorded instead
+(``failed_runs`` in summary.json) and its run index is left out for every planner.
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ class RunTask:
     planner: str
     run: int
     keep_history: bool = False
+    keep_going: bool = False
 
 
 @dataclass
@@ -90,6 +92,8 @@ class RunOutcome:
         The simulation's own wall time.
     history
         The per-frame record, only for the sample run (``None`` otherwise).
+    error
+        With ``keep_going``: the failure message of a run that raised (its rows are empty).
     """
 
     planner: str
@@ -99,6 +103,7 @@ class RunOutcome:
     truth_digest: str
     wall_s: float
     history: History | None = None
+    error: str | None = None
 
 
 @dataclass(frozen=True)
@@ -126,6 +131,9 @@ class ExperimentConfig:
         A Dask scheduler address; ``None`` uses the local pool.
     figures
         Draw the sample-run figures.
+    keep_going
+        A run that raises is recorded and its run index is left out for every planner (so the
+        pairing holds), instead of stopping the experiment.
     """
 
     scenario: str = "paper"
@@ -137,6 +145,7 @@ class ExperimentConfig:
     sample_run: int = 0
     dask_scheduler: str | None = None
     figures: bool = True
+    keep_going: bool = False
 
 
 @dataclass
@@ -198,7 +207,7 @@ def validate(cfg: ExperimentConfig) -> Scenario:
 
 def make_tasks(scenario: Scenario, cfg: ExperimentConfig) -> list[RunTask]:
     """Every (planner, run) task, planners in the given order, runs ascending."""
-    return [RunTask(scenario, cfg.seed, p, k, keep_history=(k == cfg.sample_run))
+    return [RunTask(scenario, cfg.seed, p, k, keep_history=(k == cfg.sample_run), keep_going=cfg.keep_going)
             for p in cfg.planners for k in range(cfg.runs)]
 
 
@@ -211,11 +220,13 @@ def run_task(task: RunTask) -> RunOutcome:
     try:
         r = run_pipeline(task.scenario, task.seed, task.planner, run=task.run, record=True)
     except Exception as exc:  # noqa: BLE001 - re-raised with the run's identity, picklable
-        raise RunFailed(
-            f"planner {task.planner!r}, run {task.run}, seed {task.seed} failed: {type(exc).__name__}: {exc}; "
-            f"rerun it alone with: python -m uav_geoloc_sim.pipeline --scenario {task.scenario.name} "
-            f"--planner {task.planner} --seed {task.seed} --run {task.run} "
-            f"--duration {task.scenario.duration_s:g}") from exc
+        msg = (f"planner {task.planner!r}, run {task.run}, seed {task.seed} failed: {type(exc).__name__}: "
+               f"{exc}; rerun it alone with: python -m uav_geoloc_sim.pipeline --scenario "
+               f"{task.scenario.name} --planner {task.planner} --seed {task.seed} --run {task.run} "
+               f"--duration {task.scenario.duration_s:g}")
+        if task.keep_going:
+            return RunOutcome(task.planner, task.run, task.seed, [], "", 0.0, None, error=msg)
+        raise RunFailed(msg) from exc
     h = r.history
     assert h is not None
     unseen = report.longest_unseen_s(h.detected, task.scenario.dt_s)
@@ -330,15 +341,23 @@ def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outc
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = [r for o in outcomes for r in sorted(o.rows, key=lambda r: r["target_id"])]
+    runs_used = len({o.run for o in outcomes})
     files = [out_dir / "results.csv", out_dir / "summary.json", out_dir / "table.md"]
     report.write_results_csv(files[0], rows)
-    summary = report.summarize(rows, cfg.planners, scenario=scenario.name, runs=cfg.runs,
+    summary = report.summarize(rows, cfg.planners, scenario=scenario.name, runs=runs_used,
                                duration_s=scenario.duration_s, extra=extra)
     report.write_summary_json(files[1], summary)
-    report.write_table_md(files[2], rows, cfg.planners, scenario=scenario.name, runs=cfg.runs,
+    notes = []
+    if extra.get("excluded_runs"):
+        notes.append(f"{len(extra['excluded_runs'])} of {cfg.runs} run indices were left out for every planner "
+                     f"because a run raised (--keep-going): {', '.join(map(str, extra['excluded_runs']))}; "
+                     "see failed_runs in summary.json.")
+    report.write_table_md(files[2], rows, cfg.planners, scenario=scenario.name, runs=runs_used,
                           duration_s=scenario.duration_s, seed=cfg.seed,
-                          title=f"Monte Carlo experiment: {' vs '.join(cfg.planners)}")
-    if cfg.figures:
+                          title=f"Monte Carlo experiment: {' vs '.join(cfg.planners)}", notes=notes)
+    if cfg.figures and cfg.sample_run in extra.get("excluded_runs", []):
+        print(f"warning: the sample run {cfg.sample_run} failed; no figures drawn", file=sys.stderr)
+    elif cfg.figures:
         files += plot_sample_run(out_dir, [o for o in outcomes if o.history is not None], cfg.sample_run)
     return rows, summary, files
 
@@ -390,7 +409,8 @@ def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = 
     ExperimentError
         For bad options (before anything runs) or an unreachable Dask scheduler.
     RunFailed
-        When a simulation raises (the first failure; nothing is written).
+        When a simulation raises (the first failure; nothing is written), or with
+        ``keep_going`` when no run index succeeded for every planner.
     """
     t0 = time.perf_counter()
     scenario = validate(cfg)
@@ -398,6 +418,13 @@ def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = 
     t1 = time.perf_counter()
     outcomes, backend = execute(tasks, cfg, progress)
     t2 = time.perf_counter()
+    failed = [o for o in outcomes if o.error is not None]
+    excluded = sorted({o.run for o in failed})
+    for o in failed:
+        print(f"warning: {o.error}; run {o.run} is left out for every planner", file=sys.stderr)
+    outcomes = [o for o in outcomes if o.run not in excluded]
+    if not outcomes:
+        raise RunFailed(f"every run index failed for some planner; first failure: {failed[0].error}")
     same = identical_target_motion(outcomes)
     if not same:
         print("warning: planners saw different target motion in some run (streams not independent)",
@@ -405,6 +432,9 @@ def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = 
     timing = {"backend": backend, "workers": None if backend == "dask" else min(cfg.workers, len(tasks)),
               "tasks": len(tasks), "run_wall_s": t2 - t1, "sum_of_run_wall_s": sum(o.wall_s for o in outcomes)}
     extra = {"seed": cfg.seed, "planner_order": list(cfg.planners), "sample_run": cfg.sample_run,
+             "runs_requested": cfg.runs, "excluded_runs": excluded,
+             "failed_runs": [{"planner": o.planner, "run": o.run, "seed": o.seed, "error": o.error}
+                             for o in failed],
              "identical_target_motion": same, "timing": timing}
     rows, summary, files = write_outputs(Path(out_dir), cfg, scenario, outcomes, extra)
     t3 = time.perf_counter()
@@ -448,6 +478,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--sample-run", type=int, default=0, metavar="K", help="run index drawn in the figures")
     ap.add_argument("--no-figures", action="store_true", help="skip the sample-run figures")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--keep-going", action="store_true",
+                    help="record a run that raises and leave its run index out for every planner "
+                         "(default: stop at the first failure, exit code 1)")
     return ap
 
 
@@ -456,7 +489,7 @@ def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     return ExperimentConfig(scenario=args.scenario, runs=args.runs, duration_s=args.duration,
                             planners=tuple(args.planners), seed=args.seed, workers=args.workers,
                             sample_run=args.sample_run, dask_scheduler=args.dask_scheduler,
-                            figures=not args.no_figures)
+                            figures=not args.no_figures, keep_going=args.keep_going)
 
 
 def main(argv: list[str] | None = None) -> int:

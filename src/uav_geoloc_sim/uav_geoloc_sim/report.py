@@ -337,7 +337,8 @@ def _paper_num(v: float) -> str:
 
 
 def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], *, scenario: str,
-                    runs: int, duration_s: float, seed: int | None = None, title: str | None = None) -> str:
+                    runs: int, duration_s: float, seed: int | None = None, title: str | None = None,
+                    notes: Sequence[str] = ()) -> str:
     """The paper's Tables 1 and 2 for our rows, with 95 % CIs and the paper's numbers beside.
 
     Parameters
@@ -353,6 +354,8 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
         For the heading.
     title
         Overrides the heading's first line.
+    notes
+        More lines for the notes section.
 
     Returns
     -------
@@ -467,6 +470,7 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
     lines.append("- RMSE is pooled over all runs, targets and frames; \"held under 20 m\" counts frames with a "
                  "horizontal error below 20 m; \"longest time unseen\" is the longest stretch without a usable "
                  "detection (a target never seen counts the whole run).")
+    lines.extend(f"- {n}" for n in notes)
     lines.append("")
     return "\n".join(lines)
 
