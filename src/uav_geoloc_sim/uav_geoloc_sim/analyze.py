@@ -1,0 +1,187 @@
+"""Analyse a recorded run without ROS: the experiment's table and figures, from a bag.
+
+    python -m uav_geoloc_sim.analyze DIR --out OUT [--uav uav0] [--planner NAME] \
+        [--scenario NAME] [--seed N] [--run K]
+
+Reads the bag ``DIR`` (written by ``python -m bringup.run_all --record DIR`` or
+``python -m bringup.recorder``) with rosbags only: no rclpy, no message package is imported
+(:mod:`uav_geoloc_sim.bag`).  ``/world/targets``, ``/<uav>/tracks``, ``/<uav>/truth``,
+detections, gimbal, point of interest and goal are aligned by header stamp into per-frame
+arrays, and the run is scored exactly as a Monte Carlo run (:mod:`uav_geoloc_sim.report`).
+
+Outputs in ``OUT``:
+
+* ``table.md``: the experiment's Tables 1 and 2 for this one run (no CIs with one run), then a
+  per-target table: mean |error| north and east, RMSE, fraction of frames held under 20 m,
+  frames detected, longest time unseen;
+* ``results.csv`` and ``summary.json``: the experiment's formats (one planner, one run);
+* ``fig_errors_target_<id>.png``, ``fig_errors.png``, ``fig_trajectories.png``: the experiment's
+  sample-run figures (:func:`uav_geoloc_sim.experiment.plot_sample_run`);
+* ``frames.npz``: every aligned array (:class:`uav_geoloc_sim.bag.BagRun`).
+
+The planner, scenario, seed and run index come from the bag's ``custom_data`` when the
+recorder was given them (``--meta planner=method2 ...``); the options override them.
+A frame is scored when every target has both a track estimate and truth at its stamp.
+Exit code 2, with a message, when the bag cannot be read or holds no frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uav_geoloc_sim import report
+from uav_geoloc_sim.bag import BagError, BagRun, read_run
+from uav_msgs_py import topics
+
+
+@dataclass
+class Analysis:
+    """What :func:`analyze` produced.
+
+    Attributes:
+        run: the aligned arrays read from the bag.
+        rows: one :data:`~uav_geoloc_sim.report.RESULT_COLUMNS` row per target.
+        summary: the ``summary.json`` document.
+        scored: which frames were scored (F,).
+        files: every file written.
+    """
+
+    run: BagRun
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+    scored: np.ndarray
+    files: list[Path] = field(default_factory=list)
+
+
+def _meta_int(meta: dict[str, str], key: str, default: int) -> int:
+    try:
+        return int(meta[key])
+    except (KeyError, ValueError):
+        return default
+
+
+def per_target_table_md(rows: list[dict[str, Any]]) -> str:
+    """A markdown table of one run's rows: one line per target, then the mean of targets."""
+    lines = ["## Per target (this run)", "",
+             "| target | mean abs error N (m) | mean abs error E (m) | RMSE (m) | held under 20 m (%) "
+             "| frames detected | longest unseen (s) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['target_id']} | {r['mean_abs_error_north_m']:.2f} | "
+                     f"{r['mean_abs_error_east_m']:.2f} | {r['rmse_m']:.2f} | "
+                     f"{100 * r['held_20m_fraction']:.1f} | {r['frames_detected']} | "
+                     f"{r['longest_unseen_s']:.1f} |")
+    if rows:
+        def mean(key: str) -> float:
+            return float(np.mean([r[key] for r in rows]))
+
+        rmse = float(np.sqrt(np.mean([r["rmse_m"] ** 2 for r in rows])))
+        lines.append(f"| all | {mean('mean_abs_error_north_m'):.2f} | {mean('mean_abs_error_east_m'):.2f} | "
+                     f"{rmse:.2f} | {100 * mean('held_20m_fraction'):.1f} | {mean('frames_detected'):.0f} | "
+                     f"{mean('longest_unseen_s'):.1f} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAULT_UAV,
+            planner: str | None = None, scenario: str | None = None, seed: int | None = None,
+            run_index: int | None = None, figures: bool = True) -> Analysis:
+    """Score a recorded run and write the experiment's table, files and figures.
+
+    Args:
+        bag_dir: the bag directory.
+        out_dir: where to write (created).
+        uav: the UAV namespace whose tracks are scored.
+        planner, scenario, seed, run_index: labels; default from the bag's ``custom_data``
+            (``planner``, ``scenario``, ``seed``, ``run``), else ``graph``, ``unknown``, 0, 0.
+        figures: draw the PNGs.
+
+    Raises:
+        BagError: when the bag cannot be read or no frame can be scored.
+    """
+    bag = read_run(bag_dir, uav)
+    meta = bag.metadata
+    planner = planner or meta.get("planner", "graph")
+    scenario = scenario or meta.get("scenario", "unknown")
+    seed = _meta_int(meta, "seed", 0) if seed is None else seed
+    run_index = _meta_int(meta, "run", 0) if run_index is None else run_index
+
+    scored: np.ndarray = np.asarray(np.isfinite(bag.x_est[:, :, :2]).all(axis=(1, 2))
+                                    & np.isfinite(bag.p_true_ne_m).all(axis=(1, 2)))
+    if not scored.any():
+        raise BagError(f"{bag_dir}: none of {bag.frames} frames has a track estimate for every target")
+    period = bag.frame_period_s
+    if not np.isfinite(period):
+        period = float(meta.get("dt_s", 0.1))
+    duration_s = float(scored.sum()) * period
+    rows = report.target_rows_from_arrays(planner, run_index, seed, bag.ids, bag.x_est[scored, :, :2],
+                                          bag.p_true_ne_m[scored], bag.detected[scored], period)
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = [out / "results.csv", out / "summary.json", out / "table.md", out / "frames.npz"]
+    report.write_results_csv(files[0], rows)
+    summary = report.summarize(rows, [planner], scenario=scenario, runs=1, duration_s=duration_s, extra={
+        "bag": str(bag_dir), "uav": uav, "seed": seed, "run": run_index, "frames": bag.frames,
+        "frames_scored": int(scored.sum()), "frame_period_s": period, "messages": bag.counts,
+        "unmatched_messages": bag.unmatched, "custom_data": meta,
+    })
+    report.write_summary_json(files[1], summary)
+    table = report.format_table_md(rows, [planner], scenario=scenario, runs=1, duration_s=duration_s,
+                                   seed=seed, title=f"Bag analysis: {Path(bag_dir).name}, {uav}")
+    skipped = bag.frames - int(scored.sum())
+    note = (f"\nRecorded frames: {bag.frames} (stamps with both tracks and targets); scored: "
+            f"{int(scored.sum())}" + (f"; {skipped} skipped for a missing track or truth" if skipped else "")
+            + f"; frame period {period:g} s.\n\n")
+    files[2].write_text(table + note + per_target_table_md(rows))
+    np.savez_compressed(files[3], t_s=bag.t_s, stamps_ns=bag.stamps_ns, ids=bag.ids, x_est=bag.x_est,
+                        P=bag.P, P_diag=bag.P_diag, last_seen_s=bag.last_seen_s,
+                        p_true_ne_m=bag.p_true_ne_m, v_true_ne_mps=bag.v_true_ne_mps,
+                        detected=bag.detected, usable=bag.usable, uav_ned_m=bag.uav_ned_m,
+                        nav_ned_m=bag.nav_ned_m, poi_ned_m=bag.poi_ned_m, goal_ned_m=bag.goal_ned_m,
+                        scored=scored)
+    if figures:
+        from uav_geoloc_sim.experiment import RunOutcome, plot_sample_run
+
+        hist = bag.history()
+        outcome = RunOutcome(planner=planner, run=run_index, seed=seed, rows=rows, truth_digest="",
+                             wall_s=0.0, history=hist)
+        files += plot_sample_run(out, [outcome], run_index)
+    return Analysis(run=bag, rows=rows, summary=summary, scored=scored, files=files)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m uav_geoloc_sim.analyze", description=__doc__.split("\n")[0])
+    ap.add_argument("bag", type=Path, help="the bag directory")
+    ap.add_argument("--out", type=Path, required=True, help="output directory")
+    ap.add_argument("--uav", default=topics.DEFAULT_UAV, help="UAV namespace (default %(default)s)")
+    ap.add_argument("--planner", default=None, help="planner label (default: from the bag, else 'graph')")
+    ap.add_argument("--scenario", default=None, help="scenario label (default: from the bag)")
+    ap.add_argument("--seed", type=int, default=None, help="seed label (default: from the bag, else 0)")
+    ap.add_argument("--run", type=int, default=None, help="run index label (default: from the bag, else 0)")
+    ap.add_argument("--no-figures", action="store_true", help="skip the PNGs")
+    args = ap.parse_args(argv)
+    try:
+        topics.check_uav(args.uav)
+        res = analyze(args.bag, args.out, uav=args.uav, planner=args.planner, scenario=args.scenario,
+                      seed=args.seed, run_index=args.run, figures=not args.no_figures)
+    except (BagError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    o = res.summary["planners"][res.rows[0]["planner"]]["overall"] if res.rows else {}
+    print(f"{res.run.frames} frames ({int(res.scored.sum())} scored), {len(res.run.ids)} targets: "
+          f"mean |error| N {o.get('mean_abs_error_north_m', float('nan')):.2f} m, "
+          f"E {o.get('mean_abs_error_east_m', float('nan')):.2f} m, RMSE {o.get('rmse_m', float('nan')):.2f} m, "
+          f"held under 20 m {100 * o.get('held_20m_fraction', float('nan')):.1f} %")
+    print(f"wrote {len(res.files)} files to {args.out}: " + ", ".join(f.name for f in res.files))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
