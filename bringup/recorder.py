@@ -5,10 +5,17 @@
 
 One rclpy node with a raw subscription (``raw=True``: the callback gets the CDR bytes, nothing
 is deserialised) to every topic of :func:`uav_msgs_py.graph.graph_topics`, each with the QoS
-its publishers offer (reliable; transient local for the latched topics) and a deep reader
-history (:data:`RECORDER_DEPTH`), feeding a :class:`uav_geoloc_sim.bag.BagWriter`: rosbag2
+its publishers offer (reliability and durability: reliable; transient local for the latched
+topics) but a KEEP_ALL reader history, feeding a :class:`uav_geoloc_sim.bag.BagWriter`: rosbag2
 format 9, MCAP, message definitions and type hashes from rosbags' Jazzy typestore.  Messages
 are logged at the stamp they carry (sim time), the node's clock (``use_sim_time``) otherwise.
+
+Why KEEP_ALL: the recorder takes about 9,000 messages/s (``bench/bench_bag.py``), less than a
+fast lockstep graph can publish, and the graph never waits for it.  Fast DDS receives into the
+reader history on its own threads; with KEEP_LAST a backlog beyond the depth is overwritten
+(a 10,000-frame burst lost 52 % at depth 1000), with KEEP_ALL the backlog waits in memory
+and nothing is lost (the same burst: 0 lost, +16 MB while catching up).  History is not part
+of QoS matching, so this changes nothing for the publishers (all KEEP_LAST: never blocked).
 
 Protocol with a parent process (``bringup.run_all``):
 
@@ -46,9 +53,6 @@ from uav_geoloc_sim.bag import BagError, BagWriter, TopicSpec
 from uav_msgs_py import topics as topic_names
 from uav_msgs_py.graph import graph_topics_multi
 
-#: Reader history depth of every recorded topic: a slow disk may lag this many messages per
-#: topic before the middleware overwrites the oldest (QoS depth does not affect matching).
-RECORDER_DEPTH = 1000
 #: After the stop signal: keep taking already-delivered messages for at most this long.
 DRAIN_S = 1.0
 #: After the bag is closed: leave even if the ROS teardown hangs.
@@ -104,7 +108,7 @@ class Recorder:
     """The recording node: raw subscriptions writing into a :class:`BagWriter`."""
 
     def __init__(self, node: Any, writer: BagWriter, entries: Sequence[tuple[str, str, Any]]) -> None:
-        from rclpy.qos import QoSProfile
+        from rclpy.qos import HistoryPolicy, QoSProfile
 
         self.node = node
         self.writer = writer
@@ -112,7 +116,7 @@ class Recorder:
         self.first_wall: float | None = None
         self.last_wall: float | None = None
         for topic, msgtype, profile in entries:
-            sub_qos = QoSProfile(history=profile.history, depth=max(int(profile.depth), RECORDER_DEPTH),
+            sub_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=0,
                                  reliability=profile.reliability, durability=profile.durability)
             self.subscriptions.append(node.create_subscription(
                 message_class(msgtype), topic, self._callback(topic), sub_qos, raw=True))
