@@ -7,6 +7,7 @@ configure the same filters and policies.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -51,6 +52,7 @@ def planning_context(s: Scenario) -> PlanningContext:
         slew_time_s=s.gimbal.slew_time_s,
         slew_threshold_rad=s.gimbal.slew_threshold_fov_fraction * cam.fov_rad,
         frame_period_s=s.dt_s,
+        area_half_width_m=s.targets.area_half_width_m,
     )
 
 
@@ -73,10 +75,16 @@ def make_cues(s: Scenario, truth: TargetTruth, rng: np.random.Generator) -> Cues
                 truth.v_ne_mps + sv * rng.standard_normal((n, 2)), sp, sv)
 
 
-def make_track_bank(s: Scenario, cues: Cues, nav0: NavState) -> TrackBank:
-    """One EKF per cued target, with P0 matching the cue and L from the geometry."""
+def make_track_bank(s: Scenario, cues: Cues, nav0: NavState,
+                    tracker_options: dict[str, float] | None = None) -> TrackBank:
+    """One EKF per cued target, with P0 matching the cue and L from the geometry.
+
+    ``tracker_options`` (a policy's :attr:`~uav_planner.policy.Policy.tracker_options`) override
+    fields of the scenario's :class:`EkfConfig`.
+    """
     x, P = initial_state(cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m, cues.sigma_v_mps, nav0.p_ned_m)
-    return TrackBank(cues.ids, x, P, nav0.t_s, ekf_config(s), s.camera.model().focal_px)
+    cfg = dataclasses.replace(ekf_config(s), **(tracker_options or {}))
+    return TrackBank(cues.ids, x, P, nav0.t_s, cfg, s.camera.model().focal_px)
 
 
 @dataclass

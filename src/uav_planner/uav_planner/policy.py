@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import importlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 import numpy as np
@@ -45,6 +45,8 @@ class PlanningContext:
         slew_time_s: how long a gimbal pose change blinds the camera.
         slew_threshold_rad: the re-aim angle above which a move is a pose change.
         frame_period_s: the sensor's frame period Ts.
+        area_half_width_m: the operating area (a square centred on the origin) the targets stay
+            in, when known; None when not.
     """
 
     camera: CameraModel
@@ -55,6 +57,7 @@ class PlanningContext:
     slew_time_s: float
     slew_threshold_rad: float
     frame_period_s: float
+    area_half_width_m: float | None = None
 
 
 class GimbalManager(Protocol):
@@ -71,11 +74,17 @@ class PathPlanner(Protocol):
 
 @dataclass
 class Policy:
-    """One complete decision layer: a gimbal manager and a path planner under one name."""
+    """One complete decision layer: a gimbal manager and a path planner under one name.
+
+    ``tracker_options`` are :class:`~uav_tracker.ekf.EkfConfig` fields the policy needs set in
+    the tracker (e.g. ``maneuver_nis_gate``); empty for the paper's EKF.  Whoever builds the
+    tracker (the pipeline, ``run_all`` for the tracker node) applies them.
+    """
 
     name: str
     manager: GimbalManager
     planner: PathPlanner
+    tracker_options: dict[str, float] = field(default_factory=dict)
 
 
 def ground_point(p_ne_m: FloatArray) -> FloatArray:

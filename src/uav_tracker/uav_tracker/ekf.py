@@ -51,6 +51,17 @@ class EkfConfig:
             out (terrain that is not flat, a target's centroid above the ground).  It keeps R
             positive definite where every other noise is zero (angle noise says nothing along
             the line of sight).
+        maneuver_nis_gate: None for the paper's EKF.  Otherwise a measurement whose normalised
+            innovation squared exceeds this gate (chi-square, 3 dof) is taken as evidence of an
+            unseen maneuver: before the update, the track's velocity covariance is reset to
+            ``maneuver_velocity_sigma_mps^2 I`` (cross terms dropped) and its position
+            covariance grows by the innovation, so the filter follows the turn instead of
+            averaging it away.  Departs from the paper (used by the ``holdall`` policy).
+        maneuver_velocity_sigma_mps: the velocity uncertainty after a detected maneuver.
+        area_half_width_m: None for the paper's EKF.  Otherwise the known square the targets
+            stay in: a prediction that reaches its edge moving outward turns back, as targets
+            do (the velocity component and its covariance terms change sign).  Departs from
+            the paper (used by the ``holdall`` policy).
     """
 
     q_velocity: float
@@ -59,6 +70,9 @@ class EkfConfig:
     attitude_sigma_rad: tuple[float, float, float]
     los_sigma_rad: float
     floor_sigma_m: float
+    maneuver_nis_gate: float | None = None
+    maneuver_velocity_sigma_mps: float = 5.0
+    area_half_width_m: float | None = None
 
     @cached_property
     def R_white(self) -> FloatArray:
@@ -314,6 +328,21 @@ def initial_state(p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: float, sigm
     return x, P
 
 
+def reflect_at_edges(x: FloatArray, P: FloatArray, half_width_m: float) -> tuple[FloatArray, FloatArray]:
+    """Turn predictions back at the edges of the square ``|n|, |e| <= half_width_m``.
+
+    Where a track is at or beyond an edge and moving outward, its velocity component changes
+    sign, ``v <- D v``, and ``P <- D P D`` with ``D`` the matching sign flip: the same rule as the
+    simulated targets follow (a known operating area, e.g. an urban block).
+    """
+    outward = (np.abs(x[:, :2]) >= half_width_m) & (x[:, :2] * x[:, 2:4] > 0.0)
+    if not outward.any():
+        return x, P
+    d = np.ones_like(x)
+    d[:, 2:4] = np.where(outward, -1.0, 1.0)
+    return x * d, P * d[:, :, None] * d[:, None, :]
+
+
 class TrackBank:
     """Every target's EKF as one batched object: ``predict_to`` each frame, ``update`` on detection.
 
@@ -331,10 +360,34 @@ class TrackBank:
         self.focal_px = focal_px
         self.last_seen_s = np.full(self.ids.shape[0], -np.inf)
         self.rejected = 0
+        self.maneuvers = 0
         self._Q = cfg.Q()
         self._index = {int(i): k for k, i in enumerate(self.ids)}
         self._sorted_ids = np.sort(self.ids)
         self._order = np.argsort(self.ids)
+
+    def _inflate_maneuvers(self, x: FloatArray, P: FloatArray, z: FloatArray, los: FloatArray,
+                           R: FloatArray) -> FloatArray:
+        """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig)."""
+        h, H = measurement_model(x, los)
+        nu = z - h
+        S = H @ P @ H.swapaxes(-1, -2) + R
+        nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
+        bad = nis > self.cfg.maneuver_nis_gate
+        if not bad.any():
+            return P
+        P = P.copy()
+        k = np.flatnonzero(bad)
+        P[k, VN:VE + 1, :] = 0.0
+        P[k, :, VN:VE + 1] = 0.0
+        var_v = self.cfg.maneuver_velocity_sigma_mps**2
+        P[k, VN, VN] = var_v
+        P[k, VE, VE] = var_v
+        grow = (nu[k, 0] ** 2 + nu[k, 1] ** 2)
+        P[k, XN, XN] += grow
+        P[k, XE, XE] += grow
+        self.maneuvers += int(k.shape[0])
+        return P
 
     def arrays(self) -> TrackArrays:
         """A snapshot of every track (copies: the caller may keep it)."""
@@ -346,6 +399,8 @@ class TrackBank:
         if dt <= 0.0:
             return
         self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
+        if self.cfg.area_half_width_m is not None:
+            self.x, self.P = reflect_at_edges(self.x, self.P, self.cfg.area_half_width_m)
         self.t_s = float(t_s)
 
     def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
@@ -378,6 +433,8 @@ class TrackBank:
             rows, los = rows[ok], los[ok]
         x, P = self.x[rows], self.P[rows]
         R = measurement_covariance(x[:, LR], los, R_b_i, self.cfg)
+        if self.cfg.maneuver_nis_gate is not None:
+            P = self._inflate_maneuvers(x, P, nav.p_ned_m, los, R)
         if n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
             h, H = measurement_model(x, los)
             self.x[rows], self.P[rows] = joseph_update(x, P, nav.p_ned_m, h, H, R)
