@@ -6,8 +6,8 @@ from :mod:`uav_msgs_py.topics`, the profiles from :mod:`uav_msgs_py.qos`; the ty
 ROS 2 interface names (``pkg/msg/Name``), which is also how rosbag2 and rosbags spell them.
 
 Besides the table of :mod:`uav_msgs_py.topics` the list holds ``/world/cues``: the initial
-cue of every target (sensor_msgs/PointCloud2, the tracks layout), published once by the world
-node and latched (transient local), so a late joiner and the recorder still receive it.
+cue of every target (sensor_msgs/PointCloud2, ``conversions.CUE_FIELDS``), published once by
+the world node and latched (transient local), so a late joiner and the recorder still get it.
 """
 
 from __future__ import annotations
