@@ -23,6 +23,8 @@ Protocol with a parent process (``bringup.run_all``):
 * SIGTERM or SIGINT sets a flag; the executor loop ends within ~0.1 s, drains what the
   middleware already delivered (bounded, :data:`DRAIN_S`), closes the bag (MCAP summary and
   ``metadata.yaml``) and prints one summary line ``recorder closed DIR: N messages ...``;
+* a signal during the first ~0.5 s of start-up (before the handlers exist, measured) ends
+  the process before the bag directory is created: there is never a half-opened bag;
 * every ``--checkpoint-s`` seconds the pending MCAP chunk is written and flushed, so even a
   SIGKILL leaves the messages up to the last checkpoint readable
   (:func:`uav_geoloc_sim.bag.iter_raw` salvages a bag without ``metadata.yaml``);
