@@ -31,7 +31,7 @@ The tracker is the paper's EKF, unchanged: everything here is on the decision si
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,8 +68,8 @@ class HoldAllConfig:
     max_dwell_frames: int = 30
     turn_angle_rad: float = math.pi / 2
     turn_rate_per_s: float = 1.0 / 30.0
-    hypothesis_step_s: float = 0.5
-    max_unseen_s: float = 40.0
+    hypothesis_step_s: float = 1.0
+    max_unseen_s: float = 30.0
     p_detect: float = 0.9
     max_look_s: float = 8.0
     use_dwell: bool = True
@@ -88,259 +88,238 @@ class HoldAllConfig:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
 
 
-def turn_hypotheses(p0_ne_m: FloatArray, v0_ne_mps: FloatArray, unseen_s: float, turn_angle_rad: float,
-                    step_s: float, turn_rate_per_s: float) -> tuple[FloatArray, FloatArray]:
-    """Where a target last seen at ``p0`` moving at ``v0`` may be ``unseen_s`` later.
+def turn_hypotheses(p0_ne_m: FloatArray, v0_ne_mps: FloatArray, unseen_s: FloatArray, turn_angle_rad: float,
+                    step_s: float, turn_rate_per_s: float, n_times: int) -> tuple[FloatArray, FloatArray]:
+    """Where targets last seen at ``p0`` moving at ``v0`` may be ``unseen_s`` later, batched.
 
     Hypothesis 0 goes straight on (the EKF's prediction).  Hypotheses ``1 + 2j`` and ``2 + 2j``
-    turn left and right by ``turn_angle_rad`` at ``tau_j = j * step_s``:
+    turn left and right by ``turn_angle_rad`` at ``tau_j = j * step_s`` (``j < n_times``):
     ``p = p0 + v0 tau_j + R(+-angle) v0 (unseen - tau_j)``.  Prior weights follow a Poisson
     turn process of rate ``lambda``: ``exp(-lambda unseen)`` for straight, the rest split evenly
-    over the turn times (each side half).  One turn at most: targets turn every 20-40 s.  (Folding
-    the hypotheses back at the area's edges, as the tracker's prediction does, was measured
-    worse: 59.8/58.0 m against 53.5/53.3 m north/east over 30 runs.)
+    over the turn times up to ``unseen`` (zero beyond), each side half.  One turn at most:
+    targets turn every 20-40 s.  (Folding the hypotheses back at the area's edges, as the
+    tracker's prediction does, was measured worse: 59.8/58.0 m against 53.5/53.3 m north/east
+    over 30 runs.)
+
+    Args:
+        p0_ne_m, v0_ne_mps: anchors, shape (n, 2).
+        unseen_s: time since each anchor, shape (n,).
 
     Returns:
-        ``(points (1 + 2J, 2), prior weights (1 + 2J,))``, weights summing to one.
+        ``(points (n, 1 + 2 n_times, 2), prior weights (n, 1 + 2 n_times))``, rows summing to one.
     """
-    J = int(math.floor(max(unseen_s, 0.0) / step_s)) + 1 if unseen_s > 0.0 else 0
-    tau = step_s * np.arange(J)
-    pts = np.empty((1 + 2 * J, 2))
-    pts[0] = p0_ne_m + v0_ne_mps * unseen_s
+    u = np.asarray(unseen_s, dtype=float)
+    tau = step_s * np.arange(n_times)
+    n, M = u.shape[0], 1 + 2 * n_times
     c, s = math.cos(turn_angle_rad), math.sin(turn_angle_rad)
-    v_left = np.array([c * v0_ne_mps[0] - s * v0_ne_mps[1], s * v0_ne_mps[0] + c * v0_ne_mps[1]])
-    v_right = np.array([c * v0_ne_mps[0] + s * v0_ne_mps[1], -s * v0_ne_mps[0] + c * v0_ne_mps[1]])
-    if J:
-        base = p0_ne_m + tau[:, None] * v0_ne_mps
-        rest = (unseen_s - tau)[:, None]
-        pts[1::2] = base + rest * v_left
-        pts[2::2] = base + rest * v_right
-    w = np.empty(1 + 2 * J)
-    w[0] = math.exp(-turn_rate_per_s * unseen_s)
-    if J:
-        w[1:] = (1.0 - w[0]) / (2 * J)
-    return pts, w / w.sum()
+    rot_l = np.array([[c, -s], [s, c]])
+    pts = np.empty((n, M, 2))
+    pts[:, 0] = p0_ne_m + v0_ne_mps * u[:, None]
+    base = p0_ne_m[:, None, :] + tau[None, :, None] * v0_ne_mps[:, None, :]  # (n, J, 2)
+    rest = np.maximum(u[:, None] - tau[None, :], 0.0)[:, :, None]  # (n, J, 1)
+    pts[:, 1::2] = base + rest * (v0_ne_mps @ rot_l.T)[:, None, :]
+    pts[:, 2::2] = base + rest * (v0_ne_mps @ rot_l)[:, None, :]
+    valid = tau[None, :] <= u[:, None]  # (n, J)
+    w = np.zeros((n, M))
+    w[:, 0] = np.exp(-turn_rate_per_s * u)
+    k = np.maximum(valid.sum(axis=1), 1)
+    share = np.where(valid, ((1.0 - w[:, 0]) / (2 * k))[:, None], 0.0)
+    w[:, 1::2] = share
+    w[:, 2::2] = share
+    return pts, w / w.sum(axis=1, keepdims=True)
 
 
-@dataclass
-class SearchBelief:
-    """The search state of one target: its anchor (last measured state) and miss evidence.
+def sigma_spread(points_ne_m: FloatArray, P_ne: FloatArray) -> FloatArray:
+    """Each hypothesis point and +-1 sigma along the principal axes of its track's ``P_ne``.
 
-    ``log_miss[k]`` accumulates ``log(1 - p_d)`` for every usable frame in which hypothesis ``k``
-    lay inside the FOV and the target was not detected.  Hypotheses keep their index as the
-    unseen time grows (turn time ``tau_j`` is fixed relative to the anchor), so the evidence
-    stays attached to the right hypothesis.
+    A pose then only counts a target as covered as far as its uncertainty is covered.
+
+    Args:
+        points_ne_m: (n, M, 2); P_ne: (n, 2, 2).
+
+    Returns:
+        (n, M, 5, 2).
     """
-
-    t0_s: float
-    p0_ne_m: FloatArray
-    v0_ne_mps: FloatArray
-    log_miss: FloatArray = field(default_factory=lambda: np.zeros(1))
-
-    def hypotheses(self, t_s: float, cfg: HoldAllConfig) -> tuple[FloatArray, FloatArray]:
-        """Hypothesis points and posterior weights (prior x miss evidence), normalised."""
-        unseen = min(t_s - self.t0_s, cfg.max_unseen_s)
-        pts, w = turn_hypotheses(self.p0_ne_m, self.v0_ne_mps, unseen, cfg.turn_angle_rad,
-                                 cfg.hypothesis_step_s, cfg.turn_rate_per_s)
-        if self.log_miss.shape[0] < w.shape[0]:
-            self.log_miss = np.concatenate([self.log_miss, np.zeros(w.shape[0] - self.log_miss.shape[0])])
-        w = w * np.exp(self.log_miss[: w.shape[0]])
-        total = w.sum()
-        return pts, (w / total if total > 0 else np.full_like(w, 1.0 / w.shape[0]))
-
-    def record_miss(self, inside_fraction: FloatArray, p_detect: float) -> None:
-        """Negative information: a usable frame without a detection.
-
-        ``inside_fraction[k]`` is how much of hypothesis ``k``'s uncertainty lay inside the FOV;
-        its weight is multiplied by ``1 - p_detect * inside_fraction[k]``.
-        """
-        k = inside_fraction.shape[0]
-        self.log_miss[:k] += np.log1p(-p_detect * inside_fraction)
-
-    def exhausted(self, t_s: float, cfg: HoldAllConfig, floor: float = 1e-3) -> bool:
-        """True when the miss evidence has ruled out nearly all prior mass (search failed)."""
-        unseen = min(t_s - self.t0_s, cfg.max_unseen_s)
-        _, prior = turn_hypotheses(self.p0_ne_m, self.v0_ne_mps, unseen, cfg.turn_angle_rad,
-                                   cfg.hypothesis_step_s, cfg.turn_rate_per_s)
-        n = prior.shape[0]
-        return float((prior * np.exp(self.log_miss[:n])).sum()) < floor
+    evals, evecs = np.linalg.eigh(P_ne)
+    axes = evecs * np.sqrt(np.maximum(evals, 0.0))[:, None, :]  # columns: the sigma axes
+    offsets = np.zeros((P_ne.shape[0], 5, 2))
+    offsets[:, 1], offsets[:, 2] = axes[:, :, 0], -axes[:, :, 0]
+    offsets[:, 3], offsets[:, 4] = axes[:, :, 1], -axes[:, :, 1]
+    return points_ne_m[:, :, None, :] + offsets[:, None, :, :]
 
 
-def look_value(variance_m2: FloatArray, covered: FloatArray, slewing: bool, slew_s: float,
-               dwell_s: float) -> float:
-    """Expected information of a look per second of camera time.
+def look_value(variance_m2: FloatArray, covered: FloatArray, slewing: NDArray[np.bool_], slew_s: float,
+               dwell_s: float) -> FloatArray:
+    """Expected information of each candidate look per second of camera time, shape (C,).
 
-    ``sum_i var_i * covered_i / (dwell + slew)``: every target the pose would hold contributes
+    ``sum_i var_i * covered_ci / (dwell + slew_c)``: every target the pose would hold contributes
     its current positional variance times the probability that it is inside (its hypothesis
     weight within the FOV); a pose change adds ``slew_s`` blind seconds to the cost.
     """
-    return float(variance_m2 @ covered) / (dwell_s + (slew_s if slewing else 0.0))
+    return (covered @ variance_m2) / (dwell_s + np.where(slewing, slew_s, 0.0))
+
+
+class SearchBelief:
+    """The search state of every target, batched: anchors (last measured states) and miss evidence.
+
+    ``log_miss[i, m]`` accumulates ``log(1 - p_d * f)`` for every usable frame in which a fraction
+    ``f`` of hypothesis ``m`` of target ``i`` lay inside the FOV and the target was not detected
+    (negative information).  A hypothesis keeps its index as the unseen time grows (its turn time
+    is fixed relative to the anchor), so the evidence stays attached to it.
+    """
+
+    def __init__(self, ids: NDArray[np.int64], cfg: HoldAllConfig) -> None:
+        self.ids = ids.copy()
+        self.cfg = cfg
+        n = ids.shape[0]
+        self.n_times = int(math.floor(cfg.max_unseen_s / cfg.hypothesis_step_s)) + 1
+        self.t0_s = np.zeros(n)
+        self.p0_ne_m = np.zeros((n, 2))
+        self.v0_ne_mps = np.zeros((n, 2))
+        self.log_miss = np.zeros((n, 1 + 2 * self.n_times))
+        self.anchored = np.zeros(n, dtype=bool)
+
+    def anchor(self, rows: NDArray[np.bool_], tracks: TrackArrays, t_s: float) -> None:
+        """Re-anchor ``rows`` at their current estimates (measured now, or seen for the first time)."""
+        self.t0_s[rows] = t_s
+        self.p0_ne_m[rows] = tracks.x[rows, :2]
+        self.v0_ne_mps[rows] = tracks.x[rows, 2:4]
+        self.log_miss[rows] = 0.0
+        self.anchored |= rows
+
+    def hypotheses(self, t_s: float) -> tuple[FloatArray, FloatArray]:
+        """Points (n, M, 2) and posterior weights (n, M) (prior x miss evidence), rows normalised."""
+        unseen = np.minimum(t_s - self.t0_s, self.cfg.max_unseen_s)
+        pts, prior = turn_hypotheses(self.p0_ne_m, self.v0_ne_mps, unseen, self.cfg.turn_angle_rad,
+                                     self.cfg.hypothesis_step_s, self.cfg.turn_rate_per_s, self.n_times)
+        w = prior * np.exp(self.log_miss)
+        total = w.sum(axis=1, keepdims=True)
+        self.mass = total[:, 0]  # prior mass left after the misses: search exhausted when ~0
+        return pts, np.where(total > 0.0, w / np.where(total > 0.0, total, 1.0), prior)
+
+    def record_miss(self, rows: NDArray[np.bool_], inside_fraction: FloatArray) -> None:
+        """Negative information for ``rows`` (not detected in a usable frame), fractions (n, M)."""
+        self.log_miss[rows] += np.log1p(-self.cfg.p_detect * inside_fraction[rows])
 
 
 class DwellingManager:
-    """The ``holdall`` gimbal manager: dwell, slew-aware choice, search (see the module docstring)."""
+    """The ``holdall`` gimbal manager: dwell, slew-aware choice, search (see the module docstring).
+
+    Batched over targets and hypotheses: one FOV test of every (target, hypothesis, sigma point)
+    per frame for the miss evidence, and one per candidate set when a choice is made.
+    """
 
     def __init__(self, ctx: PlanningContext, cfg: HoldAllConfig | None = None) -> None:
         self.ctx = ctx
         self.cfg = cfg or HoldAllConfig()
-        self.beliefs: dict[int, SearchBelief] = {}
-        self.focus: int | None = None
+        self.belief: SearchBelief | None = None
+        self.focus: int | None = None  # a row of the tracks
         self.focus_since_s = -math.inf
         self.measured_frames = 0
         self.poi: FloatArray | None = None
         self.blind_until_s = -math.inf
-        self._last_t: float | None = None
 
-    # --- bookkeeping -------------------------------------------------------------------
-    def _refresh_beliefs(self, tracks: TrackArrays, t_s: float) -> NDArray[np.bool_]:
-        """Re-anchor the beliefs of the tracks measured this frame; returns that mask."""
-        seen_now = tracks.last_seen_s >= t_s - 1e-9
-        for k, tid in enumerate(tracks.ids.tolist()):
-            b = self.beliefs.get(tid)
-            if b is None or seen_now[k]:
-                t0 = t_s if seen_now[k] or not math.isfinite(tracks.last_seen_s[k]) else float(tracks.last_seen_s[k])
-                # anchor at the current estimate, back-dated to the last measurement
-                p = tracks.x[k, :2] - tracks.x[k, 2:4] * (t_s - t0)
-                self.beliefs[tid] = SearchBelief(t0, p.copy(), tracks.x[k, 2:4].copy())
-        return seen_now
-
-    def _hypotheses(self, tracks: TrackArrays, t_s: float) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
-        """All targets' hypotheses: points (N, 2), weights (N,) per target, owner row (N,).
-
-        Each hypothesis point stands for a Gaussian with the track's horizontal covariance:
-        it is spread into five points (itself and +-1 sigma along the principal axes of
-        ``P_ne``), so that a pose only counts a target as covered when its uncertainty is.
-        """
-        pts, wts, own = [], [], []
-        for k, tid in enumerate(tracks.ids.tolist()):
-            if self.cfg.use_search:
-                p, w = self.beliefs[tid].hypotheses(t_s, self.cfg)
-            else:
-                p, w = tracks.x[k:k + 1, :2], np.ones(1)
-            pts.append(p)
-            wts.append(w)
-            own.append(np.full(w.shape[0], k))
-        P, W, O = np.concatenate(pts), np.concatenate(wts), np.concatenate(own)
-        evals, evecs = np.linalg.eigh(tracks.P_ne)  # (n, 2), (n, 2, 2)
-        axes = evecs * np.sqrt(np.maximum(evals, 0.0))[:, None, :]  # columns: sigma axes
-        offsets = np.stack([np.zeros((tracks.n, 2)), axes[:, :, 0], -axes[:, :, 0], axes[:, :, 1],
-                            -axes[:, :, 1]], axis=1)  # (n, 5, 2)
-        P5 = (P[:, None, :] + offsets[O]).reshape(-1, 2)
-        return P5, np.repeat(W / 5.0, 5), np.repeat(O, 5)
-
-    def _is_pose_change(self, poi: FloatArray, nav: NavState) -> bool:
+    def _is_pose_change(self, poi_ne_m: FloatArray, nav: NavState) -> NDArray[np.bool_]:
+        """Which ground points (C, 2) are a pose change away from the current pointing."""
+        pts = np.atleast_2d(poi_ne_m)
         if self.poi is None:
-            return True
-        a = poi - nav.p_ned_m
+            return np.ones(pts.shape[0], dtype=bool)
+        a = np.column_stack([pts - nav.p_ned_m[:2], np.full(pts.shape[0], -nav.p_ned_m[2])])
         b = self.poi - nav.p_ned_m
-        c = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-12)
-        return math.acos(max(-1.0, min(1.0, c))) > self.ctx.slew_threshold_rad
+        c = (a @ b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b), 1e-12)
+        return np.arccos(np.clip(c, -1.0, 1.0)) > self.ctx.slew_threshold_rad
 
-    # --- the decision ------------------------------------------------------------------
+    def _coverage(self, cand_ne_m: FloatArray, spread: FloatArray, wts: FloatArray, nav: NavState) -> FloatArray:
+        """Probability mass of every target inside each candidate pose's FOV, shape (C, n)."""
+        n, M = wts.shape
+        inside = fov_membership(cand_ne_m, spread.reshape(-1, 2), nav, self.ctx.camera)
+        frac = inside.reshape(cand_ne_m.shape[0], n, M, 5).mean(axis=3)
+        return (frac * wts[None]).sum(axis=2)
+
     def choose(self, tracks: TrackArrays, nav: NavState, t_s: float) -> FloatArray:
         if tracks.n == 0:
             return ground_point(nav.p_ned_m[:2])
-        seen_now = self._refresh_beliefs(tracks, t_s)
-        pts, wts, own = self._hypotheses(tracks, t_s)
+        if self.belief is None or not np.array_equal(self.belief.ids, tracks.ids):
+            self.belief = SearchBelief(tracks.ids, self.cfg)
+            self.focus = None
+        b = self.belief
+        seen_now = tracks.last_seen_s >= t_s - 1e-9
+        b.anchor(seen_now | ~b.anchored, tracks, t_s)
+        pts, wts = self._hypotheses(tracks, t_s)
         usable = t_s >= self.blind_until_s - 1e-9 and self.poi is not None
-        if usable and self.cfg.use_search:
+        if usable and self.cfg.use_search and not seen_now.all():
             # the camera looked at self.poi during the last frame: misses are evidence
-            inside = fov_membership(self.poi[None, :2], pts, nav, self.ctx.camera)[0]
-            for k, tid in enumerate(tracks.ids.tolist()):
-                if not seen_now[k]:
-                    frac = inside[own == k].reshape(-1, 5).mean(axis=1)  # 5 sigma points each
-                    self.beliefs[tid].record_miss(frac, self.cfg.p_detect)
-            pts, wts, own = self._hypotheses(tracks, t_s)
-        if self.focus is not None and self.focus in tracks.ids:
-            row = int(np.flatnonzero(tracks.ids == self.focus)[0])
-            if seen_now[row]:
-                self.measured_frames += 1
+            spread = sigma_spread(pts, tracks.P_ne)
+            inside = fov_membership(self.poi[None, :2], spread.reshape(-1, 2), nav, self.ctx.camera)[0]
+            b.record_miss(~seen_now, inside.reshape(tracks.n, -1, 5).mean(axis=2))
+            pts, wts = self._hypotheses(tracks, t_s)
+        if self.focus is not None and seen_now[self.focus]:
+            self.measured_frames += 1
         if not usable and self.poi is not None:
             return self.poi  # slewing: hold the command, nothing to learn yet
         if self._focus_done(tracks, t_s):
-            self._choose_focus(tracks, nav, t_s, pts, wts, own)
-        poi = self._pointing_for_focus(tracks, nav, pts, wts, own)
-        if self._is_pose_change(poi, nav):
+            self._choose_focus(tracks, nav, t_s, pts, wts)
+        poi = self._pointing_for_focus(tracks, nav, pts, wts)
+        if self._is_pose_change(poi[:2], nav)[0]:
             self.blind_until_s = t_s + self.ctx.frame_period_s + self.ctx.slew_time_s
         self.poi = poi
         return poi
 
+    def _hypotheses(self, tracks: TrackArrays, t_s: float) -> tuple[FloatArray, FloatArray]:
+        if self.cfg.use_search:
+            assert self.belief is not None
+            return self.belief.hypotheses(t_s)
+        return tracks.p_ne_m[:, None, :], np.ones((tracks.n, 1))
+
     def _focus_done(self, tracks: TrackArrays, t_s: float) -> bool:
-        if self.focus is None or self.focus not in tracks.ids:
+        if self.focus is None:
             return True
         if not self.cfg.use_dwell:
             return True  # re-decide every frame (hysteresis only through the slew cost)
         if self.measured_frames >= self.cfg.dwell_frames:
-            row = int(np.flatnonzero(tracks.ids == self.focus)[0])
-            sigma_v = math.sqrt(max(float(tracks.P[row, 2, 2] + tracks.P[row, 3, 3]), 0.0))
+            P = tracks.P[self.focus]
+            sigma_v = math.sqrt(max(float(P[2, 2] + P[3, 3]), 0.0))
             if sigma_v <= self.cfg.dwell_velocity_sigma_mps or self.measured_frames >= self.cfg.max_dwell_frames:
                 return True
         if t_s - self.focus_since_s > self.cfg.max_look_s:
             return True  # give up on this look (out of reach, or lost): choose again
-        return self.cfg.use_search and self.beliefs[self.focus].exhausted(t_s, self.cfg)
+        return self.cfg.use_search and self.belief is not None and bool(self.belief.mass[self.focus] < 1e-3)
 
-    def _variances(self, tracks: TrackArrays, pts: FloatArray, wts: FloatArray, own: NDArray[np.int64]) -> FloatArray:
-        """Per-target expected squared error: EKF position variance plus hypothesis spread."""
-        n = tracks.n
-        var = tracks.P[:, 0, 0] + tracks.P[:, 1, 1]
-        mean = np.zeros((n, 2))
-        np.add.at(mean, own, wts[:, None] * pts)
-        d2 = ((pts - mean[own]) ** 2).sum(axis=1)
-        spread = np.zeros(n)
-        np.add.at(spread, own, wts * d2)
-        return var + spread
+    @staticmethod
+    def _variances(tracks: TrackArrays, pts: FloatArray, wts: FloatArray) -> FloatArray:
+        """Per-target expected squared error: EKF position variance plus hypothesis spread (n,)."""
+        mean = (wts[:, :, None] * pts).sum(axis=1)
+        spread = (wts * ((pts - mean[:, None, :]) ** 2).sum(axis=2)).sum(axis=1)
+        return tracks.P[:, 0, 0] + tracks.P[:, 1, 1] + spread
 
-    def _candidates(self, pts: FloatArray, wts: FloatArray, own: NDArray[np.int64], row: int,
-                    max_candidates: int = 12) -> FloatArray:
-        """Candidate pointings for a target: its most probable hypotheses (plus their mean)."""
-        sel = np.flatnonzero(own == row)
-        order = sel[np.argsort(-wts[sel])][:max_candidates]
-        mean = (wts[sel, None] * pts[sel]).sum(axis=0) / max(float(wts[sel].sum()), 1e-12)
-        return np.vstack([pts[order], mean[None, :]])
-
-    def _coverage(self, cand: FloatArray, pts: FloatArray, wts: FloatArray, own: NDArray[np.int64],
-                  n: int, nav: NavState) -> FloatArray:
-        """Probability mass of every target inside each candidate pose's FOV, shape (C, n)."""
-        inside = fov_membership(cand, pts, nav, self.ctx.camera)  # (C, N)
-        cov = np.zeros((cand.shape[0], n))
-        for k in range(n):  # n targets: one masked sum each (per target, not per hypothesis)
-            sel = own == k
-            cov[:, k] = inside[:, sel] @ wts[sel]
-        return cov
-
-    def _choose_focus(self, tracks: TrackArrays, nav: NavState, t_s: float, pts: FloatArray, wts: FloatArray,
-                      own: NDArray[np.int64]) -> None:
-        var = self._variances(tracks, pts, wts, own)
+    def _choose_focus(self, tracks: TrackArrays, nav: NavState, t_s: float, pts: FloatArray,
+                      wts: FloatArray) -> None:
+        var = self._variances(tracks, pts, wts)
+        means = (wts[:, :, None] * pts).sum(axis=1)  # each target's own best pose
+        cov = self._coverage(means, sigma_spread(pts, tracks.P_ne), wts, nav)  # (n, n)
+        slewing = self._is_pose_change(means, nav) if self.cfg.use_slew_cost else np.zeros(tracks.n, bool)
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
-        best, best_value = None, -math.inf
-        # the target's own best pose: the mean of its hypotheses, scored with its neighbours
-        means = np.zeros((tracks.n, 2))
-        np.add.at(means, own, wts[:, None] * pts)
-        cov = self._coverage(means, pts, wts, own, tracks.n, nav)
-        for k in range(tracks.n):
-            slewing = self.cfg.use_slew_cost and self._is_pose_change(ground_point(means[k]), nav)
-            value = look_value(var, cov[k], slewing, self.ctx.slew_time_s, dwell_s)
-            if value > best_value:
-                best, best_value = int(tracks.ids[k]), value
-        self.focus = best
+        self.focus = int(np.argmax(look_value(var, cov, slewing, self.ctx.slew_time_s, dwell_s)))
         self.focus_since_s = t_s
         self.measured_frames = 0
 
-    def _pointing_for_focus(self, tracks: TrackArrays, nav: NavState, pts: FloatArray, wts: FloatArray,
-                            own: NDArray[np.int64]) -> FloatArray:
+    def _pointing_for_focus(self, tracks: TrackArrays, nav: NavState, pts: FloatArray,
+                            wts: FloatArray, max_candidates: int = 12) -> FloatArray:
         assert self.focus is not None
-        row = int(np.flatnonzero(tracks.ids == self.focus)[0])
+        row = self.focus
         seen_recently = tracks.last_seen_s[row] >= tracks.t_s - 2 * self.ctx.frame_period_s
         if seen_recently or not self.cfg.use_search:
             return ground_point(tracks.x[row, :2])  # follow the estimate (small re-aims are free)
-        cand = self._candidates(pts, wts, own, row)
-        var = self._variances(tracks, pts, wts, own)
-        cov = self._coverage(cand, pts, wts, own, tracks.n, nav)
+        # candidates: the focus's most probable hypotheses and their mean
+        order = np.argsort(-wts[row])[:max_candidates]
+        mean = (wts[row, :, None] * pts[row]).sum(axis=0)
+        cand = np.vstack([pts[row, order], mean[None, :]])
+        var = self._variances(tracks, pts, wts)
+        cov = self._coverage(cand, sigma_spread(pts, tracks.P_ne), wts, nav)
         score = cov[:, row] * var[row] + 0.1 * (cov @ var)
         if self.poi is not None and self.cfg.use_slew_cost:
             # staying on the current pose costs no slew: prefer it unless a move pays
-            stay = np.array([not self._is_pose_change(ground_point(c), nav) for c in cand])
-            score = score * np.where(stay, 1.0, 0.5)
+            score = score * np.where(self._is_pose_change(cand, nav), 0.5, 1.0)
         return ground_point(cand[int(np.argmax(score))])
 
 
