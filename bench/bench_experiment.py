@@ -43,7 +43,11 @@ def run() -> dict:
         "pool": {"workers", "total_wall_s", "run_wall_s", "report_wall_s", "runs_per_s"},
         "in_process": {"total_wall_s", "run_wall_s", "runs_per_s"},
         "pool_speedup_vs_in_process"`` (in-process running time / pool running time),
-        ``"extrapolated_100_runs_s", "failed_runs", "target_s", "meets_target"}``.
+        ``"extrapolated_100_runs_s"`` (from the measured wall times), ``"cpu_per_run_s",
+        "extrapolated_100_runs_idle_s"`` (the simulations' CPU time spread over the workers, what
+        2 idle cores would take: the wall times include any other load on the machine, reported
+        as ``load_average_1min``), ``"failed_runs", "target_s", "meets_target"}`` (on the
+        measured extrapolation).
     """
     planners = _planners()
     out: dict = {"planners": list(planners), "runs": RUNS, "duration_s": DURATION_S,
@@ -65,6 +69,11 @@ def run() -> dict:
     out["pool_speedup_vs_in_process"] = one["run_wall_s"] / pool["run_wall_s"]
     fixed = pool["total_wall_s"] - pool["run_wall_s"]
     out["extrapolated_100_runs_s"] = fixed + pool["run_wall_s"] * FULL_RUNS / RUNS
+    # on a machine shared with other work the wall times above include their load; the CPU
+    # time of the simulations does not, so this is the estimate for 2 idle cores
+    cpu_per_run = pool["sum_of_run_cpu_s"] / tasks
+    out["cpu_per_run_s"] = cpu_per_run
+    out["extrapolated_100_runs_idle_s"] = fixed + cpu_per_run * tasks * FULL_RUNS / RUNS / pool["workers"]
     out["failed_runs"] = len(pool_res.summary["failed_runs"])
     out["target_s"] = TARGET_S
     out["meets_target"] = out["extrapolated_100_runs_s"] < TARGET_S

@@ -90,6 +90,9 @@ class RunOutcome:
         SHA-1 of the true target trajectories (equal across planners of one run index).
     wall_s
         The simulation's own wall time.
+    cpu_s
+        The worker process's CPU time for the simulation (independent of other load on the
+        machine, unlike ``wall_s``).
     history
         The per-frame record, only for the sample run (``None`` otherwise).
     error
@@ -104,6 +107,7 @@ class RunOutcome:
     wall_s: float
     history: History | None = None
     error: str | None = None
+    cpu_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -217,6 +221,7 @@ def run_task(task: RunTask) -> RunOutcome:
     The run is recorded (its cost is negligible) so that the longest time unseen and the truth
     digest can be computed; the history is sent back only for the sample run.
     """
+    cpu0 = time.process_time()
     try:
         r = run_pipeline(task.scenario, task.seed, task.planner, run=task.run, record=True)
     except Exception as exc:  # noqa: BLE001 - re-raised with the run's identity, picklable
@@ -240,7 +245,7 @@ def run_task(task: RunTask) -> RunOutcome:
                      "longest_unseen_s": float(unseen[k])})
     digest = hashlib.sha1(np.ascontiguousarray(h.p_true_ne_m).tobytes()).hexdigest()
     return RunOutcome(task.planner, task.run, task.seed, rows, digest, r.wall_s,
-                      h if task.keep_history else None)
+                      h if task.keep_history else None, cpu_s=time.process_time() - cpu0)
 
 
 def _progress(total: int, enabled: bool) -> Any:
@@ -430,7 +435,8 @@ def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = 
         print("warning: planners saw different target motion in some run (streams not independent)",
               file=sys.stderr)
     timing = {"backend": backend, "workers": None if backend == "dask" else min(cfg.workers, len(tasks)),
-              "tasks": len(tasks), "run_wall_s": t2 - t1, "sum_of_run_wall_s": sum(o.wall_s for o in outcomes)}
+              "tasks": len(tasks), "run_wall_s": t2 - t1, "sum_of_run_wall_s": sum(o.wall_s for o in outcomes),
+              "sum_of_run_cpu_s": sum(o.cpu_s for o in outcomes)}
     extra = {"seed": cfg.seed, "planner_order": list(cfg.planners), "sample_run": cfg.sample_run,
              "runs_requested": cfg.runs, "excluded_runs": excluded,
              "failed_runs": [{"planner": o.planner, "run": o.run, "seed": o.seed, "error": o.error}
