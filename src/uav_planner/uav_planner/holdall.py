@@ -339,6 +339,7 @@ class LoiterPlanner:
         self.ctx = ctx
         slant = reach_fraction * ctx.camera.range_m
         self.reach_m = math.sqrt(max(slant**2 - ctx.altitude_m**2, 1.0))
+        self._grid = grid
         u = np.linspace(0.0, 1.0, grid)
         self._unit = np.stack(np.meshgrid(u, u, indexing="ij"), axis=-1).reshape(-1, 2)
 
@@ -346,13 +347,17 @@ class LoiterPlanner:
         if tracks.n == 0:
             return np.asarray(poi_ned_m, dtype=float).copy()
         p = tracks.p_ne_m
-        lo, hi = p.min(axis=0), p.max(axis=0)
-        cand = lo + self._unit * (hi - lo)  # (G, 2) grid over the targets' bounding box
-        d = np.linalg.norm(cand[:, None, :] - p[None, :, :], axis=2)  # (G, n)
         w = 1.0 + np.sqrt(tracks.P[:, 0, 0] + tracks.P[:, 1, 1]) / 10.0
-        excess = np.maximum(d - self.reach_m, 0.0)
-        cost = (excess**2) @ w + 1e-3 * (d**2).sum(axis=1)
-        return ground_point(cand[int(np.argmin(cost))])
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        best = 0.5 * (lo + hi)
+        for _ in range(2):  # a grid over the targets' bounding box, then a finer one around its best
+            cand = lo + self._unit * (hi - lo)  # (G, 2)
+            d = np.linalg.norm(cand[:, None, :] - p[None, :, :], axis=2)  # (G, n)
+            cost = (np.maximum(d - self.reach_m, 0.0) ** 2) @ w + 1e-3 * (d**2).sum(axis=1)
+            best = cand[int(np.argmin(cost))]
+            step = (hi - lo) / (self._grid - 1)
+            lo, hi = best - step, best + step
+        return ground_point(best)
 
 
 def _make(name: str, **switches: bool):  # type: ignore[no-untyped-def]

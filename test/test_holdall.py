@@ -1,0 +1,148 @@
+"""The `holdall` pieces on hand-built cases, and the policy on more targets than it can hold."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from uav_msgs_py.geometry.states import NavState, TrackArrays
+from uav_geoloc_sim.components import planning_context
+from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.scenario import load_scenario
+from uav_planner.holdall import (
+    DwellingManager,
+    HoldAllConfig,
+    LoiterPlanner,
+    SearchBelief,
+    look_value,
+    turn_hypotheses,
+)
+from uav_planner.policy import make_policy, policy_names
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    return planning_context(load_scenario("paper"))
+
+
+def _nav(t=0.0, p=(0.0, 0.0)):
+    return NavState(t, np.array([p[0], p[1], -100.0]), np.array([13.0, 0.0, 0.0]), 0.0, 0.0, 0.0)
+
+
+def _tracks(t, p, v, last_seen, sigma=3.0):
+    n = len(p)
+    P = np.tile(np.diag([sigma**2, sigma**2, 0.25, 0.25, 4.0]), (n, 1, 1))
+    x = np.column_stack([np.asarray(p, float), np.asarray(v, float), np.full(n, 150.0)])
+    return TrackArrays(t, np.arange(n), x, P, np.asarray(last_seen, float))
+
+
+def test_turn_hypotheses_cover_a_turn_made_while_unseen():
+    p0, v0 = np.array([[0.0, 0.0]]), np.array([[5.0, 0.0]])
+    truth = p0[0] + v0[0] * 3.3 + np.array([0.0, 5.0]) * (8.0 - 3.3)  # left turn at 3.3 s, seen at 8 s
+    pts, w = turn_hypotheses(p0, v0, np.array([8.0]), math.pi / 2, 1.0, 1.0 / 30.0, 31)
+    assert w.shape == (1, 63) and w[0].sum() == pytest.approx(1.0)
+    assert np.all(w[0, 2 * 9 + 1:] == 0.0)  # no turn after the 8 s that have passed
+    d = np.linalg.norm(pts[0] - truth, axis=1)
+    nearest = int(np.argmin(d))
+    assert d[nearest] <= 5.0 * 1.0 / math.sqrt(2) + 1e-9  # within half a step of the turn line
+    assert w[0, nearest] > 0.0 and nearest % 2 == 1  # a left-turn hypothesis
+    # straight on is the EKF's own prediction
+    np.testing.assert_allclose(pts[0, 0], [40.0, 0.0])
+
+
+def test_negative_information_moves_weight_off_the_searched_hypotheses():
+    cfg = HoldAllConfig()
+    tracks = _tracks(10.0, [[50.0, 0.0]], [[5.0, 0.0]], [0.0])
+    b = SearchBelief(tracks.ids, cfg)
+    b.anchor(np.array([True]), _tracks(0.0, [[0.0, 0.0]], [[5.0, 0.0]], [0.0]), 0.0)
+    _, w0 = b.hypotheses(10.0)
+    frac = np.zeros_like(w0)
+    frac[0, 0] = 1.0  # the straight hypothesis was fully inside a usable FOV, no detection
+    b.record_miss(np.array([True]), frac)
+    _, w1 = b.hypotheses(10.0)
+    assert w1[0, 0] == pytest.approx(w0[0, 0] * (1 - cfg.p_detect) / (1 - cfg.p_detect * w0[0, 0]))
+    assert w1[0, 1:].sum() > w0[0, 1:].sum()
+
+
+def test_dwell_keeps_the_camera_on_a_target_until_it_is_measured(ctx):
+    m = DwellingManager(ctx, HoldAllConfig(dwell_frames=3))
+    p = [[60.0, 0.0], [-60.0, 30.0]]
+    v = [[0.0, 0.0], [0.0, 0.0]]
+    nav = _nav()
+    # frame 0: nothing measured yet; the manager picks a focus and slews to it
+    poi0 = m.choose(_tracks(0.0, p, v, [-np.inf, -np.inf], sigma=20.0), nav, 0.0)
+    focus = m.focus
+    t = 0.1
+    while t < m.blind_until_s + 1.0:  # through the slew and a second more, still unmeasured
+        poi = m.choose(_tracks(t, p, v, [-np.inf, -np.inf], sigma=20.0), nav, t)
+        assert m.focus == focus
+        np.testing.assert_allclose(poi, poi0, atol=25.0)
+        t += 0.1
+    # measured for three frames: then (and only then) the focus may move on
+    seen = [-np.inf, -np.inf]
+    for k in range(3):
+        seen[focus] = t
+        m.choose(_tracks(t, p, v, seen, sigma=3.0), nav, t)
+        if k < 2:
+            assert m.focus == focus and m.measured_frames == k + 1
+        t += 0.1
+    assert m.measured_frames >= 3 or m.focus != focus
+
+
+def test_re_acquisition_points_at_the_hypothesis_the_target_is_in(ctx):
+    """A target unseen for 10 s turned left; straight and right have been searched in vain."""
+    cfg = HoldAllConfig()
+    m = DwellingManager(ctx, cfg)
+    t = 10.0
+    tracks = _tracks(t, [[50.0, 0.0]], [[5.0, 0.0]], [0.0], sigma=3.0)
+    m.belief = SearchBelief(tracks.ids, cfg)
+    m.belief.anchor(np.array([True]), _tracks(0.0, [[0.0, 0.0]], [[5.0, 0.0]], [0.0]), 0.0)
+    m.belief.log_miss[0, 0] = -20.0  # straight on: not there
+    m.belief.log_miss[0, 2::2] = -20.0  # right turns: not there
+    m.focus, m.focus_since_s, m.poi, m.blind_until_s = 0, t, np.array([50.0, 0.0, 0.0]), -np.inf
+    pts, wts = m._hypotheses(tracks, t)
+    poi = m._pointing_for_focus(tracks, _nav(t, (0.0, -60.0)), pts, wts)
+    truth = np.array([25.0, 25.0])  # turned left at 5 s
+    assert poi[1] > 5.0, "must look to the left of the straight prediction"
+    assert np.linalg.norm(poi[:2] - truth) < 40.0
+
+
+def test_look_value_counts_the_slew():
+    var = np.array([100.0, 400.0])
+    cov = np.array([[1.0, 0.0], [0.0, 1.0]])
+    v = look_value(var, cov, np.array([False, True]), slew_s=2.0, dwell_s=0.5)
+    np.testing.assert_allclose(v, [100.0 / 0.5, 400.0 / 2.5])
+
+
+def test_loiter_keeps_every_target_in_reach_when_it_can(ctx):
+    planner = LoiterPlanner(ctx)
+    p = [[150.0, 150.0], [-130.0, 140.0], [60.0, -140.0]]  # fits in a 187 m circle, not around the origin
+    tracks = _tracks(0.0, p, np.zeros((3, 2)), [0.0, 0.0, 0.0])
+    goal = planner.plan(tracks, _nav(), np.array([0.0, 0.0, 0.0]), 0.0)
+    d = np.linalg.norm(np.asarray(p) - goal[:2], axis=1)
+    assert d.max() <= planner.reach_m + 1.0
+
+
+@pytest.mark.parametrize("bad", [{"dwell_frames": 0}, {"p_detect": 1.0}, {"hypothesis_step_s": 0.0}])
+def test_bad_configuration_is_refused(bad):
+    with pytest.raises(ValueError):
+        HoldAllConfig(**bad)
+
+
+def test_every_ablation_is_registered():
+    names = set(policy_names())
+    assert {"holdall", "holdall-no-dwell", "holdall-no-slew", "holdall-no-search", "holdall-no-loiter",
+            "holdall-no-maneuver"} <= names
+    ctx = planning_context(load_scenario("paper"))
+    assert make_policy("holdall", ctx).tracker_options["maneuver_nis_gate"] > 0
+    assert make_policy("holdall-no-maneuver", ctx).tracker_options == {}
+
+
+def test_holdall_runs_unchanged_on_ten_targets_and_degrades_gracefully():
+    s = load_scenario("paper")
+    ten = dataclasses.replace(s, name="paper-10", targets=dataclasses.replace(s.targets, count=10))
+    r = run_pipeline(ten, seed=2, planner="holdall", duration_s=30.0)
+    assert len(r.per_target()) == 10
+    assert all(math.isfinite(v) for v in r.overall().values())
+    assert sum(t["frames_detected"] for t in r.per_target()) > 0
