@@ -146,3 +146,16 @@ def test_holdall_runs_unchanged_on_ten_targets_and_degrades_gracefully():
     assert len(r.per_target()) == 10
     assert all(math.isfinite(v) for v in r.overall().values())
     assert sum(t["frames_detected"] for t in r.per_target()) > 0
+
+
+def test_error_budget_time_unseen_and_shares():
+    from uav_geoloc_sim.diagnose import budget, reach_m, time_unseen_s
+
+    det = np.array([[False, True], [True, False], [False, False], [False, True]])
+    np.testing.assert_allclose(time_unseen_s(det, 0.1), [[0.1, 0.0], [0.0, 0.1], [0.1, 0.2], [0.2, 0.0]])
+    s = load_scenario("paper")
+    r = run_pipeline(s, seed=3, planner="baseline", duration_s=20.0, record=True)
+    b = budget([r.history], reach_m(s), s.dt_s)
+    assert 0.0 <= b.out_of_reach_error <= 1.0 and 0.0 <= b.unseen_long_error <= 1.0
+    e = np.linalg.norm(r.history.x_est[:, :, :2] - r.history.p_true_ne_m, axis=2)
+    assert b.mean_error_m == pytest.approx(e.mean())
