@@ -190,12 +190,16 @@ class SearchBelief:
     def hypotheses(self, t_s: float) -> tuple[FloatArray, FloatArray]:
         """Points (n, M, 2) and posterior weights (n, M) (prior x miss evidence), rows normalised."""
         unseen = np.minimum(t_s - self.t0_s, self.cfg.max_unseen_s)
-        pts, prior = turn_hypotheses(self.p0_ne_m, self.v0_ne_mps, unseen, self.cfg.turn_angle_rad,
-                                     self.cfg.hypothesis_step_s, self.cfg.turn_rate_per_s, self.n_times)
-        w = prior * np.exp(self.log_miss)
+        pts, self._prior = turn_hypotheses(self.p0_ne_m, self.v0_ne_mps, unseen, self.cfg.turn_angle_rad,
+                                           self.cfg.hypothesis_step_s, self.cfg.turn_rate_per_s, self.n_times)
+        return pts, self.posterior()
+
+    def posterior(self) -> FloatArray:
+        """The weights of the last :meth:`hypotheses` call's points under the current evidence."""
+        w = self._prior * np.exp(self.log_miss)
         total = w.sum(axis=1, keepdims=True)
         self.mass = total[:, 0]  # prior mass left after the misses: search exhausted when ~0
-        return pts, np.where(total > 0.0, w / np.where(total > 0.0, total, 1.0), prior)
+        return np.where(total > 0.0, w / np.where(total > 0.0, total, 1.0), self._prior)
 
     def record_miss(self, rows: NDArray[np.bool_], inside_fraction: FloatArray) -> None:
         """Negative information for ``rows`` (not detected in a usable frame), fractions (n, M)."""
@@ -252,7 +256,7 @@ class DwellingManager:
             spread = sigma_spread(pts, tracks.P_ne)
             inside = fov_membership(self.poi[None, :2], spread.reshape(-1, 2), nav, self.ctx.camera)[0]
             b.record_miss(~seen_now, inside.reshape(tracks.n, -1, 5).mean(axis=2))
-            pts, wts = self._hypotheses(tracks, t_s)
+            wts = b.posterior()
         if self.focus is not None and seen_now[self.focus]:
             self.measured_frames += 1
         if not usable and self.poi is not None:
@@ -310,13 +314,13 @@ class DwellingManager:
         seen_recently = tracks.last_seen_s[row] >= tracks.t_s - 2 * self.ctx.frame_period_s
         if seen_recently or not self.cfg.use_search:
             return ground_point(tracks.x[row, :2])  # follow the estimate (small re-aims are free)
-        # candidates: the focus's most probable hypotheses and their mean
+        # candidates: the focus's most probable hypotheses and their mean, scored by the share of
+        # the focus's probability mass each would hold
         order = np.argsort(-wts[row])[:max_candidates]
         mean = (wts[row, :, None] * pts[row]).sum(axis=0)
         cand = np.vstack([pts[row, order], mean[None, :]])
-        var = self._variances(tracks, pts, wts)
-        cov = self._coverage(cand, sigma_spread(pts, tracks.P_ne), wts, nav)
-        score = cov[:, row] * var[row] + 0.1 * (cov @ var)
+        sel = slice(row, row + 1)  # the focus's own hypotheses only: the search is for it
+        score = self._coverage(cand, sigma_spread(pts[sel], tracks.P_ne[sel]), wts[sel], nav)[:, 0]
         if self.poi is not None and self.cfg.use_slew_cost:
             # staying on the current pose costs no slew: prefer it unless a move pays
             score = score * np.where(self._is_pose_change(cand, nav), 0.5, 1.0)
@@ -340,12 +344,21 @@ class LoiterPlanner:
         slant = reach_fraction * ctx.camera.range_m
         self.reach_m = math.sqrt(max(slant**2 - ctx.altitude_m**2, 1.0))
         self._grid = grid
+        self._goal: FloatArray | None = None
+        self._next_plan_s = -math.inf
         u = np.linspace(0.0, 1.0, grid)
         self._unit = np.stack(np.meshgrid(u, u, indexing="ij"), axis=-1).reshape(-1, 2)
 
     def plan(self, tracks: TrackArrays, nav: NavState, poi_ned_m: FloatArray, t_s: float) -> FloatArray:
         if tracks.n == 0:
             return np.asarray(poi_ned_m, dtype=float).copy()
+        if self._goal is not None and t_s < self._next_plan_s - 1e-9:
+            return self._goal  # re-planned once per decision period: the targets move ~5 m in it
+        self._next_plan_s = t_s + self.ctx.decision_period_s
+        self._goal = self._plan(tracks)
+        return self._goal
+
+    def _plan(self, tracks: TrackArrays) -> FloatArray:
         p = tracks.p_ne_m
         w = 1.0 + np.sqrt(tracks.P[:, 0, 0] + tracks.P[:, 1, 1]) / 10.0
         lo, hi = p.min(axis=0), p.max(axis=0)
