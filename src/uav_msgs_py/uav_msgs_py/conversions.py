@@ -1113,3 +1113,101 @@ def camera_info_from_msg(msg: CameraInfo, expected_frame_id: str | None = None) 
         cy_px=float(K[1, 2]),
         frame_id=msg.header.frame_id,
     )
+
+
+# ============================================================================================
+# Initial cues: /world/cues (added with the node graph, issue 4)
+# ============================================================================================
+
+#: ``/world/cues`` fields (frame ``map``, ENU): where each track starts and how uncertain it is.
+#: ``sigma_p`` (m) and ``sigma_v`` (m/s) are the 1-sigma cue errors per axis (P0, DESIGN.md).
+CUE_FIELDS: Fields = (
+    ("id", "i4"),
+    ("x", "f8"),
+    ("y", "f8"),
+    ("vx", "f8"),
+    ("vy", "f8"),
+    ("sigma_p", "f8"),
+    ("sigma_v", "f8"),
+)
+_CUE_FLOAT_NAMES = tuple(name for name, _ in CUE_FIELDS[1:])
+
+
+@dataclass(frozen=True)
+class CueArrays:
+    """The initial cue of every target, NED: ids (n,), ``p_ne_m`` and ``v_ne_mps`` (n, 2),
+    per-target 1-sigma errors ``sigma_p_m`` and ``sigma_v_mps`` (n,)."""
+
+    t_s: float
+    ids: NDArray[np.int64]
+    p_ne_m: FloatArray
+    v_ne_mps: FloatArray
+    sigma_p_m: FloatArray
+    sigma_v_mps: FloatArray
+
+
+def cues_to_msg(
+    ids: ArrayLike,
+    p_ne_m: ArrayLike,
+    v_ne_mps: ArrayLike,
+    sigma_p_m: ArrayLike,
+    sigma_v_mps: ArrayLike,
+    *,
+    t_s: float = 0.0,
+    frame_id: str = MAP_FRAME,
+) -> PointCloud2:
+    """Initial cues -> ``PointCloud2`` with :data:`CUE_FIELDS` (exact).
+
+    Args:
+        ids: target ids (n,).
+        p_ne_m, v_ne_mps: cued positions and velocities, NED horizontal, (n, 2).
+        sigma_p_m, sigma_v_mps: 1-sigma errors, scalars (every target) or (n,), >= 0.
+        t_s: stamp.
+
+    Raises:
+        MalformedMessageError: on wrong shapes, ids that do not fit int32, non-finite values
+            or negative sigmas.
+    """
+    ids32 = _ids_int32("cues.ids", ids)
+    n = ids32.shape[0]
+    p = _float_array("cues.p_ne_m", p_ne_m, (n, 2))
+    v = _float_array("cues.v_ne_mps", v_ne_mps, (n, 2))
+    sp = _float_array("cues.sigma_p_m", np.broadcast_to(np.asarray(sigma_p_m, float), (n,)), (n,))
+    sv = _float_array("cues.sigma_v_mps", np.broadcast_to(np.asarray(sigma_v_mps, float), (n,)), (n,))
+    if (sp < 0).any() or (sv < 0).any():
+        raise MalformedMessageError("cues.sigma_p_m / sigma_v_mps: sigmas must be >= 0")
+    grid, f = _id_f8_grid(n, 6)
+    if n:
+        grid[:, 0] = ids32
+        f[:, 0:2] = frames.ned_to_enu(p)
+        f[:, 2:4] = frames.ned_to_enu(v)
+        f[:, 4] = sp
+        f[:, 5] = sv
+    return _cloud(grid, n, cloud_layout(CUE_FIELDS), t_s, frame_id)
+
+
+def cues_from_msg(msg: PointCloud2, expected_frame_id: str | None = MAP_FRAME) -> CueArrays:
+    """Inverse of :func:`cues_to_msg` (exact).
+
+    Raises:
+        MalformedMessageError: on a wrong layout, a frame mismatch, a non-finite value or a
+            negative sigma.
+    """
+    _check_frame("cues header.frame_id", msg.header.frame_id, expected_frame_id)
+    t_s = time_from_msg(msg.header.stamp)
+    _, n = _check_cloud(msg, CUE_FIELDS, strict=True)
+    if n == 0:
+        e = np.empty(0)
+        return CueArrays(t_s, np.empty(0, np.int64), np.empty((0, 2)), np.empty((0, 2)), e, e.copy())
+    ids, f = _id_f8_read(msg, n, 6)
+    _require_finite_columns("cues", f, _CUE_FLOAT_NAMES)
+    if (f[:, 4:6] < 0).any():
+        raise MalformedMessageError("cues fields 'sigma_p', 'sigma_v': sigmas must be >= 0")
+    return CueArrays(
+        t_s=t_s,
+        ids=ids,
+        p_ne_m=frames.enu_to_ned(f[:, 0:2]),
+        v_ne_mps=frames.enu_to_ned(f[:, 2:4]),
+        sigma_p_m=f[:, 4].astype(np.float64),
+        sigma_v_mps=f[:, 5].astype(np.float64),
+    )

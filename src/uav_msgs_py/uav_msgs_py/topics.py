@@ -33,6 +33,8 @@ DEFAULT_UAV = "uav0"
 # ---- global topics -------------------------------------------------------------------------
 CLOCK_TOPIC = "/clock"
 WORLD_TARGETS_TOPIC = "/world/targets"
+#: Initial cues (sensor_msgs/PointCloud2: id, x, y, vx, vy, sigma_p, sigma_v; latched), world -> tracker.
+WORLD_CUES_TOPIC = "/world/cues"
 
 # ---- per-UAV topics, relative to the UAV namespace -----------------------------------------
 TRUTH = "truth"

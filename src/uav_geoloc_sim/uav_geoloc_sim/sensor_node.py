@@ -1,0 +1,169 @@
+"""sensor_node: the camera-gimbal (Eqs. (6)-(7), FOV, range, pixel noise) on the graph's messages.
+
+Subscribes ``/<uav>/truth``, ``/world/targets`` and ``/<uav>/gimbal/point_of_interest``;
+publishes ``/<uav>/camera/camera_info`` (latched, once), and per frame
+``/<uav>/gimbal/joint_states`` and ``/<uav>/camera/detections`` (an empty cloud when nothing is
+seen), both stamped like the frame's truth.
+
+Order of the core calls, the in-process pipeline's exactly: for frame k (truth and targets
+stamped k) the sensor first applies the point of interest chosen at frame k-1 with the truth
+of k-1 (``command(poi_{k-1}, truth_{k-1})``, ``step(truth_{k-1}, Ts)``), then
+``observe(truth_k, targets_k)``.  In lockstep it waits for that point of interest (matched by
+stamp, whatever the arrival order); it does the gimbal step as soon as the point arrives, so
+the step overlaps the world's.  In real time it uses the latest point received.  Its random
+streams (pixels, encoder) come from ``make_streams(seed, run)``, as in the pipeline.
+
+    python -m uav_geoloc_sim.sensor_node --ros-args -p scenario:=paper -p seed:=1
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
+
+from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_support as ns
+from uav_msgs_py import qos, topics
+from uav_msgs_py.geometry.states import NavState
+
+from uav_geoloc_sim.components import make_sensor
+from uav_geoloc_sim.scenario import ScenarioError, load_scenario
+from uav_geoloc_sim.streams import make_streams
+
+
+def declare_run(node: Node) -> tuple[Any, int, int]:
+    """The ``scenario``, ``seed`` and ``run`` parameters, loaded and checked: ``(scenario, seed, run)``.
+
+    Raises:
+        ns.ParameterError: for a scenario that does not load (the message says why).
+    """
+    name = ns.declare_str(node, "scenario", "paper", "scenario name (paper, ideal) or YAML path")
+    seed = ns.declare_int(node, "seed", 1, "scenario seed of the random streams", 0)
+    run = ns.declare_int(node, "run", 0, "run index (Monte Carlo stream)", 0)
+    try:
+        scenario = load_scenario(name)
+    except ScenarioError as exc:
+        raise ns.ParameterError(f"parameter 'scenario': {exc}") from None
+    return scenario, seed, run
+
+
+class SensorNode(Node):
+    """The camera-gimbal of one UAV (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("sensor", **kwargs)
+        self.scenario, self.seed, self.run = declare_run(self)
+        self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
+        s = self.scenario
+        self.dt_s = s.dt_s
+        self.sensor = make_sensor(s, make_streams(self.seed, self.run))
+        cam = s.camera.model()
+        self.cx_px, self.cy_px = cv.principal_point_px(cam.width_px, cam.height_px)
+        self.optical_frame = topics.camera_optical_frame(self.uav)
+        self.body_frame = topics.base_link_frame(self.uav)
+        self.exit_code: int | None = None
+        self.drops = ns.DropCounter(self)
+        self.frames = ns.StampSync(("truth", "targets"))
+        self.pois: dict[int, Any] = {}
+        self.latest_poi: Any = None
+        self.prev_key: int | None = None       # stamp of the last observed frame
+        self.prev_truth: NavState | None = None
+        self.stepped = True                    # the gimbal has been advanced past prev_key
+
+        u = self.uav
+        self.t_info = topics.camera_info_topic(u)
+        self.t_joint = topics.gimbal_joint_states_topic(u)
+        self.t_det = topics.detections_topic(u)
+        self.t_poi = topics.point_of_interest_topic(u)
+        info_pub = self.create_publisher(CameraInfo, self.t_info, qos.LATCHED_QOS)
+        info_pub.publish(cv.camera_info_to_msg(width_px=cam.width_px, height_px=cam.height_px,
+                                               focal_px=cam.focal_px, frame_id=self.optical_frame,
+                                               fov_rad=cam.fov_rad))
+        self._info_pub = info_pub
+        self.pub_joint = self.create_publisher(JointState, self.t_joint, qos.DATA_QOS)
+        self.pub_det = self.create_publisher(PointCloud2, self.t_det, qos.DATA_QOS)
+        # the feedback input exists from the start (it closes a loop, see node_support)
+        self.create_subscription(PointStamped, self.t_poi, self._on_poi, qos.DATA_QOS)
+
+    def wait_ready(self) -> None:
+        ws = self.wait_subscribers
+        ns.wait_for_matches({self.t_joint: (self.pub_joint, ws.get(self.t_joint, 1)),
+                             self.t_det: (self.pub_det, ws.get(self.t_det, 1))},
+                            timeout_s=self.startup_timeout_s)
+
+    def start(self) -> None:
+        self.t_truth = topics.truth_topic(self.uav)
+        self.create_subscription(Odometry, self.t_truth, self._on_truth, qos.DATA_QOS)
+        self.create_subscription(PointCloud2, topics.WORLD_TARGETS_TOPIC, self._on_targets, qos.DATA_QOS)
+
+    # ---- callbacks ------------------------------------------------------------------------
+
+    def _on_poi(self, msg: PointStamped) -> None:
+        got = self.drops.convert(self.t_poi, cv.point_from_msg, msg)
+        if got is None:
+            return
+        key = cv.stamp_ns(msg.header.stamp)
+        if self.prev_key is not None and key < self.prev_key:
+            return  # stale
+        self.pois[key] = got[1]
+        self.latest_poi = got[1]
+        self._advance()
+
+    def _on_truth(self, msg: Odometry) -> None:
+        truth = self.drops.convert(self.t_truth, cv.nav_from_msg, msg,
+                                   expected_child_frame_id=self.body_frame)
+        if truth is not None:
+            self.frames.put("truth", cv.stamp_ns(msg.header.stamp), truth)
+            self._advance()
+
+    def _on_targets(self, msg: PointCloud2) -> None:
+        targets = self.drops.convert(topics.WORLD_TARGETS_TOPIC, cv.targets_from_msg, msg)
+        if targets is not None:
+            self.frames.put("targets", cv.stamp_ns(msg.header.stamp), targets)
+            self._advance()
+
+    # ---- the frame ------------------------------------------------------------------------
+
+    def _step_gimbal(self, poi: Any, dt_s: float) -> None:
+        assert self.prev_truth is not None
+        self.sensor.command(poi, self.prev_truth)
+        self.sensor.step(self.prev_truth, dt_s)
+        self.stepped = True
+        if self.prev_key is not None:
+            for k in [k for k in self.pois if k <= self.prev_key]:
+                del self.pois[k]
+
+    def _advance(self) -> None:
+        lockstep = self.mode == "lockstep"
+        if lockstep and not self.stepped and self.prev_key in self.pois:
+            self._step_gimbal(self.pois[self.prev_key], self.dt_s)
+        if lockstep and not self.stepped:
+            return  # frame k waits for the point of interest of frame k-1
+        while (item := self.frames.pop_next()) is not None:
+            key, f = item
+            if not self.stepped:  # real time: the latest point, over the time since the last frame
+                dt = self.dt_s if self.prev_key is None else cv.time_ns_to_s(key - self.prev_key)
+                self._step_gimbal(self.latest_poi, dt)
+            truth: NavState = f["truth"]
+            det, gimbal = self.sensor.observe(truth, f["targets"])
+            self.pub_joint.publish(cv.gimbal_to_msg(gimbal, frame_id=self.body_frame))
+            self.pub_det.publish(cv.detections_to_msg(det, frame_id=self.optical_frame,
+                                                      cx_px=self.cx_px, cy_px=self.cy_px))
+            self.prev_key, self.prev_truth, self.stepped = key, truth, False
+            if lockstep:
+                if key in self.pois:
+                    self._step_gimbal(self.pois[key], self.dt_s)
+                else:
+                    return
+
+
+def main(args: list[str] | None = None) -> int:
+    return ns.run_node(SensorNode, args, name="sensor")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,224 @@
+"""world_node: moving targets, the UAV's kinematics (13)-(16) and its navigation solution.
+
+Publishes ``/clock`` (the graph's sim time; this node itself runs on wall time), per frame k
+``/world/targets``, ``/<uav>/truth`` and ``/<uav>/nav`` stamped ``t_k``, and once, latched,
+``/world/cues`` (the initial cue of every target, ``components.make_cues`` from the cue
+stream).  Subscribes ``/<uav>/goal`` and ``/<uav>/gimbal/point_of_interest``.
+
+* lockstep (default): after publishing frame k it waits for a goal *and* a point of interest
+  stamped ``t_k`` (matched by stamp, any arrival order), then flies the UAV toward the goal for
+  one frame, moves the targets and publishes frame k+1.  A reply missing for
+  ``stall_timeout_s`` of wall time ends the run with exit code 3 and a message naming the
+  topic(s) (and the stamp last received on each).
+* realtime: a wall timer at the frame rate (times ``realtime_factor``) advances the world with
+  the latest goal received (straight and level before the first).
+
+The run ends after ``duration_s`` (the scenario's by default): exit code 0.  Before frame 0 it
+waits until its reply topics have publishers and its outputs the expected subscribers
+(``wait_subscribers``; see :mod:`uav_msgs_py.node_support` for why that means the whole graph
+is matched).  The random streams come from ``make_streams(seed, run)`` as in the pipeline.
+
+    python -m uav_geoloc_sim.world_node --ros-args -p scenario:=paper -p seed:=1
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2
+
+from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_support as ns
+from uav_msgs_py import qos, topics
+
+from uav_geoloc_sim.components import make_cues, make_world
+from uav_geoloc_sim.scenario import Scenario, ScenarioError
+from uav_geoloc_sim.sensor_node import declare_run
+
+
+def nav_sigmas(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """1-sigma position error (stationary Gauss-Markov GPS drift, NED) and attitude error (rad)
+    that ``/<uav>/nav`` carries in its covariance."""
+    nav = s.navigation
+    decay = math.exp(-1.0 / (nav.gps_rate_hz * nav.gps_tau_s))
+    gain = 1.0 / math.sqrt(max(1.0 - decay**2, 1e-300))
+    sp = np.array([nav.gps_sigma_m, nav.gps_sigma_m, nav.gps_sigma_down_m]) * gain
+    sa = np.radians([nav.roll_sigma_deg, nav.pitch_sigma_deg, nav.yaw_sigma_deg])
+    return sp, sa
+
+
+class WorldNode(Node):
+    """The simulated world of one run (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("world", **kwargs)
+        scenario, self.seed, self.run = declare_run(self)
+        duration = ns.declare_float(self, "duration_s", 0.0, "run length, s (0: the scenario's)", 0.0, 1e7)
+        self.stall_timeout_s = ns.declare_float(
+            self, "stall_timeout_s", 10.0, "lockstep: wall seconds to wait for a reply before "
+            "the run stops with a stall error", 0.001, 86400.0)
+        self.realtime_factor = ns.declare_float(
+            self, "realtime_factor", 1.0, "realtime mode: sim seconds per wall second", 0.001, 1e4)
+        self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
+        if duration > 0.0:
+            try:
+                scenario = scenario.with_duration(duration)
+            except ScenarioError as exc:
+                raise ns.ParameterError(f"parameter 'duration_s': {exc}") from None
+        self.scenario = s = scenario
+        self.dt_s = s.dt_s
+        self.n_frames = s.n_frames
+        self.exit_code: int | None = None
+        self.drops = ns.DropCounter(self)
+
+        self.world, rngs = make_world(s, self.seed, self.run)
+        self.truth = self.world.uav.truth()
+        self.targets = self.world.targets.truth()
+        self.nav = self.world.navigation.sample(self.truth)
+        cues = make_cues(s, self.targets, rngs["cue"])
+        self.sigma_p_ned_m, self.sigma_att_rad = nav_sigmas(s)
+        self.k = 0
+        self.expect_ns = -1
+        self.goals: dict[int, np.ndarray] = {}
+        self.pois: dict[int, bool] = {}
+        self.last_seen_ns: dict[str, int] = {}
+        self.latest_goal: np.ndarray | None = None
+        self.frame_wall = time.monotonic()
+        self.t_start = 0.0
+
+        u = self.uav
+        self.base_link = topics.base_link_frame(u)
+        self.t_truth, self.t_nav = topics.truth_topic(u), topics.nav_topic(u)
+        self.t_goal, self.t_poi = topics.goal_topic(u), topics.point_of_interest_topic(u)
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK_TOPIC, qos.CLOCK_QOS)
+        self.pub_targets = self.create_publisher(PointCloud2, topics.WORLD_TARGETS_TOPIC, qos.DATA_QOS)
+        self.pub_truth = self.create_publisher(Odometry, self.t_truth, qos.DATA_QOS)
+        self.pub_nav = self.create_publisher(Odometry, self.t_nav, qos.DATA_QOS)
+        self.pub_cues = self.create_publisher(PointCloud2, topics.WORLD_CUES_TOPIC, qos.LATCHED_QOS)
+        self.pub_cues.publish(cv.cues_to_msg(cues.ids, cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m,
+                                             cues.sigma_v_mps, t_s=self.truth.t_s))
+        self.pub_clock.publish(cv.clock_to_msg(self.truth.t_s))
+        self.sub_goal = self.create_subscription(PointStamped, self.t_goal, self._on_goal, qos.DATA_QOS)
+        self.sub_poi = self.create_subscription(PointStamped, self.t_poi, self._on_poi, qos.DATA_QOS)
+
+    # ---- start-up -------------------------------------------------------------------------
+
+    def wait_ready(self) -> None:
+        ws = self.wait_subscribers
+        pubs = {t: (p, ws.get(t, 1)) for t, p in ((topics.WORLD_TARGETS_TOPIC, self.pub_targets),
+                                                  (self.t_truth, self.pub_truth), (self.t_nav, self.pub_nav))}
+        pubs[topics.CLOCK_TOPIC] = (self.pub_clock, ws.get(topics.CLOCK_TOPIC, 0))
+        subs = {self.t_goal: (self.sub_goal, 1), self.t_poi: (self.sub_poi, 1)}
+        waited = ns.wait_for_matches(pubs, subs, timeout_s=self.startup_timeout_s)
+        self.get_logger().info(f"graph matched after {waited:.2f} s; {self.n_frames} frames, {self.mode}")
+
+    def start(self) -> None:
+        self.t_start = time.monotonic()
+        self._publish_frame()
+        if self.mode == "realtime":
+            self.create_timer(self.dt_s / self.realtime_factor, self._on_tick, clock=ns.steady_clock())
+        else:
+            period = min(0.5, max(0.01, self.stall_timeout_s / 4.0))
+            self.create_timer(period, self._check_stall, clock=ns.steady_clock())
+
+    # ---- frames ---------------------------------------------------------------------------
+
+    def _publish_frame(self) -> None:
+        t = self.truth.t_s
+        self.expect_ns = cv.time_s_to_ns(t)
+        # the sensor's inputs first (the critical path), then nav (the tracker waits for the
+        # sensor anyway; the manager and planner convert it meanwhile), the clock last
+        self.pub_targets.publish(cv.targets_to_msg(self.targets))
+        self.pub_truth.publish(cv.nav_to_msg(self.truth, child_frame_id=self.base_link))
+        self.pub_nav.publish(cv.nav_to_msg(self.nav, child_frame_id=self.base_link,
+                                           sigma_p_ned_m=self.sigma_p_ned_m, sigma_att_rad=self.sigma_att_rad))
+        self.pub_clock.publish(cv.clock_to_msg(t))
+        self.frame_wall = time.monotonic()
+
+    def _advance(self, goal: np.ndarray | None) -> None:
+        """Integrate to the next frame (the pipeline's ``uav.step``, ``targets.step``) and publish it."""
+        w = self.world
+        w.uav.step(goal, self.dt_s)
+        w.targets.step(self.dt_s)
+        self.k += 1
+        if self.k >= self.n_frames:
+            wall = time.monotonic() - self.t_start
+            self.get_logger().info(f"done: {self.n_frames} frames in {wall:.2f} s wall "
+                                   f"({self.n_frames / max(wall, 1e-9):.0f} frames/s)")
+            self.exit_code = ns.EXIT_OK
+            return
+        self.truth = w.uav.truth()
+        self.targets = w.targets.truth()
+        self.nav = w.navigation.sample(self.truth)
+        self._publish_frame()
+
+    def _try_step(self) -> None:
+        key = self.expect_ns
+        if self.exit_code is None and key in self.goals and key in self.pois:
+            goal = self.goals.pop(key)
+            del self.pois[key]
+            for d in (self.goals, self.pois):
+                for old in [k for k in d if k <= key]:
+                    del d[old]
+            self._advance(goal)
+
+    def _on_goal(self, msg: PointStamped) -> None:
+        got = self.drops.convert(self.t_goal, cv.point_from_msg, msg)
+        if got is None:
+            return
+        key = cv.stamp_ns(msg.header.stamp)
+        self.last_seen_ns[self.t_goal] = key
+        self.latest_goal = got[1]
+        if self.mode == "lockstep" and key >= self.expect_ns:
+            self.goals[key] = got[1]
+            self._try_step()
+
+    def _on_poi(self, msg: PointStamped) -> None:
+        got = self.drops.convert(self.t_poi, cv.point_from_msg, msg)
+        if got is None:
+            return
+        key = cv.stamp_ns(msg.header.stamp)
+        self.last_seen_ns[self.t_poi] = key
+        if self.mode == "lockstep" and key >= self.expect_ns:
+            self.pois[key] = True
+            self._try_step()
+
+    def _on_tick(self) -> None:
+        if self.exit_code is None:
+            self._advance(self.latest_goal)
+
+    def _check_stall(self) -> None:
+        if self.exit_code is not None:
+            return
+        waited = time.monotonic() - self.frame_wall
+        if waited <= self.stall_timeout_s:
+            return
+        key = self.expect_ns
+        missing = []
+        for topic, have in ((self.t_goal, self.goals), (self.t_poi, self.pois)):
+            if key not in have:
+                last = self.last_seen_ns.get(topic)
+                seen = "nothing received yet" if last is None else f"last received stamped {cv.time_ns_to_s(last):.3f} s"
+                missing.append(f"{topic} ({seen})")
+        dropped = f"; dropped malformed: {dict(self.drops.counts)}" if self.drops.total else ""
+        text = (f"stall at frame {self.k} (t = {cv.time_ns_to_s(key):.3f} s): no reply stamped "
+                f"{cv.time_ns_to_s(key):.3f} s within {self.stall_timeout_s:g} s on {', '.join(missing)}{dropped}")
+        self.get_logger().error(text)
+        print(f"world: {text}", file=sys.stderr, flush=True)
+        self.exit_code = ns.EXIT_STALL
+
+
+def main(args: list[str] | None = None) -> int:
+    return ns.run_node(WorldNode, args, sim_time=False, name="world")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,122 @@
+"""gimbal_manager_node: where the camera looks, the manager half of a policy (``--planner``).
+
+Subscribes ``/<uav>/tracks`` and ``/<uav>/nav``; publishes ``/<uav>/gimbal/point_of_interest``
+(``map``), one per tracks message, stamped like it: ``poi_k = manager.choose(tracks_k, nav_k,
+t_k)``, the in-process pipeline's call.  The policy is ``make_policy(planner, ctx).manager``
+with ``planner`` a registered name (``baseline``, ``method1``, ``method2``, ...) or
+``package.module:Class``; the :class:`~uav_planner.policy.PlanningContext` is built from
+parameters (``camera.*``, ``ekf.*`` and the platform values; run_all fills them from the
+scenario), so this package never reads a scenario file.
+
+The manager and the path planner of a policy run in two processes: a policy whose planner
+reads its manager's state in memory cannot be split this way (none of the registered ones
+does; their only coupling is the point of interest, which travels on the topic).
+
+    python -m uav_planner.gimbal_manager_node --ros-args -p planner:=method2
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_support as ns
+from uav_msgs_py import qos, topics
+from uav_msgs_py.geometry.camera import CameraModel
+
+from uav_planner.policy import PlanningContext, Policy, PolicyError, make_policy
+from uav_tracker.tracker_node import declare_ekf_config
+
+
+def declare_planning_context(node: Node) -> PlanningContext:
+    """Declare the parameters of a :class:`PlanningContext` (defaults: the ``paper`` scenario)."""
+    f = ns.declare_float
+    camera = CameraModel(
+        fov_rad=f(node, "camera.fov_rad", math.radians(30.0), "full field of view, rad", 1e-6, math.pi - 1e-6),
+        width_px=ns.declare_int(node, "camera.width_px", 640, "image width, px", 1),
+        height_px=ns.declare_int(node, "camera.height_px", 640, "image height, px", 1),
+        range_m=f(node, "camera.range_m", 250.0, "largest slant range of a detection, m", 1e-6),
+        pixel_sigma_px=f(node, "camera.pixel_sigma_px", 2.0, "1-sigma pixel noise, px", 0.0),
+    )
+    return PlanningContext(
+        camera=camera,
+        ekf=declare_ekf_config(node),
+        uav_speed_mps=f(node, "uav_speed_mps", 13.0, "airspeed V_a, m/s", 1e-6),
+        altitude_m=f(node, "altitude_m", 100.0, "flight altitude above the ground, m", 1e-6),
+        decision_period_s=f(node, "decision_period_s", 1.0, "gimbal re-decision period, s", 1e-6),
+        slew_time_s=f(node, "slew_time_s", 2.0, "how long a gimbal pose change blinds the camera, s", 0.0),
+        slew_threshold_rad=f(node, "slew_threshold_rad", 0.25 * math.radians(30.0),
+                             "re-aim angle above which a move is a pose change, rad", 0.0),
+        frame_period_s=f(node, "frame_period_s", 0.1, "sensor frame period Ts, s", 1e-6),
+    )
+
+
+def declare_policy(node: Node) -> Policy:
+    """The ``planner`` parameter and the context parameters: the policy they name.
+
+    Raises:
+        ns.ParameterError: for an unknown planner or one that cannot be loaded.
+    """
+    name = ns.declare_str(node, "planner", "baseline",
+                          "policy: a registered name (baseline, method1, method2, ...) or package.module:Class")
+    ctx = declare_planning_context(node)
+    try:
+        return make_policy(name, ctx)
+    except PolicyError as exc:
+        raise ns.ParameterError(f"parameter 'planner': {exc}") from None
+
+
+class GimbalManagerNode(Node):
+    """The gimbal manager of one UAV (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("gimbal_manager", **kwargs)
+        self.policy = declare_policy(self)
+        self.manager = self.policy.manager
+        self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
+        self.exit_code: int | None = None
+        self.drops = ns.DropCounter(self)
+        self.sync = ns.StampSync(("tracks", "nav"))
+        self.t_poi = topics.point_of_interest_topic(self.uav)
+        self.pub_poi = self.create_publisher(PointStamped, self.t_poi, qos.DATA_QOS)
+
+    def wait_ready(self) -> None:
+        n = self.wait_subscribers.get(self.t_poi, 1)
+        ns.wait_for_matches({self.t_poi: (self.pub_poi, n)}, timeout_s=self.startup_timeout_s)
+
+    def start(self) -> None:
+        self.t_tracks, self.t_nav = topics.tracks_topic(self.uav), topics.nav_topic(self.uav)
+        self.create_subscription(PointCloud2, self.t_tracks, self._on_tracks, qos.DATA_QOS)
+        self.create_subscription(Odometry, self.t_nav, self._on_nav, qos.DATA_QOS)
+
+    def _on_tracks(self, msg: PointCloud2) -> None:
+        tracks = self.drops.convert(self.t_tracks, cv.tracks_from_msg, msg)
+        if tracks is not None:
+            self.sync.put("tracks", cv.stamp_ns(msg.header.stamp), tracks)
+            self._advance()
+
+    def _on_nav(self, msg: Odometry) -> None:
+        nav = self.drops.convert(self.t_nav, cv.nav_from_msg, msg)
+        if nav is not None:
+            self.sync.put("nav", cv.stamp_ns(msg.header.stamp), nav)
+            self._advance()
+
+    def _advance(self) -> None:
+        for key, f in self.sync.pop_ready():
+            t_s = cv.time_ns_to_s(key)
+            poi = self.manager.choose(f["tracks"], f["nav"], t_s)
+            self.pub_poi.publish(cv.point_to_msg(poi, t_s))
+
+
+def main(args: list[str] | None = None) -> int:
+    return ns.run_node(GimbalManagerNode, args, name="gimbal_manager")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

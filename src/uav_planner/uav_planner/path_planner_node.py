@@ -1,0 +1,87 @@
+"""path_planner_node: where the UAV flies, the path-planner half of a policy (``--planner``).
+
+Subscribes ``/<uav>/tracks``, ``/<uav>/nav`` and ``/<uav>/gimbal/point_of_interest``;
+publishes ``/<uav>/goal`` (``map``), one per tracks message, stamped like it:
+``goal_k = planner.plan(tracks_k, nav_k, poi_k, t_k)``, the in-process pipeline's call.  Any
+node that keeps that contract (subscribe tracks (+ nav), publish one goal per tracks message,
+stamped like it) can replace this one: ``run_all --no-planner``.
+
+Parameters as :mod:`uav_planner.gimbal_manager_node` (``planner``, ``camera.*``, ``ekf.*``,
+platform values).
+
+    python -m uav_planner.path_planner_node --ros-args -p planner:=method2
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_support as ns
+from uav_msgs_py import qos, topics
+
+from uav_planner.gimbal_manager_node import declare_policy
+
+
+class PathPlannerNode(Node):
+    """The path planner of one UAV (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("path_planner", **kwargs)
+        self.policy = declare_policy(self)
+        self.planner = self.policy.planner
+        self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
+        self.exit_code: int | None = None
+        self.drops = ns.DropCounter(self)
+        self.sync = ns.StampSync(("tracks", "nav", "poi"))
+        self.t_goal = topics.goal_topic(self.uav)
+        self.pub_goal = self.create_publisher(PointStamped, self.t_goal, qos.DATA_QOS)
+
+    def wait_ready(self) -> None:
+        n = self.wait_subscribers.get(self.t_goal, 1)
+        ns.wait_for_matches({self.t_goal: (self.pub_goal, n)}, timeout_s=self.startup_timeout_s)
+
+    def start(self) -> None:
+        u = self.uav
+        self.t_tracks, self.t_nav = topics.tracks_topic(u), topics.nav_topic(u)
+        self.t_poi = topics.point_of_interest_topic(u)
+        self.create_subscription(PointCloud2, self.t_tracks, self._on_tracks, qos.DATA_QOS)
+        self.create_subscription(Odometry, self.t_nav, self._on_nav, qos.DATA_QOS)
+        self.create_subscription(PointStamped, self.t_poi, self._on_poi, qos.DATA_QOS)
+
+    def _on_tracks(self, msg: PointCloud2) -> None:
+        tracks = self.drops.convert(self.t_tracks, cv.tracks_from_msg, msg)
+        if tracks is not None:
+            self.sync.put("tracks", cv.stamp_ns(msg.header.stamp), tracks)
+            self._advance()
+
+    def _on_nav(self, msg: Odometry) -> None:
+        nav = self.drops.convert(self.t_nav, cv.nav_from_msg, msg)
+        if nav is not None:
+            self.sync.put("nav", cv.stamp_ns(msg.header.stamp), nav)
+            self._advance()
+
+    def _on_poi(self, msg: PointStamped) -> None:
+        got = self.drops.convert(self.t_poi, cv.point_from_msg, msg)
+        if got is not None:
+            self.sync.put("poi", cv.stamp_ns(msg.header.stamp), got[1])
+            self._advance()
+
+    def _advance(self) -> None:
+        for key, f in self.sync.pop_ready():
+            t_s = cv.time_ns_to_s(key)
+            goal = self.planner.plan(f["tracks"], f["nav"], f["poi"], t_s)
+            self.pub_goal.publish(cv.point_to_msg(goal, t_s))
+
+
+def main(args: list[str] | None = None) -> int:
+    return ns.run_node(PathPlannerNode, args, name="path_planner")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
