@@ -131,7 +131,7 @@ def longest_unseen_s(detected: NDArray[np.bool_], frame_period_s: float) -> Floa
         seen = np.flatnonzero(det[:, k])
         edges = np.concatenate(([-1], seen, [F]))
         out[k] = float(np.max(np.diff(edges) - 1)) * frame_period_s
-    return out
+    return np.round(out, 9)  # frames x Ts, without the 47.800000000000004 of binary rounding
 
 
 def write_results_csv(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> None:
