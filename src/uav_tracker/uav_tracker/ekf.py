@@ -257,15 +257,14 @@ def joseph_update(x: FloatArray, P: FloatArray, z: FloatArray, h: FloatArray, H:
     optimal gain, but symmetric positive definite by construction).
     """
     PHt = P @ H.swapaxes(-1, -2)
-    return _joseph(x, P, z - h, PHt, H @ PHt + R, C_H=None, H=H, R=R)
+    return _joseph(x, P, z - h, PHt, H @ PHt + R, H=H, R=R)
 
 
 def _joseph(x: FloatArray, P: FloatArray, innovation: FloatArray, PHt: FloatArray, S: FloatArray,
-            C_H: FloatArray | None, H: FloatArray | None, R: FloatArray) -> tuple[FloatArray, FloatArray]:
+            H: FloatArray, R: FloatArray) -> tuple[FloatArray, FloatArray]:
     C = PHt @ inv_sym3(S)
     x_new = x + (C @ innovation[:, :, None])[:, :, 0]
-    IKH = -(C @ H) if C_H is None else -C_H(C)
-    IKH += _I5
+    IKH = _I5 - C @ H
     P_new = IKH @ P @ IKH.swapaxes(-1, -2)
     P_new += C @ R @ C.swapaxes(-1, -2)
     P_new += P_new.swapaxes(-1, -2)
@@ -273,35 +272,40 @@ def _joseph(x: FloatArray, P: FloatArray, innovation: FloatArray, PHt: FloatArra
     return x_new, P_new
 
 
+def _times_Ht(M: FloatArray, los_ned: FloatArray) -> FloatArray:
+    """``M H^T`` for the geolocation H (see :func:`geolocation_update`): columns of M, (m, k, 3)."""
+    MHt = -M[:, :, LR, None] * los_ned[:, None, :]
+    MHt[:, :, 0] += M[:, :, XN]
+    MHt[:, :, 1] += M[:, :, XE]
+    return MHt
+
+
 def geolocation_update(x: FloatArray, P: FloatArray, z: FloatArray, los_ned: FloatArray,
                        R: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Eq. (12) for the geolocation measurement, exploiting the sparsity of its H.
 
     ``H = [[1, 0, 0, 0, -l_n], [0, 1, 0, 0, -l_e], [0, 0, 0, 0, -l_d]]`` (see
-    :func:`measurement_model`), so ``P H^T``, ``H P H^T`` and ``C H`` are formed from columns
-    of P and C instead of by matrix products.  Same numbers as :func:`joseph_update` with that H
-    (to rounding), at about half the cost per frame for large batches.
+    :func:`measurement_model`), so products with ``H^T`` are columns of the other factor.  The
+    Joseph form is expanded through ``(I - C H) P = P - C (P H^T)^T``:
+    ``P+ = M - (M H^T) C^T + C R C^T`` with ``M = P - C (P H^T)^T``, which is
+    ``(I - C H) P (I - C H)^T + C R C^T`` exactly (no optimal-gain identity is used), with 5x3
+    products instead of 5x5 ones.  Same numbers as :func:`joseph_update` with that H, to rounding.
     """
-    L = x[:, LR:LR + 1]
-    h = -L * los_ned
+    h = -x[:, LR:LR + 1] * los_ned
     h[:, 0] += x[:, XN]
     h[:, 1] += x[:, XE]
-    PL = P[:, :, LR]
-    PHt = -PL[:, :, None] * los_ned[:, None, :]
-    PHt[:, :, 0] += P[:, :, XN]
-    PHt[:, :, 1] += P[:, :, XE]
-    HPHt = -PHt[:, LR, None, :] * los_ned[:, :, None]
-    HPHt[:, 0, :] += PHt[:, XN, :]
-    HPHt[:, 1, :] += PHt[:, XE, :]
-
-    def C_H(C: FloatArray) -> FloatArray:
-        CH = np.zeros(C.shape[:1] + (STATE_DIM, STATE_DIM))
-        CH[:, :, XN] = C[:, :, 0]
-        CH[:, :, XE] = C[:, :, 1]
-        CH[:, :, LR] = -(C @ los_ned[:, :, None])[:, :, 0]
-        return CH
-
-    return _joseph(x, P, z - h, PHt, HPHt + R, C_H=C_H, H=None, R=R)
+    PHt = _times_Ht(P, los_ned)  # (m, 5, 3)
+    S = _times_Ht(PHt.swapaxes(-1, -2), los_ned)  # H P H^T, (m, 3, 3)
+    S += R
+    C = PHt @ inv_sym3(S)
+    Ct = C.swapaxes(-1, -2)
+    x_new = x + (C @ (z - h)[:, :, None])[:, :, 0]
+    M = P - C @ PHt.swapaxes(-1, -2)
+    P_new = M - _times_Ht(M, los_ned) @ Ct
+    P_new += C @ (R @ Ct)
+    P_new += P_new.swapaxes(-1, -2)
+    P_new *= 0.5
+    return x_new, P_new
 
 
 def initial_state(p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: float, sigma_v_mps: float,
