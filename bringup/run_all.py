@@ -404,8 +404,8 @@ class Child:
         try:
             lines = self.log_path.read_text(errors="replace").splitlines()
         except OSError:
-            return ""
-        return "\n".join("    " + line for line in lines[-n:])
+            lines = []
+        return "\n".join("    " + line for line in lines[-n:]) if lines else "    (empty)"
 
     def describe_exit(self) -> str:
         rc = self.proc.returncode
@@ -558,12 +558,12 @@ def main(argv: list[str] | None = None) -> int:
         while True:
             frames = evaluation.frames
             if frames != last_frames:
+                if not announced:
+                    bar.clear()
+                    _status("graph matched, stepping")
+                    announced = True
                 bar.update(frames - last_frames)
                 last_frames, idle_since = frames, time.monotonic()
-                if not announced:
-                    _status("graph matched, stepping")
-                    bar.refresh()
-                    announced = True
             dead = [c for c in nodes + ([recorder] if recorder else []) if c.proc.poll() is not None]
             if world in dead and world.proc.returncode == 0:
                 deadline = time.monotonic() + DRAIN_S

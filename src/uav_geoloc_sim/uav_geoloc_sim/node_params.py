@@ -9,6 +9,7 @@ so the graph and the pipeline configure identical filters and policies.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -35,7 +36,8 @@ def ekf_parameters(s: Scenario) -> dict[str, ParamValue]:
 
 
 def planning_parameters(s: Scenario) -> dict[str, ParamValue]:
-    """The parameters of a :class:`uav_planner.policy.PlanningContext` (manager and planner nodes)."""
+    """The parameters of a :class:`uav_planner.policy.PlanningContext` (manager and planner nodes):
+    ``camera.*``, ``ekf.*`` and one double per other field (``None``: -1.0)."""
     ctx = planning_context(s)
     cam = ctx.camera
     out: dict[str, ParamValue] = {
@@ -44,13 +46,11 @@ def planning_parameters(s: Scenario) -> dict[str, ParamValue]:
         "camera.height_px": int(cam.height_px),
         "camera.range_m": float(cam.range_m),
         "camera.pixel_sigma_px": float(cam.pixel_sigma_px),
-        "uav_speed_mps": float(ctx.uav_speed_mps),
-        "altitude_m": float(ctx.altitude_m),
-        "decision_period_s": float(ctx.decision_period_s),
-        "slew_time_s": float(ctx.slew_time_s),
-        "slew_threshold_rad": float(ctx.slew_threshold_rad),
-        "frame_period_s": float(ctx.frame_period_s),
     }
+    for f in dataclasses.fields(ctx):
+        if f.name not in ("camera", "ekf"):
+            value = getattr(ctx, f.name)
+            out[f.name] = -1.0 if value is None else float(value)
     out.update(ekf_parameters(s))
     return out
 

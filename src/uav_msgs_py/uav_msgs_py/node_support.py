@@ -29,7 +29,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 from uav_msgs_py.errors import MalformedMessageError
 
@@ -108,24 +107,15 @@ def declare_float_array(node: Node, name: str, default: Sequence[float], descrip
                         length: int | None = None, lo: float = -math.inf) -> tuple[float, ...]:
     """Declare a double-array parameter (``length`` values, each >= ``lo``) and return it."""
     value = node.declare_parameter(
-        name, Parameter.Type.DOUBLE_ARRAY,
+        name, [float(v) for v in default],
         _descriptor(description + (f" ({length} values >= {lo:g})" if length else ""),
                     additional_constraints=f"{length} values >= {lo:g}" if length else ""))
-    raw = value.value
-    if raw is None:
-        raw = list(default)
-    out = tuple(float(v) for v in raw)
+    out = tuple(float(v) for v in value.value)
     if length is not None and len(out) != length:
         raise ParameterError(f"parameter {name!r}: expected {length} values, got {list(out)}")
     if not all(math.isfinite(v) and v >= lo for v in out):
         raise ParameterError(f"parameter {name!r}: every value must be finite and >= {lo:g}, got {list(out)}")
     return out
-
-
-def declare_str_array(node: Node, name: str, description: str) -> list[str]:
-    """Declare a string-array parameter (default empty) and return it."""
-    value = node.declare_parameter(name, Parameter.Type.STRING_ARRAY, _descriptor(description)).value
-    return [str(v) for v in (value or [])]
 
 
 def declare_common(node: Node) -> tuple[str, str, float, dict[str, int]]:
@@ -142,19 +132,20 @@ def declare_common(node: Node) -> tuple[str, str, float, dict[str, int]]:
                        "realtime (wall-clock frames, latest commands)", MODES)
     timeout = declare_float(node, "startup_timeout_s", 60.0,
                             "wall-clock seconds to wait for matched endpoints at start-up", 0.0, 3600.0)
-    spec = declare_str_array(node, "wait_subscribers",
-                             "start-up: 'topic=count' pairs, the matched subscribers each "
-                             "publisher waits for before this node subscribes to its inputs "
-                             "(default: 1 per data publisher)")
+    spec = declare_str(node, "wait_subscribers", "",
+                       "start-up: comma-separated 'topic=count' pairs, the matched subscribers "
+                       "each publisher waits for before this node subscribes to its inputs "
+                       "(default: 1 per data publisher)")
     return uav, mode, timeout, parse_wait_spec(spec)
 
 
-def parse_wait_spec(items: Iterable[str]) -> dict[str, int]:
-    """``['/uav0/tracks=3', ...]`` -> ``{'/uav0/tracks': 3}``.
+def parse_wait_spec(spec: str | Iterable[str]) -> dict[str, int]:
+    """``'/uav0/tracks=3,/uav0/nav=2'`` (or a list of items) -> ``{'/uav0/tracks': 3, ...}``.
 
     Raises:
         ParameterError: on an item that is not ``topic=count`` with a count >= 0.
     """
+    items = [i.strip() for i in spec.split(",") if i.strip()] if isinstance(spec, str) else list(spec)
     out: dict[str, int] = {}
     for item in items:
         topic, sep, count = item.rpartition("=")
@@ -164,9 +155,9 @@ def parse_wait_spec(items: Iterable[str]) -> dict[str, int]:
     return out
 
 
-def format_wait_spec(counts: dict[str, int]) -> list[str]:
+def format_wait_spec(counts: dict[str, int]) -> str:
     """Inverse of :func:`parse_wait_spec`."""
-    return [f"{t}={n}" for t, n in sorted(counts.items())]
+    return ",".join(f"{t}={n}" for t, n in sorted(counts.items()))
 
 
 # ============================================================================================

@@ -17,6 +17,7 @@ does; their only coupling is the point of interest, which travels on the topic).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -34,8 +35,29 @@ from uav_planner.policy import PlanningContext, Policy, PolicyError, make_policy
 from uav_tracker.tracker_node import declare_ekf_config
 
 
+#: Descriptions and defaults (the ``paper`` scenario) of the platform values of a PlanningContext.
+_CONTEXT_PARAMETERS: dict[str, tuple[str, float]] = {
+    "uav_speed_mps": ("airspeed V_a, m/s", 13.0),
+    "altitude_m": ("flight altitude above the ground, m", 100.0),
+    "decision_period_s": ("gimbal re-decision period, s", 1.0),
+    "slew_time_s": ("how long a gimbal pose change blinds the camera, s", 2.0),
+    "slew_threshold_rad": ("re-aim angle above which a move is a pose change, rad", 0.25 * math.radians(30.0)),
+    "frame_period_s": ("sensor frame period Ts, s", 0.1),
+    "area_half_width_m": ("half width of the square operating area centred on the origin, m", 250.0),
+}
+
+
+def _optional(f: dataclasses.Field[Any]) -> bool:
+    return f.default is None
+
+
 def declare_planning_context(node: Node) -> PlanningContext:
-    """Declare the parameters of a :class:`PlanningContext` (defaults: the ``paper`` scenario)."""
+    """Declare the parameters of a :class:`PlanningContext` (defaults: the ``paper`` scenario).
+
+    ``camera.*`` and ``ekf.*`` build its camera model and noise model; every other field of
+    the dataclass is one double parameter of the same name.  A field that may be ``None``
+    (unknown) takes a negative value for ``None``.
+    """
     f = ns.declare_float
     camera = CameraModel(
         fov_rad=f(node, "camera.fov_rad", math.radians(30.0), "full field of view, rad", 1e-6, math.pi - 1e-6),
@@ -44,17 +66,17 @@ def declare_planning_context(node: Node) -> PlanningContext:
         range_m=f(node, "camera.range_m", 250.0, "largest slant range of a detection, m", 1e-6),
         pixel_sigma_px=f(node, "camera.pixel_sigma_px", 2.0, "1-sigma pixel noise, px", 0.0),
     )
-    return PlanningContext(
-        camera=camera,
-        ekf=declare_ekf_config(node),
-        uav_speed_mps=f(node, "uav_speed_mps", 13.0, "airspeed V_a, m/s", 1e-6),
-        altitude_m=f(node, "altitude_m", 100.0, "flight altitude above the ground, m", 1e-6),
-        decision_period_s=f(node, "decision_period_s", 1.0, "gimbal re-decision period, s", 1e-6),
-        slew_time_s=f(node, "slew_time_s", 2.0, "how long a gimbal pose change blinds the camera, s", 0.0),
-        slew_threshold_rad=f(node, "slew_threshold_rad", 0.25 * math.radians(30.0),
-                             "re-aim angle above which a move is a pose change, rad", 0.0),
-        frame_period_s=f(node, "frame_period_s", 0.1, "sensor frame period Ts, s", 1e-6),
-    )
+    values: dict[str, Any] = {"camera": camera, "ekf": declare_ekf_config(node)}
+    for fld in dataclasses.fields(PlanningContext):
+        if fld.name in values:
+            continue
+        desc, default = _CONTEXT_PARAMETERS.get(fld.name, (f"PlanningContext.{fld.name} (uav_planner.policy)", 0.0))
+        if _optional(fld):
+            v = f(node, fld.name, default, desc + "; negative: unknown (None)", -1.0)
+            values[fld.name] = None if v < 0.0 else v
+        else:
+            values[fld.name] = f(node, fld.name, default, desc, 0.0)
+    return PlanningContext(**values)
 
 
 def declare_policy(node: Node) -> Policy:

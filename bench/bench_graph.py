@@ -1,0 +1,141 @@
+"""The node graph in lockstep, every node its own process: speed against the DDS hop floor, memory.
+
+Figures (each measured in this run, side by side: these machines are shared and noisy):
+
+* ``graph_fps[planner]``: frames per second of ``python -m bringup.run_all`` on ``paper`` (100 s,
+  1,000 frames, lockstep), timed by run_all's evaluation from the first frame to the last;
+  ``realtime_factor`` = fps x Ts.  Target: at least 50x real time at 10 Hz (500 frames/s).
+* ``hop_floor_loops_per_s``: a ring of as many processes as the graph's lockstep loop
+  (world -> sensor -> tracker -> manager -> planner -> world: 5), each a minimal relay node
+  (:mod:`bench.relay_node`) with the graph's executor and QoS: the loop rate with no work at
+  all.  Measured before and after the graph runs; the mean is the floor.
+* ``graph_over_floor``: graph fps / floor, the fraction of the transport's best the graph gets
+  (the rest is the nodes' work: message conversion, the cores, rclpy (de)serialisation).
+* ``rss_mb``: the peak RSS of each node process during the baseline run (psutil, sampled every
+  0.1 s); target < 150 MB each.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import psutil
+
+ROOT = Path(__file__).resolve().parent.parent
+RING_SIZE = 5
+RING_LOOPS = 3000
+DURATION_S = 100.0
+TARGET_FPS = 500.0
+TARGET_RSS_MB = 150.0
+
+
+def _env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def _domain() -> int:
+    return random.SystemRandom().randint(1, 232)
+
+
+def hop_floor(size: int = RING_SIZE, loops: int = RING_LOOPS) -> float:
+    """Loops per second of a ring of ``size`` relay processes (0.0 if it did not complete)."""
+    env = _env(_domain())
+    cmd = [sys.executable, "-m", "bench.relay_node", "--size", str(size), "--loops", str(loops)]
+    relays = [subprocess.Popen(cmd + ["--index", str(i)], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL) for i in range(1, size)]
+    try:
+        out = subprocess.run(cmd + ["--index", "0"], cwd=ROOT, env=env, capture_output=True, text=True,
+                             timeout=120).stdout
+        return float(json.loads(out.strip().splitlines()[-1])["loops_per_s"])
+    except (subprocess.TimeoutExpired, ValueError, IndexError, KeyError):
+        return 0.0
+    finally:
+        for p in relays:
+            p.terminate()
+        for p in relays:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def graph_run(planner: str, duration_s: float = DURATION_S) -> dict[str, Any]:
+    """One lockstep run_all; its summary fps and the peak RSS of each node process."""
+    with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
+        summary = Path(tmp) / "summary.json"
+        cmd = [sys.executable, "-m", "bringup.run_all", "--scenario", "paper", "--seed", "1", "--planner", planner,
+               "--duration", str(duration_s), "--summary-json", str(summary), "--domain-id", str(_domain())]
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(0), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)
+        rss: dict[str, float] = {}
+        t0 = time.monotonic()
+        try:
+            parent = psutil.Process(proc.pid)
+            while proc.poll() is None and time.monotonic() - t0 < 600:
+                try:
+                    rss["run_all"] = max(rss.get("run_all", 0.0), parent.memory_info().rss / 1e6)
+                    for c in parent.children():
+                        name = next((a.rsplit(".", 1)[-1] for a in c.cmdline() if a.endswith("_node")), None)
+                        if name:
+                            rss[name] = max(rss.get(name, 0.0), c.memory_info().rss / 1e6)
+                except psutil.Error:
+                    pass
+                time.sleep(0.1)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            _, err = proc.communicate()
+        if proc.returncode != 0 or not summary.exists():
+            return {"ok": False, "error": err.strip().splitlines()[-3:] if err else f"exit {proc.returncode}"}
+        s = json.loads(summary.read_text())
+        return {"ok": True, "fps": float(s["frames_per_second"]), "frames": s["frames"],
+                "rss_mb": {k: round(v, 1) for k, v in sorted(rss.items())}}
+
+
+def run() -> dict[str, Any]:
+    from uav_planner.policy import policy_names
+
+    planners = ["baseline"] + (["method2"] if "method2" in policy_names() else [])
+    floor_before = hop_floor()
+    runs = {p: graph_run(p) for p in planners}
+    floor_after = hop_floor()
+    floors = [f for f in (floor_before, floor_after) if f > 0]
+    floor = sum(floors) / len(floors) if floors else 0.0
+    out: dict[str, Any] = {
+        "hop_floor_loops_per_s": round(floor, 1),
+        "hop_floor_samples": [round(floor_before, 1), round(floor_after, 1)],
+        "ring_processes": RING_SIZE,
+        "cpus": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+    for p, r in runs.items():
+        if not r["ok"]:
+            out[f"graph_{p}"] = r
+            continue
+        out[f"graph_fps_{p}"] = round(r["fps"], 1)
+        out[f"realtime_factor_{p}"] = round(r["fps"] * 0.1, 1)
+        out[f"graph_over_floor_{p}"] = round(r["fps"] / floor, 3) if floor else None
+    base = runs.get("baseline", {})
+    if base.get("ok"):
+        out["rss_mb"] = base["rss_mb"]
+        node_rss = [v for k, v in base["rss_mb"].items() if k != "run_all"]
+        out["max_node_rss_mb"] = max(node_rss) if node_rss else None
+        out["rss_target_met"] = bool(node_rss) and max(node_rss) < TARGET_RSS_MB
+        out["fps_target_met"] = base["fps"] >= TARGET_FPS
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(), indent=2))

@@ -1,0 +1,48 @@
+"""A path planner of your own: circle the origin at 150 m (run with ``run_all --no-planner``).
+
+The contract: subscribe ``/<uav>/tracks`` (+ ``/<uav>/nav``), publish one ``/<uav>/goal`` per
+tracks message, stamped like it.    python examples/circle_planner_node.py
+"""
+import math
+
+import rclpy
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+from uav_msgs_py import conversions as cv
+from uav_msgs_py.qos import DATA_QOS
+
+RADIUS_M, LEAD_RAD = 150.0, 0.6
+
+
+class CirclePlanner(Node):
+    def __init__(self) -> None:
+        super().__init__("circle_planner")
+        self.nav = None
+        self.pub = self.create_publisher(PointStamped, "/uav0/goal", DATA_QOS)
+        self.create_subscription(Odometry, "/uav0/nav", self.on_nav, DATA_QOS)
+        self.create_subscription(PointCloud2, "/uav0/tracks", self.on_tracks, DATA_QOS)
+
+    def on_nav(self, msg: Odometry) -> None:
+        self.nav = cv.nav_from_msg(msg)
+
+    def on_tracks(self, msg: PointCloud2) -> None:
+        n, e = (0.0, 0.0) if self.nav is None else self.nav.p_ned_m[:2]
+        bearing = math.atan2(e, n) + LEAD_RAD  # a point ahead on the circle: fly round it
+        goal = [RADIUS_M * math.cos(bearing), RADIUS_M * math.sin(bearing), 0.0]
+        self.pub.publish(cv.point_to_msg(goal, cv.time_from_msg(msg.header.stamp)))
+
+
+def main() -> None:
+    rclpy.init()
+    try:
+        rclpy.spin(CirclePlanner())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+if __name__ == "__main__":
+    main()
