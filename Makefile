@@ -52,7 +52,7 @@ $(STAMP): requirements.txt $(PKG_FILES)
 	@touch $@
 
 run: venv
-	$(PY) -m uav_geoloc_sim.pipeline --scenario paper --seed 1 --duration 100 --planner baseline
+	$(PY) -m bringup.run_all --scenario paper --seed 1 --planner method2 --duration 100
 
 test: venv
 	$(PY) -m pytest -q test
