@@ -374,9 +374,10 @@ class Evaluation:
                          self.wall_s, ids, acc)
 
     def dump(self, path: Path) -> None:
-        h = {k: np.asarray(v) for k, v in self.hist.items()}
+        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in self.hist.items()}
+        arrays["ids"] = self.ids if self.ids is not None else np.zeros(0, dtype=np.int64)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(path, ids=self.ids if self.ids is not None else np.zeros(0, dtype=np.int64), **h)
+        np.savez(path, **arrays)
 
 
 # ============================================================================================

@@ -74,9 +74,9 @@ def format_value(v: ParamValue) -> str:
         return r
     if isinstance(v, str):
         return _quote(v)
-    items = list(v)
+    items: list[Any] = list(v)
     if items and all(isinstance(x, str) for x in items):
-        return "[" + ",".join(_quote(x, always=True) for x in items) + "]"
+        return "[" + ",".join(_quote(str(x), always=True) for x in items) + "]"
     return "[" + ",".join(format_value(float(x)) for x in items) + "]"
 
 

@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, Protocol, TypeVar
 
 import rclpy
@@ -173,8 +173,8 @@ class _CountsPublishers(Protocol):
     def get_publisher_count(self) -> int: ...
 
 
-def wait_for_matches(publishers: dict[str, tuple[_CountsSubscribers, int]],
-                     subscriptions: dict[str, tuple[_CountsPublishers, int]] | None = None,
+def wait_for_matches(publishers: Mapping[str, tuple[_CountsSubscribers, int]],
+                     subscriptions: Mapping[str, tuple[_CountsPublishers, int]] | None = None,
                      timeout_s: float = 60.0, poll_s: float = 0.01,
                      ok: Callable[[], bool] = rclpy.ok) -> float:
     """Block until every publisher has matched its count of subscribers (and every subscription
@@ -367,7 +367,7 @@ def run_node(factory: Callable[[], GraphNode], args: Sequence[str] | None, *, si
             while rclpy.ok() and node.exit_code is None:
                 executor.spin_once(timeout_sec=0.25)
         finally:
-            if profiler is not None:
+            if profiler is not None and profile_dir:
                 profiler.disable()
                 profiler.dump_stats(os.path.join(profile_dir, f"{name}.prof"))
         code = node.exit_code or EXIT_OK
