@@ -3,8 +3,8 @@
 Subscribes ``/world/cues`` and ``/<uav>/camera/camera_info`` (latched), ``/<uav>/nav``,
 ``/<uav>/gimbal/joint_states`` and ``/<uav>/camera/detections``; publishes ``/<uav>/tracks``
 (one cloud per frame, stamped like the frame) and, every ``markers_every_n`` frames,
-``/<uav>/markers`` (2-sigma covariance ellipses of the tracks and the last 120 samples of the
-navigation path, sampled at the marker rate).
+``/<uav>/markers`` (2-sigma covariance ellipses of the tracks, the camera's ground footprint and
+the last 120 samples of the navigation path, sampled at the marker rate).
 
 Per frame k (nav, joint_states and detections all stamped k, matched by stamp in any arrival
 order): at the first frame the bank starts from the cues with ``P0`` matching them and ``L``
@@ -34,7 +34,9 @@ from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry import frames
-from uav_msgs_py.geometry.states import NavState, TrackArrays
+from uav_msgs_py.geometry.camera import los_camera_from_pixels
+from uav_msgs_py.geometry.rotations import R_camera_to_inertial
+from uav_msgs_py.geometry.states import GimbalState, NavState, TrackArrays
 
 from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad, initial_state
 
@@ -189,7 +191,8 @@ class TrackerNode(Node):
             if self.markers_every_n and (self.frames - 1) % self.markers_every_n == 0:
                 # the path is sampled at the marker rate: a few hundred points cost ~1 ms to build
                 self._path.append((float(nav.p_ned_m[1]), float(nav.p_ned_m[0]), float(-nav.p_ned_m[2])))
-                self.pub_markers.publish(track_markers(tracks, self._path, self.uav))
+                fov = fov_footprint_ne(nav, f["joint_states"], cam)
+                self.pub_markers.publish(track_markers(tracks, self._path, self.uav, fov))
 
     def destroy_node(self) -> None:
         if self.drops.total:
@@ -205,10 +208,36 @@ def covariance_ellipse(P_ne: NDArray[np.float64], n_sigma: float = 2.0) -> tuple
     return (n_sigma * math.sqrt(w[1]), n_sigma * math.sqrt(w[0]), math.atan2(V[1, 1], V[0, 1]))
 
 
-def track_markers(tracks: TrackArrays, path_enu: Any, uav: str) -> MarkerArray:
-    """2-sigma covariance ellipses of every track and the UAV's navigation path, in ``map``."""
+def fov_footprint_ne(nav: NavState, gimbal: GimbalState, cam: cv.PinholeParams) -> NDArray[np.float64] | None:
+    """The camera's footprint on the ground (NED north, east of the 4 image corners, (4, 2)),
+    from the navigation solution and the gimbal angles, Eq. (8); None when a corner ray does
+    not hit the ground."""
+    w, h = cam.width_px / 2.0, cam.height_px / 2.0
+    corners = los_camera_from_pixels(np.array([[-w, -h], [w, -h], [w, h], [-w, h]]), cam.focal_px)
+    rays = corners @ R_camera_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad, gimbal.azimuth_rad,
+                                          gimbal.elevation_rad).T
+    if (rays[:, 2] <= 1e-3).any():
+        return None
+    t = -nav.p_ned_m[2] / rays[:, 2]
+    return nav.p_ned_m[:2] + t[:, None] * rays[:, :2]
+
+
+def track_markers(tracks: TrackArrays, path_enu: Any, uav: str,
+                  fov_ne: NDArray[np.float64] | None = None) -> MarkerArray:
+    """2-sigma covariance ellipses of every track, the UAV's navigation path and the camera's
+    ground footprint, in ``map``."""
     out = MarkerArray()
     stamp = cv.time_to_msg(tracks.t_s)
+    if fov_ne is not None:
+        m = Marker()
+        m.header.stamp = stamp
+        m.header.frame_id = topics.MAP_FRAME
+        m.ns, m.id, m.type, m.action = f"{uav}/fov", 0, Marker.LINE_STRIP, Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.scale.x = 1.0
+        m.color.r, m.color.g, m.color.b, m.color.a = 0.2, 1.0, 0.2, 1.0
+        m.points = [Point(x=float(p[1]), y=float(p[0]), z=0.0) for p in (*fov_ne, fov_ne[0])]
+        out.markers.append(m)
     for i in range(tracks.n):
         a, b, yaw = covariance_ellipse(tracks.P_ne[i])
         m = Marker()
