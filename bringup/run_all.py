@@ -587,6 +587,9 @@ def main(argv: list[str] | None = None) -> int:
             if dead:
                 c = dead[0]
                 failure = f"node '{c.name}' {c.describe_exit()}; last lines of {c.log_path}:\n{c.tail()}"
+                if args.no_planner and evaluation.frames == 0:
+                    failure += (f"\n  (--no-planner: is your planner node running, in ROS_DOMAIN_ID={plan.domain_id}"
+                                f" with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, subscribed to /{args.uav}/tracks?)")
                 break
             if time.monotonic() - idle_since > watchdog_s:
                 failure = f"no frame for {watchdog_s:.0f} s and no node reported why"
