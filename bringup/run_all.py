@@ -52,7 +52,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from uav_geoloc_sim.node_params import planning_parameters, ros_args
+from uav_geoloc_sim.node_params import ekf_parameters, planning_parameters, ros_args
 from uav_geoloc_sim.pipeline import ErrorAccumulator, RunResult, format_table
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_planner.policy import PolicyError, make_policy, policy_names
@@ -132,6 +132,7 @@ class Plan:
     scenario: Scenario
     domain_id: int
     planner_label: str
+    tracker_options: dict[str, float] = field(default_factory=dict)
     nodes: list[tuple[str, list[str]]] = field(default_factory=list)
 
 
@@ -156,7 +157,7 @@ def validate(args: argparse.Namespace) -> Plan:
         raise UsageError(f"--planner: unknown planner {args.planner!r}; known: {', '.join(policy_names())}, "
                          "or package.module:Class")
     try:
-        make_policy(args.planner, planning_context(s))
+        tracker_options = make_policy(args.planner, planning_context(s)).tracker_options
     except PolicyError as exc:
         raise UsageError(f"--planner: {exc}") from None
     except Exception as exc:  # a user's class that fails to construct
@@ -186,7 +187,7 @@ def validate(args: argparse.Namespace) -> Plan:
         if path is not None and path.exists() and path.is_dir():
             raise UsageError(f"{opt}: {str(path)!r} is a directory")
     label = f"{args.planner} (manager) + external planner" if args.no_planner else args.planner
-    plan = Plan(args, s, domain, label)
+    plan = Plan(args, s, domain, label, dict(tracker_options))
     plan.nodes = node_commands(plan)
     return plan
 
@@ -233,7 +234,7 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
         "world": {**run, "duration_s": float(s.duration_s), "stall_timeout_s": float(a.stall_timeout),
                   "realtime_factor": float(a.realtime_factor)},
         "sensor": dict(run),
-        "tracker": {**{k: v for k, v in planning_parameters(s).items() if k.startswith("ekf.")},
+        "tracker": {**ekf_parameters(s, plan.tracker_options),
                     "markers_every_n": 0 if a.no_markers else max(1, int(round(s.frame_rate_hz)))},
         "gimbal_manager": {"planner": a.planner, **planning_parameters(s)},
         "path_planner": {"planner": a.planner, **planning_parameters(s)},

@@ -119,6 +119,29 @@ def test_node_parameters_equal_the_pipelines_configuration() -> None:
     assert ctx_graph.ekf == ekf_config(s)
 
 
+def test_a_policys_tracker_options_reach_the_tracker_node() -> None:
+    import dataclasses
+
+    from uav_geoloc_sim.components import ekf_config, planning_context
+    from uav_geoloc_sim.node_params import ekf_parameters
+    from uav_geoloc_sim.scenario import load_scenario
+    from uav_planner.policy import make_policy
+    from uav_tracker.tracker_node import declare_ekf_config
+
+    s = load_scenario("paper")
+    options = make_policy("holdall", planning_context(s)).tracker_options
+    assert options
+    with _context() as ctx:
+        params = [Parameter(k, value=list(v) if isinstance(v, (list, tuple)) else v)
+                  for k, v in ekf_parameters(s, options).items()]
+        node = Node("ekf_options_test", context=ctx, parameter_overrides=params)
+        try:
+            cfg = declare_ekf_config(node)
+        finally:
+            node.destroy_node()
+    assert cfg == dataclasses.replace(ekf_config(s), **options)
+
+
 # ============================================================================================
 # Nodes in process, each test on its own context and domain
 # ============================================================================================
@@ -414,7 +437,8 @@ def _run_all(procs: list[_Proc], *args: str, domain: int | None = None) -> _Proc
 def _planners() -> list[str]:
     from uav_planner.policy import policy_names
 
-    return ["baseline"] + (["method2"] if "method2" in policy_names() else [])
+    # holdall also checks that the policy's tracker options reach the tracker node
+    return ["baseline"] + [p for p in ("method2", "holdall") if p in policy_names()]
 
 
 @pytest.mark.parametrize("planner", _planners())

@@ -22,10 +22,19 @@ from uav_geoloc_sim.scenario import Scenario
 ParamValue = bool | int | float | str | Sequence[float] | Sequence[str]
 
 
-def ekf_parameters(s: Scenario) -> dict[str, ParamValue]:
-    """The ``ekf.*`` parameters of the tracker (and of the planners' context)."""
-    c = ekf_config(s)
+def ekf_parameters(s: Scenario, tracker_options: Mapping[str, float] | None = None) -> dict[str, ParamValue]:
+    """The ``ekf.*`` parameters of the tracker (and of the planners' context).
+
+    ``tracker_options`` are a policy's (:attr:`uav_planner.policy.Policy.tracker_options`),
+    applied as in :func:`uav_geoloc_sim.components.make_track_bank`; an option that is off
+    travels as -1.
+    """
+    c = dataclasses.replace(ekf_config(s), **dict(tracker_options or {}))
+    off = -1.0
     return {
+        "ekf.maneuver_nis_gate": off if c.maneuver_nis_gate is None else float(c.maneuver_nis_gate),
+        "ekf.maneuver_velocity_sigma_mps": float(c.maneuver_velocity_sigma_mps),
+        "ekf.area_half_width_m": off if c.area_half_width_m is None else float(c.area_half_width_m),
         "ekf.q_velocity": float(c.q_velocity),
         "ekf.q_range": float(c.q_range),
         "ekf.gps_sigma_ned_m": [float(v) for v in c.gps_sigma_ned_m],

@@ -73,7 +73,26 @@ def declare_ekf_config(node: Node, default: EkfConfig = DEFAULT_EKF) -> EkfConfi
                                        "isotropic line-of-sight noise (pixel + encoder), rad", 0.0),
         floor_sigma_m=ns.declare_float(node, "ekf.floor_sigma_m", default.floor_sigma_m,
                                        "isotropic noise floor of the measured point, m", 1e-12),
+        # options a policy may turn on (Policy.tracker_options); -1 means off (the paper's EKF)
+        maneuver_nis_gate=_optional(ns.declare_float(
+            node, "ekf.maneuver_nis_gate", _or_off(default.maneuver_nis_gate),
+            "NIS above which a detection resets the velocity covariance (maneuver); -1: off", -1.0)),
+        maneuver_velocity_sigma_mps=ns.declare_float(
+            node, "ekf.maneuver_velocity_sigma_mps", default.maneuver_velocity_sigma_mps,
+            "velocity sigma after a detected maneuver, m/s", 0.0),
+        area_half_width_m=_optional(ns.declare_float(
+            node, "ekf.area_half_width_m", _or_off(default.area_half_width_m),
+            "half width of the known square the targets stay in (predictions turn back); -1: off", -1.0)),
     )
+
+
+def _or_off(value: float | None) -> float:
+    return -1.0 if value is None else float(value)
+
+
+def _optional(value: float) -> float | None:
+    """A parameter's ``-1`` (any negative value) as None: the option is off."""
+    return None if value < 0.0 else value
 
 
 def bank_from_cues(cues: cv.CueArrays, nav0: NavState, cfg: EkfConfig, focal_px: float) -> TrackBank:
