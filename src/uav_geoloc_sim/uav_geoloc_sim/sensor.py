@@ -77,7 +77,6 @@ class CameraGimbal:
         self.poi_ned_m: FloatArray | None = None
         self.busy_until_s = -math.inf
         self._threshold_rad = cfg.slew_threshold_fov_fraction * camera.fov_rad
-        self._R_g_c_rows = R_GIMBAL_TO_CAMERA
 
     def usable(self, t_s: float) -> bool:
         return t_s >= self.busy_until_s - 1e-9
@@ -123,7 +122,7 @@ class CameraGimbal:
         gimbal = GimbalState(t, self.azimuth_rad + float(enc[0]), self.elevation_rad + float(enc[1]), usable)
         if not usable or targets.ids.shape[0] == 0:
             return Detections(t, np.zeros(0, dtype=np.int64), np.zeros((0, 2))), gimbal
-        R_i_c = (self._R_g_c_rows
+        R_i_c = (R_GIMBAL_TO_CAMERA
                  @ R_body_to_gimbal(self.azimuth_rad, self.elevation_rad)
                  @ R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad))
         # camera coordinates of the targets: R_i^c (p_target - p_uav), p_target on the ground

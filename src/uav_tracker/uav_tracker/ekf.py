@@ -58,6 +58,13 @@ class EkfConfig:
             covariance grows by the innovation, so the filter follows the turn instead of
             averaging it away.  Departs from the paper (used by the ``holdall`` policy).
         maneuver_velocity_sigma_mps: the velocity uncertainty after a detected maneuver.
+        unseen_velocity_decay_s: None for the paper's EKF.  Otherwise the predicted velocity of
+            a track that has not been measured for more than ``unseen_decay_after_s`` decays as
+            ``v <- v exp(-dt / tau)``: a target that turns by +-90 deg at random times has the
+            expected velocity ``v0 P(no turn yet)``, so the mean position of a long-unseen
+            target stops running away along its last heading.  Only the mean changes (P is
+            the paper's).  Departs from the paper (used by the ``holdall`` policy).
+        unseen_decay_after_s: the time unseen after which the decay applies.
         area_half_width_m: None for the paper's EKF.  Otherwise the known square the targets
             stay in: a prediction that reaches its edge moving outward turns back, as targets
             do (the velocity component and its covariance terms change sign).  Departs from
@@ -73,6 +80,8 @@ class EkfConfig:
     maneuver_nis_gate: float | None = None
     maneuver_velocity_sigma_mps: float = 5.0
     area_half_width_m: float | None = None
+    unseen_velocity_decay_s: float | None = None
+    unseen_decay_after_s: float = 0.0
 
     @cached_property
     def R_white(self) -> FloatArray:
@@ -366,7 +375,6 @@ class TrackBank:
         self.rejected = 0
         self.maneuvers = 0
         self._Q = cfg.Q()
-        self._index = {int(i): k for k, i in enumerate(self.ids)}
         self._sorted_ids = np.sort(self.ids)
         self._order = np.argsort(self.ids)
 
@@ -403,6 +411,9 @@ class TrackBank:
         if dt <= 0.0:
             return
         self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
+        if self.cfg.unseen_velocity_decay_s is not None:
+            unseen = t_s - self.last_seen_s > self.cfg.unseen_decay_after_s
+            self.x[unseen, VN:VE + 1] *= math.exp(-dt / self.cfg.unseen_velocity_decay_s)
         if self.cfg.area_half_width_m is not None:
             self.x, self.P = reflect_at_edges(self.x, self.P, self.cfg.area_half_width_m)
         self.t_s = float(t_s)
