@@ -66,7 +66,9 @@ def test_negative_information_moves_weight_off_the_searched_hypotheses():
 
 
 def test_dwell_keeps_the_camera_on_a_target_until_it_is_measured(ctx):
-    m = DwellingManager(ctx, HoldAllConfig(dwell_frames=3))
+    # targets that are never detected exhaust their search within a few usable frames; the
+    # discount of exhausted searches (tested below) would then move on: this test is the dwell's
+    m = DwellingManager(ctx, HoldAllConfig(dwell_frames=3, exhausted_eps=0.0))
     p = [[60.0, 0.0], [-60.0, 30.0]]
     v = [[0.0, 0.0], [0.0, 0.0]]
     nav = _nav()
@@ -159,3 +161,68 @@ def test_error_budget_time_unseen_and_shares():
     assert 0.0 <= b.out_of_reach_error <= 1.0 and 0.0 <= b.unseen_long_error <= 1.0
     e = np.linalg.norm(r.history.x_est[:, :, :2] - r.history.p_true_ne_m, axis=2)
     assert b.mean_error_m == pytest.approx(e.mean())
+
+
+def test_a_seen_focus_is_re_centred_in_free_steps(ctx):
+    """A target detected 12 deg off the pointing is followed without a pose change."""
+    m = DwellingManager(ctx, HoldAllConfig())
+    nav = _nav()
+    m.poi = np.array([100.0, 0.0, 0.0])
+    target = np.array([100.0, 40.0, 0.0])  # ~12 deg away from the UAV at (0, 0, -100)
+    assert m._is_pose_change(target[None, :2], nav)[0]
+    for _ in range(6):
+        poi = m._approach(target, nav)
+        assert not m._is_pose_change(poi[None, :2], nav)[0]
+        m.poi = poi
+    np.testing.assert_allclose(m.poi, target, atol=1e-9)
+    off = DwellingManager(ctx, HoldAllConfig(use_smooth_follow=False))
+    off.poi = np.array([100.0, 0.0, 0.0])
+    np.testing.assert_allclose(off._approach(target, nav), target)
+
+
+def test_hypotheses_keep_moving_past_the_search_horizon():
+    cfg = HoldAllConfig(max_unseen_s=10.0)
+    tracks = _tracks(0.0, [[0.0, 0.0]], [[5.0, 0.0]], [0.0])
+    b = SearchBelief(tracks.ids, cfg)
+    b.anchor(np.array([True]), tracks, 0.0)
+    p20, _ = b.hypotheses(20.0)
+    np.testing.assert_allclose(p20[0, 0], [100.0, 0.0])  # straight on, 20 s later
+    frozen = SearchBelief(tracks.ids, dataclasses.replace(cfg, extend_hypotheses=False))
+    frozen.anchor(np.array([True]), tracks, 0.0)
+    np.testing.assert_allclose(frozen.hypotheses(20.0)[0][0, 0], [50.0, 0.0])
+
+
+def test_an_exhausted_search_is_not_chosen_again(ctx):
+    """Two equal targets; one has been searched everywhere in vain: the other is chosen."""
+    cfg = HoldAllConfig()
+    m = DwellingManager(ctx, cfg)
+    t = 10.0
+    tracks = _tracks(t, [[80.0, 0.0], [-80.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]], [0.0, 0.0], sigma=10.0)
+    m.belief = SearchBelief(tracks.ids, cfg)
+    m.belief.anchor(np.array([True, True]), _tracks(0.0, [[80.0, 0.0], [-80.0, 0.0]], [[0.0, 0.0]] * 2,
+                                                     [0.0, 0.0]), 0.0)
+    for exhausted in (0, 1):
+        m.belief.log_miss[:] = 0.0
+        m.belief.log_miss[exhausted] = -30.0
+        pts, wts = m._hypotheses(tracks, t)
+        m._choose_focus(tracks, _nav(t), t, pts, wts)
+        assert m.focus == 1 - exhausted
+
+
+def test_unseen_velocity_decay_is_off_for_the_paper_and_slows_only_unseen_tracks(ctx):
+    from uav_tracker.ekf import TrackBank
+
+    assert ctx.ekf.unseen_velocity_decay_s is None  # the paper's EKF
+    assert make_policy("holdall", ctx).tracker_options["unseen_velocity_decay_s"] == pytest.approx(30.0)
+    cfg = dataclasses.replace(ctx.ekf, unseen_velocity_decay_s=30.0, unseen_decay_after_s=1.0)
+    x = np.array([[0.0, 0.0, 5.0, 0.0, 150.0], [50.0, 0.0, 5.0, 0.0, 150.0]])
+    P = np.tile(np.diag([9.0, 9.0, 0.25, 0.25, 4.0]), (2, 1, 1))
+    bank = TrackBank([0, 1], x, P, 0.0, cfg, 1000.0)
+    bank.last_seen_s[:] = [9.95, 0.0]  # track 0 seen just now, track 1 10 s ago
+    bank.t_s = 10.0
+    bank.predict_to(10.1, _nav(10.1))
+    assert bank.x[0, 2] == pytest.approx(5.0)
+    assert bank.x[1, 2] == pytest.approx(5.0 * math.exp(-0.1 / 30.0))
+    paper = TrackBank([0, 1], x, P, 10.0, ctx.ekf, 1000.0)
+    paper.predict_to(10.1, _nav(10.1))
+    np.testing.assert_allclose(paper.x[:, 2], [5.0, 5.0])

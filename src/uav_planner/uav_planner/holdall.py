@@ -25,7 +25,14 @@ switched off for the ablation (``holdall-no-<piece>``):
   target stays within reach of the gimbal.  Departs from Eqs. (19)-(23), which fly toward one
   target and leave the others behind.
 
-The tracker is the paper's EKF, unchanged: everything here is on the decision side.
+The tracker is the paper's EKF with three options the policy sets (``Policy.tracker_options``,
+all off for the literal methods): the maneuver NIS gate, the edge reflection of the prediction,
+and the expected-velocity decay of tracks unseen for more than a second
+(``EkfConfig.unseen_velocity_decay_s``): a target that turns by +-90 deg at random times (mean
+interval 30 s) has the expected velocity ``v0 exp(-t / 30 s)``, so the reported position of a
+lost target stays near where it can be instead of running off along its last heading.  That
+option alone took the seed-99 paired comparison (30 runs) from 47.2 / 45.7 m to 37.3 / 34.3 m
+north / east.
 """
 
 from __future__ import annotations
@@ -56,11 +63,22 @@ class HoldAllConfig:
         turn_angle_rad: the turn the search assumes a target may make (the scenario's +-90 deg).
         turn_rate_per_s: prior rate of turns (1 / mean interval between turns, 1/30 s).
         hypothesis_step_s: spacing of the turn-time hypotheses.
-        max_unseen_s: the search horizon (hypotheses older than this are not extended).
+        max_unseen_s: the latest turn time the search considers (turns later than this after the
+            anchor are not hypothesised).
+        extend_hypotheses: keep moving every hypothesis past ``max_unseen_s`` (see
+            :meth:`SearchBelief.hypotheses`); False freezes them there, as before.
         p_detect: probability of a detection of a target inside a usable FOV.
         max_look_s: the longest a focus is kept without its dwell being met (slew included).
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         maneuver_nis_gate: the tracker's maneuver gate (see ``EkfConfig.maneuver_nis_gate``).
+        use_smooth_follow, follow_margin: re-centre on a seen focus in free steps (see
+            :meth:`DwellingManager._approach`).
+        exhausted_eps: the prior probability that a target is outside every hypothesis; a
+            target's looks are discounted by ``mass / (mass + eps)`` (see
+            :meth:`DwellingManager._choose_focus`); 0 turns it off.
+        unseen_velocity_decay_s, unseen_decay_after_s: the tracker's expected-velocity decay of
+            unseen tracks (``EkfConfig.unseen_velocity_decay_s``; 0 turns it off).  30 s is
+            ``1 / turn_rate_per_s``.
     """
 
     dwell_frames: int = 5
@@ -77,6 +95,12 @@ class HoldAllConfig:
     use_search: bool = True
     use_loiter: bool = True
     use_maneuver: bool = True
+    use_smooth_follow: bool = True
+    extend_hypotheses: bool = True
+    exhausted_eps: float = 0.1
+    unseen_velocity_decay_s: float = 30.0
+    unseen_decay_after_s: float = 1.0
+    follow_margin: float = 0.8
     maneuver_nis_gate: float = 16.27  # chi-square, 3 dof, 99.9%
 
     def __post_init__(self) -> None:
@@ -188,8 +212,16 @@ class SearchBelief:
         self.anchored |= rows
 
     def hypotheses(self, t_s: float) -> tuple[FloatArray, FloatArray]:
-        """Points (n, M, 2) and posterior weights (n, M) (prior x miss evidence), rows normalised."""
-        unseen = np.minimum(t_s - self.t0_s, self.cfg.max_unseen_s)
+        """Points (n, M, 2) and posterior weights (n, M) (prior x miss evidence), rows normalised.
+
+        With ``extend_hypotheses`` the points keep moving after ``max_unseen_s`` (only the turn
+        times stop there): a frozen hypothesis is a place the target has long left, and searching
+        it only burns the hypothesis' mass.  (Measured on seed 99, 30 runs, paired: east error
+        -3.3 +- 2.4 m, held within 20 m +1.7 +- 1.1 pp.)
+        """
+        unseen = t_s - self.t0_s
+        if not self.cfg.extend_hypotheses:
+            unseen = np.minimum(unseen, self.cfg.max_unseen_s)
         pts, self._prior = turn_hypotheses(self.p0_ne_m, self.v0_ne_mps, unseen, self.cfg.turn_angle_rad,
                                            self.cfg.hypothesis_step_s, self.cfg.turn_rate_per_s, self.n_times)
         return pts, self.posterior()
@@ -223,15 +255,40 @@ class DwellingManager:
         self.poi: FloatArray | None = None
         self.blind_until_s = -math.inf
 
-    def _is_pose_change(self, poi_ne_m: FloatArray, nav: NavState) -> NDArray[np.bool_]:
-        """Which ground points (C, 2) are a pose change away from the current pointing."""
+    def _reaim_angle(self, poi_ne_m: FloatArray, nav: NavState) -> FloatArray:
+        """The re-aim angle, seen from the UAV, from the current pointing to ground points (C, 2)."""
         pts = np.atleast_2d(poi_ne_m)
         if self.poi is None:
-            return np.ones(pts.shape[0], dtype=bool)
+            return np.full(pts.shape[0], np.inf)
         a = np.column_stack([pts - nav.p_ned_m[:2], np.full(pts.shape[0], -nav.p_ned_m[2])])
         b = self.poi - nav.p_ned_m
         c = (a @ b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b), 1e-12)
-        return np.arccos(np.clip(c, -1.0, 1.0)) > self.ctx.slew_threshold_rad
+        return np.arccos(np.clip(c, -1.0, 1.0))
+
+    def _is_pose_change(self, poi_ne_m: FloatArray, nav: NavState) -> NDArray[np.bool_]:
+        """Which ground points (C, 2) are a pose change away from the current pointing."""
+        return self._reaim_angle(poi_ne_m, nav) > self.ctx.slew_threshold_rad
+
+    _APPROACH_STEPS = np.array([1.0, 0.8, 0.6, 0.45, 0.3, 0.2, 0.1])
+
+    def _approach(self, target_ned_m: FloatArray, nav: NavState) -> FloatArray:
+        """Re-centre on a target in view without a pose change: the largest step toward it that is free.
+
+        A detected target lies inside the current footprint, up to half a FOV (15 deg) from its
+        centre, while a re-aim of more than a quarter FOV (7.5 deg) costs the 2 s pose change.
+        Jumping to the new estimate after a detection, or after the maneuver gate moves it, would
+        blind the camera just as it found its target; instead the pointing moves toward the
+        estimate by the largest of a few fractions of the way whose re-aim angle stays within
+        ``follow_margin`` of the threshold (a few frames to centre it).  Following, not a sweep:
+        the point stays on the way to a target that is being seen.
+        """
+        if self.poi is None or not self.cfg.use_smooth_follow:
+            return target_ned_m
+        cand = self.poi[None, :2] + self._APPROACH_STEPS[:, None] * (target_ned_m[None, :2] - self.poi[None, :2])
+        ok = self._reaim_angle(cand, nav) <= self.cfg.follow_margin * self.ctx.slew_threshold_rad
+        if not ok.any():
+            return target_ned_m  # too far for small steps: a pose change
+        return ground_point(cand[int(np.argmax(ok))])
 
     def _coverage(self, cand_ne_m: FloatArray, spread: FloatArray, wts: FloatArray, nav: NavState) -> FloatArray:
         """Probability mass of every target inside each candidate pose's FOV, shape (C, n)."""
@@ -298,9 +355,21 @@ class DwellingManager:
 
     def _choose_focus(self, tracks: TrackArrays, nav: NavState, t_s: float, pts: FloatArray,
                       wts: FloatArray) -> None:
+        """The next focus by :func:`look_value`, discounting targets whose search is exhausted.
+
+        The posterior weights are renormalised, so a target whose every hypothesis has been
+        searched in vain still looks like a fine place to look; but the miss evidence says the
+        target is not where the hypotheses are.  With a prior ``eps`` that the target is outside
+        them, the probability that it is inside is ``mass / (mass + eps)`` (``mass``: the prior
+        mass the misses left); each target's coverage is scaled by it, so the camera does not
+        slew, again and again, to a target it cannot find.  Departs from the paper (no search).
+        """
         var = self._variances(tracks, pts, wts)
         means = (wts[:, :, None] * pts).sum(axis=1)  # each target's own best pose
         cov = self._coverage(means, sigma_spread(pts, tracks.P_ne), wts, nav)  # (n, n)
+        if self.cfg.use_search and self.cfg.exhausted_eps > 0.0 and self.belief is not None:
+            mass = self.belief.mass
+            cov = cov * (mass / (mass + self.cfg.exhausted_eps))[None, :]
         slewing = self._is_pose_change(means, nav) if self.cfg.use_slew_cost else np.zeros(tracks.n, bool)
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
         self.focus = int(np.argmax(look_value(var, cov, slewing, self.ctx.slew_time_s, dwell_s)))
@@ -313,7 +382,8 @@ class DwellingManager:
         row = self.focus
         seen_recently = tracks.last_seen_s[row] >= tracks.t_s - 2 * self.ctx.frame_period_s
         if seen_recently or not self.cfg.use_search:
-            return ground_point(tracks.x[row, :2])  # follow the estimate (small re-aims are free)
+            # follow the estimate (small re-aims are free)
+            return self._approach(ground_point(tracks.x[row, :2]), nav)
         # candidates: the focus's most probable hypotheses and their mean, scored by the share of
         # the focus's probability mass each would hold
         order = np.argsort(-wts[row])[:max_candidates]
@@ -373,7 +443,7 @@ class LoiterPlanner:
         return ground_point(best)
 
 
-def _make(name: str, **switches: bool):  # type: ignore[no-untyped-def]
+def _make(name: str, **switches: float):  # type: ignore[no-untyped-def]
     def factory(ctx: PlanningContext) -> Policy:
         cfg = HoldAllConfig(**switches)
         planner = LoiterPlanner(ctx) if cfg.use_loiter else FlyToPoiPlanner(ctx)
@@ -382,6 +452,9 @@ def _make(name: str, **switches: bool):  # type: ignore[no-untyped-def]
             tracker["maneuver_nis_gate"] = cfg.maneuver_nis_gate
             if ctx.area_half_width_m is not None:
                 tracker["area_half_width_m"] = ctx.area_half_width_m
+            if cfg.unseen_velocity_decay_s > 0.0:
+                tracker["unseen_velocity_decay_s"] = cfg.unseen_velocity_decay_s
+                tracker["unseen_decay_after_s"] = cfg.unseen_decay_after_s
         return Policy(name, DwellingManager(ctx, cfg), planner, tracker)
 
     return factory
