@@ -20,10 +20,10 @@ switched off for the ablation (``holdall-no-<piece>``):
   prediction and two lines of turn hypotheses.  Frames in which a hypothesis lay inside a usable
   FOV without a detection lower its weight (negative information), so the camera goes to where
   the target still may be.  Departs from the paper, whose EKF prediction alone says where to look.
-* **loiter** (:class:`LoiterPlanner`): the UAV flies toward an uncertainty-weighted centre of the
-  targets, pulled toward the focus only when the focus is out of sensor range, so that every
-  target stays within reach of the gimbal.  Departs from Eqs. (19)-(23), which fly toward one
-  target and leave the others behind.
+* **loiter** (:class:`LoiterPlanner`): the UAV flies to the point that keeps every estimated
+  target within reach of the camera (the most uncertain ones weigh most), so that every target
+  stays within reach of the gimbal.  Departs from Eqs. (19)-(23), which fly toward one target and
+  leave the others behind.
 
 The tracker is the paper's EKF with three options the policy sets (``Policy.tracker_options``,
 all off for the literal methods): the maneuver NIS gate, the edge reflection of the prediction,
@@ -401,7 +401,8 @@ class LoiterPlanner:
     """Fly to the point from which every target stays within reach of the camera.
 
     The goal minimises ``sum_i w_i max(0, d_i - r_reach)^2 + eps d_i^2`` over a grid spanning the
-    targets' hypothesis-weighted positions, where ``d_i`` is the horizontal distance to target i,
+    targets' estimated positions (then a finer grid around the best), where ``d_i`` is the
+    horizontal distance to target i,
     ``r_reach`` is the ground distance at which the slant range is ``reach_fraction`` of the
     camera range, and ``w_i`` grows with the target's uncertainty.  The UAV then circles over the
     goal.  Departs from Eqs. (19)-(23), which fly toward one target and leave the others behind.
