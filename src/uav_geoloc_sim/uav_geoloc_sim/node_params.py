@@ -35,6 +35,8 @@ def ekf_parameters(s: Scenario, tracker_options: Mapping[str, float] | None = No
         "ekf.maneuver_nis_gate": off if c.maneuver_nis_gate is None else float(c.maneuver_nis_gate),
         "ekf.maneuver_velocity_sigma_mps": float(c.maneuver_velocity_sigma_mps),
         "ekf.area_half_width_m": off if c.area_half_width_m is None else float(c.area_half_width_m),
+        "ekf.unseen_velocity_decay_s": off if c.unseen_velocity_decay_s is None else float(c.unseen_velocity_decay_s),
+        "ekf.unseen_decay_after_s": float(c.unseen_decay_after_s),
         "ekf.q_velocity": float(c.q_velocity),
         "ekf.q_range": float(c.q_range),
         "ekf.gps_sigma_ned_m": [float(v) for v in c.gps_sigma_ned_m],

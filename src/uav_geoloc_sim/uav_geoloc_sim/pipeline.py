@@ -148,11 +148,11 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
     detected = np.zeros(n, dtype=bool)
     t0 = time.perf_counter()
     for k in range(n_frames):
-        t = k * dt
         if k > 0:
             truth_uav = world.uav.truth()
             targets = world.targets.truth()
             nav = world.navigation.sample(truth_uav)
+        t = truth_uav.t_s  # k Ts on the nanosecond grid, as a node reads it from a stamp
         dets, gimbal = sensor.observe(truth_uav, targets)
         bank.predict_to(t, nav)
         bank.update(dets, nav, gimbal)

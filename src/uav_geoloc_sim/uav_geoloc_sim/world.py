@@ -20,6 +20,17 @@ GRAVITY_MPS2 = 9.81
 FloatArray = NDArray[np.float64]
 
 
+def advance_time_s(t_s: float, dt_s: float) -> float:
+    """``t + dt`` on the nanosecond grid of ROS time stamps.
+
+    Simulation time is kept as the float nearest to a whole number of nanoseconds, the value a
+    node gets back from a stamp: ``0.1 + 0.2`` is ``0.30000000000000004`` in floating point, a
+    stamp says ``0.3``.  So the in-process pipeline and the node graph compare the same times
+    (a threshold such as "unseen for more than 1 s" then flips on the same frame in both).
+    """
+    return round((t_s + dt_s) * 1e9) / 1e9
+
+
 class TargetField:
     """Piecewise-linear ground targets, batched over targets.
 
@@ -52,7 +63,7 @@ class TargetField:
     def step(self, dt_s: float) -> None:
         """Advance every target by ``dt_s`` (straight lines; turns and edge reflections after)."""
         self.p_ne_m = self.p_ne_m + dt_s * self.v_ne_mps
-        self.t_s += dt_s
+        self.t_s = advance_time_s(self.t_s, dt_s)
         turning = self.next_turn_s <= self.t_s + 1e-9
         if turning.any():
             k = int(turning.sum())
@@ -131,7 +142,7 @@ class UavKinematics:
             phi += h * k_phi * (phi_c - phi)
         psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
         self.state = UavState(pn, pe, s.p_d_m, psi, phi)
-        self.t_s += dt_s
+        self.t_s = advance_time_s(self.t_s, dt_s)
 
 
 class NavigationSource:

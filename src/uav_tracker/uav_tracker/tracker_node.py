@@ -2,9 +2,10 @@
 
 Subscribes ``/world/cues`` and ``/<uav>/camera/camera_info`` (latched), ``/<uav>/nav``,
 ``/<uav>/gimbal/joint_states`` and ``/<uav>/camera/detections``; publishes ``/<uav>/tracks``
-(one cloud per frame, stamped like the frame) and, every ``markers_every_n`` frames,
-``/<uav>/markers`` (2-sigma covariance ellipses of the tracks, the camera's ground footprint and
-the last 120 samples of the navigation path, sampled at the marker rate).
+(one cloud per frame, stamped like the frame) and, every ``markers_every_n`` frames while it
+has a subscriber, ``/<uav>/markers`` (2-sigma covariance ellipses of the tracks, the camera's
+ground footprint and the last 120 samples of the navigation path, sampled at the marker rate
+whether or not anyone listens).
 
 Per frame k (nav, joint_states and detections all stamped k, matched by stamp in any arrival
 order): at the first frame the bank starts from the cues with ``P0`` matching them and ``L``
@@ -83,6 +84,12 @@ def declare_ekf_config(node: Node, default: EkfConfig = DEFAULT_EKF) -> EkfConfi
         area_half_width_m=_optional(ns.declare_float(
             node, "ekf.area_half_width_m", _or_off(default.area_half_width_m),
             "half width of the known square the targets stay in (predictions turn back); -1: off", -1.0)),
+        unseen_velocity_decay_s=_optional(ns.declare_float(
+            node, "ekf.unseen_velocity_decay_s", _or_off(default.unseen_velocity_decay_s),
+            "time constant of the expected-velocity decay of unseen tracks, s; -1: off", -1.0)),
+        unseen_decay_after_s=ns.declare_float(
+            node, "ekf.unseen_decay_after_s", default.unseen_decay_after_s,
+            "how long a track is unseen before its velocity decays, s", 0.0),
     )
 
 
@@ -210,8 +217,10 @@ class TrackerNode(Node):
             if self.markers_every_n and (self.frames - 1) % self.markers_every_n == 0:
                 # the path is sampled at the marker rate: a few hundred points cost ~1 ms to build
                 self._path.append((float(nav.p_ned_m[1]), float(nav.p_ned_m[0]), float(-nav.p_ned_m[2])))
-                fov = fov_footprint_ne(nav, f["joint_states"], cam)
-                self.pub_markers.publish(track_markers(tracks, self._path, self.uav, fov))
+                # built only when someone listens (RViz, Foxglove, a recorder): ~3 ms a time
+                if self.pub_markers.get_subscription_count() > 0:
+                    fov = fov_footprint_ne(nav, f["joint_states"], cam)
+                    self.pub_markers.publish(track_markers(tracks, self._path, self.uav, fov))
 
     def destroy_node(self) -> None:
         if self.drops.total:
