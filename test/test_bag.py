@@ -276,6 +276,45 @@ def test_stamp_from_cdr_unstamped_types() -> None:
     assert bagmod.stamp_ns_from_cdr("sensor_msgs/msg/PointCloud2", b"\x00\x07\x00\x00" + bytes(20)) is None
 
 
+def _tracks_for_decode(n: int) -> TrackArrays:
+    rng = np.random.default_rng(40 + n)
+    A = rng.normal(size=(n, 5, 5))
+    seen = rng.uniform(0.0, 9.0, n)
+    seen[:1] = -np.inf
+    return TrackArrays(9.5, np.arange(n), rng.normal(size=(n, 5)) * 100, A @ A.transpose(0, 2, 1), seen)
+
+
+@pytest.mark.parametrize("n", [0, 1, 5])
+def test_decode_tracks_exact_from_cdr(n: int) -> None:
+    """The ROS-free decoder reads the tracks cloud (``cov``: one float64 field, count 25) exactly."""
+    tr = _tracks_for_decode(n)
+    msg = bagmod.deserialize(serialize_message(cv.tracks_to_msg(tr)), "sensor_msgs/msg/PointCloud2")
+    assert [(f.name, int(f.count)) for f in msg.fields][-1] == ("cov", 25)
+    back = bagmod.decode_tracks(msg)
+    assert back.t_s == tr.t_s and np.array_equal(back.ids, tr.ids)
+    assert np.array_equal(back.x, tr.x) and np.array_equal(back.P, tr.P)
+    assert np.array_equal(back.last_seen_s, tr.last_seen_s)
+
+
+def test_decode_tracks_reads_the_legacy_named_covariance() -> None:
+    """Bags recorded before ``cov`` was one field carry 25 fields ``cov_<row>_<col>``."""
+    tr = _tracks_for_decode(4)
+    pts = cv.cloud_to_points(cv.tracks_to_msg(tr), cv.TRACK_FIELDS, allow_nonfinite=("last_seen",))
+    state = ("x", "y", "vx", "vy", "range")
+    legacy = tuple(f for f in cv.TRACK_FIELDS if f[0] != "cov") + tuple(
+        (f"cov_{a}_{b}", "f8") for a in state for b in state)
+    old = np.empty(len(pts), cv.cloud_layout(legacy).dtype)
+    for name in pts.dtype.names or ():
+        if name != "cov":
+            old[name] = pts[name]
+    for i, (a, b) in enumerate((a, b) for a in state for b in state):
+        old[f"cov_{a}_{b}"] = pts["cov"][:, i]
+    cloud = cv.points_to_cloud(old, t_s=tr.t_s, frame_id="map", allow_nonfinite=("last_seen",))
+    msg = bagmod.deserialize(serialize_message(cloud), "sensor_msgs/msg/PointCloud2")
+    back = bagmod.decode_tracks(msg)
+    assert np.array_equal(back.x, tr.x) and np.array_equal(back.P, tr.P)
+
+
 def test_bag_writer_logs_at_the_carried_stamp(recorded: tuple[Path, list], history: History,
                                               tmp_path: Path) -> None:
     path, msgs = recorded

@@ -166,7 +166,9 @@ def _renamed(msg: PointCloud2, index: int, **changes) -> list[PointField]:
         (lambda m: _mutate(m, fields=_renamed(m, 2, datatype=PointField.FLOAT32)), "fields.*'y'"),
         (lambda m: _mutate(m, fields=_renamed(m, 3, offset=21)), "fields.*'z'"),
         (lambda m: _mutate(m, fields=_renamed(m, 0, count=2)), "fields.*'id'"),
-        (lambda m: _mutate(m, fields=list(m.fields)[:-1]), "fields.*cov_range_range"),
+        (lambda m: _mutate(m, fields=list(m.fields)[:-1]), "fields.*'cov'"),
+        (lambda m: _mutate(m, fields=_renamed(m, 8, count=24)), "fields.*'cov'"),
+        (lambda m: _mutate(m, fields=_renamed(m, 8, name="cov_x_x", count=1)), "fields.*'cov'"),
         (
             lambda m: _mutate(
                 m,
@@ -193,22 +195,27 @@ def test_malformed_cloud_rejected(make, match: str) -> None:
         cv.cloud_to_points(bad, cv.TRACK_FIELDS)
 
 
-def _poke_f8(msg: PointCloud2, point: int, field: str, value: float) -> PointCloud2:
+def _poke_f8(msg: PointCloud2, point: int, field: str, value: float, entry: int = 0) -> PointCloud2:
     msg = _cdr(msg)
     layout = cv.cloud_layout(cv.TRACK_FIELDS)
     raw = bytearray(msg.data)
-    off = point * layout.point_step + layout.offset(field)
+    off = point * layout.point_step + layout.offset(field) + 8 * entry
     raw[off : off + 8] = np.float64(value).tobytes()
     msg.data = array.array("B", bytes(raw))
     return msg
 
 
-@pytest.mark.parametrize("field", ["x", "vy", "range", "cov_x_vy", "z"])
+@pytest.mark.parametrize(
+    ("field", "entry", "label"),
+    [("x", 0, "x"), ("vy", 0, "vy"), ("range", 0, "range"), ("z", 0, "z"),
+     ("cov", 3, "cov[x, vy]"), ("cov", 24, "cov[range, range]")],
+)
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
-def test_non_finite_in_cloud_rejected(field: str, value: float) -> None:
-    bad = _poke_f8(_track_cloud(), 1, field, value)
-    with pytest.raises(MalformedMessageError, match="non-finite"):
+def test_non_finite_in_cloud_rejected(field: str, entry: int, label: str, value: float) -> None:
+    bad = _poke_f8(_track_cloud(), 1, field, value, entry)
+    with pytest.raises(MalformedMessageError, match="non-finite") as info:
         cv.tracks_from_msg(bad)
+    assert f"'{label}'" in str(info.value)
     with pytest.raises(MalformedMessageError, match=f"'{field}'"):
         cv.cloud_to_points(bad, cv.TRACK_FIELDS, allow_nonfinite=("last_seen",))
 
@@ -250,6 +257,25 @@ def test_non_strict_reads_padding_and_extra_fields() -> None:
     assert back["id"].tolist() == [5, 6, 7]
 
 
+def test_cloud_field_with_count_round_trips() -> None:
+    """A ``(name, code, count)`` field is a numpy sub-array and one PointField with that count."""
+    fields = (("id", "i4"), ("a", "f4", 3), ("b", "f8"))
+    layout = cv.cloud_layout(fields)
+    assert layout.point_step == 4 + 12 + 8 and layout.signature[1] == ("a", 4, PointField.FLOAT32, 3)
+    assert cv.fields_of(layout.dtype) == fields
+    pts = np.zeros(4, layout.dtype)
+    pts["id"], pts["a"], pts["b"] = np.arange(4), np.arange(12).reshape(4, 3), np.linspace(0, 1, 4)
+    msg = cv.points_to_cloud(pts, t_s=0.0, frame_id="map")
+    for m in (msg, _cdr(msg)):
+        assert cv.cloud_to_points(m, fields).tobytes() == pts.tobytes()
+        assert cv.cloud_to_points(m, fields, strict=False).tobytes() == pts.tobytes()
+    with pytest.raises(MalformedMessageError, match="count 3"):
+        cv.cloud_to_points(_mutate(msg, fields=_renamed(msg, 1, count=2)), fields, strict=False)
+    pts["a"][2, 1] = np.nan
+    with pytest.raises(MalformedMessageError, match=r"'a'.*index \(2, 1\)"):
+        cv.points_to_cloud(pts, t_s=0.0, frame_id="map")
+
+
 def test_big_endian_cloud_is_read() -> None:
     pts = _mixed_points(np.random.default_rng(16), 6)
     big = pts.astype(cv.cloud_layout(_FIELDS_MIXED, big_endian=True).dtype)
@@ -264,11 +290,14 @@ def test_big_endian_cloud_is_read() -> None:
 
 
 def test_track_fields_layout() -> None:
-    names = [name for name, _ in cv.TRACK_FIELDS]
-    assert names[:8] == ["id", "x", "y", "z", "vx", "vy", "range", "last_seen"]
-    assert names[8] == "cov_x_x" and names[9] == "cov_x_y" and names[-1] == "cov_range_range"
-    assert len(names) == 33
-    assert cv.cloud_layout(cv.TRACK_FIELDS).point_step == 260
+    names = [f[0] for f in cv.TRACK_FIELDS]
+    assert names == ["id", "x", "y", "z", "vx", "vy", "range", "last_seen", "cov"]
+    layout = cv.cloud_layout(cv.TRACK_FIELDS)
+    assert layout.point_step == 260 and layout.offset("cov") == 60
+    msg = cv.tracks_to_msg(_tracks(np.random.default_rng(19), 2))
+    got = [(f.name, f.offset, f.datatype, f.count) for f in _cdr(msg).fields]
+    assert got[-1] == ("cov", 60, PointField.FLOAT64, 25)
+    assert all(c == 1 for *_, c in got[:-1]) and msg.point_step == 260
 
 
 @pytest.mark.parametrize("n", [0, 1, 5, 1000])
@@ -304,14 +333,9 @@ def test_tracks_enu_values() -> None:
         120.0,
         0.5,
     )
-    assert (p["cov_x_x"], p["cov_y_y"], p["cov_vx_vx"], p["cov_vy_vy"], p["cov_range_range"]) == (
-        4.0,
-        1.0,
-        16.0,
-        9.0,
-        25.0,
-    )
-    assert p["cov_y_vy"] == 0.5 and p["cov_vy_y"] == 0.5 and p["cov_x_vx"] == 0.0
+    cov = p["cov"].reshape(5, 5)  # [x, y, vx, vy, range], row major
+    assert tuple(np.diag(cov)) == (4.0, 1.0, 16.0, 9.0, 25.0)
+    assert cov[1, 3] == 0.5 and cov[3, 1] == 0.5 and cov[0, 2] == 0.0
 
 
 @pytest.mark.parametrize(

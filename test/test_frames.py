@@ -253,3 +253,18 @@ def test_frame_change_is_an_involution() -> None:
 def test_yaw_conversion(yaw_ned: float, yaw_enu: float) -> None:
     assert frames.yaw_ned_to_enu(yaw_ned) == pytest.approx(yaw_enu, abs=1e-15)
     assert frames.wrap_pi(frames.yaw_enu_to_ned(yaw_enu) - yaw_ned) == pytest.approx(0.0, abs=1e-15)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_scalar_attitude_functions_match_the_array_ones(seed: int) -> None:
+    """The float fast paths agree with the numpy functions to an ulp or so (1e-15)."""
+    rng = np.random.default_rng(300 + seed)
+    for _ in range(200):
+        roll, pitch, yaw = rng.uniform(-np.pi, np.pi), rng.uniform(-1.5, 1.5), rng.uniform(-np.pi, np.pi)
+        q = frames.euler_ned_to_quat_enu_scalar(roll, pitch, yaw)
+        assert all(type(c) is float for c in q) and q[3] >= 0.0
+        np.testing.assert_allclose(q, frames.euler_ned_to_quat_enu(roll, pitch, yaw), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(frames.quat_enu_to_euler_ned_scalar(*q),
+                                   np.array(frames.quat_enu_to_euler_ned(np.array(q))), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(frames.quat_to_rotation_scalar(*q), frames.quat_to_rotation(np.array(q)),
+                                   rtol=0, atol=1e-15)

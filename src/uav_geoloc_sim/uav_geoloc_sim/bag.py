@@ -424,7 +424,10 @@ def custom_data(path: str | Path) -> dict[str, str]:
 POINTFIELD_CODES: dict[int, str] = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
 _ENU_STATE = ("x", "y", "vx", "vy", "range")
-_TRACK_COV = tuple(f"cov_{a}_{b}" for a in _ENU_STATE for b in _ENU_STATE)
+#: The covariance of a tracks cloud: one float64 field ``cov`` with count 25 (row major over
+#: ``_ENU_STATE``); bags recorded before it was one field have 25 named ``cov_<row>_<col>``.
+_TRACK_COV = "cov"
+_TRACK_COV_LEGACY = tuple(f"cov_{a}_{b}" for a in _ENU_STATE for b in _ENU_STATE)
 
 
 def stamp_ns(header: Any) -> int:
@@ -437,10 +440,11 @@ def cloud_to_array(msg: Any) -> np.ndarray:
     """A PointCloud2 -> a packed little-endian numpy structured array, by its own field list.
 
     Reads any layout (offsets, padding, byte order) with ``np.frombuffer`` at the fields'
-    offsets and returns a copy with the fields packed in the order of ``msg.fields``.
+    offsets and returns a copy with the fields packed in the order of ``msg.fields``; a field
+    with ``count = c > 1`` becomes a sub-array field of shape ``(c,)``.
 
     Raises:
-        BagError: on an unknown datatype, a field with ``count != 1``, a field beyond
+        BagError: on an unknown datatype, a field with ``count < 1``, a field beyond
             ``point_step``, padded rows or too little data.
     """
     n = int(msg.height) * int(msg.width)
@@ -449,15 +453,16 @@ def cloud_to_array(msg: Any) -> np.ndarray:
     names, formats, offsets = [], [], []
     for f in msg.fields:
         code = POINTFIELD_CODES.get(int(f.datatype))
-        if code is None or int(f.count) != 1:
+        count = int(f.count)
+        if code is None or count < 1:
             raise BagError(f"PointCloud2 field {f.name!r}: datatype {f.datatype} count {f.count} "
-                           "not supported (scalar fields of the 8 PointField types only)")
-        if int(f.offset) + np.dtype(code).itemsize > step:
+                           "not supported (the 8 PointField types, count >= 1)")
+        if int(f.offset) + np.dtype(code).itemsize * count > step:
             raise BagError(f"PointCloud2 field {f.name!r}: offset {f.offset} beyond point_step {step}")
         names.append(str(f.name))
-        formats.append(np.dtype(order + code))
+        formats.append(np.dtype(order + code) if count == 1 else np.dtype((order + code, (count,))))
         offsets.append(int(f.offset))
-    packed = np.dtype([(nm, np.dtype("<" + fmt.str[1:])) for nm, fmt in zip(names, formats)])
+    packed = np.dtype([(nm, _little_endian(fmt)) for nm, fmt in zip(names, formats)])
     if n == 0:
         return np.empty(0, packed)
     if int(msg.row_step) != step * int(msg.width):
@@ -474,6 +479,13 @@ def cloud_to_array(msg: Any) -> np.ndarray:
     return out
 
 
+def _little_endian(dt: np.dtype) -> np.dtype:
+    if dt.subdtype is None:
+        return np.dtype("<" + dt.str[1:])
+    base, shape = dt.subdtype
+    return np.dtype(("<" + base.str[1:], shape))
+
+
 def _columns(points: np.ndarray, names: Iterable[str], what: str) -> FloatArray:
     missing = [nm for nm in names if points.dtype.names is None or nm not in points.dtype.names]
     if missing:
@@ -488,7 +500,14 @@ def decode_tracks(msg: Any) -> TrackArrays:
     n = len(pts)
     ids = pts["id"].astype(np.int64) if n else np.empty(0, np.int64)
     x_enu = _columns(pts, _ENU_STATE, "tracks")
-    cov = _columns(pts, _TRACK_COV, "tracks").reshape(n, 5, 5)
+    fields = pts.dtype.fields or {}
+    if _TRACK_COV in fields:
+        if fields[_TRACK_COV][0].shape != (25,):
+            raise BagError(f"tracks: PointCloud2 field 'cov' has shape {fields[_TRACK_COV][0].shape}, "
+                           "expected count 25")
+        cov = pts[_TRACK_COV].astype(np.float64).reshape(n, 5, 5)
+    else:  # a bag recorded with the 25 named fields
+        cov = _columns(pts, _TRACK_COV_LEGACY, "tracks").reshape(n, 5, 5)
     last_seen = pts["last_seen"].astype(np.float64) if n else np.empty(0)
     return TrackArrays(t_s=stamp_ns(msg.header) / _NS_PER_S, ids=ids,
                        x=frames.target_state_enu_to_ned(x_enu) if n else np.empty((0, 5)),

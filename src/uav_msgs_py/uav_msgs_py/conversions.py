@@ -14,14 +14,17 @@ Message layouts (the contract; the node writers and any foreign node depend on t
   lockstep stamps with :func:`stamp_ns` (integers), never with float equality.
 * **PointCloud2** (generic, :func:`points_to_cloud` / :func:`cloud_to_points`): ``height = 1``,
   ``width = n``, little endian, fields packed in the listed order with no padding
-  (``point_step`` = sum of field sizes), ``is_dense = True``; the data is the numpy structured
-  array's bytes, so the round trip is exact.  An empty list is a cloud with ``width = 0``
+  (``point_step`` = sum of field sizes; a field with ``count = c`` is ``c`` consecutive values,
+  a numpy sub-array field of shape ``(c,)``), ``is_dense = True``; the data is the numpy
+  structured array's bytes, so the round trip is exact.  An empty list is a cloud with ``width = 0``
   that still carries its fields.
 * **tracks** (``/<uav>/tracks``, frame ``map``, stamp ``t_s``): :data:`TRACK_FIELDS` =
-  ``id`` (int32), then float64 ``x, y, z, vx, vy, range, last_seen`` and the 25 entries of the
-  full 5x5 covariance in the ENU order ``[x, y, vx, vy, range]``, row major, named
-  ``cov_<row>_<col>`` (``cov_x_x, cov_x_y, ..., cov_range_range``): 33 fields, point_step
-  260 bytes.  ``x = x_e``, ``y = x_n``, ``z = 0`` (flat ground), ``vx = v_e``, ``vy = v_n``,
+  ``id`` (int32), then float64 ``x, y, z, vx, vy, range, last_seen`` and ``cov``, one float64
+  field with ``count = 25`` (offset 60): the full 5x5 covariance in the ENU order
+  ``[x, y, vx, vy, range]``, row major (``cov[0] = P_xx, cov[1] = P_xy, ..., cov[24] =
+  P_range_range``): 9 fields, point_step 260 bytes (one field rather than 25 named ones: a
+  subscriber builds a ``PointField`` object per field of every message it receives).
+  ``x = x_e``, ``y = x_n``, ``z = 0`` (flat ground), ``vx = v_e``, ``vy = v_n``,
   ``range = L`` (Eq. (10)), ``last_seen`` in seconds (``-inf`` when never measured; the only
   field allowed to be non-finite, and only ``-inf``).  All 25 entries rather than the 15 of
   the upper triangle: the round trip is then bit exact for any matrix the filter holds, even
@@ -88,8 +91,10 @@ from uav_msgs_py.topics import GIMBAL_AZIMUTH_JOINT, GIMBAL_ELEVATION_JOINT, MAP
 
 FloatArray = NDArray[np.float64]
 
-#: A PointCloud2 field list: ``(name, numpy type code)`` pairs, e.g. ``(('id', 'i4'), ('x', 'f8'))``.
-Fields = tuple[tuple[str, str], ...]
+#: A PointCloud2 field list: ``(name, numpy type code)`` pairs, e.g. ``(('id', 'i4'), ('x', 'f8'))``,
+#: or ``(name, code, count)`` triples for a field of ``count`` consecutive values (PointField
+#: ``count``), e.g. ``('cov', 'f8', 25)``; a pair has count 1.
+Fields = tuple[tuple[str, str] | tuple[str, str, int], ...]
 
 # ============================================================================================
 # Time
@@ -225,6 +230,30 @@ def _scalar(name: str, value: float) -> float:
     return v
 
 
+def _vec3(name: str, value: ArrayLike) -> tuple[float, float, float]:
+    """A finite 3-vector as three floats: :func:`_float_array` without numpy on the good path
+    (a float64 array of shape (3,), or a list/tuple of 3 numbers); errors exactly as it."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (3,):
+        a, b, c = value.tolist()
+    elif type(value) in (list, tuple) and len(value) == 3:  # type: ignore[arg-type]
+        try:
+            a, b, c = (float(v) for v in value)  # type: ignore[union-attr]
+        except (TypeError, ValueError):
+            a = b = c = math.nan
+    else:
+        a, b, c = _float_array(name, value, (3,)).tolist()
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        _float_array(name, value, (3,))  # raises, naming the shape or the first bad index
+        raise MalformedMessageError(f"{name}: non-finite value in {value!r}")  # pragma: no cover
+    return a, b, c
+
+
+def _finite_fields(name: str, a: float, b: float, c: float) -> None:
+    """Raise (as :func:`_float_array` would) unless the three message fields are finite."""
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        _float_array(name, [a, b, c], (3,))
+
+
 # ============================================================================================
 # PointCloud2 <-> numpy structured arrays
 # ============================================================================================
@@ -270,48 +299,70 @@ class CloudLayout:
         return int(fields[name][1])
 
 
+def _field_count(field: tuple[str, str] | tuple[str, str, int]) -> int:
+    return int(field[2]) if len(field) > 2 else 1  # type: ignore[misc]
+
+
 @lru_cache(maxsize=None)
 def cloud_layout(fields: Fields, big_endian: bool = False) -> CloudLayout:
     """The packed PointCloud2 layout of a field list, cached.
 
     Args:
-        fields: ``(name, code)`` pairs, code one of ``i1 u1 i2 u2 i4 u4 f4 f8``.
+        fields: ``(name, code)`` pairs or ``(name, code, count)`` triples, code one of
+            ``i1 u1 i2 u2 i4 u4 f4 f8``; a field with ``count > 1`` is that many consecutive
+            values (a numpy sub-array field of shape ``(count,)``).
         big_endian: byte order of the data (readers only; writers use little endian).
 
     Raises:
-        ValueError: on an unknown type code, a duplicate or empty name.
+        ValueError: on an unknown type code, a duplicate or empty name, a count < 1.
     """
-    names = [n for n, _ in fields]
+    names = [f[0] for f in fields]
     if len(set(names)) != len(names) or not all(names):
         raise ValueError(f"field names must be unique and non-empty: {names}")
     order = ">" if big_endian else "<"
     offsets, formats, signature, point_fields = [], [], [], []
     offset = 0
-    for name, code in fields:
+    for field in fields:
+        name, code, count = field[0], field[1], _field_count(field)
         if code not in _DATATYPE:
             raise ValueError(
                 f"field {name!r}: unsupported type code {code!r}; use one of {sorted(_DATATYPE)}"
             )
-        dt = np.dtype(order + code)
+        if count < 1:
+            raise ValueError(f"field {name!r}: count must be >= 1, got {count}")
+        dt = np.dtype(order + code) if count == 1 else np.dtype((order + code, (count,)))
         offsets.append(offset)
         formats.append(dt)
-        signature.append((name, offset, _DATATYPE[code], 1))
-        point_fields.append(PointField(name=name, offset=offset, datatype=_DATATYPE[code], count=1))
+        signature.append((name, offset, _DATATYPE[code], count))
+        point_fields.append(
+            PointField(name=name, offset=offset, datatype=_DATATYPE[code], count=count)
+        )
         offset += dt.itemsize
     dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": offset})
     return CloudLayout(tuple(fields), dtype, offset, tuple(point_fields), tuple(signature))
 
 
 def fields_of(dtype: np.dtype) -> Fields:
-    """The field list of a numpy structured dtype (in its field order)."""
+    """The field list of a numpy structured dtype (in its field order); a 1-D sub-array field
+    of shape ``(count,)`` becomes ``(name, code, count)``."""
     fields = dtype.fields
     if dtype.names is None or fields is None:
         raise ValueError(f"not a structured dtype: {dtype}")
-    return tuple((name, fields[name][0].str[1:]) for name in dtype.names)
+    out: list[tuple[str, str] | tuple[str, str, int]] = []
+    for name in dtype.names:
+        dt = fields[name][0]
+        if dt.subdtype is None:
+            out.append((name, dt.str[1:]))
+        else:
+            base, shape = dt.subdtype
+            if len(shape) != 1:
+                raise ValueError(f"field {name!r}: only 1-D sub-arrays map to a PointField count")
+            out.append((name, base.str[1:], int(shape[0])))
+    return tuple(out)
 
 
 def _float_field_names(layout: CloudLayout) -> list[str]:
-    return [name for name, code in layout.fields if code[0] == "f"]
+    return [f[0] for f in layout.fields if f[1][0] == "f"]
 
 
 def _check_points_finite(
@@ -411,11 +462,11 @@ def points_to_cloud(
         )
     layout = cloud_layout(fields if fields is not None else fields_of(points.dtype))
     if points.dtype != layout.dtype:
-        missing = [name for name, _ in layout.fields if name not in points.dtype.names]
+        missing = [f[0] for f in layout.fields if f[0] not in points.dtype.names]
         if missing:
             raise MalformedMessageError(f"points: missing field(s) {missing}")
         buf = np.empty(points.shape[0], layout.dtype)
-        for name, _ in layout.fields:
+        for name in layout.dtype.names or ():
             buf[name] = points[name]
         points = buf
     _check_points_finite(points, layout, allow_nonfinite)
@@ -451,16 +502,16 @@ def _check_cloud(msg: PointCloud2, fields: Fields, strict: bool) -> tuple[CloudL
             )
     else:
         by_name = {g[0]: g for g in got}
-        for name, _, datatype, _ in layout.signature:
+        for name, _, datatype, count in layout.signature:
             have = by_name.get(name)
             if have is None:
                 raise MalformedMessageError(f"PointCloud2 fields: missing field {name!r}")
-            if have[2] != datatype or have[3] != 1:
+            if have[2] != datatype or have[3] != count:
                 raise MalformedMessageError(
-                    f"PointCloud2 field {name!r}: expected datatype {datatype} count 1, "
+                    f"PointCloud2 field {name!r}: expected datatype {datatype} count {count}, "
                     f"got datatype {have[2]} count {have[3]}"
                 )
-            size = np.dtype(_CODE[datatype]).itemsize
+            size = np.dtype(_CODE[datatype]).itemsize * count
             if have[1] < 0 or have[1] + size > msg.point_step:
                 raise MalformedMessageError(
                     f"PointCloud2 field {name!r}: offset {have[1]} outside point_step {msg.point_step}"
@@ -474,12 +525,13 @@ def _check_cloud(msg: PointCloud2, fields: Fields, strict: bool) -> tuple[CloudL
             f"PointCloud2 data: expected row_step * height = {msg.row_step * msg.height} bytes, got {len(msg.data)}"
         )
     if not strict:
-        order = ">" if msg.is_bigendian else "<"
-        names = [name for name, _ in layout.fields]
+        names = [f[0] for f in layout.fields]
+        fields_by_name = layout.dtype.fields
+        assert fields_by_name is not None
         dtype = np.dtype(
             {
                 "names": names,
-                "formats": [np.dtype(order + code) for _, code in layout.fields],
+                "formats": [fields_by_name[name][0] for name in names],
                 "offsets": [by_name[name][1] for name in names],
                 "itemsize": int(msg.point_step),
             }
@@ -523,7 +575,7 @@ def cloud_to_points(
         points = raw.copy()
     else:
         points = np.empty(n, out_dtype)
-        for name, _ in fields:
+        for name in out_dtype.names or ():
             points[name] = raw[name]
     _check_points_finite(points, cloud_layout(fields), allow_nonfinite)
     return points
@@ -535,8 +587,8 @@ def cloud_to_points(
 
 _ENU_STATE_NAMES = ("x", "y", "vx", "vy", "range")
 
-#: ``/<uav>/tracks`` fields: id, position/velocity ENU, range L, last_seen, then the 5x5
-#: covariance over ``[x, y, vx, vy, range]`` row major (``cov_x_x``, ``cov_x_y``, ...).
+#: ``/<uav>/tracks`` fields: id, position/velocity ENU, range L, last_seen, then ``cov``: one
+#: float64 field with ``count = 25``, the 5x5 covariance over ``[x, y, vx, vy, range]`` row major.
 TRACK_FIELDS: Fields = (
     ("id", "i4"),
     ("x", "f8"),
@@ -546,10 +598,14 @@ TRACK_FIELDS: Fields = (
     ("vy", "f8"),
     ("range", "f8"),
     ("last_seen", "f8"),
-) + tuple((f"cov_{a}_{b}", "f8") for a in _ENU_STATE_NAMES for b in _ENU_STATE_NAMES)
+    ("cov", "f8", 25),
+)
 
-_TRACK_NFLOAT = len(TRACK_FIELDS) - 1  # 32 float64 after the int32 id
-_TRACK_FLOAT_NAMES = tuple(name for name, _ in TRACK_FIELDS[1:])
+_TRACK_NFLOAT = 7 + 25  # 32 float64 after the int32 id
+#: The name of each float column (the 25 of ``cov`` name their entry, ``cov[x, vy]``).
+_TRACK_FLOAT_NAMES = tuple(f[0] for f in TRACK_FIELDS[1:-1]) + tuple(
+    f"cov[{a}, {b}]" for a in _ENU_STATE_NAMES for b in _ENU_STATE_NAMES
+)
 _TRACK_LAYOUT = cloud_layout(TRACK_FIELDS)
 
 
@@ -772,6 +828,20 @@ def _sigmas(name: str, value: ArrayLike) -> FloatArray:
     return s
 
 
+def _sigmas3(name: str, value: ArrayLike) -> tuple[float, float, float]:
+    """:func:`_sigmas` as three floats (no numpy for a float, an int or a float64 (3,) array)."""
+    if type(value) is float or type(value) is int:
+        s = float(value)
+        if math.isfinite(s) and s >= 0.0:
+            return s, s, s
+    elif type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (3,):
+        a, b, c = value.tolist()
+        if math.isfinite(a + b + c) and a >= 0.0 and b >= 0.0 and c >= 0.0:
+            return a, b, c
+    a, b, c = _sigmas(name, value).tolist()
+    return a, b, c
+
+
 def nav_to_msg(
     nav: NavState,
     *,
@@ -798,37 +868,47 @@ def nav_to_msg(
     Raises:
         MalformedMessageError: on wrong shapes, non-finite values or negative sigmas.
     """
-    p = _float_array("nav.p_ned_m", nav.p_ned_m, (3,))
-    v = _float_array("nav.v_ned_mps", nav.v_ned_mps, (3,))
-    att = _float_array("nav.roll/pitch/yaw_rad", [nav.roll_rad, nav.pitch_rad, nav.yaw_rad], (3,))
-    sp = _sigmas("sigma_p_ned_m", sigma_p_ned_m)
-    sv = _sigmas("sigma_v_ned_mps", sigma_v_ned_mps)
-    sa = _sigmas("sigma_att_rad", sigma_att_rad)
+    # one pose: floats and the math module (numpy's per-call overhead dwarfs 3-vectors)
+    pn, pe, pd = _vec3("nav.p_ned_m", nav.p_ned_m)
+    vn, ve, vd = _vec3("nav.v_ned_mps", nav.v_ned_mps)
+    roll, pitch, yaw = _vec3("nav.roll/pitch/yaw_rad", [nav.roll_rad, nav.pitch_rad, nav.yaw_rad])
+    spn, spe, spd = _sigmas3("sigma_p_ned_m", sigma_p_ned_m)
+    svn, sve, svd = _sigmas3("sigma_v_ned_mps", sigma_v_ned_mps)
+    sar, sap, say = _sigmas3("sigma_att_rad", sigma_att_rad)
 
-    q = frames.euler_ned_to_quat_enu(att[0], att[1], att[2])
-    R_flu_to_enu = frames.quat_to_rotation(q)
-    p_enu = frames.ned_to_enu(p)
-    v_flu = R_flu_to_enu.T @ frames.ned_to_enu(v)
+    q = frames.euler_ned_to_quat_enu_scalar(roll, pitch, yaw)
+    R = frames.quat_to_rotation_scalar(*q)  # R_flu_to_enu
+    ex, ey, ez = ve, vn, -vd  # v_enu; the body velocity is R^T v_enu
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
 
     msg = Odometry()
-    msg.header = header(nav.t_s, frame_id)
+    hdr = msg.header
+    hdr.stamp.sec, hdr.stamp.nanosec = _sec_nanosec(nav.t_s)
+    hdr.frame_id = frame_id
     msg.child_frame_id = child_frame_id
     pose = msg.pose.pose
-    pose.position.x, pose.position.y, pose.position.z = (float(c) for c in p_enu)
+    pos = pose.position
+    pos.x, pos.y, pos.z = pe, pn, -pd
     o = pose.orientation
-    o.x, o.y, o.z, o.w = (float(c) for c in q)
+    o.x, o.y, o.z, o.w = q
     lin = msg.twist.twist.linear
-    lin.x, lin.y, lin.z = (float(c) for c in v_flu)
+    lin.x = r00 * ex + r10 * ey + r20 * ez
+    lin.y = r01 * ex + r11 * ey + r21 * ez
+    lin.z = r02 * ex + r12 * ey + r22 * ez
 
-    pose_cov = np.zeros((6, 6))
-    pose_cov[[0, 1, 2], [0, 1, 2]] = sp[[1, 0, 2]] ** 2  # [n, e, d] -> [x = e, y = n, z]
-    pose_cov[[3, 4, 5], [3, 4, 5]] = sa**2
-    msg.pose.covariance = pose_cov.reshape(36)
-    twist_cov = np.zeros((6, 6))
-    sv_enu = sv[[1, 0, 2]]
-    P_v_flu = R_flu_to_enu.T @ np.diag(sv_enu * sv_enu) @ R_flu_to_enu
-    twist_cov[:3, :3] = 0.5 * (P_v_flu + P_v_flu.T)
-    msg.twist.covariance = twist_cov.reshape(36)
+    # the covariances are zero-initialised numpy arrays of the message: fill them in place
+    if spn or spe or spd or sar or sap or say:
+        pc = msg.pose.covariance  # [n, e, d] -> [x = e, y = n, z], then roll, pitch, yaw
+        pc[0], pc[7], pc[14] = spe * spe, spn * spn, spd * spd
+        pc[21], pc[28], pc[35] = sar * sar, sap * sap, say * say
+    if svn or sve or svd:
+        # R^T diag(sigma_v_enu^2) R, symmetrised
+        s2 = (sve * sve, svn * svn, svd * svd)
+        P = [[sum(R[j][i] * s2[j] * R[j][k] for j in range(3)) for k in range(3)] for i in range(3)]
+        tc = msg.twist.covariance
+        for i in range(3):
+            for k in range(3):
+                tc[6 * i + k] = 0.5 * (P[i][k] + P[k][i])
     return msg
 
 
@@ -864,20 +944,34 @@ def nav_from_msg(
     _check_frame("odometry header.frame_id", msg.header.frame_id, expected_frame_id)
     _check_frame("odometry child_frame_id", msg.child_frame_id, expected_child_frame_id)
     t_s = time_from_msg(msg.header.stamp)
-    pos = msg.pose.pose.position
-    p_enu = _float_array("pose.pose.position", [pos.x, pos.y, pos.z], (3,))
-    q = _odometry_quat(msg)
+    pose = msg.pose.pose
+    pos = pose.position
+    px, py, pz = pos.x, pos.y, pos.z
+    _finite_fields("pose.pose.position", px, py, pz)
+    o = pose.orientation
+    qx, qy, qz, qw = o.x, o.y, o.z, o.w
+    if not (math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz) and math.isfinite(qw)):
+        _odometry_quat(msg)  # raises, naming the index
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if abs(norm - 1.0) > 1e-6:
+        raise MalformedMessageError(
+            f"pose.pose.orientation: quaternion norm must be 1, got {norm!r}"
+        )
     lin = msg.twist.twist.linear
-    v_flu = _float_array("twist.twist.linear", [lin.x, lin.y, lin.z], (3,))
-    roll, pitch, yaw = frames.quat_enu_to_euler_ned(q)
-    v_enu = frames.quat_to_rotation(q) @ v_flu
+    lx, ly, lz = lin.x, lin.y, lin.z
+    _finite_fields("twist.twist.linear", lx, ly, lz)
+    roll, pitch, yaw = frames.quat_enu_to_euler_ned_scalar(qx, qy, qz, qw)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = frames.quat_to_rotation_scalar(qx, qy, qz, qw)
+    ve = r00 * lx + r01 * ly + r02 * lz  # v_enu = R_flu_to_enu v_flu
+    vn = r10 * lx + r11 * ly + r12 * lz
+    vu = r20 * lx + r21 * ly + r22 * lz
     return NavState(
         t_s=t_s,
-        p_ned_m=frames.enu_to_ned(p_enu),
-        v_ned_mps=frames.enu_to_ned(v_enu),
-        roll_rad=float(roll),
-        pitch_rad=float(pitch),
-        yaw_rad=float(yaw),
+        p_ned_m=np.array([py, px, -pz]),
+        v_ned_mps=np.array([vn, ve, -vu]),
+        roll_rad=roll,
+        pitch_rad=pitch,
+        yaw_rad=yaw,
     )
 
 
@@ -984,9 +1078,13 @@ def point_to_msg(p_ned_m: ArrayLike, t_s: float, frame_id: str = MAP_FRAME) -> P
     Raises:
         MalformedMessageError: on a wrong shape or a non-finite value.
     """
-    p_enu = frames.ned_to_enu(_float_array("p_ned_m", p_ned_m, (3,)))
-    msg = PointStamped(header=header(t_s, frame_id))
-    msg.point.x, msg.point.y, msg.point.z = (float(c) for c in p_enu)
+    n, e, d = _vec3("p_ned_m", p_ned_m)
+    msg = PointStamped()
+    hdr = msg.header
+    hdr.stamp.sec, hdr.stamp.nanosec = _sec_nanosec(t_s)
+    hdr.frame_id = frame_id
+    pt = msg.point
+    pt.x, pt.y, pt.z = e, n, -d
     return msg
 
 
@@ -1000,8 +1098,9 @@ def point_from_msg(
     """
     _check_frame("point header.frame_id", msg.header.frame_id, expected_frame_id)
     pt = msg.point
-    p_enu = _float_array("point", [pt.x, pt.y, pt.z], (3,))
-    return time_from_msg(msg.header.stamp), frames.enu_to_ned(p_enu)
+    x, y, z = pt.x, pt.y, pt.z
+    _finite_fields("point", x, y, z)
+    return time_from_msg(msg.header.stamp), np.array([y, x, -z])
 
 
 # ============================================================================================

@@ -385,3 +385,53 @@ def quat_to_rotation(q_xyzw: ArrayLike) -> FloatArray:
     )
     # fmt: on
     return R.reshape(q.shape[:-1] + (3, 3))
+
+
+# --------------------------------------------------------------------------------------------
+# Attitude of one pose, with floats (the math module): the per-message fast path
+# --------------------------------------------------------------------------------------------
+# The same formulas as the array functions above, in the same order, for a single attitude:
+# numpy's per-call overhead on 4-element arrays is ~100x the arithmetic.  The results agree
+# with the array functions to an ulp or so (libm's and numpy's sin/cos/atan2/hypot may round
+# differently); test/test_frames.py checks it.
+
+Quat = tuple[float, float, float, float]
+Mat3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+
+def euler_ned_to_quat_enu_scalar(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Quat:
+    """:func:`euler_ned_to_quat_enu` of one attitude: ``(x, y, z, w)`` floats, ``w >= 0``."""
+    hr, hp, hy = 0.5 * roll_rad, 0.5 * pitch_rad, 0.5 * yaw_rad
+    cr, sr = math.cos(hr), math.sin(hr)
+    cp, sp = math.cos(hp), math.sin(hp)
+    cy, sy = math.cos(hy), math.sin(hy)
+    w = cr * cp * cy + sr * sp * sy
+    x = sr * cp * cy - cr * sp * sy
+    y = cr * sp * cy + sr * cp * sy
+    z = cr * cp * sy - sr * sp * cy
+    q = (_A * (x + y), _A * (x - y), _A * (w - z), _A * (w + z))
+    if q[3] < 0.0:
+        return (-q[0], -q[1], -q[2], -q[3])
+    return q
+
+
+def quat_enu_to_euler_ned_scalar(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
+    """:func:`quat_enu_to_euler_ned` of one quaternion: ``(roll, pitch, yaw)`` floats."""
+    x, y, z, w = _A * (x + y), _A * (x - y), _A * (w - z), _A * (w + z)
+    ww, xx, yy, zz = w * w, x * x, y * y, z * z
+    r00 = ww + xx - yy - zz
+    r10 = 2.0 * (x * y + w * z)
+    r20 = 2.0 * (x * z - w * y)
+    r21 = 2.0 * (y * z + w * x)
+    r22 = ww - xx - yy + zz
+    return math.atan2(r21, r22), math.atan2(-r20, math.hypot(r00, r10)), math.atan2(r10, r00)
+
+
+def quat_to_rotation_scalar(x: float, y: float, z: float, w: float) -> Mat3:
+    """:func:`quat_to_rotation` of one quaternion: the rows of ``R`` as tuples of floats."""
+    s = 2.0 / (x * x + y * y + z * z + w * w)
+    return (
+        (1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)),
+        (s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)),
+        (s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)),
+    )
