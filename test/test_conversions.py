@@ -543,6 +543,53 @@ def test_nav_to_msg_rejects_nan_state() -> None:
         )
 
 
+@pytest.mark.parametrize("seed", range(10))
+def test_nav_from_cdr_equals_nav_from_msg(seed: int) -> None:
+    from rclpy.serialization import serialize_message
+
+    rng = np.random.default_rng(70 + seed)
+    msg = cv.nav_to_msg(_nav(rng), child_frame_id="uav0/base_link" + "x" * seed,
+                        sigma_p_ned_m=[1.0, 2.0, 3.0], sigma_v_ned_mps=0.5, sigma_att_rad=0.01)
+    key, got = cv.nav_from_cdr(serialize_message(msg), expected_child_frame_id="uav0/base_link" + "x" * seed)
+    want = cv.nav_from_msg(_cdr(msg))
+    assert key == cv.stamp_ns(msg.header.stamp) and got.t_s == want.t_s
+    assert np.array_equal(got.p_ned_m, want.p_ned_m) and np.array_equal(got.v_ned_mps, want.v_ned_mps)
+    assert (got.roll_rad, got.pitch_rad, got.yaw_rad) == (want.roll_rad, want.pitch_rad, want.yaw_rad)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "match"),
+    [
+        (lambda m: setattr(m.pose.pose.position, "x", math.nan), "pose.pose.position"),
+        (lambda m: setattr(m.twist.twist.linear, "z", math.inf), "twist.twist.linear"),
+        (lambda m: setattr(m.pose.pose.orientation, "w", 0.5), "orientation"),
+        (lambda m: setattr(m.pose.pose.orientation, "y", math.nan), "orientation"),
+        (lambda m: setattr(m.header, "frame_id", "odom"), "frame_id"),
+        (lambda m: setattr(m, "child_frame_id", "uav1/base_link"), "child_frame_id"),
+        (lambda m: setattr(m.header.stamp, "nanosec", 2_000_000_000), "nanosec"),
+        (lambda m: setattr(m.header.stamp, "sec", -1), "sec"),
+    ],
+)
+def test_nav_from_cdr_rejects(mutate, match: str) -> None:
+    from rclpy.serialization import serialize_message
+
+    msg = cv.nav_to_msg(_nav(np.random.default_rng(61)), child_frame_id="uav0/base_link")
+    mutate(msg)
+    with pytest.raises(MalformedMessageError, match=match):
+        cv.nav_from_cdr(serialize_message(msg), expected_child_frame_id="uav0/base_link")
+
+
+def test_nav_from_cdr_rejects_bytes_that_are_not_odometry() -> None:
+    from rclpy.serialization import serialize_message
+
+    good = serialize_message(cv.nav_to_msg(_nav(np.random.default_rng(63)), child_frame_id="b"))
+    for bad, match in ((good[:-8], "truncated"), (good[:30], "CDR"), (b"", "encapsulation"),
+                       (b"\x07\x07" + good[2:], "encapsulation"),
+                       (good[:12] + b"\xff\xff\x00\x00" + good[16:], "frame_id")):
+        with pytest.raises(MalformedMessageError, match=match):
+            cv.nav_from_cdr(bad)
+
+
 # ==== gimbal ==================================================================================
 
 

@@ -97,7 +97,7 @@ class SensorNode(Node):
 
     def start(self) -> None:
         self.t_truth = topics.truth_topic(self.uav)
-        self.create_subscription(Odometry, self.t_truth, self._on_truth, qos.DATA_QOS)
+        self.create_subscription(Odometry, self.t_truth, self._on_truth, qos.DATA_QOS, raw=True)
         self.create_subscription(PointCloud2, topics.WORLD_TARGETS_TOPIC, self._on_targets, qos.DATA_QOS)
 
     # ---- callbacks ------------------------------------------------------------------------
@@ -113,11 +113,12 @@ class SensorNode(Node):
         self.latest_poi = got[1]
         self._advance()
 
-    def _on_truth(self, msg: Odometry) -> None:
-        truth = self.drops.convert(self.t_truth, cv.nav_from_msg, msg,
-                                   expected_child_frame_id=self.body_frame)
-        if truth is not None:
-            self.frames.put("truth", cv.stamp_ns(msg.header.stamp), truth)
+    def _on_truth(self, data: bytes) -> None:
+        # a raw subscription: decoded straight from the CDR, as nav_from_msg would (~5x faster)
+        got = self.drops.convert(self.t_truth, cv.nav_from_cdr, data,
+                                 expected_child_frame_id=self.body_frame)
+        if got is not None:
+            self.frames.put("truth", got[0], got[1])
             self._advance()
 
     def _on_targets(self, msg: PointCloud2) -> None:

@@ -65,6 +65,7 @@ from __future__ import annotations
 import array
 import math
 import operator
+import struct
 from collections.abc import Collection
 from dataclasses import dataclass
 from functools import lru_cache
@@ -943,22 +944,34 @@ def nav_from_msg(
     """
     _check_frame("odometry header.frame_id", msg.header.frame_id, expected_frame_id)
     _check_frame("odometry child_frame_id", msg.child_frame_id, expected_child_frame_id)
-    t_s = time_from_msg(msg.header.stamp)
     pose = msg.pose.pose
-    pos = pose.position
-    px, py, pz = pos.x, pos.y, pos.z
+    pos, o, lin = pose.position, pose.orientation, msg.twist.twist.linear
+    return _nav_state(
+        time_from_msg(msg.header.stamp),
+        (pos.x, pos.y, pos.z),
+        (o.x, o.y, o.z, o.w),
+        (lin.x, lin.y, lin.z),
+    )
+
+
+def _nav_state(
+    t_s: float,
+    p_enu: tuple[float, float, float],
+    q: tuple[float, float, float, float],
+    v_flu: tuple[float, float, float],
+) -> NavState:
+    """The validated NavState of an Odometry's values (:func:`nav_from_msg`, :func:`nav_from_cdr`)."""
+    px, py, pz = p_enu
     _finite_fields("pose.pose.position", px, py, pz)
-    o = pose.orientation
-    qx, qy, qz, qw = o.x, o.y, o.z, o.w
+    qx, qy, qz, qw = q
     if not (math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz) and math.isfinite(qw)):
-        _odometry_quat(msg)  # raises, naming the index
+        _float_array("pose.pose.orientation", list(q), (4,))  # raises, naming the index
     norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     if abs(norm - 1.0) > 1e-6:
         raise MalformedMessageError(
             f"pose.pose.orientation: quaternion norm must be 1, got {norm!r}"
         )
-    lin = msg.twist.twist.linear
-    lx, ly, lz = lin.x, lin.y, lin.z
+    lx, ly, lz = v_flu
     _finite_fields("twist.twist.linear", lx, ly, lz)
     roll, pitch, yaw = frames.quat_enu_to_euler_ned_scalar(qx, qy, qz, qw)
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = frames.quat_to_rotation_scalar(qx, qy, qz, qw)
@@ -973,6 +986,67 @@ def nav_from_msg(
         pitch_rad=pitch,
         yaw_rad=yaw,
     )
+
+
+# The CDR (XCDR1) of nav_msgs/Odometry, as the middleware delivers it to a raw subscription:
+# a 4-byte encapsulation header (0x0001 little endian, 0x0000 big endian), then, aligned
+# relative to the end of that header, Header (int32 sec, uint32 nanosec, string frame_id),
+# string child_frame_id, then 8-aligned float64: pose.position (3), pose.orientation (4),
+# pose.covariance (36), twist.linear (3), twist.angular (3), twist.covariance (36).
+_ODOM_DOUBLES = 3 + 4 + 36 + 3 + 3 + 36
+_ODOM_LINEAR = 3 + 4 + 36  # index of twist.linear among the float64 values
+
+
+def _cdr_string(buf: bytes, off: int, order: str, what: str) -> tuple[str, int]:
+    """A CDR string at payload offset ``off`` (4-aligned length incl. the NUL, then the bytes)."""
+    off = (off + 3) & ~3
+    (n,) = struct.unpack_from(order + "I", buf, 4 + off)
+    end = 4 + off + 4 + n
+    if n < 1 or end > len(buf) or buf[end - 1] != 0:
+        raise MalformedMessageError(f"{what}: malformed CDR string")
+    try:
+        return buf[4 + off + 4 : end - 1].decode("utf-8"), off + 4 + n
+    except UnicodeDecodeError:
+        raise MalformedMessageError(f"{what}: not UTF-8") from None
+
+
+def nav_from_cdr(
+    data: bytes,
+    *,
+    expected_frame_id: str | None = MAP_FRAME,
+    expected_child_frame_id: str | None = None,
+) -> tuple[int, NavState]:
+    """:func:`nav_from_msg` of a serialised ``nav_msgs/Odometry`` (a ``raw=True`` subscription).
+
+    The same values, checks and errors as :func:`nav_from_msg` of the deserialised message,
+    without building the message's ~10 Python objects and two numpy arrays (~100 us).
+
+    Returns:
+        ``(stamp_ns, nav)``: the stamp in integer nanoseconds (:func:`stamp_ns`) and the state.
+
+    Raises:
+        MalformedMessageError: as :func:`nav_from_msg`, and on bytes that are not an Odometry's CDR.
+    """
+    buf = bytes(data)
+    if len(buf) < 4 or buf[0] != 0 or buf[1] not in (0, 1):
+        raise MalformedMessageError(f"odometry CDR: unknown encapsulation {buf[:2]!r}")
+    order = "<" if buf[1] == 1 else ">"
+    try:
+        sec, nanosec = struct.unpack_from(order + "iI", buf, 4)
+        frame_id, off = _cdr_string(buf, 8, order, "odometry header.frame_id")
+        child, off = _cdr_string(buf, off, order, "odometry child_frame_id")
+        off = (off + 7) & ~7
+        v = struct.unpack_from(f"{order}{_ODOM_DOUBLES}d", buf, 4 + off)
+    except struct.error as exc:
+        raise MalformedMessageError(f"odometry CDR: truncated ({exc})") from None
+    _check_frame("odometry header.frame_id", frame_id, expected_frame_id)
+    _check_frame("odometry child_frame_id", child, expected_child_frame_id)
+    key = stamp_ns(Time(sec=sec, nanosec=nanosec)) if sec >= 0 and nanosec < _NS_PER_S else None
+    if key is None:
+        stamp_ns(Time(sec=max(sec, 0), nanosec=nanosec))  # raises: nanosec out of range
+        raise MalformedMessageError(f"stamp.sec: must be >= 0, got {sec}")
+    lin = _ODOM_LINEAR
+    return key, _nav_state(key / _NS_PER_S, v[0:3], v[3:7], v[lin : lin + 3])  # type: ignore[arg-type]
 
 
 def nav_covariance_from_msg(msg: Odometry) -> NavCovarianceNed:
