@@ -500,7 +500,7 @@ def decode_tracks(msg: Any) -> TrackArrays:
     n = len(pts)
     ids = pts["id"].astype(np.int64) if n else np.empty(0, np.int64)
     x_enu = _columns(pts, _ENU_STATE, "tracks")
-    fields = pts.dtype.fields or {}
+    fields: Mapping[str, Any] = pts.dtype.fields or {}
     if _TRACK_COV in fields:
         if fields[_TRACK_COV][0].shape != (25,):
             raise BagError(f"tracks: PointCloud2 field 'cov' has shape {fields[_TRACK_COV][0].shape}, "

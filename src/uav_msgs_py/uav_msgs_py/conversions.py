@@ -238,7 +238,7 @@ def _vec3(name: str, value: ArrayLike) -> tuple[float, float, float]:
         a, b, c = value.tolist()
     elif type(value) in (list, tuple) and len(value) == 3:  # type: ignore[arg-type]
         try:
-            a, b, c = (float(v) for v in value)  # type: ignore[union-attr]
+            a, b, c = (float(v) for v in value)  # type: ignore[union-attr, arg-type]
         except (TypeError, ValueError):
             a = b = c = math.nan
     else:
@@ -301,7 +301,7 @@ class CloudLayout:
 
 
 def _field_count(field: tuple[str, str] | tuple[str, str, int]) -> int:
-    return int(field[2]) if len(field) > 2 else 1  # type: ignore[misc]
+    return int(field[2]) if len(field) > 2 else 1
 
 
 @lru_cache(maxsize=None)
@@ -692,7 +692,7 @@ TARGET_FIELDS: Fields = (
     ("vx", "f8"),
     ("vy", "f8"),
 )
-_TARGET_FLOAT_NAMES = tuple(name for name, _ in TARGET_FIELDS[1:])
+_TARGET_FLOAT_NAMES = tuple(f[0] for f in TARGET_FIELDS[1:])
 
 
 def targets_to_msg(truth: TargetTruth, frame_id: str = MAP_FRAME) -> PointCloud2:
@@ -1045,8 +1045,9 @@ def nav_from_cdr(
     if key is None:
         stamp_ns(Time(sec=max(sec, 0), nanosec=nanosec))  # raises: nanosec out of range
         raise MalformedMessageError(f"stamp.sec: must be >= 0, got {sec}")
-    lin = _ODOM_LINEAR
-    return key, _nav_state(key / _NS_PER_S, v[0:3], v[3:7], v[lin : lin + 3])  # type: ignore[arg-type]
+    i = _ODOM_LINEAR
+    return key, _nav_state(key / _NS_PER_S, (v[0], v[1], v[2]), (v[3], v[4], v[5], v[6]),
+                           (v[i], v[i + 1], v[i + 2]))
 
 
 def nav_covariance_from_msg(msg: Odometry) -> NavCovarianceNed:
@@ -1303,7 +1304,7 @@ CUE_FIELDS: Fields = (
     ("sigma_p", "f8"),
     ("sigma_v", "f8"),
 )
-_CUE_FLOAT_NAMES = tuple(name for name, _ in CUE_FIELDS[1:])
+_CUE_FLOAT_NAMES = tuple(f[0] for f in CUE_FIELDS[1:])
 
 
 @dataclass(frozen=True)
