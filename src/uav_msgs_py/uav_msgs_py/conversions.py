@@ -1178,6 +1178,16 @@ def point_from_msg(
     return time_from_msg(msg.header.stamp), np.array([y, x, -z])
 
 
+def stamped_point_from_msg(msg: PointStamped) -> tuple[int, FloatArray]:
+    """:func:`point_from_msg` keyed by the stamp in integer nanoseconds (for stamp matching)."""
+    return stamp_ns(msg.header.stamp), point_from_msg(msg)[1]
+
+
+def stamped_tracks_from_msg(msg: PointCloud2) -> tuple[int, TrackArrays]:
+    """:func:`tracks_from_msg` keyed by the stamp in integer nanoseconds (for stamp matching)."""
+    return stamp_ns(msg.header.stamp), tracks_from_msg(msg)
+
+
 # ============================================================================================
 # Camera: sensor_msgs/CameraInfo
 # ============================================================================================

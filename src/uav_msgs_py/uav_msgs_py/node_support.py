@@ -240,6 +240,23 @@ class DropCounter:
 # ============================================================================================
 
 
+def subscribe_synced(node: Node, drops: DropCounter, sync: StampSync, stream: str, msg_type: Any,
+                     topic: str, decode: Callable[[Any], tuple[int, Any]], on_frame: Callable[[], None],
+                     qos_profile: Any, raw: bool = False) -> Any:
+    """Subscribe ``topic``: decode each message to ``(stamp_ns, value)`` (a malformed one is
+    dropped and counted by ``drops``, never passed on), put it into ``sync`` as ``stream`` and
+    call ``on_frame`` (which pops the complete frames).  ``raw`` hands ``decode`` the CDR bytes."""
+
+    def callback(msg: Any) -> None:
+        got = drops.convert(topic, decode, msg)
+        if got is not None:
+            sync.put(stream, got[0], got[1])
+            on_frame()
+
+    return node.create_subscription(msg_type, topic, callback, qos_profile, raw=raw)
+
+
+
 class StampSync:
     """Pair the messages of several streams by stamp (integer ns) and hand out complete frames
     in stamp order.  Never assumes any ordering across topics.

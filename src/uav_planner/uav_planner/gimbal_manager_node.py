@@ -114,21 +114,11 @@ class GimbalManagerNode(Node):
 
     def start(self) -> None:
         self.t_tracks, self.t_nav = topics.tracks_topic(self.uav), topics.nav_topic(self.uav)
-        self.create_subscription(PointCloud2, self.t_tracks, self._on_tracks, qos.DATA_QOS)
-        self.create_subscription(Odometry, self.t_nav, self._on_nav, qos.DATA_QOS, raw=True)
-
-    def _on_tracks(self, msg: PointCloud2) -> None:
-        tracks = self.drops.convert(self.t_tracks, cv.tracks_from_msg, msg)
-        if tracks is not None:
-            self.sync.put("tracks", cv.stamp_ns(msg.header.stamp), tracks)
-            self._advance()
-
-    def _on_nav(self, data: bytes) -> None:
-        # a raw subscription: decoded straight from the CDR, as nav_from_msg would (~5x faster)
-        got = self.drops.convert(self.t_nav, cv.nav_from_cdr, data)
-        if got is not None:
-            self.sync.put("nav", got[0], got[1])
-            self._advance()
+        ns.subscribe_synced(self, self.drops, self.sync, "tracks", PointCloud2, self.t_tracks,
+                            cv.stamped_tracks_from_msg, self._advance, qos.DATA_QOS)
+        # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
+        ns.subscribe_synced(self, self.drops, self.sync, "nav", Odometry, self.t_nav, cv.nav_from_cdr,
+                            self._advance, qos.DATA_QOS, raw=True)
 
     def _advance(self) -> None:
         for key, f in self.sync.pop_ready():
