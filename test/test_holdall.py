@@ -68,7 +68,7 @@ def test_negative_information_moves_weight_off_the_searched_hypotheses():
 def test_dwell_keeps_the_camera_on_a_target_until_it_is_measured(ctx):
     # targets that are never detected exhaust their search within a few usable frames; the
     # discount of exhausted searches (tested below) would then move on: this test is the dwell's
-    m = DwellingManager(ctx, HoldAllConfig(dwell_frames=3, exhausted_eps=0.0))
+    m = DwellingManager(ctx, HoldAllConfig(use_dwell=True, dwell_frames=3, exhausted_eps=0.0))
     p = [[60.0, 0.0], [-60.0, 30.0]]
     v = [[0.0, 0.0], [0.0, 0.0]]
     nav = _nav()
@@ -134,7 +134,7 @@ def test_bad_configuration_is_refused(bad):
 
 def test_every_ablation_is_registered():
     names = set(policy_names())
-    assert {"holdall", "holdall-no-dwell", "holdall-no-slew", "holdall-no-search", "holdall-no-loiter",
+    assert {"holdall", "holdall+dwell", "holdall-no-slew", "holdall-no-search", "holdall-no-loiter",
             "holdall-no-maneuver"} <= names
     ctx = planning_context(load_scenario("paper"))
     assert make_policy("holdall", ctx).tracker_options["maneuver_nis_gate"] > 0

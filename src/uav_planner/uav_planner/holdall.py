@@ -3,13 +3,16 @@
 The literal methods (``method1``, ``method2``) lose targets in the canonical scenario: a 2 s pose
 change blinds a gimbal that re-decides every second, a target that turns while unseen leaves the
 footprint and is never searched for, and a planner that rewards the largest uncertainty chases
-estimates that are already wrong.  ``holdall`` is four separate pieces, each of which can be
+estimates that are already wrong.  ``holdall`` is separate pieces, each of which can be
 switched off for the ablation (``holdall-no-<piece>``):
 
-* **dwell** (:class:`DwellingManager`): a look is a commitment.  The manager keeps the camera on
-  its focus target until that target has been measured for ``dwell_frames`` frames (or its
-  search is exhausted), and only then chooses again.  Departs from the paper, which re-decides
-  on a fixed period whatever the camera has seen.
+* **dwell** (:class:`DwellingManager`, off by default, ``holdall+dwell`` turns it on): a look is
+  a commitment.  The manager keeps the camera on its focus target until that target has been
+  measured for ``dwell_frames`` frames (or its search is exhausted), and only then chooses
+  again.  Departs from the paper, which re-decides on a fixed period whatever the camera has
+  seen.  Measured, it does not pay: without it (the choice re-made every frame, with the slew
+  cost as the only hysteresis) the errors were 31.3 / 32.2 m against 36.2 / 35.9 m north / east
+  over the 100 runs of seed 1, and 32.5 / 31.9 against 37.0 / 35.5 m over 30 runs of seed 99.
 * **slew-aware choice** (:func:`look_value`): the next focus maximises the information it is
   expected to bring per second, counting the frames a pose change costs (``slew_time_s``) and
   the targets that the same pose would hold besides the focus (the DWG idea of Eq. (17):
@@ -90,7 +93,7 @@ class HoldAllConfig:
     max_unseen_s: float = 30.0
     p_detect: float = 0.9
     max_look_s: float = 8.0
-    use_dwell: bool = True
+    use_dwell: bool = False  # measured: dwelling costs more than it brings (README ablation)
     use_slew_cost: bool = True
     use_search: bool = True
     use_loiter: bool = True
@@ -462,7 +465,7 @@ def _make(name: str, **switches: float):  # type: ignore[no-untyped-def]
 
 
 register("holdall")(_make("holdall"))
-register("holdall-no-dwell")(_make("holdall-no-dwell", use_dwell=False))
+register("holdall+dwell")(_make("holdall+dwell", use_dwell=True))
 register("holdall-no-slew")(_make("holdall-no-slew", use_slew_cost=False))
 register("holdall-no-search")(_make("holdall-no-search", use_search=False))
 register("holdall-no-loiter")(_make("holdall-no-loiter", use_loiter=False))
