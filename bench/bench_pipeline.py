@@ -66,12 +66,15 @@ def _ekf_ms(n: int, frames: int, one_at_a_time: bool) -> float:
     return (time.perf_counter() - t0) / frames * 1e3
 
 
+# VmHWM, not ru_maxrss: the child is forked from this (large) process and ru_maxrss keeps the
+# parent's peak across exec; the high-water mark of the new address space does not
 _RSS_CHILD = r"""
-import json, resource, sys
+import json
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 run_pipeline(load_scenario("paper"), seed=1, planner="baseline", record=True)
-print(json.dumps({"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM:")][0].split()[1]
+print(json.dumps({"peak_rss_mb": int(hwm) / 1024}))
 """
 
 _FLAT_CHILD = r"""

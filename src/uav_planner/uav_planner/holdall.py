@@ -72,6 +72,7 @@ class HoldAllConfig:
             :meth:`SearchBelief.hypotheses`); False freezes them there, as before.
         p_detect: probability of a detection of a target inside a usable FOV.
         max_look_s: the longest a focus is kept without its dwell being met (slew included).
+        max_focus_candidates: how many of the most uncertain targets are scored as the next focus.
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         maneuver_nis_gate: the tracker's maneuver gate (see ``EkfConfig.maneuver_nis_gate``).
         use_smooth_follow, follow_margin: re-centre on a seen focus in free steps (see
@@ -105,6 +106,7 @@ class HoldAllConfig:
     unseen_decay_after_s: float = 1.0
     follow_margin: float = 0.8
     maneuver_nis_gate: float = 16.27  # chi-square, 3 dof, 99.9%
+    max_focus_candidates: int = 8
 
     def __post_init__(self) -> None:
         if self.dwell_frames < 1:
@@ -368,14 +370,19 @@ class DwellingManager:
         slew, again and again, to a target it cannot find.  Departs from the paper (no search).
         """
         var = self._variances(tracks, pts, wts)
-        means = (wts[:, :, None] * pts).sum(axis=1)  # each target's own best pose
-        cov = self._coverage(means, sigma_spread(pts, tracks.P_ne), wts, nav)  # (n, n)
+        # candidate poses: the own best pose (hypothesis mean) of the most uncertain targets; the
+        # best look is one of them, and scoring only these keeps a decision cheap for many targets
+        k = self.cfg.max_focus_candidates
+        cand = np.arange(tracks.n) if tracks.n <= k else np.argsort(-var, kind="stable")[:k]
+        means = (wts[cand, :, None] * pts[cand]).sum(axis=1)
+        cov = self._coverage(means, sigma_spread(pts, tracks.P_ne), wts, nav)  # (C, n)
         if self.cfg.use_search and self.cfg.exhausted_eps > 0.0 and self.belief is not None:
             mass = self.belief.mass
             cov = cov * (mass / (mass + self.cfg.exhausted_eps))[None, :]
-        slewing = self._is_pose_change(means, nav) if self.cfg.use_slew_cost else np.zeros(tracks.n, bool)
+        slewing = (self._is_pose_change(means, nav) if self.cfg.use_slew_cost
+                   else np.zeros(cand.shape[0], bool))
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
-        self.focus = int(np.argmax(look_value(var, cov, slewing, self.ctx.slew_time_s, dwell_s)))
+        self.focus = int(cand[np.argmax(look_value(var, cov, slewing, self.ctx.slew_time_s, dwell_s))])
         self.focus_since_s = t_s
         self.measured_frames = 0
 
