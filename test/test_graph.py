@@ -469,8 +469,35 @@ def test_lockstep_graph_equals_the_in_process_pipeline(procs: list[_Proc], tmp_p
     assert "scenario paper, seed 1" in p.out
 
 
-def test_killing_the_tracker_stops_the_run_naming_it(procs: list[_Proc]) -> None:
-    p = _run_all(procs, "--duration", "600", "--planner", "baseline")
+def test_the_bag_of_a_lockstep_run_holds_every_topic_once_per_frame(procs: list[_Proc], tmp_path: Path) -> None:
+    """20 s of paper, seed 1, recorded: one message per frame on every per-frame topic."""
+    from uav_geoloc_sim import bag
+    from uav_geoloc_sim.pipeline import run_pipeline
+    from uav_geoloc_sim.scenario import load_scenario
+    from uav_msgs_py.graph import graph_topics
+
+    out = tmp_path / "bag"
+    p = _run_all(procs, "--scenario", "paper", "--seed", "1", "--planner", "baseline", "--duration", "20",
+                 "--record", str(out))
+    assert p.wait(120.0) == 0, p.stderr
+    assert bag.is_closed(out)
+    counts = bag.topic_counts(out)
+    once = {"/world/cues", "/uav0/camera/camera_info"}
+    per_frame = [t for t, _, _ in graph_topics("uav0") if t not in once and not t.endswith("/markers")]
+    assert set(per_frame) <= set(counts)
+    assert {t: counts[t] for t in per_frame} == {t: 200 for t in per_frame}
+    assert all(counts[t] == 1 for t in once)
+    run = bag.read_run(out)  # rosbags only
+    ref = run_pipeline(load_scenario("paper"), 1, "baseline", duration_s=20.0, record=True)
+    assert ref.history is not None
+    np.testing.assert_allclose(run.x_est, ref.history.x_est, rtol=0, atol=1e-9)
+
+
+def test_killing_the_tracker_stops_the_run_naming_it(procs: list[_Proc], tmp_path: Path) -> None:
+    from uav_geoloc_sim import bag
+
+    out = tmp_path / "bag"
+    p = _run_all(procs, "--duration", "600", "--planner", "baseline", "--record", str(out))
     assert p.wait_for("graph matched, stepping", 60.0), p.stderr
     time.sleep(0.5)
     tracker = [c for c in psutil.Process(p.proc.pid).children()
@@ -482,6 +509,8 @@ def test_killing_the_tracker_stops_the_run_naming_it(procs: list[_Proc]) -> None
     assert time.monotonic() - t0 < 10.0
     assert rc != 0
     assert "node 'tracker'" in p.stderr and "SIGKILL" in p.stderr
+    assert bag.is_closed(out), "the recorder must close the bag when a node dies"
+    assert bag.topic_counts(out)["/world/targets"] > 0
 
 
 def test_a_planner_node_of_your_own_drives_the_uav(procs: list[_Proc], tmp_path: Path) -> None:
