@@ -32,7 +32,7 @@ export MPLBACKEND := Agg
 help:
 	@echo "make venv       create .venv and install requirements.txt + the four src packages (editable)"
 	@echo "make run        one paper-scenario run (seed 1, 100 s, baseline planner)"
-	@echo "make test       pytest suites + ruff"
+	@echo "make test       pytest suites + ruff + mypy"
 	@echo "make lint       ruff + mypy"
 	@echo "make bench      benchmarks -> out/bench.json"
 	@echo "make colcon     colcon build --base-paths src (build/, install/, log/)"
@@ -57,6 +57,7 @@ run: venv
 test: venv
 	$(PY) -m pytest -q test
 	$(PY) -m ruff check $(LINT_PATHS)
+	$(PY) -m mypy $(foreach p,$(PKGS),-p $(p)) $(foreach d,$(wildcard bringup bench),-p $(d))
 
 lint: venv
 	$(PY) -m ruff check $(LINT_PATHS)

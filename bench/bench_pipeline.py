@@ -19,6 +19,7 @@ import math
 import subprocess
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -96,7 +97,7 @@ print(json.dumps(samples))
 """
 
 
-def _child(code: str) -> object:
+def _child(code: str) -> Any:
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -116,9 +117,9 @@ def run() -> dict:
         "ekf_1000_ms_target": 2.0,
         "ekf_1000_loop_ms": round(loop, 2),
         "ekf_batched_speedup": round(loop / batched, 1),
-        "peak_rss_mb": round(rss["peak_rss_mb"], 1),  # type: ignore[index]
+        "peak_rss_mb": round(rss["peak_rss_mb"], 1),
         "peak_rss_mb_target": 300,
-        "flat_memory_rss_mb": [[f, round(m, 1)] for f, m in samples],  # type: ignore[misc]
+        "flat_memory_rss_mb": [[f, round(m, 1)] for f, m in samples],
         "flat_memory_growth_mb_2000_to_10000": round(growth, 1),
         "flat": bool(math.isfinite(growth) and growth < 5.0),
     }

@@ -132,7 +132,7 @@ class Plan:
     scenario: Scenario
     domain_id: int
     planner_label: str
-    tracker_options: dict[str, float] = field(default_factory=dict)
+    tracker_options: dict[str, Any] = field(default_factory=dict)
     nodes: list[tuple[str, list[str]]] = field(default_factory=list)
 
 

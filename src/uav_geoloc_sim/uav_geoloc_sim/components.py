@@ -11,6 +11,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -76,7 +78,7 @@ def make_cues(s: Scenario, truth: TargetTruth, rng: np.random.Generator) -> Cues
 
 
 def make_track_bank(s: Scenario, cues: Cues, nav0: NavState,
-                    tracker_options: dict[str, float] | None = None) -> TrackBank:
+                    tracker_options: dict[str, Any] | None = None) -> TrackBank:
     """One EKF per cued target, with P0 matching the cue and L from the geometry.
 
     ``tracker_options`` (a policy's :attr:`~uav_planner.policy.Policy.tracker_options`) override

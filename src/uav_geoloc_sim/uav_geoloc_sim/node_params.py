@@ -22,7 +22,7 @@ from uav_geoloc_sim.scenario import Scenario
 ParamValue = bool | int | float | str | Sequence[float] | Sequence[str]
 
 
-def ekf_parameters(s: Scenario, tracker_options: Mapping[str, float] | None = None) -> dict[str, ParamValue]:
+def ekf_parameters(s: Scenario, tracker_options: Mapping[str, Any] | None = None) -> dict[str, ParamValue]:
     """The ``ekf.*`` parameters of the tracker (and of the planners' context).
 
     ``tracker_options`` are a policy's (:attr:`uav_planner.policy.Policy.tracker_options`),

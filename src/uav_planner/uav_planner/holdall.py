@@ -43,6 +43,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from typing import Any, Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -316,6 +318,7 @@ class DwellingManager:
         if usable and self.cfg.use_search and not seen_now.all():
             # the camera looked at self.poi during the last frame: misses are evidence
             spread = sigma_spread(pts, tracks.P_ne)
+            assert self.poi is not None  # usable implies a previous command
             inside = fov_membership(self.poi[None, :2], spread.reshape(-1, 2), nav, self.ctx.camera)[0]
             b.record_miss(~seen_now, inside.reshape(tracks.n, -1, 5).mean(axis=2))
             wts = b.posterior()
@@ -454,7 +457,7 @@ class LoiterPlanner:
         return ground_point(best)
 
 
-def _make(name: str, **switches: float):  # type: ignore[no-untyped-def]
+def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
     def factory(ctx: PlanningContext) -> Policy:
         cfg = HoldAllConfig(**switches)
         planner = LoiterPlanner(ctx) if cfg.use_loiter else FlyToPoiPlanner(ctx)

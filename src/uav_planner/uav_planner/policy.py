@@ -15,7 +15,7 @@ from __future__ import annotations
 import importlib
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,7 +84,7 @@ class Policy:
     name: str
     manager: GimbalManager
     planner: PathPlanner
-    tracker_options: dict[str, float] = field(default_factory=dict)
+    tracker_options: dict[str, Any] = field(default_factory=dict)
 
 
 def ground_point(p_ne_m: FloatArray) -> FloatArray:

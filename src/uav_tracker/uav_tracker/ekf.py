@@ -239,7 +239,7 @@ def inv_sym3(S: FloatArray) -> FloatArray:
     stacks, where numpy's per-call overhead dominates, go to ``np.linalg.inv``.
     """
     if S.shape[0] <= _SMALL_BATCH:
-        return np.linalg.inv(S)
+        return np.asarray(np.linalg.inv(S), dtype=np.float64)
     a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 0, 2]
     d, e, f = S[:, 1, 1], S[:, 1, 2], S[:, 2, 2]
     A = d * f - e * e

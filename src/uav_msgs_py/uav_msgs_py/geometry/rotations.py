@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import math
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -37,7 +39,7 @@ def _scalars(*values: object) -> bool:
     return all(isinstance(v, (float, int)) for v in values)
 
 
-def _stack(rows: list[list[FloatArray]]) -> FloatArray:
+def _stack(rows: list[list[Any]]) -> FloatArray:
     """Build (..., 3, 3) from nine broadcastable arrays."""
     arrs = np.broadcast_arrays(*[np.asarray(e, dtype=float) for row in rows for e in row])
     out = np.stack(arrs, axis=-1)
@@ -51,12 +53,7 @@ def R_inertial_to_body(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> Flo
     its entries are those of the inertial-to-body rotation (see module docstring).
     """
     if _scalars(roll, pitch, yaw):
-        cf, sf = math.cos(roll), math.sin(roll)  # type: ignore[arg-type]
-        ct, st = math.cos(pitch), math.sin(pitch)  # type: ignore[arg-type]
-        cp, sp = math.cos(yaw), math.sin(yaw)  # type: ignore[arg-type]
-        return np.array([[ct * cp, ct * sp, -st],
-                         [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
-                         [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct]])
+        return _R_inertial_to_body_scalar(float(roll), float(pitch), float(yaw))  # type: ignore[arg-type]
     cf, sf = np.cos(roll), np.sin(roll)
     ct, st = np.cos(pitch), np.sin(pitch)
     cp, sp = np.cos(yaw), np.sin(yaw)
@@ -67,6 +64,16 @@ def R_inertial_to_body(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> Flo
             [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct],
         ]
     )
+
+
+def _R_inertial_to_body_scalar(roll: float, pitch: float, yaw: float) -> FloatArray:
+    """Eq. (9) for one attitude, with the math module (the per-frame path)."""
+    cf, sf = math.cos(roll), math.sin(roll)
+    ct, st = math.cos(pitch), math.sin(pitch)
+    cp, sp = math.cos(yaw), math.sin(yaw)
+    return np.array([[ct * cp, ct * sp, -st],
+                     [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
+                     [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct]])
 
 
 def R_body_to_inertial(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> FloatArray:
@@ -82,9 +89,7 @@ def R_body_to_gimbal(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
     row: ``[c_el c_az, c_el s_az, s_el]``.
     """
     if _scalars(azimuth, elevation):
-        ca, sa = math.cos(azimuth), math.sin(azimuth)  # type: ignore[arg-type]
-        ce, se = math.cos(elevation), math.sin(elevation)  # type: ignore[arg-type]
-        return np.array([[ce * ca, ce * sa, se], [-sa, ca, 0.0], [-se * ca, -se * sa, ce]])
+        return _R_body_to_gimbal_scalar(float(azimuth), float(elevation))  # type: ignore[arg-type]
     ca, sa = np.cos(azimuth), np.sin(azimuth)
     ce, se = np.cos(elevation), np.sin(elevation)
     return _stack(
@@ -94,6 +99,13 @@ def R_body_to_gimbal(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
             [-se * ca, -se * sa, ce],
         ]
     )
+
+
+def _R_body_to_gimbal_scalar(azimuth: float, elevation: float) -> FloatArray:
+    """Eq. (1) for one gimbal pose, with the math module (the per-frame path)."""
+    ca, sa = math.cos(azimuth), math.sin(azimuth)
+    ce, se = math.cos(elevation), math.sin(elevation)
+    return np.array([[ce * ca, ce * sa, se], [-sa, ca, 0.0], [-se * ca, -se * sa, ce]])
 
 
 def R_gimbal_to_body(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
