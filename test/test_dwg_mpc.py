@@ -19,8 +19,7 @@ from uav_planner.dwg_mpc import (
     product_trace_criterion,
 )
 from uav_planner.policy import PlanningContext, make_policy
-from uav_tracker.ekf import EkfConfig, measurement_covariance, measurement_model
-from uav_msgs_py.geometry.rotations import R_body_to_inertial
+from uav_tracker.ekf import EkfConfig, euler_error_axes, measurement_covariance, measurement_model
 from uav_geoloc_sim.components import make_sensor, planning_context
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
@@ -157,7 +156,7 @@ def test_measured_covariance_is_the_information_form_of_eq18(ctx):
     rng = np.linalg.norm(rel, axis=1)
     los = rel / rng[:, None]
     _, H = measurement_model(tracks.x, los)
-    R = measurement_covariance(rng, los, R_body_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), ctx.ekf)
+    R = measurement_covariance(rng, los, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), ctx.ekf)
     info = np.linalg.inv(tracks.P) + np.swapaxes(H, 1, 2) @ np.linalg.inv(R) @ H
     np.testing.assert_allclose(P_post, np.linalg.inv(info), rtol=1e-8, atol=1e-9)
     assert np.all(np.trace(P_post, axis1=1, axis2=2) < np.trace(tracks.P, axis1=1, axis2=2))

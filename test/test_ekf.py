@@ -209,3 +209,22 @@ def test_predict_matches_the_dense_discrete_form_and_stays_positive_definite():
     for _ in range(1000):  # 100 s without a measurement (targets drift 500 m)
         x, P = predict(x, P, 0.1, pu, vu, Q)
     assert np.linalg.eigvalsh(P).min() > 0.0
+
+
+def test_unusable_detections_never_knock_out_a_good_one():
+    """An unknown id (or a line of sight above the horizon) listed first must not hide the
+    real detection of a target that maps to the same row."""
+    cfg = ekf_config(load_scenario("paper"))
+    nav = _circle_nav(0.0)
+    x0, P0 = initial_state([[40.0, 0.0], [-30.0, 20.0]], np.zeros((2, 2)), 20.0, 2.0, nav.p_ned_m)
+    bank = TrackBank([0, 1], x0, P0, 0.0, cfg, FOCAL)
+    det, gim = _observe(nav, np.array([-30.0, 20.0]))
+    both = Detections(0.0, np.array([99, 1]), np.vstack([det.eps_px, det.eps_px]))
+    assert bank.update(both, nav, gim) == 1
+    assert bank.rejected == 1 and bank.last_seen_s[1] == 0.0
+    twice = Detections(0.0, np.array([1, 1]), np.vstack([det.eps_px, det.eps_px + 1.0]))
+    assert bank.update(twice, nav, gim) == 1 and bank.rejected == 2
+    nan = Detections(0.0, np.array([0]), np.array([[np.nan, 0.0]]))
+    x_before = bank.x.copy()
+    assert bank.update(nan, nav, gim) == 0 and bank.rejected == 3
+    np.testing.assert_array_equal(bank.x, x_before)

@@ -61,7 +61,8 @@ class CameraGimbal:
     """A gimbaled camera with a limited FOV and range, with the 2 s pose change of DESIGN.md.
 
     A new point of interest whose line of sight is more than ``slew_threshold_fov_fraction`` of
-    the FOV away from where the camera points now starts a pose change: for ``slew_time_s`` the
+    the FOV away from the previous point of interest (at start-up: from the optical axis),
+    seen from the UAV, starts a pose change: for ``slew_time_s`` the
     frames are unusable (no detections).  Smaller re-aims (following a target) are free.
     """
 

@@ -52,14 +52,13 @@ from uav_msgs_py.geometry.camera import CameraModel, footprint_radius_m, in_view
 from uav_msgs_py.geometry.rotations import (
     R_GIMBAL_TO_CAMERA,
     R_body_to_gimbal,
-    R_body_to_inertial,
     R_inertial_to_body,
     gimbal_angles_from_los_body,
 )
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 
 from uav_planner.policy import PlanningContext, ground_point
-from uav_tracker.ekf import EkfConfig, measurement_covariance, measurement_model
+from uav_tracker.ekf import EkfConfig, euler_error_axes, measurement_covariance, measurement_model
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -206,9 +205,9 @@ def positive_definite(P: FloatArray, floor: float = 1e-6) -> FloatArray:
     """``P`` itself when every matrix is positive definite, else with eigenvalues clipped at ``floor``.
 
     A guard for Eq. (18): the trace of ``(P^-1 + H^T R^-1 H)^-1`` means nothing for an indefinite
-    ``P``, and the Kalman form of it then cancels to negative variances.  (The tracker's Euler
-    prediction (11) can make a long-unseen track's P slightly indefinite: it drops the
-    ``Ts^2 A P A^T`` term, and the range state is almost a function of the position.)
+    ``P``, and the Kalman form of it then cancels to negative variances.  The tracker keeps P
+    positive semidefinite (its prediction is ``F P F^T + Ts Q``), but tracks may come from
+    another tracker or be rounded on the wire; this keeps the criterion defined for them.
     """
     try:
         np.linalg.cholesky(P)
@@ -245,7 +244,7 @@ def measured_covariance(tracks: TrackArrays, nav: NavState, cfg: EkfConfig,
     rng = np.sqrt(np.einsum("nk,nk->n", rel, rel))
     los = rel / rng[:, None]
     _, H = measurement_model(tracks.x, los)
-    R = measurement_covariance(rng, los, R_body_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
+    R = measurement_covariance(rng, los, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
     if P is None:
         P = tracks.P
     HP = H @ P  # (n, 3, 5)

@@ -4,7 +4,8 @@ The literal methods (``method1``, ``method2``) lose targets in the canonical sce
 change blinds a gimbal that re-decides every second, a target that turns while unseen leaves the
 footprint and is never searched for, and a planner that rewards the largest uncertainty chases
 estimates that are already wrong.  ``holdall`` is separate pieces, each of which can be
-switched off for the ablation (``holdall-no-<piece>``):
+switched off for the ablation (``holdall-no-<piece>``; the dwell, off by default, is switched on
+by ``holdall+dwell``):
 
 * **dwell** (:class:`DwellingManager`, off by default, ``holdall+dwell`` turns it on): a look is
   a commitment.  The manager keeps the camera on its focus target until that target has been
@@ -330,7 +331,7 @@ class DwellingManager:
             self._choose_focus(tracks, nav, t_s, pts, wts)
         poi = self._pointing_for_focus(tracks, nav, pts, wts)
         if self._is_pose_change(poi[:2], nav)[0]:
-            self.blind_until_s = t_s + self.ctx.frame_period_s + self.ctx.slew_time_s
+            self.blind_until_s = t_s + self.ctx.slew_time_s  # as the sensor counts it
         self.poi = poi
         return poi
 

@@ -34,6 +34,7 @@ FloatArray = NDArray[np.float64]
 _I5 = np.eye(STATE_DIM)
 _I3 = np.eye(3)
 _SMALL_BATCH = 16
+_MIN_RANGE_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,8 @@ class EkfConfig:
     Attributes:
         q_velocity: process noise spectral density on each velocity component, (m/s)^2/s.
         q_range: process noise spectral density on L, m^2/s.
-        gps_sigma_ned_m: white GPS noise per axis (north, east, down), m.
+        gps_sigma_ned_m: GPS noise per axis (north, east, down) in R, m: the Gauss-Markov driving
+            sigma; the slow drift of the GPS error is not modelled (a common bias of all tracks).
         attitude_sigma_rad: roll, pitch, yaw noise, rad.
         los_sigma_rad: isotropic line-of-sight angle noise of the camera-gimbal (encoder and
             pixel noise combined), rad.
@@ -160,7 +162,9 @@ def predict(x: FloatArray, P: FloatArray, dt_s: float, p_uav_ned_m: FloatArray, 
     ODE.  ``F P F^T + Ts Q`` equals it to first order in Ts (it adds ``Ts^2 A P A^T``) and, unlike
     it, keeps P positive semidefinite: the literal form loses definiteness when P is nearly
     singular, which the range state makes it (L is almost a function of the position), and
-    seen here within a few 100 s runs.  ``A`` (:func:`state_derivative`) has two unit entries and
+    seen here within a few 100 s runs.  The UAV's position and velocity ``u`` are those at the end
+    of the interval (the navigation solution of the frame being predicted to), as a tracker node
+    has them.  ``A`` (:func:`state_derivative`) has two unit entries and
     one dense row, so ``A M`` is formed from rows of M rather than by full 5x5 products.
     """
     y, a = _range_rate(x, p_uav_ned_m, v_uav_ned_mps)
@@ -209,22 +213,38 @@ def _skew(v: FloatArray) -> FloatArray:
     return S
 
 
-def measurement_covariance(L_m: FloatArray, los_ned: FloatArray, R_body_to_inertial: FloatArray,
+def euler_error_axes(roll: float, pitch: float, yaw: float) -> FloatArray:
+    """The inertial (NED) axes about which small errors of the ZYX Euler angles rotate, (3, 3).
+
+    ``R_b^i = R_z(psi) R_y(theta) R_x(phi)``: an error in yaw rotates about the inertial down
+    axis ``e_z``, in pitch about ``R_z(psi) e_y``, in roll about ``R_z(psi) R_y(theta) e_x`` (the
+    body x axis).  Columns in the order roll, pitch, yaw.
+    """
+    cp, sp = math.cos(yaw), math.sin(yaw)
+    ct, st = math.cos(pitch), math.sin(pitch)
+    return np.array([[ct * cp, -sp, 0.0],
+                     [ct * sp, cp, 0.0],
+                     [-st, 0.0, 1.0]])
+
+
+def measurement_covariance(L_m: FloatArray, los_ned: FloatArray, attitude_error_axes: FloatArray,
                            cfg: EkfConfig) -> FloatArray:
     """R of Eq. (12) from the noise model, shape (m, 3, 3).
 
     A small rotation error ``delta`` of the line of sight moves the measured point by
-    ``L (delta x l)``; with attitude errors (body axes, ``diag(sigma_roll^2, sigma_pitch^2,
-    sigma_yaw^2)``) and isotropic camera-gimbal errors ``sigma_los^2 I``, ``R = R_gps + L^2 [l]_x
-    Sigma_delta [l]_x^T + sigma_floor^2 I``.  For a unit ``l`` the isotropic part is
-    ``sigma_los^2 (I - l l^T)``.
+    ``L (delta x l)``.  With the roll, pitch and yaw errors about their axes
+    (:func:`euler_error_axes`, ``E``), ``Sigma_att = E diag(sigma_roll^2, sigma_pitch^2,
+    sigma_yaw^2) E^T``, and isotropic camera-gimbal errors ``sigma_los^2 I``:
+    ``R = R_gps + L^2 [l]_x (Sigma_att + sigma_los^2 I) [l]_x^T + sigma_floor^2 I``.  For a unit
+    ``l`` the isotropic part is ``sigma_los^2 (I - l l^T)``.  ``R_gps`` is the Gauss-Markov
+    driving sigma per axis: the slow drift itself is not in R (see the module docstring).
     """
     R = los_ned[:, :, None] * los_ned[:, None, :]
     R -= _I3
     R *= -(cfg.los_sigma_rad**2)
     if cfg.attitude_var_rad2 is not None:
         S = _skew(los_ned)
-        Sigma_att = (R_body_to_inertial * cfg.attitude_var_rad2) @ R_body_to_inertial.T
+        Sigma_att = (attitude_error_axes * cfg.attitude_var_rad2) @ attitude_error_axes.T
         R += S @ Sigma_att @ S.swapaxes(-1, -2)
     R *= (L_m * L_m)[:, None, None]
     R += cfg.R_white
@@ -411,6 +431,8 @@ class TrackBank:
         if dt <= 0.0:
             return
         self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
+        # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
+        np.maximum(self.x[:, LR], _MIN_RANGE_M, out=self.x[:, LR])
         if self.cfg.unseen_velocity_decay_s is not None:
             unseen = t_s - self.last_seen_s > self.cfg.unseen_decay_after_s
             self.x[unseen, VN:VE + 1] *= math.exp(-dt / self.cfg.unseen_velocity_decay_s)
@@ -435,11 +457,11 @@ class TrackBank:
         # unusable: an unknown id, a non-finite pixel (NaN propagates into los), a line of sight
         # at or above the horizon, or a target seen twice in one frame (the first is kept)
         ok &= los[:, 2] > 0.0
-        if m > 1 and len(set(rows.tolist())) < m:
-            _, first = np.unique(rows, return_index=True)
-            once = np.zeros_like(ok)
-            once[first] = True
-            ok &= once
+        if m > 1 and len(set(rows[ok].tolist())) < int(np.count_nonzero(ok)):
+            good = np.flatnonzero(ok)  # among the usable detections, the first of each target
+            _, first = np.unique(rows[good], return_index=True)
+            ok[:] = False
+            ok[good[first]] = True
         n_ok = int(np.count_nonzero(ok))
         self.rejected += m - n_ok
         if n_ok == 0:
@@ -447,7 +469,8 @@ class TrackBank:
         if n_ok < m:
             rows, los = rows[ok], los[ok]
         x, P = self.x[rows], self.P[rows]
-        R = measurement_covariance(x[:, LR], los, R_b_i, self.cfg)
+        R = measurement_covariance(x[:, LR], los, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad),
+                                   self.cfg)
         if self.cfg.maneuver_nis_gate is not None:
             P = self._inflate_maneuvers(x, P, nav.p_ned_m, los, R)
         if n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops

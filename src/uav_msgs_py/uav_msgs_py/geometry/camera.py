@@ -42,14 +42,6 @@ class CameraModel:
         return focal_length_px(self.fov_rad, self.width_px)
 
     @property
-    def half_width_px(self) -> float:
-        return self.width_px / 2.0
-
-    @property
-    def half_height_px(self) -> float:
-        return self.height_px / 2.0
-
-    @property
     def half_fov_rad(self) -> float:
         return self.fov_rad / 2.0
 

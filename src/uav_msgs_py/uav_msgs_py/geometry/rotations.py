@@ -138,8 +138,3 @@ def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArr
     az = np.arctan2(lb[..., 1], lb[..., 0])
     el = np.arcsin(np.clip(lb[..., 2] / norm, -1.0, 1.0))
     return az, el
-
-
-def wrap_angle(a: ArrayLike) -> FloatArray:
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
