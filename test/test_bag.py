@@ -503,7 +503,7 @@ def test_recorder_records_and_closes_on_signal(sig: int, ros_node, recorders, tm
     clocks = [cv.clock_to_msg(0.1 * k) for k in range(10)]
     markers = [_marker_array([]), _marker_array([0.5])]
     _publish_and_ack([(pub[topics.tracks_topic(UAV)], tracks), (pub[topics.markers_topic(UAV)], markers)])
-    for c in clocks:  # /clock keeps a publisher history of 1 (CLOCK_QOS): one tick in flight at a time
+    for c in clocks:  # one tick in flight at a time, as the world publishes them
         _publish_and_ack([(pub[topics.CLOCK_TOPIC], [c])])
     # the camera_info sample reaches the recorder on matching: wait until it is acknowledged too
     from rclpy.duration import Duration
