@@ -485,6 +485,10 @@ def test_the_bag_of_a_lockstep_run_holds_every_topic_once_per_frame(procs: list[
     once = {"/world/cues", "/uav0/camera/camera_info"}
     per_frame = [t for t, _, _ in graph_topics("uav0") if t not in once and not t.endswith("/markers")]
     assert set(per_frame) <= set(counts)
+    # /clock: one tick per frame, plus the start-up tick at t = 0 when the recorder already listens
+    clock_stamps = [t_ns for _, _, t_ns, _ in bag.iter_raw(out, ["/clock"])]
+    assert len(set(clock_stamps)) == 200 and counts["/clock"] in (200, 201)
+    per_frame.remove("/clock")
     assert {t: counts[t] for t in per_frame} == {t: 200 for t in per_frame}
     assert all(counts[t] == 1 for t in once)
     run = bag.read_run(out)  # rosbags only
