@@ -129,7 +129,12 @@ def cov_ned_to_enu(P_ned: ArrayLike) -> FloatArray:
     Raises:
         ValueError: on any other shape.
     """
-    P = _as_square(P_ned, "P_ned", (2, 3))
+    return _swap_cov(P_ned, "P_ned")
+
+
+def _swap_cov(P_in: ArrayLike, name: str) -> FloatArray:
+    """The NED <-> ENU covariance map; it is its own inverse, so both directions use it."""
+    P = _as_square(P_in, name, (2, 3))
     if P.shape[-1] == 2:
         return _permute_cov(P, _PERM2, None)
     return _permute_cov(P, _PERM3, _SIGN3)
@@ -147,10 +152,7 @@ def cov_enu_to_ned(P_enu: ArrayLike) -> FloatArray:
     Raises:
         ValueError: on any other shape.
     """
-    P = _as_square(P_enu, "P_enu", (2, 3))
-    if P.shape[-1] == 2:
-        return _permute_cov(P, _PERM2, None)
-    return _permute_cov(P, _PERM3, _SIGN3)
+    return _swap_cov(P_enu, "P_enu")
 
 
 # --------------------------------------------------------------------------------------------
