@@ -23,7 +23,8 @@ from uav_geoloc_sim.sensor import CameraGimbal
 from uav_geoloc_sim.streams import make_streams
 from uav_geoloc_sim.world import NavigationSource, TargetField, UavKinematics
 from uav_planner.policy import PlanningContext
-from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad, initial_state
+from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad
+from uav_tracker.tracks import bank_from_cues
 
 FloatArray = NDArray[np.float64]
 
@@ -79,14 +80,15 @@ def make_cues(s: Scenario, truth: TargetTruth, rng: np.random.Generator) -> Cues
 
 def make_track_bank(s: Scenario, cues: Cues, nav0: NavState,
                     tracker_options: dict[str, Any] | None = None) -> TrackBank:
-    """One EKF per cued target, with P0 matching the cue and L from the geometry.
+    """One EKF per cued target, with P0 matching the cue and L from the geometry
+    (:func:`uav_tracker.tracks.bank_from_cues`, as the tracker node).
 
     ``tracker_options`` (a policy's :attr:`~uav_planner.policy.Policy.tracker_options`) override
     fields of the scenario's :class:`EkfConfig`.
     """
-    x, P = initial_state(cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m, cues.sigma_v_mps, nav0.p_ned_m)
     cfg = dataclasses.replace(ekf_config(s), **(tracker_options or {}))
-    return TrackBank(cues.ids, x, P, nav0.t_s, cfg, s.camera.model().focal_px)
+    return bank_from_cues(cues.ids, cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m, cues.sigma_v_mps, nav0,
+                          cfg, s.camera.model().focal_px)
 
 
 @dataclass

@@ -29,26 +29,11 @@ from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry.states import NavState
+from uav_msgs_py.stepping import StampSync
 
 from uav_geoloc_sim.components import make_sensor
-from uav_geoloc_sim.scenario import ScenarioError, load_scenario
+from uav_geoloc_sim.params import RUN_SPECS, load_run
 from uav_geoloc_sim.streams import make_streams
-
-
-def declare_run(node: Node) -> tuple[Any, int, int]:
-    """The ``scenario``, ``seed`` and ``run`` parameters, loaded and checked: ``(scenario, seed, run)``.
-
-    Raises:
-        ns.ParameterError: for a scenario that does not load (the message says why).
-    """
-    name = ns.declare_str(node, "scenario", "paper", "scenario name (paper, ideal) or YAML path")
-    seed = ns.declare_int(node, "seed", 1, "scenario seed of the random streams", 0)
-    run = ns.declare_int(node, "run", 0, "run index (Monte Carlo stream)", 0)
-    try:
-        scenario = load_scenario(name)
-    except ScenarioError as exc:
-        raise ns.ParameterError(f"parameter 'scenario': {exc}") from None
-    return scenario, seed, run
 
 
 class SensorNode(Node):
@@ -56,7 +41,7 @@ class SensorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("sensor", **kwargs)
-        self.scenario, self.seed, self.run = declare_run(self)
+        self.scenario, self.seed, self.run = load_run(ns.declare_specs(self, RUN_SPECS))
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         s = self.scenario
         self.dt_s = s.dt_s
@@ -68,7 +53,7 @@ class SensorNode(Node):
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
         self.frames = ns.StampSync(("truth", "targets"))
-        self.pois: dict[int, Any] = {}
+        self.pois = StampSync(("poi",))        # lockstep: the points of interest, by stamp
         self.latest_poi: Any = None
         self.prev_key: int | None = None       # stamp of the last observed frame
         self.prev_truth: NavState | None = None
@@ -109,7 +94,7 @@ class SensorNode(Node):
         key = cv.stamp_ns(msg.header.stamp)
         if self.prev_key is not None and key < self.prev_key:
             return  # stale
-        self.pois[key] = got[1]
+        self.pois.put("poi", key, got[1])
         self.latest_poi = got[1]
         self._advance()
 
@@ -135,13 +120,12 @@ class SensorNode(Node):
         self.sensor.step(self.prev_truth, dt_s)
         self.stepped = True
         if self.prev_key is not None:
-            for k in [k for k in self.pois if k <= self.prev_key]:
-                del self.pois[k]
+            self.pois.discard_through(self.prev_key)
 
     def _advance(self) -> None:
         lockstep = self.mode == "lockstep"
-        if lockstep and not self.stepped and self.prev_key in self.pois:
-            self._step_gimbal(self.pois[self.prev_key], self.dt_s)
+        if lockstep and not self.stepped and self.prev_key is not None and self.pois.has(self.prev_key, "poi"):
+            self._step_gimbal(self.pois.get(self.prev_key, "poi"), self.dt_s)
         if lockstep and not self.stepped:
             return  # frame k waits for the point of interest of frame k-1
         while (item := self.frames.pop_next()) is not None:
@@ -156,8 +140,8 @@ class SensorNode(Node):
                                                       cx_px=self.cx_px, cy_px=self.cy_px))
             self.prev_key, self.prev_truth, self.stepped = key, truth, False
             if lockstep:
-                if key in self.pois:
-                    self._step_gimbal(self.pois[key], self.dt_s)
+                if self.pois.has(key, "poi"):
+                    self._step_gimbal(self.pois.get(key, "poi"), self.dt_s)
                 else:
                     return
 

@@ -10,6 +10,7 @@ stream).  Subscribes ``/<uav>/goal`` and ``/<uav>/gimbal/point_of_interest``.
   one frame, moves the targets and publishes frame k+1.  A reply missing for
   ``stall_timeout_s`` of wall time ends the run with exit code 3 and a message naming the
   topic(s) (and the stamp last received on each).
+  ``stall_timeout_s`` may be changed while the world runs (checked at most every 0.5 s).
 * realtime: a wall timer at the frame rate (times ``realtime_factor``) advances the world with
   the latest goal received (straight and level before the first).
 
@@ -38,10 +39,11 @@ from sensor_msgs.msg import PointCloud2
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import qos, topics
+from uav_msgs_py.stepping import StampSync
 
 from uav_geoloc_sim.components import make_cues, make_world
 from uav_geoloc_sim.scenario import Scenario, ScenarioError
-from uav_geoloc_sim.sensor_node import declare_run
+from uav_geoloc_sim.params import RUN_SPECS, STALL_TIMEOUT_S, WORLD_SPECS, load_run
 
 
 def nav_sigmas(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -60,13 +62,12 @@ class WorldNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("world", **kwargs)
-        scenario, self.seed, self.run = declare_run(self)
-        duration = ns.declare_float(self, "duration_s", 0.0, "run length, s (0: the scenario's)", 0.0, 1e7)
-        self.stall_timeout_s = ns.declare_float(
-            self, "stall_timeout_s", 10.0, "lockstep: wall seconds to wait for a reply before "
-            "the run stops with a stall error", 0.001, 86400.0)
-        self.realtime_factor = ns.declare_float(
-            self, "realtime_factor", 1.0, "realtime mode: sim seconds per wall second", 0.001, 1e4)
+        values = ns.declare_specs(self, (*RUN_SPECS, *WORLD_SPECS))
+        scenario, self.seed, self.run = load_run(values)
+        duration = values["duration_s"]
+        self.stall_timeout_s: float = values[STALL_TIMEOUT_S.name]
+        self.realtime_factor: float = values["realtime_factor"]
+        ns.on_parameter_change(self, WORLD_SPECS, self._on_parameter)
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         if duration > 0.0:
             try:
@@ -87,8 +88,7 @@ class WorldNode(Node):
         self.sigma_p_ned_m, self.sigma_att_rad = nav_sigmas(s)
         self.k = 0
         self.expect_ns = -1
-        self.goals: dict[int, np.ndarray] = {}
-        self.pois: dict[int, bool] = {}
+        self.replies = StampSync(("goal", "poi"))  # lockstep: the replies to frame k, by stamp
         self.last_seen_ns: dict[str, int] = {}
         self.latest_goal: np.ndarray | None = None
         self.frame_wall = time.monotonic()
@@ -160,15 +160,13 @@ class WorldNode(Node):
         self.nav = w.navigation.sample(self.truth)
         self._publish_frame()
 
+    def _on_parameter(self, name: str, value: Any) -> None:
+        if name == STALL_TIMEOUT_S.name:
+            self.stall_timeout_s = value  # read by the next stall check
+
     def _try_step(self) -> None:
-        key = self.expect_ns
-        if self.exit_code is None and key in self.goals and key in self.pois:
-            goal = self.goals.pop(key)
-            del self.pois[key]
-            for d in (self.goals, self.pois):
-                for old in [k for k in d if k <= key]:
-                    del d[old]
-            self._advance(goal)
+        if self.exit_code is None and (frame := self.replies.pop_at(self.expect_ns)) is not None:
+            self._advance(frame["goal"])
 
     def _on_goal(self, msg: PointStamped) -> None:
         got = self.drops.convert(self.t_goal, cv.point_from_msg, msg)
@@ -178,7 +176,7 @@ class WorldNode(Node):
         self.last_seen_ns[self.t_goal] = key
         self.latest_goal = got[1]
         if self.mode == "lockstep" and key >= self.expect_ns:
-            self.goals[key] = got[1]
+            self.replies.put("goal", key, got[1])
             self._try_step()
 
     def _on_poi(self, msg: PointStamped) -> None:
@@ -188,7 +186,7 @@ class WorldNode(Node):
         key = cv.stamp_ns(msg.header.stamp)
         self.last_seen_ns[self.t_poi] = key
         if self.mode == "lockstep" and key >= self.expect_ns:
-            self.pois[key] = True
+            self.replies.put("poi", key, True)
             self._try_step()
 
     def _on_tick(self) -> None:
@@ -203,8 +201,8 @@ class WorldNode(Node):
             return
         key = self.expect_ns
         missing = []
-        for topic, have in ((self.t_goal, self.goals), (self.t_poi, self.pois)):
-            if key not in have:
+        for topic, stream in ((self.t_goal, "goal"), (self.t_poi, "poi")):
+            if not self.replies.has(key, stream):
                 last = self.last_seen_ns.get(topic)
                 seen = "nothing received yet" if last is None else f"last received stamped {cv.time_ns_to_s(last):.3f} s"
                 missing.append(f"{topic} ({seen})")

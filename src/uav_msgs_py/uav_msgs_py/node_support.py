@@ -1,5 +1,7 @@
-"""What every node of the graph shares: declared parameters, stamp matching, dropped messages,
-waiting for matched endpoints, and the executor loop with its exit codes.
+"""What every node of the graph shares (the ROS glue): declared parameters, stamp-matched
+subscriptions, dropped messages, waiting for matched endpoints, and the executor loop with its
+exit codes.  The rules themselves are ROS-free: parameter specs in :mod:`uav_msgs_py.params`,
+the stepping rule (:class:`~uav_msgs_py.stepping.StampSync`) in :mod:`uav_msgs_py.stepping`.
 
 The cores never see any of this; the ``*_node.py`` modules use it to stay thin.
 
@@ -24,13 +26,22 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, Protocol, TypeVar
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from uav_msgs_py.errors import MalformedMessageError
+from uav_msgs_py.params import COMMON_SPECS, MODES, ParameterError, ParamSpec
+from uav_msgs_py.stepping import StampSync
+
+__all__ = ["EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK", "EXIT_STALL", "MODES", "DropCounter",
+           "GraphNode", "GraphTimeoutError", "ParameterError", "StampSync", "declare_common",
+           "declare_specs", "descriptor", "format_wait_spec", "make_executor", "on_parameter_change",
+           "parse_wait_spec", "run_node", "steady_clock", "subscribe_synced", "wait_for_matches",
+           "with_sim_time"]
 
 T = TypeVar("T")
 
@@ -43,100 +54,87 @@ EXIT_GRAPH_TIMEOUT = 4
 #: Seconds a node may spend in its ROS teardown before it exits anyway.
 TEARDOWN_WATCHDOG_S = 5.0
 
-#: Lockstep or real time (DESIGN.md, "Stepping").
-MODES = ("lockstep", "realtime")
-
 
 class GraphTimeoutError(RuntimeError):
     """The graph did not match within the start-up timeout; the message names the topics."""
 
 
-class ParameterError(ValueError):
-    """A declared parameter has a value the node cannot use; the message names it."""
-
-
 # ============================================================================================
-# Parameters with descriptors
+# Parameters: specs (uav_msgs_py.params) declared with descriptors, settable ones applied live
 # ============================================================================================
 
 
-def _descriptor(description: str, *, read_only: bool = True, **kwargs: Any) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only, **kwargs)
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ``ParameterDescriptor`` of a spec: its text, range (numbers) and read-only flag."""
+    d = ParameterDescriptor(description=spec.full_description, read_only=spec.read_only,
+                            additional_constraints=spec.range_text)
+    if spec.kind == "double":
+        assert spec.ros_lo is not None and spec.hi is not None
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.ros_lo), to_value=float(spec.hi),
+                                                     step=0.0)]
+    elif spec.kind == "integer":
+        assert spec.lo is not None and spec.hi is not None
+        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
+    return d
 
 
-def declare_float(node: Node, name: str, default: float, description: str,
-                  lo: float = -math.inf, hi: float = math.inf) -> float:
-    """Declare a double parameter with its range (inclusive) and return its value."""
-    rng = FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
-    value = node.declare_parameter(
-        name, float(default),
-        _descriptor(f"{description} [{lo:g}, {hi:g}]", floating_point_range=[rng])).value
-    v = float(value)
-    if not math.isfinite(v) or not lo <= v <= hi:
-        raise ParameterError(f"parameter {name!r}: {value!r} is not a finite number in [{lo:g}, {hi:g}]")
-    return v
+def declare_specs(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec's parameter and return the values, checked, as the config holds them
+    (keyed by ROS name; see :func:`uav_msgs_py.params.config_kwargs`).
 
-
-def declare_int(node: Node, name: str, default: int, description: str,
-                lo: int = -(2**31), hi: int = 2**31 - 1) -> int:
-    """Declare an integer parameter with its range (inclusive) and return its value."""
-    rng = IntegerRange(from_value=int(lo), to_value=int(hi), step=1)
-    value = node.declare_parameter(
-        name, int(default), _descriptor(f"{description} [{lo}, {hi}]", integer_range=[rng])).value
-    return int(value)
-
-
-def declare_str(node: Node, name: str, default: str, description: str,
-                choices: Sequence[str] | None = None) -> str:
-    """Declare a string parameter (optionally one of ``choices``) and return its value."""
-    extra = f" (one of: {', '.join(choices)})" if choices else ""
-    value = str(node.declare_parameter(
-        name, default, _descriptor(description + extra,
-                                   additional_constraints=extra.strip(" ()"))).value)
-    if choices and value not in choices:
-        raise ParameterError(f"parameter {name!r}: {value!r} is not one of {', '.join(choices)}")
-    return value
-
-
-def declare_bool(node: Node, name: str, default: bool, description: str) -> bool:
-    """Declare a boolean parameter and return its value."""
-    return bool(node.declare_parameter(name, bool(default), _descriptor(description)).value)
-
-
-def declare_float_array(node: Node, name: str, default: Sequence[float], description: str,
-                        length: int | None = None, lo: float = -math.inf) -> tuple[float, ...]:
-    """Declare a double-array parameter (``length`` values, each >= ``lo``) and return it."""
-    value = node.declare_parameter(
-        name, [float(v) for v in default],
-        _descriptor(description + (f" ({length} values >= {lo:g})" if length else ""),
-                    additional_constraints=f"{length} values >= {lo:g}" if length else ""))
-    out = tuple(float(v) for v in value.value)
-    if length is not None and len(out) != length:
-        raise ParameterError(f"parameter {name!r}: expected {length} values, got {list(out)}")
-    if not all(math.isfinite(v) and v >= lo for v in out):
-        raise ParameterError(f"parameter {name!r}: every value must be finite and >= {lo:g}, got {list(out)}")
+    Raises:
+        ParameterError: for a value the spec refuses (rclpy's own
+            ``InvalidParameterValueException`` for one outside the descriptor's range).
+    """
+    out: dict[str, Any] = {}
+    for s in specs:
+        value = node.declare_parameter(s.name, s.to_ros(s.default), descriptor(s)).value
+        out[s.name] = s.from_ros(value)
     return out
 
 
-def declare_common(node: Node) -> tuple[str, str, float, dict[str, int]]:
-    """The parameters every node of the graph has: ``uav``, ``mode``, ``startup_timeout_s``,
-    ``wait_subscribers``.  Returns them in that order (the last parsed)."""
-    from uav_msgs_py.topics import DEFAULT_UAV, check_uav
+def on_parameter_change(node: Node, specs: Iterable[ParamSpec], apply: Callable[[str, Any], None]) -> None:
+    """Apply changes of the settable (``read_only=False``) specs while the node runs.
 
-    uav = declare_str(node, "uav", DEFAULT_UAV, "UAV namespace token (topics /<uav>/...)")
+    A change is checked by its spec first (a refused value leaves the parameter as it was, the
+    reason in the set result); once set, ``apply(name, value)`` receives the value as the
+    config holds it.  Read-only parameters are refused by rclpy itself.
+    """
+    settable = {s.name: s for s in specs if not s.read_only}
+
+    def check(params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name in settable:
+                try:
+                    settable[p.name].from_ros(p.value)
+                except ParameterError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def applied(params: list[Parameter]) -> None:
+        for p in params:
+            if p.name in settable:
+                apply(p.name, settable[p.name].from_ros(p.value))
+
+    node.add_on_set_parameters_callback(check)
+    node.add_post_set_parameters_callback(applied)
+
+
+def declare_common(node: Node) -> tuple[str, str, float, dict[str, int]]:
+    """The parameters every node of the graph has (:data:`uav_msgs_py.params.COMMON_SPECS`):
+    ``uav``, ``mode``, ``startup_timeout_s``, ``wait_subscribers``, in that order (the last parsed).
+
+    Raises:
+        ParameterError: for a UAV token that is not one, an unknown mode or a bad wait spec.
+    """
+    from uav_msgs_py.topics import check_uav
+
+    v = declare_specs(node, COMMON_SPECS)
     try:
-        check_uav(uav)
+        check_uav(v["uav"])
     except ValueError as exc:
         raise ParameterError(f"parameter 'uav': {exc}") from None
-    mode = declare_str(node, "mode", "lockstep", "stepping: lockstep (wait for replies) or "
-                       "realtime (wall-clock frames, latest commands)", MODES)
-    timeout = declare_float(node, "startup_timeout_s", 60.0,
-                            "wall-clock seconds to wait for matched endpoints at start-up", 0.0, 3600.0)
-    spec = declare_str(node, "wait_subscribers", "",
-                       "start-up: comma-separated 'topic=count' pairs, the matched subscribers "
-                       "each publisher waits for before this node subscribes to its inputs "
-                       "(default: 1 per data publisher)")
-    return uav, mode, timeout, parse_wait_spec(spec)
+    return v["uav"], v["mode"], v["startup_timeout_s"], parse_wait_spec(v["wait_subscribers"])
 
 
 def parse_wait_spec(spec: str | Iterable[str]) -> dict[str, int]:
@@ -255,64 +253,6 @@ def subscribe_synced(node: Node, drops: DropCounter, sync: StampSync, stream: st
 
     return node.create_subscription(msg_type, topic, callback, qos_profile, raw=raw)
 
-
-
-class StampSync:
-    """Pair the messages of several streams by stamp (integer ns) and hand out complete frames
-    in stamp order.  Never assumes any ordering across topics.
-
-    A stamp at or before the last handed-out one is stale and ignored; handing out a stamp
-    discards older incomplete ones (real time skips a frame whose message was dropped; lockstep
-    never has one, the world waits).  At most ``max_pending`` stamps are held.
-    """
-
-    def __init__(self, streams: Sequence[str], max_pending: int = 256) -> None:
-        self.streams = tuple(streams)
-        self.max_pending = max_pending
-        self.last_ns = -1
-        self._pending: dict[int, dict[str, Any]] = {}
-
-    def put(self, stream: str, stamp_ns: int, value: Any) -> None:
-        if stamp_ns <= self.last_ns:
-            return
-        frame = self._pending.get(stamp_ns)
-        if frame is None:
-            if len(self._pending) >= self.max_pending:
-                del self._pending[min(self._pending)]
-            frame = self._pending[stamp_ns] = {}
-        frame[stream] = value
-
-    def pop_ready(self) -> list[tuple[int, dict[str, Any]]]:
-        """Every complete frame newer than the last handed out, oldest first."""
-        n = len(self.streams)
-        ready = sorted(s for s, f in self._pending.items() if len(f) == n)
-        out = []
-        for s in ready:
-            if s <= self.last_ns:
-                continue
-            out.append((s, self._pending.pop(s)))
-            self.last_ns = s
-        if out:
-            for s in [s for s in self._pending if s <= self.last_ns]:
-                del self._pending[s]
-        return out
-
-    def pop_next(self) -> tuple[int, dict[str, Any]] | None:
-        """The oldest complete frame newer than the last handed out (or None); the rest wait."""
-        n = len(self.streams)
-        ready = [s for s, f in self._pending.items() if len(f) == n and s > self.last_ns]
-        if not ready:
-            return None
-        s = min(ready)
-        frame = self._pending.pop(s)
-        self.last_ns = s
-        for old in [k for k in self._pending if k <= s]:
-            del self._pending[old]
-        return s, frame
-
-    def get(self, stamp_ns: int, stream: str) -> Any:
-        """A pending value, or None."""
-        return self._pending.get(stamp_ns, {}).get(stream)
 
 
 # ============================================================================================

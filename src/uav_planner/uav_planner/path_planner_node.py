@@ -7,7 +7,8 @@ node that keeps that contract (subscribe tracks (+ nav), publish one goal per tr
 stamped like it) can replace this one: ``run_all --no-planner``.
 
 Parameters as :mod:`uav_planner.gimbal_manager_node` (``planner``, ``camera.*``, ``ekf.*``,
-platform values).
+platform values, :mod:`uav_planner.params`) and, for a planner that has weights (``method2``),
+``weights``: ``(w1, w2, w3)``, settable while the node runs.
 
     python -m uav_planner.path_planner_node --ros-args -p planner:=method2
 """
@@ -25,7 +26,7 @@ from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import qos, topics
 
-from uav_planner.gimbal_manager_node import declare_policy
+from uav_planner.params import POLICY_SPECS, WEIGHTS, policy_from, weights_spec
 
 
 class PathPlannerNode(Node):
@@ -33,14 +34,22 @@ class PathPlannerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("path_planner", **kwargs)
-        self.policy = declare_policy(self)
+        self.policy = policy_from(ns.declare_specs(self, POLICY_SPECS))
         self.planner = self.policy.planner
+        weights = weights_spec(self.planner)
+        if weights is not None:  # a planner with weights: settable while the node runs
+            self.planner.weights = ns.declare_specs(self, (weights,))[weights.name]  # type: ignore[attr-defined]
+            ns.on_parameter_change(self, (weights,), self._on_parameter)
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
         self.sync = ns.StampSync(("tracks", "nav", "poi"))
         self.t_goal = topics.goal_topic(self.uav)
         self.pub_goal = self.create_publisher(PointStamped, self.t_goal, qos.DATA_QOS)
+
+    def _on_parameter(self, name: str, value: Any) -> None:
+        if name == WEIGHTS.name:
+            self.planner.weights = value  # type: ignore[attr-defined]
 
     def wait_ready(self) -> None:
         n = self.wait_subscribers.get(self.t_goal, 1)

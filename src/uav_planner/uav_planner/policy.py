@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import NavState, TrackArrays
+from uav_msgs_py.params import ros_param
 
 from uav_tracker.ekf import EkfConfig
 
@@ -49,15 +50,24 @@ class PlanningContext:
             in, when known; None when not.
     """
 
-    camera: CameraModel
-    ekf: EkfConfig
-    uav_speed_mps: float
-    altitude_m: float
-    decision_period_s: float
-    slew_time_s: float
-    slew_threshold_rad: float
-    frame_period_s: float
-    area_half_width_m: float | None = None
+    camera: CameraModel  # ROS parameters camera.* (uav_planner.params.CAMERA_SPECS)
+    ekf: EkfConfig  # ROS parameters ekf.* (uav_tracker.params.EKF_SPECS)
+    # the rest: one ROS parameter each (uav_planner.params), physical bounds of a small UAV
+    uav_speed_mps: float = field(metadata=ros_param(
+        "uav_speed_mps", "airspeed V_a", "m/s", 0.0, 100.0))
+    altitude_m: float = field(metadata=ros_param(
+        "altitude_m", "flight altitude above the ground", "m", 0.0, 1.0e4))
+    decision_period_s: float = field(metadata=ros_param(
+        "decision_period_s", "gimbal re-decision period", "s", 0.0, 3600.0))
+    slew_time_s: float = field(metadata=ros_param(
+        "slew_time_s", "how long a gimbal pose change blinds the camera", "s", 0.0, 60.0))
+    slew_threshold_rad: float = field(metadata=ros_param(
+        "slew_threshold_rad", "re-aim angle above which a move is a pose change", "rad", 0.0, math.pi))
+    frame_period_s: float = field(metadata=ros_param(
+        "frame_period_s", "sensor frame period Ts", "s", 1.0e-3, 10.0))
+    area_half_width_m: float | None = field(default=None, metadata=ros_param(
+        "area_half_width_m", "half width of the square operating area centred on the origin "
+        "(off: unknown)", "m", 0.0, 1.0e5, optional=True))
 
 
 class GimbalManager(Protocol):

@@ -20,7 +20,7 @@ Resolutions of the paper (DESIGN.md):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from uav_msgs_py.geometry.camera import los_camera_from_pixels
 from uav_msgs_py.geometry.rotations import R_CAMERA_TO_GIMBAL, R_body_to_inertial, R_gimbal_to_body
 from uav_msgs_py.geometry.states import LR, STATE_DIM, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
+from uav_msgs_py.params import ros_param
 
 FloatArray = NDArray[np.float64]
 _I5 = np.eye(STATE_DIM)
@@ -73,17 +74,34 @@ class EkfConfig:
             the paper (used by the ``holdall`` policy).
     """
 
-    q_velocity: float
-    q_range: float
-    gps_sigma_ned_m: tuple[float, float, float]
-    attitude_sigma_rad: tuple[float, float, float]
-    los_sigma_rad: float
-    floor_sigma_m: float
-    maneuver_nis_gate: float | None = None
-    maneuver_velocity_sigma_mps: float = 5.0
-    area_half_width_m: float | None = None
-    unseen_velocity_decay_s: float | None = None
-    unseen_decay_after_s: float = 0.0
+    # ROS parameters ``ekf.<name>`` (uav_tracker.params); the ranges are physical bounds: a
+    # noise sigma up to 100 m or 0.5 rad (29 deg) is already far beyond any working sensor.
+    q_velocity: float = field(metadata=ros_param(
+        "q_velocity", "process noise density on each velocity", "(m/s)^2/s", 0.0, 100.0))
+    q_range: float = field(metadata=ros_param(
+        "q_range", "process noise density on the range state L", "m^2/s", 0.0, 1.0e4))
+    gps_sigma_ned_m: tuple[float, float, float] = field(metadata=ros_param(
+        "gps_sigma_ned_m", "white GPS noise per axis north, east, down", "m", 0.0, 100.0, length=3))
+    attitude_sigma_rad: tuple[float, float, float] = field(metadata=ros_param(
+        "attitude_sigma_rad", "roll, pitch, yaw noise", "rad", 0.0, 0.5, length=3))
+    los_sigma_rad: float = field(metadata=ros_param(
+        "los_sigma_rad", "isotropic line-of-sight noise (pixel + encoder)", "rad", 0.0, 0.5))
+    floor_sigma_m: float = field(metadata=ros_param(
+        "floor_sigma_m", "isotropic noise floor of the measured point (keeps R positive definite)",
+        "m", 1.0e-6, 100.0))
+    maneuver_nis_gate: float | None = field(default=None, metadata=ros_param(
+        "maneuver_nis_gate", "NIS above which a detection resets the velocity covariance "
+        "(maneuver; chi-square, 3 dof)", "", 0.0, 1.0e4, optional=True))
+    maneuver_velocity_sigma_mps: float = field(default=5.0, metadata=ros_param(
+        "maneuver_velocity_sigma_mps", "velocity sigma after a detected maneuver", "m/s", 0.0, 100.0))
+    area_half_width_m: float | None = field(default=None, metadata=ros_param(
+        "area_half_width_m", "half width of the known square the targets stay in (predictions "
+        "turn back at its edges)", "m", 0.0, 1.0e5, optional=True))
+    unseen_velocity_decay_s: float | None = field(default=None, metadata=ros_param(
+        "unseen_velocity_decay_s", "time constant of the expected-velocity decay of unseen tracks",
+        "s", 0.0, 3600.0, optional=True))
+    unseen_decay_after_s: float = field(default=0.0, metadata=ros_param(
+        "unseen_decay_after_s", "how long a track is unseen before its velocity decays", "s", 0.0, 3600.0))
 
     @cached_property
     def R_white(self) -> FloatArray:

@@ -9,10 +9,11 @@ whether or not anyone listens).
 
 Per frame k (nav, joint_states and detections all stamped k, matched by stamp in any arrival
 order): at the first frame the bank starts from the cues with ``P0`` matching them and ``L``
-from the geometry (:func:`uav_tracker.ekf.initial_state`, as ``make_track_bank``), then
+from the geometry (:func:`uav_tracker.tracks.bank_from_cues`, as the pipeline), then
 ``predict_to(t_k, nav_k)`` and ``update(detections_k, nav_k, gimbal_k)``: the call order of
-the in-process pipeline.  The noise model comes in as ROS parameters (``ekf.*``; run_all fills
-them from the scenario), so this package never reads a scenario file.
+the in-process pipeline.  The noise model comes in as ROS parameters (``ekf.*``,
+:mod:`uav_tracker.params`; run_all fills them from the scenario), so this package never reads a
+scenario file.  ``markers_every_n`` may be changed while the node runs.
 
     python -m uav_tracker.tracker_node --ros-args -p uav:=uav0
 """
@@ -39,81 +40,13 @@ from uav_msgs_py.geometry.camera import los_camera_from_pixels
 from uav_msgs_py.geometry.rotations import R_camera_to_inertial
 from uav_msgs_py.geometry.states import GimbalState, NavState, TrackArrays
 
-from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad, initial_state
+from uav_tracker.ekf import EkfConfig, TrackBank
+from uav_tracker.params import EKF_SPECS, MARKERS_EVERY_N, TRACKER_SPECS, ekf_config_from
+from uav_tracker.tracks import bank_from_cues
 
-#: The paper scenario's noise model (defaults when the node runs on its own).
-_PAPER_FOCAL_PX = 320.0 / math.tan(math.radians(15.0))
-DEFAULT_EKF = EkfConfig(
-    q_velocity=0.1,
-    q_range=1.0,
-    gps_sigma_ned_m=(0.21, 0.21, 0.40),
-    attitude_sigma_rad=(math.radians(1.0), math.radians(1.0), math.radians(2.0)),
-    los_sigma_rad=camera_los_sigma_rad(2.0, _PAPER_FOCAL_PX, math.radians(0.5)),
-    floor_sigma_m=0.1,
-)
-
-
-def declare_ekf_config(node: Node, default: EkfConfig = DEFAULT_EKF) -> EkfConfig:
-    """Declare the ``ekf.*`` parameters (the filter's noise model) and build the config.
-
-    Also used by the gimbal manager and path planner nodes (their predicted covariances use
-    the same model).
-    """
-    return EkfConfig(
-        q_velocity=ns.declare_float(node, "ekf.q_velocity", default.q_velocity,
-                                    "process noise density on each velocity, (m/s)^2/s", 0.0),
-        q_range=ns.declare_float(node, "ekf.q_range", default.q_range,
-                                 "process noise density on the range state L, m^2/s", 0.0),
-        gps_sigma_ned_m=ns.declare_float_array(  # type: ignore[arg-type]
-            node, "ekf.gps_sigma_ned_m", default.gps_sigma_ned_m,
-            "white GPS noise per axis north, east, down, m", 3, 0.0),
-        attitude_sigma_rad=ns.declare_float_array(  # type: ignore[arg-type]
-            node, "ekf.attitude_sigma_rad", default.attitude_sigma_rad,
-            "roll, pitch, yaw noise, rad", 3, 0.0),
-        los_sigma_rad=ns.declare_float(node, "ekf.los_sigma_rad", default.los_sigma_rad,
-                                       "isotropic line-of-sight noise (pixel + encoder), rad", 0.0),
-        floor_sigma_m=ns.declare_float(node, "ekf.floor_sigma_m", default.floor_sigma_m,
-                                       "isotropic noise floor of the measured point, m", 1e-12),
-        # options a policy may turn on (Policy.tracker_options); -1 means off (the paper's EKF)
-        maneuver_nis_gate=_optional(ns.declare_float(
-            node, "ekf.maneuver_nis_gate", _or_off(default.maneuver_nis_gate),
-            "NIS above which a detection resets the velocity covariance (maneuver); -1: off", -1.0)),
-        maneuver_velocity_sigma_mps=ns.declare_float(
-            node, "ekf.maneuver_velocity_sigma_mps", default.maneuver_velocity_sigma_mps,
-            "velocity sigma after a detected maneuver, m/s", 0.0),
-        area_half_width_m=_optional(ns.declare_float(
-            node, "ekf.area_half_width_m", _or_off(default.area_half_width_m),
-            "half width of the known square the targets stay in (predictions turn back); -1: off", -1.0)),
-        unseen_velocity_decay_s=_optional(ns.declare_float(
-            node, "ekf.unseen_velocity_decay_s", _or_off(default.unseen_velocity_decay_s),
-            "time constant of the expected-velocity decay of unseen tracks, s; -1: off", -1.0)),
-        unseen_decay_after_s=ns.declare_float(
-            node, "ekf.unseen_decay_after_s", default.unseen_decay_after_s,
-            "how long a track is unseen before its velocity decays, s", 0.0),
-    )
-
-
-def _or_off(value: float | None) -> float:
-    return -1.0 if value is None else float(value)
-
-
-def _optional(value: float) -> float | None:
-    """A parameter's ``-1`` (any negative value) as None: the option is off."""
-    return None if value < 0.0 else value
-
-
-def bank_from_cues(cues: cv.CueArrays, nav0: NavState, cfg: EkfConfig, focal_px: float) -> TrackBank:
-    """The track bank of the first frame, as ``uav_geoloc_sim.components.make_track_bank``."""
-    sp, sv = cues.sigma_p_m, cues.sigma_v_mps
-    if sp.size and (sp == sp[0]).all() and (sv == sv[0]).all():
-        x, P = initial_state(cues.p_ne_m, cues.v_ne_mps, float(sp[0]), float(sv[0]), nav0.p_ned_m)
-    else:  # per-target sigmas (a foreign cue source): one target at a time
-        x = np.zeros((sp.size, 5))
-        P = np.zeros((sp.size, 5, 5))
-        for i in range(sp.size):
-            x[i:i + 1], P[i:i + 1] = initial_state(cues.p_ne_m[i], cues.v_ne_mps[i], float(sp[i]),
-                                                   float(sv[i]), nav0.p_ned_m)
-    return TrackBank(cues.ids, x, P, nav0.t_s, cfg, focal_px)
+def declare_ekf_config(node: Node) -> EkfConfig:
+    """Declare the ``ekf.*`` parameters (:data:`uav_tracker.params.EKF_SPECS`) and build the config."""
+    return ekf_config_from(ns.declare_specs(node, EKF_SPECS))
 
 
 class TrackerNode(Node):
@@ -122,9 +55,10 @@ class TrackerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("tracker", **kwargs)
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
-        self.cfg = declare_ekf_config(self)
-        self.markers_every_n = ns.declare_int(
-            self, "markers_every_n", 10, "publish /<uav>/markers every n frames (0: never)", 0)
+        values = ns.declare_specs(self, TRACKER_SPECS)
+        self.cfg = ekf_config_from(values)
+        self.markers_every_n: int = values[MARKERS_EVERY_N.name]
+        ns.on_parameter_change(self, TRACKER_SPECS, self._on_parameter)
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
         self.sync = ns.StampSync(("nav", "joint_states", "detections"))
@@ -139,6 +73,10 @@ class TrackerNode(Node):
         self.t_markers = topics.markers_topic(u)
         self.pub_tracks = self.create_publisher(PointCloud2, self.t_tracks, qos.DATA_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, self.t_markers, qos.MARKER_QOS)
+
+    def _on_parameter(self, name: str, value: Any) -> None:
+        if name == MARKERS_EVERY_N.name:
+            self.markers_every_n = value
 
     # ---- start-up -------------------------------------------------------------------------
 
@@ -209,7 +147,9 @@ class TrackerNode(Node):
             nav: NavState = f["nav"]
             t_s = cv.time_ns_to_s(key)
             if self.bank is None:
-                self.bank = bank_from_cues(self.cues, nav, self.cfg, cam.focal_px)
+                c = self.cues
+                self.bank = bank_from_cues(c.ids, c.p_ne_m, c.v_ne_mps, c.sigma_p_m, c.sigma_v_mps, nav,
+                                           self.cfg, cam.focal_px)
             self.bank.predict_to(t_s, nav)
             self.bank.update(det, nav, f["joint_states"])
             tracks = self.bank.arrays()

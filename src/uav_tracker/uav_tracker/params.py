@@ -1,0 +1,48 @@
+"""The tracker's ROS parameters: the filter's noise model (``ekf.*``) and the tracker node's options.
+
+The ``ekf.*`` specs come from :class:`~uav_tracker.ekf.EkfConfig`'s field metadata; the
+gimbal manager and path planner declare the same specs (their predicted covariances use the
+same model).  ROS-free: :func:`uav_msgs_py.node_support.declare_specs` declares them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from uav_msgs_py.params import ParamSpec, ParamValue, config_kwargs, specs_from_dataclass, values_from_config
+
+from uav_tracker.ekf import EkfConfig, camera_los_sigma_rad
+
+#: The ``paper`` scenario's noise model: the defaults when a node runs on its own (a test
+#: checks them against ``uav_geoloc_sim.components.ekf_config(load_scenario("paper"))``).
+DEFAULT_EKF = EkfConfig(
+    q_velocity=0.1,
+    q_range=1.0,
+    gps_sigma_ned_m=(0.21, 0.21, 0.40),
+    attitude_sigma_rad=(math.radians(1.0), math.radians(1.0), math.radians(2.0)),
+    los_sigma_rad=camera_los_sigma_rad(2.0, 320.0 / math.tan(math.radians(15.0)), math.radians(0.5)),
+    floor_sigma_m=0.1,
+)
+
+#: ``ekf.*``: one parameter per :class:`EkfConfig` field.
+EKF_SPECS: tuple[ParamSpec, ...] = specs_from_dataclass(DEFAULT_EKF, prefix="ekf.")
+
+#: How often the tracker node publishes its markers (settable while it runs).
+MARKERS_EVERY_N = ParamSpec("markers_every_n", "integer", 10, "publish /<uav>/markers every n frames "
+                            "(0: never)", "frames", 0, 10000, read_only=False)
+
+#: The tracker node's own parameters (besides the common ones).
+TRACKER_SPECS: tuple[ParamSpec, ...] = (*EKF_SPECS, MARKERS_EVERY_N)
+
+
+def ekf_config_from(values: Mapping[str, Any]) -> EkfConfig:
+    """The :class:`EkfConfig` of read-back ``ekf.*`` values (keyed by ROS name)."""
+    return EkfConfig(**config_kwargs(EKF_SPECS, values))
+
+
+def ekf_parameters(cfg: EkfConfig, tracker_options: Mapping[str, Any] | None = None) -> dict[str, ParamValue]:
+    """The ``ekf.*`` values of ``cfg`` with a policy's ``tracker_options`` (EkfConfig fields) applied."""
+    return values_from_config(EKF_SPECS, dataclasses.replace(cfg, **dict(tracker_options or {})))

@@ -1,0 +1,48 @@
+"""Track start-up: the cues of the targets and the first navigation solution -> a :class:`TrackBank`.
+
+One function for every caller: the in-process pipeline (``uav_geoloc_sim.components``) and the
+tracker node both start their tracks here, so the graph and the pipeline begin from the same
+state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from uav_msgs_py.geometry.states import STATE_DIM, NavState
+
+from uav_tracker.ekf import EkfConfig, TrackBank, initial_state
+
+
+def bank_from_cues(ids: ArrayLike, p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: ArrayLike,
+                   sigma_v_mps: ArrayLike, nav0: NavState, cfg: EkfConfig, focal_px: float) -> TrackBank:
+    """One EKF per cued target, with P0 matching the cue and L from the geometry (first frame).
+
+    Args:
+        ids: target ids, shape (n,).
+        p_ne_m: cued positions north, east, shape (n, 2), m.
+        v_ne_mps: cued velocities, shape (n, 2), m/s.
+        sigma_p_m: 1-sigma cue position error, one for all (scalar) or per target (n,), m.
+        sigma_v_mps: 1-sigma cue velocity error, scalar or (n,), m/s.
+        nav0: the navigation solution of the first frame (its time starts the bank).
+        cfg: the filter's noise model.
+        focal_px: the camera's focal length, px.
+
+    Returns:
+        The bank at ``nav0.t_s``; with one sigma for all targets the states come from one
+        batched :func:`~uav_tracker.ekf.initial_state` call, per-target sigmas one target at a time.
+    """
+    p = np.asarray(p_ne_m, dtype=float).reshape(-1, 2)
+    v = np.asarray(v_ne_mps, dtype=float).reshape(-1, 2)
+    n = p.shape[0]
+    sp = np.broadcast_to(np.asarray(sigma_p_m, dtype=float), (n,))
+    sv = np.broadcast_to(np.asarray(sigma_v_mps, dtype=float), (n,))
+    if n and (sp == sp[0]).all() and (sv == sv[0]).all():
+        x, P = initial_state(p, v, float(sp[0]), float(sv[0]), nav0.p_ned_m)
+    else:
+        x = np.zeros((n, STATE_DIM))
+        P = np.zeros((n, STATE_DIM, STATE_DIM))
+        for i in range(n):
+            x[i:i + 1], P[i:i + 1] = initial_state(p[i], v[i], float(sp[i]), float(sv[i]), nav0.p_ned_m)
+    return TrackBank(np.asarray(ids), x, P, nav0.t_s, cfg, focal_px)

@@ -1,0 +1,104 @@
+"""The stepping rule (uav_msgs_py.stepping): pairing by stamp, order, skipping, duplicates, bound."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from uav_msgs_py.stepping import DUPLICATE_RULE, StampSync
+
+# each case: the puts (stream, stamp, value) in arrival order, then the frames pop_ready hands out
+CASES: dict[str, tuple[list[tuple[str, int, Any]], list[tuple[int, dict[str, Any]]]]] = {
+    "in order": ([("a", 1, "a1"), ("b", 1, "b1"), ("a", 2, "a2"), ("b", 2, "b2")],
+                 [(1, {"a": "a1", "b": "b1"}), (2, {"a": "a2", "b": "b2"})]),
+    "streams in any order": ([("b", 1, "b1"), ("a", 1, "a1")], [(1, {"a": "a1", "b": "b1"})]),
+    "stamps out of order": ([("a", 2, "a2"), ("b", 2, "b2"), ("a", 1, "a1"), ("b", 1, "b1")],
+                            [(2, {"a": "a2", "b": "b2"})]),  # 1 arrives after 2 was handed out: stale
+    "later frame complete first": ([("a", 1, "a1"), ("a", 2, "a2"), ("b", 2, "b2"), ("b", 1, "b1")],
+                                   [(2, {"a": "a2", "b": "b2"})]),  # handing out 2 skips incomplete 1
+    "a stream missing": ([("a", 1, "a1"), ("a", 2, "a2")], []),
+    "duplicate: last arrival wins": ([("a", 1, "first"), ("a", 1, "second"), ("b", 1, "b1")],
+                                     [(1, {"a": "second", "b": "b1"})]),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_pop_ready_hands_out_complete_frames_by_the_rule(case: str) -> None:
+    puts, expected = CASES[case]
+    s = StampSync(("a", "b"))
+    out = []
+    for stream, stamp, value in puts:
+        s.put(stream, stamp, value)
+        out += s.pop_ready()
+    assert out == expected
+
+
+def test_duplicate_rule_is_named() -> None:
+    assert DUPLICATE_RULE == "last arrival wins"
+
+
+def test_stale_stamps_are_refused_and_say_so() -> None:
+    s = StampSync(("a",))
+    assert s.put("a", 5, 1)
+    assert s.pop_ready() == [(5, {"a": 1})]
+    assert not s.put("a", 5, 2) and not s.put("a", 4, 2)
+    assert s.put("a", 6, 3) and s.pending == 1
+
+
+def test_max_pending_evicts_the_oldest_stamp() -> None:
+    s = StampSync(("a", "b"), max_pending=2)
+    s.put("a", 1, "a1")
+    s.put("a", 2, "a2")
+    s.put("a", 3, "a3")  # evicts 1
+    assert s.pending == 2 and s.get(1, "a") is None and s.get(2, "a") == "a2"
+    s.put("b", 1, "b1")  # 1 is back as a new stamp, evicting 2
+    assert s.get(2, "a") is None
+    assert s.pop_ready() == []  # 1 has b only now, 3 has a only
+    s.put("b", 3, "b3")
+    assert s.pop_ready() == [(3, {"a": "a3", "b": "b3"})]
+    assert s.pending == 0  # 1 was older than the frame handed out
+
+
+def test_pop_next_hands_out_one_frame_at_a_time() -> None:
+    s = StampSync(("a", "b"))
+    for k in (3, 4):
+        s.put("a", k, f"a{k}")
+        s.put("b", k, f"b{k}")
+    assert s.pop_next() == (3, {"a": "a3", "b": "b3"})
+    assert s.pop_next() == (4, {"a": "a4", "b": "b4"})
+    assert s.pop_next() is None
+
+
+def test_pop_at_waits_for_exactly_that_stamp() -> None:
+    """The world's rule: frame k advances only on the replies stamped k."""
+    s = StampSync(("goal", "poi"))
+    s.put("goal", 1, "g1")
+    s.put("poi", 2, True)
+    s.put("goal", 2, "g2")
+    assert s.pop_at(1) is None  # 1 is incomplete; a complete 2 does not stand in for it
+    assert s.has(1, "goal") and not s.has(1, "poi")
+    s.put("poi", 1, True)
+    assert s.pop_at(1) == {"goal": "g1", "poi": True}
+    assert s.pop_at(2) == {"goal": "g2", "poi": True}
+    assert s.pop_at(2) is None and s.last_ns == 2
+
+
+def test_discard_through_forgets_and_makes_older_stale() -> None:
+    s = StampSync(("poi",))
+    s.put("poi", 1, "p1")
+    s.put("poi", 3, "p3")
+    s.discard_through(2)
+    assert not s.has(1, "poi") and s.has(3, "poi")
+    assert not s.put("poi", 2, "late")
+
+
+@pytest.mark.parametrize(("streams", "max_pending"), [((), 4), (("a", "a"), 4), (("a",), 0)])
+def test_bad_construction_is_refused(streams: tuple[str, ...], max_pending: int) -> None:
+    with pytest.raises(ValueError):
+        StampSync(streams, max_pending)
+
+
+def test_an_unknown_stream_is_refused() -> None:
+    with pytest.raises(KeyError, match="unknown stream"):
+        StampSync(("a",)).put("b", 1, None)
