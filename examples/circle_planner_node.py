@@ -13,6 +13,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
 from uav_msgs_py import conversions as cv
+from uav_msgs_py import topics
 from uav_msgs_py.qos import DATA_QOS
 
 RADIUS_M, LEAD_RAD = 150.0, 0.6
@@ -22,9 +23,9 @@ class CirclePlanner(Node):
     def __init__(self) -> None:
         super().__init__("circle_planner")
         self.nav = None
-        self.pub = self.create_publisher(PointStamped, "/uav0/goal", DATA_QOS)
-        self.create_subscription(Odometry, "/uav0/nav", self.on_nav, DATA_QOS)
-        self.create_subscription(PointCloud2, "/uav0/tracks", self.on_tracks, DATA_QOS)
+        self.pub = self.create_publisher(PointStamped, topics.goal_topic(), DATA_QOS)
+        self.create_subscription(Odometry, topics.nav_topic(), self.on_nav, DATA_QOS)
+        self.create_subscription(PointCloud2, topics.tracks_topic(), self.on_tracks, DATA_QOS)
 
     def on_nav(self, msg: Odometry) -> None:
         self.nav = cv.nav_from_msg(msg)
