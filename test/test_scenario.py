@@ -73,3 +73,84 @@ def test_bad_file_and_unknown_name(tmp_path):
 def test_duration_override_is_checked():
     with pytest.raises(ScenarioError, match="duration_s"):
         load_scenario("paper").with_duration(-1.0)
+
+
+# --- hostile input (issue "hostile input", item 6): each refused in one line, before any work ---
+
+def _paper_yaml() -> str:
+    from importlib import resources
+
+    return (resources.files("uav_geoloc_sim") / "scenarios" / "paper.yaml").read_text()
+
+
+def test_yaml_bomb_is_refused_in_one_short_line(tmp_path):
+    # a "billion laughs" file: 3 KB of text, ~10^9 elements once its aliases are expanded
+    lines = ['a0: &a0 ["x", "x", "x", "x", "x", "x", "x", "x", "x", "x"]']
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9)]
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text(_paper_yaml().replace("name: paper", "name: paper\n" + "\n".join(lines)))
+    with pytest.raises(ScenarioError, match="aliases") as err:
+        load_scenario(bomb)
+    assert len(str(err.value)) < 400 and "\n" not in str(err.value).strip()
+
+
+def test_an_expanded_bomb_value_is_quoted_short():
+    d = _paper_dict()
+    big = ["x"] * 10
+    for _ in range(6):
+        big = [big] * 10  # shared references: cheap to build, ~10^7 elements when printed
+    d["uav"]["altitude_m"] = big
+    with pytest.raises(ScenarioError, match=r"'uav\.altitude_m': value .* is not numeric") as err:
+        scenario_from_dict(d)
+    assert len(str(err.value)) < 300
+
+
+def test_deep_nesting_is_refused(tmp_path):
+    deep = tmp_path / "deep.yaml"
+    deep.write_text(_paper_yaml().replace("altitude_m: 100.0", "altitude_m: " + "[" * 5000 + "]" * 5000))
+    with pytest.raises(ScenarioError, match="nesting deeper"):
+        load_scenario(deep)
+
+
+def test_duplicate_key_is_refused(tmp_path):
+    dup = tmp_path / "dup.yaml"
+    dup.write_text(_paper_yaml().replace("  speed_mps: 13.0", "  speed_mps: 13.0\n  speed_mps: 20.0"))
+    with pytest.raises(ScenarioError, match="duplicate key 'speed_mps'"):
+        load_scenario(dup)
+
+
+def test_huge_file_is_refused(tmp_path):
+    huge = tmp_path / "huge.yaml"
+    huge.write_text(_paper_yaml() + "#" * (2 << 20))
+    with pytest.raises(ScenarioError, match="bytes; allowed: at most"):
+        load_scenario(huge)
+
+
+@pytest.mark.parametrize("path,value,message", [
+    ("uav.altitude_m", 10**400, r"'uav\.altitude_m': value 1000.*\.\.\.0+ is out of range"),
+    ("targets.count", 10**400, r"'targets\.count': value .* is out of range"),
+    ("duration_s", 1e300, r"'duration_s': value 1e\+300 is out of range; allowed: a number in \(0, 1e\+07\] s"),
+    ("duration_s", 0.01, r"'duration_s': value 0\.01 is shorter than one frame"),
+    ("tracker.q_velocity", 1e308, r"'tracker\.q_velocity': value 1e\+308 is out of range"),
+    ("navigation.gps_tau_s", 1e308, r"'navigation\.gps_tau_s': value 1e\+308 is out of range"),
+    ("camera.range_m", float("inf"), r"'camera\.range_m': value inf is out of range"),
+])
+def test_absurd_values_are_refused(path, value, message):
+    with pytest.raises(ScenarioError, match=message):
+        scenario_from_dict(_with(path, value))
+
+
+def test_every_numeric_key_has_a_finite_range():
+    from dataclasses import fields as dc_fields
+
+    from uav_geoloc_sim import scenario as sc
+
+    for cls in [sc.Scenario, *sc._SECTIONS.values()]:
+        for f in dc_fields(cls):
+            if "lo" in f.metadata:
+                assert f.metadata["lo"] is not None and f.metadata["hi"] is not None, (cls.__name__, f.name)
+
+
+def test_duration_override_shorter_than_a_frame_is_refused():
+    with pytest.raises(ScenarioError, match="shorter than one frame"):
+        load_scenario("paper").with_duration(0.01)

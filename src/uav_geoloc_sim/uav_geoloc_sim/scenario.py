@@ -3,12 +3,20 @@
 A scenario is named (``paper``, ``ideal``: the files shipped in ``uav_geoloc_sim/scenarios``)
 or given as a path.  Every key is required and every unknown key is refused, so a typo cannot
 silently fall back to a default; each numeric value is checked against its allowed range and
-the error names the key, the value and the range.
+the error names the key, the value (its ``repr`` cut to :data:`MAX_VALUE_REPR` characters) and
+the range.  Every range is finite: the upper bounds are physical limits well past any sensible
+value, so no value can overflow the filter or run forever.
+
+The YAML is read by a loader that refuses what a scenario never needs and a hostile file
+uses: anchors and aliases (a 3 KB "billion laughs" file expands to gigabytes), duplicate keys
+(the last would silently win), nesting deeper than :data:`MAX_YAML_DEPTH` and files larger
+than :data:`MAX_FILE_BYTES`.
 """
 
 from __future__ import annotations
 
 import math
+import reprlib
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
@@ -19,8 +27,39 @@ import yaml
 from uav_msgs_py.geometry.camera import CameraModel
 
 
+#: Longest run a scenario may ask for (s): 10^7 s, about 116 days; the world node uses it too.
+MAX_DURATION_S = 1e7
+#: Largest scenario file read (bytes).
+MAX_FILE_BYTES = 1 << 20
+#: Deepest nesting of YAML collections accepted (a scenario needs 2).
+MAX_YAML_DEPTH = 20
+#: Longest ``repr`` of a value quoted in an error message (characters).
+MAX_VALUE_REPR = 60
+
+
 class ScenarioError(ValueError):
     """A scenario file or value is not acceptable; the message names the key and the range."""
+
+
+_REPR = reprlib.Repr()  # Python 3.11: limits are attributes, not constructor arguments
+_REPR.maxlevel = 2
+_REPR.maxtuple = _REPR.maxlist = _REPR.maxarray = _REPR.maxdict = 4
+_REPR.maxset = _REPR.maxfrozenset = _REPR.maxdeque = 4
+_REPR.maxstring = _REPR.maxlong = _REPR.maxother = MAX_VALUE_REPR
+
+
+def short_repr(value: Any) -> str:
+    """The ``repr`` of ``value`` for an error message, bounded in length and in work.
+
+    Args:
+        value: anything parsed from YAML (possibly huge or deeply nested).
+
+    Returns:
+        At most about :data:`MAX_VALUE_REPR` characters; containers are cut after a few
+        elements and two levels, so the cost does not grow with the value.
+    """
+    text = _REPR.repr(value)
+    return text if len(text) <= MAX_VALUE_REPR else text[:MAX_VALUE_REPR - 3] + "..."
 
 
 def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
@@ -34,9 +73,9 @@ class TargetsConfig:
     count: int = _rng(1, 10000, integer=True)
     speed_mps: float = _rng(0.0, 100.0, unit="m/s")
     turn_angle_deg: float = _rng(0.0, 180.0, unit="deg")
-    turn_interval_min_s: float = _rng(0.0, None, lo_open=True, unit="s")
-    turn_interval_max_s: float = _rng(0.0, None, lo_open=True, unit="s")
-    area_half_width_m: float = _rng(0.0, None, lo_open=True, unit="m")
+    turn_interval_min_s: float = _rng(0.0, 1e6, lo_open=True, unit="s")
+    turn_interval_max_s: float = _rng(0.0, 1e6, lo_open=True, unit="s")
+    area_half_width_m: float = _rng(0.0, 1e6, lo_open=True, unit="m")
 
 
 @dataclass(frozen=True)
@@ -44,8 +83,8 @@ class UavConfig:
     speed_mps: float = _rng(0.0, 200.0, lo_open=True, unit="m/s")
     altitude_m: float = _rng(0.0, 10000.0, lo_open=True, unit="m")
     bank_limit_deg: float = _rng(0.0, 90.0, lo_open=True, hi_open=True, unit="deg")
-    roll_gain_per_s: float = _rng(0.0, None, lo_open=True, unit="1/s")
-    course_gain: float = _rng(0.0, None, lo_open=True, unit="rad/rad")
+    roll_gain_per_s: float = _rng(0.0, 100.0, lo_open=True, unit="1/s")
+    course_gain: float = _rng(0.0, 100.0, lo_open=True, unit="rad/rad")
 
 
 @dataclass(frozen=True)
@@ -53,8 +92,8 @@ class CameraConfig:
     fov_deg: float = _rng(0.0, 180.0, lo_open=True, hi_open=True, unit="deg")
     width_px: int = _rng(1, 100000, integer=True, unit="px")
     height_px: int = _rng(1, 100000, integer=True, unit="px")
-    range_m: float = _rng(0.0, None, lo_open=True, unit="m")
-    pixel_sigma_px: float = _rng(0.0, None, unit="px")
+    range_m: float = _rng(0.0, 1e5, lo_open=True, unit="m")
+    pixel_sigma_px: float = _rng(0.0, 1000.0, unit="px")
 
     def model(self) -> CameraModel:
         return CameraModel(fov_rad=math.radians(self.fov_deg), width_px=self.width_px,
@@ -64,17 +103,17 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class GimbalConfig:
-    gain_per_s: float = _rng(0.0, None, lo_open=True, unit="1/s")
-    slew_time_s: float = _rng(0.0, None, unit="s")
-    slew_threshold_fov_fraction: float = _rng(0.0, None, unit="")
+    gain_per_s: float = _rng(0.0, 1000.0, lo_open=True, unit="1/s")
+    slew_time_s: float = _rng(0.0, 3600.0, unit="s")
+    slew_threshold_fov_fraction: float = _rng(0.0, 100.0, unit="")
 
 
 @dataclass(frozen=True)
 class NavigationConfig:
-    gps_sigma_m: float = _rng(0.0, None, unit="m")
-    gps_sigma_down_m: float = _rng(0.0, None, unit="m")
-    gps_tau_s: float = _rng(0.0, None, lo_open=True, unit="s")
-    gps_rate_hz: float = _rng(0.0, None, lo_open=True, unit="Hz")
+    gps_sigma_m: float = _rng(0.0, 100.0, unit="m")
+    gps_sigma_down_m: float = _rng(0.0, 100.0, unit="m")
+    gps_tau_s: float = _rng(0.0, 1e6, lo_open=True, unit="s")
+    gps_rate_hz: float = _rng(0.0, 1000.0, lo_open=True, unit="Hz")
     roll_sigma_deg: float = _rng(0.0, 90.0, unit="deg")
     pitch_sigma_deg: float = _rng(0.0, 90.0, unit="deg")
     yaw_sigma_deg: float = _rng(0.0, 180.0, unit="deg")
@@ -83,16 +122,16 @@ class NavigationConfig:
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    q_velocity: float = _rng(0.0, None, unit="(m/s)^2/s")
-    q_range: float = _rng(0.0, None, unit="m^2/s")
-    measurement_floor_m: float = _rng(0.0, None, lo_open=True, unit="m")
-    cue_position_sigma_m: float = _rng(0.0, None, lo_open=True, unit="m")
-    cue_velocity_sigma_mps: float = _rng(0.0, None, lo_open=True, unit="m/s")
+    q_velocity: float = _rng(0.0, 1e4, unit="(m/s)^2/s")
+    q_range: float = _rng(0.0, 1e6, unit="m^2/s")
+    measurement_floor_m: float = _rng(0.0, 1e4, lo_open=True, unit="m")
+    cue_position_sigma_m: float = _rng(0.0, 1e5, lo_open=True, unit="m")
+    cue_velocity_sigma_mps: float = _rng(0.0, 1000.0, lo_open=True, unit="m/s")
 
 
 @dataclass(frozen=True)
 class DecisionConfig:
-    period_s: float = _rng(0.0, None, lo_open=True, unit="s")
+    period_s: float = _rng(0.0, 3600.0, lo_open=True, unit="s")
 
 
 _SECTIONS: dict[str, type] = {
@@ -111,7 +150,7 @@ class Scenario:
     """One complete scenario; see ``scenarios/paper.yaml`` for every value's source."""
 
     name: str
-    duration_s: float = _rng(0.0, None, lo_open=True, unit="s")
+    duration_s: float = _rng(0.0, MAX_DURATION_S, lo_open=True, unit="s")
     frame_rate_hz: float = _rng(0.0, 1000.0, lo_open=True, unit="Hz")
     substeps: int = _rng(1, 1000, integer=True)
     targets: TargetsConfig = field(default=None)  # type: ignore[assignment]
@@ -129,12 +168,15 @@ class Scenario:
 
     @property
     def n_frames(self) -> int:
+        """Frames of one run, ``round(duration_s * frame_rate_hz)`` (at least 1)."""
         return int(round(self.duration_s * self.frame_rate_hz))
 
     def with_duration(self, duration_s: float) -> Scenario:
         """The same scenario, run for another duration (checked like a file value)."""
         _check_number("duration_s", duration_s, _meta(Scenario, "duration_s"))
-        return _replace(self, duration_s=float(duration_s))
+        out: Scenario = _replace(self, duration_s=float(duration_s))
+        _check_consistency(out)
+        return out
 
 
 def _replace(obj: Any, **changes: Any) -> Any:
@@ -163,28 +205,33 @@ def _describe_range(m: dict[str, Any]) -> str:
 
 def _check_number(key: str, value: Any, m: dict[str, Any]) -> float | int:
     allowed = _describe_range(m)
+    shown = short_repr(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"scenario key '{key}': value {value!r} is not numeric; allowed: {allowed}")
-    if m["integer"] and not float(value).is_integer():
-        raise ScenarioError(f"scenario key '{key}': value {value!r} is not an integer; allowed: {allowed}")
-    v = float(value)
+        raise ScenarioError(f"scenario key '{key}': value {shown} is not numeric; allowed: {allowed}")
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond float range, e.g. 10**400
+        v = math.inf
+    if m["integer"] and math.isfinite(v) and not v.is_integer():
+        raise ScenarioError(f"scenario key '{key}': value {shown} is not an integer; allowed: {allowed}")
     lo, hi = m["lo"], m["hi"]
     bad = (not math.isfinite(v)
            or (lo is not None and (v < lo or (m["lo_open"] and v == lo)))
            or (hi is not None and (v > hi or (m["hi_open"] and v == hi))))
     if bad:
-        raise ScenarioError(f"scenario key '{key}': value {value!r} is out of range; allowed: {allowed}")
+        raise ScenarioError(f"scenario key '{key}': value {shown} is out of range; allowed: {allowed}")
     return int(v) if m["integer"] else v
 
 
 def _build(cls: type, data: Any, prefix: str) -> Any:
     if not isinstance(data, dict):
-        raise ScenarioError(f"scenario key '{prefix.rstrip('.') or '<top>'}': expected a mapping, got {data!r}")
+        raise ScenarioError(
+            f"scenario key '{prefix.rstrip('.') or '<top>'}': expected a mapping, got {short_repr(data)}")
     names = [f.name for f in fields(cls)]
-    unknown = sorted(set(data) - set(names))
+    unknown = sorted((k for k in data if k not in names), key=str)
     if unknown:
         raise ScenarioError(
-            f"scenario key '{prefix}{unknown[0]}': unknown key; allowed keys here: {', '.join(names)}")
+            f"scenario key '{prefix}{short_repr(unknown[0]).strip(chr(39))}': unknown key; allowed keys here: {', '.join(names)}")
     missing = [n for n in names if n not in data]
     if missing:
         raise ScenarioError(f"scenario key '{prefix}{missing[0]}': missing (every key is required)")
@@ -195,7 +242,8 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
             values[f.name] = _build(_SECTIONS[f.name], data[f.name], key + ".")
         elif f.name == "name":
             if not isinstance(data["name"], str) or not data["name"]:
-                raise ScenarioError(f"scenario key 'name': value {data['name']!r} is not a non-empty string")
+                raise ScenarioError(
+                    f"scenario key 'name': value {short_repr(data['name'])} is not a non-empty string")
             values["name"] = data["name"]
         else:
             values[f.name] = _check_number(key, data[f.name], dict(f.metadata))
@@ -203,6 +251,10 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
 
 
 def _check_consistency(s: Scenario) -> None:
+    if s.duration_s * s.frame_rate_hz < 0.5:
+        raise ScenarioError(
+            f"scenario key 'duration_s': value {s.duration_s!r} is shorter than one frame "
+            f"(1 / frame_rate_hz = {s.dt_s:g} s); allowed: at least one frame")
     t = s.targets
     if t.turn_interval_min_s > t.turn_interval_max_s:
         raise ScenarioError(
@@ -251,8 +303,67 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                 f"unknown scenario {str(name_or_path)!r}; shipped: {', '.join(builtin_scenarios())}, "
                 "or give a path to a .yaml file")
         text = res.read_text()
+    return scenario_from_dict(parse_yaml(text, str(name_or_path)))
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader without aliases and duplicate keys, and with bounded nesting."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise yaml.MarkedYAMLError("while composing the scenario", None,
+                                       "aliases (*name) are not allowed in a scenario", event.start_mark)
+        depth = getattr(self, "_depth", 0) + 1
+        if depth > MAX_YAML_DEPTH:
+            raise yaml.MarkedYAMLError("while composing the scenario", None,
+                                       f"nesting deeper than {MAX_YAML_DEPTH} levels",
+                                       self.peek_event().start_mark)
+        self._depth = depth
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth = depth - 1
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:  # an unhashable key: the base class reports it
+                break
+            if duplicate:
+                raise yaml.MarkedYAMLError("while reading a mapping", node.start_mark,
+                                           f"duplicate key {short_repr(key)}", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def parse_yaml(text: str, what: str = "<text>") -> Any:
+    """Parse a scenario's YAML text with the strict loader (see the module docstring).
+
+    Args:
+        text: the file's contents.
+        what: the file's name or path, for messages.
+
+    Returns:
+        The parsed mapping (not yet validated: see :func:`scenario_from_dict`).
+
+    Raises:
+        ScenarioError: for a file over :data:`MAX_FILE_BYTES`, bad YAML, an alias, a duplicate
+            key or nesting deeper than :data:`MAX_YAML_DEPTH`.
+    """
+    if len(text) > MAX_FILE_BYTES:
+        raise ScenarioError(f"scenario {what!r} is {len(text)} bytes; allowed: at most {MAX_FILE_BYTES}")
     try:
-        data = yaml.safe_load(text)
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = exc.problem or exc.context or "unreadable"
+        raise ScenarioError(f"scenario {what!r} is not valid YAML: {where}{problem[:200]}") from None
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"scenario {str(name_or_path)!r} is not valid YAML: {exc}") from exc
-    return scenario_from_dict(data)
+        raise ScenarioError(f"scenario {what!r} is not valid YAML: {str(exc)[:200]}") from None
+    except RecursionError:
+        raise ScenarioError(f"scenario {what!r} is nested too deeply") from None
