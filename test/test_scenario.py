@@ -154,3 +154,35 @@ def test_every_numeric_key_has_a_finite_range():
 def test_duration_override_shorter_than_a_frame_is_refused():
     with pytest.raises(ScenarioError, match="shorter than one frame"):
         load_scenario("paper").with_duration(0.01)
+
+
+def _numeric_keys():
+    from dataclasses import fields as dc_fields
+
+    from uav_geoloc_sim import scenario as sc
+
+    out = [(f.name, dict(f.metadata)) for f in dc_fields(sc.Scenario) if "lo" in f.metadata]
+    for section, cls in sc._SECTIONS.items():
+        out += [(f"{section}.{f.name}", dict(f.metadata)) for f in dc_fields(cls)]
+    return out
+
+
+@pytest.mark.parametrize("path,meta", _numeric_keys())
+def test_a_scenario_that_loads_is_accepted_by_every_node(path, meta):
+    """One range per value: each key at either end of its range loads and every node's
+    parameter specs accept what it derives, or the scenario is refused at load, naming it."""
+    from uav_geoloc_sim.params import NODE_PARAMETERS, ekf_parameters, planning_parameters
+    from uav_msgs_py.params import read_values
+
+    for end in ("lo", "hi"):
+        v = meta[end]
+        if meta[f"{end}_open"]:
+            v = v * (1 + 1e-9) + 1e-9 if end == "lo" else v * (1 - 1e-9)
+        d = _with(path, int(v) if meta["integer"] else float(v))
+        try:
+            s = scenario_from_dict(d)
+        except ScenarioError as exc:
+            assert path.split(".")[-1] in str(exc) or "node" in str(exc)
+            continue
+        read_values(NODE_PARAMETERS["tracker"][4:], ekf_parameters(s))
+        read_values(NODE_PARAMETERS["gimbal_manager"][4:], planning_parameters(s))

@@ -16,14 +16,14 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from uav_msgs_py.params import COMMON_SPECS, ParameterError, ParamSpec, ParamValue, render_table
+from uav_msgs_py.params import COMMON_SPECS, ParameterError, ParamSpec, ParamValue, read_values, render_table
 from uav_planner.params import POLICY_SPECS, WEIGHTS
 from uav_planner.params import planning_parameters as _planning_parameters
 from uav_tracker.params import TRACKER_SPECS
 from uav_tracker.params import ekf_parameters as _ekf_parameters
 
 from uav_geoloc_sim.components import ekf_config, planning_context
-from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
+from uav_geoloc_sim.scenario import MAX_DURATION_S, Scenario, ScenarioError, load_scenario
 
 #: What names one run: the scenario and the random streams (world and sensor nodes).
 RUN_SPECS: tuple[ParamSpec, ...] = (
@@ -38,7 +38,7 @@ STALL_TIMEOUT_S = ParamSpec("stall_timeout_s", "double", 10.0, "lockstep: wall t
 
 #: The world node's own parameters (besides the run and the common ones).
 WORLD_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("duration_s", "double", 0.0, "run length (0: the scenario's)", "s", 0.0, 1.0e7),
+    ParamSpec("duration_s", "double", 0.0, "run length (0: the scenario's)", "s", 0.0, MAX_DURATION_S),
     STALL_TIMEOUT_S,
     ParamSpec("realtime_factor", "double", 1.0, "realtime mode: sim seconds per wall second", "", 0.001, 1.0e4),
 )
@@ -79,6 +79,24 @@ def ekf_parameters(s: Scenario, tracker_options: Mapping[str, Any] | None = None
 def planning_parameters(s: Scenario) -> dict[str, ParamValue]:
     """The ``camera.*``, ``ekf.*`` and platform parameters of the manager and planner nodes."""
     return _planning_parameters(planning_context(s))
+
+
+def check_node_parameters(s: Scenario) -> None:
+    """Check that every node accepts the parameters a scenario gives it.
+
+    Args:
+        s: a scenario whose own values are already checked.
+
+    Raises:
+        ScenarioError: naming the scenario and the node parameter that its values put out of the
+            parameter's range (e.g. a derived line-of-sight noise).
+    """
+    nodes = {"tracker": (TRACKER_SPECS, ekf_parameters(s)), "gimbal_manager": (POLICY_SPECS, planning_parameters(s))}
+    for node, (specs, values) in nodes.items():
+        try:
+            read_values(specs, values)
+        except ParameterError as exc:
+            raise ScenarioError(f"scenario {s.name!r} gives the {node} node a value it refuses: {exc}") from None
 
 
 def parameter_table(nodes: Mapping[str, Sequence[ParamSpec]] | None = None) -> str:

@@ -80,7 +80,7 @@ class TargetsConfig:
 
 @dataclass(frozen=True)
 class UavConfig:
-    speed_mps: float = _rng(0.0, 200.0, lo_open=True, unit="m/s")
+    speed_mps: float = _rng(0.0, 100.0, lo_open=True, unit="m/s")
     altitude_m: float = _rng(0.0, 10000.0, lo_open=True, unit="m")
     bank_limit_deg: float = _rng(0.0, 90.0, lo_open=True, hi_open=True, unit="deg")
     roll_gain_per_s: float = _rng(0.0, 100.0, lo_open=True, unit="1/s")
@@ -90,10 +90,10 @@ class UavConfig:
 @dataclass(frozen=True)
 class CameraConfig:
     fov_deg: float = _rng(0.0, 180.0, lo_open=True, hi_open=True, unit="deg")
-    width_px: int = _rng(1, 100000, integer=True, unit="px")
-    height_px: int = _rng(1, 100000, integer=True, unit="px")
-    range_m: float = _rng(0.0, 1e5, lo_open=True, unit="m")
-    pixel_sigma_px: float = _rng(0.0, 1000.0, unit="px")
+    width_px: int = _rng(1, 16384, integer=True, unit="px")
+    height_px: int = _rng(1, 16384, integer=True, unit="px")
+    range_m: float = _rng(1.0, 1e5, unit="m")
+    pixel_sigma_px: float = _rng(0.0, 100.0, unit="px")
 
     def model(self) -> CameraModel:
         return CameraModel(fov_rad=math.radians(self.fov_deg), width_px=self.width_px,
@@ -104,7 +104,7 @@ class CameraConfig:
 @dataclass(frozen=True)
 class GimbalConfig:
     gain_per_s: float = _rng(0.0, 1000.0, lo_open=True, unit="1/s")
-    slew_time_s: float = _rng(0.0, 3600.0, unit="s")
+    slew_time_s: float = _rng(0.0, 60.0, unit="s")
     slew_threshold_fov_fraction: float = _rng(0.0, 100.0, unit="")
 
 
@@ -122,9 +122,9 @@ class NavigationConfig:
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    q_velocity: float = _rng(0.0, 1e4, unit="(m/s)^2/s")
-    q_range: float = _rng(0.0, 1e6, unit="m^2/s")
-    measurement_floor_m: float = _rng(0.0, 1e4, lo_open=True, unit="m")
+    q_velocity: float = _rng(0.0, 100.0, unit="(m/s)^2/s")
+    q_range: float = _rng(0.0, 1e4, unit="m^2/s")
+    measurement_floor_m: float = _rng(1e-6, 100.0, unit="m")
     cue_position_sigma_m: float = _rng(0.0, 1e5, lo_open=True, unit="m")
     cue_velocity_sigma_mps: float = _rng(0.0, 1000.0, lo_open=True, unit="m/s")
 
@@ -274,6 +274,11 @@ def scenario_from_dict(data: Any) -> Scenario:
     """
     s = _build(Scenario, data, "")
     _check_consistency(s)
+    # every node of the graph accepts what this scenario gives it (one range per value: a
+    # scenario that loads never fails later in a node's parameter check)
+    from uav_geoloc_sim.params import check_node_parameters
+
+    check_node_parameters(s)
     return s
 
 
