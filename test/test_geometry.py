@@ -1,4 +1,5 @@
-"""Rotations (1), (2), (9), the camera model (3)-(5), (7) and geolocation (8): analytic checks."""
+"""Rotations (1), (2), (9), the camera model (3)-(5), (7), geolocation (8), the footprint and the
+pose-change rule: analytic checks."""
 
 import math
 
@@ -13,6 +14,14 @@ from uav_msgs_py.geometry.camera import (
     los_camera_from_pixels,
     pixels_from_camera_point,
 )
+from uav_msgs_py.geometry.ground import (
+    GeolocationError,
+    flat_ground_range,
+    fov_footprint_ne,
+    geolocate,
+    los_inertial,
+)
+from uav_msgs_py.geometry.pointing import is_pose_change, pointing_angle_rad, pose_change_threshold_rad
 from uav_msgs_py.geometry.rotations import (
     R_CAMERA_TO_GIMBAL,
     R_GIMBAL_TO_CAMERA,
@@ -20,9 +29,10 @@ from uav_msgs_py.geometry.rotations import (
     R_body_to_inertial,
     R_camera_to_inertial,
     R_inertial_to_body,
+    R_inertial_to_camera,
     gimbal_angles_from_los_body,
 )
-from uav_tracker.geolocation import GeolocationError, flat_ground_range, geolocate, los_inertial
+from uav_msgs_py.geometry.states import GimbalState, NavState
 
 CAM = CameraModel(fov_rad=math.radians(30.0), width_px=640, height_px=640, range_m=250.0, pixel_sigma_px=2.0)
 
@@ -36,13 +46,14 @@ def _random_angles(rng, n):
     return roll, pitch, yaw, az, el
 
 
-@pytest.mark.parametrize("fn", ["inertial_to_body", "body_to_gimbal", "camera_to_inertial"])
+@pytest.mark.parametrize("fn", ["inertial_to_body", "body_to_gimbal", "camera_to_inertial", "inertial_to_camera"])
 def test_rotations_are_orthonormal_batched_and_scalar(fn):
     rng = np.random.default_rng(7)
     roll, pitch, yaw, az, el = _random_angles(rng, 200)
     R = {"inertial_to_body": lambda: R_inertial_to_body(roll, pitch, yaw),
          "body_to_gimbal": lambda: R_body_to_gimbal(az, el),
-         "camera_to_inertial": lambda: R_camera_to_inertial(roll, pitch, yaw, az, el)}[fn]()
+         "camera_to_inertial": lambda: R_camera_to_inertial(roll, pitch, yaw, az, el),
+         "inertial_to_camera": lambda: R_inertial_to_camera(roll, pitch, yaw, az, el)}[fn]()
     assert R.shape == (200, 3, 3)
     I = np.broadcast_to(np.eye(3), R.shape)
     np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), I, atol=1e-12)
@@ -51,7 +62,8 @@ def test_rotations_are_orthonormal_batched_and_scalar(fn):
     k = 17
     scalar = {"inertial_to_body": lambda: R_inertial_to_body(roll[k], pitch[k], yaw[k]),
               "body_to_gimbal": lambda: R_body_to_gimbal(az[k], el[k]),
-              "camera_to_inertial": lambda: R_camera_to_inertial(roll[k], pitch[k], yaw[k], az[k], el[k])}[fn]()
+              "camera_to_inertial": lambda: R_camera_to_inertial(roll[k], pitch[k], yaw[k], az[k], el[k]),
+              "inertial_to_camera": lambda: R_inertial_to_camera(roll[k], pitch[k], yaw[k], az[k], el[k])}[fn]()
     np.testing.assert_allclose(scalar, R[k], atol=1e-15)
 
 
@@ -101,16 +113,21 @@ def test_in_view_edges_and_range():
     np.testing.assert_array_equal(in_view(pts, CAM), [True, True, False, False, False, True])
 
 
+def _random_pointing(rng):
+    """A random attitude, UAV position and ground target, and the gimbal angles that point at it
+    by Eqs. (5), (7)."""
+    roll, pitch, yaw, _, _ = (float(a[0]) for a in _random_angles(rng, 1))
+    p_u = np.array([rng.uniform(-300, 300), rng.uniform(-300, 300), -rng.uniform(50, 200)])
+    target = np.array([rng.uniform(-300, 300), rng.uniform(-300, 300), 0.0])
+    az, el = gimbal_angles_from_los_body(R_inertial_to_body(roll, pitch, yaw) @ (target - p_u))
+    return roll, pitch, yaw, p_u, target, az, el
+
+
 def test_geolocation_of_image_centre_returns_the_pointed_ground_point():
     """Without noise, the ground point at the image centre geolocates back to itself (1e-6 m)."""
     rng = np.random.default_rng(11)
     for _ in range(200):
-        roll, pitch, yaw, _, _ = (float(a[0]) for a in _random_angles(rng, 1))
-        p_u = np.array([rng.uniform(-300, 300), rng.uniform(-300, 300), -rng.uniform(50, 200)])
-        target = np.array([rng.uniform(-300, 300), rng.uniform(-300, 300), 0.0])
-        # point the gimbal at the target by Eqs. (5), (7)
-        l_b = R_inertial_to_body(roll, pitch, yaw) @ (target - p_u)
-        az, el = gimbal_angles_from_los_body(l_b)
+        roll, pitch, yaw, p_u, target, az, el = _random_pointing(rng)
         los = los_inertial(np.zeros((1, 2)), CAM.focal_px, roll, pitch, yaw, az, el)
         p_hat = geolocate(p_u, los)[0]
         np.testing.assert_allclose(p_hat, target, atol=1e-6)
@@ -120,3 +137,105 @@ def test_geolocation_of_image_centre_returns_the_pointed_ground_point():
 def test_geolocation_refuses_lines_of_sight_above_the_horizon():
     with pytest.raises(GeolocationError, match="horizon"):
         flat_ground_range(-100.0, np.array([[1.0, 0.0, -0.1]]))
+
+
+def _nav(p_ned, roll=0.0, pitch=0.0, yaw=0.0):
+    return NavState(0.0, np.asarray(p_ned, dtype=float), np.zeros(3), roll, pitch, yaw)
+
+
+def test_inertial_to_camera_inverts_camera_to_inertial_and_broadcasts_over_gimbal_poses():
+    rng = np.random.default_rng(5)
+    roll, pitch, yaw, az, el = _random_angles(rng, 30)
+    R_ic = R_inertial_to_camera(roll, pitch, yaw, az, el)
+    np.testing.assert_allclose(R_ic @ R_camera_to_inertial(roll, pitch, yaw, az, el),
+                               np.broadcast_to(np.eye(3), R_ic.shape), atol=1e-15)
+    # one attitude, C candidate gimbal poses (the DWG/MPC manager's use): shape (C, 3, 3)
+    R_c = R_inertial_to_camera(float(roll[0]), float(pitch[0]), float(yaw[0]), az, el)
+    assert R_c.shape == (30, 3, 3)
+    np.testing.assert_allclose(R_c[4], R_inertial_to_camera(roll[0], pitch[0], yaw[0], az[4], el[4]), atol=1e-15)
+
+
+def test_pointed_ground_point_is_at_the_image_centre():
+    """A ground point the gimbal points at (Eqs. (5), (7)) lies on the camera z axis, pixel (0, 0)."""
+    rng = np.random.default_rng(13)
+    for _ in range(50):
+        roll, pitch, yaw, p_u, target, az, el = _random_pointing(rng)
+        p_cam = R_inertial_to_camera(roll, pitch, yaw, az, el) @ (target - p_u)
+        assert p_cam[2] == pytest.approx(np.linalg.norm(target - p_u), rel=1e-12)
+        np.testing.assert_allclose(pixels_from_camera_point(p_cam, CAM.focal_px), [0.0, 0.0], atol=1e-8)
+
+
+@pytest.mark.parametrize("h_m", [50.0, 100.0, 237.0])
+@pytest.mark.parametrize("yaw", [0.0, 0.7])
+def test_footprint_of_a_nadir_camera_is_a_square_of_half_width_h_tan_half_fov(h_m, yaw):
+    """Level flight, gimbal straight down (el = pi/2): corners at +-h tan(fov/2) about the UAV."""
+    p_u = np.array([12.0, -40.0, -h_m])
+    fp = fov_footprint_ne(_nav(p_u, yaw=yaw), GimbalState(0.0, 0.0, math.pi / 2), CAM.focal_px,
+                          CAM.width_px, CAM.height_px)
+    assert fp is not None and fp.shape == (4, 2)
+    half = h_m * math.tan(CAM.half_fov_rad)
+    rel = fp - p_u[:2]
+    np.testing.assert_allclose(rel.mean(axis=0), [0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(rel, axis=1), math.sqrt(2.0) * half, rtol=1e-12)
+    sides = np.linalg.norm(np.roll(rel, -1, axis=0) - rel, axis=1)  # consecutive corners: the sides
+    np.testing.assert_allclose(sides, 2.0 * half, rtol=1e-12)
+
+
+def test_footprint_corners_project_back_to_the_image_corners():
+    rng = np.random.default_rng(17)
+    roll, pitch, yaw, az, _ = (float(a[0]) for a in _random_angles(rng, 1))
+    nav, gimbal = _nav([30.0, 20.0, -120.0], roll, pitch, yaw), GimbalState(0.0, az, 1.2)
+    fp = fov_footprint_ne(nav, gimbal, CAM.focal_px, 640, 480)
+    assert fp is not None
+    ground = np.column_stack([fp, np.zeros(4)])
+    p_cam = (ground - nav.p_ned_m) @ R_inertial_to_camera(roll, pitch, yaw, az, 1.2).T
+    np.testing.assert_allclose(pixels_from_camera_point(p_cam, CAM.focal_px),
+                               [[-320, -240], [320, -240], [320, 240], [-320, 240]], atol=1e-7)
+
+
+def test_footprint_is_none_when_a_corner_looks_above_the_horizon():
+    # elevation 10 deg below the body's x-y plane, half FOV 15 deg: the upper corners see the sky
+    fp = fov_footprint_ne(_nav([0.0, 0.0, -100.0]), GimbalState(0.0, 0.0, math.radians(10.0)),
+                          CAM.focal_px, CAM.width_px, CAM.height_px)
+    assert fp is None
+
+
+@pytest.mark.parametrize("a,b,angle", [
+    ([1.0, 2.0, -3.0], [1.0, 2.0, -3.0], 0.0),
+    ([0.0, 0.0, 5.0], [0.0, 0.0, 1.0], 0.0),
+    ([1.0, 0.0, 0.0], [0.0, 3.0, 0.0], math.pi / 2),
+    ([1.0, 1.0, 0.0], [-2.0, 2.0, 7.0], math.pi / 2),
+    ([0.0, 0.0, 1.0], [0.0, 0.0, -2.0], math.pi),
+    ([1.0, 0.0, 0.0], [1.0, 1.0, 0.0], math.pi / 4),
+])
+def test_pointing_angle_analytic(a, b, angle):
+    assert pointing_angle_rad(a, b) == pytest.approx(angle, abs=1e-15)
+    assert pointing_angle_rad(np.array([a, b]), np.array([b, a])) == pytest.approx([angle, angle], abs=1e-15)
+
+
+def test_pointing_angle_of_identical_pointings_is_exactly_zero():
+    rng = np.random.default_rng(19)
+    v = rng.normal(size=(100, 3)) * 300.0
+    assert pointing_angle_rad(v, v).tolist() == [0.0] * 100
+    assert all(pointing_angle_rad(x, x) == 0.0 for x in v[:10])
+
+
+def test_pointing_angle_batched_equals_scalar_and_broadcasts():
+    rng = np.random.default_rng(23)
+    a, b = rng.normal(size=(40, 3)), rng.normal(size=3)
+    batched = pointing_angle_rad(a, b)
+    assert batched.shape == (40,)
+    np.testing.assert_allclose(batched, [pointing_angle_rad(x, b) for x in a], atol=1e-15)
+    cos = (a @ b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b))
+    np.testing.assert_allclose(batched, np.arccos(cos), atol=1e-7)
+
+
+def test_pose_change_is_a_re_aim_above_a_quarter_fov():
+    thr = pose_change_threshold_rad(math.radians(30.0))
+    assert thr == pytest.approx(math.radians(7.5), abs=1e-15)
+    down = np.array([0.0, 0.0, 100.0])
+    tilt = [100.0 * math.tan(math.radians(d)) for d in (7.4, 7.6)]  # ground points 7.4 and 7.6 deg off nadir
+    assert not is_pose_change([tilt[0], 0.0, 100.0], down, thr)
+    assert is_pose_change([0.0, tilt[1], 100.0], down, thr)
+    np.testing.assert_array_equal(is_pose_change(np.array([[tilt[0], 0, 100], [tilt[1], 0, 100]]), down, thr),
+                                  [False, True])

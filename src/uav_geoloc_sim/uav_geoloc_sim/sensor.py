@@ -13,10 +13,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.camera import CameraModel, in_view, pixels_from_camera_point
+from uav_msgs_py.geometry.pointing import is_pose_change, pose_change_threshold_rad
 from uav_msgs_py.geometry.rotations import (
-    R_GIMBAL_TO_CAMERA,
-    R_body_to_gimbal,
     R_inertial_to_body,
+    R_inertial_to_camera,
     gimbal_angles_from_los_body,
 )
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
@@ -52,9 +52,16 @@ def gimbal_p_control(alpha: float, alpha_c: float, gain_per_s: float, dt_s: floa
 
 
 def optical_axis_inertial(truth: NavState, azimuth: float, elevation: float) -> FloatArray:
-    """The optical axis (camera z = gimbal x) in NED for a gimbal pose."""
-    R_i_b = R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad)
-    return R_i_b.T @ R_body_to_gimbal(azimuth, elevation)[0]
+    """The optical axis (camera z = gimbal x) in NED for a gimbal pose: the last row of ``R_i^c``.
+
+    Args:
+        truth: the UAV's attitude (its position is not used).
+        azimuth, elevation: gimbal angles of Eq. (1), radians.
+
+    Returns:
+        The unit optical axis in NED, shape (3,).
+    """
+    return R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad, azimuth, elevation)[2]
 
 
 class CameraGimbal:
@@ -77,7 +84,7 @@ class CameraGimbal:
         self.elevation_rad = math.pi / 2.0  # straight down in level flight
         self.poi_ned_m: FloatArray | None = None
         self.busy_until_s = -math.inf
-        self._threshold_rad = cfg.slew_threshold_fov_fraction * camera.fov_rad
+        self._threshold_rad = pose_change_threshold_rad(camera.fov_rad, cfg.slew_threshold_fov_fraction)
 
     def usable(self, t_s: float) -> bool:
         return t_s >= self.busy_until_s - 1e-9
@@ -93,15 +100,11 @@ class CameraGimbal:
         poi = np.asarray(poi_ned_m, dtype=float)
         prev = self.poi_ned_m
         self.poi_ned_m = poi
-        p = truth.p_ned_m
-        new = (poi[0] - p[0], poi[1] - p[1], poi[2] - p[2])
         if prev is None:
-            old = tuple(optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad))
+            old = optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad)
         else:
-            old = (prev[0] - p[0], prev[1] - p[1], prev[2] - p[2])
-        dot = new[0] * old[0] + new[1] * old[1] + new[2] * old[2]
-        norms = math.sqrt((new[0] ** 2 + new[1] ** 2 + new[2] ** 2) * (old[0] ** 2 + old[1] ** 2 + old[2] ** 2))
-        if math.acos(max(-1.0, min(1.0, dot / max(norms, 1e-12)))) > self._threshold_rad:
+            old = prev - truth.p_ned_m
+        if is_pose_change(poi - truth.p_ned_m, old, self._threshold_rad):
             self.busy_until_s = truth.t_s + self.cfg.slew_time_s
             return True
         return False
@@ -123,9 +126,8 @@ class CameraGimbal:
         gimbal = GimbalState(t, self.azimuth_rad + float(enc[0]), self.elevation_rad + float(enc[1]), usable)
         if not usable or targets.ids.shape[0] == 0:
             return Detections(t, np.zeros(0, dtype=np.int64), np.zeros((0, 2))), gimbal
-        R_i_c = (R_GIMBAL_TO_CAMERA
-                 @ R_body_to_gimbal(self.azimuth_rad, self.elevation_rad)
-                 @ R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad))
+        R_i_c = R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad,
+                                     self.azimuth_rad, self.elevation_rad)
         # camera coordinates of the targets: R_i^c (p_target - p_uav), p_target on the ground
         p_cam = targets.p_ne_m @ R_i_c[:, :2].T
         p_cam -= R_i_c @ truth.p_ned_m

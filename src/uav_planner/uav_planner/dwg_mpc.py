@@ -49,10 +49,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from uav_msgs_py.geometry.camera import CameraModel, footprint_radius_m, in_view
+from uav_msgs_py.geometry.pointing import is_pose_change
 from uav_msgs_py.geometry.rotations import (
-    R_GIMBAL_TO_CAMERA,
-    R_body_to_gimbal,
     R_inertial_to_body,
+    R_inertial_to_camera,
     gimbal_angles_from_los_body,
 )
 from uav_msgs_py.geometry.states import NavState, TrackArrays
@@ -192,7 +192,7 @@ def fov_membership(points_ne_m: FloatArray, p_targets_ne_m: FloatArray, nav: Nav
     los_i[:, :2] = points_ne_m - p_u[:2]
     los_i[:, 2] = -p_u[2]
     az, el = gimbal_angles_from_los_body(los_i @ R_i_b.T)
-    R_i_c = R_GIMBAL_TO_CAMERA @ R_body_to_gimbal(az, el) @ R_i_b  # (C, 3, 3)
+    R_i_c = R_inertial_to_camera(nav.roll_rad, nav.pitch_rad, nav.yaw_rad, az, el)  # (C, 3, 3)
     n = p_targets_ne_m.shape[0]
     rel = np.empty((n, 3))
     rel[:, :2] = p_targets_ne_m - p_u[:2]
@@ -391,7 +391,5 @@ class DwgMpcManager:
             self.stats["switches"] += 1
         if self._poi_ned_m is not None:
             new = ground_point(point_ne_m) - nav.p_ned_m
-            old = self._poi_ned_m - nav.p_ned_m
-            c = float(new @ old) / max(math.sqrt(float(new @ new) * float(old @ old)), 1e-12)
-            if math.acos(max(-1.0, min(1.0, c))) > self.ctx.slew_threshold_rad:
+            if is_pose_change(new, self._poi_ned_m - nav.p_ned_m, self.ctx.slew_threshold_rad):
                 self.stats["predicted_pose_changes"] += 1

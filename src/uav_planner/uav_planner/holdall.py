@@ -49,6 +49,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from uav_msgs_py.geometry.pointing import pointing_angle_rad
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 
 from uav_planner.dwg_mpc import fov_membership
@@ -269,9 +270,7 @@ class DwellingManager:
         if self.poi is None:
             return np.full(pts.shape[0], np.inf)
         a = np.column_stack([pts - nav.p_ned_m[:2], np.full(pts.shape[0], -nav.p_ned_m[2])])
-        b = self.poi - nav.p_ned_m
-        c = (a @ b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b), 1e-12)
-        return np.arccos(np.clip(c, -1.0, 1.0))
+        return pointing_angle_rad(a, self.poi - nav.p_ned_m)
 
     def _is_pose_change(self, poi_ne_m: FloatArray, nav: NavState) -> NDArray[np.bool_]:
         """Which ground points (C, 2) are a pose change away from the current pointing."""

@@ -116,8 +116,36 @@ def R_gimbal_to_body(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
 def R_camera_to_inertial(
     roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike, azimuth: ArrayLike, elevation: ArrayLike
 ) -> FloatArray:
-    """The chain of Eq. (8): ``R_b^i R_g^b R_c^g``, camera coordinates to inertial (NED)."""
+    """The chain of Eq. (8): ``R_b^i R_g^b R_c^g``, camera coordinates to inertial (NED).
+
+    Args:
+        roll, pitch, yaw: body attitude of Eq. (9), radians; scalars or broadcastable arrays.
+        azimuth, elevation: gimbal angles of Eq. (1), radians; scalars or broadcastable arrays.
+
+    Returns:
+        The rotation(s), shape (..., 3, 3) over the broadcast shape of the angles.
+    """
     return R_body_to_inertial(roll, pitch, yaw) @ R_gimbal_to_body(azimuth, elevation) @ R_CAMERA_TO_GIMBAL
+
+
+def R_inertial_to_camera(
+    roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike, azimuth: ArrayLike, elevation: ArrayLike
+) -> FloatArray:
+    """The chain of Eqs. (9), (1), (2): ``R_g^c R_b^g R_i^b``, inertial (NED) to camera coordinates.
+
+    The inverse of :func:`R_camera_to_inertial`; its last row is the optical axis (camera z)
+    in NED.  Used to express a target's relative position in the camera frame, ``p^c =
+    R_i^c (p_k - p_u)``, before the projection and FOV test.
+
+    Args:
+        roll, pitch, yaw: body attitude of Eq. (9), radians; scalars or broadcastable arrays.
+        azimuth, elevation: gimbal angles of Eq. (1), radians; scalars or broadcastable arrays
+            (e.g. one attitude and C candidate gimbal poses give shape (C, 3, 3)).
+
+    Returns:
+        The rotation(s), shape (..., 3, 3) over the broadcast shape of the angles.
+    """
+    return R_GIMBAL_TO_CAMERA @ R_body_to_gimbal(azimuth, elevation) @ R_inertial_to_body(roll, pitch, yaw)
 
 
 def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArray]:

@@ -1,0 +1,76 @@
+"""Pointing of the optical axis: the angle between two pointings and the pose-change rule.
+
+The paper gives a pose change of the gimbal a fixed duration (2 s, during which no frame is
+usable) but not what counts as one; DESIGN.md resolves it: a re-aim of the pointing by more
+than a quarter of the FOV angle, seen from the UAV, is a pose change, and smaller re-aims
+(following a target) are free.  The simulated sensor, the DWG/MPC manager and the ``holdall``
+manager all decide it with :func:`is_pose_change`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: The fraction of the FOV angle above which a re-aim is a pose change (DESIGN.md).
+POSE_CHANGE_FOV_FRACTION = 0.25
+
+
+def pointing_angle_rad(los_a: ArrayLike, los_b: ArrayLike) -> FloatArray:
+    """The angle between two lines of sight from the UAV, ``atan2(|a x b|, a . b)``, radians.
+
+    The ``atan2`` form is accurate for small and large angles alike (the ``acos`` of the
+    normalised dot product loses half the digits near 0 and pi): identical pointings give
+    exactly 0 and orthogonal ones pi/2.  A zero vector gives 0.
+
+    Args:
+        los_a: lines of sight (e.g. from the UAV to a ground point, NED), shape (..., 3); they
+            need not be unit vectors.
+        los_b: the other lines of sight, shape broadcastable with ``los_a``.
+
+    Returns:
+        Angles in ``[0, pi]``, shape the broadcast of the leading dimensions (a Python
+        ``float`` when both inputs are single vectors).
+    """
+    a = np.asarray(los_a, dtype=float)
+    b = np.asarray(los_b, dtype=float)
+    if a.shape == (3,) and b.shape == (3,):  # one pair (the per-frame path): math, no arrays
+        a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+        b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+        cx, cy, cz = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), a0 * b0 + a1 * b1 + a2 * b2)  # type: ignore[return-value]
+    cross = np.cross(a, b)
+    dot = np.einsum("...k,...k->...", a, b)
+    return np.arctan2(np.sqrt(np.einsum("...k,...k->...", cross, cross)), dot)
+
+
+def pose_change_threshold_rad(fov_rad: float, fov_fraction: float = POSE_CHANGE_FOV_FRACTION) -> float:
+    """The re-aim angle above which a move of the pointing is a pose change (DESIGN.md).
+
+    Args:
+        fov_rad: the camera's full field of view, radians.
+        fov_fraction: the fraction of the FOV (a quarter by default).
+
+    Returns:
+        ``fov_fraction * fov_rad``, radians.
+    """
+    return fov_fraction * fov_rad
+
+
+def is_pose_change(los_new: ArrayLike, los_old: ArrayLike, threshold_rad: float) -> NDArray[np.bool_]:
+    """Whether re-aiming from ``los_old`` to ``los_new`` is a pose change (the angle exceeds the threshold).
+
+    Args:
+        los_new: the new lines of sight from the UAV, shape (..., 3).
+        los_old: the current ones, shape broadcastable with ``los_new``.
+        threshold_rad: see :func:`pose_change_threshold_rad`.
+
+    Returns:
+        ``pointing_angle_rad(los_new, los_old) > threshold_rad``, shape the broadcast of the
+        leading dimensions (a Python ``bool`` for single vectors).
+    """
+    return pointing_angle_rad(los_new, los_old) > threshold_rad
