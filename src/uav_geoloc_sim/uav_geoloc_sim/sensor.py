@@ -31,6 +31,13 @@ def gimbal_command_angles(poi_ned_m: FloatArray, truth: NavState) -> tuple[float
 
     The desired line of sight is the vector from the UAV to the point, rotated into the body
     frame (the gimbal controller uses the platform attitude); (7) turns it into angles.
+
+    Args:
+        poi_ned_m: the point of interest in NED, shape (3,).
+        truth: the UAV's position and attitude.
+
+    Returns:
+        ``(azimuth_rad, elevation_rad)``.
     """
     los_i = np.asarray(poi_ned_m, dtype=float) - truth.p_ned_m
     los_b = R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad) @ los_i
@@ -43,7 +50,16 @@ def gimbal_p_control(alpha: float, alpha_c: float, gain_per_s: float, dt_s: floa
 
     A first-order P loop has the exact solution ``alpha_c + (alpha - alpha_c) exp(-k dt)``;
     we use it (the limit of ever finer Euler sub-steps, and stable for any ``k dt``).
-    ``wrap`` takes the shortest way round (azimuth).
+
+    Args:
+        alpha: the current angle, radians.
+        alpha_c: the commanded angle, radians.
+        gain_per_s: the loop gain k, 1/s.
+        dt_s: the time step, s.
+        wrap: take the shortest way round (for the azimuth).
+
+    Returns:
+        The angle after ``dt_s``, radians.
     """
     err = alpha_c - alpha
     if wrap:
@@ -69,8 +85,16 @@ class CameraGimbal:
 
     A new point of interest whose line of sight is more than ``slew_threshold_fov_fraction`` of
     the FOV away from the previous point of interest (at start-up: from the optical axis),
-    seen from the UAV, starts a pose change: for ``slew_time_s`` the
-    frames are unusable (no detections).  Smaller re-aims (following a target) are free.
+    seen from the UAV, starts a pose change (:func:`uav_msgs_py.geometry.pointing.is_pose_change`):
+    for ``slew_time_s`` the frames are unusable (no detections).  Smaller re-aims (following a
+    target) are free.
+
+    Args:
+        camera: the camera model.
+        cfg: the gimbal's loop gain and pose-change rule.
+        encoder_sigma_rad: 1-sigma noise of the encoder reading of each angle.
+        pixel_rng: the random stream of the pixel noise.
+        encoder_rng: the random stream of the encoder noise.
     """
 
     def __init__(self, camera: CameraModel, cfg: GimbalConfig, encoder_sigma_rad: float,
@@ -87,13 +111,21 @@ class CameraGimbal:
         self._threshold_rad = pose_change_threshold_rad(camera.fov_rad, cfg.slew_threshold_fov_fraction)
 
     def usable(self, t_s: float) -> bool:
+        """Whether a frame taken at ``t_s`` is usable (no pose change under way)."""
         return t_s >= self.busy_until_s - 1e-9
 
     def command(self, poi_ned_m: FloatArray | None, truth: NavState) -> bool:
         """Take a new point of interest at ``truth.t_s``; True when it starts a pose change.
 
-        The move is measured as the angle, seen from the UAV, between the new point and the
-        point the gimbal was following (at start-up: the optical axis).
+        The move is the angle, seen from the UAV, between the new point and the point the
+        gimbal was following (at start-up: the optical axis).
+
+        Args:
+            poi_ned_m: the new point of interest in NED, shape (3,); None keeps the current one.
+            truth: the UAV's true state at the time of the command.
+
+        Returns:
+            True when the command starts a pose change.
         """
         if poi_ned_m is None:
             return False
@@ -110,7 +142,12 @@ class CameraGimbal:
         return False
 
     def step(self, truth: NavState, dt_s: float) -> None:
-        """Integrate the gimbal from ``truth.t_s`` for ``dt_s`` toward the point of interest."""
+        """Integrate the gimbal from ``truth.t_s`` for ``dt_s`` toward the point of interest.
+
+        Args:
+            truth: the UAV's true state at the start of the step.
+            dt_s: the step, s.
+        """
         if self.poi_ned_m is None:
             return
         az_c, el_c = gimbal_command_angles(self.poi_ned_m, truth)
@@ -119,7 +156,16 @@ class CameraGimbal:
         self.elevation_rad = gimbal_p_control(self.elevation_rad, el_c, k, dt_s, wrap=False)
 
     def observe(self, truth: NavState, targets: TargetTruth) -> tuple[Detections, GimbalState]:
-        """Detections of the targets in view (with pixel noise) and the encoder reading."""
+        """Detections of the targets in view (with pixel noise) and the encoder reading.
+
+        Args:
+            truth: the UAV's true state at the frame time.
+            targets: the targets' true positions.
+
+        Returns:
+            ``(detections, gimbal)``: no detections while a pose change is under way (the
+            gimbal state then says ``usable=False``).
+        """
         t = truth.t_s
         usable = self.usable(t)
         enc = self.encoder_sigma_rad * self.encoder_rng.standard_normal(2)

@@ -25,8 +25,8 @@ Paper ambiguities resolved here (DESIGN.md, "Paper ambiguities and how they are 
   criterion (every candidate holding no target).  ``G`` and its length scale matter for
   ``top_k < n``.
 * A candidate points at the pair mean even when the pair is further apart than the footprint,
-  so that it may hold neither target (literal; in ``paper`` seed 1 every candidate held no
-  target at 10 of Method 1's 100 decisions and 59 of Method 2's).
+  so that it may hold neither target (literal); when no candidate holds a target, the DWG order
+  decides.
 * Eq. (18)'s product of traces is minimised in log form (a sum of log traces): the same argmin
   without overflow or underflow for many targets.
 * Eq. (18)'s ``H`` and ``R`` are the tracker's measurement model (Eq. (12) as resolved in
@@ -126,6 +126,14 @@ def footprint_length_scale_m(nav: NavState, poi_ned_m: FloatArray | None, camera
     The slant range is that from the UAV to the point the camera is following (the manager's
     last point of interest), or the altitude when there is none yet (the gimbal starts looking
     straight down); it is capped at the camera's range, beyond which nothing is seen.
+
+    Args:
+        nav: the UAV's navigation solution.
+        poi_ned_m: the point being followed in NED, shape (3,), or None.
+        camera: the camera model (FOV and range).
+
+    Returns:
+        The length scale in metres (positive).
     """
     if poi_ned_m is None:
         slant = -float(nav.p_ned_m[2])
@@ -208,6 +216,13 @@ def positive_definite(P: FloatArray, floor: float = 1e-6) -> FloatArray:
     ``P``, and the Kalman form of it then cancels to negative variances.  The tracker keeps P
     positive semidefinite (its prediction is ``F P F^T + Ts Q``), but tracks may come from
     another tracker or be rounded on the wire; this keeps the criterion defined for them.
+
+    Args:
+        P: covariances, shape (n, k, k), symmetric.
+        floor: the smallest eigenvalue kept when a matrix is repaired.
+
+    Returns:
+        ``P`` (the same object) or the repaired copy, shape (n, k, k).
     """
     try:
         np.linalg.cholesky(P)
@@ -260,8 +275,13 @@ def log_trace_criterion(P_prior: FloatArray, P_post: FloatArray, in_fov: BoolArr
     traces has the same argmin and neither overflows nor underflows.  Since ``a`` is 0 or 1,
     ``J = sum_i log tr P_i + a @ (log tr P_post_i - log tr P_i)``: one matrix-vector product.
 
+    Args:
+        P_prior: the tracks' covariances, shape (n, 5, 5).
+        P_post: their covariances after one measurement, shape (n, 5, 5).
+        in_fov: FOV membership ``a``, shape (C, n).
+
     Returns:
-        Costs, shape (C,).
+        Costs, shape (C,); lower is better.
     """
     lt_prior = np.log(np.trace(P_prior, axis1=-2, axis2=-1))
     lt_post = np.log(np.trace(P_post, axis1=-2, axis2=-1))
@@ -269,7 +289,10 @@ def log_trace_criterion(P_prior: FloatArray, P_post: FloatArray, in_fov: BoolArr
 
 
 def product_trace_criterion(P_prior: FloatArray, P_post: FloatArray, in_fov: BoolArray) -> FloatArray:
-    """Eq. (18) as printed: ``prod_i tr(P_i^-1 + a_ci H^T R^-1 H)^-1`` (may overflow for many targets)."""
+    """Eq. (18) as printed: ``prod_i tr(P_i^-1 + a_ci H^T R^-1 H)^-1`` (may overflow for many targets).
+
+    The arguments and the result are those of :func:`log_trace_criterion` (a :data:`Criterion`).
+    """
     tr_prior = np.trace(P_prior, axis1=-2, axis2=-1)
     tr_post = np.trace(P_post, axis1=-2, axis2=-1)
     return np.prod(np.where(in_fov, tr_post, tr_prior), axis=-1)
@@ -342,7 +365,15 @@ class DwgMpcManager:
     def decide(self, tracks: TrackArrays, nav: NavState, t_s: float) -> DwgMpcDecision:
         """One decision, Eqs. (17)-(18): candidates, FOV test, criterion, argmin.
 
-        Needs at least one track.  Batched over targets and candidates (no Python loops).
+        Batched over targets and candidates (no Python loops).
+
+        Args:
+            tracks: the current tracks (at least one).
+            nav: the UAV's navigation solution.
+            t_s: the decision time.
+
+        Returns:
+            The decision, with every intermediate result.
         """
         p = tracks.p_ne_m
         scale = (footprint_length_scale_m(nav, self._poi_ned_m, self.ctx.camera)
@@ -357,7 +388,20 @@ class DwgMpcManager:
         return DwgMpcDecision(t_s, scale, G, tracks.ids[first], tracks.ids[neighbour], points, in_fov, cost, choice)
 
     def choose(self, tracks: TrackArrays, nav: NavState, t_s: float) -> FloatArray:
-        """The point of interest (NED, (3,)): re-decided every decision period, followed between."""
+        """The point of interest: re-decided every decision period, followed between.
+
+        Between decisions the point is the mean of the chosen pair's current estimates; a pair
+        whose track is gone forces a new decision.  With no tracks the camera looks straight
+        down.
+
+        Args:
+            tracks: the current tracks.
+            nav: the UAV's navigation solution.
+            t_s: the frame time.
+
+        Returns:
+            The point of interest on the ground, NED, shape (3,).
+        """
         if tracks.n == 0:
             self._pair = None
             self._poi_ned_m = ground_point(nav.p_ned_m[:2])

@@ -43,11 +43,20 @@ class CameraModel:
 
     @property
     def half_fov_rad(self) -> float:
+        """Half the full field of view, radians."""
         return self.fov_rad / 2.0
 
 
 def focal_length_px(fov_rad: float, width_px: float) -> float:
-    """Focal length in pixels of a pinhole whose full horizontal FOV is ``fov_rad``."""
+    """Focal length in pixels of a pinhole whose full horizontal FOV is ``fov_rad``.
+
+    Args:
+        fov_rad: full horizontal field of view, radians.
+        width_px: image width, pixels.
+
+    Returns:
+        ``f = (W / 2) / tan(fov / 2)``, pixels.
+    """
     return (width_px / 2.0) / math.tan(fov_rad / 2.0)
 
 
@@ -72,16 +81,31 @@ def los_camera_from_pixels(eps_px: ArrayLike, focal_px: float) -> FloatArray:
 
 
 def pixels_from_camera_point(p_cam: ArrayLike, focal_px: float) -> FloatArray:
-    """Pinhole projection, the inverse of Eq. (3): ``eps = f [x/z, y/z]`` (shape (..., 2))."""
+    """Pinhole projection, the inverse of Eq. (3): ``eps = f [x/z, y/z]``.
+
+    Args:
+        p_cam: points in camera coordinates, shape (..., 3), in front of the camera (z > 0).
+        focal_px: focal length f in pixels.
+
+    Returns:
+        Pixel coordinates from the image centre, shape (..., 2).
+    """
     p = np.asarray(p_cam, dtype=float)
     return focal_px * p[..., :2] / p[..., 2:3]
 
 
 def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
-    """FOV and range test of points in camera coordinates, shape (..., 3) -> (...).
+    """FOV and range test of points in camera coordinates.
 
     A point is seen when it is in front of the camera, projects inside the image, and its slant
     range is at most ``camera.range_m``.
+
+    Args:
+        p_cam: points in camera coordinates, shape (..., 3).
+        camera: the camera model (FOV, image size, range).
+
+    Returns:
+        Whether each point is seen, shape (...).
     """
     p = np.asarray(p_cam, dtype=float)
     z = p[..., 2]
@@ -94,11 +118,28 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
 
 
 def los_body_from_camera(l_cam: ArrayLike, azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
-    """Eq. (5): a camera-frame line of sight expressed in the body frame, ``R_g^b R_c^g l^c``."""
+    """Eq. (5): a camera-frame line of sight expressed in the body frame, ``R_g^b R_c^g l^c``.
+
+    Args:
+        l_cam: lines of sight in camera coordinates, shape (..., 3).
+        azimuth, elevation: gimbal angles of Eq. (1), radians, broadcastable with ``l_cam``'s
+            leading dimensions.
+
+    Returns:
+        The lines of sight in body coordinates, shape (..., 3).
+    """
     R = R_gimbal_to_body(azimuth, elevation) @ R_CAMERA_TO_GIMBAL
     return np.einsum("...ij,...j->...i", R, np.asarray(l_cam, dtype=float))
 
 
 def footprint_radius_m(slant_range_m: ArrayLike, camera: CameraModel) -> FloatArray:
-    """Radius of the ground disc the FOV covers at a slant range (a small-angle measure)."""
+    """Radius of the ground disc the FOV covers at a slant range (a small-angle measure).
+
+    Args:
+        slant_range_m: distance from the camera to the ground point at the image centre, m.
+        camera: the camera model.
+
+    Returns:
+        ``range * tan(fov / 2)``, m, the shape of ``slant_range_m``.
+    """
     return np.asarray(slant_range_m, dtype=float) * math.tan(camera.half_fov_rad)

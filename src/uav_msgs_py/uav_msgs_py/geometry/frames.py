@@ -11,8 +11,8 @@ Exactness:
   permutations and negations only, so every conversion here is bit exact and its inverse
   restores the input bit for bit (``-0.0`` may appear where ``0.0`` was; they compare equal);
 * attitudes go through trigonometry and a quaternion, so Euler -> quaternion -> Euler is exact
-  to a few ulp: measured at most 1e-15 rad for ``|pitch| <= 1 rad``, growing as
-  ``1 / cos(pitch)`` towards the gimbal lock (7e-15 rad at 1.5 rad).
+  to a few ulp, with an error that grows as ``1 / cos(pitch)`` towards the gimbal lock
+  (test/test_frames.py states the bounds).
 
 The frame changes, with ``T = [[0, 1, 0], [1, 0, 0], [0, 0, -1]]`` (NED -> ENU, its own
 inverse, a proper rotation: 180 deg about ``(1, 1, 0) / sqrt(2)``) and
@@ -244,6 +244,9 @@ def quat_ned_frd_from_euler(
     ``R_frd_to_ned = R_z(yaw) R_y(pitch) R_x(roll)`` (Beard and McLain; the transpose of the
     paper's Eq. (9)).  Broadcasts over the angles' shapes.
 
+    Args:
+        roll_rad, pitch_rad, yaw_rad: ZYX Euler angles, radians; broadcastable arrays.
+
     Returns:
         Shape (..., 4), unit norm.
     """
@@ -393,7 +396,7 @@ def quat_to_rotation(q_xyzw: ArrayLike) -> FloatArray:
 # Attitude of one pose, with floats (the math module): the per-message fast path
 # --------------------------------------------------------------------------------------------
 # The same formulas as the array functions above, in the same order, for a single attitude:
-# numpy's per-call overhead on 4-element arrays is ~100x the arithmetic.  The results agree
+# numpy's per-call overhead on 4-element arrays outweighs the arithmetic.  The results agree
 # with the array functions to an ulp or so (libm's and numpy's sin/cos/atan2/hypot may round
 # differently); test/test_frames.py checks it.
 
@@ -402,7 +405,14 @@ Mat3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float
 
 
 def euler_ned_to_quat_enu_scalar(roll_rad: float, pitch_rad: float, yaw_rad: float) -> Quat:
-    """:func:`euler_ned_to_quat_enu` of one attitude: ``(x, y, z, w)`` floats, ``w >= 0``."""
+    """:func:`euler_ned_to_quat_enu` of one attitude, with the math module.
+
+    Args:
+        roll_rad, pitch_rad, yaw_rad: ZYX Euler angles of the FRD body w.r.t. NED, radians.
+
+    Returns:
+        The FLU-w.r.t.-ENU quaternion ``(x, y, z, w)`` as floats, ``w >= 0``.
+    """
     hr, hp, hy = 0.5 * roll_rad, 0.5 * pitch_rad, 0.5 * yaw_rad
     cr, sr = math.cos(hr), math.sin(hr)
     cp, sp = math.cos(hp), math.sin(hp)
@@ -418,7 +428,14 @@ def euler_ned_to_quat_enu_scalar(roll_rad: float, pitch_rad: float, yaw_rad: flo
 
 
 def quat_enu_to_euler_ned_scalar(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
-    """:func:`quat_enu_to_euler_ned` of one quaternion: ``(roll, pitch, yaw)`` floats."""
+    """:func:`quat_enu_to_euler_ned` of one quaternion, with the math module.
+
+    Args:
+        x, y, z, w: the FLU-w.r.t.-ENU quaternion (unit norm).
+
+    Returns:
+        ``(roll, pitch, yaw)`` of the FRD body w.r.t. NED, radians, as floats.
+    """
     x, y, z, w = _A * (x + y), _A * (x - y), _A * (w - z), _A * (w + z)
     ww, xx, yy, zz = w * w, x * x, y * y, z * z
     r00 = ww + xx - yy - zz
@@ -430,7 +447,14 @@ def quat_enu_to_euler_ned_scalar(x: float, y: float, z: float, w: float) -> tupl
 
 
 def quat_to_rotation_scalar(x: float, y: float, z: float, w: float) -> Mat3:
-    """:func:`quat_to_rotation` of one quaternion: the rows of ``R`` as tuples of floats."""
+    """:func:`quat_to_rotation` of one quaternion, with the math module.
+
+    Args:
+        x, y, z, w: the quaternion (any non-zero norm: it is normalised).
+
+    Returns:
+        The rows of ``R`` (``v_parent = R @ v_child``) as tuples of floats.
+    """
     s = 2.0 / (x * x + y * y + z * z + w * w)
     return (
         (1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)),

@@ -35,7 +35,7 @@ R_CAMERA_TO_GIMBAL: FloatArray = R_GIMBAL_TO_CAMERA.T.copy()
 
 
 def _scalars(*values: object) -> bool:
-    """True for plain numbers (``np.float64`` is a ``float``): then ``math`` beats numpy ~10x."""
+    """True for plain numbers (``np.float64`` is a ``float``): then the ``math`` path is taken."""
     return all(isinstance(v, (float, int)) for v in values)
 
 
@@ -50,7 +50,14 @@ def R_inertial_to_body(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> Flo
     """Eq. (9) as printed: the rotation from the inertial (NED) frame to the body frame.
 
     ZYX Euler angles (yaw psi, pitch theta, roll phi).  The paper labels this matrix ``R_b^i``;
-    its entries are those of the inertial-to-body rotation (see module docstring).
+    its entries are those of the inertial-to-body rotation (see module docstring).  Plain
+    numbers take a ``math`` path that gives the same matrix as the array path.
+
+    Args:
+        roll, pitch, yaw: body attitude, radians; scalars or broadcastable arrays.
+
+    Returns:
+        The rotation(s), shape (..., 3, 3) over the broadcast shape of the angles.
     """
     if _scalars(roll, pitch, yaw):
         return _R_inertial_to_body_scalar(float(roll), float(pitch), float(yaw))  # type: ignore[arg-type]
@@ -77,7 +84,14 @@ def _R_inertial_to_body_scalar(roll: float, pitch: float, yaw: float) -> FloatAr
 
 
 def R_body_to_inertial(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> FloatArray:
-    """Transpose of Eq. (9): body to inertial (NED), the ``R_b^i`` that Eq. (8) needs."""
+    """Transpose of Eq. (9): body to inertial (NED), the ``R_b^i`` that Eq. (8) needs.
+
+    Args:
+        roll, pitch, yaw: body attitude, radians; scalars or broadcastable arrays.
+
+    Returns:
+        The rotation(s), shape (..., 3, 3).
+    """
     return R_inertial_to_body(roll, pitch, yaw).swapaxes(-1, -2)
 
 
@@ -87,6 +101,12 @@ def R_body_to_gimbal(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
     ``R_b^g = R_y(el) R_z(az)``: azimuth about the body z axis, then elevation about the
     rotated y axis.  The gimbal x axis (the optical axis) is, in body coordinates, the first
     row: ``[c_el c_az, c_el s_az, s_el]``.
+
+    Args:
+        azimuth, elevation: gimbal angles, radians; scalars or broadcastable arrays.
+
+    Returns:
+        The rotation(s), shape (..., 3, 3) over the broadcast shape of the angles.
     """
     if _scalars(azimuth, elevation):
         return _R_body_to_gimbal_scalar(float(azimuth), float(elevation))  # type: ignore[arg-type]
@@ -109,7 +129,14 @@ def _R_body_to_gimbal_scalar(azimuth: float, elevation: float) -> FloatArray:
 
 
 def R_gimbal_to_body(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
-    """Transpose of Eq. (1): gimbal to body (``R_g^b`` of Eq. (5) and (8))."""
+    """Transpose of Eq. (1): gimbal to body (``R_g^b`` of Eq. (5) and (8)).
+
+    Args:
+        azimuth, elevation: gimbal angles, radians; scalars or broadcastable arrays.
+
+    Returns:
+        The rotation(s), shape (..., 3, 3).
+    """
     return R_body_to_gimbal(azimuth, elevation).swapaxes(-1, -2)
 
 
@@ -158,7 +185,7 @@ def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArr
         ``(azimuth_rad, elevation_rad)``: ``atan2(l_y, l_x)`` and ``asin(l_z / |l|)``.
     """
     lb = np.asarray(l_body, dtype=float)
-    if lb.shape == (3,):  # one line of sight: math is ~10x faster than numpy on scalars
+    if lb.shape == (3,):  # one line of sight: the math module, without numpy's per-call cost
         x, y, z = float(lb[0]), float(lb[1]), float(lb[2])
         r = math.sqrt(x * x + y * y + z * z)
         return math.atan2(y, x), math.asin(max(-1.0, min(1.0, z / r)))  # type: ignore[return-value]

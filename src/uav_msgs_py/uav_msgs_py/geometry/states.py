@@ -83,6 +83,7 @@ class TrackArrays:
 
     @property
     def n(self) -> int:
+        """Number of tracks."""
         return int(self.ids.shape[0])
 
     @property
