@@ -13,10 +13,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.camera import CameraModel, in_view, pixels_from_camera_point
+from uav_msgs_py.geometry.pointing import is_pose_change, pose_change_threshold_rad
 from uav_msgs_py.geometry.rotations import (
-    R_GIMBAL_TO_CAMERA,
-    R_body_to_gimbal,
     R_inertial_to_body,
+    R_inertial_to_camera,
     gimbal_angles_from_los_body,
 )
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
@@ -31,6 +31,13 @@ def gimbal_command_angles(poi_ned_m: FloatArray, truth: NavState) -> tuple[float
 
     The desired line of sight is the vector from the UAV to the point, rotated into the body
     frame (the gimbal controller uses the platform attitude); (7) turns it into angles.
+
+    Args:
+        poi_ned_m: the point of interest in NED, shape (3,).
+        truth: the UAV's position and attitude.
+
+    Returns:
+        ``(azimuth_rad, elevation_rad)``.
     """
     los_i = np.asarray(poi_ned_m, dtype=float) - truth.p_ned_m
     los_b = R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad) @ los_i
@@ -43,7 +50,16 @@ def gimbal_p_control(alpha: float, alpha_c: float, gain_per_s: float, dt_s: floa
 
     A first-order P loop has the exact solution ``alpha_c + (alpha - alpha_c) exp(-k dt)``;
     we use it (the limit of ever finer Euler sub-steps, and stable for any ``k dt``).
-    ``wrap`` takes the shortest way round (azimuth).
+
+    Args:
+        alpha: the current angle, radians.
+        alpha_c: the commanded angle, radians.
+        gain_per_s: the loop gain k, 1/s.
+        dt_s: the time step, s.
+        wrap: take the shortest way round (for the azimuth).
+
+    Returns:
+        The angle after ``dt_s``, radians.
     """
     err = alpha_c - alpha
     if wrap:
@@ -52,9 +68,16 @@ def gimbal_p_control(alpha: float, alpha_c: float, gain_per_s: float, dt_s: floa
 
 
 def optical_axis_inertial(truth: NavState, azimuth: float, elevation: float) -> FloatArray:
-    """The optical axis (camera z = gimbal x) in NED for a gimbal pose."""
-    R_i_b = R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad)
-    return R_i_b.T @ R_body_to_gimbal(azimuth, elevation)[0]
+    """The optical axis (camera z = gimbal x) in NED for a gimbal pose: the last row of ``R_i^c``.
+
+    Args:
+        truth: the UAV's attitude (its position is not used).
+        azimuth, elevation: gimbal angles of Eq. (1), radians.
+
+    Returns:
+        The unit optical axis in NED, shape (3,).
+    """
+    return R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad, azimuth, elevation)[2]
 
 
 class CameraGimbal:
@@ -62,8 +85,16 @@ class CameraGimbal:
 
     A new point of interest whose line of sight is more than ``slew_threshold_fov_fraction`` of
     the FOV away from the previous point of interest (at start-up: from the optical axis),
-    seen from the UAV, starts a pose change: for ``slew_time_s`` the
-    frames are unusable (no detections).  Smaller re-aims (following a target) are free.
+    seen from the UAV, starts a pose change (:func:`uav_msgs_py.geometry.pointing.is_pose_change`):
+    for ``slew_time_s`` the frames are unusable (no detections).  Smaller re-aims (following a
+    target) are free.
+
+    Args:
+        camera: the camera model.
+        cfg: the gimbal's loop gain and pose-change rule.
+        encoder_sigma_rad: 1-sigma noise of the encoder reading of each angle.
+        pixel_rng: the random stream of the pixel noise.
+        encoder_rng: the random stream of the encoder noise.
     """
 
     def __init__(self, camera: CameraModel, cfg: GimbalConfig, encoder_sigma_rad: float,
@@ -77,37 +108,46 @@ class CameraGimbal:
         self.elevation_rad = math.pi / 2.0  # straight down in level flight
         self.poi_ned_m: FloatArray | None = None
         self.busy_until_s = -math.inf
-        self._threshold_rad = cfg.slew_threshold_fov_fraction * camera.fov_rad
+        self._threshold_rad = pose_change_threshold_rad(camera.fov_rad, cfg.slew_threshold_fov_fraction)
 
     def usable(self, t_s: float) -> bool:
+        """Whether a frame taken at ``t_s`` is usable (no pose change under way)."""
         return t_s >= self.busy_until_s - 1e-9
 
     def command(self, poi_ned_m: FloatArray | None, truth: NavState) -> bool:
         """Take a new point of interest at ``truth.t_s``; True when it starts a pose change.
 
-        The move is measured as the angle, seen from the UAV, between the new point and the
-        point the gimbal was following (at start-up: the optical axis).
+        The move is the angle, seen from the UAV, between the new point and the point the
+        gimbal was following (at start-up: the optical axis).
+
+        Args:
+            poi_ned_m: the new point of interest in NED, shape (3,); None keeps the current one.
+            truth: the UAV's true state at the time of the command.
+
+        Returns:
+            True when the command starts a pose change.
         """
         if poi_ned_m is None:
             return False
         poi = np.asarray(poi_ned_m, dtype=float)
         prev = self.poi_ned_m
         self.poi_ned_m = poi
-        p = truth.p_ned_m
-        new = (poi[0] - p[0], poi[1] - p[1], poi[2] - p[2])
         if prev is None:
-            old = tuple(optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad))
+            old = optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad)
         else:
-            old = (prev[0] - p[0], prev[1] - p[1], prev[2] - p[2])
-        dot = new[0] * old[0] + new[1] * old[1] + new[2] * old[2]
-        norms = math.sqrt((new[0] ** 2 + new[1] ** 2 + new[2] ** 2) * (old[0] ** 2 + old[1] ** 2 + old[2] ** 2))
-        if math.acos(max(-1.0, min(1.0, dot / max(norms, 1e-12)))) > self._threshold_rad:
+            old = prev - truth.p_ned_m
+        if is_pose_change(poi - truth.p_ned_m, old, self._threshold_rad):
             self.busy_until_s = truth.t_s + self.cfg.slew_time_s
             return True
         return False
 
     def step(self, truth: NavState, dt_s: float) -> None:
-        """Integrate the gimbal from ``truth.t_s`` for ``dt_s`` toward the point of interest."""
+        """Integrate the gimbal from ``truth.t_s`` for ``dt_s`` toward the point of interest.
+
+        Args:
+            truth: the UAV's true state at the start of the step.
+            dt_s: the step, s.
+        """
         if self.poi_ned_m is None:
             return
         az_c, el_c = gimbal_command_angles(self.poi_ned_m, truth)
@@ -116,16 +156,24 @@ class CameraGimbal:
         self.elevation_rad = gimbal_p_control(self.elevation_rad, el_c, k, dt_s, wrap=False)
 
     def observe(self, truth: NavState, targets: TargetTruth) -> tuple[Detections, GimbalState]:
-        """Detections of the targets in view (with pixel noise) and the encoder reading."""
+        """Detections of the targets in view (with pixel noise) and the encoder reading.
+
+        Args:
+            truth: the UAV's true state at the frame time.
+            targets: the targets' true positions.
+
+        Returns:
+            ``(detections, gimbal)``: no detections while a pose change is under way (the
+            gimbal state then says ``usable=False``).
+        """
         t = truth.t_s
         usable = self.usable(t)
         enc = self.encoder_sigma_rad * self.encoder_rng.standard_normal(2)
         gimbal = GimbalState(t, self.azimuth_rad + float(enc[0]), self.elevation_rad + float(enc[1]), usable)
         if not usable or targets.ids.shape[0] == 0:
             return Detections(t, np.zeros(0, dtype=np.int64), np.zeros((0, 2))), gimbal
-        R_i_c = (R_GIMBAL_TO_CAMERA
-                 @ R_body_to_gimbal(self.azimuth_rad, self.elevation_rad)
-                 @ R_inertial_to_body(truth.roll_rad, truth.pitch_rad, truth.yaw_rad))
+        R_i_c = R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad,
+                                     self.azimuth_rad, self.elevation_rad)
         # camera coordinates of the targets: R_i^c (p_target - p_uav), p_target on the ground
         p_cam = targets.p_ne_m @ R_i_c[:, :2].T
         p_cam -= R_i_c @ truth.p_ned_m
