@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.states import NavState, TargetTruth
+from uav_msgs_py.geometry.pointing import pose_change_threshold_rad
 
 from uav_geoloc_sim.scenario import Scenario
 from uav_geoloc_sim.sensor import CameraGimbal
@@ -53,7 +54,7 @@ def planning_context(s: Scenario) -> PlanningContext:
         altitude_m=s.uav.altitude_m,
         decision_period_s=s.decision.period_s,
         slew_time_s=s.gimbal.slew_time_s,
-        slew_threshold_rad=s.gimbal.slew_threshold_fov_fraction * cam.fov_rad,
+        slew_threshold_rad=pose_change_threshold_rad(cam.fov_rad, s.gimbal.slew_threshold_fov_fraction),
         frame_period_s=s.dt_s,
         area_half_width_m=s.targets.area_half_width_m,
     )

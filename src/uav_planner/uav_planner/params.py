@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from uav_msgs_py.geometry.camera import CameraModel
+from uav_msgs_py.geometry.pointing import pose_change_threshold_rad
 from uav_msgs_py.params import ParameterError, ParamSpec, ParamValue, config_kwargs, specs_from_dataclass, values_from_config
 
 from uav_planner.policy import PlanningContext, Policy, PolicyError, make_policy
@@ -28,7 +29,7 @@ DEFAULT_CAMERA = CameraModel(fov_rad=math.radians(30.0), width_px=640, height_px
 #: The ``paper`` scenario's planning context (defaults; a test checks them against the scenario).
 DEFAULT_CONTEXT = PlanningContext(
     camera=DEFAULT_CAMERA, ekf=DEFAULT_EKF, uav_speed_mps=13.0, altitude_m=100.0, decision_period_s=1.0,
-    slew_time_s=2.0, slew_threshold_rad=0.25 * math.radians(30.0), frame_period_s=0.1, area_half_width_m=250.0)
+    slew_time_s=2.0, slew_threshold_rad=pose_change_threshold_rad(math.radians(30.0)), frame_period_s=0.1, area_half_width_m=250.0)
 
 #: ``camera.*``: the camera model (CameraModel carries no metadata of its own: it is geometry).
 CAMERA_SPECS: tuple[ParamSpec, ...] = (

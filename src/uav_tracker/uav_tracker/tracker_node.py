@@ -35,10 +35,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import qos, topics
-from uav_msgs_py.geometry import frames
-from uav_msgs_py.geometry.camera import los_camera_from_pixels
-from uav_msgs_py.geometry.rotations import R_camera_to_inertial
-from uav_msgs_py.geometry.states import GimbalState, NavState, TrackArrays
+from uav_msgs_py.geometry import frames, ground
+from uav_msgs_py.geometry.states import NavState, TrackArrays
 
 from uav_tracker.ekf import EkfConfig, TrackBank
 from uav_tracker.params import EKF_SPECS, MARKERS_EVERY_N, TRACKER_SPECS, ekf_config_from
@@ -160,7 +158,7 @@ class TrackerNode(Node):
                 self._path.append((float(nav.p_ned_m[1]), float(nav.p_ned_m[0]), float(-nav.p_ned_m[2])))
                 # built only when someone listens (RViz, Foxglove, a recorder): ~3 ms a time
                 if self.pub_markers.get_subscription_count() > 0:
-                    fov = fov_footprint_ne(nav, f["joint_states"], cam)
+                    fov = ground.fov_footprint_ne(nav, f["joint_states"], cam.focal_px, cam.width_px, cam.height_px)
                     self.pub_markers.publish(track_markers(tracks, self._path, self.uav, fov))
 
     def destroy_node(self) -> None:
@@ -175,20 +173,6 @@ def covariance_ellipse(P_ne: NDArray[np.float64], n_sigma: float = 2.0) -> tuple
     w, V = np.linalg.eigh(0.5 * (P_enu + P_enu.T))
     w = np.maximum(w, 0.0)
     return (n_sigma * math.sqrt(w[1]), n_sigma * math.sqrt(w[0]), math.atan2(V[1, 1], V[0, 1]))
-
-
-def fov_footprint_ne(nav: NavState, gimbal: GimbalState, cam: cv.PinholeParams) -> NDArray[np.float64] | None:
-    """The camera's footprint on the ground (NED north, east of the 4 image corners, (4, 2)),
-    from the navigation solution and the gimbal angles, Eq. (8); None when a corner ray does
-    not hit the ground."""
-    w, h = cam.width_px / 2.0, cam.height_px / 2.0
-    corners = los_camera_from_pixels(np.array([[-w, -h], [w, -h], [w, h], [-w, h]]), cam.focal_px)
-    rays = corners @ R_camera_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad, gimbal.azimuth_rad,
-                                          gimbal.elevation_rad).T
-    if (rays[:, 2] <= 1e-3).any():
-        return None
-    t = -nav.p_ned_m[2] / rays[:, 2]
-    return nav.p_ned_m[:2] + t[:, None] * rays[:, :2]
 
 
 def track_markers(tracks: TrackArrays, path_enu: Any, uav: str,
