@@ -2,11 +2,12 @@
 
 ``run()`` times, for 5 tracks (the paper's scenario) and 1000 tracks (a scale-out check):
 
-* ``to_msg``: :func:`uav_msgs_py.conversions.tracks_to_msg` (validation, NED -> ENU, pack);
-* ``from_msg``: :func:`uav_msgs_py.conversions.tracks_from_msg` (validation, unpack, ENU -> NED)
+* ``to_msg``: :func:`uav_msgs_py.wire.writers.tracks_to_msg` (validation, NED -> ENU, pack);
+* ``from_msg``: :func:`uav_msgs_py.wire.readers.tracks_from_msg` (validation, unpack, ENU -> NED)
   of the message just built (its PointFields are the cached ones: the layout check is a
-  pointer comparison), and ``from_received_msg`` of the same message after CDR (a
-  subscriber's copy: every PointField is compared by value);
+  pointer comparison), ``from_received_msg`` of the same message after CDR (a subscriber's
+  copy: every PointField is compared by value), and ``from_rosbags_msg`` of the rosbags
+  message of the same bytes (what a bag reader decodes: numpy data, rosbags PointFields);
 * ``cdr``: ``rclpy.serialization`` serialise + deserialise of the cloud, what the middleware
   adds on a real topic (for scale; not part of the conversion);
 * ``round_trip``: ``to_msg + from_received_msg``, the conversion cost of one edge;
@@ -24,8 +25,9 @@ from functools import partial
 
 import numpy as np
 
-from uav_msgs_py import conversions as cv
 from uav_msgs_py.geometry.states import TrackArrays
+from uav_msgs_py.wire.readers import tracks_from_msg
+from uav_msgs_py.wire.writers import tracks_to_msg
 
 SIZES = (5, 1000)
 
@@ -56,12 +58,19 @@ def _cdr_round_trip(msg: object) -> object:
     return deserialize_message(serialize_message(msg), type(msg))
 
 
+def _rosbags_copy(msg: object) -> object:
+    from rclpy.serialization import serialize_message
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(serialize_message(msg), "sensor_msgs/msg/PointCloud2")
+
+
 def run() -> dict:
     """Time the tracks conversions for 5 and 1000 tracks.
 
     Returns:
         ``{"tracks_5": {...}, "tracks_1000": {...}}``, each with ``to_msg_us``,
-        ``from_msg_us``, ``from_received_msg_us``, ``round_trip_us``, ``cdr_us`` and
+        ``from_msg_us``, ``from_received_msg_us``, ``from_rosbags_msg_us``, ``round_trip_us``, ``cdr_us`` and
         ``bytes``; plus ``"exact"``: True
         when every benchmarked round trip returned bit-identical arrays.
     """
@@ -69,19 +78,21 @@ def run() -> dict:
     exact = True
     for n in SIZES:
         tracks = _tracks(n)
-        msg = cv.tracks_to_msg(tracks)
-        back = cv.tracks_from_msg(msg)
+        msg = tracks_to_msg(tracks)
+        back = tracks_from_msg(msg)
         exact &= bool(np.array_equal(back.x, tracks.x) and np.array_equal(back.P, tracks.P))
-        to_us = _best_us(partial(cv.tracks_to_msg, tracks))
-        from_us = _best_us(partial(cv.tracks_from_msg, msg))
+        to_us = _best_us(partial(tracks_to_msg, tracks))
+        from_us = _best_us(partial(tracks_from_msg, msg))
         received = _cdr_round_trip(msg)  # new PointField objects, as a subscriber sees them
-        from_rx_us = _best_us(partial(cv.tracks_from_msg, received))
+        from_rx_us = _best_us(partial(tracks_from_msg, received))
+        from_bag_us = _best_us(partial(tracks_from_msg, _rosbags_copy(msg)))
         cdr_us = _best_us(partial(_cdr_round_trip, msg))
         out[f"tracks_{n}"] = {
             "n": n,
             "to_msg_us": round(to_us, 1),
             "from_msg_us": round(from_us, 1),
             "from_received_msg_us": round(from_rx_us, 1),
+            "from_rosbags_msg_us": round(from_bag_us, 1),
             "round_trip_us": round(to_us + from_rx_us, 1),
             "cdr_us": round(cdr_us, 1),
             "bytes": len(msg.data),

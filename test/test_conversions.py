@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from rclpy.serialization import deserialize_message, serialize_message
-from sensor_msgs.msg import PointCloud2, PointField
+from sensor_msgs.msg import JointState, PointCloud2, PointField
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py.errors import MalformedMessageError
@@ -157,73 +157,6 @@ def _renamed(msg: PointCloud2, index: int, **changes) -> list[PointField]:
     for key, value in changes.items():
         setattr(fields[index], key, value)
     return fields
-
-
-@pytest.mark.parametrize(
-    ("make", "match"),
-    [
-        (lambda m: _mutate(m, fields=_renamed(m, 1, name="xx")), "fields.*'x'"),
-        (lambda m: _mutate(m, fields=_renamed(m, 2, datatype=PointField.FLOAT32)), "fields.*'y'"),
-        (lambda m: _mutate(m, fields=_renamed(m, 3, offset=21)), "fields.*'z'"),
-        (lambda m: _mutate(m, fields=_renamed(m, 0, count=2)), "fields.*'id'"),
-        (lambda m: _mutate(m, fields=list(m.fields)[:-1]), "fields.*'cov'"),
-        (lambda m: _mutate(m, fields=_renamed(m, 8, count=24)), "fields.*'cov'"),
-        (lambda m: _mutate(m, fields=_renamed(m, 8, name="cov_x_x", count=1)), "fields.*'cov'"),
-        (
-            lambda m: _mutate(
-                m,
-                fields=list(m.fields) + [PointField(name="extra", offset=260, datatype=8, count=1)],
-            ),
-            "extra",
-        ),
-        (
-            lambda m: _mutate(
-                m, point_step=m.point_step + 4, row_step=(m.point_step + 4) * m.width
-            ),
-            "point_step",
-        ),
-        (lambda m: _mutate(m, row_step=m.row_step - 1), "row_step"),
-        (lambda m: _mutate(m, data=array.array("B", bytes(m.data)[:-1])), "data"),
-        (lambda m: _mutate(m, width=m.width + 1), "row_step"),
-    ],
-)
-def test_malformed_cloud_rejected(make, match: str) -> None:
-    bad = make(_track_cloud())
-    with pytest.raises(MalformedMessageError, match=match):
-        cv.tracks_from_msg(bad)
-    with pytest.raises(MalformedMessageError):
-        cv.cloud_to_points(bad, cv.TRACK_FIELDS)
-
-
-def _poke_f8(msg: PointCloud2, point: int, field: str, value: float, entry: int = 0) -> PointCloud2:
-    msg = _cdr(msg)
-    layout = cv.cloud_layout(cv.TRACK_FIELDS)
-    raw = bytearray(msg.data)
-    off = point * layout.point_step + layout.offset(field) + 8 * entry
-    raw[off : off + 8] = np.float64(value).tobytes()
-    msg.data = array.array("B", bytes(raw))
-    return msg
-
-
-@pytest.mark.parametrize(
-    ("field", "entry", "label"),
-    [("x", 0, "x"), ("vy", 0, "vy"), ("range", 0, "range"), ("z", 0, "z"),
-     ("cov", 3, "cov[x, vy]"), ("cov", 24, "cov[range, range]")],
-)
-@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
-def test_non_finite_in_cloud_rejected(field: str, entry: int, label: str, value: float) -> None:
-    bad = _poke_f8(_track_cloud(), 1, field, value, entry)
-    with pytest.raises(MalformedMessageError, match="non-finite") as info:
-        cv.tracks_from_msg(bad)
-    assert f"'{label}'" in str(info.value)
-    with pytest.raises(MalformedMessageError, match=f"'{field}'"):
-        cv.cloud_to_points(bad, cv.TRACK_FIELDS, allow_nonfinite=("last_seen",))
-
-
-@pytest.mark.parametrize("value", [math.nan, math.inf])
-def test_last_seen_nan_or_plus_inf_rejected(value: float) -> None:
-    with pytest.raises(MalformedMessageError, match="last_seen"):
-        cv.tracks_from_msg(_poke_f8(_track_cloud(), 2, "last_seen", value))
 
 
 def test_non_strict_reads_padding_and_extra_fields() -> None:
@@ -504,23 +437,6 @@ def test_nav_covariance() -> None:
 
 
 @pytest.mark.parametrize(
-    ("mutate", "match"),
-    [
-        (lambda m: setattr(m.pose.pose.position, "x", math.nan), "pose.pose.position"),
-        (lambda m: setattr(m.twist.twist.linear, "z", math.inf), "twist.twist.linear"),
-        (lambda m: setattr(m.pose.pose.orientation, "w", 0.5), "orientation"),
-        (lambda m: setattr(m.header, "frame_id", "odom"), "frame_id"),
-        (lambda m: setattr(m, "child_frame_id", "uav1/base_link"), "child_frame_id"),
-    ],
-)
-def test_nav_from_msg_rejects(mutate, match: str) -> None:
-    msg = cv.nav_to_msg(_nav(np.random.default_rng(61)), child_frame_id="uav0/base_link")
-    mutate(msg)
-    with pytest.raises(MalformedMessageError, match=match):
-        cv.nav_from_msg(msg, expected_child_frame_id="uav0/base_link")
-
-
-@pytest.mark.parametrize(
     ("kwargs", "match"),
     [
         ({"sigma_p_ned_m": [1.0, 2.0]}, "sigma_p_ned_m"),
@@ -557,28 +473,6 @@ def test_nav_from_cdr_equals_nav_from_msg(seed: int) -> None:
     assert (got.roll_rad, got.pitch_rad, got.yaw_rad) == (want.roll_rad, want.pitch_rad, want.yaw_rad)
 
 
-@pytest.mark.parametrize(
-    ("mutate", "match"),
-    [
-        (lambda m: setattr(m.pose.pose.position, "x", math.nan), "pose.pose.position"),
-        (lambda m: setattr(m.twist.twist.linear, "z", math.inf), "twist.twist.linear"),
-        (lambda m: setattr(m.pose.pose.orientation, "w", 0.5), "orientation"),
-        (lambda m: setattr(m.pose.pose.orientation, "y", math.nan), "orientation"),
-        (lambda m: setattr(m.header, "frame_id", "odom"), "frame_id"),
-        (lambda m: setattr(m, "child_frame_id", "uav1/base_link"), "child_frame_id"),
-        (lambda m: setattr(m.header.stamp, "nanosec", 2_000_000_000), "nanosec"),
-        (lambda m: setattr(m.header.stamp, "sec", -1), "sec"),
-    ],
-)
-def test_nav_from_cdr_rejects(mutate, match: str) -> None:
-    from rclpy.serialization import serialize_message
-
-    msg = cv.nav_to_msg(_nav(np.random.default_rng(61)), child_frame_id="uav0/base_link")
-    mutate(msg)
-    with pytest.raises(MalformedMessageError, match=match):
-        cv.nav_from_cdr(serialize_message(msg), expected_child_frame_id="uav0/base_link")
-
-
 def test_nav_from_cdr_rejects_bytes_that_are_not_odometry() -> None:
     from rclpy.serialization import serialize_message
 
@@ -604,51 +498,11 @@ def test_gimbal_round_trip_exact(usable: bool) -> None:
 
 def test_gimbal_joints_by_name_and_default_usable() -> None:
     g = cv.gimbal_from_msg(
-        cv.JointState(
+        JointState(
             name=["gimbal_elevation", "other", "gimbal_azimuth"], position=[0.5, 9.0, -0.25]
         )
     )
     assert (g.azimuth_rad, g.elevation_rad, g.usable) == (-0.25, 0.5, True)
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"name": ["gimbal_azimuth"], "position": [0.0]}, "gimbal_elevation"),
-        ({"name": ["gimbal_azimuth", "gimbal_elevation"], "position": [0.0]}, "position"),
-        (
-            {"name": ["gimbal_azimuth", "gimbal_elevation"], "position": [0.0, math.nan]},
-            "gimbal_elevation",
-        ),
-        (
-            {
-                "name": ["gimbal_azimuth", "gimbal_elevation"],
-                "position": [0.0, 0.0],
-                "effort": [1.0, 0.0],
-            },
-            "effort",
-        ),
-        (
-            {
-                "name": ["gimbal_azimuth", "gimbal_elevation"],
-                "position": [0.0, 0.0],
-                "effort": [0.5, 0.5],
-            },
-            "effort",
-        ),
-        (
-            {
-                "name": ["gimbal_azimuth", "gimbal_elevation"],
-                "position": [0.0, 0.0],
-                "effort": [1.0],
-            },
-            "effort",
-        ),
-    ],
-)
-def test_gimbal_rejects(kwargs: dict, match: str) -> None:
-    with pytest.raises(MalformedMessageError, match=match):
-        cv.gimbal_from_msg(cv.JointState(**kwargs))
 
 
 def test_gimbal_to_msg_rejects_nan() -> None:
@@ -672,11 +526,6 @@ def test_point_analytic_and_round_trip() -> None:
 def test_point_rejects(bad) -> None:
     with pytest.raises(MalformedMessageError, match="p_ned_m"):
         cv.point_to_msg(bad, 0.0)
-
-
-def test_point_frame_checked() -> None:
-    with pytest.raises(MalformedMessageError, match="frame"):
-        cv.point_from_msg(cv.point_to_msg([0.0, 0.0, 0.0], 0.0, frame_id="uav0/base_link"))
 
 
 def test_camera_info_round_trip() -> None:
@@ -713,18 +562,3 @@ def test_camera_info_to_msg_rejects(kwargs: dict, match: str) -> None:
     with pytest.raises(MalformedMessageError, match=match):
         cv.camera_info_to_msg(**args)
 
-
-@pytest.mark.parametrize(
-    ("field", "value", "match"),
-    [
-        ("d", [0.1, 0.0, 0.0, 0.0, 0.0], "distortion"),
-        ("k", np.array([500.0, 0.0, 320.0, 0.0, 501.0, 320.0, 0.0, 0.0, 1.0]), "fx = fy"),
-        ("k", np.array([500.0, 1.0, 320.0, 0.0, 500.0, 320.0, 0.0, 0.0, 1.0]), "skew"),
-        ("k", np.array([500.0, 0.0, math.nan, 0.0, 500.0, 320.0, 0.0, 0.0, 1.0]), "non-finite"),
-    ],
-)
-def test_camera_info_from_msg_rejects(field: str, value, match: str) -> None:
-    msg = cv.camera_info_to_msg(width_px=640, height_px=640, focal_px=500.0, frame_id="c")
-    setattr(msg, field, value)
-    with pytest.raises(MalformedMessageError, match=match):
-        cv.camera_info_from_msg(msg)

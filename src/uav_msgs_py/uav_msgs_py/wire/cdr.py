@@ -1,0 +1,176 @@
+"""Fast paths that read serialised messages (CDR, XCDR1) without deserialising them; no ROS.
+
+In the CDR of ROS 2 Jazzy, a 4-byte encapsulation header (``00 01`` little endian, ``00 00``
+big endian) is followed by the body, whose fields are aligned relative to the end of that
+header.  :func:`nav_from_cdr` reads an Odometry's values straight from its bytes (a raw
+subscription), :func:`stamp_ns_from_cdr` the stamp any stamped message carries (the
+recorder's log time).
+"""
+
+from __future__ import annotations
+
+import struct
+from functools import lru_cache
+from typing import TYPE_CHECKING, cast
+
+from uav_msgs_py.errors import MalformedMessageError
+from uav_msgs_py.geometry.states import NavState
+from uav_msgs_py.topics import MAP_FRAME
+from uav_msgs_py.wire.readers import nav_state
+from uav_msgs_py.wire.values import NS_PER_S, check_frame, stamp_ns_of
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
+# ============================================================================================
+# nav_msgs/Odometry
+# ============================================================================================
+
+# Header (int32 sec, uint32 nanosec, string frame_id), string child_frame_id, then 8-aligned
+# float64: pose.position (3), pose.orientation (4), pose.covariance (36), twist.linear (3),
+# twist.angular (3), twist.covariance (36).
+_ODOM_DOUBLES = 3 + 4 + 36 + 3 + 3 + 36
+_ODOM_LINEAR = 3 + 4 + 36  # index of twist.linear among the float64 values
+
+
+def _encapsulation(buf: bytes, what: str) -> str:
+    """The struct byte order of a plain CDR buffer."""
+    if len(buf) < 4 or buf[0] != 0 or buf[1] not in (0, 1):
+        raise MalformedMessageError(f"{what} CDR: unknown encapsulation {buf[:2]!r}")
+    return "<" if buf[1] == 1 else ">"
+
+
+def _cdr_string(buf: bytes, off: int, order: str, what: str) -> tuple[str, int]:
+    """A CDR string at body offset ``off`` (4-aligned length incl. the NUL, then the bytes)."""
+    off = (off + 3) & ~3
+    (n,) = struct.unpack_from(order + "I", buf, 4 + off)
+    end = 4 + off + 4 + n
+    if n < 1 or end > len(buf) or buf[end - 1] != 0:
+        raise MalformedMessageError(f"{what}: malformed CDR string")
+    try:
+        return buf[4 + off + 4 : end - 1].decode("utf-8"), off + 4 + n
+    except UnicodeDecodeError:
+        raise MalformedMessageError(f"{what}: not UTF-8") from None
+
+
+def nav_from_cdr(
+    data: bytes | memoryview,
+    *,
+    expected_frame_id: str | None = MAP_FRAME,
+    expected_child_frame_id: str | None = None,
+) -> tuple[int, NavState]:
+    """``nav_from_msg`` of a serialised ``nav_msgs/Odometry`` (a ``raw=True`` subscription).
+
+    The same values, checks and errors as ``nav_from_msg`` of the deserialised message,
+    without building the message's Python objects and numpy arrays.
+
+    Returns:
+        ``(stamp_ns, nav)``: the stamp in integer nanoseconds and the state.
+
+    Raises:
+        MalformedMessageError: as ``nav_from_msg``, and on bytes that are not an Odometry's CDR.
+    """
+    buf = bytes(data)
+    order = _encapsulation(buf, "odometry")
+    try:
+        sec, nanosec = struct.unpack_from(order + "iI", buf, 4)
+        frame_id, off = _cdr_string(buf, 8, order, "odometry header.frame_id")
+        child, off = _cdr_string(buf, off, order, "odometry child_frame_id")
+        off = (off + 7) & ~7
+        v = struct.unpack_from(f"{order}{_ODOM_DOUBLES}d", buf, 4 + off)
+    except struct.error as exc:
+        raise MalformedMessageError(f"odometry CDR: truncated ({exc})") from None
+    check_frame("odometry header.frame_id", frame_id, expected_frame_id)
+    check_frame("odometry child_frame_id", child, expected_child_frame_id)
+    key = stamp_ns_of(sec, nanosec)
+    i = _ODOM_LINEAR
+    return key, nav_state(key / NS_PER_S, (v[0], v[1], v[2]), (v[3], v[4], v[5], v[6]),
+                          (v[i], v[i + 1], v[i + 2]))
+
+
+# ============================================================================================
+# The stamp of any stamped message
+# ============================================================================================
+
+_TIME = "builtin_interfaces/msg/Time"
+_AT_START = "start"  # a Time at body offset 0 (header.stamp, Clock.clock)
+_IN_FIRST_ELEMENT = "seq"  # a sequence whose elements start with a Time (MarkerArray)
+
+
+@lru_cache(maxsize=1)
+def _typestore() -> Typestore:
+    """The rosbags typestore of ROS 2 Jazzy, for the message definitions (imported on use)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _starts_with_time(store: Typestore, msgtype: str, depth: int = 0) -> bool:
+    from rosbags.typesys.store import Nodetype
+
+    if msgtype == _TIME:
+        return True
+    if depth > 8 or msgtype not in store.fielddefs:
+        return False
+    fields = store.fielddefs[msgtype][1]
+    if not fields:
+        return False
+    kind, detail = fields[0][1]
+    return kind == Nodetype.NAME and _starts_with_time(store, str(detail), depth + 1)
+
+
+@lru_cache(maxsize=None)
+def _stamp_location(msgtype: str) -> str | None:
+    from rosbags.typesys.store import Nodetype
+
+    store = _typestore()
+    if _starts_with_time(store, msgtype):
+        return _AT_START
+    fields = store.fielddefs.get(msgtype, (None, []))[1]
+    if fields:
+        kind, detail = fields[0][1]
+        if kind == Nodetype.SEQUENCE:
+            (elem_kind, elem_type), _bound = cast("tuple[tuple[int, str], int]", detail)
+            if elem_kind == Nodetype.NAME and _starts_with_time(store, str(elem_type)):
+                return _IN_FIRST_ELEMENT
+    return None
+
+
+def stamp_ns_from_cdr(msgtype: str, data: bytes | memoryview) -> int | None:
+    """The stamp a serialised message carries, in integer nanoseconds, without deserialising.
+
+    A message whose first field is a ``builtin_interfaces/Time`` (directly or as the first
+    field of ``std_msgs/Header``) has ``int32 sec, uint32 nanosec`` at body offset 0; a message
+    whose first field is a sequence of such messages (MarkerArray) has the sequence length at
+    body offset 0 and the first element's stamp at body offset 4.  Where the stamp is comes
+    from the type's definition in rosbags' ROS 2 Jazzy typestore.
+
+    Args:
+        msgtype: the ROS 2 type, ``pkg/msg/Name``.
+        data: the CDR bytes.
+
+    Returns:
+        ``sec * 1e9 + nanosec``, or ``None`` when the type carries no stamp, the sequence is
+        empty, the encapsulation is not plain little/big-endian CDR, or the stamp is invalid
+        (negative seconds, nanoseconds outside ``[0, 1e9)``).
+    """
+    where = _stamp_location(msgtype)
+    if where is None or len(data) < 12:
+        return None
+    kind = bytes(data[:2])
+    if kind == b"\x00\x01":
+        fmt = "<iI"
+    elif kind == b"\x00\x00":
+        fmt = ">iI"
+    else:
+        return None
+    offset = 4
+    if where == _IN_FIRST_ELEMENT:
+        (count,) = struct.unpack_from(fmt[0] + "I", data, 4)
+        if count == 0 or len(data) < 16:
+            return None
+        offset = 8
+    sec, nanosec = struct.unpack_from(fmt, data, offset)
+    if sec < 0 or nanosec >= NS_PER_S:
+        return None
+    return int(sec) * NS_PER_S + int(nanosec)
