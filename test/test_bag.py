@@ -32,6 +32,7 @@ from uav_geoloc_sim.pipeline import History, run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import topics
+from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
 from uav_msgs_py.graph import graph_topics
 
@@ -249,70 +250,22 @@ def _marker_array(stamps: list[float]) -> object:
     return MarkerArray(markers=[Marker(header=cv.header(t, "map")) for t in stamps])
 
 
-@pytest.mark.parametrize(
-    ("msgtype", "make", "expected_ns"),
-    [
-        ("sensor_msgs/msg/PointCloud2",
-         lambda: cv.targets_to_msg(TargetTruth(12.5, np.arange(2), np.ones((2, 2)), np.ones((2, 2)))),
-         12_500_000_000),
-        ("rosgraph_msgs/msg/Clock", lambda: cv.clock_to_msg(3.7), 3_700_000_000),
-        ("geometry_msgs/msg/PointStamped", lambda: cv.point_to_msg(np.ones(3), 0.0), 0),
-        ("sensor_msgs/msg/JointState", lambda: cv.gimbal_to_msg(GimbalState(1e-9, 0.0, 0.0)), 1),
-        ("nav_msgs/msg/Odometry",
-         lambda: cv.nav_to_msg(NavState(86_400.5, np.zeros(3), np.zeros(3), 0, 0, 0), child_frame_id="b"),
-         86_400_500_000_000),
-        ("visualization_msgs/msg/MarkerArray", lambda: _marker_array([4.25, 9.0]), 4_250_000_000),
-        ("visualization_msgs/msg/MarkerArray", lambda: _marker_array([]), None),
-    ],
-)
-def test_stamp_from_cdr(msgtype: str, make, expected_ns: int | None) -> None:
-    assert bagmod.stamp_ns_from_cdr(msgtype, serialize_message(make())) == expected_ns
+def test_read_run_refuses_a_gimbal_message_with_mixed_usable_flags(tmp_path: Path) -> None:
+    """One rule for a malformed message, in a bag as on a topic: mixed flags raise, naming effort."""
+    from sensor_msgs.msg import JointState
 
-
-def test_stamp_from_cdr_unstamped_types() -> None:
-    from std_msgs.msg import String
-
-    assert bagmod.stamp_ns_from_cdr("std_msgs/msg/String", serialize_message(String(data="x" * 20))) is None
-    assert bagmod.stamp_ns_from_cdr("sensor_msgs/msg/PointCloud2", b"\x00\x07\x00\x00" + bytes(20)) is None
-
-
-def _tracks_for_decode(n: int) -> TrackArrays:
-    rng = np.random.default_rng(40 + n)
-    A = rng.normal(size=(n, 5, 5))
-    seen = rng.uniform(0.0, 9.0, n)
-    seen[:1] = -np.inf
-    return TrackArrays(9.5, np.arange(n), rng.normal(size=(n, 5)) * 100, A @ A.transpose(0, 2, 1), seen)
-
-
-@pytest.mark.parametrize("n", [0, 1, 5])
-def test_decode_tracks_exact_from_cdr(n: int) -> None:
-    """The ROS-free decoder reads the tracks cloud (``cov``: one float64 field, count 25) exactly."""
-    tr = _tracks_for_decode(n)
-    msg = bagmod.deserialize(serialize_message(cv.tracks_to_msg(tr)), "sensor_msgs/msg/PointCloud2")
-    assert [(f.name, int(f.count)) for f in msg.fields][-1] == ("cov", 25)
-    back = bagmod.decode_tracks(msg)
-    assert back.t_s == tr.t_s and np.array_equal(back.ids, tr.ids)
-    assert np.array_equal(back.x, tr.x) and np.array_equal(back.P, tr.P)
-    assert np.array_equal(back.last_seen_s, tr.last_seen_s)
-
-
-def test_decode_tracks_reads_the_legacy_named_covariance() -> None:
-    """Bags recorded before ``cov`` was one field carry 25 fields ``cov_<row>_<col>``."""
-    tr = _tracks_for_decode(4)
-    pts = cv.cloud_to_points(cv.tracks_to_msg(tr), cv.TRACK_FIELDS, allow_nonfinite=("last_seen",))
-    state = ("x", "y", "vx", "vy", "range")
-    legacy = tuple(f for f in cv.TRACK_FIELDS if f[0] != "cov") + tuple(
-        (f"cov_{a}_{b}", "f8") for a in state for b in state)
-    old = np.empty(len(pts), cv.cloud_layout(legacy).dtype)
-    for name in pts.dtype.names or ():
-        if name != "cov":
-            old[name] = pts[name]
-    for i, (a, b) in enumerate((a, b) for a in state for b in state):
-        old[f"cov_{a}_{b}"] = pts["cov"][:, i]
-    cloud = cv.points_to_cloud(old, t_s=tr.t_s, frame_id="map", allow_nonfinite=("last_seen",))
-    msg = bagmod.deserialize(serialize_message(cloud), "sensor_msgs/msg/PointCloud2")
-    back = bagmod.decode_tracks(msg)
-    assert np.array_equal(back.x, tr.x) and np.array_equal(back.P, tr.P)
+    t = 0.1
+    bad = JointState(header=cv.header(t, ""), name=list(topics.GIMBAL_JOINTS), position=[0.0, 0.0],
+                     effort=[1.0, 0.0])
+    msgs = [(topics.WORLD_TARGETS_TOPIC, cv.targets_to_msg(TargetTruth(t, np.arange(1), np.ones((1, 2)),
+                                                                           np.zeros((1, 2))))),
+            (topics.tracks_topic(UAV), cv.tracks_to_msg(TrackArrays(t, np.arange(1), np.ones((1, 5)),
+                                                                    np.eye(5)[None], np.full(1, -np.inf)))),
+            (topics.gimbal_joint_states_topic(UAV), bad)]
+    path = tmp_path / "bag"
+    write_with_rosbags(path, [(topic, cv.time_s_to_ns(t), serialize_message(m)) for topic, m in msgs])
+    with pytest.raises(MalformedMessageError, match="effort"):
+        bagmod.read_run(path, UAV)
 
 
 def test_bag_writer_logs_at_the_carried_stamp(recorded: tuple[Path, list], history: History,

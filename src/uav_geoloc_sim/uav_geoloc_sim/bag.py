@@ -13,8 +13,8 @@ Writing (:class:`BagWriter`, used by ``bringup.recorder``)
     leaves a file whose complete chunks are still readable (:func:`iter_raw` salvages them).
     Each message is stamped (MCAP log time) with the stamp it carries, sim time in this graph:
     ``header.stamp`` for stamped types, ``clock`` for rosgraph_msgs/Clock, the first marker's
-    ``header.stamp`` for a MarkerArray (:func:`stamp_ns_from_cdr`); a message with no stamp
-    gets the receive time the caller passes.
+    ``header.stamp`` for a MarkerArray (:func:`uav_msgs_py.wire.cdr.stamp_ns_from_cdr`); a
+    message with no stamp gets the receive time the caller passes.
 
 Reading (:func:`iter_raw`, :func:`iter_messages`, :func:`read_run`)
     A closed bag is read with rosbags' ``AnyReader``; a bag without ``metadata.yaml`` (its
@@ -32,18 +32,18 @@ from collections.abc import Collection, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, cast
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.store import Nodetype
 
 from uav_msgs_py import topics
-from uav_msgs_py.geometry import frames
 from uav_msgs_py.geometry.states import TargetTruth, TrackArrays
+from uav_msgs_py.wire import readers, values
+from uav_msgs_py.wire.cdr import stamp_ns_from_cdr
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -69,82 +69,6 @@ class BagError(Exception):
 def typestore() -> Typestore:
     """The rosbags typestore of ROS 2 Jazzy (cached)."""
     return get_typestore(STORE)
-
-
-# ============================================================================================
-# Stamps straight from CDR bytes
-# ============================================================================================
-
-_TIME = "builtin_interfaces/msg/Time"
-_HEADER_AT_START = "start"       # a Time at body offset 0 (header.stamp, Clock.clock)
-_HEADER_IN_FIRST_ELEMENT = "seq"  # a sequence whose elements start with a Time (MarkerArray)
-
-
-def _starts_with_time(store: Typestore, msgtype: str, depth: int = 0) -> bool:
-    if msgtype == _TIME:
-        return True
-    if depth > 8 or msgtype not in store.fielddefs:
-        return False
-    fields = store.fielddefs[msgtype][1]
-    if not fields:
-        return False
-    kind, detail = fields[0][1]
-    return kind == Nodetype.NAME and _starts_with_time(store, str(detail), depth + 1)
-
-
-@lru_cache(maxsize=None)
-def _stamp_location(msgtype: str) -> str | None:
-    store = typestore()
-    if _starts_with_time(store, msgtype):
-        return _HEADER_AT_START
-    fields = store.fielddefs.get(msgtype, (None, []))[1]
-    if fields:
-        kind, detail = fields[0][1]
-        if kind == Nodetype.SEQUENCE:
-            (elem_kind, elem_type), _bound = cast("tuple[tuple[int, str], int]", detail)
-            if elem_kind == Nodetype.NAME and _starts_with_time(store, str(elem_type)):
-                return _HEADER_IN_FIRST_ELEMENT
-    return None
-
-
-def stamp_ns_from_cdr(msgtype: str, data: bytes | memoryview) -> int | None:
-    """The stamp a serialised message carries, in integer nanoseconds, without deserialising.
-
-    In CDR (XCDR1, what ROS 2 Jazzy writes) the 4-byte encapsulation header is followed by the
-    body; a message whose first field is a ``builtin_interfaces/Time`` (directly or as the
-    first field of ``std_msgs/Header``) has ``int32 sec, uint32 nanosec`` at body offset 0, and
-    a message whose first field is a sequence of such messages (MarkerArray) has the sequence
-    length at body offset 0 and the first element's stamp at body offset 4.
-
-    Args:
-        msgtype: the ROS 2 type, ``pkg/msg/Name``.
-        data: the CDR bytes.
-
-    Returns:
-        ``sec * 1e9 + nanosec``, or ``None`` when the type carries no stamp, the sequence is
-        empty, the encapsulation is not plain little/big-endian CDR, or the stamp is invalid
-        (negative seconds, nanoseconds outside ``[0, 1e9)``).
-    """
-    where = _stamp_location(msgtype)
-    if where is None or len(data) < 12:
-        return None
-    kind = bytes(data[:2])
-    if kind == b"\x00\x01":
-        fmt = "<iI"
-    elif kind == b"\x00\x00":
-        fmt = ">iI"
-    else:
-        return None
-    offset = 4
-    if where == _HEADER_IN_FIRST_ELEMENT:
-        (count,) = struct.unpack_from(fmt[0] + "I", data, 4)
-        if count == 0 or len(data) < 16:
-            return None
-        offset = 8
-    sec, nanosec = struct.unpack_from(fmt, data, offset)
-    if sec < 0 or nanosec >= _NS_PER_S:
-        return None
-    return sec * _NS_PER_S + nanosec
 
 
 # ============================================================================================
@@ -417,142 +341,32 @@ def custom_data(path: str | Path) -> dict[str, str]:
 
 
 # ============================================================================================
-# Decoding rosbags message objects (same field names as the ROS messages)
+# Decoding: the readers of uav_msgs_py.wire (the same for rclpy and rosbags messages)
 # ============================================================================================
-
-#: PointField datatype -> numpy type code (sensor_msgs/PointField constants).
-POINTFIELD_CODES: dict[int, str] = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
-
-_ENU_STATE = ("x", "y", "vx", "vy", "range")
-#: The covariance of a tracks cloud: one float64 field ``cov`` with count 25 (row major over
-#: ``_ENU_STATE``); bags recorded before it was one field have 25 named ``cov_<row>_<col>``.
-_TRACK_COV = "cov"
-_TRACK_COV_LEGACY = tuple(f"cov_{a}_{b}" for a in _ENU_STATE for b in _ENU_STATE)
 
 
 def stamp_ns(header: Any) -> int:
-    """Integer nanoseconds of a ``std_msgs/Header`` (or of a ``builtin_interfaces/Time``)."""
-    st = getattr(header, "stamp", header)
-    return int(st.sec) * _NS_PER_S + int(st.nanosec)
-
-
-def cloud_to_array(msg: Any) -> np.ndarray:
-    """A PointCloud2 -> a packed little-endian numpy structured array, by its own field list.
-
-    Reads any layout (offsets, padding, byte order) with ``np.frombuffer`` at the fields'
-    offsets and returns a copy with the fields packed in the order of ``msg.fields``; a field
-    with ``count = c > 1`` becomes a sub-array field of shape ``(c,)``.
+    """Integer nanoseconds of a ``std_msgs/Header``'s stamp (validated as the readers do).
 
     Raises:
-        BagError: on an unknown datatype, a field with ``count < 1``, a field beyond
-            ``point_step``, padded rows or too little data.
+        MalformedMessageError: on an invalid stamp (:func:`uav_msgs_py.wire.values.stamp_ns`).
     """
-    n = int(msg.height) * int(msg.width)
-    step = int(msg.point_step)
-    order = ">" if msg.is_bigendian else "<"
-    names, formats, offsets = [], [], []
-    for f in msg.fields:
-        code = POINTFIELD_CODES.get(int(f.datatype))
-        count = int(f.count)
-        if code is None or count < 1:
-            raise BagError(f"PointCloud2 field {f.name!r}: datatype {f.datatype} count {f.count} "
-                           "not supported (the 8 PointField types, count >= 1)")
-        if int(f.offset) + np.dtype(code).itemsize * count > step:
-            raise BagError(f"PointCloud2 field {f.name!r}: offset {f.offset} beyond point_step {step}")
-        names.append(str(f.name))
-        formats.append(np.dtype(order + code) if count == 1 else np.dtype((order + code, (count,))))
-        offsets.append(int(f.offset))
-    packed = np.dtype([(nm, _little_endian(fmt)) for nm, fmt in zip(names, formats)])
-    if n == 0:
-        return np.empty(0, packed)
-    if int(msg.row_step) != step * int(msg.width):
-        raise BagError(f"PointCloud2 row_step {msg.row_step} != point_step * width: padded rows "
-                       "are not supported")
-    data = np.asarray(msg.data, dtype=np.uint8)
-    if data.size < n * step:
-        raise BagError(f"PointCloud2 data: {data.size} bytes for {n} points of {step} bytes")
-    raw = np.frombuffer(data.tobytes() if not data.flags.c_contiguous else data, dtype=np.dtype(
-        {"names": names, "formats": formats, "offsets": offsets, "itemsize": step}), count=n)
-    out = np.empty(n, packed)
-    for nm in names:
-        out[nm] = raw[nm]
-    return out
+    return values.stamp_ns(header.stamp)
 
 
-def _little_endian(dt: np.dtype) -> np.dtype:
-    if dt.subdtype is None:
-        return np.dtype("<" + dt.str[1:])
-    base, shape = dt.subdtype
-    return np.dtype(("<" + base.str[1:], shape))
+def _odometry_position(msg: Any) -> FloatArray:
+    """The NED position (3,) of ``/<uav>/truth`` or ``/<uav>/nav`` (validated as a whole)."""
+    return readers.nav_from_msg(msg).p_ned_m
 
 
-def _columns(points: np.ndarray, names: Iterable[str], what: str) -> FloatArray:
-    missing = [nm for nm in names if points.dtype.names is None or nm not in points.dtype.names]
-    if missing:
-        raise BagError(f"{what}: PointCloud2 lacks field(s) {missing}")
-    return np.stack([points[nm].astype(np.float64) for nm in names], axis=-1) if len(points) else \
-        np.empty((0, len(list(names))))
+def _point(msg: Any) -> FloatArray:
+    """The NED point (3,) of a ``geometry_msgs/PointStamped`` in ``map``."""
+    return readers.point_from_msg(msg)[1]
 
 
-def decode_tracks(msg: Any) -> TrackArrays:
-    """``/<uav>/tracks`` -> :class:`TrackArrays` in NED (the inverse of ``tracks_to_msg``; exact)."""
-    pts = cloud_to_array(msg)
-    n = len(pts)
-    ids = pts["id"].astype(np.int64) if n else np.empty(0, np.int64)
-    x_enu = _columns(pts, _ENU_STATE, "tracks")
-    fields: Mapping[str, Any] = pts.dtype.fields or {}
-    if _TRACK_COV in fields:
-        if fields[_TRACK_COV][0].shape != (25,):
-            raise BagError(f"tracks: PointCloud2 field 'cov' has shape {fields[_TRACK_COV][0].shape}, "
-                           "expected count 25")
-        cov = pts[_TRACK_COV].astype(np.float64).reshape(n, 5, 5)
-    else:  # a bag recorded with the 25 named fields
-        cov = _columns(pts, _TRACK_COV_LEGACY, "tracks").reshape(n, 5, 5)
-    last_seen = pts["last_seen"].astype(np.float64) if n else np.empty(0)
-    return TrackArrays(t_s=stamp_ns(msg.header) / _NS_PER_S, ids=ids,
-                       x=frames.target_state_enu_to_ned(x_enu) if n else np.empty((0, 5)),
-                       P=frames.target_cov_enu_to_ned(cov) if n else np.empty((0, 5, 5)),
-                       last_seen_s=last_seen)
-
-
-def decode_targets(msg: Any) -> TargetTruth:
-    """``/world/targets`` -> :class:`TargetTruth` in NED (exact)."""
-    pts = cloud_to_array(msg)
-    n = len(pts)
-    ids = pts["id"].astype(np.int64) if n else np.empty(0, np.int64)
-    p = _columns(pts, ("x", "y"), "targets")
-    v = _columns(pts, ("vx", "vy"), "targets")
-    return TargetTruth(t_s=stamp_ns(msg.header) / _NS_PER_S, ids=ids,
-                       p_ne_m=frames.enu_to_ned(p) if n else np.empty((0, 2)),
-                       v_ne_mps=frames.enu_to_ned(v) if n else np.empty((0, 2)))
-
-
-def decode_detection_ids(msg: Any) -> NDArray[np.int64]:
-    """The target ids of a ``/<uav>/camera/detections`` cloud (empty when nothing was seen)."""
-    pts = cloud_to_array(msg)
-    return pts["id"].astype(np.int64) if len(pts) else np.empty(0, np.int64)
-
-
-def decode_odometry_position(msg: Any) -> FloatArray:
-    """The NED position (3,) of a ``nav_msgs/Odometry`` (ENU on the wire; exact)."""
-    p = msg.pose.pose.position
-    return frames.enu_to_ned(np.array([p.x, p.y, p.z], dtype=np.float64))
-
-
-def decode_point(msg: Any) -> FloatArray:
-    """The NED point (3,) of a ``geometry_msgs/PointStamped`` in ``map`` (exact)."""
-    p = msg.point
-    return frames.enu_to_ned(np.array([p.x, p.y, p.z], dtype=np.float64))
-
-
-def decode_gimbal_usable(msg: Any) -> bool:
-    """The usable flag of ``/<uav>/gimbal/joint_states``: effort 1.0 (or no effort) is usable."""
-    effort = list(msg.effort)
-    names = list(msg.name)
-    if not effort:
-        return True
-    flags = [effort[i] for i, nm in enumerate(names) if nm in topics.GIMBAL_JOINTS and i < len(effort)]
-    return bool(flags) and all(f == 1.0 for f in flags)
+def _gimbal_usable(msg: Any) -> bool:
+    """The usable flag of ``/<uav>/gimbal/joint_states``."""
+    return readers.gimbal_from_msg(msg).usable
 
 
 # ============================================================================================
@@ -643,14 +457,14 @@ def run_topics(uav: str = topics.DEFAULT_UAV) -> dict[str, str]:
 
 
 _DECODERS: dict[str, Any] = {
-    "targets": decode_targets,
-    "tracks": decode_tracks,
-    "truth": decode_odometry_position,
-    "nav": decode_odometry_position,
-    "detections": decode_detection_ids,
-    "gimbal": decode_gimbal_usable,
-    "poi": decode_point,
-    "goal": decode_point,
+    "targets": readers.targets_from_msg,
+    "tracks": readers.tracks_from_msg,
+    "truth": _odometry_position,
+    "nav": _odometry_position,
+    "detections": readers.detection_ids_from_msg,
+    "gimbal": _gimbal_usable,
+    "poi": _point,
+    "goal": _point,
 }
 
 
