@@ -17,6 +17,7 @@ from sensor_msgs.msg import JointState, PointCloud2, PointField
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py.errors import MalformedMessageError
+from uav_msgs_py.wire import cloud, writers
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
 
 
@@ -118,11 +119,11 @@ def test_layout_is_packed_and_cached() -> None:
 @pytest.mark.parametrize("n", [0, 1, 5, 1000])
 def test_generic_round_trip_exact(n: int) -> None:
     pts = _mixed_points(np.random.default_rng(12), n)
-    msg = cv.points_to_cloud(pts, t_s=1.0, frame_id="map")
+    msg = writers.cloud_to_msg(pts, t_s=1.0, frame_id="map")
     assert (msg.height, msg.width, msg.point_step, msg.row_step) == (1, n, 28, 28 * n)
     assert msg.is_dense and not msg.is_bigendian
     for m in (msg, _cdr(msg)):
-        back = cv.cloud_to_points(m, _FIELDS_MIXED)
+        back = cloud.decode_points(m, _FIELDS_MIXED)
         assert back.dtype == pts.dtype
         assert back.tobytes() == pts.tobytes()
         assert back.flags.writeable and back.flags.owndata
@@ -133,8 +134,8 @@ def test_generic_converts_foreign_dtype() -> None:
     pts = np.zeros(4, dtype=np.dtype([("a", ">f8"), ("id", "<i8")], align=True))
     pts["a"] = rng.normal(size=4)
     pts["id"] = [1, 2, 3, 4]
-    msg = cv.points_to_cloud(pts, t_s=0.0, frame_id="map", fields=(("id", "i4"), ("a", "f8")))
-    back = cv.cloud_to_points(msg, (("id", "i4"), ("a", "f8")))
+    msg = writers.cloud_to_msg(pts, t_s=0.0, frame_id="map", fields=(("id", "i4"), ("a", "f8")))
+    back = cloud.decode_points(msg, (("id", "i4"), ("a", "f8")))
     assert np.array_equal(back["a"], pts["a"]) and np.array_equal(back["id"], pts["id"])
 
 
@@ -184,8 +185,8 @@ def test_non_strict_reads_padding_and_extra_fields() -> None:
         data=array.array("B", pts.tobytes()),
     )
     with pytest.raises(MalformedMessageError):
-        cv.cloud_to_points(msg, cv.DETECTION_FIELDS)
-    back = cv.cloud_to_points(msg, cv.DETECTION_FIELDS, strict=False)
+        cloud.decode_points(msg, cv.DETECTION_FIELDS)
+    back = cloud.decode_points(msg, cv.DETECTION_FIELDS, strict=False)
     assert np.array_equal(back["u"], pts["u"]) and np.array_equal(back["v"], pts["v"])
     assert back["id"].tolist() == [5, 6, 7]
 
@@ -198,24 +199,24 @@ def test_cloud_field_with_count_round_trips() -> None:
     assert cv.fields_of(layout.dtype) == fields
     pts = np.zeros(4, layout.dtype)
     pts["id"], pts["a"], pts["b"] = np.arange(4), np.arange(12).reshape(4, 3), np.linspace(0, 1, 4)
-    msg = cv.points_to_cloud(pts, t_s=0.0, frame_id="map")
+    msg = writers.cloud_to_msg(pts, t_s=0.0, frame_id="map")
     for m in (msg, _cdr(msg)):
-        assert cv.cloud_to_points(m, fields).tobytes() == pts.tobytes()
-        assert cv.cloud_to_points(m, fields, strict=False).tobytes() == pts.tobytes()
+        assert cloud.decode_points(m, fields).tobytes() == pts.tobytes()
+        assert cloud.decode_points(m, fields, strict=False).tobytes() == pts.tobytes()
     with pytest.raises(MalformedMessageError, match="count 3"):
-        cv.cloud_to_points(_mutate(msg, fields=_renamed(msg, 1, count=2)), fields, strict=False)
+        cloud.decode_points(_mutate(msg, fields=_renamed(msg, 1, count=2)), fields, strict=False)
     pts["a"][2, 1] = np.nan
     with pytest.raises(MalformedMessageError, match=r"'a'.*index \(2, 1\)"):
-        cv.points_to_cloud(pts, t_s=0.0, frame_id="map")
+        writers.cloud_to_msg(pts, t_s=0.0, frame_id="map")
 
 
 def test_big_endian_cloud_is_read() -> None:
     pts = _mixed_points(np.random.default_rng(16), 6)
     big = pts.astype(cv.cloud_layout(_FIELDS_MIXED, big_endian=True).dtype)
-    msg = cv.points_to_cloud(pts, t_s=0.0, frame_id="map")
+    msg = writers.cloud_to_msg(pts, t_s=0.0, frame_id="map")
     msg.is_bigendian = True
     msg.data = array.array("B", big.tobytes())
-    back = cv.cloud_to_points(msg, _FIELDS_MIXED)
+    back = cloud.decode_points(msg, _FIELDS_MIXED)
     assert back.tobytes() == pts.tobytes()
 
 
@@ -254,7 +255,7 @@ def test_tracks_enu_values() -> None:
     tr = TrackArrays(
         1.0, np.array([42]), np.array([[1.0, 2.0, 5.0, 0.0, 120.0]]), P, np.array([0.5])
     )
-    pts = cv.cloud_to_points(cv.tracks_to_msg(tr), cv.TRACK_FIELDS, allow_nonfinite=("last_seen",))
+    pts = cloud.decode_points(cv.tracks_to_msg(tr), cv.TRACK_FIELDS, allow_nonfinite=("last_seen",))
     p = pts[0]
     assert (p["id"], p["x"], p["y"], p["z"], p["vx"], p["vy"], p["range"], p["last_seen"]) == (
         42,
@@ -322,7 +323,7 @@ def test_targets_round_trip_exact(n: int) -> None:
 
 def test_targets_enu_values() -> None:
     truth = TargetTruth(0.0, np.array([1]), np.array([[1.0, 0.0]]), np.array([[0.0, 5.0]]))
-    p = cv.cloud_to_points(cv.targets_to_msg(truth), cv.TARGET_FIELDS)[0]
+    p = cloud.decode_points(cv.targets_to_msg(truth), cv.TARGET_FIELDS)[0]
     assert (p["x"], p["y"], p["z"], p["vx"], p["vy"]) == (0.0, 1.0, 0.0, 5.0, 0.0)
 
 
@@ -349,7 +350,7 @@ def test_detections_round_trip(n: int) -> None:
 
 def test_detections_pixel_convention() -> None:
     det = Detections(0.0, np.array([3]), np.array([[0.0, -10.0]]))  # centre column, 10 px up
-    p = cv.cloud_to_points(
+    p = cloud.decode_points(
         cv.detections_to_msg(det, frame_id="c", cx_px=320.0, cy_px=240.0), cv.DETECTION_FIELDS
     )
     assert (p["id"][0], p["u"][0], p["v"][0]) == (3, 320.0, 230.0)

@@ -156,7 +156,7 @@ def test_generic_cloud_both_paths(path: str) -> None:
     fields: cloud.Fields = (("id", "i4"), ("a", "f4", 3), ("b", "f8"), ("flag", "u1"))
     pts = np.zeros(4, cloud.cloud_layout(fields).dtype)
     pts["id"], pts["a"], pts["b"], pts["flag"] = np.arange(4), np.arange(12).reshape(4, 3), 0.25, 7
-    msg = received(writers.points_to_cloud(pts, t_s=0.0, frame_id="map"), path)
+    msg = received(writers.cloud_to_msg(pts, t_s=0.0, frame_id="map"), path)
     assert cloud.decode_points(msg, fields).tobytes() == pts.tobytes()
     assert cloud.decode_points(msg).tobytes() == pts.tobytes()  # by the cloud's own field list
     assert cloud.fields_of_cloud(msg) == fields
@@ -354,3 +354,18 @@ def test_stamp_from_cdr_unstamped_types() -> None:
 
     assert cdr.stamp_ns_from_cdr("std_msgs/msg/String", serialize_message(String(data="x" * 20))) is None
     assert cdr.stamp_ns_from_cdr("sensor_msgs/msg/PointCloud2", b"\x00\x07\x00\x00" + bytes(20)) is None
+
+
+def test_only_the_writers_import_message_classes() -> None:
+    """cloud, cdr and readers run where no ROS is installed (a bag reader, an analysis)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from uav_msgs_py.wire import cdr, cloud, layouts, readers, values\n"
+            "ros = ('rclpy', 'builtin_interfaces', 'std_msgs', 'sensor_msgs', 'nav_msgs', 'geometry_msgs',\n"
+            "       'rosgraph_msgs', 'visualization_msgs', 'rosbags')\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ros)\n"
+            "assert not bad, bad\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr

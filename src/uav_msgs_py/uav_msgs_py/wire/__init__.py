@@ -19,8 +19,9 @@ Message layouts (the contract; the node writers and any foreign node depend on t
   ``t_ns = round(t_s * 1e9)``; back as ``t_ns / 1e9`` (correctly rounded).  Times that are a
   whole number of nanoseconds (``t_s = k * Ts_ns / 1e9``) round-trip bit for bit; match
   lockstep stamps with ``stamp_ns`` (integers), never with float equality.
-* **PointCloud2** (generic, :func:`~uav_msgs_py.wire.cloud.encode_points` / :func:`~uav_msgs_py.wire.cloud.decode_points`): ``height = 1``,
-  ``width = n``, little endian, fields packed in the listed order with no padding
+* **PointCloud2** (generic: :func:`~uav_msgs_py.wire.cloud.encode_points` /
+  :func:`~uav_msgs_py.wire.cloud.decode_points`, :func:`~uav_msgs_py.wire.writers.cloud_to_msg`):
+  ``height = 1``, ``width = n``, little endian, fields packed in the listed order with no padding
   (``point_step`` = sum of field sizes; a field with ``count = c`` is ``c`` consecutive values,
   a numpy sub-array field of shape ``(c,)``), ``is_dense = True``; the data is the numpy
   structured array's bytes, so the round trip is exact.  An empty list is a cloud with ``width = 0``

@@ -20,7 +20,6 @@ from uav_msgs_py.geometry import frames
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
 from uav_msgs_py.topics import GIMBAL_AZIMUTH_JOINT, GIMBAL_ELEVATION_JOINT, MAP_FRAME
 from uav_msgs_py.wire.cloud import check_cloud, id_f8_read
-from uav_msgs_py.wire.cloud import decode_points as cloud_to_points
 from uav_msgs_py.wire.layouts import (
     CUE_FIELDS,
     DETECTION_FIELDS,
@@ -47,7 +46,6 @@ from uav_msgs_py.wire.values import (
 __all__ = [
     "camera_info_from_msg",
     "clock_from_msg",
-    "cloud_to_points",
     "cues_from_msg",
     "detection_ids_from_msg",
     "detections_from_msg",

@@ -52,10 +52,10 @@ __all__ = [
     "detections_to_msg",
     "gimbal_to_msg",
     "header",
+    "cloud_to_msg",
     "nav_to_msg",
     "point_to_msg",
-    "points_to_cloud",
-    "targets_to_msg",
+        "targets_to_msg",
     "time_to_msg",
     "tracks_to_msg",
 ]
@@ -140,7 +140,7 @@ def _cloud(
     return msg
 
 
-def points_to_cloud(
+def cloud_to_msg(
     points: np.ndarray,
     *,
     t_s: float,
