@@ -80,18 +80,18 @@ print(json.dumps({"peak_rss_mb": int(hwm) / 1024}))
 
 _FLAT_CHILD = r"""
 import dataclasses, json, psutil
-from uav_geoloc_sim import pipeline
+from uav_geoloc_sim import pipeline, scoring
 from uav_geoloc_sim.scenario import load_scenario
 s = load_scenario("paper")
 s = dataclasses.replace(s, targets=dataclasses.replace(s.targets, count=1000))
 samples = []
 proc = psutil.Process()
-orig = pipeline.ErrorAccumulator.add
+orig = scoring.ErrorSums.add
 def add(self, *a):
     orig(self, *a)
     if self.frames % 1000 == 0:
         samples.append((self.frames, proc.memory_info().rss / 2**20))
-pipeline.ErrorAccumulator.add = add
+scoring.ErrorSums.add = add
 pipeline.run_pipeline(s, seed=1, planner="baseline", duration_s=1000.0)
 print(json.dumps(samples))
 """

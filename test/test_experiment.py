@@ -149,14 +149,6 @@ def test_bad_options_are_refused_before_anything_runs(args, message, tmp_path, c
     assert not out.exists()
 
 
-def test_longest_unseen_counts_stretches_at_both_ends():
-    det = np.zeros((10, 3), dtype=bool)
-    det[[2, 3, 8], 0] = True   # unseen 0-1 (2), 4-7 (4), 9 (1) -> 4 frames
-    det[:, 1] = True           # always seen -> 0
-    # column 2 never seen -> 10 frames
-    assert report.longest_unseen_s(det, 0.5) == pytest.approx([2.0, 0.0, 5.0])
-
-
 def test_t_interval_matches_the_t_table():
     m, lo, hi = report.t_ci95([1.0, 2.0, 3.0])
     # t(0.975, 2) in closed form (Student t with 2 dof: t_p = (2p - 1) / sqrt(2 p (1 - p)))

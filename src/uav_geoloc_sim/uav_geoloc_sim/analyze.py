@@ -7,7 +7,8 @@ Reads the bag ``DIR`` (written by ``python -m bringup.run_all --record DIR`` or
 ``python -m bringup.recorder``) with rosbags only: no rclpy, no message package is imported
 (:mod:`uav_geoloc_sim.bag`).  ``/world/targets``, ``/<uav>/tracks``, ``/<uav>/truth``,
 detections, gimbal, point of interest and goal are aligned by header stamp into per-frame
-arrays, and the run is scored exactly as a Monte Carlo run (:mod:`uav_geoloc_sim.report`).
+arrays, and the run is scored exactly as a Monte Carlo run: the same record, the same scorer
+(:mod:`uav_geoloc_sim.scoring`).
 
 Outputs in ``OUT``:
 
@@ -35,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from uav_geoloc_sim import report
+from uav_geoloc_sim import report, scoring
 from uav_geoloc_sim.bag import BagError, BagRun, read_run
 from uav_msgs_py import topics
 
@@ -112,16 +113,13 @@ def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAU
     seed = _meta_int(meta, "seed", 0) if seed is None else seed
     run_index = _meta_int(meta, "run", 0) if run_index is None else run_index
 
-    scored: np.ndarray = np.asarray(np.isfinite(bag.x_est[:, :, :2]).all(axis=(1, 2))
-                                    & np.isfinite(bag.p_true_ne_m).all(axis=(1, 2)))
+    rec = bag.record
+    scored = rec.scored
     if not scored.any():
         raise BagError(f"{bag_dir}: none of {bag.frames} frames has a track estimate for every target")
-    period = bag.frame_period_s
-    if not np.isfinite(period):
-        period = float(meta.get("dt_s", 0.1))
-    duration_s = float(scored.sum()) * period
-    rows = report.target_rows_from_arrays(planner, run_index, seed, bag.ids, bag.x_est[scored, :, :2],
-                                          bag.p_true_ne_m[scored], bag.detected[scored], period)
+    period = rec.frame_period_s
+    duration_s = float(rec.frames) * period
+    rows = scoring.result_rows(rec, planner, run_index, seed)
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -129,15 +127,17 @@ def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAU
     report.write_results_csv(files[0], rows)
     summary = report.summarize(rows, [planner], scenario=scenario, runs=1, duration_s=duration_s, extra={
         "bag": str(bag_dir), "uav": uav, "seed": seed, "run": run_index, "frames": bag.frames,
-        "frames_scored": int(scored.sum()), "frame_period_s": period, "messages": bag.counts,
+        "frames_scored": rec.frames, "frame_period_s": period, "messages": bag.counts,
         "unmatched_messages": bag.unmatched, "custom_data": meta,
     })
     report.write_summary_json(files[1], summary)
     table = report.format_table_md(rows, [planner], scenario=scenario, runs=1, duration_s=duration_s,
                                    seed=seed, title=f"Bag analysis: {Path(bag_dir).name}, {uav}")
-    skipped = bag.frames - int(scored.sum())
+    skipped = rec.skipped_frames
     note = (f"\nRecorded frames: {bag.frames} (stamps with both tracks and targets); scored: "
-            f"{int(scored.sum())}" + (f"; {skipped} skipped for a missing track or truth" if skipped else "")
+            f"{rec.frames}" + (f"; {skipped} skipped for a missing track or truth" if skipped else "")
+            + (f"; {rec.dropped_detections} detections of unknown target ids dropped"
+               if rec.dropped_detections else "")
             + f"; frame period {period:g} s.\n\n")
     files[2].write_text(table + note + per_target_table_md(rows))
     np.savez_compressed(files[3], t_s=bag.t_s, stamps_ns=bag.stamps_ns, ids=bag.ids, x_est=bag.x_est,
@@ -149,9 +149,8 @@ def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAU
     if figures:
         from uav_geoloc_sim.experiment import RunOutcome, plot_sample_run
 
-        hist = bag.history()
         outcome = RunOutcome(planner=planner, run=run_index, seed=seed, rows=rows, truth_digest="",
-                             wall_s=0.0, history=hist)
+                             wall_s=0.0, history=rec)
         files += plot_sample_run(out, [outcome], run_index)
     return Analysis(run=bag, rows=rows, summary=summary, scored=scored, files=files)
 

@@ -20,8 +20,8 @@ Reading (:func:`iter_raw`, :func:`iter_messages`, :func:`read_run`)
     A closed bag is read with rosbags' ``AnyReader``; a bag without ``metadata.yaml`` (its
     recorder was killed) is read from its ``.mcap`` with the ``mcap`` package's linear reader,
     up to the last complete record.  :func:`read_run` aligns one UAV's streams by header stamp
-    into per-frame numpy arrays in the cores' frames (NED), named like
-    :class:`uav_geoloc_sim.pipeline.History`.
+    into per-frame numpy arrays in the cores' frames (NED) and the scorer's record
+    (:class:`uav_geoloc_sim.scoring.RunRecord`).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ from uav_msgs_py.geometry.states import TargetTruth, TrackArrays
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-    from uav_geoloc_sim.pipeline import History
+    from uav_geoloc_sim.scoring import RunRecord
 
 FloatArray = NDArray[np.float64]
 
@@ -562,48 +562,36 @@ def decode_gimbal_usable(msg: Any) -> bool:
 
 @dataclass
 class BagRun:
-    """One UAV's recorded run as per-frame arrays (NED), aligned by header stamp.
+    """One UAV's recorded run, aligned by header stamp: its :class:`RunRecord` and the rest.
 
     A frame is a stamp that has both a ``/<uav>/tracks`` and a ``/world/targets`` message; the
     other streams fill in at the same stamp (NaN, or ``False``, where a stream has no message).
-    The first nine fields are named and shaped like :class:`uav_geoloc_sim.pipeline.History`
-    (:meth:`history` builds one).
+    Every frame goes through the scorer's :class:`~uav_geoloc_sim.scoring.RecordBuilder`, the
+    same as the pipeline's frames: ``record`` is what the pipeline builds with ``record=True``
+    and is scored by the same functions; a frame in which a target lacks a track or truth is
+    kept (NaN there) but not scored (``record.scored``).
 
     Attributes:
-        t_s: frame times (F,), ``stamp_ns / 1e9``.
-        ids: target ids (n,), sorted (the ids of ``/world/targets``).
-        x_est: track states ``[x_n, x_e, v_n, v_e, L]`` (F, n, 5).
-        P_diag: track variances (F, n, 5).
-        p_true_ne_m: true target north/east (F, n, 2).
-        detected: target detected in a usable frame (F, n).
-        uav_ned_m: the UAV's true position (F, 3), from ``/<uav>/truth``.
-        poi_ned_m: the gimbal's point of interest (F, 3).
-        goal_ned_m: the path planner's goal (F, 3).
+        record: the per-frame record (targets ordered by id, the ids of ``/world/targets``):
+            ``t_s`` (``stamp_ns / 1e9``), ``x_est``, ``P_diag``, ``p_true_ne_m``,
+            ``detected``, ``usable`` (True where no joint_states), ``uav_ned_m`` (from
+            ``/<uav>/truth``), ``poi_ned_m``, ``goal_ned_m``; read through the properties of
+            the same names.
         stamps_ns: frame stamps (F,), integer nanoseconds.
         P: full track covariances (F, n, 5, 5).
         last_seen_s: each track's last measurement time (F, n).
         v_true_ne_mps: true target velocities (F, n, 2).
-        usable: the gimbal's usable flag per frame (F,) (True where no joint_states).
         nav_ned_m: the navigation solution's position (F, 3), from ``/<uav>/nav``.
         counts: messages per topic read (the topics of :func:`run_topics`).
         unmatched: messages of the aligned streams whose stamp is not a frame, per topic.
         metadata: the bag's ``custom_data``.
     """
 
-    t_s: FloatArray
-    ids: NDArray[np.int64]
-    x_est: FloatArray
-    P_diag: FloatArray
-    p_true_ne_m: FloatArray
-    detected: NDArray[np.bool_]
-    uav_ned_m: FloatArray
-    poi_ned_m: FloatArray
-    goal_ned_m: FloatArray
+    record: RunRecord
     stamps_ns: NDArray[np.int64]
     P: FloatArray
     last_seen_s: FloatArray
     v_true_ne_mps: FloatArray
-    usable: NDArray[np.bool_]
     nav_ned_m: FloatArray
     counts: dict[str, int] = field(default_factory=dict)
     unmatched: dict[str, int] = field(default_factory=dict)
@@ -611,21 +599,34 @@ class BagRun:
 
     @property
     def frames(self) -> int:
-        return int(self.t_s.shape[0])
+        """Frames read (scored or not)."""
+        return int(self.stamps_ns.shape[0])
 
     @property
     def frame_period_s(self) -> float:
         """The median spacing of the frame stamps (NaN with fewer than two frames)."""
-        if self.stamps_ns.shape[0] < 2:
-            return math.nan
-        return float(np.median(np.diff(self.stamps_ns))) / _NS_PER_S
+        return _median_period_s(self.stamps_ns)
 
-    def history(self) -> History:
-        """The same arrays as a :class:`uav_geoloc_sim.pipeline.History` (for its figures)."""
-        from uav_geoloc_sim.pipeline import History
+    t_s = property(lambda self: self.record.t_s, doc="Frame times (F,).")
+    ids = property(lambda self: self.record.ids, doc="Target ids (n,), sorted.")
+    x_est = property(lambda self: self.record.x_est, doc="Track states (F, n, 5).")
+    P_diag = property(lambda self: self.record.P_diag, doc="Track variances (F, n, 5).")
+    p_true_ne_m = property(lambda self: self.record.p_true_ne_m, doc="True target north/east (F, n, 2).")
+    detected = property(lambda self: self.record.detected, doc="Detected in a usable frame (F, n).")
+    usable = property(lambda self: self.record.usable, doc="The gimbal's usable flag (F,).")
+    uav_ned_m = property(lambda self: self.record.uav_ned_m, doc="The UAV's true position (F, 3).")
+    poi_ned_m = property(lambda self: self.record.poi_ned_m, doc="The point of interest (F, 3).")
+    goal_ned_m = property(lambda self: self.record.goal_ned_m, doc="The planner's goal (F, 3).")
 
-        return History(self.t_s, self.ids, self.x_est, self.P_diag, self.p_true_ne_m, self.detected,
-                       self.uav_ned_m, self.poi_ned_m, self.goal_ned_m)
+    def history(self) -> RunRecord:
+        """The run's :class:`~uav_geoloc_sim.scoring.RunRecord` (``pipeline.History``)."""
+        return self.record
+
+
+def _median_period_s(stamps_ns: NDArray[np.int64]) -> float:
+    if stamps_ns.shape[0] < 2:
+        return math.nan
+    return float(np.median(np.diff(stamps_ns))) / _NS_PER_S
 
 
 def run_topics(uav: str = topics.DEFAULT_UAV) -> dict[str, str]:
@@ -655,16 +656,22 @@ _DECODERS: dict[str, Any] = {
 
 
 def read_run(path: str | Path, uav: str = topics.DEFAULT_UAV) -> BagRun:
-    """Read one UAV's run from a bag into per-frame arrays (see :class:`BagRun`).
+    """Read one UAV's run from a bag into per-frame arrays and its record (see :class:`BagRun`).
 
     Args:
         path: the bag directory (closed, or salvaged when its recorder was killed).
         uav: the UAV namespace token.
 
+    Returns:
+        The run; its record's frame period is the median stamp spacing, else the bag's
+        ``dt_s`` custom data, else 0.1 s.
+
     Raises:
         BagError: when the bag has no frame with both tracks and targets, or a cloud lacks a
             field the layout needs.
     """
+    from uav_geoloc_sim.scoring import RecordBuilder
+
     roles = run_topics(uav)
     by_topic = {v: k for k, v in roles.items()}
     streams: dict[str, dict[int, Any]] = {k: {} for k in roles}
@@ -680,43 +687,36 @@ def read_run(path: str | Path, uav: str = topics.DEFAULT_UAV) -> BagRun:
         raise BagError(f"{path}: no frame has both {roles['tracks']} ({len(streams['tracks'])} messages) "
                        f"and {roles['targets']} ({len(streams['targets'])} messages) at one stamp; "
                        f"was uav {uav!r} recorded?")
+    meta = custom_data(path)
     frame_set = set(stamps.tolist())
     unmatched = {roles[r]: sum(1 for s in streams[r] if s not in frame_set) for r in roles}
     ids = np.array(sorted({int(i) for s in stamps for i in streams["targets"][int(s)].ids}), dtype=np.int64)
     F, n = stamps.size, ids.size
+    period = _median_period_s(stamps)
+    if not math.isfinite(period):
+        try:
+            period = float(meta.get("dt_s", 0.1))
+        except ValueError:
+            period = 0.1
+    builder = RecordBuilder(ids, period, keep=True)
     nan = math.nan
-    x_est = np.full((F, n, 5), nan)
     P = np.full((F, n, 5, 5), nan)
     last_seen = np.full((F, n), nan)
-    p_true = np.full((F, n, 2), nan)
     v_true = np.full((F, n, 2), nan)
-    detected = np.zeros((F, n), dtype=bool)
-    usable = np.ones(F, dtype=bool)
-    vec3 = {r: np.full((F, 3), nan) for r in ("truth", "nav", "poi", "goal")}
+    nav = np.full((F, 3), nan)
+    no_detections = np.zeros(0, dtype=np.int64)
     for f, s in enumerate(stamps.tolist()):
         tg: TargetTruth = streams["targets"][s]
-        k = np.searchsorted(ids, tg.ids)
-        p_true[f, k] = tg.p_ne_m
-        v_true[f, k] = tg.v_ne_mps
+        v_true[f, np.searchsorted(ids, tg.ids)] = tg.v_ne_mps
         tr: TrackArrays = streams["tracks"][s]
         known = np.isin(tr.ids, ids)
         k = np.searchsorted(ids, tr.ids[known])
-        x_est[f, k] = tr.x[known]
         P[f, k] = tr.P[known]
         last_seen[f, k] = tr.last_seen_s[known]
-        if s in streams["gimbal"]:
-            usable[f] = streams["gimbal"][s]
-        if s in streams["detections"] and usable[f]:
-            det = streams["detections"][s]
-            det = det[np.isin(det, ids)]
-            detected[f, np.searchsorted(ids, det)] = True
-        for r, arr in vec3.items():
-            if s in streams[r]:
-                arr[f] = streams[r][s]
-    return BagRun(
-        t_s=stamps / _NS_PER_S, ids=ids, x_est=x_est,
-        P_diag=np.diagonal(P, axis1=2, axis2=3).copy(), p_true_ne_m=p_true, detected=detected,
-        uav_ned_m=vec3["truth"], poi_ned_m=vec3["poi"], goal_ned_m=vec3["goal"], stamps_ns=stamps,
-        P=P, last_seen_s=last_seen, v_true_ne_mps=v_true, usable=usable, nav_ned_m=vec3["nav"],
-        counts=counts, unmatched=unmatched, metadata=custom_data(path),
-    )
+        if s in streams["nav"]:
+            nav[f] = streams["nav"][s]
+        builder.add_decoded(s / _NS_PER_S, tr, tg, streams["detections"].get(s, no_detections),
+                            usable=streams["gimbal"].get(s, True), uav_ned_m=streams["truth"].get(s),
+                            poi_ned_m=streams["poi"].get(s), goal_ned_m=streams["goal"].get(s))
+    return BagRun(record=builder.record(), stamps_ns=stamps, P=P, last_seen_s=last_seen, v_true_ne_mps=v_true,
+                  nav_ned_m=nav, counts=counts, unmatched=unmatched, metadata=meta)

@@ -5,7 +5,8 @@
 
 For every target-frame of every run it asks: was the target detected, was it within the
 camera's reach (horizontal distance at which the slant range equals the camera range), how long
-had it been unseen; and it splits the mean error accordingly.  These are the numbers behind the
+had it been unseen; and it splits the mean error accordingly
+(:func:`uav_geoloc_sim.scoring.error_budget`).  These are the numbers behind the
 README's "Beyond the paper" section.
 """
 
@@ -14,80 +15,15 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-from numpy.typing import NDArray
-
-from uav_geoloc_sim.pipeline import History, run_pipeline
+from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
+from uav_geoloc_sim.scoring import ErrorBudget, time_unseen_s
+from uav_geoloc_sim.scoring import error_budget as budget
 from uav_planner.policy import PolicyError, policy_names
 
-FloatArray = NDArray[np.float64]
-UNSEEN_LONG_S = 10.0
-
-
-@dataclass(frozen=True)
-class ErrorBudget:
-    """Shares of target-frames and of the summed horizontal error, over runs.
-
-    Attributes:
-        mean_error_m: mean horizontal error.
-        detected_frames: share of target-frames with a detection.
-        out_of_reach_frames, out_of_reach_error: share of frames (and of the error) in which the
-            target was beyond the camera's reach from the UAV.
-        unseen_long_frames, unseen_long_error: the same for targets unseen for more than 10 s.
-        median_error_detected_m: median error in the frames with a detection (the noise floor).
-        longest_unseen_s: mean over targets of the longest time unseen in a run.
-        never_seen_targets: share of targets never detected in a whole run.
-    """
-
-    mean_error_m: float
-    detected_frames: float
-    out_of_reach_frames: float
-    out_of_reach_error: float
-    unseen_long_frames: float
-    unseen_long_error: float
-    median_error_detected_m: float
-    longest_unseen_s: float
-    never_seen_targets: float
-
-
-def time_unseen_s(detected: NDArray[np.bool_], dt_s: float) -> FloatArray:
-    """Seconds since each target's last detection at every frame (since the start if none), (F, n)."""
-    F = detected.shape[0]
-    idx = np.where(detected, np.arange(F)[:, None], -1)
-    last = np.maximum.accumulate(idx, axis=0)
-    return np.where(last >= 0, np.arange(F)[:, None] - last, np.arange(F)[:, None] + 1) * dt_s
-
-
-def budget(histories: list[History], reach_m: float, dt_s: float) -> ErrorBudget:
-    """The :class:`ErrorBudget` of a set of runs."""
-    err, det, out, long_, longest, never = [], [], [], [], [], []
-    for h in histories:
-        e = np.linalg.norm(h.x_est[:, :, :2] - h.p_true_ne_m, axis=2)
-        d = np.linalg.norm(h.p_true_ne_m - h.uav_ned_m[:, None, :2], axis=2)
-        unseen = time_unseen_s(h.detected, dt_s)
-        err.append(e.ravel())
-        det.append(h.detected.ravel())
-        out.append((d > reach_m).ravel())
-        long_.append((unseen > UNSEEN_LONG_S).ravel())
-        longest.append(unseen.max(axis=0))
-        never.append(~h.detected.any(axis=0))
-    E, D, O, U = (np.concatenate(a) for a in (err, det, out, long_))
-    total = max(float(E.sum()), 1e-12)
-    return ErrorBudget(
-        mean_error_m=float(E.mean()),
-        detected_frames=float(D.mean()),
-        out_of_reach_frames=float(O.mean()),
-        out_of_reach_error=float(E[O].sum() / total),
-        unseen_long_frames=float(U.mean()),
-        unseen_long_error=float(E[U].sum() / total),
-        median_error_detected_m=float(np.median(E[D])) if D.any() else math.nan,
-        longest_unseen_s=float(np.concatenate(longest).mean()),
-        never_seen_targets=float(np.concatenate(never).mean()),
-    )
+__all__ = ["ErrorBudget", "budget", "format_budgets", "main", "reach_m", "time_unseen_s"]
 
 
 def reach_m(s: Scenario) -> float:
@@ -96,6 +32,7 @@ def reach_m(s: Scenario) -> float:
 
 
 def format_budgets(budgets: dict[str, ErrorBudget], runs: int, scenario: str) -> str:
+    """The budgets as a Markdown table, one line per planner."""
     lines = [f"Error budget on `{scenario}`, {runs} runs per planner (target-frames; 'error' = share of "
              "the summed horizontal error).", "",
              "| planner | mean error m | detected | out of reach: frames / error | unseen > 10 s: frames / error "
@@ -111,6 +48,7 @@ def format_budgets(budgets: dict[str, ErrorBudget], runs: int, scenario: str) ->
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point; returns the exit code (2 for bad options)."""
     ap = argparse.ArgumentParser(prog="python -m uav_geoloc_sim.diagnose", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="paper")
     ap.add_argument("--planners", nargs="+", default=["method1", "method2", "holdall"])
@@ -131,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, PolicyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    budgets = {}
+    budgets: dict[str, ErrorBudget] = {}
     for p in args.planners:
         hs = [run_pipeline(s, args.seed, p, run=r, record=True).history for r in range(args.runs)]
         budgets[p] = budget([h for h in hs if h is not None], reach_m(s), s.dt_s)

@@ -49,10 +49,11 @@ from typing import Any
 
 import numpy as np
 
-from uav_geoloc_sim import report
+from uav_geoloc_sim import figures, report, scoring
 from uav_geoloc_sim.components import planning_context
-from uav_geoloc_sim.pipeline import History, run_pipeline
+from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
+from uav_geoloc_sim.scoring import RunRecord
 from uav_planner.policy import PolicyError, make_policy
 
 
@@ -105,7 +106,7 @@ class RunOutcome:
     rows: list[dict[str, Any]]
     truth_digest: str
     wall_s: float
-    history: History | None = None
+    history: RunRecord | None = None
     error: str | None = None
     cpu_s: float = 0.0
 
@@ -218,8 +219,8 @@ def make_tasks(scenario: Scenario, cfg: ExperimentConfig) -> list[RunTask]:
 def run_task(task: RunTask) -> RunOutcome:
     """Simulate one task and reduce it to result rows (runs in a worker).
 
-    The run is recorded (its cost is negligible) so that the longest time unseen and the truth
-    digest can be computed; the history is sent back only for the sample run.
+    The run is recorded (its cost is negligible) so that the truth digest can be computed; the
+    history is sent back only for the sample run.
     """
     cpu0 = time.process_time()
     try:
@@ -234,15 +235,7 @@ def run_task(task: RunTask) -> RunOutcome:
         raise RunFailed(msg) from exc
     h = r.history
     assert h is not None
-    unseen = report.longest_unseen_s(h.detected, task.scenario.dt_s)
-    held = r.per_target_held_20m()
-    rows = []
-    for k, pt in enumerate(r.per_target()):
-        rows.append({"planner": task.planner, "run": task.run, "seed": task.seed, "target_id": pt["id"],
-                     "mean_abs_error_north_m": pt["mean_abs_error_north_m"],
-                     "mean_abs_error_east_m": pt["mean_abs_error_east_m"], "rmse_m": pt["rmse_m"],
-                     "frames_detected": pt["frames_detected"], "held_20m_fraction": held[k],
-                     "longest_unseen_s": float(unseen[k])})
+    rows = scoring.result_rows(h, task.planner, task.run, task.seed)
     digest = hashlib.sha1(np.ascontiguousarray(h.p_true_ne_m).tobytes()).hexdigest()
     return RunOutcome(task.planner, task.run, task.seed, rows, digest, r.wall_s,
                       h if task.keep_history else None, cpu_s=time.process_time() - cpu0)
@@ -379,18 +372,18 @@ def plot_sample_run(out_dir: Path, outcomes: Sequence[RunOutcome], run: int) -> 
     files = []
     for k, tid in enumerate(ids):
         f = out_dir / f"fig_errors_target_{int(tid)}.png"
-        report.plot_errors(f, t, {p: e[:, k, :] for p, e in err.items()}, target_id=int(tid),
+        figures.plot_errors(f, t, {p: e[:, k, :] for p, e in err.items()}, target_id=int(tid),
                            seen_by_planner={p: s[:, k] for p, s in seen.items()},
                            title=f"Run {run}, target {int(tid)}: geolocation error (estimate - truth); "
                                  "ticks: frames detected")
         files.append(f)
     f = out_dir / "fig_errors.png"
-    report.plot_errors_grid(f, t, err, ids, seen_by_planner=seen,
+    figures.plot_errors_grid(f, t, err, ids, seen_by_planner=seen,
                             title=f"Run {run}: geolocation error (estimate - truth) per target; "
                                   "ticks: frames detected")
     files.append(f)
     f = out_dir / "fig_trajectories.png"
-    report.plot_trajectories(f, first.p_true_ne_m, {p: h.uav_ned_m[:, :2] for p, h in hist.items()}, ids,
+    figures.plot_trajectories(f, first.p_true_ne_m, {p: h.uav_ned_m[:, :2] for p, h in hist.items()}, ids,
                              est_ne_by_planner={p: h.x_est[:, :, :2] for p, h in hist.items()},
                              title=f"Run {run}: target and UAV trajectories")
     files.append(f)

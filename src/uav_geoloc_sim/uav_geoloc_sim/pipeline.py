@@ -13,7 +13,7 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,60 +22,36 @@ from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.states import TrackArrays
 
+from uav_geoloc_sim import scoring
 from uav_geoloc_sim.components import make_cues, make_sensor, make_track_bank, make_world, planning_context
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
+from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord
 from uav_planner.policy import PolicyError, make_policy, policy_names
 
 FloatArray = NDArray[np.float64]
 
 
-@dataclass
-class History:
-    """Per-frame records of one run (for figures and analysis), shape (frames, ...)."""
-
-    t_s: FloatArray
-    ids: NDArray[np.int64]
-    x_est: FloatArray        # (F, n, 5) track states
-    P_diag: FloatArray       # (F, n, 5) variances
-    p_true_ne_m: FloatArray  # (F, n, 2)
-    detected: NDArray[np.bool_]  # (F, n)
-    uav_ned_m: FloatArray    # (F, 3) truth
-    poi_ned_m: FloatArray    # (F, 3)
-    goal_ned_m: FloatArray   # (F, 3)
-
-
-@dataclass
-class ErrorAccumulator:
-    """Running sums of the estimation errors against truth, per target, over frames."""
-
-    n: int
-    frames: int = 0
-    abs_n: FloatArray = field(init=False)
-    abs_e: FloatArray = field(init=False)
-    sq: FloatArray = field(init=False)
-    held_20m: FloatArray = field(init=False)
-    detected: NDArray[np.int64] = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.abs_n = np.zeros(self.n)
-        self.abs_e = np.zeros(self.n)
-        self.sq = np.zeros(self.n)
-        self.held_20m = np.zeros(self.n)
-        self.detected = np.zeros(self.n, dtype=np.int64)
-
-    def add(self, est_ne: FloatArray, true_ne: FloatArray, detected: NDArray[np.bool_]) -> None:
-        d = est_ne - true_ne
-        self.abs_n += np.abs(d[:, 0])
-        self.abs_e += np.abs(d[:, 1])
-        sq = d[:, 0] ** 2 + d[:, 1] ** 2
-        self.sq += sq
-        self.held_20m += sq < 400.0
-        self.detected += detected
-        self.frames += 1
+#: The per-frame record of a run (kept with ``record=True``); the name the figures and tests use.
+History = RunRecord
+#: The running error sums; the name ``bringup`` imported before it built a :class:`RecordBuilder`.
+ErrorAccumulator = ErrorSums
 
 
 @dataclass
 class RunResult:
+    """One run's identity, timing and score.
+
+    Attributes:
+        scenario, seed, run, planner, duration_s: what ran.
+        frames: frames run.
+        wall_s: wall time of the frames.
+        ids: the known target ids (n,).
+        sums: the running error sums of the scored frames (:mod:`uav_geoloc_sim.scoring`).
+        history: the whole record, when its per-frame arrays were kept.
+        rejected_detections: detections the track bank refused.
+        dropped_detections: detection ids outside the known targets, dropped by the scorer.
+    """
+
     scenario: str
     seed: int
     run: int
@@ -84,33 +60,29 @@ class RunResult:
     frames: int
     wall_s: float
     ids: NDArray[np.int64]
-    errors: ErrorAccumulator
-    history: History | None = None
+    sums: ErrorSums
+    history: RunRecord | None = None
     rejected_detections: int = 0
+    dropped_detections: int = 0
+
+    @classmethod
+    def from_record(cls, scenario: str, seed: int, run: int, planner: str, duration_s: float, frames: int,
+                    wall_s: float, record: RunRecord, rejected_detections: int = 0) -> RunResult:
+        """The result of a run scored into ``record`` (its history when its arrays were kept)."""
+        return cls(scenario, seed, run, planner, duration_s, frames, wall_s, record.ids, record.sums,
+                   record if record.kept else None, rejected_detections, record.dropped_detections)
 
     def per_target(self) -> list[dict[str, Any]]:
-        e, f = self.errors, max(self.errors.frames, 1)
-        return [
-            {"id": int(i), "mean_abs_error_north_m": float(e.abs_n[k] / f),
-             "mean_abs_error_east_m": float(e.abs_e[k] / f), "rmse_m": float(np.sqrt(e.sq[k] / f)),
-             "frames_detected": int(e.detected[k])}
-            for k, i in enumerate(self.ids)
-        ]
+        """:func:`uav_geoloc_sim.scoring.per_target`."""
+        return scoring.per_target(self)
 
     def overall(self) -> dict[str, float]:
-        e, f = self.errors, max(self.errors.frames, 1) * max(len(self.ids), 1)
-        return {"mean_abs_error_north_m": float(e.abs_n.sum() / f),
-                "mean_abs_error_east_m": float(e.abs_e.sum() / f),
-                "rmse_m": float(np.sqrt(e.sq.sum() / f))}
+        """:func:`uav_geoloc_sim.scoring.overall`."""
+        return scoring.overall(self)
 
     def held_20m_fraction(self) -> float:
-        e = self.errors
-        return float(e.held_20m.sum() / max(e.frames * len(self.ids), 1))
-
-    def per_target_held_20m(self) -> list[float]:
-        """Per target (in the order of ``ids``): the fraction of frames its error was under 20 m."""
-        e, f = self.errors, max(self.errors.frames, 1)
-        return [float(h / f) for h in e.held_20m]
+        """:func:`uav_geoloc_sim.scoring.held_fraction`."""
+        return scoring.held_fraction(self)
 
     def to_json_dict(self) -> dict[str, Any]:
         """Exactly the keys of the pipeline's ``--json`` (and ``run_all --summary-json``)."""
@@ -131,7 +103,11 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
         seed, run: select the random streams (:func:`uav_geoloc_sim.streams.make_streams`).
         planner: a registered policy name or ``package.module:Class``.
         duration_s: overrides the scenario's duration.
-        record: keep the per-frame :class:`History` (memory grows with frames x targets).
+        record: keep the per-frame arrays of the :class:`~uav_geoloc_sim.scoring.RunRecord`
+            (memory grows with frames x targets).
+
+    Returns:
+        The run's :class:`RunResult`.
     """
     s = scenario if duration_s is None else scenario.with_duration(duration_s)
     policy = make_policy(planner, planning_context(s))
@@ -142,10 +118,7 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
     targets = world.targets.truth()
     nav = world.navigation.sample(truth_uav)
     bank = make_track_bank(s, make_cues(s, targets, rngs["cue"]), nav, policy.tracker_options)
-    n = bank.ids.shape[0]
-    acc = ErrorAccumulator(n)
-    hist = _empty_history(n_frames, bank.ids) if record else None
-    detected = np.zeros(n, dtype=bool)
+    scored = RecordBuilder(bank.ids, dt, keep=record)
     t0 = time.perf_counter()
     for k in range(n_frames):
         if k > 0:
@@ -159,37 +132,14 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
         tracks: TrackArrays = bank.arrays()
         poi = policy.manager.choose(tracks, nav, t)
         goal = policy.planner.plan(tracks, nav, poi, t)
-        detected[:] = False
-        detected[dets.ids] = gimbal.usable  # ids are 0..n-1 in simulation
-        acc.add(tracks.x[:, :2], targets.p_ne_m, detected)
-        if hist is not None:
-            _record(hist, k, t, tracks, targets.p_ne_m, detected, truth_uav.p_ned_m, poi, goal)
+        scored.add_decoded(t, tracks, targets, dets.ids, gimbal.usable, truth_uav.p_ned_m, poi, goal)
         sensor.command(poi, truth_uav)
         sensor.step(truth_uav, dt)
         world.uav.step(goal, dt)
         world.targets.step(dt)
     wall = time.perf_counter() - t0
-    return RunResult(s.name, seed, run, planner, s.duration_s, n_frames, wall, bank.ids.copy(), acc, hist,
-                     bank.rejected)
-
-
-def _empty_history(n_frames: int, ids: NDArray[np.int64]) -> History:
-    n = ids.shape[0]
-    return History(np.zeros(n_frames), ids.copy(), np.zeros((n_frames, n, 5)), np.zeros((n_frames, n, 5)),
-                   np.zeros((n_frames, n, 2)), np.zeros((n_frames, n), dtype=bool), np.zeros((n_frames, 3)),
-                   np.zeros((n_frames, 3)), np.zeros((n_frames, 3)))
-
-
-def _record(h: History, k: int, t: float, tracks: TrackArrays, p_true: FloatArray, detected: NDArray[np.bool_],
-            uav: FloatArray, poi: FloatArray, goal: FloatArray) -> None:
-    h.t_s[k] = t
-    h.x_est[k] = tracks.x
-    h.P_diag[k] = np.diagonal(tracks.P, axis1=1, axis2=2)
-    h.p_true_ne_m[k] = p_true
-    h.detected[k] = detected
-    h.uav_ned_m[k] = uav
-    h.poi_ned_m[k] = poi
-    h.goal_ned_m[k] = goal
+    return RunResult.from_record(s.name, seed, run, planner, s.duration_s, n_frames, wall, scored.record(),
+                                 bank.rejected)
 
 
 def format_table(result: RunResult) -> str:

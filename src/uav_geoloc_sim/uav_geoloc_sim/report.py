@@ -1,11 +1,10 @@
-"""Tables, summaries and figures of Monte Carlo results, from plain rows and numpy arrays.
+"""Tables and summaries of Monte Carlo results, from plain rows.
 
 Everything here works on data, not on the simulator: a *row* is one (planner, run, target)
-record with the columns of :data:`RESULT_COLUMNS` (what ``results.csv`` holds), and the figures
-take per-frame numpy arrays.  The Monte Carlo experiment (:mod:`uav_geoloc_sim.experiment`)
-builds the rows from :class:`~uav_geoloc_sim.pipeline.RunResult` objects; a bag analyser can
-build the same rows from recorded tracks and truth with :func:`target_rows_from_arrays` and reuse
-every table and figure function unchanged.
+record with the columns of :data:`RESULT_COLUMNS` (what ``results.csv`` holds).  Rows are made
+by :func:`uav_geoloc_sim.scoring.result_rows` from a run's record, in the Monte Carlo
+experiment (:mod:`uav_geoloc_sim.experiment`) and in the bag analyser alike; the figures are in
+:mod:`uav_geoloc_sim.figures`.
 
 Statistics
 ----------
@@ -33,6 +32,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from uav_geoloc_sim import scoring
 
 FloatArray = NDArray[np.float64]
 
@@ -64,7 +65,11 @@ _AXES = (("north", "mean_abs_error_north_m"), ("east", "mean_abs_error_east_m"))
 def target_rows_from_arrays(planner: str, run: int, seed: int, ids: Sequence[int] | NDArray[np.int64],
                             est_ne_m: FloatArray, true_ne_m: FloatArray,
                             detected: NDArray[np.bool_], frame_period_s: float) -> list[dict[str, Any]]:
-    """The result rows of one run from its per-frame arrays (what a bag analyser has).
+    """The result rows of one run from per-frame arrays aligned to ``ids``.
+
+    The arrays are scored as a :class:`~uav_geoloc_sim.scoring.RunRecord`
+    (:func:`~uav_geoloc_sim.scoring.record_from_arrays`, then
+    :func:`~uav_geoloc_sim.scoring.result_rows`), exactly as the pipeline scores its frames.
 
     Parameters
     ----------
@@ -77,61 +82,15 @@ def target_rows_from_arrays(planner: str, run: int, seed: int, ids: Sequence[int
     detected
         Whether each target had a usable detection in each frame, shape (F, n).
     frame_period_s
-        The frame period, for :func:`longest_unseen_s`.
+        The frame period, for the longest time unseen.
 
     Returns
     -------
     list of dict
-        One row per target with the keys of :data:`RESULT_COLUMNS`; the error columns equal
-        :meth:`RunResult.per_target` of the same run.
+        One row per target with the keys of :data:`RESULT_COLUMNS`.
     """
-    d = np.asarray(est_ne_m, dtype=float) - np.asarray(true_ne_m, dtype=float)
-    if d.ndim != 3 or d.shape[2] != 2:
-        raise ValueError(f"est_ne_m and true_ne_m must have shape (F, n, 2), got {d.shape}")
-    det = np.asarray(detected, dtype=bool)
-    if det.shape != d.shape[:2] or len(ids) != d.shape[1]:
-        raise ValueError(f"detected must have shape {d.shape[:2]} and ids {d.shape[1]} entries, "
-                         f"got {det.shape} and {len(ids)}")
-    sq = d[..., 0] ** 2 + d[..., 1] ** 2
-    mean_abs = np.abs(d).mean(axis=0) if d.shape[0] else np.zeros((d.shape[1], 2))
-    rmse = np.sqrt(sq.mean(axis=0)) if d.shape[0] else np.zeros(d.shape[1])
-    held = (sq < 400.0).mean(axis=0) if d.shape[0] else np.zeros(d.shape[1])
-    unseen = longest_unseen_s(det, frame_period_s)
-    return [
-        {"planner": planner, "run": int(run), "seed": int(seed), "target_id": int(i),
-         "mean_abs_error_north_m": float(mean_abs[k, 0]), "mean_abs_error_east_m": float(mean_abs[k, 1]),
-         "rmse_m": float(rmse[k]), "frames_detected": int(det[:, k].sum()),
-         "held_20m_fraction": float(held[k]), "longest_unseen_s": float(unseen[k])}
-        for k, i in enumerate(ids)
-    ]
-
-
-def longest_unseen_s(detected: NDArray[np.bool_], frame_period_s: float) -> FloatArray:
-    """Per target, the longest stretch of consecutive frames without a usable detection.
-
-    Parameters
-    ----------
-    detected
-        Shape (F, n): whether target k was detected (with a usable gimbal) in frame f.
-    frame_period_s
-        The frame period Ts; the result is a number of frames times Ts.
-
-    Returns
-    -------
-    numpy.ndarray
-        Shape (n,), seconds.  A stretch may start at the first frame or end at the last one; a
-        target never seen gives ``F * Ts``.
-    """
-    det = np.asarray(detected, dtype=bool)
-    if det.ndim != 2:
-        raise ValueError(f"detected must have shape (frames, targets), got {det.shape}")
-    F, n = det.shape
-    out = np.zeros(n)
-    for k in range(n):  # once per target per run, not a per-frame path
-        seen = np.flatnonzero(det[:, k])
-        edges = np.concatenate(([-1], seen, [F]))
-        out[k] = float(np.max(np.diff(edges) - 1)) * frame_period_s
-    return np.round(out, 9)  # frames x Ts, without the 47.800000000000004 of binary rounding
+    record = scoring.record_from_arrays(ids, est_ne_m, true_ne_m, detected, frame_period_s)
+    return scoring.result_rows(record, planner, run, seed)
 
 
 def write_results_csv(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> None:
@@ -488,169 +447,3 @@ def write_table_md(path: str | Path, rows: Sequence[Mapping[str, Any]], planners
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(format_table_md(rows, planners, **kwargs))
-
-
-# --------------------------------------------------------------------------- figures
-
-_STYLES = ("-", "--", ":", "-.")
-
-
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_errors(path: str | Path, t_s: FloatArray, err_ne_by_planner: Mapping[str, FloatArray], *,
-                target_id: int, seen_by_planner: Mapping[str, NDArray[np.bool_]] | None = None,
-                title: str | None = None) -> None:
-    """One target's geolocation error against time, north and east, every planner (Figs 3-7).
-
-    Parameters
-    ----------
-    path
-        The PNG to write.
-    t_s
-        Frame times, shape (F,).
-    err_ne_by_planner
-        Per planner, estimate minus truth in north and east, shape (F, 2), metres.
-    target_id
-        For the title.
-    seen_by_planner
-        Optional per planner, shape (F,): frames with a usable detection, drawn as a strip of
-        ticks under the curves.
-    title
-        Overrides the title.
-    """
-    plt = _pyplot()
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, constrained_layout=True)
-    for ax, j, axis in ((axes[0], 0, "north"), (axes[1], 1, "east")):
-        _error_axis(ax, t_s, {p: e[:, j] for p, e in err_ne_by_planner.items()}, seen_by_planner)
-        ax.set_ylabel(f"{axis} error (m)")
-    axes[1].set_xlabel("time (s)")
-    axes[0].legend(loc="best", fontsize=8)
-    fig.suptitle(title or f"Target {target_id}: geolocation error (estimate - truth)")
-    _save(fig, path)
-
-
-def plot_errors_grid(path: str | Path, t_s: FloatArray, err_ne_by_planner: Mapping[str, FloatArray],
-                     ids: Sequence[int] | NDArray[np.int64], *,
-                     seen_by_planner: Mapping[str, NDArray[np.bool_]] | None = None,
-                     title: str | None = None) -> None:
-    """Every target's error against time in one figure: a row per target, north and east columns.
-
-    Parameters
-    ----------
-    path, t_s, title
-        As :func:`plot_errors`.
-    err_ne_by_planner
-        Per planner, estimate minus truth, shape (F, n, 2), metres.
-    ids
-        Target ids, shape (n,).
-    seen_by_planner
-        Optional per planner, shape (F, n).
-    """
-    plt = _pyplot()
-    n = len(ids)
-    fig, axes = plt.subplots(n, 2, figsize=(11, 1.9 * n + 1.0), sharex=True, squeeze=False,
-                             constrained_layout=True)
-    for k, tid in enumerate(ids):
-        for j, axis in enumerate(("north", "east")):
-            ax = axes[k, j]
-            seen = {p: s[:, k] for p, s in seen_by_planner.items()} if seen_by_planner else None
-            _error_axis(ax, t_s, {p: e[:, k, j] for p, e in err_ne_by_planner.items()}, seen)
-            ax.set_ylabel(f"id {int(tid)} {axis} (m)", fontsize=8)
-            ax.tick_params(labelsize=7)
-    for j in range(2):
-        axes[-1, j].set_xlabel("time (s)")
-    axes[0, 0].legend(loc="best", fontsize=7)
-    fig.suptitle(title or "Geolocation error (estimate - truth) per target")
-    _save(fig, path)
-
-
-def _error_axis(ax: Any, t_s: FloatArray, err_by_planner: Mapping[str, FloatArray],
-                seen_by_planner: Mapping[str, NDArray[np.bool_]] | None) -> None:
-    lines = []
-    for i, (p, e) in enumerate(err_by_planner.items()):
-        (ln,) = ax.plot(t_s, e, _STYLES[i % len(_STYLES)], lw=1.2, label=p)
-        lines.append(ln)
-    ax.axhline(0.0, color="0.6", lw=0.6)
-    ax.grid(True, alpha=0.3)
-    if seen_by_planner:
-        lo, hi = ax.get_ylim()
-        span = hi - lo
-        ax.set_ylim(lo - 0.12 * span * len(seen_by_planner), hi)
-        for i, s in enumerate(seen_by_planner.values()):
-            y = lo - 0.12 * span * (i + 0.5)
-            tt = np.asarray(t_s)[np.asarray(s, dtype=bool)]
-            color = lines[i].get_color() if i < len(lines) else "k"
-            ax.plot(tt, np.full(tt.shape, y), "|", ms=6, mew=1.3, color=color, alpha=0.9)
-
-
-def plot_trajectories(path: str | Path, targets_ne_m: FloatArray, uav_ne_by_planner: Mapping[str, FloatArray],
-                      ids: Sequence[int] | NDArray[np.int64], *,
-                      est_ne_by_planner: Mapping[str, FloatArray] | None = None,
-                      title: str | None = None) -> None:
-    """Target and UAV trajectories of one run, a panel per planner (Fig. 8).
-
-    Parameters
-    ----------
-    path
-        The PNG to write.
-    targets_ne_m
-        True target positions, shape (F, n, 2) (north, east), metres; identical for every
-        planner of one run index.
-    uav_ne_by_planner
-        Per planner, the UAV's true north/east path, shape (F, 2).
-    ids
-        Target ids, shape (n,).
-    est_ne_by_planner
-        Optional per planner, the estimated target positions, shape (F, n, 2), drawn dotted.
-    title
-        Overrides the title.
-    """
-    plt = _pyplot()
-    names = list(uav_ne_by_planner)
-    fig, axes = plt.subplots(1, len(names), figsize=(5.6 * len(names), 5.6), squeeze=False,
-                             constrained_layout=True)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    tg = np.asarray(targets_ne_m, dtype=float)
-    all_e = [tg[..., 1].ravel()] + [np.asarray(u)[:, 1] for u in uav_ne_by_planner.values()]
-    all_n = [tg[..., 0].ravel()] + [np.asarray(u)[:, 0] for u in uav_ne_by_planner.values()]
-    e_lim = (float(np.min(np.concatenate(all_e))), float(np.max(np.concatenate(all_e))))
-    n_lim = (float(np.min(np.concatenate(all_n))), float(np.max(np.concatenate(all_n))))
-    pad = 0.05 * max(e_lim[1] - e_lim[0], n_lim[1] - n_lim[0], 1.0)
-    for ax, p in zip(axes[0], names):
-        for k, tid in enumerate(ids):
-            c = colors[(k + 1) % len(colors)]
-            ax.plot(tg[:, k, 1], tg[:, k, 0], "-", color=c, lw=1.5, label=f"target {int(tid)}")
-            ax.plot(tg[0, k, 1], tg[0, k, 0], "o", color=c, ms=5)
-            if est_ne_by_planner is not None and p in est_ne_by_planner:
-                est = np.asarray(est_ne_by_planner[p])
-                ax.plot(est[:, k, 1], est[:, k, 0], ":", color=c, lw=0.9, alpha=0.8)
-        u = np.asarray(uav_ne_by_planner[p])
-        ax.plot(u[:, 1], u[:, 0], "-", color="k", lw=1.0, label="UAV")
-        ax.plot(u[0, 1], u[0, 0], "^", color="k", ms=7)
-        ax.set_xlim(e_lim[0] - pad, e_lim[1] + pad)
-        ax.set_ylim(n_lim[0] - pad, n_lim[1] + pad)
-        ax.set_aspect("equal", adjustable="box")
-        ax.grid(True, alpha=0.3)
-        ax.set_xlabel("east (m)")
-        ax.set_ylabel("north (m)")
-        ax.set_title(f"{p}")
-    axes[0, 0].legend(loc="best", fontsize=7)
-    note = " (dotted: estimates)" if est_ne_by_planner is not None else ""
-    fig.suptitle((title or "Target and UAV trajectories") + "; circles/triangle: start" + note)
-    _save(fig, path)
-
-
-def _save(fig: Any, path: str | Path) -> None:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)

@@ -1,0 +1,504 @@
+"""One per-frame record of a run and the one scorer of it, for every route a run takes.
+
+The in-process pipeline, the Monte Carlo experiment, the error budget of ``diagnose``, the
+bag analyser and the graph's evaluation all build a :class:`RunRecord` with a
+:class:`RecordBuilder`, one frame at a time, and score it with the functions below; scoring a
+bag and scoring the pipeline is the same code on the same type.
+
+A frame is given as the cores have it: tracks and truth with their target ids, the ids of the
+frame's detections and the gimbal's usable flag.  Nothing from the wire is trusted: every id is
+mapped to a target index through the known target ids; a detection id outside them (or -1) is
+dropped and counted (:attr:`RunRecord.dropped_detections`), and a frame in which a known target
+has no track estimate or no truth is not scored and is counted
+(:attr:`RunRecord.skipped_frames`, :attr:`RunRecord.scored`).
+
+Measures (per target and over all targets; every target has the same frames):
+
+* mean absolute error north and east, RMSE of the horizontal error;
+* the share of frames whose horizontal error is under :data:`HELD_RADIUS_M`;
+* frames detected (a detection in a frame with a usable gimbal);
+* the time since the last detection at every frame and its maximum, the longest time unseen;
+* the error budget (:func:`error_budget`) of recorded runs.
+
+Sums run over frames in frame order, so a record built from a bag equals, to the last bit, the
+record the pipeline built while it ran the same frames.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uav_msgs_py.geometry.states import TargetTruth, TrackArrays
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+#: A target is *held* in a frame when its horizontal error is under this radius, metres.
+HELD_RADIUS_M = 20.0
+#: The error budget's "unseen for long": more than this many seconds since the last detection.
+UNSEEN_LONG_S = 10.0
+
+
+# --------------------------------------------------------------------------- running sums
+
+def advance_unseen(unseen_frames: IntArray, detected: BoolArray) -> None:
+    """Frames since each target's last detection, one frame on (in place): 0 if detected, else +1.
+
+    Before the first frame every count is 0, so a target never detected counts every frame
+    including the current one.
+
+    Args:
+        unseen_frames: the counts after the previous frame (n,), updated in place.
+        detected: this frame's detections per target (n,).
+    """
+    unseen_frames += 1
+    unseen_frames[detected] = 0
+
+
+@dataclass
+class ErrorSums:
+    """Running sums over frames of the errors against truth, per target.
+
+    Attributes:
+        n: number of targets.
+        frames: frames added.
+        abs_n, abs_e: sums of the absolute north and east errors (n,), metres.
+        sq: sums of the squared horizontal errors (n,), m^2.
+        held: frames with a horizontal error under :data:`HELD_RADIUS_M` (n,).
+        detected: frames detected (n,).
+        unseen_frames: frames since the last detection, after the last frame added (n,).
+        longest_unseen_frames: the largest ``unseen_frames`` so far (n,).
+    """
+
+    n: int
+    frames: int = 0
+    abs_n: FloatArray = field(init=False)
+    abs_e: FloatArray = field(init=False)
+    sq: FloatArray = field(init=False)
+    held: FloatArray = field(init=False)
+    detected: IntArray = field(init=False)
+    unseen_frames: IntArray = field(init=False)
+    longest_unseen_frames: IntArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.abs_n = np.zeros(self.n)
+        self.abs_e = np.zeros(self.n)
+        self.sq = np.zeros(self.n)
+        self.held = np.zeros(self.n)
+        self.detected = np.zeros(self.n, dtype=np.int64)
+        self.unseen_frames = np.zeros(self.n, dtype=np.int64)
+        self.longest_unseen_frames = np.zeros(self.n, dtype=np.int64)
+
+    def add(self, est_ne: FloatArray, true_ne: FloatArray, detected: BoolArray) -> None:
+        """Add one frame: estimated and true north/east (n, 2), metres, and detections (n,)."""
+        d = est_ne - true_ne
+        self.abs_n += np.abs(d[:, 0])
+        self.abs_e += np.abs(d[:, 1])
+        sq = d[:, 0] ** 2 + d[:, 1] ** 2
+        self.sq += sq
+        self.held += sq < HELD_RADIUS_M**2
+        self.detected += detected
+        advance_unseen(self.unseen_frames, detected)
+        np.maximum(self.longest_unseen_frames, self.unseen_frames, out=self.longest_unseen_frames)
+        self.frames += 1
+
+
+# --------------------------------------------------------------------------- the record
+
+@dataclass
+class RunRecord:
+    """One run, frame by frame: its running sums and, when kept, its per-frame arrays.
+
+    The arrays have one row per frame added when the builder kept them (``kept``), and none
+    otherwise (the sums alone score a run; memory stays flat however long it is).
+
+    Attributes:
+        ids: the known target ids (n,), in the order of every per-target axis.
+        frame_period_s: the frame period Ts, seconds (times unseen are frames times Ts).
+        sums: the running sums of the scored frames.
+        kept: whether the per-frame arrays were kept.
+        t_s: frame times (F,).
+        x_est: track states ``[x_n, x_e, v_n, v_e, L]`` (F, n, 5).
+        P_diag: track variances (F, n, 5).
+        p_true_ne_m: true target north/east (F, n, 2).
+        detected: target detected in a frame with a usable gimbal (F, n).
+        usable: the gimbal's usable flag (F,).
+        scored: whether the frame was scored (F,); an unscored frame lacks a track or truth of
+            some target (NaN there) and is left out of the sums.
+        uav_ned_m: the UAV's true position (F, 3) (NaN where not given).
+        poi_ned_m: the gimbal's point of interest (F, 3) (NaN where not given).
+        goal_ned_m: the path planner's goal (F, 3) (NaN where not given).
+        dropped_detections: detection ids outside the known targets, dropped.
+        skipped_frames: frames not scored because a known target had no track or no truth.
+    """
+
+    ids: IntArray
+    frame_period_s: float
+    sums: ErrorSums
+    kept: bool
+    t_s: FloatArray
+    x_est: FloatArray
+    P_diag: FloatArray
+    p_true_ne_m: FloatArray
+    detected: BoolArray
+    usable: BoolArray
+    scored: BoolArray
+    uav_ned_m: FloatArray
+    poi_ned_m: FloatArray
+    goal_ned_m: FloatArray
+    dropped_detections: int = 0
+    skipped_frames: int = 0
+
+    @property
+    def frames(self) -> int:
+        """Frames scored."""
+        return self.sums.frames
+
+
+class _IdIndex:
+    """Maps ids to positions in the known ids, exactly; anything else is reported unknown."""
+
+    def __init__(self, known: IntArray) -> None:
+        self.known = known
+        self._order = np.argsort(known, kind="stable")
+        self._sorted = known[self._order]
+        self._dense = bool(np.array_equal(known, np.arange(known.size)))  # ids 0..n-1, as simulated
+        self._known_bytes = known.tobytes()
+
+    def is_known_order(self, ids: IntArray) -> bool:
+        """Whether ``ids`` (int64) are the known ids in their order (then no mapping is needed)."""
+        return ids.shape == self.known.shape and ids.tobytes() == self._known_bytes
+
+    def lookup(self, ids: ArrayLike) -> tuple[IntArray, BoolArray]:
+        """``(index, ok)``: the positions in the known ids of the known ``ids``, and which are known."""
+        a = np.asarray(ids, dtype=np.int64).reshape(-1)
+        if self._dense:
+            ok = (a >= 0) & (a < self.known.size)
+            return a[ok], ok
+        if self._sorted.size == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(a.size, dtype=bool)
+        pos = np.minimum(np.searchsorted(self._sorted, a), self._sorted.size - 1)
+        ok = self._sorted[pos] == a
+        return self._order[pos[ok]], ok
+
+
+class RecordBuilder:
+    """Builds a :class:`RunRecord` frame by frame (the only way a record is made).
+
+    Args:
+        ids: the known target ids (n,): the scenario's targets, never ids read from the wire.
+        frame_period_s: the frame period Ts, seconds.
+        keep: keep the per-frame arrays (figures, the error budget, frame-by-frame checks).
+    """
+
+    def __init__(self, ids: ArrayLike, frame_period_s: float, keep: bool = False) -> None:
+        self.ids = np.array(ids, dtype=np.int64).reshape(-1)
+        if np.unique(self.ids).size != self.ids.size:
+            raise ValueError(f"target ids must be unique, got {self.ids.tolist()}")
+        self.frame_period_s = float(frame_period_s)
+        self.keep = keep
+        self.sums = ErrorSums(self.ids.size)
+        self.dropped_detections = 0
+        self.skipped_frames = 0
+        self._index = _IdIndex(self.ids)
+        self._rows: dict[str, list[Any]] = {k: [] for k in _ARRAY_FIELDS}
+
+    def _per_target(self, ids: ArrayLike, values: ArrayLike, width: tuple[int, ...]) -> tuple[FloatArray, bool]:
+        """``values`` (m, *width) moved to the known ids (n, *width), NaN where absent; and whether none is."""
+        a = np.asarray(ids, dtype=np.int64).reshape(-1)
+        v = np.asarray(values, dtype=np.float64)
+        if self._index.is_known_order(a):
+            return (v.copy() if self.keep else v), True
+        idx, ok = self._index.lookup(a)
+        out = np.full((self.ids.size, *width), math.nan)
+        out[idx] = v[ok]
+        present = np.zeros(self.ids.size, dtype=bool)
+        present[idx] = True
+        return out, bool(present.all())
+
+    def add_frame(self, t_s: float, *, track_ids: ArrayLike, x: ArrayLike, target_ids: ArrayLike,
+                  p_true_ne_m: ArrayLike, detection_ids: ArrayLike, usable: bool = True,
+                  P: ArrayLike | None = None, uav_ned_m: ArrayLike | None = None,
+                  poi_ned_m: ArrayLike | None = None, goal_ned_m: ArrayLike | None = None) -> bool:
+        """Score one frame (and keep its arrays when the builder keeps them).
+
+        Args:
+            t_s: the frame's time, seconds.
+            track_ids: the ids of the track states (m,).
+            x: track states ``[x_n, x_e, v_n, v_e, L]`` (m, 5).
+            target_ids: the ids of the true positions (k,).
+            p_true_ne_m: true target north/east (k, 2), metres.
+            detection_ids: the ids of the frame's detections; unknown ids (and -1) are dropped
+                and counted.
+            usable: the gimbal's usable flag; a detection counts only in a usable frame.
+            P: track covariances (m, 5, 5), for the kept variances (NaN when not given).
+            uav_ned_m, poi_ned_m, goal_ned_m: the UAV's true position, the point of interest
+                and the goal (3,), NED, kept as given (NaN when not given).
+
+        Returns:
+            Whether the frame was scored: False (counted in ``skipped_frames``, kept with NaN
+            for what is missing) when a known target has no track or no truth in it.
+        """
+        n = self.ids.size
+        det_idx, det_ok = self._index.lookup(detection_ids)
+        self.dropped_detections += int(det_ok.size - det_ok.sum())
+        detected = np.zeros(n, dtype=bool)
+        detected[det_idx] = bool(usable)
+        x_k, have_tracks = self._per_target(track_ids, x, (5,))
+        p_k, have_truth = self._per_target(target_ids, p_true_ne_m, (2,))
+        scored = have_tracks and have_truth
+        if scored:
+            self.sums.add(x_k[:, :2], p_k, detected)
+        else:
+            self.skipped_frames += 1
+        if self.keep:
+            if P is None:
+                var = np.full((n, 5), math.nan)
+            else:
+                var, _ = self._per_target(track_ids, np.diagonal(np.asarray(P, dtype=np.float64), axis1=1, axis2=2),
+                                          (5,))
+            r = self._rows
+            r["t_s"].append(float(t_s))
+            r["x_est"].append(x_k)
+            r["P_diag"].append(var)
+            r["p_true_ne_m"].append(p_k)
+            r["detected"].append(detected)
+            r["usable"].append(bool(usable))
+            r["scored"].append(scored)
+            for name, v in (("uav_ned_m", uav_ned_m), ("poi_ned_m", poi_ned_m), ("goal_ned_m", goal_ned_m)):
+                r[name].append(np.full(3, math.nan) if v is None else np.array(v, dtype=np.float64))
+        return scored
+
+    def add_decoded(self, t_s: float, tracks: TrackArrays, targets: TargetTruth, detection_ids: ArrayLike,
+                    usable: bool = True, uav_ned_m: ArrayLike | None = None, poi_ned_m: ArrayLike | None = None,
+                    goal_ned_m: ArrayLike | None = None) -> bool:
+        """:meth:`add_frame` from the cores' (or the wire readers') frame objects."""
+        return self.add_frame(t_s, track_ids=tracks.ids, x=tracks.x, P=tracks.P, target_ids=targets.ids,
+                              p_true_ne_m=targets.p_ne_m, detection_ids=detection_ids, usable=usable,
+                              uav_ned_m=uav_ned_m, poi_ned_m=poi_ned_m, goal_ned_m=goal_ned_m)
+
+    @property
+    def frames(self) -> int:
+        """Frames scored so far."""
+        return self.sums.frames
+
+    def record(self) -> RunRecord:
+        """The record of the frames added so far (arrays copied; the builder may go on)."""
+        n, r = self.ids.size, self._rows
+        shapes = {"t_s": (), "x_est": (n, 5), "P_diag": (n, 5), "p_true_ne_m": (n, 2), "detected": (n,),
+                  "usable": (), "scored": (), "uav_ned_m": (3,), "poi_ned_m": (3,), "goal_ned_m": (3,)}
+        arrays: dict[str, Any] = {k: (np.array(r[k]) if r[k] else np.zeros((0, *shapes[k]))) for k in _ARRAY_FIELDS}
+        for k in ("detected", "usable", "scored"):
+            arrays[k] = arrays[k].astype(bool)
+        return RunRecord(ids=self.ids.copy(), frame_period_s=self.frame_period_s, sums=_copy_sums(self.sums),
+                         kept=self.keep, dropped_detections=self.dropped_detections,
+                         skipped_frames=self.skipped_frames, **arrays)
+
+
+_ARRAY_FIELDS = ("t_s", "x_est", "P_diag", "p_true_ne_m", "detected", "usable", "scored", "uav_ned_m",
+                 "poi_ned_m", "goal_ned_m")
+
+
+def _copy_sums(s: ErrorSums) -> ErrorSums:
+    c = ErrorSums(s.n, s.frames)
+    for name in ("abs_n", "abs_e", "sq", "held", "detected", "unseen_frames", "longest_unseen_frames"):
+        setattr(c, name, getattr(s, name).copy())
+    return c
+
+
+def record_from_arrays(ids: ArrayLike, est_ne_m: ArrayLike, true_ne_m: ArrayLike, detected: ArrayLike,
+                       frame_period_s: float, keep: bool = False) -> RunRecord:
+    """The record of per-frame arrays already aligned to ``ids`` (what an array holder has).
+
+    Args:
+        ids: target ids (n,), in the order of the arrays' second axis.
+        est_ne_m, true_ne_m: estimated and true north/east (F, n, 2), metres.
+        detected: detections with a usable gimbal (F, n).
+        frame_period_s: the frame period Ts.
+        keep: keep the per-frame arrays (the states hold only north/east, the rest NaN).
+
+    Raises:
+        ValueError: when the shapes do not agree.
+    """
+    ids_a = np.asarray(ids, dtype=np.int64).reshape(-1)
+    est, true = np.asarray(est_ne_m, dtype=np.float64), np.asarray(true_ne_m, dtype=np.float64)
+    det = np.asarray(detected, dtype=bool)
+    if est.ndim != 3 or est.shape[2] != 2 or est.shape != true.shape:
+        raise ValueError(f"est_ne_m and true_ne_m must have one shape (F, n, 2), got {est.shape}, {true.shape}")
+    if det.shape != est.shape[:2] or ids_a.size != est.shape[1]:
+        raise ValueError(f"detected must have shape {est.shape[:2]} and ids {est.shape[1]} entries, "
+                         f"got {det.shape} and {ids_a.size}")
+    b = RecordBuilder(ids_a, frame_period_s, keep=keep)
+    x = np.full((ids_a.size, 5), math.nan)
+    for f in range(est.shape[0]):
+        x[:, :2] = est[f]
+        b.add_frame(f * frame_period_s, track_ids=ids_a, x=x, target_ids=ids_a, p_true_ne_m=true[f],
+                    detection_ids=ids_a[det[f]])
+    return b.record()
+
+
+# --------------------------------------------------------------------------- scores
+
+class Scored(Protocol):
+    """What the scores read: the known target ids and the running sums (a :class:`RunRecord`)."""
+
+    @property
+    def ids(self) -> IntArray: ...
+
+    @property
+    def sums(self) -> ErrorSums: ...
+
+
+def per_target(record: Scored) -> list[dict[str, Any]]:
+    """Per target: ``id``, mean absolute error north and east, RMSE (m), frames detected."""
+    s, f = record.sums, max(record.sums.frames, 1)
+    return [
+        {"id": int(i), "mean_abs_error_north_m": float(s.abs_n[k] / f),
+         "mean_abs_error_east_m": float(s.abs_e[k] / f), "rmse_m": float(np.sqrt(s.sq[k] / f)),
+         "frames_detected": int(s.detected[k])}
+        for k, i in enumerate(record.ids)
+    ]
+
+
+def overall(record: Scored) -> dict[str, float]:
+    """Over every target-frame: mean absolute error north and east and RMSE (m)."""
+    s = record.sums
+    f = max(s.frames, 1) * max(record.ids.size, 1)
+    return {"mean_abs_error_north_m": float(s.abs_n.sum() / f),
+            "mean_abs_error_east_m": float(s.abs_e.sum() / f),
+            "rmse_m": float(np.sqrt(s.sq.sum() / f))}
+
+
+def held_fraction(record: Scored) -> float:
+    """The share of target-frames with a horizontal error under :data:`HELD_RADIUS_M`."""
+    s = record.sums
+    return float(s.held.sum() / max(s.frames * record.ids.size, 1))
+
+
+def held_fraction_per_target(record: Scored) -> FloatArray:
+    """Per target (n,): the share of frames with a horizontal error under :data:`HELD_RADIUS_M`."""
+    return np.asarray(record.sums.held / max(record.sums.frames, 1), dtype=np.float64)
+
+
+def longest_unseen_s(record: RunRecord) -> FloatArray:
+    """Per target (n,): the longest stretch of frames without a detection, frames times Ts, seconds.
+
+    A stretch may start at the first frame or end at the last one; a target never detected
+    gives ``F * Ts``.
+    """
+    out = record.sums.longest_unseen_frames * record.frame_period_s
+    return np.round(out, 9)  # frames x Ts, without the 47.800000000000004 of binary rounding
+
+
+def result_rows(record: RunRecord, planner: str, run: int, seed: int) -> list[dict[str, Any]]:
+    """One ``results.csv`` row per target (the columns of ``report.RESULT_COLUMNS``)."""
+    held = held_fraction_per_target(record)
+    unseen = longest_unseen_s(record)
+    return [{"planner": planner, "run": int(run), "seed": int(seed), "target_id": pt["id"],
+             "mean_abs_error_north_m": pt["mean_abs_error_north_m"],
+             "mean_abs_error_east_m": pt["mean_abs_error_east_m"], "rmse_m": pt["rmse_m"],
+             "frames_detected": pt["frames_detected"], "held_20m_fraction": float(held[k]),
+             "longest_unseen_s": float(unseen[k])}
+            for k, pt in enumerate(per_target(record))]
+
+
+def time_unseen_s(detected: ArrayLike, frame_period_s: float) -> FloatArray:
+    """Seconds since each target's last detection at every frame (since the start if none).
+
+    Args:
+        detected: detections per frame and target (F, n).
+        frame_period_s: the frame period Ts.
+
+    Returns:
+        (F, n): the counts of :func:`advance_unseen` times Ts.
+
+    Raises:
+        ValueError: when ``detected`` is not two-dimensional.
+    """
+    det = np.asarray(detected, dtype=bool)
+    if det.ndim != 2:
+        raise ValueError(f"detected must have shape (frames, targets), got {det.shape}")
+    out = np.zeros(det.shape, dtype=np.int64)
+    unseen = np.zeros(det.shape[1], dtype=np.int64)
+    for f in range(det.shape[0]):
+        advance_unseen(unseen, det[f])
+        out[f] = unseen
+    return np.asarray(out * frame_period_s, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- the error budget
+
+@dataclass(frozen=True)
+class ErrorBudget:
+    """Shares of target-frames and of the summed horizontal error, over runs.
+
+    Attributes:
+        mean_error_m: mean horizontal error.
+        detected_frames: share of target-frames with a detection.
+        out_of_reach_frames, out_of_reach_error: share of frames (and of the error) in which the
+            target was beyond the camera's reach from the UAV.
+        unseen_long_frames, unseen_long_error: the same for targets unseen for more than
+            :data:`UNSEEN_LONG_S`.
+        median_error_detected_m: median error in the frames with a detection (the noise floor).
+        longest_unseen_s: mean over targets of the longest time unseen in a run.
+        never_seen_targets: share of targets never detected in a whole run.
+    """
+
+    mean_error_m: float
+    detected_frames: float
+    out_of_reach_frames: float
+    out_of_reach_error: float
+    unseen_long_frames: float
+    unseen_long_error: float
+    median_error_detected_m: float
+    longest_unseen_s: float
+    never_seen_targets: float
+
+
+def error_budget(records: list[RunRecord], reach_m: float, frame_period_s: float) -> ErrorBudget:
+    """The :class:`ErrorBudget` of the scored frames of records whose per-frame arrays were kept.
+
+    Args:
+        records: the runs (built with ``keep=True``).
+        reach_m: the camera's horizontal reach from the UAV, metres.
+        frame_period_s: the frame period Ts.
+
+    Raises:
+        ValueError: when a record has no per-frame arrays or there is no frame at all.
+    """
+    if any(not r.kept for r in records):
+        raise ValueError("the error budget needs records built with keep=True")
+    err, det, out, long_, longest, never = [], [], [], [], [], []
+    for h in records:
+        s = h.scored
+        e = np.linalg.norm(h.x_est[s, :, :2] - h.p_true_ne_m[s], axis=2)
+        d = np.linalg.norm(h.p_true_ne_m[s] - h.uav_ned_m[s, None, :2], axis=2)
+        unseen = time_unseen_s(h.detected[s], frame_period_s)
+        err.append(e.ravel())
+        det.append(h.detected[s].ravel())
+        out.append((d > reach_m).ravel())
+        long_.append((unseen > UNSEEN_LONG_S).ravel())
+        longest.append(unseen.max(axis=0) if unseen.shape[0] else np.zeros(0))
+        never.append(~h.detected[s].any(axis=0))
+    E, D, O, U = (np.concatenate(a) if a else np.zeros(0) for a in (err, det, out, long_))
+    if E.size == 0:
+        raise ValueError("the error budget needs at least one frame")
+    D, O, U = D.astype(bool), O.astype(bool), U.astype(bool)
+    total = max(float(E.sum()), 1e-12)
+    return ErrorBudget(
+        mean_error_m=float(E.mean()),
+        detected_frames=float(D.mean()),
+        out_of_reach_frames=float(O.mean()),
+        out_of_reach_error=float(E[O].sum() / total),
+        unseen_long_frames=float(U.mean()),
+        unseen_long_error=float(E[U].sum() / total),
+        median_error_detected_m=float(np.median(E[D])) if D.any() else math.nan,
+        longest_unseen_s=float(np.concatenate(longest).mean()),
+        never_seen_targets=float(np.concatenate(never).mean()),
+    )

@@ -1,0 +1,164 @@
+"""The one record and the one scorer: hand-computed scores, ids from the wire never trusted."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uav_geoloc_sim import scoring
+from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.scenario import load_scenario
+from uav_msgs_py.geometry.states import TargetTruth, TrackArrays
+
+
+def _x(est_ne: np.ndarray) -> np.ndarray:
+    x = np.zeros((est_ne.shape[0], 5))
+    x[:, :2] = est_ne
+    return x
+
+
+def _add(b: scoring.RecordBuilder, ids, est_ne, true_ne, det_ids, **kw) -> bool:
+    ids = np.asarray(ids)
+    return b.add_frame(0.0, track_ids=ids, x=_x(np.asarray(est_ne, dtype=float)), target_ids=ids,
+                       p_true_ne_m=np.asarray(true_ne, dtype=float), detection_ids=np.asarray(det_ids), **kw)
+
+
+def test_scores_of_two_hand_computed_frames():
+    """Errors (3, 4) and (12, 16) m for target 0, (0, 20) and (0, 0) m for target 1."""
+    b = scoring.RecordBuilder([0, 1], 0.1)
+    truth = np.zeros((2, 2))
+    assert _add(b, [0, 1], [[3.0, 4.0], [0.0, 20.0]], truth, [0])
+    assert _add(b, [0, 1], [[-12.0, 16.0], [0.0, 0.0]], truth, [])
+    r = b.record()
+    pt = scoring.per_target(r)
+    assert pt[0] == {"id": 0, "mean_abs_error_north_m": 7.5, "mean_abs_error_east_m": 10.0,
+                     "rmse_m": pytest.approx(math.sqrt((25 + 400) / 2)), "frames_detected": 1}
+    assert pt[1]["mean_abs_error_east_m"] == 10.0 and pt[1]["rmse_m"] == pytest.approx(math.sqrt(200))
+    o = scoring.overall(r)
+    assert o["mean_abs_error_north_m"] == pytest.approx(15 / 4)
+    assert o["rmse_m"] == pytest.approx(math.sqrt((25 + 400 + 400 + 0) / 4))
+    # held: strictly under HELD_RADIUS_M; 20 m exactly (both targets once) is not held
+    assert scoring.HELD_RADIUS_M == 20.0
+    np.testing.assert_array_equal(scoring.held_fraction_per_target(r), [0.5, 0.5])
+    assert scoring.held_fraction(r) == 0.5
+    np.testing.assert_allclose(scoring.longest_unseen_s(r), [0.1, 0.2])
+    rows = scoring.result_rows(r, "p", 3, 7)
+    assert [(row["planner"], row["run"], row["seed"], row["target_id"]) for row in rows] == [("p", 3, 7, 0),
+                                                                                               ("p", 3, 7, 1)]
+
+
+def test_longest_unseen_counts_stretches_at_both_ends():
+    det = np.zeros((10, 3), dtype=bool)
+    det[[2, 3, 8], 0] = True   # unseen 0-1 (2), 4-7 (4), 9 (1) -> 4 frames
+    det[:, 1] = True           # always seen -> 0
+    # column 2 never seen -> 10 frames
+    zeros = np.zeros((10, 3, 2))
+    r = scoring.record_from_arrays([0, 1, 2], zeros, zeros, det, 0.5)
+    assert scoring.longest_unseen_s(r) == pytest.approx([2.0, 0.0, 5.0])
+    np.testing.assert_allclose(scoring.time_unseen_s(det, 0.5).max(axis=0), [2.0, 0.0, 5.0])
+
+
+def test_time_unseen_counts_since_the_start_when_never_seen():
+    det = np.array([[False, True], [True, False], [False, False], [False, True]])
+    np.testing.assert_allclose(scoring.time_unseen_s(det, 0.1), [[0.1, 0.0], [0.0, 0.1], [0.1, 0.2], [0.2, 0.0]])
+
+
+@pytest.mark.parametrize("known", [[0, 1, 2], [3, 7, 11]])
+@pytest.mark.parametrize("bad", [-1, 99, 5, 2**40])
+def test_a_detection_id_outside_the_known_targets_is_dropped_and_counted(known, bad):
+    """Never an IndexError, never a wrap to the last target (id -1 was ``detected[-1]``)."""
+    b = scoring.RecordBuilder(known, 0.1, keep=True)
+    truth = np.zeros((3, 2))
+    assert _add(b, known, truth, truth, [bad])
+    assert _add(b, known, truth, truth, [bad, known[1], bad])
+    r = b.record()
+    assert r.dropped_detections == 3
+    np.testing.assert_array_equal(r.detected, [[False, False, False], [False, True, False]])
+    assert [p["frames_detected"] for p in scoring.per_target(r)] == [0, 1, 0]
+
+
+def test_ids_are_mapped_not_assumed_in_order():
+    known = np.array([3, 7, 11])
+    est = np.array([[1.0, 0.0], [0.0, 2.0], [3.0, 3.0]])
+    truth = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    a = scoring.RecordBuilder(known, 0.1)
+    _add(a, known, est, truth, [7])
+    b = scoring.RecordBuilder(known, 0.1)
+    perm = [2, 0, 1]
+    assert b.add_frame(0.0, track_ids=known[perm], x=_x(est[perm]), target_ids=known[::-1],
+                       p_true_ne_m=truth[::-1], detection_ids=np.array([7]))
+    assert scoring.per_target(a.record()) == scoring.per_target(b.record())
+
+
+def test_a_frame_without_every_target_is_kept_but_not_scored():
+    b = scoring.RecordBuilder([0, 1], 0.1, keep=True)
+    truth = np.zeros((2, 2))
+    assert _add(b, [0, 1], [[1.0, 0.0], [1.0, 0.0]], truth, [])
+    assert not b.add_frame(0.1, track_ids=np.array([1, 5]), x=_x(np.ones((2, 2))), target_ids=np.array([0, 1]),
+                           p_true_ne_m=truth, detection_ids=np.array([1]))
+    r = b.record()
+    assert r.frames == 1 and r.skipped_frames == 1
+    np.testing.assert_array_equal(r.scored, [True, False])
+    assert np.isnan(r.x_est[1, 0]).all() and r.x_est[1, 1, 0] == 1.0
+    assert r.detected[1].tolist() == [False, True]
+    assert scoring.overall(r)["mean_abs_error_north_m"] == 1.0
+    assert r.sums.detected.tolist() == [0, 0]
+
+
+def test_detections_count_only_in_usable_frames():
+    b = scoring.RecordBuilder([0], 0.1)
+    z = np.zeros((1, 2))
+    _add(b, [0], z, z, [0], usable=False)
+    _add(b, [0], z, z, [0], usable=True)
+    r = b.record()
+    assert r.sums.detected.tolist() == [1]
+    np.testing.assert_allclose(scoring.longest_unseen_s(r), [0.1])
+
+
+def test_add_decoded_takes_the_cores_frame_objects():
+    ids = np.array([0, 1])
+    tracks = TrackArrays(1.0, ids, _x(np.array([[1.0, 2.0], [3.0, 4.0]])), np.tile(np.eye(5), (2, 1, 1)),
+                         np.full(2, -np.inf))
+    targets = TargetTruth(1.0, ids, np.zeros((2, 2)), np.zeros((2, 2)))
+    b = scoring.RecordBuilder(ids, 0.1, keep=True)
+    assert b.add_decoded(1.0, tracks, targets, np.array([1, -1]), uav_ned_m=[0.0, 0.0, -100.0])
+    r = b.record()
+    assert r.dropped_detections == 1
+    np.testing.assert_array_equal(r.P_diag, np.ones((1, 2, 5)))
+    np.testing.assert_array_equal(r.uav_ned_m, [[0.0, 0.0, -100.0]])
+    assert np.isnan(r.goal_ned_m).all()
+
+
+def test_duplicate_known_ids_are_refused():
+    with pytest.raises(ValueError, match="unique"):
+        scoring.RecordBuilder([1, 1], 0.1)
+
+
+def test_the_pipeline_and_the_array_route_score_to_the_same_bits():
+    """The pipeline's record, re-scored from its arrays, gives identical rows (same function)."""
+    s = load_scenario("paper")
+    r = run_pipeline(s, seed=3, planner="baseline", duration_s=20.0, record=True)
+    h = r.history
+    assert h is not None and h.kept and h.scored.all() and h.dropped_detections == 0
+    again = scoring.record_from_arrays(h.ids, h.x_est[:, :, :2], h.p_true_ne_m, h.detected, s.dt_s)
+    assert scoring.result_rows(again, "baseline", 0, 3) == scoring.result_rows(h, "baseline", 0, 3)
+    assert r.per_target() == scoring.per_target(again)
+    assert r.overall() == scoring.overall(again)
+    unrecorded = run_pipeline(s, seed=3, planner="baseline", duration_s=20.0)
+    assert unrecorded.history is None and unrecorded.per_target() == r.per_target()
+
+
+def test_the_error_budget_needs_kept_arrays_and_skips_unscored_frames():
+    b = scoring.RecordBuilder([0], 0.1)
+    z = np.zeros((1, 2))
+    _add(b, [0], z, z, [])
+    with pytest.raises(ValueError, match="keep=True"):
+        scoring.error_budget([b.record()], 100.0, 0.1)
+    k = scoring.RecordBuilder([0], 0.1, keep=True)
+    _add(k, [0], [[3.0, 4.0]], z, [0], uav_ned_m=[0.0, 0.0, -100.0])
+    k.add_frame(0.1, track_ids=np.zeros(0, dtype=np.int64), x=np.zeros((0, 5)), target_ids=[0], p_true_ne_m=z,
+                detection_ids=[])
+    budget = scoring.error_budget([k.record()], 100.0, 0.1)
+    assert budget.mean_error_m == 5.0 and budget.detected_frames == 1.0 and budget.never_seen_targets == 0.0
