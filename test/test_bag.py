@@ -212,6 +212,15 @@ def test_analyze_writes_table_and_figures(recorded: tuple[Path, list], history: 
     np.testing.assert_array_equal(npz["x_est"], history.x_est)
 
 
+def test_a_bag_is_scored_to_the_pipelines_bits(recorded: tuple[Path, list], history: History) -> None:
+    """Scoring a bag is the pipeline's scorer on the same record type: identical rows, every bit."""
+    from uav_geoloc_sim import scoring
+
+    rec = bagmod.read_run(recorded[0], UAV).record
+    assert rec.scored.all() and rec.dropped_detections == 0
+    assert scoring.result_rows(rec, "baseline", 0, 3) == scoring.result_rows(history, "baseline", 0, 3)
+
+
 def test_analysis_imports_no_ros(recorded: tuple[Path, list], tmp_path: Path) -> None:
     code = (
         "import sys\n"

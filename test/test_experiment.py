@@ -93,7 +93,7 @@ def test_summary_overall_is_the_mean_of_the_per_run_means(pool_out):
 
 
 def test_rows_are_the_pipelines_numbers_and_the_array_route_agrees():
-    """A row equals RunResult.per_target(); target_rows_from_arrays (the bag route) agrees."""
+    """A row equals RunResult.per_target(); target_rows_from_arrays (the array route) is identical."""
     cfg = ExperimentConfig(runs=2, duration_s=DURATION, planners=tuple(PLANNERS), seed=4, sample_run=1)
     scen = validate(cfg)
     task = make_tasks(scen, cfg)[1]  # first planner, run 1 (the sample run: history kept)
@@ -106,13 +106,8 @@ def test_rows_are_the_pipelines_numbers_and_the_array_route_agrees():
     assert h is not None
     again = report.target_rows_from_arrays(task.planner, 1, 4, h.ids, h.x_est[:, :, :2], h.p_true_ne_m,
                                            h.detected, scen.dt_s)
-    for a, b in zip(again, out.rows):
-        assert set(a) == set(report.RESULT_COLUMNS)
-        for key in report.RESULT_COLUMNS:
-            if isinstance(a[key], float):
-                assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-9), key
-            else:
-                assert a[key] == b[key], key
+    assert all(set(a) == set(report.RESULT_COLUMNS) for a in again)
+    assert again == out.rows  # the same scorer on the same record: every bit
 
 
 def test_in_process_and_dask_give_the_pool_results_byte_for_byte(pool_out, tmp_path):
