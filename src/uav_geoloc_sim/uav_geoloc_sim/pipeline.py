@@ -33,7 +33,8 @@ FloatArray = NDArray[np.float64]
 
 #: The per-frame record of a run (kept with ``record=True``); the name the figures and tests use.
 History = RunRecord
-#: The running error sums; the name ``bringup`` imported before it built a :class:`RecordBuilder`.
+#: The running error sums under their old name, for ``bringup`` until its evaluation builds a
+#: :class:`RecordBuilder` (then remove it).
 ErrorAccumulator = ErrorSums
 
 
