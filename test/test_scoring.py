@@ -162,3 +162,10 @@ def test_the_error_budget_needs_kept_arrays_and_skips_unscored_frames():
                 detection_ids=[])
     budget = scoring.error_budget([k.record()], 100.0, 0.1)
     assert budget.mean_error_m == 5.0 and budget.detected_frames == 1.0 and budget.never_seen_targets == 0.0
+
+
+def test_values_that_do_not_match_their_ids_are_refused():
+    b = scoring.RecordBuilder([0, 1], 0.1)
+    with pytest.raises(ValueError, match="shape"):
+        b.add_frame(0.0, track_ids=[0, 1], x=np.zeros((3, 5)), target_ids=[0, 1], p_true_ne_m=np.zeros((2, 2)),
+                    detection_ids=[])

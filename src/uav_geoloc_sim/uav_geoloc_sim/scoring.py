@@ -213,6 +213,8 @@ class RecordBuilder:
         """``values`` (m, *width) moved to the known ids (n, *width), NaN where absent; and whether none is."""
         a = np.asarray(ids, dtype=np.int64).reshape(-1)
         v = np.asarray(values, dtype=np.float64)
+        if v.shape != (a.size, *width):
+            raise ValueError(f"expected values of shape {(a.size, *width)} for {a.size} ids, got {v.shape}")
         if self._index.is_known_order(a):
             return (v.copy() if self.keep else v), True
         idx, ok = self._index.lookup(a)
