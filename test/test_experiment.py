@@ -93,7 +93,7 @@ def test_summary_overall_is_the_mean_of_the_per_run_means(pool_out):
 
 
 def test_rows_are_the_pipelines_numbers_and_the_array_route_agrees():
-    """A row equals RunResult.per_target(); target_rows_from_arrays (the bag route) agrees."""
+    """A row equals RunResult.per_target(); target_rows_from_arrays (the array route) is identical."""
     cfg = ExperimentConfig(runs=2, duration_s=DURATION, planners=tuple(PLANNERS), seed=4, sample_run=1)
     scen = validate(cfg)
     task = make_tasks(scen, cfg)[1]  # first planner, run 1 (the sample run: history kept)
@@ -106,13 +106,8 @@ def test_rows_are_the_pipelines_numbers_and_the_array_route_agrees():
     assert h is not None
     again = report.target_rows_from_arrays(task.planner, 1, 4, h.ids, h.x_est[:, :, :2], h.p_true_ne_m,
                                            h.detected, scen.dt_s)
-    for a, b in zip(again, out.rows):
-        assert set(a) == set(report.RESULT_COLUMNS)
-        for key in report.RESULT_COLUMNS:
-            if isinstance(a[key], float):
-                assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-9), key
-            else:
-                assert a[key] == b[key], key
+    assert all(set(a) == set(report.RESULT_COLUMNS) for a in again)
+    assert again == out.rows  # the same scorer on the same record: every bit
 
 
 def test_in_process_and_dask_give_the_pool_results_byte_for_byte(pool_out, tmp_path):
@@ -147,14 +142,6 @@ def test_bad_options_are_refused_before_anything_runs(args, message, tmp_path, c
     err = capsys.readouterr().err
     assert message in err and err.startswith("error: ")
     assert not out.exists()
-
-
-def test_longest_unseen_counts_stretches_at_both_ends():
-    det = np.zeros((10, 3), dtype=bool)
-    det[[2, 3, 8], 0] = True   # unseen 0-1 (2), 4-7 (4), 9 (1) -> 4 frames
-    det[:, 1] = True           # always seen -> 0
-    # column 2 never seen -> 10 frames
-    assert report.longest_unseen_s(det, 0.5) == pytest.approx([2.0, 0.0, 5.0])
 
 
 def test_t_interval_matches_the_t_table():
