@@ -38,6 +38,8 @@ setup(
         'tqdm',
         'psutil',
         'rosbags',
+        'mcap',
+        'distributed',
         'uav_msgs_py',
         'uav_tracker',
         'uav_planner',

@@ -15,7 +15,7 @@ setup(
     # ROS packages (rclpy, *_msgs) are declared in package.xml only: from PyPI they are
     # ros-jazzy-* wheels (pinned in requirements.txt), under a system ROS install they are
     # not pip distributions at all, so no name here would be right for both.
-    install_requires=['setuptools', 'numpy'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags'],
     zip_safe=True,
     maintainer='uav-geoloc maintainers',
     maintainer_email='uav-geoloc@example.com',
