@@ -1,25 +1,113 @@
-"""Every topic of the graph with its message type and QoS, in one list (recorders, tools).
+"""The topic table of the graph: every topic, its type, QoS, publisher and subscribers, once.
 
-:func:`graph_topics` is the single source of ``(topic, type, QoS)`` for anything that must
-subscribe to the whole graph without knowing it, such as ``bringup.recorder``.  The names come
-from :mod:`uav_msgs_py.topics`, the profiles from :mod:`uav_msgs_py.qos`; the types are the
-ROS 2 interface names (``pkg/msg/Name``), which is also how rosbag2 and rosbags spell them.
+:data:`TOPICS` is the one place a topic is spelled (DESIGN.md, "Topics"; README.md is the
+contract).  Everything else is computed from it: the names of :mod:`uav_msgs_py.topics`, the
+profiles :func:`uav_msgs_py.qos.qos_for_topic` returns, the recorder's topic list
+(:func:`graph_topics_multi`) and the subscriber counts every publisher of ``bringup.run_all``
+waits for before frame 0 (:func:`wait_counts`).
 
-Besides the table of :mod:`uav_msgs_py.topics` the list holds ``/world/cues``: the initial
-cue of every target (sensor_msgs/PointCloud2, ``conversions.CUE_FIELDS``), published once by
-the world node and latched (transient local), so a late joiner and the recorder still get it.
+| key | name | type | QoS | publisher | subscribers (``?``: not in the minimal set) |
+|---|---|---|---|---|---|
+| clock | ``/clock`` | rosgraph_msgs/Clock | clock | world | (every ``use_sim_time`` node) |
+| targets | ``/world/targets`` | sensor_msgs/PointCloud2 | data | world | sensor, evaluation |
+| cues | ``/world/cues`` | sensor_msgs/PointCloud2 | latched | world | tracker |
+| truth | ``truth`` | nav_msgs/Odometry | data | world | sensor, evaluation? |
+| nav | ``nav`` | nav_msgs/Odometry | data | world | tracker, gimbal_manager, path_planner? |
+| camera_info | ``camera/camera_info`` | sensor_msgs/CameraInfo | latched | sensor | tracker |
+| joint_states | ``gimbal/joint_states`` | sensor_msgs/JointState | data | sensor | tracker |
+| detections | ``camera/detections`` | sensor_msgs/PointCloud2 | data | sensor | tracker, evaluation |
+| tracks | ``tracks`` | sensor_msgs/PointCloud2 | data | tracker | gimbal_manager, path_planner, evaluation |
+| point_of_interest | ``gimbal/point_of_interest`` | geometry_msgs/PointStamped | data | gimbal_manager | sensor, world, path_planner? |
+| goal | ``goal`` | geometry_msgs/PointStamped | data | path_planner | world |
+| markers | ``markers`` | visualization_msgs/MarkerArray | marker | tracker | (RViz, Foxglove) |
+
+The recorder subscribes to every topic.  Global names are absolute; per-UAV names are relative
+to the UAV namespace (``/uav0/tracks``), so the table generates the topics of any team.
+
+A role may run *reduced*: it then takes only its minimal inputs.  A planner of your own
+(``run_all --no-planner``) is a reduced ``path_planner`` (``tracks`` is the contract's one
+required input), the evaluation without the per-frame dump a reduced ``evaluation`` (no truth).
+
+This module imports no rclpy: ROS-free readers (``uav_geoloc_sim.bag``) use it too.  The
+profiles behind the QoS kinds live in :mod:`uav_msgs_py.qos`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import re
+from collections.abc import Collection, Iterable, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
 
-from rclpy.qos import QoSProfile
+if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
 
-from uav_msgs_py import qos, topics
+#: Default UAV namespace of a single-UAV run.
+DEFAULT_UAV = "uav0"
 
-#: ``/world/cues``: the initial cues (PointCloud2, transient local), world -> tracker.
-WORLD_CUES_TOPIC: str = getattr(topics, "WORLD_CUES_TOPIC", "/world/cues")
+# ---- node roles --------------------------------------------------------------------------
+WORLD, SENSOR, TRACKER = "world", "sensor", "tracker"
+GIMBAL_MANAGER, PATH_PLANNER = "gimbal_manager", "path_planner"
+#: run_all's in-process scoring node.
+EVALUATION = "evaluation"
+#: ``bringup.recorder``: subscribes to every topic of the table.
+RECORDER = "recorder"
+#: Every role that may publish or subscribe, graph nodes in start order of their consumers.
+ROLES: tuple[str, ...] = (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER, PATH_PLANNER, EVALUATION, RECORDER)
+
+#: How a role takes part in a run: all its subscriptions, or only the minimal ones.
+Presence = Literal["full", "reduced"]
+
+#: QoS kinds; :mod:`uav_msgs_py.qos` maps each to its profile.
+QosKind = Literal["data", "latched", "clock", "marker"]
+
+
+@dataclass(frozen=True)
+class Subscriber:
+    """One subscriber of a topic.
+
+    Attributes:
+        role: the subscribing role (one of :data:`ROLES`).
+        minimal: whether a reduced role (see the module docstring) still subscribes.
+    """
+
+    role: str
+    minimal: bool = True
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One row of the topic table.
+
+    Attributes:
+        key: short identifier (``'tracks'``).
+        name: absolute for a global topic (``'/clock'``), relative to the UAV namespace for
+            a per-UAV one (``'camera/detections'``).
+        msgtype: ROS 2 interface name, ``pkg/msg/Name`` (also how rosbag2 spells it).
+        qos: the QoS kind its publisher offers and its subscribers request.
+        publisher: the publishing role.
+        subscribers: the subscribing roles, the recorder last.
+        per_frame: one message per frame; the publisher of a per-frame topic waits for its
+            subscribers before frame 0 (latched topics need no wait, markers are optional).
+    """
+
+    key: str
+    name: str
+    msgtype: str
+    qos: QosKind
+    publisher: str
+    subscribers: tuple[Subscriber, ...]
+    per_frame: bool
+
+    @property
+    def per_uav(self) -> bool:
+        """Whether the name is relative to a UAV namespace."""
+        return not self.name.startswith("/")
+
+    def absolute(self, uav: str = DEFAULT_UAV) -> str:
+        """The absolute name of the topic (in the namespace of ``uav`` when per UAV)."""
+        return uav_topic(self.name, uav) if self.per_uav else self.name
+
 
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 ODOMETRY = "nav_msgs/msg/Odometry"
@@ -29,63 +117,172 @@ POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
 
-#: Message type of every per-UAV topic, by its relative name (:data:`topics.UAV_TOPICS`).
-UAV_TOPIC_TYPES: dict[str, str] = {
-    topics.TRUTH: ODOMETRY,
-    topics.NAV: ODOMETRY,
-    topics.CAMERA_INFO: CAMERA_INFO,
-    topics.GIMBAL_JOINT_STATES: JOINT_STATE,
-    topics.DETECTIONS: POINT_CLOUD2,
-    topics.TRACKS: POINT_CLOUD2,
-    topics.POINT_OF_INTEREST: POINT_STAMPED,
-    topics.GOAL: POINT_STAMPED,
-    topics.MARKERS: MARKER_ARRAY,
-}
 
-#: Message type of every global topic.
-GLOBAL_TOPIC_TYPES: dict[str, str] = {
-    topics.CLOCK_TOPIC: CLOCK,
-    topics.WORLD_TARGETS_TOPIC: POINT_CLOUD2,
-    WORLD_CUES_TOPIC: POINT_CLOUD2,
-}
+def _row(key: str, name: str, msgtype: str, qos: QosKind, publisher: str, subscribers: str,
+         per_frame: bool) -> Topic:
+    """A table row; ``subscribers`` is space-separated roles, ``?`` marking a non-minimal one."""
+    subs = tuple(Subscriber(r.rstrip("?"), not r.endswith("?")) for r in subscribers.split())
+    return Topic(key, name, msgtype, qos, publisher, (*subs, Subscriber(RECORDER)), per_frame)
 
 
-def topic_qos(topic: str) -> QoSProfile:
-    """The profile publishers of ``topic`` offer (and a matching subscriber requests).
+# The ``/clock`` subscriptions of rclpy's TimeSource (``use_sim_time``) are best effort and
+# never waited for: only the recorder is listed.
+#: The topic table, in the recorder's order: global topics, then per-UAV ones.
+# fmt: off
+TOPICS: tuple[Topic, ...] = (
+    _row("clock", "/clock", CLOCK, "clock", WORLD, "", True),
+    _row("targets", "/world/targets", POINT_CLOUD2, "data", WORLD, "sensor evaluation", True),
+    _row("cues", "/world/cues", POINT_CLOUD2, "latched", WORLD, "tracker", False),
+    _row("truth", "truth", ODOMETRY, "data", WORLD, "sensor evaluation?", True),
+    _row("nav", "nav", ODOMETRY, "data", WORLD, "tracker gimbal_manager path_planner?", True),
+    _row("camera_info", "camera/camera_info", CAMERA_INFO, "latched", SENSOR, "tracker", False),
+    _row("joint_states", "gimbal/joint_states", JOINT_STATE, "data", SENSOR, "tracker", True),
+    _row("detections", "camera/detections", POINT_CLOUD2, "data", SENSOR, "tracker evaluation", True),
+    _row("tracks", "tracks", POINT_CLOUD2, "data", TRACKER,
+         "gimbal_manager path_planner evaluation", True),
+    _row("point_of_interest", "gimbal/point_of_interest", POINT_STAMPED, "data", GIMBAL_MANAGER,
+         "sensor world path_planner?", True),
+    _row("goal", "goal", POINT_STAMPED, "data", PATH_PLANNER, "world", True),
+    _row("markers", "markers", MARKER_ARRAY, "marker", TRACKER, "", False),
+)
+# fmt: on
 
-    ``/world/cues`` is latched (:data:`uav_msgs_py.qos.LATCHED_QOS`); every other topic is
-    :func:`uav_msgs_py.qos.qos_for_topic`.
-    """
-    if topic == WORLD_CUES_TOPIC:
-        return qos.LATCHED_QOS
-    return qos.qos_for_topic(topic)
+#: The rows by key.
+BY_KEY: dict[str, Topic] = {t.key: t for t in TOPICS}
+
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
-def graph_topics(uav: str = topics.DEFAULT_UAV) -> list[tuple[str, str, QoSProfile]]:
-    """Every topic of a one-UAV graph: ``(absolute name, type, QoS)``.
+def check_uav(uav: str) -> str:
+    """Validate a UAV namespace token (``uav0``; no slashes) and return it.
 
     Args:
-        uav: the UAV namespace token (``uav0``).
+        uav: the token.
 
     Returns:
-        The global topics (``/clock``, ``/world/targets``, ``/world/cues``), then the UAV's
-        topics in the order of :data:`uav_msgs_py.topics.UAV_TOPICS`.
+        ``uav`` unchanged.
+
+    Raises:
+        ValueError: unless ``uav`` is a ROS name token: a letter, then letters, digits, ``_``.
+    """
+    if not isinstance(uav, str) or not _NAME_RE.match(uav):
+        raise ValueError(
+            f"UAV namespace must match {_NAME_RE.pattern!r} (e.g. 'uav0'), got {uav!r}"
+        )
+    return uav
+
+
+def uav_namespace(uav: str = DEFAULT_UAV) -> str:
+    """The absolute namespace of a UAV: ``'/uav0'``."""
+    return "/" + check_uav(uav)
+
+
+def uav_topic(relative: str, uav: str = DEFAULT_UAV) -> str:
+    """The absolute name of a per-UAV topic: ``uav_topic('nav', 'uav0') == '/uav0/nav'``."""
+    return f"{uav_namespace(uav)}/{relative}"
+
+
+def lookup(topic: str) -> Topic | None:
+    """The row of an absolute topic name (any UAV namespace), or None for a foreign topic."""
+    for row in TOPICS:
+        if not row.per_uav and row.name == topic:
+            return row
+    ns, sep, rel = topic.removeprefix("/").partition("/")
+    if topic.startswith("/") and sep and _NAME_RE.match(ns):
+        for row in TOPICS:
+            if row.per_uav and row.name == rel:
+                return row
+    return None
+
+
+def topic_names(uavs: Iterable[str] = (DEFAULT_UAV,)) -> list[tuple[str, Topic]]:
+    """Every topic of a team: ``(absolute name, row)``, global topics once, then per UAV.
+
+    Args:
+        uavs: the UAV namespace tokens.
+
+    Returns:
+        The global topics in table order, then each UAV's topics in table order.
 
     Raises:
         ValueError: for a UAV name that is not a ROS name token.
     """
-    topics.check_uav(uav)
-    out = [(name, msgtype, topic_qos(name)) for name, msgtype in GLOBAL_TOPIC_TYPES.items()]
-    for rel in topics.UAV_TOPICS:
-        name = topics.uav_topic(rel, uav)
-        out.append((name, UAV_TOPIC_TYPES[rel], topic_qos(name)))
+    team = [check_uav(u) for u in uavs]
+    out = [(t.name, t) for t in TOPICS if not t.per_uav]
+    for uav in dict.fromkeys(team):
+        out.extend((t.absolute(uav), t) for t in TOPICS if t.per_uav)
     return out
 
 
+def topic_qos(topic: str) -> QoSProfile:
+    """The profile publishers of ``topic`` offer (:func:`uav_msgs_py.qos.qos_for_topic`)."""
+    from uav_msgs_py import qos
+
+    return qos.qos_for_topic(topic)
+
+
+def graph_topics(uav: str = DEFAULT_UAV) -> list[tuple[str, str, QoSProfile]]:
+    """Every topic of a one-UAV graph: ``(absolute name, type, QoS)`` (see :func:`topic_names`)."""
+    return graph_topics_multi([uav])
+
+
 def graph_topics_multi(uavs: Iterable[str]) -> list[tuple[str, str, QoSProfile]]:
-    """:func:`graph_topics` of several UAVs, the global topics once, in first-seen order."""
-    seen: dict[str, tuple[str, str, QoSProfile]] = {}
-    for uav in uavs:
-        for entry in graph_topics(uav):
-            seen.setdefault(entry[0], entry)
-    return list(seen.values())
+    """Every topic of a team, ``(absolute name, type, QoS)``: what the recorder records."""
+    from uav_msgs_py import qos
+
+    return [(name, t.msgtype, qos.profile(t.qos)) for name, t in topic_names(uavs)]
+
+
+def subscribers_of(row: Topic, roles: Mapping[str, Presence]) -> list[str]:
+    """The roles present in a run that subscribe to ``row``.
+
+    Args:
+        row: a table row.
+        roles: every role of the run and how it takes part (``'full'`` or ``'reduced'``).
+
+    Returns:
+        The subscribing roles in table order.
+    """
+    return [s.role for s in row.subscribers
+            if s.role in roles and (s.minimal or roles[s.role] == "full")]
+
+
+def run_roles(*, planner: bool, external_planner: bool, recorder: bool,
+              eval_truth: bool) -> dict[str, Presence]:
+    """The roles of a ``bringup.run_all`` run from its options.
+
+    Args:
+        planner: the path planner node runs.
+        external_planner: a planner of your own runs (a reduced path planner).
+        recorder: the recorder runs.
+        eval_truth: the evaluation also takes the truth (its per-frame dump).
+
+    Returns:
+        ``{role: presence}`` for every role taking part.
+    """
+    roles: dict[str, Presence] = {r: "full" for r in (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER)}
+    roles[EVALUATION] = "full" if eval_truth else "reduced"
+    if planner or external_planner:
+        roles[PATH_PLANNER] = "full" if planner else "reduced"
+    if recorder:
+        roles[RECORDER] = "full"
+    return roles
+
+
+def wait_counts(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UAV,)
+                ) -> dict[str, dict[str, int]]:
+    """For each publishing role: the matched subscribers each per-frame publisher waits for.
+
+    Args:
+        roles: the roles of the run (:func:`run_roles`).
+        uavs: the UAV namespaces of the run.
+
+    Returns:
+        ``{role: {absolute topic: count}}`` for every present role that publishes a per-frame
+        topic (the nodes' ``wait_subscribers`` parameter).
+    """
+    out: dict[str, dict[str, int]] = {}
+    for name, row in topic_names(uavs):
+        if row.per_frame and roles.get(row.publisher) == "full":
+            out.setdefault(row.publisher, {})[name] = len(subscribers_of(row, roles))
+    return out

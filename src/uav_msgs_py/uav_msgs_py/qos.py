@@ -13,7 +13,8 @@ a subscriber (or a recorder) that uses the same profile always matches.
   ever outstanding in lockstep; the depth of 50 (5 s at 10 Hz) covers real-time mode and a
   slow recorder without dropping, at no cost when idle.  VOLATILE: a late joiner must not
   receive stale frames (nodes wait for matched endpoints before the first step instead).
-* :data:`LATCHED_QOS` for ``camera/camera_info``: RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL.
+* :data:`LATCHED_QOS` for the camera info and the initial cues: RELIABLE, KEEP_LAST 1,
+  TRANSIENT_LOCAL.
   It is published once (or on change) and a late-joining tracker must still get it.
   Subscribers must request TRANSIENT_LOCAL to receive the stored sample.
 * :data:`CLOCK_QOS` for ``/clock``: RELIABLE, KEEP_LAST 50, VOLATILE.  rclpy's own
@@ -36,7 +37,7 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from uav_msgs_py import topics
+from uav_msgs_py import graph
 
 #: Depth of the per-frame streams (5 s at 10 Hz).
 DATA_DEPTH = 50
@@ -55,7 +56,7 @@ def data_qos(depth: int = DATA_DEPTH) -> QoSProfile:
 #: Per-frame data streams: RELIABLE, KEEP_LAST 50, VOLATILE.
 DATA_QOS: QoSProfile = data_qos()
 
-#: Latched state (camera_info): RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL.
+#: Latched state (camera info, cues): RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL.
 LATCHED_QOS: QoSProfile = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
@@ -80,20 +81,25 @@ MARKER_QOS: QoSProfile = QoSProfile(
 )
 
 
+_PROFILES: dict[graph.QosKind, QoSProfile] = {
+    "data": DATA_QOS, "latched": LATCHED_QOS, "clock": CLOCK_QOS, "marker": MARKER_QOS,
+}
+
+
+def profile(kind: graph.QosKind) -> QoSProfile:
+    """The profile of a QoS kind of the topic table (:data:`uav_msgs_py.graph.TOPICS`)."""
+    return _PROFILES[kind]
+
+
 def qos_for_topic(topic: str) -> QoSProfile:
     """The profile of any topic of the graph, by name (for recorders and generic tools).
 
     Args:
-        topic: an absolute topic name such as ``'/uav0/camera/camera_info'`` or ``'/clock'``.
+        topic: an absolute topic name such as ``'/uav0/tracks'`` or ``'/clock'``.
 
     Returns:
-        :data:`CLOCK_QOS` for ``/clock``, :data:`LATCHED_QOS` for ``.../camera/camera_info``,
-        :data:`MARKER_QOS` for ``.../markers`` and :data:`DATA_QOS` for everything else.
+        The profile of the topic's row in :data:`uav_msgs_py.graph.TOPICS` (any UAV
+        namespace), :data:`DATA_QOS` for a topic that is not in the table.
     """
-    if topic == topics.CLOCK_TOPIC:
-        return CLOCK_QOS
-    if topic.endswith("/" + topics.CAMERA_INFO):
-        return LATCHED_QOS
-    if topic.endswith("/" + topics.MARKERS):
-        return MARKER_QOS
-    return DATA_QOS
+    row = graph.lookup(topic)
+    return DATA_QOS if row is None else _PROFILES[row.qos]

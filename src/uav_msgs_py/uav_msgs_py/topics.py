@@ -1,22 +1,10 @@
-"""Topic names and frame ids of the graph (DESIGN.md, "Topics"; README.md is the contract).
+"""Topic names and frame ids of the graph, as constants and per-UAV functions.
 
+The names are views of the topic table :data:`uav_msgs_py.graph.TOPICS` (name, type, QoS,
+publisher and subscribers of every topic; DESIGN.md, "Topics"; README.md is the contract).
 Every per-UAV name is built from the UAV's namespace, e.g. ``nav_topic('uav0') ==
 '/uav0/nav'``.  The relative names (``NAV``, ``TRACKS``, ...) are exported too, for a node
 started inside its namespace (``--ros-args -r __ns:=/uav0``) that prefers relative names.
-
-| topic | type | QoS (:mod:`uav_msgs_py.qos`) |
-|---|---|---|
-| ``/clock`` | rosgraph_msgs/Clock | ``CLOCK_QOS`` |
-| ``/world/targets`` | sensor_msgs/PointCloud2 (id, x, y, z, vx, vy) | ``DATA_QOS`` |
-| ``/<uav>/truth`` | nav_msgs/Odometry | ``DATA_QOS`` |
-| ``/<uav>/nav`` | nav_msgs/Odometry (with covariance) | ``DATA_QOS`` |
-| ``/<uav>/camera/camera_info`` | sensor_msgs/CameraInfo | ``LATCHED_QOS`` |
-| ``/<uav>/gimbal/joint_states`` | sensor_msgs/JointState | ``DATA_QOS`` |
-| ``/<uav>/camera/detections`` | sensor_msgs/PointCloud2 (id, u, v) | ``DATA_QOS`` |
-| ``/<uav>/tracks`` | sensor_msgs/PointCloud2 (tracks) | ``DATA_QOS`` |
-| ``/<uav>/gimbal/point_of_interest`` | geometry_msgs/PointStamped | ``DATA_QOS`` |
-| ``/<uav>/goal`` | geometry_msgs/PointStamped | ``DATA_QOS`` |
-| ``/<uav>/markers`` | visualization_msgs/MarkerArray | ``MARKER_QOS`` |
 
 Frame ids: the world frame is ``map`` (ENU, REP-103); per UAV ``<uav>/base_link`` (FLU body),
 ``<uav>/gimbal`` and ``<uav>/camera_optical`` (x right, y down, z along the optical axis:
@@ -25,35 +13,29 @@ REP-103's optical frame, which is also the paper's camera frame of Eqs. (2)-(3))
 
 from __future__ import annotations
 
-import re
+from uav_msgs_py.graph import BY_KEY, DEFAULT_UAV, TOPICS, check_uav, uav_namespace, uav_topic
 
-#: Default UAV namespace of a single-UAV run.
-DEFAULT_UAV = "uav0"
+__all__ = ["DEFAULT_UAV", "check_uav", "uav_namespace", "uav_topic"]
 
 # ---- global topics -------------------------------------------------------------------------
-CLOCK_TOPIC = "/clock"
-WORLD_TARGETS_TOPIC = "/world/targets"
+CLOCK_TOPIC = BY_KEY["clock"].name
+WORLD_TARGETS_TOPIC = BY_KEY["targets"].name
 #: Initial cues (sensor_msgs/PointCloud2: id, x, y, vx, vy, sigma_p, sigma_v; latched), world -> tracker.
-WORLD_CUES_TOPIC = "/world/cues"
+WORLD_CUES_TOPIC = BY_KEY["cues"].name
 
 # ---- per-UAV topics, relative to the UAV namespace -----------------------------------------
-TRUTH = "truth"
-NAV = "nav"
-CAMERA_INFO = "camera/camera_info"
-GIMBAL_JOINT_STATES = "gimbal/joint_states"
-DETECTIONS = "camera/detections"
-TRACKS = "tracks"
-POINT_OF_INTEREST = "gimbal/point_of_interest"
-GOAL = "goal"
-MARKERS = "markers"
+TRUTH = BY_KEY["truth"].name
+NAV = BY_KEY["nav"].name
+CAMERA_INFO = BY_KEY["camera_info"].name
+GIMBAL_JOINT_STATES = BY_KEY["joint_states"].name
+DETECTIONS = BY_KEY["detections"].name
+TRACKS = BY_KEY["tracks"].name
+POINT_OF_INTEREST = BY_KEY["point_of_interest"].name
+GOAL = BY_KEY["goal"].name
+MARKERS = BY_KEY["markers"].name
 
-#: Every per-UAV relative topic name, in the order of the table above.
-# fmt: off
-UAV_TOPICS: tuple[str, ...] = (
-    TRUTH, NAV, CAMERA_INFO, GIMBAL_JOINT_STATES, DETECTIONS, TRACKS, POINT_OF_INTEREST, GOAL,
-    MARKERS,
-)
-# fmt: on
+#: Every per-UAV relative topic name, in table order.
+UAV_TOPICS: tuple[str, ...] = tuple(t.name for t in TOPICS if t.per_uav)
 
 # ---- frames and joints ---------------------------------------------------------------------
 #: The world frame: ENU, metres (REP-103).
@@ -62,31 +44,6 @@ MAP_FRAME = "map"
 GIMBAL_AZIMUTH_JOINT = "gimbal_azimuth"
 GIMBAL_ELEVATION_JOINT = "gimbal_elevation"
 GIMBAL_JOINTS: tuple[str, str] = (GIMBAL_AZIMUTH_JOINT, GIMBAL_ELEVATION_JOINT)
-
-_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-
-
-def check_uav(uav: str) -> str:
-    """Validate a UAV namespace token (``uav0``; no slashes) and return it.
-
-    Raises:
-        ValueError: unless ``uav`` is a ROS name token: a letter, then letters, digits, ``_``.
-    """
-    if not isinstance(uav, str) or not _NAME_RE.match(uav):
-        raise ValueError(
-            f"UAV namespace must match {_NAME_RE.pattern!r} (e.g. 'uav0'), got {uav!r}"
-        )
-    return uav
-
-
-def uav_namespace(uav: str = DEFAULT_UAV) -> str:
-    """The absolute namespace of a UAV: ``'/uav0'``."""
-    return "/" + check_uav(uav)
-
-
-def uav_topic(relative: str, uav: str = DEFAULT_UAV) -> str:
-    """The absolute name of a per-UAV topic: ``uav_topic(NAV, 'uav0') == '/uav0/nav'``."""
-    return f"{uav_namespace(uav)}/{relative}"
 
 
 def truth_topic(uav: str = DEFAULT_UAV) -> str:

@@ -1,0 +1,126 @@
+"""The topic table (uav_msgs_py.graph): consistency, QoS, recorder list and start-up waits.
+
+The references below are the values the graph used before the table existed (topics.py,
+qos.py, graph.py and run_all.subscriber_counts), written out once here so that the table is
+checked against them for every combination of run_all's options.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+
+import pytest
+
+from uav_msgs_py import graph, qos, topics
+
+
+def old_subscriber_counts(uav: str, *, planner: bool, external_planner: bool, recorder: bool,
+                          eval_truth: bool) -> dict[str, dict[str, int]]:
+    """run_all.subscriber_counts as it was hard-coded before the table."""
+    r = int(recorder)
+    ns = f"/{uav}"
+    return {
+        "world": {"/world/targets": 2 + r, f"{ns}/truth": 1 + int(eval_truth) + r,
+                  f"{ns}/nav": 2 + int(planner) + r, "/clock": r},
+        "sensor": {f"{ns}/gimbal/joint_states": 1 + r, f"{ns}/camera/detections": 2 + r},
+        "tracker": {f"{ns}/tracks": 2 + int(planner or external_planner) + r},
+        "gimbal_manager": {f"{ns}/gimbal/point_of_interest": 2 + int(planner) + r},
+        "path_planner": {f"{ns}/goal": 1 + r},
+    }
+
+
+OLD_TOPICS = ["/clock", "/world/targets", "/world/cues", "truth", "nav", "camera/camera_info",
+              "gimbal/joint_states", "camera/detections", "tracks", "gimbal/point_of_interest",
+              "goal", "markers"]
+OLD_TYPES = ["rosgraph_msgs/msg/Clock", "sensor_msgs/msg/PointCloud2", "sensor_msgs/msg/PointCloud2",
+             "nav_msgs/msg/Odometry", "nav_msgs/msg/Odometry", "sensor_msgs/msg/CameraInfo",
+             "sensor_msgs/msg/JointState", "sensor_msgs/msg/PointCloud2", "sensor_msgs/msg/PointCloud2",
+             "geometry_msgs/msg/PointStamped", "geometry_msgs/msg/PointStamped",
+             "visualization_msgs/msg/MarkerArray"]
+
+
+def old_profile(name: str) -> object:
+    """graph.topic_qos as it was: clock, latched camera_info and cues, markers, data otherwise."""
+    if name == "/clock":
+        return qos.CLOCK_QOS
+    if name == "/world/cues" or name.endswith("/camera/camera_info"):
+        return qos.LATCHED_QOS
+    if name.endswith("/markers"):
+        return qos.MARKER_QOS
+    return qos.DATA_QOS
+
+
+def test_every_role_exists_and_every_row_is_well_formed() -> None:
+    keys = [t.key for t in graph.TOPICS]
+    assert len(set(keys)) == len(keys) and set(graph.BY_KEY) == set(keys)
+    assert len({t.name for t in graph.TOPICS}) == len(graph.TOPICS)
+    for t in graph.TOPICS:
+        assert t.publisher in graph.ROLES and t.publisher != graph.RECORDER
+        roles = [s.role for s in t.subscribers]
+        assert set(roles) <= set(graph.ROLES), t.key
+        assert len(set(roles)) == len(roles) and roles[-1] == graph.RECORDER, t.key
+        assert t.publisher not in roles, t.key
+        assert re.fullmatch(r"[a-z_]+/msg/[A-Z][A-Za-z0-9]*", t.msgtype), t.msgtype
+        assert t.qos in ("data", "latched", "clock", "marker")
+        assert t.per_uav == (not t.name.startswith("/"))
+        # a per-frame stream is one the lockstep loop waits for: never latched or markers
+        assert not (t.per_frame and t.qos in ("latched", "marker")), t.key
+
+
+def test_names_and_types_equal_the_old_tables() -> None:
+    assert [t.name for t in graph.TOPICS] == OLD_TOPICS
+    assert [t.msgtype for t in graph.TOPICS] == OLD_TYPES
+    assert topics.UAV_TOPICS == tuple(OLD_TOPICS[3:])
+    assert topics.tracks_topic("uav3") == "/uav3/tracks"
+    assert topics.camera_info_topic() == "/uav0/camera/camera_info"
+    assert topics.WORLD_CUES_TOPIC == "/world/cues" and topics.CLOCK_TOPIC == "/clock"
+
+
+@pytest.mark.parametrize("uav", ["uav0", "uav1", "scout_7"])
+def test_qos_of_every_topic_equals_the_old_profiles(uav: str) -> None:
+    entries = graph.graph_topics(uav)
+    assert len(entries) == len(graph.TOPICS)
+    for name, _, profile in entries:
+        assert profile == old_profile(name), name
+        assert qos.qos_for_topic(name) == old_profile(name), name
+        assert graph.topic_qos(name) == old_profile(name), name
+    assert qos.qos_for_topic("/somebody/else") == qos.DATA_QOS
+    assert graph.lookup("/somebody/else") is None and graph.lookup("/a/b/tracks") is None
+
+
+def test_the_recorder_list_of_a_team_has_the_global_topics_once() -> None:
+    team = graph.graph_topics_multi(["uav0", "uav1", "uav0"])
+    names = [n for n, _, _ in team]
+    assert names[:3] == ["/clock", "/world/targets", "/world/cues"]
+    assert names[3:] == [f"/{u}/{rel}" for u in ("uav0", "uav1") for rel in OLD_TOPICS[3:]]
+    with pytest.raises(ValueError, match="UAV namespace"):
+        graph.graph_topics_multi(["uav0", "bad/name"])
+
+
+@pytest.mark.parametrize(("planner", "external_planner", "recorder", "eval_truth"),
+                         list(itertools.product([False, True], repeat=4)))
+@pytest.mark.parametrize("uav", ["uav0", "uav2"])
+def test_wait_counts_equal_the_old_hard_coded_counts(uav: str, planner: bool, external_planner: bool,
+                                                     recorder: bool, eval_truth: bool) -> None:
+    opts = dict(planner=planner, external_planner=external_planner, recorder=recorder, eval_truth=eval_truth)
+    old = old_subscriber_counts(uav, **opts)
+    new = graph.wait_counts(graph.run_roles(**opts), [uav])
+    if not planner:  # no path planner node is started: nothing of it waits
+        assert "path_planner" not in new
+        del old["path_planner"]
+    assert new == old
+
+
+def test_wait_counts_of_a_team_are_per_uav() -> None:
+    roles = graph.run_roles(planner=True, external_planner=False, recorder=True, eval_truth=False)
+    both = graph.wait_counts(roles, ["uav0", "uav1"])
+    assert both["tracker"] == {"/uav0/tracks": 4, "/uav1/tracks": 4}
+    assert both["world"]["/world/targets"] == 3 and both["world"]["/clock"] == 1
+
+
+def test_subscribers_of_a_reduced_role_are_the_minimal_ones() -> None:
+    nav = graph.BY_KEY["nav"]
+    assert graph.subscribers_of(nav, {"tracker": "full", "path_planner": "reduced"}) == ["tracker"]
+    assert graph.subscribers_of(nav, {"tracker": "full", "path_planner": "full"}) == ["tracker",
+                                                                                      "path_planner"]
