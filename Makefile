@@ -11,9 +11,9 @@ VENV   := $(CURDIR)/.venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.stamp
 
-PKGS       := uav_msgs_py uav_tracker uav_planner uav_geoloc_sim
+PKGS       := uav_msgs_py uav_tracker uav_planner uav_geoloc_sim bringup
 PKG_FILES  := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
-LINT_PATHS := $(wildcard src bringup bench test)
+LINT_PATHS := $(wildcard src bench test)
 
 # --- environment of every recipe (see README.md, "Set-up notes") ---
 # Fast DDS, the one RMW the wheels ship.
@@ -30,7 +30,7 @@ export MPLBACKEND := Agg
 .PHONY: help venv run test lint bench colcon clean distclean
 
 help:
-	@echo "make venv       create .venv and install requirements.txt + the four src packages (editable)"
+	@echo "make venv       create .venv and install requirements.txt + the five src packages (editable)"
 	@echo "make run        one paper-scenario run (seed 1, 100 s, baseline planner)"
 	@echo "make test       pytest suites + ruff + mypy"
 	@echo "make lint       ruff + mypy"
@@ -57,11 +57,11 @@ run: venv
 test: venv
 	$(PY) -m pytest -q test
 	$(PY) -m ruff check $(LINT_PATHS)
-	$(PY) -m mypy $(foreach p,$(PKGS),-p $(p)) $(foreach d,$(wildcard bringup bench),-p $(d))
+	$(PY) -m mypy $(foreach p,$(PKGS),-p $(p)) $(foreach d,$(wildcard bench),-p $(d))
 
 lint: venv
 	$(PY) -m ruff check $(LINT_PATHS)
-	$(PY) -m mypy $(foreach p,$(PKGS),-p $(p)) $(foreach d,$(wildcard bringup bench),-p $(d))
+	$(PY) -m mypy $(foreach p,$(PKGS),-p $(p)) $(foreach d,$(wildcard bench),-p $(d))
 
 bench: venv
 	@mkdir -p out

@@ -346,7 +346,8 @@ def _env(domain: int | None = None) -> dict[str, str]:
     env = dict(os.environ)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    paths = [str(ROOT), str(ROOT / "src" / "bringup")]  # bench, examples and bringup without an install
+    env["PYTHONPATH"] = os.pathsep.join(paths + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     if domain is not None:
         env["ROS_DOMAIN_ID"] = str(domain)
     return env

@@ -4,7 +4,7 @@
         [--meta KEY=VALUE ...] [--checkpoint-s 1.0]
 
 One rclpy node with a raw subscription (``raw=True``: the callback gets the CDR bytes, nothing
-is deserialised) to every topic of :func:`uav_msgs_py.graph.graph_topics`, each with the QoS
+is deserialised) to every topic of :func:`uav_msgs_py.graph.graph_topics_multi`, each with the QoS
 its publishers offer (reliability and durability: reliable; transient local for the latched
 topics) but a KEEP_ALL reader history, feeding a :class:`uav_geoloc_sim.bag.BagWriter`: rosbag2
 format 9, MCAP, message definitions and type hashes from rosbags' Jazzy typestore.  Messages
@@ -262,7 +262,12 @@ def _teardown(context: Any, node: Any, executor: Any) -> None:
         watchdog.cancel()
 
 
-if __name__ == "__main__":
+def console_main() -> None:
+    """Entry point of ``python -m bringup.recorder`` and the ``recorder`` console script.
+
+    Runs :func:`main` and ends the process with ``os._exit`` (no interpreter finalisation:
+    the bag is closed already, and Fast DDS teardown can hang at exit).
+    """
     try:
         code = main()
     except SystemExit as exc:  # argparse
@@ -272,4 +277,8 @@ if __name__ == "__main__":
         code = 1
     sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(code)  # skip interpreter finalisation: the bag is closed, nothing is left to do
+    os._exit(code)
+
+
+if __name__ == "__main__":
+    console_main()

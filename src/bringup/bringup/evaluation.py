@@ -1,0 +1,153 @@
+"""run_all's in-process evaluation: scores every frame of the graph as the pipeline does.
+
+A node on the caller's rclpy context subscribes ``targets``, ``tracks`` and ``detections`` (and
+the ``truth`` with ``record=True``) of one UAV, pairs the messages by stamp
+(:class:`uav_msgs_py.node_support.StampSync`) and accumulates the errors per frame with
+:class:`uav_geoloc_sim.pipeline.ErrorAccumulator`, exactly as the pipeline does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uav_geoloc_sim.pipeline import ErrorAccumulator, RunResult
+from uav_geoloc_sim.scenario import Scenario
+
+#: History depth of the evaluation's subscriptions (and its stamp buffer), frames.
+EVAL_DEPTH = 1000
+
+
+class Evaluation:
+    """Scores every frame as the pipeline does: tracks against truth, detections per target.
+
+    Built on a private rclpy context; :meth:`spin_in_background` runs its executor in a thread.
+    """
+
+    def __init__(self, scenario: Scenario, uav: str, context: Any, *, record: bool = False) -> None:
+        from geometry_msgs.msg import PointStamped  # noqa: F401 - message types load here
+        from nav_msgs.msg import Odometry
+        from rclpy.node import Node
+        from sensor_msgs.msg import PointCloud2
+
+        from uav_msgs_py import conversions as cv
+        from uav_msgs_py import qos, topics
+        from uav_msgs_py.node_support import DropCounter, StampSync, make_executor
+
+        self.cv = cv
+        s = scenario
+        self.scenario = s
+        self.n_frames = s.n_frames
+        self.record = record
+        cam = s.camera.model()
+        self.cx, self.cy = cv.principal_point_px(cam.width_px, cam.height_px)
+        self.node = Node("run_all_eval", context=context)
+        self.drops = DropCounter(self.node)
+        # no joint_states: the sensor reports detections only in usable frames, so the
+        # pipeline's ``detected[dets.ids] = gimbal.usable`` is ``detected[dets.ids] = True``
+        streams = ["targets", "tracks", "detections"] + (["truth"] if self.record else [])
+        self.sync = StampSync(streams, max_pending=EVAL_DEPTH)
+        self.acc: ErrorAccumulator | None = None
+        self.ids: np.ndarray | None = None
+        self.frames = 0
+        self.first_wall: float | None = None
+        self.last_wall: float | None = None
+        self.hist: dict[str, list[Any]] = {"t_s": [], "x_est": [], "P_diag": [], "p_true_ne_m": [],
+                                          "detected": [], "uav_ned_m": []}
+        u = uav
+        self.topics = {"targets": topics.WORLD_TARGETS_TOPIC, "tracks": topics.tracks_topic(u),
+                       "detections": topics.detections_topic(u), "truth": topics.truth_topic(u)}
+        conv = {"targets": (PointCloud2, cv.targets_from_msg), "tracks": (PointCloud2, cv.tracks_from_msg),
+                "detections": (PointCloud2, lambda m: cv.detections_from_msg(m, cx_px=self.cx, cy_px=self.cy)),
+                "truth": (Odometry, cv.nav_from_msg)}
+        for stream in streams:
+            msg_type, fn = conv[stream]
+            # deeper than the publishers' history: a busy machine may delay this thread a while
+            self.node.create_subscription(msg_type, self.topics[stream], self._callback(stream, fn),
+                                          qos.data_qos(EVAL_DEPTH))
+        self.executor = make_executor(context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def _callback(self, stream: str, fn: Any) -> Any:
+        topic = self.topics[stream]
+
+        def cb(msg: Any) -> None:
+            value = self.drops.convert(topic, fn, msg)
+            if value is not None:
+                self.sync.put(stream, self.cv.stamp_ns(msg.header.stamp), value)
+                self._advance()
+        return cb
+
+    def _advance(self) -> None:
+        for _, f in self.sync.pop_ready():
+            tracks, targets, det = f["tracks"], f["targets"], f["detections"]
+            if self.acc is None:
+                self.acc = ErrorAccumulator(tracks.n)
+                self.ids = tracks.ids.copy()
+                self.first_wall = time.perf_counter()
+            detected = np.zeros(tracks.n, dtype=bool)
+            detected[det.ids] = True  # ids are 0..n-1 in simulation, as in the pipeline
+            self.acc.add(tracks.x[:, :2], targets.p_ne_m, detected)
+            self.frames += 1
+            self.last_wall = time.perf_counter()
+            if self.record:
+                h = self.hist
+                h["t_s"].append(tracks.t_s)
+                h["x_est"].append(tracks.x.copy())
+                h["P_diag"].append(np.diagonal(tracks.P, axis1=1, axis2=2).copy())
+                h["p_true_ne_m"].append(targets.p_ne_m.copy())
+                h["detected"].append(detected)
+                h["uav_ned_m"].append(f["truth"].p_ned_m.copy())
+
+    def spin_in_background(self) -> None:
+        """Spin the node's executor in a daemon thread until :meth:`stop`."""
+        def loop() -> None:
+            while not self._stop.is_set():
+                try:
+                    self.executor.spin_once(timeout_sec=0.05)
+                except Exception:  # noqa: BLE001 - context shut down under us
+                    if self._stop.is_set():
+                        return
+                    raise
+        self._thread = threading.Thread(target=loop, name="run_all_eval", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the spinning thread (the node and the context stay: the caller owns them)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    def close(self) -> None:
+        """Stop spinning and destroy the node (the context is the caller's to shut down)."""
+        self.stop()
+        with contextlib.suppress(Exception):  # the context may be shut down already
+            self.node.destroy_node()
+
+    @property
+    def wall_s(self) -> float:
+        """Wall time from the first frame to the last (the first frame's time is counted once)."""
+        if self.first_wall is None or self.last_wall is None or self.frames < 2:
+            return 0.0
+        return (self.last_wall - self.first_wall) * self.frames / (self.frames - 1)
+
+    def result(self, seed: int, run: int, planner_label: str) -> RunResult:
+        """The run's :class:`RunResult` (errors per target, frames, wall time) so far."""
+        s = self.scenario
+        acc = self.acc if self.acc is not None else ErrorAccumulator(0)
+        ids = self.ids if self.ids is not None else np.zeros(0, dtype=np.int64)
+        return RunResult(s.name, seed, run, planner_label, s.duration_s, self.frames, self.wall_s, ids, acc)
+
+    def dump(self, path: Path) -> None:
+        """Write the per-frame records (``record=True``) and the track ids to an ``.npz``."""
+        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in self.hist.items()}
+        arrays["ids"] = self.ids if self.ids is not None else np.zeros(0, dtype=np.int64)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, **arrays)

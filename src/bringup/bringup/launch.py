@@ -1,0 +1,76 @@
+"""The command line of every child process of ``bringup.run_all``, from a validated plan.
+
+Each graph node runs as ``sys.executable -m <pkg>.<node> --ros-args -r __node:=<name> -p ...``
+with its parameters from the scenario (:mod:`uav_geoloc_sim.node_params`) and the subscriber
+counts its publishers wait for before frame 0, computed from the topic table
+(:func:`uav_msgs_py.graph.wait_counts`) for the consumers this run has.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass, field
+from typing import Any
+
+from uav_geoloc_sim.node_params import ekf_parameters, planning_parameters, ros_args
+from uav_geoloc_sim.scenario import Scenario
+from uav_msgs_py import graph
+
+#: The graph's nodes: (name, module), in start order.
+GRAPH_NODES: tuple[tuple[str, str], ...] = (
+    ("path_planner", "uav_planner.path_planner_node"),
+    ("gimbal_manager", "uav_planner.gimbal_manager_node"),
+    ("tracker", "uav_tracker.tracker_node"),
+    ("sensor", "uav_geoloc_sim.sensor_node"),
+    ("world", "uav_geoloc_sim.world_node"),
+)
+RECORDER = ("recorder", "bringup.recorder")
+
+
+@dataclass
+class Plan:
+    """Everything validated: what to start and with which parameters."""
+
+    args: argparse.Namespace
+    scenario: Scenario
+    domain_id: int
+    planner_label: str
+    tracker_options: dict[str, Any] = field(default_factory=dict)
+    nodes: list[tuple[str, list[str]]] = field(default_factory=list)
+
+
+def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
+    """``(name, argv)`` of every child process, in start order (the recorder first)."""
+    from uav_msgs_py.node_support import format_wait_spec
+
+    a, s = plan.args, plan.scenario
+    roles = graph.run_roles(planner=not a.no_planner, external_planner=a.no_planner,
+                            recorder=a.record is not None, eval_truth=a.dump_npz is not None)
+    waits = graph.wait_counts(roles, [a.uav])
+    common = {"uav": a.uav, "mode": a.mode, "startup_timeout_s": float(a.startup_timeout)}
+    run = {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run)}
+    per_node: dict[str, dict[str, Any]] = {
+        "world": {**run, "duration_s": float(s.duration_s), "stall_timeout_s": float(a.stall_timeout),
+                  "realtime_factor": float(a.realtime_factor)},
+        "sensor": dict(run),
+        "tracker": {**ekf_parameters(s, plan.tracker_options),
+                    "markers_every_n": 0 if a.no_markers else max(1, int(round(s.frame_rate_hz)))},
+        "gimbal_manager": {"planner": a.planner, **planning_parameters(s)},
+        "path_planner": {"planner": a.planner, **planning_parameters(s)},
+    }
+    out: list[tuple[str, list[str]]] = []
+    if a.record is not None:
+        meta = [f"scenario={s.name}", f"seed={a.seed}", f"run={a.run}", f"planner={plan.planner_label}",
+                f"mode={a.mode}", f"duration_s={s.duration_s:g}"]
+        out.append((RECORDER[0], [sys.executable, "-m", RECORDER[1], "--out", str(a.record), "--uav", a.uav]
+                    + [x for m in meta for x in ("--meta", m)]))
+    for name, module in GRAPH_NODES:
+        if name == "path_planner" and a.no_planner:
+            continue
+        params = {**common, **per_node[name], "wait_subscribers": format_wait_spec(waits.get(name, {}))}
+        if name != "world":
+            params["use_sim_time"] = True
+        out.append((name, [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}",
+                           *ros_args(params)]))
+    return out

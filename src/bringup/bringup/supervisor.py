@@ -1,0 +1,262 @@
+"""Child processes of ``bringup.run_all``: start, watch and stop them, one log file each.
+
+Every child runs in its own session with its output in ``<log_dir>/<name>.log`` and gets
+SIGTERM when the parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``).  :func:`stop_children`
+sends SIGTERM, then SIGKILL after a grace period; :func:`watch` follows a run until its main
+child (the world) ends or another child dies, and says why it ended.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+from typing import IO
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when the parent dies (Linux prctl PR_SET_PDEATHSIG)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+@dataclass
+class Child:
+    """A started child process and its log file."""
+
+    name: str
+    proc: subprocess.Popen[bytes]
+    log_path: Path
+    log: IO[bytes]
+
+    def tail(self, n: int = 15) -> str:
+        """The last ``n`` lines of the log, indented (``(empty)`` for an empty log)."""
+        self.log.flush()
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            lines = []
+        return "\n".join("    " + line for line in lines[-n:]) if lines else "    (empty)"
+
+    def describe_exit(self) -> str:
+        """``is running``, ``exited with code N`` or ``was killed by SIGNAME``."""
+        rc = self.proc.returncode
+        if rc is None:
+            return "is running"
+        if rc < 0:
+            try:
+                return f"was killed by {signal.Signals(-rc).name}"
+            except ValueError:
+                return f"was killed by signal {-rc}"
+        return f"exited with code {rc}"
+
+    def failure(self) -> str:
+        """``node 'NAME' exited with code N; last lines of LOG:`` and the tail of the log."""
+        return f"node '{self.name}' {self.describe_exit()}; last lines of {self.log_path}:\n{self.tail()}"
+
+
+def child_env(domain_id: int) -> dict[str, str]:
+    """This process's environment for a child: its DDS domain, localhost discovery, and
+    ``PYTHONPATH`` led by the directory that holds the ``bringup`` package (so that
+    ``python -m bringup.recorder`` imports even without an install).
+
+    Args:
+        domain_id: the ``ROS_DOMAIN_ID`` of the run.
+
+    Returns:
+        The environment mapping.
+    """
+    env = dict(os.environ)
+    env.update({
+        "ROS_DOMAIN_ID": str(domain_id),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "RMW_IMPLEMENTATION": env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"),
+        "PYTHONUNBUFFERED": "1",
+        "RCUTILS_COLORIZED_OUTPUT": "0",
+    })
+    root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def start_child(name: str, argv: list[str], env: dict[str, str], log_dir: Path) -> Child:
+    """Start ``argv`` in its own session, output to ``log_dir/<name>.log``, dying with us."""
+    path = log_dir / f"{name}.log"
+    log = open(path, "wb")  # noqa: SIM115 - closed by stop_children
+    proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True, preexec_fn=_die_with_parent)
+    return Child(name, proc, path, log)
+
+
+def stop_children(children: Sequence[Child], grace_s: float) -> None:
+    """SIGTERM every running child, SIGKILL whatever is left after ``grace_s``; never blocks longer."""
+    for c in children:
+        if c.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                c.proc.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    for c in children:
+        try:
+            c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            c.proc.kill()
+    for c in children:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            c.proc.wait(timeout=2.0)
+        c.log.close()
+
+
+class ChildFailed(RuntimeError):
+    """A child ended before it printed its ready line."""
+
+
+class Supervisor:
+    """The children of one run: started in order, stopped together (``with`` block).
+
+    On exit every child gets SIGTERM and, after ``grace_s``, SIGKILL; the children started with
+    ``stop_last=True`` (the recorder, which closes its bag) are stopped after the others, with
+    ``last_grace_s``.
+    """
+
+    def __init__(self, env: dict[str, str], log_dir: Path, *, grace_s: float, last_grace_s: float) -> None:
+        self.env, self.log_dir = env, log_dir
+        self.grace_s, self.last_grace_s = grace_s, last_grace_s
+        self.children: list[Child] = []
+        self.last: list[Child] = []
+
+    def start(self, name: str, argv: list[str], *, ready: tuple[str, float] | None = None,
+              stop_last: bool = False) -> Child:
+        """Start a child; with ``ready=(line, timeout_s)`` wait until its log shows ``line``.
+
+        Raises:
+            ChildFailed: when the child exits or stays silent before its ready line.
+        """
+        child = start_child(name, argv, self.env, self.log_dir)
+        (self.last if stop_last else self.children).append(child)
+        if ready is not None and not wait_for_line(child, *ready):
+            raise ChildFailed(f"node '{name}' {child.describe_exit()} before it was ready:\n{child.tail()}")
+        return child
+
+    @property
+    def all(self) -> list[Child]:
+        """Every child, the ``stop_last`` ones last."""
+        return self.children + self.last
+
+    def __enter__(self) -> Supervisor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        stop_children(self.children, self.grace_s)
+        stop_children(self.last, self.last_grace_s)
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived while :func:`signals_interrupt` was active."""
+
+
+@contextlib.contextmanager
+def signals_interrupt() -> Iterator[None]:
+    """Within the block SIGINT and SIGTERM raise :class:`Interrupted`; the old handlers after."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise Interrupted(signal.Signals(signum).name)
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def wait_for_line(child: Child, line: str, timeout_s: float) -> bool:
+    """Whether ``line`` appears in the child's log within ``timeout_s`` (False if it exits)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            if line in child.log_path.read_text(errors="replace"):
+                return True
+        except OSError:
+            pass
+        if child.proc.poll() is not None:
+            return False
+        time.sleep(0.05)
+    return False
+
+
+def describe_end(end: Child | str, main: Child) -> str:
+    """What :func:`watch` returned, as a message: the main child's own words
+    (:func:`main_failure`) and log path, another dead child's exit and log tail, or the message."""
+    if isinstance(end, str):
+        return end
+    if end is main:
+        return f"{main_failure(main)}\n  ({main.name} log {main.log_path})"
+    return end.failure()
+
+
+def main_failure(main: Child) -> str:
+    """The main child's own words about why it ended (the world's stall error names the topic)."""
+    text = main.log_path.read_text(errors="replace") if main.log_path.exists() else ""
+    for line in reversed(text.splitlines()):
+        if line.startswith("world: ") or "stall at frame" in line or "graph not matched" in line:
+            return line.removeprefix("world: ")
+    return f"the {main.name} {main.describe_exit()}"
+
+
+def watch(main: Child, children: Sequence[Child], frames: Callable[[], int], n_frames: int, *,
+          on_frames: Callable[[int], None], drain_s: float, idle_timeout_s: float) -> Child | str | None:
+    """Follow a run until ``main`` ends or another child dies.
+
+    Args:
+        main: the child whose clean exit ends the run (the world).
+        children: every child to watch (``main`` among them).
+        frames: how many frames the consumer (the evaluation) has received so far.
+        n_frames: the frames of a complete run.
+        on_frames: called with the count of new frames whenever it grows.
+        drain_s: after ``main`` exits cleanly, how long to wait for the last frames.
+        idle_timeout_s: a run with no new frame for this long (wall seconds) fails.
+
+    Returns:
+        None for a complete run; the child that died first (``main`` for a failed main);
+        or a message when frames are missing or nothing moved for ``idle_timeout_s``.
+    """
+    idle_since = time.monotonic()
+    last = 0
+
+    def progress() -> None:
+        nonlocal last, idle_since
+        now = frames()
+        if now != last:
+            on_frames(now - last)
+            last, idle_since = now, time.monotonic()
+
+    while True:
+        progress()
+        dead = [c for c in children if c.proc.poll() is not None]
+        if main in dead and main.proc.returncode == 0:
+            deadline = time.monotonic() + drain_s
+            while frames() < n_frames and time.monotonic() < deadline:
+                time.sleep(0.01)
+            progress()
+            others = [c for c in dead if c is not main]
+            if others:
+                return others[0]
+            if last < n_frames:
+                return f"the {main.name} finished but the evaluation received only {last} of {n_frames} frames"
+            return None
+        if main in dead:
+            return main
+        if dead:
+            return dead[0]
+        if time.monotonic() - idle_since > idle_timeout_s:
+            return f"no frame for {idle_timeout_s:.0f} s and no node reported why"
+        time.sleep(0.02)

@@ -1,0 +1,50 @@
+"""bringup.launch and run_all's validation: the command line of every child process."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from bringup import run_all
+from bringup.launch import GRAPH_NODES, RECORDER
+from uav_msgs_py import graph
+from uav_msgs_py.node_support import parse_wait_spec
+
+
+def _plan(*argv: str) -> run_all.Plan:
+    return run_all.validate(run_all.build_parser().parse_args(["--duration", "1", "--domain-id", "5", *argv]))
+
+
+def _waits(cmd: list[str]) -> dict[str, int]:
+    spec = next(a for a in cmd if a.startswith("wait_subscribers:="))
+    return parse_wait_spec(spec.split(":=", 1)[1].strip("'\"[]").replace("'", "").replace('"', "").split(","))
+
+
+@pytest.mark.parametrize(("argv", "planner", "external", "recorder"), [
+    ((), True, False, False),
+    (("--no-planner",), False, True, False),
+    (("--record", "BAG"), True, False, True),
+])
+def test_every_node_waits_for_the_counts_of_the_topic_table(tmp_path: Path, argv: tuple[str, ...], planner: bool,
+                                                            external: bool, recorder: bool) -> None:
+    argv = tuple(str(tmp_path / "bag") if a == "BAG" else a for a in argv)
+    plan = _plan("--uav", "uav4", *argv)
+    names = [n for n, _ in plan.nodes]
+    expected = [n for n, _ in GRAPH_NODES if planner or n != "path_planner"]
+    assert names == ([RECORDER[0]] if recorder else []) + expected
+    want = graph.wait_counts(graph.run_roles(planner=planner, external_planner=external, recorder=recorder,
+                                             eval_truth=False), ["uav4"])
+    for name, cmd in plan.nodes:
+        if name != RECORDER[0]:
+            assert _waits(cmd) == want[name], name
+            assert cmd[cmd.index("-r") + 1] == f"__node:={name}"
+
+
+def test_bad_options_are_usage_errors() -> None:
+    with pytest.raises(run_all.UsageError, match="--uav"):
+        _plan("--uav", "bad/name")
+    with pytest.raises(run_all.UsageError, match=r"--stall-timeout must be in \(0, 86400\] s"):
+        _plan("--stall-timeout", "0")
+    with pytest.raises(run_all.UsageError, match=r"--realtime-factor must be in \(0, 1e4\], got"):
+        _plan("--realtime-factor", "1e5")
