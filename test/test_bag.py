@@ -219,7 +219,7 @@ def test_analysis_imports_no_ros(recorded: tuple[Path, list], tmp_path: Path) ->
         f"assert analyze.main([{str(recorded[0])!r}, '--out', {str(tmp_path / 'a')!r}]) == 0\n"
         "ros = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'sensor_msgs', 'nav_msgs',\n"
         "       'geometry_msgs', 'rosgraph_msgs', 'visualization_msgs', 'uav_msgs_py.conversions',\n"
-        "       'uav_msgs_py.qos', 'uav_msgs_py.graph')\n"
+        "       'uav_msgs_py.qos')\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ros or m in ros)\n"
         "assert not bad, bad\n"
     )

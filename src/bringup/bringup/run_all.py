@@ -233,6 +233,14 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path) -> tuple[int, str | 
             end = supervisor.watch(world, sup.all, lambda: evaluation.frames, s.n_frames, on_frames=on_frames,
                                    drain_s=DRAIN_S, idle_timeout_s=args.startup_timeout + args.stall_timeout + 30.0)
             bar.close()
+            if end is None:
+                return EXIT_OK, None
+            failure = supervisor.describe_end(end, world)  # while the children (and logs) are still open
+            if args.no_planner and evaluation.frames == 0 and isinstance(end, supervisor.Child) and end is not world:
+                failure += (f"\n  (--no-planner: is your planner node running, in ROS_DOMAIN_ID={plan.domain_id}"
+                            f" with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, subscribed to "
+                            f"{topics.tracks_topic(args.uav)}?)")
+            return EXIT_FAILED, failure
     except supervisor.ChildFailed as exc:
         return EXIT_FAILED, str(exc)
     finally:
@@ -241,13 +249,6 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path) -> tuple[int, str | 
         for c in sup.last:
             if c.proc.returncode not in (0, None):
                 _status(f"the {c.name} {c.describe_exit()}; see {c.log_path}")
-    if end is None:
-        return EXIT_OK, None
-    failure = supervisor.describe_end(end, world)
-    if args.no_planner and evaluation.frames == 0 and isinstance(end, supervisor.Child) and end is not world:
-        failure += (f"\n  (--no-planner: is your planner node running, in ROS_DOMAIN_ID={plan.domain_id}"
-                    f" with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, subscribed to {topics.tracks_topic(args.uav)}?)")
-    return EXIT_FAILED, failure
 
 
 if __name__ == "__main__":

@@ -40,7 +40,8 @@ class Child:
 
     def tail(self, n: int = 15) -> str:
         """The last ``n`` lines of the log, indented (``(empty)`` for an empty log)."""
-        self.log.flush()
+        if not self.log.closed:
+            self.log.flush()
         try:
             lines = self.log_path.read_text(errors="replace").splitlines()
         except OSError:
