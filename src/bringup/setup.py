@@ -12,8 +12,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    # ROS packages (rclpy, *_msgs) and the four uav_* packages are declared in package.xml.
-    install_requires=['setuptools', 'numpy'],
+    # ROS packages (rclpy, *_msgs) are declared in package.xml only (see uav_geoloc_sim/setup.py).
+    install_requires=['setuptools', 'numpy', 'tqdm', 'rosbags',
+                      'uav_msgs_py', 'uav_tracker', 'uav_planner', 'uav_geoloc_sim'],
     zip_safe=True,
     maintainer='uav-geoloc maintainers',
     maintainer_email='uav-geoloc@example.com',

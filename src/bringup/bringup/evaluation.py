@@ -2,8 +2,8 @@
 
 A node on the caller's rclpy context subscribes ``targets``, ``tracks`` and ``detections`` (and
 the ``truth`` with ``record=True``) of one UAV, pairs the messages by stamp
-(:class:`uav_msgs_py.node_support.StampSync`) and accumulates the errors per frame with
-:class:`uav_geoloc_sim.pipeline.ErrorAccumulator`, exactly as the pipeline does.
+(:class:`uav_msgs_py.stepping.StampSync`) and adds each frame to a
+:class:`uav_geoloc_sim.scoring.RecordBuilder`, the record and scorer the pipeline uses.
 """
 
 from __future__ import annotations
@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from uav_geoloc_sim.pipeline import ErrorAccumulator, RunResult
+from uav_geoloc_sim.pipeline import RunResult
 from uav_geoloc_sim.scenario import Scenario
+from uav_geoloc_sim.scoring import RecordBuilder
 
 #: History depth of the evaluation's subscriptions (and its stamp buffer), frames.
 EVAL_DEPTH = 1000
@@ -37,7 +38,8 @@ class Evaluation:
 
         from uav_msgs_py import conversions as cv
         from uav_msgs_py import qos, topics
-        from uav_msgs_py.node_support import DropCounter, StampSync, make_executor
+        from uav_msgs_py.node_support import DropCounter, make_executor
+        from uav_msgs_py.stepping import StampSync
 
         self.cv = cv
         s = scenario
@@ -52,13 +54,11 @@ class Evaluation:
         # pipeline's ``detected[dets.ids] = gimbal.usable`` is ``detected[dets.ids] = True``
         streams = ["targets", "tracks", "detections"] + (["truth"] if self.record else [])
         self.sync = StampSync(streams, max_pending=EVAL_DEPTH)
-        self.acc: ErrorAccumulator | None = None
-        self.ids: np.ndarray | None = None
-        self.frames = 0
+        # the known targets are the scenario's (the world numbers them 0..n-1), never the wire's
+        self.builder = RecordBuilder(np.arange(s.targets.count, dtype=np.int64), s.dt_s, keep=self.record)
+        self.frames = 0  # frames received (a frame missing a target's track is counted, not scored)
         self.first_wall: float | None = None
         self.last_wall: float | None = None
-        self.hist: dict[str, list[Any]] = {"t_s": [], "x_est": [], "P_diag": [], "p_true_ne_m": [],
-                                          "detected": [], "uav_ned_m": []}
         u = uav
         self.topics = {"targets": topics.WORLD_TARGETS_TOPIC, "tracks": topics.tracks_topic(u),
                        "detections": topics.detections_topic(u), "truth": topics.truth_topic(u)}
@@ -87,24 +87,14 @@ class Evaluation:
 
     def _advance(self) -> None:
         for _, f in self.sync.pop_ready():
-            tracks, targets, det = f["tracks"], f["targets"], f["detections"]
-            if self.acc is None:
-                self.acc = ErrorAccumulator(tracks.n)
-                self.ids = tracks.ids.copy()
+            if self.first_wall is None:
                 self.first_wall = time.perf_counter()
-            detected = np.zeros(tracks.n, dtype=bool)
-            detected[det.ids] = True  # ids are 0..n-1 in simulation, as in the pipeline
-            self.acc.add(tracks.x[:, :2], targets.p_ne_m, detected)
+            tracks, truth = f["tracks"], f.get("truth")
+            # no joint_states: the sensor publishes detections only in usable frames
+            self.builder.add_decoded(tracks.t_s, tracks, f["targets"], f["detections"].ids,
+                                     uav_ned_m=None if truth is None else truth.p_ned_m)
             self.frames += 1
             self.last_wall = time.perf_counter()
-            if self.record:
-                h = self.hist
-                h["t_s"].append(tracks.t_s)
-                h["x_est"].append(tracks.x.copy())
-                h["P_diag"].append(np.diagonal(tracks.P, axis1=1, axis2=2).copy())
-                h["p_true_ne_m"].append(targets.p_ne_m.copy())
-                h["detected"].append(detected)
-                h["uav_ned_m"].append(f["truth"].p_ned_m.copy())
 
     def spin_in_background(self) -> None:
         """Spin the node's executor in a daemon thread until :meth:`stop`."""
@@ -141,13 +131,12 @@ class Evaluation:
     def result(self, seed: int, run: int, planner_label: str) -> RunResult:
         """The run's :class:`RunResult` (errors per target, frames, wall time) so far."""
         s = self.scenario
-        acc = self.acc if self.acc is not None else ErrorAccumulator(0)
-        ids = self.ids if self.ids is not None else np.zeros(0, dtype=np.int64)
-        return RunResult(s.name, seed, run, planner_label, s.duration_s, self.frames, self.wall_s, ids, acc)
+        return RunResult.from_record(s.name, seed, run, planner_label, s.duration_s, self.frames, self.wall_s,
+                                     self.builder.record())
 
     def dump(self, path: Path) -> None:
         """Write the per-frame records (``record=True``) and the track ids to an ``.npz``."""
-        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in self.hist.items()}
-        arrays["ids"] = self.ids if self.ids is not None else np.zeros(0, dtype=np.int64)
+        r = self.builder.record()
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(path, **arrays)
+        np.savez(path, t_s=r.t_s, ids=r.ids, x_est=r.x_est, P_diag=r.P_diag, p_true_ne_m=r.p_true_ne_m,
+                 detected=r.detected, uav_ned_m=r.uav_ned_m)

@@ -33,9 +33,6 @@ FloatArray = NDArray[np.float64]
 
 #: The per-frame record of a run (kept with ``record=True``); the name the figures and tests use.
 History = RunRecord
-#: The running error sums under their old name, for ``bringup`` until its evaluation builds a
-#: :class:`RecordBuilder` (then remove it).
-ErrorAccumulator = ErrorSums
 
 
 @dataclass
