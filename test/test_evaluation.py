@@ -18,7 +18,7 @@ from uav_msgs_py import conversions as cv  # noqa: E402
 from uav_msgs_py import qos, topics  # noqa: E402
 from uav_msgs_py.geometry.states import Detections, TargetTruth, TrackArrays  # noqa: E402
 
-N_TARGETS = 3
+N_TARGETS = 5  # the paper scenario's targets (the evaluation knows them from the scenario)
 
 
 @pytest.fixture
@@ -72,11 +72,11 @@ def test_every_published_frame_is_scored_and_dumped(context: Any, tmp_path: Path
                 break
             ev.executor.spin_once(timeout_sec=0.05)
         assert ev.frames == n_frames
-        assert ev.ids is not None and list(ev.ids) == [0, 1, 2]
+        assert list(ev.builder.record().ids) == list(range(N_TARGETS))
         result = ev.result(1, 0, "baseline")
         assert result.frames == n_frames
         ev.dump(tmp_path / "eval.npz")
-        assert np.load(tmp_path / "eval.npz")["ids"].tolist() == [0, 1, 2]
+        assert np.load(tmp_path / "eval.npz")["ids"].tolist() == list(range(N_TARGETS))
     finally:
         pub_node.destroy_node()
         ev.close()
