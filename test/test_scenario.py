@@ -186,3 +186,109 @@ def test_a_scenario_that_loads_is_accepted_by_every_node(path, meta):
             continue
         read_values(NODE_PARAMETERS["tracker"][4:], ekf_parameters(s))
         read_values(NODE_PARAMETERS["gimbal_manager"][4:], planning_parameters(s))
+
+
+# --- the team sections (uavs, comms): optional, every key optional, unknown keys refused ---
+
+
+def test_paper_and_ideal_fly_one_uav_as_before():
+    import math
+
+    for name in ("paper", "ideal"):
+        s = load_scenario(name)
+        assert s.uavs == () and s.n_uavs == 1 and s.uav_names == ("uav0",)
+        (a,) = s.aircraft
+        assert (a.north_m, a.east_m, a.heading_deg) == (0.0, 0.0, None)
+        assert a.uav == s.uav and a.camera == s.camera
+        assert s.for_uav(0) == s
+        assert math.isinf(s.comms.range_m) and s.comms.drop_probability == 0.0 and s.comms.latency_frames == 0
+        assert s.comms.perfect
+
+
+def test_team_scenarios_are_paper_with_more_aircraft():
+    p = load_scenario("paper")
+    for name, n in (("team2", 2), ("team3", 3)):
+        s = load_scenario(name)
+        assert s.n_uavs == n and s.uav_names == tuple(f"uav{k}" for k in range(n))
+        assert (s.targets, s.navigation, s.tracker, s.gimbal, s.decision) == (
+            p.targets, p.navigation, p.tracker, p.gimbal, p.decision)
+        assert all(a.uav == p.uav and a.camera == p.camera and a.heading_deg is None for a in s.aircraft)
+        starts = {(a.north_m, a.east_m) for a in s.aircraft}
+        assert len(starts) == n  # nobody starts on top of another
+        assert s.comms.perfect
+        assert s.for_uav(n - 1).uavs == (s.aircraft[n - 1],)
+    assert {(a.north_m, a.east_m) for a in load_scenario("team2").aircraft} == {(0.0, -125.0), (0.0, 125.0)}
+
+
+def test_uavs_as_a_count_and_as_a_list_with_overrides():
+    d = _paper_dict()
+    d["uavs"] = 3
+    s = scenario_from_dict(d)
+    assert s.uav_names == ("uav0", "uav1", "uav2")
+    assert all(a.uav == s.uav and (a.north_m, a.east_m) == (0.0, 0.0) for a in s.aircraft)
+    d["uavs"] = [{}, {"name": "scout", "north_m": 50.0, "east_m": -20.0, "heading_deg": 90.0,
+                      "altitude_m": 120.0, "camera": {"fov_deg": 40.0}}]
+    s = scenario_from_dict(d)
+    a0, a1 = s.aircraft
+    assert a0.name == "uav0" and a0.uav == s.uav and a0.camera == s.camera
+    assert (a1.name, a1.north_m, a1.east_m, a1.heading_deg) == ("scout", 50.0, -20.0, 90.0)
+    assert a1.uav.altitude_m == 120.0 and a1.uav.speed_mps == s.uav.speed_mps
+    assert a1.camera.fov_deg == 40.0 and a1.camera.range_m == s.camera.range_m
+    v = s.for_uav(1)
+    assert v.uav == a1.uav and v.camera == a1.camera and v.n_uavs == 1
+    with pytest.raises(IndexError):
+        s.for_uav(2)
+
+
+def test_comms_keys_are_optional_and_null_range_is_unlimited():
+    d = _paper_dict()
+    d["comms"] = {"drop_probability": 0.5}
+    c = scenario_from_dict(d).comms
+    assert c.drop_probability == 0.5 and c.latency_frames == 0 and c.range_m == float("inf") and not c.perfect
+    d["comms"] = {"range_m": None, "latency_frames": 3}
+    c = scenario_from_dict(d).comms
+    assert c.range_m == float("inf") and c.latency_frames == 3
+    d["comms"] = {"range_m": 400}
+    assert scenario_from_dict(d).comms.range_m == 400.0
+
+
+@pytest.mark.parametrize("key,value,message", [
+    ("uavs", 0, r"'uavs': value 0 is out of range; allowed: an integer in \[1, 64\]"),
+    ("uavs", 65, r"'uavs': value 65 is out of range"),
+    ("uavs", 2.5, r"'uavs': value 2\.5 is not an integer"),
+    ("uavs", "two", r"'uavs': value 'two' is not numeric"),
+    ("uavs", [], r"'uavs': a list of 0 aircraft; allowed: 1 to 64"),
+    ("uavs", [{"bogus": 1}], r"'uavs\[0\]\.bogus': unknown key; allowed keys here: name, north_m"),
+    ("uavs", [{}, {"camera": {"fov": 1}}], r"'uavs\[1\]\.camera\.fov': unknown key"),
+    ("uavs", [{"north_m": 1e7}], r"'uavs\[0\]\.north_m': value 10000000\.0 is out of range"),
+    ("uavs", [{"heading_deg": 270.0}], r"'uavs\[0\]\.heading_deg': value 270\.0 is out of range"),
+    ("uavs", [{"altitude_m": -5.0}], r"'uavs\[0\]\.altitude_m': value -5\.0 is out of range"),
+    ("uavs", [{"speed_mps": 4.0}], r"'uavs\[0\]\.speed_mps': value 4\.0 must exceed targets\.speed_mps"),
+    ("uavs", [{"camera": {"fov_deg": 180.0}}], r"'uavs\[0\]\.camera\.fov_deg': value 180\.0 is out of range"),
+    ("uavs", [{"name": "a/b"}], r"'uavs\[0\]\.name': UAV namespace must match"),
+    ("uavs", [{"name": 3}], r"'uavs\[0\]\.name': value 3 is not a string"),
+    ("uavs", [{}, {"name": "uav0"}], r"'uavs\[1\]\.name': value 'uav0' is used twice"),
+    ("uavs", [1.0], r"'uavs\[0\]': expected a mapping"),
+    ("comms", {"range": 100.0}, r"'comms\.range': unknown key; allowed keys here: range_m, drop_probability"),
+    ("comms", {"range_m": float("inf")}, r"'comms\.range_m': value inf is out of range; allowed: a number in \[1, 1e\+07\] m"),
+    ("comms", {"drop_probability": 1.5}, r"'comms\.drop_probability': value 1\.5 is out of range"),
+    ("comms", {"latency_frames": -1}, r"'comms\.latency_frames': value -1 is out of range"),
+    ("comms", {"latency_frames": 0.5}, r"'comms\.latency_frames': value 0\.5 is not an integer"),
+    ("comms", [1], r"'comms': expected a mapping"),
+])
+def test_bad_team_values_are_refused(key, value, message):
+    d = _paper_dict()
+    d[key] = copy.deepcopy(value)
+    with pytest.raises(ScenarioError, match=message):
+        scenario_from_dict(d)
+
+
+def test_every_team_numeric_key_has_a_finite_range():
+    from dataclasses import fields as dc_fields
+
+    from uav_geoloc_sim import scenario as sc
+
+    for cls in (sc.CommsConfig, sc.AircraftConfig):
+        for f in dc_fields(cls):
+            if "lo" in f.metadata:
+                assert f.metadata["lo"] is not None and f.metadata["hi"] is not None, (cls.__name__, f.name)

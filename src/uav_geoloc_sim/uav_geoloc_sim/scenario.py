@@ -1,11 +1,26 @@
 """Scenario files: YAML in, frozen dataclasses out, every value checked before anything runs.
 
-A scenario is named (``paper``, ``ideal``: the files shipped in ``uav_geoloc_sim/scenarios``)
-or given as a path.  Every key is required and every unknown key is refused, so a typo cannot
-silently fall back to a default; each numeric value is checked against its allowed range and
+A scenario is named (``paper``, ``ideal``, ``team2``, ``team3``: the files shipped in
+``uav_geoloc_sim/scenarios``) or given as a path.  Every key of the required sections is
+required and every unknown key is refused, so a typo cannot silently fall back to a default;
+each numeric value is checked against its allowed range and
 the error names the key, the value (its ``repr`` cut to :data:`MAX_VALUE_REPR` characters) and
 the range.  Every range is finite: the upper bounds are physical limits well past any sensible
 value, so no value can overflow the filter or run forever.
+
+Two sections are optional, and so is every key inside them (each has the documented default);
+unknown keys are refused there too, so a misspelt key is still an error, never a default:
+
+* ``uavs``: the team.  Left out, the scenario flies one aircraft, ``uav0``, exactly as ``uav``
+  and ``camera`` say, from the origin with a random heading (what every scenario did before
+  teams).  A count ``uavs: 3`` flies that many such aircraft (``uav0``, ``uav1``, ...), all from
+  the origin.  A list gives one mapping per aircraft with any of ``name`` (default ``uav<k>``),
+  ``north_m``, ``east_m`` (start, default 0), ``heading_deg`` (default: random, drawn from that
+  aircraft's kinematics stream), any key of ``uav`` (e.g. ``altitude_m``; default: the ``uav``
+  section's value) and a ``camera`` mapping with any key of ``camera`` (default: the ``camera``
+  section's value).  See :class:`AircraftConfig`.
+* ``comms``: the link between aircraft (:class:`CommsConfig`): ``range_m`` (default unlimited;
+  ``null`` says unlimited too), ``drop_probability`` (default 0), ``latency_frames`` (default 0).
 
 The YAML is read by a loader that refuses what a scenario never needs and a hostile file
 uses: anchors and aliases (a 3 KB "billion laughs" file expands to gigabytes), duplicate keys
@@ -17,7 +32,7 @@ from __future__ import annotations
 
 import math
 import reprlib
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -35,6 +50,8 @@ MAX_FILE_BYTES = 1 << 20
 MAX_YAML_DEPTH = 20
 #: Longest ``repr`` of a value quoted in an error message (characters).
 MAX_VALUE_REPR = 60
+#: Most aircraft a scenario may fly.
+MAX_UAVS = 64
 
 
 class ScenarioError(ValueError):
@@ -63,9 +80,9 @@ def short_repr(value: Any) -> str:
 
 
 def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-         hi_open: bool = False, integer: bool = False, unit: str = "") -> Any:
-    return field(metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open,
-                           "integer": integer, "unit": unit})
+         hi_open: bool = False, integer: bool = False, unit: str = "", default: Any = MISSING) -> Any:
+    return field(default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open,
+                                            "integer": integer, "unit": unit})
 
 
 @dataclass(frozen=True)
@@ -134,6 +151,52 @@ class DecisionConfig:
     period_s: float = _rng(0.0, 3600.0, lo_open=True, unit="s")
 
 
+@dataclass(frozen=True)
+class CommsConfig:
+    """The simulated link between aircraft: section ``comms``, optional, every key optional.
+
+    Attributes:
+        range_m: link range, the 3-D distance between two aircraft beyond which nothing is
+            heard, m; ``inf`` (unlimited) when left out or ``null``.
+        drop_probability: probability that one message of one aircraft to another is lost, per
+            message per frame, independently.
+        latency_frames: frames between sending and delivery (0: heard in the frame it is sent).
+    """
+
+    range_m: float = _rng(1.0, 1e7, unit="m", default=math.inf)
+    drop_probability: float = _rng(0.0, 1.0, unit="", default=0.0)
+    latency_frames: int = _rng(0, 10000, integer=True, unit="frames", default=0)
+
+    @property
+    def perfect(self) -> bool:
+        """Whether every message arrives at once (unlimited range, no drops, no latency)."""
+        return math.isinf(self.range_m) and self.drop_probability == 0.0 and self.latency_frames == 0
+
+
+@dataclass(frozen=True)
+class AircraftConfig:
+    """One aircraft of the team (an entry of the ``uavs`` list, resolved against ``uav``/``camera``).
+
+    Attributes:
+        name: its namespace token (``uav0``: a letter, then letters, digits, ``_``).
+        north_m, east_m: start position, NED metres (altitude is ``uav.altitude_m``).
+        heading_deg: start heading, deg from north; ``None`` draws it uniformly from the
+            aircraft's kinematics stream (as the single UAV always did).
+        uav: its kinematics (the ``uav`` section with this aircraft's values applied).
+        camera: its camera (the ``camera`` section with this aircraft's values applied).
+    """
+
+    name: str = "uav0"
+    north_m: float = _rng(-1e6, 1e6, unit="m", default=0.0)
+    east_m: float = _rng(-1e6, 1e6, unit="m", default=0.0)
+    heading_deg: float | None = _rng(-180.0, 180.0, unit="deg", default=None)
+    uav: UavConfig = field(default=None)  # type: ignore[assignment]
+    camera: CameraConfig = field(default=None)  # type: ignore[assignment]
+
+
+#: The keys of one ``uavs`` list entry besides the ``uav`` section's keys and ``camera``.
+_AIRCRAFT_KEYS = ("name", "north_m", "east_m", "heading_deg")
+
 _SECTIONS: dict[str, type] = {
     "targets": TargetsConfig,
     "uav": UavConfig,
@@ -160,6 +223,40 @@ class Scenario:
     navigation: NavigationConfig = field(default=None)  # type: ignore[assignment]
     tracker: TrackerConfig = field(default=None)  # type: ignore[assignment]
     decision: DecisionConfig = field(default=None)  # type: ignore[assignment]
+    #: The team as the file gives it; empty: one aircraft as ``uav`` and ``camera`` say (use
+    #: :attr:`aircraft`, which resolves that).
+    uavs: tuple[AircraftConfig, ...] = ()
+    comms: CommsConfig = field(default_factory=CommsConfig)
+
+    @property
+    def aircraft(self) -> tuple[AircraftConfig, ...]:
+        """Every aircraft of the run (at least one): ``uavs``, or ``uav0`` from ``uav``/``camera``."""
+        return self.uavs or (AircraftConfig(uav=self.uav, camera=self.camera),)
+
+    @property
+    def n_uavs(self) -> int:
+        """How many aircraft fly."""
+        return len(self.aircraft)
+
+    @property
+    def uav_names(self) -> tuple[str, ...]:
+        """The aircraft's namespace tokens, in team order (``('uav0',)`` for one UAV)."""
+        return tuple(a.name for a in self.aircraft)
+
+    def for_uav(self, k: int) -> Scenario:
+        """The scenario as aircraft ``k`` sees it: its ``uav`` and ``camera``, itself the only aircraft.
+
+        The builders of one aircraft's cores (:mod:`uav_geoloc_sim.components`) take this.
+
+        Raises:
+            IndexError: for ``k`` outside ``0 .. n_uavs - 1``.
+        """
+        team = self.aircraft
+        if not 0 <= k < len(team):
+            raise IndexError(f"aircraft index {k} out of range: the scenario flies {len(team)}")
+        a = team[k]
+        out: Scenario = _replace(self, uav=a.uav, camera=a.camera, uavs=(a,) if self.uavs else ())
+        return out
 
     @property
     def dt_s(self) -> float:
@@ -228,16 +325,16 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
         raise ScenarioError(
             f"scenario key '{prefix.rstrip('.') or '<top>'}': expected a mapping, got {short_repr(data)}")
     names = [f.name for f in fields(cls)]
-    unknown = sorted((k for k in data if k not in names), key=str)
-    if unknown:
-        raise ScenarioError(
-            f"scenario key '{prefix}{short_repr(unknown[0]).strip(chr(39))}': unknown key; allowed keys here: {', '.join(names)}")
-    missing = [n for n in names if n not in data]
+    _refuse_unknown(data, names, prefix)
+    optional = _OPTIONAL_SECTIONS if cls is Scenario else ()
+    missing = [n for n in names if n not in data and n not in optional]
     if missing:
         raise ScenarioError(f"scenario key '{prefix}{missing[0]}': missing (every key is required)")
     values: dict[str, Any] = {}
     for f in fields(cls):
         key = prefix + f.name
+        if f.name in optional:
+            continue  # built by _build_team once the required sections are
         if f.name in _SECTIONS and cls is Scenario:
             values[f.name] = _build(_SECTIONS[f.name], data[f.name], key + ".")
         elif f.name == "name":
@@ -248,6 +345,80 @@ def _build(cls: type, data: Any, prefix: str) -> Any:
         else:
             values[f.name] = _check_number(key, data[f.name], dict(f.metadata))
     return cls(**values)
+
+
+#: The sections a scenario may leave out (module docstring).
+_OPTIONAL_SECTIONS = ("uavs", "comms")
+
+
+def _refuse_unknown(data: dict[Any, Any], names: list[str], prefix: str) -> None:
+    unknown = sorted((k for k in data if k not in names), key=str)
+    if unknown:
+        raise ScenarioError(
+            f"scenario key '{prefix}{short_repr(unknown[0]).strip(chr(39))}': unknown key; allowed keys here: {', '.join(names)}")
+
+
+def _build_partial(cls: type, data: Any, prefix: str, base: Any) -> Any:
+    """``base`` (a section) with the keys ``data`` gives checked and applied; every key optional."""
+    if not isinstance(data, dict):
+        raise ScenarioError(
+            f"scenario key '{prefix.rstrip('.')}': expected a mapping, got {short_repr(data)}")
+    _refuse_unknown(data, [f.name for f in fields(cls)], prefix)
+    changes = {f.name: _check_number(prefix + f.name, data[f.name], dict(f.metadata))
+               for f in fields(cls) if f.name in data}
+    return _replace(base, **changes)
+
+
+def _build_comms(data: Any) -> CommsConfig:
+    if data is None:
+        return CommsConfig()
+    if isinstance(data, dict) and "range_m" in data and data["range_m"] is None:
+        data = {k: v for k, v in data.items() if k != "range_m"}  # null: unlimited, the default
+    out: CommsConfig = _build_partial(CommsConfig, data, "comms.", CommsConfig())
+    return out
+
+
+def _build_aircraft(entry: Any, k: int, base_uav: UavConfig, base_camera: CameraConfig) -> AircraftConfig:
+    prefix = f"uavs[{k}]."
+    if not isinstance(entry, dict):
+        raise ScenarioError(f"scenario key 'uavs[{k}]': expected a mapping, got {short_repr(entry)}")
+    uav_keys = [f.name for f in fields(UavConfig)]
+    _refuse_unknown(entry, [*_AIRCRAFT_KEYS, *uav_keys, "camera"], prefix)
+    name = entry.get("name", f"uav{k}")
+    if not isinstance(name, str):
+        raise ScenarioError(f"scenario key '{prefix}name': value {short_repr(name)} is not a string")
+    from uav_msgs_py.graph import check_uav
+
+    try:
+        check_uav(name)
+    except ValueError as exc:
+        raise ScenarioError(f"scenario key '{prefix}name': {exc}") from None
+    start: dict[str, Any] = {}
+    for n in ("north_m", "east_m", "heading_deg"):
+        if n in entry and not (n == "heading_deg" and entry[n] is None):
+            start[n] = _check_number(prefix + n, entry[n], _meta(AircraftConfig, n))
+    uav = _build_partial(UavConfig, {n: entry[n] for n in uav_keys if n in entry}, prefix, base_uav)
+    camera = _build_partial(CameraConfig, entry["camera"], prefix + "camera.", base_camera) \
+        if "camera" in entry else base_camera
+    return AircraftConfig(name=name, uav=uav, camera=camera, **start)
+
+
+def _build_team(data: Any, base_uav: UavConfig, base_camera: CameraConfig) -> tuple[AircraftConfig, ...]:
+    """The ``uavs`` section: absent (``()``), a count, or a list of aircraft (module docstring)."""
+    if data is None:
+        return ()
+    meta = {"lo": 1, "hi": MAX_UAVS, "lo_open": False, "hi_open": False, "integer": True, "unit": "aircraft"}
+    if not isinstance(data, list):
+        count = _check_number("uavs", data, meta)
+        return tuple(AircraftConfig(name=f"uav{k}", uav=base_uav, camera=base_camera) for k in range(int(count)))
+    if not 1 <= len(data) <= MAX_UAVS:
+        raise ScenarioError(f"scenario key 'uavs': a list of {len(data)} aircraft; allowed: 1 to {MAX_UAVS}")
+    team = tuple(_build_aircraft(e, k, base_uav, base_camera) for k, e in enumerate(data))
+    names = [a.name for a in team]
+    for k, n in enumerate(names):
+        if n in names[:k]:
+            raise ScenarioError(f"scenario key 'uavs[{k}].name': value {n!r} is used twice; names must differ")
+    return team
 
 
 def _check_consistency(s: Scenario) -> None:
@@ -264,6 +435,11 @@ def _check_consistency(s: Scenario) -> None:
         raise ScenarioError(
             f"scenario key 'uav.speed_mps': value {s.uav.speed_mps!r} must exceed targets.speed_mps = "
             f"{t.speed_mps!r} (the paper's UAV is faster than its targets)")
+    for k, a in enumerate(s.uavs):
+        if a.uav.speed_mps <= t.speed_mps:
+            raise ScenarioError(
+                f"scenario key 'uavs[{k}].speed_mps': value {a.uav.speed_mps!r} must exceed targets.speed_mps = "
+                f"{t.speed_mps!r} (the paper's UAV is faster than its targets)")
 
 
 def scenario_from_dict(data: Any) -> Scenario:
@@ -273,12 +449,14 @@ def scenario_from_dict(data: Any) -> Scenario:
         ScenarioError: naming the first unknown, missing or out-of-range key.
     """
     s = _build(Scenario, data, "")
+    s = _replace(s, uavs=_build_team(data.get("uavs"), s.uav, s.camera), comms=_build_comms(data.get("comms")))
     _check_consistency(s)
     # every node of the graph accepts what this scenario gives it (one range per value: a
-    # scenario that loads never fails later in a node's parameter check)
+    # scenario that loads never fails later in a node's parameter check), for every aircraft
     from uav_geoloc_sim.params import check_node_parameters
 
-    check_node_parameters(s)
+    for k in range(s.n_uavs):
+        check_node_parameters(s.for_uav(k))
     return s
 
 
