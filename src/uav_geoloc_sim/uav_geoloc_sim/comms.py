@@ -1,0 +1,215 @@
+"""The link between aircraft: which message of one UAV another hears, and when.
+
+A UAV hears another's detections, navigation solution and gimbal state only through this
+model (the scenario's ``comms`` section, :class:`uav_geoloc_sim.scenario.CommsConfig`).  Each
+frame, for every message kind of :data:`MESSAGE_KINDS` and every ordered pair of aircraft
+(sender ``i``, receiver ``j != i``):
+
+1. **range gate** (:func:`link_in_range`): the pair is linked when the 3-D distance of the two
+   aircraft at the sending frame is at most ``range_m``;
+2. **drop** (:func:`delivery_mask`): one uniform draw ``u`` per kind and pair; the message
+   survives when ``u >= drop_probability`` (so it is lost with that probability, independently
+   of every other message);
+3. **latency**: a surviving message is heard ``latency_frames`` frames after it was sent (a
+   FIFO queue: the latency is the same for every message, so order is kept).
+
+The draws are one ``(K, n, n)`` block per frame whatever is sent, so whether the link would
+lose a message depends only on the seed and the frame, never on the traffic: two policies
+compared on the same seed see the same link.  A UAV's own messages never pass through the
+link.  An aircraft whose radio is down (``link_up`` false, e.g. a fault schedule) neither sends
+nor hears.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from uav_geoloc_sim.scenario import CommsConfig
+
+BoolArray = NDArray[np.bool_]
+
+#: The message kinds one aircraft relays to the others, in the order of the draws.
+MESSAGE_KINDS: tuple[str, ...] = ("detections", "nav", "gimbal")
+
+
+@dataclass(frozen=True)
+class Delivery:
+    """One message heard by one aircraft.
+
+    Attributes:
+        sent_frame: the frame it was sent in (its measurements are of that frame).
+        kind: one of the model's message kinds.
+        sender, receiver: team indices of the two aircraft.
+        payload: the message, as the sender gave it (not copied).
+    """
+
+    sent_frame: int
+    kind: str
+    sender: int
+    receiver: int
+    payload: Any
+
+
+def link_in_range(p_ned_m: ArrayLike, range_m: float) -> BoolArray:
+    """The range gate: which ordered pairs of aircraft are within link range, (n, 3) -> (n, n).
+
+    Args:
+        p_ned_m: the aircraft's positions, NED metres, shape (n, 3).
+        range_m: the link range, metres (``inf``: unlimited).
+
+    Returns:
+        ``in_range[i, j]``: ``|p_i - p_j| <= range_m`` for ``i != j``; the diagonal is False
+        (an aircraft does not message itself).
+    """
+    p = np.asarray(p_ned_m, dtype=float)
+    n = p.shape[0]
+    if math.isinf(range_m):
+        out = np.ones((n, n), dtype=bool)
+    else:
+        diff = p[:, None, :] - p[None, :, :]
+        out = np.einsum("ijk,ijk->ij", diff, diff) <= float(range_m) ** 2
+    np.fill_diagonal(out, False)
+    return out
+
+
+def delivery_mask(in_range: BoolArray, u: NDArray[np.float64], drop_probability: float,
+                  link_up: BoolArray | None = None) -> BoolArray:
+    """Which messages survive the frame: in range, not dropped, both radios up, (K, n, n).
+
+    Args:
+        in_range: the range gate of :func:`link_in_range`, shape (n, n).
+        u: uniform draws in [0, 1), shape (K, n, n) (one per kind and ordered pair).
+        drop_probability: probability of losing each message.
+        link_up: whether each aircraft's radio works, shape (n,) (``None``: all).
+
+    Returns:
+        ``ok[k, i, j]``: the message of kind k from i reaches j.
+    """
+    ok = in_range[None, :, :] & (u >= drop_probability)
+    if link_up is not None:
+        up = np.asarray(link_up, dtype=bool)
+        ok &= (up[:, None] & up[None, :])[None, :, :]
+    return ok
+
+
+class CommsModel:
+    """The simulated link of a team: range gate, drops and latency, seeded (module docstring).
+
+    Args:
+        cfg: range, drop probability and latency (the scenario's ``comms``).
+        n_uavs: how many aircraft (at least 1).
+        rng: the link's generator (``make_team_streams(...)[0]["comms"]``).
+        kinds: the message kinds, in the order of the draws.
+
+    Raises:
+        ValueError: for fewer than one aircraft or no message kind.
+
+    Attributes:
+        stats: counts of messages ``sent`` (offered to another aircraft), ``delivered``,
+            ``dropped`` (lost to the draw or a radio down) and ``out_of_range``.
+    """
+
+    def __init__(self, cfg: CommsConfig, n_uavs: int, rng: np.random.Generator,
+                 kinds: Sequence[str] = MESSAGE_KINDS) -> None:
+        if n_uavs < 1:
+            raise ValueError(f"a link needs at least one aircraft, got n_uavs={n_uavs}")
+        if not kinds:
+            raise ValueError("a link needs at least one message kind")
+        self.cfg = cfg
+        self.n_uavs = int(n_uavs)
+        self.kinds = tuple(kinds)
+        self.rng = rng
+        self.stats = {"sent": 0, "delivered": 0, "dropped": 0, "out_of_range": 0}
+        self._queue: deque[tuple[int, Delivery]] = deque()
+        self._last_frame: int | None = None
+
+    @property
+    def pending(self) -> int:
+        """Messages sent and not yet delivered (in flight for the latency)."""
+        return len(self._queue)
+
+    def step(self, frame: int, p_ned_m: ArrayLike, outgoing: Mapping[str, Sequence[Any]],
+             link_up: ArrayLike | None = None) -> list[Delivery]:
+        """Send this frame's messages and return every message heard this frame.
+
+        Call once per frame, frames increasing.  The draws of the frame are taken whatever is
+        sent (module docstring).
+
+        Args:
+            frame: the frame index.
+            p_ned_m: the aircraft's positions this frame, NED metres, shape (n, 3).
+            outgoing: for each kind, one entry per sender: its message, or ``None`` when it
+                sends none this frame; a kind left out sends nothing.
+            link_up: whether each aircraft's radio works this frame, shape (n,) (``None``: all).
+
+        Returns:
+            The deliveries due this frame (sent ``latency_frames`` frames ago), in the order
+            sent: by frame, kind, sender, receiver.
+
+        Raises:
+            ValueError: for a frame not after the previous one, a kind the model does not
+                know, or shapes that do not match the team.
+        """
+        if self._last_frame is not None and frame <= self._last_frame:
+            raise ValueError(f"comms frames must increase: frame {frame} after {self._last_frame}")
+        self._last_frame = int(frame)
+        n = self.n_uavs
+        p = np.asarray(p_ned_m, dtype=float)
+        if p.shape != (n, 3):
+            raise ValueError(f"positions must have shape ({n}, 3), got {p.shape}")
+        unknown = set(outgoing) - set(self.kinds)
+        if unknown:
+            raise ValueError(f"unknown message kinds {sorted(unknown)}; the link carries {self.kinds}")
+        u = self.rng.random((len(self.kinds), n, n))
+        in_range = link_in_range(p, self.cfg.range_m)
+        ok = delivery_mask(in_range, u, self.cfg.drop_probability,
+                           None if link_up is None else np.asarray(link_up, dtype=bool))
+        due = int(frame) + self.cfg.latency_frames
+        for k, kind in enumerate(self.kinds):
+            msgs = outgoing.get(kind)
+            if msgs is None:
+                continue
+            if len(msgs) != n:
+                raise ValueError(f"outgoing[{kind!r}] needs one entry per aircraft ({n}), got {len(msgs)}")
+            for i, payload in enumerate(msgs):
+                if payload is None:
+                    continue
+                for j in range(n):
+                    if j == i:
+                        continue
+                    self.stats["sent"] += 1
+                    if not in_range[i, j]:
+                        self.stats["out_of_range"] += 1
+                    elif not ok[k, i, j]:
+                        self.stats["dropped"] += 1
+                    else:
+                        self._queue.append((due, Delivery(int(frame), kind, i, j, payload)))
+        out: list[Delivery] = []
+        while self._queue and self._queue[0][0] <= frame:
+            out.append(self._queue.popleft()[1])
+        self.stats["delivered"] += len(out)
+        return out
+
+
+def heard_by(deliveries: Sequence[Delivery], receiver: int) -> dict[str, list[Delivery]]:
+    """The deliveries one aircraft hears, by kind (each list in the order sent).
+
+    Args:
+        deliveries: what :meth:`CommsModel.step` returned.
+        receiver: the aircraft's team index.
+
+    Returns:
+        ``{kind: [Delivery, ...]}`` for the kinds it heard anything of.
+    """
+    out: dict[str, list[Delivery]] = {}
+    for d in deliveries:
+        if d.receiver == receiver:
+            out.setdefault(d.kind, []).append(d)
+    return out
