@@ -1,0 +1,141 @@
+"""The team's path planner: k-means groups on predicted positions, groups to aircraft by travel time."""
+
+import numpy as np
+import pytest
+
+from uav_msgs_py.geometry.states import NavState, TrackArrays
+from uav_planner.paths import Method2Planner
+from uav_planner.team import (
+    TeamPathPlanner,
+    assign_groups,
+    farthest_point_seeds,
+    kmeans_ne,
+    predicted_ne_m,
+    team_assignment,
+)
+from uav_geoloc_sim.components import planning_context
+from uav_geoloc_sim.scenario import load_scenario
+
+# two clusters 400 m apart: ids 10-12 in the west, 13-14 in the east
+_WEST = [[0.0, -200.0], [20.0, -210.0], [-15.0, -190.0]]
+_EAST = [[10.0, 200.0], [-10.0, 215.0]]
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    return planning_context(load_scenario("paper"))
+
+
+def _nav(n, e) -> NavState:
+    return NavState(0.0, np.array([n, e, -100.0]), np.array([13.0, 0.0, 0.0]), 0.0, 0.0, 0.0)
+
+
+def _tracks(p_ne, sig=None, v_ne=None) -> TrackArrays:
+    p = np.asarray(p_ne, dtype=float)
+    n = p.shape[0]
+    v = np.zeros((n, 2)) if v_ne is None else np.asarray(v_ne, dtype=float)
+    s = np.full(n, 10.0) if sig is None else np.asarray(sig, dtype=float)
+    P = np.zeros((n, 5, 5))
+    P[:, 0, 0] = P[:, 1, 1] = s**2
+    P[:, 2, 2] = P[:, 3, 3] = 1.0
+    P[:, 4, 4] = 4.0
+    x = np.column_stack([p, v, np.full(n, 150.0)])
+    return TrackArrays(0.0, np.arange(10, 10 + n, dtype=np.int64), x, P, np.full(n, -np.inf))
+
+
+def test_predicted_positions_follow_the_constant_velocity_model():
+    tr = _tracks([[0.0, 0.0], [10.0, 5.0]], v_ne=[[1.0, -2.0], [0.0, 3.0]])
+    np.testing.assert_allclose(predicted_ne_m(tr, 2.0), [[2.0, -4.0], [10.0, 11.0]], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("uavs,expected", [
+    ([(0.0, -100.0), (0.0, 100.0)], ([10, 11, 12], [13, 14])),
+    ([(0.0, 100.0), (0.0, -100.0)], ([13, 14], [10, 11, 12])),
+    # both east: the least summed travel time sends the western one west (352 + 45 m < 55 + 452 m)
+    ([(0.0, 150.0), (0.0, 250.0)], ([10, 11, 12], [13, 14])),
+])
+def test_two_aircraft_two_separated_clusters_each_gets_one_cluster(uavs, expected):
+    tr = _tracks(_WEST + _EAST)
+    a = team_assignment(tr, np.array(uavs), np.array([13.0, 13.0]), 1.0)
+    assert [sorted(ids.tolist()) for ids in a.ids_of_uav] == [list(e) for e in expected]
+
+
+def test_kmeans_is_deterministic_and_recovers_separated_clusters():
+    rng = np.random.default_rng(4)
+    centres = np.array([[-200.0, -200.0], [200.0, 0.0], [0.0, 220.0]])
+    p = np.concatenate([c + rng.normal(0.0, 15.0, (6, 2)) for c in centres])
+    labels, c = kmeans_ne(p, 3)
+    labels2, c2 = kmeans_ne(p, 3)
+    np.testing.assert_array_equal(labels, labels2)
+    np.testing.assert_array_equal(c, c2)
+    assert {tuple(np.unique(labels[i:i + 6])) for i in (0, 6, 12)} == {(0,), (1,), (2,)}
+    for g in range(3):
+        np.testing.assert_allclose(c[g], p[labels == g].mean(axis=0), rtol=0, atol=1e-9)
+
+
+def test_an_empty_group_is_reseeded_so_every_group_keeps_a_point():
+    p = np.array([[0.0, 0.0], [1.0, 0.0], [100.0, 0.0], [101.0, 0.0]])
+    labels, _ = kmeans_ne(p, 3, init_ne_m=np.array([[0.0, 0.0], [0.0, 0.0], [100.0, 0.0]]))
+    assert sorted(np.bincount(labels, minlength=3).tolist()) == [1, 1, 2]
+    assert farthest_point_seeds(p, 2).tolist() in ([[0.0, 0.0], [101.0, 0.0]], [[101.0, 0.0], [0.0, 0.0]])
+    with pytest.raises(ValueError, match="1 <= k <= n"):
+        kmeans_ne(p, 5)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4, 7])
+def test_every_target_has_an_owner_for_any_team_size(m):
+    rng = np.random.default_rng(m)
+    tr = _tracks(rng.uniform(-250.0, 250.0, (5, 2)), v_ne=rng.normal(0.0, 5.0, (5, 2)))
+    a = team_assignment(tr, rng.uniform(-250.0, 250.0, (m, 2)), np.full(m, 13.0), 1.0)
+    owned = np.concatenate(a.ids_of_uav)
+    assert set(owned.tolist()) == set(tr.ids.tolist())
+    if m <= 5:  # a partition: nobody shares a target
+        assert owned.size == tr.n
+    else:  # more aircraft than targets: each target's group has at least one aircraft, spares join
+        assert all(ids.size >= 1 for ids in a.ids_of_uav)
+
+
+def test_group_assignment_is_the_least_summed_travel_time():
+    c = np.array([[0.0, 0.0], [100.0, 0.0]])
+    u = np.array([[90.0, 0.0], [60.0, 0.0], [-5.0, 0.0]])
+    # two aircraft: uav0 -> 1 (10 s) + uav1 -> 0 (60 s) = 70 s beats 90 + 40 = 130 s
+    assert assign_groups(c, u[:2], np.ones(2)).tolist() == [1, 0]
+    # three: uav0 -> 1 (10 s) + uav2 -> 0 (5 s) is the best one-to-one; spare uav1 joins its nearest, 1
+    assert assign_groups(c, u, np.ones(3)).tolist() == [1, 1, 0]
+    # travel time, not distance: a fast uav0 (10 m/s) takes the far group, 9 + 40 s < 1 + 60 s
+    assert assign_groups(c, u[:2], np.array([10.0, 1.0])).tolist() == [0, 1]
+
+
+def test_one_aircraft_team_is_method2(ctx):
+    rng = np.random.default_rng(9)
+    tr = _tracks(rng.uniform(-250.0, 250.0, (5, 2)), sig=rng.uniform(5.0, 30.0, 5))
+    nav, poi = _nav(0.0, 0.0), np.zeros(3)
+    team = TeamPathPlanner([ctx]).plan_team(tr, [nav], poi[None, :], 0.0)
+    np.testing.assert_array_equal(team[0], Method2Planner(ctx).plan(tr, nav, poi, 0.0))
+
+
+def test_team_sends_each_aircraft_to_its_cluster_where_method2_doubles_up(ctx):
+    # the west cluster is far more uncertain: alone, Method 2 sends both aircraft west
+    tr = _tracks(_WEST + _EAST, sig=[40.0, 40.0, 40.0, 5.0, 5.0])
+    navs = [_nav(0.0, -100.0), _nav(0.0, 100.0)]
+    pois = np.array([[0.0, -200.0, 0.0], [0.0, 200.0, 0.0]])
+    alone = [Method2Planner(ctx).plan(tr, nav, poi, 0.0) for nav, poi in zip(navs, pois)]
+    assert all(g[1] < 0.0 for g in alone)
+    planner = TeamPathPlanner([ctx, ctx])
+    goals = planner.plan_team(tr, navs, pois, 0.0)
+    assert goals[0][1] < -150.0 and goals[1][1] > 150.0
+    assert planner.stats == {"assignments": 1, "reassignments": 0}
+    # the next plan (1 s later, targets moved a little) keeps the groups: warm-started, no relabel
+    moved = _tracks(np.array(_WEST + _EAST) + 2.0, sig=[40.0, 40.0, 40.0, 5.0, 5.0])
+    planner.plan_team(moved, navs, pois, 1.0)
+    assert planner.stats == {"assignments": 2, "reassignments": 0}
+
+
+def test_misuse_is_refused(ctx):
+    planner = TeamPathPlanner([ctx, ctx])
+    with pytest.raises(ValueError, match="one nav and one point"):
+        planner.plan_team(_tracks(_WEST), [_nav(0.0, 0.0)], np.zeros((1, 3)), 0.0)
+    with pytest.raises(ValueError, match="horizon_s"):
+        TeamPathPlanner([ctx], horizon_s=-1.0)
+    with pytest.raises(ValueError, match="at least one aircraft"):
+        TeamPathPlanner([])
