@@ -292,3 +292,38 @@ def test_every_team_numeric_key_has_a_finite_range():
         for f in dc_fields(cls):
             if "lo" in f.metadata:
                 assert f.metadata["lo"] is not None and f.metadata["hi"] is not None, (cls.__name__, f.name)
+
+
+def _aircraft_keys():
+    from dataclasses import fields as dc_fields
+
+    from uav_geoloc_sim import scenario as sc
+
+    out = [(f.name, dict(f.metadata)) for f in dc_fields(sc.UavConfig)]
+    out += [(f"camera.{f.name}", dict(f.metadata)) for f in dc_fields(sc.CameraConfig)]
+    return out
+
+
+@pytest.mark.parametrize("path,meta", _aircraft_keys())
+def test_a_team_scenario_that_loads_is_accepted_by_every_node_for_every_aircraft(path, meta):
+    """A per-aircraft value at either end of its range: the scenario loads and every node
+    accepts what that aircraft's view derives, or the load refuses it, naming the key."""
+    from uav_geoloc_sim.params import NODE_PARAMETERS, ekf_parameters, planning_parameters
+    from uav_msgs_py.params import read_values
+
+    for end in ("lo", "hi"):
+        v = meta[end]
+        if meta[f"{end}_open"]:
+            v = v * (1 + 1e-9) + 1e-9 if end == "lo" else v * (1 - 1e-9)
+        v = int(v) if meta["integer"] else float(v)
+        entry = {"camera": {path.split(".")[1]: v}} if path.startswith("camera.") else {path: v}
+        d = _paper_dict()
+        d["uavs"] = [{}, entry]
+        try:
+            s = scenario_from_dict(d)
+        except ScenarioError as exc:
+            assert path.split(".")[-1] in str(exc) or "node" in str(exc)
+            continue
+        view = s.for_uav(1)
+        read_values(NODE_PARAMETERS["tracker"][4:], ekf_parameters(view))
+        read_values(NODE_PARAMETERS["gimbal_manager"][4:], planning_parameters(view))
