@@ -23,7 +23,7 @@ from uav_geoloc_sim.sensor import CameraGimbal
 from uav_geoloc_sim.streams import make_streams
 from uav_geoloc_sim.world import NavigationSource, TargetField, UavKinematics
 from uav_planner.policy import PlanningContext
-from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad, initial_state
+from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad, gauss_markov_steady_sigma, initial_state
 
 FloatArray = NDArray[np.float64]
 
@@ -40,6 +40,9 @@ def ekf_config(s: Scenario) -> EkfConfig:
         los_sigma_rad=camera_los_sigma_rad(cam.pixel_sigma_px, cam.focal_px,
                                            math.radians(nav.gimbal_encoder_sigma_deg)),
         floor_sigma_m=s.tracker.measurement_floor_m,
+        gps_bias_sigma_ned_m=tuple(gauss_markov_steady_sigma(sig, 1.0 / nav.gps_rate_hz, nav.gps_tau_s)  # type: ignore[arg-type]
+                                   for sig in (nav.gps_sigma_m, nav.gps_sigma_m, nav.gps_sigma_down_m)),
+        gps_bias_tau_s=nav.gps_tau_s,
     )
 
 
@@ -86,7 +89,7 @@ def make_track_bank(s: Scenario, cues: Cues, nav0: NavState,
     """
     x, P = initial_state(cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m, cues.sigma_v_mps, nav0.p_ned_m)
     cfg = dataclasses.replace(ekf_config(s), **(tracker_options or {}))
-    return TrackBank(cues.ids, x, P, nav0.t_s, cfg, s.camera.model().focal_px)
+    return TrackBank(cues.ids, x, P, nav0.t_s, cfg, s.camera.model().focal_px, nav0.p_ned_m)
 
 
 @dataclass

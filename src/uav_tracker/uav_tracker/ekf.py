@@ -12,9 +12,29 @@ Resolutions of the paper (DESIGN.md):
   respect to ``[x_n, x_e, v_n, v_e, L]``.
 * ``L_dot = (p_t - p_u) . (v_t - v_u) / L`` (Beard and McLain Eq. 13.19).
 * R comes from the noise model: GPS white noise plus the line-of-sight angle errors scaled by
-  L (attitude, gimbal encoder and pixel noise, linearised).  The slow Gauss-Markov GPS drift is
-  not white; it shows up as a common bias of all tracks that P does not describe.
+  L (attitude, gimbal encoder and pixel noise, linearised).  These are white in the
+  simulation (drawn afresh every frame), so R describes them.
+* The slow Gauss-Markov GPS error ``b`` is not white.  With
+  ``EkfConfig.gps_bias_sigma_ned_m`` set it is carried as Schmidt-Kalman *consider* states
+  (see :func:`consider_update`, :func:`predict_consider`): not estimated, but its steady
+  covariance ``P_bb`` and the cross covariance ``P_xb`` (n, 5, 3) of each track with it are
+  propagated and used in the gain and the Joseph update, so P is the honest error covariance
+  of the estimate.  Without it (the paper's EKF) the drift is a common bias of all tracks that
+  P does not describe.
 * The covariance update uses the Joseph form (stays symmetric positive definite).
+
+The consider model (docs/consistent-filter.md has the derivation).  The GPS error per axis is
+``b_{k+1} = a b_k + w_k`` with ``a = exp(-T/tau)`` and ``w ~ N(0, sigma_w^2)`` at the fix
+period T; its steady variance is ``sigma_b^2 = sigma_w^2 / (1 - a^2)``
+(:func:`gauss_markov_steady_sigma`).  The measurement of Eq. (12) is the navigation solution
+``z = p_uav + b = h(x) + b + v`` (``v`` white, covariance R): ``H_b = I``.  Over a frame of
+``dt`` the bank propagates ``b`` with ``a(dt) = exp(-dt/tau)`` and the matching noise
+``sigma_b^2 (1 - a(dt)^2)``, so ``P_bb`` stays at its steady value.  The bias also enters the
+prediction of L (Eq. (10) uses the measured UAV position): ``L_dot`` has the error
+``g^T b`` with ``g = -(v_t - v_u) / L``.  Each target has its own ``P_xb``; the correlation
+*between* targets through the common bias (and what one target's measurement says about
+another through it) is dropped: a documented approximation that keeps each track's marginal
+covariance exact for the gains used, and the bank batched over independent targets.
 """
 
 from __future__ import annotations
@@ -71,6 +91,10 @@ class EkfConfig:
             stay in: a prediction that reaches its edge moving outward turns back, as targets
             do (the velocity component and its covariance terms change sign).  Departs from
             the paper (used by the ``holdall`` policy).
+        gps_bias_sigma_ned_m: None for the paper's EKF.  Otherwise the steady sigma per axis
+            (north, east, down) of the Gauss-Markov GPS error, carried as consider states (see
+            the module docstring): P then includes the navigation error common to all tracks.
+        gps_bias_tau_s: the Gauss-Markov time constant of that error, s; None: a constant bias.
     """
 
     q_velocity: float
@@ -84,6 +108,31 @@ class EkfConfig:
     area_half_width_m: float | None = None
     unseen_velocity_decay_s: float | None = None
     unseen_decay_after_s: float = 0.0
+    gps_bias_sigma_ned_m: tuple[float, float, float] | None = None
+    gps_bias_tau_s: float | None = None
+
+    @cached_property
+    def gps_bias_var_ned_m2(self) -> FloatArray | None:
+        """Steady variances of the consider GPS bias per axis (the diagonal of ``P_bb``), or None."""
+        if self.gps_bias_sigma_ned_m is None:
+            return None
+        var = np.asarray(self.gps_bias_sigma_ned_m, dtype=float) ** 2
+        return var if np.any(var > 0.0) else None
+
+    @cached_property
+    def gps_bias_cov(self) -> FloatArray:
+        """``P_bb`` (3, 3): zeros without the consider model.
+
+        A planner that predicts the value of a look from the 5x5 P alone (no ``P_xb``) may add it
+        to R: the bias then counts as an independent error of that look, a conservative stand-in
+        for the consider update (a look cannot take the position below the bias).
+        """
+        var = self.gps_bias_var_ned_m2
+        return np.zeros((3, 3)) if var is None else np.diag(var)
+
+    def gps_bias_decay(self, dt_s: float) -> float:
+        """``a(dt) = exp(-dt / tau)`` of the consider bias (1 for a constant bias)."""
+        return 1.0 if self.gps_bias_tau_s is None else math.exp(-dt_s / self.gps_bias_tau_s)
 
     @cached_property
     def R_white(self) -> FloatArray:
@@ -99,6 +148,21 @@ class EkfConfig:
     def Q(self) -> FloatArray:
         """Continuous process noise density of Eq. (11): ``diag(0, 0, q_v, q_v, q_L)``."""
         return np.diag([0.0, 0.0, self.q_velocity, self.q_velocity, self.q_range])
+
+
+def gauss_markov_steady_sigma(driving_sigma: float, period_s: float, tau_s: float) -> float:
+    """Steady sigma of ``b_{k+1} = exp(-T/tau) b_k + w``, ``w ~ N(0, sigma_w^2)``: ``sigma_w / sqrt(1 - a^2)``.
+
+    Args:
+        driving_sigma: sigma of the driving step ``w``.
+        period_s: the step period T, s.
+        tau_s: the time constant, s (positive).
+
+    Returns:
+        The stationary standard deviation.
+    """
+    a = math.exp(-period_s / tau_s)
+    return driving_sigma / math.sqrt(max(1.0 - a * a, 1e-300))
 
 
 def camera_los_sigma_rad(pixel_sigma_px: float, focal_px: float, encoder_sigma_rad: float) -> float:
@@ -180,6 +244,81 @@ def predict(x: FloatArray, P: FloatArray, dt_s: float, p_uav_ned_m: FloatArray, 
     y *= dt_s
     y += x
     return y, FPFt
+
+
+def _bias_rate_row(x: FloatArray, v_uav_ned_mps: FloatArray) -> FloatArray:
+    """``g = (v_t - v_u) / L`` (n, 3): how the bias error ``e_b = -b`` enters the prediction of L.
+
+    Eq. (10) uses the measured UAV position ``p_u + b``, so the predicted ``L_dot`` is off by
+    ``(dL_dot/dp_u) b = -(v_t - v_u)^T b / L = g^T e_b``.
+    """
+    g = np.empty((x.shape[0], 3))
+    g[:, 0] = x[:, VN] - v_uav_ned_mps[0]
+    g[:, 1] = x[:, VE] - v_uav_ned_mps[1]
+    g[:, 2] = -v_uav_ned_mps[2]
+    g /= x[:, LR:LR + 1]
+    return g
+
+
+def predict_consider(x: FloatArray, P: FloatArray, P_xb: FloatArray, dt_s: float, p_uav_ned_m: FloatArray,
+                     v_uav_ned_mps: FloatArray, Q: FloatArray, P_bb: FloatArray,
+                     decay: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Eq. (11) with the GPS bias ``b`` as consider states, batched.
+
+    ``P_xb`` is the cross covariance of the state error with the bias error ``e_b = 0 - b`` (the
+    bias is not estimated: its estimate stays zero).  The error of the prediction is
+    ``e_x' = F e_x + Ts G e_b + q`` with ``F = I + Ts A`` (as :func:`predict`) and ``G`` zero but
+    for its L row ``g^T`` (:func:`_bias_rate_row`); ``e_b' = a e_b - w`` keeps ``P_bb`` steady.  So
+    ``P_xb' = (F P_xb + Ts G P_bb) a`` and
+    ``P' = F P F^T + Ts (F P_xb G^T + G P_xb^T F^T) + Ts^2 G P_bb G^T + Ts Q``.
+
+    Args:
+        x: states (n, 5) before the prediction (the Jacobians are taken there).
+        P, P_xb: covariance (n, 5, 5) and cross covariance with the bias (n, 5, 3).
+        dt_s: the step Ts.
+        p_uav_ned_m, v_uav_ned_mps: the UAV's navigation solution, (3,).
+        Q: the continuous process noise density (5, 5).
+        P_bb: the bias covariance (3, 3).
+        decay: ``a = exp(-Ts / tau)``.
+
+    Returns:
+        ``(x', P', P_xb')``.
+    """
+    _, a = _range_rate(x, p_uav_ned_m, v_uav_ned_mps)
+    g = _bias_rate_row(x, v_uav_ned_mps)
+    FPxb = _apply_A(a, P_xb)
+    FPxb *= dt_s
+    FPxb += P_xb
+    x1, P1 = predict(x, P, dt_s, p_uav_ned_m, v_uav_ned_mps, Q)
+    c = dt_s * (FPxb @ g[:, :, None])[:, :, 0]  # F P_xb g Ts, (n, 5)
+    P1[:, :, LR] += c
+    P1[:, LR, :] += c
+    gP = g @ P_bb  # (n, 3)
+    P1[:, LR, LR] += dt_s * dt_s * np.einsum("nk,nk->n", gP, g)
+    FPxb[:, LR, :] += dt_s * gP
+    FPxb *= decay
+    return x1, P1, FPxb
+
+
+def initial_consider_cross(x: FloatArray, p_uav_ned_m: FloatArray, P_bb: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``P_xb`` of tracks started from cues, and the variance the bias adds to their L.
+
+    The cue is independent of the GPS error, but ``L0 = |p_t - p_uav_measured|`` (as
+    :func:`initial_state` computes it) carries ``-u^T b = u^T e_b`` with ``u`` the unit vector
+    from the UAV to the target (``e_b = -b``, see :func:`predict_consider`):
+    ``P_xb[L] = u^T P_bb`` and ``P[L, L] += u^T P_bb u``.
+
+    Returns:
+        ``(P_xb, dP_LL)``, shapes (n, 5, 3) and (n,).
+    """
+    n = x.shape[0]
+    u = np.empty((n, 3))
+    u[:, :2] = x[:, :2] - p_uav_ned_m[:2]
+    u[:, 2] = -p_uav_ned_m[2]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    P_xb = np.zeros((n, STATE_DIM, 3))
+    P_xb[:, LR, :] = u @ P_bb
+    return P_xb, np.einsum("nk,kj,nj->n", u, P_bb, u)
 
 
 def measurement_model(x: FloatArray, los_ned: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -301,6 +440,62 @@ def _joseph(x: FloatArray, P: FloatArray, innovation: FloatArray, PHt: FloatArra
     return x_new, P_new
 
 
+def consider_innovation(P: FloatArray, P_xb: FloatArray, H: FloatArray, R: FloatArray,
+                        P_bb: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Cross covariance of the state and innovation covariance with the bias as consider states.
+
+    For ``z = h(x) + b + v`` (``H_b = I``): ``P_xz = P H^T + P_xb`` and
+    ``S = H P H^T + H P_xb + P_xb^T H^T + P_bb + R``.
+
+    Returns:
+        ``(P_xz, S)``, shapes (m, 5, 3) and (m, 3, 3).
+    """
+    P_xz = P @ H.swapaxes(-1, -2) + P_xb
+    HPxb = H @ P_xb
+    S = H @ P_xz + P_bb + R
+    S += HPxb.swapaxes(-1, -2)
+    return P_xz, S
+
+
+def consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, z: FloatArray, h: FloatArray, H: FloatArray,
+                    R: FloatArray, P_bb: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Eq. (12) as a Schmidt-Kalman update: the GPS bias ``b`` is considered, not estimated.
+
+    The augmented state ``[x; b]`` with ``H_a = [H, I]`` and the gain ``K_a = [K; 0]`` (``P_xb``
+    is the covariance of the state error with the bias error ``e_b = -b``),
+    ``K = P_xz S^-1`` (:func:`consider_innovation`), in the Joseph form
+    ``P_a+ = (I - K_a H_a) P_a (I - K_a H_a)^T + K_a R K_a^T`` (valid for any gain).  With
+    ``M = I - K H`` its blocks are ``P+ = M P M^T - M P_xb K^T - K P_xb^T M^T + K (P_bb + R) K^T``,
+    ``P_xb+ = M P_xb - K P_bb`` and ``P_bb+ = P_bb``.
+
+    Args:
+        x, P, P_xb: states (m, 5), covariances (m, 5, 5), cross covariances with b (m, 5, 3).
+        z, h, H: measurements (m, 3), predicted measurements (m, 3), Jacobians (m, 3, 5).
+        R: white measurement covariances (m, 3, 3).
+        P_bb: the bias covariance (3, 3).
+
+    Returns:
+        ``(x+, P+, P_xb+, nis)`` with the normalised innovation squared per row (m,).
+    """
+    P_xz, S = consider_innovation(P, P_xb, H, R, P_bb)
+    nu = z - h
+    Sinv = inv_sym3(S)
+    K = P_xz @ Sinv
+    Kt = K.swapaxes(-1, -2)
+    x_new = x + (K @ nu[:, :, None])[:, :, 0]
+    M = _I5 - K @ H
+    MPxbKt = M @ P_xb @ Kt
+    P_new = M @ P @ M.swapaxes(-1, -2)
+    P_new -= MPxbKt
+    P_new -= MPxbKt.swapaxes(-1, -2)
+    P_new += K @ (P_bb + R) @ Kt
+    P_new += P_new.swapaxes(-1, -2)
+    P_new *= 0.5
+    P_xb_new = M @ P_xb - K @ P_bb
+    nis = np.einsum("mi,mij,mj->m", nu, Sinv, nu)
+    return x_new, P_new, P_xb_new, nis
+
+
 def _times_Ht(M: FloatArray, los_ned: FloatArray) -> FloatArray:
     """``M H^T`` for the geolocation H (see :func:`geolocation_update`): columns of M, (m, k, 3)."""
     MHt = -M[:, :, LR, None] * los_ned[:, None, :]
@@ -361,19 +556,22 @@ def initial_state(p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: float, sigm
     return x, P
 
 
-def reflect_at_edges(x: FloatArray, P: FloatArray, half_width_m: float) -> tuple[FloatArray, FloatArray]:
-    """Turn predictions back at the edges of the square ``|n|, |e| <= half_width_m``.
+def edge_signs(x: FloatArray, half_width_m: float) -> FloatArray | None:
+    """Where predictions turn back at the edges of the square ``|n|, |e| <= half_width_m``.
 
     Where a track is at or beyond an edge and moving outward, its velocity component changes
-    sign, ``v <- D v``, and ``P <- D P D`` with ``D`` the matching sign flip: the same rule as the
-    simulated targets follow (a known operating area, e.g. an urban block).
+    sign, ``v <- D v``, and ``P <- D P D`` (``P_xb <- D P_xb``) with ``D`` the matching sign flip:
+    the same rule as the simulated targets follow (a known operating area, e.g. an urban block).
+
+    Returns:
+        The diagonal of ``D`` per track, (n, 5), or None when no track turns.
     """
     outward = (np.abs(x[:, :2]) >= half_width_m) & (x[:, :2] * x[:, 2:4] > 0.0)
     if not outward.any():
-        return x, P
+        return None
     d = np.ones_like(x)
     d[:, 2:4] = np.where(outward, -1.0, 1.0)
-    return x * d, P * d[:, :, None] * d[:, None, :]
+    return d
 
 
 class TrackBank:
@@ -381,13 +579,39 @@ class TrackBank:
 
     Detections that cannot be used (an unknown id, a non-finite pixel, a line of sight above the
     horizon) are dropped and counted in :attr:`rejected`; they never reach the filter.
+
+    With the consider GPS bias (``cfg.gps_bias_sigma_ned_m``), :attr:`P_xb` (n, 5, 3) holds each
+    track's cross covariance with it and :attr:`P` stays the honest 5x5 error covariance of the
+    target state (what :meth:`arrays` hands out).  :attr:`nis_sum` and :attr:`nis_count`
+    accumulate the normalised innovation squared of the updates (3 dof), for consistency checks.
     """
 
     def __init__(self, ids: ArrayLike, x: FloatArray, P: FloatArray, t_s: float, cfg: EkfConfig,
-                 focal_px: float) -> None:
+                 focal_px: float, p_uav_ned_m: FloatArray | None = None) -> None:
+        """Build the bank.
+
+        Args:
+            ids: target ids (n,).
+            x, P: initial states (n, 5) and covariances (n, 5, 5), e.g. from :func:`initial_state`.
+            t_s: their time.
+            cfg: the noise model.
+            focal_px: the camera's focal length, px.
+            p_uav_ned_m: the navigation solution's UAV position the initial ranges were computed
+                from; with the consider bias it sets the initial ``P_xb``
+                (:func:`initial_consider_cross`).  None: ``P_xb`` starts at zero.
+        """
         self.ids = np.asarray(ids, dtype=np.int64)
         self.x = np.array(x, dtype=float)
         self.P = np.array(P, dtype=float)
+        self.P_xb: FloatArray | None = None
+        if cfg.gps_bias_var_ned_m2 is not None:
+            self.P_xb = np.zeros((self.ids.shape[0], STATE_DIM, 3))
+            if p_uav_ned_m is not None and self.ids.shape[0]:
+                self.P_xb, dP_LL = initial_consider_cross(self.x, np.asarray(p_uav_ned_m, dtype=float),
+                                                          cfg.gps_bias_cov)
+                self.P[:, LR, LR] += dP_LL
+        self.nis_sum = 0.0
+        self.nis_count = 0
         self.t_s = float(t_s)
         self.cfg = cfg
         self.focal_px = focal_px
@@ -398,20 +622,30 @@ class TrackBank:
         self._sorted_ids = np.sort(self.ids)
         self._order = np.argsort(self.ids)
 
-    def _inflate_maneuvers(self, x: FloatArray, P: FloatArray, z: FloatArray, los: FloatArray,
-                           R: FloatArray) -> FloatArray:
-        """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig)."""
+    def _inflate_maneuvers(self, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
+                           los: FloatArray, R: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+        """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig).
+
+        The gate's S includes the consider bias when it is modelled; a reset drops the velocity
+        rows of ``P_xb`` too (cross terms dropped).
+        """
         h, H = measurement_model(x, los)
         nu = z - h
-        S = H @ P @ H.swapaxes(-1, -2) + R
+        if P_xb is None:
+            S = H @ P @ H.swapaxes(-1, -2) + R
+        else:
+            S = consider_innovation(P, P_xb, H, R, self.cfg.gps_bias_cov)[1]
         nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
         bad = nis > self.cfg.maneuver_nis_gate
         if not bad.any():
-            return P
+            return P, P_xb
         P = P.copy()
         k = np.flatnonzero(bad)
         P[k, VN:VE + 1, :] = 0.0
         P[k, :, VN:VE + 1] = 0.0
+        if P_xb is not None:
+            P_xb = P_xb.copy()
+            P_xb[k, VN:VE + 1, :] = 0.0
         var_v = self.cfg.maneuver_velocity_sigma_mps**2
         P[k, VN, VN] = var_v
         P[k, VE, VE] = var_v
@@ -419,7 +653,7 @@ class TrackBank:
         P[k, XN, XN] += grow
         P[k, XE, XE] += grow
         self.maneuvers += int(k.shape[0])
-        return P
+        return P, P_xb
 
     def arrays(self) -> TrackArrays:
         """A snapshot of every track (copies: the caller may keep it)."""
@@ -430,14 +664,23 @@ class TrackBank:
         dt = t_s - self.t_s
         if dt <= 0.0:
             return
-        self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
+        if self.P_xb is None:
+            self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
+        else:
+            self.x, self.P, self.P_xb = predict_consider(self.x, self.P, self.P_xb, dt, nav.p_ned_m,
+                                                         nav.v_ned_mps, self._Q, self.cfg.gps_bias_cov,
+                                                         self.cfg.gps_bias_decay(dt))
         # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
         np.maximum(self.x[:, LR], _MIN_RANGE_M, out=self.x[:, LR])
         if self.cfg.unseen_velocity_decay_s is not None:
             unseen = t_s - self.last_seen_s > self.cfg.unseen_decay_after_s
             self.x[unseen, VN:VE + 1] *= math.exp(-dt / self.cfg.unseen_velocity_decay_s)
         if self.cfg.area_half_width_m is not None:
-            self.x, self.P = reflect_at_edges(self.x, self.P, self.cfg.area_half_width_m)
+            d = edge_signs(self.x, self.cfg.area_half_width_m)
+            if d is not None:
+                self.x, self.P = self.x * d, self.P * d[:, :, None] * d[:, None, :]
+                if self.P_xb is not None:
+                    self.P_xb = self.P_xb * d[:, :, None]
         self.t_s = float(t_s)
 
     def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
@@ -471,9 +714,16 @@ class TrackBank:
         x, P = self.x[rows], self.P[rows]
         R = measurement_covariance(x[:, LR], los, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad),
                                    self.cfg)
+        P_xb = None if self.P_xb is None else self.P_xb[rows]
         if self.cfg.maneuver_nis_gate is not None:
-            P = self._inflate_maneuvers(x, P, nav.p_ned_m, los, R)
-        if n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
+            P, P_xb = self._inflate_maneuvers(x, P, P_xb, nav.p_ned_m, los, R)
+        if P_xb is not None and self.P_xb is not None:
+            h, H = measurement_model(x, los)
+            self.x[rows], self.P[rows], self.P_xb[rows], nis = consider_update(
+                x, P, P_xb, nav.p_ned_m, h, H, R, self.cfg.gps_bias_cov)
+            self.nis_sum += float(nis.sum())
+            self.nis_count += n_ok
+        elif n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
             h, H = measurement_model(x, los)
             self.x[rows], self.P[rows] = joseph_update(x, P, nav.p_ned_m, h, H, R)
         else:
