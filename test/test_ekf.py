@@ -1,5 +1,6 @@
 """The per-target EKF (10)-(12): convergence, positive definiteness, consistency (NEES)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -12,11 +13,14 @@ from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_tracker.ekf import (
     EkfConfig,
     TrackBank,
+    consider_update,
+    gauss_markov_steady_sigma,
     geolocation_update,
     initial_state,
     joseph_update,
     measurement_model,
     predict,
+    predict_consider,
     state_derivative,
 )
 from uav_geoloc_sim.components import ekf_config
@@ -228,3 +232,117 @@ def test_unusable_detections_never_knock_out_a_good_one():
     x_before = bank.x.copy()
     assert bank.update(nan, nav, gim) == 0 and bank.rejected == 3
     np.testing.assert_array_equal(bank.x, x_before)
+
+
+def _random_augmented(rng, m):
+    """SPD augmented covariances [[P, P_xb], [P_xb^T, P_bb]] with a common P_bb, and states."""
+    P_bb = np.diag([24.0, 24.0, 88.0])
+    A = rng.standard_normal((m, 5, 5))
+    P = A @ A.swapaxes(-1, -2) + 50.0 * np.eye(5)
+    P_xb = 0.3 * rng.standard_normal((m, 5, 3)) * np.sqrt(np.diag(P_bb))
+    x = np.column_stack([rng.normal(0, 50, (m, 2)), rng.normal(0, 5, (m, 2)), np.full(m, 180.0)])
+    return x, P, P_xb, P_bb
+
+
+def test_consider_update_equals_the_augmented_joseph_update_with_zero_bias_gain():
+    """Schmidt-Kalman: the 8-state Joseph form with gain [K; 0] and H_a = [H, I], by hand."""
+    rng = np.random.default_rng(3)
+    m = 4
+    x, P, P_xb, P_bb = _random_augmented(rng, m)
+    los = rng.standard_normal((m, 3))
+    los[:, 2] = np.abs(los[:, 2])
+    los /= np.linalg.norm(los, axis=1, keepdims=True)
+    h, H = measurement_model(x, los)
+    R = np.broadcast_to(0.5 * np.eye(3), (m, 3, 3)).copy()
+    z = h + rng.standard_normal((m, 3))
+    x1, P1, P_xb1, nis = consider_update(x, P, P_xb, z, h, H, R, P_bb)
+    Pa = np.block([[P, P_xb], [P_xb.swapaxes(-1, -2), np.broadcast_to(P_bb, (m, 3, 3))]])
+    Ha = np.concatenate([H, np.broadcast_to(np.eye(3), (m, 3, 3))], axis=2)
+    S = Ha @ Pa @ Ha.swapaxes(-1, -2) + R
+    K = Pa[:, :5] @ Ha.swapaxes(-1, -2) @ np.linalg.inv(S)
+    Ka = np.concatenate([K, np.zeros((m, 3, 3))], axis=1)
+    IKH = np.eye(8) - Ka @ Ha
+    Pa1 = IKH @ Pa @ IKH.swapaxes(-1, -2) + Ka @ R @ Ka.swapaxes(-1, -2)
+    nu = z - h
+    np.testing.assert_allclose(x1, x + (K @ nu[:, :, None])[:, :, 0], atol=1e-10)
+    np.testing.assert_allclose(P1, Pa1[:, :5, :5], atol=1e-9)
+    np.testing.assert_allclose(P_xb1, Pa1[:, :5, 5:], atol=1e-9)
+    np.testing.assert_allclose(Pa1[:, 5:, 5:], np.broadcast_to(P_bb, (m, 3, 3)), atol=1e-9)
+    np.testing.assert_allclose(nis, np.einsum("mi,mij,mj->m", nu, np.linalg.inv(S), nu), rtol=1e-10)
+
+
+def test_predict_consider_equals_the_augmented_prediction_by_numerical_jacobian():
+    """``P_a' = F_a P_a F_a^T + Q_a`` with F_a the finite-difference Jacobian of Eq. (11) in [x, e_b]."""
+    rng = np.random.default_rng(4)
+    m, dt, decay = 3, 0.1, 0.99
+    x, P, P_xb, P_bb = _random_augmented(rng, m)
+    pu, vu = np.array([10.0, -30.0, -100.0]), np.array([13.0, 2.0, 0.0])
+    Q = np.diag([0.0, 0.0, 0.1, 0.1, 1.0])
+    _, P1, P_xb1 = predict_consider(x, P, P_xb, dt, pu, vu, Q, P_bb, decay)
+
+    def step(xx, e_b):  # the measured UAV position is p_u + b = p_u - e_b
+        y, _ = state_derivative(xx[None], pu - e_b, vu)
+        return xx + dt * y[0]
+
+    for i in range(m):
+        J = np.zeros((5, 8))
+        for j in range(8):
+            d = np.zeros(8)
+            d[j] = 1e-6
+            J[:, j] = (step(x[i] + d[:5], d[5:]) - step(x[i] - d[:5], -d[5:])) / 2e-6
+        Fa = np.zeros((8, 8))
+        Fa[:5] = J
+        Fa[5:, 5:] = decay * np.eye(3)
+        Pa = np.block([[P[i], P_xb[i]], [P_xb[i].T, P_bb]])
+        Pa1 = Fa @ Pa @ Fa.T
+        Pa1[:5, :5] += dt * Q
+        np.testing.assert_allclose(P1[i], Pa1[:5, :5], atol=1e-5)
+        np.testing.assert_allclose(P_xb1[i], Pa1[:5, 5:], atol=1e-5)
+
+
+def test_gauss_markov_steady_sigma_is_the_stationary_sigma_of_the_recursion():
+    rng = np.random.default_rng(6)
+    a = math.exp(-1.0 / 50.0)
+    b = np.zeros(4000)
+    for _ in range(1500):
+        b = a * b + 0.3 * rng.standard_normal(b.shape)
+    assert gauss_markov_steady_sigma(0.3, 1.0, 50.0) == pytest.approx(0.3 / math.sqrt(1 - a * a))
+    assert np.std(b) == pytest.approx(gauss_markov_steady_sigma(0.3, 1.0, 50.0), rel=0.05)
+
+
+@pytest.mark.parametrize("bias_axes", [(1.0, 1.0, 0.0), (1.0, 1.0, 0.1)])
+def test_nees_with_a_consider_gps_bias_lies_in_the_95_percent_band(bias_axes):
+    """A stationary target seen every frame from a circling UAV whose GPS has a constant bias.
+
+    The bias is drawn per run from the consider covariance (paper's steady sigmas on the
+    given axes); pixels carry the whole line-of-sight noise of the model.  The 2-D position NEES
+    averaged over the frames after a burn-in, one sample per run, must lie in the 95% band of
+    ``chi2(2 M) / M``.
+    """
+    base = ekf_config(load_scenario("paper"))
+    sig = tuple(float(s) * a for s, a in zip(base.gps_bias_sigma_ned_m, bias_axes))
+    cfg = dataclasses.replace(base, gps_bias_sigma_ned_m=sig, gps_bias_tau_s=None, attitude_sigma_rad=(0.0, 0.0, 0.0))
+    rng = np.random.default_rng(11)
+    M, K, burn = 20, 300, 100
+    per_run = []
+    for _ in range(M):
+        b = np.asarray(sig) * rng.standard_normal(3)
+        p = rng.uniform(-60, 60, 2)
+        nav0 = _circle_nav(0.0)
+        p_meas = nav0.p_ned_m + b
+        x0, P0 = initial_state([p + rng.normal(0, 20.0, 2)], [rng.normal(0, 2.0, 2)], 20.0, 2.0, p_meas)
+        bank = TrackBank([0], x0, P0, 0.0, cfg, FOCAL, p_meas)
+        nees = []
+        for k in range(1, K):
+            nav = _circle_nav(0.1 * k)
+            nav_meas = dataclasses.replace(nav, p_ned_m=nav.p_ned_m + b)
+            bank.predict_to(nav.t_s, nav_meas)
+            det, gim = _observe(nav, p, rng, cfg.los_sigma_rad * FOCAL)
+            bank.update(det, nav_meas, gim)
+            if k >= burn:
+                e = bank.x[0, :2] - p
+                nees.append(float(e @ np.linalg.solve(bank.P[0, :2, :2], e)))
+        per_run.append(np.mean(nees))
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 2 * M) / M
+    avg = float(np.mean(per_run))
+    assert lo <= avg <= hi, f"average NEES {avg:.2f} outside the 95% band [{lo:.2f}, {hi:.2f}]"

@@ -12,7 +12,8 @@ Resolutions of the paper (DESIGN.md):
   respect to ``[x_n, x_e, v_n, v_e, L]``.
 * ``L_dot = (p_t - p_u) . (v_t - v_u) / L`` (Beard and McLain Eq. 13.19).
 * R comes from the noise model: GPS white noise plus the line-of-sight angle errors scaled by
-  L (attitude, gimbal encoder and pixel noise, linearised).  These are white in the
+  the slant range (attitude, gimbal encoder and pixel noise, linearised), the range to flat
+  ground along the measured line of sight (not the estimated L).  These are white in the
   simulation (drawn afresh every frame), so R describes them.
 * The slow Gauss-Markov GPS error ``b`` is not white.  With
   ``EkfConfig.gps_bias_sigma_ned_m`` set it is carried as Schmidt-Kalman *consider* states
@@ -390,6 +391,15 @@ def measurement_covariance(L_m: FloatArray, los_ned: FloatArray, attitude_error_
     return R
 
 
+def _los_range_m(p_uav_ned_m: FloatArray, los_ned: FloatArray) -> FloatArray:
+    """The slant range to flat ground along each measured line of sight: ``-p_d / l_d`` (m,).
+
+    R's angle terms scale with it rather than with the estimated L: R then does not depend on
+    the estimate, so an L that is too short cannot make R too small and itself shorter still.
+    """
+    return np.asarray(-p_uav_ned_m[2] / los_ned[:, 2], dtype=np.float64)
+
+
 def inv_sym3(S: FloatArray) -> FloatArray:
     """Inverse of symmetric positive definite 3x3 matrices, batched, by the adjugate.
 
@@ -536,8 +546,9 @@ def initial_state(p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: float, sigm
                   p_uav_ned_m: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Tracks from cues: ``x = [p, v, L(p)]`` with ``L = |p_t - p_u|`` and P0 by the Jacobian of L.
 
-    The range state is fully correlated with the cued position: ``P0 = G diag(sp^2, sp^2, sv^2,
-    sv^2) G^T`` with ``G = [I_4; dL/dp, 0]``.
+    The range state is correlated with the cued position: ``P0 = G diag(sp^2, sp^2, sv^2,
+    sv^2) G^T`` with ``G = [I_4; dL/dp, 0]``, plus ``(sp^2 / L)^2`` on L: the spread of the
+    second-order term of ``|p - p_u|`` that the linear map leaves out.
     """
     p = np.atleast_2d(np.asarray(p_ne_m, dtype=float))
     v = np.atleast_2d(np.asarray(v_ne_mps, dtype=float))
@@ -551,8 +562,10 @@ def initial_state(p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: float, sigm
     G[:, LR, 1] = rel[:, 1] / L
     D = np.diag([sigma_p_m**2, sigma_p_m**2, sigma_v_mps**2, sigma_v_mps**2])
     P = G @ D @ np.swapaxes(G, -1, -2)
-    # a small floor keeps P0 strictly positive definite (L is otherwise a function of p)
-    P[:, LR, LR] += 1e-6 * sigma_p_m**2
+    # L is a function of p only to first order: the second-order term of |p - p_u|,
+    # (|e|^2 - (u.e)^2) / (2 L), has a spread of at most sigma_p^2 / L; it keeps P0 positive
+    # definite and stops the filter from trusting a linearised L-p relation the data do not obey
+    P[:, LR, LR] += 1e-6 * sigma_p_m**2 + (sigma_p_m**2 / L) ** 2
     return x, P
 
 
@@ -712,7 +725,7 @@ class TrackBank:
         if n_ok < m:
             rows, los = rows[ok], los[ok]
         x, P = self.x[rows], self.P[rows]
-        R = measurement_covariance(x[:, LR], los, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad),
+        R = measurement_covariance(_los_range_m(nav.p_ned_m, los), los, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad),
                                    self.cfg)
         P_xb = None if self.P_xb is None else self.P_xb[rows]
         if self.cfg.maneuver_nis_gate is not None:
