@@ -31,6 +31,7 @@ FloatArray = NDArray[np.float64]
 def ekf_config(s: Scenario) -> EkfConfig:
     """The filter's noise model from the scenario's noise values (R from the noise model)."""
     nav, cam = s.navigation, s.camera.model()
+    gm_n = gauss_markov_steady_sigma(nav.gps_sigma_m, 1.0 / nav.gps_rate_hz, nav.gps_tau_s)
     return EkfConfig(
         q_velocity=s.tracker.q_velocity,
         q_range=s.tracker.q_range,
@@ -40,8 +41,9 @@ def ekf_config(s: Scenario) -> EkfConfig:
         los_sigma_rad=camera_los_sigma_rad(cam.pixel_sigma_px, cam.focal_px,
                                            math.radians(nav.gimbal_encoder_sigma_deg)),
         floor_sigma_m=s.tracker.measurement_floor_m,
-        gps_bias_sigma_ned_m=tuple(gauss_markov_steady_sigma(sig, 1.0 / nav.gps_rate_hz, nav.gps_tau_s)  # type: ignore[arg-type]
-                                   for sig in (nav.gps_sigma_m, nav.gps_sigma_m, nav.gps_sigma_down_m)),
+        # the north/east Gauss-Markov GPS error as consider states; the down one is left out: with
+        # it the range state of Eq. (10) slides along the line of sight (docs/consistent-filter.md)
+        gps_bias_sigma_ned_m=(gm_n, gm_n, 0.0),
         gps_bias_tau_s=nav.gps_tau_s,
     )
 
