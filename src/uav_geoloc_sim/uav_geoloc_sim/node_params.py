@@ -43,6 +43,8 @@ def ekf_parameters(s: Scenario, tracker_options: Mapping[str, Any] | None = None
         "ekf.attitude_sigma_rad": [float(v) for v in c.attitude_sigma_rad],
         "ekf.los_sigma_rad": float(c.los_sigma_rad),
         "ekf.floor_sigma_m": float(c.floor_sigma_m),
+        "ekf.gps_bias_sigma_ned_m": [float(v) for v in (c.gps_bias_sigma_ned_m or (0.0, 0.0, 0.0))],
+        "ekf.gps_bias_tau_s": off if c.gps_bias_tau_s is None else float(c.gps_bias_tau_s),
     }
 
 

@@ -90,6 +90,12 @@ def declare_ekf_config(node: Node, default: EkfConfig = DEFAULT_EKF) -> EkfConfi
         unseen_decay_after_s=ns.declare_float(
             node, "ekf.unseen_decay_after_s", default.unseen_decay_after_s,
             "how long a track is unseen before its velocity decays, s", 0.0),
+        gps_bias_sigma_ned_m=ns.declare_float_array(  # type: ignore[arg-type]
+            node, "ekf.gps_bias_sigma_ned_m", default.gps_bias_sigma_ned_m or (0.0, 0.0, 0.0),
+            "steady sigma per axis of the Gauss-Markov GPS error, consider states; zeros: off", 3, 0.0),
+        gps_bias_tau_s=_optional(ns.declare_float(
+            node, "ekf.gps_bias_tau_s", _or_off(default.gps_bias_tau_s),
+            "time constant of that GPS error, s; -1: a constant bias", -1.0)),
     )
 
 
@@ -113,7 +119,7 @@ def bank_from_cues(cues: cv.CueArrays, nav0: NavState, cfg: EkfConfig, focal_px:
         for i in range(sp.size):
             x[i:i + 1], P[i:i + 1] = initial_state(cues.p_ne_m[i], cues.v_ne_mps[i], float(sp[i]),
                                                    float(sv[i]), nav0.p_ned_m)
-    return TrackBank(cues.ids, x, P, nav0.t_s, cfg, focal_px)
+    return TrackBank(cues.ids, x, P, nav0.t_s, cfg, focal_px, nav0.p_ned_m)
 
 
 class TrackerNode(Node):
