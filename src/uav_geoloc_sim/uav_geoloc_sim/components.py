@@ -24,7 +24,7 @@ from uav_geoloc_sim.sensor import CameraGimbal
 from uav_geoloc_sim.streams import make_streams
 from uav_geoloc_sim.world import NavigationSource, TargetField, UavKinematics
 from uav_planner.policy import PlanningContext
-from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad
+from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad, gauss_markov_steady_sigma
 from uav_tracker.tracks import bank_from_cues
 
 FloatArray = NDArray[np.float64]
@@ -33,6 +33,7 @@ FloatArray = NDArray[np.float64]
 def ekf_config(s: Scenario) -> EkfConfig:
     """The filter's noise model from the scenario's noise values (R from the noise model)."""
     nav, cam = s.navigation, s.camera.model()
+    gm_n = gauss_markov_steady_sigma(nav.gps_sigma_m, 1.0 / nav.gps_rate_hz, nav.gps_tau_s)
     return EkfConfig(
         q_velocity=s.tracker.q_velocity,
         q_range=s.tracker.q_range,
@@ -42,6 +43,10 @@ def ekf_config(s: Scenario) -> EkfConfig:
         los_sigma_rad=camera_los_sigma_rad(cam.pixel_sigma_px, cam.focal_px,
                                            math.radians(nav.gimbal_encoder_sigma_deg)),
         floor_sigma_m=s.tracker.measurement_floor_m,
+        # the north/east Gauss-Markov GPS error as consider states; the down one is left out: with
+        # it the range state of Eq. (10) slides along the line of sight (docs/consistent-filter.md)
+        gps_bias_sigma_ned_m=(gm_n, gm_n, 0.0),
+        gps_bias_tau_s=nav.gps_tau_s,
     )
 
 

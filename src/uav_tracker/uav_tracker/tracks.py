@@ -45,4 +45,4 @@ def bank_from_cues(ids: ArrayLike, p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma
         P = np.zeros((n, STATE_DIM, STATE_DIM))
         for i in range(n):
             x[i:i + 1], P[i:i + 1] = initial_state(p[i], v[i], float(sp[i]), float(sv[i]), nav0.p_ned_m)
-    return TrackBank(np.asarray(ids), x, P, nav0.t_s, cfg, focal_px)
+    return TrackBank(np.asarray(ids), x, P, nav0.t_s, cfg, focal_px, nav0.p_ned_m)
