@@ -64,9 +64,13 @@ def test_writes_every_output_file_with_the_documented_keys(pool_out):
     assert s["scenario"] == "paper" and s["runs"] == RUNS and s["duration_s"] == DURATION
     assert list(s["planners"]) == PLANNERS
     for d in s["planners"].values():
-        assert set(d) == {"overall", "ci95", "per_target"}
+        assert set(d) == {"overall", "ci95", "per_target", "oracle"}
         assert set(d["overall"]) == {"mean_abs_error_north_m", "mean_abs_error_east_m", "rmse_m",
-                                     "held_20m_fraction"}
+                                     "held_20m_fraction", "nees_pos_measured_mean", "nees_pos_all_mean",
+                                     "blind_fraction", "floor_ratio", "floor_ratio_in_range"}
+        for key in ("nees_pos_measured_mean", "nees_pos_all_mean", "blind_fraction", "floor_ratio"):
+            assert math.isfinite(d["overall"][key]) and d["overall"][key] >= 0.0, key
+        assert set(d["oracle"]) == {"every_frame", "in_range"}
         assert set(d["ci95"]) == {"north_m", "east_m"}
         lo, hi = d["ci95"]["north_m"]
         assert lo <= d["overall"]["mean_abs_error_north_m"] <= hi

@@ -1,8 +1,15 @@
 """The Monte Carlo experiment of the paper: many runs per planner, tables with CIs, figures.
 
     python -m uav_geoloc_sim.experiment --scenario paper --runs 100 --duration 100 \
-        --planners method1 method2 --workers 2 --out out/paper [--seed S] \
-        [--dask-scheduler ADDRESS] [--sample-run K] [--keep-going] [--no-figures]
+        --planners method1 method2 none --workers 2 --out out/paper [--seed S] \
+        [--dask-scheduler ADDRESS] [--sample-run K] [--keep-going] [--no-figures] [--no-oracle]
+
+The default planners are ``method1 method2 none``: ``none`` (the camera never used, the paper's
+tracker) is the no-camera yardstick of every table (``none-holdall`` is holdall's).  Every run
+is also scored against its two oracles (:mod:`uav_geoloc_sim.oracle`: every target detected
+every frame, and every target within range, along the run's own path with the run's seeds),
+so each planner's error is reported as a ratio to the floor of its own runs (``--no-oracle``
+skips them).
 
 Run indices ``0 .. runs-1`` are simulated for every planner with the same ``(seed, run)``, so
 every planner sees identical target motion, initial cues and sensor noise streams in run k
@@ -19,6 +26,8 @@ Outputs in ``--out DIR`` (formats in :mod:`uav_geoloc_sim.report`):
 
 * ``results.csv``: one row per (planner, run, target), columns
   :data:`~uav_geoloc_sim.report.RESULT_COLUMNS`;
+* ``runs.csv``: one row per (planner, run), columns :data:`~uav_geoloc_sim.report.RUN_COLUMNS`
+  (blind frames, NEES sums, the oracles' errors);
 * ``summary.json``: overall and per-target means with 95 % CIs per planner, paired
   differences against the first planner, the check of identical target motion, timing;
 * ``table.md``: the paper's Tables 1 and 2 with CIs, the paired difference and the paper's
@@ -57,6 +66,10 @@ from uav_geoloc_sim.scoring import RunRecord
 from uav_planner.policy import PolicyError, make_policy
 
 
+#: The planners of an experiment that names none: the paper's two methods and the no-camera yardstick.
+DEFAULT_PLANNERS: tuple[str, ...] = ("method1", "method2", "none")
+
+
 class ExperimentError(ValueError):
     """An experiment option is not acceptable; the message names the option and what is allowed."""
 
@@ -75,6 +88,7 @@ class RunTask:
     run: int
     keep_history: bool = False
     keep_going: bool = False
+    oracle: bool = True
 
 
 @dataclass
@@ -98,6 +112,8 @@ class RunOutcome:
         The per-frame record, only for the sample run (``None`` otherwise).
     error
         With ``keep_going``: the failure message of a run that raised (its rows are empty).
+    run_row
+        The run's :data:`~uav_geoloc_sim.report.RUN_COLUMNS` row (empty for a failed run).
     """
 
     planner: str
@@ -109,6 +125,7 @@ class RunOutcome:
     history: RunRecord | None = None
     error: str | None = None
     cpu_s: float = 0.0
+    run_row: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -139,18 +156,21 @@ class ExperimentConfig:
     keep_going
         A run that raises is recorded and its run index is left out for every planner (so the
         pairing holds), instead of stopping the experiment.
+    oracle
+        Score every run against its oracles (the floor ratios of the summary and tables).
     """
 
     scenario: str = "paper"
     runs: int = 100
     duration_s: float | None = None
-    planners: tuple[str, ...] = ("method1", "method2")
+    planners: tuple[str, ...] = DEFAULT_PLANNERS
     seed: int = 1
     workers: int = 2
     sample_run: int = 0
     dask_scheduler: str | None = None
     figures: bool = True
     keep_going: bool = False
+    oracle: bool = True
 
 
 @dataclass
@@ -212,7 +232,8 @@ def validate(cfg: ExperimentConfig) -> Scenario:
 
 def make_tasks(scenario: Scenario, cfg: ExperimentConfig) -> list[RunTask]:
     """Every (planner, run) task, planners in the given order, runs ascending."""
-    return [RunTask(scenario, cfg.seed, p, k, keep_history=(k == cfg.sample_run), keep_going=cfg.keep_going)
+    return [RunTask(scenario, cfg.seed, p, k, keep_history=(k == cfg.sample_run), keep_going=cfg.keep_going,
+                    oracle=cfg.oracle)
             for p in cfg.planners for k in range(cfg.runs)]
 
 
@@ -224,7 +245,7 @@ def run_task(task: RunTask) -> RunOutcome:
     """
     cpu0 = time.process_time()
     try:
-        r = run_pipeline(task.scenario, task.seed, task.planner, run=task.run, record=True)
+        r = run_pipeline(task.scenario, task.seed, task.planner, run=task.run, record=True, oracle=task.oracle)
     except Exception as exc:  # noqa: BLE001 - re-raised with the run's identity, picklable
         msg = (f"planner {task.planner!r}, run {task.run}, seed {task.seed} failed: {type(exc).__name__}: "
                f"{exc}; rerun it alone with: python -m uav_geoloc_sim.pipeline --scenario "
@@ -237,8 +258,9 @@ def run_task(task: RunTask) -> RunOutcome:
     assert h is not None
     rows = scoring.result_rows(h, task.planner, task.run, task.seed)
     digest = hashlib.sha1(np.ascontiguousarray(h.p_true_ne_m).tobytes()).hexdigest()
+    run_row = scoring.run_row(h, task.planner, task.run, task.seed, r.oracles)
     return RunOutcome(task.planner, task.run, task.seed, rows, digest, r.wall_s,
-                      h if task.keep_history else None, cpu_s=time.process_time() - cpu0)
+                      h if task.keep_history else None, cpu_s=time.process_time() - cpu0, run_row=run_row)
 
 
 def _progress(total: int, enabled: bool) -> Any:
@@ -330,7 +352,7 @@ def identical_target_motion(outcomes: Iterable[RunOutcome]) -> bool:
 
 def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outcomes: Sequence[RunOutcome],
                   extra: dict[str, Any]) -> tuple[list[dict[str, Any]], dict[str, Any], list[Path]]:
-    """Write results.csv, summary.json, table.md and the sample-run figures.
+    """Write results.csv, runs.csv, summary.json, table.md and the sample-run figures.
 
     Returns
     -------
@@ -340,10 +362,12 @@ def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outc
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = [r for o in outcomes for r in sorted(o.rows, key=lambda r: r["target_id"])]
     runs_used = len({o.run for o in outcomes})
-    files = [out_dir / "results.csv", out_dir / "summary.json", out_dir / "table.md"]
+    run_rows = [o.run_row for o in outcomes]
+    files = [out_dir / "results.csv", out_dir / "summary.json", out_dir / "table.md", out_dir / "runs.csv"]
     report.write_results_csv(files[0], rows)
+    report.write_run_rows_csv(files[3], run_rows)
     summary = report.summarize(rows, cfg.planners, scenario=scenario.name, runs=runs_used,
-                               duration_s=scenario.duration_s, extra=extra)
+                               duration_s=scenario.duration_s, extra=extra, run_rows=run_rows)
     report.write_summary_json(files[1], summary)
     notes = []
     if extra.get("excluded_runs"):
@@ -352,7 +376,8 @@ def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outc
                      "see failed_runs in summary.json.")
     report.write_table_md(files[2], rows, cfg.planners, scenario=scenario.name, runs=runs_used,
                           duration_s=scenario.duration_s, seed=cfg.seed,
-                          title=f"Monte Carlo experiment: {' vs '.join(cfg.planners)}", notes=notes)
+                          title=f"Monte Carlo experiment: {' vs '.join(cfg.planners)}", notes=notes,
+                          run_rows=run_rows)
     if cfg.figures and cfg.sample_run in extra.get("excluded_runs", []):
         print(f"warning: the sample run {cfg.sample_run} failed; no figures drawn", file=sys.stderr)
     elif cfg.figures:
@@ -448,12 +473,18 @@ def format_overall(summary: dict[str, Any]) -> str:
     def ci(v: list[float | None]) -> str:
         return "n/a" if v[0] is None or v[1] is None else f"[{v[0]:.1f}, {v[1]:.1f}]"
 
-    lines = [f"{'planner':>12} {'north m':>8} {'95% CI':>16} {'east m':>8} {'95% CI':>16} {'held<20m':>8}"]
+    def num(v: float | None, fmt: str) -> str:
+        return "n/a" if v is None or not math.isfinite(v) else format(v, fmt)
+
+    lines = [f"{'planner':>12} {'north m':>8} {'95% CI':>16} {'east m':>8} {'95% CI':>16} {'held<20m':>8} "
+             f"{'x floor':>7} {'NEES meas':>9} {'blind':>6}"]
     for p, d in summary["planners"].items():
         o = d["overall"]
         lines.append(f"{p:>12} {o['mean_abs_error_north_m']:>8.1f} {ci(d['ci95']['north_m']):>16} "
                      f"{o['mean_abs_error_east_m']:>8.1f} {ci(d['ci95']['east_m']):>16} "
-                     f"{100 * o['held_20m_fraction']:>7.1f}%")
+                     f"{100 * o['held_20m_fraction']:>7.1f}% {num(o.get('floor_ratio'), '.2f'):>7} "
+                     f"{num(o.get('nees_pos_measured_mean'), '.1f'):>9} "
+                     f"{num(100 * o['blind_fraction'] if 'blind_fraction' in o else None, '.0f'):>5}%")
     for key, d in summary.get("paired_differences", {}).items():
         lines.append(f"{key:>12} {d['north_m']['mean']:>8.1f} {ci(d['north_m']['ci95']):>16} "
                      f"{d['east_m']['mean']:>8.1f} {ci(d['east_m']['ci95']):>16}   (paired)")
@@ -467,8 +498,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--scenario", default="paper", help="scenario name (paper, ideal) or YAML path")
     ap.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per planner (default 100)")
     ap.add_argument("--duration", type=float, default=None, help="seconds per run (default: the scenario's)")
-    ap.add_argument("--planners", nargs="+", default=["method1", "method2"],
-                    help="policy names or package.module:Class; the first is the reference A of B - A")
+    ap.add_argument("--planners", nargs="+", default=list(DEFAULT_PLANNERS),
+                    help="policy names or package.module:Class; the first is the reference A of B - A "
+                         "(default: method1 method2 none; none: the camera never used)")
     ap.add_argument("--workers", type=int, default=2, help="local worker processes; 1 runs in process")
     ap.add_argument("--out", type=Path, default=Path("out/experiment"), help="output directory")
     ap.add_argument("--seed", type=int, default=1, help="scenario seed (default 1)")
@@ -477,6 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--sample-run", type=int, default=0, metavar="K", help="run index drawn in the figures")
     ap.add_argument("--no-figures", action="store_true", help="skip the sample-run figures")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--no-oracle", action="store_true",
+                    help="do not score the runs against their oracles (no floor ratios)")
     ap.add_argument("--keep-going", action="store_true",
                     help="record a run that raises and leave its run index out for every planner "
                          "(default: stop at the first failure, exit code 1)")
@@ -485,10 +519,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     """The :class:`ExperimentConfig` of parsed command-line arguments."""
+    planners = tuple(p for arg in args.planners for p in arg.split(",") if p)  # "none,holdall" too
     return ExperimentConfig(scenario=args.scenario, runs=args.runs, duration_s=args.duration,
-                            planners=tuple(args.planners), seed=args.seed, workers=args.workers,
+                            planners=planners, seed=args.seed, workers=args.workers,
                             sample_run=args.sample_run, dask_scheduler=args.dask_scheduler,
-                            figures=not args.no_figures, keep_going=args.keep_going)
+                            figures=not args.no_figures, keep_going=args.keep_going, oracle=not args.no_oracle)
 
 
 def main(argv: list[str] | None = None) -> int:

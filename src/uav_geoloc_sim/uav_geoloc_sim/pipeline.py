@@ -13,17 +13,18 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.states import TrackArrays
+from uav_msgs_py.geometry.states import Detections, TrackArrays
 
 from uav_geoloc_sim import scoring
 from uav_geoloc_sim.components import make_cues, make_sensor, make_track_bank, make_world, planning_context
+from uav_geoloc_sim.oracle import make_oracles
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord
 from uav_planner.policy import PolicyError, make_policy, policy_names
@@ -51,6 +52,8 @@ class RunResult:
         history: the whole record, when its per-frame arrays were kept.
         rejected_detections: detections the track bank refused.
         dropped_detections: detection ids outside the known targets, dropped by the scorer.
+        oracles: the records of the run's oracles by name (:mod:`uav_geoloc_sim.oracle`), when
+            they ran.
     """
 
     scenario: str
@@ -65,13 +68,16 @@ class RunResult:
     history: RunRecord | None = None
     rejected_detections: int = 0
     dropped_detections: int = 0
+    oracles: dict[str, RunRecord] = field(default_factory=dict)
 
     @classmethod
     def from_record(cls, scenario: str, seed: int, run: int, planner: str, duration_s: float, frames: int,
-                    wall_s: float, record: RunRecord, rejected_detections: int = 0) -> RunResult:
+                    wall_s: float, record: RunRecord, rejected_detections: int = 0,
+                    oracles: dict[str, RunRecord] | None = None) -> RunResult:
         """The result of a run scored into ``record`` (its history when its arrays were kept)."""
         return cls(scenario, seed, run, planner, duration_s, frames, wall_s, record.ids, record.sums,
-                   record if record.kept else None, rejected_detections, record.dropped_detections)
+                   record if record.kept else None, rejected_detections, record.dropped_detections,
+                   dict(oracles or {}))
 
     def per_target(self) -> list[dict[str, Any]]:
         """:func:`uav_geoloc_sim.scoring.per_target`."""
@@ -96,7 +102,7 @@ class RunResult:
 
 
 def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: int = 0,
-                 duration_s: float | None = None, record: bool = False) -> RunResult:
+                 duration_s: float | None = None, record: bool = False, oracle: bool = False) -> RunResult:
     """Simulate one run in process and score every track against truth at every frame.
 
     Args:
@@ -106,6 +112,11 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
         duration_s: overrides the scenario's duration.
         record: keep the per-frame arrays of the :class:`~uav_geoloc_sim.scoring.RunRecord`
             (memory grows with frames x targets).
+        oracle: also run the oracles along this run's path (:mod:`uav_geoloc_sim.oracle`);
+            they change nothing in the run itself.
+
+    A policy whose ``uses_camera`` is False gets no detection (the sensor still runs, so every
+    random stream draws what it would draw otherwise).
 
     Returns:
         The run's :class:`RunResult`.
@@ -118,8 +129,11 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
     truth_uav = world.uav.truth()
     targets = world.targets.truth()
     nav = world.navigation.sample(truth_uav)
-    bank = make_track_bank(s, make_cues(s, targets, rngs["cue"]), nav, policy.tracker_options)
+    cues = make_cues(s, targets, rngs["cue"])
+    bank = make_track_bank(s, cues, nav, policy.tracker_options)
     scored = RecordBuilder(bank.ids, dt, keep=record)
+    oracles = make_oracles(s, seed, run, cues, nav, policy.tracker_options) if oracle else []
+    no_detections = Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
     t0 = time.perf_counter()
     for k in range(n_frames):
         if k > 0:
@@ -128,6 +142,10 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
             nav = world.navigation.sample(truth_uav)
         t = truth_uav.t_s  # k Ts on the nanosecond grid, as a node reads it from a stamp
         dets, gimbal = sensor.observe(truth_uav, targets)
+        if not policy.uses_camera:
+            dets = no_detections
+        for o in oracles:
+            o.step(truth_uav, nav, targets)
         bank.predict_to(t, nav)
         bank.update(dets, nav, gimbal)
         tracks: TrackArrays = bank.arrays()
@@ -140,7 +158,7 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
         world.targets.step(dt)
     wall = time.perf_counter() - t0
     return RunResult.from_record(s.name, seed, run, planner, s.duration_s, n_frames, wall, scored.record(),
-                                 bank.rejected)
+                                 bank.rejected, {o.name: o.record() for o in oracles})
 
 
 def format_table(result: RunResult) -> str:

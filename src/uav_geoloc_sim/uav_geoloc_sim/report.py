@@ -45,6 +45,18 @@ RESULT_COLUMNS: tuple[str, ...] = (
 _INT_COLUMNS = frozenset({"run", "seed", "target_id", "frames_detected"})
 _STR_COLUMNS = frozenset({"planner"})
 
+#: The columns of ``runs.csv``, one row per (planner, run), in this order
+#: (:func:`uav_geoloc_sim.scoring.run_row`): frames and blind frames (gimbal mid pose change),
+#: the 2-D position NEES sums and their frames (tracks measured within the last second, every
+#: track), and each oracle's overall north / east error and held-under-20 m share.
+RUN_COLUMNS: tuple[str, ...] = (
+    "planner", "run", "seed", "frames", "blind_frames", "nees_pos_measured_sum", "nees_pos_measured_frames",
+    "nees_pos_all_sum", "nees_pos_all_frames",
+    *(f"{o}_{k}" for o in scoring.ORACLE_NAMES for k in ("north_m", "east_m", "held_20m_fraction")),
+)
+_RUN_INT_COLUMNS = frozenset({"run", "seed", "frames", "blind_frames", "nees_pos_measured_frames",
+                              "nees_pos_all_frames"})
+
 #: The paper's Table 1 (Farmani, Sun, Pack 2014): mean |error| per target (targets 1-5), m.
 PAPER_TABLE1: dict[str, dict[str, tuple[float, ...]]] = {
     "method2": {"north": (22.4, 21.1, 37.7, 65.9, 190.0), "east": (25.2, 17.0, 33.2, 47.8, 42.5)},
@@ -93,27 +105,42 @@ def target_rows_from_arrays(planner: str, run: int, seed: int, ids: Sequence[int
     return scoring.result_rows(record, planner, run, seed)
 
 
-def write_results_csv(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> None:
-    """Write rows with exactly the columns of :data:`RESULT_COLUMNS` (floats at full precision)."""
+def _write_csv(path: str | Path, rows: Iterable[Mapping[str, Any]], columns: Sequence[str],
+               ints: frozenset[str]) -> None:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     with p.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(RESULT_COLUMNS), extrasaction="ignore", lineterminator="\n")
+        w = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n")
         w.writeheader()
         for r in rows:
-            w.writerow({c: (repr(float(r[c])) if c not in _INT_COLUMNS | _STR_COLUMNS else r[c])
-                        for c in RESULT_COLUMNS})
+            w.writerow({c: (repr(float(r[c])) if c not in ints | _STR_COLUMNS else r[c]) for c in columns})
+
+
+def _read_csv(path: str | Path, columns: Sequence[str], ints: frozenset[str]) -> list[dict[str, Any]]:
+    with Path(path).open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return [{c: (r[c] if c in _STR_COLUMNS else int(r[c]) if c in ints else float(r[c])) for c in columns if c in r}
+            for r in rows]
+
+
+def write_results_csv(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> None:
+    """Write rows with exactly the columns of :data:`RESULT_COLUMNS` (floats at full precision)."""
+    _write_csv(path, rows, RESULT_COLUMNS, _INT_COLUMNS)
 
 
 def read_results_csv(path: str | Path) -> list[dict[str, Any]]:
     """Read a ``results.csv`` back into typed rows (ints, floats, the planner as str)."""
-    with Path(path).open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    out = []
-    for r in rows:
-        out.append({c: (r[c] if c in _STR_COLUMNS else int(r[c]) if c in _INT_COLUMNS else float(r[c]))
-                    for c in RESULT_COLUMNS if c in r})
-    return out
+    return _read_csv(path, RESULT_COLUMNS, _INT_COLUMNS)
+
+
+def write_run_rows_csv(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> None:
+    """Write run rows with exactly the columns of :data:`RUN_COLUMNS` (floats at full precision)."""
+    _write_csv(path, rows, RUN_COLUMNS, _RUN_INT_COLUMNS)
+
+
+def read_run_rows_csv(path: str | Path) -> list[dict[str, Any]]:
+    """Read a ``runs.csv`` back into typed rows."""
+    return _read_csv(path, RUN_COLUMNS, _RUN_INT_COLUMNS)
 
 
 # --------------------------------------------------------------------------- statistics
@@ -171,8 +198,65 @@ def _json_num(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
+def _ratio(a: float, b: float) -> float:
+    return a / b if math.isfinite(a) and math.isfinite(b) and b > 0 else math.nan
+
+
+def run_measures(rows: Sequence[Mapping[str, Any]], run_rows: Sequence[Mapping[str, Any]],
+                 planner: str) -> tuple[dict[str, float], dict[str, Any]]:
+    """A planner's whole-run measures over its runs: consistency, blind time and the floor.
+
+    Parameters
+    ----------
+    rows
+        Result rows (:data:`RESULT_COLUMNS`), for the planner's per-run errors.
+    run_rows
+        Run rows (:data:`RUN_COLUMNS`).
+    planner
+        The planner.
+
+    Returns
+    -------
+    tuple
+        ``(overall, oracle)``.  ``overall``: ``nees_pos_measured_mean`` and
+        ``nees_pos_all_mean`` (2-D position NEES pooled over the target-frames of tracks
+        detected within the last second, and of every track), ``blind_fraction`` (frames with
+        the gimbal mid pose change), ``floor_ratio`` (the mean of the north and east errors over
+        the every-frame oracle's, means over the same runs) and ``floor_ratio_in_range`` (the
+        same against the in-range oracle); NaN where undefined.  ``oracle``: per oracle name its
+        ``mean_abs_error_north_m``, ``mean_abs_error_east_m``, ``held_20m_fraction`` and
+        ``ci95``.
+    """
+    pr = sorted((r for r in run_rows if r["planner"] == planner), key=lambda r: int(r["run"]))
+
+    def total(key: str) -> float:
+        return float(sum(float(r[key]) for r in pr))
+
+    overall = {"nees_pos_measured_mean": _ratio(total("nees_pos_measured_sum"), total("nees_pos_measured_frames")),
+               "nees_pos_all_mean": _ratio(total("nees_pos_all_sum"), total("nees_pos_all_frames")),
+               "blind_fraction": _ratio(total("blind_frames"), total("frames"))}
+    runs, _, north = per_run_matrix(rows, planner, "mean_abs_error_north_m")
+    _, _, east = per_run_matrix(rows, planner, "mean_abs_error_east_m")
+    own = dict(zip(runs.tolist(), (0.5 * (north.mean(axis=1) + east.mean(axis=1))).tolist()))
+    oracle: dict[str, Any] = {}
+    for name, key in zip(scoring.ORACLE_NAMES, ("floor_ratio", "floor_ratio_in_range")):
+        on = np.array([float(r[f"{name}_north_m"]) for r in pr])
+        oe = np.array([float(r[f"{name}_east_m"]) for r in pr])
+        oh = np.array([float(r[f"{name}_held_20m_fraction"]) for r in pr])
+        ok = np.isfinite(on) & np.isfinite(oe) & np.array([int(r["run"]) in own for r in pr], dtype=bool)
+        mine = np.array([own[int(r["run"])] for r, k in zip(pr, ok) if k])
+        overall[key] = _ratio(float(mine.mean()), float(0.5 * (on[ok] + oe[ok]).mean())) if ok.any() else math.nan
+        n_m, n_lo, n_hi = t_ci95(on[ok])
+        e_m, e_lo, e_hi = t_ci95(oe[ok])
+        oracle[name] = {"mean_abs_error_north_m": n_m, "mean_abs_error_east_m": e_m,
+                        "held_20m_fraction": float(oh[ok].mean()) if ok.any() else math.nan,
+                        "ci95": {"north_m": _ci_list(n_lo, n_hi), "east_m": _ci_list(e_lo, e_hi)}}
+    return overall, oracle
+
+
 def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], *, scenario: str, runs: int,
-              duration_s: float, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+              duration_s: float, extra: Mapping[str, Any] | None = None,
+              run_rows: Sequence[Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """The ``summary.json`` document of an experiment, from its rows.
 
     Parameters
@@ -185,6 +269,8 @@ def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], *, sce
         Copied into the document.
     extra
         More top-level keys (seed, timing, ...), merged in last.
+    run_rows
+        Run rows (:data:`RUN_COLUMNS`) of every planner, when there are any.
 
     Returns
     -------
@@ -194,6 +280,10 @@ def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], *, sce
         ``overall`` holds the means over runs of the per-run overall errors, the pooled RMSE
         (root of the mean square over every run, target and frame) and the held-under-20 m
         fraction over all frames; ``per_target`` the same per target id with its own ``ci95``.
+        With ``run_rows``, ``overall`` also holds the measures of :func:`run_measures`
+        (``nees_pos_measured_mean``, ``nees_pos_all_mean``, ``blind_fraction``,
+        ``floor_ratio``, ``floor_ratio_in_range``) and each planner an ``oracle`` entry (the
+        errors of the oracles of its runs).
     """
     doc: dict[str, Any] = {"scenario": scenario, "runs": int(runs), "duration_s": float(duration_s),
                            "planners": {}}
@@ -225,6 +315,10 @@ def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], *, sce
             "ci95": {"north_m": _ci_list(lo_n, hi_n), "east_m": _ci_list(lo_e, hi_e)},
             "per_target": per_target,
         }
+        if run_rows is not None:
+            more, oracle = run_measures(rows, run_rows, name)
+            doc["planners"][name]["overall"].update(more)
+            doc["planners"][name]["oracle"] = oracle
     doc["paired_differences"] = {}
     for b in planners[1:]:
         a = planners[0]
@@ -297,7 +391,7 @@ def _paper_num(v: float) -> str:
 
 def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], *, scenario: str,
                     runs: int, duration_s: float, seed: int | None = None, title: str | None = None,
-                    notes: Sequence[str] = ()) -> str:
+                    notes: Sequence[str] = (), run_rows: Sequence[Mapping[str, Any]] | None = None) -> str:
     """The paper's Tables 1 and 2 for our rows, with 95 % CIs and the paper's numbers beside.
 
     Parameters
@@ -315,6 +409,9 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
         Overrides the heading's first line.
     notes
         More lines for the notes section.
+    run_rows
+        Run rows (:data:`RUN_COLUMNS`): with them, a section of each planner's error against the
+        floor of its own runs, its NEES and its blind share (:func:`format_floor_table`).
 
     Returns
     -------
@@ -412,6 +509,14 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
                      f"{float(np.mean(det)):.0f} | {float(np.mean(uns)):.1f} |")
     lines.append("")
 
+    # ---- the floor
+    if run_rows is not None:
+        doc = summarize(rows, planners, scenario=scenario, runs=runs, duration_s=duration_s, run_rows=run_rows)
+        lines.append("## The floor, the filter's consistency and the blind share (ours)")
+        lines.append("")
+        lines.extend(format_floor_table(doc))
+        lines.append("")
+
     # ---- notes
     lines.append("## Notes")
     lines.append("")
@@ -432,6 +537,43 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
     lines.extend(f"- {n}" for n in notes)
     lines.append("")
     return "\n".join(lines)
+
+
+def format_floor_table(summary: Mapping[str, Any]) -> list[str]:
+    """Each planner's error against the oracles of its own runs, its NEES and blind share (Markdown).
+
+    Parameters
+    ----------
+    summary
+        A :func:`summarize` document made with run rows.
+
+    Returns
+    -------
+    list of str
+        The table's lines and a line saying what the columns are.
+    """
+    def f(v: Any, fmt: str = ".1f") -> str:
+        return "n/a" if v is None or not math.isfinite(float(v)) else format(float(v), fmt)
+
+    lines = ["| planner | error N / E m | every-frame floor N / E m | x every-frame floor | in-range floor N / E m "
+             "| x in-range floor | NEES, measured within 1 s | NEES, all tracks | blind frames |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, d in summary["planners"].items():
+        o, orc = d["overall"], d.get("oracle", {})
+        ef, ir = orc.get("every_frame", {}), orc.get("in_range", {})
+        lines.append(
+            f"| `{name}` | {f(o['mean_abs_error_north_m'])} / {f(o['mean_abs_error_east_m'])} | "
+            f"{f(ef.get('mean_abs_error_north_m'))} / {f(ef.get('mean_abs_error_east_m'))} | "
+            f"{f(o.get('floor_ratio'), '.2f')} | "
+            f"{f(ir.get('mean_abs_error_north_m'))} / {f(ir.get('mean_abs_error_east_m'))} | "
+            f"{f(o.get('floor_ratio_in_range'), '.2f')} | {f(o.get('nees_pos_measured_mean'))} | "
+            f"{f(o.get('nees_pos_all_mean'))} | {f(100 * o['blind_fraction'] if 'blind_fraction' in o else None, '.0f')}% |")
+    lines += ["", "Floors: the oracles of each planner's own runs (same seeds, same UAV path, same tracker options; "
+              "every target detected every frame, or every target within the camera's slant range, with the "
+              "real pixel, encoder, attitude and GPS noise). x floor: the mean of the north and east errors over "
+              "the oracle's. NEES: the 2-D position NEES pooled over target-frames (a consistent filter averages "
+              "2). Blind: frames with the gimbal mid pose change."]
+    return lines
 
 
 def _paper_row1(axis: str, key: str, n_ids: int) -> str:

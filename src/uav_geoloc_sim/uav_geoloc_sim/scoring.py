@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from collections.abc import Mapping
 from typing import Any, Protocol
 
 import numpy as np
@@ -43,6 +44,8 @@ BoolArray = NDArray[np.bool_]
 HELD_RADIUS_M = 20.0
 #: The error budget's "unseen for long": more than this many seconds since the last detection.
 UNSEEN_LONG_S = 10.0
+#: A track is *measured* (for its NEES) when it was detected at most this many seconds ago.
+MEASURED_WINDOW_S = 1.0
 
 
 # --------------------------------------------------------------------------- running sums
@@ -74,10 +77,19 @@ class ErrorSums:
         detected: frames detected (n,).
         unseen_frames: frames since the last detection, after the last frame added (n,).
         longest_unseen_frames: the largest ``unseen_frames`` so far (n,).
+        measured_window_frames: a track is *measured* in a frame when it has been detected at
+            most this many frames before it (0: in that frame); see :data:`MEASURED_WINDOW_S`.
+        ever_detected: whether each target has been detected so far (n,).
+        nees_measured, nees_measured_frames: sums of the 2-D position NEES
+            ``d^T P_ne^-1 d`` of measured tracks, and their frames (n,).
+        nees_all, nees_all_frames: the same over every track (n,).
+        blind_frames: frames whose gimbal was not usable (mid pose change).
     """
 
     n: int
     frames: int = 0
+    measured_window_frames: int = 0
+    blind_frames: int = 0
     abs_n: FloatArray = field(init=False)
     abs_e: FloatArray = field(init=False)
     sq: FloatArray = field(init=False)
@@ -85,6 +97,11 @@ class ErrorSums:
     detected: IntArray = field(init=False)
     unseen_frames: IntArray = field(init=False)
     longest_unseen_frames: IntArray = field(init=False)
+    ever_detected: BoolArray = field(init=False)
+    nees_measured: FloatArray = field(init=False)
+    nees_measured_frames: IntArray = field(init=False)
+    nees_all: FloatArray = field(init=False)
+    nees_all_frames: IntArray = field(init=False)
 
     def __post_init__(self) -> None:
         self.abs_n = np.zeros(self.n)
@@ -94,9 +111,23 @@ class ErrorSums:
         self.detected = np.zeros(self.n, dtype=np.int64)
         self.unseen_frames = np.zeros(self.n, dtype=np.int64)
         self.longest_unseen_frames = np.zeros(self.n, dtype=np.int64)
+        self.ever_detected = np.zeros(self.n, dtype=bool)
+        self.nees_measured = np.zeros(self.n)
+        self.nees_measured_frames = np.zeros(self.n, dtype=np.int64)
+        self.nees_all = np.zeros(self.n)
+        self.nees_all_frames = np.zeros(self.n, dtype=np.int64)
 
-    def add(self, est_ne: FloatArray, true_ne: FloatArray, detected: BoolArray) -> None:
-        """Add one frame: estimated and true north/east (n, 2), metres, and detections (n,)."""
+    def add(self, est_ne: FloatArray, true_ne: FloatArray, detected: BoolArray,
+            P_ne: FloatArray | None = None, usable: bool = True) -> None:
+        """Add one frame.
+
+        Args:
+            est_ne, true_ne: estimated and true north/east (n, 2), metres.
+            detected: detections (n,).
+            P_ne: the tracks' north/east covariances (n, 2, 2), m^2, for the NEES sums (none
+                added without them; a covariance that is not positive definite is left out).
+            usable: the gimbal's usable flag (a frame not usable counts in ``blind_frames``).
+        """
         d = est_ne - true_ne
         self.abs_n += np.abs(d[:, 0])
         self.abs_e += np.abs(d[:, 1])
@@ -106,7 +137,35 @@ class ErrorSums:
         self.detected += detected
         advance_unseen(self.unseen_frames, detected)
         np.maximum(self.longest_unseen_frames, self.unseen_frames, out=self.longest_unseen_frames)
+        self.ever_detected |= detected
+        if P_ne is not None:
+            nees = position_nees(d, P_ne)
+            ok = np.isfinite(nees)
+            measured = ok & self.ever_detected & (self.unseen_frames <= self.measured_window_frames)
+            self.nees_all += np.where(ok, nees, 0.0)
+            self.nees_all_frames += ok
+            self.nees_measured += np.where(measured, nees, 0.0)
+            self.nees_measured_frames += measured
+        self.blind_frames += not usable
         self.frames += 1
+
+
+def position_nees(d_ne: FloatArray, P_ne: FloatArray) -> FloatArray:
+    """The 2-D NEES ``d^T P^-1 d`` of position errors, batched (NaN where P is not positive definite).
+
+    Args:
+        d_ne: estimate minus truth, north/east (n, 2), metres.
+        P_ne: the estimates' covariances (n, 2, 2), m^2.
+
+    Returns:
+        (n,): the normalised estimation error squared of each row.
+    """
+    a, b, c = P_ne[:, 0, 0], 0.5 * (P_ne[:, 0, 1] + P_ne[:, 1, 0]), P_ne[:, 1, 1]
+    det = a * c - b * b
+    dn, de = d_ne[:, 0], d_ne[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nees = (c * dn * dn - 2.0 * b * dn * de + a * de * de) / det
+    return np.where((det > 0.0) & (a > 0.0), nees, math.nan)
 
 
 # --------------------------------------------------------------------------- the record
@@ -203,7 +262,8 @@ class RecordBuilder:
             raise ValueError(f"target ids must be unique, got {self.ids.tolist()}")
         self.frame_period_s = float(frame_period_s)
         self.keep = keep
-        self.sums = ErrorSums(self.ids.size)
+        window = int(math.floor(MEASURED_WINDOW_S / self.frame_period_s + 1e-9)) if self.frame_period_s > 0 else 0
+        self.sums = ErrorSums(self.ids.size, measured_window_frames=window)
         self.dropped_detections = 0
         self.skipped_frames = 0
         self._index = _IdIndex(self.ids)
@@ -255,8 +315,11 @@ class RecordBuilder:
         x_k, have_tracks = self._per_target(track_ids, x, (5,))
         p_k, have_truth = self._per_target(target_ids, p_true_ne_m, (2,))
         scored = have_tracks and have_truth
+        P_ne = None
+        if P is not None and scored:
+            P_ne, _ = self._per_target(track_ids, np.asarray(P, dtype=np.float64)[:, :2, :2], (2, 2))
         if scored:
-            self.sums.add(x_k[:, :2], p_k, detected)
+            self.sums.add(x_k[:, :2], p_k, detected, P_ne, usable)
         else:
             self.skipped_frames += 1
         if self.keep:
@@ -308,8 +371,9 @@ _ARRAY_FIELDS = ("t_s", "x_est", "P_diag", "p_true_ne_m", "detected", "usable", 
 
 
 def _copy_sums(s: ErrorSums) -> ErrorSums:
-    c = ErrorSums(s.n, s.frames)
-    for name in ("abs_n", "abs_e", "sq", "held", "detected", "unseen_frames", "longest_unseen_frames"):
+    c = ErrorSums(s.n, s.frames, s.measured_window_frames, s.blind_frames)
+    for name in ("abs_n", "abs_e", "sq", "held", "detected", "unseen_frames", "longest_unseen_frames",
+                 "ever_detected", "nees_measured", "nees_measured_frames", "nees_all", "nees_all_frames"):
         setattr(c, name, getattr(s, name).copy())
     return c
 
@@ -408,6 +472,42 @@ def result_rows(record: RunRecord, planner: str, run: int, seed: int) -> list[di
              "frames_detected": pt["frames_detected"], "held_20m_fraction": float(held[k]),
              "longest_unseen_s": float(unseen[k])}
             for k, pt in enumerate(per_target(record))]
+
+
+#: The oracles a run may be scored against (:mod:`uav_geoloc_sim.oracle`): every target detected
+#: in every frame, and every target within the camera's slant range detected.
+ORACLE_NAMES: tuple[str, ...] = ("every_frame", "in_range")
+
+
+def run_row(record: RunRecord, planner: str, run: int, seed: int,
+            oracles: Mapping[str, Scored] | None = None) -> dict[str, Any]:
+    """One ``runs.csv`` row (the columns of ``report.RUN_COLUMNS``): a run's whole-run measures.
+
+    Args:
+        record: the run's record.
+        planner, run, seed: copied into the row.
+        oracles: the records of the run's oracles by name (:data:`ORACLE_NAMES`); the oracle
+            columns are NaN for an oracle not given.
+
+    Returns:
+        The frames and blind frames (gimbal mid pose change), the NEES sums and their frames
+        (measured tracks, every track), and each oracle's overall north / east error and
+        held-under-20 m share.
+    """
+    s = record.sums
+    row: dict[str, Any] = {
+        "planner": planner, "run": int(run), "seed": int(seed), "frames": int(s.frames),
+        "blind_frames": int(s.blind_frames),
+        "nees_pos_measured_sum": float(s.nees_measured.sum()),
+        "nees_pos_measured_frames": int(s.nees_measured_frames.sum()),
+        "nees_pos_all_sum": float(s.nees_all.sum()), "nees_pos_all_frames": int(s.nees_all_frames.sum())}
+    for name in ORACLE_NAMES:
+        o = (oracles or {}).get(name)
+        ov = overall(o) if o is not None else None
+        row[f"{name}_north_m"] = ov["mean_abs_error_north_m"] if ov else math.nan
+        row[f"{name}_east_m"] = ov["mean_abs_error_east_m"] if ov else math.nan
+        row[f"{name}_held_20m_fraction"] = held_fraction(o) if o is not None else math.nan
+    return row
 
 
 def time_unseen_s(detected: ArrayLike, frame_period_s: float) -> FloatArray:

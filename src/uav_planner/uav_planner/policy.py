@@ -88,13 +88,16 @@ class Policy:
 
     ``tracker_options`` are :class:`~uav_tracker.ekf.EkfConfig` fields the policy needs set in
     the tracker (e.g. ``maneuver_nis_gate``); empty for the paper's EKF.  Whoever builds the
-    tracker (the pipeline, ``run_all`` for the tracker node) applies them.
+    tracker (the pipeline, ``run_all`` for the tracker node) applies them.  ``uses_camera``
+    False means that no detection ever reaches the tracker (the ``none`` yardsticks); whoever
+    runs the sensor honours it.
     """
 
     name: str
     manager: GimbalManager
     planner: PathPlanner
     tracker_options: dict[str, Any] = field(default_factory=dict)
+    uses_camera: bool = True
 
 
 def ground_point(p_ne_m: FloatArray) -> FloatArray:
@@ -159,6 +162,26 @@ def set_default_manager(factory: Callable[[PlanningContext], GimbalManager]) -> 
 def _baseline(ctx: PlanningContext) -> Policy:
     """Gimbal at the most uncertain track; the UAV flies toward it."""
     return Policy("baseline", MostUncertainManager(ctx), FlyToPoiPlanner(ctx))
+
+
+def without_camera(name: str, shadowed: str) -> PolicyFactory:
+    """A factory of the policy ``shadowed`` with the camera never used, registered as ``name``.
+
+    The policy keeps the shadowed policy's manager, planner and tracker options, so its tracks
+    are predicted from their cues exactly as the shadowed policy's tracker would; its
+    ``uses_camera`` is False, so no detection is made.
+    """
+
+    def factory(ctx: PlanningContext) -> Policy:
+        p = make_policy(shadowed, ctx)
+        return Policy(name, p.manager, p.planner, dict(p.tracker_options), uses_camera=False)
+
+    return factory
+
+
+# the no-camera yardsticks: ``none`` shadows baseline (the paper's EKF), ``none-holdall`` holdall
+register("none")(without_camera("none", "baseline"))
+register("none-holdall")(without_camera("none-holdall", "holdall"))
 
 
 def _load_builtin_policies() -> None:
