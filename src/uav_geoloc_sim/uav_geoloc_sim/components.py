@@ -57,6 +57,8 @@ def planning_context(s: Scenario) -> PlanningContext:
         slew_threshold_rad=pose_change_threshold_rad(cam.fov_rad, s.gimbal.slew_threshold_fov_fraction),
         frame_period_s=s.dt_s,
         area_half_width_m=s.targets.area_half_width_m,
+        target_turn_angle_rad=s.targets.turn_angle_deg / 180.0 * math.pi,
+        target_turn_interval_s=0.5 * (s.targets.turn_interval_min_s + s.targets.turn_interval_max_s),
     )
 
 

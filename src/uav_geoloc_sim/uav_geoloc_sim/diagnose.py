@@ -1,13 +1,16 @@
 """Where the error comes from: an error budget of recorded runs, per planner.
 
-    python -m uav_geoloc_sim.diagnose --scenario paper --planners method1 method2 holdall \
-        --runs 20 --seed 1 [--out FILE.md]
+    python -m uav_geoloc_sim.diagnose --scenario paper --planners none method1 method2 holdall \
+        --runs 20 --seed 1 [--out FILE.md] [--no-oracle]
 
 For every target-frame of every run it asks: was the target detected, was it within the
 camera's reach (horizontal distance at which the slant range equals the camera range), how long
 had it been unseen; and it splits the mean error accordingly
-(:func:`uav_geoloc_sim.scoring.error_budget`).  These are the numbers behind the
-README's "Beyond the paper" section.
+(:func:`uav_geoloc_sim.scoring.error_budget`).  Every run is also scored against its oracles
+(:mod:`uav_geoloc_sim.oracle`), on the same seeds and along the same path, and a second table
+gives each planner's error as a ratio to that floor, its NEES and its blind share
+(:func:`uav_geoloc_sim.report.format_floor_table`, as in the experiment's table).  These are
+the numbers behind the README's "Beyond the paper" section.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import math
 import sys
 from pathlib import Path
 
+from uav_geoloc_sim import report, scoring
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import ErrorBudget, time_unseen_s
@@ -51,11 +55,12 @@ def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit code (2 for bad options)."""
     ap = argparse.ArgumentParser(prog="python -m uav_geoloc_sim.diagnose", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="paper")
-    ap.add_argument("--planners", nargs="+", default=["method1", "method2", "holdall"])
+    ap.add_argument("--planners", nargs="+", default=["none", "method1", "method2", "holdall"])
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown) here")
+    ap.add_argument("--no-oracle", action="store_true", help="skip the oracles (no floor table)")
     args = ap.parse_args(argv)
     try:
         s = load_scenario(args.scenario)
@@ -70,10 +75,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     budgets: dict[str, ErrorBudget] = {}
+    rows: list[dict[str, object]] = []
+    run_rows: list[dict[str, object]] = []
     for p in args.planners:
-        hs = [run_pipeline(s, args.seed, p, run=r, record=True).history for r in range(args.runs)]
-        budgets[p] = budget([h for h in hs if h is not None], reach_m(s), s.dt_s)
+        hs = []
+        for r in range(args.runs):
+            res = run_pipeline(s, args.seed, p, run=r, record=True, oracle=not args.no_oracle)
+            assert res.history is not None  # record=True keeps it
+            hs.append(res.history)
+            rows += scoring.result_rows(res.history, p, r, args.seed)
+            run_rows.append(scoring.run_row(res.history, p, r, args.seed, res.oracles))
+        budgets[p] = budget(hs, reach_m(s), s.dt_s)
     text = format_budgets(budgets, args.runs, s.name)
+    if not args.no_oracle:
+        doc = report.summarize(rows, args.planners, scenario=s.name, runs=args.runs, duration_s=s.duration_s,
+                               run_rows=run_rows)
+        text += (f"\n\nThe floor on `{s.name}`, {args.runs} runs per planner.\n\n"
+                 + "\n".join(report.format_floor_table(doc)))
     print(text)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

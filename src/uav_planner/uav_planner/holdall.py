@@ -32,11 +32,15 @@ by ``holdall+dwell``):
 The tracker is the paper's EKF with three options the policy sets (``Policy.tracker_options``,
 all off for the literal methods): the maneuver NIS gate, the edge reflection of the prediction,
 and the expected-velocity decay of tracks unseen for more than a second
-(``EkfConfig.unseen_velocity_decay_s``): a target that turns by +-90 deg at random times (mean
-interval 30 s) has the expected velocity ``v0 exp(-t / 30 s)``, so the reported position of a
-lost target stays near where it can be instead of running off along its last heading.  That
-option alone took the seed-99 paired comparison (30 runs) from 47.2 / 45.7 m to 37.3 / 34.3 m
-north / east.
+(``EkfConfig.unseen_velocity_decay_s``): a target that turns by +-theta (random sign) at random
+times, mean interval T, has the expected velocity ``v0 exp(-t (1 - cos theta) / T)``, so the
+reported position of a lost target stays near where it can be instead of running off along its
+last heading.  That option alone took the seed-99 paired comparison (30 runs) from 47.2 / 45.7 m
+to 37.3 / 34.3 m north / east.
+
+The turn model (theta, T) is the policy's prior of target motion: it comes from the scenario's
+targets section through :class:`~uav_planner.policy.PlanningContext`
+(``target_turn_angle_rad``, ``target_turn_interval_s``; :meth:`HoldAllConfig.for_context`).
 """
 
 from __future__ import annotations
@@ -67,8 +71,11 @@ class HoldAllConfig:
         dwell_velocity_sigma_mps: ... and until the track's velocity is known this well
             (after a maneuver the filter needs a longer look to learn the new velocity);
         max_dwell_frames: ... but never longer than this.
-        turn_angle_rad: the turn the search assumes a target may make (the scenario's +-90 deg).
-        turn_rate_per_s: prior rate of turns (1 / mean interval between turns, 1/30 s).
+        turn_angle_rad: the turn the search assumes a target may make.
+        turn_rate_per_s: prior rate of turns (1 / mean interval between turns).
+            These two, and ``unseen_velocity_decay_s``, are the turn model: every registered
+            policy takes them from its context (:meth:`for_context`); the defaults are those the
+            ``paper`` scenario gives, for a configuration built by hand.
         hypothesis_step_s: spacing of the turn-time hypotheses.
         max_unseen_s: the latest turn time the search considers (turns later than this after the
             anchor are not hypothesised).
@@ -85,8 +92,8 @@ class HoldAllConfig:
             target's looks are discounted by ``mass / (mass + eps)`` (see
             :meth:`DwellingManager._choose_focus`); 0 turns it off.
         unseen_velocity_decay_s, unseen_decay_after_s: the tracker's expected-velocity decay of
-            unseen tracks (``EkfConfig.unseen_velocity_decay_s``; 0 turns it off).  30 s is
-            ``1 / turn_rate_per_s``.
+            unseen tracks (``EkfConfig.unseen_velocity_decay_s``; 0 turns it off), the time
+            constant of the expected velocity under the turn model (:func:`turn_velocity_decay_s`).
     """
 
     dwell_frames: int = 5
@@ -119,6 +126,41 @@ class HoldAllConfig:
             raise ValueError(f"p_detect must lie in (0, 1), got {self.p_detect}")
         if self.hypothesis_step_s <= 0.0 or self.max_unseen_s <= 0.0 or self.turn_rate_per_s < 0.0:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
+
+    @classmethod
+    def for_context(cls, ctx: PlanningContext, **changes: Any) -> HoldAllConfig:
+        """The configuration with the turn model of ``ctx`` (the scenario's targets), plus ``changes``.
+
+        Args:
+            ctx: the planning context (``target_turn_angle_rad``, ``target_turn_interval_s``).
+            changes: other fields (the ablation switches); they may not set the turn model.
+
+        Raises:
+            ValueError: when ``changes`` sets a field of the turn model.
+        """
+        model = {"turn_angle_rad": ctx.target_turn_angle_rad, "turn_rate_per_s": 1.0 / ctx.target_turn_interval_s,
+                 "unseen_velocity_decay_s": turn_velocity_decay_s(ctx.target_turn_angle_rad,
+                                                                  ctx.target_turn_interval_s)}
+        clash = sorted(set(model) & set(changes))
+        if clash:
+            raise ValueError(f"{', '.join(clash)} come from the planning context, not from the switches")
+        return cls(**model, **changes)
+
+
+def turn_velocity_decay_s(turn_angle_rad: float, turn_interval_s: float) -> float:
+    """The time constant of a turning target's expected velocity, 0 when it does not decay.
+
+    A target turning by ``+-theta`` (random sign) at the events of a Poisson process of rate
+    ``1 / T`` has ``E[v(t)] = v0 E[cos(theta)^N(t)] = v0 exp(-t (1 - cos theta) / T)``: the time
+    constant is ``T / (1 - cos theta)`` (``1 - cos theta`` rounded to 12 decimals, so that a
+    right-angle turn gives ``T`` exactly).
+
+    Args:
+        turn_angle_rad: theta.
+        turn_interval_s: T, the mean time between turns.
+    """
+    loss = round(1.0 - math.cos(turn_angle_rad), 12)
+    return turn_interval_s / loss if loss > 0.0 else 0.0
 
 
 def turn_hypotheses(p0_ne_m: FloatArray, v0_ne_mps: FloatArray, unseen_s: FloatArray, turn_angle_rad: float,
@@ -256,7 +298,7 @@ class DwellingManager:
 
     def __init__(self, ctx: PlanningContext, cfg: HoldAllConfig | None = None) -> None:
         self.ctx = ctx
-        self.cfg = cfg or HoldAllConfig()
+        self.cfg = cfg or HoldAllConfig.for_context(ctx)
         self.belief: SearchBelief | None = None
         self.focus: int | None = None  # a row of the tracks
         self.focus_since_s = -math.inf
@@ -459,7 +501,7 @@ class LoiterPlanner:
 
 def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
     def factory(ctx: PlanningContext) -> Policy:
-        cfg = HoldAllConfig(**switches)
+        cfg = HoldAllConfig.for_context(ctx, **switches)
         planner = LoiterPlanner(ctx) if cfg.use_loiter else FlyToPoiPlanner(ctx)
         tracker: dict[str, float] = {}
         if cfg.use_maneuver:

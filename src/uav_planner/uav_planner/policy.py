@@ -48,6 +48,10 @@ class PlanningContext:
         frame_period_s: the sensor's frame period Ts.
         area_half_width_m: the operating area (a square centred on the origin) the targets stay
             in, when known; None when not.
+        target_turn_angle_rad: the turn the targets are assumed to make (+- this angle, random
+            sign), the scenario's ``targets.turn_angle_deg``: a policy's prior of target motion.
+        target_turn_interval_s: the mean time between two turns of a target, the mean of the
+            scenario's ``targets.turn_interval_min_s`` and ``turn_interval_max_s``.
     """
 
     camera: CameraModel  # ROS parameters camera.* (uav_planner.params.CAMERA_SPECS)
@@ -68,6 +72,11 @@ class PlanningContext:
     area_half_width_m: float | None = field(default=None, metadata=ros_param(
         "area_half_width_m", "half width of the square operating area centred on the origin "
         "(off: unknown)", "m", 0.0, 1.0e5, optional=True))
+    # the targets' turn model (the scenario's targets section); defaults: the paper scenario's
+    target_turn_angle_rad: float = field(default=math.pi / 2, metadata=ros_param(
+        "target_turn_angle_rad", "the turn targets make (+- this angle)", "rad", 0.0, math.pi))
+    target_turn_interval_s: float = field(default=30.0, metadata=ros_param(
+        "target_turn_interval_s", "mean time between two turns of a target", "s", 1.0e-3, 1.0e6))
 
 
 class GimbalManager(Protocol):
