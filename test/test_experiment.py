@@ -119,6 +119,7 @@ def test_in_process_and_dask_give_the_pool_results_byte_for_byte(pool_out, tmp_p
     ref = (pool_out / "results.csv").read_bytes()
     assert main([*BASE_ARGS, "--workers", "1", "--out", str(tmp_path / "one"), "--no-figures"]) == 0
     assert (tmp_path / "one" / "results.csv").read_bytes() == ref
+    assert (tmp_path / "one" / "runs.csv").read_bytes() == (pool_out / "runs.csv").read_bytes()
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         assert main([*BASE_ARGS, "--out", str(tmp_path / "dask"), "--no-figures",
@@ -212,3 +213,82 @@ def test_keep_going_leaves_the_failed_run_out_for_every_planner(tmp_path, capsys
     assert s["runs"] == 2 and s["runs_requested"] == RUNS and s["excluded_runs"] == [1]
     assert s["failed_runs"][0]["planner"] == PLANNERS[1] and s["failed_runs"][0]["run"] == 1
     assert "were left out" in (out / "table.md").read_text()
+
+
+# --------------------------------------------------------------------------- the yardsticks and the floor
+
+def test_none_policies_make_no_detection_and_keep_the_shadowed_tracker():
+    from uav_geoloc_sim.components import planning_context
+    from uav_planner.policy import make_policy
+
+    s = load_scenario("paper")
+    ctx = planning_context(s)
+    for name, shadowed in (("none", "baseline"), ("none-holdall", "holdall")):
+        p = make_policy(name, ctx)
+        assert not p.uses_camera and p.tracker_options == make_policy(shadowed, ctx).tracker_options
+        r = run_pipeline(s, 1, name, duration_s=10.0)
+        assert r.sums.detected.sum() == 0 and r.rejected_detections == 0
+
+
+def test_the_default_planners_include_the_no_camera_yardstick():
+    from uav_geoloc_sim.experiment import DEFAULT_PLANNERS, build_parser, config_from_args
+
+    assert "none" in DEFAULT_PLANNERS and ExperimentConfig().planners == DEFAULT_PLANNERS
+    assert config_from_args(build_parser().parse_args([])).planners == DEFAULT_PLANNERS
+    args = build_parser().parse_args(["--planners", "none,holdall", "method1"])
+    assert config_from_args(args).planners == ("none", "holdall", "method1")
+
+
+def test_a_small_experiment_with_none_and_holdall_reports_the_floor(tmp_path):
+    out = tmp_path / "small"
+    assert main(["--scenario", "paper", "--runs", "2", "--duration", "10", "--planners", "none,holdall",
+                 "--workers", "1", "--no-figures", "--no-progress", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert list(s["planners"]) == ["none", "holdall"]
+    for name, d in s["planners"].items():
+        o = d["overall"]
+        for key in ("nees_pos_all_mean", "blind_fraction", "floor_ratio", "floor_ratio_in_range"):
+            assert math.isfinite(o[key]), (name, key)
+        assert o["floor_ratio"] > 1.0  # no policy beats the oracle of its own runs
+        ef = d["oracle"]["every_frame"]
+        ratio = (o["mean_abs_error_north_m"] + o["mean_abs_error_east_m"]) / (
+            ef["mean_abs_error_north_m"] + ef["mean_abs_error_east_m"])
+        assert o["floor_ratio"] == pytest.approx(ratio)
+    assert s["planners"]["none"]["overall"]["nees_pos_measured_mean"] is None  # nothing ever measured
+    assert math.isfinite(s["planners"]["holdall"]["overall"]["nees_pos_measured_mean"])
+    runs = report.read_run_rows_csv(out / "runs.csv")
+    assert [(r["planner"], r["run"]) for r in runs] == [("none", 0), ("none", 1), ("holdall", 0), ("holdall", 1)]
+    assert "x every-frame floor" in (out / "table.md").read_text()
+
+
+def test_without_the_oracle_the_floor_is_undefined(tmp_path):
+    out = tmp_path / "no_oracle"
+    assert main(["--scenario", "paper", "--runs", "2", "--duration", "5", "--planners", "baseline",
+                 "--workers", "1", "--no-figures", "--no-progress", "--no-oracle", "--out", str(out)]) == 0
+    o = json.loads((out / "summary.json").read_text())["planners"]["baseline"]["overall"]
+    assert o["floor_ratio"] is None and math.isfinite(o["nees_pos_measured_mean"])
+
+
+@pytest.mark.parametrize("name", ["dense", "widecam", "slowgimbal"])
+def test_the_generalisation_scenarios_load_and_run(name):
+    s = load_scenario(name)
+    assert s.name == name
+    for planner in ("none", "holdall", "method2"):
+        r = run_pipeline(s, 1, planner, duration_s=3.0, oracle=True)
+        assert math.isfinite(r.overall()["rmse_m"]) and r.ids.size == s.targets.count
+
+
+def test_holdall_takes_the_turn_model_from_the_scenario():
+    from uav_geoloc_sim.components import planning_context
+    from uav_planner.holdall import HoldAllConfig, turn_velocity_decay_s
+    from uav_planner.policy import make_policy
+
+    assert HoldAllConfig.for_context(planning_context(load_scenario("paper"))) == HoldAllConfig()
+    dense = planning_context(load_scenario("dense"))  # turns every 10-20 s
+    cfg = HoldAllConfig.for_context(dense)
+    assert cfg.turn_rate_per_s == pytest.approx(1.0 / 15.0) and cfg.unseen_velocity_decay_s == pytest.approx(15.0)
+    assert make_policy("holdall", dense).tracker_options["unseen_velocity_decay_s"] == pytest.approx(15.0)
+    assert turn_velocity_decay_s(math.pi, 10.0) == pytest.approx(5.0)  # a reversal loses twice as fast
+    assert turn_velocity_decay_s(0.0, 10.0) == 0.0  # no turn: no decay (the option is off)
+    with pytest.raises(ValueError, match="planning context"):
+        HoldAllConfig.for_context(dense, turn_rate_per_s=1.0)

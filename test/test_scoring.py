@@ -169,3 +169,59 @@ def test_values_that_do_not_match_their_ids_are_refused():
     with pytest.raises(ValueError, match="shape"):
         b.add_frame(0.0, track_ids=[0, 1], x=np.zeros((3, 5)), target_ids=[0, 1], p_true_ne_m=np.zeros((2, 2)),
                     detection_ids=[])
+
+
+# --------------------------------------------------------------------------- NEES and blind frames
+
+def test_position_nees_of_hand_computed_errors():
+    d = np.array([[3.0, 4.0], [1.0, 0.0], [1.0, 1.0]])
+    P = np.array([np.diag([9.0, 16.0]), np.diag([0.25, 1.0]), [[2.0, 1.0], [1.0, 2.0]]])
+    # (1 + 1), 1 / 0.25, [1 1] inv([[2 1] [1 2]]) [1 1]^T = 2 / 3
+    np.testing.assert_allclose(scoring.position_nees(d, P), [2.0, 4.0, 2.0 / 3.0])
+    bad = scoring.position_nees(d[:1], np.zeros((1, 2, 2)))
+    assert np.isnan(bad).all()  # not positive definite: left out, never a division by zero
+
+
+def _P(var: float, n: int = 2) -> np.ndarray:
+    P = np.zeros((n, 5, 5))
+    P[:, [0, 1, 2, 3, 4], [0, 1, 2, 3, 4]] = var
+    return P
+
+
+def test_nees_sums_split_measured_tracks_from_all_and_blind_frames_count():
+    """Frame period 0.5 s: a track is measured up to 2 frames after its detection."""
+    b = scoring.RecordBuilder([0, 1], 0.5)
+    truth = np.zeros((2, 2))
+    est = np.array([[2.0, 0.0], [0.0, 4.0]])  # NEES 4/4 = 1 and 16/4 = 4 with P = 4 I
+    frames = [([0], True), ([], True), ([], False), ([], True)]  # target 0 seen in frame 0 only
+    for det, usable in frames:
+        assert _add(b, [0, 1], est, truth, det, P=_P(4.0), usable=usable)
+    s = b.record().sums
+    assert s.measured_window_frames == 2 and s.blind_frames == 1
+    np.testing.assert_allclose(s.nees_all, [4 * 1.0, 4 * 4.0])
+    np.testing.assert_array_equal(s.nees_all_frames, [4, 4])
+    np.testing.assert_array_equal(s.nees_measured_frames, [3, 0])  # frames 0-2; never detected: never
+    np.testing.assert_allclose(s.nees_measured, [3.0, 0.0])
+    row = scoring.run_row(b.record(), "p", 3, 7)
+    assert row["blind_frames"] == 1 and row["frames"] == 4
+    assert row["nees_pos_measured_sum"] == 3.0 and row["nees_pos_measured_frames"] == 3
+    assert row["nees_pos_all_sum"] == 20.0 and row["nees_pos_all_frames"] == 8
+    assert all(math.isnan(row[f"{o}_north_m"]) for o in scoring.ORACLE_NAMES)  # no oracle given
+
+
+def test_frames_without_covariances_add_no_nees():
+    b = scoring.RecordBuilder([0], 0.1)
+    _add(b, [0], [[1.0, 1.0]], [[0.0, 0.0]], [0])
+    s = b.record().sums
+    assert s.nees_all_frames.sum() == 0 and s.nees_measured_frames.sum() == 0
+
+
+def test_the_run_row_carries_every_run_column():
+    from uav_geoloc_sim import report
+
+    r = run_pipeline(load_scenario("paper"), 2, "baseline", duration_s=5.0, record=True, oracle=True)
+    assert r.history is not None
+    row = scoring.run_row(r.history, "baseline", 0, 2, r.oracles)
+    assert tuple(row) == report.RUN_COLUMNS
+    assert all(math.isfinite(v) for k, v in row.items() if k != "planner")
+    assert row["nees_pos_all_frames"] == 5 * r.frames

@@ -138,9 +138,9 @@ class HoldAllConfig:
         Raises:
             ValueError: when ``changes`` sets a field of the turn model.
         """
-        model = {"turn_angle_rad": ctx.target_turn_angle_rad, "turn_rate_per_s": 1.0 / ctx.target_turn_interval_s,
-                 "unseen_velocity_decay_s": turn_velocity_decay_s(ctx.target_turn_angle_rad,
-                                                                  ctx.target_turn_interval_s)}
+        turn, interval = ctx.target_turn_angle_rad, ctx.target_turn_interval_s
+        model: dict[str, Any] = {"turn_angle_rad": turn, "turn_rate_per_s": 1.0 / interval,
+                                 "unseen_velocity_decay_s": turn_velocity_decay_s(turn, interval)}
         clash = sorted(set(model) & set(changes))
         if clash:
             raise ValueError(f"{', '.join(clash)} come from the planning context, not from the switches")

@@ -1,0 +1,80 @@
+"""The oracles: exact lines of sight without noise, the run they shadow untouched, the same draws."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from uav_geoloc_sim import scoring
+from uav_geoloc_sim.oracle import Oracle, OracleSensor, oracle_streams
+from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.scenario import Scenario, load_scenario
+from uav_msgs_py.geometry.ground import geolocate, los_inertial
+from uav_msgs_py.geometry.states import NavState, TargetTruth
+
+
+def _noise_free() -> Scenario:
+    """``ideal`` (no attitude, encoder or GPS noise) without pixel noise either."""
+    s = load_scenario("ideal")
+    return dataclasses.replace(s, camera=dataclasses.replace(s.camera, pixel_sigma_px=0.0))
+
+
+def _targets() -> TargetTruth:
+    p = np.array([[0.0, 0.0], [300.0, -50.0], [-400.0, 420.0], [30.0, 150.0]])
+    return TargetTruth(t_s=0.0, ids=np.arange(4, dtype=np.int64), p_ne_m=p, v_ne_mps=np.zeros_like(p))
+
+
+def _nav(roll: float = 0.4, pitch: float = -0.1, yaw: float = 2.0) -> NavState:
+    return NavState(0.0, np.array([20.0, -30.0, -100.0]), np.array([13.0, 0.0, 0.0]), roll, pitch, yaw)
+
+
+@pytest.mark.parametrize("attitude", [(0.0, 0.0, 0.0), (0.4, -0.1, 2.0), (-0.7, 0.2, -1.0)])
+def test_without_noise_every_detection_geolocates_its_target_exactly(attitude):
+    cam = _noise_free().camera.model()
+    sensor = OracleSensor(cam, 0.0, *oracle_streams(1, 0))
+    nav = _nav(*attitude)
+    targets = _targets()
+    dets, gimbal = sensor.observe(nav, nav, targets)
+    assert gimbal.usable and dets.ids.tolist() == [0, 1, 2, 3]  # every target, near or far
+    los = los_inertial(dets.eps_px, cam.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
+                       gimbal.azimuth_rad, gimbal.elevation_rad)
+    np.testing.assert_allclose(geolocate(nav.p_ned_m, los)[:, :2], targets.p_ne_m, atol=1e-6)
+
+
+def test_the_in_range_oracle_thins_the_every_frame_oracle_with_the_same_draws():
+    cam = load_scenario("paper").camera.model()
+    every = OracleSensor(cam, math.radians(0.5), *oracle_streams(3, 2))
+    in_range = OracleSensor(cam, math.radians(0.5), *oracle_streams(3, 2), in_range_only=True)
+    nav, targets = _nav(), _targets()
+    for _ in range(3):
+        de, _ = every.observe(nav, nav, targets)
+        dr, _ = in_range.observe(nav, nav, targets)
+        slant = np.linalg.norm(np.column_stack([targets.p_ne_m - nav.p_ned_m[:2], np.full(4, 100.0)]), axis=1)
+        assert dr.ids.tolist() == np.flatnonzero(slant <= cam.range_m).tolist()
+        np.testing.assert_array_equal(dr.eps_px, de.eps_px[np.isin(de.ids, dr.ids)])
+
+
+def test_the_oracle_on_noise_free_settings_has_no_error():
+    r = run_pipeline(_noise_free(), 1, "baseline", duration_s=20.0, oracle=True)
+    o = scoring.overall(r.oracles["every_frame"])
+    # the first frame's update takes the 20 m cue error to the 0.1 m measurement floor's size
+    assert o["mean_abs_error_north_m"] < 0.2 and o["mean_abs_error_east_m"] < 0.2
+    assert scoring.held_fraction(r.oracles["every_frame"]) == 1.0
+    assert r.oracles["every_frame"].sums.detected.min() == r.frames  # every target, every frame
+
+
+def test_running_the_oracles_changes_nothing_in_the_run():
+    s = load_scenario("paper")
+    a = run_pipeline(s, 5, "holdall", run=1, duration_s=10.0)
+    b = run_pipeline(s, 5, "holdall", run=1, duration_s=10.0, oracle=True)
+    assert a.overall() == b.overall() and a.per_target() == b.per_target()
+    assert not a.oracles and set(b.oracles) == set(scoring.ORACLE_NAMES)
+
+
+def test_the_oracle_refuses_an_unknown_name():
+    s = load_scenario("paper")
+    with pytest.raises(ValueError, match="unknown oracle"):
+        Oracle("sometimes", s, None, _nav(), None, oracle_streams(1, 0))  # type: ignore[arg-type]
