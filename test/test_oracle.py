@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
 
 from uav_geoloc_sim import scoring
-from uav_geoloc_sim.oracle import Oracle, OracleSensor, oracle_streams
+from uav_geoloc_sim.oracle import OracleSensor, oracle_streams
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import Scenario, load_scenario
 from uav_msgs_py.geometry.ground import geolocate, los_inertial
@@ -37,24 +36,19 @@ def test_without_noise_every_detection_geolocates_its_target_exactly(attitude):
     sensor = OracleSensor(cam, 0.0, *oracle_streams(1, 0))
     nav = _nav(*attitude)
     targets = _targets()
-    dets, gimbal = sensor.observe(nav, nav, targets)
+    dets, gimbal, in_range = sensor.observe(nav, nav, targets)
     assert gimbal.usable and dets.ids.tolist() == [0, 1, 2, 3]  # every target, near or far
+    assert in_range.tolist() == [True, False, False, True]
     los = los_inertial(dets.eps_px, cam.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
                        gimbal.azimuth_rad, gimbal.elevation_rad)
     np.testing.assert_allclose(geolocate(nav.p_ned_m, los)[:, :2], targets.p_ne_m, atol=1e-6)
 
 
-def test_the_in_range_oracle_thins_the_every_frame_oracle_with_the_same_draws():
-    cam = load_scenario("paper").camera.model()
-    every = OracleSensor(cam, math.radians(0.5), *oracle_streams(3, 2))
-    in_range = OracleSensor(cam, math.radians(0.5), *oracle_streams(3, 2), in_range_only=True)
-    nav, targets = _nav(), _targets()
-    for _ in range(3):
-        de, _ = every.observe(nav, nav, targets)
-        dr, _ = in_range.observe(nav, nav, targets)
-        slant = np.linalg.norm(np.column_stack([targets.p_ne_m - nav.p_ned_m[:2], np.full(4, 100.0)]), axis=1)
-        assert dr.ids.tolist() == np.flatnonzero(slant <= cam.range_m).tolist()
-        np.testing.assert_array_equal(dr.eps_px, de.eps_px[np.isin(de.ids, dr.ids)])
+def test_the_oracle_streams_are_the_runs_own_and_repeat():
+    a, b = oracle_streams(3, 2), oracle_streams(3, 2)
+    assert [g.standard_normal(3).tolist() for g in a] == [g.standard_normal(3).tolist() for g in b]
+    c = oracle_streams(3, 1)
+    assert a[0].standard_normal() != c[0].standard_normal()
 
 
 def test_the_oracle_on_noise_free_settings_has_no_error():
@@ -74,7 +68,7 @@ def test_running_the_oracles_changes_nothing_in_the_run():
     assert not a.oracles and set(b.oracles) == set(scoring.ORACLE_NAMES)
 
 
-def test_the_oracle_refuses_an_unknown_name():
-    s = load_scenario("paper")
-    with pytest.raises(ValueError, match="unknown oracle"):
-        Oracle("sometimes", s, None, _nav(), None, oracle_streams(1, 0))  # type: ignore[arg-type]
+def test_the_in_range_oracle_sees_only_what_is_in_range():
+    r = run_pipeline(load_scenario("paper"), 2, "baseline", duration_s=20.0, oracle=True)
+    every, in_range = r.oracles["every_frame"].sums.detected, r.oracles["in_range"].sums.detected
+    assert (every == r.frames).all() and (in_range <= every).all() and in_range.sum() < every.sum()

@@ -19,8 +19,8 @@ is the frame's gimbal reading, so the tracker reconstructs exactly the line of s
 target's own aimed camera (:meth:`OracleSensor.observe`).
 
 The oracles draw their noise from streams of their own (:func:`oracle_streams`), so running them
-changes nothing in the run they shadow; the two oracles of a run draw the same numbers (the
-in-range oracle's detections are the every-frame oracle's, thinned).
+changes nothing in the run they shadow; the two oracles of a run share one sensor (the in-range
+oracle's detections are the every-frame oracle's, thinned).
 """
 
 from __future__ import annotations
@@ -60,19 +60,18 @@ class OracleSensor:
         camera: the camera model (focal length, range, pixel noise).
         encoder_sigma_rad: 1-sigma noise of the encoder reading of each gimbal angle.
         pixel_rng, encoder_rng: the oracle's random streams (:func:`oracle_streams`).
-        in_range_only: detect only the targets within the camera's slant range.
     """
 
     def __init__(self, camera: CameraModel, encoder_sigma_rad: float, pixel_rng: np.random.Generator,
-                 encoder_rng: np.random.Generator, in_range_only: bool = False) -> None:
+                 encoder_rng: np.random.Generator) -> None:
         self.camera = camera
         self.encoder_sigma_rad = encoder_sigma_rad
         self.pixel_rng = pixel_rng
         self.encoder_rng = encoder_rng
-        self.in_range_only = in_range_only
 
-    def observe(self, truth: NavState, nav: NavState, targets: TargetTruth) -> tuple[Detections, GimbalState]:
-        """Every target's detection (every one in range with ``in_range_only``), batched.
+    def observe(self, truth: NavState, nav: NavState,
+                targets: TargetTruth) -> tuple[Detections, GimbalState, NDArray[np.bool_]]:
+        """Every target's detection, batched, and which targets are within the camera's range.
 
         Per target, the gimbal is aimed along the true line of sight from the true attitude; the
         tracker would read that pose with encoder noise and the target at the pixel noise off the
@@ -86,10 +85,11 @@ class OracleSensor:
             targets: the targets' true positions (on the ground).
 
         Returns:
-            ``(detections, gimbal)``; the gimbal is always usable.
+            ``(detections, gimbal, in_range)``: the detections (every target below the horizon,
+            in practice every target), the always usable gimbal state, and for each detection
+            whether its true slant range is within the camera's range.
         """
         n, cam, t = targets.ids.shape[0], self.camera, truth.t_s
-        # the draws do not depend on which targets are detected: both oracles see the same noise
         enc = self.encoder_sigma_rad * self.encoder_rng.standard_normal((n, 2))
         eps = cam.pixel_sigma_px * self.pixel_rng.standard_normal((n, 2))
         los_true = np.column_stack([targets.p_ne_m - truth.p_ned_m[:2], np.full(n, -truth.p_ned_m[2])])
@@ -100,53 +100,44 @@ class OracleSensor:
         down_b = R_inertial_to_body(nav.roll_rad, nav.pitch_rad, nav.yaw_rad) @ np.array([0.0, 0.0, 1.0])
         az_v, el_v = gimbal_angles_from_los_body(down_b)
         p_virtual = los_ned @ R_inertial_to_camera(nav.roll_rad, nav.pitch_rad, nav.yaw_rad, az_v, el_v).T
-        keep = p_virtual[:, 2] > 0.0  # in front of the virtual camera: every line below the horizon
-        if self.in_range_only:
-            keep &= np.linalg.norm(los_true, axis=1) <= cam.range_m
+        front = p_virtual[:, 2] > 0.0  # in front of the virtual camera: every line below the horizon
+        in_range = np.linalg.norm(los_true[front], axis=1) <= cam.range_m
         gimbal = GimbalState(t, float(az_v), float(el_v), True)
-        return Detections(t, targets.ids[keep], pixels_from_camera_point(p_virtual[keep], cam.focal_px)), gimbal
+        dets = Detections(t, targets.ids[front], pixels_from_camera_point(p_virtual[front], cam.focal_px))
+        return dets, gimbal, in_range
 
 
-class Oracle:
-    """One oracle of a run: its sensor, its tracker (the policy's options) and its scored record.
+class Oracles:
+    """Both oracles of one run: one sensor, a tracker (the policy's options) and a record each.
+
+    The every-frame oracle takes every detection of :meth:`OracleSensor.observe`, the in-range
+    oracle those within range: the same draws, thinned.
 
     Args:
-        name: one of :data:`~uav_geoloc_sim.scoring.ORACLE_NAMES`.
         scenario: the run's scenario.
+        seed, run: the run's identity (the oracle's streams, :func:`oracle_streams`).
         cues: the run's initial cues (the tracks start where the run's tracks start).
         nav0: the navigation solution at the first frame.
         tracker_options: the policy's tracker options.
-        streams: the oracle's ``(pixel, encoder)`` generators; give both oracles of a run
-            generators of the same streams (:func:`oracle_streams`).
-
-    Raises:
-        ValueError: for an unknown oracle name.
     """
 
-    def __init__(self, name: str, scenario: Scenario, cues: Cues, nav0: NavState,
-                 tracker_options: dict[str, Any] | None,
-                 streams: tuple[np.random.Generator, np.random.Generator]) -> None:
-        if name not in ORACLE_NAMES:
-            raise ValueError(f"unknown oracle {name!r}; known: {', '.join(ORACLE_NAMES)}")
-        self.name = name
+    def __init__(self, scenario: Scenario, seed: int, run: int, cues: Cues, nav0: NavState,
+                 tracker_options: dict[str, Any] | None) -> None:
         self.sensor = OracleSensor(scenario.camera.model(), math.radians(scenario.navigation.gimbal_encoder_sigma_deg),
-                                   streams[0], streams[1], in_range_only=(name == "in_range"))
-        self.bank = make_track_bank(scenario, cues, nav0, tracker_options)
-        self.scored = RecordBuilder(self.bank.ids, scenario.dt_s)
+                                   *oracle_streams(seed, run))
+        self.banks = {name: make_track_bank(scenario, cues, nav0, tracker_options) for name in ORACLE_NAMES}
+        self.scored = {name: RecordBuilder(self.banks[name].ids, scenario.dt_s) for name in ORACLE_NAMES}
 
     def step(self, truth: NavState, nav: NavState, targets: TargetTruth) -> None:
-        """One frame: detect, predict to the frame time, update, score."""
-        dets, gimbal = self.sensor.observe(truth, nav, targets)
-        self.bank.predict_to(truth.t_s, nav)
-        self.bank.update(dets, nav, gimbal)
-        self.scored.add_decoded(truth.t_s, self.bank.arrays(), targets, dets.ids, True)
+        """One frame of both oracles: detect, predict to the frame time, update, score."""
+        dets, gimbal, in_range = self.sensor.observe(truth, nav, targets)
+        for name in ORACLE_NAMES:
+            d = dets if name == "every_frame" else Detections(dets.t_s, dets.ids[in_range], dets.eps_px[in_range])
+            bank = self.banks[name]
+            bank.predict_to(truth.t_s, nav)
+            bank.update(d, nav, gimbal)
+            self.scored[name].add_decoded(truth.t_s, bank.arrays(), targets, d.ids, True)
 
-    def record(self) -> RunRecord:
-        """The oracle's record so far (sums only)."""
-        return self.scored.record()
-
-
-def make_oracles(scenario: Scenario, seed: int, run: int, cues: Cues, nav0: NavState,
-                 tracker_options: dict[str, Any] | None) -> list[Oracle]:
-    """Both oracles of run ``(seed, run)``, each drawing the same numbers (:func:`oracle_streams`)."""
-    return [Oracle(name, scenario, cues, nav0, tracker_options, oracle_streams(seed, run)) for name in ORACLE_NAMES]
+    def records(self) -> dict[str, RunRecord]:
+        """Each oracle's record so far (sums only), by name."""
+        return {name: b.record() for name, b in self.scored.items()}

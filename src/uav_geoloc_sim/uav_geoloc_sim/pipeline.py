@@ -24,7 +24,7 @@ from uav_msgs_py.geometry.states import Detections, TrackArrays
 
 from uav_geoloc_sim import scoring
 from uav_geoloc_sim.components import make_cues, make_sensor, make_track_bank, make_world, planning_context
-from uav_geoloc_sim.oracle import make_oracles
+from uav_geoloc_sim.oracle import Oracles
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord
 from uav_planner.policy import PolicyError, make_policy, policy_names
@@ -132,7 +132,7 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
     cues = make_cues(s, targets, rngs["cue"])
     bank = make_track_bank(s, cues, nav, policy.tracker_options)
     scored = RecordBuilder(bank.ids, dt, keep=record)
-    oracles = make_oracles(s, seed, run, cues, nav, policy.tracker_options) if oracle else []
+    oracles = Oracles(s, seed, run, cues, nav, policy.tracker_options) if oracle else None
     no_detections = Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
     t0 = time.perf_counter()
     for k in range(n_frames):
@@ -144,8 +144,8 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
         dets, gimbal = sensor.observe(truth_uav, targets)
         if not policy.uses_camera:
             dets = no_detections
-        for o in oracles:
-            o.step(truth_uav, nav, targets)
+        if oracles is not None:
+            oracles.step(truth_uav, nav, targets)
         bank.predict_to(t, nav)
         bank.update(dets, nav, gimbal)
         tracks: TrackArrays = bank.arrays()
@@ -158,7 +158,7 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
         world.targets.step(dt)
     wall = time.perf_counter() - t0
     return RunResult.from_record(s.name, seed, run, planner, s.duration_s, n_frames, wall, scored.record(),
-                                 bank.rejected, {o.name: o.record() for o in oracles})
+                                 bank.rejected, oracles.records() if oracles is not None else None)
 
 
 def format_table(result: RunResult) -> str:
