@@ -6,7 +6,10 @@ ways, in the same call:
 * ``pool``: the default local process pool with 2 workers, writing every output (results.csv,
   summary.json, table.md and the sample-run figures), as ``python -m uav_geoloc_sim.experiment``
   does;
-* ``in_process``: the same tasks with ``workers=1`` (no pool), without figures.
+* ``in_process``: the same tasks with ``workers=1`` (no pool), without figures;
+* ``in_process_no_oracle``: the same again without the oracles (``--no-oracle``), so that the
+  share of the time the oracles take (two more trackers per run, :mod:`uav_geoloc_sim.oracle`)
+  is measured; every experiment scores its runs against them by default.
 
 From the pool run it extrapolates the full experiment (100 runs x 2 planners x 100 s): the
 fixed part (validation, pool start, report and figures) plus ten times the running part.  The
@@ -42,7 +45,9 @@ def run() -> dict:
         ``{"planners", "runs", "duration_s", "cpu_count", "load_average_1min",
         "pool": {"workers", "total_wall_s", "run_wall_s", "report_wall_s", "runs_per_s"},
         "in_process": {"total_wall_s", "run_wall_s", "runs_per_s"},
-        "pool_speedup_vs_in_process"`` (in-process running time / pool running time),
+        "in_process_no_oracle": {"total_wall_s", "run_wall_s", "runs_per_s"},
+        "oracle_share_of_cpu"`` (1 - CPU without the oracles / CPU with them),
+        ``"pool_speedup_vs_in_process"`` (in-process running time / pool running time),
         ``"extrapolated_100_runs_s"`` (from the measured wall times), ``"cpu_per_run_s",
         "extrapolated_100_runs_idle_s"`` (the simulations' CPU time spread over the workers, what
         2 idle cores would take: the wall times include any other load on the machine, reported
@@ -60,12 +65,18 @@ def run() -> dict:
         cfg1 = ExperimentConfig(scenario="paper", runs=RUNS, duration_s=DURATION_S, planners=planners,
                                 workers=1, figures=False, keep_going=True)
         one = run_experiment(cfg1, Path(tmp) / "one", progress=False).timing
+        cfg0 = ExperimentConfig(scenario="paper", runs=RUNS, duration_s=DURATION_S, planners=planners,
+                                workers=1, figures=False, keep_going=True, oracle=False)
+        zero = run_experiment(cfg0, Path(tmp) / "zero", progress=False).timing
     tasks = RUNS * len(planners)
     out["pool"] = {"workers": pool["workers"], "total_wall_s": pool["total_wall_s"],
                    "run_wall_s": pool["run_wall_s"], "report_wall_s": pool["report_wall_s"],
                    "runs_per_s": tasks / pool["run_wall_s"]}
     out["in_process"] = {"total_wall_s": one["total_wall_s"], "run_wall_s": one["run_wall_s"],
                          "runs_per_s": tasks / one["run_wall_s"]}
+    out["in_process_no_oracle"] = {"total_wall_s": zero["total_wall_s"], "run_wall_s": zero["run_wall_s"],
+                                   "runs_per_s": tasks / zero["run_wall_s"]}
+    out["oracle_share_of_cpu"] = 1.0 - zero["sum_of_run_cpu_s"] / one["sum_of_run_cpu_s"]
     out["pool_speedup_vs_in_process"] = one["run_wall_s"] / pool["run_wall_s"]
     fixed = pool["total_wall_s"] - pool["run_wall_s"]
     out["extrapolated_100_runs_s"] = fixed + pool["run_wall_s"] * FULL_RUNS / RUNS
