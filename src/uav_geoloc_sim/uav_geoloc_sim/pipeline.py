@@ -105,6 +105,9 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
                  duration_s: float | None = None, record: bool = False, oracle: bool = False) -> RunResult:
     """Simulate one run in process and score every track against truth at every frame.
 
+    A policy whose ``uses_camera`` is False gets no detection (the sensor still runs, so every
+    random stream draws what it would draw otherwise).
+
     Args:
         scenario: the scenario (see :func:`load_scenario`).
         seed, run: select the random streams (:func:`uav_geoloc_sim.streams.make_streams`).
@@ -114,9 +117,6 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
             (memory grows with frames x targets).
         oracle: also run the oracles along this run's path (:mod:`uav_geoloc_sim.oracle`);
             they change nothing in the run itself.
-
-    A policy whose ``uses_camera`` is False gets no detection (the sensor still runs, so every
-    random stream draws what it would draw otherwise).
 
     Returns:
         The run's :class:`RunResult`.

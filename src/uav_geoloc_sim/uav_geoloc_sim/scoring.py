@@ -18,6 +18,10 @@ Measures (per target and over all targets; every target has the same frames):
 * the share of frames whose horizontal error is under :data:`HELD_RADIUS_M`;
 * frames detected (a detection in a frame with a usable gimbal);
 * the time since the last detection at every frame and its maximum, the longest time unseen;
+* the 2-D position NEES of tracks detected within :data:`MEASURED_WINDOW_S` and of every
+  track (frames that give track covariances), and the frames with the gimbal mid pose change;
+* a run's whole-run row (:func:`run_row`) with its oracles' errors
+  (:mod:`uav_geoloc_sim.oracle`);
 * the error budget (:func:`error_budget`) of recorded runs.
 
 Sums run over frames in frame order, so a record built from a bag equals, to the last bit, the
