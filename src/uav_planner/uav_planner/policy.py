@@ -48,6 +48,10 @@ class PlanningContext:
         frame_period_s: the sensor's frame period Ts.
         area_half_width_m: the operating area (a square centred on the origin) the targets stay
             in, when known; None when not.
+        target_turn_angle_rad: the turn the targets are assumed to make (+- this angle, random
+            sign), the scenario's ``targets.turn_angle_deg``: a policy's prior of target motion.
+        target_turn_interval_s: the mean time between two turns of a target, the mean of the
+            scenario's ``targets.turn_interval_min_s`` and ``turn_interval_max_s``.
     """
 
     camera: CameraModel  # ROS parameters camera.* (uav_planner.params.CAMERA_SPECS)
@@ -68,6 +72,11 @@ class PlanningContext:
     area_half_width_m: float | None = field(default=None, metadata=ros_param(
         "area_half_width_m", "half width of the square operating area centred on the origin "
         "(off: unknown)", "m", 0.0, 1.0e5, optional=True))
+    # the targets' turn model (the scenario's targets section); defaults: the paper scenario's
+    target_turn_angle_rad: float = field(default=math.pi / 2, metadata=ros_param(
+        "target_turn_angle_rad", "the turn targets make (+- this angle)", "rad", 0.0, math.pi))
+    target_turn_interval_s: float = field(default=30.0, metadata=ros_param(
+        "target_turn_interval_s", "mean time between two turns of a target", "s", 1.0e-3, 1.0e6))
 
 
 class GimbalManager(Protocol):
@@ -88,13 +97,16 @@ class Policy:
 
     ``tracker_options`` are :class:`~uav_tracker.ekf.EkfConfig` fields the policy needs set in
     the tracker (e.g. ``maneuver_nis_gate``); empty for the paper's EKF.  Whoever builds the
-    tracker (the pipeline, ``run_all`` for the tracker node) applies them.
+    tracker (the pipeline, ``run_all`` for the tracker node) applies them.  ``uses_camera``
+    False means that no detection ever reaches the tracker (the ``none`` yardsticks); whoever
+    runs the sensor honours it.
     """
 
     name: str
     manager: GimbalManager
     planner: PathPlanner
     tracker_options: dict[str, Any] = field(default_factory=dict)
+    uses_camera: bool = True
 
 
 def ground_point(p_ne_m: FloatArray) -> FloatArray:
@@ -159,6 +171,26 @@ def set_default_manager(factory: Callable[[PlanningContext], GimbalManager]) -> 
 def _baseline(ctx: PlanningContext) -> Policy:
     """Gimbal at the most uncertain track; the UAV flies toward it."""
     return Policy("baseline", MostUncertainManager(ctx), FlyToPoiPlanner(ctx))
+
+
+def without_camera(name: str, shadowed: str) -> PolicyFactory:
+    """A factory of the policy ``shadowed`` with the camera never used, registered as ``name``.
+
+    The policy keeps the shadowed policy's manager, planner and tracker options, so its tracks
+    are predicted from their cues exactly as the shadowed policy's tracker would; its
+    ``uses_camera`` is False, so no detection is made.
+    """
+
+    def factory(ctx: PlanningContext) -> Policy:
+        p = make_policy(shadowed, ctx)
+        return Policy(name, p.manager, p.planner, dict(p.tracker_options), uses_camera=False)
+
+    return factory
+
+
+# the no-camera yardsticks: ``none`` shadows baseline (the paper's EKF), ``none-holdall`` holdall
+register("none")(without_camera("none", "baseline"))
+register("none-holdall")(without_camera("none-holdall", "holdall"))
 
 
 def _load_builtin_policies() -> None:
