@@ -6,7 +6,8 @@ from typing import Any
 
 import pytest
 
-from uav_msgs_py.stepping import DUPLICATE_RULE, StampSync
+from uav_msgs_py.stepping import (DROP_REASONS, DUPLICATE, DUPLICATE_RULE, EVICTED, FUTURE, MIN_LEAD_FRAMES,
+                                  SKIPPED, STALE, StampSync, lead_ns)
 
 # each case: the puts (stream, stamp, value) in arrival order, then the frames pop_ready hands out
 CASES: dict[str, tuple[list[tuple[str, int, Any]], list[tuple[int, dict[str, Any]]]]] = {
@@ -18,8 +19,8 @@ CASES: dict[str, tuple[list[tuple[str, int, Any]], list[tuple[int, dict[str, Any
     "later frame complete first": ([("a", 1, "a1"), ("a", 2, "a2"), ("b", 2, "b2"), ("b", 1, "b1")],
                                    [(2, {"a": "a2", "b": "b2"})]),  # handing out 2 skips incomplete 1
     "a stream missing": ([("a", 1, "a1"), ("a", 2, "a2")], []),
-    "duplicate: last arrival wins": ([("a", 1, "first"), ("a", 1, "second"), ("b", 1, "b1")],
-                                     [(1, {"a": "second", "b": "b1"})]),
+    "duplicate: first arrival wins": ([("a", 1, "first"), ("a", 1, "second"), ("b", 1, "b1")],
+                                      [(1, {"a": "first", "b": "b1"})]),
 }
 
 
@@ -35,7 +36,61 @@ def test_pop_ready_hands_out_complete_frames_by_the_rule(case: str) -> None:
 
 
 def test_duplicate_rule_is_named() -> None:
-    assert DUPLICATE_RULE == "last arrival wins"
+    assert DUPLICATE_RULE == "first arrival wins"
+
+
+def _recording(streams: tuple[str, ...] = ("a", "b"), **kw: Any) -> tuple[StampSync, list[tuple[str, str]]]:
+    got: list[tuple[str, str]] = []
+    return StampSync(streams, on_drop=lambda stream, reason: got.append((stream, reason)), **kw), got
+
+
+def test_a_duplicate_never_replaces_the_first_value_and_is_reported() -> None:
+    """Issue 10, 1: a second (e.g. NaN) copy stamped like the frame in flight is dropped, not kept."""
+    s, got = _recording()
+    assert s.put("a", 1, "good")
+    assert not s.put("a", 1, "nan copy")
+    assert s.put("b", 1, "b1")
+    assert s.pop_ready() == [(1, {"a": "good", "b": "b1"})]
+    assert got == [("a", DUPLICATE)]
+
+
+def test_a_stamp_far_ahead_of_the_clock_is_dropped_and_never_moves_time() -> None:
+    """Issue 10, 2: a frame stamped 1e6 s on every stream is refused; the real frames still flow."""
+    s, got = _recording(max_lead_ns=1_000)
+    far = 10**15
+    assert not s.put("a", far, "x", now_ns=0) and not s.put("b", far, "y", now_ns=0)
+    assert s.pop_ready() == [] and s.last_ns == -1 and s.pending == 0
+    assert s.put("a", 1_000, "a1", now_ns=0)  # exactly the lead: accepted
+    assert s.put("b", 1_000, "b1", now_ns=0)
+    assert s.pop_ready() == [(1_000, {"a": "a1", "b": "b1"})]
+    assert got == [("a", FUTURE), ("b", FUTURE)]
+    assert s.put("a", far, "late", now_ns=None)  # no clock given: not checked
+
+
+def test_every_rule_reports_what_it_drops() -> None:
+    s, got = _recording(max_pending=2)
+    s.put("a", 1, "a1")
+    s.put("a", 2, "a2")
+    s.put("a", 3, "a3")   # evicts 1
+    s.put("b", 3, "b3")   # 3 complete: handing it out skips 2
+    assert s.pop_ready() == [(3, {"a": "a3", "b": "b3"})]
+    s.put("b", 3, "again")  # stale now
+    assert got == [("a", EVICTED), ("a", SKIPPED), ("b", STALE)]
+    assert {r for _, r in got} <= set(DROP_REASONS)
+
+
+def test_discard_through_is_the_callers_own_and_not_reported() -> None:
+    s, got = _recording(("poi",))
+    s.put("poi", 1, "p1")
+    s.discard_through(1)
+    assert got == []
+
+
+def test_the_lead_bound_is_at_least_a_few_frames() -> None:
+    assert lead_ns(10.0) == 10**10
+    assert lead_ns(0.5, frame_period_s=2.0) == MIN_LEAD_FRAMES * 2 * 10**9
+    with pytest.raises(ValueError):
+        StampSync(("a",), max_lead_ns=-1)
 
 
 def test_stale_stamps_are_refused_and_say_so() -> None:

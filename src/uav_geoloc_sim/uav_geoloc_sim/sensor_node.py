@@ -18,6 +18,7 @@ streams (pixels, encoder) come from ``make_streams(seed, run)``, as in the pipel
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 from geometry_msgs.msg import PointStamped
@@ -27,9 +28,10 @@ from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
+from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry.states import NavState
-from uav_msgs_py.stepping import StampSync
+from uav_msgs_py.stepping import STALE, StampSync
 
 from uav_geoloc_sim.components import make_sensor
 from uav_geoloc_sim.params import RUN_SPECS, load_run
@@ -52,8 +54,9 @@ class SensorNode(Node):
         self.body_frame = topics.base_link_frame(self.uav)
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
-        self.frames = ns.StampSync(("truth", "targets"))
-        self.pois = StampSync(("poi",))        # lockstep: the points of interest, by stamp
+        lead_ns = ns.declare_stamp_lead(self, self.dt_s)
+        self.frames = ns.StampSync(("truth", "targets"), max_lead_ns=lead_ns)
+        self.pois = StampSync(("poi",), max_lead_ns=lead_ns)  # lockstep: the points of interest, by stamp
         self.latest_poi: Any = None
         self.prev_key: int | None = None       # stamp of the last observed frame
         self.prev_truth: NavState | None = None
@@ -72,6 +75,7 @@ class SensorNode(Node):
         self.pub_joint = self.create_publisher(JointState, self.t_joint, qos.DATA_QOS)
         self.pub_det = self.create_publisher(PointCloud2, self.t_det, qos.DATA_QOS)
         # the feedback input exists from the start (it closes a loop, see node_support)
+        self.drops.attach(self.pois, "poi", self.t_poi)
         self.create_subscription(PointStamped, self.t_poi, self._on_poi, qos.DATA_QOS)
 
     def wait_ready(self) -> None:
@@ -82,34 +86,29 @@ class SensorNode(Node):
 
     def start(self) -> None:
         self.t_truth = topics.truth_topic(self.uav)
-        self.create_subscription(Odometry, self.t_truth, self._on_truth, qos.DATA_QOS, raw=True)
-        self.create_subscription(PointCloud2, topics.WORLD_TARGETS_TOPIC, self._on_targets, qos.DATA_QOS)
+        now = partial(ns.clock_ns, self)
+        # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
+        ns.subscribe_synced(self, self.drops, self.frames, "truth", Odometry, self.t_truth,
+                            partial(cv.nav_from_cdr, expected_child_frame_id=self.body_frame), self._advance,
+                            qos.DATA_QOS, raw=True, check=pl.check_nav, now_ns=now)
+        ns.subscribe_synced(self, self.drops, self.frames, "targets", PointCloud2, topics.WORLD_TARGETS_TOPIC,
+                            _stamped_targets, self._advance, qos.DATA_QOS, check=pl.check_targets, now_ns=now)
+        self.foreign = ns.ForeignPublishers(self, self.drops, {
+            self.t_truth: ("world",), topics.WORLD_TARGETS_TOPIC: ("world",), self.t_poi: ("gimbal_manager",),
+            topics.CLOCK_TOPIC: ("world",)})
 
     # ---- callbacks ------------------------------------------------------------------------
 
     def _on_poi(self, msg: PointStamped) -> None:
-        got = self.drops.convert(self.t_poi, cv.point_from_msg, msg)
-        if got is None:
+        got = self.drops.convert(self.t_poi, cv.stamped_point_from_msg, msg)
+        if got is None or self.drops.convert(self.t_poi, pl.check_point, got[1]) is None:
             return
-        key = cv.stamp_ns(msg.header.stamp)
+        key, poi = got
         if self.prev_key is not None and key < self.prev_key:
-            return  # stale
-        self.pois.put("poi", key, got[1])
-        self.latest_poi = got[1]
-        self._advance()
-
-    def _on_truth(self, data: bytes) -> None:
-        # a raw subscription: decoded straight from the CDR, as nav_from_msg would (~5x faster)
-        got = self.drops.convert(self.t_truth, cv.nav_from_cdr, data,
-                                 expected_child_frame_id=self.body_frame)
-        if got is not None:
-            self.frames.put("truth", got[0], got[1])
-            self._advance()
-
-    def _on_targets(self, msg: PointCloud2) -> None:
-        targets = self.drops.convert(topics.WORLD_TARGETS_TOPIC, cv.targets_from_msg, msg)
-        if targets is not None:
-            self.frames.put("targets", cv.stamp_ns(msg.header.stamp), targets)
+            self.drops.drop(self.t_poi, "stamped before the last frame observed", STALE)
+            return
+        if self.pois.put("poi", key, poi, ns.clock_ns(self)):  # a duplicate: the first is kept
+            self.latest_poi = poi
             self._advance()
 
     # ---- the frame ------------------------------------------------------------------------
@@ -144,6 +143,10 @@ class SensorNode(Node):
                     self._step_gimbal(self.pois.get(key, "poi"), self.dt_s)
                 else:
                     return
+
+
+def _stamped_targets(msg: PointCloud2) -> tuple[int, Any]:
+    return cv.stamp_ns(msg.header.stamp), cv.targets_from_msg(msg)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -24,6 +24,7 @@ is matched).  The random streams come from ``make_streams(seed, run)`` as in the
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -38,8 +39,9 @@ from sensor_msgs.msg import PointCloud2
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
+from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
-from uav_msgs_py.stepping import StampSync
+from uav_msgs_py.stepping import FUTURE, STALE, StampSync
 
 from uav_geoloc_sim.components import make_cues, make_world
 from uav_geoloc_sim.scenario import Scenario, ScenarioError
@@ -88,7 +90,8 @@ class WorldNode(Node):
         self.sigma_p_ned_m, self.sigma_att_rad = nav_sigmas(s)
         self.k = 0
         self.expect_ns = -1
-        self.replies = StampSync(("goal", "poi"))  # lockstep: the replies to frame k, by stamp
+        # lockstep: the replies to frame k, by stamp; a reply never leads the frame it answers
+        self.replies = StampSync(("goal", "poi"), max_lead_ns=0)
         self.last_seen_ns: dict[str, int] = {}
         self.latest_goal: np.ndarray | None = None
         self.frame_wall = time.monotonic()
@@ -106,6 +109,8 @@ class WorldNode(Node):
         self.pub_cues.publish(cv.cues_to_msg(cues.ids, cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m,
                                              cues.sigma_v_mps, t_s=self.truth.t_s))
         self.pub_clock.publish(cv.clock_to_msg(self.truth.t_s))
+        self.drops.attach(self.replies, "goal", self.t_goal)
+        self.drops.attach(self.replies, "poi", self.t_poi)
         self.sub_goal = self.create_subscription(PointStamped, self.t_goal, self._on_goal, qos.DATA_QOS)
         self.sub_poi = self.create_subscription(PointStamped, self.t_poi, self._on_poi, qos.DATA_QOS)
 
@@ -121,6 +126,8 @@ class WorldNode(Node):
         self.get_logger().info(f"graph matched after {waited:.2f} s; {self.n_frames} frames, {self.mode}")
 
     def start(self) -> None:
+        self.foreign = ns.ForeignPublishers(self, self.drops, {self.t_goal: ("path_planner",),
+                                                               self.t_poi: ("gimbal_manager",)})
         self.t_start = time.monotonic()
         self._publish_frame()
         if self.mode == "realtime":
@@ -165,28 +172,42 @@ class WorldNode(Node):
             self.stall_timeout_s = value  # read by the next stall check
 
     def _try_step(self) -> None:
-        if self.exit_code is None and (frame := self.replies.pop_at(self.expect_ns)) is not None:
+        if self.mode == "lockstep" and self.exit_code is None and (frame := self.replies.pop_at(self.expect_ns)) is not None:
             self._advance(frame["goal"])
 
+    def _reply(self, topic: str, stream: str, msg: PointStamped) -> tuple[int, np.ndarray] | None:
+        """A reply decoded, checked and within the stamp rules, else dropped, counted and None.
+
+        Lockstep: stamped exactly the frame in flight, the first valid one kept.  Real time: not
+        after the frame in flight, and newer than the last one taken.
+        """
+        got = self.drops.convert(topic, cv.stamped_point_from_msg, msg)
+        if got is None or self.drops.convert(topic, pl.check_point, got[1]) is None:
+            return None
+        key = got[0]
+        if self.mode == "lockstep":
+            if key < self.expect_ns:
+                self.drops.drop(topic, f"stamped {cv.time_ns_to_s(key):.3f} s, before the frame in flight", STALE)
+                return None
+            if not self.replies.put(stream, key, got[1], self.expect_ns):  # future stamp or duplicate
+                return None
+        elif key > self.expect_ns:
+            self.drops.drop(topic, f"stamped {cv.time_ns_to_s(key):.3f} s, after the frame in flight", FUTURE)
+            return None
+        elif key <= self.last_seen_ns.get(topic, -1):
+            self.drops.drop(topic, f"stamped {cv.time_ns_to_s(key):.3f} s, not after the last reply", STALE)
+            return None
+        self.last_seen_ns[topic] = key
+        return got
+
     def _on_goal(self, msg: PointStamped) -> None:
-        got = self.drops.convert(self.t_goal, cv.point_from_msg, msg)
-        if got is None:
-            return
-        key = cv.stamp_ns(msg.header.stamp)
-        self.last_seen_ns[self.t_goal] = key
-        self.latest_goal = got[1]
-        if self.mode == "lockstep" and key >= self.expect_ns:
-            self.replies.put("goal", key, got[1])
+        got = self._reply(self.t_goal, "goal", msg)
+        if got is not None:
+            self.latest_goal = got[1]
             self._try_step()
 
     def _on_poi(self, msg: PointStamped) -> None:
-        got = self.drops.convert(self.t_poi, cv.point_from_msg, msg)
-        if got is None:
-            return
-        key = cv.stamp_ns(msg.header.stamp)
-        self.last_seen_ns[self.t_poi] = key
-        if self.mode == "lockstep" and key >= self.expect_ns:
-            self.replies.put("poi", key, True)
+        if self._reply(self.t_poi, "poi", msg) is not None:
             self._try_step()
 
     def _on_tick(self) -> None:
@@ -206,7 +227,10 @@ class WorldNode(Node):
                 last = self.last_seen_ns.get(topic)
                 seen = "nothing received yet" if last is None else f"last received stamped {cv.time_ns_to_s(last):.3f} s"
                 missing.append(f"{topic} ({seen})")
-        dropped = f"; dropped malformed: {dict(self.drops.counts)}" if self.drops.total else ""
+        # the messages dropped (foreign publishers are logged when seen: they are not messages)
+        lost = {t: {r: n for r, n in c.items() if r != ns.FOREIGN_PUBLISHER} for t, c in self.drops.summary().items()}
+        lost = {t: c for t, c in lost.items() if c}
+        dropped = f"; dropped: {json.dumps(lost, sort_keys=True)}" if lost else ""
         text = (f"stall at frame {self.k} (t = {cv.time_ns_to_s(key):.3f} s): no reply stamped "
                 f"{cv.time_ns_to_s(key):.3f} s within {self.stall_timeout_s:g} s on {', '.join(missing)}{dropped}")
         self.get_logger().error(text)

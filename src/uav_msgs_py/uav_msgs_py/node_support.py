@@ -16,6 +16,7 @@ further downstream is matched too, and the world, the root, steps only when the 
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
@@ -37,11 +38,12 @@ from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.params import COMMON_SPECS, MODES, ParameterError, ParamSpec
 from uav_msgs_py.stepping import StampSync
 
-__all__ = ["EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK", "EXIT_STALL", "MODES", "DropCounter",
-           "GraphNode", "GraphTimeoutError", "ParameterError", "StampSync", "declare_common",
-           "declare_specs", "descriptor", "format_wait_spec", "make_executor", "on_parameter_change",
-           "parse_wait_spec", "run_node", "steady_clock", "subscribe_synced", "wait_for_matches",
-           "with_sim_time"]
+__all__ = ["DROPS_PREFIX", "EXIT_BAD_OUTPUT", "EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK",
+           "EXIT_STALL", "FOREIGN_PUBLISHER", "IMPLAUSIBLE", "MALFORMED", "MODES", "DropCounter",
+           "ForeignPublishers", "GraphNode", "GraphTimeoutError", "ParameterError", "StampSync", "clock_ns",
+           "declare_common", "declare_specs", "declare_stamp_lead", "descriptor", "fail", "format_wait_spec",
+           "make_executor", "on_parameter_change", "parse_wait_spec", "run_node", "steady_clock",
+           "subscribe_synced", "wait_for_matches", "with_sim_time"]
 
 T = TypeVar("T")
 
@@ -50,6 +52,7 @@ EXIT_OK = 0
 EXIT_BAD_PARAMETER = 2
 EXIT_STALL = 3
 EXIT_GRAPH_TIMEOUT = 4
+EXIT_BAD_OUTPUT = 5  # a planner returned a goal or point of interest it must not (PlannerOutputError)
 
 #: Seconds a node may spend in its ROS teardown before it exits anyway.
 TEARDOWN_WATCHDOG_S = 5.0
@@ -198,39 +201,153 @@ def wait_for_matches(publishers: Mapping[str, tuple[_CountsSubscribers, int]],
 
 
 # ============================================================================================
-# Malformed messages: dropped, counted, logged (throttled)
+# Dropped inputs: counted per topic and reason, logged (throttled), summed up at exit
 # ============================================================================================
+
+#: Why a node drops an input, besides the stepping rule's :data:`uav_msgs_py.stepping.DROP_REASONS`.
+MALFORMED = "malformed"                  # the decoder refused it (layout, shape, NaN, frame id)
+IMPLAUSIBLE = "implausible"              # well formed, outside the bounds of uav_msgs_py.plausibility
+FOREIGN_PUBLISHER = "foreign publisher"  # a publisher of another node than the graph's own (counted once each)
+
+#: How a node's drop summary line starts (:meth:`DropCounter.summary_line`).
+DROPS_PREFIX = "drops: "
 
 
 class DropCounter:
-    """Convert a message or drop it: a :class:`MalformedMessageError` is counted per topic and
-    logged (at most every ``throttle_s``), and ``None`` is returned; nothing else is caught."""
+    """Convert a message or drop it; count every drop per topic and reason, log it (throttled).
+
+    A :class:`MalformedMessageError` from a decoder or a check is counted (reason
+    :data:`MALFORMED`, or :data:`IMPLAUSIBLE` for an
+    :class:`~uav_msgs_py.plausibility.ImplausibleValueError`) and ``None`` returned; nothing
+    else is caught.  The stepping rule's drops (stale, duplicate, future stamp, ...) reach it
+    through :meth:`attach`.  :meth:`summary_line` is the machine-readable line every node prints
+    at exit (:func:`run_node`).
+
+    Attributes:
+        counts: dropped messages per topic (every reason).
+        reasons: drops per topic and reason (with foreign publishers, which are not messages).
+    """
 
     def __init__(self, node: Node, throttle_s: float = 5.0) -> None:
         self.node = node
         self.counts: Counter[str] = Counter()
+        self.reasons: dict[str, Counter[str]] = {}
         self.throttle_s = throttle_s
         self._last_log = -math.inf
+        self._stream_topics: dict[tuple[int, str], str] = {}
 
     def convert(self, topic: str, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T | None:
+        """``fn(*args, **kwargs)``, or None when it raises a :class:`MalformedMessageError` (counted)."""
+        from uav_msgs_py.plausibility import ImplausibleValueError
+
         try:
             return fn(*args, **kwargs)
         except MalformedMessageError as exc:
-            self.drop(topic, str(exc))
+            self.drop(topic, str(exc), IMPLAUSIBLE if isinstance(exc, ImplausibleValueError) else MALFORMED)
             return None
 
-    def drop(self, topic: str, why: str) -> None:
-        self.counts[topic] += 1
+    def drop(self, topic: str, why: str, reason: str = MALFORMED, message: bool = True) -> None:
+        """Count one dropped message of ``topic`` for ``reason`` and log ``why`` (throttled).
+
+        ``message=False`` counts an event that is not a message (a foreign publisher) under
+        :attr:`reasons` only, not in :attr:`counts`.
+        """
+        if message:
+            self.counts[topic] += 1
+        self.reasons.setdefault(topic, Counter())[reason] += 1
         now = time.monotonic()
         if now - self._last_log >= self.throttle_s:
             self._last_log = now
-            total = ", ".join(f"{t}: {n}" for t, n in sorted(self.counts.items()))
-            self.node.get_logger().warning(f"dropped a malformed message on {topic}: {why} "
-                                           f"(dropped so far: {total})")
+            self.node.get_logger().warning(f"dropped a message on {topic} ({reason}): {why} "
+                                           f"(dropped so far: {json.dumps(self.summary(), sort_keys=True)})")
+
+    def attach(self, sync: StampSync, stream: str, topic: str) -> None:
+        """Count what ``sync``'s rules drop of ``stream`` as drops of ``topic``."""
+        self._stream_topics[(id(sync), stream)] = topic
+        key = id(sync)
+
+        def on_drop(s: str, reason: str) -> None:
+            self.drop(self._stream_topics.get((key, s), s), f"the stepping rule dropped it ({reason})", reason)
+
+        sync.on_drop = on_drop
+
+    def summary(self) -> dict[str, dict[str, int]]:
+        """``{topic: {reason: count}}`` of every drop so far."""
+        return {t: dict(sorted(c.items())) for t, c in sorted(self.reasons.items())}
+
+    def summary_line(self) -> str:
+        """``drops: {"<topic>": {"<reason>": n}}``: one line of JSON after :data:`DROPS_PREFIX`
+        (``drops: {}`` when nothing was dropped)."""
+        return DROPS_PREFIX + json.dumps(self.summary(), sort_keys=True)
 
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+#: The node name the graph API reports for an endpoint whose participant is not discovered yet.
+_UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
+class ForeignPublishers:
+    """Watch the publishers of a node's input topics: one whose node is not the graph's own
+    (``expected[topic]``, the role's node name) is logged and counted once per endpoint
+    (reason :data:`FOREIGN_PUBLISHER`).
+
+    rclpy 7.1 does not tell a subscription callback which publisher sent a message (its message
+    info has no publisher GID, and the EventsExecutor refuses two-argument callbacks), so a
+    foreign publisher's messages cannot be told apart and refused one by one; they meet the
+    same checks as every message (decode, bounds, stamp rules, first valid wins).
+
+    Args:
+        node: the node whose inputs are watched.
+        drops: where foreign publishers are counted.
+        expected: ``{topic: node names allowed to publish it}``.
+        period_s: how often the graph is looked at (wall time), s.
+    """
+
+    def __init__(self, node: Node, drops: DropCounter, expected: Mapping[str, Iterable[str]],
+                 period_s: float = 1.0) -> None:
+        self.node = node
+        self.drops = drops
+        self.expected = {t: frozenset(n) for t, n in expected.items()}
+        self.seen: set[bytes] = set()
+        self.check()
+        self.timer = node.create_timer(period_s, self.check, clock=steady_clock())
+
+    def check(self) -> None:
+        """Look at the graph once; count each new foreign publisher endpoint."""
+        for topic, names in self.expected.items():
+            for info in self.node.get_publishers_info_by_topic(topic):
+                gid = bytes(info.endpoint_gid)
+                if info.node_name in names or gid in self.seen or info.node_name == _UNKNOWN_NODE:
+                    continue  # an unknown name: discovery has not told it yet, look again later
+                self.seen.add(gid)
+                who = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                self.drops.drop(topic, f"publisher {who} is not the graph's {'/'.join(sorted(names))}",
+                                FOREIGN_PUBLISHER, message=False)
+
+
+def declare_stamp_lead(node: Node, frame_period_s: float | None = None) -> int:
+    """Declare ``max_stamp_lead_s`` (:data:`uav_msgs_py.stepping.MAX_STAMP_LEAD`) and return the
+    lead an input's stamp may have on the node's clock, ns: the parameter, and at least
+    :data:`uav_msgs_py.stepping.MIN_LEAD_FRAMES` frame periods when the node knows its period."""
+    from uav_msgs_py.stepping import MAX_STAMP_LEAD, lead_ns
+
+    return lead_ns(declare_specs(node, (MAX_STAMP_LEAD,))[MAX_STAMP_LEAD.name], frame_period_s)
+
+
+def fail(node: Any, text: str, code: int) -> None:
+    """End ``node`` (a :class:`GraphNode`) with exit ``code``: ``text`` logged as an error and
+    printed on stderr as ``<node name>: error: <text>`` (one line)."""
+    node.get_logger().error(text)
+    print(f"{node.get_name()}: error: {text}", file=sys.stderr, flush=True)
+    node.exit_code = code
+
+
+def clock_ns(node: Node) -> int:
+    """The node's clock (sim time from ``/clock`` under ``use_sim_time``), ns."""
+    return int(node.get_clock().now().nanoseconds)
 
 
 # ============================================================================================
@@ -240,19 +357,23 @@ class DropCounter:
 
 def subscribe_synced(node: Node, drops: DropCounter, sync: StampSync, stream: str, msg_type: Any,
                      topic: str, decode: Callable[[Any], tuple[int, Any]], on_frame: Callable[[], None],
-                     qos_profile: Any, raw: bool = False) -> Any:
-    """Subscribe ``topic``: decode each message to ``(stamp_ns, value)`` (a malformed one is
-    dropped and counted by ``drops``, never passed on), put it into ``sync`` as ``stream`` and
-    call ``on_frame`` (which pops the complete frames).  ``raw`` hands ``decode`` the CDR bytes."""
+                     qos_profile: Any, raw: bool = False, check: Callable[[Any], Any] | None = None,
+                     now_ns: Callable[[], int] | None = None) -> Any:
+    """Subscribe ``topic``: decode each message to ``(stamp_ns, value)`` and ``check`` the value
+    (a malformed or implausible one is dropped and counted by ``drops``, never passed on), put it
+    into ``sync`` as ``stream`` (at ``now_ns()`` for the lead rule; what the rules drop is counted
+    too) and call ``on_frame`` (which pops the complete frames).  ``raw`` hands ``decode`` the
+    CDR bytes."""
+    drops.attach(sync, stream, topic)
 
     def callback(msg: Any) -> None:
         got = drops.convert(topic, decode, msg)
-        if got is not None:
-            sync.put(stream, got[0], got[1])
+        if got is None or (check is not None and drops.convert(topic, check, got[1]) is None):
+            return
+        if sync.put(stream, got[0], got[1], None if now_ns is None else now_ns()):
             on_frame()
 
     return node.create_subscription(msg_type, topic, callback, qos_profile, raw=raw)
-
 
 
 # ============================================================================================
@@ -301,7 +422,9 @@ def run_node(factory: Callable[[], GraphNode], args: Sequence[str] | None, *, si
 
     Returns the exit code: 0, or :data:`EXIT_BAD_PARAMETER` (a bad parameter, message on
     stderr), :data:`EXIT_GRAPH_TIMEOUT` (start-up matching timed out), or the node's own
-    ``exit_code`` (the world's :data:`EXIT_STALL`).  SIGINT and SIGTERM end the node cleanly.
+    ``exit_code`` (the world's :data:`EXIT_STALL`, a planner's :data:`EXIT_BAD_OUTPUT`).
+    SIGINT and SIGTERM end the node cleanly.  At exit a node that has a :class:`DropCounter`
+    as ``drops`` prints its :meth:`DropCounter.summary_line` on stdout (``drops: {...}``).
     """
     rclpy.init(args=with_sim_time(args) if sim_time else (list(sys.argv) if args is None else list(args)))
     node: GraphNode | None = None
@@ -339,6 +462,9 @@ def run_node(factory: Callable[[], GraphNode], args: Sequence[str] | None, *, si
     except (KeyboardInterrupt, ExternalShutdownException):
         code = EXIT_OK if node is None or node.exit_code is None else node.exit_code
     finally:
+        drops = getattr(node, "drops", None)
+        if isinstance(drops, DropCounter):  # one machine-readable line, read by run_all
+            print(drops.summary_line(), flush=True)
         # Fast DDS rarely hangs in participant teardown (DESIGN.md): never let that hold the exit
         watchdog = threading.Timer(TEARDOWN_WATCHDOG_S, _hard_exit, args=(code,))
         watchdog.daemon = True

@@ -8,25 +8,60 @@ arrival order across topics (DESIGN.md, "Stepping").  The rules, in one place:
   handed out is *stale* and ignored.
 * **Skipping**: handing out a stamp discards every older, incomplete one (real time skips a frame
   whose message was dropped; lockstep never has one, the world waits).
-* **Duplicates**: a second value for the same stream and stamp replaces the first (*last arrival
-  wins*, :data:`DUPLICATE_RULE`).
+* **Duplicates**: a second value for the same stream and stamp is dropped (*first arrival
+  wins*, :data:`DUPLICATE_RULE`).  The nodes decode and check every message before they put
+  it, so the first *valid* message wins: a malformed or implausible copy never replaces it.
+* **Lead**: with ``max_lead_ns`` set, a stamp more than that ahead of the caller's ``now_ns``
+  (the node's clock) is dropped, so one message stamped far in the future can neither be
+  paired nor move :attr:`StampSync.last_ns`.
 * **Bound**: at most ``max_pending`` stamps are held; a new stamp beyond that evicts the oldest
   pending one.
 
-:class:`StampSync` implements the rules; the nodes only feed it decoded values and act on the
-frames it returns.
+Every value the rules drop is reported to ``on_drop(stream, reason)`` with one of
+:data:`DROP_REASONS`.  :class:`StampSync` implements the rules; the nodes only feed it decoded,
+checked values and act on the frames it returns.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
-#: What a second value for the same stream and stamp does: it replaces the first.
-DUPLICATE_RULE = "last arrival wins"
+from uav_msgs_py.params import ParamSpec
+
+#: What a second value for the same stream and stamp does: it is dropped, the first is kept.
+DUPLICATE_RULE = "first arrival wins"
+
+#: Why the rules drop a value (the ``reason`` of ``on_drop``).
+STALE = "stale"          # stamped at or before the last frame handed out
+DUPLICATE = "duplicate"  # a second value for the same stream and stamp
+FUTURE = "future stamp"  # stamped more than max_lead_ns ahead of the caller's clock
+EVICTED = "evicted"      # held when max_pending newer stamps arrived
+SKIPPED = "skipped"      # held at a stamp older than a frame handed out, never complete
+DROP_REASONS = (STALE, DUPLICATE, FUTURE, EVICTED, SKIPPED)
+
+#: ``on_drop(stream, reason)``: told of every value the rules drop.
+DropHook = Callable[[str, str], None]
 
 #: Stamps held at most by default (a frame is complete long before this many arrive).
 DEFAULT_MAX_PENDING = 256
+
+#: The lead rule's parameter, declared by every node but the world (whose replies may never
+#: lead its own frame): how far an input's stamp may be ahead of the node's ``/clock``.  A
+#: frame's messages arrive before its ``/clock`` tick, so a legitimate lead is a frame or two.
+MAX_STAMP_LEAD = ParamSpec("max_stamp_lead_s", "double", 10.0,
+                           "how far ahead of the node's /clock an input may be stamped (further: "
+                           "dropped as a future stamp; at least MIN_LEAD_FRAMES frame periods)",
+                           "s", 0.0, 1.0e6)
+
+#: The lead rule never allows less than this many frame periods (where the node knows its period).
+MIN_LEAD_FRAMES = 5
+
+
+def lead_ns(max_stamp_lead_s: float, frame_period_s: float | None = None) -> int:
+    """The lead bound, ns: ``max_stamp_lead_s``, at least :data:`MIN_LEAD_FRAMES` frame periods."""
+    lead_s = max(max_stamp_lead_s, MIN_LEAD_FRAMES * (frame_period_s or 0.0))
+    return int(round(lead_s * 1e9))
 
 
 class StampSync:
@@ -35,32 +70,43 @@ class StampSync:
     Args:
         streams: the stream names; a frame is complete when each has a value.
         max_pending: the most stamps held at once (the oldest is evicted beyond it), at least 1.
+        max_lead_ns: how far ahead of ``now_ns`` (:meth:`put`) a stamp may be, ns (None: no bound).
+        on_drop: called as ``on_drop(stream, reason)`` for every value dropped by the rules
+            (may be set later as the attribute :attr:`on_drop`).
 
     Raises:
-        ValueError: for no streams, a repeated stream name or ``max_pending < 1``.
+        ValueError: for no streams, a repeated stream name, ``max_pending < 1`` or
+            ``max_lead_ns < 0``.
     """
 
-    def __init__(self, streams: Sequence[str], max_pending: int = DEFAULT_MAX_PENDING) -> None:
+    def __init__(self, streams: Sequence[str], max_pending: int = DEFAULT_MAX_PENDING,
+                 max_lead_ns: int | None = None, on_drop: DropHook | None = None) -> None:
         self.streams = tuple(streams)
         if not self.streams or len(set(self.streams)) != len(self.streams):
             raise ValueError(f"streams must be distinct names, at least one: {self.streams!r}")
         if max_pending < 1:
             raise ValueError(f"max_pending must be at least 1, got {max_pending}")
+        if max_lead_ns is not None and max_lead_ns < 0:
+            raise ValueError(f"max_lead_ns must be >= 0, got {max_lead_ns}")
         self.max_pending = max_pending
+        self.max_lead_ns = max_lead_ns
+        self.on_drop = on_drop
         #: The stamp of the last frame handed out (-1 before the first).
         self.last_ns = -1
         self._pending: dict[int, dict[str, Any]] = {}
 
-    def put(self, stream: str, stamp_ns: int, value: Any) -> bool:
-        """Hold ``value`` as ``stream``'s at ``stamp_ns``.
+    def put(self, stream: str, stamp_ns: int, value: Any, now_ns: int | None = None) -> bool:
+        """Hold ``value`` as ``stream``'s at ``stamp_ns``, unless a rule drops it.
 
         Args:
             stream: one of :attr:`streams`.
             stamp_ns: the message's stamp, ns.
-            value: the decoded message.
+            value: the decoded, checked message.
+            now_ns: the caller's clock, ns, for the lead rule (None: not checked).
 
         Returns:
-            False when the stamp is stale (at or before :attr:`last_ns`) and the value ignored.
+            True when the value is held; False when it is dropped (stale, a duplicate, or
+            stamped too far ahead of ``now_ns``), which ``on_drop`` is told.
 
         Raises:
             KeyError: for a stream that is not one of :attr:`streams`.
@@ -68,14 +114,29 @@ class StampSync:
         if stream not in self.streams:
             raise KeyError(f"unknown stream {stream!r}; streams: {', '.join(self.streams)}")
         if stamp_ns <= self.last_ns:
-            return False
+            return self._dropped(stream, STALE)
+        if now_ns is not None and self.max_lead_ns is not None and stamp_ns - now_ns > self.max_lead_ns:
+            return self._dropped(stream, FUTURE)
         frame = self._pending.get(stamp_ns)
         if frame is None:
             if len(self._pending) >= self.max_pending:
-                del self._pending[min(self._pending)]
+                self._forget(min(self._pending), EVICTED)
             frame = self._pending[stamp_ns] = {}
-        frame[stream] = value  # DUPLICATE_RULE: last arrival wins
+        elif stream in frame:
+            return self._dropped(stream, DUPLICATE)  # DUPLICATE_RULE: first arrival wins
+        frame[stream] = value
         return True
+
+    def _dropped(self, stream: str, reason: str) -> bool:
+        if self.on_drop is not None:
+            self.on_drop(stream, reason)
+        return False
+
+    def _forget(self, stamp_ns: int, reason: str | None) -> None:
+        frame = self._pending.pop(stamp_ns)
+        if reason is not None:
+            for stream in frame:
+                self._dropped(stream, reason)
 
     def _complete(self, stamp_ns: int) -> bool:
         return len(self._pending.get(stamp_ns, ())) == len(self.streams)
@@ -84,7 +145,7 @@ class StampSync:
         frame = self._pending.pop(stamp_ns)
         self.last_ns = stamp_ns
         for old in [k for k in self._pending if k <= stamp_ns]:
-            del self._pending[old]
+            self._forget(old, SKIPPED)
         return stamp_ns, frame
 
     def pop_ready(self) -> list[tuple[int, dict[str, Any]]]:
@@ -112,10 +173,13 @@ class StampSync:
         return stream in self._pending.get(stamp_ns, {})
 
     def discard_through(self, stamp_ns: int) -> None:
-        """Forget every pending stamp at or before ``stamp_ns`` (and treat them as stale from now)."""
+        """Forget every pending stamp at or before ``stamp_ns`` (and treat them as stale from now).
+
+        The caller consumed them (:meth:`get`), so ``on_drop`` is not told.
+        """
         self.last_ns = max(self.last_ns, stamp_ns)
         for old in [k for k in self._pending if k <= stamp_ns]:
-            del self._pending[old]
+            self._forget(old, None)
 
     @property
     def pending(self) -> int:

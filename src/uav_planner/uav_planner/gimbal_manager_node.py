@@ -17,6 +17,7 @@ does; their only coupling is the point of interest, which travels on the topic).
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 from geometry_msgs.msg import PointStamped
@@ -26,10 +27,11 @@ from sensor_msgs.msg import PointCloud2
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
+from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
 
 from uav_planner.params import POLICY_SPECS, planning_context_from, policy_from
-from uav_planner.policy import PlanningContext
+from uav_planner.policy import PlannerOutputError, PlanningContext, check_pointing
 
 def declare_planning_context(node: Node) -> PlanningContext:
     """Declare the policy parameters (:data:`uav_planner.params.POLICY_SPECS`) and build the
@@ -42,12 +44,14 @@ class GimbalManagerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("gimbal_manager", **kwargs)
-        self.policy = policy_from(ns.declare_specs(self, POLICY_SPECS))
+        values = ns.declare_specs(self, POLICY_SPECS)
+        self.policy = policy_from(values)
         self.manager = self.policy.manager
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
-        self.sync = ns.StampSync(("tracks", "nav"))
+        self.sync = ns.StampSync(("tracks", "nav"),
+                                 max_lead_ns=ns.declare_stamp_lead(self, values["frame_period_s"]))
         self.t_poi = topics.point_of_interest_topic(self.uav)
         self.pub_poi = self.create_publisher(PointStamped, self.t_poi, qos.DATA_QOS)
 
@@ -57,16 +61,26 @@ class GimbalManagerNode(Node):
 
     def start(self) -> None:
         self.t_tracks, self.t_nav = topics.tracks_topic(self.uav), topics.nav_topic(self.uav)
+        now = partial(ns.clock_ns, self)
         ns.subscribe_synced(self, self.drops, self.sync, "tracks", PointCloud2, self.t_tracks,
-                            cv.stamped_tracks_from_msg, self._advance, qos.DATA_QOS)
+                            cv.stamped_tracks_from_msg, self._advance, qos.DATA_QOS, check=pl.check_tracks,
+                            now_ns=now)
         # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
         ns.subscribe_synced(self, self.drops, self.sync, "nav", Odometry, self.t_nav, cv.nav_from_cdr,
-                            self._advance, qos.DATA_QOS, raw=True)
+                            self._advance, qos.DATA_QOS, raw=True, check=pl.check_nav, now_ns=now)
+        self.foreign = ns.ForeignPublishers(self, self.drops, {
+            self.t_tracks: ("tracker",), self.t_nav: ("world",), topics.CLOCK_TOPIC: ("world",)})
 
     def _advance(self) -> None:
         for key, f in self.sync.pop_ready():
+            if self.exit_code is not None:
+                return
             t_s = cv.time_ns_to_s(key)
-            poi = self.manager.choose(f["tracks"], f["nav"], t_s)
+            try:
+                poi = check_pointing(self.manager.choose(f["tracks"], f["nav"], t_s))
+            except PlannerOutputError as exc:
+                ns.fail(self, f"planner {self.policy.name!r} at t = {t_s:.3f} s: {exc}", ns.EXIT_BAD_OUTPUT)
+                return
             self.pub_poi.publish(cv.point_to_msg(poi, t_s))
 
 

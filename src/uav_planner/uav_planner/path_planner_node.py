@@ -15,6 +15,7 @@ platform values, :mod:`uav_planner.params`) and, for a planner that has weights 
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 from geometry_msgs.msg import PointStamped
@@ -24,9 +25,11 @@ from sensor_msgs.msg import PointCloud2
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
+from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
 
 from uav_planner.params import POLICY_SPECS, WEIGHTS, policy_from, weights_spec
+from uav_planner.policy import PlannerOutputError, check_goal
 
 
 class PathPlannerNode(Node):
@@ -34,7 +37,8 @@ class PathPlannerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("path_planner", **kwargs)
-        self.policy = policy_from(ns.declare_specs(self, POLICY_SPECS))
+        values = ns.declare_specs(self, POLICY_SPECS)
+        self.policy = policy_from(values)
         self.planner = self.policy.planner
         weights = weights_spec(self.planner)
         if weights is not None:  # a planner with weights: settable while the node runs
@@ -43,7 +47,8 @@ class PathPlannerNode(Node):
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
-        self.sync = ns.StampSync(("tracks", "nav", "poi"))
+        self.sync = ns.StampSync(("tracks", "nav", "poi"),
+                                 max_lead_ns=ns.declare_stamp_lead(self, values["frame_period_s"]))
         self.t_goal = topics.goal_topic(self.uav)
         self.pub_goal = self.create_publisher(PointStamped, self.t_goal, qos.DATA_QOS)
 
@@ -59,18 +64,30 @@ class PathPlannerNode(Node):
         u = self.uav
         self.t_tracks, self.t_nav = topics.tracks_topic(u), topics.nav_topic(u)
         self.t_poi = topics.point_of_interest_topic(u)
+        now = partial(ns.clock_ns, self)
         ns.subscribe_synced(self, self.drops, self.sync, "tracks", PointCloud2, self.t_tracks,
-                            cv.stamped_tracks_from_msg, self._advance, qos.DATA_QOS)
+                            cv.stamped_tracks_from_msg, self._advance, qos.DATA_QOS, check=pl.check_tracks,
+                            now_ns=now)
         # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
         ns.subscribe_synced(self, self.drops, self.sync, "nav", Odometry, self.t_nav, cv.nav_from_cdr,
-                            self._advance, qos.DATA_QOS, raw=True)
+                            self._advance, qos.DATA_QOS, raw=True, check=pl.check_nav, now_ns=now)
         ns.subscribe_synced(self, self.drops, self.sync, "poi", PointStamped, self.t_poi,
-                            cv.stamped_point_from_msg, self._advance, qos.DATA_QOS)
+                            cv.stamped_point_from_msg, self._advance, qos.DATA_QOS, check=pl.check_point,
+                            now_ns=now)
+        self.foreign = ns.ForeignPublishers(self, self.drops, {
+            self.t_tracks: ("tracker",), self.t_nav: ("world",), self.t_poi: ("gimbal_manager",),
+            topics.CLOCK_TOPIC: ("world",)})
 
     def _advance(self) -> None:
         for key, f in self.sync.pop_ready():
+            if self.exit_code is not None:
+                return
             t_s = cv.time_ns_to_s(key)
-            goal = self.planner.plan(f["tracks"], f["nav"], f["poi"], t_s)
+            try:
+                goal = check_goal(self.planner.plan(f["tracks"], f["nav"], f["poi"], t_s))
+            except PlannerOutputError as exc:
+                ns.fail(self, f"planner {self.policy.name!r} at t = {t_s:.3f} s: {exc}", ns.EXIT_BAD_OUTPUT)
+                return
             self.pub_goal.publish(cv.point_to_msg(goal, t_s))
 
 

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_msgs_py.params import ros_param
+from uav_msgs_py.plausibility import MAX_ABS_POSITION_M
 
 from uav_tracker.ekf import EkfConfig
 
@@ -31,6 +32,51 @@ FloatArray = NDArray[np.float64]
 
 class PolicyError(ValueError):
     """An unknown policy name, or a ``module:Class`` that cannot be loaded or used."""
+
+
+class PlannerOutputError(ValueError):
+    """A gimbal manager or path planner returned what it must not: not a finite NED point of
+    shape (3,) within :data:`uav_msgs_py.plausibility.MAX_ABS_POSITION_M` of the origin."""
+
+
+def _check_output(value: Any, what: str) -> FloatArray:
+    try:
+        p = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise PlannerOutputError(f"{what}: not an array of numbers ({exc}): {value!r:.200}") from None
+    if p.shape != (3,):
+        raise PlannerOutputError(f"{what}: expected a NED point of shape (3,), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise PlannerOutputError(f"{what}: non-finite coordinate in {p.tolist()}")
+    if not np.all(np.abs(p) <= MAX_ABS_POSITION_M):
+        raise PlannerOutputError(f"{what}: coordinate beyond {MAX_ABS_POSITION_M:g} m in {p.tolist()}")
+    return p
+
+
+def check_pointing(poi_ned_m: Any) -> FloatArray:
+    """What a gimbal manager's ``choose`` returned, checked: the pipeline and the graph's
+    gimbal manager node call this on every point of interest (one rule for both).
+
+    Returns:
+        The point as a float array of shape (3,) (the same array when it already is one).
+
+    Raises:
+        PlannerOutputError: for a wrong shape, a non-finite or an absurdly far coordinate.
+    """
+    return _check_output(poi_ned_m, "gimbal manager point of interest")
+
+
+def check_goal(goal_ned_m: Any) -> FloatArray:
+    """What a path planner's ``plan`` returned, checked: the pipeline and the graph's path
+    planner node call this on every goal (one rule for both).
+
+    Returns:
+        The goal as a float array of shape (3,) (the same array when it already is one).
+
+    Raises:
+        PlannerOutputError: for a wrong shape, a non-finite or an absurdly far coordinate.
+    """
+    return _check_output(goal_ned_m, "path planner goal")
 
 
 @dataclass(frozen=True)

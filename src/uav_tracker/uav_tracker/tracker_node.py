@@ -7,6 +7,11 @@ has a subscriber, ``/<uav>/markers`` (2-sigma covariance ellipses of the tracks,
 ground footprint and the last 120 samples of the navigation path, sampled at the marker rate
 whether or not anyone listens).
 
+Every input is decoded and checked (:mod:`uav_msgs_py.plausibility`) on arrival and the first
+valid message per stream and stamp is kept (:mod:`uav_msgs_py.stepping`): a malformed, absurd,
+duplicate, stale or future-stamped one is dropped and counted (``drops: {...}`` at exit), never
+filtered.  Detections that arrive before the camera_info are held (raw) until it does.
+
 Per frame k (nav, joint_states and detections all stamped k, matched by stamp in any arrival
 order): at the first frame the bank starts from the cues with ``P0`` matching them and ``L``
 from the geometry (:func:`uav_tracker.tracks.bank_from_cues`, as the pipeline), then
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -34,6 +40,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
+from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry import frames, ground
 from uav_msgs_py.geometry.states import NavState, TrackArrays
@@ -59,7 +66,8 @@ class TrackerNode(Node):
         ns.on_parameter_change(self, TRACKER_SPECS, self._on_parameter)
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
-        self.sync = ns.StampSync(("nav", "joint_states", "detections"))
+        self.sync = ns.StampSync(("nav", "joint_states", "detections"), max_lead_ns=ns.declare_stamp_lead(self))
+        self._early_det: deque[PointCloud2] = deque(maxlen=self.sync.max_pending)  # before camera_info
         self.bank: TrackBank | None = None
         self.cues: cv.CueArrays | None = None
         self.camera: cv.PinholeParams | None = None
@@ -90,46 +98,48 @@ class TrackerNode(Node):
         self.t_info = topics.camera_info_topic(u)
         self.create_subscription(CameraInfo, self.t_info, self._on_camera_info, qos.LATCHED_QOS)
         self.create_subscription(PointCloud2, topics.WORLD_CUES_TOPIC, self._on_cues, qos.LATCHED_QOS)
-        self.create_subscription(Odometry, self.t_nav, self._on_nav, qos.DATA_QOS, raw=True)
-        self.create_subscription(JointState, self.t_joint, self._on_joint, qos.DATA_QOS)
+        now = partial(ns.clock_ns, self)
+        # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
+        ns.subscribe_synced(self, self.drops, self.sync, "nav", Odometry, self.t_nav, cv.nav_from_cdr,
+                            self._advance, qos.DATA_QOS, raw=True, check=pl.check_nav, now_ns=now)
+        ns.subscribe_synced(self, self.drops, self.sync, "joint_states", JointState, self.t_joint,
+                            _stamped_gimbal, self._advance, qos.DATA_QOS, check=pl.check_gimbal, now_ns=now)
+        self.drops.attach(self.sync, "detections", self.t_det)
         self.create_subscription(PointCloud2, self.t_det, self._on_det, qos.DATA_QOS)
+        self.foreign = ns.ForeignPublishers(self, self.drops, {
+            self.t_nav: ("world",), topics.WORLD_CUES_TOPIC: ("world",), self.t_info: ("sensor",),
+            self.t_joint: ("sensor",), self.t_det: ("sensor",), topics.CLOCK_TOPIC: ("world",)})
 
     # ---- callbacks ------------------------------------------------------------------------
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
         cam = self.drops.convert(self.t_info, cv.camera_info_from_msg, msg)
-        if cam is not None:
+        if cam is not None and self.camera is None:  # latched, once: the first valid one is kept
             self.camera = cam
+            while self._early_det:
+                self._put_det(self._early_det.popleft())
             self._advance()
 
     def _on_cues(self, msg: PointCloud2) -> None:
         cues = self.drops.convert(topics.WORLD_CUES_TOPIC, cv.cues_from_msg, msg)
+        if cues is not None and self.drops.convert(topics.WORLD_CUES_TOPIC, pl.check_cues, cues) is None:
+            return
         if cues is not None and self.cues is None:
             self.cues = cues
             self._advance()
 
-    def _on_nav(self, data: bytes) -> None:
-        # a raw subscription: decoded straight from the CDR, as nav_from_msg would (~5x faster)
-        got = self.drops.convert(self.t_nav, cv.nav_from_cdr, data)
-        if got is not None:
-            self.sync.put("nav", got[0], got[1])
-            self._advance()
-
-    def _on_joint(self, msg: JointState) -> None:
-        gimbal = self.drops.convert(self.t_joint, cv.gimbal_from_msg, msg)
-        if gimbal is not None:
-            self.sync.put("joint_states", cv.stamp_ns(msg.header.stamp), gimbal)
-            self._advance()
-
     def _on_det(self, msg: PointCloud2) -> None:
-        # decoded once the principal point is known (camera_info): keep the message until then
-        try:
-            key = cv.stamp_ns(msg.header.stamp)
-        except cv.MalformedMessageError as exc:
-            self.drops.drop(self.t_det, str(exc))
-            return
-        self.sync.put("detections", key, msg)
-        self._advance()
+        if self.camera is None:
+            self._early_det.append(msg)  # decoded once the principal point is known
+        elif self._put_det(msg):
+            self._advance()
+
+    def _put_det(self, msg: PointCloud2) -> bool:
+        """Decode and check detections on arrival; hold the first valid ones per stamp."""
+        cam = self.camera
+        assert cam is not None
+        det = self.drops.convert(self.t_det, _checked_detections, msg, cam)
+        return det is not None and self.sync.put("detections", det[0], det[1], ns.clock_ns(self))
 
     # ---- the frame ------------------------------------------------------------------------
 
@@ -138,10 +148,7 @@ class TrackerNode(Node):
             return
         cam = self.camera
         for key, f in self.sync.pop_ready():
-            det = self.drops.convert(self.t_det, cv.detections_from_msg, f["detections"],
-                                     cx_px=cam.cx_px, cy_px=cam.cy_px)
-            if det is None:
-                continue  # never fed to the filter; in lockstep the world stalls and says so
+            det = f["detections"]
             nav: NavState = f["nav"]
             t_s = cv.time_ns_to_s(key)
             if self.bank is None:
@@ -161,10 +168,16 @@ class TrackerNode(Node):
                     fov = ground.fov_footprint_ne(nav, f["joint_states"], cam.focal_px, cam.width_px, cam.height_px)
                     self.pub_markers.publish(track_markers(tracks, self._path, self.uav, fov))
 
-    def destroy_node(self) -> None:
-        if self.drops.total:
-            self.get_logger().warning(f"dropped {self.drops.total} malformed message(s): {dict(self.drops.counts)}")
-        super().destroy_node()
+
+
+def _stamped_gimbal(msg: JointState) -> tuple[int, Any]:
+    return cv.stamp_ns(msg.header.stamp), cv.gimbal_from_msg(msg)
+
+
+def _checked_detections(msg: PointCloud2, cam: cv.PinholeParams) -> tuple[int, Any]:
+    key = cv.stamp_ns(msg.header.stamp)
+    det = cv.detections_from_msg(msg, cx_px=cam.cx_px, cy_px=cam.cy_px)
+    return key, pl.check_detections(det, cam.width_px, cam.height_px)
 
 
 def covariance_ellipse(P_ne: NDArray[np.float64], n_sigma: float = 2.0) -> tuple[float, float, float]:
