@@ -5,6 +5,17 @@ the stepping rule (:class:`~uav_msgs_py.stepping.StampSync`) in :mod:`uav_msgs_p
 
 The cores never see any of this; the ``*_node.py`` modules use it to stay thin.
 
+Inputs (issue 10, "hostile input"): every node decodes each message on arrival, checks it
+against the physical bounds of :mod:`uav_msgs_py.plausibility`, and hands it to the stepping
+rule (:class:`~uav_msgs_py.stepping.StampSync`: first valid message per stream and stamp wins,
+stale and far-future stamps dropped, :data:`uav_msgs_py.stepping.MAX_STAMP_LEAD`).  Whatever is
+dropped is counted per topic and reason by :class:`DropCounter`; publishers of other nodes than
+the graph's own on an input topic are counted by :class:`ForeignPublishers`.  At exit every
+node prints one line on stdout, ``drops: {"<topic>": {"<reason>": <count>}}`` (JSON, sorted;
+``drops: {}`` when nothing was dropped), which run_all's log of the node keeps.  The reasons:
+``malformed``, ``implausible``, ``stale``, ``duplicate``, ``future stamp``, ``evicted``,
+``skipped`` (messages) and ``foreign publisher`` (endpoints, not messages).
+
 Start-up protocol (README.md, "The node graph"): a node creates its publishers and the
 subscriptions that close a feedback loop (the world's ``goal``/``point_of_interest``, the
 sensor's ``point_of_interest``) in ``__init__``; :func:`wait_for_matches` then waits until each
@@ -235,6 +246,8 @@ class DropCounter:
         self.throttle_s = throttle_s
         self._last_log = -math.inf
         self._stream_topics: dict[tuple[int, str], str] = {}
+        #: Called after each dropped message (:class:`ForeignPublishers` looks at the graph).
+        self.on_message_drop: Callable[[], None] | None = None
 
     def convert(self, topic: str, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T | None:
         """``fn(*args, **kwargs)``, or None when it raises a :class:`MalformedMessageError` (counted)."""
@@ -254,6 +267,8 @@ class DropCounter:
         """
         if message:
             self.counts[topic] += 1
+            if self.on_message_drop is not None:
+                self.on_message_drop()
         self.reasons.setdefault(topic, Counter())[reason] += 1
         now = time.monotonic()
         if now - self._last_log >= self.throttle_s:
@@ -290,33 +305,43 @@ _UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 
 
 class ForeignPublishers:
-    """Watch the publishers of a node's input topics: one whose node is not the graph's own
+    """Look at the publishers of a node's input topics: one whose node is not the graph's own
     (``expected[topic]``, the role's node name) is logged and counted once per endpoint
     (reason :data:`FOREIGN_PUBLISHER`).
 
-    rclpy 7.1 does not tell a subscription callback which publisher sent a message (its message
-    info has no publisher GID, and the EventsExecutor refuses two-argument callbacks), so a
-    foreign publisher's messages cannot be told apart and refused one by one; they meet the
-    same checks as every message (decode, bounds, stamp rules, first valid wins).
+    The graph is looked at when the node starts, after a dropped message (at most every
+    ``min_interval_s``: a foreign publisher is the usual suspect) and at exit (:func:`run_node`),
+    never on a timer in the stepping loop.  rclpy 7.1 does not tell a subscription callback which
+    publisher sent a message (its message info has no publisher GID, and the EventsExecutor
+    refuses two-argument callbacks), so a foreign publisher's messages cannot be told apart and
+    refused one by one; they meet the checks every message meets (decode, bounds, stamp rules,
+    first valid wins).
 
     Args:
         node: the node whose inputs are watched.
-        drops: where foreign publishers are counted.
+        drops: where foreign publishers are counted (and whose drops trigger a look).
         expected: ``{topic: node names allowed to publish it}``.
-        period_s: how often the graph is looked at (wall time), s.
+        min_interval_s: the least wall time between two looks triggered by drops, s.
     """
 
     def __init__(self, node: Node, drops: DropCounter, expected: Mapping[str, Iterable[str]],
-                 period_s: float = 1.0) -> None:
+                 min_interval_s: float = 1.0) -> None:
         self.node = node
         self.drops = drops
         self.expected = {t: frozenset(n) for t, n in expected.items()}
         self.seen: set[bytes] = set()
+        self.min_interval_s = min_interval_s
+        self._last = -math.inf
+        drops.on_message_drop = self._after_drop
         self.check()
-        self.timer = node.create_timer(period_s, self.check, clock=steady_clock())
+
+    def _after_drop(self) -> None:
+        if time.monotonic() - self._last >= self.min_interval_s:
+            self.check()
 
     def check(self) -> None:
         """Look at the graph once; count each new foreign publisher endpoint."""
+        self._last = time.monotonic()
         for topic, names in self.expected.items():
             for info in self.node.get_publishers_info_by_topic(topic):
                 gid = bytes(info.endpoint_gid)
@@ -462,6 +487,12 @@ def run_node(factory: Callable[[], GraphNode], args: Sequence[str] | None, *, si
     except (KeyboardInterrupt, ExternalShutdownException):
         code = EXIT_OK if node is None or node.exit_code is None else node.exit_code
     finally:
+        foreign = getattr(node, "foreign", None)
+        if isinstance(foreign, ForeignPublishers):
+            try:
+                foreign.check()  # a last look: who else published on the node's inputs
+            except Exception:  # noqa: BLE001 - the context may be shut down already
+                pass
         drops = getattr(node, "drops", None)
         if isinstance(drops, DropCounter):  # one machine-readable line, read by run_all
             print(drops.summary_line(), flush=True)

@@ -1,0 +1,96 @@
+"""What ROS tests share: DDS domain ids without collision, a private Context with an executor,
+bounded spinning, and the environment of a child process (run_all, a node).
+
+Not a test module (no ``test_`` prefix); test files import it by name (``test/`` is on the path).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.node import Node
+
+from uav_msgs_py import node_support as ns
+
+ROOT = Path(__file__).resolve().parent.parent
+LOCK_DIR = Path(tempfile.gettempdir()) / "uav_geoloc_test_domains"
+MAX_DOMAIN = 232
+
+
+@contextmanager
+def domain_id() -> Iterator[int]:
+    """A DDS domain id that no other holder of this lock uses until the block ends (a lock file
+    per id), and not the one the last test took (a shared counter): a new graph never meets the
+    participants of the previous one while they shut down."""
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    with open(LOCK_DIR / "next", "a+") as counter:
+        fcntl.flock(counter, fcntl.LOCK_EX)
+        counter.seek(0)
+        text = counter.read().strip()
+        start = int(text) if text.isdigit() else os.getpid()
+        for i in range(MAX_DOMAIN):
+            d = 1 + (start + i) % MAX_DOMAIN
+            f = open(LOCK_DIR / f"{d}.lock", "w")  # noqa: SIM115 - held for the block
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.close()
+                continue
+            counter.seek(0)
+            counter.truncate()
+            counter.write(str(d))  # the next test starts after this id
+            break
+        else:
+            raise RuntimeError(f"every DDS domain id 1..{MAX_DOMAIN} is held by another test")
+    try:
+        yield d
+    finally:
+        fcntl.flock(f, fcntl.LOCK_UN)
+        f.close()
+
+
+@contextmanager
+def private_graph(domain: int) -> Iterator[tuple[rclpy.Context, Any, list[Node]]]:
+    """A private Context on ``domain``, an executor on it, and a list of nodes destroyed (and
+    the context shut down) when the block ends."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    ex = ns.make_executor(ctx)
+    nodes: list[Node] = []
+    try:
+        yield ctx, ex, nodes
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+
+
+def spin_until(executor: Any, cond: Callable[[], bool], timeout_s: float = 30.0) -> bool:
+    """Spin ``executor`` until ``cond()`` holds (True) or ``timeout_s`` passed (``cond()``)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return cond()
+
+
+def child_env(domain: int | None = None) -> dict[str, str]:
+    """The environment of a child process: this one's, discovery on localhost, the checkout on
+    ``PYTHONPATH`` and, when given, ``ROS_DOMAIN_ID``."""
+    env = dict(os.environ)
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = str(domain)
+    return env
