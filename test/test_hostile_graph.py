@@ -517,3 +517,37 @@ def test_a_lockstep_graph_under_injection_gives_the_summary_of_a_clean_run(domai
     assert set(drops) >= {"world", "sensor", "tracker", "gimbal_manager"}, drops
     for node, topic, reason in EXPECTED_DROPS[kind]:
         assert _reasons(drops, node, topic).get(reason, 0) >= 1, (node, topic, reason, drops)
+
+
+# ============================================================================================
+# Why a foreign publisher's messages cannot be refused one by one (rclpy 7.1): a probe
+# ============================================================================================
+
+
+def test_rclpy_message_info_names_no_publisher(graph_ctx: Any) -> None:
+    """The message info a two-argument callback receives has no publisher GID, while the graph
+    API does give each publisher's node name and GID: foreign publishers can be seen on a topic
+    (:class:`uav_msgs_py.node_support.ForeignPublishers`), not matched to a message.  When this
+    test fails, rclpy tells the publisher: refuse foreign messages one by one in subscribe_synced."""
+    from std_msgs.msg import String
+
+    ctx, _, nodes = graph_ctx
+    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)  # the EventsExecutor refuses such callbacks
+    good, bad, sub = (Node(n, context=ctx) for n in ("world", "intruder", "listener"))
+    nodes += [good, bad, sub]
+    got: list[tuple[str, Any]] = []
+    sub.create_subscription(String, "/probe", lambda m, info: got.append((m.data, info)), 10)
+    pubs = [n.create_publisher(String, "/probe", 10) for n in (good, bad)]
+    for n in (good, bad, sub):
+        ex.add_node(n)
+    ns.wait_for_matches({str(i): (p, 1) for i, p in enumerate(pubs)}, timeout_s=30.0)
+    for p, text in zip(pubs, ("good", "bad")):
+        p.publish(String(data=text))
+    try:
+        assert spin_until(ex, lambda: len(got) == 2)
+    finally:
+        ex.shutdown()
+    assert all(isinstance(info, dict) and "source_timestamp" in info for _, info in got)
+    assert not any(k for _, info in got for k in info if "gid" in k or "publisher" in k.replace("publication", "")), got
+    names = {i.node_name: bytes(i.endpoint_gid) for i in sub.get_publishers_info_by_topic("/probe")}
+    assert set(names) == {"world", "intruder"} and len(set(names.values())) == 2
