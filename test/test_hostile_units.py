@@ -38,6 +38,7 @@ REFUSED: list[tuple[str, Any]] = [
     ("nav speed", lambda: pl.check_nav(_nav(v=(900.0, 900.0, 0.0)))),
     ("nav attitude", lambda: pl.check_nav(_nav(att=(0.0, 7.0, 0.0)))),
     ("gimbal angle", lambda: pl.check_gimbal(GimbalState(1.0, 1e9, 0.0, True))),
+    ("gimbal angle NaN", lambda: pl.check_gimbal(GimbalState(1.0, 0.0, math.nan, True))),
     ("pixel far outside", lambda: pl.check_detections(
         Detections(1.0, np.array([0]), np.array([[1e6, 0.0]])), 640, 480)),
     ("pixel y far outside", lambda: pl.check_detections(
@@ -70,7 +71,7 @@ def test_an_implausible_value_is_a_malformed_message_for_every_handler() -> None
 def test_real_values_pass_unchanged() -> None:
     nav = _nav(p=(-9.9e5, 9.9e5, -1e4), v=(999.0, 0.0, 0.0), att=(-math.pi, math.pi / 2, math.pi))
     assert pl.check_nav(nav) is nav
-    g = GimbalState(1.0, -2 * math.pi, 2 * math.pi, False)
+    g = GimbalState(1.0, -40 * math.pi, 2 * math.pi, False)  # the azimuth winds up: not wrapped
     assert pl.check_gimbal(g) is g
     det = Detections(1.0, np.array([0, 3]), np.array([[-330.0, 250.0], [319.5, -239.5]]))
     assert pl.check_detections(det, 640, 480) is det
@@ -82,17 +83,83 @@ def test_real_values_pass_unchanged() -> None:
     assert pl.check_point(p) is p
 
 
-def test_a_whole_paper_run_stays_inside_the_bounds() -> None:
-    """The bounds never refuse what a real run produces (seeded paper run, every frame)."""
-    from uav_geoloc_sim.pipeline import run_pipeline
-    from uav_geoloc_sim.scenario import load_scenario
+def _checked(fn: Any, check: Any) -> Any:
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        out = fn(*args, **kwargs)
+        check(out)
+        return out
+    return wrapped
 
-    r = run_pipeline(load_scenario("paper"), 1, "baseline", duration_s=30.0, record=True)
-    h = r.history
-    assert h is not None
-    assert np.abs(h.x_est[..., :2]).max() < pl.MAX_ABS_POSITION_M
-    assert np.abs(h.P_diag).max() < pl.MAX_VARIANCE
-    assert np.abs(h.uav_ned_m).max() < pl.MAX_ABS_POSITION_M
+
+def _wrap(obj: Any, method: str, check: Any) -> None:
+    setattr(obj, method, _checked(getattr(obj, method), check))
+
+
+def _planners() -> list[str]:
+    from uav_planner.policy import policy_names
+
+    return ["baseline"] + [p for p in ("method2", "holdall") if p in policy_names()]
+
+
+@pytest.mark.parametrize("planner", _planners())
+def test_every_value_a_real_run_puts_on_the_wire_is_inside_the_bounds(monkeypatch: pytest.MonkeyPatch,
+                                                                     planner: str) -> None:
+    """The bounds never refuse what a real run produces: every value the pipeline computes where
+    the graph sends a message (nav and truth through the wire's quaternion, detections, gimbal,
+    targets, cues, tracks, point of interest, goal) passes its check, every frame of 120 s."""
+    from uav_geoloc_sim import pipeline
+    from uav_geoloc_sim.scenario import load_scenario
+    from uav_msgs_py import conversions as cv
+
+    s = load_scenario("paper")
+    cam = s.camera.model()
+    seen: dict[str, int] = {}
+
+    def count(name: str, check: Any) -> Any:
+        def run(value: Any) -> None:
+            check(value)
+            seen[name] = seen.get(name, 0) + 1
+        return run
+
+    def nav_on_the_wire(nav: NavState) -> None:
+        pl.check_nav(cv.nav_from_msg(cv.nav_to_msg(nav, child_frame_id="uav0/base_link")))
+
+    def world(*args: Any) -> Any:
+        w, rngs = make_world(*args)
+        _wrap(w.navigation, "sample", count("nav", nav_on_the_wire))
+        _wrap(w.uav, "truth", count("truth", nav_on_the_wire))
+        _wrap(w.targets, "truth", count("targets", pl.check_targets))
+        return w, rngs
+
+    def sensor(*args: Any) -> Any:
+        c = make_sensor(*args)
+        _wrap(c, "observe", count("detections+gimbal", lambda out: (
+            pl.check_detections(out[0], cam.width_px, cam.height_px), pl.check_gimbal(out[1]))))
+        return c
+
+    def bank(*args: Any) -> Any:
+        b = make_track_bank(*args)
+        _wrap(b, "arrays", count("tracks", pl.check_tracks))
+        return b
+
+    def policy(*args: Any) -> Any:
+        p = make_policy(*args)
+        _wrap(p.manager, "choose", count("poi", pl.check_point))
+        _wrap(p.planner, "plan", count("goal", pl.check_point))
+        return p
+
+    make_world, make_sensor = pipeline.make_world, pipeline.make_sensor
+    make_track_bank, make_policy = pipeline.make_track_bank, pipeline.make_policy
+    monkeypatch.setattr(pipeline, "make_world", world)
+    monkeypatch.setattr(pipeline, "make_sensor", sensor)
+    monkeypatch.setattr(pipeline, "make_track_bank", bank)
+    monkeypatch.setattr(pipeline, "make_policy", policy)
+    monkeypatch.setattr(pipeline, "make_cues", _checked(pipeline.make_cues, count("cues", pl.check_cues)))
+    r = pipeline.run_pipeline(s, 1, planner, duration_s=120.0)
+    assert r.frames == 1200
+    assert {k: n >= 1200 for k, n in seen.items() if k != "cues"} == dict.fromkeys(
+        ("nav", "truth", "targets", "detections+gimbal", "tracks", "poi", "goal"), True)
+    assert seen["cues"] == 1
 
 
 # ============================================================================================

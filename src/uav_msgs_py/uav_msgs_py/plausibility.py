@@ -12,7 +12,8 @@ bound                      applies to
 =========================  ===========================================================
 :data:`MAX_ABS_POSITION_M` every NED coordinate (UAV, targets, tracks, cues, goal, POI)
 :data:`MAX_SPEED_MPS`      every speed (UAV, targets, tracks, cues)
-:data:`MAX_ABS_ANGLE_RAD`  gimbal azimuth and elevation; navigation roll, pitch, yaw
+:data:`MAX_ABS_ANGLE_RAD`  navigation roll, pitch, yaw
+:data:`MAX_ABS_JOINT_RAD`  gimbal azimuth and elevation (joint angles, not wrapped)
 :data:`MAX_VARIANCE`       every element of a track covariance, every cue sigma squared
 :data:`PIXEL_MARGIN`       detections: ``|eps| <= PIXEL_MARGIN * image size`` per axis
 =========================  ===========================================================
@@ -32,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
 
-__all__ = ["MAX_ABS_ANGLE_RAD", "MAX_ABS_POSITION_M", "MAX_SPEED_MPS", "MAX_VARIANCE", "PIXEL_MARGIN",
+__all__ = ["MAX_ABS_ANGLE_RAD", "MAX_ABS_JOINT_RAD", "MAX_ABS_POSITION_M", "MAX_SPEED_MPS", "MAX_VARIANCE", "PIXEL_MARGIN",
            "ImplausibleValueError", "check_cues", "check_detections", "check_gimbal", "check_nav",
            "check_point", "check_targets", "check_tracks"]
 
@@ -40,8 +41,11 @@ __all__ = ["MAX_ABS_ANGLE_RAD", "MAX_ABS_POSITION_M", "MAX_SPEED_MPS", "MAX_VARI
 MAX_ABS_POSITION_M = 1.0e6
 #: Largest speed, m/s (about Mach 3: far beyond any platform or ground target here).
 MAX_SPEED_MPS = 1.0e3
-#: Largest absolute angle, rad (one full turn; decoders wrap most angles well inside it).
+#: Largest absolute attitude angle, rad (one full turn; the decoder's Euler angles lie inside it).
 MAX_ABS_ANGLE_RAD = 2.0 * math.pi
+#: Largest absolute gimbal joint angle, rad: the azimuth is not wrapped (it turns the shortest
+#: way from where it is, so it winds up over a long run), hence many turns, not one.
+MAX_ABS_JOINT_RAD = 1.0e6
 #: Largest absolute element of a covariance, m^2 or (m/s)^2 (a 1000 km standard deviation).
 MAX_VARIANCE = MAX_ABS_POSITION_M**2
 #: How far a detection may lie from the image centre, in image widths (x) and heights (y):
@@ -108,12 +112,12 @@ def check_nav(nav: NavState) -> NavState:
 
 
 def check_gimbal(gimbal: GimbalState) -> GimbalState:
-    """Gimbal joint angles within :data:`MAX_ABS_ANGLE_RAD`.
+    """Gimbal joint angles within :data:`MAX_ABS_JOINT_RAD`.
 
     Raises:
         ImplausibleValueError: for an angle beyond the bound.
     """
-    _bound("gimbal angles", (gimbal.azimuth_rad, gimbal.elevation_rad), MAX_ABS_ANGLE_RAD, "rad")
+    _bound("gimbal angles", (gimbal.azimuth_rad, gimbal.elevation_rad), MAX_ABS_JOINT_RAD, "rad")
     return gimbal
 
 
