@@ -44,6 +44,7 @@ from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry import frames, ground
 from uav_msgs_py.geometry.states import NavState, TrackArrays
+from uav_msgs_py.stepping import EVICTED
 
 from uav_tracker.ekf import EkfConfig, TrackBank
 from uav_tracker.params import EKF_SPECS, MARKERS_EVERY_N, TRACKER_SPECS, ekf_config_from
@@ -129,8 +130,10 @@ class TrackerNode(Node):
             self._advance()
 
     def _on_det(self, msg: PointCloud2) -> None:
-        if self.camera is None:
-            self._early_det.append(msg)  # decoded once the principal point is known
+        if self.camera is None:  # decoded once the principal point is known
+            if len(self._early_det) == self._early_det.maxlen:
+                self.drops.drop(self.t_det, "too many held before the camera_info", EVICTED)
+            self._early_det.append(msg)
         elif self._put_det(msg):
             self._advance()
 
