@@ -237,8 +237,6 @@ def test_good_planner_output_passes_as_the_same_array() -> None:
     assert np.array_equal(check_goal([1, 2, 3]), [1.0, 2.0, 3.0])
 
 
-@pytest.mark.xfail(strict=True, reason="integrator: pipeline.py must call uav_planner.policy.check_pointing / "
-                                       "check_goal on the manager's and planner's output (issue 10, 8)")
 @pytest.mark.parametrize("planner", ["NanGoalPlanner", "WrongShapeGoalPlanner"])
 def test_the_pipeline_refuses_bad_planner_output_as_the_graph_does(planner: str) -> None:
     """The in-process pipeline stops with the same named error as the graph's planner node."""

@@ -43,10 +43,17 @@ WORLD_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("realtime_factor", "double", 1.0, "realtime mode: sim seconds per wall second", "", 0.001, 1.0e4),
 )
 
+#: The sensor node's own parameters: ``camera_enabled`` false is a policy that never uses the
+#: camera (``none``, ``none-holdall``: :attr:`uav_planner.policy.Policy.uses_camera`).
+SENSOR_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("camera_enabled", "bool", True, "publish the detections the camera makes (false: every frame "
+              "publishes none, as a policy without camera)"),
+)
+
 #: Every node of the graph and its parameters, as the README's table lists them.
 NODE_PARAMETERS: dict[str, tuple[ParamSpec, ...]] = {
     "world": (*COMMON_SPECS, *RUN_SPECS, *WORLD_SPECS),
-    "sensor": (*COMMON_SPECS, *RUN_SPECS),
+    "sensor": (*COMMON_SPECS, *RUN_SPECS, *SENSOR_SPECS),
     "tracker": (*COMMON_SPECS, *TRACKER_SPECS),
     "gimbal_manager": (*COMMON_SPECS, *POLICY_SPECS),
     "path_planner": (*COMMON_SPECS, *POLICY_SPECS, WEIGHTS),

@@ -27,7 +27,7 @@ from uav_geoloc_sim.components import make_cues, make_sensor, make_track_bank, m
 from uav_geoloc_sim.oracle import Oracles
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord
-from uav_planner.policy import PolicyError, make_policy, policy_names
+from uav_planner.policy import PlannerOutputError, PolicyError, check_goal, check_pointing, make_policy, policy_names
 
 FloatArray = NDArray[np.float64]
 
@@ -146,8 +146,9 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
         bank.predict_to(t, nav)
         bank.update(dets, nav, gimbal)
         tracks: TrackArrays = bank.arrays()
-        poi = policy.manager.choose(tracks, nav, t)
-        goal = policy.planner.plan(tracks, nav, poi, t)
+        # the same checks as the graph's manager and planner nodes (a bad output is refused, named)
+        poi = check_pointing(policy.manager.choose(tracks, nav, t))
+        goal = check_goal(policy.planner.plan(tracks, nav, poi, t))
         scored.add_decoded(t, tracks, targets, dets.ids, gimbal.usable, truth_uav.p_ned_m, poi, goal)
         sensor.command(poi, truth_uav)
         sensor.step(truth_uav, dt)
@@ -190,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.planner not in policy_names() and ":" not in args.planner:
             raise PolicyError(f"unknown planner {args.planner!r}; known: {', '.join(policy_names())}")
         result = run_pipeline(scenario, args.seed, args.planner, run=args.run)
-    except (ScenarioError, PolicyError) as exc:
+    except (ScenarioError, PolicyError, PlannerOutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(format_table(result))

@@ -30,11 +30,11 @@ from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
-from uav_msgs_py.geometry.states import NavState
+from uav_msgs_py.geometry.states import Detections, NavState
 from uav_msgs_py.stepping import STALE, StampSync
 
 from uav_geoloc_sim.components import make_sensor
-from uav_geoloc_sim.params import RUN_SPECS, load_run
+from uav_geoloc_sim.params import RUN_SPECS, SENSOR_SPECS, load_run
 from uav_geoloc_sim.streams import make_streams
 
 
@@ -44,6 +44,7 @@ class SensorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("sensor", **kwargs)
         self.scenario, self.seed, self.run = load_run(ns.declare_specs(self, RUN_SPECS))
+        self.camera_enabled = bool(ns.declare_specs(self, SENSOR_SPECS)["camera_enabled"])
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         s = self.scenario
         self.dt_s = s.dt_s
@@ -134,6 +135,8 @@ class SensorNode(Node):
                 self._step_gimbal(self.latest_poi, dt)
             truth: NavState = f["truth"]
             det, gimbal = self.sensor.observe(truth, f["targets"])
+            if not self.camera_enabled:  # a policy without camera: the sensor runs, nothing is seen
+                det = Detections(det.t_s, det.ids[:0], det.eps_px[:0])
             self.pub_joint.publish(cv.gimbal_to_msg(gimbal, frame_id=self.body_frame))
             self.pub_det.publish(cv.detections_to_msg(det, frame_id=self.optical_frame,
                                                       cx_px=self.cx_px, cy_px=self.cy_px))
