@@ -13,6 +13,9 @@ STAMP  := $(VENV)/.stamp
 
 PKGS       := uav_msgs_py uav_tracker uav_planner uav_geoloc_sim bringup
 PKG_FILES  := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
+# tf2_msgs (TFMessage only): an ament_cmake interface package built into the venv (no wheel exists)
+TF2_MSGS   := src/tf2_msgs/package.xml src/tf2_msgs/CMakeLists.txt src/tf2_msgs/msg/TFMessage.msg
+TF2_BUILD  := $(VENV)/build/tf2_msgs
 LINT_PATHS := $(wildcard src bench test)
 
 # --- environment of every recipe (see README.md, "Set-up notes") ---
@@ -43,11 +46,18 @@ venv: $(STAMP)
 # Re-installs only when requirements.txt or a package's metadata changes. The src
 # packages are editable installs built with the venv's pinned setuptools and wheel
 # (--no-build-isolation): nothing unpinned is fetched, and it takes seconds.
-$(STAMP): requirements.txt $(PKG_FILES)
+$(STAMP): requirements.txt $(PKG_FILES) $(TF2_MSGS)
 	@test -x $(PY) || { echo "creating $(VENV) with $$($(PYTHON) --version)"; $(PYTHON) -m venv $(VENV); }
 	$(PY) -m pip install --quiet -r requirements.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --use-pep517 \
 		$(foreach p,$(PKGS),-e src/$(p))
+	@echo "building tf2_msgs into $(VENV) (cmake + gcc, the venv's ament_cmake and rosidl wheels; log: $(TF2_BUILD).log)"
+	@rm -rf $(TF2_BUILD) && mkdir -p $(TF2_BUILD)
+	@{ cmake -S src/tf2_msgs -B $(TF2_BUILD) -DCMAKE_INSTALL_PREFIX=$(VENV) -DCMAKE_PREFIX_PATH=$(VENV) \
+		-DPython3_EXECUTABLE=$(PY) -DCMAKE_BUILD_TYPE=Release -DBUILD_TESTING=OFF \
+	  && cmake --build $(TF2_BUILD) -j 2 && cmake --install $(TF2_BUILD); } > $(TF2_BUILD).log 2>&1 \
+	  || { tail -40 $(TF2_BUILD).log; exit 1; }
+	$(PY) -c "import tf2_msgs.msg; tf2_msgs.msg.TFMessage()"
 	@touch $(VENV)/COLCON_IGNORE
 	@touch $@
 

@@ -33,7 +33,9 @@ ROS_PACKAGES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "rosgraph_msgs"
 
 
 def _packages() -> list[Path]:
-    return sorted(p.parent for p in [*ROOT.glob("src/*/package.xml"), *ROOT.glob("*/package.xml")])
+    """The Python (ament_python) packages; src/tf2_msgs is an ament_cmake interface package."""
+    return sorted(p.parent for p in [*ROOT.glob("src/*/package.xml"), *ROOT.glob("*/package.xml")]
+                  if (p.parent / "setup.py").exists())
 
 
 def _imports(pkg_dir: Path) -> set[str]:

@@ -2,7 +2,9 @@
 
 The references below are the values the graph used before the table existed (topics.py,
 qos.py, graph.py and run_all.subscriber_counts), written out once here so that the table is
-checked against them for every combination of run_all's options.
+checked against them for every combination of run_all's options, plus the TF node's rows
+(``/tf``, ``/tf_static``, ``camera/detections_ground``; it subscribes truth, nav, camera_info,
+joint_states and detections).
 """
 
 from __future__ import annotations
@@ -17,26 +19,29 @@ from uav_msgs_py import graph, qos, topics
 
 def old_subscriber_counts(uav: str, *, planner: bool, external_planner: bool, recorder: bool,
                           eval_truth: bool) -> dict[str, dict[str, int]]:
-    """run_all.subscriber_counts as it was hard-coded before the table."""
+    """run_all.subscriber_counts as it was hard-coded before the table, with the TF node (+1)."""
     r = int(recorder)
     ns = f"/{uav}"
     return {
-        "world": {"/world/targets": 2 + r, f"{ns}/truth": 1 + int(eval_truth) + r,
-                  f"{ns}/nav": 2 + int(planner) + r, "/clock": r},
-        "sensor": {f"{ns}/gimbal/joint_states": 1 + r, f"{ns}/camera/detections": 2 + r},
+        "world": {"/world/targets": 2 + r, f"{ns}/truth": 1 + 1 + int(eval_truth) + r,
+                  f"{ns}/nav": 2 + 1 + int(planner) + r, "/clock": r},
+        "sensor": {f"{ns}/gimbal/joint_states": 1 + 1 + r, f"{ns}/camera/detections": 2 + 1 + r},
         "tracker": {f"{ns}/tracks": 2 + int(planner or external_planner) + r},
         "gimbal_manager": {f"{ns}/gimbal/point_of_interest": 2 + int(planner) + r},
         "path_planner": {f"{ns}/goal": 1 + r},
+        "tf": {"/tf": r, f"{ns}/camera/detections_ground": r},
     }
 
 
-OLD_TOPICS = ["/clock", "/world/targets", "/world/cues", "truth", "nav", "camera/camera_info",
-              "gimbal/joint_states", "camera/detections", "tracks", "gimbal/point_of_interest",
-              "goal", "markers"]
+OLD_TOPICS = ["/clock", "/world/targets", "/world/cues", "/tf", "/tf_static", "truth", "nav",
+              "camera/camera_info", "gimbal/joint_states", "camera/detections", "camera/detections_ground",
+              "tracks", "gimbal/point_of_interest", "goal", "markers"]
+N_GLOBAL = 5
 OLD_TYPES = ["rosgraph_msgs/msg/Clock", "sensor_msgs/msg/PointCloud2", "sensor_msgs/msg/PointCloud2",
+             "tf2_msgs/msg/TFMessage", "tf2_msgs/msg/TFMessage",
              "nav_msgs/msg/Odometry", "nav_msgs/msg/Odometry", "sensor_msgs/msg/CameraInfo",
              "sensor_msgs/msg/JointState", "sensor_msgs/msg/PointCloud2", "sensor_msgs/msg/PointCloud2",
-             "geometry_msgs/msg/PointStamped", "geometry_msgs/msg/PointStamped",
+             "sensor_msgs/msg/PointCloud2", "geometry_msgs/msg/PointStamped", "geometry_msgs/msg/PointStamped",
              "visualization_msgs/msg/MarkerArray"]
 
 
@@ -44,7 +49,7 @@ def old_profile(name: str) -> object:
     """graph.topic_qos as it was: clock, latched camera_info and cues, markers, data otherwise."""
     if name == "/clock":
         return qos.CLOCK_QOS
-    if name == "/world/cues" or name.endswith("/camera/camera_info"):
+    if name in ("/world/cues", "/tf_static") or name.endswith("/camera/camera_info"):
         return qos.LATCHED_QOS
     if name.endswith("/markers"):
         return qos.MARKER_QOS
@@ -61,7 +66,7 @@ def test_every_role_exists_and_every_row_is_well_formed() -> None:
         assert set(roles) <= set(graph.ROLES), t.key
         assert len(set(roles)) == len(roles) and roles[-1] == graph.RECORDER, t.key
         assert t.publisher not in roles, t.key
-        assert re.fullmatch(r"[a-z_]+/msg/[A-Z][A-Za-z0-9]*", t.msgtype), t.msgtype
+        assert re.fullmatch(r"[a-z][a-z0-9_]*/msg/[A-Z][A-Za-z0-9]*", t.msgtype), t.msgtype
         assert t.qos in ("data", "latched", "clock", "marker")
         assert t.per_uav == (not t.name.startswith("/"))
         # a per-frame stream is one the lockstep loop waits for: never latched or markers
@@ -71,7 +76,7 @@ def test_every_role_exists_and_every_row_is_well_formed() -> None:
 def test_names_and_types_equal_the_old_tables() -> None:
     assert [t.name for t in graph.TOPICS] == OLD_TOPICS
     assert [t.msgtype for t in graph.TOPICS] == OLD_TYPES
-    assert topics.UAV_TOPICS == tuple(OLD_TOPICS[3:])
+    assert topics.UAV_TOPICS == tuple(OLD_TOPICS[N_GLOBAL:])
     assert topics.tracks_topic("uav3") == "/uav3/tracks"
     assert topics.camera_info_topic() == "/uav0/camera/camera_info"
     assert topics.WORLD_CUES_TOPIC == "/world/cues" and topics.CLOCK_TOPIC == "/clock"
@@ -92,8 +97,8 @@ def test_qos_of_every_topic_equals_the_old_profiles(uav: str) -> None:
 def test_the_recorder_list_of_a_team_has_the_global_topics_once() -> None:
     team = graph.graph_topics_multi(["uav0", "uav1", "uav0"])
     names = [n for n, _, _ in team]
-    assert names[:3] == ["/clock", "/world/targets", "/world/cues"]
-    assert names[3:] == [f"/{u}/{rel}" for u in ("uav0", "uav1") for rel in OLD_TOPICS[3:]]
+    assert names[:N_GLOBAL] == OLD_TOPICS[:N_GLOBAL]
+    assert names[N_GLOBAL:] == [f"/{u}/{rel}" for u in ("uav0", "uav1") for rel in OLD_TOPICS[N_GLOBAL:]]
     with pytest.raises(ValueError, match="UAV namespace"):
         graph.graph_topics_multi(["uav0", "bad/name"])
 

@@ -55,6 +55,7 @@ setup(
         'console_scripts': [
             'world_node = uav_geoloc_sim.world_node:main',
             'sensor_node = uav_geoloc_sim.sensor_node:main',
+            'tf_node = uav_geoloc_sim.tf_node:main',
         ],
     },
 )

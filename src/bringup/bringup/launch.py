@@ -23,6 +23,7 @@ GRAPH_NODES: tuple[tuple[str, str], ...] = (
     ("gimbal_manager", "uav_planner.gimbal_manager_node"),
     ("tracker", "uav_tracker.tracker_node"),
     ("sensor", "uav_geoloc_sim.sensor_node"),
+    ("tf", "uav_geoloc_sim.tf_node"),
     ("world", "uav_geoloc_sim.world_node"),
 )
 RECORDER = ("recorder", "bringup.recorder")
@@ -54,6 +55,7 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
         "world": {**run, "duration_s": float(s.duration_s), "stall_timeout_s": float(a.stall_timeout),
                   "realtime_factor": float(a.realtime_factor)},
         "sensor": dict(run),
+        "tf": {},
         "tracker": {**ekf_parameters(s, plan.tracker_options),
                     "markers_every_n": 0 if a.no_markers else max(1, int(round(s.frame_rate_hz)))},
         "gimbal_manager": {"planner": a.planner, **planning_parameters(s)},

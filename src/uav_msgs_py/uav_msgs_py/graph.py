@@ -11,11 +11,14 @@ waits for before frame 0 (:func:`wait_counts`).
 | clock | ``/clock`` | rosgraph_msgs/Clock | clock | world | (every ``use_sim_time`` node) |
 | targets | ``/world/targets`` | sensor_msgs/PointCloud2 | data | world | sensor, evaluation |
 | cues | ``/world/cues`` | sensor_msgs/PointCloud2 | latched | world | tracker |
-| truth | ``truth`` | nav_msgs/Odometry | data | world | sensor, evaluation? |
-| nav | ``nav`` | nav_msgs/Odometry | data | world | tracker, gimbal_manager, path_planner? |
-| camera_info | ``camera/camera_info`` | sensor_msgs/CameraInfo | latched | sensor | tracker |
-| joint_states | ``gimbal/joint_states`` | sensor_msgs/JointState | data | sensor | tracker |
-| detections | ``camera/detections`` | sensor_msgs/PointCloud2 | data | sensor | tracker, evaluation |
+| tf | ``/tf`` | tf2_msgs/TFMessage | data | tf | (RViz, Foxglove, tf2 listeners) |
+| tf_static | ``/tf_static`` | tf2_msgs/TFMessage | latched | tf | (RViz, Foxglove, tf2 listeners) |
+| truth | ``truth`` | nav_msgs/Odometry | data | world | sensor, tf, evaluation? |
+| nav | ``nav`` | nav_msgs/Odometry | data | world | tracker, gimbal_manager, tf, path_planner? |
+| camera_info | ``camera/camera_info`` | sensor_msgs/CameraInfo | latched | sensor | tracker, tf |
+| joint_states | ``gimbal/joint_states`` | sensor_msgs/JointState | data | sensor | tracker, tf |
+| detections | ``camera/detections`` | sensor_msgs/PointCloud2 | data | sensor | tracker, tf, evaluation |
+| detections_ground | ``camera/detections_ground`` | sensor_msgs/PointCloud2 | data | tf | (RViz, Foxglove) |
 | tracks | ``tracks`` | sensor_msgs/PointCloud2 | data | tracker | gimbal_manager, path_planner, evaluation |
 | point_of_interest | ``gimbal/point_of_interest`` | geometry_msgs/PointStamped | data | gimbal_manager | sensor, world, path_planner? |
 | goal | ``goal`` | geometry_msgs/PointStamped | data | path_planner | world |
@@ -48,12 +51,14 @@ DEFAULT_UAV = "uav0"
 # ---- node roles --------------------------------------------------------------------------
 WORLD, SENSOR, TRACKER = "world", "sensor", "tracker"
 GIMBAL_MANAGER, PATH_PLANNER = "gimbal_manager", "path_planner"
+#: ``uav_geoloc_sim.tf_node``: the TF tree (``/tf``, ``/tf_static``) and the detections' ground points.
+TF = "tf"
 #: run_all's in-process scoring node.
 EVALUATION = "evaluation"
 #: ``bringup.recorder``: subscribes to every topic of the table.
 RECORDER = "recorder"
 #: Every role that may publish or subscribe, graph nodes in start order of their consumers.
-ROLES: tuple[str, ...] = (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER, PATH_PLANNER, EVALUATION, RECORDER)
+ROLES: tuple[str, ...] = (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER, PATH_PLANNER, TF, EVALUATION, RECORDER)
 
 #: How a role takes part in a run: all its subscriptions, or only the minimal ones.
 Presence = Literal["full", "reduced"]
@@ -116,6 +121,7 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
 
 def _row(key: str, name: str, msgtype: str, qos: QosKind, publisher: str, subscribers: str,
@@ -133,11 +139,14 @@ TOPICS: tuple[Topic, ...] = (
     _row("clock", "/clock", CLOCK, "clock", WORLD, "", True),
     _row("targets", "/world/targets", POINT_CLOUD2, "data", WORLD, "sensor evaluation", True),
     _row("cues", "/world/cues", POINT_CLOUD2, "latched", WORLD, "tracker", False),
-    _row("truth", "truth", ODOMETRY, "data", WORLD, "sensor evaluation?", True),
-    _row("nav", "nav", ODOMETRY, "data", WORLD, "tracker gimbal_manager path_planner?", True),
-    _row("camera_info", "camera/camera_info", CAMERA_INFO, "latched", SENSOR, "tracker", False),
-    _row("joint_states", "gimbal/joint_states", JOINT_STATE, "data", SENSOR, "tracker", True),
-    _row("detections", "camera/detections", POINT_CLOUD2, "data", SENSOR, "tracker evaluation", True),
+    _row("tf", "/tf", TF_MESSAGE, "data", TF, "", True),
+    _row("tf_static", "/tf_static", TF_MESSAGE, "latched", TF, "", False),
+    _row("truth", "truth", ODOMETRY, "data", WORLD, "sensor tf evaluation?", True),
+    _row("nav", "nav", ODOMETRY, "data", WORLD, "tracker gimbal_manager tf path_planner?", True),
+    _row("camera_info", "camera/camera_info", CAMERA_INFO, "latched", SENSOR, "tracker tf", False),
+    _row("joint_states", "gimbal/joint_states", JOINT_STATE, "data", SENSOR, "tracker tf", True),
+    _row("detections", "camera/detections", POINT_CLOUD2, "data", SENSOR, "tracker tf evaluation", True),
+    _row("detections_ground", "camera/detections_ground", POINT_CLOUD2, "data", TF, "", True),
     _row("tracks", "tracks", POINT_CLOUD2, "data", TRACKER,
          "gimbal_manager path_planner evaluation", True),
     _row("point_of_interest", "gimbal/point_of_interest", POINT_STAMPED, "data", GIMBAL_MANAGER,
@@ -248,7 +257,7 @@ def subscribers_of(row: Topic, roles: Mapping[str, Presence]) -> list[str]:
 
 
 def run_roles(*, planner: bool, external_planner: bool, recorder: bool,
-              eval_truth: bool) -> dict[str, Presence]:
+              eval_truth: bool, tf: bool = True) -> dict[str, Presence]:
     """The roles of a ``bringup.run_all`` run from its options.
 
     Args:
@@ -256,11 +265,14 @@ def run_roles(*, planner: bool, external_planner: bool, recorder: bool,
         external_planner: a planner of your own runs (a reduced path planner).
         recorder: the recorder runs.
         eval_truth: the evaluation also takes the truth (its per-frame dump).
+        tf: the TF node runs (``/tf``, ``/tf_static``, the detections' ground points).
 
     Returns:
         ``{role: presence}`` for every role taking part.
     """
     roles: dict[str, Presence] = {r: "full" for r in (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER)}
+    if tf:
+        roles[TF] = "full"
     roles[EVALUATION] = "full" if eval_truth else "reduced"
     if planner or external_planner:
         roles[PATH_PLANNER] = "full" if planner else "reduced"

@@ -7,8 +7,10 @@ Every per-UAV name is built from the UAV's namespace, e.g. ``nav_topic('uav0') =
 started inside its namespace (``--ros-args -r __ns:=/uav0``) that prefers relative names.
 
 Frame ids: the world frame is ``map`` (ENU, REP-103); per UAV ``<uav>/base_link`` (FLU body),
-``<uav>/gimbal`` and ``<uav>/camera_optical`` (x right, y down, z along the optical axis:
-REP-103's optical frame, which is also the paper's camera frame of Eqs. (2)-(3)).
+``<uav>/base_link_nav`` (the body where the navigation solution puts it), ``<uav>/gimbal`` and
+``<uav>/camera_optical`` (x right, y down, z along the optical axis: REP-103's optical frame,
+which is also the paper's camera frame of Eqs. (2)-(3)).  The TF tree joining them is
+:mod:`uav_geoloc_sim.tf_tree`'s.
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ CLOCK_TOPIC = BY_KEY["clock"].name
 WORLD_TARGETS_TOPIC = BY_KEY["targets"].name
 #: Initial cues (sensor_msgs/PointCloud2: id, x, y, vx, vy, sigma_p, sigma_v; latched), world -> tracker.
 WORLD_CUES_TOPIC = BY_KEY["cues"].name
+#: The TF tree (tf2_msgs/TFMessage): per frame, and latched (uav_geoloc_sim.tf_node).
+TF_TOPIC = BY_KEY["tf"].name
+TF_STATIC_TOPIC = BY_KEY["tf_static"].name
 
 # ---- per-UAV topics, relative to the UAV namespace -----------------------------------------
 TRUTH = BY_KEY["truth"].name
@@ -29,6 +34,7 @@ NAV = BY_KEY["nav"].name
 CAMERA_INFO = BY_KEY["camera_info"].name
 GIMBAL_JOINT_STATES = BY_KEY["joint_states"].name
 DETECTIONS = BY_KEY["detections"].name
+DETECTIONS_GROUND = BY_KEY["detections_ground"].name
 TRACKS = BY_KEY["tracks"].name
 POINT_OF_INTEREST = BY_KEY["point_of_interest"].name
 GOAL = BY_KEY["goal"].name
@@ -71,6 +77,12 @@ def detections_topic(uav: str = DEFAULT_UAV) -> str:
     return uav_topic(DETECTIONS, uav)
 
 
+def detections_ground_topic(uav: str = DEFAULT_UAV) -> str:
+    """``/<uav>/camera/detections_ground``: sensor_msgs/PointCloud2 (id, x, y, z) in ``map``:
+    where each detection's line of sight meets the ground (Eq. (8), the navigation solution)."""
+    return uav_topic(DETECTIONS_GROUND, uav)
+
+
 def tracks_topic(uav: str = DEFAULT_UAV) -> str:
     """``/<uav>/tracks``: sensor_msgs/PointCloud2 of every track with its covariance."""
     return uav_topic(TRACKS, uav)
@@ -94,6 +106,11 @@ def markers_topic(uav: str = DEFAULT_UAV) -> str:
 def base_link_frame(uav: str = DEFAULT_UAV) -> str:
     """``<uav>/base_link``: the FLU body frame, ``child_frame_id`` of truth and nav."""
     return f"{check_uav(uav)}/base_link"
+
+
+def base_link_nav_frame(uav: str = DEFAULT_UAV) -> str:
+    """``<uav>/base_link_nav``: the FLU body where the navigation solution puts it (TF only)."""
+    return f"{check_uav(uav)}/base_link_nav"
 
 
 def gimbal_frame(uav: str = DEFAULT_UAV) -> str:

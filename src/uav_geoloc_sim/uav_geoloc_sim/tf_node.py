@@ -1,0 +1,181 @@
+"""tf_node: the TF tree of one UAV on ``/tf`` and ``/tf_static``, and the detections' ground points.
+
+Subscribes ``/<uav>/truth``, ``/<uav>/nav``, ``/<uav>/gimbal/joint_states``,
+``/<uav>/camera/detections`` and ``/<uav>/camera/camera_info`` (latched); publishes
+
+* ``/tf_static`` once (latched): ``<uav>/gimbal -> <uav>/camera_optical``, Eq. (2);
+* ``/tf`` once per frame (truth, nav and joint_states stamped k, matched by stamp), one
+  ``tf2_msgs/msg/TFMessage`` holding ``map -> <uav>/base_link`` (truth),
+  ``map -> <uav>/base_link_nav`` (the navigation solution) and ``<uav>/base_link -> <uav>/gimbal``;
+* ``/<uav>/camera/detections_ground`` once per frame (nav, joint_states and detections stamped
+  k, once the camera info is known): a ``PointCloud2`` in ``map`` with fields ``id, x, y, z``,
+  where each detection's line of sight meets the ground (Eq. (8) with the navigation solution;
+  rays at or above the horizon are left out).
+
+The transforms and the ground points are computed by :mod:`uav_geoloc_sim.tf_tree` (ROS-free);
+this node converts and publishes.  ``tf2_msgs`` has no PyPI wheel: ``make venv`` builds the
+message package of ``src/tf2_msgs`` into the venv (README.md, "TF tree").
+
+    python -m uav_geoloc_sim.tf_node --ros-args -p uav:=uav0
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import TransformStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
+from tf2_msgs.msg import TFMessage
+
+from uav_msgs_py import node_support as ns
+from uav_msgs_py import qos, topics
+from uav_msgs_py.wire import readers, values, writers
+from uav_msgs_py.wire.layouts import PinholeParams
+
+from uav_geoloc_sim import tf_tree
+
+#: The point layout of ``camera/detections_ground`` (ENU metres in ``map``).
+GROUND_POINT_DTYPE = np.dtype([("id", "<i4"), ("x", "<f8"), ("y", "<f8"), ("z", "<f8")])
+
+
+def transform_to_msg(t: tf_tree.Transform) -> TransformStamped:
+    """A :class:`~uav_geoloc_sim.tf_tree.Transform` as ``geometry_msgs/TransformStamped``."""
+    msg = TransformStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t.stamp_ns, 1_000_000_000)
+    msg.header.frame_id = t.parent
+    msg.child_frame_id = t.child
+    tr, q = msg.transform.translation, msg.transform.rotation
+    tr.x, tr.y, tr.z = t.translation_m
+    q.x, q.y, q.z, q.w = t.rotation_xyzw
+    return msg
+
+
+def tf_message(transforms: list[tf_tree.Transform]) -> TFMessage:
+    """``tf2_msgs/msg/TFMessage`` of transforms, in order."""
+    return TFMessage(transforms=[transform_to_msg(t) for t in transforms])
+
+
+def _odometry(msg: Odometry) -> tuple[int, tuple[Any, Any, Any]]:
+    """``(stamp_ns, (position, orientation, NavState))`` of a validated Odometry."""
+    nav = readers.nav_from_msg(msg)
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    return values.stamp_ns(msg.header.stamp), ((p.x, p.y, p.z), (o.x, o.y, o.z, o.w), nav)
+
+
+class TfNode(Node):
+    """The TF publisher of one UAV (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("tf", **kwargs)
+        self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
+        self.exit_code: int | None = None
+        self.frames = tf_tree.uav_frames(self.uav)
+        self.drops = ns.DropCounter(self)
+        self.tf_sync = ns.StampSync(("truth", "nav", "joint_states"))
+        self.det_sync = ns.StampSync(("nav", "joint_states", "detections"))
+        self.camera: PinholeParams | None = None
+        self.t_ground = topics.detections_ground_topic(self.uav)
+        self.pub_tf = self.create_publisher(TFMessage, topics.TF_TOPIC, qos.qos_for_topic(topics.TF_TOPIC))
+        self.pub_static = self.create_publisher(TFMessage, topics.TF_STATIC_TOPIC,
+                                                qos.qos_for_topic(topics.TF_STATIC_TOPIC))
+        self.pub_ground = self.create_publisher(PointCloud2, self.t_ground, qos.DATA_QOS)
+
+    def wait_ready(self) -> None:
+        w = self.wait_subscribers
+        ns.wait_for_matches({topics.TF_TOPIC: (self.pub_tf, w.get(topics.TF_TOPIC, 0)),
+                             self.t_ground: (self.pub_ground, w.get(self.t_ground, 0))},
+                            timeout_s=self.startup_timeout_s)
+
+    def start(self) -> None:
+        u = self.uav
+        self.pub_static.publish(tf_message(list(tf_tree.static_transforms(self.frames))))
+        self.t_truth, self.t_nav = topics.truth_topic(u), topics.nav_topic(u)
+        self.t_joint, self.t_det = topics.gimbal_joint_states_topic(u), topics.detections_topic(u)
+        self.t_info = topics.camera_info_topic(u)
+        self.create_subscription(CameraInfo, self.t_info, self._on_camera_info, qos.LATCHED_QOS)
+        self.create_subscription(Odometry, self.t_truth, self._on_truth, qos.DATA_QOS)
+        self.create_subscription(Odometry, self.t_nav, self._on_nav, qos.DATA_QOS)
+        self.create_subscription(JointState, self.t_joint, self._on_joint, qos.DATA_QOS)
+        self.create_subscription(PointCloud2, self.t_det, self._on_det, qos.DATA_QOS)
+
+    # ---- callbacks ------------------------------------------------------------------------
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        cam = self.drops.convert(self.t_info, readers.camera_info_from_msg, msg)
+        if cam is not None:
+            self.camera = cam
+            self._ground()
+
+    def _on_truth(self, msg: Odometry) -> None:
+        got = self.drops.convert(self.t_truth, _odometry, msg)
+        if got is not None:
+            self.tf_sync.put("truth", *got)
+            self._tf()
+
+    def _on_nav(self, msg: Odometry) -> None:
+        got = self.drops.convert(self.t_nav, _odometry, msg)
+        if got is not None:
+            self.tf_sync.put("nav", *got)
+            self.det_sync.put("nav", got[0], got[1][2])
+            self._tf()
+            self._ground()
+
+    def _on_joint(self, msg: JointState) -> None:
+        gimbal = self.drops.convert(self.t_joint, readers.gimbal_from_msg, msg)
+        if gimbal is not None:
+            key = values.stamp_ns(msg.header.stamp)
+            self.tf_sync.put("joint_states", key, gimbal)
+            self.det_sync.put("joint_states", key, gimbal)
+            self._tf()
+            self._ground()
+
+    def _on_det(self, msg: PointCloud2) -> None:
+        # decoded once the principal point is known (camera_info): kept as the message until then
+        key = self.drops.convert(self.t_det, values.stamp_ns, msg.header.stamp)
+        if key is not None:
+            self.det_sync.put("detections", key, msg)
+            self._ground()
+
+    # ---- the frame ------------------------------------------------------------------------
+
+    def _tf(self) -> None:
+        f = self.frames
+        for key, fr in self.tf_sync.pop_ready():
+            (p_t, q_t, _), (p_n, q_n, _) = fr["truth"], fr["nav"]
+            self.pub_tf.publish(tf_message([
+                tf_tree.pose_transform(key, f.map, f.base_link, p_t, q_t),
+                tf_tree.pose_transform(key, f.map, f.base_link_nav, p_n, q_n),
+                tf_tree.gimbal_transform(f, fr["joint_states"]),
+            ]))
+
+    def _ground(self) -> None:
+        cam = self.camera
+        if cam is None:
+            return
+        for key, fr in self.det_sync.pop_ready():
+            det = self.drops.convert(self.t_det, readers.detections_from_msg, fr["detections"],
+                                     cx_px=cam.cx_px, cy_px=cam.cy_px)
+            if det is None:
+                continue
+            p_enu, kept = tf_tree.detection_ground_points_enu(fr["nav"], fr["joint_states"], det.eps_px,
+                                                              cam.focal_px)
+            pts = np.zeros(p_enu.shape[0], GROUND_POINT_DTYPE)
+            pts["id"] = det.ids[kept]
+            pts["x"], pts["y"], pts["z"] = p_enu[:, 0], p_enu[:, 1], p_enu[:, 2]
+            self.pub_ground.publish(writers.cloud_to_msg(pts, t_s=values.time_ns_to_s(key), frame_id=self.frames.map))
+
+    def destroy_node(self) -> None:
+        if self.drops.total:
+            self.get_logger().warning(f"dropped {self.drops.total} malformed message(s): {dict(self.drops.counts)}")
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return ns.run_node(TfNode, args, name="tf")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
