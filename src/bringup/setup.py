@@ -13,12 +13,12 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     # ROS packages (rclpy, *_msgs) are declared in package.xml only (see uav_geoloc_sim/setup.py).
-    install_requires=['setuptools', 'numpy', 'tqdm', 'rosbags',
+    install_requires=['setuptools', 'numpy', 'tqdm', 'rosbags', 'foxglove-sdk',
                       'uav_msgs_py', 'uav_tracker', 'uav_planner', 'uav_geoloc_sim'],
     zip_safe=True,
     maintainer='uav-geoloc maintainers',
     maintainer_email='uav-geoloc@example.com',
-    description='Bring-up of the UAV geolocation node graph: run_all (one process per node, evaluation, summary) and the rosbag2 recorder.',
+    description='Bring-up of the UAV geolocation node graph: run_all (one process per node, evaluation, summary), the rosbag2 recorder and the Foxglove bridge (live 3-D view).',
     license='Apache-2.0',
     python_requires='>=3.10',
     tests_require=['pytest'],
@@ -26,6 +26,7 @@ setup(
         'console_scripts': [
             'run_all = bringup.run_all:main',
             'recorder = bringup.recorder:console_main',
+            'foxglove_bridge = bringup.foxglove_bridge:console_main',
         ],
     },
 )

@@ -27,6 +27,8 @@ GRAPH_NODES: tuple[tuple[str, str], ...] = (
     ("world", "uav_geoloc_sim.world_node"),
 )
 RECORDER = ("recorder", "bringup.recorder")
+#: The live view's bridge (``--foxglove``): started before the graph, like the recorder.
+FOXGLOVE = ("foxglove", "bringup.foxglove_bridge")
 
 
 @dataclass
@@ -42,7 +44,7 @@ class Plan:
 
 
 def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
-    """``(name, argv)`` of every child process, in start order (the recorder first)."""
+    """``(name, argv)`` of every child process, in start order (the recorder and the Foxglove bridge first)."""
     from uav_msgs_py.node_support import format_wait_spec
 
     a, s = plan.args, plan.scenario
@@ -67,6 +69,8 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
                 f"mode={a.mode}", f"duration_s={s.duration_s:g}"]
         out.append((RECORDER[0], [sys.executable, "-m", RECORDER[1], "--out", str(a.record), "--uav", a.uav]
                     + [x for m in meta for x in ("--meta", m)]))
+    if getattr(a, "foxglove", None) is not None:
+        out.append((FOXGLOVE[0], [sys.executable, "-m", FOXGLOVE[1], "--port", str(a.foxglove), "--uav", a.uav]))
     for name, module in GRAPH_NODES:
         if name == "path_planner" and a.no_planner:
             continue

@@ -2,7 +2,7 @@
 
     python -m bringup.run_all --scenario paper --seed 1 --planner method2 --duration 100 \\
         [--mode lockstep|realtime] [--no-planner] [--record DIR] [--summary-json FILE] \\
-        [--domain-id N] [--stall-timeout S]
+        [--domain-id N] [--stall-timeout S] [--foxglove [PORT]]
 
 Validates every option, the scenario and the planner before anything starts (exit code 2 and
 a message otherwise); picks a DDS domain (random in 1..232 unless ``--domain-id``, localhost
@@ -34,7 +34,7 @@ from typing import Any
 
 from bringup import supervisor
 from bringup.evaluation import Evaluation
-from bringup.launch import RECORDER, Plan, node_commands
+from bringup.launch import FOXGLOVE, RECORDER, Plan, node_commands
 from uav_geoloc_sim.pipeline import format_table
 from uav_geoloc_sim.scenario import ScenarioError, load_scenario
 from uav_msgs_py import topics
@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="realtime mode: sim seconds per wall second (default 1)")
     ap.add_argument("--uav", default="uav0", help="UAV namespace token")
     ap.add_argument("--record", type=Path, default=None, metavar="DIR", help="record a bag into DIR")
+    ap.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                    help="serve the graph live over the Foxglove WebSocket protocol on ws://localhost:PORT "
+                         "(default 8765; 0: any free port); see README.md, 'Live 3-D view'")
     ap.add_argument("--summary-json", type=Path, default=None, metavar="FILE",
                     help="write the summary (the pipeline's --json keys) here")
     ap.add_argument("--domain-id", type=int, default=None,
@@ -134,6 +137,8 @@ def validate(args: argparse.Namespace) -> Plan:
             raise UsageError(f"--record: the recorder ({RECORDER[1]}) is not installed")
         if args.record.exists() and (not args.record.is_dir() or any(args.record.iterdir())):
             raise UsageError(f"--record: {str(args.record)!r} exists and is not an empty directory")
+    if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
+        raise UsageError(f"--foxglove must be a port in 0..65535, got {args.foxglove}")
     for opt, path in (("--summary-json", args.summary_json), ("--dump-npz", args.dump_npz)):
         if path is not None and path.exists() and path.is_dir():
             raise UsageError(f"{opt}: {str(path)!r} is a directory")
@@ -207,6 +212,7 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path) -> tuple[int, str | 
     """Start every child, watch the run, stop every child: ``(exit code, failure or None)``."""
     from tqdm import tqdm
 
+    from bringup.foxglove_bridge import READY_LINE as FOXGLOVE_READY
     from bringup.recorder import READY_LINE
 
     args, s = plan.args, plan.scenario
@@ -217,8 +223,12 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path) -> tuple[int, str | 
         with sup:
             for name, cmd in plan.nodes:
                 rec = name == RECORDER[0]
-                child = sup.start(name, cmd, ready=(READY_LINE, RECORDER_READY_S) if rec else None, stop_last=rec)
+                line = {RECORDER[0]: READY_LINE, FOXGLOVE[0]: FOXGLOVE_READY}.get(name)
+                child = sup.start(name, cmd, ready=(line, RECORDER_READY_S) if line else None, stop_last=rec)
                 _status(f"started {name} (pid {child.proc.pid})")
+                if name == FOXGLOVE[0]:
+                    url = child.log_path.read_text(errors="replace").split(FOXGLOVE_READY + ": ")[1].split()[0]
+                    _status(f"live view: open Foxglove, connect to {url} (layout: docs/foxglove/layout.json)")
             if args.no_planner:
                 _status(f"--no-planner: waiting for your node to publish {topics.goal_topic(args.uav)}")
             bar = tqdm(total=s.n_frames, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False)
