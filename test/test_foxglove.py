@@ -147,3 +147,33 @@ def test_bad_foxglove_options_are_usage_errors(tmp_path: Path) -> None:
 
     assert run_all.main(["--foxglove", "70000"]) == run_all.EXIT_USAGE
     assert foxglove_bridge.main(["--port", "-1"]) == 2
+
+
+def test_the_shipped_layout_names_topics_and_frames_of_the_graph() -> None:
+    """docs/foxglove/layout.json: every panel of the layout is configured, and every topic and
+    frame it names exists (a renamed topic must not leave the scene silently empty)."""
+    from uav_geoloc_sim import tf_tree
+
+    layout = json.loads((Path(__file__).resolve().parents[1] / "docs" / "foxglove" / "layout.json").read_text())
+    panels: list[str] = []
+
+    def walk(node: Any) -> None:
+        if isinstance(node, str):
+            panels.append(node)
+        else:
+            walk(node["first"])
+            walk(node["second"])
+
+    walk(layout["layout"])
+    assert set(panels) == set(layout["configById"])
+    names = {name for name, _ in graph.topic_names([UAV])}
+    three_d = next(v for k, v in layout["configById"].items() if k.startswith("3D!"))
+    assert set(three_d["topics"]) <= names
+    assert {"/world/targets", topics.tracks_topic(UAV), topics.markers_topic(UAV),
+            topics.detections_ground_topic(UAV)} <= {t for t, c in three_d["topics"].items() if c["visible"]}
+    frames = {k.removeprefix("frame:") for k in three_d["transforms"]}
+    assert frames <= tf_tree.frames_in_tree([UAV]) and three_d["followTf"] == topics.MAP_FRAME
+    for cfg in layout["configById"].values():
+        for path in [cfg.get("topicPath", "")] + [p["value"] for p in cfg.get("paths", [])]:
+            if path:
+                assert path.split(".")[0] in names, path
