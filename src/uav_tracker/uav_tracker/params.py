@@ -14,7 +14,7 @@ from typing import Any
 
 from uav_msgs_py.params import ParamSpec, ParamValue, config_kwargs, specs_from_dataclass, values_from_config
 
-from uav_tracker.ekf import EkfConfig, camera_los_sigma_rad
+from uav_tracker.ekf import EkfConfig, camera_los_sigma_rad, gauss_markov_steady_sigma
 
 #: The ``paper`` scenario's noise model: the defaults when a node runs on its own (a test
 #: checks them against ``uav_geoloc_sim.components.ekf_config(load_scenario("paper"))``).
@@ -25,6 +25,9 @@ DEFAULT_EKF = EkfConfig(
     attitude_sigma_rad=(math.radians(1.0), math.radians(1.0), math.radians(2.0)),
     los_sigma_rad=camera_los_sigma_rad(2.0, 320.0 / math.tan(math.radians(15.0)), math.radians(0.5)),
     floor_sigma_m=0.1,
+    gps_bias_sigma_ned_m=(gauss_markov_steady_sigma(0.21, 1.0, 1100.0),
+                          gauss_markov_steady_sigma(0.21, 1.0, 1100.0), 0.0),
+    gps_bias_tau_s=1100.0,
 )
 
 #: ``ekf.*``: one parameter per :class:`EkfConfig` field.
