@@ -38,7 +38,7 @@ help:
 	@echo "make test       pytest suites + ruff + mypy"
 	@echo "make lint       ruff + mypy"
 	@echo "make bench      benchmarks -> out/bench.json"
-	@echo "make colcon     colcon build --base-paths src (build/, install/, log/)"
+	@echo "make colcon     colcon build + colcon test of src/ (build/, install/, log/), then test-result"
 	@echo "make clean      remove build products and caches (keeps .venv); distclean also .venv"
 
 venv: $(STAMP)
@@ -77,10 +77,14 @@ bench: venv
 	@mkdir -p out
 	$(PY) -m bench --json out/bench.json
 
-# Builds the same packages as a ROS 2 workspace would (colcon.meta holds per-package
-# settings). Uses the venv's colcon and the venv's ROS wheels.
+# Builds the same packages as a ROS 2 workspace would and runs the test suite package by
+# package (colcon.meta hands each package's pytest its root test/ files; test/test_colcon.py
+# keeps that list complete), then reports (test-result exits non-zero on any failure).
+# Uses the venv's colcon and the venv's ROS wheels.
 colcon: venv
 	$(VENV)/bin/colcon build --base-paths src
+	$(VENV)/bin/colcon test --base-paths src --executor sequential
+	$(VENV)/bin/colcon test-result --verbose
 
 clean:
 	rm -rf build install log out .pytest_cache .ruff_cache .mypy_cache
