@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import random
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+from bringup import domains  # noqa: E402
 from bringup.evaluation import Evaluation  # noqa: E402
 from uav_geoloc_sim.scenario import load_scenario  # noqa: E402
 from uav_msgs_py import conversions as cv  # noqa: E402
@@ -25,11 +25,13 @@ N_TARGETS = 3
 def context(monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.SystemRandom().randint(100, 232))
+    lease = domains.allocate(100, 232)
+    rclpy.init(context=ctx, domain_id=lease.domain_id)
     try:
         yield ctx
     finally:
         rclpy.shutdown(context=ctx)
+        lease.release()
 
 
 def _frame(k: int, rng: np.random.Generator) -> tuple[TargetTruth, TrackArrays, Detections]:
@@ -72,11 +74,12 @@ def test_every_published_frame_is_scored_and_dumped(context: Any, tmp_path: Path
                 break
             ev.executor.spin_once(timeout_sec=0.05)
         assert ev.frames == n_frames
-        assert ev.ids is not None and list(ev.ids) == [0, 1, 2]
+        known = list(range(s.targets.count))  # the scenario's targets, never the wire's
+        assert list(ev.builder.record().ids) == known
         result = ev.result(1, 0, "baseline")
         assert result.frames == n_frames
         ev.dump(tmp_path / "eval.npz")
-        assert np.load(tmp_path / "eval.npz")["ids"].tolist() == [0, 1, 2]
+        assert np.load(tmp_path / "eval.npz")["ids"].tolist() == known
     finally:
         pub_node.destroy_node()
         ev.close()

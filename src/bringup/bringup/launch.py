@@ -1,9 +1,10 @@
 """The command line of every child process of ``bringup.run_all``, from a validated plan.
 
 Each graph node runs as ``sys.executable -m <pkg>.<node> --ros-args -r __node:=<name> -p ...``
-with its parameters from the scenario (:mod:`uav_geoloc_sim.node_params`) and the subscriber
-counts its publishers wait for before frame 0, computed from the topic table
-(:func:`uav_msgs_py.graph.wait_counts`) for the consumers this run has.
+with its parameters from the scenario (:mod:`uav_geoloc_sim.node_params`) and the subscribers
+its publishers wait for before frame 0, computed from the topic table for the consumers this
+run has: their node names (:func:`uav_msgs_py.graph.wait_peers`) when the nodes match by name
+(:func:`waits_by_name`), else their counts (:func:`uav_msgs_py.graph.wait_counts`).
 """
 
 from __future__ import annotations
@@ -34,20 +35,39 @@ class Plan:
 
     args: argparse.Namespace
     scenario: Scenario
-    domain_id: int
+    domain_id: int | None
     planner_label: str
     tracker_options: dict[str, Any] = field(default_factory=dict)
     nodes: list[tuple[str, list[str]]] = field(default_factory=list)
 
 
-def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
-    """``(name, argv)`` of every child process, in start order (the recorder first)."""
+def waits_by_name() -> bool:
+    """Whether the nodes wait for their subscribers by node name (``uav_msgs_py.node_support``
+    sets ``WAIT_BY_NAME`` once its ``wait_for_matches`` takes the names of
+    :func:`uav_msgs_py.discovery.parse_peer_spec`); else they wait for counts."""
+    from uav_msgs_py import node_support
+
+    return bool(getattr(node_support, "WAIT_BY_NAME", False))
+
+
+def wait_specs(roles: dict[str, graph.Presence], uavs: list[str]) -> dict[str, str]:
+    """Each publishing node's ``wait_subscribers`` value: the subscribers' node names of the topic
+    table (:func:`uav_msgs_py.graph.wait_peers`) when the nodes match by name, their counts
+    (:func:`uav_msgs_py.graph.wait_counts`) otherwise."""
+    from uav_msgs_py.discovery import format_peer_spec
     from uav_msgs_py.node_support import format_wait_spec
 
+    if waits_by_name():
+        return {role: format_peer_spec(dict(peers)) for role, peers in graph.wait_peers(roles, uavs).items()}
+    return {role: format_wait_spec(counts) for role, counts in graph.wait_counts(roles, uavs).items()}
+
+
+def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
+    """``(name, argv)`` of every child process, in start order (the recorder first)."""
     a, s = plan.args, plan.scenario
     roles = graph.run_roles(planner=not a.no_planner, external_planner=a.no_planner,
                             recorder=a.record is not None, eval_truth=a.dump_npz is not None)
-    waits = graph.wait_counts(roles, [a.uav])
+    waits = wait_specs(roles, [a.uav])
     common = {"uav": a.uav, "mode": a.mode, "startup_timeout_s": float(a.startup_timeout)}
     run = {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run)}
     per_node: dict[str, dict[str, Any]] = {
@@ -68,7 +88,7 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     for name, module in GRAPH_NODES:
         if name == "path_planner" and a.no_planner:
             continue
-        params = {**common, **per_node[name], "wait_subscribers": format_wait_spec(waits.get(name, {}))}
+        params = {**common, **per_node[name], "wait_subscribers": waits.get(name, "")}
         if name != "world":
             params["use_sim_time"] = True
         out.append((name, [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}",

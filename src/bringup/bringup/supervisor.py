@@ -161,19 +161,61 @@ class Supervisor:
 
 
 class Interrupted(Exception):
-    """SIGINT or SIGTERM arrived while :func:`signals_interrupt` was active."""
+    """SIGINT or SIGTERM arrived while :func:`signals_interrupt` was active.
+
+    Attributes:
+        signum: the signal's number (the exit code convention is ``128 + signum``).
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class SignalGuard:
+    """What :func:`signals_interrupt` yields: the first signal and whether one may still raise.
+
+    Only the first SIGINT or SIGTERM raises :class:`Interrupted`, and only before
+    :meth:`shield`; any later one is noted on stderr once and otherwise ignored, so that a
+    second Ctrl-C during the clean-up (children stopping, the bag closing) never aborts it.
+
+    Attributes:
+        received: the number of the first signal received, or None.
+    """
+
+    def __init__(self, label: str = "run_all") -> None:
+        self.received: int | None = None
+        self.label = label
+        self._raising = True
+        self._noted = False
+
+    def shield(self) -> None:
+        """From now on a signal is recorded, never raised (the clean-up has begun)."""
+        self._raising = False
+
+    def handler(self, signum: int, frame: FrameType | None) -> None:
+        """The signal handler (installed by :func:`signals_interrupt`)."""
+        if self.received is None:
+            self.received = signum
+            if self._raising:
+                self._raising = False
+                raise Interrupted(signum)
+            return
+        if not self._noted:
+            self._noted = True
+            with contextlib.suppress(OSError):
+                os.write(2, f"{self.label}: {signal.Signals(signum).name} again: still stopping every "
+                            f"node and closing the bag; please wait\n".encode())
 
 
 @contextlib.contextmanager
-def signals_interrupt() -> Iterator[None]:
-    """Within the block SIGINT and SIGTERM raise :class:`Interrupted`; the old handlers after."""
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        raise Interrupted(signal.Signals(signum).name)
-
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+def signals_interrupt(label: str = "run_all") -> Iterator[SignalGuard]:
+    """Within the block the first SIGINT or SIGTERM raises :class:`Interrupted` (see
+    :class:`SignalGuard`); the old handlers after."""
+    guard = SignalGuard(label)
+    previous = {sig: signal.signal(sig, guard.handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield
+        yield guard
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)

@@ -286,3 +286,53 @@ def wait_counts(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_
         if row.per_frame and roles.get(row.publisher) == "full":
             out.setdefault(row.publisher, {})[name] = len(subscribers_of(row, roles))
     return out
+
+
+#: The node name each role runs under (``-r __node:=NAME``); the graph nodes' names are their roles.
+NODE_NAMES: dict[str, str] = {**{r: r for r in (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER, PATH_PLANNER)},
+                              EVALUATION: "run_all_eval", RECORDER: RECORDER}
+
+
+def node_name(role: str) -> str:
+    """The node name of a role (:data:`NODE_NAMES`); a role of your own is its own name."""
+    return NODE_NAMES.get(role, role)
+
+
+def wait_peers(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UAV,)
+               ) -> dict[str, dict[str, tuple[str, ...]]]:
+    """For each publishing role: the node names each per-frame publisher waits for.
+
+    The names version of :func:`wait_counts` (same topics, same subscribers): a publisher that
+    waits for these names is not fooled by a passive subscriber (a viewer) on the topic.
+
+    Args:
+        roles: the roles of the run (:func:`run_roles`).
+        uavs: the UAV namespaces of the run.
+
+    Returns:
+        ``{role: {absolute topic: (node name, ...)}}`` in table order of the subscribers.
+    """
+    out: dict[str, dict[str, tuple[str, ...]]] = {}
+    for name, row in topic_names(uavs):
+        if row.per_frame and roles.get(row.publisher) == "full":
+            out.setdefault(row.publisher, {})[name] = tuple(node_name(r) for r in subscribers_of(row, roles))
+    return out
+
+
+def publisher_node(topic: str, roles: Mapping[str, Presence] | None = None) -> str | None:
+    """The node name that publishes an absolute topic of the table (None for a foreign topic).
+
+    Args:
+        topic: absolute topic name.
+        roles: the run's roles; a reduced publisher (a planner of your own) is named
+            ``'<role> (yours)'``.
+
+    Returns:
+        The node name, or None when the topic is not in the table.
+    """
+    row = lookup(topic)
+    if row is None:
+        return None
+    if roles is not None and roles.get(row.publisher) == "reduced":
+        return f"{node_name(row.publisher)} (yours)"
+    return node_name(row.publisher)
