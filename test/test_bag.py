@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import queue
-import random
 import shutil
 import signal
 import subprocess
@@ -250,6 +249,40 @@ def test_analyze_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert "no frame has both" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("damage", ["corrupt metadata.yaml", "cut .mcap"])
+def test_analyze_salvages_a_damaged_bag_and_says_so(recorded: tuple[Path, list], history: History, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str], damage: str) -> None:
+    """A corrupt metadata.yaml or an .mcap cut short ended in a traceback; now the readable
+    messages are scored and one line says what happened."""
+    from uav_geoloc_sim import analyze
+
+    path, msgs = recorded
+    bag = tmp_path / "bag"
+    if damage == "corrupt metadata.yaml":
+        shutil.copytree(path, bag)
+        (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: [unclosed\n")
+    else:  # closed by its writer, then cut a little after the first half's chunk
+        w = BagWriter(bag, [TopicSpec(name, msgtype) for name, msgtype, _ in graph_topics(UAV)])
+        half = len(msgs) // 2
+        for i, (topic, t_ns, data) in enumerate(msgs):
+            if i == half:
+                w.checkpoint()
+                cut = w.mcap_path.stat().st_size + 100
+            w.write(topic, data, t_ns)
+        w.close()
+        w.mcap_path.write_bytes(w.mcap_path.read_bytes()[:cut])
+    assert bagmod.salvage_reason(bag) is not None
+    assert bagmod.custom_data(bag) == {} or damage == "cut .mcap"
+    assert analyze.main([str(bag), "--out", str(tmp_path / "o"), "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    assert "AnyReader cannot open it" in err and "salvaged" in err and "Traceback" not in err
+    run = bagmod.read_run(bag, UAV)
+    assert run.salvaged and 0 < run.frames <= history.t_s.shape[0]
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["salvaged"] == run.salvaged
+    if damage == "corrupt metadata.yaml":  # every message survives in the .mcap
+        _assert_equals_history(run, history)
+
+
 # ==== BagWriter and stamps ====================================================================
 
 
@@ -333,8 +366,16 @@ def test_checkpoint_makes_a_killed_bag_salvageable(recorded: tuple[Path, list], 
 # ==== the recorder process ====================================================================
 
 
+_leases: list = []
+
+
 def _domain_id() -> int:
-    return random.randint(100, 232)
+    """A domain id no other test process of this machine holds (a lock file, :mod:`bringup.domains`)."""
+    from bringup import domains
+
+    lease = domains.allocate(100, domains.MAX_DOMAIN_ID)
+    _leases.append(lease)
+    return lease.domain_id
 
 
 class RecorderProcess:
@@ -391,10 +432,17 @@ def ros_node() -> Iterator:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    domain_id = _domain_id()
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    node = rclpy.create_node("bag_test_publisher", context=ctx)
+    for _ in range(5):  # a domain that a process outside the locks uses is skipped
+        domain_id = _domain_id()
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=domain_id)
+        node = rclpy.create_node("bag_test_publisher", context=ctx)
+        if not _others_on_domain(node):
+            break
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    else:
+        raise AssertionError("every allocated domain had other nodes on it")
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     try:
@@ -403,6 +451,16 @@ def ros_node() -> Iterator:
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def _others_on_domain(node, settle_s: float = 0.5) -> bool:
+    """Whether any other node shows up on the node's domain within ``settle_s``."""
+    deadline = time.monotonic() + settle_s
+    while time.monotonic() < deadline:
+        if len(node.get_node_names_and_namespaces()) > 1:
+            return True
+        time.sleep(0.02)
+    return False
 
 
 @pytest.fixture

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -39,17 +38,17 @@ from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
 
 ROOT = Path(__file__).resolve().parent.parent
-_used_domains: set[int] = set()
+_leases: list[Any] = []
 
 
 def _domain() -> int:
-    """A DDS domain id of its own for each test (random, so that concurrent suites rarely meet)."""
-    rng = random.SystemRandom()
-    while True:
-        d = rng.randint(1, 232)
-        if d not in _used_domains:
-            _used_domains.add(d)
-            return d
+    """A DDS domain id of its own for each test: held through a lock file for the session
+    (:mod:`bringup.domains`), so that no other test process of this machine gets it."""
+    from bringup import domains
+
+    lease = domains.allocate(1, domains.MAX_DOMAIN_ID)
+    _leases.append(lease)
+    return lease.domain_id
 
 
 # ============================================================================================
@@ -228,12 +227,15 @@ def test_every_parameter_has_a_description(graph_ctx: Any) -> None:
 
 
 def test_world_stall_names_the_missing_topic(graph_ctx: Any, capsys: pytest.CaptureFixture[str]) -> None:
-    """Frame 0's point of interest arrives, its goal never does: the world stops naming /uav0/goal."""
+    """Frame 0's point of interest arrives, its goal never does: the world stops naming /uav0/goal.
+
+    The stall timeout is long until the world holds frame 0's point of interest (however slow
+    the machine), then short: the stall can only be the goal's."""
     from uav_geoloc_sim.world_node import WorldNode
 
     ctx, ex, nodes = graph_ctx
     world = WorldNode(context=ctx, parameter_overrides=[
-        Parameter("stall_timeout_s", value=0.3), Parameter("duration_s", value=1.0),
+        Parameter("stall_timeout_s", value=600.0), Parameter("duration_s", value=1.0),
         Parameter("wait_subscribers", value=f"{topics.WORLD_TARGETS_TOPIC}=0,/uav0/truth=0,/uav0/nav=0")])
     helper = Node("helper", context=ctx)
     nodes += [world, helper]
@@ -246,10 +248,12 @@ def test_world_stall_names_the_missing_topic(graph_ctx: Any, capsys: pytest.Capt
     sub = helper.create_subscription(Odometry, topics.nav_topic(), on_nav, qos.DATA_QOS)
     ex.add_node(world)
     ex.add_node(helper)
-    ns.wait_for_matches({"nav": (world.pub_nav, 1), "poi": (pub_poi, 1)}, {"nav": (sub, 1)}, timeout_s=10.0)
+    ns.wait_for_matches({"nav": (world.pub_nav, 1), "poi": (pub_poi, 1)}, {"nav": (sub, 1)}, timeout_s=60.0)
     world.wait_ready()
     world.start()
-    assert _spin_until(ex, lambda: world.exit_code is not None, 10.0)
+    assert _spin_until(ex, lambda: world.replies.has(world.expect_ns, "poi"), 60.0)
+    world.set_parameters([Parameter("stall_timeout_s", value=0.3)])
+    assert _spin_until(ex, lambda: world.exit_code is not None, 60.0)
     assert world.exit_code == ns.EXIT_STALL
     err = capsys.readouterr().err
     assert "stall at frame 0" in err and "/uav0/goal (nothing received yet)" in err
@@ -280,16 +284,17 @@ def test_sensor_waits_for_the_previous_point_of_interest(graph_ctx: Any) -> None
     sensor.wait_ready()
     sensor.start()
     ns.wait_for_matches({"truth": (pub_truth, 1), "targets": (pub_targets, 1), "poi": (pub_poi, 1)},
-                        timeout_s=10.0)
+                        timeout_s=60.0)
     targets = TargetTruth(0.0, np.arange(2), np.array([[30.0, 0.0], [0.0, 40.0]]), np.zeros((2, 2)))
     for t in (0.0, 0.1):
         pub_targets.publish(cv.targets_to_msg(TargetTruth(t, targets.ids, targets.p_ne_m, targets.v_ne_mps)))
         pub_truth.publish(cv.nav_to_msg(_truth(t), child_frame_id="uav0/base_link"))
-    assert _spin_until(ex, lambda: got == [0], 5.0)
-    _spin_until(ex, lambda: len(got) > 1, 0.5)
+    assert _spin_until(ex, lambda: got == [0], 60.0)
+    # frame 1's inputs are in the sensor (it decides on their arrival), and still held
+    assert _spin_until(ex, lambda: all(sensor.frames.has(100_000_000, k) for k in ("truth", "targets")), 60.0)
     assert got == [0], "frame 1 must wait for the point of interest of frame 0"
     pub_poi.publish(cv.point_to_msg(np.array([30.0, 0.0, 0.0]), 0.0))
-    assert _spin_until(ex, lambda: got == [0, 100_000_000], 5.0)
+    assert _spin_until(ex, lambda: got == [0, 100_000_000], 60.0)
 
 
 def test_tracker_drops_a_malformed_frame_and_never_filters_it(graph_ctx: Any) -> None:
@@ -313,7 +318,7 @@ def test_tracker_drops_a_malformed_frame_and_never_filters_it(graph_ctx: Any) ->
     ex.add_node(helper)
     tracker.wait_ready()
     tracker.start()
-    ns.wait_for_matches({k: (p, 1) for k, p in pubs.items()}, timeout_s=10.0)
+    ns.wait_for_matches({k: (p, 1) for k, p in pubs.items()}, timeout_s=60.0)
     f = 320.0 / math.tan(math.radians(15.0))
     pubs["info"].publish(cv.camera_info_to_msg(width_px=640, height_px=640, focal_px=f, frame_id="uav0/camera_optical"))
     pubs["cues"].publish(cv.cues_to_msg([0, 1], [[30.0, 0.0], [0.0, 40.0]], np.zeros((2, 2)), 20.0, 2.0))
@@ -329,11 +334,11 @@ def test_tracker_drops_a_malformed_frame_and_never_filters_it(graph_ctx: Any) ->
         pubs["det"].publish(det)
 
     frame(0.0, np.array([np.nan, 320.0]))
-    _spin_until(ex, lambda: tracker.drops.total > 0, 5.0)
+    assert _spin_until(ex, lambda: tracker.drops.total > 0, 60.0)
     assert tracker.drops.counts[topics.detections_topic()] == 1
     assert tracker.bank is None and tracks == []
     frame(0.1, np.array([320.0, 320.0]))
-    assert _spin_until(ex, lambda: len(tracks) == 1, 5.0)
+    assert _spin_until(ex, lambda: len(tracks) == 1, 60.0)
     assert tracks[0].t_s == pytest.approx(0.1) and np.isfinite(tracks[0].x).all()
 
 
@@ -456,7 +461,8 @@ def test_lockstep_graph_equals_the_in_process_pipeline(procs: list[_Proc], tmp_p
     assert ref.history is not None
     got = json.loads(summary.read_text())
     want = ref.to_json_dict()
-    assert set(got) == set(want)
+    assert set(got) == set(want) | {"drops"}
+    assert got["drops"] == {}, "a clean run drops nothing"
     assert got["frames"] == want["frames"] == 200
     for g, w in zip(got["per_target"], want["per_target"]):
         assert g["id"] == w["id"] and g["frames_detected"] == w["frames_detected"]
@@ -502,16 +508,15 @@ def test_killing_the_tracker_stops_the_run_naming_it(procs: list[_Proc], tmp_pat
     from uav_geoloc_sim import bag
 
     out = tmp_path / "bag"
-    p = _run_all(procs, "--duration", "600", "--planner", "baseline", "--record", str(out))
-    assert p.wait_for("graph matched, stepping", 60.0), p.stderr
-    time.sleep(0.5)
+    # no stall can end this run in time: only the tracker's death is noticed (no wall-clock limit)
+    p = _run_all(procs, "--duration", "600", "--planner", "baseline", "--record", str(out),
+                 "--stall-timeout", "3600")
+    assert p.wait_for("graph matched, stepping", 120.0), p.stderr
     tracker = [c for c in psutil.Process(p.proc.pid).children()
                if "uav_tracker.tracker_node" in " ".join(c.cmdline())]
     assert len(tracker) == 1
-    t0 = time.monotonic()
     tracker[0].kill()
-    rc = p.wait(30.0)
-    assert time.monotonic() - t0 < 10.0
+    rc = p.wait(120.0)
     assert rc != 0
     assert "node 'tracker'" in p.stderr and "SIGKILL" in p.stderr
     assert bag.is_closed(out), "the recorder must close the bag when a node dies"

@@ -22,7 +22,8 @@ Protocol with a parent process (``bringup.run_all``):
 * prints ``recorder ready`` on stdout (flushed) once every subscription exists;
 * SIGTERM or SIGINT sets a flag; the executor loop ends within ~0.1 s, drains what the
   middleware already delivered (bounded, :data:`DRAIN_S`), closes the bag (MCAP summary and
-  ``metadata.yaml``) and prints one summary line ``recorder closed DIR: N messages ...``;
+  ``metadata.yaml``) and prints one summary line ``recorder closed DIR: N messages ...``, then
+  ``drops: {}`` (the line every node prints at shutdown, :mod:`bringup.drops`);
 * a signal during the first ~0.5 s of start-up (before the handlers exist, measured) ends
   the process before the bag directory is created: there is never a half-opened bag;
 * every ``--checkpoint-s`` seconds the pending MCAP chunk is written and flushed, so even a
@@ -238,6 +239,9 @@ def _record(argv: list[str] | None, stop: threading.Event) -> int:
     finally:
         writer.close()
         print(summary_line(writer, recorder), flush=True)
+        # the nodes' shutdown line (bringup.drops): the recorder writes every message it receives;
+        # messages that never reached it are found by run_all in the bag's counts
+        print("drops: {}", flush=True)
         _teardown(context, node, executor)
     return 0
 

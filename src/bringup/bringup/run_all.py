@@ -65,8 +65,9 @@ RECORDER_READY_S = 30.0
 DRAIN_S = 5.0
 #: Highest usable ROS_DOMAIN_ID (DESIGN.md: 233 and above fail).
 MAX_DOMAIN_ID = domains.MAX_DOMAIN_ID
-#: Wall seconds run_all watches a domain for another graph's nodes before it starts its own.
-GRAPH_CHECK_S = 1.0
+#: Wall seconds run_all watches a domain for another graph's nodes before it starts its own (node
+#: names arrive through discovery, which can take seconds).
+GRAPH_CHECK_S = 3.0
 #: Domains tried when the allocated one turns out to hold another graph.
 DOMAIN_ATTEMPTS = 5
 

@@ -23,6 +23,9 @@ Outputs in ``OUT``:
 The planner, scenario, seed and run index come from the bag's ``custom_data`` when the
 recorder was given them (``--meta planner=method2 ...``); the options override them.
 A frame is scored when every target has both a track estimate and truth at its stamp.
+A bag whose recorder was killed, whose ``metadata.yaml`` is corrupt or whose ``.mcap`` is cut
+short is salvaged (every complete message of the ``.mcap``), scored, and said so: one line on
+stderr, a note in ``table.md`` and ``salvaged`` in ``summary.json``.
 Exit code 2, with a message, when the bag cannot be read or holds no frame.
 """
 
@@ -128,7 +131,7 @@ def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAU
     summary = report.summarize(rows, [planner], scenario=scenario, runs=1, duration_s=duration_s, extra={
         "bag": str(bag_dir), "uav": uav, "seed": seed, "run": run_index, "frames": bag.frames,
         "frames_scored": rec.frames, "frame_period_s": period, "messages": bag.counts,
-        "unmatched_messages": bag.unmatched, "custom_data": meta,
+        "unmatched_messages": bag.unmatched, "custom_data": meta, "salvaged": bag.salvaged,
     })
     report.write_summary_json(files[1], summary)
     table = report.format_table_md(rows, [planner], scenario=scenario, runs=1, duration_s=duration_s,
@@ -138,7 +141,9 @@ def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAU
             f"{rec.frames}" + (f"; {skipped} skipped for a missing track or truth" if skipped else "")
             + (f"; {rec.dropped_detections} detections of unknown target ids dropped"
                if rec.dropped_detections else "")
-            + f"; frame period {period:g} s.\n\n")
+            + f"; frame period {period:g} s.\n"
+            + (f"Salvaged from the .mcap ({bag.salvaged}): scored what was readable.\n" if bag.salvaged else "")
+            + "\n")
     files[2].write_text(table + note + per_target_table_md(rows))
     np.savez_compressed(files[3], t_s=bag.t_s, stamps_ns=bag.stamps_ns, ids=bag.ids, x_est=bag.x_est,
                         P=bag.P, P_diag=bag.P_diag, last_seen_s=bag.last_seen_s,
@@ -173,6 +178,9 @@ def main(argv: list[str] | None = None) -> int:
     except (BagError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if res.run.salvaged:
+        print(f"analyze: {args.bag}: {res.run.salvaged}; salvaged {sum(res.run.counts.values())} messages "
+              f"from the .mcap and scored what was readable", file=sys.stderr)
     o = res.summary["planners"][res.rows[0]["planner"]]["overall"] if res.rows else {}
     print(f"{res.run.frames} frames ({int(res.scored.sum())} scored), {len(res.run.ids)} targets: "
           f"mean |error| N {o.get('mean_abs_error_north_m', float('nan')):.2f} m, "

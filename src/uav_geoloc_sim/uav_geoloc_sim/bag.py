@@ -18,8 +18,9 @@ Writing (:class:`BagWriter`, used by ``bringup.recorder``)
 
 Reading (:func:`iter_raw`, :func:`iter_messages`, :func:`read_run`)
     A closed bag is read with rosbags' ``AnyReader``; a bag without ``metadata.yaml`` (its
-    recorder was killed) is read from its ``.mcap`` with the ``mcap`` package's linear reader,
-    up to the last complete record.  :func:`read_run` aligns one UAV's streams by header stamp
+    recorder was killed), or one that ``AnyReader`` cannot open (a corrupt ``metadata.yaml``,
+    an ``.mcap`` cut short: :func:`salvage_reason` says why), is read from its ``.mcap`` with
+    the ``mcap`` package's linear reader, up to the last complete record.  :func:`read_run` aligns one UAV's streams by header stamp
     into per-frame numpy arrays in the cores' frames (NED) and the scorer's record
     (:class:`uav_geoloc_sim.scoring.RunRecord`).
 """
@@ -219,6 +220,34 @@ def is_closed(path: str | Path) -> bool:
     return (Path(path) / "metadata.yaml").is_file()
 
 
+def salvage_reason(path: str | Path) -> str | None:
+    """Why a bag must be salvaged from its ``.mcap`` rather than read whole, or None when
+    rosbags' ``AnyReader`` opens it.
+
+    Args:
+        path: the bag directory.
+
+    Returns:
+        ``'no metadata.yaml (its recorder did not close it)'``, ``'AnyReader cannot open it:
+        ...'`` (a corrupt ``metadata.yaml``, an ``.mcap`` cut short), or None.
+
+    Raises:
+        BagError: when ``path`` is not a bag directory.
+    """
+    p = Path(path)
+    _check_bag_dir(p)
+    if not is_closed(p):
+        return "no metadata.yaml (its recorder did not close it)"
+    from rosbags.highlevel import AnyReader
+
+    try:
+        with AnyReader([p], default_typestore=typestore()):
+            return None
+    except Exception as exc:  # noqa: BLE001 - rosbags raises many kinds for a damaged bag
+        text = " ".join(str(exc).split())
+        return f"AnyReader cannot open it: {type(exc).__name__}: {text[:200]}"
+
+
 def iter_raw(path: str | Path, topic_names: Collection[str] | None = None
              ) -> Iterator[tuple[str, str, int, bytes]]:
     """Every message of a bag as ``(topic, type, timestamp_ns, cdr_bytes)``, in time order.
@@ -235,9 +264,8 @@ def iter_raw(path: str | Path, topic_names: Collection[str] | None = None
         BagError: when ``path`` is not a bag.
     """
     p = Path(path)
-    _check_bag_dir(p)
     wanted = None if topic_names is None else set(topic_names)
-    if is_closed(p):
+    if salvage_reason(p) is None:
         from rosbags.highlevel import AnyReader
 
         with AnyReader([p], default_typestore=typestore()) as reader:
@@ -313,8 +341,7 @@ def iter_messages(path: str | Path, topic_names: Collection[str] | None = None
 def topic_counts(path: str | Path) -> dict[str, int]:
     """Messages per topic in a bag (every topic of a closed bag, zeros included)."""
     p = Path(path)
-    _check_bag_dir(p)
-    if is_closed(p):
+    if salvage_reason(p) is None:
         from rosbags.highlevel import AnyReader
 
         with AnyReader([p], default_typestore=typestore()) as reader:
@@ -329,15 +356,19 @@ def topic_counts(path: str | Path) -> dict[str, int]:
 
 
 def custom_data(path: str | Path) -> dict[str, str]:
-    """``custom_data`` of a closed bag's ``metadata.yaml`` (empty when absent)."""
+    """``custom_data`` of a closed bag's ``metadata.yaml`` (empty when absent or unreadable)."""
     meta = Path(path) / "metadata.yaml"
     if not meta.is_file():
         return {}
     import yaml
 
-    doc = yaml.safe_load(meta.read_text()) or {}
-    data = (doc.get("rosbag2_bagfile_information") or {}).get("custom_data") or {}
-    return {str(k): str(v) for k, v in data.items()}
+    try:
+        doc = yaml.safe_load(meta.read_text(errors="replace"))
+    except yaml.YAMLError:
+        return {}
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    data = info.get("custom_data") if isinstance(info, dict) else None
+    return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
 
 
 # ============================================================================================
@@ -399,6 +430,8 @@ class BagRun:
         counts: messages per topic read (the topics of :func:`run_topics`).
         unmatched: messages of the aligned streams whose stamp is not a frame, per topic.
         metadata: the bag's ``custom_data``.
+        salvaged: why the bag was salvaged from its ``.mcap`` (:func:`salvage_reason`), or
+            ``''`` for a bag read whole.
     """
 
     record: RunRecord
@@ -410,6 +443,7 @@ class BagRun:
     counts: dict[str, int] = field(default_factory=dict)
     unmatched: dict[str, int] = field(default_factory=dict)
     metadata: dict[str, str] = field(default_factory=dict)
+    salvaged: str = ""
 
     @property
     def frames(self) -> int:
@@ -487,6 +521,7 @@ def read_run(path: str | Path, uav: str = topics.DEFAULT_UAV) -> BagRun:
     from uav_geoloc_sim.scoring import RecordBuilder
 
     roles = run_topics(uav)
+    salvaged = salvage_reason(path) or ""
     by_topic = {v: k for k, v in roles.items()}
     streams: dict[str, dict[int, Any]] = {k: {} for k in roles}
     counts: dict[str, int] = {}
@@ -533,4 +568,4 @@ def read_run(path: str | Path, uav: str = topics.DEFAULT_UAV) -> BagRun:
                             usable=streams["gimbal"].get(s, True), uav_ned_m=streams["truth"].get(s),
                             poi_ned_m=streams["poi"].get(s), goal_ned_m=streams["goal"].get(s))
     return BagRun(record=builder.record(), stamps_ns=stamps, P=P, last_seen_s=last_seen, v_true_ne_mps=v_true,
-                  nav_ned_m=nav, counts=counts, unmatched=unmatched, metadata=meta)
+                  nav_ned_m=nav, counts=counts, unmatched=unmatched, metadata=meta, salvaged=salvaged)
