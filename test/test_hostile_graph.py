@@ -13,7 +13,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any
 
 import psutil
 import pytest
+import test_graph as graph_tests
 
 from bringup import domains, drops, run_all, supervisor
 from uav_msgs_py import graph
@@ -253,76 +253,22 @@ def test_the_graph_nodes_of_another_run_are_found(two_contexts: tuple[Any, Any])
 
 
 def _env(domain: int | None = None, extra_path: Path | None = None) -> dict[str, str]:
-    env = dict(os.environ)
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    paths = [str(ROOT), str(ROOT / "src" / "bringup")] + ([str(extra_path)] if extra_path else [])
-    env["PYTHONPATH"] = os.pathsep.join(paths + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
-    if domain is not None:
-        env["ROS_DOMAIN_ID"] = str(domain)
+    env = graph_tests._env(domain)
+    if extra_path is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(extra_path), env["PYTHONPATH"]])
     return env
 
 
-class _RunAll:
-    """``python -m bringup.run_all`` in its own session; stderr collected; its tree killed at exit."""
+class _RunAll(graph_tests._Proc):
+    """``python -m bringup.run_all`` in its own session (test_graph's process helper)."""
 
     def __init__(self, *args: str, domain: int) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "bringup.run_all", "--domain-id", str(domain), *args],
-                                     cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, start_new_session=True)
-        self.err: list[str] = []
-        self.out: list[str] = []
-        self._threads = [threading.Thread(target=self._read, args=(s, sink), daemon=True)
-                         for s, sink in ((self.proc.stderr, self.err), (self.proc.stdout, self.out))]
-        for t in self._threads:
-            t.start()
-
-    @staticmethod
-    def _read(stream: Any, sink: list[str]) -> None:
-        for line in stream:
-            sink.append(line)
-
-    @property
-    def stderr(self) -> str:
-        return "".join(self.err)
-
-    def wait_for(self, text: str, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline and self.proc.poll() is None:
-            if text in self.stderr:
-                return True
-            time.sleep(0.05)
-        return text in self.stderr
-
-    def wait(self, timeout_s: float) -> int:
-        rc = self.proc.wait(timeout=timeout_s)
-        for t in self._threads:
-            t.join(timeout=5.0)
-        return rc
+        super().__init__([sys.executable, "-m", "bringup.run_all", "--domain-id", str(domain), *args], _env())
 
     def child(self, module: str) -> psutil.Process:
         found = [c for c in psutil.Process(self.proc.pid).children() if module in " ".join(c.cmdline())]
         assert len(found) == 1, module
         return found[0]
-
-    def kill(self) -> None:
-        try:
-            tree = psutil.Process(self.proc.pid).children(recursive=True)
-        except psutil.Error:
-            tree = []
-        for p in tree:
-            try:
-                p.kill()
-            except psutil.Error:
-                pass
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
-        try:
-            self.proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            pass
 
 
 @pytest.fixture
