@@ -49,11 +49,11 @@ RUN_TIMEOUT_S = 900.0
 
 
 def _env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    env.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
-    paths = [str(ROOT), str(ROOT / "src" / "bringup")]
-    env["PYTHONPATH"] = os.pathsep.join(paths + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    """bench_graph's child environment, with ``src/bringup`` on the path (no install needed)."""
+    from bench.bench_graph import _env as graph_env
+
+    env = graph_env(domain)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src" / "bringup"), env["PYTHONPATH"]])
     return env
 
 
