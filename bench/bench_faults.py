@@ -225,23 +225,51 @@ class Injector:
 # ---- the runs ---------------------------------------------------------------------------------
 
 
-def run_all(domain: int, summary: Path, duration_s: float, injector: Injector | None = None) -> dict[str, Any]:
-    """One lockstep run_all in ``domain`` (with the injector on it); its exit code and summary."""
+def run_all(domain: int, summary: Path, duration_s: float, inject: bool = False) -> dict[str, Any]:
+    """One lockstep run_all in ``domain``; with ``inject`` an :class:`Injector` joins the domain
+    once run_all has started its first node (before that, run_all would take the injector's
+    publishers for another graph and refuse the domain).
+
+    Returns:
+        ``{"rc", "summary" (or None), "stderr", "wall_s", "injector" (or None)}``.
+    """
     cmd = [sys.executable, "-m", "bringup.run_all", "--scenario", "paper", "--seed", "1", "--planner",
            "baseline", "--duration", str(duration_s), "--summary-json", str(summary),
            "--domain-id", str(domain)]
     t0 = time.monotonic()
     proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(domain), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
-    if injector is not None:
-        injector.start()
+    lines: list[str] = []
+    started = threading.Event()
+
+    def read() -> None:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            lines.append(line)
+            if line.startswith("run_all: started "):
+                started.set()
+        started.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    injector = None
     try:
-        _, err = proc.communicate(timeout=RUN_TIMEOUT_S)
+        if inject:
+            started.wait(timeout=RUN_TIMEOUT_S)
+            if proc.poll() is None:
+                injector = Injector(domain)
+                injector.start()
+        proc.wait(timeout=RUN_TIMEOUT_S)
     except subprocess.TimeoutExpired:
         proc.kill()
-        _, err = proc.communicate()
+        proc.wait()
+    finally:
+        if injector is not None:
+            injector.stop()
+    reader.join(timeout=10.0)
     doc = json.loads(summary.read_text()) if summary.exists() else None
-    return {"rc": proc.returncode, "summary": doc, "stderr": err or "", "wall_s": round(time.monotonic() - t0, 1)}
+    return {"rc": proc.returncode, "summary": doc, "stderr": "".join(lines),
+            "wall_s": round(time.monotonic() - t0, 1), "injector": injector}
 
 
 def scores(doc: dict[str, Any]) -> dict[str, Any]:
@@ -266,22 +294,21 @@ def run(duration_s: float = DURATION_S) -> dict[str, Any]:
         clean_lease, faulty_lease = domains.allocate(), domains.allocate()
         try:
             clean = run_all(clean_lease.domain_id, Path(tmp) / "clean.json", duration_s)
-            injector = Injector(faulty_lease.domain_id)
-            try:
-                faulty = run_all(faulty_lease.domain_id, Path(tmp) / "faulty.json", duration_s, injector)
-            finally:
-                injector.stop()
+            faulty = run_all(faulty_lease.domain_id, Path(tmp) / "faulty.json", duration_s, inject=True)
         finally:
             clean_lease.release()
             faulty_lease.release()
+    injector = faulty["injector"]
+    injected: Counter[str] = injector.injected if injector is not None else Counter()
+    per_topic: Counter[str] = injector.per_topic if injector is not None else Counter()
     ok = clean["rc"] == 0 and faulty["rc"] == 0 and clean["summary"] and faulty["summary"]
     identical = bool(ok) and scores(clean["summary"]) == scores(faulty["summary"])
     out: dict[str, Any] = {
         "duration_s": duration_s, "rate_hz_per_topic": RATE_HZ, "kinds": list(KINDS),
         "input_topics": [t for t, _ in input_topics()],
-        "messages_injected": sum(injector.injected.values()),
-        "injected_per_kind": dict(injector.injected),
-        "injected_per_topic": dict(injector.per_topic),
+        "messages_injected": sum(injected.values()),
+        "injected_per_kind": dict(injected),
+        "injected_per_topic": dict(per_topic),
         "dropped_per_reason": (drops_per_reason(faulty["summary"]) if faulty["summary"]
                                else "n/a: the faulty run failed and wrote no summary (its drops are in faulty_error)"),
         "drops_per_node": (faulty["summary"] or {}).get("drops", {}),

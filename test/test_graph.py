@@ -434,8 +434,10 @@ def procs() -> Iterator[list[_Proc]]:
 
 
 def _run_all(procs: list[_Proc], *args: str, domain: int | None = None) -> _Proc:
-    d = _domain() if domain is None else domain
-    p = _Proc([sys.executable, "-m", "bringup.run_all", "--domain-id", str(d), *args], _env())
+    """run_all in ``domain``; None: run_all allocates one itself (a lock file, and a domain where
+    another graph runs is skipped: no collision with a concurrent suite)."""
+    pick = [] if domain is None else ["--domain-id", str(domain)]
+    p = _Proc([sys.executable, "-m", "bringup.run_all", *pick, *args], _env())
     procs.append(p)
     return p
 

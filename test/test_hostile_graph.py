@@ -262,8 +262,9 @@ def _env(domain: int | None = None, extra_path: Path | None = None) -> dict[str,
 class _RunAll(graph_tests._Proc):
     """``python -m bringup.run_all`` in its own session (test_graph's process helper)."""
 
-    def __init__(self, *args: str, domain: int) -> None:
-        super().__init__([sys.executable, "-m", "bringup.run_all", "--domain-id", str(domain), *args], _env())
+    def __init__(self, *args: str, domain: int | None = None) -> None:
+        pick = [] if domain is None else ["--domain-id", str(domain)]  # None: run_all allocates one
+        super().__init__([sys.executable, "-m", "bringup.run_all", *pick, *args], _env())
 
     def child(self, module: str) -> psutil.Process:
         found = [c for c in psutil.Process(self.proc.pid).children() if module in " ".join(c.cmdline())]
@@ -283,16 +284,19 @@ def runs() -> Iterator[list[_RunAll]]:
 
 def test_a_second_graph_on_the_domain_is_refused_in_one_line(runs: list[_RunAll],
                                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    """A node named ``world`` already on the domain: run_all starts nothing and says so."""
+    """A world (a node named ``world`` publishing ``/clock``) already on the domain: run_all
+    starts nothing and says so."""
     import rclpy
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # as run_all's
-    from rclpy.node import Node
 
     d = _domain()
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=d)
     world = Node("world", context=ctx)
+    world.create_publisher(Clock, "/clock", 1)
     try:
         r = _RunAll("--duration", "1", domain=d)
         runs.append(r)
@@ -302,7 +306,8 @@ def test_a_second_graph_on_the_domain_is_refused_in_one_line(runs: list[_RunAll]
         rclpy.try_shutdown(context=ctx)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr
-    assert f"ROS_DOMAIN_ID={d} already has a graph on it (node(s) world)" in lines[0]
+    assert f"ROS_DOMAIN_ID={d} already has a graph on it (" in lines[0]
+    assert "publisher on /clock" in lines[0] or "world" in lines[0]
 
 
 def test_sigterm_exits_143_and_more_signals_during_clean_up_do_not_abort(runs: list[_RunAll],
@@ -310,7 +315,7 @@ def test_sigterm_exits_143_and_more_signals_during_clean_up_do_not_abort(runs: l
     from uav_geoloc_sim import bag
 
     out = tmp_path / "bag"
-    r = _RunAll("--duration", "600", "--record", str(out), "--stall-timeout", "600", domain=_domain())
+    r = _RunAll("--duration", "600", "--record", str(out), "--stall-timeout", "600")
     runs.append(r)
     assert r.wait_for("graph matched, stepping", 120.0), r.stderr
     r.proc.send_signal(signal.SIGTERM)
@@ -328,7 +333,7 @@ def test_a_paused_recorder_is_a_reported_loss_not_a_silent_one(runs: list[_RunAl
     """The recorder SIGSTOPped while the lockstep world runs: the bag lacks frames; run_all says
     which topics lack how many and exits 1 (it exited 0 with a partial bag before)."""
     out, summary = tmp_path / "bag", tmp_path / "summary.json"
-    r = _RunAll("--duration", "60", "--record", str(out), "--summary-json", str(summary), domain=_domain())
+    r = _RunAll("--duration", "60", "--record", str(out), "--summary-json", str(summary))
     runs.append(r)
     assert r.wait_for("started world", 120.0), r.stderr
     recorder = r.child("bringup.recorder")
@@ -345,7 +350,7 @@ def test_a_paused_recorder_is_a_reported_loss_not_a_silent_one(runs: list[_RunAl
 
 
 def test_a_stall_names_the_node_that_stopped_answering(runs: list[_RunAll]) -> None:
-    r = _RunAll("--duration", "600", "--stall-timeout", "2", domain=_domain())
+    r = _RunAll("--duration", "600", "--stall-timeout", "2")
     runs.append(r)
     assert r.wait_for("started world", 120.0), r.stderr
     planner = r.child("uav_planner.path_planner_node")

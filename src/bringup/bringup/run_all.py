@@ -208,6 +208,13 @@ def graph_node_names(plan: Plan) -> list[str]:
     return [*names, graph.node_name(graph.RECORDER), graph.node_name(graph.EVALUATION)]
 
 
+def graph_topics_published(plan: Plan) -> list[str]:
+    """The topics this run's graph publishes (someone else publishing one means another graph;
+    with ``--no-planner`` the goal is your node's)."""
+    goal = topics.goal_topic(plan.args.uav)
+    return [name for name, _ in graph.topic_names([plan.args.uav]) if not (plan.args.no_planner and name == goal)]
+
+
 class DomainBusy(RuntimeError):
     """Another graph's nodes are on the domain: the message is run_all's one line."""
 
@@ -243,14 +250,15 @@ def _open_domain(plan: Plan) -> tuple[Any, Evaluation, domains.DomainLease | Non
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         evaluation = Evaluation(plan.scenario, args.uav, context, record=args.dump_npz is not None)
-        found = wait_for_foreign_nodes(evaluation.node, graph_node_names(plan), GRAPH_CHECK_S)
+        found = wait_for_foreign_nodes(evaluation.node, graph_node_names(plan), GRAPH_CHECK_S,
+                                       topics=graph_topics_published(plan))
         if not found:
             return context, evaluation, lease
         evaluation.close()
         with contextlib.suppress(Exception):
             rclpy.shutdown(context=context)
         if lease is None:
-            raise DomainBusy(f"ROS_DOMAIN_ID={plan.domain_id} already has a graph on it (node(s) "
+            raise DomainBusy(f"ROS_DOMAIN_ID={plan.domain_id} already has a graph on it ("
                              f"{', '.join(found)}): another run_all? pick another --domain-id")
         lease.release()
         busy.add(plan.domain_id)

@@ -8,7 +8,8 @@ each topic (the graph API gives the node name of every endpoint) *and* the publi
 at least that many subscribers; extra endpoints (a viewer) neither help nor block.
 
 :func:`graph_nodes_present` finds the nodes of another graph on the domain (a node named
-``world`` that is not ours), which :mod:`bringup.run_all` refuses to share a domain with.
+``world`` that is not ours) and :func:`foreign_publishers` its publishers (a topic of the graph
+that someone already publishes); :mod:`bringup.run_all` refuses to share a domain with either.
 
 The wait spec of the nodes' ``wait_subscribers`` parameter names the peers
 (:func:`format_peer_spec`): ``'/uav0/tracks=gimbal_manager+path_planner+run_all_eval'``; the
@@ -158,12 +159,25 @@ def graph_nodes_present(node: Any, names: Collection[str]) -> list[str]:
     return sorted(n for n in set(names) if seen[n] > (1 if n == own else 0))
 
 
-def wait_for_foreign_nodes(node: Any, names: Collection[str], settle_s: float, poll_s: float = 0.02) -> list[str]:
-    """Watch the graph for ``settle_s`` and return the nodes of :func:`graph_nodes_present` seen
-    (as soon as any appears; an empty list after ``settle_s``)."""
+def foreign_publishers(node: Any, topics: Collection[str]) -> list[str]:
+    """The topics of ``topics`` that have a publisher on the graph that is not ``node``'s (sorted).
+
+    Endpoints are known before node names are (both come through discovery, the names later),
+    so a running graph shows here first; a viewer, which only subscribes, never does.
+    """
+    own = node.get_name()
+    return sorted(t for t in set(topics)
+                  if any(i.node_name != own for i in node.get_publishers_info_by_topic(t)))
+
+
+def wait_for_foreign_nodes(node: Any, names: Collection[str], settle_s: float, poll_s: float = 0.02,
+                           topics: Collection[str] = ()) -> list[str]:
+    """Watch the graph for ``settle_s``: the nodes of :func:`graph_nodes_present` and the topics of
+    :func:`foreign_publishers` seen, as ``['world', 'publisher on /clock', ...]``, as soon as any
+    appears (an empty list after ``settle_s``)."""
     deadline = time.monotonic() + settle_s
     while True:
-        found = graph_nodes_present(node, names)
+        found = graph_nodes_present(node, names) + [f"publisher on {t}" for t in foreign_publishers(node, topics)]
         if found or time.monotonic() >= deadline:
             return found
         time.sleep(poll_s)
