@@ -200,7 +200,7 @@ def test_a_viewer_satisfies_a_count_but_not_the_named_peers(two_contexts: tuple[
     pub = tracker.create_publisher(PointCloud2, "/uav0/tracks", qos.DATA_QOS)
     viewer.create_subscription(PointCloud2, "/uav0/tracks", lambda m: None, qos.DATA_QOS)
     try:
-        wait_for_matches({"/uav0/tracks": (pub, 1)}, timeout_s=30.0)  # the count: satisfied by the viewer
+        wait_for_matches({"/uav0/tracks": (pub, 1)}, timeout_s=30.0, ok=ours.ok)  # the count: the viewer will do
         with pytest.raises(discovery.PeersNotMatchedError, match="no subscriber from node.s. run_all_eval"):
             discovery.wait_for_peers(tracker, {"/uav0/tracks": (pub, ("run_all_eval",))}, timeout_s=0.5)
         evaluation = Node("run_all_eval", context=theirs)

@@ -67,7 +67,7 @@ DRAIN_S = 5.0
 MAX_DOMAIN_ID = domains.MAX_DOMAIN_ID
 #: Wall seconds run_all watches a domain for another graph's nodes before it starts its own (node
 #: names arrive through discovery, which can take seconds).
-GRAPH_CHECK_S = 3.0
+GRAPH_CHECK_S = 4.0
 #: Domains tried when the allocated one turns out to hold another graph.
 DOMAIN_ATTEMPTS = 5
 
