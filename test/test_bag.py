@@ -605,7 +605,7 @@ def test_recorder_rejects_bad_options(tmp_path: Path) -> None:
     assert [e[0] for e in recorder.select_topics([UAV], [topics.tracks_topic(UAV)])] == [
         topics.tracks_topic(UAV)]
     both = recorder.select_topics(["uav0", "uav1"], None)
-    assert len(both) == len({e[0] for e in both}) == 3 + 2 * len(topics.UAV_TOPICS)
+    assert len(both) == len({e[0] for e in both}) == 5 + 2 * len(topics.UAV_TOPICS)
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "f").write_text("")
     assert recorder.main(["--out", str(tmp_path / "full")]) == 2
@@ -615,11 +615,12 @@ def test_recorder_rejects_bad_options(tmp_path: Path) -> None:
 def test_graph_topics_cover_the_contract() -> None:
     entries = graph_topics(UAV)
     names = [e[0] for e in entries]
-    assert names[:3] == [topics.CLOCK_TOPIC, topics.WORLD_TARGETS_TOPIC, "/world/cues"]
-    assert set(names[3:]) == {topics.uav_topic(r, UAV) for r in topics.UAV_TOPICS}
+    assert names[:5] == [topics.CLOCK_TOPIC, topics.WORLD_TARGETS_TOPIC, "/world/cues", topics.TF_TOPIC,
+                         topics.TF_STATIC_TOPIC]
+    assert set(names[5:]) == {topics.uav_topic(r, UAV) for r in topics.UAV_TOPICS}
     from rclpy.qos import DurabilityPolicy
 
     latched = {e[0] for e in entries if e[2].durability == DurabilityPolicy.TRANSIENT_LOCAL}
-    assert latched == {"/world/cues", topics.camera_info_topic(UAV)}
+    assert latched == {"/world/cues", topics.TF_STATIC_TOPIC, topics.camera_info_topic(UAV)}
     store = bagmod.typestore()
     assert all(e[1] in store.fielddefs for e in entries)

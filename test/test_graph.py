@@ -445,8 +445,9 @@ def _run_all(procs: list[_Proc], *args: str, domain: int | None = None) -> _Proc
 def _planners() -> list[str]:
     from uav_planner.policy import policy_names
 
-    # holdall also checks that the policy's tracker options reach the tracker node
-    return ["baseline"] + [p for p in ("method2", "holdall") if p in policy_names()]
+    # holdall also checks that the policy's tracker options reach the tracker node, none that a
+    # policy without camera reaches the sensor node (camera_enabled)
+    return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none") if p in policy_names()]
 
 
 @pytest.mark.parametrize("planner", _planners())
@@ -491,7 +492,7 @@ def test_the_bag_of_a_lockstep_run_holds_every_topic_once_per_frame(procs: list[
     assert p.wait(120.0) == 0, p.stderr
     assert bag.is_closed(out)
     counts = bag.topic_counts(out)
-    once = {"/world/cues", "/uav0/camera/camera_info"}
+    once = {"/world/cues", "/tf_static", "/uav0/camera/camera_info"}
     per_frame = [t for t, _, _ in graph_topics("uav0") if t not in once and not t.endswith("/markers")]
     assert set(per_frame) <= set(counts)
     # /clock: one tick per frame, plus the start-up tick at t = 0 when the recorder already listens

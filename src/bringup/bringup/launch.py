@@ -41,6 +41,8 @@ class Plan:
     domain_id: int | None
     planner_label: str
     tracker_options: dict[str, Any] = field(default_factory=dict)
+    #: False for a policy without camera (``none``): the sensor node then publishes no detection.
+    uses_camera: bool = True
     nodes: list[tuple[str, list[str]]] = field(default_factory=list)
 
 
@@ -76,7 +78,7 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     per_node: dict[str, dict[str, Any]] = {
         "world": {**run, "duration_s": float(s.duration_s), "stall_timeout_s": float(a.stall_timeout),
                   "realtime_factor": float(a.realtime_factor)},
-        "sensor": dict(run),
+        "sensor": {**run, "camera_enabled": plan.uses_camera},
         "tf": {},
         "tracker": {**ekf_parameters(s, plan.tracker_options),
                     "markers_every_n": 0 if a.no_markers else max(1, int(round(s.frame_rate_hz)))},

@@ -136,7 +136,8 @@ def validate(args: argparse.Namespace) -> Plan:
         raise UsageError(f"--planner: unknown planner {args.planner!r}; known: {', '.join(policy_names())}, "
                          "or package.module:Class")
     try:
-        tracker_options = make_policy(args.planner, planning_context(s)).tracker_options
+        policy = make_policy(args.planner, planning_context(s))
+        tracker_options, uses_camera = policy.tracker_options, policy.uses_camera
     except PolicyError as exc:
         raise UsageError(f"--planner: {exc}") from None
     except Exception as exc:  # a user's class that fails to construct
@@ -166,7 +167,7 @@ def validate(args: argparse.Namespace) -> Plan:
         if path is not None:
             check_writable(opt, path, directory=False)
     label = f"{args.planner} (manager) + external planner" if args.no_planner else args.planner
-    plan = Plan(args, s, args.domain_id, label, dict(tracker_options))
+    plan = Plan(args, s, args.domain_id, label, dict(tracker_options), uses_camera=uses_camera)
     plan.nodes = node_commands(plan)
     return plan
 

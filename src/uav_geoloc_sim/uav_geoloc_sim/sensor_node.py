@@ -83,7 +83,7 @@ class SensorNode(Node):
         ws = self.wait_subscribers
         ns.wait_for_matches({self.t_joint: (self.pub_joint, ws.get(self.t_joint, 1)),
                              self.t_det: (self.pub_det, ws.get(self.t_det, 1))},
-                            timeout_s=self.startup_timeout_s)
+                            timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
         self.t_truth = topics.truth_topic(self.uav)

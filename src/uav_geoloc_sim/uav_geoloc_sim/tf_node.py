@@ -87,7 +87,7 @@ class TfNode(Node):
         w = self.wait_subscribers
         ns.wait_for_matches({topics.TF_TOPIC: (self.pub_tf, w.get(topics.TF_TOPIC, 0)),
                              self.t_ground: (self.pub_ground, w.get(self.t_ground, 0))},
-                            timeout_s=self.startup_timeout_s)
+                            timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
         u = self.uav

@@ -122,7 +122,7 @@ class WorldNode(Node):
                                                   (self.t_truth, self.pub_truth), (self.t_nav, self.pub_nav))}
         pubs[topics.CLOCK_TOPIC] = (self.pub_clock, ws.get(topics.CLOCK_TOPIC, 0))
         subs = {self.t_goal: (self.sub_goal, 1), self.t_poi: (self.sub_poi, 1)}
-        waited = ns.wait_for_matches(pubs, subs, timeout_s=self.startup_timeout_s)
+        waited = ns.wait_for_matches(pubs, subs, timeout_s=self.startup_timeout_s, node=self)
         self.get_logger().info(f"graph matched after {waited:.2f} s; {self.n_frames} frames, {self.mode}")
 
     def start(self) -> None:

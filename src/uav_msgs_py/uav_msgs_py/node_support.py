@@ -45,6 +45,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from uav_msgs_py import discovery
+from uav_msgs_py.discovery import Peers
 from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.params import COMMON_SPECS, MODES, ParameterError, ParamSpec
 from uav_msgs_py.stepping import StampSync
@@ -134,7 +136,11 @@ def on_parameter_change(node: Node, specs: Iterable[ParamSpec], apply: Callable[
     node.add_post_set_parameters_callback(applied)
 
 
-def declare_common(node: Node) -> tuple[str, str, float, dict[str, int]]:
+#: The nodes wait for their peers by node name (``bringup.launch`` then passes names, not counts).
+WAIT_BY_NAME = True
+
+
+def declare_common(node: Node) -> tuple[str, str, float, dict[str, Peers]]:
     """The parameters every node of the graph has (:data:`uav_msgs_py.params.COMMON_SPECS`):
     ``uav``, ``mode``, ``startup_timeout_s``, ``wait_subscribers``, in that order (the last parsed).
 
@@ -148,7 +154,11 @@ def declare_common(node: Node) -> tuple[str, str, float, dict[str, int]]:
         check_uav(v["uav"])
     except ValueError as exc:
         raise ParameterError(f"parameter 'uav': {exc}") from None
-    return v["uav"], v["mode"], v["startup_timeout_s"], parse_wait_spec(v["wait_subscribers"])
+    try:
+        waits = discovery.parse_peer_spec(v["wait_subscribers"])
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+    return v["uav"], v["mode"], v["startup_timeout_s"], waits
 
 
 def parse_wait_spec(spec: str | Iterable[str]) -> dict[str, int]:
@@ -185,30 +195,51 @@ class _CountsPublishers(Protocol):
     def get_publisher_count(self) -> int: ...
 
 
-def wait_for_matches(publishers: Mapping[str, tuple[_CountsSubscribers, int]],
-                     subscriptions: Mapping[str, tuple[_CountsPublishers, int]] | None = None,
+def wait_for_matches(publishers: Mapping[str, tuple[Any, Peers]],
+                     subscriptions: Mapping[str, tuple[Any, Peers]] | None = None,
                      timeout_s: float = 60.0, poll_s: float = 0.01,
-                     ok: Callable[[], bool] = rclpy.ok) -> float:
-    """Block until every publisher has matched its count of subscribers (and every subscription
-    its count of publishers); returns the seconds waited.  Discovery runs in DDS threads, so no
-    spinning is needed here.
+                     ok: Callable[[], bool] = rclpy.ok, *, node: Node | None = None) -> float:
+    """Block until every publisher has matched its subscribers (and every subscription its
+    publishers); returns the seconds waited.  Discovery runs in DDS threads, so no spinning is
+    needed here.
+
+    Args:
+        publishers: ``{topic: (publisher, peers)}``: the subscribers' node names, or a count.
+        subscriptions: ``{topic: (subscription, peers)}``: the publishers' node names, or a count.
+        timeout_s: how long to wait.
+        poll_s: how often to look.
+        ok: keep waiting while this returns True.
+        node: the node owning the endpoints; with it, named peers are matched by node name
+            (:func:`uav_msgs_py.discovery.wait_for_peers`: a passive viewer on the domain is not
+            one of them); without it every peer spec must be a count.
 
     Raises:
         GraphTimeoutError: after ``timeout_s``, naming each topic that is short and by how much.
     """
+    if node is not None:
+        try:
+            return discovery.wait_for_peers(node, publishers, subscriptions, timeout_s=timeout_s, poll_s=poll_s,
+                                            ok=ok)
+        except discovery.PeersNotMatchedError as exc:
+            raise GraphTimeoutError(str(exc)) from None
     subscriptions = subscriptions or {}
     t0 = time.monotonic()
     while True:
         short = [f"{t}: {p.get_subscription_count()}/{n} subscribers"
-                 for t, (p, n) in publishers.items() if p.get_subscription_count() < n]
+                 for t, (p, n) in publishers.items() if p.get_subscription_count() < _count(n)]
         short += [f"{t}: {s.get_publisher_count()}/{n} publishers"
-                  for t, (s, n) in subscriptions.items() if s.get_publisher_count() < n]
+                  for t, (s, n) in subscriptions.items() if s.get_publisher_count() < _count(n)]
         waited = time.monotonic() - t0
         if not short:
             return waited
         if waited > timeout_s or not ok():
             raise GraphTimeoutError(f"graph not matched after {waited:.1f} s: " + "; ".join(short))
         time.sleep(poll_s)
+
+
+def _count(peers: Peers) -> int:
+    """How many peers a spec asks for (a count, or the number of names)."""
+    return peers if isinstance(peers, int) else len(peers)
 
 
 # ============================================================================================

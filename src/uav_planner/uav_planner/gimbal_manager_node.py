@@ -57,7 +57,7 @@ class GimbalManagerNode(Node):
 
     def wait_ready(self) -> None:
         n = self.wait_subscribers.get(self.t_poi, 1)
-        ns.wait_for_matches({self.t_poi: (self.pub_poi, n)}, timeout_s=self.startup_timeout_s)
+        ns.wait_for_matches({self.t_poi: (self.pub_poi, n)}, timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
         self.t_tracks, self.t_nav = topics.tracks_topic(self.uav), topics.nav_topic(self.uav)

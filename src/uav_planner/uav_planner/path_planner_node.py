@@ -58,7 +58,7 @@ class PathPlannerNode(Node):
 
     def wait_ready(self) -> None:
         n = self.wait_subscribers.get(self.t_goal, 1)
-        ns.wait_for_matches({self.t_goal: (self.pub_goal, n)}, timeout_s=self.startup_timeout_s)
+        ns.wait_for_matches({self.t_goal: (self.pub_goal, n)}, timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
         u = self.uav

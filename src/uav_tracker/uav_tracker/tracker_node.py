@@ -89,7 +89,7 @@ class TrackerNode(Node):
 
     def wait_ready(self) -> None:
         need = {self.t_tracks: (self.pub_tracks, self.wait_subscribers.get(self.t_tracks, 1))}
-        ns.wait_for_matches(need, timeout_s=self.startup_timeout_s)
+        ns.wait_for_matches(need, timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
         u = self.uav
