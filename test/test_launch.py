@@ -3,22 +3,23 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from bringup import run_all
 from bringup.launch import GRAPH_NODES, RECORDER
 from uav_msgs_py import graph
-from uav_msgs_py.node_support import parse_wait_spec
+from uav_msgs_py.discovery import parse_peer_spec
 
 
 def _plan(*argv: str) -> run_all.Plan:
     return run_all.validate(run_all.build_parser().parse_args(["--duration", "1", "--domain-id", "5", *argv]))
 
 
-def _waits(cmd: list[str]) -> dict[str, int]:
+def _waits(cmd: list[str]) -> dict[str, Any]:
     spec = next(a for a in cmd if a.startswith("wait_subscribers:="))
-    return parse_wait_spec(spec.split(":=", 1)[1].strip("'\"[]").replace("'", "").replace('"', "").split(","))
+    return parse_peer_spec(spec.split(":=", 1)[1].strip("'\"[]").replace("'", "").replace('"', "").split(","))
 
 
 @pytest.mark.parametrize(("argv", "planner", "external", "recorder"), [
@@ -26,15 +27,18 @@ def _waits(cmd: list[str]) -> dict[str, int]:
     (("--no-planner",), False, True, False),
     (("--record", "BAG"), True, False, True),
 ])
-def test_every_node_waits_for_the_counts_of_the_topic_table(tmp_path: Path, argv: tuple[str, ...], planner: bool,
+def test_every_node_waits_for_the_peers_of_the_topic_table(tmp_path: Path, argv: tuple[str, ...], planner: bool,
                                                             external: bool, recorder: bool) -> None:
     argv = tuple(str(tmp_path / "bag") if a == "BAG" else a for a in argv)
     plan = _plan("--uav", "uav4", *argv)
     names = [n for n, _ in plan.nodes]
     expected = [n for n, _ in GRAPH_NODES if planner or n != "path_planner"]
     assert names == ([RECORDER[0]] if recorder else []) + expected
-    want = graph.wait_counts(graph.run_roles(planner=planner, external_planner=external, recorder=recorder,
-                                             eval_truth=False), ["uav4"])
+    roles = graph.run_roles(planner=planner, external_planner=external, recorder=recorder, eval_truth=False)
+    # by node name (a passive viewer on the topic is not one of them), the same topics as the counts
+    want = {r: {t: n or 0 for t, n in w.items()} for r, w in graph.wait_peers(roles, ["uav4"]).items()}
+    counts = graph.wait_counts(roles, ["uav4"])
+    assert {r: {t: len(n) if n else 0 for t, n in w.items()} for r, w in want.items()} == counts
     for name, cmd in plan.nodes:
         if name != RECORDER[0]:
             assert _waits(cmd) == want[name], name

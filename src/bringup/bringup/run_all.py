@@ -31,12 +31,9 @@ the world still waits for a goal stamped like each frame), see ``examples/circle
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import importlib.util
 import json
 import os
-import re
 import shutil
 import signal
 import sys
@@ -47,11 +44,14 @@ from typing import Any
 from bringup import domains, supervisor
 from bringup import drops as drop_report
 from bringup.evaluation import Evaluation
-from bringup.launch import FOXGLOVE, GRAPH_NODES, RECORDER, Plan, node_commands
+from bringup.graph_check import DomainBusy, open_domain
+from bringup.launch import FOXGLOVE, RECORDER, Plan
+from bringup.options import UsageError, build_parser, validate
+from bringup.outcome import bag_losses, collect_drops, name_stalled_nodes
 from uav_geoloc_sim.pipeline import format_table
-from uav_geoloc_sim.scenario import ScenarioError, load_scenario
 from uav_msgs_py import graph, topics
-from uav_planner.policy import PolicyError, make_policy, policy_names
+
+__all__ = ["UsageError", "bag_losses", "build_parser", "main", "name_stalled_nodes", "validate"]
 
 #: Exit codes (an interrupted run exits ``128 + signal``: 130 for SIGINT, 143 for SIGTERM).
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -65,210 +65,10 @@ RECORDER_READY_S = 30.0
 DRAIN_S = 5.0
 #: Highest usable ROS_DOMAIN_ID (DESIGN.md: 233 and above fail).
 MAX_DOMAIN_ID = domains.MAX_DOMAIN_ID
-#: Wall seconds run_all watches a domain for another graph's nodes before it starts its own (node
-#: names arrive through discovery, which can take seconds).
-GRAPH_CHECK_S = 4.0
-#: Domains tried when the allocated one turns out to hold another graph.
-DOMAIN_ATTEMPTS = 5
-
-class UsageError(ValueError):
-    """A bad option, scenario or planner: exit code 2, before anything starts."""
-
-
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m bringup.run_all", description=__doc__.split("\n")[0])
-    ap.add_argument("--scenario", default="paper", help="scenario name (paper, ideal) or YAML path")
-    ap.add_argument("--seed", type=int, default=1, help="scenario seed of the random streams")
-    ap.add_argument("--run", type=int, default=0, help="run index (Monte Carlo stream)")
-    ap.add_argument("--planner", default="baseline",
-                    help="policy: registered name or package.module:Class (the gimbal manager "
-                         "comes from it even with --no-planner)")
-    ap.add_argument("--no-planner", action="store_true",
-                    help="start no path planner: /<uav>/goal comes from a node of your own")
-    ap.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
-    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    ap.add_argument("--realtime-factor", type=float, default=1.0,
-                    help="realtime mode: sim seconds per wall second (default 1)")
-    ap.add_argument("--uav", default="uav0", help="UAV namespace token")
-    ap.add_argument("--record", type=Path, default=None, metavar="DIR", help="record a bag into DIR")
-    ap.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
-                    help="serve the graph live over the Foxglove WebSocket protocol on ws://localhost:PORT "
-                         "(default 8765; 0: any free port); see README.md, 'Live 3-D view'")
-    ap.add_argument("--summary-json", type=Path, default=None, metavar="FILE",
-                    help="write the summary (the pipeline's --json keys) here")
-    ap.add_argument("--domain-id", type=int, default=None,
-                    help=f"ROS_DOMAIN_ID (default: a free one in 1..{MAX_DOMAIN_ID}, lock files)")
-    ap.add_argument("--stall-timeout", type=float, default=10.0,
-                    help="lockstep: wall seconds without a reply before the run stops (default 10)")
-    ap.add_argument("--startup-timeout", type=float, default=60.0,
-                    help="wall seconds for the graph to match before frame 0 (default 60)")
-    ap.add_argument("--log-dir", type=Path, default=None,
-                    help="keep every node's log here (default: a temporary directory, kept on failure)")
-    ap.add_argument("--no-markers", action="store_true", help="the tracker publishes no markers")
-    # debug: per-frame estimates for comparisons with run_pipeline(record=True)
-    ap.add_argument("--dump-npz", type=Path, default=None, help=argparse.SUPPRESS)
-    return ap
-
-
-def validate(args: argparse.Namespace) -> Plan:
-    """Check every option, load the scenario and build the policy once.
-
-    Raises:
-        UsageError: naming the option and what is wrong with it.
-    """
-    from uav_geoloc_sim.components import planning_context
-
-    try:
-        s = load_scenario(args.scenario)
-        if args.duration is not None:
-            s = s.with_duration(args.duration)
-    except ScenarioError as exc:
-        raise UsageError(f"--scenario: {exc}") from None
-    from uav_geoloc_sim.params import RUN_SPECS
-
-    ranges = {spec.name: spec for spec in RUN_SPECS}
-    for opt, value in (("--seed", args.seed), ("--run", args.run)):
-        spec = ranges[opt[2:]]
-        assert spec.lo is not None and spec.hi is not None
-        if not spec.lo <= value <= spec.hi:
-            raise UsageError(f"{opt} must be an integer in {int(spec.lo)}..{int(spec.hi)}, got {value}")
-    if args.planner not in policy_names() and ":" not in args.planner:
-        raise UsageError(f"--planner: unknown planner {args.planner!r}; known: {', '.join(policy_names())}, "
-                         "or package.module:Class")
-    try:
-        policy = make_policy(args.planner, planning_context(s))
-        tracker_options, uses_camera = policy.tracker_options, policy.uses_camera
-    except PolicyError as exc:
-        raise UsageError(f"--planner: {exc}") from None
-    except Exception as exc:  # a user's class that fails to construct
-        raise UsageError(f"--planner: {args.planner!r} cannot be built: {type(exc).__name__}: {exc}") from None
-    try:
-        topics.check_uav(args.uav)
-    except ValueError as exc:
-        raise UsageError(f"--uav: {exc}") from None
-    for opt, value, top, unit in (("--stall-timeout", args.stall_timeout, "86400", " s"),
-                                  ("--startup-timeout", args.startup_timeout, "3600", " s"),
-                                  ("--realtime-factor", args.realtime_factor, "1e4", "")):
-        if not 0 < value <= float(top):
-            raise UsageError(f"{opt} must be in (0, {top}]{unit}, got {value}")
-    if args.domain_id is not None and not 0 <= args.domain_id <= MAX_DOMAIN_ID:
-        raise UsageError(f"--domain-id must be in 0..{MAX_DOMAIN_ID}, got {args.domain_id}")
-    if args.record is not None:
-        if importlib.util.find_spec(RECORDER[1]) is None:
-            raise UsageError(f"--record: the recorder ({RECORDER[1]}) is not installed")
-        if args.record.exists() and (not args.record.is_dir() or any(args.record.iterdir())):
-            raise UsageError(f"--record: {str(args.record)!r} exists and is not an empty directory")
-        check_writable("--record", args.record, directory=True)
-    if args.log_dir is not None:
-        check_writable("--log-dir", args.log_dir, directory=True)
-    if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
-        raise UsageError(f"--foxglove must be a port in 0..65535, got {args.foxglove}")
-    for opt, path in (("--summary-json", args.summary_json), ("--dump-npz", args.dump_npz)):
-        if path is not None:
-            check_writable(opt, path, directory=False)
-    label = f"{args.planner} (manager) + external planner" if args.no_planner else args.planner
-    plan = Plan(args, s, args.domain_id, label, dict(tracker_options), uses_camera=uses_camera)
-    plan.nodes = node_commands(plan)
-    return plan
-
-
-def check_writable(opt: str, path: Path, *, directory: bool) -> None:
-    """Refuse an output path that cannot be written, before the run (a probe file is created and
-    removed where the output will go: its directory, or the nearest existing parent).
-
-    Args:
-        opt: the option, for the message.
-        path: the file or directory the run will write.
-        directory: whether ``path`` is a directory (created by the run when missing).
-
-    Raises:
-        UsageError: when ``path`` (or a parent) is of the wrong kind or not writable.
-    """
-    if path.exists():
-        if directory and not path.is_dir():
-            raise UsageError(f"{opt}: {str(path)!r} exists and is not a directory")
-        if not directory and path.is_dir():
-            raise UsageError(f"{opt}: {str(path)!r} is a directory")
-    where = path if directory and path.is_dir() else path.parent
-    while not where.exists() and where != where.parent:
-        where = where.parent
-    if not where.is_dir():
-        raise UsageError(f"{opt}: cannot create {str(path)!r}: {str(where)!r} is not a directory")
-    try:
-        with tempfile.TemporaryFile(dir=where):
-            pass
-        if not directory and path.exists():
-            with path.open("ab"):
-                pass
-    except OSError as exc:
-        raise UsageError(f"{opt}: cannot write {str(path)!r}: {exc.strerror or exc}") from None
 
 
 def _status(text: str) -> None:
     print(f"run_all: {text}", file=sys.stderr, flush=True)
-
-
-def graph_node_names(plan: Plan) -> list[str]:
-    """The node names of this run's graph (another graph on the domain would have them too)."""
-    names = [name for name, _ in GRAPH_NODES if not (plan.args.no_planner and name == "path_planner")]
-    return [*names, graph.node_name(graph.RECORDER), graph.node_name(graph.EVALUATION)]
-
-
-def graph_topics_published(plan: Plan) -> list[str]:
-    """The topics this run's graph publishes (someone else publishing one means another graph;
-    with ``--no-planner`` the goal is your node's)."""
-    goal = topics.goal_topic(plan.args.uav)
-    return [name for name, _ in graph.topic_names([plan.args.uav]) if not (plan.args.no_planner and name == goal)]
-
-
-class DomainBusy(RuntimeError):
-    """Another graph's nodes are on the domain: the message is run_all's one line."""
-
-
-def _open_domain(plan: Plan) -> tuple[Any, Evaluation, domains.DomainLease | None]:
-    """Init rclpy on the run's domain, build the evaluation (subscribed from here on) and watch
-    the domain for another graph's nodes; without ``--domain-id``, allocate a free domain and
-    move on to another one when the allocated one is busy.
-
-    Returns:
-        ``(context, evaluation, lease or None)``; ``plan.domain_id`` is set.
-
-    Raises:
-        DomainBusy: when ``--domain-id`` names a domain with another graph on it (or no
-            allocated domain was free of one).
-    """
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    from uav_msgs_py.discovery import wait_for_foreign_nodes
-
-    args, busy = plan.args, set[int]()
-    for _ in range(DOMAIN_ATTEMPTS):
-        lease = None
-        if args.domain_id is None:
-            try:
-                lease = domains.allocate(1, MAX_DOMAIN_ID, exclude=busy)
-            except domains.NoFreeDomainError as exc:
-                raise DomainBusy(str(exc)) from None
-            plan.domain_id = lease.domain_id
-        else:
-            plan.domain_id = args.domain_id
-        context = rclpy.Context()
-        rclpy.init(context=context, domain_id=plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        evaluation = Evaluation(plan.scenario, args.uav, context, record=args.dump_npz is not None)
-        found = wait_for_foreign_nodes(evaluation.node, graph_node_names(plan), GRAPH_CHECK_S,
-                                       topics=graph_topics_published(plan))
-        if not found:
-            return context, evaluation, lease
-        evaluation.close()
-        with contextlib.suppress(Exception):
-            rclpy.shutdown(context=context)
-        if lease is None:
-            raise DomainBusy(f"ROS_DOMAIN_ID={plan.domain_id} already has a graph on it ("
-                             f"{', '.join(found)}): another run_all? pick another --domain-id")
-        lease.release()
-        busy.add(plan.domain_id)
-    raise DomainBusy(f"every allocated ROS_DOMAIN_ID ({', '.join(map(str, sorted(busy)))}) had another graph on it")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -286,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     code, failure, keep_logs = EXIT_FAILED, None, args.log_dir is not None
     with supervisor.signals_interrupt() as guard:
         try:
-            context, evaluation, lease = _open_domain(plan)
+            context, evaluation, lease = open_domain(plan)
         except DomainBusy as exc:
             print(f"run_all: error: {exc}", file=sys.stderr, flush=True)
             return EXIT_FAILED
@@ -345,62 +145,6 @@ def main(argv: list[str] | None = None) -> int:
     _status(f"error after {evaluation.frames} of {s.n_frames} frames: {failure}")
     _status(f"logs in {log_dir}")
     return EXIT_FAILED
-
-
-def collect_drops(children: list[supervisor.Child], evaluation: Evaluation) -> tuple[drop_report.Drops, list[str]]:
-    """Every node's dropped messages (``drops:`` line of its log) and the evaluation's own.
-
-    Returns:
-        ``({node: {topic: {reason: n}}}, nodes whose log has no drops line)``.
-    """
-    out: drop_report.Drops = {}
-    silent = []
-    for c in children:
-        try:
-            text = c.log_path.read_text(errors="replace")
-        except OSError:
-            text = ""
-        got = drop_report.parse_drops(text)
-        if got is None:
-            silent.append(c.name)
-        elif got:
-            out[c.name] = got
-    own = drop_report.from_counter(evaluation.drops.counts)
-    if own:
-        out["evaluation"] = own
-    return out, silent
-
-
-def bag_losses(path: Path, uav: str, n_frames: int) -> str:
-    """What a recorded bag lacks: ``''`` when every per-frame topic holds one message per frame,
-    else ``'/uav0/tracks 1908 of 3000, ...'`` (``/clock`` may hold the start-up tick too)."""
-    from uav_geoloc_sim import bag
-
-    try:
-        counts = bag.topic_counts(path)
-    except bag.BagError as exc:
-        return f"cannot read it: {exc}"
-    short = []
-    for name, row in graph.topic_names([uav]):
-        if row.per_frame and counts.get(name, 0) < n_frames:
-            short.append(f"{name} {counts.get(name, 0)} of {n_frames}")
-    return ", ".join(short) + (" frames" if short else "")
-
-
-def name_stalled_nodes(failure: str, roles: dict[str, graph.Presence]) -> str:
-    """A stall message with the node that stopped answering appended (the publisher of each
-    topic the world names in it, from the topic table)."""
-    if "stall at frame" not in failure:
-        return failure
-    named = []
-    for topic in dict.fromkeys(_STALL_TOPIC_RE.findall(failure)):
-        node = graph.publisher_node(topic, roles)
-        if node is not None:
-            named.append(f"node '{node}' ({topic})")
-    return failure + (f"\n  stopped answering: {', '.join(named)}" if named else "")
-
-
-_STALL_TOPIC_RE = re.compile(r"(/[A-Za-z0-9_/]+) \((?:nothing received yet|last received)")
 
 
 def _run(plan: Plan, evaluation: Evaluation, log_dir: Path, guard: supervisor.SignalGuard,

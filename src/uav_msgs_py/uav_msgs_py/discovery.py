@@ -65,8 +65,8 @@ def parse_peer_spec(spec: str | Iterable[str]) -> dict[str, Peers]:
 
 
 def format_peer_spec(peers: Mapping[str, Peers]) -> str:
-    """Inverse of :func:`parse_peer_spec` (topics sorted)."""
-    return ",".join(f"{t}={p if isinstance(p, int) else '+'.join(p)}" for t, p in sorted(peers.items()))
+    """Inverse of :func:`parse_peer_spec` (topics sorted; no names is the count 0)."""
+    return ",".join(f"{t}={p if isinstance(p, int) else '+'.join(p) or 0}" for t, p in sorted(peers.items()))
 
 
 def endpoint_nodes(node: Any, topic: str, kind: Literal["subscriptions", "publishers"]) -> Counter[str]:

@@ -1,0 +1,71 @@
+"""How a run of run_all ended, in words: dropped messages, bag losses, the node that stalled.
+
+Each function reads what the run left (the nodes' logs, the bag, the world's stall message) and
+says it in one line for run_all's summary.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from bringup import drops as drop_report
+from bringup import supervisor
+from bringup.evaluation import Evaluation
+from uav_msgs_py import graph
+
+
+def collect_drops(children: list[supervisor.Child], evaluation: Evaluation) -> tuple[drop_report.Drops, list[str]]:
+    """Every node's dropped messages (``drops:`` line of its log) and the evaluation's own.
+
+    Returns:
+        ``({node: {topic: {reason: n}}}, nodes whose log has no drops line)``.
+    """
+    out: drop_report.Drops = {}
+    silent = []
+    for c in children:
+        try:
+            text = c.log_path.read_text(errors="replace")
+        except OSError:
+            text = ""
+        got = drop_report.parse_drops(text)
+        if got is None:
+            silent.append(c.name)
+        elif got:
+            out[c.name] = got
+    own = drop_report.from_counter(evaluation.drops.counts)
+    if own:
+        out["evaluation"] = own
+    return out, silent
+
+
+def bag_losses(path: Path, uav: str, n_frames: int) -> str:
+    """What a recorded bag lacks: ``''`` when every per-frame topic holds one message per frame,
+    else ``'/uav0/tracks 1908 of 3000, ...'`` (``/clock`` may hold the start-up tick too)."""
+    from uav_geoloc_sim import bag
+
+    try:
+        counts = bag.topic_counts(path)
+    except bag.BagError as exc:
+        return f"cannot read it: {exc}"
+    short = []
+    for name, row in graph.topic_names([uav]):
+        if row.per_frame and counts.get(name, 0) < n_frames:
+            short.append(f"{name} {counts.get(name, 0)} of {n_frames}")
+    return ", ".join(short) + (" frames" if short else "")
+
+
+def name_stalled_nodes(failure: str, roles: dict[str, graph.Presence]) -> str:
+    """A stall message with the node that stopped answering appended (the publisher of each
+    topic the world names in it, from the topic table)."""
+    if "stall at frame" not in failure:
+        return failure
+    named = []
+    for topic in dict.fromkeys(_STALL_TOPIC_RE.findall(failure)):
+        node = graph.publisher_node(topic, roles)
+        if node is not None:
+            named.append(f"node '{node}' ({topic})")
+    return failure + (f"\n  stopped answering: {', '.join(named)}" if named else "")
+
+
+_STALL_TOPIC_RE = re.compile(r"(/[A-Za-z0-9_/]+) \((?:nothing received yet|last received)")
