@@ -1,8 +1,10 @@
 """Consistency of the track bank on ``paper``: NEES of the 2-D position and NIS over seeded runs.
 
-The north/east GPS Gauss-Markov error is carried as consider states
-(``EkfConfig.gps_bias_sigma_ned_m``, set by ``components.ekf_config``), so P must describe the
-real error, that bias included.  Each run's time-averaged NEES counts as one chi-square(2)
+The GPS Gauss-Markov error (north, east and down) is carried as consider states
+(``EkfConfig.gps_bias_sigma_ned_m``, set by ``components.ekf_config``, with the ground-point
+measurement of ``uav_tracker.consider``) and the target turns as the velocity noise density
+``components.turn_velocity_density``, so P must describe the real error, that bias and the
+unseen turns included.  Each run's time-averaged NEES counts as one chi-square(2)
 sample (a conservative band: the time average varies less than one sample), and the mean over
 runs must lie in the two-sided 95% band of ``chi2(2 R) / R``; the filter without the consider
 states fails the same band on the same runs.
@@ -24,7 +26,7 @@ from scipy.stats import chi2
 from uav_geoloc_sim import components, pipeline
 from uav_geoloc_sim.scenario import load_scenario
 
-RUNS = 4
+RUNS = 6
 DURATION_S = 40.0
 RECENT_S = 1.0
 
@@ -36,6 +38,7 @@ class Consistency:
     nees_measured: float
     nees_all: float
     nis: float
+    nis_dof: int
     n_measured: int
 
 
@@ -80,16 +83,17 @@ def run_consistency(scenario: str, seed: int, planner: str, run: int, duration_s
     recent = t[:, None] - seen <= RECENT_S + 1e-9
     n_meas = int(recent.sum())
     nis = bank.nis_sum / bank.nis_count if bank.nis_count else float("nan")
-    return Consistency(float(nees[recent].mean()) if n_meas else float("nan"), float(nees.mean()), nis, n_meas)
+    return Consistency(float(nees[recent].mean()) if n_meas else float("nan"), float(nees.mean()), nis,
+                       bank.nis_dof, n_meas)
 
 
 def _band(dof: int, runs: int) -> tuple[float, float]:
     return chi2.ppf(0.025, dof * runs) / runs, chi2.ppf(0.975, dof * runs) / runs
 
 
-@pytest.fixture(scope="module")
-def paper_runs() -> list[Consistency]:
-    return [run_consistency("paper", 1, "method1", r, DURATION_S) for r in range(RUNS)]
+@pytest.fixture(scope="module", params=["method1", "holdall"])
+def paper_runs(request: pytest.FixtureRequest) -> list[Consistency]:
+    return [run_consistency("paper", 1, request.param, r, DURATION_S) for r in range(RUNS)]
 
 
 def test_nees_of_recently_measured_tracks_lies_in_the_95_percent_band(paper_runs: list[Consistency]) -> None:
@@ -106,7 +110,9 @@ def test_nees_of_all_tracks_lies_in_the_95_percent_band(paper_runs: list[Consist
 
 
 def test_nis_lies_in_the_95_percent_band(paper_runs: list[Consistency]) -> None:
-    lo, hi = _band(3, RUNS)
+    dof = paper_runs[0].nis_dof
+    assert dof == 2  # the ground point
+    lo, hi = _band(dof, RUNS)
     mean = np.mean([c.nis for c in paper_runs])
     assert lo <= mean <= hi, (mean, lo, hi)
 

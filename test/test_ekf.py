@@ -13,15 +13,21 @@ from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_tracker.ekf import (
     EkfConfig,
     TrackBank,
-    consider_update,
-    gauss_markov_steady_sigma,
     geolocation_update,
     initial_state,
     joseph_update,
     measurement_model,
     predict,
-    predict_consider,
     state_derivative,
+)
+from uav_tracker.consider import (
+    chi2_3_gate_as_2,
+    consider_update,
+    gauss_markov_steady_sigma,
+    ground_point_innovation,
+    ground_projection,
+    predict_cross,
+    range_from_geometry,
 )
 from uav_geoloc_sim.components import ekf_config
 from uav_geoloc_sim.scenario import load_scenario
@@ -234,70 +240,98 @@ def test_unusable_detections_never_knock_out_a_good_one():
     np.testing.assert_array_equal(bank.x, x_before)
 
 
-def _random_augmented(rng, m):
+def _random_augmented(rng, m, s=5):
     """SPD augmented covariances [[P, P_xb], [P_xb^T, P_bb]] with a common P_bb, and states."""
     P_bb = np.diag([24.0, 24.0, 88.0])
-    A = rng.standard_normal((m, 5, 5))
-    P = A @ A.swapaxes(-1, -2) + 50.0 * np.eye(5)
-    P_xb = 0.3 * rng.standard_normal((m, 5, 3)) * np.sqrt(np.diag(P_bb))
-    x = np.column_stack([rng.normal(0, 50, (m, 2)), rng.normal(0, 5, (m, 2)), np.full(m, 180.0)])
+    A = rng.standard_normal((m, s, s))
+    P = A @ A.swapaxes(-1, -2) + 50.0 * np.eye(s)
+    P_xb = 0.3 * rng.standard_normal((m, s, 3)) * np.sqrt(np.diag(P_bb))
+    x = np.column_stack([rng.normal(0, 50, (m, 2)), rng.normal(0, 5, (m, 2)), np.full(m, 180.0)])[:, :s]
     return x, P, P_xb, P_bb
 
 
+def _random_los(rng, m):
+    los = rng.standard_normal((m, 3))
+    los[:, 2] = np.abs(los[:, 2]) + 0.3
+    return los / np.linalg.norm(los, axis=1, keepdims=True)
+
+
 def test_consider_update_equals_the_augmented_joseph_update_with_zero_bias_gain():
-    """Schmidt-Kalman: the 8-state Joseph form with gain [K; 0] and H_a = [H, I], by hand."""
+    """Schmidt-Kalman: the augmented Joseph form with gain [K; 0] and H_a = [H, H_b], by hand."""
     rng = np.random.default_rng(3)
     m = 4
-    x, P, P_xb, P_bb = _random_augmented(rng, m)
-    los = rng.standard_normal((m, 3))
-    los[:, 2] = np.abs(los[:, 2])
-    los /= np.linalg.norm(los, axis=1, keepdims=True)
-    h, H = measurement_model(x, los)
-    R = np.broadcast_to(0.5 * np.eye(3), (m, 3, 3)).copy()
-    z = h + rng.standard_normal((m, 3))
-    x1, P1, P_xb1, nis = consider_update(x, P, P_xb, z, h, H, R, P_bb)
+    x, P, P_xb, P_bb = _random_augmented(rng, m, 4)
+    H = np.zeros((m, 2, 4))
+    H[:, 0, 0] = H[:, 1, 1] = 1.0
+    H_b = ground_projection(_random_los(rng, m))
+    R = np.broadcast_to(0.5 * np.eye(2), (m, 2, 2)).copy()
+    nu = rng.standard_normal((m, 2))
+    x1, P1, P_xb1, nis = consider_update(x, P, P_xb, nu, H, H_b, R, P_bb)
     Pa = np.block([[P, P_xb], [P_xb.swapaxes(-1, -2), np.broadcast_to(P_bb, (m, 3, 3))]])
-    Ha = np.concatenate([H, np.broadcast_to(np.eye(3), (m, 3, 3))], axis=2)
+    Ha = np.concatenate([H, H_b], axis=2)
     S = Ha @ Pa @ Ha.swapaxes(-1, -2) + R
-    K = Pa[:, :5] @ Ha.swapaxes(-1, -2) @ np.linalg.inv(S)
-    Ka = np.concatenate([K, np.zeros((m, 3, 3))], axis=1)
-    IKH = np.eye(8) - Ka @ Ha
+    K = Pa[:, :4] @ Ha.swapaxes(-1, -2) @ np.linalg.inv(S)
+    Ka = np.concatenate([K, np.zeros((m, 3, 2))], axis=1)
+    IKH = np.eye(7) - Ka @ Ha
     Pa1 = IKH @ Pa @ IKH.swapaxes(-1, -2) + Ka @ R @ Ka.swapaxes(-1, -2)
-    nu = z - h
     np.testing.assert_allclose(x1, x + (K @ nu[:, :, None])[:, :, 0], atol=1e-10)
-    np.testing.assert_allclose(P1, Pa1[:, :5, :5], atol=1e-9)
-    np.testing.assert_allclose(P_xb1, Pa1[:, :5, 5:], atol=1e-9)
-    np.testing.assert_allclose(Pa1[:, 5:, 5:], np.broadcast_to(P_bb, (m, 3, 3)), atol=1e-9)
+    np.testing.assert_allclose(P1, Pa1[:, :4, :4], atol=1e-9)
+    np.testing.assert_allclose(P_xb1, Pa1[:, :4, 4:], atol=1e-9)
+    np.testing.assert_allclose(Pa1[:, 4:, 4:], np.broadcast_to(P_bb, (m, 3, 3)), atol=1e-9)
     np.testing.assert_allclose(nis, np.einsum("mi,mij,mj->m", nu, np.linalg.inv(S), nu), rtol=1e-10)
 
 
-def test_predict_consider_equals_the_augmented_prediction_by_numerical_jacobian():
-    """``P_a' = F_a P_a F_a^T + Q_a`` with F_a the finite-difference Jacobian of Eq. (11) in [x, e_b]."""
-    rng = np.random.default_rng(4)
-    m, dt, decay = 3, 0.1, 0.99
+def test_ground_point_is_the_measured_line_of_sight_cut_with_the_ground_and_T_kills_the_line_of_sight():
+    rng = np.random.default_rng(8)
+    los = _random_los(rng, 5)
+    z = np.array([12.0, -40.0, -100.0])
+    T = ground_projection(los)
+    np.testing.assert_allclose(T @ los[:, :, None], 0.0, atol=1e-12)
+    x, P, P_xb, P_bb = _random_augmented(rng, 5)
+    nu, S = ground_point_innovation(x, P, P_xb, z, los, los, np.broadcast_to(np.eye(3), (5, 3, 3)), P_bb)
+    ground = z + (-z[2] / los[:, 2:3]) * los  # the ray from z along l down to d = 0
+    np.testing.assert_allclose(ground[:, 2], 0.0, atol=1e-9)
+    np.testing.assert_allclose(nu, ground[:, :2] - x[:, :2], atol=1e-9)
+    assert np.all(np.linalg.eigvalsh(S) > 0.0)
+
+
+def test_range_from_geometry_is_the_linearised_covariance_of_the_range_with_the_bias():
+    """``L = |[x_n, x_e, 0] - (p_u + b)|``: its row of the augmented covariance by a numerical Jacobian."""
+    rng = np.random.default_rng(9)
+    m = 3
     x, P, P_xb, P_bb = _random_augmented(rng, m)
-    pu, vu = np.array([10.0, -30.0, -100.0]), np.array([13.0, 2.0, 0.0])
-    Q = np.diag([0.0, 0.0, 0.1, 0.1, 1.0])
-    _, P1, P_xb1 = predict_consider(x, P, P_xb, dt, pu, vu, Q, P_bb, decay)
-
-    def step(xx, e_b):  # the measured UAV position is p_u + b = p_u - e_b
-        y, _ = state_derivative(xx[None], pu - e_b, vu)
-        return xx + dt * y[0]
-
+    z = np.array([30.0, 10.0, -100.0])
+    P0 = P.copy()
+    range_from_geometry(x, P, P_xb, z, P_bb)
     for i in range(m):
-        J = np.zeros((5, 8))
-        for j in range(8):
-            d = np.zeros(8)
+        def L(y, e_b):  # y = [x_n, x_e, v_n, v_e]; e_b = -b shifts the measured UAV position by -e_b
+            return np.linalg.norm(np.r_[y[:2], 0.0] - (z - e_b))
+        J = np.zeros(7)
+        for j in range(7):
+            d = np.zeros(7)
             d[j] = 1e-6
-            J[:, j] = (step(x[i] + d[:5], d[5:]) - step(x[i] - d[:5], -d[5:])) / 2e-6
-        Fa = np.zeros((8, 8))
-        Fa[:5] = J
-        Fa[5:, 5:] = decay * np.eye(3)
-        Pa = np.block([[P[i], P_xb[i]], [P_xb[i].T, P_bb]])
-        Pa1 = Fa @ Pa @ Fa.T
-        Pa1[:5, :5] += dt * Q
-        np.testing.assert_allclose(P1[i], Pa1[:5, :5], atol=1e-5)
-        np.testing.assert_allclose(P_xb1[i], Pa1[:5, 5:], atol=1e-5)
+            J[j] = (L(x[i, :4] + d[:4], d[4:]) - L(x[i, :4] - d[:4], -d[4:])) / 2e-6
+        Pa = np.block([[P0[i, :4, :4], P_xb[i, :4]], [P_xb[i, :4].T, P_bb]])
+        assert x[i, 4] == pytest.approx(L(x[i, :4], np.zeros(3)))
+        np.testing.assert_allclose(P[i, 4, :4], J @ Pa[:, :4], rtol=1e-6)
+        np.testing.assert_allclose(P_xb[i, 4], J @ Pa[:, 4:], rtol=1e-6)
+        floor = (0.5 * (P0[i, 0, 0] + P0[i, 1, 1]) / x[i, 4]) ** 2
+        assert P[i, 4, 4] == pytest.approx(J @ Pa @ J + floor, rel=1e-6)
+        np.testing.assert_array_equal(P[i, 4, :4], P[i, :4, 4])
+
+
+def test_predict_cross_is_the_constant_velocity_transition_times_the_bias_decay():
+    rng = np.random.default_rng(10)
+    _, _, P_xb, _ = _random_augmented(rng, 2)
+    F = np.eye(5)
+    F[0, 2] = F[1, 3] = 0.1
+    out = predict_cross(P_xb, 0.1, 0.9)
+    np.testing.assert_allclose(out[:, :4], 0.9 * (F @ P_xb)[:, :4], atol=1e-12)
+
+
+def test_a_three_dof_gate_maps_to_the_two_dof_value_of_the_same_tail_probability():
+    for g in (7.81, 11.34, 16.27):
+        assert stats.chi2.sf(chi2_3_gate_as_2(g), 2) == pytest.approx(stats.chi2.sf(g, 3), rel=1e-9)
 
 
 def test_gauss_markov_steady_sigma_is_the_stationary_sigma_of_the_recursion():
@@ -310,23 +344,27 @@ def test_gauss_markov_steady_sigma_is_the_stationary_sigma_of_the_recursion():
     assert np.std(b) == pytest.approx(gauss_markov_steady_sigma(0.3, 1.0, 50.0), rel=0.05)
 
 
-@pytest.mark.parametrize("bias_axes", [(1.0, 1.0, 0.0), (1.0, 1.0, 0.1)])
-def test_nees_with_a_consider_gps_bias_lies_in_the_95_percent_band(bias_axes):
+@pytest.mark.parametrize("bias_scale", [1.0, 0.0])
+def test_nees_with_a_consider_gps_bias_lies_in_the_95_percent_band(bias_scale):
     """A stationary target seen every frame from a circling UAV whose GPS has a constant bias.
 
-    The bias is drawn per run from the consider covariance (paper's steady sigmas on the
-    given axes); pixels carry the whole line-of-sight noise of the model.  The 2-D position NEES
-    averaged over the frames after a burn-in, one sample per run, must lie in the 95% band of
-    ``chi2(2 M) / M``.
+    The consider covariance is the paper's steady one on all three axes; the actual bias is drawn
+    per run from it (scale 1), or is zero (scale 0: the estimate must not slide toward the UAV, as
+    it did with the range as a free state or the bias Jacobian at the measured line of sight).
+    Pixels carry the whole line-of-sight noise of the model.  Scale 1: the 2-D position NEES
+    averaged over the frames after a burn-in, one sample per run, lies in the 95% band of
+    ``chi2(2 M) / M``, and so does the NIS (2 dof).  Scale 0: the mean position error is within
+    its standard error and the NEES below the band (P holds a bias that is not there).
     """
     base = ekf_config(load_scenario("paper"))
-    sig = tuple(float(s) * a for s, a in zip(base.gps_bias_sigma_ned_m, bias_axes))
-    cfg = dataclasses.replace(base, gps_bias_sigma_ned_m=sig, gps_bias_tau_s=None, attitude_sigma_rad=(0.0, 0.0, 0.0))
+    cfg = dataclasses.replace(base, gps_bias_tau_s=None, attitude_sigma_rad=(0.0, 0.0, 0.0))
+    sig = np.asarray(cfg.gps_bias_sigma_ned_m)
+    assert np.all(sig > 0.0)
     rng = np.random.default_rng(11)
     M, K, burn = 20, 300, 100
-    per_run = []
+    per_run, nis, err = [], [], []
     for _ in range(M):
-        b = np.asarray(sig) * rng.standard_normal(3)
+        b = bias_scale * sig * rng.standard_normal(3)
         p = rng.uniform(-60, 60, 2)
         nav0 = _circle_nav(0.0)
         p_meas = nav0.p_ned_m + b
@@ -343,6 +381,15 @@ def test_nees_with_a_consider_gps_bias_lies_in_the_95_percent_band(bias_axes):
                 e = bank.x[0, :2] - p
                 nees.append(float(e @ np.linalg.solve(bank.P[0, :2, :2], e)))
         per_run.append(np.mean(nees))
+        nis.append(bank.nis_sum / bank.nis_count)
+        err.append(bank.x[0, :2] - p)
+    assert bank.nis_dof == 2
     lo, hi = stats.chi2.ppf([0.025, 0.975], 2 * M) / M
     avg = float(np.mean(per_run))
-    assert lo <= avg <= hi, f"average NEES {avg:.2f} outside the 95% band [{lo:.2f}, {hi:.2f}]"
+    if bias_scale > 0.0:
+        assert lo <= avg <= hi, f"average NEES {avg:.2f} outside the 95% band [{lo:.2f}, {hi:.2f}]"
+        assert lo <= np.mean(nis) <= hi, np.mean(nis)
+    else:
+        assert avg < lo
+        err_arr = np.array(err)
+        assert np.all(np.abs(err_arr.mean(axis=0)) < 3.0 * err_arr.std(axis=0) / math.sqrt(M)), err_arr.mean(axis=0)

@@ -211,6 +211,7 @@ def _set(node: Node, name: str, value: Any) -> bool:
 
 
 def test_markers_every_n_changes_on_a_running_tracker(ctx: rclpy.Context) -> None:
+    from uav_tracker.params import DEFAULT_EKF
     from uav_tracker.tracker_node import TrackerNode
 
     node = TrackerNode(context=ctx)
@@ -221,7 +222,7 @@ def test_markers_every_n_changes_on_a_running_tracker(ctx: rclpy.Context) -> Non
         assert not _set(node, "markers_every_n", -1)  # out of range: refused, unchanged
         assert node.markers_every_n == 3
         assert not _set(node, "ekf.q_velocity", 0.2)  # read-only
-        assert node.cfg.q_velocity == pytest.approx(0.1)
+        assert node.cfg.q_velocity == pytest.approx(DEFAULT_EKF.q_velocity)
     finally:
         node.destroy_node()
 

@@ -24,7 +24,9 @@ from uav_geoloc_sim.sensor import CameraGimbal
 from uav_geoloc_sim.streams import make_streams
 from uav_geoloc_sim.world import NavigationSource, TargetField, UavKinematics
 from uav_planner.policy import PlanningContext
-from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad, gauss_markov_steady_sigma
+from uav_tracker.consider import gauss_markov_steady_sigma
+from uav_tracker.ekf import EkfConfig, TrackBank, turn_velocity_density
+from uav_tracker.measurement import camera_los_sigma_rad
 from uav_tracker.tracks import bank_from_cues
 
 FloatArray = NDArray[np.float64]
@@ -34,8 +36,12 @@ def ekf_config(s: Scenario) -> EkfConfig:
     """The filter's noise model from the scenario's noise values (R from the noise model)."""
     nav, cam = s.navigation, s.camera.model()
     gm_n = gauss_markov_steady_sigma(nav.gps_sigma_m, 1.0 / nav.gps_rate_hz, nav.gps_tau_s)
+    gm_d = gauss_markov_steady_sigma(nav.gps_sigma_down_m, 1.0 / nav.gps_rate_hz, nav.gps_tau_s)
     return EkfConfig(
-        q_velocity=s.tracker.q_velocity,
+        # the scenario's q_velocity plus the white density equivalent to its targets' turns
+        q_velocity=s.tracker.q_velocity + turn_velocity_density(
+            s.targets.speed_mps, s.targets.turn_angle_deg,
+            0.5 * (s.targets.turn_interval_min_s + s.targets.turn_interval_max_s)),
         q_range=s.tracker.q_range,
         gps_sigma_ned_m=(nav.gps_sigma_m, nav.gps_sigma_m, nav.gps_sigma_down_m),
         attitude_sigma_rad=(math.radians(nav.roll_sigma_deg), math.radians(nav.pitch_sigma_deg),
@@ -43,9 +49,9 @@ def ekf_config(s: Scenario) -> EkfConfig:
         los_sigma_rad=camera_los_sigma_rad(cam.pixel_sigma_px, cam.focal_px,
                                            math.radians(nav.gimbal_encoder_sigma_deg)),
         floor_sigma_m=s.tracker.measurement_floor_m,
-        # the north/east Gauss-Markov GPS error as consider states; the down one is left out: with
-        # it the range state of Eq. (10) slides along the line of sight (docs/consistent-filter.md)
-        gps_bias_sigma_ned_m=(gm_n, gm_n, 0.0),
+        # the Gauss-Markov GPS error as consider states (the tracker then measures the ground
+        # point and derives the range from the geometry: docs/consistent-filter.md)
+        gps_bias_sigma_ned_m=(gm_n, gm_n, gm_d),
         gps_bias_tau_s=nav.gps_tau_s,
     )
 

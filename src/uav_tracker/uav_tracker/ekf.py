@@ -15,27 +15,18 @@ Resolutions of the paper (DESIGN.md):
   the slant range (attitude, gimbal encoder and pixel noise, linearised), the range to flat
   ground along the measured line of sight (not the estimated L).  These are white in the
   simulation (drawn afresh every frame), so R describes them.
-* The slow Gauss-Markov GPS error ``b`` is not white.  With
-  ``EkfConfig.gps_bias_sigma_ned_m`` set it is carried as Schmidt-Kalman *consider* states
-  (see :func:`consider_update`, :func:`predict_consider`): not estimated, but its steady
-  covariance ``P_bb`` and the cross covariance ``P_xb`` (n, 5, 3) of each track with it are
-  propagated and used in the gain and the Joseph update, so P is the honest error covariance
-  of the estimate.  Without it (the paper's EKF) the drift is a common bias of all tracks that
-  P does not describe.
+* The slow Gauss-Markov GPS error ``b`` is not white.  With ``EkfConfig.gps_bias_sigma_ned_m``
+  set it is carried as Schmidt-Kalman *consider* states (:mod:`uav_tracker.consider`): not
+  estimated, but its covariance ``P_bb`` and each track's cross covariance ``P_xb`` (n, 5, 3)
+  are propagated and used in the gain and the Joseph update, so P is the honest error
+  covariance.  The tracker then measures the ground point (the measured line of sight cut with
+  the ground, Jacobians at the predicted line of sight) and derives L from the geometry instead
+  of carrying it as a free state (docs/consistent-filter.md); the range entries of x and P keep
+  their meaning for the planners.  Without it (the paper's EKF, e.g. the ``ideal`` scenario) the
+  drift is a common bias of all tracks that P does not describe.
 * The covariance update uses the Joseph form (stays symmetric positive definite).
 
-The consider model (docs/consistent-filter.md has the derivation).  The GPS error per axis is
-``b_{k+1} = a b_k + w_k`` with ``a = exp(-T/tau)`` and ``w ~ N(0, sigma_w^2)`` at the fix
-period T; its steady variance is ``sigma_b^2 = sigma_w^2 / (1 - a^2)``
-(:func:`gauss_markov_steady_sigma`).  The measurement of Eq. (12) is the navigation solution
-``z = p_uav + b = h(x) + b + v`` (``v`` white, covariance R): ``H_b = I``.  Over a frame of
-``dt`` the bank propagates ``b`` with ``a(dt) = exp(-dt/tau)`` and the matching noise
-``sigma_b^2 (1 - a(dt)^2)``, so ``P_bb`` stays at its steady value.  The bias also enters the
-prediction of L (Eq. (10) uses the measured UAV position): ``L_dot`` has the error
-``g^T b`` with ``g = -(v_t - v_u) / L``.  Each target has its own ``P_xb``; the correlation
-*between* targets through the common bias (and what one target's measurement says about
-another through it) is dropped: a documented approximation that keeps each track's marginal
-covariance exact for the gains used, and the bank batched over independent targets.
+The measurement model and R live in :mod:`uav_tracker.measurement`.
 """
 
 from __future__ import annotations
@@ -51,11 +42,27 @@ from uav_msgs_py.geometry.ground import los_inertial
 from uav_msgs_py.geometry.states import LR, STATE_DIM, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
 from uav_msgs_py.params import ros_param
 
+from uav_tracker.measurement import (
+    euler_error_axes,
+    los_range_m,
+    measurement_covariance,
+    measurement_model,
+)
+from uav_tracker.consider import (
+    chi2_3_gate_as_2,
+    ground_point_innovation,
+    ground_point_update,
+    predict_cross,
+    predicted_los,
+    range_from_geometry,
+)
+
 FloatArray = NDArray[np.float64]
 _I5 = np.eye(STATE_DIM)
 _I3 = np.eye(3)
 _SMALL_BATCH = 16
 _MIN_RANGE_M = 1.0
+_VEL = np.array([VN, VE])
 
 
 @dataclass(frozen=True)
@@ -66,7 +73,7 @@ class EkfConfig:
         q_velocity: process noise spectral density on each velocity component, (m/s)^2/s.
         q_range: process noise spectral density on L, m^2/s.
         gps_sigma_ned_m: GPS noise per axis (north, east, down) in R, m: the Gauss-Markov driving
-            sigma; the slow drift of the GPS error is not modelled (a common bias of all tracks).
+            sigma; the slow drift of the GPS error is ``gps_bias_sigma_ned_m``'s.
         attitude_sigma_rad: roll, pitch, yaw noise, rad.
         los_sigma_rad: isotropic line-of-sight angle noise of the camera-gimbal (encoder and
             pixel noise combined), rad.
@@ -79,22 +86,28 @@ class EkfConfig:
             unseen maneuver: before the update, the track's velocity covariance is reset to
             ``maneuver_velocity_sigma_mps^2 I`` (cross terms dropped) and its position
             covariance grows by the innovation, so the filter follows the turn instead of
-            averaging it away.  Departs from the paper (used by the ``holdall`` policy).
+            averaging it away.  With the consider bias (a 2-D ground-point innovation) the gate
+            applies at the same tail probability (:func:`~uav_tracker.consider.chi2_3_gate_as_2`).
+            Departs from the paper (used by the ``holdall`` policy).
         maneuver_velocity_sigma_mps: the velocity uncertainty after a detected maneuver.
         unseen_velocity_decay_s: None for the paper's EKF.  Otherwise the predicted velocity of
             a track that has not been measured for more than ``unseen_decay_after_s`` decays as
             ``v <- v exp(-dt / tau)``: a target that turns by +-90 deg at random times has the
             expected velocity ``v0 P(no turn yet)``, so the mean position of a long-unseen
-            target stops running away along its last heading.  Only the mean changes (P is
-            the paper's).  Departs from the paper (used by the ``holdall`` policy).
+            target stops running away along its last heading.  The decay is the transition of
+            a first-order Gauss-Markov velocity and applies to P as well (``P <- D P D``,
+            ``D = diag(1, 1, rho, rho, 1)``); with ``q_velocity`` matched to the turns
+            (``2 sigma_v^2 / tau``) the velocity variance levels off instead of growing without
+            bound.  Departs from the paper (used by the ``holdall`` policy).
         unseen_decay_after_s: the time unseen after which the decay applies.
         area_half_width_m: None for the paper's EKF.  Otherwise the known square the targets
             stay in: a prediction that reaches its edge moving outward turns back, as targets
             do (the velocity component and its covariance terms change sign).  Departs from
             the paper (used by the ``holdall`` policy).
-        gps_bias_sigma_ned_m: None for the paper's EKF.  Otherwise the steady sigma per axis
-            (north, east, down) of the Gauss-Markov GPS error, carried as consider states (see
-            the module docstring): P then includes the navigation error common to all tracks.
+        gps_bias_sigma_ned_m: all zero for the paper's EKF.  Otherwise the steady sigma per axis
+            (north, east, down) of the Gauss-Markov GPS error, carried as consider states on the
+            ground-point measurement with the range from the geometry (see the module
+            docstring): P then includes the navigation error common to all tracks.
         gps_bias_tau_s: the Gauss-Markov time constant of that error, s; None: a constant bias.
     """
 
@@ -172,24 +185,23 @@ class EkfConfig:
         return np.diag([0.0, 0.0, self.q_velocity, self.q_velocity, self.q_range])
 
 
-def gauss_markov_steady_sigma(driving_sigma: float, period_s: float, tau_s: float) -> float:
-    """Steady sigma of ``b_{k+1} = exp(-T/tau) b_k + w``, ``w ~ N(0, sigma_w^2)``: ``sigma_w / sqrt(1 - a^2)``.
+def turn_velocity_density(speed_mps: float, turn_angle_deg: float, mean_interval_s: float) -> float:
+    """The white velocity noise density per axis equivalent to random turns, (m/s)^2/s.
+
+    A turn by ``+-theta`` at speed ``v`` changes the velocity by ``|dv|^2 = 2 v^2 (1 - cos theta)``,
+    half of it per axis, once every ``mean_interval_s`` on average.  A white density ``q`` grows
+    the velocity variance per axis by ``q`` per second, so ``q = v^2 (1 - cos theta) / T_mean``
+    matches the rate at which the turns make a held velocity wrong.
 
     Args:
-        driving_sigma: sigma of the driving step ``w``.
-        period_s: the step period T, s.
-        tau_s: the time constant, s (positive).
+        speed_mps: the targets' speed.
+        turn_angle_deg: the turn angle theta (either sign).
+        mean_interval_s: the mean time between turns (positive).
 
     Returns:
-        The stationary standard deviation.
+        The density ``q``.
     """
-    a = math.exp(-period_s / tau_s)
-    return driving_sigma / math.sqrt(max(1.0 - a * a, 1e-300))
-
-
-def camera_los_sigma_rad(pixel_sigma_px: float, focal_px: float, encoder_sigma_rad: float) -> float:
-    """Combined isotropic angle noise of the pixel (``sigma_px / f``) and the gimbal encoder."""
-    return math.sqrt((pixel_sigma_px / focal_px) ** 2 + encoder_sigma_rad**2)
+    return speed_mps**2 * (1.0 - math.cos(math.radians(turn_angle_deg))) / mean_interval_s
 
 
 def state_derivative(x: FloatArray, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -268,159 +280,6 @@ def predict(x: FloatArray, P: FloatArray, dt_s: float, p_uav_ned_m: FloatArray, 
     return y, FPFt
 
 
-def _bias_rate_row(x: FloatArray, v_uav_ned_mps: FloatArray) -> FloatArray:
-    """``g = (v_t - v_u) / L`` (n, 3): how the bias error ``e_b = -b`` enters the prediction of L.
-
-    Eq. (10) uses the measured UAV position ``p_u + b``, so the predicted ``L_dot`` is off by
-    ``(dL_dot/dp_u) b = -(v_t - v_u)^T b / L = g^T e_b``.
-    """
-    g = np.empty((x.shape[0], 3))
-    g[:, 0] = x[:, VN] - v_uav_ned_mps[0]
-    g[:, 1] = x[:, VE] - v_uav_ned_mps[1]
-    g[:, 2] = -v_uav_ned_mps[2]
-    g /= x[:, LR:LR + 1]
-    return g
-
-
-def predict_consider(x: FloatArray, P: FloatArray, P_xb: FloatArray, dt_s: float, p_uav_ned_m: FloatArray,
-                     v_uav_ned_mps: FloatArray, Q: FloatArray, P_bb: FloatArray,
-                     decay: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Eq. (11) with the GPS bias ``b`` as consider states, batched.
-
-    ``P_xb`` is the cross covariance of the state error with the bias error ``e_b = 0 - b`` (the
-    bias is not estimated: its estimate stays zero).  The error of the prediction is
-    ``e_x' = F e_x + Ts G e_b + q`` with ``F = I + Ts A`` (as :func:`predict`) and ``G`` zero but
-    for its L row ``g^T`` (:func:`_bias_rate_row`); ``e_b' = a e_b - w`` keeps ``P_bb`` steady.  So
-    ``P_xb' = (F P_xb + Ts G P_bb) a`` and
-    ``P' = F P F^T + Ts (F P_xb G^T + G P_xb^T F^T) + Ts^2 G P_bb G^T + Ts Q``.
-
-    Args:
-        x: states (n, 5) before the prediction (the Jacobians are taken there).
-        P, P_xb: covariance (n, 5, 5) and cross covariance with the bias (n, 5, 3).
-        dt_s: the step Ts.
-        p_uav_ned_m, v_uav_ned_mps: the UAV's navigation solution, (3,).
-        Q: the continuous process noise density (5, 5).
-        P_bb: the bias covariance (3, 3).
-        decay: ``a = exp(-Ts / tau)``.
-
-    Returns:
-        ``(x', P', P_xb')``.
-    """
-    _, a = _range_rate(x, p_uav_ned_m, v_uav_ned_mps)
-    g = _bias_rate_row(x, v_uav_ned_mps)
-    FPxb = _apply_A(a, P_xb)
-    FPxb *= dt_s
-    FPxb += P_xb
-    x1, P1 = predict(x, P, dt_s, p_uav_ned_m, v_uav_ned_mps, Q)
-    c = dt_s * (FPxb @ g[:, :, None])[:, :, 0]  # F P_xb g Ts, (n, 5)
-    P1[:, :, LR] += c
-    P1[:, LR, :] += c
-    gP = g @ P_bb  # (n, 3)
-    P1[:, LR, LR] += dt_s * dt_s * np.einsum("nk,nk->n", gP, g)
-    FPxb[:, LR, :] += dt_s * gP
-    FPxb *= decay
-    return x1, P1, FPxb
-
-
-def initial_consider_cross(x: FloatArray, p_uav_ned_m: FloatArray, P_bb: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """``P_xb`` of tracks started from cues, and the variance the bias adds to their L.
-
-    The cue is independent of the GPS error, but ``L0 = |p_t - p_uav_measured|`` (as
-    :func:`initial_state` computes it) carries ``-u^T b = u^T e_b`` with ``u`` the unit vector
-    from the UAV to the target (``e_b = -b``, see :func:`predict_consider`):
-    ``P_xb[L] = u^T P_bb`` and ``P[L, L] += u^T P_bb u``.
-
-    Returns:
-        ``(P_xb, dP_LL)``, shapes (n, 5, 3) and (n,).
-    """
-    n = x.shape[0]
-    u = np.empty((n, 3))
-    u[:, :2] = x[:, :2] - p_uav_ned_m[:2]
-    u[:, 2] = -p_uav_ned_m[2]
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    P_xb = np.zeros((n, STATE_DIM, 3))
-    P_xb[:, LR, :] = u @ P_bb
-    return P_xb, np.einsum("nk,kj,nj->n", u, P_bb, u)
-
-
-def measurement_model(x: FloatArray, los_ned: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """The measurement of Eq. (12): ``h(x) = [x_n, x_e, 0] - L l^i`` and ``H = dh/dx``.
-
-    Args:
-        x: states, shape (m, 5).
-        los_ned: unit lines of sight in NED, shape (m, 3).
-
-    Returns:
-        ``(h, H)``, shapes (m, 3) and (m, 3, 5).
-    """
-    m = x.shape[0]
-    L = x[:, LR:LR + 1]
-    h = -L * los_ned
-    h[:, 0] += x[:, XN]
-    h[:, 1] += x[:, XE]
-    H = np.zeros((m, 3, STATE_DIM))
-    H[:, 0, XN] = 1.0
-    H[:, 1, XE] = 1.0
-    H[:, :, LR] = -los_ned
-    return h, H
-
-
-def _skew(v: FloatArray) -> FloatArray:
-    """``[v]_x``, the cross-product matrix, batched: ``[v]_x w = v x w``."""
-    S = np.zeros(v.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
-    return S
-
-
-def euler_error_axes(roll: float, pitch: float, yaw: float) -> FloatArray:
-    """The inertial (NED) axes about which small errors of the ZYX Euler angles rotate, (3, 3).
-
-    ``R_b^i = R_z(psi) R_y(theta) R_x(phi)``: an error in yaw rotates about the inertial down
-    axis ``e_z``, in pitch about ``R_z(psi) e_y``, in roll about ``R_z(psi) R_y(theta) e_x`` (the
-    body x axis).  Columns in the order roll, pitch, yaw.
-    """
-    cp, sp = math.cos(yaw), math.sin(yaw)
-    ct, st = math.cos(pitch), math.sin(pitch)
-    return np.array([[ct * cp, -sp, 0.0],
-                     [ct * sp, cp, 0.0],
-                     [-st, 0.0, 1.0]])
-
-
-def measurement_covariance(L_m: FloatArray, los_ned: FloatArray, attitude_error_axes: FloatArray,
-                           cfg: EkfConfig) -> FloatArray:
-    """R of Eq. (12) from the noise model, shape (m, 3, 3).
-
-    A small rotation error ``delta`` of the line of sight moves the measured point by
-    ``L (delta x l)``.  With the roll, pitch and yaw errors about their axes
-    (:func:`euler_error_axes`, ``E``), ``Sigma_att = E diag(sigma_roll^2, sigma_pitch^2,
-    sigma_yaw^2) E^T``, and isotropic camera-gimbal errors ``sigma_los^2 I``:
-    ``R = R_gps + L^2 [l]_x (Sigma_att + sigma_los^2 I) [l]_x^T + sigma_floor^2 I``.  For a unit
-    ``l`` the isotropic part is ``sigma_los^2 (I - l l^T)``.  ``R_gps`` is the Gauss-Markov
-    driving sigma per axis: the slow drift itself is not in R (see the module docstring).
-    """
-    R = los_ned[:, :, None] * los_ned[:, None, :]
-    R -= _I3
-    R *= -(cfg.los_sigma_rad**2)
-    if cfg.attitude_var_rad2 is not None:
-        S = _skew(los_ned)
-        Sigma_att = (attitude_error_axes * cfg.attitude_var_rad2) @ attitude_error_axes.T
-        R += S @ Sigma_att @ S.swapaxes(-1, -2)
-    R *= (L_m * L_m)[:, None, None]
-    R += cfg.R_white
-    return R
-
-
-def _los_range_m(p_uav_ned_m: FloatArray, los_ned: FloatArray) -> FloatArray:
-    """The slant range to flat ground along each measured line of sight: ``-p_d / l_d`` (m,).
-
-    R's angle terms scale with it rather than with the estimated L: R then does not depend on
-    the estimate, so an L that is too short cannot make R too small and itself shorter still.
-    """
-    return np.asarray(-p_uav_ned_m[2] / los_ned[:, 2], dtype=np.float64)
-
-
 def inv_sym3(S: FloatArray) -> FloatArray:
     """Inverse of symmetric positive definite 3x3 matrices, batched, by the adjugate.
 
@@ -469,62 +328,6 @@ def _joseph(x: FloatArray, P: FloatArray, innovation: FloatArray, PHt: FloatArra
     P_new += P_new.swapaxes(-1, -2)
     P_new *= 0.5
     return x_new, P_new
-
-
-def consider_innovation(P: FloatArray, P_xb: FloatArray, H: FloatArray, R: FloatArray,
-                        P_bb: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Cross covariance of the state and innovation covariance with the bias as consider states.
-
-    For ``z = h(x) + b + v`` (``H_b = I``): ``P_xz = P H^T + P_xb`` and
-    ``S = H P H^T + H P_xb + P_xb^T H^T + P_bb + R``.
-
-    Returns:
-        ``(P_xz, S)``, shapes (m, 5, 3) and (m, 3, 3).
-    """
-    P_xz = P @ H.swapaxes(-1, -2) + P_xb
-    HPxb = H @ P_xb
-    S = H @ P_xz + P_bb + R
-    S += HPxb.swapaxes(-1, -2)
-    return P_xz, S
-
-
-def consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, z: FloatArray, h: FloatArray, H: FloatArray,
-                    R: FloatArray, P_bb: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Eq. (12) as a Schmidt-Kalman update: the GPS bias ``b`` is considered, not estimated.
-
-    The augmented state ``[x; b]`` with ``H_a = [H, I]`` and the gain ``K_a = [K; 0]`` (``P_xb``
-    is the covariance of the state error with the bias error ``e_b = -b``),
-    ``K = P_xz S^-1`` (:func:`consider_innovation`), in the Joseph form
-    ``P_a+ = (I - K_a H_a) P_a (I - K_a H_a)^T + K_a R K_a^T`` (valid for any gain).  With
-    ``M = I - K H`` its blocks are ``P+ = M P M^T - M P_xb K^T - K P_xb^T M^T + K (P_bb + R) K^T``,
-    ``P_xb+ = M P_xb - K P_bb`` and ``P_bb+ = P_bb``.
-
-    Args:
-        x, P, P_xb: states (m, 5), covariances (m, 5, 5), cross covariances with b (m, 5, 3).
-        z, h, H: measurements (m, 3), predicted measurements (m, 3), Jacobians (m, 3, 5).
-        R: white measurement covariances (m, 3, 3).
-        P_bb: the bias covariance (3, 3).
-
-    Returns:
-        ``(x+, P+, P_xb+, nis)`` with the normalised innovation squared per row (m,).
-    """
-    P_xz, S = consider_innovation(P, P_xb, H, R, P_bb)
-    nu = z - h
-    Sinv = inv_sym3(S)
-    K = P_xz @ Sinv
-    Kt = K.swapaxes(-1, -2)
-    x_new = x + (K @ nu[:, :, None])[:, :, 0]
-    M = _I5 - K @ H
-    MPxbKt = M @ P_xb @ Kt
-    P_new = M @ P @ M.swapaxes(-1, -2)
-    P_new -= MPxbKt
-    P_new -= MPxbKt.swapaxes(-1, -2)
-    P_new += K @ (P_bb + R) @ Kt
-    P_new += P_new.swapaxes(-1, -2)
-    P_new *= 0.5
-    P_xb_new = M @ P_xb - K @ P_bb
-    nis = np.einsum("mi,mij,mj->m", nu, Sinv, nu)
-    return x_new, P_new, P_xb_new, nis
 
 
 def _times_Ht(M: FloatArray, los_ned: FloatArray) -> FloatArray:
@@ -640,12 +443,12 @@ class TrackBank:
         self.P_xb: FloatArray | None = None
         if cfg.gps_bias_var_ned_m2 is not None:
             self.P_xb = np.zeros((self.ids.shape[0], STATE_DIM, 3))
-            if p_uav_ned_m is not None and self.ids.shape[0]:
-                self.P_xb, dP_LL = initial_consider_cross(self.x, np.asarray(p_uav_ned_m, dtype=float),
-                                                          cfg.gps_bias_cov)
-                self.P[:, LR, LR] += dP_LL
+            if p_uav_ned_m is not None:
+                range_from_geometry(self.x, self.P, self.P_xb, np.asarray(p_uav_ned_m, dtype=float),
+                                    cfg.gps_bias_cov)
         self.nis_sum = 0.0
         self.nis_count = 0
+        self.nis_dof = 2 if self.P_xb is not None else 3
         self.t_s = float(t_s)
         self.cfg = cfg
         self.focal_px = focal_px
@@ -657,20 +460,23 @@ class TrackBank:
         self._order = np.argsort(self.ids)
 
     def _inflate_maneuvers(self, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
-                           los: FloatArray, R: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+                           los: FloatArray, los_pred: FloatArray, R: FloatArray) -> tuple[FloatArray, FloatArray | None]:
         """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig).
 
         The gate's S includes the consider bias when it is modelled; a reset drops the velocity
         rows of ``P_xb`` too (cross terms dropped).
         """
-        h, H = measurement_model(x, los)
-        nu = z - h
+        assert self.cfg.maneuver_nis_gate is not None
+        gate = self.cfg.maneuver_nis_gate
         if P_xb is None:
+            h, H = measurement_model(x, los)
+            nu = z - h
             S = H @ P @ H.swapaxes(-1, -2) + R
         else:
-            S = consider_innovation(P, P_xb, H, R, self.cfg.gps_bias_cov)[1]
+            nu, S = ground_point_innovation(x, P, P_xb, z, los, los_pred, R, self.cfg.gps_bias_cov)
+            gate = chi2_3_gate_as_2(gate)
         nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
-        bad = nis > self.cfg.maneuver_nis_gate
+        bad = nis > gate
         if not bad.any():
             return P, P_xb
         P = P.copy()
@@ -698,23 +504,29 @@ class TrackBank:
         dt = t_s - self.t_s
         if dt <= 0.0:
             return
-        if self.P_xb is None:
-            self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
-        else:
-            self.x, self.P, self.P_xb = predict_consider(self.x, self.P, self.P_xb, dt, nav.p_ned_m,
-                                                         nav.v_ned_mps, self._Q, self.cfg.gps_bias_cov,
-                                                         self.cfg.gps_bias_decay(dt))
+        self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
+        if self.P_xb is not None:
+            self.P_xb = predict_cross(self.P_xb, dt, self.cfg.gps_bias_decay(dt))
         # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
         np.maximum(self.x[:, LR], _MIN_RANGE_M, out=self.x[:, LR])
         if self.cfg.unseen_velocity_decay_s is not None:
             unseen = t_s - self.last_seen_s > self.cfg.unseen_decay_after_s
-            self.x[unseen, VN:VE + 1] *= math.exp(-dt / self.cfg.unseen_velocity_decay_s)
+            # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb
+            rho = math.exp(-dt / self.cfg.unseen_velocity_decay_s)
+            k = np.flatnonzero(unseen)
+            self.x[k, VN:VE + 1] *= rho
+            self.P[k[:, None], _VEL] *= rho
+            self.P[k[:, None], :, _VEL] *= rho
+            if self.P_xb is not None:
+                self.P_xb[k[:, None], _VEL] *= rho
         if self.cfg.area_half_width_m is not None:
             d = edge_signs(self.x, self.cfg.area_half_width_m)
             if d is not None:
                 self.x, self.P = self.x * d, self.P * d[:, :, None] * d[:, None, :]
                 if self.P_xb is not None:
                     self.P_xb = self.P_xb * d[:, :, None]
+        if self.P_xb is not None:
+            range_from_geometry(self.x, self.P, self.P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
         self.t_s = float(t_s)
 
     def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
@@ -745,15 +557,21 @@ class TrackBank:
         if n_ok < m:
             rows, los = rows[ok], los[ok]
         x, P = self.x[rows], self.P[rows]
-        R = measurement_covariance(_los_range_m(nav.p_ned_m, los), los, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad),
-                                   self.cfg)
         P_xb = None if self.P_xb is None else self.P_xb[rows]
+        axes = euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
+        if P_xb is None:
+            los_pred = los
+            R = measurement_covariance(los_range_m(nav.p_ned_m, los), los, axes, self.cfg)
+        else:  # the ground-point model: R and the bias Jacobian at the predicted line of sight
+            los_pred, L_pred = predicted_los(x, nav.p_ned_m)
+            R = measurement_covariance(L_pred, los_pred, axes, self.cfg)
         if self.cfg.maneuver_nis_gate is not None:
-            P, P_xb = self._inflate_maneuvers(x, P, P_xb, nav.p_ned_m, los, R)
+            P, P_xb = self._inflate_maneuvers(x, P, P_xb, nav.p_ned_m, los, los_pred, R)
         if P_xb is not None and self.P_xb is not None:
-            h, H = measurement_model(x, los)
-            self.x[rows], self.P[rows], self.P_xb[rows], nis = consider_update(
-                x, P, P_xb, nav.p_ned_m, h, H, R, self.cfg.gps_bias_cov)
+            x, P, P_xb, nis = ground_point_update(x, P, P_xb, nav.p_ned_m, los, los_pred, R,
+                                                  self.cfg.gps_bias_cov)
+            range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
+            self.x[rows], self.P[rows], self.P_xb[rows] = x, P, P_xb
             self.nis_sum += float(nis.sum())
             self.nis_count += n_ok
         elif n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops

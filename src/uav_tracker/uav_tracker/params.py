@@ -14,19 +14,21 @@ from typing import Any
 
 from uav_msgs_py.params import ParamSpec, ParamValue, config_kwargs, specs_from_dataclass, values_from_config
 
-from uav_tracker.ekf import EkfConfig, camera_los_sigma_rad, gauss_markov_steady_sigma
+from uav_tracker.consider import gauss_markov_steady_sigma
+from uav_tracker.ekf import EkfConfig, turn_velocity_density
+from uav_tracker.measurement import camera_los_sigma_rad
 
 #: The ``paper`` scenario's noise model: the defaults when a node runs on its own (a test
 #: checks them against ``uav_geoloc_sim.components.ekf_config(load_scenario("paper"))``).
 DEFAULT_EKF = EkfConfig(
-    q_velocity=0.1,
+    q_velocity=0.1 + turn_velocity_density(5.0, 90.0, 30.0),
     q_range=1.0,
     gps_sigma_ned_m=(0.21, 0.21, 0.40),
     attitude_sigma_rad=(math.radians(1.0), math.radians(1.0), math.radians(2.0)),
     los_sigma_rad=camera_los_sigma_rad(2.0, 320.0 / math.tan(math.radians(15.0)), math.radians(0.5)),
     floor_sigma_m=0.1,
     gps_bias_sigma_ned_m=(gauss_markov_steady_sigma(0.21, 1.0, 1100.0),
-                          gauss_markov_steady_sigma(0.21, 1.0, 1100.0), 0.0),
+                          gauss_markov_steady_sigma(0.21, 1.0, 1100.0), gauss_markov_steady_sigma(0.40, 1.0, 1100.0)),
     gps_bias_tau_s=1100.0,
 )
 
