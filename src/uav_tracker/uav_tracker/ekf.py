@@ -42,12 +42,6 @@ from uav_msgs_py.geometry.ground import los_inertial
 from uav_msgs_py.geometry.states import LR, STATE_DIM, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
 from uav_msgs_py.params import ros_param
 
-from uav_tracker.measurement import (
-    euler_error_axes,
-    los_range_m,
-    measurement_covariance,
-    measurement_model,
-)
 from uav_tracker.consider import (
     chi2_3_gate_as_2,
     ground_point_innovation,
@@ -56,10 +50,15 @@ from uav_tracker.consider import (
     predicted_los,
     range_from_geometry,
 )
+from uav_tracker.measurement import (  # dwg_mpc and the tests import these from here too
+    euler_error_axes,
+    los_range_m,
+    measurement_covariance,
+    measurement_model,
+)
 
 FloatArray = NDArray[np.float64]
 _I5 = np.eye(STATE_DIM)
-_I3 = np.eye(3)
 _SMALL_BATCH = 16
 _MIN_RANGE_M = 1.0
 _VEL = np.array([VN, VE])
@@ -70,8 +69,11 @@ class EkfConfig:
     """Noise model of the filter.
 
     Attributes:
-        q_velocity: process noise spectral density on each velocity component, (m/s)^2/s.
-        q_range: process noise spectral density on L, m^2/s.
+        q_velocity: process noise spectral density on each velocity component, (m/s)^2/s
+            (``uav_geoloc_sim.components.ekf_config`` adds the targets' turns to the scenario's
+            value: :func:`turn_velocity_density`).
+        q_range: process noise spectral density on L, m^2/s (not used with the consider bias:
+            the range is then derived from the geometry).
         gps_sigma_ned_m: GPS noise per axis (north, east, down) in R, m: the Gauss-Markov driving
             sigma; the slow drift of the GPS error is ``gps_bias_sigma_ned_m``'s.
         attitude_sigma_rad: roll, pitch, yaw noise, rad.
