@@ -91,7 +91,7 @@ def _band(dof: int, runs: int) -> tuple[float, float]:
     return chi2.ppf(0.025, dof * runs) / runs, chi2.ppf(0.975, dof * runs) / runs
 
 
-@pytest.fixture(scope="module", params=["method1", "holdall"])
+@pytest.fixture(scope="module", params=["method1", "method2", "holdall"])
 def paper_runs(request: pytest.FixtureRequest) -> list[Consistency]:
     return [run_consistency("paper", 1, request.param, r, DURATION_S) for r in range(RUNS)]
 
