@@ -1,5 +1,6 @@
 """The paper's gimbal manager: DWG (17), candidates, FOV test, MPC (18), decisions over time."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -19,7 +20,8 @@ from uav_planner.dwg_mpc import (
     product_trace_criterion,
 )
 from uav_planner.policy import PlanningContext, make_policy
-from uav_tracker.ekf import EkfConfig, euler_error_axes, measurement_covariance, measurement_model
+from uav_tracker.ekf import EkfConfig
+from uav_tracker.measurement import euler_error_axes, measurement_covariance, measurement_model
 from uav_geoloc_sim.components import make_sensor, planning_context
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
@@ -157,6 +159,7 @@ def test_measured_covariance_is_the_information_form_of_eq18(ctx):
     los = rel / rng[:, None]
     _, H = measurement_model(tracks.x, los)
     R = measurement_covariance(rng, los, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), ctx.ekf)
+    R = R + ctx.ekf.gps_bias_cov  # the consider GPS bias counts as an error of every look
     info = np.linalg.inv(tracks.P) + np.swapaxes(H, 1, 2) @ np.linalg.inv(R) @ H
     np.testing.assert_allclose(P_post, np.linalg.inv(info), rtol=1e-8, atol=1e-9)
     assert np.all(np.trace(P_post, axis1=1, axis2=2) < np.trace(tracks.P, axis1=1, axis2=2))
@@ -285,7 +288,8 @@ def test_a_slightly_indefinite_track_covariance_still_gives_finite_costs(ctx):
                    np.array([-12.816351394, 2.177415200, 0.0]), 0.30610053638, -0.02845832361, 3.01815030376)
     assert np.linalg.eigvalsh(P).min() < -0.05
     one = TrackArrays(39.0, np.array([2]), x[None], P[None], np.array([-np.inf]))
-    assert np.trace(measured_covariance(one, nav, ctx.ekf)[0]) < 0.0  # the unguarded formula
+    no_bias = dataclasses.replace(ctx.ekf, gps_bias_sigma_ned_m=(0.0, 0.0, 0.0))  # R as it was then
+    assert np.trace(measured_covariance(one, nav, no_bias)[0]) < 0.0  # the unguarded formula
     tracks = _two_pair_scene()
     bad = TrackArrays(39.0, tracks.ids, np.vstack([tracks.x[:2], x, tracks.x[3:]]),
                       np.concatenate([tracks.P[:2], P[None], tracks.P[3:]]), tracks.last_seen_s)

@@ -348,3 +348,31 @@ def publisher_node(topic: str, roles: Mapping[str, Presence] | None = None) -> s
     if roles is not None and roles.get(row.publisher) == "reduced":
         return f"{node_name(row.publisher)} (yours)"
     return node_name(row.publisher)
+
+
+#: What each QoS kind is, as the README's topic table says it.
+QOS_TEXT: dict[str, str] = {
+    "data": "`DATA_QOS` (reliable, keep last 50, volatile)",
+    "latched": "`LATCHED_QOS` (reliable, keep last 1, transient local)",
+    "clock": "`CLOCK_QOS` (reliable, keep last 50)",
+    "marker": "`MARKER_QOS` (reliable, keep last 10)",
+}
+
+
+def render_topic_table(uav: str = "<uav>") -> str:
+    """The README's markdown topic table, generated from :data:`TOPICS` (a test keeps it in sync).
+
+    Args:
+        uav: how the UAV namespace is written in per-UAV names.
+
+    Returns:
+        One markdown table: topic, type, QoS, publisher, subscribers (``*`` marks a subscriber
+        that a reduced role leaves out; the recorder subscribes to every topic).
+    """
+    lines = ["| topic | type | QoS (`uav_msgs_py.qos`) | publisher | subscribers |", "|---|---|---|---|---|"]
+    for row in TOPICS:
+        name = f"/{uav}/{row.name}" if row.per_uav else row.name
+        subs = [s.role + ("" if s.minimal else "*") for s in row.subscribers if s.role != RECORDER]
+        lines.append(f"| `{name}` | {row.msgtype.replace('/msg/', '/')} | {QOS_TEXT[row.qos]} | {row.publisher} | "
+                     f"{', '.join(subs) or '(viewers)'}, recorder |")
+    return "\n".join(lines) + "\n"

@@ -71,7 +71,8 @@ from uav_msgs_py.geometry.rotations import (
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 
 from uav_planner.policy import PlanningContext, ground_point
-from uav_tracker.ekf import EkfConfig, euler_error_axes, measurement_covariance, measurement_model
+from uav_tracker.ekf import EkfConfig
+from uav_tracker.measurement import euler_error_axes, measurement_covariance, measurement_model
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -254,7 +255,10 @@ def measured_covariance(tracks: TrackArrays, nav: NavState, cfg: EkfConfig,
     UAV to the estimate, ``l = (p_k - p_u) / |p_k - p_u|`` with range ``|p_k - p_u|``.  It is
     computed in the equivalent Kalman form ``P - P H^T (H P H^T + R)^-1 H P`` (the matrix
     inversion lemma), which never inverts ``P``: the tracker's P is nearly singular where the
-    range state is correlated with the position.
+    range state is correlated with the position.  The GPS bias the tracker carries as consider
+    states (``cfg.gps_bias_cov``, zero without it) is added to ``R``: a planned look cannot take a
+    track below the navigation error common to every look (a conservative stand-in for the
+    tracker's consider update, which this 5-state prediction has no cross covariance for).
 
     Args:
         tracks: the tracks (estimates, and covariances unless ``P`` is given).
@@ -273,6 +277,7 @@ def measured_covariance(tracks: TrackArrays, nav: NavState, cfg: EkfConfig,
     los = rel / rng[:, None]
     _, H = measurement_model(tracks.x, los)
     R = measurement_covariance(rng, los, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
+    R = R + cfg.gps_bias_cov
     if P is None:
         P = tracks.P
     HP = H @ P  # (n, 3, 5)
