@@ -37,8 +37,11 @@ def test_every_node_waits_for_the_peers_of_the_topic_table(tmp_path: Path, argv:
     roles = graph.run_roles(planner=planner, external_planner=external, recorder=recorder, eval_truth=False)
     # by node name (a passive viewer on the topic is not one of them), the same topics as the counts
     want = {r: {t: n or 0 for t, n in w.items()} for r, w in graph.wait_peers(roles, ["uav4"]).items()}
+    if external:  # a planner of your own has a name we do not know: its topics are waited for by count
+        want = {r: {t: len(n) if isinstance(n, tuple) and "path_planner" in n else n for t, n in w.items()}
+                for r, w in want.items()}
     counts = graph.wait_counts(roles, ["uav4"])
-    assert {r: {t: len(n) if n else 0 for t, n in w.items()} for r, w in want.items()} == counts
+    assert {r: {t: n if isinstance(n, int) else len(n) for t, n in w.items()} for r, w in want.items()} == counts
     for name, cmd in plan.nodes:
         if name != RECORDER[0]:
             assert _waits(cmd) == want[name], name

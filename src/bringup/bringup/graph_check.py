@@ -35,10 +35,14 @@ def graph_node_names(plan: Plan) -> list[str]:
 
 
 def graph_topics_published(plan: Plan) -> list[str]:
-    """The topics this run's graph publishes (someone else publishing one means another graph;
-    with ``--no-planner`` the goal is your node's)."""
-    goal = topics.goal_topic(plan.args.uav)
-    return [name for name, _ in graph.topic_names([plan.args.uav]) if not (plan.args.no_planner and name == goal)]
+    """The topics whose publisher means another graph: ``/clock``, the world's simulation time.
+
+    Only the clock: a node that publishes a data topic before the run (a test's injector, a
+    replayed bag, your own planner) is not a graph, and the nodes refuse its messages by stamp,
+    bounds and duplicate rules (:mod:`uav_msgs_py.stepping`, :mod:`uav_msgs_py.plausibility`).
+    """
+    del plan  # the same for every run
+    return [topics.CLOCK_TOPIC]
 
 
 class DomainBusy(RuntimeError):

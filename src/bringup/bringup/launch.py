@@ -55,15 +55,22 @@ def waits_by_name() -> bool:
     return bool(getattr(node_support, "WAIT_BY_NAME", False))
 
 
-def wait_specs(roles: dict[str, graph.Presence], uavs: list[str]) -> dict[str, str]:
+def wait_specs(roles: dict[str, graph.Presence], uavs: list[str], *, external_planner: bool = False
+               ) -> dict[str, str]:
     """Each publishing node's ``wait_subscribers`` value: the subscribers' node names of the topic
     table (:func:`uav_msgs_py.graph.wait_peers`) when the nodes match by name, their counts
-    (:func:`uav_msgs_py.graph.wait_counts`) otherwise."""
-    from uav_msgs_py.discovery import format_peer_spec
+    (:func:`uav_msgs_py.graph.wait_counts`) otherwise.  A planner of your own
+    (``external_planner``) has a name we do not know: a topic it subscribes is waited for by count."""
+    from uav_msgs_py.discovery import Peers, format_peer_spec
     from uav_msgs_py.node_support import format_wait_spec
 
     if waits_by_name():
-        return {role: format_peer_spec(dict(peers)) for role, peers in graph.wait_peers(roles, uavs).items()}
+        foreign = graph.node_name(graph.PATH_PLANNER) if external_planner else None
+        out: dict[str, str] = {}
+        for role, peers in graph.wait_peers(roles, uavs).items():
+            spec: dict[str, Peers] = {t: (len(n) if foreign in n else n) for t, n in peers.items()}
+            out[role] = format_peer_spec(spec)
+        return out
     return {role: format_wait_spec(counts) for role, counts in graph.wait_counts(roles, uavs).items()}
 
 
@@ -72,7 +79,7 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     a, s = plan.args, plan.scenario
     roles = graph.run_roles(planner=not a.no_planner, external_planner=a.no_planner,
                             recorder=a.record is not None, eval_truth=a.dump_npz is not None)
-    waits = wait_specs(roles, [a.uav])
+    waits = wait_specs(roles, [a.uav], external_planner=a.no_planner)
     common = {"uav": a.uav, "mode": a.mode, "startup_timeout_s": float(a.startup_timeout)}
     run = {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run)}
     per_node: dict[str, dict[str, Any]] = {
