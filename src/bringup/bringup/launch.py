@@ -27,6 +27,15 @@ GRAPH_NODES: tuple[tuple[str, str], ...] = (
     ("tf", "uav_geoloc_sim.tf_node"),
     ("world", "uav_geoloc_sim.world_node"),
 )
+#: The class of each graph node (its module's ``Node`` subclass), for a container (:mod:`bringup.container`).
+NODE_CLASSES: dict[str, str] = {
+    "path_planner": "PathPlannerNode", "gimbal_manager": "GimbalManagerNode", "tracker": "TrackerNode",
+    "sensor": "SensorNode", "tf": "TfNode", "world": "WorldNode",
+}
+#: ``--processes``: every node its own process, one process per UAV (the world its own), all in one.
+PROCESS_LAYOUTS = ("per-node", "per-uav", "one")
+#: The child of ``--processes one``.
+CONTAINER = "container"
 RECORDER = ("recorder", "bringup.recorder")
 #: The live view's bridge (``--foxglove``): started before the graph, like the recorder.
 FOXGLOVE = ("foxglove", "bringup.foxglove_bridge")
@@ -44,6 +53,18 @@ class Plan:
     #: False for a policy without camera (``none``): the sensor node then publishes no detection.
     uses_camera: bool = True
     nodes: list[tuple[str, list[str]]] = field(default_factory=list)
+    #: The child processes (:func:`group_processes` of :attr:`nodes`), in start order.
+    processes: list[Process] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Process:
+    """One child process of run_all."""
+
+    name: str
+    argv: list[str]
+    #: The graph nodes inside a container (:mod:`bringup.container`); empty for a process of its own.
+    members: tuple[str, ...] = ()
 
 
 def waits_by_name() -> bool:
@@ -101,4 +122,41 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
             params["use_sim_time"] = True
         out.append((name, [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}",
                            *ros_args(params)]))
+    return out
+
+
+def group_processes(nodes: list[tuple[str, list[str]]], layout: str, uav: str) -> list[Process]:
+    """The child processes of ``--processes layout`` for the per-node commands ``nodes``
+    (:func:`node_commands`), in start order.
+
+    ``per-node``: each command as it is.  ``per-uav``: the world its own process, the UAV's
+    nodes one container named by its token.  ``one``: every graph node in one container
+    (:data:`CONTAINER`).  The recorder and the Foxglove bridge stay processes of their own,
+    first.  A container's nodes keep their own ROS arguments and their order.
+
+    Raises:
+        ValueError: for a layout not in :data:`PROCESS_LAYOUTS`.
+    """
+    from bringup.container import Component, component_argv
+
+    if layout not in PROCESS_LAYOUTS:
+        raise ValueError(f"unknown process layout {layout!r}; known: {', '.join(PROCESS_LAYOUTS)}")
+    if layout == "per-node":
+        return [Process(name, argv) for name, argv in nodes]
+    modules = dict(GRAPH_NODES)
+    groups: dict[str, list[tuple[str, list[str]]]] = {}
+    out: list[Process] = []
+    for name, argv in nodes:
+        if name not in modules:
+            out.append(Process(name, argv))
+        else:
+            group = CONTAINER if layout == "one" else ("world" if name == "world" else uav)
+            groups.setdefault(group, []).append((name, argv))
+    for group, members in groups.items():
+        if len(members) == 1 and group == "world":
+            out.append(Process(*members[0]))
+            continue
+        comps = [Component(name, f"{modules[name]}:{NODE_CLASSES[name]}", tuple(argv[3:])) for name, argv in members]
+        out.append(Process(group, [sys.executable, "-m", "bringup.container", *component_argv(comps)],
+                           tuple(name for name, _ in members)))
     return out

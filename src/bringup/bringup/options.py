@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 from bringup import domains
-from bringup.launch import RECORDER, Plan, node_commands
+from bringup.launch import PROCESS_LAYOUTS, RECORDER, Plan, group_processes, node_commands
 from uav_geoloc_sim.scenario import ScenarioError, load_scenario
 from uav_msgs_py import topics
 from uav_planner.policy import PolicyError, make_policy, policy_names
@@ -21,7 +21,8 @@ from uav_planner.policy import PolicyError, make_policy, policy_names
 #: Highest usable ROS_DOMAIN_ID (DESIGN.md: 233 and above fail).
 MAX_DOMAIN_ID = domains.MAX_DOMAIN_ID
 #: The first line of run_all's help.
-DESCRIPTION = "Start the whole node graph, each node its own process, run one scenario, print the summary."
+DESCRIPTION = ("Start the whole node graph (each node its own process, one per UAV, or all in one), run one "
+               "scenario, print the summary.")
 
 
 class UsageError(ValueError):
@@ -57,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="wall seconds for the graph to match before frame 0 (default 60)")
     ap.add_argument("--log-dir", type=Path, default=None,
                     help="keep every node's log here (default: a temporary directory, kept on failure)")
+    ap.add_argument("--processes", choices=PROCESS_LAYOUTS, default="per-node",
+                    help="per-node: every node its own process (default); per-uav: the world its own, each UAV's "
+                         "nodes one process; one: every node in one process on one executor (bringup.container)")
     ap.add_argument("--no-markers", action="store_true", help="the tracker publishes no markers")
     # debug: per-frame estimates for comparisons with run_pipeline(record=True)
     ap.add_argument("--dump-npz", type=Path, default=None, help=argparse.SUPPRESS)
@@ -122,6 +126,7 @@ def validate(args: argparse.Namespace) -> Plan:
     label = f"{args.planner} (manager) + external planner" if args.no_planner else args.planner
     plan = Plan(args, s, args.domain_id, label, dict(tracker_options), uses_camera=uses_camera)
     plan.nodes = node_commands(plan)
+    plan.processes = group_processes(plan.nodes, args.processes, args.uav)
     return plan
 
 

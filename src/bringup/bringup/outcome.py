@@ -9,6 +9,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from bringup import container
 from bringup import drops as drop_report
 from bringup import supervisor
 from bringup.evaluation import Evaluation
@@ -28,11 +29,13 @@ def collect_drops(children: list[supervisor.Child], evaluation: Evaluation) -> t
             text = c.log_path.read_text(errors="replace")
         except OSError:
             text = ""
-        got = drop_report.parse_drops(text)
-        if got is None:
-            silent.append(c.name)
-        elif got:
-            out[c.name] = got
+        # a container's nodes print one line each, prefixed by the node's name
+        for name, got in ([(n, container.member_drops(text, n)) for n in c.members] if c.members
+                          else [(c.name, drop_report.parse_drops(text))]):
+            if got is None:
+                silent.append(name)
+            elif got:
+                out[name] = got
     own = drop_report.from_counter(evaluation.drops.counts)
     if own:
         out["evaluation"] = own

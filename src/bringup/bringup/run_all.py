@@ -1,8 +1,9 @@
-"""Start the whole node graph, each node its own process, run one scenario, print the summary.
+"""Start the whole node graph (each node its own process, one per UAV, or all in one), run one
+scenario, print the summary.
 
     python -m bringup.run_all --scenario paper --seed 1 --planner method2 --duration 100 \\
         [--mode lockstep|realtime] [--no-planner] [--record DIR] [--summary-json FILE] \\
-        [--domain-id N] [--stall-timeout S] [--foxglove [PORT]]
+        [--domain-id N] [--stall-timeout S] [--foxglove [PORT]] [--processes per-node|per-uav|one]
 
 Validates every option, the scenario and the planner before anything starts (exit code 2 and
 a message otherwise); picks a DDS domain (a free one in 1..232 unless ``--domain-id``, localhost
@@ -24,6 +25,12 @@ against the world node's own parameter ranges, and each output path (``--record`
 Without ``--domain-id`` the domain is allocated through a lock file
 (:mod:`bringup.domains`); either way run_all first watches the domain for
 :data:`GRAPH_CHECK_S` and refuses one where another graph's nodes are.
+
+``--processes`` (:func:`bringup.launch.group_processes`): ``per-node`` (default) starts every
+node as its own process; ``per-uav`` the world as one and the UAV's nodes as another;
+``one`` every graph node in one process on one executor (:mod:`bringup.container`, as a ROS
+component container would).  The results are the same in all three; a container is one child
+of the supervisor, and a failure names the node inside it.
 
 ``--no-planner`` starts no path planner: the goal is left to a node of your own (in lockstep
 the world still waits for a goal stamped like each frame), see ``examples/circle_planner_node.py``.
@@ -166,10 +173,12 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path, guard: supervisor.Si
                                 last_grace_s=RECORDER_GRACE_S)
     try:
         with sup:
-            for name, cmd in plan.nodes:
+            for process in plan.processes:
+                name = process.name
                 rec = name == RECORDER[0]
                 line = {RECORDER[0]: READY_LINE, FOXGLOVE[0]: FOXGLOVE_READY}.get(name)
-                child = sup.start(name, cmd, ready=(line, RECORDER_READY_S) if line else None, stop_last=rec)
+                child = sup.start(name, process.argv, ready=(line, RECORDER_READY_S) if line else None,
+                                  stop_last=rec, members=process.members)
                 children.append(child)
                 _status(f"started {name} (pid {child.proc.pid})")
                 if name == FOXGLOVE[0]:
@@ -178,7 +187,7 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path, guard: supervisor.Si
             if args.no_planner:
                 _status(f"--no-planner: waiting for your node to publish {topics.goal_topic(args.uav)}")
             bar = tqdm(total=s.n_frames, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False)
-            world = next(c for c in sup.children if c.name == "world")
+            world = next(c for c in sup.children if c.name == "world" or "world" in c.members)
 
             def on_frames(n: int) -> None:
                 if bar.n == 0:

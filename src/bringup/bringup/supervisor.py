@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import os
+import re
 import signal
 import subprocess
 import time
@@ -37,6 +38,8 @@ class Child:
     proc: subprocess.Popen[bytes]
     log_path: Path
     log: IO[bytes]
+    #: The graph nodes inside a container child (:mod:`bringup.container`); empty otherwise.
+    members: tuple[str, ...] = ()
 
     def tail(self, n: int = 15) -> str:
         """The last ``n`` lines of the log, indented (``(empty)`` for an empty log)."""
@@ -61,8 +64,31 @@ class Child:
         return f"exited with code {rc}"
 
     def failure(self) -> str:
-        """``node 'NAME' exited with code N; last lines of LOG:`` and the tail of the log."""
-        return f"node '{self.name}' {self.describe_exit()}; last lines of {self.log_path}:\n{self.tail()}"
+        """``node 'NAME' exited with code N; last lines of LOG:`` and the tail of the log; for a
+        container, the node inside that failed (:func:`member_failure`) or the nodes it held."""
+        who = f"node '{self.name}' {self.describe_exit()}"
+        if self.members:
+            inside = member_failure(self)
+            who = inside or f"node '{self.name}' ({', '.join(self.members)} in one process) {self.describe_exit()}"
+        return f"{who}; last lines of {self.log_path}:\n{self.tail()}"
+
+
+#: A container's line naming the node that ended it (``uav_msgs_py.node_support.MEMBER_FAILED``).
+_MEMBER_FAILED_RE = re.compile(r"in-process node '([^']+)' exited with code (-?\d+)")
+
+
+def member_failure(child: Child) -> str | None:
+    """``node 'tracker' exited with code 5 (in process 'container')`` from a container's log, or
+    None when its log names no failed node."""
+    try:
+        text = child.log_path.read_text(errors="replace")
+    except OSError:
+        return None
+    found = _MEMBER_FAILED_RE.findall(text)
+    if not found:
+        return None
+    name, code = found[-1]
+    return f"node '{name}' exited with code {code} (in process '{child.name}')"
 
 
 def child_env(domain_id: int) -> dict[str, str]:
@@ -135,13 +161,15 @@ class Supervisor:
         self.last: list[Child] = []
 
     def start(self, name: str, argv: list[str], *, ready: tuple[str, float] | None = None,
-              stop_last: bool = False) -> Child:
-        """Start a child; with ``ready=(line, timeout_s)`` wait until its log shows ``line``.
+              stop_last: bool = False, members: tuple[str, ...] = ()) -> Child:
+        """Start a child; with ``ready=(line, timeout_s)`` wait until its log shows ``line``;
+        ``members``: the graph nodes inside a container child.
 
         Raises:
             ChildFailed: when the child exits or stays silent before its ready line.
         """
         child = start_child(name, argv, self.env, self.log_dir)
+        child.members = members
         (self.last if stop_last else self.children).append(child)
         if ready is not None and not wait_for_line(child, *ready):
             raise ChildFailed(f"node '{name}' {child.describe_exit()} before it was ready:\n{child.tail()}")
@@ -252,7 +280,7 @@ def main_failure(main: Child) -> str:
     for line in reversed(text.splitlines()):
         if line.startswith("world: ") or "stall at frame" in line or "graph not matched" in line:
             return line.removeprefix("world: ")
-    return f"the {main.name} {main.describe_exit()}"
+    return member_failure(main) or f"the {main.name} {main.describe_exit()}"
 
 
 def watch(main: Child, children: Sequence[Child], frames: Callable[[], int], n_frames: int, *,

@@ -52,10 +52,10 @@ from uav_msgs_py.params import COMMON_SPECS, MODES, ParameterError, ParamSpec
 from uav_msgs_py.stepping import StampSync
 
 __all__ = ["DROPS_PREFIX", "EXIT_BAD_OUTPUT", "EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK",
-           "EXIT_STALL", "FOREIGN_PUBLISHER", "IMPLAUSIBLE", "MALFORMED", "MODES", "DropCounter",
+           "EXIT_STALL", "FOREIGN_PUBLISHER", "IMPLAUSIBLE", "MALFORMED", "MEMBER_FAILED", "MODES", "DropCounter",
            "ForeignPublishers", "GraphNode", "GraphTimeoutError", "ParameterError", "StampSync", "clock_ns",
            "declare_common", "declare_specs", "declare_stamp_lead", "descriptor", "fail", "format_wait_spec",
-           "make_executor", "on_parameter_change", "parse_wait_spec", "run_node", "steady_clock",
+           "make_executor", "on_parameter_change", "parse_wait_spec", "run_node", "run_nodes", "steady_clock",
            "subscribe_synced", "wait_for_matches", "with_sim_time"]
 
 T = TypeVar("T")
@@ -482,16 +482,50 @@ def run_node(factory: Callable[[], GraphNode], args: Sequence[str] | None, *, si
     SIGINT and SIGTERM end the node cleanly.  At exit a node that has a :class:`DropCounter`
     as ``drops`` prints its :meth:`DropCounter.summary_line` on stdout (``drops: {...}``).
     """
+    return run_nodes([(name, factory)], args, sim_time=sim_time)
+
+
+#: The line a process of several nodes (:func:`run_nodes`) prints on stderr when one of them
+#: ends it with a failure; run_all's supervisor reads it to name the node.
+MEMBER_FAILED = "in-process node '{name}' exited with code {code}"
+
+
+def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Sequence[str] | None, *,
+              sim_time: bool = True) -> int:
+    """:func:`run_node` for several nodes in one process on one executor (a component container).
+
+    The nodes are built in order (a bad parameter ends the process before any waits), then each
+    waits for its peers and starts: one node in this thread, several concurrently, one thread
+    each (a node's peers may be its neighbours in this process, whose input subscriptions exist
+    only once they started; starts are serialised).  The executor spins every node until one of
+    them ends (its ``exit_code``) or a signal arrives.  Several nodes: each one's drop summary
+    line is prefixed by its name (``tracker: drops: {...}``), and a failure ends the process with
+    the failing node's code and the :data:`MEMBER_FAILED` line on stderr.
+
+    Args:
+        factories: ``(node name, factory)`` pairs, in build order.
+        args: rclpy's arguments (default ``sys.argv``).
+        sim_time: default ``use_sim_time`` to true for every node (:func:`with_sim_time`).
+
+    Returns:
+        The exit code of the first node that failed (in build order when several end together),
+        else :data:`EXIT_OK`; the codes are :func:`run_node`'s.
+    """
     rclpy.init(args=with_sim_time(args) if sim_time else (list(sys.argv) if args is None else list(args)))
-    node: GraphNode | None = None
+    nodes: list[tuple[str, GraphNode]] = []
+    where = [factories[0][0] if factories else "node"]  # the node an exception belongs to
+    building = True
     code = EXIT_OK
     executor = None
     try:
-        node = factory()
+        for name, factory in factories:
+            where[0] = name
+            nodes.append((name, factory()))
+        building = False
         executor = make_executor()
-        executor.add_node(node)
-        node.wait_ready()
-        node.start()
+        for _, node in nodes:
+            executor.add_node(node)
+        _start_all(nodes, where)
         profile_dir = os.environ.get("UAV_NODE_PROFILE")  # debugging: cProfile of the loop
         profiler = None
         if profile_dir:
@@ -500,33 +534,37 @@ def run_node(factory: Callable[[], GraphNode], args: Sequence[str] | None, *, si
             profiler = cProfile.Profile()
             profiler.enable()
         try:
-            while rclpy.ok() and node.exit_code is None:
+            while rclpy.ok() and all(node.exit_code is None for _, node in nodes):
                 executor.spin_once(timeout_sec=0.25)
         finally:
             if profiler is not None and profile_dir:
                 profiler.disable()
-                profiler.dump_stats(os.path.join(profile_dir, f"{name}.prof"))
-        code = node.exit_code or EXIT_OK
+                profiler.dump_stats(os.path.join(profile_dir, f"{'+'.join(n for n, _ in factories)}.prof"))
+        code = _first_code(nodes, where)
     except (ParameterError, ParameterException, ValueError) as exc:
-        if node is not None:
+        if not building:
             raise
-        print(f"{name}: error: {exc}", file=sys.stderr, flush=True)
+        print(f"{where[0]}: error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_BAD_PARAMETER
     except GraphTimeoutError as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr, flush=True)
+        print(f"{where[0]}: error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_GRAPH_TIMEOUT
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = EXIT_OK if node is None or node.exit_code is None else node.exit_code
+        code = _first_code(nodes, where)
     finally:
-        foreign = getattr(node, "foreign", None)
-        if isinstance(foreign, ForeignPublishers):
-            try:
-                foreign.check()  # a last look: who else published on the node's inputs
-            except Exception:  # noqa: BLE001 - the context may be shut down already
-                pass
-        drops = getattr(node, "drops", None)
-        if isinstance(drops, DropCounter):  # one machine-readable line, read by run_all
-            print(drops.summary_line(), flush=True)
+        several = len(factories) > 1
+        for name, node in nodes:
+            foreign = getattr(node, "foreign", None)
+            if isinstance(foreign, ForeignPublishers):
+                try:
+                    foreign.check()  # a last look: who else published on the node's inputs
+                except Exception:  # noqa: BLE001 - the context may be shut down already
+                    pass
+            drops = getattr(node, "drops", None)
+            if isinstance(drops, DropCounter):  # one machine-readable line, read by run_all
+                print(f"{name}: {drops.summary_line()}" if several else drops.summary_line(), flush=True)
+        if several and code != EXIT_OK:
+            print(MEMBER_FAILED.format(name=where[0], code=code), file=sys.stderr, flush=True)
         # Fast DDS rarely hangs in participant teardown (DESIGN.md): never let that hold the exit
         watchdog = threading.Timer(TEARDOWN_WATCHDOG_S, _hard_exit, args=(code,))
         watchdog.daemon = True
@@ -536,11 +574,55 @@ def run_node(factory: Callable[[], GraphNode], args: Sequence[str] | None, *, si
                 executor.shutdown()
             except Exception:  # noqa: BLE001 - best effort at exit
                 pass
-        if node is not None:
+        for _, node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
         watchdog.cancel()
     return code
+
+
+def _first_code(nodes: Sequence[tuple[str, GraphNode]], where: list[str]) -> int:
+    """The exit code of the first node (in order) that failed, its name into ``where[0]``; else
+    :data:`EXIT_OK` (also when a node ended cleanly)."""
+    for name, node in nodes:
+        if node.exit_code:
+            where[0] = name
+            return node.exit_code
+    return EXIT_OK
+
+
+def _start_all(nodes: Sequence[tuple[str, GraphNode]], where: list[str]) -> None:
+    """``wait_ready()`` then ``start()`` of every node: in this thread for one node, else one
+    thread each, the starts serialised.  The first failure is re-raised here (its node's name
+    into ``where[0]``) after the context is shut down, so that the other waits end too."""
+    if len(nodes) == 1:
+        where[0] = nodes[0][0]
+        nodes[0][1].wait_ready()
+        nodes[0][1].start()
+        return
+    lock = threading.Lock()
+    errors: list[tuple[str, BaseException]] = []
+
+    def ready(name: str, node: GraphNode) -> None:
+        try:
+            node.wait_ready()
+            with lock:
+                if not errors:
+                    node.start()
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+            with lock:
+                errors.append((name, exc))
+            rclpy.try_shutdown()  # every other wait ends (rclpy.ok() is False)
+
+    threads = [threading.Thread(target=ready, args=(n, node), name=f"ready-{n}", daemon=True) for n, node in nodes]
+    for t in threads:
+        t.start()
+    for t in threads:
+        while t.is_alive():
+            t.join(timeout=0.1)
+    if errors:
+        where[0], exc = errors[0]
+        raise exc
 
 
 def _hard_exit(code: int) -> None:
