@@ -13,6 +13,10 @@ Figures (each measured in this run, side by side: these machines are shared and 
   (the rest is the nodes' work: message conversion, the cores, rclpy (de)serialisation).
 * ``rss_mb``: the peak RSS of each node process during the baseline run (psutil, sampled every
   0.1 s); target < 150 MB each.
+* ``processes``: the same lockstep run (method2, else baseline) in each ``--processes`` layout
+  (per-node, per-uav, one), :data:`LAYOUT_REPEATS` rounds interleaved; ``one_over_per_node``
+  is the mean fps of ``one`` over that of ``per-node`` (issue 11's goal on ``team2``: >= 2),
+  ``rss_mb`` each layout's peak per process (a container is named by its nodes, ``a+b+...``).
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ RING_LOOPS = 3000
 DURATION_S = 100.0
 TARGET_FPS = 500.0
 TARGET_RSS_MB = 150.0
+#: The process layouts of ``run_all --processes`` and how many interleaved rounds of each.
+LAYOUTS = ("per-node", "per-uav", "one")
+LAYOUT_REPEATS = 2
 
 
 def _env(domain: int) -> dict[str, str]:
@@ -71,12 +78,20 @@ def hop_floor(size: int = RING_SIZE, loops: int = RING_LOOPS) -> float:
                 p.kill()
 
 
-def graph_run(planner: str, duration_s: float = DURATION_S) -> dict[str, Any]:
-    """One lockstep run_all; its summary fps and the peak RSS of each node process."""
+def _process_name(cmdline: list[str]) -> str | None:
+    """A node process's name (its module's last part), a container's by its nodes (``a+b``)."""
+    if "bringup.container" in cmdline:
+        return "+".join(cmdline[i + 1] for i, a in enumerate(cmdline[:-1]) if a == "--node")
+    return next((a.rsplit(".", 1)[-1] for a in cmdline if a.endswith("_node")), None)
+
+
+def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "per-node") -> dict[str, Any]:
+    """One lockstep run_all (``--processes``); its summary fps and the peak RSS of each process."""
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         summary = Path(tmp) / "summary.json"
         cmd = [sys.executable, "-m", "bringup.run_all", "--scenario", "paper", "--seed", "1", "--planner", planner,
-               "--duration", str(duration_s), "--summary-json", str(summary), "--domain-id", str(_domain())]
+               "--duration", str(duration_s), "--summary-json", str(summary), "--domain-id", str(_domain()),
+               "--processes", processes]
         proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(0), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                 text=True)
         rss: dict[str, float] = {}
@@ -87,7 +102,7 @@ def graph_run(planner: str, duration_s: float = DURATION_S) -> dict[str, Any]:
                 try:
                     rss["run_all"] = max(rss.get("run_all", 0.0), parent.memory_info().rss / 1e6)
                     for c in parent.children():
-                        name = next((a.rsplit(".", 1)[-1] for a in c.cmdline() if a.endswith("_node")), None)
+                        name = _process_name(c.cmdline())
                         if name:
                             rss[name] = max(rss.get(name, 0.0), c.memory_info().rss / 1e6)
                 except psutil.Error:
@@ -104,12 +119,38 @@ def graph_run(planner: str, duration_s: float = DURATION_S) -> dict[str, Any]:
                 "rss_mb": {k: round(v, 1) for k, v in sorted(rss.items())}}
 
 
+def layouts(planner: str, repeats: int = LAYOUT_REPEATS) -> dict[str, Any]:
+    """Each ``--processes`` layout, ``repeats`` interleaved rounds: fps per run, the mean,
+    the ratio ``one`` / ``per-node`` and each layout's peak RSS per process."""
+    got: dict[str, list[dict[str, Any]]] = {layout: [] for layout in LAYOUTS}
+    for _ in range(repeats):
+        for layout in LAYOUTS:
+            got[layout].append(graph_run(planner, processes=layout))
+    out: dict[str, Any] = {"planner": planner}
+    means: dict[str, float] = {}
+    for layout, runs in got.items():
+        ok = [r for r in runs if r["ok"]]
+        if len(ok) < len(runs):
+            out[f"failed_{layout}"] = [r for r in runs if not r["ok"]]
+        if ok:
+            means[layout] = sum(r["fps"] for r in ok) / len(ok)
+            out[layout] = {"fps": [round(r["fps"], 1) for r in ok], "mean_fps": round(means[layout], 1),
+                           "rss_mb": {k: max(r["rss_mb"].get(k, 0.0) for r in ok)
+                                      for k in sorted({k for r in ok for k in r["rss_mb"]})}}
+    if "one" in means and "per-node" in means:
+        out["one_over_per_node"] = round(means["one"] / means["per-node"], 3)
+    if "per-uav" in means and "per-node" in means:
+        out["per_uav_over_per_node"] = round(means["per-uav"] / means["per-node"], 3)
+    return out
+
+
 def run() -> dict[str, Any]:
     from uav_planner.policy import policy_names
 
     planners = ["baseline"] + (["method2"] if "method2" in policy_names() else [])
     floor_before = hop_floor()
     runs = {p: graph_run(p) for p in planners}
+    processes = layouts("method2" if "method2" in planners else "baseline")
     floor_after = hop_floor()
     floors = [f for f in (floor_before, floor_after) if f > 0]
     floor = sum(floors) / len(floors) if floors else 0.0
@@ -134,6 +175,7 @@ def run() -> dict[str, Any]:
         out["max_node_rss_mb"] = max(node_rss) if node_rss else None
         out["rss_target_met"] = bool(node_rss) and max(node_rss) < TARGET_RSS_MB
         out["fps_target_met"] = base["fps"] >= TARGET_FPS
+    out["processes"] = processes
     return out
 
 

@@ -2,8 +2,8 @@
 
 * Node tests: a private rclpy Context per test (own DDS domain id), the node under test and a
   helper node on one executor, bounded spinning; children and contexts always torn down.
-* Whole-graph tests start ``python -m bringup.run_all`` (every node its own process) in their
-  own domain, with bounded waits; the process group is killed in teardown whatever happens.
+* Whole-graph tests start ``python -m bringup.run_all`` (every node its own process, and for
+  the lockstep check also one process per UAV and all in one) in their own domain, with bounded waits; the process group is killed in teardown whatever happens.
 """
 
 from __future__ import annotations
@@ -450,15 +450,25 @@ def _planners() -> list[str]:
     return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none") if p in policy_names()]
 
 
-@pytest.mark.parametrize("planner", _planners())
-def test_lockstep_graph_equals_the_in_process_pipeline(procs: list[_Proc], tmp_path: Path, planner: str) -> None:
-    """20 s of paper, seed 1: the same estimates as run_pipeline, frame by frame (1e-9)."""
+def _layouts() -> list[tuple[str, str]]:
+    """``(planner, --processes)``: every planner as separate processes; method2 and holdall also
+    one process per UAV and all in one process (bringup.container)."""
+    planners = _planners()
+    return [(p, "per-node") for p in planners] + [(p, layout) for layout in ("per-uav", "one")
+                                                  for p in ("method2", "holdall") if p in planners]
+
+
+@pytest.mark.parametrize(("planner", "processes"), _layouts())
+def test_lockstep_graph_equals_the_in_process_pipeline(procs: list[_Proc], tmp_path: Path, planner: str,
+                                                       processes: str) -> None:
+    """20 s of paper, seed 1: the same estimates as run_pipeline, frame by frame (1e-9), in
+    each process layout."""
     from uav_geoloc_sim.pipeline import run_pipeline
     from uav_geoloc_sim.scenario import load_scenario
 
     summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
     p = _run_all(procs, "--scenario", "paper", "--seed", "1", "--planner", planner, "--duration", "20",
-                 "--summary-json", str(summary), "--dump-npz", str(npz))
+                 "--summary-json", str(summary), "--dump-npz", str(npz), "--processes", processes)
     assert p.wait(120.0) == 0, p.stderr
     ref = run_pipeline(load_scenario("paper"), 1, planner, duration_s=20.0, record=True)
     assert ref.history is not None
