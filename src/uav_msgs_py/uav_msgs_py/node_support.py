@@ -526,6 +526,7 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
         for _, node in nodes:
             executor.add_node(node)
         _start_all(nodes, where)
+        where[0] = ""  # from here on a failure is a node's exit_code (or a callback's traceback, which names it)
         profile_dir = os.environ.get("UAV_NODE_PROFILE")  # debugging: cProfile of the loop
         profiler = None
         if profile_dir:
@@ -543,6 +544,8 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
         code = _first_code(nodes, where)
     except (ParameterError, ParameterException, ValueError) as exc:
         if not building:
+            if len(factories) > 1:
+                code = 1  # the traceback's exit code, for the MEMBER_FAILED line
             raise
         print(f"{where[0]}: error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_BAD_PARAMETER
@@ -563,7 +566,7 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
             drops = getattr(node, "drops", None)
             if isinstance(drops, DropCounter):  # one machine-readable line, read by run_all
                 print(f"{name}: {drops.summary_line()}" if several else drops.summary_line(), flush=True)
-        if several and code != EXIT_OK:
+        if several and code != EXIT_OK and where[0]:
             print(MEMBER_FAILED.format(name=where[0], code=code), file=sys.stderr, flush=True)
         # Fast DDS rarely hangs in participant teardown (DESIGN.md): never let that hold the exit
         watchdog = threading.Timer(TEARDOWN_WATCHDOG_S, _hard_exit, args=(code,))
