@@ -69,6 +69,8 @@ EXIT_BAD_OUTPUT = 5  # a planner returned a goal or point of interest it must no
 
 #: Seconds a node may spend in its ROS teardown before it exits anyway.
 TEARDOWN_WATCHDOG_S = 5.0
+#: Seconds a process of several nodes that ended cleanly waits for its last messages to be acknowledged.
+FLUSH_S = 3.0
 
 
 class GraphTimeoutError(RuntimeError):
@@ -499,8 +501,9 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
     each (a node's peers may be its neighbours in this process, whose input subscriptions exist
     only once they started; starts are serialised).  The executor spins every node until one of
     them ends (its ``exit_code``) or a signal arrives.  Several nodes: each one's drop summary
-    line is prefixed by its name (``tracker: drops: {...}``), and a failure ends the process with
-    the failing node's code and the :data:`MEMBER_FAILED` line on stderr.
+    line is prefixed by its name (``tracker: drops: {...}``), a failure ends the process with
+    the failing node's code and the :data:`MEMBER_FAILED` line on stderr, and a clean end first
+    waits (:data:`FLUSH_S` at most) until the subscribers acknowledged every reliable message.
 
     Args:
         factories: ``(node name, factory)`` pairs, in build order.
@@ -542,6 +545,8 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
                 profiler.disable()
                 profiler.dump_stats(os.path.join(profile_dir, f"{'+'.join(n for n, _ in factories)}.prof"))
         code = _first_code(nodes, where)
+        if len(nodes) > 1 and code == EXIT_OK:
+            _flush(nodes, FLUSH_S)
     except (ParameterError, ParameterException, ValueError) as exc:
         if not building:
             if len(factories) > 1:
@@ -582,6 +587,25 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
         rclpy.try_shutdown()
         watchdog.cancel()
     return code
+
+
+def _flush(nodes: Sequence[tuple[str, GraphNode]], timeout_s: float) -> None:
+    """Wait (at most ``timeout_s`` in all) until every reliable publisher of ``nodes`` has its
+    messages acknowledged by its subscribers: a process of several nodes that ends with its
+    last frame must not take the others' last messages down with it (a node of its own process
+    lives on until run_all stops it)."""
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    for _, node in nodes:
+        for pub in getattr(node, "publishers", ()):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            try:
+                pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+            except Exception:  # noqa: BLE001 - best effort at exit
+                pass
 
 
 def _first_code(nodes: Sequence[tuple[str, GraphNode]], where: list[str]) -> int:
