@@ -34,7 +34,7 @@ export MPLBACKEND := Agg
 
 help:
 	@echo "make venv       create .venv and install requirements.txt + the five src packages (editable)"
-	@echo "make run        one paper-scenario run (seed 1, 100 s, baseline planner)"
+	@echo "make run        the node graph: one paper-scenario run (seed 1, 100 s, Method 2)"
 	@echo "make test       pytest suites + ruff + mypy"
 	@echo "make lint       ruff + mypy"
 	@echo "make bench      benchmarks -> out/bench.json"
