@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_geoloc_sim.components import ekf_config
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
+from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_tracker.ekf import TrackBank, initial_state
 
 

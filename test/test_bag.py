@@ -499,9 +499,9 @@ def _test_tracks(k: int) -> object:
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_recorder_records_and_closes_on_signal(sig: int, ros_node, recorders, tmp_path: Path) -> None:
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import CameraInfo, PointCloud2
     from visualization_msgs.msg import MarkerArray
-    from rosgraph_msgs.msg import Clock
 
     from uav_msgs_py.graph import topic_qos
 

@@ -17,8 +17,8 @@ from sensor_msgs.msg import JointState, PointCloud2, PointField
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py.errors import MalformedMessageError
-from uav_msgs_py.wire import cloud, writers
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
+from uav_msgs_py.wire import cloud, writers
 
 
 def _cdr(msg):

@@ -5,14 +5,19 @@ import math
 import numpy as np
 import pytest
 
+from uav_geoloc_sim.components import make_sensor, planning_context
+from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.scenario import load_scenario
+from uav_geoloc_sim.sensor import gimbal_command_angles
+from uav_geoloc_sim.streams import make_streams
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import NavState, TargetTruth, TrackArrays
 from uav_planner.dwg_mpc import (
     DwgMpcManager,
     dwg_candidates,
     dwg_matrix,
-    fov_membership,
     footprint_length_scale_m,
+    fov_membership,
     log_trace_criterion,
     measured_covariance,
     positive_definite,
@@ -20,11 +25,6 @@ from uav_planner.dwg_mpc import (
 )
 from uav_planner.policy import PlanningContext, make_policy
 from uav_tracker.ekf import EkfConfig, euler_error_axes, measurement_covariance, measurement_model
-from uav_geoloc_sim.components import make_sensor, planning_context
-from uav_geoloc_sim.pipeline import run_pipeline
-from uav_geoloc_sim.scenario import load_scenario
-from uav_geoloc_sim.sensor import gimbal_command_angles
-from uav_geoloc_sim.streams import make_streams
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,15 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from uav_geoloc_sim.components import ekf_config
+from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.camera import pixels_from_camera_point
-from uav_msgs_py.geometry.rotations import R_GIMBAL_TO_CAMERA, R_body_to_gimbal, R_inertial_to_body, gimbal_angles_from_los_body
+from uav_msgs_py.geometry.rotations import (
+    R_GIMBAL_TO_CAMERA,
+    R_body_to_gimbal,
+    R_inertial_to_body,
+    gimbal_angles_from_los_body,
+)
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_tracker.ekf import (
     EkfConfig,
@@ -23,8 +30,6 @@ from uav_tracker.ekf import (
     predict_consider,
     state_derivative,
 )
-from uav_geoloc_sim.components import ekf_config
-from uav_geoloc_sim.scenario import load_scenario
 
 FOCAL = 320.0 / math.tan(math.radians(15.0))
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from uav_geoloc_sim import report
-from uav_geoloc_sim.experiment import ExperimentConfig, main, run_task, validate, make_tasks
+from uav_geoloc_sim.experiment import ExperimentConfig, main, make_tasks, run_task, validate
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 from uav_planner.policy import policy_names

@@ -21,7 +21,11 @@ from uav_msgs_py.geometry.ground import (
     geolocate,
     los_inertial,
 )
-from uav_msgs_py.geometry.pointing import is_pose_change, pointing_angle_rad, pose_change_threshold_rad
+from uav_msgs_py.geometry.pointing import (
+    is_pose_change,
+    pointing_angle_rad,
+    pose_change_threshold_rad,
+)
 from uav_msgs_py.geometry.rotations import (
     R_CAMERA_TO_GIMBAL,
     R_GIMBAL_TO_CAMERA,

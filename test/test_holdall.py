@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_geoloc_sim.components import planning_context
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
+from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.holdall import (
     DwellingManager,
     HoldAllConfig,

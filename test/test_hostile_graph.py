@@ -35,15 +35,13 @@ from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from ros_support import ROOT, child_env, domain_id, private_graph, spin_until
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
-
-from ros_support import ROOT, child_env, domain_id, private_graph, spin_until
-
 
 # the drop reasons and exit code, spelled out so that this file runs (and fails) on the old code
 # too; test_hostile_units.py checks them against uav_msgs_py's constants

@@ -6,6 +6,8 @@ import math
 import numpy as np
 import pytest
 
+from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.dwg_mpc import DwgMpcManager
@@ -17,8 +19,6 @@ from uav_planner.paths import (
 )
 from uav_planner.policy import PlanningContext, make_policy
 from uav_tracker.ekf import EkfConfig, predict
-from uav_geoloc_sim.pipeline import run_pipeline
-from uav_geoloc_sim.scenario import load_scenario
 
 
 def _ctx(speed=10.0, q=0.0) -> PlanningContext:
@@ -65,7 +65,7 @@ def test_method2_picks_the_hand_computed_best_pair():
     I1 = 4.0 / 3.0 * 0.0625 * t_u1**3
     f1 = 2500.0 / 160000.0 + 100.0 / (math.sqrt(2.0) * 100.0) + 1.0
     f2 = math.exp(-0.05 * t_u1) * (1.0 + 100.0 / (math.sqrt(2.0) * 100.0) + I1 / I2_far)
-    assert I2 == pytest.approx(60339.78, rel=1e-6) and I2_far == pytest.approx(849045.1, rel=1e-6)
+    assert pytest.approx(60339.78, rel=1e-6) == I2 and I2_far == pytest.approx(849045.1, rel=1e-6)
     assert J[2, 1] == pytest.approx(f1 + f2, rel=1e-12)
     assert J[2, 1] == pytest.approx(2.13830, abs=1e-5)
     assert np.unravel_index(np.argmax(J), J.shape) == (2, 1)

@@ -52,8 +52,8 @@ def test_the_defaults_are_the_paper_scenario() -> None:
     from uav_tracker.params import DEFAULT_EKF
 
     s = load_scenario("paper")
-    assert DEFAULT_EKF == ekf_config(s)
-    assert DEFAULT_CONTEXT == planning_context(s)
+    assert ekf_config(s) == DEFAULT_EKF
+    assert planning_context(s) == DEFAULT_CONTEXT
 
 
 @pytest.mark.parametrize("scenario", ["paper", "ideal"])

@@ -5,7 +5,12 @@ import copy
 import pytest
 import yaml
 
-from uav_geoloc_sim.scenario import ScenarioError, builtin_scenarios, load_scenario, scenario_from_dict
+from uav_geoloc_sim.scenario import (
+    ScenarioError,
+    builtin_scenarios,
+    load_scenario,
+    scenario_from_dict,
+)
 
 
 def _paper_dict():

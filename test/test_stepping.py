@@ -6,8 +6,18 @@ from typing import Any
 
 import pytest
 
-from uav_msgs_py.stepping import (DROP_REASONS, DUPLICATE, DUPLICATE_RULE, EVICTED, FUTURE, MIN_LEAD_FRAMES,
-                                  SKIPPED, STALE, StampSync, lead_ns)
+from uav_msgs_py.stepping import (
+    DROP_REASONS,
+    DUPLICATE,
+    DUPLICATE_RULE,
+    EVICTED,
+    FUTURE,
+    MIN_LEAD_FRAMES,
+    SKIPPED,
+    STALE,
+    StampSync,
+    lead_ns,
+)
 
 # each case: the puts (stream, stamp, value) in arrival order, then the frames pop_ready hands out
 CASES: dict[str, tuple[list[tuple[str, int, Any]], list[tuple[int, dict[str, Any]]]]] = {

@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+from uav_geoloc_sim.components import planning_context
+from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.paths import Method2Planner
 from uav_planner.team import (
@@ -13,8 +15,6 @@ from uav_planner.team import (
     predicted_ne_m,
     team_assignment,
 )
-from uav_geoloc_sim.components import planning_context
-from uav_geoloc_sim.scenario import load_scenario
 
 # two clusters 400 m apart: ids 10-12 in the west, 13-14 in the east
 _WEST = [[0.0, -200.0], [20.0, -210.0], [-15.0, -190.0]]

@@ -76,7 +76,7 @@ def test_every_role_exists_and_every_row_is_well_formed() -> None:
 def test_names_and_types_equal_the_old_tables() -> None:
     assert [t.name for t in graph.TOPICS] == OLD_TOPICS
     assert [t.msgtype for t in graph.TOPICS] == OLD_TYPES
-    assert topics.UAV_TOPICS == tuple(OLD_TOPICS[N_GLOBAL:])
+    assert tuple(OLD_TOPICS[N_GLOBAL:]) == topics.UAV_TOPICS
     assert topics.tracks_topic("uav3") == "/uav3/tracks"
     assert topics.camera_info_topic() == "/uav0/camera/camera_info"
     assert topics.WORLD_CUES_TOPIC == "/world/cues" and topics.CLOCK_TOPIC == "/clock"

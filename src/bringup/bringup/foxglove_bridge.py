@@ -33,7 +33,7 @@ import threading
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 from bringup import supervisor
@@ -49,7 +49,7 @@ DEFAULT_PORT = 8765
 SCHEMA_ENCODING, MESSAGE_ENCODING = "ros2msg", "cdr"
 
 
-@lru_cache(maxsize=None)
+@cache
 def schema_text(msgtype: str) -> str:
     """The ``ros2msg`` schema of an interface: its definition and those of every type it uses,
     as rosbags writes them into a rosbag2 MCAP file.

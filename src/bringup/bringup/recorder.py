@@ -50,7 +50,14 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 
 from uav_geoloc_sim.bag import BagError, BagWriter, TopicSpec
 from uav_msgs_py import topics as topic_names

@@ -6,8 +6,7 @@ specs the nodes declare), the command-line spelling :mod:`uav_msgs_py.params`.
 
 from __future__ import annotations
 
-from uav_msgs_py.params import ParamValue, format_value, ros_args
-
 from uav_geoloc_sim.params import ekf_parameters, planning_parameters
+from uav_msgs_py.params import ParamValue, format_value, ros_args
 
 __all__ = ["ParamValue", "ekf_parameters", "format_value", "planning_parameters", "ros_args"]

@@ -16,14 +16,20 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from uav_msgs_py.params import COMMON_SPECS, ParameterError, ParamSpec, ParamValue, read_values, render_table
+from uav_geoloc_sim.components import ekf_config, planning_context
+from uav_geoloc_sim.scenario import MAX_DURATION_S, Scenario, ScenarioError, load_scenario
+from uav_msgs_py.params import (
+    COMMON_SPECS,
+    ParameterError,
+    ParamSpec,
+    ParamValue,
+    read_values,
+    render_table,
+)
 from uav_planner.params import POLICY_SPECS, WEIGHTS
 from uav_planner.params import planning_parameters as _planning_parameters
 from uav_tracker.params import TRACKER_SPECS
 from uav_tracker.params import ekf_parameters as _ekf_parameters
-
-from uav_geoloc_sim.components import ekf_config, planning_context
-from uav_geoloc_sim.scenario import MAX_DURATION_S, Scenario, ScenarioError, load_scenario
 
 #: What names one run: the scenario and the random streams (world and sensor nodes).
 RUN_SPECS: tuple[ParamSpec, ...] = (

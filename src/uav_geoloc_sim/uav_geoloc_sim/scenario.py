@@ -41,7 +41,6 @@ import yaml
 
 from uav_msgs_py.geometry.camera import CameraModel
 
-
 #: Longest run a scenario may ask for (s): 10^7 s, about 116 days; the world node uses it too.
 MAX_DURATION_S = 1e7
 #: Largest scenario file read (bytes).

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from uav_geoloc_sim.scenario import GimbalConfig
 from uav_msgs_py.geometry.camera import CameraModel, in_view, pixels_from_camera_point
 from uav_msgs_py.geometry.pointing import is_pose_change, pose_change_threshold_rad
 from uav_msgs_py.geometry.rotations import (
@@ -20,8 +21,6 @@ from uav_msgs_py.geometry.rotations import (
     gimbal_angles_from_los_body,
 )
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
-
-from uav_geoloc_sim.scenario import GimbalConfig
 
 FloatArray = NDArray[np.float64]
 

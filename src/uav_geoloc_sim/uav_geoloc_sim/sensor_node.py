@@ -26,16 +26,15 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
+from uav_geoloc_sim.components import make_sensor
+from uav_geoloc_sim.params import RUN_SPECS, SENSOR_SPECS, load_run
+from uav_geoloc_sim.streams import make_streams
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry.states import Detections, NavState
 from uav_msgs_py.stepping import STALE, StampSync
-
-from uav_geoloc_sim.components import make_sensor
-from uav_geoloc_sim.params import RUN_SPECS, SENSOR_SPECS, load_run
-from uav_geoloc_sim.streams import make_streams
 
 
 class SensorNode(Node):

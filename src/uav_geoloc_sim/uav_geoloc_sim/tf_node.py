@@ -30,12 +30,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from tf2_msgs.msg import TFMessage
 
+from uav_geoloc_sim import tf_tree
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import qos, topics
 from uav_msgs_py.wire import readers, values, writers
 from uav_msgs_py.wire.layouts import PinholeParams
-
-from uav_geoloc_sim import tf_tree
 
 #: The point layout of ``camera/detections_ground`` (ENU metres in ``map``).
 GROUND_POINT_DTYPE = np.dtype([("id", "<i4"), ("x", "<f8"), ("y", "<f8"), ("z", "<f8")])

@@ -37,15 +37,14 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
+from uav_geoloc_sim.components import make_cues, make_world
+from uav_geoloc_sim.params import RUN_SPECS, STALL_TIMEOUT_S, WORLD_SPECS, load_run
+from uav_geoloc_sim.scenario import Scenario, ScenarioError
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
 from uav_msgs_py.stepping import FUTURE, STALE, StampSync
-
-from uav_geoloc_sim.components import make_cues, make_world
-from uav_geoloc_sim.scenario import Scenario, ScenarioError
-from uav_geoloc_sim.params import RUN_SPECS, STALL_TIMEOUT_S, WORLD_SPECS, load_run
 
 
 def nav_sigmas(s: Scenario) -> tuple[np.ndarray, np.ndarray]:

@@ -55,8 +55,8 @@ choice, and one that hears less computes it from what it knows.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -69,7 +69,6 @@ from uav_msgs_py.geometry.rotations import (
     gimbal_angles_from_los_body,
 )
 from uav_msgs_py.geometry.states import NavState, TrackArrays
-
 from uav_planner.policy import PlanningContext, ground_point
 from uav_tracker.ekf import EkfConfig, euler_error_axes, measurement_covariance, measurement_model
 

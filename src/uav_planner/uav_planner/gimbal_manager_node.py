@@ -29,9 +29,9 @@ from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
-
 from uav_planner.params import POLICY_SPECS, planning_context_from, policy_from
 from uav_planner.policy import PlannerOutputError, PlanningContext, check_pointing
+
 
 def declare_planning_context(node: Node) -> PlanningContext:
     """Declare the policy parameters (:data:`uav_planner.params.POLICY_SPECS`) and build the

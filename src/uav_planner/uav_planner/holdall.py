@@ -46,16 +46,15 @@ targets section through :class:`~uav_planner.policy.PlanningContext`
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.pointing import pointing_angle_rad
 from uav_msgs_py.geometry.states import NavState, TrackArrays
-
 from uav_planner.dwg_mpc import fov_membership
 from uav_planner.policy import FlyToPoiPlanner, PlanningContext, Policy, ground_point, register
 

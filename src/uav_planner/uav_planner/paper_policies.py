@@ -12,7 +12,13 @@ from __future__ import annotations
 
 from uav_planner.dwg_mpc import DwgMpcManager
 from uav_planner.paths import Method2Planner
-from uav_planner.policy import FlyToPoiPlanner, PlanningContext, Policy, register, set_default_manager
+from uav_planner.policy import (
+    FlyToPoiPlanner,
+    PlanningContext,
+    Policy,
+    register,
+    set_default_manager,
+)
 
 
 @register("method1")

@@ -17,8 +17,14 @@ from typing import Any
 
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.pointing import pose_change_threshold_rad
-from uav_msgs_py.params import ParameterError, ParamSpec, ParamValue, config_kwargs, specs_from_dataclass, values_from_config
-
+from uav_msgs_py.params import (
+    ParameterError,
+    ParamSpec,
+    ParamValue,
+    config_kwargs,
+    specs_from_dataclass,
+    values_from_config,
+)
 from uav_planner.policy import PlanningContext, Policy, PolicyError, make_policy
 from uav_tracker.params import DEFAULT_EKF, EKF_SPECS, ekf_config_from, ekf_parameters
 

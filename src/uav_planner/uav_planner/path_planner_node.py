@@ -27,7 +27,6 @@ from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
-
 from uav_planner.params import POLICY_SPECS, WEIGHTS, policy_from, weights_spec
 from uav_planner.policy import PlannerOutputError, check_goal
 

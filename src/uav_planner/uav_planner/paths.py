@@ -41,13 +41,12 @@ Choices where the paper is silent or ambiguous (DESIGN.md, "Paper ambiguities"):
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.states import VE, VN, XE, XN, NavState, TrackArrays
-
 from uav_planner.policy import PlanningContext, ground_point
 
 FloatArray = NDArray[np.float64]

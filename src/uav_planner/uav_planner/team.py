@@ -39,7 +39,6 @@ from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from uav_msgs_py.geometry.states import NavState, TrackArrays
-
 from uav_planner.paths import Method2Planner
 from uav_planner.policy import PlanningContext
 

@@ -45,10 +45,10 @@ from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry import frames, ground
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_msgs_py.stepping import EVICTED
-
 from uav_tracker.ekf import EkfConfig, TrackBank
 from uav_tracker.params import EKF_SPECS, MARKERS_EVERY_N, TRACKER_SPECS, ekf_config_from
 from uav_tracker.tracks import bank_from_cues
+
 
 def declare_ekf_config(node: Node) -> EkfConfig:
     """Declare the ``ekf.*`` parameters (:data:`uav_tracker.params.EKF_SPECS`) and build the config."""

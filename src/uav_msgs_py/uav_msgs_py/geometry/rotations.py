@@ -20,7 +20,6 @@ Paper ambiguities resolved here (DESIGN.md):
 from __future__ import annotations
 
 import math
-
 from typing import Any
 
 import numpy as np

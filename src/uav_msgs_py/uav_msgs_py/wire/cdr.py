@@ -10,7 +10,7 @@ recorder's log time).
 from __future__ import annotations
 
 import struct
-from functools import lru_cache
+from functools import cache, lru_cache
 from typing import TYPE_CHECKING, cast
 
 from uav_msgs_py.errors import MalformedMessageError
@@ -119,7 +119,7 @@ def _starts_with_time(store: Typestore, msgtype: str, depth: int = 0) -> bool:
     return kind == Nodetype.NAME and _starts_with_time(store, str(detail), depth + 1)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _stamp_location(msgtype: str) -> str | None:
     from rosbags.typesys.store import Nodetype
 

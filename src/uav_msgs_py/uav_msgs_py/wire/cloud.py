@@ -18,7 +18,7 @@ from __future__ import annotations
 import operator
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -69,7 +69,7 @@ def _field_count(field: tuple[str, str] | tuple[str, str, int]) -> int:
     return int(field[2]) if len(field) > 2 else 1
 
 
-@lru_cache(maxsize=None)
+@cache
 def cloud_layout(fields: Fields, big_endian: bool = False) -> CloudLayout:
     """The packed PointCloud2 layout of a field list, cached.
 

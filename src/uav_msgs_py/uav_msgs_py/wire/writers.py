@@ -12,7 +12,7 @@ from __future__ import annotations
 import array
 import math
 from collections.abc import Collection
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -94,7 +94,7 @@ def clock_to_msg(t_s: float) -> Clock:
 # ============================================================================================
 
 
-@lru_cache(maxsize=None)
+@cache
 def _writer_layout(fields: Fields) -> tuple[CloudLayout, tuple[PointField, ...]]:
     """The layout of a field list and its PointField messages, shared by every cloud written
     with it (treat them as read-only)."""
