@@ -1,0 +1,1 @@
+"""Benchmarks, one ``bench_<name>.py`` each with ``run() -> dict``; ``python -m bench`` runs them."""

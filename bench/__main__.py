@@ -29,6 +29,14 @@ def available() -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the benchmarks asked for, print each result and write the JSON.
+
+    Args:
+        argv: command-line arguments; None: ``sys.argv[1:]``.
+
+    Returns:
+        The process exit code.
+    """
     ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__.split("\n")[0])
     ap.add_argument("--json", type=Path, default=None, help="write all results here")
     ap.add_argument("--only", nargs="+", default=None, metavar="NAME",

@@ -191,6 +191,11 @@ def _bench_recorder(tmp: Path, frames_cdr: list[tuple[bytes, bytes]], rate_hz: f
 
 
 def run() -> dict[str, Any]:
+    """Measure the bag writer alone and the recorder, burst and paced (see the module docstring).
+
+    Returns:
+        The figures by name.
+    """
     frames_cdr = _frames_cdr(FRAMES)
     with tempfile.TemporaryDirectory(prefix="bench_bag_") as d:
         tmp = Path(d)

@@ -210,9 +210,11 @@ class Injector:
                 return
 
     def start(self) -> None:
+        """Start spinning the injector's executor in its thread."""
         self._thread.start()
 
     def stop(self) -> None:
+        """Stop the spinning thread, then shut the executor and the node's context down."""
         import rclpy
 
         self._stop.set()
@@ -288,6 +290,14 @@ def drops_per_reason(doc: dict[str, Any] | None) -> dict[str, int]:
 
 
 def run(duration_s: float = DURATION_S) -> dict[str, Any]:
+    """Run ``paper`` clean and under injected faults and compare the two summaries.
+
+    Args:
+        duration_s: simulated seconds of each run.
+
+    Returns:
+        The injections, the drops per reason and whether the scores are unchanged.
+    """
     from bringup import domains
 
     with tempfile.TemporaryDirectory(prefix="bench_faults_") as tmp:

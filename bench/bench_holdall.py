@@ -65,6 +65,11 @@ def _fps(planner: str) -> float:
 
 
 def run() -> dict:
+    """Measure the ``holdall`` decision time and pipeline speed beside ``method1`` (see the module docstring).
+
+    Returns:
+        The figures by name, with their targets.
+    """
     d5, d50 = _decision_ms("holdall", 5), _decision_ms("holdall", 50)
     m5 = _decision_ms("method1", 5)
     fps_h, fps_m = _fps("holdall"), _fps("method1")

@@ -103,6 +103,11 @@ def _child(code: str) -> Any:
 
 
 def run() -> dict:
+    """Measure the pipeline's speed and memory and the batched EKF (see the module docstring).
+
+    Returns:
+        The figures by name, with their targets.
+    """
     fps = _pipeline_fps()
     batched = _ekf_ms(1000, 50, one_at_a_time=False)
     loop = _ekf_ms(1000, 3, one_at_a_time=True)

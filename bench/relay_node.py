@@ -27,6 +27,14 @@ from uav_msgs_py.node_support import make_executor, wait_for_matches
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one process of the relay ring (the head prints the loops per second).
+
+    Args:
+        argv: command-line arguments (ROS arguments included); None: ``sys.argv``.
+
+    Returns:
+        The process exit code.
+    """
     from rclpy.utilities import remove_ros_args
 
     raw = sys.argv if argv is None else ["relay_node", *argv]

@@ -16,13 +16,13 @@ import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from uav_msgs_py import params as P
+from uav_msgs_py import params
 from uav_msgs_py.geometry.states import NavState
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _all_specs() -> list[P.ParamSpec]:
+def _all_specs() -> list[params.ParamSpec]:
     from uav_geoloc_sim.params import NODE_PARAMETERS
 
     return list(dict.fromkeys(s for specs in NODE_PARAMETERS.values() for s in specs))
@@ -69,9 +69,9 @@ def test_the_scenario_mapping_reads_back_to_the_same_config(scenario: str, plann
 
     s = load_scenario(scenario)
     options = make_policy(planner, planning_context(s)).tracker_options
-    ekf = ekf_config_from(P.read_values(EKF_SPECS, ekf_parameters(s, options)))
+    ekf = ekf_config_from(params.read_values(EKF_SPECS, ekf_parameters(s, options)))
     assert ekf == dataclasses.replace(ekf_config(s), **options)
-    ctx = planning_context_from(P.read_values(POLICY_SPECS, planning_parameters(s)))
+    ctx = planning_context_from(params.read_values(POLICY_SPECS, planning_parameters(s)))
     assert ctx == planning_context(s)
 
 
@@ -89,23 +89,23 @@ def test_only_the_run_time_safe_parameters_are_settable() -> None:
 
 
 @pytest.mark.parametrize(("spec", "value", "error"), [
-    (P.ParamSpec("x", "double", 1.0, "x", "m", 0.0, 2.0), 3.0, "not a finite number in \\[0, 2\\]"),
-    (P.ParamSpec("x", "double", 1.0, "x", "m", 0.0, 2.0), float("nan"), "finite"),
-    (P.ParamSpec("x", "integer", 1, "x", "", 0, 5), 6, "in \\[0, 5\\]"),
-    (P.ParamSpec("x", "double_array", (1.0, 1.0), "x", "", 0.0, 2.0, length=2), [1.0], "expected 2 values"),
-    (P.ParamSpec("x", "double_array", (1.0, 1.0), "x", "", 0.0, 2.0, length=2), [1.0, -1.0], "in \\[0, 2\\]"),
-    (P.ParamSpec("x", "string", "a", "x", choices=("a", "b")), "c", "not one of a, b"),
-    (P.ParamSpec("x", "double", None, "x", "s", 1.0, 2.0, optional=True), 0.5, "in \\[1, 2\\]"),
+    (params.ParamSpec("x", "double", 1.0, "x", "m", 0.0, 2.0), 3.0, "not a finite number in \\[0, 2\\]"),
+    (params.ParamSpec("x", "double", 1.0, "x", "m", 0.0, 2.0), float("nan"), "finite"),
+    (params.ParamSpec("x", "integer", 1, "x", "", 0, 5), 6, "in \\[0, 5\\]"),
+    (params.ParamSpec("x", "double_array", (1.0, 1.0), "x", "", 0.0, 2.0, length=2), [1.0], "expected 2 values"),
+    (params.ParamSpec("x", "double_array", (1.0, 1.0), "x", "", 0.0, 2.0, length=2), [1.0, -1.0], "in \\[0, 2\\]"),
+    (params.ParamSpec("x", "string", "a", "x", choices=("a", "b")), "c", "not one of a, b"),
+    (params.ParamSpec("x", "double", None, "x", "s", 1.0, 2.0, optional=True), 0.5, "in \\[1, 2\\]"),
 ])
-def test_a_spec_refuses_what_it_cannot_use(spec: P.ParamSpec, value: Any, error: str) -> None:
-    with pytest.raises(P.ParameterError, match=error):
+def test_a_spec_refuses_what_it_cannot_use(spec: params.ParamSpec, value: Any, error: str) -> None:
+    with pytest.raises(params.ParameterError, match=error):
         spec.from_ros(value)
 
 
 def test_an_optional_parameter_is_off_when_negative() -> None:
-    s = P.ParamSpec("x", "double", None, "x", "s", 0.0, 10.0, optional=True)
-    assert s.to_ros(None) == P.OFF and s.from_ros(-1.0) is None and s.from_ros(-0.5) is None
-    assert s.from_ros(3.0) == 3.0 and s.ros_lo == P.OFF
+    s = params.ParamSpec("x", "double", None, "x", "s", 0.0, 10.0, optional=True)
+    assert s.to_ros(None) == params.OFF and s.from_ros(-1.0) is None and s.from_ros(-0.5) is None
+    assert s.from_ros(3.0) == 3.0 and s.ros_lo == params.OFF
 
 
 @pytest.mark.parametrize("kwargs", [
@@ -116,19 +116,19 @@ def test_an_optional_parameter_is_off_when_negative() -> None:
     {"kind": "float", "default": 1.0, "lo": 0.0, "hi": 2.0},                # unknown kind
 ])
 def test_a_bad_spec_is_refused(kwargs: dict[str, Any]) -> None:
-    with pytest.raises((ValueError, P.ParameterError)):
-        P.ParamSpec("x", description="x", **kwargs)
+    with pytest.raises((ValueError, params.ParameterError)):
+        params.ParamSpec("x", description="x", **kwargs)
 
 
 def test_a_field_without_metadata_is_named() -> None:
     @dataclasses.dataclass(frozen=True)
     class Cfg:
-        a: float = dataclasses.field(default=1.0, metadata=P.ros_param("a", "a", "m", 0.0, 2.0))
+        a: float = dataclasses.field(default=1.0, metadata=params.ros_param("a", "a", "m", 0.0, 2.0))
         b: float = 2.0
 
     with pytest.raises(TypeError, match="Cfg.b has no ROS parameter metadata"):
-        P.specs_from_dataclass(Cfg())
-    (spec,) = P.specs_from_dataclass(Cfg(), prefix="g.", skip=("b",))
+        params.specs_from_dataclass(Cfg())
+    (spec,) = params.specs_from_dataclass(Cfg(), prefix="g.", skip=("b",))
     assert (spec.name, spec.attr, spec.kind, spec.unit) == ("g.a", "a", "double", "m")
 
 

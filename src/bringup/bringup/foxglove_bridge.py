@@ -169,6 +169,7 @@ def _listener(bridge: list[Bridge]) -> Any:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command-line parser of ``python -m bringup.foxglove_bridge``."""
     ap = argparse.ArgumentParser(prog="python -m bringup.foxglove_bridge", description=__doc__.split("\n")[0])
     ap.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     ap.add_argument("--port", type=int, default=DEFAULT_PORT,

@@ -41,8 +41,12 @@ def graph_topics_published(plan: Plan) -> list[str]:
     return [name for name, _ in graph.topic_names([plan.args.uav]) if not (plan.args.no_planner and name == goal)]
 
 
-class DomainBusy(RuntimeError):
+class DomainBusyError(RuntimeError):
     """Another graph's nodes are on the domain: the message is run_all's one line."""
+
+
+# the old name, until run_all.py (being edited on another branch) imports DomainBusyError
+DomainBusy = DomainBusyError
 
 
 def open_domain(plan: Plan) -> tuple[Any, Evaluation, domains.DomainLease | None]:
@@ -54,7 +58,7 @@ def open_domain(plan: Plan) -> tuple[Any, Evaluation, domains.DomainLease | None
         ``(context, evaluation, lease or None)``; ``plan.domain_id`` is set.
 
     Raises:
-        DomainBusy: when ``--domain-id`` names a domain with another graph on it (or no
+        DomainBusyError: when ``--domain-id`` names a domain with another graph on it (or no
             allocated domain was free of one).
     """
     import rclpy
@@ -69,7 +73,7 @@ def open_domain(plan: Plan) -> tuple[Any, Evaluation, domains.DomainLease | None
             try:
                 lease = domains.allocate(1, MAX_DOMAIN_ID, exclude=busy)
             except domains.NoFreeDomainError as exc:
-                raise DomainBusy(str(exc)) from None
+                raise DomainBusyError(str(exc)) from None
             plan.domain_id = lease.domain_id
         else:
             plan.domain_id = args.domain_id
@@ -84,8 +88,8 @@ def open_domain(plan: Plan) -> tuple[Any, Evaluation, domains.DomainLease | None
         with contextlib.suppress(Exception):
             rclpy.shutdown(context=context)
         if lease is None:
-            raise DomainBusy(f"ROS_DOMAIN_ID={plan.domain_id} already has a graph on it ("
+            raise DomainBusyError(f"ROS_DOMAIN_ID={plan.domain_id} already has a graph on it ("
                              f"{', '.join(found)}): another run_all? pick another --domain-id")
         lease.release()
         busy.add(plan.domain_id)
-    raise DomainBusy(f"every allocated ROS_DOMAIN_ID ({', '.join(map(str, sorted(busy)))}) had another graph on it")
+    raise DomainBusyError(f"every allocated ROS_DOMAIN_ID ({', '.join(map(str, sorted(busy)))}) had another graph on it")

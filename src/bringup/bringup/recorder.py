@@ -24,7 +24,7 @@ Protocol with a parent process (``bringup.run_all``):
   middleware already delivered (bounded, :data:`DRAIN_S`), closes the bag (MCAP summary and
   ``metadata.yaml``) and prints one summary line ``recorder closed DIR: N messages ...``, then
   ``drops: {}`` (the line every node prints at shutdown, :mod:`bringup.drops`);
-* a signal during the first ~0.5 s of start-up (before the handlers exist, measured) ends
+* a signal during start-up, before the handlers exist, ends
   the process before the bag directory is created: there is never a half-opened bag;
 * every ``--checkpoint-s`` seconds the pending MCAP chunk is written and flushed, so even a
   SIGKILL leaves the messages up to the last checkpoint readable
@@ -145,6 +145,7 @@ class Recorder:
 
     @property
     def total(self) -> int:
+        """Messages written so far, over every topic."""
         return sum(self.writer.counts.values())
 
 
@@ -162,6 +163,7 @@ def summary_line(writer: BagWriter, recorder: Recorder | None) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command-line parser of ``python -m bringup.recorder``."""
     ap = argparse.ArgumentParser(prog="python -m bringup.recorder", description=__doc__.split("\n")[0])
     ap.add_argument("--out", required=True, help="bag directory to create (must not exist, or be empty)")
     ap.add_argument("--uav", action="append", default=None, metavar="NAME",

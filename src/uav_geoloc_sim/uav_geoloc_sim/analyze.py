@@ -161,6 +161,14 @@ def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAU
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Read a bag, score it and write the report to ``--out``.
+
+    Args:
+        argv: command-line arguments; None: ``sys.argv[1:]``.
+
+    Returns:
+        The process exit code.
+    """
     ap = argparse.ArgumentParser(prog="python -m uav_geoloc_sim.analyze", description=__doc__.split("\n")[0])
     ap.add_argument("bag", type=Path, help="the bag directory")
     ap.add_argument("--out", type=Path, required=True, help="output directory")

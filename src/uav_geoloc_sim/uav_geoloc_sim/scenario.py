@@ -86,6 +86,7 @@ def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = Fa
 
 @dataclass(frozen=True)
 class TargetsConfig:
+    """Section ``targets``: how many targets, how they move and where (every key required)."""
     count: int = _rng(1, 10000, integer=True)
     speed_mps: float = _rng(0.0, 100.0, unit="m/s")
     turn_angle_deg: float = _rng(0.0, 180.0, unit="deg")
@@ -96,6 +97,7 @@ class TargetsConfig:
 
 @dataclass(frozen=True)
 class UavConfig:
+    """Section ``uav``: the aircraft's speed, altitude and the coordinated-turn autopilot of Eqs. (15)-(16)."""
     speed_mps: float = _rng(0.0, 100.0, lo_open=True, unit="m/s")
     altitude_m: float = _rng(0.0, 10000.0, lo_open=True, unit="m")
     bank_limit_deg: float = _rng(0.0, 90.0, lo_open=True, hi_open=True, unit="deg")
@@ -105,6 +107,7 @@ class UavConfig:
 
 @dataclass(frozen=True)
 class CameraConfig:
+    """Section ``camera``: the pinhole camera (field of view, image size, range, pixel noise)."""
     fov_deg: float = _rng(0.0, 180.0, lo_open=True, hi_open=True, unit="deg")
     width_px: int = _rng(1, 16384, integer=True, unit="px")
     height_px: int = _rng(1, 16384, integer=True, unit="px")
@@ -112,6 +115,7 @@ class CameraConfig:
     pixel_sigma_px: float = _rng(0.0, 100.0, unit="px")
 
     def model(self) -> CameraModel:
+        """The :class:`~uav_msgs_py.geometry.camera.CameraModel` these values describe."""
         return CameraModel(fov_rad=math.radians(self.fov_deg), width_px=self.width_px,
                            height_px=self.height_px, range_m=self.range_m,
                            pixel_sigma_px=self.pixel_sigma_px)
@@ -119,6 +123,7 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class GimbalConfig:
+    """Section ``gimbal``: the P loop of Eq. (6) and the blind time of a pose change."""
     gain_per_s: float = _rng(0.0, 1000.0, lo_open=True, unit="1/s")
     slew_time_s: float = _rng(0.0, 60.0, unit="s")
     slew_threshold_fov_fraction: float = _rng(0.0, 100.0, unit="")
@@ -126,6 +131,7 @@ class GimbalConfig:
 
 @dataclass(frozen=True)
 class NavigationConfig:
+    """Section ``navigation``: GPS (Gauss-Markov) and attitude and encoder noise of the UAV's own state."""
     gps_sigma_m: float = _rng(0.0, 100.0, unit="m")
     gps_sigma_down_m: float = _rng(0.0, 100.0, unit="m")
     gps_tau_s: float = _rng(0.0, 1e6, lo_open=True, unit="s")
@@ -138,6 +144,7 @@ class NavigationConfig:
 
 @dataclass(frozen=True)
 class TrackerConfig:
+    """Section ``tracker``: the EKF's process noise, measurement floor and cue covariance."""
     q_velocity: float = _rng(0.0, 100.0, unit="(m/s)^2/s")
     q_range: float = _rng(0.0, 1e4, unit="m^2/s")
     measurement_floor_m: float = _rng(1e-6, 100.0, unit="m")
@@ -147,6 +154,7 @@ class TrackerConfig:
 
 @dataclass(frozen=True)
 class DecisionConfig:
+    """Section ``decision``: how often the gimbal manager and path planner decide."""
     period_s: float = _rng(0.0, 3600.0, lo_open=True, unit="s")
 
 

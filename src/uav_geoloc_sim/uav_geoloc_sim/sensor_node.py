@@ -79,12 +79,18 @@ class SensorNode(Node):
         self.create_subscription(PointStamped, self.t_poi, self._on_poi, qos.DATA_QOS)
 
     def wait_ready(self) -> None:
+        """Block until every output topic has the subscribers the graph expects.
+
+        Raises:
+            GraphTimeoutError: not matched within the start-up timeout.
+        """
         ws = self.wait_subscribers
         ns.wait_for_matches({self.t_joint: (self.pub_joint, ws.get(self.t_joint, 1)),
                              self.t_det: (self.pub_det, ws.get(self.t_det, 1))},
                             timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
+        """Subscribe to the truth and the targets; each synced pair is one sensed frame."""
         self.t_truth = topics.truth_topic(self.uav)
         now = partial(ns.clock_ns, self)
         # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
@@ -152,6 +158,14 @@ def _stamped_targets(msg: PointCloud2) -> tuple[int, Any]:
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the ``sensor`` node until the run ends.
+
+    Args:
+        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
+
+    Returns:
+        The process exit code.
+    """
     return ns.run_node(SensorNode, args, name="sensor")
 
 

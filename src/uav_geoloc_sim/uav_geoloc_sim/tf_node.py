@@ -83,12 +83,18 @@ class TfNode(Node):
         self.pub_ground = self.create_publisher(PointCloud2, self.t_ground, qos.DATA_QOS)
 
     def wait_ready(self) -> None:
+        """Block until every output topic has the subscribers the graph expects.
+
+        Raises:
+            GraphTimeoutError: not matched within the start-up timeout.
+        """
         w = self.wait_subscribers
         ns.wait_for_matches({topics.TF_TOPIC: (self.pub_tf, w.get(topics.TF_TOPIC, 0)),
                              self.t_ground: (self.pub_ground, w.get(self.t_ground, 0))},
                             timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
+        """Publish the static transforms and subscribe to the inputs of the dynamic ones."""
         u = self.uav
         self.pub_static.publish(tf_message(list(tf_tree.static_transforms(self.frames))))
         self.t_truth, self.t_nav = topics.truth_topic(u), topics.nav_topic(u)
@@ -167,12 +173,21 @@ class TfNode(Node):
             self.pub_ground.publish(writers.cloud_to_msg(pts, t_s=values.time_ns_to_s(key), frame_id=self.frames.map))
 
     def destroy_node(self) -> None:
+        """Log the malformed messages dropped over the run, then destroy the node."""
         if self.drops.total:
             self.get_logger().warning(f"dropped {self.drops.total} malformed message(s): {dict(self.drops.counts)}")
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the ``tf`` node until the run ends.
+
+    Args:
+        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
+
+    Returns:
+        The process exit code.
+    """
     return ns.run_node(TfNode, args, name="tf")
 
 

@@ -116,6 +116,11 @@ class WorldNode(Node):
     # ---- start-up -------------------------------------------------------------------------
 
     def wait_ready(self) -> None:
+        """Block until every output topic has the subscribers the graph expects.
+
+        Raises:
+            GraphTimeoutError: not matched within the start-up timeout.
+        """
         ws = self.wait_subscribers
         pubs = {t: (p, ws.get(t, 1)) for t, p in ((topics.WORLD_TARGETS_TOPIC, self.pub_targets),
                                                   (self.t_truth, self.pub_truth), (self.t_nav, self.pub_nav))}
@@ -125,6 +130,7 @@ class WorldNode(Node):
         self.get_logger().info(f"graph matched after {waited:.2f} s; {self.n_frames} frames, {self.mode}")
 
     def start(self) -> None:
+        """Start watching for foreign publishers and publish the first frame."""
         self.foreign = ns.ForeignPublishers(self, self.drops, {self.t_goal: ("path_planner",),
                                                                self.t_poi: ("gimbal_manager",)})
         self.t_start = time.monotonic()
@@ -238,6 +244,14 @@ class WorldNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the ``world`` node until the run ends.
+
+    Args:
+        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
+
+    Returns:
+        The process exit code.
+    """
     return ns.run_node(WorldNode, args, sim_time=False, name="world")
 
 

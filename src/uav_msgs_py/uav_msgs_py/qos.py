@@ -22,7 +22,7 @@ a subscriber (or a recorder) that uses the same profile always matches.
   publisher serves (only the latest time matters to a clock: a node's "now" jumps to the
   newest tick and sim-time timers fire on the jump).  The writer keeps 50 ticks, as the data
   streams do, so that a reliable recorder that lags a few frames still gets every tick: with
-  depth 1 a bag of a fast lockstep run missed 7 of 200 ticks (measured).  In lockstep no tick is lost in effect, because nothing is decided from
+  depth 1 a bag of a fast lockstep run misses ticks (docs/design-notes.md).  In lockstep no tick is lost in effect, because nothing is decided from
   ``/clock``: every node steps on its data messages and stamps each reply with the stamp of
   the message it answers (never with ``get_clock().now()``), so even a dropped best-effort
   tick cannot desynchronise the loop.

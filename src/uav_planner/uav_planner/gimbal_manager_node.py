@@ -56,10 +56,16 @@ class GimbalManagerNode(Node):
         self.pub_poi = self.create_publisher(PointStamped, self.t_poi, qos.DATA_QOS)
 
     def wait_ready(self) -> None:
+        """Block until every output topic has the subscribers the graph expects.
+
+        Raises:
+            GraphTimeoutError: not matched within the start-up timeout.
+        """
         n = self.wait_subscribers.get(self.t_poi, 1)
         ns.wait_for_matches({self.t_poi: (self.pub_poi, n)}, timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
+        """Subscribe to the tracks and the navigation state; each synced pair is one decision."""
         self.t_tracks, self.t_nav = topics.tracks_topic(self.uav), topics.nav_topic(self.uav)
         now = partial(ns.clock_ns, self)
         ns.subscribe_synced(self, self.drops, self.sync, "tracks", PointCloud2, self.t_tracks,
@@ -85,6 +91,14 @@ class GimbalManagerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the ``gimbal_manager`` node until the run ends.
+
+    Args:
+        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
+
+    Returns:
+        The process exit code.
+    """
     return ns.run_node(GimbalManagerNode, args, name="gimbal_manager")
 
 

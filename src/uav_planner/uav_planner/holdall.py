@@ -11,9 +11,8 @@ by ``holdall+dwell``):
   a commitment.  The manager keeps the camera on its focus target until that target has been
   measured for ``dwell_frames`` frames (or its search is exhausted), and only then chooses
   again.  Departs from the paper, which re-decides on a fixed period whatever the camera has
-  seen.  Measured, it does not pay: without it (the choice re-made every frame, with the slew
-  cost as the only hysteresis) the errors were 31.3 / 32.2 m against 36.2 / 35.9 m north / east
-  over the 100 runs of seed 1, and 32.5 / 31.9 against 37.0 / 35.5 m over 30 runs of seed 99.
+  seen.  Off by default: without it the choice is re-made every frame, with the slew cost as
+  the only hysteresis (what it costs is in the README's ablation and docs/design-notes.md).
 * **slew-aware choice** (:func:`look_value`): the next focus maximises the information it is
   expected to bring per second, counting the frames a pose change costs (``slew_time_s``) and
   the targets that the same pose would hold besides the focus (the DWG idea of Eq. (17):
@@ -35,8 +34,7 @@ and the expected-velocity decay of tracks unseen for more than a second
 (``EkfConfig.unseen_velocity_decay_s``): a target that turns by +-theta (random sign) at random
 times, mean interval T, has the expected velocity ``v0 exp(-t (1 - cos theta) / T)``, so the
 reported position of a lost target stays near where it can be instead of running off along its
-last heading.  That option alone took the seed-99 paired comparison (30 runs) from 47.2 / 45.7 m
-to 37.3 / 34.3 m north / east.
+last heading (what the option is worth: docs/design-notes.md).
 
 The turn model (theta, T) is the policy's prior of target motion: it comes from the scenario's
 targets section through :class:`~uav_planner.policy.PlanningContext`
@@ -104,7 +102,7 @@ class HoldAllConfig:
     max_unseen_s: float = 30.0
     p_detect: float = 0.9
     max_look_s: float = 8.0
-    use_dwell: bool = False  # measured: dwelling costs more than it brings (README ablation)
+    use_dwell: bool = False  # dwelling costs more than it brings (the README's ablation)
     use_slew_cost: bool = True
     use_search: bool = True
     use_loiter: bool = True
@@ -171,9 +169,8 @@ def turn_hypotheses(p0_ne_m: FloatArray, v0_ne_mps: FloatArray, unseen_s: FloatA
     ``p = p0 + v0 tau_j + R(+-angle) v0 (unseen - tau_j)``.  Prior weights follow a Poisson
     turn process of rate ``lambda``: ``exp(-lambda unseen)`` for straight, the rest split evenly
     over the turn times up to ``unseen`` (zero beyond), each side half.  One turn at most:
-    targets turn every 20-40 s.  (Folding the hypotheses back at the area's edges, as the
-    tracker's prediction does, was measured worse: 59.8/58.0 m against 53.5/53.3 m north/east
-    over 30 runs.)
+    targets turn every 20-40 s.  The hypotheses are not folded back at the area's edges, as
+    the tracker's prediction is (docs/design-notes.md says why).
 
     Args:
         p0_ne_m, v0_ne_mps: anchors, shape (n, 2).
@@ -266,8 +263,7 @@ class SearchBelief:
 
         With ``extend_hypotheses`` the points keep moving after ``max_unseen_s`` (only the turn
         times stop there): a frozen hypothesis is a place the target has long left, and searching
-        it only burns the hypothesis' mass.  (Measured on seed 99, 30 runs, paired: east error
-        -3.3 +- 2.4 m, held within 20 m +1.7 +- 1.1 pp.)
+        it only burns the hypothesis' mass (docs/design-notes.md: what it is worth).
         """
         unseen = t_s - self.t0_s
         if not self.cfg.extend_hypotheses:
@@ -346,6 +342,19 @@ class DwellingManager:
         return (frac * wts[None]).sum(axis=2)
 
     def choose(self, tracks: TrackArrays, nav: NavState, t_s: float) -> FloatArray:
+        """The ground point the camera should look at now: the focus target's best look.
+
+        Updates the miss evidence of every target from the last frame, re-anchors the measured ones
+        and keeps the focus, or chooses a new one by :func:`look_value` when it is done.
+
+        Args:
+            tracks: the tracker's estimates at ``t_s``.
+            nav: the UAV's navigation state.
+            t_s: the frame's time, s.
+
+        Returns:
+            The point of interest, NED m, shape (3,) (on the ground).
+        """
         if tracks.n == 0:
             return ground_point(nav.p_ned_m[:2])
         if self.belief is None or not np.array_equal(self.belief.ids, tracks.ids):
@@ -475,6 +484,17 @@ class LoiterPlanner:
         self._unit = np.stack(np.meshgrid(u, u, indexing="ij"), axis=-1).reshape(-1, 2)
 
     def plan(self, tracks: TrackArrays, nav: NavState, poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        """The point the UAV should fly toward: the loiter point of every target, re-made each decision period.
+
+        Args:
+            tracks: the tracker's estimates at ``t_s``.
+            nav: the UAV's navigation state.
+            poi_ned_m: the gimbal manager's point of interest (the goal when there is no track).
+            t_s: the frame's time, s.
+
+        Returns:
+            The goal point, NED m, shape (3,).
+        """
         if tracks.n == 0:
             return np.asarray(poi_ned_m, dtype=float).copy()
         if self._goal is not None and t_s < self._next_plan_s - 1e-9:

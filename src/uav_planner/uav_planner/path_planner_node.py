@@ -56,10 +56,16 @@ class PathPlannerNode(Node):
             self.planner.weights = value  # type: ignore[attr-defined]
 
     def wait_ready(self) -> None:
+        """Block until every output topic has the subscribers the graph expects.
+
+        Raises:
+            GraphTimeoutError: not matched within the start-up timeout.
+        """
         n = self.wait_subscribers.get(self.t_goal, 1)
         ns.wait_for_matches({self.t_goal: (self.pub_goal, n)}, timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
+        """Subscribe to the tracks, the navigation state and the point of interest; each synced set is one plan."""
         u = self.uav
         self.t_tracks, self.t_nav = topics.tracks_topic(u), topics.nav_topic(u)
         self.t_poi = topics.point_of_interest_topic(u)
@@ -91,6 +97,14 @@ class PathPlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the ``path_planner`` node until the run ends.
+
+    Args:
+        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
+
+    Returns:
+        The process exit code.
+    """
     return ns.run_node(PathPlannerNode, args, name="path_planner")
 
 

@@ -88,10 +88,16 @@ class TrackerNode(Node):
     # ---- start-up -------------------------------------------------------------------------
 
     def wait_ready(self) -> None:
+        """Block until every output topic has the subscribers the graph expects.
+
+        Raises:
+            GraphTimeoutError: not matched within the start-up timeout.
+        """
         need = {self.t_tracks: (self.pub_tracks, self.wait_subscribers.get(self.t_tracks, 1))}
         ns.wait_for_matches(need, timeout_s=self.startup_timeout_s, node=self)
 
     def start(self) -> None:
+        """Subscribe to the camera info, the cues, the navigation state, the gimbal and the detections."""
         u = self.uav
         self.t_nav = topics.nav_topic(u)
         self.t_joint = topics.gimbal_joint_states_topic(u)
@@ -231,6 +237,14 @@ def track_markers(tracks: TrackArrays, path_enu: Any, uav: str,
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the ``tracker`` node until the run ends.
+
+    Args:
+        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
+
+    Returns:
+        The process exit code.
+    """
     return ns.run_node(TrackerNode, args, name="tracker")
 
 
