@@ -455,7 +455,7 @@ def scenario_from_dict(data: Any) -> Scenario:
     Raises:
         ScenarioError: naming the first unknown, missing or out-of-range key.
     """
-    s = _build(Scenario, data, "")
+    s: Scenario = _build(Scenario, data, "")
     s = _replace(s, uavs=_build_team(data.get("uavs"), s.uav, s.camera), comms=_build_comms(data.get("comms")))
     _check_consistency(s)
     # every node of the graph accepts what this scenario gives it (one range per value: a
@@ -496,7 +496,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return scenario_from_dict(parse_yaml(text, str(name_or_path)))
 
 
-class _StrictLoader(yaml.SafeLoader):
+class _StrictLoader(yaml.SafeLoader):  # type: ignore[misc]  # PyYAML ships no stubs: SafeLoader is Any
     """PyYAML's safe loader without aliases and duplicate keys, and with bounded nesting."""
 
     def compose_node(self, parent: Any, index: Any) -> Any:

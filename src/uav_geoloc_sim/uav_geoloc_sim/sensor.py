@@ -76,7 +76,8 @@ def optical_axis_inertial(truth: NavState, azimuth: float, elevation: float) -> 
     Returns:
         The unit optical axis in NED, shape (3,).
     """
-    return R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad, azimuth, elevation)[2]
+    axis_ned: FloatArray = R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad, azimuth, elevation)[2]
+    return axis_ned
 
 
 class CameraGimbal:

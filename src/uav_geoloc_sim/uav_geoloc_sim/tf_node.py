@@ -176,7 +176,7 @@ class TfNode(Node):
         """Log the malformed messages dropped over the run, then destroy the node."""
         if self.drops.total:
             self.get_logger().warning(f"dropped {self.drops.total} malformed message(s): {dict(self.drops.counts)}")
-        super().destroy_node()
+        super().destroy_node()  # type: ignore[no-untyped-call]  # rclpy leaves Node.destroy_node unannotated
 
 
 def main(args: list[str] | None = None) -> int:

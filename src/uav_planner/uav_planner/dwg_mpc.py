@@ -92,7 +92,8 @@ def _check_length_scale(length_scale_m: float) -> float:
 def pairwise_distance_m(p_ne_m: FloatArray) -> FloatArray:
     """Horizontal distances between every two estimated positions, shape (n, 2) -> (n, n)."""
     diff = p_ne_m[:, None, :] - p_ne_m[None, :, :]
-    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    d_m: FloatArray = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    return d_m
 
 
 def dwg_matrix(p_ne_m: ArrayLike, var_n_m2: ArrayLike, var_e_m2: ArrayLike,
@@ -127,7 +128,7 @@ def dwg_matrix(p_ne_m: ArrayLike, var_n_m2: ArrayLike, var_e_m2: ArrayLike,
     d = pairwise_distance_m(p) if d_m is None else d_m
     sn = vn[:, None] + vn[None, :]
     se = ve[:, None] + ve[None, :]
-    G = np.exp(-d / s) / np.sqrt(sn * sn + se * se)
+    G: FloatArray = np.exp(-d / s) / np.sqrt(sn * sn + se * se)
     np.fill_diagonal(G, 0.0)
     return G
 
@@ -241,7 +242,8 @@ def positive_definite(P: FloatArray, floor: float = 1e-6) -> FloatArray:
         return P
     except np.linalg.LinAlgError:
         w, V = np.linalg.eigh(P)
-        return (V * np.maximum(w, floor)[:, None, :]) @ np.swapaxes(V, -1, -2)
+        repaired: FloatArray = (V * np.maximum(w, floor)[:, None, :]) @ np.swapaxes(V, -1, -2)
+        return repaired
 
 
 def measured_covariance(tracks: TrackArrays, nav: NavState, cfg: EkfConfig,
@@ -297,7 +299,8 @@ def log_trace_criterion(P_prior: FloatArray, P_post: FloatArray, in_fov: BoolArr
     """
     lt_prior = np.log(np.trace(P_prior, axis1=-2, axis2=-1))
     lt_post = np.log(np.trace(P_post, axis1=-2, axis2=-1))
-    return lt_prior.sum() + in_fov.astype(float) @ (lt_post - lt_prior)
+    cost: FloatArray = lt_prior.sum() + in_fov.astype(float) @ (lt_post - lt_prior)
+    return cost
 
 
 def product_trace_criterion(P_prior: FloatArray, P_post: FloatArray, in_fov: BoolArray) -> FloatArray:
@@ -307,7 +310,8 @@ def product_trace_criterion(P_prior: FloatArray, P_post: FloatArray, in_fov: Boo
     """
     tr_prior = np.trace(P_prior, axis1=-2, axis2=-1)
     tr_post = np.trace(P_post, axis1=-2, axis2=-1)
-    return np.prod(np.where(in_fov, tr_post, tr_prior), axis=-1)
+    cost: FloatArray = np.prod(np.where(in_fov, tr_post, tr_prior), axis=-1)
+    return cost
 
 
 @dataclass(frozen=True)

@@ -339,7 +339,8 @@ class DwellingManager:
         n, M = wts.shape
         inside = fov_membership(cand_ne_m, spread.reshape(-1, 2), nav, self.ctx.camera)
         frac = inside.reshape(cand_ne_m.shape[0], n, M, 5).mean(axis=3)
-        return (frac * wts[None]).sum(axis=2)
+        mass: FloatArray = (frac * wts[None]).sum(axis=2)
+        return mass
 
     def choose(self, tracks: TrackArrays, nav: NavState, t_s: float) -> FloatArray:
         """The ground point the camera should look at now: the focus target's best look.
@@ -409,7 +410,8 @@ class DwellingManager:
         """Per-target expected squared error: EKF position variance plus hypothesis spread (n,)."""
         mean = (wts[:, :, None] * pts).sum(axis=1)
         spread = (wts * ((pts - mean[:, None, :]) ** 2).sum(axis=2)).sum(axis=1)
-        return tracks.P[:, 0, 0] + tracks.P[:, 1, 1] + spread
+        variance_m2: FloatArray = tracks.P[:, 0, 0] + tracks.P[:, 1, 1] + spread
+        return variance_m2
 
     def _choose_focus(self, tracks: TrackArrays, nav: NavState, t_s: float, pts: FloatArray,
                       wts: FloatArray) -> None:

@@ -142,7 +142,7 @@ def method2_costs(tracks: TrackArrays, nav: NavState, uav_speed_mps: float, q_ve
     f1 = w1 * det / s_det + w2 * inv_d_u / s_du + w3 * I_i / s_Ii          # Eq. (20), (n,)
     f2 = np.exp(-beta_per_s * t_uj) * (w1 * det[None, :] / s_dj + w2 * inv_d_ij / s_dij
                                        + w3 * I_j / s_Ij)                   # Eq. (22), (n, n)
-    J = f1[:, None] + f2                                                    # Eq. (19), two steps
+    J: FloatArray = f1[:, None] + f2                                        # Eq. (19), two steps
     J[~off] = -np.inf
     return J
 

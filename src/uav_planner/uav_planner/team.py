@@ -158,7 +158,7 @@ def assign_groups(centroids_ne_m: FloatArray, uav_ne_m: FloatArray, speeds_mps: 
     u = np.asarray(uav_ne_m, dtype=float)
     t = np.sqrt(np.sum((u[:, None, :] - c[None, :, :]) ** 2, axis=2)) / np.asarray(speeds_mps, dtype=float)[:, None]
     rows, cols = linear_sum_assignment(t)
-    group = np.argmin(t, axis=1).astype(np.int64)  # the spare aircraft's: nearest group
+    group: NDArray[np.int64] = np.argmin(t, axis=1).astype(np.int64)  # the spare aircraft's: nearest group
     group[rows] = cols
     return group
 

@@ -91,7 +91,8 @@ def pixels_from_camera_point(p_cam: ArrayLike, focal_px: float) -> FloatArray:
         Pixel coordinates from the image centre, shape (..., 2).
     """
     p = np.asarray(p_cam, dtype=float)
-    return focal_px * p[..., :2] / p[..., 2:3]
+    eps_px: FloatArray = focal_px * p[..., :2] / p[..., 2:3]
+    return eps_px
 
 
 def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
@@ -110,7 +111,7 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
     p = np.asarray(p_cam, dtype=float)
     z = p[..., 2]
     t = math.tan(camera.half_fov_rad)
-    ok = np.abs(p[..., 0]) <= t * z  # also false behind the camera (z < 0)
+    ok: NDArray[np.bool_] = np.abs(p[..., 0]) <= t * z  # also false behind the camera (z < 0)
     ok &= np.abs(p[..., 1]) <= (t * camera.height_px / camera.width_px) * z
     ok &= z > 0.0
     ok &= (p * p).sum(axis=-1) <= camera.range_m**2
@@ -129,7 +130,8 @@ def los_body_from_camera(l_cam: ArrayLike, azimuth: ArrayLike, elevation: ArrayL
         The lines of sight in body coordinates, shape (..., 3).
     """
     R = R_gimbal_to_body(azimuth, elevation) @ R_CAMERA_TO_GIMBAL
-    return np.einsum("...ij,...j->...i", R, np.asarray(l_cam, dtype=float))
+    l_body: FloatArray = np.einsum("...ij,...j->...i", R, np.asarray(l_cam, dtype=float))
+    return l_body
 
 
 def footprint_radius_m(slant_range_m: ArrayLike, camera: CameraModel) -> FloatArray:

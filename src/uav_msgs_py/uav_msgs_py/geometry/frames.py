@@ -86,8 +86,10 @@ def ned_to_enu(v_ned: ArrayLike) -> FloatArray:
     """
     v = _as_vectors(v_ned, "v_ned", (2, 3))
     if v.shape[-1] == 2:
-        return v[..., _PERM2]
-    return v[..., _PERM3] * _SIGN3
+        swapped: FloatArray = v[..., _PERM2]
+        return swapped
+    flipped: FloatArray = v[..., _PERM3] * _SIGN3
+    return flipped
 
 
 def enu_to_ned(v_enu: ArrayLike) -> FloatArray:
@@ -104,8 +106,10 @@ def enu_to_ned(v_enu: ArrayLike) -> FloatArray:
     """
     v = _as_vectors(v_enu, "v_enu", (2, 3))
     if v.shape[-1] == 2:
-        return v[..., _PERM2]
-    return v[..., _PERM3] * _SIGN3
+        swapped: FloatArray = v[..., _PERM2]
+        return swapped
+    flipped: FloatArray = v[..., _PERM3] * _SIGN3
+    return flipped
 
 
 def _permute_cov(P: FloatArray, perm: NDArray[np.intp], sign: FloatArray | None) -> FloatArray:

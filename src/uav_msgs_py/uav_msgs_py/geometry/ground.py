@@ -80,7 +80,8 @@ def geolocate(p_uav_ned_m: ArrayLike, los_ned: ArrayLike) -> FloatArray:
     p_u = np.asarray(p_uav_ned_m, dtype=float)
     los = np.asarray(los_ned, dtype=float)
     L = flat_ground_range(float(p_u[2]), los)
-    return p_u + L[..., None] * los
+    p_ground_ned_m: FloatArray = p_u + L[..., None] * los
+    return p_ground_ned_m
 
 
 def fov_footprint_ne(nav: NavState, gimbal: GimbalState, focal_px: float, width_px: float,

@@ -45,7 +45,8 @@ def pointing_angle_rad(los_a: ArrayLike, los_b: ArrayLike) -> FloatArray:
         return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), a0 * b0 + a1 * b1 + a2 * b2)  # type: ignore[return-value]
     cross = np.cross(a, b)
     dot = np.einsum("...k,...k->...", a, b)
-    return np.arctan2(np.sqrt(np.einsum("...k,...k->...", cross, cross)), dot)
+    angle_rad: FloatArray = np.arctan2(np.sqrt(np.einsum("...k,...k->...", cross, cross)), dot)
+    return angle_rad
 
 
 def pose_change_threshold_rad(fov_rad: float, fov_fraction: float = POSE_CHANGE_FOV_FRACTION) -> float:

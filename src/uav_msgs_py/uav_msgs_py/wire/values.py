@@ -74,7 +74,7 @@ def stamp_ns(stamp: Any) -> int:
     """
     sec, nanosec = stamp.sec, stamp.nanosec
     if 0 <= nanosec < NS_PER_S and sec >= 0:
-        return sec * NS_PER_S + nanosec
+        return int(sec) * NS_PER_S + int(nanosec)
     return stamp_ns_of(sec, nanosec)  # raises
 
 
@@ -184,9 +184,9 @@ def vec3(name: str, value: ArrayLike) -> tuple[float, float, float]:
     """
     if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (3,):
         a, b, c = value.tolist()
-    elif type(value) in (list, tuple) and len(value) == 3:  # type: ignore[arg-type]
+    elif isinstance(value, (list, tuple)) and len(value) == 3:
         try:
-            a, b, c = (float(v) for v in value)  # type: ignore[union-attr, arg-type]
+            a, b, c = (float(v) for v in value)
         except (TypeError, ValueError):
             a = b = c = math.nan
     else:
