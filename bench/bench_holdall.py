@@ -18,10 +18,10 @@ import time
 
 import numpy as np
 
-from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_geoloc_sim.components import planning_context
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
+from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.policy import make_policy
 
 
@@ -65,6 +65,11 @@ def _fps(planner: str) -> float:
 
 
 def run() -> dict:
+    """Measure the ``holdall`` decision time and pipeline speed beside ``method1`` (see the module docstring).
+
+    Returns:
+        The figures by name, with their targets.
+    """
     d5, d50 = _decision_ms("holdall", 5), _decision_ms("holdall", 50)
     m5 = _decision_ms("method1", 5)
     fps_h, fps_m = _fps("holdall"), _fps("method1")

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_geoloc_sim.components import ekf_config
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
+from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_tracker.ekf import TrackBank, initial_state
 
 
@@ -103,6 +103,11 @@ def _child(code: str) -> Any:
 
 
 def run() -> dict:
+    """Measure the pipeline's speed and memory and the batched EKF (see the module docstring).
+
+    Returns:
+        The figures by name, with their targets.
+    """
     fps = _pipeline_fps()
     batched = _ekf_ms(1000, 50, one_at_a_time=False)
     loop = _ekf_ms(1000, 3, one_at_a_time=True)

@@ -41,7 +41,6 @@ import yaml
 
 from uav_msgs_py.geometry.camera import CameraModel
 
-
 #: Longest run a scenario may ask for (s): 10^7 s, about 116 days; the world node uses it too.
 MAX_DURATION_S = 1e7
 #: Largest scenario file read (bytes).
@@ -87,6 +86,7 @@ def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = Fa
 
 @dataclass(frozen=True)
 class TargetsConfig:
+    """Section ``targets``: how many targets, how they move and where (every key required)."""
     count: int = _rng(1, 10000, integer=True)
     speed_mps: float = _rng(0.0, 100.0, unit="m/s")
     turn_angle_deg: float = _rng(0.0, 180.0, unit="deg")
@@ -97,6 +97,7 @@ class TargetsConfig:
 
 @dataclass(frozen=True)
 class UavConfig:
+    """Section ``uav``: the aircraft's speed, altitude and the coordinated-turn autopilot of Eqs. (15)-(16)."""
     speed_mps: float = _rng(0.0, 100.0, lo_open=True, unit="m/s")
     altitude_m: float = _rng(0.0, 10000.0, lo_open=True, unit="m")
     bank_limit_deg: float = _rng(0.0, 90.0, lo_open=True, hi_open=True, unit="deg")
@@ -106,6 +107,7 @@ class UavConfig:
 
 @dataclass(frozen=True)
 class CameraConfig:
+    """Section ``camera``: the pinhole camera (field of view, image size, range, pixel noise)."""
     fov_deg: float = _rng(0.0, 180.0, lo_open=True, hi_open=True, unit="deg")
     width_px: int = _rng(1, 16384, integer=True, unit="px")
     height_px: int = _rng(1, 16384, integer=True, unit="px")
@@ -113,6 +115,7 @@ class CameraConfig:
     pixel_sigma_px: float = _rng(0.0, 100.0, unit="px")
 
     def model(self) -> CameraModel:
+        """The :class:`~uav_msgs_py.geometry.camera.CameraModel` these values describe."""
         return CameraModel(fov_rad=math.radians(self.fov_deg), width_px=self.width_px,
                            height_px=self.height_px, range_m=self.range_m,
                            pixel_sigma_px=self.pixel_sigma_px)
@@ -120,6 +123,7 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class GimbalConfig:
+    """Section ``gimbal``: the P loop of Eq. (6) and the blind time of a pose change."""
     gain_per_s: float = _rng(0.0, 1000.0, lo_open=True, unit="1/s")
     slew_time_s: float = _rng(0.0, 60.0, unit="s")
     slew_threshold_fov_fraction: float = _rng(0.0, 100.0, unit="")
@@ -127,6 +131,7 @@ class GimbalConfig:
 
 @dataclass(frozen=True)
 class NavigationConfig:
+    """Section ``navigation``: GPS (Gauss-Markov) and attitude and encoder noise of the UAV's own state."""
     gps_sigma_m: float = _rng(0.0, 100.0, unit="m")
     gps_sigma_down_m: float = _rng(0.0, 100.0, unit="m")
     gps_tau_s: float = _rng(0.0, 1e6, lo_open=True, unit="s")
@@ -139,6 +144,7 @@ class NavigationConfig:
 
 @dataclass(frozen=True)
 class TrackerConfig:
+    """Section ``tracker``: the EKF's process noise, measurement floor and cue covariance."""
     q_velocity: float = _rng(0.0, 100.0, unit="(m/s)^2/s")
     q_range: float = _rng(0.0, 1e4, unit="m^2/s")
     measurement_floor_m: float = _rng(1e-6, 100.0, unit="m")
@@ -148,6 +154,7 @@ class TrackerConfig:
 
 @dataclass(frozen=True)
 class DecisionConfig:
+    """Section ``decision``: how often the gimbal manager and path planner decide."""
     period_s: float = _rng(0.0, 3600.0, lo_open=True, unit="s")
 
 
@@ -448,7 +455,7 @@ def scenario_from_dict(data: Any) -> Scenario:
     Raises:
         ScenarioError: naming the first unknown, missing or out-of-range key.
     """
-    s = _build(Scenario, data, "")
+    s: Scenario = _build(Scenario, data, "")
     s = _replace(s, uavs=_build_team(data.get("uavs"), s.uav, s.camera), comms=_build_comms(data.get("comms")))
     _check_consistency(s)
     # every node of the graph accepts what this scenario gives it (one range per value: a
@@ -489,7 +496,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return scenario_from_dict(parse_yaml(text, str(name_or_path)))
 
 
-class _StrictLoader(yaml.SafeLoader):
+class _StrictLoader(yaml.SafeLoader):  # type: ignore[misc]  # PyYAML ships no stubs: SafeLoader is Any
     """PyYAML's safe loader without aliases and duplicate keys, and with bounded nesting."""
 
     def compose_node(self, parent: Any, index: Any) -> Any:

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from uav_geoloc_sim.scenario import GimbalConfig
 from uav_msgs_py.geometry.camera import CameraModel, in_view, pixels_from_camera_point
 from uav_msgs_py.geometry.pointing import is_pose_change, pose_change_threshold_rad
 from uav_msgs_py.geometry.rotations import (
@@ -20,8 +21,6 @@ from uav_msgs_py.geometry.rotations import (
     gimbal_angles_from_los_body,
 )
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
-
-from uav_geoloc_sim.scenario import GimbalConfig
 
 FloatArray = NDArray[np.float64]
 
@@ -77,7 +76,8 @@ def optical_axis_inertial(truth: NavState, azimuth: float, elevation: float) -> 
     Returns:
         The unit optical axis in NED, shape (3,).
     """
-    return R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad, azimuth, elevation)[2]
+    axis_ned: FloatArray = R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad, azimuth, elevation)[2]
+    return axis_ned
 
 
 class CameraGimbal:

@@ -37,15 +37,14 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
+from uav_geoloc_sim.components import make_cues, make_world
+from uav_geoloc_sim.params import RUN_SPECS, STALL_TIMEOUT_S, WORLD_SPECS, load_run
+from uav_geoloc_sim.scenario import Scenario, ScenarioError
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
 from uav_msgs_py.stepping import FUTURE, STALE, StampSync
-
-from uav_geoloc_sim.components import make_cues, make_world
-from uav_geoloc_sim.scenario import Scenario, ScenarioError
-from uav_geoloc_sim.params import RUN_SPECS, STALL_TIMEOUT_S, WORLD_SPECS, load_run
 
 
 def nav_sigmas(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -117,6 +116,11 @@ class WorldNode(Node):
     # ---- start-up -------------------------------------------------------------------------
 
     def wait_ready(self) -> None:
+        """Block until every output topic has the subscribers the graph expects.
+
+        Raises:
+            GraphTimeoutError: not matched within the start-up timeout.
+        """
         ws = self.wait_subscribers
         pubs = {t: (p, ws.get(t, 1)) for t, p in ((topics.WORLD_TARGETS_TOPIC, self.pub_targets),
                                                   (self.t_truth, self.pub_truth), (self.t_nav, self.pub_nav))}
@@ -126,6 +130,7 @@ class WorldNode(Node):
         self.get_logger().info(f"graph matched after {waited:.2f} s; {self.n_frames} frames, {self.mode}")
 
     def start(self) -> None:
+        """Start watching for foreign publishers and publish the first frame."""
         self.foreign = ns.ForeignPublishers(self, self.drops, {self.t_goal: ("path_planner",),
                                                                self.t_poi: ("gimbal_manager",)})
         self.t_start = time.monotonic()
@@ -239,6 +244,14 @@ class WorldNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the ``world`` node until the run ends.
+
+    Args:
+        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
+
+    Returns:
+        The process exit code.
+    """
     return ns.run_node(WorldNode, args, sim_time=False, name="world")
 
 
