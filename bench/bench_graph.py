@@ -145,6 +145,7 @@ def layouts(planner: str, repeats: int = LAYOUT_REPEATS) -> dict[str, Any]:
 
 
 def run() -> dict[str, Any]:
+    """The graph benchmark: lockstep frames/s, the DDS hop floor, the process layouts, RSS."""
     from uav_planner.policy import policy_names
 
     planners = ["baseline"] + (["method2"] if "method2" in policy_names() else [])

@@ -86,7 +86,7 @@ def test_a_planner_that_raises_in_init_is_one_line(tmp_path: Path) -> None:
 
 def test_only_the_first_signal_raises_and_a_second_is_noted() -> None:
     with supervisor.signals_interrupt() as guard:
-        with pytest.raises(supervisor.Interrupted) as info:
+        with pytest.raises(supervisor.SignalInterruptError) as info:
             os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(1.0)  # the handler runs at the next bytecode; never reached
         assert info.value.signum == signal.SIGTERM and guard.received == signal.SIGTERM

@@ -41,7 +41,7 @@ def test_a_child_that_ignores_sigterm_is_killed_after_the_grace(tmp_path: Path) 
 
 def test_a_child_that_exits_before_its_ready_line_fails_with_its_log(tmp_path: Path) -> None:
     with (supervisor.Supervisor(dict(os.environ), tmp_path, grace_s=1.0, last_grace_s=1.0) as sup,
-          pytest.raises(supervisor.ChildFailed, match=r"node 'early' exited with code 3(.|\n)*boom")):
+          pytest.raises(supervisor.ChildFailedError, match=r"node 'early' exited with code 3(.|\n)*boom")):
         sup.start("early", _py("print('boom'); raise SystemExit(3)"), ready=("ready", 30.0))
 
 
@@ -78,9 +78,9 @@ def test_watch_names_the_child_that_died(tmp_path: Path) -> None:
 
 def test_signals_interrupt_raises_and_restores_the_handlers() -> None:
     before = signal.getsignal(signal.SIGTERM)
-    with pytest.raises(supervisor.Interrupted, match="SIGTERM"), supervisor.signals_interrupt():
+    with pytest.raises(supervisor.SignalInterruptError, match="SIGTERM"), supervisor.signals_interrupt():
         os.kill(os.getpid(), signal.SIGTERM)  # delivered to this process before kill returns
-        pytest.fail("no Interrupted")  # the handler runs before this line
+        pytest.fail("no SignalInterruptError")  # the handler runs before this line
     assert signal.getsignal(signal.SIGTERM) == before
 
 

@@ -184,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     with supervisor.signals_interrupt():
         try:
             return _serve(argv)
-        except supervisor.Interrupted:
+        except supervisor.SignalInterruptError:
             return 0
 
 

@@ -49,10 +49,6 @@ class DomainBusyError(RuntimeError):
     """Another graph's nodes are on the domain: the message is run_all's one line."""
 
 
-# the old name, until run_all.py (being edited on another branch) imports DomainBusyError
-DomainBusy = DomainBusyError
-
-
 def open_domain(plan: Plan) -> tuple[Any, Evaluation, domains.DomainLease | None]:
     """Init rclpy on the run's domain, build the evaluation (subscribed from here on) and watch
     the domain for another graph's nodes; without ``--domain-id``, allocate a free domain and

@@ -30,6 +30,7 @@ class UsageError(ValueError):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """run_all's command line (every option, with its default and help)."""
     ap = argparse.ArgumentParser(prog="python -m bringup.run_all", description=DESCRIPTION)
     ap.add_argument("--scenario", default="paper", help="scenario name (paper, ideal) or YAML path")
     ap.add_argument("--seed", type=int, default=1, help="scenario seed of the random streams")

@@ -9,9 +9,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from bringup import container
+from bringup import container, supervisor
 from bringup import drops as drop_report
-from bringup import supervisor
 from bringup.evaluation import Evaluation
 from uav_msgs_py import graph
 

@@ -51,7 +51,7 @@ from typing import Any
 from bringup import domains, supervisor
 from bringup import drops as drop_report
 from bringup.evaluation import Evaluation
-from bringup.graph_check import DomainBusy, open_domain
+from bringup.graph_check import DomainBusyError, open_domain
 from bringup.launch import FOXGLOVE, RECORDER, Plan
 from bringup.options import UsageError, build_parser, validate
 from bringup.outcome import bag_losses, collect_drops, name_stalled_nodes
@@ -94,10 +94,10 @@ def main(argv: list[str] | None = None) -> int:
     with supervisor.signals_interrupt() as guard:
         try:
             context, evaluation, lease = open_domain(plan)
-        except DomainBusy as exc:
+        except DomainBusyError as exc:
             print(f"run_all: error: {exc}", file=sys.stderr, flush=True)
             return EXIT_FAILED
-        except supervisor.Interrupted as exc:
+        except supervisor.SignalInterruptError as exc:
             return 128 + exc.signum
         log_dir = args.log_dir if keep_logs else Path(tempfile.mkdtemp(prefix="uav_run_all_"))
         log_dir.mkdir(parents=True, exist_ok=True)
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         children: list[supervisor.Child] = []
         try:
             code, failure = _run(plan, evaluation, log_dir, guard, children)
-        except supervisor.Interrupted as exc:
+        except supervisor.SignalInterruptError as exc:
             code, failure = 128 + exc.signum, f"interrupted ({exc}); stopping every node"
         finally:
             guard.shield()
@@ -208,7 +208,7 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path, guard: supervisor.Si
                             f"{topics.tracks_topic(args.uav)}?)")
             guard.shield()
             return EXIT_FAILED, failure
-    except supervisor.ChildFailed as exc:
+    except supervisor.ChildFailedError as exc:
         return EXIT_FAILED, str(exc)
     finally:
         guard.shield()

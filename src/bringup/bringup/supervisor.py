@@ -24,10 +24,8 @@ from typing import IO
 
 def _die_with_parent() -> None:
     """In the child, before exec: SIGTERM when the parent dies (Linux prctl PR_SET_PDEATHSIG)."""
-    try:
+    with contextlib.suppress(OSError):
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
-    except OSError:
-        pass
 
 
 @dataclass
@@ -142,7 +140,7 @@ def stop_children(children: Sequence[Child], grace_s: float) -> None:
         c.log.close()
 
 
-class ChildFailed(RuntimeError):
+class ChildFailedError(RuntimeError):
     """A child ended before it printed its ready line."""
 
 
@@ -166,13 +164,13 @@ class Supervisor:
         ``members``: the graph nodes inside a container child.
 
         Raises:
-            ChildFailed: when the child exits or stays silent before its ready line.
+            ChildFailedError: when the child exits or stays silent before its ready line.
         """
         child = start_child(name, argv, self.env, self.log_dir)
         child.members = members
         (self.last if stop_last else self.children).append(child)
         if ready is not None and not wait_for_line(child, *ready):
-            raise ChildFailed(f"node '{name}' {child.describe_exit()} before it was ready:\n{child.tail()}")
+            raise ChildFailedError(f"node '{name}' {child.describe_exit()} before it was ready:\n{child.tail()}")
         return child
 
     @property
@@ -188,7 +186,7 @@ class Supervisor:
         stop_children(self.last, self.last_grace_s)
 
 
-class Interrupted(Exception):
+class SignalInterruptError(Exception):
     """SIGINT or SIGTERM arrived while :func:`signals_interrupt` was active.
 
     Attributes:
@@ -203,7 +201,7 @@ class Interrupted(Exception):
 class SignalGuard:
     """What :func:`signals_interrupt` yields: the first signal and whether one may still raise.
 
-    Only the first SIGINT or SIGTERM raises :class:`Interrupted`, and only before
+    Only the first SIGINT or SIGTERM raises :class:`SignalInterruptError`, and only before
     :meth:`shield`; any later one is noted on stderr once and otherwise ignored, so that a
     second Ctrl-C during the clean-up (children stopping, the bag closing) never aborts it.
 
@@ -227,7 +225,7 @@ class SignalGuard:
             self.received = signum
             if self._raising:
                 self._raising = False
-                raise Interrupted(signum)
+                raise SignalInterruptError(signum)
             return
         if not self._noted:
             self._noted = True
@@ -238,7 +236,7 @@ class SignalGuard:
 
 @contextlib.contextmanager
 def signals_interrupt(label: str = "run_all") -> Iterator[SignalGuard]:
-    """Within the block the first SIGINT or SIGTERM raises :class:`Interrupted` (see
+    """Within the block the first SIGINT or SIGTERM raises :class:`SignalInterruptError` (see
     :class:`SignalGuard`); the old handlers after."""
     guard = SignalGuard(label)
     previous = {sig: signal.signal(sig, guard.handler) for sig in (signal.SIGINT, signal.SIGTERM)}

@@ -345,12 +345,15 @@ def paired_overall_difference(rows: Sequence[Mapping[str, Any]], a: str, b: str,
     runs_b, ids_b, vb = per_run_matrix(rows, b, column)
     common = np.intersect1d(runs_a, runs_b)
     ia, ib = np.searchsorted(runs_a, common), np.searchsorted(runs_b, common)
+    diff: FloatArray
     if target_id is None:
-        return vb[ib].mean(axis=1) - va[ia].mean(axis=1)
+        diff = vb[ib].mean(axis=1) - va[ia].mean(axis=1)
+        return diff
     ka, kb = np.flatnonzero(ids_a == target_id), np.flatnonzero(ids_b == target_id)
     if ka.size == 0 or kb.size == 0:
         return np.zeros(0)
-    return vb[ib, kb[0]] - va[ia, ka[0]]
+    diff = vb[ib, kb[0]] - va[ia, ka[0]]
+    return diff
 
 
 def difference_pct(a: float, b: float) -> float:

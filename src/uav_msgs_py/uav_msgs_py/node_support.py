@@ -27,6 +27,7 @@ further downstream is matched too, and the world, the root, steps only when the 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -38,7 +39,12 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, Protocol, TypeVar
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -330,6 +336,7 @@ class DropCounter:
 
     @property
     def total(self) -> int:
+        """Messages dropped on every topic, for every reason."""
         return sum(self.counts.values())
 
 
@@ -463,15 +470,22 @@ def with_sim_time(args: Sequence[str] | None) -> list[str]:
 
 
 class GraphNode(Protocol):
+    """What :func:`run_node` and :func:`run_nodes` need of a node of the graph."""
+
+    #: Set when the node wants the process to end (its exit code).
     exit_code: int | None
 
-    def wait_ready(self) -> None: ...
+    def wait_ready(self) -> None:
+        """Block until the node's peers are matched (before it subscribes to its inputs)."""
 
-    def start(self) -> None: ...
+    def start(self) -> None:
+        """Subscribe to the inputs and begin the node's work."""
 
-    def destroy_node(self) -> None: ...
+    def destroy_node(self) -> None:
+        """Release the node's endpoints."""
 
-    def get_logger(self) -> Any: ...
+    def get_logger(self) -> Any:
+        """The node's logger."""
 
 
 def run_node(factory: Callable[[], GraphNode], args: Sequence[str] | None, *, sim_time: bool = True,
@@ -564,10 +578,8 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
         for name, node in nodes:
             foreign = getattr(node, "foreign", None)
             if isinstance(foreign, ForeignPublishers):
-                try:
+                with contextlib.suppress(Exception):  # the context may be shut down already
                     foreign.check()  # a last look: who else published on the node's inputs
-                except Exception:  # noqa: BLE001 - the context may be shut down already
-                    pass
             drops = getattr(node, "drops", None)
             if isinstance(drops, DropCounter):  # one machine-readable line, read by run_all
                 print(f"{name}: {drops.summary_line()}" if several else drops.summary_line(), flush=True)
@@ -578,10 +590,8 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
         watchdog.daemon = True
         watchdog.start()
         if executor is not None:
-            try:
+            with contextlib.suppress(Exception):  # best effort at exit
                 executor.shutdown()
-            except Exception:  # noqa: BLE001 - best effort at exit
-                pass
         for _, node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
@@ -602,10 +612,8 @@ def _flush(nodes: Sequence[tuple[str, GraphNode]], timeout_s: float) -> None:
             left = deadline - time.monotonic()
             if left <= 0:
                 return
-            try:
+            with contextlib.suppress(Exception):  # best effort at exit
                 pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
-            except Exception:  # noqa: BLE001 - best effort at exit
-                pass
 
 
 def _first_code(nodes: Sequence[tuple[str, GraphNode]], where: list[str]) -> int:

@@ -39,9 +39,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from uav_msgs_py.geometry.ground import los_inertial
-from uav_msgs_py.geometry.states import LR, STATE_DIM, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
+from uav_msgs_py.geometry.states import (
+    LR,
+    STATE_DIM,
+    VE,
+    VN,
+    XE,
+    XN,
+    Detections,
+    GimbalState,
+    NavState,
+    TrackArrays,
+)
 from uav_msgs_py.params import ros_param
-
 from uav_tracker.consider import (
     chi2_3_gate_as_2,
     ground_point_innovation,

@@ -12,8 +12,13 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from uav_msgs_py.params import ParamSpec, ParamValue, config_kwargs, specs_from_dataclass, values_from_config
-
+from uav_msgs_py.params import (
+    ParamSpec,
+    ParamValue,
+    config_kwargs,
+    specs_from_dataclass,
+    values_from_config,
+)
 from uav_tracker.consider import gauss_markov_steady_sigma
 from uav_tracker.ekf import EkfConfig, turn_velocity_density
 from uav_tracker.measurement import camera_los_sigma_rad

@@ -11,7 +11,6 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from uav_msgs_py.geometry.states import STATE_DIM, NavState
-
 from uav_tracker.ekf import EkfConfig, TrackBank, initial_state
 
 
