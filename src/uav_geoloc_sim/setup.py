@@ -15,7 +15,7 @@ SCENARIOS = sorted(
 
 setup(
     name=package_name,
-    version='0.1.0',
+    python_requires='>=3.10',
     # scenarios/ holds data only; listed as a package so that setuptools ships it
     # without a deprecation warning
     packages=find_packages(exclude=['test', 'test.*']) + [package_name + '.scenarios'],
@@ -26,9 +26,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/scenarios', SCENARIOS),
     ],
-    # ROS packages (rclpy, *_msgs) are declared in package.xml only: from PyPI they are
-    # ros-jazzy-* wheels (pinned in requirements.txt), under a system ROS install they are
-    # not pip distributions at all, so no name here would be right for both.
+    # ROS packages: package.xml only (setup.cfg says why)
     install_requires=[
         'setuptools',
         'numpy',
@@ -44,13 +42,7 @@ setup(
         'uav_tracker',
         'uav_planner',
     ],
-    zip_safe=True,
-    maintainer='uav-geoloc maintainers',
-    maintainer_email='uav-geoloc@example.com',
     description='Simulated world (moving targets, fixed-wing UAV, camera-gimbal sensor, navigation noise), scenarios, world_node and sensor_node, and the study harness: in-process pipeline, Monte Carlo experiment, bag analysis, figures.',
-    license='Apache-2.0',
-    python_requires='>=3.10',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'world_node = uav_geoloc_sim.world_node:main',

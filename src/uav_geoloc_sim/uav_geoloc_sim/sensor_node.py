@@ -158,14 +158,7 @@ def _stamped_targets(msg: PointCloud2) -> tuple[int, Any]:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the ``sensor`` node until the run ends.
-
-    Args:
-        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
-
-    Returns:
-        The process exit code.
-    """
+    """Run the ``sensor`` node until the run ends; returns the process exit code."""
     return ns.run_node(SensorNode, args, name="sensor")
 
 

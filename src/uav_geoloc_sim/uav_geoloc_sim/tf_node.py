@@ -180,14 +180,7 @@ class TfNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the ``tf`` node until the run ends.
-
-    Args:
-        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
-
-    Returns:
-        The process exit code.
-    """
+    """Run the ``tf`` node until the run ends; returns the process exit code."""
     return ns.run_node(TfNode, args, name="tf")
 
 

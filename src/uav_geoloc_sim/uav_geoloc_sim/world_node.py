@@ -244,14 +244,7 @@ class WorldNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the ``world`` node until the run ends.
-
-    Args:
-        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
-
-    Returns:
-        The process exit code.
-    """
+    """Run the ``world`` node until the run ends; returns the process exit code."""
     return ns.run_node(WorldNode, args, sim_time=False, name="world")
 
 

@@ -91,14 +91,7 @@ class GimbalManagerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the ``gimbal_manager`` node until the run ends.
-
-    Args:
-        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
-
-    Returns:
-        The process exit code.
-    """
+    """Run the ``gimbal_manager`` node until the run ends; returns the process exit code."""
     return ns.run_node(GimbalManagerNode, args, name="gimbal_manager")
 
 

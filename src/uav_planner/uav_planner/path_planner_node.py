@@ -97,14 +97,7 @@ class PathPlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the ``path_planner`` node until the run ends.
-
-    Args:
-        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
-
-    Returns:
-        The process exit code.
-    """
+    """Run the ``path_planner`` node until the run ends; returns the process exit code."""
     return ns.run_node(PathPlannerNode, args, name="path_planner")
 
 

@@ -237,14 +237,7 @@ def track_markers(tracks: TrackArrays, path_enu: Any, uav: str,
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the ``tracker`` node until the run ends.
-
-    Args:
-        args: command-line arguments (ROS arguments included); None: ``sys.argv``.
-
-    Returns:
-        The process exit code.
-    """
+    """Run the ``tracker`` node until the run ends; returns the process exit code."""
     return ns.run_node(TrackerNode, args, name="tracker")
 
 
