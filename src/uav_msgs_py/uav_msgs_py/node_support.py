@@ -28,6 +28,7 @@ further downstream is matched too, and the world, the root, steps only when the 
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import os
@@ -439,6 +440,39 @@ def subscribe_synced(node: Node, drops: DropCounter, sync: StampSync, stream: st
             on_frame()
 
     return node.create_subscription(msg_type, topic, callback, qos_profile, raw=raw)
+
+
+def subscribe_tracks_and_nav(node: Node, drops: DropCounter, sync: StampSync, uav: str,
+                             on_frame: Callable[[], None]) -> tuple[str, str]:
+    """Subscribe a decision node's two inputs as the ``tracks`` and ``nav`` streams of ``sync``.
+
+    Both are decoded and checked on arrival (:mod:`uav_msgs_py.plausibility`); the navigation
+    solution is subscribed raw and decoded straight from the CDR, as ``nav_from_msg`` would.
+
+    Args:
+        node: the gimbal manager or path planner node.
+        drops: its drop counter.
+        sync: its stamp pairing, with the streams ``tracks`` and ``nav``.
+        uav: the UAV namespace token.
+        on_frame: called after each accepted message (pops the complete frames).
+
+    Returns:
+        ``(tracks topic, nav topic)``.
+    """
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import PointCloud2
+
+    from uav_msgs_py import conversions as cv
+    from uav_msgs_py import plausibility as pl
+    from uav_msgs_py import qos, topics
+
+    t_tracks, t_nav = topics.tracks_topic(uav), topics.nav_topic(uav)
+    now = functools.partial(clock_ns, node)
+    subscribe_synced(node, drops, sync, "tracks", PointCloud2, t_tracks, cv.stamped_tracks_from_msg, on_frame,
+                     qos.DATA_QOS, check=pl.check_tracks, now_ns=now)
+    subscribe_synced(node, drops, sync, "nav", Odometry, t_nav, cv.nav_from_cdr, on_frame, qos.DATA_QOS,
+                     raw=True, check=pl.check_nav, now_ns=now)
+    return t_tracks, t_nav
 
 
 # ============================================================================================

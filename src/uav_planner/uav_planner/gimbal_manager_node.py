@@ -17,17 +17,13 @@ does; their only coupling is the point of interest, which travels on the topic).
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Any
 
 from geometry_msgs.msg import PointStamped
-from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
-from uav_msgs_py import plausibility as pl
 from uav_msgs_py import qos, topics
 from uav_planner.params import POLICY_SPECS, planning_context_from, policy_from
 from uav_planner.policy import PlannerOutputError, PlanningContext, check_pointing
@@ -66,14 +62,7 @@ class GimbalManagerNode(Node):
 
     def start(self) -> None:
         """Subscribe to the tracks and the navigation state; each synced pair is one decision."""
-        self.t_tracks, self.t_nav = topics.tracks_topic(self.uav), topics.nav_topic(self.uav)
-        now = partial(ns.clock_ns, self)
-        ns.subscribe_synced(self, self.drops, self.sync, "tracks", PointCloud2, self.t_tracks,
-                            cv.stamped_tracks_from_msg, self._advance, qos.DATA_QOS, check=pl.check_tracks,
-                            now_ns=now)
-        # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
-        ns.subscribe_synced(self, self.drops, self.sync, "nav", Odometry, self.t_nav, cv.nav_from_cdr,
-                            self._advance, qos.DATA_QOS, raw=True, check=pl.check_nav, now_ns=now)
+        self.t_tracks, self.t_nav = ns.subscribe_tracks_and_nav(self, self.drops, self.sync, self.uav, self._advance)
         self.foreign = ns.ForeignPublishers(self, self.drops, {
             self.t_tracks: ("tracker",), self.t_nav: ("world",), topics.CLOCK_TOPIC: ("world",)})
 

@@ -19,9 +19,7 @@ from functools import partial
 from typing import Any
 
 from geometry_msgs.msg import PointStamped
-from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2
 
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
@@ -66,16 +64,9 @@ class PathPlannerNode(Node):
 
     def start(self) -> None:
         """Subscribe to the tracks, the navigation state and the point of interest; each synced set is one plan."""
-        u = self.uav
-        self.t_tracks, self.t_nav = topics.tracks_topic(u), topics.nav_topic(u)
-        self.t_poi = topics.point_of_interest_topic(u)
+        self.t_tracks, self.t_nav = ns.subscribe_tracks_and_nav(self, self.drops, self.sync, self.uav, self._advance)
+        self.t_poi = topics.point_of_interest_topic(self.uav)
         now = partial(ns.clock_ns, self)
-        ns.subscribe_synced(self, self.drops, self.sync, "tracks", PointCloud2, self.t_tracks,
-                            cv.stamped_tracks_from_msg, self._advance, qos.DATA_QOS, check=pl.check_tracks,
-                            now_ns=now)
-        # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
-        ns.subscribe_synced(self, self.drops, self.sync, "nav", Odometry, self.t_nav, cv.nav_from_cdr,
-                            self._advance, qos.DATA_QOS, raw=True, check=pl.check_nav, now_ns=now)
         ns.subscribe_synced(self, self.drops, self.sync, "poi", PointStamped, self.t_poi,
                             cv.stamped_point_from_msg, self._advance, qos.DATA_QOS, check=pl.check_point,
                             now_ns=now)
