@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import tempfile
 from pathlib import Path
 
 from bringup import domains
 from bringup.launch import PROCESS_LAYOUTS, RECORDER, Plan, group_processes, node_commands
+from uav_geoloc_sim import outputs
 from uav_geoloc_sim.scenario import ScenarioError, load_scenario
 from uav_msgs_py import topics
 from uav_planner.policy import PolicyError, make_policy, policy_names
@@ -132,32 +132,8 @@ def validate(args: argparse.Namespace) -> Plan:
 
 
 def check_writable(opt: str, path: Path, *, directory: bool) -> None:
-    """Refuse an output path that cannot be written, before the run (a probe file is created and
-    removed where the output will go: its directory, or the nearest existing parent).
-
-    Args:
-        opt: the option, for the message.
-        path: the file or directory the run will write.
-        directory: whether ``path`` is a directory (created by the run when missing).
-
-    Raises:
-        UsageError: when ``path`` (or a parent) is of the wrong kind or not writable.
-    """
-    if path.exists():
-        if directory and not path.is_dir():
-            raise UsageError(f"{opt}: {str(path)!r} exists and is not a directory")
-        if not directory and path.is_dir():
-            raise UsageError(f"{opt}: {str(path)!r} is a directory")
-    where = path if directory and path.is_dir() else path.parent
-    while not where.exists() and where != where.parent:
-        where = where.parent
-    if not where.is_dir():
-        raise UsageError(f"{opt}: cannot create {str(path)!r}: {str(where)!r} is not a directory")
+    """:func:`uav_geoloc_sim.outputs.check_writable`, refusing with a :class:`UsageError`."""
     try:
-        with tempfile.TemporaryFile(dir=where):
-            pass
-        if not directory and path.exists():
-            with path.open("ab"):
-                pass
-    except OSError as exc:
-        raise UsageError(f"{opt}: cannot write {str(path)!r}: {exc.strerror or exc}") from None
+        outputs.check_writable(opt, path, directory=directory)
+    except outputs.OutputPathError as exc:
+        raise UsageError(str(exc)) from None
