@@ -21,7 +21,7 @@ from uav_msgs_py.geometry.pointing import pose_change_threshold_rad
 
 from uav_geoloc_sim.scenario import Scenario
 from uav_geoloc_sim.sensor import CameraGimbal
-from uav_geoloc_sim.streams import make_streams
+from uav_geoloc_sim.streams import make_streams, make_team_streams
 from uav_geoloc_sim.world import NavigationSource, TargetField, UavKinematics
 from uav_planner.policy import PlanningContext
 from uav_tracker.ekf import EkfConfig, TrackBank, camera_los_sigma_rad, gauss_markov_steady_sigma
@@ -118,3 +118,46 @@ def make_world(s: Scenario, seed: int, run: int = 0) -> tuple[World, dict[str, n
 def make_sensor(s: Scenario, rngs: dict[str, np.random.Generator]) -> CameraGimbal:
     return CameraGimbal(s.camera.model(), s.gimbal, math.radians(s.navigation.gimbal_encoder_sigma_deg),
                         rngs["pixels"], rngs["encoder"])
+
+
+@dataclass
+class Aircraft:
+    """One aircraft's cores of a team run (its own random streams, :mod:`uav_geoloc_sim.streams`).
+
+    Attributes:
+        name: its namespace token.
+        scenario: the scenario as it sees it (:meth:`Scenario.for_uav`).
+        uav: its kinematics, started at its ``uavs`` entry's position and heading.
+        navigation: its navigation solution.
+        sensor: its camera and gimbal.
+    """
+
+    name: str
+    scenario: Scenario
+    uav: UavKinematics
+    navigation: NavigationSource
+    sensor: CameraGimbal
+
+
+def make_aircraft(s: Scenario, k: int, rngs: dict[str, np.random.Generator]) -> Aircraft:
+    """Aircraft ``k`` of the scenario from its streams (``make_uav_streams(seed, run, k)``)."""
+    a, sk = s.aircraft[k], s.for_uav(k)
+    uav = UavKinematics(sk.uav, rngs["uav"], s.substeps, a.north_m, a.east_m, a.heading_deg)
+    return Aircraft(a.name, sk, uav, NavigationSource(sk.navigation, rngs["navigation"]), make_sensor(sk, rngs))
+
+
+def make_team(s: Scenario, seed: int, run: int = 0
+              ) -> tuple[TargetField, list[Aircraft], dict[str, np.random.Generator]]:
+    """The targets and every aircraft of a team run, and the shared streams (``cue``, ``comms``).
+
+    The targets and the cue draw from the same streams as a one-UAV run of the same seed and
+    run, so every team size sees the same target motion and cues.
+    """
+    shared, per_uav = make_team_streams(seed, run, s.n_uavs)
+    team = [make_aircraft(s, k, per_uav[k]) for k in range(s.n_uavs)]
+    return TargetField(s.targets, shared["targets"]), team, shared
+
+
+def team_planning_contexts(s: Scenario) -> list[PlanningContext]:
+    """Every aircraft's planning context, by team index."""
+    return [planning_context(s.for_uav(k)) for k in range(s.n_uavs)]

@@ -10,7 +10,9 @@ it is the reference the graph is tested against and the engine of the Monte Carl
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -20,14 +22,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.states import Detections, TrackArrays
+from uav_msgs_py.geometry.states import Detections, NavState, TrackArrays
 
 from uav_geoloc_sim import scoring
-from uav_geoloc_sim.components import make_cues, make_sensor, make_track_bank, make_world, planning_context
+from uav_geoloc_sim.comms import CommsModel, heard_by
+from uav_geoloc_sim.components import (make_cues, make_sensor, make_team, make_track_bank, make_world, planning_context,
+                                       team_planning_contexts)
 from uav_geoloc_sim.oracle import Oracles
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord
-from uav_planner.policy import PlannerOutputError, PolicyError, check_goal, check_pointing, make_policy, policy_names
+from uav_planner.policy import (PlannerOutputError, PolicyError, check_goal, check_pointing, make_aircraft_policy,
+                                make_policy, policy_names, team_policy_names)
+from uav_tracker.fusion import Measurement, TeamTracker
 
 FloatArray = NDArray[np.float64]
 
@@ -66,6 +72,8 @@ class RunResult:
     rejected_detections: int = 0
     dropped_detections: int = 0
     oracles: dict[str, RunRecord] = field(default_factory=dict)
+    per_uav: list[RunResult] = field(default_factory=list)
+    comms: dict[str, int] = field(default_factory=dict)
 
     @classmethod
     def from_record(cls, scenario: str, seed: int, run: int, planner: str, duration_s: float, frames: int,
@@ -89,13 +97,22 @@ class RunResult:
         return scoring.held_fraction(self)
 
     def to_json_dict(self) -> dict[str, Any]:
-        """Exactly the keys of the pipeline's ``--json`` (and ``run_all --summary-json``)."""
-        return {
+        """Exactly the keys of the pipeline's ``--json`` (and ``run_all --summary-json``).
+
+        A team's run adds ``per_uav`` (each aircraft's tracker scored alone, its ``uav`` name
+        first) and ``comms`` (the link's message counts).
+        """
+        out = {
             "scenario": self.scenario, "seed": self.seed, "planner": self.planner,
             "duration_s": self.duration_s, "frames": self.frames,
             "frames_per_second": self.frames / self.wall_s if self.wall_s > 0 else float("inf"),
             "overall": self.overall(), "per_target": self.per_target(),
         }
+        if self.per_uav:
+            out["per_uav"] = [{"uav": r.planner, "overall": r.overall(), "held_20m_fraction": r.held_20m_fraction()}
+                              for r in self.per_uav]
+            out["comms"] = dict(self.comms)
+        return out
 
 
 def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: int = 0,
@@ -116,9 +133,12 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
             they change nothing in the run itself.
 
     Returns:
-        The run's :class:`RunResult`.
+        The run's :class:`RunResult`.  A scenario with a ``uavs`` section, or a team policy,
+        runs :func:`run_team_pipeline` (without oracles).
     """
     s = scenario if duration_s is None else scenario.with_duration(duration_s)
+    if s.uavs or planner in team_policy_names():
+        return run_team_pipeline(s, seed, planner, run, record=record)
     policy = make_policy(planner, planning_context(s))
     world, rngs = make_world(s, seed, run)
     sensor = make_sensor(s, rngs)
@@ -159,6 +179,134 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
                                  bank.rejected, oracles.records() if oracles is not None else None)
 
 
+def first_aircraft(scenario: Scenario, n: int) -> Scenario:
+    """The scenario flown by its first ``n`` aircraft only (a team scenario stays a team one).
+
+    Raises:
+        ScenarioError: for ``n`` outside ``1 .. scenario.n_uavs``.
+    """
+    if not 1 <= n <= scenario.n_uavs:
+        raise ScenarioError(f"the scenario {scenario.name!r} flies {scenario.n_uavs} aircraft; cannot fly {n}")
+    out: Scenario = dataclasses.replace(scenario, uavs=scenario.aircraft[:n])
+    return out
+
+
+def _start_nav(s: Scenario, k: int) -> NavState:
+    """Aircraft k's nav as the others know it before hearing from it: its planned start."""
+    a = s.aircraft[k]
+    yaw = 0.0 if a.heading_deg is None else math.radians(a.heading_deg)
+    v = a.uav.speed_mps * np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    return NavState(0.0, np.array([a.north_m, a.east_m, -a.uav.altitude_m]), v, 0.0, 0.0, yaw)
+
+
+def team_estimate(tracks: list[TrackArrays]) -> TrackArrays:
+    """The team's estimate of each target: the track of the aircraft most certain of it.
+
+    Every aircraft's tracker holds the same cued ids in the same order; per target the track
+    with the smallest horizontal covariance trace is taken (what an operator reading every
+    aircraft would report).
+    """
+    if len(tracks) == 1:
+        return tracks[0]
+    P = np.stack([tr.P for tr in tracks])  # (m, n, 5, 5)
+    best = np.argmin(P[:, :, 0, 0] + P[:, :, 1, 1], axis=0)
+    cols = np.arange(best.shape[0])
+    x = np.stack([tr.x for tr in tracks])[best, cols]
+    seen = np.stack([tr.last_seen_s for tr in tracks]).max(axis=0)
+    t0 = tracks[0]
+    return TrackArrays(t0.t_s, t0.ids.copy(), x, P[best, cols], seen)
+
+
+def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", run: int = 0,
+                      duration_s: float | None = None, record: bool = False) -> RunResult:
+    """Simulate one run of a team in process: every aircraft its cores, tracker and decisions.
+
+    Each frame: every aircraft observes with its camera; the link (:class:`CommsModel`,
+    the scenario's ``comms``) carries each aircraft's detections (with its navigation solution
+    and gimbal state of the frame: :class:`~uav_tracker.fusion.Measurement`), navigation
+    solution and gimbal state to the others; each aircraft's
+    :class:`~uav_tracker.fusion.TeamTracker` applies its own and the delivered measurements;
+    each aircraft decides with its own tracks and the navs it has heard
+    (:func:`~uav_planner.policy.make_aircraft_policy`).  Every aircraft's random streams are its
+    own (:func:`~uav_geoloc_sim.streams.make_team_streams`).
+
+    Args:
+        scenario: the scenario (``uavs`` gives the team; without it one aircraft, ``uav0``).
+        seed, run: select the random streams.
+        planner: a team policy name, or any policy name flown solo by every aircraft.
+        duration_s: overrides the scenario's duration.
+        record: keep the per-frame arrays of every record.
+
+    Returns:
+        The team's :class:`RunResult`: scored on :func:`team_estimate` (its detections those of
+        every aircraft with a usable gimbal), with ``per_uav`` each aircraft's tracker scored
+        alone (named by the aircraft) and ``comms`` the link's counts.
+    """
+    s = scenario if duration_s is None else scenario.with_duration(duration_s)
+    n_uavs = s.n_uavs
+    ctxs = team_planning_contexts(s)
+    policies = [make_aircraft_policy(planner, ctxs, k) for k in range(n_uavs)]
+    field_, team, shared = make_team(s, seed, run)
+    link = CommsModel(s.comms, n_uavs, shared["comms"])
+    dt, n_frames = s.dt_s, s.n_frames
+    truths = [a.uav.truth() for a in team]
+    targets = field_.truth()
+    navs = [a.navigation.sample(tr) for a, tr in zip(team, truths)]
+    cues = make_cues(s, targets, shared["cue"])
+    trackers = [TeamTracker(make_track_bank(a.scenario, cues, nav, pol.tracker_options), k,
+                            history_frames=s.comms.latency_frames, reanchor=n_uavs > 1)
+                for k, (a, nav, pol) in enumerate(zip(team, navs, policies))]
+    known = [[navs[j] if j == k else _start_nav(s, j) for j in range(n_uavs)] for k in range(n_uavs)]
+    builders = [RecordBuilder(cues.ids, dt, keep=record) for _ in range(n_uavs)]
+    scored = RecordBuilder(cues.ids, dt, keep=record)
+    no_detections = Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
+    t0 = time.perf_counter()
+    for frame in range(n_frames):
+        if frame > 0:
+            truths = [a.uav.truth() for a in team]
+            targets = field_.truth()
+            navs = [a.navigation.sample(tr) for a, tr in zip(team, truths)]
+        t = truths[0].t_s
+        own: list[Measurement] = []
+        for k, (a, tr, nav, pol) in enumerate(zip(team, truths, navs, policies)):
+            dets, gimbal = a.sensor.observe(tr, targets)
+            own.append(Measurement(frame, k, dets if pol.uses_camera else no_detections, nav, gimbal))
+        heard = link.step(frame, np.array([tr.p_ned_m for tr in truths]),
+                          {"detections": own, "nav": navs, "gimbal": [m.gimbal for m in own]})
+        tracks, pois, goals = [], [], []
+        for k, (tracker, pol) in enumerate(zip(trackers, policies)):
+            mine = heard_by(heard, k)
+            known[k][k] = navs[k]
+            for d in mine.get("nav", []):
+                if d.payload.t_s >= known[k][d.sender].t_s:
+                    known[k][d.sender] = d.payload
+            tr_k = tracker.step(frame, navs[k], own[k], [d.payload for d in mine.get("detections", [])])
+            poi = check_pointing(pol.choose(tr_k, known[k], t))
+            goal = check_goal(pol.plan(tr_k, known[k], poi, t))
+            tracks.append(tr_k)
+            pois.append(poi)
+            goals.append(goal)
+            m = own[k]
+            builders[k].add_decoded(t, tr_k, targets, m.detections.ids, m.gimbal.usable, truths[k].p_ned_m, poi, goal)
+        seen = [m.detections.ids for m in own if m.gimbal.usable]
+        det_ids = np.unique(np.concatenate(seen)) if seen else np.zeros(0, dtype=np.int64)
+        scored.add_decoded(t, team_estimate(tracks), targets, det_ids, bool(seen), truths[0].p_ned_m, pois[0],
+                           goals[0])
+        for a, tr, poi, goal in zip(team, truths, pois, goals):
+            a.sensor.command(poi, tr)
+            a.sensor.step(tr, dt)
+            a.uav.step(goal, dt)
+        field_.step(dt)
+    wall = time.perf_counter() - t0
+    rejected = sum(tk.bank.rejected for tk in trackers)
+    per_uav = [RunResult.from_record(s.name, seed, run, a.name, s.duration_s, n_frames, wall, b.record(),
+                                     tk.bank.rejected) for a, b, tk in zip(team, builders, trackers)]
+    out = RunResult.from_record(s.name, seed, run, planner, s.duration_s, n_frames, wall, scored.record(), rejected)
+    out.per_uav = per_uav
+    out.comms = dict(link.stats, stale=sum(tk.stale for tk in trackers))
+    return out
+
+
 def format_table(result: RunResult) -> str:
     """A Table-1-style text table of one run's errors."""
     lines = [f"scenario {result.scenario}, seed {result.seed}, planner {result.planner}, "
@@ -181,6 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
     ap.add_argument("--planner", default="baseline", help="policy name or package.module:Class")
     ap.add_argument("--json", type=Path, default=None, help="write the summary JSON here")
+    ap.add_argument("--uavs", type=int, default=None, help="fly only the scenario's first N aircraft")
     args = ap.parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
@@ -188,6 +337,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ScenarioError(f"--seed must be a non-negative integer, got {args.seed}")
         if args.duration is not None:
             scenario = scenario.with_duration(args.duration)
+        if args.uavs is not None:
+            scenario = first_aircraft(scenario, args.uavs)
         if args.planner not in policy_names() and ":" not in args.planner:
             raise PolicyError(f"unknown planner {args.planner!r}; known: {', '.join(policy_names())}")
         result = run_pipeline(scenario, args.seed, args.planner, run=args.run)
@@ -195,6 +346,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(format_table(result))
+    for r in result.per_uav:
+        o = r.overall()
+        print(f"{r.planner:>6} {o['mean_abs_error_north_m']:>10.2f} {o['mean_abs_error_east_m']:>10.2f} "
+              f"{o['rmse_m']:>8.2f}   held<20m {100 * r.held_20m_fraction():.1f}%  (its own tracker)")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result.to_json_dict(), indent=2) + "\n")

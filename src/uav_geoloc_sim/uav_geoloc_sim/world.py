@@ -112,11 +112,25 @@ class UavKinematics:
     frame; the goal point sets the course command of Eq. (16) once per sub-step.
     """
 
-    def __init__(self, cfg: UavConfig, rng: np.random.Generator, substeps: int) -> None:
+    def __init__(self, cfg: UavConfig, rng: np.random.Generator, substeps: int, north_m: float = 0.0,
+                 east_m: float = 0.0, heading_deg: float | None = None) -> None:
+        """Start at ``(north_m, east_m)`` at the configured altitude, wings level.
+
+        Args:
+            cfg: the kinematics.
+            rng: the aircraft's kinematics stream: the start heading is drawn from it,
+                uniformly, when ``heading_deg`` is None (one draw either way, so the stream's
+                later numbers do not depend on it).
+            substeps: Euler sub-steps per frame.
+            north_m, east_m: start position, NED metres (an aircraft of the ``uavs`` list).
+            heading_deg: start heading from north, degrees; None draws it.
+        """
         self.cfg = cfg
         self.substeps = substeps
         self._bank = math.radians(cfg.bank_limit_deg)
-        self.state = UavState(0.0, 0.0, -cfg.altitude_m, float(rng.uniform(-math.pi, math.pi)), 0.0)
+        drawn = float(rng.uniform(-math.pi, math.pi))
+        yaw = drawn if heading_deg is None else math.radians(heading_deg)
+        self.state = UavState(float(north_m), float(east_m), -cfg.altitude_m, yaw, 0.0)
         self.t_s = 0.0
 
     def truth(self) -> NavState:

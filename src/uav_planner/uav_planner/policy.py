@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib
 import math
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any, Callable, Protocol
 
 import numpy as np
@@ -239,9 +240,93 @@ register("none")(without_camera("none", "baseline"))
 register("none-holdall")(without_camera("none-holdall", "holdall"))
 
 
+class AircraftPolicy:
+    """One aircraft's decision layer in a team: its point of interest and goal from its own tracks.
+
+    ``navs`` is every aircraft's navigation solution by team index, as this aircraft knows it
+    (its own, and the latest the link delivered of the others).  The in-process team loop
+    builds one per aircraft with :func:`make_aircraft_policy`, as a per-aircraft node would.
+
+    Attributes:
+        name: the policy name.
+        index: the aircraft's team index.
+        tracker_options: as :attr:`Policy.tracker_options` (applied to the aircraft's tracker).
+        uses_camera: as :attr:`Policy.uses_camera`.
+    """
+
+    def __init__(self, name: str, index: int, tracker_options: dict[str, Any] | None = None,
+                 uses_camera: bool = True) -> None:
+        self.name = name
+        self.index = int(index)
+        self.tracker_options = dict(tracker_options or {})
+        self.uses_camera = uses_camera
+
+    def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
+        """The ground point (NED, shape (3,)) this aircraft's camera should look at now."""
+        raise NotImplementedError
+
+    def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        """The point (NED, shape (3,)) this aircraft should fly toward now."""
+        raise NotImplementedError
+
+
+class SoloAircraft(AircraftPolicy):
+    """A one-UAV :class:`Policy` flown by one aircraft of a team: it ignores the others' navs.
+
+    The uncoordinated baseline: every aircraft runs the policy on its own (shared) tracks.
+    """
+
+    def __init__(self, policy: Policy, index: int) -> None:
+        super().__init__(policy.name, index, policy.tracker_options, policy.uses_camera)
+        self.policy = policy
+
+    def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
+        return self.policy.manager.choose(tracks, navs[self.index], t_s)
+
+    def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        return self.policy.planner.plan(tracks, navs[self.index], poi_ned_m, t_s)
+
+
+TeamPolicyFactory = Callable[[Sequence[PlanningContext], int], AircraftPolicy]
+_TEAM_REGISTRY: dict[str, TeamPolicyFactory] = {}
+
+
+def register_team(name: str) -> Callable[[TeamPolicyFactory], TeamPolicyFactory]:
+    """Decorator: register a team policy factory ``(ctxs, index) -> AircraftPolicy`` under ``name``."""
+    def deco(factory: TeamPolicyFactory) -> TeamPolicyFactory:
+        _TEAM_REGISTRY[name] = factory
+        return factory
+    return deco
+
+
+def team_policy_names() -> list[str]:
+    """The names of the coordinated team policies (every other policy flies solo per aircraft)."""
+    _load_builtin_policies()
+    return sorted(_TEAM_REGISTRY)
+
+
+def make_aircraft_policy(name: str, ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """Aircraft ``index``'s decision layer under the policy ``name``.
+
+    A team policy (:func:`register_team`) is built from every aircraft's context; any other
+    name (:func:`make_policy`) is the one-UAV policy built from the aircraft's own context and
+    flown solo (:class:`SoloAircraft`).
+
+    Raises:
+        PolicyError: for an unknown name.
+        IndexError: for an index outside the team.
+    """
+    _load_builtin_policies()
+    if not 0 <= index < len(ctxs):
+        raise IndexError(f"aircraft index {index} out of range: {len(ctxs)} contexts")
+    if name in _TEAM_REGISTRY:
+        return _TEAM_REGISTRY[name](ctxs, index)
+    return SoloAircraft(make_policy(name, ctxs[index]), index)
+
+
 def _load_builtin_policies() -> None:
     # modules that register more policies on import; absent ones are simply not there yet
-    for mod in ("uav_planner.paper_policies", "uav_planner.holdall"):
+    for mod in ("uav_planner.paper_policies", "uav_planner.holdall", "uav_planner.team_policies"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:
@@ -252,7 +337,7 @@ def _load_builtin_policies() -> None:
 def policy_names() -> list[str]:
     """Every registered policy name."""
     _load_builtin_policies()
-    return sorted(_REGISTRY)
+    return sorted(set(_REGISTRY) | set(_TEAM_REGISTRY))
 
 
 def make_policy(name: str, ctx: PlanningContext) -> Policy:

@@ -1,0 +1,144 @@
+"""The team in process: per-aircraft trackers over the link, out-of-sequence measurements, the team loop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from uav_msgs_py.geometry.states import NavState
+
+from uav_geoloc_sim.components import make_cues, make_team, make_track_bank, team_planning_contexts
+from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipeline
+from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
+from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
+from uav_tracker.fusion import Measurement, TeamTracker, reanchor_range
+
+
+def _camera_frames(name: str, frames: int, seed: int = 2):
+    """Every aircraft's measurement and nav per frame, each camera on the target nearest it."""
+    s = load_scenario(name)
+    field, team, shared = make_team(s, seed, 0)
+    out: list[tuple[list[Measurement], list[NavState]]] = []
+    cues = None
+    for k in range(frames):
+        truths = [a.uav.truth() for a in team]
+        targets = field.truth()
+        navs = [a.navigation.sample(tr) for a, tr in zip(team, truths)]
+        if cues is None:
+            cues = make_cues(s, targets, shared["cue"])
+        meas = []
+        for j, (a, tr, nav) in enumerate(zip(team, truths, navs)):
+            dets, gimbal = a.sensor.observe(tr, targets)
+            meas.append(Measurement(k, j, dets, nav, gimbal))
+            near = int(np.argmin(np.linalg.norm(targets.p_ne_m - tr.p_ned_m[:2], axis=1)))
+            poi = np.array([*targets.p_ne_m[near], 0.0])
+            a.sensor.command(poi, tr)
+            a.sensor.step(tr, s.dt_s)
+            a.uav.step(poi, s.dt_s)
+        field.step(s.dt_s)
+        out.append((meas, navs))
+    assert cues is not None
+    return s, cues, out
+
+
+@pytest.fixture(scope="module")
+def team2_frames():
+    return _camera_frames("team2", 150)
+
+
+def _bank(s, cues, nav, k=0, options=None):
+    return make_track_bank(s.for_uav(k), cues, nav, options)
+
+
+def test_full_comms_every_tracker_equals_one_central_filter(team2_frames):
+    s, cues, frames = team2_frames
+    navs0 = frames[0][1]
+    trackers = [TeamTracker(_bank(s, cues, navs0[k], k), k) for k in range(2)]
+    central = _bank(s, cues, navs0[0])
+    detected = 0
+    for f, (meas, navs) in enumerate(frames):
+        outs = [tk.step(f, navs[k], meas[k], [m for m in meas if m.sender != k]) for k, tk in enumerate(trackers)]
+        central.predict_to(navs[0].t_s, navs[0])
+        for m in meas:  # one filter, every camera, in team order
+            reanchor_range(central, m.nav.p_ned_m)
+            detected += central.update(m.detections, m.nav, m.gimbal)
+        for tr in outs:
+            np.testing.assert_allclose(tr.x[:, :4], central.x[:, :4], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(tr.P[:, :4, :4], central.P[:, :4, :4], rtol=0, atol=1e-9)
+            np.testing.assert_array_equal(tr.last_seen_s, central.last_seen_s)
+    assert detected > 20  # both cameras saw targets: the check is not vacuous
+    # each tracker's L is the range from its own aircraft
+    for k, tk in enumerate(trackers):
+        p = frames[-1][1][k].p_ned_m
+        d = tk.bank.x[:, :2] - p[:2]
+        np.testing.assert_allclose(tk.bank.x[:, 4], np.sqrt((d**2).sum(axis=1) + p[2] ** 2))
+
+
+def test_late_measurements_equal_the_in_sequence_filter(team2_frames):
+    s, cues, frames = team2_frames
+    lat = 3
+    navs0 = frames[0][1]
+    late = TeamTracker(_bank(s, cues, navs0[0]), 0, history_frames=lat)
+    ref = TeamTracker(_bank(s, cues, navs0[0]), 0)
+    last = len(frames) - 1
+    for f, (meas, navs) in enumerate(frames):
+        heard_late = [frames[f - lat][0][1]] if f >= lat else []
+        out_late = late.step(f, navs[0], meas[0], heard_late)
+        # the reference hears the other aircraft at once, except what the late one cannot have yet
+        out_ref = ref.step(f, navs[0], meas[0], [meas[1]] if f <= last - lat else [])
+    np.testing.assert_allclose(out_late.x, out_ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(out_late.P, out_ref.P, rtol=0, atol=1e-9)
+    assert late.stale == 0
+    # the late tracker without history would have dropped every remote measurement
+    stale = TeamTracker(_bank(s, cues, navs0[0]), 0)
+    for f, (meas, navs) in enumerate(frames[:10]):
+        stale.step(f, navs[0], meas[0], [frames[f - lat][0][1]] if f >= lat else [])
+    assert stale.stale == 10 - lat
+
+
+def test_one_aircraft_team_loop_is_the_one_uav_pipeline():
+    s = load_scenario("paper").with_duration(15.0)
+    for planner in ("method2", "holdall"):
+        one = run_pipeline(s, 4, planner)
+        team = run_team_pipeline(s, 4, planner)
+        assert team.overall() == one.overall()
+        assert team.per_target() == one.per_target()
+
+
+def test_adding_an_aircraft_leaves_the_targets_motion_alone():
+    s = load_scenario("team3").with_duration(5.0)
+    runs = [run_team_pipeline(first_aircraft(s, n), 7, "method2", record=True) for n in (1, 2, 3)]
+    truth = [r.history.p_true_ne_m for r in runs]
+    np.testing.assert_array_equal(truth[0], truth[1])
+    np.testing.assert_array_equal(truth[0], truth[2])
+    assert [len(r.per_uav) for r in runs] == [1, 2, 3]
+    with pytest.raises(ScenarioError):
+        first_aircraft(s, 4)
+
+
+def test_full_comms_trackers_agree_and_a_deaf_aircraft_tracks_alone():
+    s = load_scenario("team2").with_duration(20.0)
+    full = run_team_pipeline(s, 1, "team", record=True)
+    a, b = (r.history.x_est[:, :, :4] for r in full.per_uav)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    deaf = run_team_pipeline(dataclasses.replace(s, comms=CommsConfig(drop_probability=1.0)), 1, "team", record=True)
+    assert deaf.comms["delivered"] == 0 and deaf.comms["dropped"] > 0
+    for r in deaf.per_uav:
+        assert r.sums.detected.sum() > 0
+        assert np.isfinite(r.history.x_est).all()
+    a, b = (r.history.x_est[:, :, :2] for r in deaf.per_uav)
+    assert np.abs(a - b).max() > 1.0  # each tracks with its own camera only
+
+
+def test_team_policies_registered_and_holdall_flies_any_team():
+    assert {"team", "team-maneuver"} <= set(team_policy_names()) <= set(policy_names())
+    ctxs = team_planning_contexts(load_scenario("team3"))
+    pols = [make_aircraft_policy("holdall", ctxs, k) for k in range(3)]
+    assert all(isinstance(p, SoloAircraft) and p.index == k for k, p in enumerate(pols))
+    assert pols[0].tracker_options  # holdall's tracker options reach each aircraft's tracker
+    s = load_scenario("team3").with_duration(3.0)
+    for planner in ("holdall", "team-maneuver"):
+        r = run_team_pipeline(s, 2, planner)
+        assert r.frames == 30 and len(r.per_uav) == 3
