@@ -13,7 +13,7 @@ from uav_geoloc_sim.components import make_cues, make_team, make_track_bank, tea
 from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipeline
 from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
 from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
-from uav_tracker.fusion import Measurement, TeamTracker, reanchor_range
+from uav_tracker.fusion import Measurement, TeamTracker, _update_gain, reanchor_range
 
 
 def _camera_frames(name: str, frames: int, seed: int = 2):
@@ -52,23 +52,53 @@ def _bank(s, cues, nav, k=0, options=None):
     return make_track_bank(s.for_uav(k), cues, nav, options)
 
 
+def _central_filter(s, cues, frames):
+    """One filter over every camera, written out: predicted with aircraft 0's nav, each
+    aircraft's measurement applied with that aircraft's bias as the consider bias."""
+    navs0 = frames[0][1]
+    bank = _bank(s, cues, navs0[0])
+    biases = {0: bank.P_xb, 1: np.zeros_like(bank.P_xb)}
+    out = []
+    for meas, navs in frames:
+        dt = navs[0].t_s - bank.t_s
+        bank.predict_to(navs[0].t_s, navs[0])
+        biases[0] = bank.P_xb
+        if dt > 0:
+            C = biases[1]
+            C[:, 0] += dt * C[:, 2]
+            C[:, 1] += dt * C[:, 3]
+            C *= bank.cfg.gps_bias_decay(dt)
+        for m in meas:
+            j = m.sender
+            reanchor_range(bank, m.nav.p_ned_m, {1: biases[1]}, anchor=j, own=0)
+            other = biases[1 - j]
+            bank.P_xb = biases[j]
+            before = bank.P.copy()
+            rows, M, _ = _update_gain(bank, m, bank.P_xb)
+            bank.update(m.detections, m.nav, m.gimbal)
+            biases[j] = bank.P_xb
+            if rows.size:
+                other[rows] = M @ other[rows]
+            assert rows.size == int((bank.P != before).any(axis=(1, 2)).sum())
+        bank.P_xb = biases[0]
+        out.append((bank.x.copy(), bank.P.copy(), bank.last_seen_s.copy()))
+    return out
+
+
 def test_full_comms_every_tracker_equals_one_central_filter(team2_frames):
     s, cues, frames = team2_frames
     navs0 = frames[0][1]
     trackers = [TeamTracker(_bank(s, cues, navs0[k], k), k) for k in range(2)]
-    central = _bank(s, cues, navs0[0])
-    detected = 0
+    central = _central_filter(s, cues, frames)
     for f, (meas, navs) in enumerate(frames):
         outs = [tk.step(f, navs[k], meas[k], [m for m in meas if m.sender != k]) for k, tk in enumerate(trackers)]
-        central.predict_to(navs[0].t_s, navs[0])
-        for m in meas:  # one filter, every camera, in team order
-            reanchor_range(central, m.nav.p_ned_m)
-            detected += central.update(m.detections, m.nav, m.gimbal)
+        x, P, seen = central[f]
         for tr in outs:
-            np.testing.assert_allclose(tr.x[:, :4], central.x[:, :4], rtol=0, atol=1e-9)
-            np.testing.assert_allclose(tr.P[:, :4, :4], central.P[:, :4, :4], rtol=0, atol=1e-9)
-            np.testing.assert_array_equal(tr.last_seen_s, central.last_seen_s)
-    assert detected > 20  # both cameras saw targets: the check is not vacuous
+            np.testing.assert_allclose(tr.x[:, :4], x[:, :4], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(tr.P[:, :4, :4], P[:, :4, :4], rtol=0, atol=1e-9)
+            np.testing.assert_array_equal(tr.last_seen_s, seen)
+    assert np.isfinite(central[-1][2]).sum() >= 2  # the cameras saw targets: the check is not vacuous
+    assert sorted(trackers[0].cross_bias) == [1] and sorted(trackers[1].cross_bias) == [0]
     # each tracker's L is the range from its own aircraft
     for k, tk in enumerate(trackers):
         p = frames[-1][1][k].p_ned_m
@@ -142,3 +172,17 @@ def test_team_policies_registered_and_holdall_flies_any_team():
     for planner in ("holdall", "team-maneuver"):
         r = run_team_pipeline(s, 2, planner)
         assert r.frames == 30 and len(r.per_uav) == 3
+
+
+def test_experiment_puts_team_sizes_side_by_side(tmp_path):
+    from uav_geoloc_sim.experiment import ExperimentConfig, ExperimentError, run_experiment, split_label, validate
+
+    cfg = ExperimentConfig(scenario="team2", runs=2, duration_s=3.0, planners=("team", "method2"), workers=1,
+                           oracle=False, uavs=(1, 2))
+    res = run_experiment(cfg, tmp_path, progress=False)
+    assert list(res.summary["planners"]) == ["team@1", "method2@1", "team@2", "method2@2"]
+    assert res.summary["identical_target_motion"]
+    assert (tmp_path / "fig_team.png").exists()
+    assert split_label("team-maneuver@3") == ("team-maneuver", 3) and split_label("holdall") == ("holdall", None)
+    with pytest.raises(ExperimentError):
+        validate(dataclasses.replace(cfg, uavs=(3,)))

@@ -59,15 +59,31 @@ from typing import Any
 import numpy as np
 
 from uav_geoloc_sim import figures, report, scoring
-from uav_geoloc_sim.components import planning_context
-from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.components import planning_context, team_planning_contexts
+from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import RunRecord
-from uav_planner.policy import PolicyError, make_policy
+from uav_planner.policy import PolicyError, make_aircraft_policy, make_policy, team_policy_names
 
 
 #: The planners of an experiment that names none: the paper's two methods and the no-camera yardstick.
 DEFAULT_PLANNERS: tuple[str, ...] = ("method1", "method2", "none")
+
+
+#: Between a planner name and an aircraft count in a run label (``team@2``: ``team`` flown by
+#: the scenario's first 2 aircraft).
+TEAM_SEPARATOR = "@"
+
+
+def run_label(planner: str, n_uavs: int | None) -> str:
+    """The label of a planner's runs: its name, or ``name@N`` when flown by the first N aircraft."""
+    return planner if n_uavs is None else f"{planner}{TEAM_SEPARATOR}{int(n_uavs)}"
+
+
+def split_label(label: str) -> tuple[str, int | None]:
+    """The inverse of :func:`run_label`: ``(planner, n_uavs)``."""
+    name, sep, n = label.rpartition(TEAM_SEPARATOR)
+    return (name, int(n)) if sep and n.isdigit() else (label, None)
 
 
 class ExperimentError(ValueError):
@@ -114,6 +130,8 @@ class RunOutcome:
         With ``keep_going``: the failure message of a run that raised (its rows are empty).
     run_row
         The run's :data:`~uav_geoloc_sim.report.RUN_COLUMNS` row (empty for a failed run).
+    aircraft
+        A team's sample run: each aircraft's own record by aircraft name (empty otherwise).
     """
 
     planner: str
@@ -126,6 +144,7 @@ class RunOutcome:
     error: str | None = None
     cpu_s: float = 0.0
     run_row: dict[str, Any] = field(default_factory=dict)
+    aircraft: dict[str, RunRecord] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -158,6 +177,12 @@ class ExperimentConfig:
         pairing holds), instead of stopping the experiment.
     oracle
         Score every run against its oracles (the floor ratios of the summary and tables).
+        Team runs have none.
+    uavs
+        Aircraft counts: every planner is flown by the scenario's first N aircraft for each N,
+        on the same seeds (so on the same target motion), its runs labelled ``planner@N``
+        (:func:`run_label`) in the tables, counts outer, planners inner; empty: the scenario
+        as it is, labels the planner names.
     """
 
     scenario: str = "paper"
@@ -171,6 +196,14 @@ class ExperimentConfig:
     figures: bool = True
     keep_going: bool = False
     oracle: bool = True
+    uavs: tuple[int, ...] = ()
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The run labels, in table order (the first is the reference of the paired differences)."""
+        if not self.uavs:
+            return self.planners
+        return tuple(run_label(p, n) for n in self.uavs for p in self.planners)
 
 
 @dataclass
@@ -221,10 +254,21 @@ def validate(cfg: ExperimentConfig) -> Scenario:
             scenario = scenario.with_duration(cfg.duration_s)
     except ScenarioError as exc:
         raise ExperimentError(str(exc)) from exc
+    bad = [n for n in cfg.uavs if not 1 <= n <= scenario.n_uavs]
+    if bad:
+        raise ExperimentError(f"--uavs {','.join(map(str, bad))}: the scenario {scenario.name!r} flies "
+                              f"1 to {scenario.n_uavs} aircraft")
+    if len(set(cfg.uavs)) < len(cfg.uavs):
+        raise ExperimentError("--uavs names an aircraft count more than once")
     ctx = planning_context(scenario)
+    ctxs = team_planning_contexts(scenario)
+    teams = set(team_policy_names())
     for p in cfg.planners:
-        try:
-            make_policy(p, ctx)  # unknown names and unloadable module:Class fail here, not in a worker
+        try:  # unknown names and unloadable module:Class fail here, not in a worker
+            if p in teams or scenario.uavs:
+                make_aircraft_policy(p, ctxs, 0)
+            else:
+                make_policy(p, ctx)
         except PolicyError as exc:
             raise ExperimentError(str(exc)) from exc
     return scenario
@@ -234,23 +278,26 @@ def make_tasks(scenario: Scenario, cfg: ExperimentConfig) -> list[RunTask]:
     """Every (planner, run) task, planners in the given order, runs ascending."""
     return [RunTask(scenario, cfg.seed, p, k, keep_history=(k == cfg.sample_run), keep_going=cfg.keep_going,
                     oracle=cfg.oracle)
-            for p in cfg.planners for k in range(cfg.runs)]
+            for p in cfg.labels for k in range(cfg.runs)]
 
 
 def run_task(task: RunTask) -> RunOutcome:
     """Simulate one task and reduce it to result rows (runs in a worker).
 
     The run is recorded (its cost is negligible) so that the truth digest can be computed; the
-    history is sent back only for the sample run.
+    history (and a team's per-aircraft records) is sent back only for the sample run.  A label
+    ``planner@N`` (:func:`split_label`) flies the scenario's first N aircraft.
     """
     cpu0 = time.process_time()
+    planner, n_uavs = split_label(task.planner)
     try:
-        r = run_pipeline(task.scenario, task.seed, task.planner, run=task.run, record=True, oracle=task.oracle)
+        scenario = task.scenario if n_uavs is None else first_aircraft(task.scenario, n_uavs)
+        r = run_pipeline(scenario, task.seed, planner, run=task.run, record=True, oracle=task.oracle)
     except Exception as exc:  # noqa: BLE001 - re-raised with the run's identity, picklable
         msg = (f"planner {task.planner!r}, run {task.run}, seed {task.seed} failed: {type(exc).__name__}: "
                f"{exc}; rerun it alone with: python -m uav_geoloc_sim.pipeline --scenario "
-               f"{task.scenario.name} --planner {task.planner} --seed {task.seed} --run {task.run} "
-               f"--duration {task.scenario.duration_s:g}")
+               f"{task.scenario.name} --planner {planner} --seed {task.seed} --run {task.run} "
+               f"--duration {task.scenario.duration_s:g}" + ("" if n_uavs is None else f" --uavs {n_uavs}"))
         if task.keep_going:
             return RunOutcome(task.planner, task.run, task.seed, [], "", 0.0, None, error=msg)
         raise RunFailed(msg) from exc
@@ -259,8 +306,10 @@ def run_task(task: RunTask) -> RunOutcome:
     rows = scoring.result_rows(h, task.planner, task.run, task.seed)
     digest = hashlib.sha1(np.ascontiguousarray(h.p_true_ne_m).tobytes()).hexdigest()
     run_row = scoring.run_row(h, task.planner, task.run, task.seed, r.oracles)
+    aircraft = {u.planner: u.history for u in r.per_uav if u.history is not None} if task.keep_history else {}
     return RunOutcome(task.planner, task.run, task.seed, rows, digest, r.wall_s,
-                      h if task.keep_history else None, cpu_s=time.process_time() - cpu0, run_row=run_row)
+                      h if task.keep_history else None, cpu_s=time.process_time() - cpu0, run_row=run_row,
+                      aircraft=aircraft)
 
 
 def _progress(total: int, enabled: bool) -> Any:
@@ -337,7 +386,7 @@ def execute(tasks: Sequence[RunTask], cfg: ExperimentConfig, progress: bool = Tr
         outcomes, backend = _run_in_process(tasks, progress), "in-process"
     else:
         outcomes, backend = _run_on_pool(tasks, cfg.workers, progress), "process-pool"
-    order = {p: i for i, p in enumerate(cfg.planners)}
+    order = {p: i for i, p in enumerate(cfg.labels)}
     outcomes.sort(key=lambda o: (order[o.planner], o.run))
     return outcomes, backend
 
@@ -366,7 +415,7 @@ def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outc
     files = [out_dir / "results.csv", out_dir / "summary.json", out_dir / "table.md", out_dir / "runs.csv"]
     report.write_results_csv(files[0], rows)
     report.write_run_rows_csv(files[3], run_rows)
-    summary = report.summarize(rows, cfg.planners, scenario=scenario.name, runs=runs_used,
+    summary = report.summarize(rows, cfg.labels, scenario=scenario.name, runs=runs_used,
                                duration_s=scenario.duration_s, extra=extra, run_rows=run_rows)
     report.write_summary_json(files[1], summary)
     notes = []
@@ -374,19 +423,25 @@ def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outc
         notes.append(f"{len(extra['excluded_runs'])} of {cfg.runs} run indices were left out for every planner "
                      f"because a run raised (--keep-going): {', '.join(map(str, extra['excluded_runs']))}; "
                      "see failed_runs in summary.json.")
-    report.write_table_md(files[2], rows, cfg.planners, scenario=scenario.name, runs=runs_used,
+    report.write_table_md(files[2], rows, cfg.labels, scenario=scenario.name, runs=runs_used,
                           duration_s=scenario.duration_s, seed=cfg.seed,
-                          title=f"Monte Carlo experiment: {' vs '.join(cfg.planners)}", notes=notes,
+                          title=f"Monte Carlo experiment: {' vs '.join(cfg.labels)}", notes=notes,
                           run_rows=run_rows)
     if cfg.figures and cfg.sample_run in extra.get("excluded_runs", []):
         print(f"warning: the sample run {cfg.sample_run} failed; no figures drawn", file=sys.stderr)
     elif cfg.figures:
-        files += plot_sample_run(out_dir, [o for o in outcomes if o.history is not None], cfg.sample_run)
+        files += plot_sample_run(out_dir, [o for o in outcomes if o.history is not None], cfg.sample_run,
+                                 scenario.camera.model().half_fov_rad)
     return rows, summary, files
 
 
-def plot_sample_run(out_dir: Path, outcomes: Sequence[RunOutcome], run: int) -> list[Path]:
-    """The sample run's error-vs-time figures (one per target and one of all) and trajectories."""
+def plot_sample_run(out_dir: Path, outcomes: Sequence[RunOutcome], run: int,
+                    half_fov_rad: float | None = None) -> list[Path]:
+    """The sample run's error-vs-time figures (one per target and one of all) and trajectories.
+
+    For team runs also ``fig_team.png`` (:func:`uav_geoloc_sim.figures.plot_team`; footprints
+    drawn when ``half_fov_rad`` is given).
+    """
     hist = {o.planner: o.history for o in outcomes if o.history is not None}
     if not hist:
         return []
@@ -412,6 +467,14 @@ def plot_sample_run(out_dir: Path, outcomes: Sequence[RunOutcome], run: int) -> 
                              est_ne_by_planner={p: h.x_est[:, :, :2] for p, h in hist.items()},
                              title=f"Run {run}: target and UAV trajectories")
     files.append(f)
+    teams = {o.planner: o.aircraft for o in outcomes if o.aircraft}
+    if teams:
+        f = out_dir / "fig_team.png"
+        figures.plot_team(f, first.p_true_ne_m, {p: {name: (h.uav_ned_m, h.poi_ned_m) for name, h in team.items()}
+                                                 for p, team in teams.items()},
+                          ids, half_fov_rad=half_fov_rad,
+                          title=f"Run {run}: the team's trajectories and camera footprints")
+        files.append(f)
     return files
 
 
@@ -455,7 +518,7 @@ def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = 
     timing = {"backend": backend, "workers": None if backend == "dask" else min(cfg.workers, len(tasks)),
               "tasks": len(tasks), "run_wall_s": t2 - t1, "sum_of_run_wall_s": sum(o.wall_s for o in outcomes),
               "sum_of_run_cpu_s": sum(o.cpu_s for o in outcomes)}
-    extra = {"seed": cfg.seed, "planner_order": list(cfg.planners), "sample_run": cfg.sample_run,
+    extra = {"seed": cfg.seed, "planner_order": list(cfg.labels), "uavs": list(cfg.uavs), "sample_run": cfg.sample_run,
              "runs_requested": cfg.runs, "excluded_runs": excluded,
              "failed_runs": [{"planner": o.planner, "run": o.run, "seed": o.seed, "error": o.error}
                              for o in failed],
@@ -511,6 +574,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--no-oracle", action="store_true",
                     help="do not score the runs against their oracles (no floor ratios)")
+    ap.add_argument("--uavs", default="", metavar="N,N,...",
+                    help="fly every planner with the scenario's first N aircraft for each N (e.g. 1,2,3 on "
+                         "team3), on the same seeds; labels planner@N")
     ap.add_argument("--keep-going", action="store_true",
                     help="record a run that raises and leave its run index out for every planner "
                          "(default: stop at the first failure, exit code 1)")
@@ -523,7 +589,8 @@ def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     return ExperimentConfig(scenario=args.scenario, runs=args.runs, duration_s=args.duration,
                             planners=planners, seed=args.seed, workers=args.workers,
                             sample_run=args.sample_run, dask_scheduler=args.dask_scheduler,
-                            figures=not args.no_figures, keep_going=args.keep_going, oracle=not args.no_oracle)
+                            figures=not args.no_figures, keep_going=args.keep_going, oracle=not args.no_oracle,
+                            uavs=tuple(int(n) for n in str(args.uavs).split(",") if n.strip()))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -539,7 +606,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     tm = res.timing
-    print(f"{res.scenario.name}: {cfg.runs} runs x {len(cfg.planners)} planners x {res.scenario.duration_s:g} s "
+    print(f"{res.scenario.name}: {cfg.runs} runs x {len(cfg.labels)} planners x {res.scenario.duration_s:g} s "
           f"on {tm['backend']}" + (f" ({tm['workers']} workers)" if tm["workers"] else "")
           + f": {tm['total_wall_s']:.1f} s wall ({tm['run_wall_s']:.1f} s running)")
     print(format_overall(res.summary))

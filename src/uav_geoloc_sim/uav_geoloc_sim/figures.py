@@ -6,6 +6,7 @@ these from a :class:`~uav_geoloc_sim.scoring.RunRecord`; the functions take plai
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -137,9 +138,7 @@ def plot_trajectories(path: str | Path, targets_ne_m: FloatArray, uav_ne_by_plan
     """
     plt = _pyplot()
     names = list(uav_ne_by_planner)
-    fig, axes = plt.subplots(1, len(names), figsize=(5.6 * len(names), 5.6), squeeze=False,
-                             constrained_layout=True)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig, axes, colors = _panels(plt, len(names))
     tg = np.asarray(targets_ne_m, dtype=float)
     all_e = [tg[..., 1].ravel()] + [np.asarray(u)[:, 1] for u in uav_ne_by_planner.values()]
     all_n = [tg[..., 0].ravel()] + [np.asarray(u)[:, 0] for u in uav_ne_by_planner.values()]
@@ -170,6 +169,12 @@ def plot_trajectories(path: str | Path, targets_ne_m: FloatArray, uav_ne_by_plan
     _save(fig, path)
 
 
+def _panels(plt: Any, n: int) -> tuple[Any, Any, list[str]]:
+    """One row of ``n`` square map panels, and the colour cycle."""
+    fig, axes = plt.subplots(1, n, figsize=(5.6 * n, 5.6), squeeze=False, constrained_layout=True)
+    return fig, axes, plt.rcParams["axes.prop_cycle"].by_key()["color"]
+
+
 def _save(fig: Any, path: str | Path) -> None:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -177,3 +182,52 @@ def _save(fig: Any, path: str | Path) -> None:
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def plot_team(path: str | Path, targets_ne_m: FloatArray,
+              team_by_planner: Mapping[str, Mapping[str, tuple[FloatArray, FloatArray]]],
+              ids: Sequence[int] | NDArray[np.int64], *, half_fov_rad: float | None = None,
+              footprint_every: int = 100, title: str | None = None) -> None:
+    """A team's run: the targets' and every aircraft's paths and camera footprints, a panel per planner.
+
+    Args:
+        path: the PNG to write.
+        targets_ne_m: true target positions, (F, n, 2), metres.
+        team_by_planner: per planner, per aircraft name, its true position and its point of
+            interest, NED, each (F, 3).
+        ids: target ids (n,).
+        half_fov_rad: the camera's half field of view; with it, every ``footprint_every`` frames
+            each aircraft's footprint is drawn as the disc the FOV covers at the slant range to
+            its point of interest (:func:`uav_msgs_py.geometry.camera.footprint_radius_m`'s
+            small-angle measure), centred on that point.
+        footprint_every: frames between two drawn footprints.
+        title: overrides the title.
+    """
+    plt = _pyplot()
+    names = list(team_by_planner)
+    fig, axes, colors = _panels(plt, len(names))
+    tg = np.asarray(targets_ne_m, dtype=float)
+    for ax, p in zip(axes[0], names):
+        for k, tid in enumerate(ids):
+            ax.plot(tg[:, k, 1], tg[:, k, 0], "-", color="0.6", lw=1.2)
+            ax.plot(tg[0, k, 1], tg[0, k, 0], "o", color="0.6", ms=4)
+            ax.annotate(str(int(tid)), (tg[0, k, 1], tg[0, k, 0]), fontsize=7, color="0.4")
+        for j, (name, (uav, poi)) in enumerate(team_by_planner[p].items()):
+            c = colors[j % len(colors)]
+            u, q = np.asarray(uav, dtype=float), np.asarray(poi, dtype=float)
+            ax.plot(u[:, 1], u[:, 0], "-", color=c, lw=1.2, label=name)
+            ax.plot(u[0, 1], u[0, 0], "^", color=c, ms=7)
+            if half_fov_rad is not None:
+                for f in range(0, u.shape[0], max(int(footprint_every), 1)):
+                    if not np.all(np.isfinite(q[f])):
+                        continue
+                    r = float(np.linalg.norm(u[f] - q[f])) * math.tan(half_fov_rad)
+                    ax.add_patch(plt.Circle((q[f, 1], q[f, 0]), r, color=c, alpha=0.15, lw=0))
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("east (m)")
+        ax.set_ylabel("north (m)")
+        ax.set_title(p)
+        ax.legend(loc="best", fontsize=7)
+    fig.suptitle((title or "The team's trajectories") + "; grey: targets; triangles: start; discs: footprints")
+    _save(fig, path)

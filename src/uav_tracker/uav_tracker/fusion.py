@@ -20,11 +20,19 @@ the re-anchoring the ground estimate depends only on *which* measurements were a
 what order, not on whose navigation solution predicted the bank: with a perfect link every
 aircraft's tracker holds the same ground estimate as one central filter over all cameras.
 
-**Approximation (documented):** the consider GPS bias of the bank (``P_xb``) is the own
-aircraft's; another aircraft's measurement is applied as if its GPS bias were that same bias
-(every aircraft has the same GPS model, so ``P_bb`` is the same).  That treats the biases of
-different aircraft as fully correlated: it never averages them down, so it errs on the
-cautious side.
+**Every aircraft's GPS bias.**  The bank's consider GPS bias (``P_xb``) is the own aircraft's.
+The tracker keeps the cross covariance of the tracks with every other aircraft's bias too
+(:attr:`TeamTracker.cross_bias`, each aircraft's Gauss-Markov error independent of the others',
+with the same steady ``P_bb``): a measurement of aircraft j is applied by the bank with j's
+cross covariance in place of its own (so the consider update of :func:`uav_tracker.ekf.consider_update`
+sees j's bias with ``H_b = I``), and every other bias's cross covariance is carried through the
+update as ``(I - K H) P_xk`` with the gain K of that update.  Between frames each is predicted
+as ``a (F P_xk)`` (``F``'s position rows; ``L`` rows are re-anchored before use).
+The gain is computed here from the bank's state before its update, with the bank's
+maneuver gate (``maneuver_nis_gate``: a gated row's velocity covariance reset, its cross terms
+with every bias dropped) replicated; a velocity the known area (``area_half_width_m``)
+reflected in the prediction flips that row of every bias's cross covariance, as the bank does
+for its own.
 
 **Out of sequence.**  Measurements within a frame are applied in team order (sender 0 first),
 whoever sent them.  A measurement that arrives late (the link's latency) is applied as if it
@@ -48,9 +56,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.states import LR, XE, XN, Detections, GimbalState, NavState, TrackArrays
+from uav_msgs_py.geometry.ground import los_inertial
+from uav_msgs_py.geometry.states import LR, STATE_DIM, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
 
-from uav_tracker.ekf import TrackBank
+from uav_tracker.ekf import (TrackBank, consider_innovation, euler_error_axes, inv_sym3, measurement_covariance,
+                             measurement_model)
 
 FloatArray = NDArray[np.float64]
 _MIN_RANGE_M = 1.0
@@ -74,13 +84,23 @@ class Measurement:
     gimbal: GimbalState
 
 
-def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray) -> None:
+def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, FloatArray] | None = None,
+                   anchor: int | None = None, own: int | None = None) -> None:
     """Re-anchor every track's range state ``L`` on the aircraft at ``p_uav_ned_m`` (module docstring).
+
+    ``L = |[x_n, x_e, 0] - p|`` carries the anchor's GPS error: with ``u`` the unit vector from
+    the aircraft to the track, ``e_L = J e_p + u^T e_b`` (``e_b = -b`` of the anchor's bias), so
+    its cross covariance with the anchor's bias gains ``u^T P_bb`` and its variance
+    ``2 J P_pb u + u^T P_bb u``.
 
     Args:
         bank: the track bank (changed in place: ``x[:, L]``, ``P``'s ``L`` row and column,
             ``P_xb``'s ``L`` row).
-        p_uav_ned_m: that aircraft's navigation-solution position, NED, (3,).
+        p_uav_ned_m: the anchor's navigation-solution position, NED, (3,).
+        cross_bias: the tracks' cross covariances with the other aircraft's biases (changed in
+            place: their ``L`` rows), by team index.
+        anchor, own: the team indices of the anchor and of the bank's own aircraft (whose bias
+            is ``bank.P_xb``); None for both: the anchor is the own aircraft.
     """
     n = bank.ids.shape[0]
     if n == 0:
@@ -93,12 +113,89 @@ def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray) -> None:
     J = d / L[:, None]  # dL/d[x_n, x_e], (n, 2)
     row = np.einsum("nk,nkj->nj", J, P[:, XN:XE + 1, :])  # J P over the position rows, (n, 5)
     var = np.einsum("nk,nk->n", row[:, XN:XE + 1], J) + float(bank.cfg.R_white[2, 2])
+    biases: dict[int | None, FloatArray] = {k: v for k, v in (cross_bias or {}).items()}
+    if bank.P_xb is not None:
+        biases[own] = bank.P_xb
+        P_bb = bank.cfg.gps_bias_cov
+        u = np.empty((n, 3))
+        u[:, :2] = d
+        u[:, 2] = -p[2]
+        u /= L[:, None]
+        uP = u @ P_bb  # (n, 3)
+        for k, C in biases.items():
+            Jc = np.einsum("nk,nkj->nj", J, C[:, XN:XE + 1, :])  # J P_pb, (n, 3)
+            if k == anchor:
+                var += 2.0 * np.einsum("nk,nk->n", Jc, u) + np.einsum("nk,nk->n", uP, u)
+                # the anchor's bias enters L: cov(e_L, e_x) gains u^T P_bx
+                row += np.einsum("nk,njk->nj", u, C)
+                Jc += uP
+            C[:, LR, :] = Jc
     row[:, LR] = var
     P[:, LR, :] = row
     P[:, :, LR] = row
     x[:, LR] = L
-    if bank.P_xb is not None:
-        bank.P_xb[:, LR, :] = np.einsum("nk,nkj->nj", J, bank.P_xb[:, XN:XE + 1, :])
+
+
+def _update_gain(bank: TrackBank, m: Measurement, P_xb: FloatArray | None
+                 ) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
+    """The rows a measurement will update, ``I - K H`` of each, and which the maneuver gate resets.
+
+    The rows are the bank's rule: a known id, a finite pixel, a line of sight below the
+    horizon, the first detection of a target in the frame, a usable gimbal.  The gate is the
+    bank's (:class:`~uav_tracker.ekf.EkfConfig` ``maneuver_nis_gate``): a row whose normalised
+    innovation squared exceeds it has its velocity covariance reset before the gain is formed.
+    """
+    dets = m.detections
+    none = (np.zeros(0, dtype=np.int64), np.zeros((0, STATE_DIM, STATE_DIM)), np.zeros(0, dtype=bool))
+    if dets.ids.shape[0] == 0 or not m.gimbal.usable or bank.ids.shape[0] == 0:
+        return none
+    nav = m.nav
+    index = {int(i): r for r, i in enumerate(bank.ids)}
+    los_all = los_inertial(dets.eps_px, bank.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
+                           m.gimbal.azimuth_rad, m.gimbal.elevation_rad)
+    rows, keep = [], []
+    for j, tid in enumerate(dets.ids.tolist()):
+        r = index.get(int(tid))
+        if r is None or r in rows or not (los_all[j, 2] > 0.0):  # NaN fails too
+            continue
+        rows.append(r)
+        keep.append(j)
+    if not rows:
+        return none
+    rr = np.array(rows, dtype=np.int64)
+    los = los_all[keep]
+    x, P = bank.x[rr], bank.P[rr]
+    R = measurement_covariance(-nav.p_ned_m[2] / los[:, 2], los,
+                               euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), bank.cfg)
+    h, H = measurement_model(x, los)
+    C = None if P_xb is None else P_xb[rr]
+
+    def innovation(P: FloatArray, C: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+        if C is None:
+            return P @ H.swapaxes(-1, -2), H @ P @ H.swapaxes(-1, -2) + R
+        return consider_innovation(P, C, H, R, bank.cfg.gps_bias_cov)
+
+    P_xz, S = innovation(P, C)
+    gated = np.zeros(rr.shape[0], dtype=bool)
+    gate = bank.cfg.maneuver_nis_gate
+    if gate is not None:
+        nu = nav.p_ned_m - h
+        gated = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0] > gate
+        if gated.any():
+            k = np.flatnonzero(gated)
+            P = P.copy()
+            P[k, VN:VE + 1, :] = 0.0
+            P[k, :, VN:VE + 1] = 0.0
+            P[k, VN, VN] = P[k, VE, VE] = bank.cfg.maneuver_velocity_sigma_mps**2
+            grow = nu[k, 0] ** 2 + nu[k, 1] ** 2
+            P[k, XN, XN] += grow
+            P[k, XE, XE] += grow
+            if C is not None:
+                C = C.copy()
+                C[k, VN:VE + 1, :] = 0.0
+            P_xz, S = innovation(P, C)
+    K = P_xz @ inv_sym3(S)
+    return rr, np.eye(STATE_DIM) - K @ H, gated
 
 
 @dataclass(frozen=True)
@@ -114,6 +211,7 @@ class _BankState:
     maneuvers: int
     nis_sum: float
     nis_count: int
+    cross_bias: dict[int, FloatArray]
 
 
 @dataclass
@@ -139,6 +237,8 @@ class TeamTracker:
     Attributes:
         bank: the track bank.
         stale: measurements dropped for arriving later than the history reaches.
+        cross_bias: the tracks' cross covariances (n, 5, 3) with each other aircraft's GPS bias,
+            by team index (filled as aircraft are heard; empty without the consider bias).
     """
 
     def __init__(self, bank: TrackBank, uav_index: int, history_frames: int = 0, reanchor: bool = True) -> None:
@@ -149,12 +249,14 @@ class TeamTracker:
         self.history_frames = int(history_frames)
         self.reanchor = reanchor
         self.stale = 0
+        self.cross_bias: dict[int, FloatArray] = {}
         self._history: deque[_Frame] = deque()
 
     def _save(self) -> _BankState:
         b = self.bank
         return _BankState(b.t_s, b.x.copy(), b.P.copy(), None if b.P_xb is None else b.P_xb.copy(),
-                          b.last_seen_s.copy(), b.rejected, b.maneuvers, b.nis_sum, b.nis_count)
+                          b.last_seen_s.copy(), b.rejected, b.maneuvers, b.nis_sum, b.nis_count,
+                          {k: v.copy() for k, v in self.cross_bias.items()})
 
     def _restore(self, state: _BankState) -> None:
         b = self.bank
@@ -162,12 +264,52 @@ class TeamTracker:
         b.P_xb = None if state.P_xb is None else state.P_xb.copy()
         b.last_seen_s = state.last_seen_s.copy()
         b.rejected, b.maneuvers, b.nis_sum, b.nis_count = state.rejected, state.maneuvers, state.nis_sum, state.nis_count
+        self.cross_bias = {k: v.copy() for k, v in state.cross_bias.items()}
+
+    def _predict(self, t_s: float, nav: NavState) -> None:
+        """The bank's prediction, and every other bias's cross covariance ``a (F P_xk)``."""
+        dt = t_s - self.bank.t_s
+        v0 = self.bank.x[:, VN:VE + 1].copy()
+        self.bank.predict_to(t_s, nav)
+        if dt <= 0.0 or not self.cross_bias:
+            return
+        a = self.bank.cfg.gps_bias_decay(dt)
+        flipped = v0 * self.bank.x[:, VN:VE + 1] < 0.0  # reflected at the area's edge, (n, 2)
+        for C in self.cross_bias.values():
+            C[:, XN, :] += dt * C[:, VN, :]
+            C[:, XE, :] += dt * C[:, VE, :]
+            C *= a
+            if flipped.any():
+                C[:, VN:VE + 1, :] *= np.where(flipped, -1.0, 1.0)[:, :, None]
 
     def _apply(self, measurements: Iterable[Measurement]) -> None:
+        b = self.bank
         for m in sorted(measurements, key=lambda m: m.sender):
-            if self.reanchor:
-                reanchor_range(self.bank, m.nav.p_ned_m)
-            self.bank.update(m.detections, m.nav, m.gimbal)
+            if not self.reanchor:
+                b.update(m.detections, m.nav, m.gimbal)
+                continue
+            j, own = m.sender, self.uav_index
+            if b.P_xb is not None and j != own and j not in self.cross_bias:
+                self.cross_bias[j] = np.zeros_like(b.P_xb)
+            reanchor_range(b, m.nav.p_ned_m, self.cross_bias, anchor=j, own=own)
+            if b.P_xb is None:
+                b.update(m.detections, m.nav, m.gimbal)
+                continue
+            # the bank applies j's measurement with j's bias as its consider bias
+            others = {k: C for k, C in self.cross_bias.items() if k != j}
+            if j != own:
+                others[own] = b.P_xb
+                b.P_xb = self.cross_bias[j]
+            rows, M, gated = _update_gain(b, m, b.P_xb)
+            b.update(m.detections, m.nav, m.gimbal)
+            for C in others.values():
+                if rows.size:
+                    Cr = C[rows]
+                    Cr[gated, VN:VE + 1, :] = 0.0
+                    C[rows] = M @ Cr
+            if j != own:
+                self.cross_bias[j] = b.P_xb
+                b.P_xb = others.pop(own)
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
              heard: Iterable[Measurement] = ()) -> TrackArrays:
@@ -183,7 +325,7 @@ class TeamTracker:
         Returns:
             The tracks after the frame (``L`` anchored on the own aircraft).
         """
-        self.bank.predict_to(nav.t_s, nav)
+        self._predict(nav.t_s, nav)
         now = [] if own is None else [own]
         late: dict[int, list[Measurement]] = {}
         for m in heard:
@@ -214,12 +356,12 @@ class TeamTracker:
                 if e.frame < first:
                     continue
                 if replay:
-                    self.bank.predict_to(e.t_s, e.nav)
+                    self._predict(e.t_s, e.nav)
                     e.state = self._save()
                 else:
                     self._restore(e.state)
                     replay = True
                 self._apply(e.measurements.values())
         if self.reanchor:
-            reanchor_range(self.bank, nav.p_ned_m)
+            reanchor_range(self.bank, nav.p_ned_m, self.cross_bias, self.uav_index, self.uav_index)
         return self.bank.arrays()
