@@ -163,15 +163,29 @@ def test_full_comms_trackers_agree_and_a_deaf_aircraft_tracks_alone():
 
 
 def test_team_policies_registered_and_holdall_flies_any_team():
-    assert {"team", "team-maneuver"} <= set(team_policy_names()) <= set(policy_names())
+    assert {"team", "team-maneuver", "team-holdall"} <= set(team_policy_names()) <= set(policy_names())
     ctxs = team_planning_contexts(load_scenario("team3"))
     pols = [make_aircraft_policy("holdall", ctxs, k) for k in range(3)]
     assert all(isinstance(p, SoloAircraft) and p.index == k for k, p in enumerate(pols))
     assert pols[0].tracker_options  # holdall's tracker options reach each aircraft's tracker
     s = load_scenario("team3").with_duration(3.0)
-    for planner in ("holdall", "team-maneuver"):
+    for planner in ("holdall", "team-maneuver", "team-holdall"):
         r = run_team_pipeline(s, 2, planner)
         assert r.frames == 30 and len(r.per_uav) == 3
+
+
+def test_team_holdall_divides_the_targets():
+    from uav_planner.team_policies import TeamHoldAll
+
+    s = load_scenario("team3").with_duration(5.0)
+    ctxs = team_planning_contexts(s)
+    pols = [make_aircraft_policy("team-holdall", ctxs, k) for k in range(3)]
+    assert all(isinstance(p, TeamHoldAll) for p in pols)
+    assert pols[1].tracker_options == make_aircraft_policy("holdall", ctxs, 1).tracker_options
+    r = run_team_pipeline(s, 3, "team-holdall", record=True)
+    # every aircraft has looked at its own part of the block: their points of interest differ
+    pois = np.stack([u.history.poi_ned_m[-1, :2] for u in r.per_uav])
+    assert np.min([np.linalg.norm(pois[i] - pois[j]) for i in range(3) for j in range(i)]) > 1.0
 
 
 def test_experiment_puts_team_sizes_side_by_side(tmp_path):

@@ -7,7 +7,11 @@
   ``linear_sum_assignment``; Method 2 within each group).  The paper's EKF, as ``method2``:
   against ``method2`` flown solo by every aircraft the difference is the coordination alone.
 * ``team-maneuver``: the same decisions with ``holdall``'s tracker options (maneuver gate,
-  known area, velocity decay of unseen tracks): the team's best tracker.
+  known area, velocity decay of unseen tracks).
+* ``team-holdall``: the targets partitioned among the aircraft as ``team`` does
+  (:func:`~uav_planner.team.team_assignment`, re-assigned every ``reassign_period_s``), and
+  each aircraft runs ``holdall`` (its manager, planner and tracker options) on its own group's
+  tracks only (all tracks while its group is empty): coordination by division of labour.
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -25,7 +29,7 @@ from uav_msgs_py.geometry.states import NavState, TrackArrays
 
 from uav_planner.dwg_mpc import TeamDwgMpcManager
 from uav_planner.policy import AircraftPolicy, FloatArray, PlanningContext, make_policy, register_team
-from uav_planner.team import TeamPathPlanner
+from uav_planner.team import TeamAssignment, TeamPathPlanner, team_assignment
 
 
 class TeamAircraft(AircraftPolicy):
@@ -68,3 +72,51 @@ def team(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
 def team_maneuver(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
     """``team`` with ``holdall``'s tracker options."""
     return TeamAircraft("team-maneuver", ctxs, index, make_policy("holdall", ctxs[index]).tracker_options)
+
+
+class TeamHoldAll(AircraftPolicy):
+    """One aircraft of ``team-holdall``: ``holdall`` on the targets the team assignment gives it.
+
+    Args:
+        ctxs: every aircraft's planning context, by team index.
+        index: this aircraft's team index.
+        reassign_period_s: how often the targets are re-partitioned (``None``: every decision
+            period of the first aircraft).
+
+    Attributes:
+        policy: the aircraft's own ``holdall`` policy.
+        assignment: the latest team assignment (``None`` before the first).
+    """
+
+    def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None) -> None:
+        self.policy = make_policy("holdall", ctxs[index])
+        super().__init__("team-holdall", index, self.policy.tracker_options)
+        self.ctxs = tuple(ctxs)
+        self.period_s = ctxs[0].decision_period_s if reassign_period_s is None else float(reassign_period_s)
+        self.assignment: TeamAssignment | None = None
+        self._speeds = np.array([c.uav_speed_mps for c in self.ctxs])
+        self._next_s = -np.inf
+
+    def _mine(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> TrackArrays:
+        if tracks.n == 0:
+            return tracks
+        if t_s >= self._next_s - 1e-9 or self.assignment is None:
+            uav_ne = np.array([nav.p_ned_m[:2] for nav in navs])
+            self.assignment = team_assignment(tracks, uav_ne, self._speeds, self.period_s, self.assignment)
+            self._next_s = t_s + self.period_s
+        keep = np.isin(tracks.ids, self.assignment.ids_of_uav[self.index])
+        if not keep.any():
+            return tracks
+        return TrackArrays(tracks.t_s, tracks.ids[keep], tracks.x[keep], tracks.P[keep], tracks.last_seen_s[keep])
+
+    def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
+        return self.policy.manager.choose(self._mine(tracks, navs, t_s), navs[self.index], t_s)
+
+    def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        return self.policy.planner.plan(self._mine(tracks, navs, t_s), navs[self.index], poi_ned_m, t_s)
+
+
+@register_team("team-holdall")
+def team_holdall(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``holdall`` per aircraft on the targets the team assignment gives it."""
+    return TeamHoldAll(ctxs, index)
