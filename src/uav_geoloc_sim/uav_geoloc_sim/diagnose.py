@@ -2,6 +2,11 @@
 
     python -m uav_geoloc_sim.diagnose --scenario paper --planners none method1 method2 holdall \
         --runs 20 --seed 1 [--out FILE.md] [--no-oracle]
+    python -m uav_geoloc_sim.diagnose --scenario team3 --uavs 1,2,3 --planners team-holdall holdall
+
+With ``--uavs`` every planner is flown by the scenario's first N aircraft for each N (rows
+``planner@N``, the same seeds), scored on the team's estimate; a target is out of reach when it
+is beyond every aircraft's reach.  Team runs have no oracles.
 
 For every target-frame of every run it asks: was the target detected, was it within the
 camera's reach (horizontal distance at which the slant range equals the camera range), how long
@@ -20,8 +25,10 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from uav_geoloc_sim import report, scoring
-from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import ErrorBudget, time_unseen_s
 from uav_geoloc_sim.scoring import error_budget as budget
@@ -61,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown) here")
     ap.add_argument("--no-oracle", action="store_true", help="skip the oracles (no floor table)")
+    ap.add_argument("--uavs", default="", metavar="N,N,...", help="fly the first N aircraft for each N")
     args = ap.parse_args(argv)
     try:
         s = load_scenario(args.scenario)
@@ -71,24 +79,30 @@ def main(argv: list[str] | None = None) -> int:
         unknown = [p for p in args.planners if p not in policy_names() and ":" not in p]
         if unknown:
             raise PolicyError(f"unknown planner {unknown[0]!r}; known: {', '.join(policy_names())}")
-    except (ScenarioError, PolicyError) as exc:
+        sizes = [int(n) for n in args.uavs.split(",") if n.strip()]
+        flown = [(p, s, p) for p in args.planners] if not sizes else \
+            [(f"{p}@{n}", first_aircraft(s, n), p) for n in sizes for p in args.planners]
+        oracle = not args.no_oracle and not sizes and not s.uavs
+    except (ScenarioError, PolicyError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     budgets: dict[str, ErrorBudget] = {}
     rows: list[dict[str, object]] = []
     run_rows: list[dict[str, object]] = []
-    for p in args.planners:
-        hs = []
+    for label, sc, p in flown:
+        hs, team_ne = [], []
         for r in range(args.runs):
-            res = run_pipeline(s, args.seed, p, run=r, record=True, oracle=not args.no_oracle)
+            res = run_pipeline(sc, args.seed, p, run=r, record=True, oracle=oracle)
             assert res.history is not None  # record=True keeps it
             hs.append(res.history)
-            rows += scoring.result_rows(res.history, p, r, args.seed)
-            run_rows.append(scoring.run_row(res.history, p, r, args.seed, res.oracles))
-        budgets[p] = budget(hs, reach_m(s), s.dt_s)
+            team_ne.append(np.stack([u.history.uav_ned_m[:, :2] for u in res.per_uav if u.history is not None],
+                                    axis=1) if res.per_uav else res.history.uav_ned_m[:, None, :2])
+            rows += scoring.result_rows(res.history, label, r, args.seed)
+            run_rows.append(scoring.run_row(res.history, label, r, args.seed, res.oracles))
+        budgets[label] = budget(hs, reach_m(s), s.dt_s, team_ne)
     text = format_budgets(budgets, args.runs, s.name)
-    if not args.no_oracle:
-        doc = report.summarize(rows, args.planners, scenario=s.name, runs=args.runs, duration_s=s.duration_s,
+    if oracle:
+        doc = report.summarize(rows, [f[0] for f in flown], scenario=s.name, runs=args.runs, duration_s=s.duration_s,
                                run_rows=run_rows)
         text += (f"\n\nThe floor on `{s.name}`, {args.runs} runs per planner.\n\n"
                  + "\n".join(report.format_floor_table(doc)))

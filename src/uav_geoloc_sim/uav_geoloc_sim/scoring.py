@@ -567,13 +567,17 @@ class ErrorBudget:
     never_seen_targets: float
 
 
-def error_budget(records: list[RunRecord], reach_m: float, frame_period_s: float) -> ErrorBudget:
+def error_budget(records: list[RunRecord], reach_m: float, frame_period_s: float,
+                 aircraft_ne_m: list[FloatArray] | None = None) -> ErrorBudget:
     """The :class:`ErrorBudget` of the scored frames of records whose per-frame arrays were kept.
 
     Args:
         records: the runs (built with ``keep=True``).
         reach_m: the camera's horizontal reach from the UAV, metres.
         frame_period_s: the frame period Ts.
+        aircraft_ne_m: for a team, per record every aircraft's true north/east, (F, m, 2): a
+            target is out of reach when it is beyond the reach of every aircraft (None: the
+            record's own UAV).
 
     Raises:
         ValueError: when a record has no per-frame arrays or there is no frame at all.
@@ -581,10 +585,14 @@ def error_budget(records: list[RunRecord], reach_m: float, frame_period_s: float
     if any(not r.kept for r in records):
         raise ValueError("the error budget needs records built with keep=True")
     err, det, out, long_, longest, never = [], [], [], [], [], []
-    for h in records:
+    for i, h in enumerate(records):
         s = h.scored
         e = np.linalg.norm(h.x_est[s, :, :2] - h.p_true_ne_m[s], axis=2)
-        d = np.linalg.norm(h.p_true_ne_m[s] - h.uav_ned_m[s, None, :2], axis=2)
+        if aircraft_ne_m is None:
+            d = np.linalg.norm(h.p_true_ne_m[s] - h.uav_ned_m[s, None, :2], axis=2)
+        else:  # (F, n, m) distances to every aircraft; the nearest counts
+            a = np.asarray(aircraft_ne_m[i], dtype=float)[s]
+            d = np.linalg.norm(h.p_true_ne_m[s][:, :, None, :] - a[:, None, :, :], axis=3).min(axis=2)
         unseen = time_unseen_s(h.detected[s], frame_period_s)
         err.append(e.ravel())
         det.append(h.detected[s].ravel())
