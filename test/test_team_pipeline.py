@@ -209,8 +209,8 @@ def test_error_budget_counts_a_target_in_reach_of_any_aircraft():
     r = run_team_pipeline(s, 1, "holdall", record=True)
     h = r.history
     team_ne = np.stack([u.history.uav_ned_m[:, :2] for u in r.per_uav], axis=1)
-    alone = error_budget([h], 1e9, s.dt_s, team_ne[:, :1])
+    alone = error_budget([h], 1e9, s.dt_s, [team_ne[:, :1]])
     assert alone == error_budget([h], 1e9, s.dt_s)  # uav0 is the record's own aircraft
-    one = error_budget([h], 200.0, s.dt_s, team_ne[:, :1])
-    both = error_budget([h], 200.0, s.dt_s, team_ne)
+    one = error_budget([h], 200.0, s.dt_s, [team_ne[:, :1]])
+    both = error_budget([h], 200.0, s.dt_s, [team_ne])
     assert both.out_of_reach_frames < one.out_of_reach_frames
