@@ -288,6 +288,8 @@ class TeamTracker:
             if not self.reanchor:
                 b.update(m.detections, m.nav, m.gimbal)
                 continue
+            if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
+                continue  # the bank would change nothing (and L is re-anchored before any update)
             j, own = m.sender, self.uav_index
             if b.P_xb is not None and j != own and j not in self.cross_bias:
                 self.cross_bias[j] = np.zeros_like(b.P_xb)
