@@ -4,6 +4,18 @@
         --planners method1 method2 none --workers 2 --out out/paper [--seed S] \
         [--dask-scheduler ADDRESS] [--sample-run K] [--keep-going] [--no-figures] [--no-oracle]
 
+A team scenario (``team2``, ``team3``) takes ``--uavs 1,2,3``: every planner is flown by the
+scenario's first N aircraft for each N, on the same seeds (so the same target motion: the
+streams of :func:`uav_geoloc_sim.streams.make_team_streams`), its runs labelled ``planner@N``
+side by side in the tables, with the paired differences against the first label::
+
+    python -m uav_geoloc_sim.experiment --scenario team3 --uavs 1,2,3 \
+        --planners team-holdall holdall --runs 20 --no-oracle --out out/team3
+
+Team runs are scored on the team's estimate (:func:`uav_geoloc_sim.pipeline.team_estimate`) and
+have no oracles; the sample run adds ``fig_team.png`` (every aircraft's path and camera
+footprints).
+
 The default planners are ``method1 method2 none``: ``none`` (the camera never used, the paper's
 tracker) is the no-camera yardstick of every table (``none-holdall`` is holdall's).  Every run
 is also scored against its two oracles (:mod:`uav_geoloc_sim.oracle`: every target detected

@@ -5,6 +5,12 @@ it is the reference the graph is tested against and the engine of the Monte Carl
 
     python -m uav_geoloc_sim.pipeline --scenario paper --seed 1 --duration 100 \
         --planner baseline --json out.json
+    python -m uav_geoloc_sim.pipeline --scenario team3 --planner team-holdall [--uavs 2]
+
+A scenario with a ``uavs`` section runs the team loop (:func:`run_team_pipeline`): every
+aircraft its own sensor, tracker (:class:`uav_tracker.fusion.TeamTracker`, over its camera and
+what the scenario's comms link delivers) and decisions; one aircraft without ``uavs`` runs
+exactly as before teams.
 """
 
 from __future__ import annotations
