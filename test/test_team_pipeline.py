@@ -214,3 +214,15 @@ def test_error_budget_counts_a_target_in_reach_of_any_aircraft():
     one = error_budget([h], 200.0, s.dt_s, [team_ne[:, :1]])
     both = error_budget([h], 200.0, s.dt_s, [team_ne])
     assert both.out_of_reach_frames < one.out_of_reach_frames
+
+
+def test_a_lossy_late_link_runs_and_counts():
+    s = load_scenario("team3").with_duration(4.0)
+    lossy = dataclasses.replace(s, comms=CommsConfig(drop_probability=0.5, latency_frames=3, range_m=300.0))
+    r = run_team_pipeline(lossy, 5, "team-holdall", record=True)
+    c = r.comms
+    in_flight = c["sent"] - c["delivered"] - c["dropped"] - c["out_of_range"]
+    assert 0 < in_flight <= 3 * 3 * 6  # at most the last 3 frames: 3 kinds x 6 ordered pairs
+    assert c["stale"] == 0 and c["dropped"] > 0
+    assert all(np.isfinite(u.history.x_est).all() for u in r.per_uav)
+    assert set(r.to_json_dict()) >= {"per_uav", "comms", "overall"}
