@@ -161,3 +161,15 @@ def make_team(s: Scenario, seed: int, run: int = 0
 def team_planning_contexts(s: Scenario) -> list[PlanningContext]:
     """Every aircraft's planning context, by team index."""
     return [planning_context(s.for_uav(k)) for k in range(s.n_uavs)]
+
+
+def planned_start_nav(s: Scenario, k: int) -> NavState:
+    """Aircraft k's navigation as a team mate knows it before hearing from it: its planned start.
+
+    The ``uavs`` entry's position at the configured altitude, its heading (0 when drawn per
+    run) and airspeed, wings level, at time 0.
+    """
+    a = s.aircraft[k]
+    yaw = 0.0 if a.heading_deg is None else math.radians(a.heading_deg)
+    v = a.uav.speed_mps * np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    return NavState(0.0, np.array([a.north_m, a.east_m, -a.uav.altitude_m]), v, 0.0, 0.0, yaw)

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -28,12 +27,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.states import Detections, NavState, TrackArrays
+from uav_msgs_py.geometry.states import Detections, TrackArrays
 
 from uav_geoloc_sim import scoring
 from uav_geoloc_sim.comms import CommsModel, heard_by
-from uav_geoloc_sim.components import (make_cues, make_sensor, make_team, make_track_bank, make_world, planning_context,
-                                       team_planning_contexts)
+from uav_geoloc_sim.components import (make_cues, make_sensor, make_team, make_track_bank, make_world, planned_start_nav,
+                                       planning_context, team_planning_contexts)
 from uav_geoloc_sim.oracle import Oracles
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord
@@ -197,14 +196,6 @@ def first_aircraft(scenario: Scenario, n: int) -> Scenario:
     return out
 
 
-def _start_nav(s: Scenario, k: int) -> NavState:
-    """Aircraft k's nav as the others know it before hearing from it: its planned start."""
-    a = s.aircraft[k]
-    yaw = 0.0 if a.heading_deg is None else math.radians(a.heading_deg)
-    v = a.uav.speed_mps * np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    return NavState(0.0, np.array([a.north_m, a.east_m, -a.uav.altitude_m]), v, 0.0, 0.0, yaw)
-
-
 def team_estimate(tracks: list[TrackArrays]) -> TrackArrays:
     """The team's estimate of each target: the track of the aircraft most certain of it.
 
@@ -262,7 +253,7 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
     trackers = [TeamTracker(make_track_bank(a.scenario, cues, nav, pol.tracker_options), k,
                             history_frames=s.comms.latency_frames, reanchor=n_uavs > 1)
                 for k, (a, nav, pol) in enumerate(zip(team, navs, policies))]
-    known = [[navs[j] if j == k else _start_nav(s, j) for j in range(n_uavs)] for k in range(n_uavs)]
+    known = [[navs[j] if j == k else planned_start_nav(s, j) for j in range(n_uavs)] for k in range(n_uavs)]
     builders = [RecordBuilder(cues.ids, dt, keep=record) for _ in range(n_uavs)]
     scored = RecordBuilder(cues.ids, dt, keep=record)
     no_detections = Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
