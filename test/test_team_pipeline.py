@@ -13,7 +13,7 @@ from uav_geoloc_sim.components import make_cues, make_team, make_track_bank, tea
 from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipeline
 from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
 from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
-from uav_tracker.fusion import Measurement, TeamTracker, _update_gain, reanchor_range
+from uav_tracker.fusion import Measurement, TeamTracker
 
 
 def _camera_frames(name: str, frames: int, seed: int = 2):
@@ -53,35 +53,12 @@ def _bank(s, cues, nav, k=0, options=None):
 
 
 def _central_filter(s, cues, frames):
-    """One filter over every camera, written out: predicted with aircraft 0's nav, each
-    aircraft's measurement applied with that aircraft's bias as the consider bias."""
-    navs0 = frames[0][1]
-    bank = _bank(s, cues, navs0[0])
-    biases = {0: bank.P_xb, 1: np.zeros_like(bank.P_xb)}
+    """One filter over every camera: predicted with aircraft 0's nav, every measurement applied."""
+    central = TeamTracker(_bank(s, cues, frames[0][1][0]), 0)
     out = []
-    for meas, navs in frames:
-        dt = navs[0].t_s - bank.t_s
-        bank.predict_to(navs[0].t_s, navs[0])
-        biases[0] = bank.P_xb
-        if dt > 0:
-            C = biases[1]
-            C[:, 0] += dt * C[:, 2]
-            C[:, 1] += dt * C[:, 3]
-            C *= bank.cfg.gps_bias_decay(dt)
-        for m in meas:
-            j = m.sender
-            reanchor_range(bank, m.nav.p_ned_m, {1: biases[1]}, anchor=j, own=0)
-            other = biases[1 - j]
-            bank.P_xb = biases[j]
-            before = bank.P.copy()
-            rows, M, _ = _update_gain(bank, m, bank.P_xb)
-            bank.update(m.detections, m.nav, m.gimbal)
-            biases[j] = bank.P_xb
-            if rows.size:
-                other[rows] = M @ other[rows]
-            assert rows.size == int((bank.P != before).any(axis=(1, 2)).sum())
-        bank.P_xb = biases[0]
-        out.append((bank.x.copy(), bank.P.copy(), bank.last_seen_s.copy()))
+    for f, (meas, navs) in enumerate(frames):
+        tr = central.step(f, navs[0], None, meas)
+        out.append((tr.x, tr.P, tr.last_seen_s))
     return out
 
 

@@ -8,31 +8,29 @@ gimbal state) that the link delivered.  The same class serves the in-process pip
 per-aircraft tracker node (no ROS here).
 
 **The range state of another camera.**  The state's ``L`` (Eq. (10)) is the slant range from
-*one* aircraft.  Before a measurement of aircraft j is applied, every track's ``L`` is
-re-anchored on j (:func:`reanchor_range`): ``L_j = |[x_n, x_e, 0] - p_j|`` from the track's
-ground position and j's navigation solution, with its covariance rows from the position's
-(``J P``, ``J P_xb``, ``J = dL_j/d[x_n, x_e]``) plus the white down variance of the GPS
-(``EkfConfig.R_white[2, 2]``) on its diagonal.  On flat ground ``L`` is a function of the
-position, so nothing of the position is lost; after the frame's updates the tracks are
-re-anchored on the own aircraft.  The prediction of the position and velocity block (and of
-their covariance and cross covariance with the consider bias) does not involve ``L``, so with
-the re-anchoring the ground estimate depends only on *which* measurements were applied and in
-what order, not on whose navigation solution predicted the bank: with a perfect link every
-aircraft's tracker holds the same ground estimate as one central filter over all cameras.
+*one* aircraft.  With the consider GPS bias the bank measures the ground point and derives
+``L`` from the geometry of the measurement's navigation solution
+(:func:`uav_tracker.consider.range_from_geometry`), so a measurement of aircraft j leaves the
+tracks anchored on j; after the frame's updates they are re-anchored on the own aircraft.
+Without it (the paper's EKF, where ``L`` is a filter state that the measurement uses) every
+track's ``L`` is re-anchored on j before j's measurement (:func:`reanchor_range`): ``L_j =
+|[x_n, x_e, 0] - p_j|`` from the track's ground position, its covariance row ``J P`` with
+``J = dL_j/d[x_n, x_e]`` and the white down variance of the GPS on its diagonal.  The
+prediction of the position and velocity block does not involve ``L``, so the ground estimate
+depends only on *which* measurements were applied and in what order, not on whose navigation
+solution predicted the bank: with a perfect link every aircraft's tracker holds the same
+ground estimate as one central filter over all cameras.
 
 **Every aircraft's GPS bias.**  The bank's consider GPS bias (``P_xb``) is the own aircraft's.
 The tracker keeps the cross covariance of the tracks with every other aircraft's bias too
 (:attr:`TeamTracker.cross_bias`, each aircraft's Gauss-Markov error independent of the others',
 with the same steady ``P_bb``): a measurement of aircraft j is applied by the bank with j's
-cross covariance in place of its own (so the consider update of :func:`uav_tracker.ekf.consider_update`
-sees j's bias with ``H_b = I``), and every other bias's cross covariance is carried through the
-update as ``(I - K H) P_xk`` with the gain K of that update.  Between frames each is predicted
-as ``a (F P_xk)`` (``F``'s position rows; ``L`` rows are re-anchored before use).
-The gain is computed here from the bank's state before its update, with the bank's
-maneuver gate (``maneuver_nis_gate``: a gated row's velocity covariance reset, its cross terms
-with every bias dropped) replicated; a velocity the known area (``area_half_width_m``)
-reflected in the prediction flips that row of every bias's cross covariance, as the bank does
-for its own.
+cross covariance in place of its own (so the bank's consider update sees j's bias), and every
+other bias's cross covariance is carried through the update as ``(I - K H) P_xk`` with the
+gain K of that update (:func:`_update_gain`, the bank's ground-point gain and maneuver gate
+replicated from :mod:`uav_tracker.consider`).  Between frames each is predicted as the bank
+predicts its own (:func:`uav_tracker.consider.predict_cross`, the decay of unseen
+velocities, the edge reflection of the known area).
 
 **Out of sequence.**  Measurements within a frame are applied in team order (sender 0 first),
 whoever sent them.  A measurement that arrives late (the link's latency) is applied as if it
@@ -49,6 +47,7 @@ With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV t
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -57,10 +56,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.ground import los_inertial
-from uav_msgs_py.geometry.states import LR, STATE_DIM, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
+from uav_msgs_py.geometry.states import LR, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
 
-from uav_tracker.ekf import (TrackBank, consider_innovation, euler_error_axes, inv_sym3, measurement_covariance,
-                             measurement_model)
+from uav_tracker.consider import (KIN, chi2_3_gate_as_2, consider_innovation, ground_point_innovation,
+                                  ground_projection, predict_cross, predicted_los, range_from_geometry)
+from uav_tracker.ekf import TrackBank
+from uav_tracker.measurement import euler_error_axes, measurement_covariance
 
 FloatArray = NDArray[np.float64]
 _MIN_RANGE_M = 1.0
@@ -84,72 +85,62 @@ class Measurement:
     gimbal: GimbalState
 
 
-def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, FloatArray] | None = None,
-                   anchor: int | None = None, own: int | None = None) -> None:
-    """Re-anchor every track's range state ``L`` on the aircraft at ``p_uav_ned_m`` (module docstring).
+def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray) -> None:
+    """Re-anchor every track's range state ``L`` on the aircraft at ``p_uav_ned_m`` (paper's EKF).
 
-    ``L = |[x_n, x_e, 0] - p|`` carries the anchor's GPS error: with ``u`` the unit vector from
-    the aircraft to the track, ``e_L = J e_p + u^T e_b`` (``e_b = -b`` of the anchor's bias), so
-    its cross covariance with the anchor's bias gains ``u^T P_bb`` and its variance
-    ``2 J P_pb u + u^T P_bb u``.
+    For the bank without the consider bias, whose measurement uses ``L``: ``L = |[x_n, x_e, 0] -
+    p|``, ``P``'s ``L`` row ``J P`` over the position rows (``J = dL/d[x_n, x_e]``), its variance
+    ``J P J^T`` plus the white down variance of the GPS (``EkfConfig.R_white[2, 2]``).
 
     Args:
-        bank: the track bank (changed in place: ``x[:, L]``, ``P``'s ``L`` row and column,
-            ``P_xb``'s ``L`` row).
+        bank: the track bank (changed in place: ``x[:, L]``, ``P``'s ``L`` row and column).
         p_uav_ned_m: the anchor's navigation-solution position, NED, (3,).
-        cross_bias: the tracks' cross covariances with the other aircraft's biases (changed in
-            place: their ``L`` rows), by team index.
-        anchor, own: the team indices of the anchor and of the bank's own aircraft (whose bias
-            is ``bank.P_xb``); None for both: the anchor is the own aircraft.
     """
-    n = bank.ids.shape[0]
-    if n == 0:
+    if bank.ids.shape[0] == 0:
         return
     p = np.asarray(p_uav_ned_m, dtype=float)
     x, P = bank.x, bank.P
     d = x[:, XN:XE + 1] - p[:2]
-    L = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + p[2] ** 2)
-    L = np.maximum(L, _MIN_RANGE_M)
+    L = np.maximum(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + p[2] ** 2), _MIN_RANGE_M)
     J = d / L[:, None]  # dL/d[x_n, x_e], (n, 2)
     row = np.einsum("nk,nkj->nj", J, P[:, XN:XE + 1, :])  # J P over the position rows, (n, 5)
-    var = np.einsum("nk,nk->n", row[:, XN:XE + 1], J) + float(bank.cfg.R_white[2, 2])
-    biases: dict[int | None, FloatArray] = {k: v for k, v in (cross_bias or {}).items()}
-    if bank.P_xb is not None:
-        biases[own] = bank.P_xb
-        P_bb = bank.cfg.gps_bias_cov
-        u = np.empty((n, 3))
-        u[:, :2] = d
-        u[:, 2] = -p[2]
-        u /= L[:, None]
-        uP = u @ P_bb  # (n, 3)
-        for k, C in biases.items():
-            Jc = np.einsum("nk,nkj->nj", J, C[:, XN:XE + 1, :])  # J P_pb, (n, 3)
-            if k == anchor:
-                var += 2.0 * np.einsum("nk,nk->n", Jc, u) + np.einsum("nk,nk->n", uP, u)
-                # the anchor's bias enters L: cov(e_L, e_x) gains u^T P_bx
-                row += np.einsum("nk,njk->nj", u, C)
-                Jc += uP
-            C[:, LR, :] = Jc
-    row[:, LR] = var
+    row[:, LR] = np.einsum("nk,nk->n", row[:, XN:XE + 1], J) + float(bank.cfg.R_white[2, 2])
     P[:, LR, :] = row
     P[:, :, LR] = row
     x[:, LR] = L
 
 
-def _update_gain(bank: TrackBank, m: Measurement, P_xb: FloatArray | None
+def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, FloatArray]) -> None:
+    """The tracks' ``L`` from the own aircraft, and every other bias's ``L`` row ``J P_xk``."""
+    if bank.ids.shape[0] == 0:
+        return
+    if bank.P_xb is None:
+        reanchor_range(bank, p_uav_ned_m)
+        return
+    range_from_geometry(bank.x, bank.P, bank.P_xb, np.asarray(p_uav_ned_m, dtype=float), bank.cfg.gps_bias_cov)
+    u, _ = predicted_los(bank.x, np.asarray(p_uav_ned_m, dtype=float))
+    for C in cross_bias.values():
+        C[:, LR] = np.einsum("nk,nkj->nj", u[:, :2], C[:, XN:XE + 1])
+
+
+def _update_gain(bank: TrackBank, m: Measurement, P_xb: FloatArray
                  ) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
     """The rows a measurement will update, ``I - K H`` of each, and which the maneuver gate resets.
 
-    The rows are the bank's rule: a known id, a finite pixel, a line of sight below the
-    horizon, the first detection of a target in the frame, a usable gimbal.  The gate is the
-    bank's (:class:`~uav_tracker.ekf.EkfConfig` ``maneuver_nis_gate``): a row whose normalised
-    innovation squared exceeds it has its velocity covariance reset before the gain is formed.
+    For the bank with the consider bias ``P_xb`` (the measurement's aircraft's): the rows are the
+    bank's rule (a known id, a finite pixel, a line of sight below the horizon, the first
+    detection of a target in the frame, a usable gimbal); the gain is that of the ground-point
+    update (:func:`uav_tracker.consider.ground_point_update`) on the position and velocity
+    rows, after the bank's maneuver gate (``maneuver_nis_gate``, on the ground point's NIS).
+
+    Returns:
+        ``(rows, M, gated)``: ``M`` is (r, 4, 4) over the position and velocity rows.
     """
     dets = m.detections
-    none = (np.zeros(0, dtype=np.int64), np.zeros((0, STATE_DIM, STATE_DIM)), np.zeros(0, dtype=bool))
+    none = (np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
     if dets.ids.shape[0] == 0 or not m.gimbal.usable or bank.ids.shape[0] == 0:
         return none
-    nav = m.nav
+    nav, cfg = m.nav, bank.cfg
     index = {int(i): r for r, i in enumerate(bank.ids)}
     los_all = los_inertial(dets.eps_px, bank.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
                            m.gimbal.azimuth_rad, m.gimbal.elevation_rad)
@@ -164,38 +155,33 @@ def _update_gain(bank: TrackBank, m: Measurement, P_xb: FloatArray | None
         return none
     rr = np.array(rows, dtype=np.int64)
     los = los_all[keep]
-    x, P = bank.x[rr], bank.P[rr]
-    R = measurement_covariance(-nav.p_ned_m[2] / los[:, 2], los,
-                               euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), bank.cfg)
-    h, H = measurement_model(x, los)
-    C = None if P_xb is None else P_xb[rr]
-
-    def innovation(P: FloatArray, C: FloatArray | None) -> tuple[FloatArray, FloatArray]:
-        if C is None:
-            return P @ H.swapaxes(-1, -2), H @ P @ H.swapaxes(-1, -2) + R
-        return consider_innovation(P, C, H, R, bank.cfg.gps_bias_cov)
-
-    P_xz, S = innovation(P, C)
+    x, P, C = bank.x[rr], bank.P[rr], P_xb[rr]
+    z = np.asarray(nav.p_ned_m, dtype=float)
+    los_pred, L_pred = predicted_los(x, z)
+    R = measurement_covariance(L_pred, los_pred, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
     gated = np.zeros(rr.shape[0], dtype=bool)
-    gate = bank.cfg.maneuver_nis_gate
-    if gate is not None:
-        nu = nav.p_ned_m - h
-        gated = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0] > gate
+    if cfg.maneuver_nis_gate is not None:
+        nu, S = ground_point_innovation(x, P, C, z, los, los_pred, R, cfg.gps_bias_cov)
+        gated = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0] > chi2_3_gate_as_2(
+            cfg.maneuver_nis_gate)
         if gated.any():
             k = np.flatnonzero(gated)
-            P = P.copy()
+            P, C = P.copy(), C.copy()
             P[k, VN:VE + 1, :] = 0.0
             P[k, :, VN:VE + 1] = 0.0
-            P[k, VN, VN] = P[k, VE, VE] = bank.cfg.maneuver_velocity_sigma_mps**2
+            C[k, VN:VE + 1, :] = 0.0
+            P[k, VN, VN] = P[k, VE, VE] = cfg.maneuver_velocity_sigma_mps**2
             grow = nu[k, 0] ** 2 + nu[k, 1] ** 2
             P[k, XN, XN] += grow
             P[k, XE, XE] += grow
-            if C is not None:
-                C = C.copy()
-                C[k, VN:VE + 1, :] = 0.0
-            P_xz, S = innovation(P, C)
-    K = P_xz @ inv_sym3(S)
-    return rr, np.eye(STATE_DIM) - K @ H, gated
+    T = ground_projection(los_pred)
+    H = np.zeros((rr.shape[0], 2, 4))
+    H[:, 0, XN] = 1.0
+    H[:, 1, XE] = 1.0
+    P_xz, _, _, S = consider_innovation(P[:, KIN, KIN], C[:, KIN], H, T, T @ R @ T.swapaxes(-1, -2),
+                                        cfg.gps_bias_cov)
+    K = P_xz @ np.linalg.inv(S)
+    return rr, np.eye(4) - K @ H, gated
 
 
 @dataclass(frozen=True)
@@ -267,20 +253,26 @@ class TeamTracker:
         self.cross_bias = {k: v.copy() for k, v in state.cross_bias.items()}
 
     def _predict(self, t_s: float, nav: NavState) -> None:
-        """The bank's prediction, and every other bias's cross covariance ``a (F P_xk)``."""
-        dt = t_s - self.bank.t_s
-        v0 = self.bank.x[:, VN:VE + 1].copy()
-        self.bank.predict_to(t_s, nav)
+        """The bank's prediction, and every other bias's cross covariance as the bank's own."""
+        b = self.bank
+        dt = t_s - b.t_s
+        v0 = b.x[:, VN:VE + 1].copy()
+        b.predict_to(t_s, nav)
         if dt <= 0.0 or not self.cross_bias:
             return
-        a = self.bank.cfg.gps_bias_decay(dt)
-        flipped = v0 * self.bank.x[:, VN:VE + 1] < 0.0  # reflected at the area's edge, (n, 2)
-        for C in self.cross_bias.values():
-            C[:, XN, :] += dt * C[:, VN, :]
-            C[:, XE, :] += dt * C[:, VE, :]
-            C *= a
+        cfg = b.cfg
+        unseen = np.zeros(0, dtype=np.int64)
+        if cfg.unseen_velocity_decay_s is not None:
+            unseen = np.flatnonzero(t_s - b.last_seen_s > cfg.unseen_decay_after_s)
+        rho = 1.0 if cfg.unseen_velocity_decay_s is None else math.exp(-dt / cfg.unseen_velocity_decay_s)
+        # a velocity whose sign the prediction changed was reflected at the area's edge
+        flipped = v0 * b.x[:, VN:VE + 1] < 0.0
+        for k, C in self.cross_bias.items():
+            C = predict_cross(C, dt, cfg.gps_bias_decay(dt))
+            C[unseen, VN:VE + 1] *= rho
             if flipped.any():
                 C[:, VN:VE + 1, :] *= np.where(flipped, -1.0, 1.0)[:, :, None]
+            self.cross_bias[k] = C
 
     def _apply(self, measurements: Iterable[Measurement]) -> None:
         b = self.bank
@@ -289,14 +281,14 @@ class TeamTracker:
                 b.update(m.detections, m.nav, m.gimbal)
                 continue
             if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
-                continue  # the bank would change nothing (and L is re-anchored before any update)
-            j, own = m.sender, self.uav_index
-            if b.P_xb is not None and j != own and j not in self.cross_bias:
-                self.cross_bias[j] = np.zeros_like(b.P_xb)
-            reanchor_range(b, m.nav.p_ned_m, self.cross_bias, anchor=j, own=own)
-            if b.P_xb is None:
+                continue  # the bank would change nothing
+            if b.P_xb is None:  # the paper's EKF: L is a state the measurement uses
+                reanchor_range(b, m.nav.p_ned_m)
                 b.update(m.detections, m.nav, m.gimbal)
                 continue
+            j, own = m.sender, self.uav_index
+            if j != own and j not in self.cross_bias:
+                self.cross_bias[j] = np.zeros_like(b.P_xb)
             # the bank applies j's measurement with j's bias as its consider bias
             others = {k: C for k, C in self.cross_bias.items() if k != j}
             if j != own:
@@ -304,11 +296,12 @@ class TeamTracker:
                 b.P_xb = self.cross_bias[j]
             rows, M, gated = _update_gain(b, m, b.P_xb)
             b.update(m.detections, m.nav, m.gimbal)
-            for C in others.values():
-                if rows.size:
+            if rows.size:
+                for C in others.values():
                     Cr = C[rows]
                     Cr[gated, VN:VE + 1, :] = 0.0
-                    C[rows] = M @ Cr
+                    Cr[:, KIN] = M @ Cr[:, KIN]
+                    C[rows] = Cr
             if j != own:
                 self.cross_bias[j] = b.P_xb
                 b.P_xb = others.pop(own)
@@ -365,5 +358,5 @@ class TeamTracker:
                     replay = True
                 self._apply(e.measurements.values())
         if self.reanchor:
-            reanchor_range(self.bank, nav.p_ned_m, self.cross_bias, self.uav_index, self.uav_index)
+            _anchor_own(self.bank, nav.p_ned_m, self.cross_bias)
         return self.bank.arrays()
