@@ -52,9 +52,9 @@ def _bank(s, cues, nav, k=0, options=None):
     return make_track_bank(s.for_uav(k), cues, nav, options)
 
 
-def _central_filter(s, cues, frames):
+def _central_filter(s, cues, frames, options=None):
     """One filter over every camera: predicted with aircraft 0's nav, every measurement applied."""
-    central = TeamTracker(_bank(s, cues, frames[0][1][0]), 0)
+    central = TeamTracker(_bank(s, cues, frames[0][1][0], 0, options), 0)
     out = []
     for f, (meas, navs) in enumerate(frames):
         tr = central.step(f, navs[0], None, meas)
@@ -62,11 +62,17 @@ def _central_filter(s, cues, frames):
     return out
 
 
-def test_full_comms_every_tracker_equals_one_central_filter(team2_frames):
+#: the consider GPS bias (the default) and the paper's EKF without it
+BIAS_MODELS = [None, {"gps_bias_sigma_ned_m": (0.0, 0.0, 0.0)}]
+
+
+@pytest.mark.parametrize("options", BIAS_MODELS, ids=["consider", "paper-ekf"])
+def test_full_comms_every_tracker_equals_one_central_filter(team2_frames, options):
     s, cues, frames = team2_frames
     navs0 = frames[0][1]
-    trackers = [TeamTracker(_bank(s, cues, navs0[k], k), k) for k in range(2)]
-    central = _central_filter(s, cues, frames)
+    trackers = [TeamTracker(_bank(s, cues, navs0[k], k, options), k) for k in range(2)]
+    assert (trackers[0].bank.P_xb is None) == (options is not None)
+    central = _central_filter(s, cues, frames, options)
     for f, (meas, navs) in enumerate(frames):
         outs = [tk.step(f, navs[k], meas[k], [m for m in meas if m.sender != k]) for k, tk in enumerate(trackers)]
         x, P, seen = central[f]
@@ -75,7 +81,8 @@ def test_full_comms_every_tracker_equals_one_central_filter(team2_frames):
             np.testing.assert_allclose(tr.P[:, :4, :4], P[:, :4, :4], rtol=0, atol=1e-9)
             np.testing.assert_array_equal(tr.last_seen_s, seen)
     assert np.isfinite(central[-1][2]).sum() >= 2  # the cameras saw targets: the check is not vacuous
-    assert sorted(trackers[0].cross_bias) == [1] and sorted(trackers[1].cross_bias) == [0]
+    if options is None:
+        assert sorted(trackers[0].cross_bias) == [1] and sorted(trackers[1].cross_bias) == [0]
     # each tracker's L is the range from its own aircraft
     for k, tk in enumerate(trackers):
         p = frames[-1][1][k].p_ned_m
