@@ -1,0 +1,362 @@
+"""One aircraft's tracker in a team: its own camera plus what the link delivered, in time order.
+
+Each aircraft of a team runs one :class:`TeamTracker` around its own
+:class:`~uav_tracker.ekf.TrackBank` (built as for one UAV).  Every frame it predicts the bank
+to the frame time with its own navigation solution and applies the frame's measurements: its
+own, and every other aircraft's (detections with that aircraft's navigation solution and
+gimbal state) that the link delivered.  The same class serves the in-process pipeline and a
+per-aircraft tracker node (no ROS here).
+
+**The range state of another camera.**  The state's ``L`` (Eq. (10)) is the slant range from
+*one* aircraft.  With the consider GPS bias the bank measures the ground point and derives
+``L`` from the geometry of the measurement's navigation solution
+(:func:`uav_tracker.consider.range_from_geometry`), so a measurement of aircraft j leaves the
+tracks anchored on j; after the frame's updates they are re-anchored on the own aircraft.
+Without it (the paper's EKF, where ``L`` is a filter state that the measurement uses) every
+track's ``L`` is re-anchored on j before j's measurement (:func:`reanchor_range`): ``L_j =
+|[x_n, x_e, 0] - p_j|`` from the track's ground position, its covariance row ``J P`` with
+``J = dL_j/d[x_n, x_e]`` and the white down variance of the GPS on its diagonal.  The
+prediction of the position and velocity block does not involve ``L``, so the ground estimate
+depends only on *which* measurements were applied and in what order, not on whose navigation
+solution predicted the bank: with a perfect link every aircraft's tracker holds the same
+ground estimate as one central filter over all cameras.
+
+**Every aircraft's GPS bias.**  The bank's consider GPS bias (``P_xb``) is the own aircraft's.
+The tracker keeps the cross covariance of the tracks with every other aircraft's bias too
+(:attr:`TeamTracker.cross_bias`, each aircraft's Gauss-Markov error independent of the others',
+with the same steady ``P_bb``): a measurement of aircraft j is applied by the bank with j's
+cross covariance in place of its own (so the bank's consider update sees j's bias), and every
+other bias's cross covariance is carried through the update as ``(I - K H) P_xk`` with the
+gain K of that update (:func:`_update_gain`, the bank's ground-point gain and maneuver gate
+replicated from :mod:`uav_tracker.consider`).  Between frames each is predicted as the bank
+predicts its own (:func:`uav_tracker.consider.predict_cross`, the decay of unseen
+velocities, the edge reflection of the known area).
+
+**Out of sequence.**  Measurements within a frame are applied in team order (sender 0 first),
+whoever sent them.  A measurement that arrives late (the link's latency) is applied as if it
+had arrived on time: the tracker keeps, for the last ``history_frames`` frames, the bank's
+state after the frame's prediction and before its updates, with the frame's navigation
+solution and measurements; a late one rolls the bank back to its frame and re-runs the frames
+since (re-prediction from the stored state).  The result is exactly the filter that had every
+measurement at its own frame.  A measurement older than the history is dropped and counted
+in :attr:`TeamTracker.stale`.
+
+With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV tracker's
+``predict_to`` then ``update``, nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_msgs_py.geometry.ground import los_inertial
+from uav_msgs_py.geometry.states import LR, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
+
+from uav_tracker.consider import (KIN, chi2_3_gate_as_2, consider_innovation, ground_point_innovation,
+                                  ground_projection, predict_cross, predicted_los, range_from_geometry)
+from uav_tracker.ekf import TrackBank
+from uav_tracker.measurement import euler_error_axes, measurement_covariance
+
+FloatArray = NDArray[np.float64]
+_MIN_RANGE_M = 1.0
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One aircraft's camera output of one frame, as the trackers apply it.
+
+    Attributes:
+        frame: the frame it was taken in.
+        sender: the team index of the aircraft whose camera took it.
+        detections, nav, gimbal: its detections, that aircraft's navigation solution and
+            gimbal state of the frame.
+    """
+
+    frame: int
+    sender: int
+    detections: Detections
+    nav: NavState
+    gimbal: GimbalState
+
+
+def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray) -> None:
+    """Re-anchor every track's range state ``L`` on the aircraft at ``p_uav_ned_m`` (paper's EKF).
+
+    For the bank without the consider bias, whose measurement uses ``L``: ``L = |[x_n, x_e, 0] -
+    p|``, ``P``'s ``L`` row ``J P`` over the position rows (``J = dL/d[x_n, x_e]``), its variance
+    ``J P J^T`` plus the white down variance of the GPS (``EkfConfig.R_white[2, 2]``).
+
+    Args:
+        bank: the track bank (changed in place: ``x[:, L]``, ``P``'s ``L`` row and column).
+        p_uav_ned_m: the anchor's navigation-solution position, NED, (3,).
+    """
+    if bank.ids.shape[0] == 0:
+        return
+    p = np.asarray(p_uav_ned_m, dtype=float)
+    x, P = bank.x, bank.P
+    d = x[:, XN:XE + 1] - p[:2]
+    L = np.maximum(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + p[2] ** 2), _MIN_RANGE_M)
+    J = d / L[:, None]  # dL/d[x_n, x_e], (n, 2)
+    row = np.einsum("nk,nkj->nj", J, P[:, XN:XE + 1, :])  # J P over the position rows, (n, 5)
+    row[:, LR] = np.einsum("nk,nk->n", row[:, XN:XE + 1], J) + float(bank.cfg.R_white[2, 2])
+    P[:, LR, :] = row
+    P[:, :, LR] = row
+    x[:, LR] = L
+
+
+def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, FloatArray]) -> None:
+    """The tracks' ``L`` from the own aircraft, and every other bias's ``L`` row ``J P_xk``."""
+    if bank.ids.shape[0] == 0:
+        return
+    if bank.P_xb is None:
+        reanchor_range(bank, p_uav_ned_m)
+        return
+    range_from_geometry(bank.x, bank.P, bank.P_xb, np.asarray(p_uav_ned_m, dtype=float), bank.cfg.gps_bias_cov)
+    u, _ = predicted_los(bank.x, np.asarray(p_uav_ned_m, dtype=float))
+    for C in cross_bias.values():
+        C[:, LR] = np.einsum("nk,nkj->nj", u[:, :2], C[:, XN:XE + 1])
+
+
+def _update_gain(bank: TrackBank, m: Measurement, P_xb: FloatArray
+                 ) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
+    """The rows a measurement will update, ``I - K H`` of each, and which the maneuver gate resets.
+
+    For the bank with the consider bias ``P_xb`` (the measurement's aircraft's): the rows are the
+    bank's rule (a known id, a finite pixel, a line of sight below the horizon, the first
+    detection of a target in the frame, a usable gimbal); the gain is that of the ground-point
+    update (:func:`uav_tracker.consider.ground_point_update`) on the position and velocity
+    rows, after the bank's maneuver gate (``maneuver_nis_gate``, on the ground point's NIS).
+
+    Returns:
+        ``(rows, M, gated)``: ``M`` is (r, 4, 4) over the position and velocity rows.
+    """
+    dets = m.detections
+    none = (np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
+    if dets.ids.shape[0] == 0 or not m.gimbal.usable or bank.ids.shape[0] == 0:
+        return none
+    nav, cfg = m.nav, bank.cfg
+    index = {int(i): r for r, i in enumerate(bank.ids)}
+    los_all = los_inertial(dets.eps_px, bank.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
+                           m.gimbal.azimuth_rad, m.gimbal.elevation_rad)
+    rows, keep = [], []
+    for j, tid in enumerate(dets.ids.tolist()):
+        r = index.get(int(tid))
+        if r is None or r in rows or not (los_all[j, 2] > 0.0):  # NaN fails too
+            continue
+        rows.append(r)
+        keep.append(j)
+    if not rows:
+        return none
+    rr = np.array(rows, dtype=np.int64)
+    los = los_all[keep]
+    x, P, C = bank.x[rr], bank.P[rr], P_xb[rr]
+    z = np.asarray(nav.p_ned_m, dtype=float)
+    los_pred, L_pred = predicted_los(x, z)
+    R = measurement_covariance(L_pred, los_pred, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
+    gated = np.zeros(rr.shape[0], dtype=bool)
+    if cfg.maneuver_nis_gate is not None:
+        nu, S = ground_point_innovation(x, P, C, z, los, los_pred, R, cfg.gps_bias_cov)
+        gated = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0] > chi2_3_gate_as_2(
+            cfg.maneuver_nis_gate)
+        if gated.any():
+            k = np.flatnonzero(gated)
+            P, C = P.copy(), C.copy()
+            P[k, VN:VE + 1, :] = 0.0
+            P[k, :, VN:VE + 1] = 0.0
+            C[k, VN:VE + 1, :] = 0.0
+            P[k, VN, VN] = P[k, VE, VE] = cfg.maneuver_velocity_sigma_mps**2
+            grow = nu[k, 0] ** 2 + nu[k, 1] ** 2
+            P[k, XN, XN] += grow
+            P[k, XE, XE] += grow
+    T = ground_projection(los_pred)
+    H = np.zeros((rr.shape[0], 2, 4))
+    H[:, 0, XN] = 1.0
+    H[:, 1, XE] = 1.0
+    P_xz, _, _, S = consider_innovation(P[:, KIN, KIN], C[:, KIN], H, T, T @ R @ T.swapaxes(-1, -2),
+                                        cfg.gps_bias_cov)
+    K = P_xz @ np.linalg.inv(S)
+    return rr, np.eye(4) - K @ H, gated
+
+
+@dataclass(frozen=True)
+class _BankState:
+    """What :class:`TeamTracker` stores of a bank to roll it back (every field the filter changes)."""
+
+    t_s: float
+    x: FloatArray
+    P: FloatArray
+    P_xb: FloatArray | None
+    last_seen_s: FloatArray
+    rejected: int
+    maneuvers: int
+    nis_sum: float
+    nis_count: int
+    cross_bias: dict[int, FloatArray]
+
+
+@dataclass
+class _Frame:
+    frame: int
+    t_s: float
+    nav: NavState
+    state: _BankState
+    measurements: dict[int, Measurement] = field(default_factory=dict)
+
+
+class TeamTracker:
+    """One aircraft's tracker over its own and the link's measurements (module docstring).
+
+    Args:
+        bank: the aircraft's track bank (as for one UAV); the tracker owns it from now on.
+        uav_index: the aircraft's team index.
+        history_frames: how many past frames a late measurement may reach back (the link's
+            latency in frames; 0: none is kept).
+        reanchor: re-anchor ``L`` on each measurement's aircraft (True for a team; False for
+            one aircraft, which then runs exactly as the one-UAV tracker).
+
+    Attributes:
+        bank: the track bank.
+        stale: measurements dropped for arriving later than the history reaches.
+        cross_bias: the tracks' cross covariances (n, 5, 3) with each other aircraft's GPS bias,
+            by team index (filled as aircraft are heard; empty without the consider bias).
+    """
+
+    def __init__(self, bank: TrackBank, uav_index: int, history_frames: int = 0, reanchor: bool = True) -> None:
+        if history_frames < 0:
+            raise ValueError(f"history_frames must be >= 0, got {history_frames}")
+        self.bank = bank
+        self.uav_index = int(uav_index)
+        self.history_frames = int(history_frames)
+        self.reanchor = reanchor
+        self.stale = 0
+        self.cross_bias: dict[int, FloatArray] = {}
+        self._history: deque[_Frame] = deque()
+
+    def _save(self) -> _BankState:
+        b = self.bank
+        return _BankState(b.t_s, b.x.copy(), b.P.copy(), None if b.P_xb is None else b.P_xb.copy(),
+                          b.last_seen_s.copy(), b.rejected, b.maneuvers, b.nis_sum, b.nis_count,
+                          {k: v.copy() for k, v in self.cross_bias.items()})
+
+    def _restore(self, state: _BankState) -> None:
+        b = self.bank
+        b.t_s, b.x, b.P = state.t_s, state.x.copy(), state.P.copy()
+        b.P_xb = None if state.P_xb is None else state.P_xb.copy()
+        b.last_seen_s = state.last_seen_s.copy()
+        b.rejected, b.maneuvers, b.nis_sum, b.nis_count = state.rejected, state.maneuvers, state.nis_sum, state.nis_count
+        self.cross_bias = {k: v.copy() for k, v in state.cross_bias.items()}
+
+    def _predict(self, t_s: float, nav: NavState) -> None:
+        """The bank's prediction, and every other bias's cross covariance as the bank's own."""
+        b = self.bank
+        dt = t_s - b.t_s
+        v0 = b.x[:, VN:VE + 1].copy()
+        b.predict_to(t_s, nav)
+        if dt <= 0.0 or not self.cross_bias:
+            return
+        cfg = b.cfg
+        unseen = np.zeros(0, dtype=np.int64)
+        if cfg.unseen_velocity_decay_s is not None:
+            unseen = np.flatnonzero(t_s - b.last_seen_s > cfg.unseen_decay_after_s)
+        rho = 1.0 if cfg.unseen_velocity_decay_s is None else math.exp(-dt / cfg.unseen_velocity_decay_s)
+        # a velocity whose sign the prediction changed was reflected at the area's edge
+        flipped = v0 * b.x[:, VN:VE + 1] < 0.0
+        for k, C in self.cross_bias.items():
+            C = predict_cross(C, dt, cfg.gps_bias_decay(dt))
+            C[unseen, VN:VE + 1] *= rho
+            if flipped.any():
+                C[:, VN:VE + 1, :] *= np.where(flipped, -1.0, 1.0)[:, :, None]
+            self.cross_bias[k] = C
+
+    def _apply(self, measurements: Iterable[Measurement]) -> None:
+        b = self.bank
+        for m in sorted(measurements, key=lambda m: m.sender):
+            if not self.reanchor:
+                b.update(m.detections, m.nav, m.gimbal)
+                continue
+            if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
+                continue  # the bank would change nothing
+            if b.P_xb is None:  # the paper's EKF: L is a state the measurement uses
+                reanchor_range(b, m.nav.p_ned_m)
+                b.update(m.detections, m.nav, m.gimbal)
+                continue
+            j, own = m.sender, self.uav_index
+            if j != own and j not in self.cross_bias:
+                self.cross_bias[j] = np.zeros_like(b.P_xb)
+            # the bank applies j's measurement with j's bias as its consider bias
+            others = {k: C for k, C in self.cross_bias.items() if k != j}
+            if j != own:
+                others[own] = b.P_xb
+                b.P_xb = self.cross_bias[j]
+            rows, M, gated = _update_gain(b, m, b.P_xb)
+            b.update(m.detections, m.nav, m.gimbal)
+            if rows.size:
+                for C in others.values():
+                    Cr = C[rows]
+                    Cr[gated, VN:VE + 1, :] = 0.0
+                    Cr[:, KIN] = M @ Cr[:, KIN]
+                    C[rows] = Cr
+            if j != own:
+                self.cross_bias[j] = b.P_xb
+                b.P_xb = others.pop(own)
+
+    def step(self, frame: int, nav: NavState, own: Measurement | None,
+             heard: Iterable[Measurement] = ()) -> TrackArrays:
+        """Predict to this frame and apply its measurements and the late ones heard now.
+
+        Args:
+            frame: the frame index (increasing by one each call).
+            nav: the own navigation solution of the frame (its time is the frame time).
+            own: the own camera's measurement of the frame (None: none, e.g. no camera).
+            heard: the other aircraft's measurements the link delivered this frame (of this
+                frame or, late, of earlier ones).
+
+        Returns:
+            The tracks after the frame (``L`` anchored on the own aircraft).
+        """
+        self._predict(nav.t_s, nav)
+        now = [] if own is None else [own]
+        late: dict[int, list[Measurement]] = {}
+        for m in heard:
+            if m.frame == frame:
+                now.append(m)
+            elif m.frame < frame:
+                late.setdefault(m.frame, []).append(m)
+        if self.history_frames == 0:
+            self.stale += sum(len(v) for v in late.values())
+            self._apply(now)
+        else:
+            entry = _Frame(frame, nav.t_s, nav, self._save(), {m.sender: m for m in now})
+            self._history.append(entry)
+            while self._history and self._history[0].frame < frame - self.history_frames:
+                self._history.popleft()
+            by_frame = {e.frame: e for e in self._history}
+            first = frame
+            for f, ms in late.items():
+                e = by_frame.get(f)
+                if e is None:
+                    self.stale += len(ms)
+                    continue
+                for m in ms:
+                    e.measurements[m.sender] = m
+                first = min(first, f)
+            replay = False
+            for e in self._history:
+                if e.frame < first:
+                    continue
+                if replay:
+                    self._predict(e.t_s, e.nav)
+                    e.state = self._save()
+                else:
+                    self._restore(e.state)
+                    replay = True
+                self._apply(e.measurements.values())
+        if self.reanchor:
+            _anchor_own(self.bank, nav.p_ned_m, self.cross_bias)
+        return self.bank.arrays()

@@ -1,0 +1,212 @@
+"""The team in process: per-aircraft trackers over the link, out-of-sequence measurements, the team loop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from uav_msgs_py.geometry.states import NavState
+
+from uav_geoloc_sim.components import make_cues, make_team, make_track_bank, team_planning_contexts
+from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipeline
+from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
+from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
+from uav_tracker.fusion import Measurement, TeamTracker
+
+
+def _camera_frames(name: str, frames: int, seed: int = 2):
+    """Every aircraft's measurement and nav per frame, each camera on the target nearest it."""
+    s = load_scenario(name)
+    field, team, shared = make_team(s, seed, 0)
+    out: list[tuple[list[Measurement], list[NavState]]] = []
+    cues = None
+    for k in range(frames):
+        truths = [a.uav.truth() for a in team]
+        targets = field.truth()
+        navs = [a.navigation.sample(tr) for a, tr in zip(team, truths)]
+        if cues is None:
+            cues = make_cues(s, targets, shared["cue"])
+        meas = []
+        for j, (a, tr, nav) in enumerate(zip(team, truths, navs)):
+            dets, gimbal = a.sensor.observe(tr, targets)
+            meas.append(Measurement(k, j, dets, nav, gimbal))
+            near = int(np.argmin(np.linalg.norm(targets.p_ne_m - tr.p_ned_m[:2], axis=1)))
+            poi = np.array([*targets.p_ne_m[near], 0.0])
+            a.sensor.command(poi, tr)
+            a.sensor.step(tr, s.dt_s)
+            a.uav.step(poi, s.dt_s)
+        field.step(s.dt_s)
+        out.append((meas, navs))
+    assert cues is not None
+    return s, cues, out
+
+
+@pytest.fixture(scope="module")
+def team2_frames():
+    return _camera_frames("team2", 150)
+
+
+def _bank(s, cues, nav, k=0, options=None):
+    return make_track_bank(s.for_uav(k), cues, nav, options)
+
+
+def _central_filter(s, cues, frames, options=None):
+    """One filter over every camera: predicted with aircraft 0's nav, every measurement applied."""
+    central = TeamTracker(_bank(s, cues, frames[0][1][0], 0, options), 0)
+    out = []
+    for f, (meas, navs) in enumerate(frames):
+        tr = central.step(f, navs[0], None, meas)
+        out.append((tr.x, tr.P, tr.last_seen_s))
+    return out
+
+
+#: the consider GPS bias (the default) and the paper's EKF without it
+BIAS_MODELS = [None, {"gps_bias_sigma_ned_m": (0.0, 0.0, 0.0)}]
+
+
+@pytest.mark.parametrize("options", BIAS_MODELS, ids=["consider", "paper-ekf"])
+def test_full_comms_every_tracker_equals_one_central_filter(team2_frames, options):
+    s, cues, frames = team2_frames
+    navs0 = frames[0][1]
+    trackers = [TeamTracker(_bank(s, cues, navs0[k], k, options), k) for k in range(2)]
+    assert (trackers[0].bank.P_xb is None) == (options is not None)
+    central = _central_filter(s, cues, frames, options)
+    for f, (meas, navs) in enumerate(frames):
+        outs = [tk.step(f, navs[k], meas[k], [m for m in meas if m.sender != k]) for k, tk in enumerate(trackers)]
+        x, P, seen = central[f]
+        for tr in outs:
+            np.testing.assert_allclose(tr.x[:, :4], x[:, :4], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(tr.P[:, :4, :4], P[:, :4, :4], rtol=0, atol=1e-9)
+            np.testing.assert_array_equal(tr.last_seen_s, seen)
+    assert np.isfinite(central[-1][2]).sum() >= 2  # the cameras saw targets: the check is not vacuous
+    if options is None:
+        assert sorted(trackers[0].cross_bias) == [1] and sorted(trackers[1].cross_bias) == [0]
+    # each tracker's L is the range from its own aircraft
+    for k, tk in enumerate(trackers):
+        p = frames[-1][1][k].p_ned_m
+        d = tk.bank.x[:, :2] - p[:2]
+        np.testing.assert_allclose(tk.bank.x[:, 4], np.sqrt((d**2).sum(axis=1) + p[2] ** 2))
+
+
+def test_late_measurements_equal_the_in_sequence_filter(team2_frames):
+    s, cues, frames = team2_frames
+    lat = 3
+    navs0 = frames[0][1]
+    late = TeamTracker(_bank(s, cues, navs0[0]), 0, history_frames=lat)
+    ref = TeamTracker(_bank(s, cues, navs0[0]), 0)
+    last = len(frames) - 1
+    for f, (meas, navs) in enumerate(frames):
+        heard_late = [frames[f - lat][0][1]] if f >= lat else []
+        out_late = late.step(f, navs[0], meas[0], heard_late)
+        # the reference hears the other aircraft at once, except what the late one cannot have yet
+        out_ref = ref.step(f, navs[0], meas[0], [meas[1]] if f <= last - lat else [])
+    np.testing.assert_allclose(out_late.x, out_ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(out_late.P, out_ref.P, rtol=0, atol=1e-9)
+    assert late.stale == 0
+    # the late tracker without history would have dropped every remote measurement
+    stale = TeamTracker(_bank(s, cues, navs0[0]), 0)
+    for f, (meas, navs) in enumerate(frames[:10]):
+        stale.step(f, navs[0], meas[0], [frames[f - lat][0][1]] if f >= lat else [])
+    assert stale.stale == 10 - lat
+
+
+def test_one_aircraft_team_loop_is_the_one_uav_pipeline():
+    s = load_scenario("paper").with_duration(15.0)
+    for planner in ("method2", "holdall"):
+        one = run_pipeline(s, 4, planner)
+        team = run_team_pipeline(s, 4, planner)
+        assert team.overall() == one.overall()
+        assert team.per_target() == one.per_target()
+
+
+def test_adding_an_aircraft_leaves_the_targets_motion_alone():
+    s = load_scenario("team3").with_duration(5.0)
+    runs = [run_team_pipeline(first_aircraft(s, n), 7, "method2", record=True) for n in (1, 2, 3)]
+    truth = [r.history.p_true_ne_m for r in runs]
+    np.testing.assert_array_equal(truth[0], truth[1])
+    np.testing.assert_array_equal(truth[0], truth[2])
+    assert [len(r.per_uav) for r in runs] == [1, 2, 3]
+    with pytest.raises(ScenarioError):
+        first_aircraft(s, 4)
+
+
+def test_full_comms_trackers_agree_and_a_deaf_aircraft_tracks_alone():
+    s = load_scenario("team2").with_duration(20.0)
+    full = run_team_pipeline(s, 1, "team", record=True)
+    a, b = (r.history.x_est[:, :, :4] for r in full.per_uav)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    deaf = run_team_pipeline(dataclasses.replace(s, comms=CommsConfig(drop_probability=1.0)), 1, "team", record=True)
+    assert deaf.comms["delivered"] == 0 and deaf.comms["dropped"] > 0
+    for r in deaf.per_uav:
+        assert r.sums.detected.sum() > 0
+        assert np.isfinite(r.history.x_est).all()
+    a, b = (r.history.x_est[:, :, :2] for r in deaf.per_uav)
+    assert np.abs(a - b).max() > 1.0  # each tracks with its own camera only
+
+
+def test_team_policies_registered_and_holdall_flies_any_team():
+    assert {"team", "team-maneuver", "team-holdall"} <= set(team_policy_names()) <= set(policy_names())
+    ctxs = team_planning_contexts(load_scenario("team3"))
+    pols = [make_aircraft_policy("holdall", ctxs, k) for k in range(3)]
+    assert all(isinstance(p, SoloAircraft) and p.index == k for k, p in enumerate(pols))
+    assert pols[0].tracker_options  # holdall's tracker options reach each aircraft's tracker
+    s = load_scenario("team3").with_duration(3.0)
+    for planner in ("holdall", "team-maneuver", "team-holdall"):
+        r = run_team_pipeline(s, 2, planner)
+        assert r.frames == 30 and len(r.per_uav) == 3
+
+
+def test_team_holdall_divides_the_targets():
+    from uav_planner.team_policies import TeamHoldAll
+
+    s = load_scenario("team3").with_duration(5.0)
+    ctxs = team_planning_contexts(s)
+    pols = [make_aircraft_policy("team-holdall", ctxs, k) for k in range(3)]
+    assert all(isinstance(p, TeamHoldAll) for p in pols)
+    assert pols[1].tracker_options == make_aircraft_policy("holdall", ctxs, 1).tracker_options
+    r = run_team_pipeline(s, 3, "team-holdall", record=True)
+    # every aircraft has looked at its own part of the block: their points of interest differ
+    pois = np.stack([u.history.poi_ned_m[-1, :2] for u in r.per_uav])
+    assert np.min([np.linalg.norm(pois[i] - pois[j]) for i in range(3) for j in range(i)]) > 1.0
+
+
+def test_experiment_puts_team_sizes_side_by_side(tmp_path):
+    from uav_geoloc_sim.experiment import ExperimentConfig, ExperimentError, run_experiment, split_label, validate
+
+    cfg = ExperimentConfig(scenario="team2", runs=2, duration_s=3.0, planners=("team", "method2"), workers=1,
+                           oracle=False, uavs=(1, 2))
+    res = run_experiment(cfg, tmp_path, progress=False)
+    assert list(res.summary["planners"]) == ["team@1", "method2@1", "team@2", "method2@2"]
+    assert res.summary["identical_target_motion"]
+    assert (tmp_path / "fig_team.png").exists()
+    assert split_label("team-maneuver@3") == ("team-maneuver", 3) and split_label("holdall") == ("holdall", None)
+    with pytest.raises(ExperimentError):
+        validate(dataclasses.replace(cfg, uavs=(3,)))
+
+
+def test_error_budget_counts_a_target_in_reach_of_any_aircraft():
+    from uav_geoloc_sim.scoring import error_budget
+
+    s = load_scenario("team2").with_duration(5.0)
+    r = run_team_pipeline(s, 1, "holdall", record=True)
+    h = r.history
+    team_ne = np.stack([u.history.uav_ned_m[:, :2] for u in r.per_uav], axis=1)
+    alone = error_budget([h], 1e9, s.dt_s, [team_ne[:, :1]])
+    assert alone == error_budget([h], 1e9, s.dt_s)  # uav0 is the record's own aircraft
+    one = error_budget([h], 200.0, s.dt_s, [team_ne[:, :1]])
+    both = error_budget([h], 200.0, s.dt_s, [team_ne])
+    assert both.out_of_reach_frames < one.out_of_reach_frames
+
+
+def test_a_lossy_late_link_runs_and_counts():
+    s = load_scenario("team3").with_duration(4.0)
+    lossy = dataclasses.replace(s, comms=CommsConfig(drop_probability=0.5, latency_frames=3, range_m=300.0))
+    r = run_team_pipeline(lossy, 5, "team-holdall", record=True)
+    c = r.comms
+    in_flight = c["sent"] - c["delivered"] - c["dropped"] - c["out_of_range"]
+    assert 0 < in_flight <= 3 * 3 * 6  # at most the last 3 frames: 3 kinds x 6 ordered pairs
+    assert c["stale"] == 0 and c["dropped"] > 0
+    assert all(np.isfinite(u.history.x_est).all() for u in r.per_uav)
+    assert set(r.to_json_dict()) >= {"per_uav", "comms", "overall"}
