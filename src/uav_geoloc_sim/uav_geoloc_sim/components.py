@@ -10,19 +10,17 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.states import NavState, TargetTruth
-from uav_msgs_py.geometry.pointing import pose_change_threshold_rad
-
 from uav_geoloc_sim.scenario import Scenario
 from uav_geoloc_sim.sensor import CameraGimbal
 from uav_geoloc_sim.streams import make_streams, make_team_streams
 from uav_geoloc_sim.world import NavigationSource, TargetField, UavKinematics
+from uav_msgs_py.geometry.pointing import pose_change_threshold_rad
+from uav_msgs_py.geometry.states import NavState, TargetTruth
 from uav_planner.policy import PlanningContext
 from uav_tracker.consider import gauss_markov_steady_sigma
 from uav_tracker.ekf import EkfConfig, TrackBank, turn_velocity_density
@@ -57,6 +55,7 @@ def ekf_config(s: Scenario) -> EkfConfig:
 
 
 def planning_context(s: Scenario) -> PlanningContext:
+    """The planning context of the scenario's aircraft: camera, filter, platform, decision rate."""
     cam = s.camera.model()
     return PlanningContext(
         camera=cam,
@@ -115,6 +114,7 @@ class World:
 
 
 def make_world(s: Scenario, seed: int, run: int = 0) -> tuple[World, dict[str, np.random.Generator]]:
+    """The world of one run (targets, the UAV, its navigation) and the run's random streams."""
     rngs = make_streams(seed, run)
     world = World(TargetField(s.targets, rngs["targets"]), UavKinematics(s.uav, rngs["uav"], s.substeps),
                   NavigationSource(s.navigation, rngs["navigation"]))
@@ -122,6 +122,7 @@ def make_world(s: Scenario, seed: int, run: int = 0) -> tuple[World, dict[str, n
 
 
 def make_sensor(s: Scenario, rngs: dict[str, np.random.Generator]) -> CameraGimbal:
+    """The camera-gimbal of the scenario, drawing from the run's pixel and encoder streams."""
     return CameraGimbal(s.camera.model(), s.gimbal, math.radians(s.navigation.gimbal_encoder_sigma_deg),
                         rngs["pixels"], rngs["encoder"])
 

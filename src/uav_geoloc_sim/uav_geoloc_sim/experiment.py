@@ -72,11 +72,11 @@ import numpy as np
 
 from uav_geoloc_sim import figures, report, scoring
 from uav_geoloc_sim.components import planning_context, team_planning_contexts
+from uav_geoloc_sim.outputs import OutputPathError, check_writable
 from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import RunRecord
 from uav_planner.policy import PolicyError, make_aircraft_policy, make_policy, team_policy_names
-
 
 #: The planners of an experiment that names none: the paper's two methods and the no-camera yardstick.
 DEFAULT_PLANNERS: tuple[str, ...] = ("method1", "method2", "none")
@@ -102,7 +102,7 @@ class ExperimentError(ValueError):
     """An experiment option is not acceptable; the message names the option and what is allowed."""
 
 
-class RunFailed(RuntimeError):
+class RunFailedError(RuntimeError):
     """One simulation raised; the message names the planner, run and seed and how to rerun it."""
 
 
@@ -283,6 +283,8 @@ def validate(cfg: ExperimentConfig) -> Scenario:
                 make_policy(p, ctx)
         except PolicyError as exc:
             raise ExperimentError(str(exc)) from exc
+        except Exception as exc:  # noqa: BLE001 - a user's class that fails to construct: one line
+            raise ExperimentError(f"--planners: {p!r} cannot be built: {type(exc).__name__}: {exc}") from None
     return scenario
 
 
@@ -312,7 +314,7 @@ def run_task(task: RunTask) -> RunOutcome:
                f"--duration {task.scenario.duration_s:g}" + ("" if n_uavs is None else f" --uavs {n_uavs}"))
         if task.keep_going:
             return RunOutcome(task.planner, task.run, task.seed, [], "", 0.0, None, error=msg)
-        raise RunFailed(msg) from exc
+        raise RunFailedError(msg) from exc
     h = r.history
     assert h is not None
     rows = scoring.result_rows(h, task.planner, task.run, task.seed)
@@ -506,12 +508,16 @@ def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = 
     ------
     ExperimentError
         For bad options (before anything runs) or an unreachable Dask scheduler.
-    RunFailed
+    RunFailedError
         When a simulation raises (the first failure; nothing is written), or with
         ``keep_going`` when no run index succeeded for every planner.
     """
     t0 = time.perf_counter()
     scenario = validate(cfg)
+    try:  # an output directory that cannot be written is refused before any run
+        check_writable("--out", Path(out_dir), directory=True)
+    except OutputPathError as exc:
+        raise ExperimentError(str(exc)) from None
     tasks = make_tasks(scenario, cfg)
     t1 = time.perf_counter()
     outcomes, backend = execute(tasks, cfg, progress)
@@ -522,7 +528,7 @@ def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = 
         print(f"warning: {o.error}; run {o.run} is left out for every planner", file=sys.stderr)
     outcomes = [o for o in outcomes if o.run not in excluded]
     if not outcomes:
-        raise RunFailed(f"every run index failed for some planner; first failure: {failed[0].error}")
+        raise RunFailedError(f"every run index failed for some planner; first failure: {failed[0].error}")
     same = identical_target_motion(outcomes)
     if not same:
         print("warning: planners saw different target motion in some run (streams not independent)",
@@ -614,7 +620,7 @@ def main(argv: list[str] | None = None) -> int:
     except ExperimentError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except RunFailed as exc:
+    except RunFailedError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     tm = res.timing

@@ -27,17 +27,32 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.states import Detections, TrackArrays
-
 from uav_geoloc_sim import scoring
 from uav_geoloc_sim.comms import CommsModel, heard_by
-from uav_geoloc_sim.components import (make_cues, make_sensor, make_team, make_track_bank, make_world, planned_start_nav,
-                                       planning_context, team_planning_contexts)
+from uav_geoloc_sim.components import (
+    make_cues,
+    make_sensor,
+    make_team,
+    make_track_bank,
+    make_world,
+    planned_start_nav,
+    planning_context,
+    team_planning_contexts,
+)
 from uav_geoloc_sim.oracle import Oracles
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord
-from uav_planner.policy import (PlannerOutputError, PolicyError, check_goal, check_pointing, make_aircraft_policy,
-                                make_policy, policy_names, team_policy_names)
+from uav_msgs_py.geometry.states import Detections, TrackArrays
+from uav_planner.policy import (
+    PlannerOutputError,
+    PolicyError,
+    check_goal,
+    check_pointing,
+    make_aircraft_policy,
+    make_policy,
+    policy_names,
+    team_policy_names,
+)
 from uav_tracker.fusion import Measurement, TeamTracker
 
 FloatArray = NDArray[np.float64]
@@ -319,6 +334,7 @@ def format_table(result: RunResult) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point: one run, its table (and ``--json``); returns the exit code."""
     ap = argparse.ArgumentParser(prog="python -m uav_geoloc_sim.pipeline", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="paper", help="scenario name (paper, ideal) or YAML path")
     ap.add_argument("--seed", type=int, default=1)
@@ -328,20 +344,39 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="write the summary JSON here")
     ap.add_argument("--uavs", type=int, default=None, help="fly only the scenario's first N aircraft")
     args = ap.parse_args(argv)
+    from uav_geoloc_sim.outputs import OutputPathError, check_writable
+    from uav_geoloc_sim.params import RUN_SPECS
+
     try:
+        # the same ranges as the world and sensor nodes' seed and run parameters
+        for opt, value, spec in (("--seed", args.seed, RUN_SPECS[1]), ("--run", args.run, RUN_SPECS[2])):
+            assert spec.lo is not None and spec.hi is not None
+            if not spec.lo <= value <= spec.hi:
+                raise ScenarioError(f"{opt} must be an integer in {int(spec.lo)}..{int(spec.hi)}, got {value}")
+        if args.json is not None:
+            check_writable("--json", args.json, directory=False)
         scenario = load_scenario(args.scenario)
-        if args.seed < 0:
-            raise ScenarioError(f"--seed must be a non-negative integer, got {args.seed}")
         if args.duration is not None:
             scenario = scenario.with_duration(args.duration)
         if args.uavs is not None:
             scenario = first_aircraft(scenario, args.uavs)
-        if args.planner not in policy_names() and ":" not in args.planner:
-            raise PolicyError(f"unknown planner {args.planner!r}; known: {', '.join(policy_names())}")
-        result = run_pipeline(scenario, args.seed, args.planner, run=args.run)
-    except (ScenarioError, PolicyError, PlannerOutputError) as exc:
+        known = policy_names() + team_policy_names()
+        if args.planner not in known and ":" not in args.planner:
+            raise PolicyError(f"unknown planner {args.planner!r}; known: {', '.join(sorted(known))}")
+        try:  # a planner of your own that cannot be built: one line, before the run
+            make_aircraft_policy(args.planner, team_planning_contexts(scenario), 0)
+        except PolicyError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a user's class: any failure is a usage error
+            raise PolicyError(f"--planner {args.planner!r} cannot be built: {type(exc).__name__}: {exc}") from None
+    except (ScenarioError, PolicyError, OutputPathError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    try:
+        result = run_pipeline(scenario, args.seed, args.planner, run=args.run)
+    except PlannerOutputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     print(format_table(result))
     for r in result.per_uav:
         o = r.overall()

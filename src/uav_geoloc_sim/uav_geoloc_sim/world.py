@@ -12,9 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.states import NavState, TargetTruth
-
 from uav_geoloc_sim.scenario import NavigationConfig, TargetsConfig, UavConfig
+from uav_msgs_py.geometry.states import NavState, TargetTruth
 
 GRAVITY_MPS2 = 9.81
 FloatArray = NDArray[np.float64]
@@ -58,6 +57,7 @@ class TargetField:
         return self.rng.uniform(self.cfg.turn_interval_min_s, self.cfg.turn_interval_max_s, size=n)
 
     def truth(self) -> TargetTruth:
+        """The targets now (copies: the caller may keep them)."""
         return TargetTruth(t_s=self.t_s, ids=self.ids, p_ne_m=self.p_ne_m.copy(), v_ne_mps=self.v_ne_mps.copy())
 
     def step(self, dt_s: float) -> None:
@@ -134,6 +134,7 @@ class UavKinematics:
         self.t_s = 0.0
 
     def truth(self) -> NavState:
+        """The UAV's true state now (NED position, velocity, attitude)."""
         s, va = self.state, self.cfg.speed_mps
         v = np.array([va * math.cos(s.yaw_rad), va * math.sin(s.yaw_rad), 0.0])
         return NavState(self.t_s, np.array([s.p_n_m, s.p_e_m, s.p_d_m]), v, s.roll_rad, 0.0, s.yaw_rad)

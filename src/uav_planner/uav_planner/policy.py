@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import importlib
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from collections.abc import Sequence
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +25,6 @@ from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_msgs_py.params import ros_param
 from uav_msgs_py.plausibility import MAX_ABS_POSITION_M
-
 from uav_tracker.ekf import EkfConfig
 
 FloatArray = NDArray[np.float64]
@@ -127,12 +126,16 @@ class PlanningContext:
 
 
 class GimbalManager(Protocol):
+    """The gimbal-manager half of a policy: where the camera looks."""
+
     def choose(self, tracks: TrackArrays, nav: NavState, t_s: float) -> FloatArray:
         """The ground point (NED, shape (3,)) the camera should look at now."""
         ...
 
 
 class PathPlanner(Protocol):
+    """The path-planner half of a policy: where the UAV flies."""
+
     def plan(self, tracks: TrackArrays, nav: NavState, poi_ned_m: FloatArray, t_s: float) -> FloatArray:
         """The point (NED, shape (3,)) the UAV should fly toward now."""
         ...
@@ -174,6 +177,7 @@ class MostUncertainManager:
         self._next_decision_s = -math.inf
 
     def choose(self, tracks: TrackArrays, nav: NavState, t_s: float) -> FloatArray:
+        """The ground point of the most uncertain track (re-decided every decision period)."""
         if tracks.n == 0:
             return ground_point(nav.p_ned_m[:2])
         if t_s >= self._next_decision_s - 1e-9 or self._target_id not in tracks.ids:
@@ -191,6 +195,7 @@ class FlyToPoiPlanner:
         self.ctx = ctx
 
     def plan(self, tracks: TrackArrays, nav: NavState, poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        """Fly to where the camera points."""
         return np.asarray(poi_ned_m, dtype=float).copy()
 
 
@@ -281,9 +286,11 @@ class SoloAircraft(AircraftPolicy):
         self.policy = policy
 
     def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
+        """This aircraft's point of interest, from its own single-UAV manager."""
         return self.policy.manager.choose(tracks, navs[self.index], t_s)
 
     def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        """This aircraft's goal, from its own single-UAV planner."""
         return self.policy.planner.plan(tracks, navs[self.index], poi_ned_m, t_s)
 
 

@@ -26,10 +26,15 @@ from typing import Any
 import numpy as np
 
 from uav_msgs_py.geometry.states import NavState, TrackArrays
-
-from uav_planner.dwg_mpc import TeamDwgMpcManager
-from uav_planner.policy import AircraftPolicy, FloatArray, PlanningContext, make_policy, register_team
+from uav_planner.policy import (
+    AircraftPolicy,
+    FloatArray,
+    PlanningContext,
+    make_policy,
+    register_team,
+)
 from uav_planner.team import TeamAssignment, TeamPathPlanner, team_assignment
+from uav_planner.team_gimbal import TeamDwgMpcManager
 
 
 class TeamAircraft(AircraftPolicy):
@@ -53,10 +58,12 @@ class TeamAircraft(AircraftPolicy):
         self._pois = np.zeros((len(ctxs), 3))
 
     def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
+        """This aircraft's row of the team's joint gimbal choice."""
         self._pois = self.manager.choose_team(tracks, navs, t_s)
         return np.array(self._pois[self.index])
 
     def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        """This aircraft's goal from the team's assignment of target groups to aircraft."""
         pois = self._pois.copy()
         pois[self.index] = poi_ned_m
         return np.array(self.planner.plan_team(tracks, navs, pois, t_s)[self.index])
@@ -110,9 +117,11 @@ class TeamHoldAll(AircraftPolicy):
         return TrackArrays(tracks.t_s, tracks.ids[keep], tracks.x[keep], tracks.P[keep], tracks.last_seen_s[keep])
 
     def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
+        """holdall's look, over the targets of this aircraft's group."""
         return self.policy.manager.choose(self._mine(tracks, navs, t_s), navs[self.index], t_s)
 
     def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
+        """holdall's goal, over the targets of this aircraft's group."""
         return self.policy.planner.plan(self._mine(tracks, navs, t_s), navs[self.index], poi_ned_m, t_s)
 
 
