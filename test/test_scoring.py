@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from uav_geoloc_sim import scoring
+from uav_geoloc_sim import budget, scoring
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import TargetTruth, TrackArrays
@@ -57,12 +57,12 @@ def test_longest_unseen_counts_stretches_at_both_ends():
     zeros = np.zeros((10, 3, 2))
     r = scoring.record_from_arrays([0, 1, 2], zeros, zeros, det, 0.5)
     assert scoring.longest_unseen_s(r) == pytest.approx([2.0, 0.0, 5.0])
-    np.testing.assert_allclose(scoring.time_unseen_s(det, 0.5).max(axis=0), [2.0, 0.0, 5.0])
+    np.testing.assert_allclose(budget.time_unseen_s(det, 0.5).max(axis=0), [2.0, 0.0, 5.0])
 
 
 def test_time_unseen_counts_since_the_start_when_never_seen():
     det = np.array([[False, True], [True, False], [False, False], [False, True]])
-    np.testing.assert_allclose(scoring.time_unseen_s(det, 0.1), [[0.1, 0.0], [0.0, 0.1], [0.1, 0.2], [0.2, 0.0]])
+    np.testing.assert_allclose(budget.time_unseen_s(det, 0.1), [[0.1, 0.0], [0.0, 0.1], [0.1, 0.2], [0.2, 0.0]])
 
 
 @pytest.mark.parametrize("known", [[0, 1, 2], [3, 7, 11]])
@@ -155,13 +155,13 @@ def test_the_error_budget_needs_kept_arrays_and_skips_unscored_frames():
     z = np.zeros((1, 2))
     _add(b, [0], z, z, [])
     with pytest.raises(ValueError, match="keep=True"):
-        scoring.error_budget([b.record()], 100.0, 0.1)
+        budget.error_budget([b.record()], 100.0, 0.1)
     k = scoring.RecordBuilder([0], 0.1, keep=True)
     _add(k, [0], [[3.0, 4.0]], z, [0], uav_ned_m=[0.0, 0.0, -100.0])
     k.add_frame(0.1, track_ids=np.zeros(0, dtype=np.int64), x=np.zeros((0, 5)), target_ids=[0], p_true_ne_m=z,
                 detection_ids=[])
-    budget = scoring.error_budget([k.record()], 100.0, 0.1)
-    assert budget.mean_error_m == 5.0 and budget.detected_frames == 1.0 and budget.never_seen_targets == 0.0
+    eb = budget.error_budget([k.record()], 100.0, 0.1)
+    assert eb.mean_error_m == 5.0 and eb.detected_frames == 1.0 and eb.never_seen_targets == 0.0
 
 
 def test_values_that_do_not_match_their_ids_are_refused():

@@ -6,7 +6,8 @@ import pytest
 from uav_geoloc_sim.components import planning_context
 from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import NavState, TrackArrays
-from uav_planner.dwg_mpc import DwgMpcManager, TeamDwgMpcManager, sequential_team_choice
+from uav_planner.dwg_mpc import DwgMpcManager
+from uav_planner.team_gimbal import TeamDwgMpcManager, sequential_team_choice
 
 # two pairs of targets 100 m apart; each pair fits one footprint, no pose holds both pairs
 _PAIR_A = [[0.0, 0.0], [0.0, 10.0]]

@@ -187,7 +187,7 @@ def test_experiment_puts_team_sizes_side_by_side(tmp_path):
 
 
 def test_error_budget_counts_a_target_in_reach_of_any_aircraft():
-    from uav_geoloc_sim.scoring import error_budget
+    from uav_geoloc_sim.budget import error_budget
 
     s = load_scenario("team2").with_duration(5.0)
     r = run_team_pipeline(s, 1, "holdall", record=True)

@@ -11,7 +11,7 @@ is beyond every aircraft's reach.  Team runs have no oracles.
 For every target-frame of every run it asks: was the target detected, was it within the
 camera's reach (horizontal distance at which the slant range equals the camera range), how long
 had it been unseen; and it splits the mean error accordingly
-(:func:`uav_geoloc_sim.scoring.error_budget`).  Every run is also scored against its oracles
+(:func:`uav_geoloc_sim.budget.error_budget`).  Every run is also scored against its oracles
 (:mod:`uav_geoloc_sim.oracle`), on the same seeds and along the same path, and a second table
 gives each planner's error as a ratio to that floor, its NEES and its blind share
 (:func:`uav_geoloc_sim.report.format_floor_table`, as in the experiment's table).  These are
@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from uav_geoloc_sim import report, scoring
+from uav_geoloc_sim.budget import ErrorBudget, time_unseen_s
+from uav_geoloc_sim.budget import error_budget as budget
 from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
-from uav_geoloc_sim.scoring import ErrorBudget, time_unseen_s
-from uav_geoloc_sim.scoring import error_budget as budget
 from uav_planner.policy import PolicyError, policy_names
 
 __all__ = ["ErrorBudget", "budget", "format_budgets", "main", "reach_m", "time_unseen_s"]

@@ -1,9 +1,9 @@
 """One per-frame record of a run and the one scorer of it, for every route a run takes.
 
-The in-process pipeline, the Monte Carlo experiment, the error budget of ``diagnose``, the
-bag analyser and the graph's evaluation all build a :class:`RunRecord` with a
-:class:`RecordBuilder`, one frame at a time, and score it with the functions below; scoring a
-bag and scoring the pipeline is the same code on the same type.
+The in-process pipeline, the Monte Carlo experiment, the error budget
+(:mod:`uav_geoloc_sim.budget`), the bag analyser and the graph's evaluation all build a
+:class:`RunRecord` with a :class:`RecordBuilder`, one frame at a time, and score it with the
+functions below; scoring a bag and scoring the pipeline is the same code on the same type.
 
 A frame is given as the cores have it: tracks and truth with their target ids, the ids of the
 frame's detections and the gimbal's usable flag.  Nothing from the wire is trusted: every id is
@@ -17,12 +17,12 @@ Measures (per target and over all targets; every target has the same frames):
 * mean absolute error north and east, RMSE of the horizontal error;
 * the share of frames whose horizontal error is under :data:`HELD_RADIUS_M`;
 * frames detected (a detection in a frame with a usable gimbal);
-* the time since the last detection at every frame and its maximum, the longest time unseen;
+* the longest time unseen (the time since the last detection at every frame is
+  :func:`uav_geoloc_sim.budget.time_unseen_s`);
 * the 2-D position NEES of tracks detected within :data:`MEASURED_WINDOW_S` and of every
   track (frames that give track covariances), and the frames with the gimbal mid pose change;
 * a run's whole-run row (:func:`run_row`) with its oracles' errors
-  (:mod:`uav_geoloc_sim.oracle`);
-* the error budget (:func:`error_budget`) of recorded runs.
+  (:mod:`uav_geoloc_sim.oracle`).
 
 Sums run over frames in frame order, so a record built from a bag equals, to the last bit, the
 record the pipeline built while it ran the same frames.
@@ -31,8 +31,8 @@ record the pipeline built while it ran the same frames.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -46,8 +46,6 @@ BoolArray = NDArray[np.bool_]
 
 #: A target is *held* in a frame when its horizontal error is under this radius, metres.
 HELD_RADIUS_M = 20.0
-#: The error budget's "unseen for long": more than this many seconds since the last detection.
-UNSEEN_LONG_S = 10.0
 #: A track is *measured* (for its NEES) when it was detected at most this many seconds ago.
 MEASURED_WINDOW_S = 1.0
 
@@ -419,10 +417,12 @@ class Scored(Protocol):
     """What the scores read: the known target ids and the running sums (a :class:`RunRecord`)."""
 
     @property
-    def ids(self) -> IntArray: ...
+    def ids(self) -> IntArray:
+        """The known target ids (n,), in the order of the sums' per-target arrays."""
 
     @property
-    def sums(self) -> ErrorSums: ...
+    def sums(self) -> ErrorSums:
+        """The running sums of the scored frames."""
 
 
 def per_target(record: Scored) -> list[dict[str, Any]]:
@@ -512,107 +512,3 @@ def run_row(record: RunRecord, planner: str, run: int, seed: int,
         row[f"{name}_east_m"] = ov["mean_abs_error_east_m"] if ov else math.nan
         row[f"{name}_held_20m_fraction"] = held_fraction(o) if o is not None else math.nan
     return row
-
-
-def time_unseen_s(detected: ArrayLike, frame_period_s: float) -> FloatArray:
-    """Seconds since each target's last detection at every frame (since the start if none).
-
-    Args:
-        detected: detections per frame and target (F, n).
-        frame_period_s: the frame period Ts.
-
-    Returns:
-        (F, n): the counts of :func:`advance_unseen` times Ts.
-
-    Raises:
-        ValueError: when ``detected`` is not two-dimensional.
-    """
-    det = np.asarray(detected, dtype=bool)
-    if det.ndim != 2:
-        raise ValueError(f"detected must have shape (frames, targets), got {det.shape}")
-    out = np.zeros(det.shape, dtype=np.int64)
-    unseen = np.zeros(det.shape[1], dtype=np.int64)
-    for f in range(det.shape[0]):
-        advance_unseen(unseen, det[f])
-        out[f] = unseen
-    return np.asarray(out * frame_period_s, dtype=np.float64)
-
-
-# --------------------------------------------------------------------------- the error budget
-
-@dataclass(frozen=True)
-class ErrorBudget:
-    """Shares of target-frames and of the summed horizontal error, over runs.
-
-    Attributes:
-        mean_error_m: mean horizontal error.
-        detected_frames: share of target-frames with a detection.
-        out_of_reach_frames, out_of_reach_error: share of frames (and of the error) in which the
-            target was beyond the camera's reach from the UAV.
-        unseen_long_frames, unseen_long_error: the same for targets unseen for more than
-            :data:`UNSEEN_LONG_S`.
-        median_error_detected_m: median error in the frames with a detection (the noise floor).
-        longest_unseen_s: mean over targets of the longest time unseen in a run.
-        never_seen_targets: share of targets never detected in a whole run.
-    """
-
-    mean_error_m: float
-    detected_frames: float
-    out_of_reach_frames: float
-    out_of_reach_error: float
-    unseen_long_frames: float
-    unseen_long_error: float
-    median_error_detected_m: float
-    longest_unseen_s: float
-    never_seen_targets: float
-
-
-def error_budget(records: list[RunRecord], reach_m: float, frame_period_s: float,
-                 aircraft_ne_m: list[FloatArray] | None = None) -> ErrorBudget:
-    """The :class:`ErrorBudget` of the scored frames of records whose per-frame arrays were kept.
-
-    Args:
-        records: the runs (built with ``keep=True``).
-        reach_m: the camera's horizontal reach from the UAV, metres.
-        frame_period_s: the frame period Ts.
-        aircraft_ne_m: for a team, per record every aircraft's true north/east, (F, m, 2): a
-            target is out of reach when it is beyond the reach of every aircraft (None: the
-            record's own UAV).
-
-    Raises:
-        ValueError: when a record has no per-frame arrays or there is no frame at all.
-    """
-    if any(not r.kept for r in records):
-        raise ValueError("the error budget needs records built with keep=True")
-    err, det, out, long_, longest, never = [], [], [], [], [], []
-    for i, h in enumerate(records):
-        s = h.scored
-        e = np.linalg.norm(h.x_est[s, :, :2] - h.p_true_ne_m[s], axis=2)
-        if aircraft_ne_m is None:
-            d = np.linalg.norm(h.p_true_ne_m[s] - h.uav_ned_m[s, None, :2], axis=2)
-        else:  # (F, n, m) distances to every aircraft; the nearest counts
-            a = np.asarray(aircraft_ne_m[i], dtype=float)[s]
-            d = np.linalg.norm(h.p_true_ne_m[s][:, :, None, :] - a[:, None, :, :], axis=3).min(axis=2)
-        unseen = time_unseen_s(h.detected[s], frame_period_s)
-        err.append(e.ravel())
-        det.append(h.detected[s].ravel())
-        out.append((d > reach_m).ravel())
-        long_.append((unseen > UNSEEN_LONG_S).ravel())
-        longest.append(unseen.max(axis=0) if unseen.shape[0] else np.zeros(0))
-        never.append(~h.detected[s].any(axis=0))
-    E, D, O, U = (np.concatenate(a) if a else np.zeros(0) for a in (err, det, out, long_))
-    if E.size == 0:
-        raise ValueError("the error budget needs at least one frame")
-    D, O, U = D.astype(bool), O.astype(bool), U.astype(bool)
-    total = max(float(E.sum()), 1e-12)
-    return ErrorBudget(
-        mean_error_m=float(E.mean()),
-        detected_frames=float(D.mean()),
-        out_of_reach_frames=float(O.mean()),
-        out_of_reach_error=float(E[O].sum() / total),
-        unseen_long_frames=float(U.mean()),
-        unseen_long_error=float(E[U].sum() / total),
-        median_error_detected_m=float(np.median(E[D])) if D.any() else math.nan,
-        longest_unseen_s=float(np.concatenate(longest).mean()),
-        never_seen_targets=float(np.concatenate(never).mean()),
-    )
