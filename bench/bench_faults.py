@@ -172,7 +172,7 @@ class Injector:
             self.node.create_subscription(cls, topic, self._keep(topic), profile, raw=True)
         self._k = 0
         self.node.create_timer(1.0 / RATE_HZ, self._tick)
-        from uav_msgs_py.node_support import make_executor
+        from uav_msgs_py.node_runner import make_executor
 
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)

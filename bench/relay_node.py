@@ -8,7 +8,7 @@ same stamp on ``/relay/r<N>``; process ``i > 0`` republishes every ``/relay/r<i-
 lockstep frame of the graph is (world -> sensor -> tracker -> manager -> planner -> world),
 without any of the graph's work.  The head prints one JSON line: ``{"loops_per_s": ...}``.
 Messages are ``geometry_msgs/PointStamped`` with :data:`uav_msgs_py.qos.DATA_QOS`, the
-graph's per-frame profile; the executor is :func:`uav_msgs_py.node_support.make_executor`.
+graph's per-frame profile; the executor is :func:`uav_msgs_py.node_runner.make_executor`.
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 
 from uav_msgs_py import qos
-from uav_msgs_py.node_support import make_executor, wait_for_matches
+from uav_msgs_py.node_runner import make_executor
+from uav_msgs_py.node_support import wait_for_matches
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,7 +18,7 @@ from typing import Any
 import rclpy
 from rclpy.node import Node
 
-from uav_msgs_py import node_support as ns
+from uav_msgs_py import node_runner
 
 ROOT = Path(__file__).resolve().parent.parent
 LOCK_DIR = Path(tempfile.gettempdir()) / "uav_geoloc_test_domains"
@@ -63,7 +63,7 @@ def private_graph(domain: int) -> Iterator[tuple[rclpy.Context, Any, list[Node]]
     the context shut down) when the block ends."""
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
-    ex = ns.make_executor(ctx)
+    ex = node_runner.make_executor(ctx)
     nodes: list[Node] = []
     try:
         yield ctx, ex, nodes

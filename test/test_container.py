@@ -97,6 +97,7 @@ _NODES = textwrap.dedent('''
     import sys
     from rclpy.node import Node
     from std_msgs.msg import Int32
+    from uav_msgs_py import node_runner
     from uav_msgs_py import node_support as ns
 
     class Up(Node):
@@ -125,7 +126,7 @@ _NODES = textwrap.dedent('''
         def on_ping(self, msg):
             self.exit_code = 3
 
-    sys.exit(ns.run_nodes([("up", Up), ("down", Down)], [sys.argv[0]], sim_time=False))
+    sys.exit(node_runner.run_nodes([("up", Up), ("down", Down)], [sys.argv[0]], sim_time=False))
 ''')
 
 

@@ -33,8 +33,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
 from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
-from uav_msgs_py import qos, topics
 from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
 
@@ -176,7 +176,7 @@ def _spin_until(executor: Any, cond: Callable[[], bool], timeout_s: float = 10.0
 def graph_ctx() -> Iterator[tuple[rclpy.Context, Any, list[Node]]]:
     """A private context, an executor on it, and a list of nodes destroyed in teardown."""
     with _context() as ctx:
-        ex = ns.make_executor(ctx)
+        ex = node_runner.make_executor(ctx)
         nodes: list[Node] = []
         try:
             yield ctx, ex, nodes
@@ -255,7 +255,7 @@ def test_world_stall_names_the_missing_topic(graph_ctx: Any, capsys: pytest.Capt
     assert _spin_until(ex, lambda: world.replies.has(world.expect_ns, "poi"), 60.0)
     world.set_parameters([Parameter("stall_timeout_s", value=0.3)])
     assert _spin_until(ex, lambda: world.exit_code is not None, 60.0)
-    assert world.exit_code == ns.EXIT_STALL
+    assert world.exit_code == node_runner.EXIT_STALL
     err = capsys.readouterr().err
     assert "stall at frame 0" in err and "/uav0/goal (nothing received yet)" in err
     assert "point_of_interest" not in err.split("within")[1]

@@ -250,9 +250,10 @@ def test_the_pipeline_refuses_bad_planner_output_as_the_graph_does(planner: str)
 def test_the_names_the_graph_tests_spell_out_are_the_librarys() -> None:
     import test_hostile_graph as g
 
+    from uav_msgs_py import node_runner
     from uav_msgs_py import node_support as ns
     from uav_msgs_py import stepping as st
 
     assert (g.MALFORMED, g.IMPLAUSIBLE, g.FOREIGN_PUBLISHER) == (ns.MALFORMED, ns.IMPLAUSIBLE, ns.FOREIGN_PUBLISHER)
     assert (g.DUPLICATE, g.FUTURE, g.STALE) == (st.DUPLICATE, st.FUTURE, st.STALE)
-    assert (g.DROPS_PREFIX, g.EXIT_BAD_OUTPUT) == (ns.DROPS_PREFIX, ns.EXIT_BAD_OUTPUT)
+    assert (g.DROPS_PREFIX, g.EXIT_BAD_OUTPUT) == (ns.DROPS_PREFIX, node_runner.EXIT_BAD_OUTPUT)

@@ -8,9 +8,9 @@ constructor takes rclpy's ``Node`` keyword arguments) and that node's own ROS ar
 same ones its own process would take after ``python -m PKG.MODULE``; they reach the node as its
 ``cli_args`` and apply to it alone.  No global ``use_sim_time`` is set: each node says its own
 (the world runs on the wall clock, the others on ``/clock``).  The nodes run through
-:func:`uav_msgs_py.node_support.run_nodes`: built in order, their start-up waits concurrent,
+:func:`uav_msgs_py.node_runner.run_nodes`: built in order, their start-up waits concurrent,
 one executor.  The process exits with the first failing node's code (the line
-:data:`uav_msgs_py.node_support.MEMBER_FAILED` on stderr names it) and prints one
+:data:`uav_msgs_py.node_runner.MEMBER_FAILED` on stderr names it) and prints one
 ``NAME: drops: {...}`` line per node; every node's log lines carry its name.
 """
 
@@ -93,20 +93,20 @@ def load_class(target: str) -> Any:
 
 
 def run_components(components: Sequence[Component]) -> int:
-    """Run the components in this process (:func:`uav_msgs_py.node_support.run_nodes`); the exit code.
+    """Run the components in this process (:func:`uav_msgs_py.node_runner.run_nodes`); the exit code.
 
     Raises:
         ContainerUsageError: when a class cannot be loaded (before rclpy starts).
     """
-    from uav_msgs_py import node_support as ns
+    from uav_msgs_py import node_runner
 
     classes = [load_class(c.target) for c in components]
 
     def factory(cls: Any, c: Component) -> Any:
         return lambda: cls(cli_args=list(c.ros_args))
 
-    return ns.run_nodes([(c.name, factory(cls, c)) for cls, c in zip(classes, components)], [sys.argv[0]],
-                        sim_time=False)
+    return node_runner.run_nodes([(c.name, factory(cls, c)) for cls, c in zip(classes, components)], [sys.argv[0]],
+                                 sim_time=False)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -38,7 +38,8 @@ class Evaluation:
 
         from uav_msgs_py import conversions as cv
         from uav_msgs_py import qos, topics
-        from uav_msgs_py.node_support import DropCounter, make_executor
+        from uav_msgs_py.node_runner import make_executor
+        from uav_msgs_py.node_support import DropCounter
         from uav_msgs_py.stepping import StampSync
 
         self.cv = cv

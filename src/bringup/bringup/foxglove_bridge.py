@@ -206,7 +206,7 @@ def _serve(argv: list[str] | None) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from uav_msgs_py.node_support import make_executor
+    from uav_msgs_py.node_runner import make_executor
 
     context = rclpy.Context()
     fox = foxglove.Context()

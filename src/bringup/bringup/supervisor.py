@@ -71,7 +71,7 @@ class Child:
         return f"{who}; last lines of {self.log_path}:\n{self.tail()}"
 
 
-#: A container's line naming the node that ended it (``uav_msgs_py.node_support.MEMBER_FAILED``).
+#: A container's line naming the node that ended it (``uav_msgs_py.node_runner.MEMBER_FAILED``).
 _MEMBER_FAILED_RE = re.compile(r"in-process node '([^']+)' exited with code (-?\d+)")
 
 

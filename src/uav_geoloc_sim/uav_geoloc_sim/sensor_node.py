@@ -30,9 +30,9 @@ from uav_geoloc_sim.components import make_sensor
 from uav_geoloc_sim.params import RUN_SPECS, SENSOR_SPECS, load_run
 from uav_geoloc_sim.streams import make_streams
 from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
-from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry.states import Detections, NavState
 from uav_msgs_py.stepping import STALE, StampSync
 
@@ -159,7 +159,7 @@ def _stamped_targets(msg: PointCloud2) -> tuple[int, Any]:
 
 def main(args: list[str] | None = None) -> int:
     """Run the ``sensor`` node until the run ends; returns the process exit code."""
-    return ns.run_node(SensorNode, args, name="sensor")
+    return node_runner.run_node(SensorNode, args, name="sensor")
 
 
 if __name__ == "__main__":

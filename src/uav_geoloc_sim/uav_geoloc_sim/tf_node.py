@@ -31,8 +31,8 @@ from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from tf2_msgs.msg import TFMessage
 
 from uav_geoloc_sim import tf_tree
+from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
-from uav_msgs_py import qos, topics
 from uav_msgs_py.wire import readers, values, writers
 from uav_msgs_py.wire.layouts import PinholeParams
 
@@ -181,7 +181,7 @@ class TfNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the ``tf`` node until the run ends; returns the process exit code."""
-    return ns.run_node(TfNode, args, name="tf")
+    return node_runner.run_node(TfNode, args, name="tf")
 
 
 if __name__ == "__main__":

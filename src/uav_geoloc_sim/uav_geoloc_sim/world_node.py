@@ -41,9 +41,9 @@ from uav_geoloc_sim.components import make_cues, make_world
 from uav_geoloc_sim.params import RUN_SPECS, STALL_TIMEOUT_S, WORLD_SPECS, load_run
 from uav_geoloc_sim.scenario import Scenario, ScenarioError
 from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
-from uav_msgs_py import qos, topics
 from uav_msgs_py.stepping import FUTURE, STALE, StampSync
 
 
@@ -136,10 +136,10 @@ class WorldNode(Node):
         self.t_start = time.monotonic()
         self._publish_frame()
         if self.mode == "realtime":
-            self.create_timer(self.dt_s / self.realtime_factor, self._on_tick, clock=ns.steady_clock())
+            self.create_timer(self.dt_s / self.realtime_factor, self._on_tick, clock=node_runner.steady_clock())
         else:
             period = min(0.5, max(0.01, self.stall_timeout_s / 4.0))
-            self.create_timer(period, self._check_stall, clock=ns.steady_clock())
+            self.create_timer(period, self._check_stall, clock=node_runner.steady_clock())
 
     # ---- frames ---------------------------------------------------------------------------
 
@@ -165,7 +165,7 @@ class WorldNode(Node):
             wall = time.monotonic() - self.t_start
             self.get_logger().info(f"done: {self.n_frames} frames in {wall:.2f} s wall "
                                    f"({self.n_frames / max(wall, 1e-9):.0f} frames/s)")
-            self.exit_code = ns.EXIT_OK
+            self.exit_code = node_runner.EXIT_OK
             return
         self.truth = w.uav.truth()
         self.targets = w.targets.truth()
@@ -240,12 +240,12 @@ class WorldNode(Node):
                 f"{cv.time_ns_to_s(key):.3f} s within {self.stall_timeout_s:g} s on {', '.join(missing)}{dropped}")
         self.get_logger().error(text)
         print(f"world: {text}", file=sys.stderr, flush=True)
-        self.exit_code = ns.EXIT_STALL
+        self.exit_code = node_runner.EXIT_STALL
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the ``world`` node until the run ends; returns the process exit code."""
-    return ns.run_node(WorldNode, args, sim_time=False, name="world")
+    return node_runner.run_node(WorldNode, args, sim_time=False, name="world")
 
 
 if __name__ == "__main__":

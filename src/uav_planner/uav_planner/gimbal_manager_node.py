@@ -23,8 +23,8 @@ from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 
 from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
-from uav_msgs_py import qos, topics
 from uav_planner.params import POLICY_SPECS, planning_context_from, policy_from
 from uav_planner.policy import PlannerOutputError, PlanningContext, check_pointing
 
@@ -74,14 +74,14 @@ class GimbalManagerNode(Node):
             try:
                 poi = check_pointing(self.manager.choose(f["tracks"], f["nav"], t_s))
             except PlannerOutputError as exc:
-                ns.fail(self, f"planner {self.policy.name!r} at t = {t_s:.3f} s: {exc}", ns.EXIT_BAD_OUTPUT)
+                ns.fail(self, f"planner {self.policy.name!r} at t = {t_s:.3f} s: {exc}", node_runner.EXIT_BAD_OUTPUT)
                 return
             self.pub_poi.publish(cv.point_to_msg(poi, t_s))
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the ``gimbal_manager`` node until the run ends; returns the process exit code."""
-    return ns.run_node(GimbalManagerNode, args, name="gimbal_manager")
+    return node_runner.run_node(GimbalManagerNode, args, name="gimbal_manager")
 
 
 if __name__ == "__main__":

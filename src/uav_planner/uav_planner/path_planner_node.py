@@ -22,9 +22,9 @@ from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 
 from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
-from uav_msgs_py import qos, topics
 from uav_planner.params import POLICY_SPECS, WEIGHTS, policy_from, weights_spec
 from uav_planner.policy import PlannerOutputError, check_goal
 
@@ -82,14 +82,14 @@ class PathPlannerNode(Node):
             try:
                 goal = check_goal(self.planner.plan(f["tracks"], f["nav"], f["poi"], t_s))
             except PlannerOutputError as exc:
-                ns.fail(self, f"planner {self.policy.name!r} at t = {t_s:.3f} s: {exc}", ns.EXIT_BAD_OUTPUT)
+                ns.fail(self, f"planner {self.policy.name!r} at t = {t_s:.3f} s: {exc}", node_runner.EXIT_BAD_OUTPUT)
                 return
             self.pub_goal.publish(cv.point_to_msg(goal, t_s))
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the ``path_planner`` node until the run ends; returns the process exit code."""
-    return ns.run_node(PathPlannerNode, args, name="path_planner")
+    return node_runner.run_node(PathPlannerNode, args, name="path_planner")
 
 
 if __name__ == "__main__":

@@ -39,9 +39,9 @@ from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from visualization_msgs.msg import Marker, MarkerArray
 
 from uav_msgs_py import conversions as cv
+from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
-from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry import frames, ground
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_msgs_py.stepping import EVICTED
@@ -238,7 +238,7 @@ def track_markers(tracks: TrackArrays, path_enu: Any, uav: str,
 
 def main(args: list[str] | None = None) -> int:
     """Run the ``tracker`` node until the run ends; returns the process exit code."""
-    return ns.run_node(TrackerNode, args, name="tracker")
+    return node_runner.run_node(TrackerNode, args, name="tracker")
 
 
 if __name__ == "__main__":
