@@ -1,6 +1,6 @@
 """The coordinated team policies, registered by name (imported by :mod:`uav_planner.policy`).
 
-* ``team``: the joint gimbal choice of :class:`~uav_planner.dwg_mpc.TeamDwgMpcManager`
+* ``team``: the joint gimbal choice of :class:`~uav_planner.team_gimbal.TeamDwgMpcManager`
   (criterion (18) extended to the team by sequential choice in team order, each aircraft
   counting what the earlier ones will measure) and the assignment of aircraft to target groups
   of :class:`~uav_planner.team.TeamPathPlanner` (k-means on the predicted positions, then
