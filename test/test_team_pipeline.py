@@ -7,11 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from uav_msgs_py.geometry.states import NavState
-
 from uav_geoloc_sim.components import make_cues, make_team, make_track_bank, team_planning_contexts
 from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipeline
 from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
+from uav_msgs_py.geometry.states import NavState
 from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
 from uav_tracker.fusion import Measurement, TeamTracker
 
@@ -173,7 +172,13 @@ def test_team_holdall_divides_the_targets():
 
 
 def test_experiment_puts_team_sizes_side_by_side(tmp_path):
-    from uav_geoloc_sim.experiment import ExperimentConfig, ExperimentError, run_experiment, split_label, validate
+    from uav_geoloc_sim.experiment import (
+        ExperimentConfig,
+        ExperimentError,
+        run_experiment,
+        split_label,
+        validate,
+    )
 
     cfg = ExperimentConfig(scenario="team2", runs=2, duration_s=3.0, planners=("team", "method2"), workers=1,
                            oracle=False, uavs=(1, 2))

@@ -31,14 +31,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.camera import CameraModel, los_camera_from_pixels, pixels_from_camera_point
-from uav_msgs_py.geometry.rotations import R_camera_to_inertial, R_inertial_to_body, R_inertial_to_camera
-from uav_msgs_py.geometry.rotations import gimbal_angles_from_los_body
-from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
-
 from uav_geoloc_sim.components import Cues, make_track_bank
 from uav_geoloc_sim.scenario import Scenario
 from uav_geoloc_sim.scoring import ORACLE_NAMES, RecordBuilder, RunRecord
+from uav_msgs_py.geometry.camera import (
+    CameraModel,
+    los_camera_from_pixels,
+    pixels_from_camera_point,
+)
+from uav_msgs_py.geometry.rotations import (
+    R_camera_to_inertial,
+    R_inertial_to_body,
+    R_inertial_to_camera,
+    gimbal_angles_from_los_body,
+)
+from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
 
 FloatArray = NDArray[np.float64]
 

@@ -56,10 +56,27 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.ground import los_inertial
-from uav_msgs_py.geometry.states import LR, VE, VN, XE, XN, Detections, GimbalState, NavState, TrackArrays
-
-from uav_tracker.consider import (KIN, chi2_3_gate_as_2, consider_innovation, ground_point_innovation,
-                                  ground_projection, predict_cross, predicted_los, range_from_geometry)
+from uav_msgs_py.geometry.states import (
+    LR,
+    VE,
+    VN,
+    XE,
+    XN,
+    Detections,
+    GimbalState,
+    NavState,
+    TrackArrays,
+)
+from uav_tracker.consider import (
+    KIN,
+    chi2_3_gate_as_2,
+    consider_innovation,
+    ground_point_innovation,
+    ground_projection,
+    predict_cross,
+    predicted_los,
+    range_from_geometry,
+)
 from uav_tracker.ekf import TrackBank
 from uav_tracker.measurement import euler_error_axes, measurement_covariance
 
