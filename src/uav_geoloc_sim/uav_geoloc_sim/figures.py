@@ -33,21 +33,15 @@ def plot_errors(path: str | Path, t_s: FloatArray, err_ne_by_planner: Mapping[st
                 title: str | None = None) -> None:
     """One target's geolocation error against time, north and east, every planner (Figs 3-7).
 
-    Parameters
-    ----------
-    path
-        The PNG to write.
-    t_s
-        Frame times, shape (F,).
-    err_ne_by_planner
-        Per planner, estimate minus truth in north and east, shape (F, 2), metres.
-    target_id
-        For the title.
-    seen_by_planner
-        Optional per planner, shape (F,): frames with a usable detection, drawn as a strip of
-        ticks under the curves.
-    title
-        Overrides the title.
+    Args:
+        path: The PNG to write.
+        t_s: Frame times, shape (F,).
+        err_ne_by_planner: Per planner, estimate minus truth in north and east, shape (F, 2),
+            metres.
+        target_id: For the title.
+        seen_by_planner: Optional per planner, shape (F,): frames with a usable detection, drawn as
+            a strip of ticks under the curves.
+        title: Overrides the title.
     """
     plt = _pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, constrained_layout=True)
@@ -66,16 +60,11 @@ def plot_errors_grid(path: str | Path, t_s: FloatArray, err_ne_by_planner: Mappi
                      title: str | None = None) -> None:
     """Every target's error against time in one figure: a row per target, north and east columns.
 
-    Parameters
-    ----------
-    path, t_s, title
-        As :func:`plot_errors`.
-    err_ne_by_planner
-        Per planner, estimate minus truth, shape (F, n, 2), metres.
-    ids
-        Target ids, shape (n,).
-    seen_by_planner
-        Optional per planner, shape (F, n).
+    Args:
+        path, t_s, title: As :func:`plot_errors`.
+        err_ne_by_planner: Per planner, estimate minus truth, shape (F, n, 2), metres.
+        ids: Target ids, shape (n,).
+        seen_by_planner: Optional per planner, shape (F, n).
     """
     plt = _pyplot()
     n = len(ids)
@@ -120,21 +109,15 @@ def plot_trajectories(path: str | Path, targets_ne_m: FloatArray, uav_ne_by_plan
                       title: str | None = None) -> None:
     """Target and UAV trajectories of one run, a panel per planner (Fig. 8).
 
-    Parameters
-    ----------
-    path
-        The PNG to write.
-    targets_ne_m
-        True target positions, shape (F, n, 2) (north, east), metres; identical for every
-        planner of one run index.
-    uav_ne_by_planner
-        Per planner, the UAV's true north/east path, shape (F, 2).
-    ids
-        Target ids, shape (n,).
-    est_ne_by_planner
-        Optional per planner, the estimated target positions, shape (F, n, 2), drawn dotted.
-    title
-        Overrides the title.
+    Args:
+        path: The PNG to write.
+        targets_ne_m: True target positions, shape (F, n, 2) (north, east), metres; identical for
+            every planner of one run index.
+        uav_ne_by_planner: Per planner, the UAV's true north/east path, shape (F, 2).
+        ids: Target ids, shape (n,).
+        est_ne_by_planner: Optional per planner, the estimated target positions, shape (F, n, 2),
+            drawn dotted.
+        title: Overrides the title.
     """
     plt = _pyplot()
     names = list(uav_ne_by_planner)
