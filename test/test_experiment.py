@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from uav_geoloc_sim import report
-from uav_geoloc_sim.experiment import ExperimentConfig, main, make_tasks, run_task, validate
+from uav_geoloc_sim.experiment import ExperimentConfig, main, make_tasks, validate
 from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.runs import run_task
 from uav_geoloc_sim.scenario import load_scenario
 from uav_planner.policy import policy_names
 
@@ -176,9 +177,9 @@ def test_paired_difference_and_difference_pct():
 
 def _fail_on_run_1(planner):
     """A run_pipeline that raises for ``planner`` on run 1 (in-process runs only)."""
-    from uav_geoloc_sim import experiment
+    from uav_geoloc_sim import runs
 
-    real = experiment.run_pipeline
+    real = runs.run_pipeline
 
     def fake(scenario, seed, name, run=0, **kw):
         if name == planner and run == 1:
@@ -189,9 +190,9 @@ def _fail_on_run_1(planner):
 
 
 def test_a_failing_run_stops_the_experiment_and_names_it(tmp_path, capsys, monkeypatch):
-    from uav_geoloc_sim import experiment
+    from uav_geoloc_sim import runs
 
-    monkeypatch.setattr(experiment, "run_pipeline", _fail_on_run_1(PLANNERS[1]))
+    monkeypatch.setattr(runs, "run_pipeline", _fail_on_run_1(PLANNERS[1]))
     out = tmp_path / "x"
     assert main([*BASE_ARGS, "--workers", "1", "--out", str(out), "--no-figures"]) == 1
     err = capsys.readouterr().err
@@ -200,9 +201,9 @@ def test_a_failing_run_stops_the_experiment_and_names_it(tmp_path, capsys, monke
 
 
 def test_keep_going_leaves_the_failed_run_out_for_every_planner(tmp_path, capsys, monkeypatch):
-    from uav_geoloc_sim import experiment
+    from uav_geoloc_sim import runs
 
-    monkeypatch.setattr(experiment, "run_pipeline", _fail_on_run_1(PLANNERS[1]))
+    monkeypatch.setattr(runs, "run_pipeline", _fail_on_run_1(PLANNERS[1]))
     out = tmp_path / "x"
     assert main([*BASE_ARGS, "--workers", "1", "--out", str(out), "--no-figures", "--keep-going"]) == 0
     assert "run 1 is left out for every planner" in capsys.readouterr().err

@@ -176,9 +176,9 @@ def test_experiment_puts_team_sizes_side_by_side(tmp_path):
         ExperimentConfig,
         ExperimentError,
         run_experiment,
-        split_label,
         validate,
     )
+    from uav_geoloc_sim.runs import split_label
 
     cfg = ExperimentConfig(scenario="team2", runs=2, duration_s=3.0, planners=("team", "method2"), workers=1,
                            oracle=False, uavs=(1, 2))

@@ -152,7 +152,8 @@ def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAU
                         nav_ned_m=bag.nav_ned_m, poi_ned_m=bag.poi_ned_m, goal_ned_m=bag.goal_ned_m,
                         scored=scored)
     if figures:
-        from uav_geoloc_sim.experiment import RunOutcome, plot_sample_run
+        from uav_geoloc_sim.experiment import plot_sample_run
+        from uav_geoloc_sim.runs import RunOutcome
 
         outcome = RunOutcome(planner=planner, run=run_index, seed=seed, rows=rows, truth_digest="",
                              wall_s=0.0, history=rec)

@@ -56,107 +56,36 @@ the pipeline command that reproduces it; with ``--keep-going`` it is recorded in
 from __future__ import annotations
 
 import argparse
-import hashlib
 import math
-import multiprocessing
 import os
 import sys
 import time
-from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from uav_geoloc_sim import figures, report, scoring
+from uav_geoloc_sim import figures, report
 from uav_geoloc_sim.components import planning_context, team_planning_contexts
 from uav_geoloc_sim.outputs import OutputPathError, check_writable
-from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline
+from uav_geoloc_sim.runs import (
+    BackendError,
+    RunFailedError,
+    RunOutcome,
+    RunTask,
+    execute,
+    identical_target_motion,
+    run_label,
+)
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
-from uav_geoloc_sim.scoring import RunRecord
 from uav_planner.policy import PolicyError, make_aircraft_policy, make_policy, team_policy_names
 
 #: The planners of an experiment that names none: the paper's two methods and the no-camera yardstick.
 DEFAULT_PLANNERS: tuple[str, ...] = ("method1", "method2", "none")
 
 
-#: Between a planner name and an aircraft count in a run label (``team@2``: ``team`` flown by
-#: the scenario's first 2 aircraft).
-TEAM_SEPARATOR = "@"
-
-
-def run_label(planner: str, n_uavs: int | None) -> str:
-    """The label of a planner's runs: its name, or ``name@N`` when flown by the first N aircraft."""
-    return planner if n_uavs is None else f"{planner}{TEAM_SEPARATOR}{int(n_uavs)}"
-
-
-def split_label(label: str) -> tuple[str, int | None]:
-    """The inverse of :func:`run_label`: ``(planner, n_uavs)``."""
-    name, sep, n = label.rpartition(TEAM_SEPARATOR)
-    return (name, int(n)) if sep and n.isdigit() else (label, None)
-
-
 class ExperimentError(ValueError):
     """An experiment option is not acceptable; the message names the option and what is allowed."""
-
-
-class RunFailedError(RuntimeError):
-    """One simulation raised; the message names the planner, run and seed and how to rerun it."""
-
-
-@dataclass(frozen=True)
-class RunTask:
-    """One simulation to run: a planner on one run index (picklable, sent to workers)."""
-
-    scenario: Scenario
-    seed: int
-    planner: str
-    run: int
-    keep_history: bool = False
-    keep_going: bool = False
-    oracle: bool = True
-
-
-@dataclass
-class RunOutcome:
-    """What a worker sends back: the run's result rows, a truth digest, and maybe its history.
-
-    Attributes
-    ----------
-    planner, run, seed
-        Which run this is.
-    rows
-        One :data:`~uav_geoloc_sim.report.RESULT_COLUMNS` row per target, ordered by id.
-    truth_digest
-        SHA-1 of the true target trajectories (equal across planners of one run index).
-    wall_s
-        The simulation's own wall time.
-    cpu_s
-        The worker process's CPU time for the simulation (independent of other load on the
-        machine, unlike ``wall_s``).
-    history
-        The per-frame record, only for the sample run (``None`` otherwise).
-    error
-        With ``keep_going``: the failure message of a run that raised (its rows are empty).
-    run_row
-        The run's :data:`~uav_geoloc_sim.report.RUN_COLUMNS` row (empty for a failed run).
-    aircraft
-        A team's sample run: each aircraft's own record by aircraft name (empty otherwise).
-    """
-
-    planner: str
-    run: int
-    seed: int
-    rows: list[dict[str, Any]]
-    truth_digest: str
-    wall_s: float
-    history: RunRecord | None = None
-    error: str | None = None
-    cpu_s: float = 0.0
-    run_row: dict[str, Any] = field(default_factory=dict)
-    aircraft: dict[str, RunRecord] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -193,7 +122,7 @@ class ExperimentConfig:
     uavs
         Aircraft counts: every planner is flown by the scenario's first N aircraft for each N,
         on the same seeds (so on the same target motion), its runs labelled ``planner@N``
-        (:func:`run_label`) in the tables, counts outer, planners inner; empty: the scenario
+        (:func:`~uav_geoloc_sim.runs.run_label`) in the tables, counts outer, planners inner; empty: the scenario
         as it is, labels the planner names.
     """
 
@@ -294,123 +223,6 @@ def make_tasks(scenario: Scenario, cfg: ExperimentConfig) -> list[RunTask]:
                     oracle=cfg.oracle)
             for p in cfg.labels for k in range(cfg.runs)]
 
-
-def run_task(task: RunTask) -> RunOutcome:
-    """Simulate one task and reduce it to result rows (runs in a worker).
-
-    The run is recorded (its cost is negligible) so that the truth digest can be computed; the
-    history (and a team's per-aircraft records) is sent back only for the sample run.  A label
-    ``planner@N`` (:func:`split_label`) flies the scenario's first N aircraft.
-    """
-    cpu0 = time.process_time()
-    planner, n_uavs = split_label(task.planner)
-    try:
-        scenario = task.scenario if n_uavs is None else first_aircraft(task.scenario, n_uavs)
-        r = run_pipeline(scenario, task.seed, planner, run=task.run, record=True, oracle=task.oracle)
-    except Exception as exc:  # noqa: BLE001 - re-raised with the run's identity, picklable
-        msg = (f"planner {task.planner!r}, run {task.run}, seed {task.seed} failed: {type(exc).__name__}: "
-               f"{exc}; rerun it alone with: python -m uav_geoloc_sim.pipeline --scenario "
-               f"{task.scenario.name} --planner {planner} --seed {task.seed} --run {task.run} "
-               f"--duration {task.scenario.duration_s:g}" + ("" if n_uavs is None else f" --uavs {n_uavs}"))
-        if task.keep_going:
-            return RunOutcome(task.planner, task.run, task.seed, [], "", 0.0, None, error=msg)
-        raise RunFailedError(msg) from exc
-    h = r.history
-    assert h is not None
-    rows = scoring.result_rows(h, task.planner, task.run, task.seed)
-    digest = hashlib.sha1(np.ascontiguousarray(h.p_true_ne_m).tobytes()).hexdigest()
-    run_row = scoring.run_row(h, task.planner, task.run, task.seed, r.oracles)
-    aircraft = {u.planner: u.history for u in r.per_uav if u.history is not None} if task.keep_history else {}
-    return RunOutcome(task.planner, task.run, task.seed, rows, digest, r.wall_s,
-                      h if task.keep_history else None, cpu_s=time.process_time() - cpu0, run_row=run_row,
-                      aircraft=aircraft)
-
-
-def _progress(total: int, enabled: bool) -> Any:
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc="runs", unit="run", disable=not enabled, dynamic_ncols=True)
-
-
-def _run_in_process(tasks: Sequence[RunTask], progress: bool) -> list[RunOutcome]:
-    out = []
-    with _progress(len(tasks), progress) as bar:
-        for t in tasks:
-            out.append(run_task(t))
-            bar.update(1)
-    return out
-
-
-def _run_on_pool(tasks: Sequence[RunTask], workers: int, progress: bool) -> list[RunOutcome]:
-    # forkserver, not fork: safe in a process that already runs threads (a Dask client, a test
-    # runner); each worker imports the simulator once (about 0.3 s) and then takes task after task
-    ctx = multiprocessing.get_context("forkserver")
-    out = []
-    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
-        futures = [pool.submit(run_task, t) for t in tasks]
-        try:
-            with _progress(len(tasks), progress) as bar:
-                for fut in as_completed(futures):
-                    out.append(fut.result())
-                    bar.update(1)
-        except BaseException:
-            for fut in futures:  # a failure or ^C: do not wait for the queued runs
-                fut.cancel()
-            raise
-    return out
-
-
-def _run_on_dask(tasks: Sequence[RunTask], address: str, progress: bool) -> list[RunOutcome]:
-    try:
-        from distributed import Client
-        from distributed import as_completed as dask_as_completed
-    except ImportError as exc:  # pragma: no cover - pinned in requirements.txt
-        raise ExperimentError(f"--dask-scheduler needs dask.distributed: {exc}") from exc
-    try:
-        client = Client(address, timeout="20s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise ExperimentError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from exc
-    out = []
-    try:
-        futures = client.map(run_task, list(tasks), pure=False)
-        try:
-            with _progress(len(tasks), progress) as bar:
-                for fut in dask_as_completed(futures, loop=client.loop):
-                    out.append(fut.result())
-                    bar.update(1)
-        except BaseException:
-            client.cancel(futures)
-            raise
-    finally:
-        client.close()
-    return out
-
-
-def execute(tasks: Sequence[RunTask], cfg: ExperimentConfig, progress: bool = True) -> tuple[list[RunOutcome], str]:
-    """Run the tasks on the configured backend and sort the outcomes by (planner, run).
-
-    Returns
-    -------
-    tuple
-        ``(outcomes, backend)`` with backend ``"in-process"``, ``"process-pool"`` or ``"dask"``.
-    """
-    if cfg.dask_scheduler:
-        outcomes, backend = _run_on_dask(tasks, cfg.dask_scheduler, progress), "dask"
-    elif cfg.workers == 1 or len(tasks) == 1:
-        outcomes, backend = _run_in_process(tasks, progress), "in-process"
-    else:
-        outcomes, backend = _run_on_pool(tasks, cfg.workers, progress), "process-pool"
-    order = {p: i for i, p in enumerate(cfg.labels)}
-    outcomes.sort(key=lambda o: (order[o.planner], o.run))
-    return outcomes, backend
-
-
-def identical_target_motion(outcomes: Iterable[RunOutcome]) -> bool:
-    """True when, for every run index, every planner saw the same true target trajectories."""
-    by_run: dict[int, set[str]] = {}
-    for o in outcomes:
-        by_run.setdefault(o.run, set()).add(o.truth_digest)
-    return all(len(v) == 1 for v in by_run.values())
 
 
 def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outcomes: Sequence[RunOutcome],
@@ -520,7 +332,10 @@ def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = 
         raise ExperimentError(str(exc)) from None
     tasks = make_tasks(scenario, cfg)
     t1 = time.perf_counter()
-    outcomes, backend = execute(tasks, cfg, progress)
+    try:
+        outcomes, backend = execute(tasks, cfg.labels, cfg.workers, cfg.dask_scheduler, progress)
+    except BackendError as exc:
+        raise ExperimentError(str(exc)) from exc
     t2 = time.perf_counter()
     failed = [o for o in outcomes if o.error is not None]
     excluded = sorted({o.run for o in failed})
