@@ -92,7 +92,7 @@ def test_summary_overall_is_the_mean_of_the_per_run_means(pool_out):
     for p in PLANNERS:
         north = [np.mean([r["mean_abs_error_north_m"] for r in rows if r["planner"] == p and r["run"] == k])
                  for k in range(RUNS)]
-        m, lo, hi = report.t_ci95(north)
+        m, lo, hi = report.bootstrap_ci95(north)
         assert s["planners"][p]["overall"]["mean_abs_error_north_m"] == pytest.approx(np.mean(north), rel=1e-12)
         assert s["planners"][p]["ci95"]["north_m"] == pytest.approx([lo, hi], rel=1e-12)
 
@@ -157,6 +157,16 @@ def test_t_interval_matches_the_t_table():
     half = t975 * 1.0 / math.sqrt(3.0)  # t * s / sqrt(n), s = 1
     assert (m, lo, hi) == pytest.approx((2.0, 2.0 - half, 2.0 + half), rel=1e-12)
     m1, lo1, hi1 = report.t_ci95([5.0])
+    assert m1 == 5.0 and math.isnan(lo1) and math.isnan(hi1)
+
+
+def test_bootstrap_interval_of_a_non_negative_error_never_goes_negative():
+    x = [1.0, 2.0, 1.5, 0.5, 200.0]  # one huge value: the t-interval goes below 0
+    assert report.t_ci95(x)[1] < 0.0
+    m, lo, hi = report.bootstrap_ci95(x)
+    assert m == pytest.approx(np.mean(x)) and 0.0 <= min(x) <= lo <= m <= hi <= max(x)
+    assert report.bootstrap_ci95(x) == (m, lo, hi)  # seeded: deterministic
+    m1, lo1, hi1 = report.bootstrap_ci95([5.0])
     assert m1 == 5.0 and math.isnan(lo1) and math.isnan(hi1)
 
 

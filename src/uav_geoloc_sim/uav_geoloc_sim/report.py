@@ -11,11 +11,15 @@ Statistics
 * A run's error for one target is its mean over the run's frames (``mean_abs_error_*``); a
   run's *overall* error is the mean over its targets (every target has the same frames), the
   quantity of the paper's Table 2.
-* Confidence intervals are 95 % t-intervals over runs of those per-run means
-  (``mean +- t(0.975, runs - 1) s / sqrt(runs)``); with one run they are undefined (NaN in
-  Python, ``null`` in JSON, ``n/a`` in tables).
+* Confidence intervals of errors (non-negative numbers) are 95 % percentile bootstrap
+  intervals of the mean over runs of those per-run means (:func:`bootstrap_ci95`:
+  :data:`BOOTSTRAP_RESAMPLES` resamples of the runs with replacement, a fixed-seed numpy
+  Generator, so the same rows give the same interval); they lie inside the range of the data,
+  so they never go negative.  With one run they are undefined (NaN in Python, ``null`` in
+  JSON, ``n/a`` in tables).
 * The paired difference of planner B against the reference planner A (the first one named) is
-  the t-interval of the per-run differences ``B - A``: every run index gives both planners the
+  the 95 % t-interval (``mean +- t(0.975, runs - 1) s / sqrt(runs)``, :func:`t_ci95`) of the
+  per-run differences ``B - A``, which may be negative: every run index gives both planners the
   same target motion, so the pairing removes the run-to-run spread of the scenario itself.
 * The difference % is ``100 (A - B) / A`` on the means over runs, the paper's "Difference (%)"
   (how much smaller B's error is than A's; the paper's A is Method 1 and B is Method 2).
@@ -165,6 +169,43 @@ def t_ci95(values: Sequence[float] | FloatArray) -> tuple[float, float, float]:
     return m, m - half, m + half
 
 
+#: Resamples of :func:`bootstrap_ci95`.
+BOOTSTRAP_RESAMPLES = 2000
+#: Seed of the Generator of :func:`bootstrap_ci95` (fixed: the interval is a function of the data).
+BOOTSTRAP_SEED = 20140601
+
+
+def bootstrap_ci95(values: Sequence[float] | FloatArray, *, resamples: int = BOOTSTRAP_RESAMPLES,
+                   seed: int = BOOTSTRAP_SEED) -> tuple[float, float, float]:
+    """Mean and 95 % percentile bootstrap interval of the mean of ``values`` (per-run numbers).
+
+    The runs are resampled with replacement ``resamples`` times by a
+    ``numpy.random.default_rng(seed)`` Generator; the bounds are the 2.5 and 97.5 percentiles
+    of the resampled means.  Every resampled mean lies within ``[min(values), max(values)]``,
+    so the interval of a non-negative error never goes below 0, and the result is
+    deterministic.
+
+    Args:
+        values: Independent per-run numbers.
+        resamples: Number of bootstrap resamples.
+        seed: Seed of the resampling Generator.
+
+    Returns:
+        ``(mean, low, high)``; the bounds are NaN for fewer than two values.
+    """
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        return math.nan, math.nan, math.nan
+    m = float(x.mean())
+    if x.size < 2:
+        return m, math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, x.size, size=(resamples, x.size))
+    means = x[idx].mean(axis=1)
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    return m, float(lo), float(hi)
+
+
 def _planner_rows(rows: Sequence[Mapping[str, Any]], planner: str) -> list[Mapping[str, Any]]:
     return [r for r in rows if r["planner"] == planner]
 
@@ -246,8 +287,8 @@ def run_measures(rows: Sequence[Mapping[str, Any]], run_rows: Sequence[Mapping[s
         ok = np.isfinite(on) & np.isfinite(oe) & np.array([int(r["run"]) in own for r in pr], dtype=bool)
         mine = np.array([own[int(r["run"])] for r, k in zip(pr, ok) if k])
         overall[key] = _ratio(float(mine.mean()), float(0.5 * (on[ok] + oe[ok]).mean())) if ok.any() else math.nan
-        n_m, n_lo, n_hi = t_ci95(on[ok])
-        e_m, e_lo, e_hi = t_ci95(oe[ok])
+        n_m, n_lo, n_hi = bootstrap_ci95(on[ok])
+        e_m, e_lo, e_hi = bootstrap_ci95(oe[ok])
         oracle[name] = {"mean_abs_error_north_m": n_m, "mean_abs_error_east_m": e_m,
                         "held_20m_fraction": float(oh[ok].mean()) if ok.any() else math.nan,
                         "ci95": {"north_m": _ci_list(n_lo, n_hi), "east_m": _ci_list(e_lo, e_hi)}}
@@ -294,12 +335,12 @@ def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], *, sce
         _, _, held = per_run_matrix(rows, name, "held_20m_fraction")
         _, _, det = per_run_matrix(rows, name, "frames_detected")
         _, _, unseen = per_run_matrix(rows, name, "longest_unseen_s")
-        mn, lo_n, hi_n = t_ci95(north.mean(axis=1))
-        me, lo_e, hi_e = t_ci95(east.mean(axis=1))
+        mn, lo_n, hi_n = bootstrap_ci95(north.mean(axis=1))
+        me, lo_e, hi_e = bootstrap_ci95(east.mean(axis=1))
         per_target = []
         for k, tid in enumerate(ids):
-            tn, tln, thn = t_ci95(north[:, k])
-            te, tle, the = t_ci95(east[:, k])
+            tn, tln, thn = bootstrap_ci95(north[:, k])
+            te, tle, the = bootstrap_ci95(east[:, k])
             per_target.append({
                 "id": int(tid), "mean_abs_error_north_m": tn, "mean_abs_error_east_m": te,
                 "rmse_m": float(np.sqrt(np.mean(rmse[:, k] ** 2))),
@@ -430,7 +471,9 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
     lines.append("")
     lines.append(f"Scenario `{scenario}`, {runs} runs of {duration_s:g} s{seed_s}; planners "
                  + ", ".join(f"`{p}`" for p in planners)
-                 + ". Cells: mean over runs [95 % CI, t-distribution over the per-run means].")
+                 + ". Cells: mean over runs [95 % CI]: errors with a percentile bootstrap of the mean over "
+                 f"runs ({BOOTSTRAP_RESAMPLES} resamples, fixed seed; never below 0), paired differences "
+                 "B - A with a t-interval over the per-run differences (may be negative).")
     lines.append("")
 
     # ---- Table 1
@@ -445,9 +488,9 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
     for axis, col in _AXES:
         for p in planners:
             _, pids, m = per_run_matrix(rows, p, col)
-            cells = [_fmt(*t_ci95(m[:, k])) for k in range(pids.size)]
+            cells = [_fmt(*bootstrap_ci95(m[:, k])) for k in range(pids.size)]
             cells += [""] * (n_ids - len(cells))
-            cells.append(_fmt(*t_ci95(m.mean(axis=1))))
+            cells.append(_fmt(*bootstrap_ci95(m.mean(axis=1))))
             lines.append(f"| {axis} | `{p}` (ours) | " + " | ".join(cells) + " |")
             if p in PAPER_TABLE1:
                 lines.append(_paper_row1(axis, p, n_ids))
@@ -477,7 +520,7 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
     for axis, col in _AXES:
         for p in planners:
             _, _, m = per_run_matrix(rows, p, col)
-            mean, lo, hi = t_ci95(m.mean(axis=1))
+            mean, lo, hi = bootstrap_ci95(m.mean(axis=1))
             means[(p, axis)] = mean
             paper = _paper_num(PAPER_TABLE2[p][axis]) if p in PAPER_TABLE2 and p != "difference_pct" else ""
             diff = ""
@@ -534,6 +577,10 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
     lines.append(f"- Difference (%) = 100 (A - B) / A with A = `{a}`: how much smaller B's error is than A's, "
                  "the paper's convention (A = Method 1, B = Method 2). Recomputed from the paper's own Table 2 "
                  "it is 72 % north and 48 % east; the paper prints 51 % east.")
+    lines.append(f"- 95 % CIs of errors: percentile bootstrap of the mean over runs ({BOOTSTRAP_RESAMPLES} "
+                 "resamples of the runs, fixed-seed numpy Generator, so deterministic); they stay inside the "
+                 "range of the per-run errors and never go below 0. Paired differences `B - A` use the "
+                 "t-interval of the per-run differences, which may be negative.")
     lines.append("- RMSE is pooled over all runs, targets and frames; \"held under 20 m\" counts frames with a "
                  "horizontal error below 20 m; \"longest time unseen\" is the longest stretch without a usable "
                  "detection (a target never seen counts the whole run).")
