@@ -74,7 +74,7 @@ def test_a_stamp_far_ahead_of_the_clock_is_dropped_and_never_moves_time() -> Non
     assert s.put("b", 1_000, "b1", now_ns=0)
     assert s.pop_ready() == [(1_000, {"a": "a1", "b": "b1"})]
     assert got == [("a", FUTURE), ("b", FUTURE)]
-    assert s.put("a", far, "late", now_ns=None)  # no clock given: not checked
+    assert not s.put("a", far, "late", now_ns=None)  # no clock given: the lead past the last frame still holds
 
 
 def test_every_rule_reports_what_it_drops() -> None:
@@ -167,3 +167,15 @@ def test_bad_construction_is_refused(streams: tuple[str, ...], max_pending: int)
 def test_an_unknown_stream_is_refused() -> None:
     with pytest.raises(KeyError, match="unknown stream"):
         StampSync(("a",)).put("b", 1, None)
+
+
+def test_a_far_future_stamp_is_dropped_relative_to_the_last_frame_even_with_a_poisoned_clock() -> None:
+    """A foreign /clock may move the node's clock (rclpy cannot tell who published it): the lead
+    rule also holds against the node's own progress, so the real frames keep stepping."""
+    drops: list[tuple[str, str]] = []
+    sync = StampSync(("a",), max_lead_ns=10, on_drop=lambda s, r: drops.append((s, r)))
+    assert sync.put("a", 1, "k1", now_ns=1) and [k for k, _ in sync.pop_ready()] == [1]
+    poisoned_now = 10**15  # the clock moved by a foreign /clock
+    assert not sync.put("a", 10**15, "bad", now_ns=poisoned_now)
+    assert drops == [("a", "future stamp")]
+    assert sync.put("a", 2, "k2", now_ns=poisoned_now) and [k for k, _ in sync.pop_ready()] == [2]

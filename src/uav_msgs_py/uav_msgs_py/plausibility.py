@@ -46,8 +46,11 @@ MAX_ABS_ANGLE_RAD = 2.0 * math.pi
 #: Largest absolute gimbal joint angle, rad: the azimuth is not wrapped (it turns the shortest
 #: way from where it is, so it winds up over a long run), hence many turns, not one.
 MAX_ABS_JOINT_RAD = 1.0e6
-#: Largest absolute element of a covariance, m^2 or (m/s)^2 (a 1000 km standard deviation).
-MAX_VARIANCE = MAX_ABS_POSITION_M**2
+#: Largest absolute element of a covariance, m^2 or (m/s)^2.  Not a physical bound: the
+#: filter's own model lets a never-seen track's position variance grow as ``q t^3 / 3`` (above
+#: 1e12 m^2 after 700 s of a 50-target Method 2 graph run), so the bound only refuses what no
+#: run can produce (``q`` at most 100, ``t`` at most 1e7 s: below 1e23) and what overflows.
+MAX_VARIANCE = 1.0e30
 #: How far a detection may lie from the image centre, in image widths (x) and heights (y):
 #: a real one lies within half an image of it, plus the pixel noise.
 PIXEL_MARGIN = 1.0

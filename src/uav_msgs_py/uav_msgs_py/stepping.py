@@ -12,8 +12,9 @@ arrival order across topics (DESIGN.md, "Stepping").  The rules, in one place:
   wins*, :data:`DUPLICATE_RULE`).  The nodes decode and check every message before they put
   it, so the first *valid* message wins: a malformed or implausible copy never replaces it.
 * **Lead**: with ``max_lead_ns`` set, a stamp more than that ahead of the caller's ``now_ns``
-  (the node's clock) is dropped, so one message stamped far in the future can neither be
-  paired nor move :attr:`StampSync.last_ns`.
+  (the node's clock), or more than that ahead of the last frame handed out, is dropped, so one
+  message stamped far in the future can neither be paired nor move :attr:`StampSync.last_ns`,
+  even when a foreign ``/clock`` publisher has moved the node's clock.
 * **Bound**: at most ``max_pending`` stamps are held; a new stamp beyond that evicts the oldest
   pending one.
 
@@ -115,7 +116,11 @@ class StampSync:
             raise KeyError(f"unknown stream {stream!r}; streams: {', '.join(self.streams)}")
         if stamp_ns <= self.last_ns:
             return self._dropped(stream, STALE)
-        if now_ns is not None and self.max_lead_ns is not None and stamp_ns - now_ns > self.max_lead_ns:
+        if self.max_lead_ns is not None and (
+                (now_ns is not None and stamp_ns - now_ns > self.max_lead_ns)
+                # ahead of the node's own progress too: a foreign /clock (rclpy cannot tell who
+                # published it) must not let one far-future message through
+                or (self.last_ns >= 0 and stamp_ns - self.last_ns > self.max_lead_ns)):
             return self._dropped(stream, FUTURE)
         frame = self._pending.get(stamp_ns)
         if frame is None:
