@@ -170,6 +170,15 @@ def test_bootstrap_interval_of_a_non_negative_error_never_goes_negative():
     assert m1 == 5.0 and math.isnan(lo1) and math.isnan(hi1)
 
 
+def test_tables_of_runs_shorter_than_the_papers_warn():
+    rows = [{"planner": "A", "run": k, "seed": 1, "target_id": 0, "mean_abs_error_north_m": v,
+             "mean_abs_error_east_m": v, "rmse_m": v, "frames_detected": 0, "held_20m_fraction": 0.0,
+             "longest_unseen_s": 0.0} for k, v in enumerate([1.0, 2.0, 3.0])]
+    short = report.format_table_md(rows, ["A"], scenario="paper", runs=3, duration_s=20.0)
+    assert "runs of 20 s: the paper's numbers are for 100 s runs" in short
+    assert "Warning" not in report.format_table_md(rows, ["A"], scenario="paper", runs=3, duration_s=100.0)
+
+
 def test_paired_difference_and_difference_pct():
     rows = []
     for k, (a, b) in enumerate([(10.0, 4.0), (20.0, 10.0), (30.0, 16.0)]):

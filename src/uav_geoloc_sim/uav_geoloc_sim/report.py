@@ -72,6 +72,8 @@ PAPER_TABLE2: dict[str, dict[str, float]] = {
     "method1": {"north": 241.86, "east": 63.94},
     "difference_pct": {"north": 72.0, "east": 51.0},
 }
+#: The length of the paper's runs (s); tables of shorter runs say so.
+PAPER_DURATION_S = 100.0
 _PAPER_LABEL = {"method1": "Method 1", "method2": "Method 2"}
 _AXES = (("north", "mean_abs_error_north_m"), ("east", "mean_abs_error_east_m"))
 
@@ -475,6 +477,10 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
                  f"runs ({BOOTSTRAP_RESAMPLES} resamples, fixed seed; never below 0), paired differences "
                  "B - A with a t-interval over the per-run differences (may be negative).")
     lines.append("")
+    if duration_s < PAPER_DURATION_S:
+        lines.append(f"> **Warning: runs of {duration_s:g} s: the paper's numbers are for {PAPER_DURATION_S:g} s "
+                     "runs**; errors of shorter runs are not comparable with them.")
+        lines.append("")
 
     # ---- Table 1
     lines.append("## Table 1: mean target geolocation error per target (m)")
