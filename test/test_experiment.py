@@ -45,6 +45,7 @@ def pool_out(tmp_path_factory):
 def test_writes_every_output_file_with_the_documented_keys(pool_out):
     n_targets = load_scenario("paper").targets.count
     for name in ["results.csv", "summary.json", "table.md", "fig_errors.png", "fig_trajectories.png",
+                 "fig_error_vs_time.png",
                  *[f"fig_errors_target_{k}.png" for k in range(n_targets)]]:
         f = pool_out / name
         assert f.is_file() and f.stat().st_size > 0, name
@@ -177,6 +178,24 @@ def test_tables_of_runs_shorter_than_the_papers_warn():
     short = report.format_table_md(rows, ["A"], scenario="paper", runs=3, duration_s=20.0)
     assert "runs of 20 s: the paper's numbers are for 100 s runs" in short
     assert "Warning" not in report.format_table_md(rows, ["A"], scenario="paper", runs=3, duration_s=100.0)
+
+
+def test_every_run_keeps_its_per_frame_error_and_the_band_is_its_bootstrap():
+    cfg = ExperimentConfig(runs=2, duration_s=DURATION, planners=tuple(PLANNERS), seed=4, sample_run=1)
+    scen = validate(cfg)
+    outs = [run_task(t) for t in make_tasks(scen, cfg) if t.planner == PLANNERS[0]]
+    assert [o.history is None for o in outs] == [True, False]  # history only for the sample run
+    h = outs[1].history
+    assert h is not None
+    want = np.linalg.norm(h.x_est[:, :, :2] - h.p_true_ne_m, axis=-1).mean(axis=1)
+    assert outs[1].frame_error_m is not None and np.array_equal(outs[1].frame_error_m, want)
+    x = np.stack([o.frame_error_m for o in outs if o.frame_error_m is not None])
+    m, lo, hi = report.bootstrap_band95(x)
+    assert m == pytest.approx(x.mean(axis=0))
+    ok = np.isfinite(lo)
+    assert ok.any() and np.all(lo[ok] >= x.min(axis=0)[ok] - 1e-9) and np.all(hi[ok] <= x.max(axis=0)[ok] + 1e-9)
+    col = report.bootstrap_ci95(x[:, -1])
+    assert (lo[-1], hi[-1]) == pytest.approx(col[1:], abs=1e-9)  # same resamples as the scalar interval
 
 
 def test_paired_difference_and_difference_pct():

@@ -44,6 +44,8 @@ Outputs in ``--out DIR`` (formats in :mod:`uav_geoloc_sim.report`):
   differences against the first planner, the check of identical target motion, timing;
 * ``table.md``: the paper's Tables 1 and 2 with CIs, the paired difference and the paper's
   numbers beside ours;
+* ``fig_error_vs_time.png``: every planner's mean horizontal error against time over all runs,
+  with the 95 % bootstrap band of the mean at each frame;
 * ``fig_errors_target_<id>.png`` (Figs 3-7 style, one per target), ``fig_errors.png`` (all
   targets) and ``fig_trajectories.png`` (Fig. 8 style) for the sample run ``--sample-run``.
 
@@ -64,6 +66,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from uav_geoloc_sim import figures, report
 from uav_geoloc_sim.components import planning_context, team_planning_contexts
@@ -255,10 +259,48 @@ def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outc
                           run_rows=run_rows)
     if cfg.figures and cfg.sample_run in extra.get("excluded_runs", []):
         print(f"warning: the sample run {cfg.sample_run} failed; no figures drawn", file=sys.stderr)
-    elif cfg.figures:
+    if cfg.figures:
+        files += plot_error_vs_time(out_dir, outcomes, cfg.labels, scenario.dt_s)
+    if cfg.figures and cfg.sample_run not in extra.get("excluded_runs", []):
         files += plot_sample_run(out_dir, [o for o in outcomes if o.history is not None], cfg.sample_run,
                                  scenario.camera.model().half_fov_rad)
     return rows, summary, files
+
+
+def plot_error_vs_time(out_dir: Path, outcomes: Sequence[RunOutcome], labels: Sequence[str],
+                       dt_s: float) -> list[Path]:
+    """``fig_error_vs_time.png``: each planner's mean error against time over all its runs.
+
+    The per-frame errors of every run (:attr:`~uav_geoloc_sim.runs.RunOutcome.frame_error_m`)
+    are stacked per planner, (runs, frames), and reduced to the mean over runs and its 95 %
+    percentile bootstrap band at each frame (:func:`uav_geoloc_sim.report.bootstrap_band95`).
+
+    Args:
+        out_dir: Where the PNG goes.
+        outcomes: The experiment's outcomes (failed runs already left out).
+        labels: The planner labels, in legend order.
+        dt_s: The frame period, for the time axis.
+
+    Returns:
+        The written path, or nothing when no run kept per-frame errors.
+    """
+    bands: dict[str, tuple[Any, Any, Any]] = {}
+    runs = 0
+    for p in labels:
+        errs = [o.frame_error_m for o in outcomes if o.planner == p and o.frame_error_m is not None]
+        if not errs:
+            continue
+        n = min(e.shape[0] for e in errs)
+        bands[p] = report.bootstrap_band95(np.stack([e[:n] for e in errs]))
+        runs = max(runs, len(errs))
+    if not bands:
+        return []
+    n = min(b[0].shape[0] for b in bands.values())
+    hist = next((o.history for o in outcomes if o.history is not None and o.history.t_s.shape[0] >= n), None)
+    t = np.asarray(hist.t_s[:n], dtype=float) if hist is not None else np.arange(1, n + 1) * dt_s
+    f = out_dir / "fig_error_vs_time.png"
+    figures.plot_error_vs_time(f, t, {p: (m[:n], lo[:n], hi[:n]) for p, (m, lo, hi) in bands.items()}, runs=runs)
+    return [f]
 
 
 def plot_sample_run(out_dir: Path, outcomes: Sequence[RunOutcome], run: int,

@@ -84,6 +84,42 @@ def plot_errors_grid(path: str | Path, t_s: FloatArray, err_ne_by_planner: Mappi
     _save(fig, path)
 
 
+def plot_error_vs_time(path: str | Path, t_s: FloatArray,
+                       band_by_planner: Mapping[str, tuple[FloatArray, FloatArray, FloatArray]], *,
+                       runs: int, title: str | None = None) -> None:
+    """The Monte Carlo figure: mean error against time over all runs with its band, per planner.
+
+    Args:
+        path: The PNG to write.
+        t_s: Frame times, shape (F,).
+        band_by_planner: Per planner ``(mean, low, high)``, each shape (F,), metres: the mean over
+            runs of the per-frame error and its 95 % band (NaN bounds: no band drawn).
+        runs: The number of runs, for the title.
+        title: Overrides the title.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(1, 1, figsize=(8, 4.5), constrained_layout=True)
+    for i, (p, (m, lo, hi)) in enumerate(band_by_planner.items()):
+        (ln,) = ax.plot(t_s, m, _STYLES[i % len(_STYLES)], lw=1.4, label=p)
+        if np.any(np.isfinite(lo)):
+            ax.fill_between(t_s, lo, hi, color=ln.get_color(), alpha=0.2, lw=0)
+    ax.set_ylim(bottom=0.0)
+    ax.grid(True, alpha=0.3)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("horizontal error (m), mean over targets")
+    ax.legend(loc="best", fontsize=8)
+    _suptitle(fig, title or f"Mean geolocation error over {runs} runs; bands: 95 % bootstrap of the mean")
+    _save(fig, path)
+
+
+def _suptitle(fig: Any, text: str) -> None:
+    """A figure title wrapped to the figure's width, so a narrow (one-panel) figure does not clip it."""
+    import textwrap
+
+    width = max(30, int(fig.get_figwidth() * 11))
+    fig.suptitle(textwrap.fill(text, width=width))
+
+
 def _error_axis(ax: Any, t_s: FloatArray, err_by_planner: Mapping[str, FloatArray],
                 seen_by_planner: Mapping[str, NDArray[np.bool_]] | None) -> None:
     lines = []

@@ -30,6 +30,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -206,6 +207,42 @@ def bootstrap_ci95(values: Sequence[float] | FloatArray, *, resamples: int = BOO
     means = x[idx].mean(axis=1)
     lo, hi = np.percentile(means, [2.5, 97.5])
     return m, float(lo), float(hi)
+
+
+def bootstrap_band95(samples: FloatArray, *, resamples: int = BOOTSTRAP_RESAMPLES,
+                     seed: int = BOOTSTRAP_SEED) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per column, the mean over rows and its 95 % percentile bootstrap band (batched).
+
+    The same resamples of the rows (runs) serve every column (frame): resample counts ``W``
+    (resamples, runs) from a ``numpy.random.default_rng(seed)`` Generator, resampled means
+    ``W @ x / W @ finite`` (non-finite entries left out), then the 2.5 and 97.5 percentiles.
+
+    Args:
+        samples: Shape (runs, frames), e.g. each run's error at each frame.
+        resamples: Number of bootstrap resamples.
+        seed: Seed of the resampling Generator.
+
+    Returns:
+        ``(mean, low, high)``, each shape (frames,); the band is NaN with fewer than two runs.
+    """
+    x = np.asarray(samples, dtype=float)
+    ok = np.isfinite(x)
+    xz = np.where(ok, x, 0.0)
+    n_ok = ok.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = xz.sum(axis=0) / n_ok
+        nan = np.full(x.shape[1], math.nan)
+        if x.shape[0] < 2:
+            return mean, nan, nan.copy()
+        rng = np.random.default_rng(seed)
+        idx = rng.integers(0, x.shape[0], size=(resamples, x.shape[0]))
+        w = np.zeros((resamples, x.shape[0]))
+        np.add.at(w, (np.arange(resamples)[:, None], idx), 1.0)
+        means = (w @ xz) / (w @ ok.astype(float))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # frames no run has: NaN
+            lo, hi = np.nanpercentile(means, [2.5, 97.5], axis=0)
+    return mean, np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
 
 
 def _planner_rows(rows: Sequence[Mapping[str, Any]], planner: str) -> list[Mapping[str, Any]]:

@@ -88,6 +88,10 @@ class RunOutcome:
         The run's :data:`~uav_geoloc_sim.report.RUN_COLUMNS` row (empty for a failed run).
     aircraft
         A team's sample run: each aircraft's own record by aircraft name (empty otherwise).
+    frame_error_m
+        Per frame, the mean over targets of the horizontal error ``|estimate - truth|`` (norm
+        of north and east), shape (F,), metres; every run keeps it, for the Monte Carlo
+        error-vs-time figure (``None`` for a failed run).
     """
 
     planner: str
@@ -101,6 +105,7 @@ class RunOutcome:
     cpu_s: float = 0.0
     run_row: dict[str, Any] = field(default_factory=dict)
     aircraft: dict[str, RunRecord] = field(default_factory=dict)
+    frame_error_m: np.ndarray | None = None
 
 
 
@@ -130,9 +135,11 @@ def run_task(task: RunTask) -> RunOutcome:
     digest = hashlib.sha1(np.ascontiguousarray(h.p_true_ne_m).tobytes()).hexdigest()
     run_row = scoring.run_row(h, task.planner, task.run, task.seed, r.oracles)
     aircraft = {u.planner: u.history for u in r.per_uav if u.history is not None} if task.keep_history else {}
+    horiz = np.linalg.norm(np.asarray(h.x_est[:, :, :2], dtype=float) - h.p_true_ne_m, axis=-1)
+    frame_error = horiz.mean(axis=1) if horiz.shape[1] else np.full(horiz.shape[0], np.nan)
     return RunOutcome(task.planner, task.run, task.seed, rows, digest, r.wall_s,
                       h if task.keep_history else None, cpu_s=time.process_time() - cpu0, run_row=run_row,
-                      aircraft=aircraft)
+                      aircraft=aircraft, frame_error_m=frame_error)
 
 
 def _progress(total: int, enabled: bool) -> Any:
