@@ -90,7 +90,7 @@ class WorldNode(Node):
         self.k = 0
         self.expect_ns = -1
         # lockstep: the replies to frame k, by stamp; a reply never leads the frame it answers
-        self.replies = StampSync(("goal", "poi"), max_lead_ns=0)
+        self.replies = StampSync(("goal", "poi"), max_lead_ns=0, trust_clock=True)  # now: its own frame
         self.last_seen_ns: dict[str, int] = {}
         self.latest_goal: np.ndarray | None = None
         self.frame_wall = time.monotonic()

@@ -74,6 +74,9 @@ class StampSync:
         max_lead_ns: how far ahead of ``now_ns`` (:meth:`put`) a stamp may be, ns (None: no bound).
         on_drop: called as ``on_drop(stream, reason)`` for every value dropped by the rules
             (may be set later as the attribute :attr:`on_drop`).
+        trust_clock: the caller's ``now_ns`` is its own (the world's frame in flight), not a
+            ``/clock`` anyone may publish: the lead past the last frame handed out is then not
+            checked.
 
     Raises:
         ValueError: for no streams, a repeated stream name, ``max_pending < 1`` or
@@ -81,7 +84,8 @@ class StampSync:
     """
 
     def __init__(self, streams: Sequence[str], max_pending: int = DEFAULT_MAX_PENDING,
-                 max_lead_ns: int | None = None, on_drop: DropHook | None = None) -> None:
+                 max_lead_ns: int | None = None, on_drop: DropHook | None = None,
+                 trust_clock: bool = False) -> None:
         self.streams = tuple(streams)
         if not self.streams or len(set(self.streams)) != len(self.streams):
             raise ValueError(f"streams must be distinct names, at least one: {self.streams!r}")
@@ -92,6 +96,7 @@ class StampSync:
         self.max_pending = max_pending
         self.max_lead_ns = max_lead_ns
         self.on_drop = on_drop
+        self.trust_clock = trust_clock
         #: The stamp of the last frame handed out (-1 before the first).
         self.last_ns = -1
         self._pending: dict[int, dict[str, Any]] = {}
@@ -120,7 +125,7 @@ class StampSync:
                 (now_ns is not None and stamp_ns - now_ns > self.max_lead_ns)
                 # ahead of the node's own progress too: a foreign /clock (rclpy cannot tell who
                 # published it) must not let one far-future message through
-                or (self.last_ns >= 0 and stamp_ns - self.last_ns > self.max_lead_ns)):
+                or (not self.trust_clock and self.last_ns >= 0 and stamp_ns - self.last_ns > self.max_lead_ns)):
             return self._dropped(stream, FUTURE)
         frame = self._pending.get(stamp_ns)
         if frame is None:
