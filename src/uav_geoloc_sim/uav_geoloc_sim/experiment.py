@@ -323,12 +323,12 @@ def plot_sample_run(out_dir: Path, outcomes: Sequence[RunOutcome], run: int,
         figures.plot_errors(f, t, {p: e[:, k, :] for p, e in err.items()}, target_id=int(tid),
                            seen_by_planner={p: s[:, k] for p, s in seen.items()},
                            title=f"Run {run}, target {int(tid)}: geolocation error (estimate - truth); "
-                                 "ticks: frames detected")
+                                 "ticks under each panel: frames detected")
         files.append(f)
     f = out_dir / "fig_errors.png"
     figures.plot_errors_grid(f, t, err, ids, seen_by_planner=seen,
                             title=f"Run {run}: geolocation error (estimate - truth) per target; "
-                                  "ticks: frames detected")
+                                  "ticks under each panel: frames detected")
     files.append(f)
     f = out_dir / "fig_trajectories.png"
     figures.plot_trajectories(f, first.p_true_ne_m, {p: h.uav_ned_m[:, :2] for p, h in hist.items()}, ids,

@@ -40,17 +40,24 @@ def plot_errors(path: str | Path, t_s: FloatArray, err_ne_by_planner: Mapping[st
             metres.
         target_id: For the title.
         seen_by_planner: Optional per planner, shape (F,): frames with a usable detection, drawn as
-            a strip of ticks under the curves.
+            ticks in a strip of their own under each data axes (not over the curves).
         title: Overrides the title.
     """
     plt = _pyplot()
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, constrained_layout=True)
-    for ax, j, axis in ((axes[0], 0, "north"), (axes[1], 1, "east")):
-        _error_axis(ax, t_s, {p: e[:, j] for p, e in err_ne_by_planner.items()}, seen_by_planner)
+    strip = _strip_ratio(seen_by_planner)
+    ratios = [1.0, strip] * 2 if strip else [1.0, 1.0]
+    fig, axes = plt.subplots(len(ratios), 1, figsize=(8, 5.5 + (1.0 if strip else 0.0)), sharex=True,
+                             constrained_layout=True, gridspec_kw={"height_ratios": ratios})
+    step = 2 if strip else 1
+    for i, (j, axis) in enumerate(((0, "north"), (1, "east"))):
+        ax = axes[i * step]
+        lines = _error_axis(ax, t_s, {p: e[:, j] for p, e in err_ne_by_planner.items()})
+        if strip and seen_by_planner:
+            _detection_strip(axes[i * step + 1], t_s, seen_by_planner, lines)
         ax.set_ylabel(f"{axis} error (m)")
-    axes[1].set_xlabel("time (s)")
+    axes[-1].set_xlabel("time (s)")
     axes[0].legend(loc="best", fontsize=8)
-    fig.suptitle(title or f"Target {target_id}: geolocation error (estimate - truth)")
+    _suptitle(fig, title or f"Target {target_id}: geolocation error (estimate - truth)")
     _save(fig, path)
 
 
@@ -68,19 +75,24 @@ def plot_errors_grid(path: str | Path, t_s: FloatArray, err_ne_by_planner: Mappi
     """
     plt = _pyplot()
     n = len(ids)
-    fig, axes = plt.subplots(n, 2, figsize=(11, 1.9 * n + 1.0), sharex=True, squeeze=False,
-                             constrained_layout=True)
+    strip = _strip_ratio(seen_by_planner)
+    ratios = [1.0, strip] * n if strip else [1.0] * n
+    step = 2 if strip else 1
+    fig, axes = plt.subplots(len(ratios), 2, figsize=(11, (1.9 + (0.4 if strip else 0.0)) * n + 1.0), sharex=True,
+                             squeeze=False, constrained_layout=True, gridspec_kw={"height_ratios": ratios})
     for k, tid in enumerate(ids):
         for j, axis in enumerate(("north", "east")):
-            ax = axes[k, j]
-            seen = {p: s[:, k] for p, s in seen_by_planner.items()} if seen_by_planner else None
-            _error_axis(ax, t_s, {p: e[:, k, j] for p, e in err_ne_by_planner.items()}, seen)
+            ax = axes[k * step, j]
+            lines = _error_axis(ax, t_s, {p: e[:, k, j] for p, e in err_ne_by_planner.items()})
+            if strip and seen_by_planner:
+                _detection_strip(axes[k * step + 1, j], t_s, {p: s[:, k] for p, s in seen_by_planner.items()},
+                                 lines, fontsize=6)
             ax.set_ylabel(f"id {int(tid)} {axis} (m)", fontsize=8)
             ax.tick_params(labelsize=7)
     for j in range(2):
         axes[-1, j].set_xlabel("time (s)")
     axes[0, 0].legend(loc="best", fontsize=7)
-    fig.suptitle(title or "Geolocation error (estimate - truth) per target")
+    _suptitle(fig, title or "Geolocation error (estimate - truth) per target")
     _save(fig, path)
 
 
@@ -120,23 +132,36 @@ def _suptitle(fig: Any, text: str) -> None:
     fig.suptitle(textwrap.fill(text, width=width))
 
 
-def _error_axis(ax: Any, t_s: FloatArray, err_by_planner: Mapping[str, FloatArray],
-                seen_by_planner: Mapping[str, NDArray[np.bool_]] | None) -> None:
+def _error_axis(ax: Any, t_s: FloatArray, err_by_planner: Mapping[str, FloatArray]) -> list[Any]:
     lines = []
     for i, (p, e) in enumerate(err_by_planner.items()):
         (ln,) = ax.plot(t_s, e, _STYLES[i % len(_STYLES)], lw=1.2, label=p)
         lines.append(ln)
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.grid(True, alpha=0.3)
-    if seen_by_planner:
-        lo, hi = ax.get_ylim()
-        span = hi - lo
-        ax.set_ylim(lo - 0.12 * span * len(seen_by_planner), hi)
-        for i, s in enumerate(seen_by_planner.values()):
-            y = lo - 0.12 * span * (i + 0.5)
-            tt = np.asarray(t_s)[np.asarray(s, dtype=bool)]
-            color = lines[i].get_color() if i < len(lines) else "k"
-            ax.plot(tt, np.full(tt.shape, y), "|", ms=6, mew=1.3, color=color, alpha=0.9)
+    return lines
+
+
+def _strip_ratio(seen_by_planner: Mapping[str, Any] | None) -> float:
+    """The height of a detection strip relative to its data axes (0: no strip)."""
+    return 0.08 + 0.07 * len(seen_by_planner) if seen_by_planner else 0.0
+
+
+def _detection_strip(ax: Any, t_s: FloatArray, seen_by_planner: Mapping[str, NDArray[np.bool_]],
+                     lines: Sequence[Any], fontsize: int = 7) -> None:
+    """Detected frames as ticks, a row per planner, in their own axes under the data axes."""
+    names = list(seen_by_planner)
+    for i, s in enumerate(seen_by_planner.values()):
+        tt = np.asarray(t_s)[np.asarray(s, dtype=bool)]
+        color = lines[i].get_color() if i < len(lines) else "k"
+        ax.plot(tt, np.full(tt.shape, float(i)), "|", ms=5, mew=1.2, color=color, alpha=0.9)
+    ax.set_ylim(len(names) - 0.5, -0.5)
+    ax.set_yticks(range(len(names)))
+    ax.set_yticklabels(names, fontsize=fontsize)
+    ax.tick_params(axis="y", length=0)
+    ax.set_ylabel("seen", fontsize=fontsize)
+    for side in ("top", "right", "left"):
+        ax.spines[side].set_visible(False)
 
 
 def plot_trajectories(path: str | Path, targets_ne_m: FloatArray, uav_ne_by_planner: Mapping[str, FloatArray],
@@ -184,7 +209,7 @@ def plot_trajectories(path: str | Path, targets_ne_m: FloatArray, uav_ne_by_plan
         ax.set_title(f"{p}")
     axes[0, 0].legend(loc="best", fontsize=7)
     note = " (dotted: estimates)" if est_ne_by_planner is not None else ""
-    fig.suptitle((title or "Target and UAV trajectories") + "; circles/triangle: start" + note)
+    _suptitle(fig, (title or "Target and UAV trajectories") + "; circles/triangle: start" + note)
     _save(fig, path)
 
 
@@ -248,5 +273,5 @@ def plot_team(path: str | Path, targets_ne_m: FloatArray,
         ax.set_ylabel("north (m)")
         ax.set_title(p)
         ax.legend(loc="best", fontsize=7)
-    fig.suptitle((title or "The team's trajectories") + "; grey: targets; triangles: start; discs: footprints")
+    _suptitle(fig, (title or "The team's trajectories") + "; grey: targets; triangles: start; discs: footprints")
     _save(fig, path)
