@@ -96,38 +96,25 @@ class ExperimentError(ValueError):
 class ExperimentConfig:
     """The options of one experiment (checked by :func:`validate`).
 
-    Attributes
-    ----------
-    scenario
-        A shipped scenario name or a YAML path.
-    runs
-        Monte Carlo runs per planner (run indices ``0 .. runs-1``).
-    duration_s
-        Seconds per run; ``None`` keeps the scenario's.
-    planners
-        Registered policy names or ``package.module:Class``; the first is the reference of the
-        paired differences.
-    seed
-        The scenario seed of :func:`uav_geoloc_sim.streams.make_streams`.
-    workers
-        Local processes; 1 runs in this process.  Ignored with ``dask_scheduler``.
-    sample_run
-        The run index whose histories are drawn.
-    dask_scheduler
-        A Dask scheduler address; ``None`` uses the local pool.
-    figures
-        Draw the sample-run figures.
-    keep_going
-        A run that raises is recorded and its run index is left out for every planner (so the
-        pairing holds), instead of stopping the experiment.
-    oracle
-        Score every run against its oracles (the floor ratios of the summary and tables).
-        Team runs have none.
-    uavs
-        Aircraft counts: every planner is flown by the scenario's first N aircraft for each N,
-        on the same seeds (so on the same target motion), its runs labelled ``planner@N``
-        (:func:`~uav_geoloc_sim.runs.run_label`) in the tables, counts outer, planners inner; empty: the scenario
-        as it is, labels the planner names.
+    Attributes:
+        scenario: A shipped scenario name or a YAML path.
+        runs: Monte Carlo runs per planner (run indices ``0 .. runs-1``).
+        duration_s: Seconds per run; ``None`` keeps the scenario's.
+        planners: Registered policy names or ``package.module:Class``; the first is the reference of the
+            paired differences.
+        seed: The scenario seed of :func:`uav_geoloc_sim.streams.make_streams`.
+        workers: Local processes; 1 runs in this process.  Ignored with ``dask_scheduler``.
+        sample_run: The run index whose histories are drawn.
+        dask_scheduler: A Dask scheduler address; ``None`` uses the local pool.
+        figures: Draw the sample-run figures.
+        keep_going: A run that raises is recorded and its run index is left out for every planner (so the
+            pairing holds), instead of stopping the experiment.
+        oracle: Score every run against its oracles (the floor ratios of the summary and tables).
+            Team runs have none.
+        uavs: Aircraft counts: every planner is flown by the scenario's first N aircraft for each N,
+            on the same seeds (so on the same target motion), its runs labelled ``planner@N``
+            (:func:`~uav_geoloc_sim.runs.run_label`) in the tables, counts outer, planners inner; empty: the scenario
+            as it is, labels the planner names.
     """
 
     scenario: str = "paper"
@@ -167,16 +154,12 @@ class ExperimentResult:
 def validate(cfg: ExperimentConfig) -> Scenario:
     """Check every option and build the scenario, before anything runs.
 
-    Returns
-    -------
-    Scenario
+    Returns:
         The scenario with the experiment's duration.
 
-    Raises
-    ------
-    ExperimentError
-        For a bad count, duration, seed, sample run, an unknown or duplicated planner, an
-        unknown scenario; the message says what is allowed.
+    Raises:
+        ExperimentError: For a bad count, duration, seed, sample run, an unknown or duplicated planner, an
+            unknown scenario; the message says what is allowed.
     """
     if cfg.runs < 1:
         raise ExperimentError(f"--runs must be at least 1, got {cfg.runs}")
@@ -233,9 +216,7 @@ def write_outputs(out_dir: Path, cfg: ExperimentConfig, scenario: Scenario, outc
                   extra: dict[str, Any]) -> tuple[list[dict[str, Any]], dict[str, Any], list[Path]]:
     """Write results.csv, runs.csv, summary.json, table.md and the sample-run figures.
 
-    Returns
-    -------
-    tuple
+    Returns:
         ``(rows, summary, files)``.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -349,22 +330,15 @@ def plot_sample_run(out_dir: Path, outcomes: Sequence[RunOutcome], run: int,
 def run_experiment(cfg: ExperimentConfig, out_dir: str | Path, progress: bool = True) -> ExperimentResult:
     """Validate, run every (planner, run) task, and write every output file.
 
-    Parameters
-    ----------
-    cfg
-        The options.
-    out_dir
-        The output directory (created).
-    progress
-        Show a tqdm progress bar on stderr.
+    Args:
+        cfg: The options.
+        out_dir: The output directory (created).
+        progress: Show a tqdm progress bar on stderr.
 
-    Raises
-    ------
-    ExperimentError
-        For bad options (before anything runs) or an unreachable Dask scheduler.
-    RunFailedError
-        When a simulation raises (the first failure; nothing is written), or with
-        ``keep_going`` when no run index succeeded for every planner.
+    Raises:
+        ExperimentError: For bad options (before anything runs) or an unreachable Dask scheduler.
+        RunFailedError: When a simulation raises (the first failure; nothing is written), or with
+            ``keep_going`` when no run index succeeded for every planner.
     """
     t0 = time.perf_counter()
     scenario = validate(cfg)

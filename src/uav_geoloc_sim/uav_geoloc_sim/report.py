@@ -90,22 +90,14 @@ def target_rows_from_arrays(planner: str, run: int, seed: int, ids: Sequence[int
     (:func:`~uav_geoloc_sim.scoring.record_from_arrays`, then
     :func:`~uav_geoloc_sim.scoring.result_rows`), exactly as the pipeline scores its frames.
 
-    Parameters
-    ----------
-    planner, run, seed
-        Copied into every row.
-    ids
-        Target ids, shape (n,), in the order of the arrays' second axis.
-    est_ne_m, true_ne_m
-        Estimated and true north/east positions, shape (F, n, 2), metres.
-    detected
-        Whether each target had a usable detection in each frame, shape (F, n).
-    frame_period_s
-        The frame period, for the longest time unseen.
+    Args:
+        planner, run, seed: Copied into every row.
+        ids: Target ids, shape (n,), in the order of the arrays' second axis.
+        est_ne_m, true_ne_m: Estimated and true north/east positions, shape (F, n, 2), metres.
+        detected: Whether each target had a usable detection in each frame, shape (F, n).
+        frame_period_s: The frame period, for the longest time unseen.
 
-    Returns
-    -------
-    list of dict
+    Returns:
         One row per target with the keys of :data:`RESULT_COLUMNS`.
     """
     record = scoring.record_from_arrays(ids, est_ne_m, true_ne_m, detected, frame_period_s)
@@ -155,9 +147,7 @@ def read_run_rows_csv(path: str | Path) -> list[dict[str, Any]]:
 def t_ci95(values: Sequence[float] | FloatArray) -> tuple[float, float, float]:
     """Mean and 95 % t-interval of ``values`` (independent per-run numbers).
 
-    Returns
-    -------
-    tuple of float
+    Returns:
         ``(mean, low, high)``; the bounds are NaN for fewer than two values.
     """
     from scipy import stats
@@ -253,9 +243,7 @@ def per_run_matrix(rows: Sequence[Mapping[str, Any]], planner: str, column: str
                    ) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
     """One column of one planner's rows as a (runs, targets) matrix.
 
-    Returns
-    -------
-    tuple
+    Returns:
         ``(runs, target_ids, values)`` with sorted run indices, sorted target ids and
         ``values[i, k]`` the row of ``runs[i]`` and ``target_ids[k]`` (NaN where absent).
     """
@@ -286,18 +274,12 @@ def run_measures(rows: Sequence[Mapping[str, Any]], run_rows: Sequence[Mapping[s
                  planner: str) -> tuple[dict[str, float], dict[str, Any]]:
     """A planner's whole-run measures over its runs: consistency, blind time and the floor.
 
-    Parameters
-    ----------
-    rows
-        Result rows (:data:`RESULT_COLUMNS`), for the planner's per-run errors.
-    run_rows
-        Run rows (:data:`RUN_COLUMNS`).
-    planner
-        The planner.
+    Args:
+        rows: Result rows (:data:`RESULT_COLUMNS`), for the planner's per-run errors.
+        run_rows: Run rows (:data:`RUN_COLUMNS`).
+        planner: The planner.
 
-    Returns
-    -------
-    tuple
+    Returns:
         ``(overall, oracle)``.  ``overall``: ``nees_pos_measured_mean`` and
         ``nees_pos_all_mean`` (2-D position NEES pooled over the target-frames of tracks
         detected within the last second, and of every track), ``blind_fraction`` (frames with
@@ -339,22 +321,14 @@ def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], *, sce
               run_rows: Sequence[Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """The ``summary.json`` document of an experiment, from its rows.
 
-    Parameters
-    ----------
-    rows
-        Result rows (:data:`RESULT_COLUMNS`) of every planner.
-    planners
-        Planner names in report order; the first is the reference A of the paired differences.
-    scenario, runs, duration_s
-        Copied into the document.
-    extra
-        More top-level keys (seed, timing, ...), merged in last.
-    run_rows
-        Run rows (:data:`RUN_COLUMNS`) of every planner, when there are any.
+    Args:
+        rows: Result rows (:data:`RESULT_COLUMNS`) of every planner.
+        planners: Planner names in report order; the first is the reference A of the paired differences.
+        scenario, runs, duration_s: Copied into the document.
+        extra: More top-level keys (seed, timing, ...), merged in last.
+        run_rows: Run rows (:data:`RUN_COLUMNS`) of every planner, when there are any.
 
-    Returns
-    -------
-    dict
+    Returns:
         ``{"scenario", "runs", "duration_s", "planners": {NAME: {"overall": {...}, "ci95":
         {"north_m", "east_m"}, "per_target": [...]}}, "paired_differences": {...}}``.
         ``overall`` holds the means over runs of the per-run overall errors, the pooled RMSE
@@ -477,28 +451,19 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
                     notes: Sequence[str] = (), run_rows: Sequence[Mapping[str, Any]] | None = None) -> str:
     """The paper's Tables 1 and 2 for our rows, with 95 % CIs and the paper's numbers beside.
 
-    Parameters
-    ----------
-    rows
-        Result rows (:data:`RESULT_COLUMNS`).
-    planners
-        Planner names in report order; the first is the reference A, each other one is B in
-        ``B - A`` and in the difference % ``100 (A - B) / A``.  Planners named ``method1`` and
-        ``method2`` get the paper's Method 1 / Method 2 rows beside them; with other names the
-        paper's rows are listed for reference.
-    scenario, runs, duration_s, seed
-        For the heading.
-    title
-        Overrides the heading's first line.
-    notes
-        More lines for the notes section.
-    run_rows
-        Run rows (:data:`RUN_COLUMNS`): with them, a section of each planner's error against the
-        floor of its own runs, its NEES and its blind share (:func:`format_floor_table`).
+    Args:
+        rows: Result rows (:data:`RESULT_COLUMNS`).
+        planners: Planner names in report order; the first is the reference A, each other one is B in
+            ``B - A`` and in the difference % ``100 (A - B) / A``.  Planners named ``method1`` and
+            ``method2`` get the paper's Method 1 / Method 2 rows beside them; with other names the
+            paper's rows are listed for reference.
+        scenario, runs, duration_s, seed: For the heading.
+        title: Overrides the heading's first line.
+        notes: More lines for the notes section.
+        run_rows: Run rows (:data:`RUN_COLUMNS`): with them, a section of each planner's error against the
+            floor of its own runs, its NEES and its blind share (:func:`format_floor_table`).
 
-    Returns
-    -------
-    str
+    Returns:
         Markdown text (headings, pipe tables, notes).
     """
     n_ids = max((len(per_run_matrix(rows, p, "rmse_m")[1]) for p in planners), default=0)
@@ -635,14 +600,10 @@ def format_table_md(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], 
 def format_floor_table(summary: Mapping[str, Any]) -> list[str]:
     """Each planner's error against the oracles of its own runs, its NEES and blind share (Markdown).
 
-    Parameters
-    ----------
-    summary
-        A :func:`summarize` document made with run rows.
+    Args:
+        summary: A :func:`summarize` document made with run rows.
 
-    Returns
-    -------
-    list of str
+    Returns:
         The table's lines and a line saying what the columns are.
     """
     def f(v: Any, fmt: str = ".1f") -> str:

@@ -67,31 +67,20 @@ class RunTask:
 class RunOutcome:
     """What a worker sends back: the run's result rows, a truth digest, and maybe its history.
 
-    Attributes
-    ----------
-    planner, run, seed
-        Which run this is.
-    rows
-        One :data:`~uav_geoloc_sim.report.RESULT_COLUMNS` row per target, ordered by id.
-    truth_digest
-        SHA-1 of the true target trajectories (equal across planners of one run index).
-    wall_s
-        The simulation's own wall time.
-    cpu_s
-        The worker process's CPU time for the simulation (independent of other load on the
-        machine, unlike ``wall_s``).
-    history
-        The per-frame record, only for the sample run (``None`` otherwise).
-    error
-        With ``keep_going``: the failure message of a run that raised (its rows are empty).
-    run_row
-        The run's :data:`~uav_geoloc_sim.report.RUN_COLUMNS` row (empty for a failed run).
-    aircraft
-        A team's sample run: each aircraft's own record by aircraft name (empty otherwise).
-    frame_error_m
-        Per frame, the mean over targets of the horizontal error ``|estimate - truth|`` (norm
-        of north and east), shape (F,), metres; every run keeps it, for the Monte Carlo
-        error-vs-time figure (``None`` for a failed run).
+    Attributes:
+        planner, run, seed: Which run this is.
+        rows: One :data:`~uav_geoloc_sim.report.RESULT_COLUMNS` row per target, ordered by id.
+        truth_digest: SHA-1 of the true target trajectories (equal across planners of one run index).
+        wall_s: The simulation's own wall time.
+        cpu_s: The worker process's CPU time for the simulation (independent of other load on the
+            machine, unlike ``wall_s``).
+        history: The per-frame record, only for the sample run (``None`` otherwise).
+        error: With ``keep_going``: the failure message of a run that raised (its rows are empty).
+        run_row: The run's :data:`~uav_geoloc_sim.report.RUN_COLUMNS` row (empty for a failed run).
+        aircraft: A team's sample run: each aircraft's own record by aircraft name (empty otherwise).
+        frame_error_m: Per frame, the mean over targets of the horizontal error ``|estimate - truth|`` (norm
+            of north and east), shape (F,), metres; every run keeps it, for the Monte Carlo
+            error-vs-time figure (``None`` for a failed run).
     """
 
     planner: str
