@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from uav_geoloc_sim import report
+from uav_geoloc_sim import report, stats
 from uav_geoloc_sim.experiment import ExperimentConfig, main, make_tasks, validate
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.runs import run_task
@@ -93,7 +93,7 @@ def test_summary_overall_is_the_mean_of_the_per_run_means(pool_out):
     for p in PLANNERS:
         north = [np.mean([r["mean_abs_error_north_m"] for r in rows if r["planner"] == p and r["run"] == k])
                  for k in range(RUNS)]
-        m, lo, hi = report.bootstrap_ci95(north)
+        m, lo, hi = stats.bootstrap_ci95(north)
         assert s["planners"][p]["overall"]["mean_abs_error_north_m"] == pytest.approx(np.mean(north), rel=1e-12)
         assert s["planners"][p]["ci95"]["north_m"] == pytest.approx([lo, hi], rel=1e-12)
 
@@ -152,22 +152,22 @@ def test_bad_options_are_refused_before_anything_runs(args, message, tmp_path, c
 
 
 def test_t_interval_matches_the_t_table():
-    m, lo, hi = report.t_ci95([1.0, 2.0, 3.0])
+    m, lo, hi = stats.t_ci95([1.0, 2.0, 3.0])
     # t(0.975, 2) in closed form (Student t with 2 dof: t_p = (2p - 1) / sqrt(2 p (1 - p)))
     t975 = 0.95 / math.sqrt(2.0 * 0.975 * 0.025)
     half = t975 * 1.0 / math.sqrt(3.0)  # t * s / sqrt(n), s = 1
     assert (m, lo, hi) == pytest.approx((2.0, 2.0 - half, 2.0 + half), rel=1e-12)
-    m1, lo1, hi1 = report.t_ci95([5.0])
+    m1, lo1, hi1 = stats.t_ci95([5.0])
     assert m1 == 5.0 and math.isnan(lo1) and math.isnan(hi1)
 
 
 def test_bootstrap_interval_of_a_non_negative_error_never_goes_negative():
     x = [1.0, 2.0, 1.5, 0.5, 200.0]  # one huge value: the t-interval goes below 0
-    assert report.t_ci95(x)[1] < 0.0
-    m, lo, hi = report.bootstrap_ci95(x)
+    assert stats.t_ci95(x)[1] < 0.0
+    m, lo, hi = stats.bootstrap_ci95(x)
     assert m == pytest.approx(np.mean(x)) and 0.0 <= min(x) <= lo <= m <= hi <= max(x)
-    assert report.bootstrap_ci95(x) == (m, lo, hi)  # seeded: deterministic
-    m1, lo1, hi1 = report.bootstrap_ci95([5.0])
+    assert stats.bootstrap_ci95(x) == (m, lo, hi)  # seeded: deterministic
+    m1, lo1, hi1 = stats.bootstrap_ci95([5.0])
     assert m1 == 5.0 and math.isnan(lo1) and math.isnan(hi1)
 
 
@@ -190,11 +190,11 @@ def test_every_run_keeps_its_per_frame_error_and_the_band_is_its_bootstrap():
     want = np.linalg.norm(h.x_est[:, :, :2] - h.p_true_ne_m, axis=-1).mean(axis=1)
     assert outs[1].frame_error_m is not None and np.array_equal(outs[1].frame_error_m, want)
     x = np.stack([o.frame_error_m for o in outs if o.frame_error_m is not None])
-    m, lo, hi = report.bootstrap_band95(x)
+    m, lo, hi = stats.bootstrap_band95(x)
     assert m == pytest.approx(x.mean(axis=0))
     ok = np.isfinite(lo)
     assert ok.any() and np.all(lo[ok] >= x.min(axis=0)[ok] - 1e-9) and np.all(hi[ok] <= x.max(axis=0)[ok] + 1e-9)
-    col = report.bootstrap_ci95(x[:, -1])
+    col = stats.bootstrap_ci95(x[:, -1])
     assert (lo[-1], hi[-1]) == pytest.approx(col[1:], abs=1e-9)  # same resamples as the scalar interval
 
 

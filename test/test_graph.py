@@ -94,7 +94,7 @@ def test_cues_round_trip_and_refuse_nan() -> None:
     ("pkg.mod:Class", "pkg.mod:Class"), ([0.5, 1.0], "[0.5,1.0]"), (["/a=1"], "['/a=1']"),
 ])
 def test_parameter_values_keep_their_type_on_the_command_line(value: Any, text: str) -> None:
-    from uav_geoloc_sim.node_params import format_value
+    from uav_msgs_py.params import format_value
 
     assert format_value(value) == text
 
@@ -102,7 +102,7 @@ def test_parameter_values_keep_their_type_on_the_command_line(value: Any, text: 
 def test_node_parameters_equal_the_pipelines_configuration() -> None:
     """What run_all passes rebuilds exactly the pipeline's EkfConfig and PlanningContext."""
     from uav_geoloc_sim.components import ekf_config, planning_context
-    from uav_geoloc_sim.node_params import planning_parameters
+    from uav_geoloc_sim.params import planning_parameters
     from uav_geoloc_sim.scenario import load_scenario
     from uav_planner.gimbal_manager_node import declare_planning_context
 
@@ -123,7 +123,7 @@ def test_a_policys_tracker_options_reach_the_tracker_node() -> None:
     import dataclasses
 
     from uav_geoloc_sim.components import ekf_config, planning_context
-    from uav_geoloc_sim.node_params import ekf_parameters
+    from uav_geoloc_sim.params import ekf_parameters
     from uav_geoloc_sim.scenario import load_scenario
     from uav_planner.policy import make_policy
     from uav_tracker.tracker_node import declare_ekf_config

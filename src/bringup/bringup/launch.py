@@ -1,7 +1,7 @@
 """The command line of every child process of ``bringup.run_all``, from a validated plan.
 
 Each graph node runs as ``sys.executable -m <pkg>.<node> --ros-args -r __node:=<name> -p ...``
-with its parameters from the scenario (:mod:`uav_geoloc_sim.node_params`) and the subscribers
+with its parameters from the scenario (:mod:`uav_geoloc_sim.params`) and the subscribers
 its publishers wait for before frame 0, computed from the topic table for the consumers this
 run has: their node names (:func:`uav_msgs_py.graph.wait_peers`) when the nodes match by name
 (:func:`waits_by_name`), else their counts (:func:`uav_msgs_py.graph.wait_counts`).
@@ -14,9 +14,10 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any
 
-from uav_geoloc_sim.node_params import ekf_parameters, planning_parameters, ros_args
+from uav_geoloc_sim.params import ekf_parameters, planning_parameters
 from uav_geoloc_sim.scenario import Scenario
 from uav_msgs_py import graph
+from uav_msgs_py.params import ros_args
 
 #: The graph's nodes: (name, module), in start order.
 GRAPH_NODES: tuple[tuple[str, str], ...] = (

@@ -69,7 +69,7 @@ from typing import Any
 
 import numpy as np
 
-from uav_geoloc_sim import figures, report
+from uav_geoloc_sim import figures, report, stats
 from uav_geoloc_sim.components import planning_context, team_planning_contexts
 from uav_geoloc_sim.outputs import OutputPathError, check_writable
 from uav_geoloc_sim.runs import (
@@ -254,7 +254,7 @@ def plot_error_vs_time(out_dir: Path, outcomes: Sequence[RunOutcome], labels: Se
 
     The per-frame errors of every run (:attr:`~uav_geoloc_sim.runs.RunOutcome.frame_error_m`)
     are stacked per planner, (runs, frames), and reduced to the mean over runs and its 95 %
-    percentile bootstrap band at each frame (:func:`uav_geoloc_sim.report.bootstrap_band95`).
+    percentile bootstrap band at each frame (:func:`uav_geoloc_sim.stats.bootstrap_band95`).
 
     Args:
         out_dir: Where the PNG goes.
@@ -272,7 +272,7 @@ def plot_error_vs_time(out_dir: Path, outcomes: Sequence[RunOutcome], labels: Se
         if not errs:
             continue
         n = min(e.shape[0] for e in errs)
-        bands[p] = report.bootstrap_band95(np.stack([e[:n] for e in errs]))
+        bands[p] = stats.bootstrap_band95(np.stack([e[:n] for e in errs]))
         runs = max(runs, len(errs))
     if not bands:
         return []
