@@ -40,7 +40,7 @@ class Evaluation:
         from uav_msgs_py import qos, topics
         from uav_msgs_py.node_runner import make_executor
         from uav_msgs_py.node_support import DropCounter
-        from uav_msgs_py.stepping import MAX_STAMP_LEAD, StampSync, lead_ns
+        from uav_msgs_py.stepping import StampSync
 
         self.cv = cv
         s = scenario
@@ -54,9 +54,10 @@ class Evaluation:
         # no joint_states: the sensor reports detections only in usable frames, so the
         # pipeline's ``detected[dets.ids] = gimbal.usable`` is ``detected[dets.ids] = True``
         streams = ["targets", "tracks", "detections"] + (["truth"] if self.record else [])
-        # a stamp far past the last frame scored is refused (a foreign copy stamped 1e6 s must not
-        # make every real frame stale); run_all's process has no /clock, so only that rule applies
-        self.sync = StampSync(streams, max_pending=EVAL_DEPTH, max_lead_ns=lead_ns(MAX_STAMP_LEAD.default, s.dt_s))
+        # a stamp further past the last frame scored than the subscriptions' depth is refused (a
+        # foreign copy stamped 1e6 s must not make every real frame stale); the evaluation is not in
+        # the lockstep loop and may lag, so the bound is its queue, not the nodes' stamp lead
+        self.sync = StampSync(streams, max_pending=EVAL_DEPTH, max_lead_ns=int(round(EVAL_DEPTH * s.dt_s * 1e9)))
         # the known targets are the scenario's (the world numbers them 0..n-1), never the wire's
         self.builder = RecordBuilder(np.arange(s.targets.count, dtype=np.int64), s.dt_s, keep=self.record)
         self.frames = 0  # frames received (a frame missing a target's track is counted, not scored)
