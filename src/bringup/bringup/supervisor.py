@@ -291,7 +291,8 @@ def watch(main: Child, children: Sequence[Child], frames: Callable[[], int], n_f
         frames: how many frames the consumer (the evaluation) has received so far.
         n_frames: the frames of a complete run.
         on_frames: called with the count of new frames whenever it grows.
-        drain_s: after ``main`` exits cleanly, how long to wait for the last frames.
+        drain_s: after ``main`` exits cleanly, how long to wait for the consumer's next frame
+            (the wait goes on while frames keep arriving).
         idle_timeout_s: a run with no new frame for this long (wall seconds) fails.
 
     Returns:
@@ -312,8 +313,14 @@ def watch(main: Child, children: Sequence[Child], frames: Callable[[], int], n_f
         progress()
         dead = [c for c in children if c.proc.poll() is not None]
         if main in dead and main.proc.returncode == 0:
+            # the consumer may lag the world (it is outside the lockstep loop): wait while it
+            # still makes progress, and give up after drain_s without a new frame
             deadline = time.monotonic() + drain_s
             while frames() < n_frames and time.monotonic() < deadline:
+                before = last
+                progress()
+                if last != before:
+                    deadline = time.monotonic() + drain_s
                 time.sleep(0.01)
             progress()
             others = [c for c in dead if c is not main]
