@@ -17,6 +17,12 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 
+def _values_and_mean(values: Sequence[float] | FloatArray) -> tuple[FloatArray, float]:
+    """The values as a float array and their mean (NaN for none)."""
+    x = np.asarray(values, dtype=float)
+    return x, float(x.mean()) if x.size else math.nan
+
+
 def t_ci95(values: Sequence[float] | FloatArray) -> tuple[float, float, float]:
     """Mean and 95 % t-interval of ``values`` (independent per-run numbers).
 
@@ -25,10 +31,7 @@ def t_ci95(values: Sequence[float] | FloatArray) -> tuple[float, float, float]:
     """
     from scipy import stats
 
-    x = np.asarray(values, dtype=float)
-    if x.size == 0:
-        return math.nan, math.nan, math.nan
-    m = float(x.mean())
+    x, m = _values_and_mean(values)
     if x.size < 2:
         return m, math.nan, math.nan
     half = float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
@@ -61,10 +64,7 @@ def bootstrap_ci95(values: Sequence[float] | FloatArray, *, resamples: int = BOO
     Returns:
         ``(mean, low, high)``; the bounds are NaN for fewer than two values.
     """
-    x = np.asarray(values, dtype=float)
-    if x.size == 0:
-        return math.nan, math.nan, math.nan
-    m = float(x.mean())
+    x, m = _values_and_mean(values)
     if x.size < 2:
         return m, math.nan, math.nan
     rng = np.random.default_rng(seed)

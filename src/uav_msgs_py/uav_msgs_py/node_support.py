@@ -422,6 +422,36 @@ def subscribe_synced(node: Node, drops: DropCounter, sync: StampSync, stream: st
     return node.create_subscription(msg_type, topic, callback, qos_profile, raw=raw)
 
 
+def publish_each_frame(node: Any, sync: StampSync, publisher: Any, decide: Callable[[dict[str, Any], float], Any],
+                       refused: tuple[type[Exception], ...], what: str, exit_code: int) -> None:
+    """Answer every complete frame of ``sync`` with one point, stamped like the frame.
+
+    ``decide(frame, t_s)`` returns the NED point; when it raises one of ``refused`` (a policy's
+    bad output) the node fails with ``exit_code`` and a message naming ``what`` and the time.
+
+    Args:
+        node: the decision node (its ``exit_code`` stops the loop once set).
+        sync: the node's stamp pairing.
+        publisher: the point's publisher (``geometry_msgs/PointStamped``).
+        decide: the policy call for one frame.
+        refused: the exceptions that mean "refuse this output".
+        what: names the policy in the message.
+        exit_code: the node's exit code for a refused output.
+    """
+    from uav_msgs_py import conversions as cv
+
+    for key, frame in sync.pop_ready():
+        if node.exit_code is not None:
+            return
+        t_s = cv.time_ns_to_s(key)
+        try:
+            point = decide(frame, t_s)
+        except refused as exc:
+            fail(node, f"{what} at t = {t_s:.3f} s: {exc}", exit_code)
+            return
+        publisher.publish(cv.point_to_msg(point, t_s))
+
+
 def subscribe_tracks_and_nav(node: Node, drops: DropCounter, sync: StampSync, uav: str,
                              on_frame: Callable[[], None]) -> tuple[str, str]:
     """Subscribe a decision node's two inputs as the ``tracks`` and ``nav`` streams of ``sync``.

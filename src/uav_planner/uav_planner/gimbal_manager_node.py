@@ -22,7 +22,6 @@ from typing import Any
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_planner.params import POLICY_SPECS, planning_context_from, policy_from
@@ -67,16 +66,9 @@ class GimbalManagerNode(Node):
             self.t_tracks: ("tracker",), self.t_nav: ("world",), topics.CLOCK_TOPIC: ("world",)})
 
     def _advance(self) -> None:
-        for key, f in self.sync.pop_ready():
-            if self.exit_code is not None:
-                return
-            t_s = cv.time_ns_to_s(key)
-            try:
-                poi = check_pointing(self.manager.choose(f["tracks"], f["nav"], t_s))
-            except PlannerOutputError as exc:
-                ns.fail(self, f"planner {self.policy.name!r} at t = {t_s:.3f} s: {exc}", node_runner.EXIT_BAD_OUTPUT)
-                return
-            self.pub_poi.publish(cv.point_to_msg(poi, t_s))
+        ns.publish_each_frame(self, self.sync, self.pub_poi,
+                              lambda f, t_s: check_pointing(self.manager.choose(f["tracks"], f["nav"], t_s)),
+                              (PlannerOutputError,), f"planner {self.policy.name!r}", node_runner.EXIT_BAD_OUTPUT)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -75,16 +75,9 @@ class PathPlannerNode(Node):
             topics.CLOCK_TOPIC: ("world",)})
 
     def _advance(self) -> None:
-        for key, f in self.sync.pop_ready():
-            if self.exit_code is not None:
-                return
-            t_s = cv.time_ns_to_s(key)
-            try:
-                goal = check_goal(self.planner.plan(f["tracks"], f["nav"], f["poi"], t_s))
-            except PlannerOutputError as exc:
-                ns.fail(self, f"planner {self.policy.name!r} at t = {t_s:.3f} s: {exc}", node_runner.EXIT_BAD_OUTPUT)
-                return
-            self.pub_goal.publish(cv.point_to_msg(goal, t_s))
+        ns.publish_each_frame(self, self.sync, self.pub_goal,
+                              lambda f, t_s: check_goal(self.planner.plan(f["tracks"], f["nav"], f["poi"], t_s)),
+                              (PlannerOutputError,), f"planner {self.policy.name!r}", node_runner.EXIT_BAD_OUTPUT)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -204,15 +204,8 @@ def track_markers(tracks: TrackArrays, path_enu: Any, uav: str,
     out = MarkerArray()
     stamp = cv.time_to_msg(tracks.t_s)
     if fov_ne is not None:
-        m = Marker()
-        m.header.stamp = stamp
-        m.header.frame_id = topics.MAP_FRAME
-        m.ns, m.id, m.type, m.action = f"{uav}/fov", 0, Marker.LINE_STRIP, Marker.ADD
-        m.pose.orientation.w = 1.0
-        m.scale.x = 1.0
-        m.color.r, m.color.g, m.color.b, m.color.a = 0.2, 1.0, 0.2, 1.0
-        m.points = [Point(x=float(p[1]), y=float(p[0]), z=0.0) for p in (*fov_ne, fov_ne[0])]
-        out.markers.append(m)
+        out.markers.append(_line_strip(stamp, f"{uav}/fov", (0.2, 1.0, 0.2),
+                                       [Point(x=float(p[1]), y=float(p[0]), z=0.0) for p in (*fov_ne, fov_ne[0])]))
     for i in range(tracks.n):
         a, b, yaw = covariance_ellipse(tracks.P_ne[i])
         m = Marker()
@@ -224,16 +217,22 @@ def track_markers(tracks: TrackArrays, path_enu: Any, uav: str,
         m.scale.x, m.scale.y, m.scale.z = max(2.0 * a, 0.1), max(2.0 * b, 0.1), 0.2
         m.color.r, m.color.g, m.color.b, m.color.a = 1.0, 0.6, 0.0, 0.5
         out.markers.append(m)
+    out.markers.append(_line_strip(stamp, f"{uav}/path", (0.2, 0.6, 1.0),
+                                   [Point(x=p[0], y=p[1], z=p[2]) for p in path_enu]))
+    return out
+
+
+def _line_strip(stamp: Any, ns_name: str, rgb: tuple[float, float, float], points: list[Point]) -> Marker:
+    """A 1 m wide, opaque line strip in ``map`` (the footprint, the path)."""
     m = Marker()
     m.header.stamp = stamp
     m.header.frame_id = topics.MAP_FRAME
-    m.ns, m.id, m.type, m.action = f"{uav}/path", 0, Marker.LINE_STRIP, Marker.ADD
+    m.ns, m.id, m.type, m.action = ns_name, 0, Marker.LINE_STRIP, Marker.ADD
     m.pose.orientation.w = 1.0
     m.scale.x = 1.0
-    m.color.r, m.color.g, m.color.b, m.color.a = 0.2, 0.6, 1.0, 1.0
-    m.points = [Point(x=p[0], y=p[1], z=p[2]) for p in path_enu]
-    out.markers.append(m)
-    return out
+    m.color.r, m.color.g, m.color.b, m.color.a = (*rgb, 1.0)
+    m.points = points
+    return m
 
 
 def main(args: list[str] | None = None) -> int:
