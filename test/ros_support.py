@@ -6,9 +6,7 @@ Not a test module (no ``test_`` prefix); test files import it by name (``test/``
 
 from __future__ import annotations
 
-import fcntl
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -18,43 +16,29 @@ from typing import Any
 import rclpy
 from rclpy.node import Node
 
+from bringup import domains
 from uav_msgs_py import node_runner
 
 ROOT = Path(__file__).resolve().parent.parent
-LOCK_DIR = Path(tempfile.gettempdir()) / "uav_geoloc_test_domains"
-MAX_DOMAIN = 232
+MAX_DOMAIN = domains.MAX_DOMAIN_ID
+
+
+#: The id the last block of this process held: the next one differs, so a new graph never meets
+#: the participants of the previous one while they shut down.
+_LAST: set[int] = set()
 
 
 @contextmanager
 def domain_id() -> Iterator[int]:
-    """A DDS domain id that no other holder of this lock uses until the block ends (a lock file
-    per id), and not the one the last test took (a shared counter): a new graph never meets the
-    participants of the previous one while they shut down."""
-    LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    with open(LOCK_DIR / "next", "a+") as counter:
-        fcntl.flock(counter, fcntl.LOCK_EX)
-        counter.seek(0)
-        text = counter.read().strip()
-        start = int(text) if text.isdigit() else os.getpid()
-        for i in range(MAX_DOMAIN):
-            d = 1 + (start + i) % MAX_DOMAIN
-            f = open(LOCK_DIR / f"{d}.lock", "w")  # noqa: SIM115 - held for the block
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                f.close()
-                continue
-            counter.seek(0)
-            counter.truncate()
-            counter.write(str(d))  # the next test starts after this id
-            break
-        else:
-            raise RuntimeError(f"every DDS domain id 1..{MAX_DOMAIN} is held by another test")
+    """A DDS domain id that no other process uses until the block ends: the lock files of
+    :mod:`bringup.domains`, the same ones run_all takes, so a test and a run_all never share one."""
+    lease = domains.allocate(1, MAX_DOMAIN, exclude=set(_LAST))
+    _LAST.clear()
+    _LAST.add(lease.domain_id)
     try:
-        yield d
+        yield lease.domain_id
     finally:
-        fcntl.flock(f, fcntl.LOCK_UN)
-        f.close()
+        lease.release()
 
 
 @contextmanager
