@@ -605,7 +605,7 @@ def test_recorder_rejects_bad_options(tmp_path: Path) -> None:
     assert [e[0] for e in recorder.select_topics([UAV], [topics.tracks_topic(UAV)])] == [
         topics.tracks_topic(UAV)]
     both = recorder.select_topics(["uav0", "uav1"], None)
-    assert len(both) == len({e[0] for e in both}) == 5 + 2 * len(topics.UAV_TOPICS)
+    assert len(both) == len({e[0] for e in both}) == 5 + 2 * (len(topics.UAV_TOPICS) + len(topics.TEAM_TOPICS))
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "f").write_text("")
     assert recorder.main(["--out", str(tmp_path / "full")]) == 2

@@ -74,8 +74,9 @@ def test_every_role_exists_and_every_row_is_well_formed() -> None:
 
 
 def test_names_and_types_equal_the_old_tables() -> None:
-    assert [t.name for t in graph.TOPICS] == OLD_TOPICS
-    assert [t.msgtype for t in graph.TOPICS] == OLD_TYPES
+    one_uav = [t for t in graph.TOPICS if not t.team]  # a team adds the comms node's rows
+    assert [t.name for t in one_uav] == OLD_TOPICS
+    assert [t.msgtype for t in one_uav] == OLD_TYPES
     assert tuple(OLD_TOPICS[N_GLOBAL:]) == topics.UAV_TOPICS
     assert topics.tracks_topic("uav3") == "/uav3/tracks"
     assert topics.camera_info_topic() == "/uav0/camera/camera_info"
@@ -85,7 +86,7 @@ def test_names_and_types_equal_the_old_tables() -> None:
 @pytest.mark.parametrize("uav", ["uav0", "uav1", "scout_7"])
 def test_qos_of_every_topic_equals_the_old_profiles(uav: str) -> None:
     entries = graph.graph_topics(uav)
-    assert len(entries) == len(graph.TOPICS)
+    assert len(entries) == len([t for t in graph.TOPICS if not t.team])
     for name, _, profile in entries:
         assert profile == old_profile(name), name
         assert qos.qos_for_topic(name) == old_profile(name), name
@@ -98,7 +99,8 @@ def test_the_recorder_list_of_a_team_has_the_global_topics_once() -> None:
     team = graph.graph_topics_multi(["uav0", "uav1", "uav0"])
     names = [n for n, _, _ in team]
     assert names[:N_GLOBAL] == OLD_TOPICS[:N_GLOBAL]
-    assert names[N_GLOBAL:] == [f"/{u}/{rel}" for u in ("uav0", "uav1") for rel in OLD_TOPICS[N_GLOBAL:]]
+    assert names[N_GLOBAL:] == [f"/{u}/{rel}" for u in ("uav0", "uav1")
+                                for rel in (*OLD_TOPICS[N_GLOBAL:], *topics.TEAM_TOPICS)]
     with pytest.raises(ValueError, match="UAV namespace"):
         graph.graph_topics_multi(["uav0", "bad/name"])
 

@@ -4,6 +4,12 @@ A node on the caller's rclpy context subscribes ``targets``, ``tracks`` and ``de
 the ``truth`` with ``record=True``) of one UAV, pairs the messages by stamp
 (:class:`uav_msgs_py.stepping.StampSync`) and adds each frame to a
 :class:`uav_geoloc_sim.scoring.RecordBuilder`, the record and scorer the pipeline uses.
+
+A team (``uavs``: two or more) is scored as ``run_team_pipeline`` scores it: every UAV's
+tracks and detections of the frame, the team's estimate
+(:func:`uav_geoloc_sim.pipeline.team_estimate`) against truth with the detections of every
+camera, and each UAV's tracker alone (``per_uav``; the truth, with ``record=True``, is the
+first UAV's).
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from uav_geoloc_sim.pipeline import RunResult
+from uav_geoloc_sim.pipeline import RunResult, team_estimate
 from uav_geoloc_sim.scenario import Scenario
 from uav_geoloc_sim.scoring import RecordBuilder
 
@@ -30,7 +36,8 @@ class Evaluation:
     Built on a private rclpy context; :meth:`spin_in_background` runs its executor in a thread.
     """
 
-    def __init__(self, scenario: Scenario, uav: str, context: Any, *, record: bool = False) -> None:
+    def __init__(self, scenario: Scenario, uav: str, context: Any, *, record: bool = False,
+                 uavs: list[str] | None = None) -> None:
         from geometry_msgs.msg import PointStamped  # noqa: F401 - message types load here
         from nav_msgs.msg import Odometry
         from rclpy.node import Node
@@ -53,22 +60,32 @@ class Evaluation:
         self.drops = DropCounter(self.node)
         # no joint_states: the sensor reports detections only in usable frames, so the
         # pipeline's ``detected[dets.ids] = gimbal.usable`` is ``detected[dets.ids] = True``
-        streams = ["targets", "tracks", "detections"] + (["truth"] if self.record else [])
+        self.uavs = list(uavs) if uavs and len(uavs) > 1 else []  # a team's UAVs (two or more)
+        u = self.uavs[0] if self.uavs else uav
+        kinds = ("tracks", "detections", "truth") if self.record else ("tracks", "detections")
+        per_uav = [f"{kind}:{v}" for v in self.uavs for kind in kinds]
+        streams = ["targets", *(per_uav or ["tracks", "detections"] + (["truth"] if self.record else []))]
         # a stamp further past the last frame scored than the subscriptions' depth is refused (a
         # foreign copy stamped 1e6 s must not make every real frame stale); the evaluation is not in
         # the lockstep loop and may lag, so the bound is its queue, not the nodes' stamp lead
         self.sync = StampSync(streams, max_pending=EVAL_DEPTH, max_lead_ns=int(round(EVAL_DEPTH * s.dt_s * 1e9)))
         # the known targets are the scenario's (the world numbers them 0..n-1), never the wire's
         self.builder = RecordBuilder(np.arange(s.targets.count, dtype=np.int64), s.dt_s, keep=self.record)
+        self.builders = [RecordBuilder(np.arange(s.targets.count, dtype=np.int64), s.dt_s, keep=self.record)
+                         for _ in self.uavs]
         self.frames = 0  # frames received (a frame missing a target's track is counted, not scored)
         self.first_wall: float | None = None
         self.last_wall: float | None = None
-        u = uav
         self.topics = {"targets": topics.WORLD_TARGETS_TOPIC, "tracks": topics.tracks_topic(u),
                        "detections": topics.detections_topic(u), "truth": topics.truth_topic(u)}
+        ids = (PointCloud2, cv.detection_ids_from_msg)  # a team's cameras may differ: ids only
         conv = {"targets": (PointCloud2, cv.targets_from_msg), "tracks": (PointCloud2, cv.tracks_from_msg),
-                "detections": (PointCloud2, lambda m: cv.detections_from_msg(m, cx_px=self.cx, cy_px=self.cy)),
+                "detections": (PointCloud2, lambda m: cv.detections_from_msg(m, cx_px=self.cx, cy_px=self.cy).ids),
                 "truth": (Odometry, cv.nav_from_msg)}
+        for v in self.uavs:
+            self.topics.update({f"tracks:{v}": topics.tracks_topic(v), f"detections:{v}": topics.detections_topic(v),
+                                f"truth:{v}": topics.truth_topic(v)})
+            conv.update({f"tracks:{v}": conv["tracks"], f"detections:{v}": ids, f"truth:{v}": conv["truth"]})
         for stream in streams:
             msg_type, fn = conv[stream]
             # deeper than the publishers' history: a busy machine may delay this thread a while
@@ -93,10 +110,20 @@ class Evaluation:
         for _, f in self.sync.pop_ready():
             if self.first_wall is None:
                 self.first_wall = time.perf_counter()
-            tracks, truth = f["tracks"], f.get("truth")
-            # no joint_states: the sensor publishes detections only in usable frames
-            self.builder.add_decoded(tracks.t_s, tracks, f["targets"], f["detections"].ids,
-                                     uav_ned_m=None if truth is None else truth.p_ned_m)
+            if self.uavs:
+                per = [(f[f"tracks:{v}"], f[f"detections:{v}"], f.get(f"truth:{v}")) for v in self.uavs]
+                for b, (tr, det_ids, truth) in zip(self.builders, per):
+                    b.add_decoded(tr.t_s, tr, f["targets"], det_ids, uav_ned_m=None if truth is None else truth.p_ned_m)
+                seen = np.unique(np.concatenate([d for _, d, _ in per])).astype(np.int64)
+                tracks, truth = team_estimate([tr for tr, _, _ in per]), per[0][2]
+                self.builder.add_decoded(tracks.t_s, tracks, f["targets"], seen,
+                                         uav_ned_m=None if truth is None else truth.p_ned_m)
+            else:
+                truth = f.get("truth")
+                uav_ned_m = None if truth is None else truth.p_ned_m
+                tracks = f["tracks"]
+                # no joint_states: the sensor publishes detections only in usable frames
+                self.builder.add_decoded(tracks.t_s, tracks, f["targets"], f["detections"], uav_ned_m=uav_ned_m)
             self.frames += 1
             self.last_wall = time.perf_counter()
 
@@ -135,8 +162,11 @@ class Evaluation:
     def result(self, seed: int, run: int, planner_label: str) -> RunResult:
         """The run's :class:`RunResult` (errors per target, frames, wall time) so far."""
         s = self.scenario
-        return RunResult.from_record(s.name, seed, run, planner_label, s.duration_s, self.frames, self.wall_s,
-                                     self.builder.record())
+        out = RunResult.from_record(s.name, seed, run, planner_label, s.duration_s, self.frames, self.wall_s,
+                                    self.builder.record())
+        out.per_uav = [RunResult.from_record(s.name, seed, run, v, s.duration_s, self.frames, self.wall_s, b.record())
+                       for v, b in zip(self.uavs, self.builders)]
+        return out
 
     def dump(self, path: Path) -> None:
         """Write the per-frame records (``record=True``) and the track ids to an ``.npz``."""

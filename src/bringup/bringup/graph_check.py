@@ -31,6 +31,8 @@ DOMAIN_ATTEMPTS = 5
 def graph_node_names(plan: Plan) -> list[str]:
     """The node names of this run's graph (another graph on the domain would have them too)."""
     names = [name for name, _ in GRAPH_NODES if not (plan.args.no_planner and name == "path_planner")]
+    if len(plan.uavs) > 1:
+        names.append(graph.node_name(graph.COMMS))
     return [*names, graph.node_name(graph.RECORDER), graph.node_name(graph.EVALUATION)]
 
 
@@ -79,7 +81,7 @@ def open_domain(plan: Plan) -> tuple[Any, Evaluation, domains.DomainLease | None
             plan.domain_id = args.domain_id
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        evaluation = Evaluation(plan.scenario, args.uav, context, record=args.dump_npz is not None)
+        evaluation = Evaluation(plan.scenario, args.uav, context, record=args.dump_npz is not None, uavs=plan.uavs)
         found = wait_for_foreign_nodes(evaluation.node, graph_node_names(plan), GRAPH_CHECK_S,
                                        topics=graph_topics_published(plan))
         if not found:

@@ -5,12 +5,18 @@ with its parameters from the scenario (:mod:`uav_geoloc_sim.params`) and the sub
 its publishers wait for before frame 0, computed from the topic table for the consumers this
 run has: their node names (:func:`uav_msgs_py.graph.wait_peers`) when the nodes match by name
 (:func:`waits_by_name`), else their counts (:func:`uav_msgs_py.graph.wait_counts`).
+
+A team (a scenario with ``uavs``, or a team policy) starts, per UAV ``<uav>`` of the scenario,
+a sensor, tracker, gimbal manager, path planner and TF node in the namespace ``/<uav>``
+(``-r __ns:=/<uav>``, child names ``<uav>.<role>``) with their ``team.*`` parameters, and with
+two or more UAVs one comms node (:mod:`uav_geoloc_sim.comms_node`) beside the world.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,10 +34,14 @@ GRAPH_NODES: tuple[tuple[str, str], ...] = (
     ("tf", "uav_geoloc_sim.tf_node"),
     ("world", "uav_geoloc_sim.world_node"),
 )
+#: The comms node of a team of two or more UAVs (started after the UAVs' nodes, before the world).
+COMMS_NODE = ("comms", "uav_geoloc_sim.comms_node")
+#: The graph nodes that run once per UAV (in its namespace, in a team).
+PER_UAV_NODES: tuple[str, ...] = ("path_planner", "gimbal_manager", "tracker", "sensor", "tf")
 #: The class of each graph node (its module's ``Node`` subclass), for a container (:mod:`bringup.container`).
 NODE_CLASSES: dict[str, str] = {
     "path_planner": "PathPlannerNode", "gimbal_manager": "GimbalManagerNode", "tracker": "TrackerNode",
-    "sensor": "SensorNode", "tf": "TfNode", "world": "WorldNode",
+    "sensor": "SensorNode", "tf": "TfNode", "comms": "CommsNode", "world": "WorldNode",
 }
 #: ``--processes``: every node its own process, one process per UAV (the world its own), all in one.
 PROCESS_LAYOUTS = ("per-node", "per-uav", "one")
@@ -56,6 +66,12 @@ class Plan:
     nodes: list[tuple[str, list[str]]] = field(default_factory=list)
     #: The child processes (:func:`group_processes` of :attr:`nodes`), in start order.
     processes: list[Process] = field(default_factory=list)
+    #: The UAV namespace tokens of the run (the scenario's aircraft in a team, else ``--uav``).
+    uavs: list[str] = field(default_factory=list)
+    #: Whether the nodes run as a team (``team.*`` parameters): a ``uavs`` section or a team policy.
+    team: bool = False
+    #: The UAVs whose path planner is the user's (``--no-planner``).
+    external_planners: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -83,21 +99,70 @@ def wait_specs(roles: dict[str, graph.Presence], uavs: list[str], *, external_pl
     table (:func:`uav_msgs_py.graph.wait_peers`) when the nodes match by name, their counts
     (:func:`uav_msgs_py.graph.wait_counts`) otherwise.  A planner of your own
     (``external_planner``) has a name we do not know: a topic it subscribes is waited for by count."""
+    return team_wait_specs({u: roles for u in uavs}, uavs, uavs if external_planner else ())
+
+
+def team_wait_specs(roles_of: dict[str, dict[str, graph.Presence]], uavs: list[str],
+                    external: Sequence[str] = ()) -> dict[str, str]:
+    """:func:`wait_specs` of a team whose UAVs' roles differ (``--no-planner uav1``).
+
+    Args:
+        roles_of: each UAV's roles (the global topics' subscribers are the same in every one).
+        uavs: the UAV namespace tokens.
+        external: the UAVs whose path planner is the user's (waited for by count).
+
+    Returns:
+        ``{role: spec}``: one spec per role over every UAV's topics (each node reads its own).
+    """
     from uav_msgs_py.discovery import Peers, format_peer_spec
     from uav_msgs_py.node_support import format_wait_spec
 
-    if waits_by_name():
-        foreign = graph.node_name(graph.PATH_PLANNER) if external_planner else None
-        out: dict[str, str] = {}
-        for role, peers in graph.wait_peers(roles, uavs).items():
-            spec: dict[str, Peers] = {t: (len(n) if foreign in n else n) for t, n in peers.items()}
-            out[role] = format_peer_spec(spec)
-        return out
-    return {role: format_wait_spec(counts) for role, counts in graph.wait_counts(roles, uavs).items()}
+    by_name = waits_by_name()
+    merged: dict[str, dict[str, Peers]] = {}
+    for uav in uavs:
+        mine = f"{graph.uav_namespace(uav)}/"
+        foreign = graph.node_name(graph.PATH_PLANNER) if uav in external else None
+        table: dict[str, dict[str, Any]] = (graph.wait_peers(roles_of[uav], uavs) if by_name
+                                            else graph.wait_counts(roles_of[uav], uavs))
+        for role, peers in table.items():
+            for t, n in peers.items():
+                row = graph.lookup(t)
+                if row is not None and row.per_uav and not t.startswith(mine):
+                    continue  # another UAV's topic: its own roles say
+                merged.setdefault(role, {})[t] = (len(n) if foreign in n else n) if by_name else n
+    if by_name:
+        return {role: format_peer_spec(spec) for role, spec in merged.items()}
+    return {role: format_wait_spec(counts) for role, counts in merged.items()}  # type: ignore[arg-type]
 
 
 def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     """``(name, argv)`` of every child process, in start order (the recorder and the Foxglove bridge first)."""
+    a, s = plan.args, plan.scenario
+    uavs = plan.uavs or [a.uav]
+    out: list[tuple[str, list[str]]] = []
+    if a.record is not None:
+        meta = [f"scenario={s.name}", f"seed={a.seed}", f"run={a.run}", f"planner={plan.planner_label}",
+                f"mode={a.mode}", f"duration_s={s.duration_s:g}"]
+        out.append((RECORDER[0], [sys.executable, "-m", RECORDER[1], "--out", str(a.record)]
+                    + [x for u in uavs for x in ("--uav", u)] + [x for m in meta for x in ("--meta", m)]))
+    if getattr(a, "foxglove", None) is not None:
+        out.append((FOXGLOVE[0], [sys.executable, "-m", FOXGLOVE[1], "--port", str(a.foxglove), "--uav", a.uav]))
+    return out + (_team_commands(plan) if plan.team else _graph_commands(plan))
+
+
+def _world_parameters(plan: Plan) -> dict[str, Any]:
+    a, s = plan.args, plan.scenario
+    return {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run), "duration_s": float(s.duration_s),
+            "stall_timeout_s": float(a.stall_timeout), "realtime_factor": float(a.realtime_factor)}
+
+
+def _node_argv(module: str, name: str, params: dict[str, Any], namespace: str | None = None) -> list[str]:
+    ns_args = ["-r", f"__ns:={namespace}"] if namespace else []
+    return [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}", *ns_args, *ros_args(params)]
+
+
+def _graph_commands(plan: Plan) -> list[tuple[str, list[str]]]:
+    """The graph nodes of one UAV (no team)."""
     a, s = plan.args, plan.scenario
     roles = graph.run_roles(planner=not a.no_planner, external_planner=a.no_planner,
                             recorder=a.record is not None, eval_truth=a.dump_npz is not None)
@@ -105,8 +170,7 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     common = {"uav": a.uav, "mode": a.mode, "startup_timeout_s": float(a.startup_timeout)}
     run = {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run)}
     per_node: dict[str, dict[str, Any]] = {
-        "world": {**run, "duration_s": float(s.duration_s), "stall_timeout_s": float(a.stall_timeout),
-                  "realtime_factor": float(a.realtime_factor)},
+        "world": _world_parameters(plan),
         "sensor": {**run, "camera_enabled": plan.uses_camera},
         "tf": {},
         "tracker": {**ekf_parameters(s, plan.tracker_options),
@@ -115,21 +179,66 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
         "path_planner": {"planner": a.planner, **planning_parameters(s)},
     }
     out: list[tuple[str, list[str]]] = []
-    if a.record is not None:
-        meta = [f"scenario={s.name}", f"seed={a.seed}", f"run={a.run}", f"planner={plan.planner_label}",
-                f"mode={a.mode}", f"duration_s={s.duration_s:g}"]
-        out.append((RECORDER[0], [sys.executable, "-m", RECORDER[1], "--out", str(a.record), "--uav", a.uav]
-                    + [x for m in meta for x in ("--meta", m)]))
-    if getattr(a, "foxglove", None) is not None:
-        out.append((FOXGLOVE[0], [sys.executable, "-m", FOXGLOVE[1], "--port", str(a.foxglove), "--uav", a.uav]))
     for name, module in GRAPH_NODES:
         if name == "path_planner" and a.no_planner:
             continue
         params = {**common, **per_node[name], "wait_subscribers": waits.get(name, "")}
         if name != "world":
             params["use_sim_time"] = True
-        out.append((name, [sys.executable, "-m", module, "--ros-args", "-r", f"__node:={name}",
-                           *ros_args(params)]))
+        out.append((name, _node_argv(module, name, params)))
+    return out
+
+
+def member_name(uav: str, role: str, team_size: int) -> str:
+    """The child (or container member) name of a UAV's node: ``<uav>.<role>`` in a team of two
+    or more, the role alone otherwise."""
+    return f"{uav}.{role}" if team_size > 1 else role
+
+
+def _team_commands(plan: Plan) -> list[tuple[str, list[str]]]:
+    """The graph nodes of a team: per UAV in its namespace, the comms node (two or more), the world."""
+    from uav_geoloc_sim.components import team_planning_contexts
+    from uav_planner.params import team_contexts_value
+    from uav_planner.policy import make_aircraft_policy
+
+    a, s = plan.args, plan.scenario
+    uavs, n = plan.uavs, len(plan.uavs)
+    roles_of = {u: graph.run_roles(planner=u not in plan.external_planners, external_planner=u in plan.external_planners,
+                                   recorder=a.record is not None, eval_truth=a.dump_npz is not None, comms=n > 1)
+                for u in uavs}
+    waits = team_wait_specs(roles_of, uavs, plan.external_planners)
+    common = {"mode": a.mode, "startup_timeout_s": float(a.startup_timeout)}
+    run = {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run)}
+    ctxs = team_planning_contexts(s)
+    contexts = team_contexts_value(ctxs)
+    modules = dict((*GRAPH_NODES, COMMS_NODE))
+    out: list[tuple[str, list[str]]] = []
+    for k, u in enumerate(uavs):
+        sk = s.for_uav(k)
+        policy = make_aircraft_policy(a.planner, ctxs, k)
+        team = {"team.index": k}
+        decide = {"planner": a.planner, **planning_parameters(sk), **team, "team.contexts": contexts}
+        per_node: dict[str, dict[str, Any]] = {
+            "sensor": {**run, "camera_enabled": policy.uses_camera},
+            "tf": {},
+            "tracker": {**ekf_parameters(sk, policy.tracker_options), **team, "team.size": n,
+                        "team.latency_frames": int(s.comms.latency_frames),
+                        "markers_every_n": 0 if a.no_markers else max(1, int(round(s.frame_rate_hz)))},
+            "gimbal_manager": decide,
+            "path_planner": decide,
+        }
+        for role in PER_UAV_NODES:
+            if role == "path_planner" and u in plan.external_planners:
+                continue
+            params = {"uav": u, **common, **per_node[role], "wait_subscribers": waits.get(role, ""),
+                      "use_sim_time": True}
+            out.append((member_name(u, role, n), _node_argv(modules[role], role, params,
+                                                            graph.uav_namespace(u) if n > 1 else None)))
+    if n > 1:
+        out.append(("comms", _node_argv(modules["comms"], "comms", {
+            **common, **run, "wait_subscribers": waits.get("comms", ""), "use_sim_time": True})))
+    out.append(("world", _node_argv(modules["world"], "world", {
+        "uav": uavs[0], **common, **_world_parameters(plan), "wait_subscribers": waits.get("world", "")})))
     return out
 
 
@@ -137,8 +246,8 @@ def group_processes(nodes: list[tuple[str, list[str]]], layout: str, uav: str) -
     """The child processes of ``--processes layout`` for the per-node commands ``nodes``
     (:func:`node_commands`), in start order.
 
-    ``per-node``: each command as it is.  ``per-uav``: the world its own process, the UAV's
-    nodes one container named by its token.  ``one``: every graph node in one container
+    ``per-node``: each command as it is.  ``per-uav``: the world its own process (with the comms
+    node of a team), each UAV's nodes one container named by its token.  ``one``: every graph node in one container
     (:data:`CONTAINER`).  The recorder and the Foxglove bridge stay processes of their own,
     first.  A container's nodes keep their own ROS arguments and their order.
 
@@ -151,20 +260,22 @@ def group_processes(nodes: list[tuple[str, list[str]]], layout: str, uav: str) -
         raise ValueError(f"unknown process layout {layout!r}; known: {', '.join(PROCESS_LAYOUTS)}")
     if layout == "per-node":
         return [Process(name, argv) for name, argv in nodes]
-    modules = dict(GRAPH_NODES)
+    modules = dict((*GRAPH_NODES, COMMS_NODE))
     groups: dict[str, list[tuple[str, list[str]]]] = {}
     out: list[Process] = []
     for name, argv in nodes:
-        if name not in modules:
+        owner, _, role = name.rpartition(".")  # a team's member names are <uav>.<role>
+        if role not in modules:
             out.append(Process(name, argv))
         else:
-            group = CONTAINER if layout == "one" else ("world" if name == "world" else uav)
+            group = CONTAINER if layout == "one" else ("world" if role in ("world", "comms") else owner or uav)
             groups.setdefault(group, []).append((name, argv))
     for group, members in groups.items():
         if len(members) == 1 and group == "world":
             out.append(Process(*members[0]))
             continue
-        comps = [Component(name, f"{modules[name]}:{NODE_CLASSES[name]}", tuple(argv[3:])) for name, argv in members]
+        comps = [Component(name, f"{modules[name.rpartition('.')[2]]}:{NODE_CLASSES[name.rpartition('.')[2]]}",
+                           tuple(argv[3:])) for name, argv in members]
         out.append(Process(group, [sys.executable, "-m", "bringup.container", *component_argv(comps)],
                            tuple(name for name, _ in members)))
     return out

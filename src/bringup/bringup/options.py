@@ -10,13 +10,20 @@ from __future__ import annotations
 import argparse
 import importlib.util
 from pathlib import Path
+from typing import Any
 
 from bringup import domains
 from bringup.launch import PROCESS_LAYOUTS, RECORDER, Plan, group_processes, node_commands
 from uav_geoloc_sim import outputs
 from uav_geoloc_sim.scenario import ScenarioError, load_scenario
 from uav_msgs_py import topics
-from uav_planner.policy import PolicyError, make_policy, policy_names
+from uav_planner.policy import (
+    PolicyError,
+    make_aircraft_policy,
+    make_policy,
+    policy_names,
+    team_policy_names,
+)
 
 #: Highest usable ROS_DOMAIN_ID (DESIGN.md: 233 and above fail).
 MAX_DOMAIN_ID = domains.MAX_DOMAIN_ID
@@ -38,8 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--planner", default="baseline",
                     help="policy: registered name or package.module:Class (the gimbal manager "
                          "comes from it even with --no-planner)")
-    ap.add_argument("--no-planner", action="store_true",
-                    help="start no path planner: /<uav>/goal comes from a node of your own")
+    ap.add_argument("--no-planner", nargs="?", const="", default=None, metavar="UAV[,UAV...]",
+                    help="start no path planner: /<uav>/goal comes from a node of your own (in a team: "
+                         "of the UAVs named, e.g. --no-planner uav1; every UAV without a name)")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--realtime-factor", type=float, default=1.0,
@@ -74,7 +82,7 @@ def validate(args: argparse.Namespace) -> Plan:
     Raises:
         UsageError: naming the option and what is wrong with it.
     """
-    from uav_geoloc_sim.components import planning_context
+    from uav_geoloc_sim.components import planning_context, team_planning_contexts
 
     try:
         s = load_scenario(args.scenario)
@@ -93,8 +101,12 @@ def validate(args: argparse.Namespace) -> Plan:
     if args.planner not in policy_names() and ":" not in args.planner:
         raise UsageError(f"--planner: unknown planner {args.planner!r}; known: {', '.join(policy_names())}, "
                          "or package.module:Class")
+    team = bool(s.uavs) or args.planner in team_policy_names()
     try:
-        policy = make_policy(args.planner, planning_context(s))
+        if team:  # every aircraft's policy is built by its nodes; aircraft 0's says what the run needs
+            policy: Any = make_aircraft_policy(args.planner, team_planning_contexts(s), 0)
+        else:
+            policy = make_policy(args.planner, planning_context(s))
         tracker_options, uses_camera = policy.tracker_options, policy.uses_camera
     except PolicyError as exc:
         raise UsageError(f"--planner: {exc}") from None
@@ -104,6 +116,14 @@ def validate(args: argparse.Namespace) -> Plan:
         topics.check_uav(args.uav)
     except ValueError as exc:
         raise UsageError(f"--uav: {exc}") from None
+    uavs = [a.name for a in s.aircraft] if team else [args.uav]
+    external: tuple[str, ...] = ()
+    if args.no_planner is not None:
+        external = tuple(uavs) if args.no_planner == "" else tuple(u.strip() for u in args.no_planner.split(","))
+        unknown = [u for u in external if u not in uavs]
+        if unknown:
+            raise UsageError(f"--no-planner: no UAV {', '.join(unknown)} in this run; its UAVs: {', '.join(uavs)}")
+    args.no_planner = bool(external)
     for opt, value, top, unit in (("--stall-timeout", args.stall_timeout, "86400", " s"),
                                   ("--startup-timeout", args.startup_timeout, "3600", " s"),
                                   ("--realtime-factor", args.realtime_factor, "1e4", "")):
@@ -125,7 +145,10 @@ def validate(args: argparse.Namespace) -> Plan:
         if path is not None:
             check_writable(opt, path, directory=False)
     label = f"{args.planner} (manager) + external planner" if args.no_planner else args.planner
-    plan = Plan(args, s, args.domain_id, label, dict(tracker_options), uses_camera=uses_camera)
+    if team and external and len(external) < len(uavs):
+        label = f"{args.planner} (external planner on {', '.join(external)})"
+    plan = Plan(args, s, args.domain_id, label, dict(tracker_options), uses_camera=uses_camera, uavs=uavs,
+                team=team, external_planners=external)
     plan.nodes = node_commands(plan)
     plan.processes = group_processes(plan.nodes, args.processes, args.uav)
     return plan

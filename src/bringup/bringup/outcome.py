@@ -41,9 +41,10 @@ def collect_drops(children: list[supervisor.Child], evaluation: Evaluation) -> t
     return out, silent
 
 
-def bag_losses(path: Path, uav: str, n_frames: int) -> str:
-    """What a recorded bag lacks: ``''`` when every per-frame topic holds one message per frame,
-    else ``'/uav0/tracks 1908 of 3000, ...'`` (``/clock`` may hold the start-up tick too)."""
+def bag_losses(path: Path, uav: str | list[str], n_frames: int) -> str:
+    """What a recorded bag lacks: ``''`` when every per-frame topic (of every UAV of ``uav``, one
+    token or a team's list) holds one message per frame, else ``'/uav0/tracks 1908 of 3000, ...'``
+    (``/clock`` may hold the start-up tick too)."""
     from uav_geoloc_sim import bag
 
     try:
@@ -51,7 +52,7 @@ def bag_losses(path: Path, uav: str, n_frames: int) -> str:
     except bag.BagError as exc:
         return f"cannot read it: {exc}"
     short = []
-    for name, row in graph.topic_names([uav]):
+    for name, row in graph.topic_names([uav] if isinstance(uav, str) else uav):
         if row.per_frame and counts.get(name, 0) < n_frames:
             short.append(f"{name} {counts.get(name, 0)} of {n_frames}")
     return ", ".join(short) + (" frames" if short else "")

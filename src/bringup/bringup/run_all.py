@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             doc = {**result.to_json_dict(), "drops": dropped}
             args.summary_json.write_text(json.dumps(doc, indent=2) + "\n")
         if args.record is not None:
-            lost = bag_losses(args.record, args.uav, s.n_frames)
+            lost = bag_losses(args.record, plan.uavs or args.uav, s.n_frames)
             if lost:
                 code, failure = EXIT_FAILED, f"the bag {args.record} is incomplete: {lost}"
             else:
@@ -167,7 +167,8 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path, guard: supervisor.Si
     args, s = plan.args, plan.scenario
     assert plan.domain_id is not None
     roles = graph.run_roles(planner=not args.no_planner, external_planner=args.no_planner,
-                            recorder=args.record is not None, eval_truth=args.dump_npz is not None)
+                            recorder=args.record is not None, eval_truth=args.dump_npz is not None,
+                            comms=len(plan.uavs) > 1)
     bar: Any = None
     sup = supervisor.Supervisor(supervisor.child_env(plan.domain_id), log_dir, grace_s=GRACE_S,
                                 last_grace_s=RECORDER_GRACE_S)
@@ -184,8 +185,8 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path, guard: supervisor.Si
                 if name == FOXGLOVE[0]:
                     url = child.log_path.read_text(errors="replace").split(FOXGLOVE_READY + ": ")[1].split()[0]
                     _status(f"live view: open Foxglove, connect to {url} (layout: docs/foxglove/layout.json)")
-            if args.no_planner:
-                _status(f"--no-planner: waiting for your node to publish {topics.goal_topic(args.uav)}")
+            for u in plan.external_planners:
+                _status(f"--no-planner: waiting for your node to publish {topics.goal_topic(u)}")
             bar = tqdm(total=s.n_frames, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False)
             world = next(c for c in sup.children if c.name == "world" or "world" in c.members)
 
@@ -205,7 +206,7 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path, guard: supervisor.Si
             if args.no_planner and evaluation.frames == 0 and isinstance(end, supervisor.Child) and end is not world:
                 failure += (f"\n  (--no-planner: is your planner node running, in ROS_DOMAIN_ID={plan.domain_id}"
                             f" with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, subscribed to "
-                            f"{topics.tracks_topic(args.uav)}?)")
+                            f"{', '.join(topics.tracks_topic(u) for u in plan.external_planners)}?)")
             guard.shield()
             return EXIT_FAILED, failure
     except supervisor.ChildFailedError as exc:

@@ -21,6 +21,7 @@ from uav_geoloc_sim.streams import make_streams, make_team_streams
 from uav_geoloc_sim.world import NavigationSource, TargetField, UavKinematics
 from uav_msgs_py.geometry.pointing import pose_change_threshold_rad
 from uav_msgs_py.geometry.states import NavState, TargetTruth
+from uav_msgs_py.params import ParameterError
 from uav_planner.policy import PlanningContext
 from uav_tracker.consider import gauss_markov_steady_sigma
 from uav_tracker.ekf import EkfConfig, TrackBank, turn_velocity_density
@@ -163,6 +164,19 @@ def make_team(s: Scenario, seed: int, run: int = 0
     shared, per_uav = make_team_streams(seed, run, s.n_uavs)
     team = [make_aircraft(s, k, per_uav[k]) for k in range(s.n_uavs)]
     return TargetField(s.targets, shared["targets"]), team, shared
+
+
+def aircraft_named(s: Scenario, seed: int, run: int, name: str) -> Aircraft:
+    """The aircraft ``name`` of a team run, built as :func:`make_team` builds it (its own streams).
+
+    Raises:
+        ParameterError: when the scenario flies no aircraft of that name.
+    """
+    names = [a.name for a in s.aircraft]
+    if name not in names:
+        raise ParameterError(f"parameter 'uav': the scenario {s.name!r} flies {', '.join(names)}, not {name!r}")
+    k = names.index(name)
+    return make_aircraft(s, k, make_team_streams(seed, run, s.n_uavs)[1][k])
 
 
 def team_planning_contexts(s: Scenario) -> list[PlanningContext]:

@@ -63,6 +63,7 @@ NODE_PARAMETERS: dict[str, tuple[ParamSpec, ...]] = {
     "tracker": (*COMMON_SPECS, *TRACKER_SPECS),
     "gimbal_manager": (*COMMON_SPECS, *POLICY_SPECS),
     "path_planner": (*COMMON_SPECS, *POLICY_SPECS, WEIGHTS),
+    "comms": (*COMMON_SPECS, *RUN_SPECS),
 }
 
 

@@ -11,7 +11,9 @@ of k-1 (``command(poi_{k-1}, truth_{k-1})``, ``step(truth_{k-1}, Ts)``), then
 ``observe(truth_k, targets_k)``.  In lockstep it waits for that point of interest (matched by
 stamp, whatever the arrival order); it does the gimbal step as soon as the point arrives, so
 the step overlaps the world's.  In real time it uses the latest point received.  Its random
-streams (pixels, encoder) come from ``make_streams(seed, run)``, as in the pipeline.
+streams (pixels, encoder) come from ``make_streams(seed, run)``, as in the pipeline; in a team
+scenario (a ``uavs`` section) they are the aircraft named by ``uav``'s own, and its camera is
+that aircraft's (``components.make_team``, as in the team pipeline).
 
     python -m uav_geoloc_sim.sensor_node --ros-args -p scenario:=paper -p seed:=1
 """
@@ -26,7 +28,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
-from uav_geoloc_sim.components import make_sensor
+from uav_geoloc_sim.components import aircraft_named, make_sensor
 from uav_geoloc_sim.params import RUN_SPECS, SENSOR_SPECS, load_run
 from uav_geoloc_sim.streams import make_streams
 from uav_msgs_py import conversions as cv
@@ -47,7 +49,11 @@ class SensorNode(Node):
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         s = self.scenario
         self.dt_s = s.dt_s
-        self.sensor = make_sensor(s, make_streams(self.seed, self.run))
+        if s.uavs:  # a team: this aircraft's camera and streams, as the team pipeline builds them
+            a = aircraft_named(s, self.seed, self.run, self.uav)
+            s, self.sensor = a.scenario, a.sensor
+        else:
+            self.sensor = make_sensor(s, make_streams(self.seed, self.run))
         cam = s.camera.model()
         self.cx_px, self.cy_px = cv.principal_point_px(cam.width_px, cam.height_px)
         self.optical_frame = topics.camera_optical_frame(self.uav)

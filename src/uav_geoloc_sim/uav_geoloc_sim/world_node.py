@@ -14,6 +14,10 @@ stream).  Subscribes ``/<uav>/goal`` and ``/<uav>/gimbal/point_of_interest``.
 * realtime: a wall timer at the frame rate (times ``realtime_factor``) advances the world with
   the latest goal received (straight and level before the first).
 
+A team scenario (a ``uavs`` section) flies every aircraft (``components.make_team``: each its own
+streams, as the team pipeline): ``/<uav>/truth`` and ``/<uav>/nav`` per aircraft, and in lockstep
+frame k waits for every aircraft's goal and point of interest stamped ``t_k``.
+
 The run ends after ``duration_s`` (the scenario's by default): exit code 0.  Before frame 0 it
 waits until its reply topics have publishers and its outputs the expected subscribers
 (``wait_subscribers``; see :mod:`uav_msgs_py.node_support` for why that means the whole graph
@@ -28,6 +32,8 @@ import json
 import math
 import sys
 import time
+from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -37,9 +43,10 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
-from uav_geoloc_sim.components import make_cues, make_world
+from uav_geoloc_sim.components import World, make_cues, make_team, make_world
 from uav_geoloc_sim.params import RUN_SPECS, STALL_TIMEOUT_S, WORLD_SPECS, load_run
 from uav_geoloc_sim.scenario import Scenario, ScenarioError
+from uav_geoloc_sim.world import NavigationSource, UavKinematics
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
@@ -56,6 +63,28 @@ def nav_sigmas(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
     sp = np.array([nav.gps_sigma_m, nav.gps_sigma_m, nav.gps_sigma_down_m]) * gain
     sa = np.radians([nav.roll_sigma_deg, nav.pitch_sigma_deg, nav.yaw_sigma_deg])
     return sp, sa
+
+
+@dataclass
+class _Craft:
+    """One aircraft the world flies: its cores, its state this frame, its topics and endpoints."""
+
+    name: str
+    uav: UavKinematics
+    navigation: NavigationSource
+    sigma_p_ned_m: np.ndarray
+    sigma_att_rad: np.ndarray
+    goal_stream: str
+    poi_stream: str
+    truth: Any = None
+    nav: Any = None
+    latest_goal: np.ndarray | None = None
+    endpoints: dict[str, Any] = field(default_factory=dict)
+
+    def sample(self) -> None:
+        """This frame's truth and navigation solution."""
+        self.truth = self.uav.truth()
+        self.nav = self.navigation.sample(self.truth)
 
 
 class WorldNode(Node):
@@ -81,37 +110,57 @@ class WorldNode(Node):
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
 
-        self.world, rngs = make_world(s, self.seed, self.run)
-        self.truth = self.world.uav.truth()
+        if s.uavs:  # a team: every aircraft with its own streams, as the team pipeline builds them
+            field_, team, shared = make_team(s, self.seed, self.run)
+            self.world = World(field_, team[0].uav, team[0].navigation)
+            self.crafts = [_Craft(a.name, a.uav, a.navigation, *nav_sigmas(a.scenario), f"goal:{a.name}",
+                                  f"poi:{a.name}") for a in team]
+            cue_rng = shared["cue"]
+        else:
+            self.world, rngs = make_world(s, self.seed, self.run)
+            self.crafts = [_Craft(self.uav, self.world.uav, self.world.navigation, *nav_sigmas(s), "goal", "poi")]
+            cue_rng = rngs["cue"]
+        for c in self.crafts:
+            c.sample()
+        self.truth, self.nav = self.crafts[0].truth, self.crafts[0].nav
         self.targets = self.world.targets.truth()
-        self.nav = self.world.navigation.sample(self.truth)
-        cues = make_cues(s, self.targets, rngs["cue"])
-        self.sigma_p_ned_m, self.sigma_att_rad = nav_sigmas(s)
+        cues = make_cues(s, self.targets, cue_rng)
+        self.sigma_p_ned_m, self.sigma_att_rad = self.crafts[0].sigma_p_ned_m, self.crafts[0].sigma_att_rad
         self.k = 0
         self.expect_ns = -1
         # lockstep: the replies to frame k, by stamp; a reply never leads the frame it answers
-        self.replies = StampSync(("goal", "poi"), max_lead_ns=0, trust_clock=True)  # now: its own frame
+        streams = tuple(st for c in self.crafts for st in (c.goal_stream, c.poi_stream))
+        self.replies = StampSync(streams, max_lead_ns=0, trust_clock=True)  # now: its own frame
         self.last_seen_ns: dict[str, int] = {}
         self.latest_goal: np.ndarray | None = None
         self.frame_wall = time.monotonic()
         self.t_start = 0.0
 
-        u = self.uav
-        self.base_link = topics.base_link_frame(u)
-        self.t_truth, self.t_nav = topics.truth_topic(u), topics.nav_topic(u)
-        self.t_goal, self.t_poi = topics.goal_topic(u), topics.point_of_interest_topic(u)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK_TOPIC, qos.CLOCK_QOS)
         self.pub_targets = self.create_publisher(PointCloud2, topics.WORLD_TARGETS_TOPIC, qos.DATA_QOS)
-        self.pub_truth = self.create_publisher(Odometry, self.t_truth, qos.DATA_QOS)
-        self.pub_nav = self.create_publisher(Odometry, self.t_nav, qos.DATA_QOS)
+        for c in self.crafts:
+            e, u = c.endpoints, c.name
+            e["base_link"] = topics.base_link_frame(u)
+            e["t_truth"], e["t_nav"] = topics.truth_topic(u), topics.nav_topic(u)
+            e["t_goal"], e["t_poi"] = topics.goal_topic(u), topics.point_of_interest_topic(u)
+            e["pub_truth"] = self.create_publisher(Odometry, e["t_truth"], qos.DATA_QOS)
+            e["pub_nav"] = self.create_publisher(Odometry, e["t_nav"], qos.DATA_QOS)
+        e0 = self.crafts[0].endpoints
+        self.base_link, self.t_truth, self.t_nav = e0["base_link"], e0["t_truth"], e0["t_nav"]
+        self.t_goal, self.t_poi = e0["t_goal"], e0["t_poi"]
+        self.pub_truth, self.pub_nav = e0["pub_truth"], e0["pub_nav"]
         self.pub_cues = self.create_publisher(PointCloud2, topics.WORLD_CUES_TOPIC, qos.LATCHED_QOS)
         self.pub_cues.publish(cv.cues_to_msg(cues.ids, cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m,
                                              cues.sigma_v_mps, t_s=self.truth.t_s))
         self.pub_clock.publish(cv.clock_to_msg(self.truth.t_s))
-        self.drops.attach(self.replies, "goal", self.t_goal)
-        self.drops.attach(self.replies, "poi", self.t_poi)
-        self.sub_goal = self.create_subscription(PointStamped, self.t_goal, self._on_goal, qos.DATA_QOS)
-        self.sub_poi = self.create_subscription(PointStamped, self.t_poi, self._on_poi, qos.DATA_QOS)
+        for c in self.crafts:
+            e = c.endpoints
+            self.drops.attach(self.replies, c.goal_stream, e["t_goal"])
+            self.drops.attach(self.replies, c.poi_stream, e["t_poi"])
+            e["sub_goal"] = self.create_subscription(PointStamped, e["t_goal"], partial(self._on_goal, c),
+                                                     qos.DATA_QOS)
+            e["sub_poi"] = self.create_subscription(PointStamped, e["t_poi"], partial(self._on_poi, c), qos.DATA_QOS)
+        self.sub_goal, self.sub_poi = e0["sub_goal"], e0["sub_poi"]
 
     # ---- start-up -------------------------------------------------------------------------
 
@@ -122,17 +171,23 @@ class WorldNode(Node):
             GraphTimeoutError: not matched within the start-up timeout.
         """
         ws = self.wait_subscribers
-        pubs = {t: (p, ws.get(t, 1)) for t, p in ((topics.WORLD_TARGETS_TOPIC, self.pub_targets),
-                                                  (self.t_truth, self.pub_truth), (self.t_nav, self.pub_nav))}
+        outs = [(topics.WORLD_TARGETS_TOPIC, self.pub_targets)]
+        subs = {}
+        for c in self.crafts:
+            e = c.endpoints
+            outs += [(e["t_truth"], e["pub_truth"]), (e["t_nav"], e["pub_nav"])]
+            subs.update({e["t_goal"]: (e["sub_goal"], 1), e["t_poi"]: (e["sub_poi"], 1)})
+        pubs = {t: (p, ws.get(t, 1)) for t, p in outs}
         pubs[topics.CLOCK_TOPIC] = (self.pub_clock, ws.get(topics.CLOCK_TOPIC, 0))
-        subs = {self.t_goal: (self.sub_goal, 1), self.t_poi: (self.sub_poi, 1)}
         waited = ns.wait_for_matches(pubs, subs, timeout_s=self.startup_timeout_s, node=self)
         self.get_logger().info(f"graph matched after {waited:.2f} s; {self.n_frames} frames, {self.mode}")
 
     def start(self) -> None:
         """Start watching for foreign publishers and publish the first frame."""
-        self.foreign = ns.ForeignPublishers(self, self.drops, {self.t_goal: ("path_planner",),
-                                                               self.t_poi: ("gimbal_manager",)})
+        expected = {}
+        for c in self.crafts:
+            expected.update({c.endpoints["t_goal"]: ("path_planner",), c.endpoints["t_poi"]: ("gimbal_manager",)})
+        self.foreign = ns.ForeignPublishers(self, self.drops, expected)
         self.t_start = time.monotonic()
         self._publish_frame()
         if self.mode == "realtime":
@@ -149,16 +204,19 @@ class WorldNode(Node):
         # the sensor's inputs first (the critical path), then nav (the tracker waits for the
         # sensor anyway; the manager and planner convert it meanwhile), the clock last
         self.pub_targets.publish(cv.targets_to_msg(self.targets))
-        self.pub_truth.publish(cv.nav_to_msg(self.truth, child_frame_id=self.base_link))
-        self.pub_nav.publish(cv.nav_to_msg(self.nav, child_frame_id=self.base_link,
-                                           sigma_p_ned_m=self.sigma_p_ned_m, sigma_att_rad=self.sigma_att_rad))
+        for c in self.crafts:
+            e = c.endpoints
+            e["pub_truth"].publish(cv.nav_to_msg(c.truth, child_frame_id=e["base_link"]))
+            e["pub_nav"].publish(cv.nav_to_msg(c.nav, child_frame_id=e["base_link"], sigma_p_ned_m=c.sigma_p_ned_m,
+                                               sigma_att_rad=c.sigma_att_rad))
         self.pub_clock.publish(cv.clock_to_msg(t))
         self.frame_wall = time.monotonic()
 
-    def _advance(self, goal: np.ndarray | None) -> None:
-        """Integrate to the next frame (the pipeline's ``uav.step``, ``targets.step``) and publish it."""
+    def _advance(self, goals: list[np.ndarray | None]) -> None:
+        """Integrate to the next frame (the pipeline's ``uav.step`` per aircraft, ``targets.step``) and publish it."""
         w = self.world
-        w.uav.step(goal, self.dt_s)
+        for c, goal in zip(self.crafts, goals):
+            c.uav.step(goal, self.dt_s)
         w.targets.step(self.dt_s)
         self.k += 1
         if self.k >= self.n_frames:
@@ -167,9 +225,10 @@ class WorldNode(Node):
                                    f"({self.n_frames / max(wall, 1e-9):.0f} frames/s)")
             self.exit_code = node_runner.EXIT_OK
             return
-        self.truth = w.uav.truth()
+        for c in self.crafts:
+            c.sample()
+        self.truth, self.nav = self.crafts[0].truth, self.crafts[0].nav
         self.targets = w.targets.truth()
-        self.nav = w.navigation.sample(self.truth)
         self._publish_frame()
 
     def _on_parameter(self, name: str, value: Any) -> None:
@@ -178,7 +237,7 @@ class WorldNode(Node):
 
     def _try_step(self) -> None:
         if self.mode == "lockstep" and self.exit_code is None and (frame := self.replies.pop_at(self.expect_ns)) is not None:
-            self._advance(frame["goal"])
+            self._advance([frame[c.goal_stream] for c in self.crafts])
 
     def _reply(self, topic: str, stream: str, msg: PointStamped) -> tuple[int, np.ndarray] | None:
         """A reply decoded, checked and within the stamp rules, else dropped, counted and None.
@@ -205,19 +264,20 @@ class WorldNode(Node):
         self.last_seen_ns[topic] = key
         return got
 
-    def _on_goal(self, msg: PointStamped) -> None:
-        got = self._reply(self.t_goal, "goal", msg)
+    def _on_goal(self, craft: _Craft, msg: PointStamped) -> None:
+        got = self._reply(craft.endpoints["t_goal"], craft.goal_stream, msg)
         if got is not None:
-            self.latest_goal = got[1]
+            craft.latest_goal = got[1]
+            self.latest_goal = self.crafts[0].latest_goal
             self._try_step()
 
-    def _on_poi(self, msg: PointStamped) -> None:
-        if self._reply(self.t_poi, "poi", msg) is not None:
+    def _on_poi(self, craft: _Craft, msg: PointStamped) -> None:
+        if self._reply(craft.endpoints["t_poi"], craft.poi_stream, msg) is not None:
             self._try_step()
 
     def _on_tick(self) -> None:
         if self.exit_code is None:
-            self._advance(self.latest_goal)
+            self._advance([c.latest_goal for c in self.crafts])
 
     def _check_stall(self) -> None:
         if self.exit_code is not None:
@@ -227,7 +287,8 @@ class WorldNode(Node):
             return
         key = self.expect_ns
         missing = []
-        for topic, stream in ((self.t_goal, "goal"), (self.t_poi, "poi")):
+        for topic, stream in ((c.endpoints[t], st) for c in self.crafts
+                              for t, st in (("t_goal", c.goal_stream), ("t_poi", c.poi_stream))):
             if not self.replies.has(key, stream):
                 last = self.last_seen_ns.get(topic)
                 seen = "nothing received yet" if last is None else f"last received stamped {cv.time_ns_to_s(last):.3f} s"

@@ -13,16 +13,21 @@ waits for before frame 0 (:func:`wait_counts`).
 | cues | ``/world/cues`` | sensor_msgs/PointCloud2 | latched | world | tracker |
 | tf | ``/tf`` | tf2_msgs/TFMessage | data | tf | (RViz, Foxglove, tf2 listeners) |
 | tf_static | ``/tf_static`` | tf2_msgs/TFMessage | latched | tf | (RViz, Foxglove, tf2 listeners) |
-| truth | ``truth`` | nav_msgs/Odometry | data | world | sensor, tf, evaluation? |
-| nav | ``nav`` | nav_msgs/Odometry | data | world | tracker, gimbal_manager, tf, path_planner? |
+| truth | ``truth`` | nav_msgs/Odometry | data | world | sensor, tf, comms, evaluation? |
+| nav | ``nav`` | nav_msgs/Odometry | data | world | tracker, gimbal_manager, tf, comms, path_planner? |
 | camera_info | ``camera/camera_info`` | sensor_msgs/CameraInfo | latched | sensor | tracker, tf |
-| joint_states | ``gimbal/joint_states`` | sensor_msgs/JointState | data | sensor | tracker, tf |
-| detections | ``camera/detections`` | sensor_msgs/PointCloud2 | data | sensor | tracker, tf, evaluation |
+| joint_states | ``gimbal/joint_states`` | sensor_msgs/JointState | data | sensor | tracker, tf, comms |
+| detections | ``camera/detections`` | sensor_msgs/PointCloud2 | data | sensor | tracker, tf, comms, evaluation |
 | detections_ground | ``camera/detections_ground`` | sensor_msgs/PointCloud2 | data | tf | (RViz, Foxglove) |
 | tracks | ``tracks`` | sensor_msgs/PointCloud2 | data | tracker | gimbal_manager, path_planner, evaluation |
 | point_of_interest | ``gimbal/point_of_interest`` | geometry_msgs/PointStamped | data | gimbal_manager | sensor, world, path_planner? |
 | goal | ``goal`` | geometry_msgs/PointStamped | data | path_planner | world |
 | markers | ``markers`` | visualization_msgs/MarkerArray | marker | tracker | (RViz, Foxglove) |
+| delivered | ``comms/delivered`` | sensor_msgs/PointCloud2 | data | comms | tracker (team only) |
+| heard_navs | ``comms/navs`` | sensor_msgs/PointCloud2 | data | comms | gimbal_manager, path_planner (team only) |
+
+The ``comms`` rows (``team=True``) exist only in a graph of two or more UAVs: the comms node
+(``uav_geoloc_sim.comms_node``) publishes them per receiving UAV, and a one-UAV graph has none.
 
 The recorder subscribes to every topic.  Global names are absolute; per-UAV names are relative
 to the UAV namespace (``/uav0/tracks``), so the table generates the topics of any team.
@@ -53,12 +58,14 @@ WORLD, SENSOR, TRACKER = "world", "sensor", "tracker"
 GIMBAL_MANAGER, PATH_PLANNER = "gimbal_manager", "path_planner"
 #: ``uav_geoloc_sim.tf_node``: the TF tree (``/tf``, ``/tf_static``) and the detections' ground points.
 TF = "tf"
+#: ``uav_geoloc_sim.comms_node``: the link between the aircraft of a team (two or more UAVs).
+COMMS = "comms"
 #: run_all's in-process scoring node.
 EVALUATION = "evaluation"
 #: ``bringup.recorder``: subscribes to every topic of the table.
 RECORDER = "recorder"
 #: Every role that may publish or subscribe, graph nodes in start order of their consumers.
-ROLES: tuple[str, ...] = (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER, PATH_PLANNER, TF, EVALUATION, RECORDER)
+ROLES: tuple[str, ...] = (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER, PATH_PLANNER, TF, COMMS, EVALUATION, RECORDER)
 
 #: How a role takes part in a run: all its subscriptions, or only the minimal ones.
 Presence = Literal["full", "reduced"]
@@ -94,6 +101,7 @@ class Topic:
         subscribers: the subscribing roles, the recorder last.
         per_frame: one message per frame; the publisher of a per-frame topic waits for its
             subscribers before frame 0 (latched topics need no wait, markers are optional).
+        team: a topic of a team only (the comms node's outputs): left out of a one-UAV graph.
     """
 
     key: str
@@ -103,6 +111,7 @@ class Topic:
     publisher: str
     subscribers: tuple[Subscriber, ...]
     per_frame: bool
+    team: bool = False
 
     @property
     def per_uav(self) -> bool:
@@ -125,10 +134,10 @@ TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
 
 def _row(key: str, name: str, msgtype: str, qos: QosKind, publisher: str, subscribers: str,
-         per_frame: bool) -> Topic:
+         per_frame: bool, team: bool = False) -> Topic:
     """A table row; ``subscribers`` is space-separated roles, ``?`` marking a non-minimal one."""
     subs = tuple(Subscriber(r.rstrip("?"), not r.endswith("?")) for r in subscribers.split())
-    return Topic(key, name, msgtype, qos, publisher, (*subs, Subscriber(RECORDER)), per_frame)
+    return Topic(key, name, msgtype, qos, publisher, (*subs, Subscriber(RECORDER)), per_frame, team)
 
 
 # The ``/clock`` subscriptions of rclpy's TimeSource (``use_sim_time``) are best effort and
@@ -141,11 +150,11 @@ TOPICS: tuple[Topic, ...] = (
     _row("cues", "/world/cues", POINT_CLOUD2, "latched", WORLD, "tracker", False),
     _row("tf", "/tf", TF_MESSAGE, "data", TF, "", True),
     _row("tf_static", "/tf_static", TF_MESSAGE, "latched", TF, "", False),
-    _row("truth", "truth", ODOMETRY, "data", WORLD, "sensor tf evaluation?", True),
-    _row("nav", "nav", ODOMETRY, "data", WORLD, "tracker gimbal_manager tf path_planner?", True),
+    _row("truth", "truth", ODOMETRY, "data", WORLD, "sensor tf comms evaluation?", True),
+    _row("nav", "nav", ODOMETRY, "data", WORLD, "tracker gimbal_manager tf comms path_planner?", True),
     _row("camera_info", "camera/camera_info", CAMERA_INFO, "latched", SENSOR, "tracker tf", False),
-    _row("joint_states", "gimbal/joint_states", JOINT_STATE, "data", SENSOR, "tracker tf", True),
-    _row("detections", "camera/detections", POINT_CLOUD2, "data", SENSOR, "tracker tf evaluation", True),
+    _row("joint_states", "gimbal/joint_states", JOINT_STATE, "data", SENSOR, "tracker tf comms", True),
+    _row("detections", "camera/detections", POINT_CLOUD2, "data", SENSOR, "tracker tf comms evaluation", True),
     _row("detections_ground", "camera/detections_ground", POINT_CLOUD2, "data", TF, "", True),
     _row("tracks", "tracks", POINT_CLOUD2, "data", TRACKER,
          "gimbal_manager path_planner evaluation", True),
@@ -153,6 +162,8 @@ TOPICS: tuple[Topic, ...] = (
          "sensor world path_planner?", True),
     _row("goal", "goal", POINT_STAMPED, "data", PATH_PLANNER, "world", True),
     _row("markers", "markers", MARKER_ARRAY, "marker", TRACKER, "", False),
+    _row("delivered", "comms/delivered", POINT_CLOUD2, "data", COMMS, "tracker", True, team=True),
+    _row("heard_navs", "comms/navs", POINT_CLOUD2, "data", COMMS, "gimbal_manager path_planner", True, team=True),
 )
 # fmt: on
 
@@ -211,15 +222,16 @@ def topic_names(uavs: Iterable[str] = (DEFAULT_UAV,)) -> list[tuple[str, Topic]]
         uavs: the UAV namespace tokens.
 
     Returns:
-        The global topics in table order, then each UAV's topics in table order.
+        The global topics in table order, then each UAV's topics in table order (the ``team``
+        rows only for two or more UAVs).
 
     Raises:
         ValueError: for a UAV name that is not a ROS name token.
     """
-    team = [check_uav(u) for u in uavs]
+    team = list(dict.fromkeys(check_uav(u) for u in uavs))
     out = [(t.name, t) for t in TOPICS if not t.per_uav]
-    for uav in dict.fromkeys(team):
-        out.extend((t.absolute(uav), t) for t in TOPICS if t.per_uav)
+    for uav in team:
+        out.extend((t.absolute(uav), t) for t in TOPICS if t.per_uav and (len(team) > 1 or not t.team))
     return out
 
 
@@ -257,7 +269,7 @@ def subscribers_of(row: Topic, roles: Mapping[str, Presence]) -> list[str]:
 
 
 def run_roles(*, planner: bool, external_planner: bool, recorder: bool,
-              eval_truth: bool, tf: bool = True) -> dict[str, Presence]:
+              eval_truth: bool, tf: bool = True, comms: bool = False) -> dict[str, Presence]:
     """The roles of a ``bringup.run_all`` run from its options.
 
     Args:
@@ -266,6 +278,7 @@ def run_roles(*, planner: bool, external_planner: bool, recorder: bool,
         recorder: the recorder runs.
         eval_truth: the evaluation also takes the truth (its per-frame dump).
         tf: the TF node runs (``/tf``, ``/tf_static``, the detections' ground points).
+        comms: the comms node runs (a team of two or more UAVs).
 
     Returns:
         ``{role: presence}`` for every role taking part.
@@ -273,6 +286,8 @@ def run_roles(*, planner: bool, external_planner: bool, recorder: bool,
     roles: dict[str, Presence] = {r: "full" for r in (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER)}
     if tf:
         roles[TF] = "full"
+    if comms:
+        roles[COMMS] = "full"
     roles[EVALUATION] = "full" if eval_truth else "reduced"
     if planner or external_planner:
         roles[PATH_PLANNER] = "full" if planner else "reduced"
@@ -301,7 +316,7 @@ def wait_counts(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_
 
 
 #: The node name each role runs under (``-r __node:=NAME``); the graph nodes' names are their roles.
-NODE_NAMES: dict[str, str] = {**{r: r for r in (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER, PATH_PLANNER)},
+NODE_NAMES: dict[str, str] = {**{r: r for r in (WORLD, SENSOR, TRACKER, GIMBAL_MANAGER, PATH_PLANNER, COMMS)},
                               EVALUATION: "run_all_eval", RECORDER: RECORDER}
 
 

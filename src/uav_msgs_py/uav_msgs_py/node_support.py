@@ -483,3 +483,18 @@ def subscribe_tracks_and_nav(node: Node, drops: DropCounter, sync: StampSync, ua
     subscribe_synced(node, drops, sync, "nav", Odometry, t_nav, cv.nav_from_cdr, on_frame, qos.DATA_QOS,
                      raw=True, check=pl.check_nav, now_ns=now)
     return t_tracks, t_nav
+
+
+def subscribe_heard_navs(node: Node, drops: DropCounter, sync: StampSync, uav: str,
+                         on_frame: Callable[[], None]) -> str:
+    """Subscribe a team decision node's table of heard navigation solutions (the comms node's
+    ``/<uav>/comms/navs``) as the ``navs`` stream of ``sync``; returns the topic."""
+    from sensor_msgs.msg import PointCloud2
+
+    from uav_msgs_py import qos, topics
+    from uav_msgs_py.wire.readers import heard_navs_from_msg
+
+    topic = topics.heard_navs_topic(uav)
+    subscribe_synced(node, drops, sync, "navs", PointCloud2, topic, heard_navs_from_msg, on_frame, qos.DATA_QOS,
+                     now_ns=functools.partial(clock_ns, node))
+    return topic

@@ -368,3 +368,8 @@ COMMON_SPECS: tuple[ParamSpec, ...] = (
               "matched subscribers each publisher waits for before this node subscribes to its "
               "inputs (default: 1 per data publisher)"),
 )
+
+#: A node's place in a team (the nodes of a UAV in a graph of two or more: ``bringup.launch``).
+TEAM_INDEX = ParamSpec("team.index", "integer", -1, "this UAV's team index in a graph of several UAVs "
+                       "(-1: a one-UAV graph, no link)", "", -1, 1023)
+TEAM_SIZE = ParamSpec("team.size", "integer", 1, "how many UAVs the team has (with team.index >= 0)", "", 1, 1024)

@@ -39,9 +39,14 @@ TRACKS = BY_KEY["tracks"].name
 POINT_OF_INTEREST = BY_KEY["point_of_interest"].name
 GOAL = BY_KEY["goal"].name
 MARKERS = BY_KEY["markers"].name
+#: The team's link (two or more UAVs), comms node -> the receiving UAV's tracker and decisions.
+DELIVERED = BY_KEY["delivered"].name
+HEARD_NAVS = BY_KEY["heard_navs"].name
 
-#: Every per-UAV relative topic name, in table order.
-UAV_TOPICS: tuple[str, ...] = tuple(t.name for t in TOPICS if t.per_uav)
+#: Every per-UAV relative topic name of a one-UAV graph, in table order.
+UAV_TOPICS: tuple[str, ...] = tuple(t.name for t in TOPICS if t.per_uav and not t.team)
+#: The per-UAV relative names a team adds (the comms node's outputs), in table order.
+TEAM_TOPICS: tuple[str, ...] = tuple(t.name for t in TOPICS if t.per_uav and t.team)
 
 # ---- frames and joints ---------------------------------------------------------------------
 #: The world frame: ENU, metres (REP-103).
@@ -101,6 +106,18 @@ def goal_topic(uav: str = DEFAULT_UAV) -> str:
 def markers_topic(uav: str = DEFAULT_UAV) -> str:
     """``/<uav>/markers``: visualization_msgs/MarkerArray (FOV footprint, ellipses, path)."""
     return uav_topic(MARKERS, uav)
+
+
+def delivered_topic(uav: str = DEFAULT_UAV) -> str:
+    """``/<uav>/comms/delivered``: sensor_msgs/PointCloud2, the other aircraft's measurements the
+    link delivered to this UAV this frame (``uav_msgs_py.wire.layouts.MEASUREMENT_FIELDS``)."""
+    return uav_topic(DELIVERED, uav)
+
+
+def heard_navs_topic(uav: str = DEFAULT_UAV) -> str:
+    """``/<uav>/comms/navs``: sensor_msgs/PointCloud2, every aircraft's latest navigation solution
+    this UAV has heard (its own of the frame; ``uav_msgs_py.wire.layouts.TEAM_NAV_FIELDS``)."""
+    return uav_topic(HEARD_NAVS, uav)
 
 
 def base_link_frame(uav: str = DEFAULT_UAV) -> str:

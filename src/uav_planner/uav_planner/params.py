@@ -11,21 +11,31 @@ settable while the node runs.  ROS-free.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.pointing import pose_change_threshold_rad
 from uav_msgs_py.params import (
+    TEAM_INDEX,
     ParameterError,
     ParamSpec,
     ParamValue,
     config_kwargs,
+    read_values,
     specs_from_dataclass,
     values_from_config,
 )
-from uav_planner.policy import PlanningContext, Policy, PolicyError, make_policy
+from uav_planner.policy import (
+    AircraftPolicy,
+    PlanningContext,
+    Policy,
+    PolicyError,
+    make_aircraft_policy,
+    make_policy,
+)
 from uav_tracker.params import DEFAULT_EKF, EKF_SPECS, ekf_config_from, ekf_parameters
 
 #: The ``paper`` scenario's camera (the default when a node runs on its own).
@@ -63,8 +73,13 @@ WEIGHTS = ParamSpec("weights", "double_array", (1.0, 1.0, 1.0), "path planner we
                     "Eqs. (20), (22), after normalisation (planners with weights: method2)", "", 0.0, 100.0,
                     read_only=False, length=3)
 
+#: Every aircraft's planning parameters in a team (JSON), so each decides as the team's copy.
+TEAM_CONTEXTS = ParamSpec("team.contexts", "string", "", "with team.index >= 0: a JSON list, by team index, "
+                          "of every aircraft's camera.*, ekf.* and platform values (as this node's own)")
+
 #: What both policy nodes declare (besides the common parameters).
-POLICY_SPECS: tuple[ParamSpec, ...] = (PLANNER, *CAMERA_SPECS, *EKF_SPECS, *PLATFORM_SPECS)
+POLICY_SPECS: tuple[ParamSpec, ...] = (PLANNER, *CAMERA_SPECS, *EKF_SPECS, *PLATFORM_SPECS, TEAM_INDEX,
+                                       TEAM_CONTEXTS)
 
 
 def planning_context_from(values: Mapping[str, Any]) -> PlanningContext:
@@ -89,6 +104,35 @@ def policy_from(values: Mapping[str, Any]) -> Policy:
         return make_policy(values[PLANNER.name], planning_context_from(values))
     except PolicyError as exc:
         raise ParameterError(f"parameter {PLANNER.name!r}: {exc}") from None
+
+
+def team_policy_from(values: Mapping[str, Any]) -> tuple[AircraftPolicy, int] | None:
+    """The aircraft policy of a team's UAV (:func:`~uav_planner.policy.make_aircraft_policy` on every
+    aircraft's context of ``team.contexts``) and the team's size, or None for a one-UAV graph
+    (``team.index`` -1).
+
+    Raises:
+        ParameterError: for contexts that do not parse, an index outside them or an unknown planner.
+    """
+    index = int(values[TEAM_INDEX.name])
+    if index < 0:
+        return None
+    try:
+        raw = json.loads(values[TEAM_CONTEXTS.name])
+        ctxs = [planning_context_from({**values, **read_values(POLICY_SPECS, d)}) for d in raw]
+    except (ValueError, TypeError) as exc:
+        raise ParameterError(f"parameter {TEAM_CONTEXTS.name!r}: {exc}") from None
+    if not 0 <= index < len(ctxs):
+        raise ParameterError(f"parameter {TEAM_INDEX.name!r}: {index} is outside the {len(ctxs)} team contexts")
+    try:
+        return make_aircraft_policy(values[PLANNER.name], ctxs, index), len(ctxs)
+    except PolicyError as exc:
+        raise ParameterError(f"parameter {PLANNER.name!r}: {exc}") from None
+
+
+def team_contexts_value(ctxs: Sequence[PlanningContext]) -> str:
+    """The ``team.contexts`` value of every aircraft's context (what a launcher passes)."""
+    return json.dumps([planning_parameters(c) for c in ctxs], separators=(",", ":"))
 
 
 def weights_spec(planner: Any) -> ParamSpec | None:

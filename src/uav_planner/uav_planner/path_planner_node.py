@@ -6,6 +6,12 @@ publishes ``/<uav>/goal`` (``map``), one per tracks message, stamped like it:
 node that keeps that contract (subscribe tracks (+ nav), publish one goal per tracks message,
 stamped like it) can replace this one: ``run_all --no-planner``.
 
+In a team (``team.index`` >= 0) the policy is the aircraft's (as the gimbal manager's) and,
+with two or more aircraft, it also waits for ``/<uav>/comms/navs`` stamped k: ``goal_k =
+policy.plan(tracks_k, heard_navs_k, poi_k, t_k)``; a policy whose plan reads its choice
+(``plan_needs_choose``) calls ``choose`` first on the same inputs, so this copy holds the
+manager's state.
+
 Parameters as :mod:`uav_planner.gimbal_manager_node` (``planner``, ``camera.*``, ``ekf.*``,
 platform values, :mod:`uav_planner.params`) and, for a planner that has weights (``method2``),
 ``weights``: ``(w1, w2, w3)``, settable while the node runs.
@@ -25,7 +31,7 @@ from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
-from uav_planner.params import POLICY_SPECS, WEIGHTS, policy_from, weights_spec
+from uav_planner.params import POLICY_SPECS, WEIGHTS, policy_from, team_policy_from, weights_spec
 from uav_planner.policy import PlannerOutputError, check_goal
 
 
@@ -35,16 +41,20 @@ class PathPlannerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("path_planner", **kwargs)
         values = ns.declare_specs(self, POLICY_SPECS)
-        self.policy = policy_from(values)
-        self.planner = self.policy.planner
-        weights = weights_spec(self.planner)
-        if weights is not None:  # a planner with weights: settable while the node runs
-            self.planner.weights = ns.declare_specs(self, (weights,))[weights.name]  # type: ignore[attr-defined]
-            ns.on_parameter_change(self, (weights,), self._on_parameter)
+        self.team = team_policy_from(values)  # None: one UAV, the policy of make_policy
+        if self.team is None:
+            self.policy = policy_from(values)
+            self.planner = self.policy.planner
+            weights = weights_spec(self.planner)
+            if weights is not None:  # a planner with weights: settable while the node runs
+                self.planner.weights = ns.declare_specs(self, (weights,))[weights.name]  # type: ignore[attr-defined]
+                ns.on_parameter_change(self, (weights,), self._on_parameter)
+        self.policy_name: str = values["planner"]
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
-        self.sync = ns.StampSync(("tracks", "nav", "poi"),
+        self.heard = self.team is not None and self.team[1] > 1  # the comms node's navs table
+        self.sync = ns.StampSync(("tracks", "nav", "poi", "navs") if self.heard else ("tracks", "nav", "poi"),
                                  max_lead_ns=ns.declare_stamp_lead(self, values["frame_period_s"]))
         self.t_goal = topics.goal_topic(self.uav)
         self.pub_goal = self.create_publisher(PointStamped, self.t_goal, qos.DATA_QOS)
@@ -70,14 +80,23 @@ class PathPlannerNode(Node):
         ns.subscribe_synced(self, self.drops, self.sync, "poi", PointStamped, self.t_poi,
                             cv.stamped_point_from_msg, self._advance, qos.DATA_QOS, check=pl.check_point,
                             now_ns=now)
-        self.foreign = ns.ForeignPublishers(self, self.drops, {
-            self.t_tracks: ("tracker",), self.t_nav: ("world",), self.t_poi: ("gimbal_manager",),
-            topics.CLOCK_TOPIC: ("world",)})
+        expected = {self.t_tracks: ("tracker",), self.t_nav: ("world",), self.t_poi: ("gimbal_manager",),
+                    topics.CLOCK_TOPIC: ("world",)}
+        if self.heard:
+            expected[ns.subscribe_heard_navs(self, self.drops, self.sync, self.uav, self._advance)] = ("comms",)
+        self.foreign = ns.ForeignPublishers(self, self.drops, expected)
+
+    def _plan(self, f: dict[str, Any], t_s: float) -> Any:
+        if self.team is None:
+            return self.planner.plan(f["tracks"], f["nav"], f["poi"], t_s)
+        policy, navs = self.team[0], f.get("navs", [f["nav"]])
+        if policy.plan_needs_choose:
+            policy.choose(f["tracks"], navs, t_s)
+        return policy.plan(f["tracks"], navs, f["poi"], t_s)
 
     def _advance(self) -> None:
-        ns.publish_each_frame(self, self.sync, self.pub_goal,
-                              lambda f, t_s: check_goal(self.planner.plan(f["tracks"], f["nav"], f["poi"], t_s)),
-                              (PlannerOutputError,), f"planner {self.policy.name!r}", node_runner.EXIT_BAD_OUTPUT)
+        ns.publish_each_frame(self, self.sync, self.pub_goal, lambda f, t_s: check_goal(self._plan(f, t_s)),
+                              (PlannerOutputError,), f"planner {self.policy_name!r}", node_runner.EXIT_BAD_OUTPUT)
 
 
 def main(args: list[str] | None = None) -> int:

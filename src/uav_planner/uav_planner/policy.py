@@ -257,7 +257,12 @@ class AircraftPolicy:
         index: the aircraft's team index.
         tracker_options: as :attr:`Policy.tracker_options` (applied to the aircraft's tracker).
         uses_camera: as :attr:`Policy.uses_camera`.
+        plan_needs_choose: whether :meth:`plan` reads what :meth:`choose` of the same frame
+            left in memory (a path planner node of its own then calls ``choose`` first, so
+            that its copy holds the same state as the manager's).
     """
+
+    plan_needs_choose: bool = False
 
     def __init__(self, name: str, index: int, tracker_options: dict[str, Any] | None = None,
                  uses_camera: bool = True) -> None:

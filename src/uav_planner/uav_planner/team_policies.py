@@ -50,6 +50,9 @@ class TeamAircraft(AircraftPolicy):
         manager, planner: the team gimbal manager and team path planner this aircraft runs.
     """
 
+    #: :meth:`plan` uses the other aircraft's points of the team choice :meth:`choose` made.
+    plan_needs_choose = True
+
     def __init__(self, name: str, ctxs: Sequence[PlanningContext], index: int,
                  tracker_options: dict[str, Any] | None = None) -> None:
         super().__init__(name, index, tracker_options)

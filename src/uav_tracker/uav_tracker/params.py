@@ -13,6 +13,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from uav_msgs_py.params import (
+    TEAM_INDEX,
+    TEAM_SIZE,
     ParamSpec,
     ParamValue,
     config_kwargs,
@@ -44,8 +46,13 @@ EKF_SPECS: tuple[ParamSpec, ...] = specs_from_dataclass(DEFAULT_EKF, prefix="ekf
 MARKERS_EVERY_N = ParamSpec("markers_every_n", "integer", 10, "publish /<uav>/markers every n frames "
                             "(0: never)", "frames", 0, 10000, read_only=False)
 
+#: How many frames late the team's link may deliver a measurement (the tracker's history).
+TEAM_LATENCY_FRAMES = ParamSpec("team.latency_frames", "integer", 0, "frames the team's link delays a "
+                                "measurement (the history a late one may roll the tracker back over)",
+                                "frames", 0, 100000)
+
 #: The tracker node's own parameters (besides the common ones).
-TRACKER_SPECS: tuple[ParamSpec, ...] = (*EKF_SPECS, MARKERS_EVERY_N)
+TRACKER_SPECS: tuple[ParamSpec, ...] = (*EKF_SPECS, MARKERS_EVERY_N, TEAM_INDEX, TEAM_SIZE, TEAM_LATENCY_FRAMES)
 
 
 def ekf_config_from(values: Mapping[str, Any]) -> EkfConfig:

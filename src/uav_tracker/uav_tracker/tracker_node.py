@@ -20,6 +20,12 @@ the in-process pipeline.  The noise model comes in as ROS parameters (``ekf.*``,
 :mod:`uav_tracker.params`; run_all fills them from the scenario), so this package never reads a
 scenario file.  ``markers_every_n`` may be changed while the node runs.
 
+In a team (``team.index`` >= 0) the bank is wrapped in the aircraft's
+:class:`~uav_tracker.fusion.TeamTracker` (``team.latency_frames`` of history) and, with two or
+more aircraft (``team.size``), frame k also waits for ``/<uav>/comms/delivered`` stamped k (what
+the comms node's link delivered to this UAV, possibly nothing): ``TeamTracker.step(k, nav_k,
+own_k, delivered_k)``, the team pipeline's call (k counts the frames from 0: lockstep).
+
     python -m uav_tracker.tracker_node --ros-args -p uav:=uav0
 """
 
@@ -44,9 +50,18 @@ from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py.geometry import frames, ground
 from uav_msgs_py.geometry.states import NavState, TrackArrays
+from uav_msgs_py.params import TEAM_INDEX, TEAM_SIZE
 from uav_msgs_py.stepping import EVICTED
+from uav_msgs_py.wire.readers import measurements_from_msg
 from uav_tracker.ekf import EkfConfig, TrackBank
-from uav_tracker.params import EKF_SPECS, MARKERS_EVERY_N, TRACKER_SPECS, ekf_config_from
+from uav_tracker.fusion import Measurement, TeamTracker
+from uav_tracker.params import (
+    EKF_SPECS,
+    MARKERS_EVERY_N,
+    TEAM_LATENCY_FRAMES,
+    TRACKER_SPECS,
+    ekf_config_from,
+)
 from uav_tracker.tracks import bank_from_cues
 
 
@@ -65,9 +80,15 @@ class TrackerNode(Node):
         self.cfg = ekf_config_from(values)
         self.markers_every_n: int = values[MARKERS_EVERY_N.name]
         ns.on_parameter_change(self, TRACKER_SPECS, self._on_parameter)
+        self.team_index: int = values[TEAM_INDEX.name]
+        self.team_size: int = values[TEAM_SIZE.name]
+        self.latency_frames: int = values[TEAM_LATENCY_FRAMES.name]
+        self.linked = self.team_index >= 0 and self.team_size > 1  # frames also wait for the link's delivery
+        self.team: TeamTracker | None = None
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
-        self.sync = ns.StampSync(("nav", "joint_states", "detections"), max_lead_ns=ns.declare_stamp_lead(self))
+        streams = ("nav", "joint_states", "detections") + (("delivered",) if self.linked else ())
+        self.sync = ns.StampSync(streams, max_lead_ns=ns.declare_stamp_lead(self))
         self._early_det: deque[PointCloud2] = deque(maxlen=self.sync.max_pending)  # before camera_info
         self.bank: TrackBank | None = None
         self.cues: cv.CueArrays | None = None
@@ -113,9 +134,14 @@ class TrackerNode(Node):
                             _stamped_gimbal, self._advance, qos.DATA_QOS, check=pl.check_gimbal, now_ns=now)
         self.drops.attach(self.sync, "detections", self.t_det)
         self.create_subscription(PointCloud2, self.t_det, self._on_det, qos.DATA_QOS)
-        self.foreign = ns.ForeignPublishers(self, self.drops, {
-            self.t_nav: ("world",), topics.WORLD_CUES_TOPIC: ("world",), self.t_info: ("sensor",),
-            self.t_joint: ("sensor",), self.t_det: ("sensor",), topics.CLOCK_TOPIC: ("world",)})
+        expected = {self.t_nav: ("world",), topics.WORLD_CUES_TOPIC: ("world",), self.t_info: ("sensor",),
+                    self.t_joint: ("sensor",), self.t_det: ("sensor",), topics.CLOCK_TOPIC: ("world",)}
+        if self.linked:
+            t_link = topics.delivered_topic(u)
+            ns.subscribe_synced(self, self.drops, self.sync, "delivered", PointCloud2, t_link, measurements_from_msg,
+                                self._advance, qos.DATA_QOS, now_ns=now)
+            expected[t_link] = ("comms",)
+        self.foreign = ns.ForeignPublishers(self, self.drops, expected)
 
     # ---- callbacks ------------------------------------------------------------------------
 
@@ -164,9 +190,17 @@ class TrackerNode(Node):
                 c = self.cues
                 self.bank = bank_from_cues(c.ids, c.p_ne_m, c.v_ne_mps, c.sigma_p_m, c.sigma_v_mps, nav,
                                            self.cfg, cam.focal_px)
-            self.bank.predict_to(t_s, nav)
-            self.bank.update(det, nav, f["joint_states"])
-            tracks = self.bank.arrays()
+                if self.team_index >= 0:
+                    self.team = TeamTracker(self.bank, self.team_index, history_frames=self.latency_frames,
+                                            reanchor=self.team_size > 1)
+            if self.team is not None:
+                heard = [Measurement(frame, sender, d, n, g) for sender, frame, d, n, g in f.get("delivered", ())]
+                tracks = self.team.step(self.frames, nav, Measurement(self.frames, self.team_index, det, nav,
+                                                                      f["joint_states"]), heard)
+            else:
+                self.bank.predict_to(t_s, nav)
+                self.bank.update(det, nav, f["joint_states"])
+                tracks = self.bank.arrays()
             self.pub_tracks.publish(cv.tracks_to_msg(tracks))
             self.frames += 1
             if self.markers_every_n and (self.frames - 1) % self.markers_every_n == 0:

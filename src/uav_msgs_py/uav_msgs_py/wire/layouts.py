@@ -57,6 +57,34 @@ CUE_FIELDS: Fields = (
     ("sigma_v", "f8"),
 )
 
+#: ``/<uav>/comms/delivered`` fields (NED, as the cores hold them: the link's payload, not a
+#: geometry a viewer draws): one row per detection of a delivered measurement, the sender's
+#: team index and frame, the target id and the pixel offsets ``eps`` from the image centre
+#: (Eq. (3)), then the sender's navigation solution (time, ``p_ned``, ``v_ned``, roll, pitch,
+#: yaw) and gimbal state (azimuth, elevation, usable 1.0/0.0) of that frame.
+MEASUREMENT_FIELDS: Fields = (
+    ("sender", "i4"),
+    ("frame", "i4"),
+    ("id", "i4"),
+    ("eps", "f8", 2),
+    ("nav_t", "f8"),
+    ("nav_p", "f8", 3),
+    ("nav_v", "f8", 3),
+    ("nav_att", "f8", 3),
+    ("gimbal", "f8", 3),
+)
+
+#: ``/<uav>/comms/navs`` fields (NED): one row per aircraft, its team index, then the latest
+#: navigation solution of it the receiving UAV has heard (time, ``p_ned``, ``v_ned``, roll,
+#: pitch, yaw).
+TEAM_NAV_FIELDS: Fields = (
+    ("uav", "i4"),
+    ("t", "f8"),
+    ("p", "f8", 3),
+    ("v", "f8", 3),
+    ("att", "f8", 3),
+)
+
 
 def principal_point_px(width_px: int, height_px: int) -> tuple[float, float]:
     """The principal point ``(cx, cy) = (W/2, H/2)`` in pixels, as CameraInfo carries it."""

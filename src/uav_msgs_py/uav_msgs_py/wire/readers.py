@@ -19,12 +19,14 @@ from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry import frames
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
 from uav_msgs_py.topics import GIMBAL_AZIMUTH_JOINT, GIMBAL_ELEVATION_JOINT, MAP_FRAME
-from uav_msgs_py.wire.cloud import check_cloud, id_f8_read
+from uav_msgs_py.wire.cloud import check_cloud, decode_points, id_f8_read
 from uav_msgs_py.wire.layouts import (
     CUE_FIELDS,
     DETECTION_FIELDS,
     ENU_STATE_NAMES,
+    MEASUREMENT_FIELDS,
     TARGET_FIELDS,
+    TEAM_NAV_FIELDS,
     TRACK_FIELDS,
     TRACK_NFLOAT,
     TRACK_SIGNATURES_ALSO,
@@ -50,6 +52,8 @@ __all__ = [
     "detection_ids_from_msg",
     "detections_from_msg",
     "gimbal_from_msg",
+    "heard_navs_from_msg",
+    "measurements_from_msg",
     "nav_covariance_from_msg",
     "nav_from_msg",
     "nav_state",
@@ -438,3 +442,60 @@ def camera_info_from_msg(msg: Any, expected_frame_id: str | None = None) -> Pinh
         cy_px=float(K[1, 2]),
         frame_id=str(msg.header.frame_id),
     )
+
+
+# ============================================================================================
+# The team's link (comms node -> the receiving UAV): delivered measurements, heard navs
+# ============================================================================================
+
+#: One delivered measurement: ``(sender, frame, detections, sender's nav, sender's gimbal)``.
+DeliveredMeasurement = tuple[int, int, Detections, NavState, GimbalState]
+
+
+def _nav_of(t: Any, p: Any, v: Any, att: Any) -> NavState:
+    return NavState(float(t), np.array(p, dtype=np.float64), np.array(v, dtype=np.float64),
+                    float(att[0]), float(att[1]), float(att[2]))
+
+
+def measurements_from_msg(msg: Any) -> tuple[int, list[DeliveredMeasurement]]:
+    """``/<uav>/comms/delivered`` -> its stamp and the measurements it carries (inverse of
+    ``measurements_to_msg``; exact).
+
+    Rows of one ``(sender, frame)`` are one measurement, in the order they come.
+
+    Returns:
+        ``(stamp_ns, [(sender, frame, detections, nav, gimbal), ...])``.
+
+    Raises:
+        MalformedMessageError: on a wrong layout, a non-finite value or a negative index.
+    """
+    pts = decode_points(msg, MEASUREMENT_FIELDS)
+    key = stamp_ns(msg.header.stamp)
+    if pts.shape[0] and ((pts["sender"] < 0).any() or (pts["frame"] < 0).any()):
+        raise MalformedMessageError("delivered fields 'sender', 'frame': indices must be >= 0")
+    groups: dict[tuple[int, int], list[int]] = {}
+    for r, (i, f) in enumerate(zip(pts["sender"].tolist(), pts["frame"].tolist())):
+        groups.setdefault((i, f), []).append(r)
+    out: list[DeliveredMeasurement] = []
+    for (sender, frame), rows in groups.items():
+        p = pts[rows]
+        r0 = p[0]
+        nav = _nav_of(r0["nav_t"], r0["nav_p"], r0["nav_v"], r0["nav_att"])
+        g = r0["gimbal"]
+        det = Detections(nav.t_s, p["id"].astype(np.int64), np.array(p["eps"], dtype=np.float64).reshape(-1, 2))
+        out.append((sender, frame, det, nav, GimbalState(nav.t_s, float(g[0]), float(g[1]), bool(g[2] > 0.5))))
+    return key, out
+
+
+def heard_navs_from_msg(msg: Any) -> tuple[int, list[NavState]]:
+    """``/<uav>/comms/navs`` -> its stamp and the navigation solutions by team index (inverse of
+    ``heard_navs_to_msg``; exact).
+
+    Raises:
+        MalformedMessageError: on a wrong layout, a non-finite value or rows that are not the
+            team indices ``0 .. n-1`` in order.
+    """
+    pts = decode_points(msg, TEAM_NAV_FIELDS)
+    if not np.array_equal(pts["uav"], np.arange(pts.shape[0])):
+        raise MalformedMessageError("heard navs field 'uav': rows must be the team indices 0 .. n-1 in order")
+    return stamp_ns(msg.header.stamp), [_nav_of(r["t"], r["p"], r["v"], r["att"]) for r in pts]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import array
 import math
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from functools import cache
 
 import numpy as np
@@ -38,7 +38,9 @@ from uav_msgs_py.wire.cloud import (
 from uav_msgs_py.wire.layouts import (
     CUE_FIELDS,
     DETECTION_FIELDS,
+    MEASUREMENT_FIELDS,
     TARGET_FIELDS,
+    TEAM_NAV_FIELDS,
     TRACK_FIELDS,
     TRACK_NFLOAT,
     principal_point_px,
@@ -52,6 +54,8 @@ __all__ = [
     "detections_to_msg",
     "gimbal_to_msg",
     "header",
+    "heard_navs_to_msg",
+    "measurements_to_msg",
     "cloud_to_msg",
     "nav_to_msg",
     "point_to_msg",
@@ -436,3 +440,47 @@ def camera_info_to_msg(
         r=np.eye(3).reshape(9),
         p=np.array([f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0]),
     )
+
+
+def measurements_to_msg(items: Sequence[tuple[int, int, Detections, NavState, GimbalState]], t_s: float,
+                        frame_id: str = MAP_FRAME) -> PointCloud2:
+    """Delivered measurements -> ``PointCloud2`` with :data:`MEASUREMENT_FIELDS` (exact; empty
+    when none): one row per detection, a measurement without detections leaves no row.
+
+    Args:
+        items: ``(sender, frame, detections, sender's nav, sender's gimbal)`` each.
+        t_s: the stamp (the frame the receiver applies them in).
+        frame_id: the header frame.
+
+    Raises:
+        MalformedMessageError: on a non-finite value.
+    """
+    n = sum(int(d.ids.shape[0]) for _, _, d, _, _ in items)
+    pts = np.zeros(n, cloud_layout(MEASUREMENT_FIELDS).dtype)
+    r = 0
+    for sender, frame, det, nav, g in items:
+        m = int(det.ids.shape[0])
+        if not m:
+            continue
+        rows = slice(r, r + m)
+        pts["sender"][rows], pts["frame"][rows], pts["id"][rows] = sender, frame, det.ids
+        pts["eps"][rows] = det.eps_px
+        pts["nav_t"][rows] = nav.t_s
+        pts["nav_p"][rows], pts["nav_v"][rows] = nav.p_ned_m, nav.v_ned_mps
+        pts["nav_att"][rows] = (nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
+        pts["gimbal"][rows] = (g.azimuth_rad, g.elevation_rad, 1.0 if g.usable else 0.0)
+        r += m
+    return cloud_to_msg(pts, t_s=t_s, frame_id=frame_id, fields=MEASUREMENT_FIELDS)
+
+
+def heard_navs_to_msg(navs: Sequence[NavState], t_s: float, frame_id: str = MAP_FRAME) -> PointCloud2:
+    """Every aircraft's navigation solution, by team index -> ``PointCloud2`` with
+    :data:`TEAM_NAV_FIELDS` (exact).
+
+    Raises:
+        MalformedMessageError: on a non-finite value.
+    """
+    pts = np.zeros(len(navs), cloud_layout(TEAM_NAV_FIELDS).dtype)
+    for k, nav in enumerate(navs):
+        pts[k] = (k, nav.t_s, nav.p_ned_m, nav.v_ned_mps, (nav.roll_rad, nav.pitch_rad, nav.yaw_rad))
+    return cloud_to_msg(pts, t_s=t_s, frame_id=frame_id, fields=TEAM_NAV_FIELDS)

@@ -1,0 +1,91 @@
+"""The node graph with a team: two UAVs in their namespaces, the comms node, lockstep over both.
+
+Whole-graph tests start ``python -m bringup.run_all --scenario team2`` in their own domain with
+bounded waits (the process tree is killed in teardown whatever happens); the reference is the
+in-process ``run_team_pipeline`` of the same seed.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import test_graph as graph_tests
+
+from uav_msgs_py import graph
+
+DURATION_S = 5.0
+FRAMES = 50
+
+
+#: run_all children killed in teardown (test_graph's fixture).
+procs = graph_tests.procs
+
+
+def _reference(planner: str = "team-holdall") -> Any:
+    from uav_geoloc_sim.pipeline import run_team_pipeline
+    from uav_geoloc_sim.scenario import load_scenario
+
+    ref = run_team_pipeline(load_scenario("team2"), 1, planner, duration_s=DURATION_S, record=True)
+    assert ref.history is not None
+    return ref
+
+
+def _assert_equal_to_pipeline(summary: Path, npz: Path, ref: Any) -> None:
+    got = json.loads(summary.read_text())
+    want = ref.to_json_dict()
+    assert set(got) == set(want) | {"drops"}
+    assert got["drops"] == {}, "a clean run drops nothing"
+    assert got["frames"] == want["frames"] == FRAMES
+    for g, w in zip(got["per_target"], want["per_target"]):
+        assert g["id"] == w["id"] and g["frames_detected"] == w["frames_detected"]
+        for k in ("mean_abs_error_north_m", "mean_abs_error_east_m", "rmse_m"):
+            assert g[k] == pytest.approx(w[k], abs=1e-6)
+    assert [u["uav"] for u in got["per_uav"]] == [u["uav"] for u in want["per_uav"]] == ["uav0", "uav1"]
+    for g, w in zip(got["per_uav"], want["per_uav"]):
+        for k, v in w["overall"].items():
+            assert g["overall"][k] == pytest.approx(v, abs=1e-6)
+    frames = np.load(npz)
+    np.testing.assert_allclose(frames["x_est"], ref.history.x_est, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(frames["P_diag"], ref.history.P_diag, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(frames["detected"], ref.history.detected)
+    np.testing.assert_allclose(frames["uav_ned_m"], ref.history.uav_ned_m, rtol=0, atol=1e-9)
+
+
+def test_a_team_graph_has_the_comms_topics_and_a_one_uav_graph_none() -> None:
+    team = [name for name, _ in graph.topic_names(["uav0", "uav1"])]
+    assert "/uav1/comms/delivered" in team and "/uav0/comms/navs" in team
+    assert not any("/comms/" in name for name, _ in graph.topic_names(["uav0"]))
+    roles = graph.run_roles(planner=True, external_planner=False, recorder=False, eval_truth=False, comms=True)
+    waits = graph.wait_peers(roles, ["uav0", "uav1"])
+    assert waits["comms"]["/uav1/comms/delivered"] == ("tracker",)
+    assert "comms" in waits["sensor"]["/uav1/camera/detections"]
+
+
+def test_team_commands_put_each_uavs_nodes_in_its_namespace() -> None:
+    from bringup.options import build_parser, validate
+
+    plan = validate(build_parser().parse_args(["--scenario", "team2", "--planner", "team-holdall",
+                                               "--duration", "2", "--no-planner", "uav1"]))
+    names = [name for name, _ in plan.nodes]
+    assert "uav1.path_planner" not in names and "uav0.path_planner" in names
+    assert names[-2:] == ["comms", "world"]
+    argv = dict(plan.nodes)["uav1.tracker"]
+    assert "__ns:=/uav1" in argv and "team.index:=1" in argv and "uav:=uav1" in argv
+    assert plan.external_planners == ("uav1",)
+
+
+@pytest.mark.parametrize("processes", ["per-node", "per-uav", "one"])
+def test_the_team_graph_equals_the_team_pipeline(procs: list[Any], tmp_path: Path, processes: str) -> None:
+    """5 s of team2, seed 1, team-holdall: the team's and each UAV's estimates equal
+    run_team_pipeline's frame by frame (1e-9), in each process layout."""
+    summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
+    p = graph_tests._run_all(procs, "--scenario", "team2", "--seed", "1", "--planner", "team-holdall",
+                             "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz),
+                             "--processes", processes)
+    assert p.wait(300.0) == 0, p.stderr
+    _assert_equal_to_pipeline(summary, npz, _reference())
+    assert "scenario team2, seed 1" in p.out
