@@ -2,6 +2,9 @@
 
 The contract: subscribe ``/<uav>/tracks`` (+ ``/<uav>/nav``), publish one ``/<uav>/goal`` per
 tracks message, stamped like it.    python examples/circle_planner_node.py
+The names are relative to the node's namespace, ``/uav0`` unless remapped: a team's UAV
+``uav1`` (``run_all --scenario team2 --no-planner uav1``) is
+``python examples/circle_planner_node.py --ros-args -r __ns:=/uav1``.
 """
 import math
 
@@ -21,11 +24,11 @@ RADIUS_M, LEAD_RAD = 150.0, 0.6
 
 class CirclePlanner(Node):
     def __init__(self) -> None:
-        super().__init__("circle_planner")
+        super().__init__("circle_planner", namespace=topics.uav_namespace())  # -r __ns:=/uav1 moves it
         self.nav = None
-        self.pub = self.create_publisher(PointStamped, topics.goal_topic(), DATA_QOS)
-        self.create_subscription(Odometry, topics.nav_topic(), self.on_nav, DATA_QOS)
-        self.create_subscription(PointCloud2, topics.tracks_topic(), self.on_tracks, DATA_QOS)
+        self.pub = self.create_publisher(PointStamped, topics.GOAL, DATA_QOS)
+        self.create_subscription(Odometry, topics.NAV, self.on_nav, DATA_QOS)
+        self.create_subscription(PointCloud2, topics.TRACKS, self.on_tracks, DATA_QOS)
 
     def on_nav(self, msg: Odometry) -> None:
         self.nav = cv.nav_from_msg(msg)

@@ -89,3 +89,25 @@ def test_the_team_graph_equals_the_team_pipeline(procs: list[Any], tmp_path: Pat
     assert p.wait(300.0) == 0, p.stderr
     _assert_equal_to_pipeline(summary, npz, _reference())
     assert "scenario team2, seed 1" in p.out
+
+
+def test_a_planner_of_your_own_flies_one_uav_of_the_team(procs: list[Any], tmp_path: Path) -> None:
+    """``--no-planner uav1`` and examples/circle_planner_node.py remapped to ``/uav1``: the run
+    completes, uav1 circles the origin while uav0 keeps its own planner."""
+    import sys
+
+    from uav_geoloc_sim import bag
+
+    d = graph_tests._domain()
+    planner = graph_tests._Proc([sys.executable, str(graph_tests.ROOT / "examples" / "circle_planner_node.py"),
+                                 "--ros-args", "-r", "__ns:=/uav1"], graph_tests._env(d))
+    procs.append(planner)
+    summary, out = tmp_path / "summary.json", tmp_path / "bag"
+    p = graph_tests._run_all(procs, "--scenario", "team2", "--planner", "team-holdall", "--no-planner", "uav1",
+                             "--duration", "40", "--summary-json", str(summary), "--record", str(out), domain=d)
+    assert p.wait(300.0) == 0, p.stderr
+    assert json.loads(summary.read_text())["frames"] == 400
+    run = bag.read_run(out, uav="uav1")
+    r = np.hypot(*run.uav_ned_m[:, :2].T)
+    assert r[-100:].max() < 220.0  # on (or turning onto) the 150 m circle, not flying straight out
+    assert planner.proc.poll() is None  # the user's node is the user's: run_all leaves it running

@@ -24,7 +24,7 @@ waits for before frame 0 (:func:`wait_counts`).
 | goal | ``goal`` | geometry_msgs/PointStamped | data | path_planner | world |
 | markers | ``markers`` | visualization_msgs/MarkerArray | marker | tracker | (RViz, Foxglove) |
 | delivered | ``comms/delivered`` | sensor_msgs/PointCloud2 | data | comms | tracker (team only) |
-| heard_navs | ``comms/navs`` | sensor_msgs/PointCloud2 | data | comms | gimbal_manager, path_planner (team only) |
+| heard_navs | ``comms/navs`` | sensor_msgs/PointCloud2 | data | comms | gimbal_manager, path_planner? (team only) |
 
 The ``comms`` rows (``team=True``) exist only in a graph of two or more UAVs: the comms node
 (``uav_geoloc_sim.comms_node``) publishes them per receiving UAV, and a one-UAV graph has none.
@@ -163,7 +163,7 @@ TOPICS: tuple[Topic, ...] = (
     _row("goal", "goal", POINT_STAMPED, "data", PATH_PLANNER, "world", True),
     _row("markers", "markers", MARKER_ARRAY, "marker", TRACKER, "", False),
     _row("delivered", "comms/delivered", POINT_CLOUD2, "data", COMMS, "tracker", True, team=True),
-    _row("heard_navs", "comms/navs", POINT_CLOUD2, "data", COMMS, "gimbal_manager path_planner", True, team=True),
+    _row("heard_navs", "comms/navs", POINT_CLOUD2, "data", COMMS, "gimbal_manager path_planner?", True, team=True),
 )
 # fmt: on
 
