@@ -82,13 +82,37 @@ def test_team_commands_put_each_uavs_nodes_in_its_namespace() -> None:
 def test_the_team_graph_equals_the_team_pipeline(procs: list[Any], tmp_path: Path, processes: str) -> None:
     """5 s of team2, seed 1, team-holdall: the team's and each UAV's estimates equal
     run_team_pipeline's frame by frame (1e-9), in each process layout."""
-    summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
+    summary, npz, out = tmp_path / "summary.json", tmp_path / "frames.npz", tmp_path / "bag"
+    record = ["--record", str(out)] if processes == "per-node" else []
     p = graph_tests._run_all(procs, "--scenario", "team2", "--seed", "1", "--planner", "team-holdall",
                              "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz),
-                             "--processes", processes)
+                             "--processes", processes, *record)
     assert p.wait(300.0) == 0, p.stderr
-    _assert_equal_to_pipeline(summary, npz, _reference())
+    ref = _reference()
+    _assert_equal_to_pipeline(summary, npz, ref)
     assert "scenario team2, seed 1" in p.out
+    if record:
+        _assert_the_bag_holds_the_team(out, tmp_path / "analysis", ref)
+
+
+def _assert_the_bag_holds_the_team(out: Path, analysis: Path, ref: Any) -> None:
+    """Every UAV's topics once per frame; ``analyze`` reports the team and each UAV as the pipeline."""
+    from uav_geoloc_sim import analyze, bag
+
+    counts = bag.topic_counts(out)
+    for u in ("uav0", "uav1"):
+        for rel in ("tracks", "goal", "comms/delivered", "comms/navs", "camera/detections"):
+            assert counts[f"/{u}/{rel}"] == FRAMES, (u, rel)
+    assert analyze.main([str(out), "--out", str(analysis), "--no-figures"]) == 0
+    team = json.loads((analysis / "summary.json").read_text())
+    got = team["planners"]["team-holdall"]["overall"]
+    for k, v in ref.to_json_dict()["overall"].items():
+        assert got[k] == pytest.approx(v, abs=1e-6), k
+    np.testing.assert_allclose(np.load(analysis / "frames.npz")["x_est"], ref.history.x_est, rtol=0, atol=1e-9)
+    for r in ref.per_uav:
+        mine = json.loads((analysis / r.planner / "summary.json").read_text())["planners"]["team-holdall"]["overall"]
+        for k, v in r.overall().items():
+            assert mine[k] == pytest.approx(v, abs=1e-6), (r.planner, k)
 
 
 def test_a_planner_of_your_own_flies_one_uav_of_the_team(procs: list[Any], tmp_path: Path) -> None:

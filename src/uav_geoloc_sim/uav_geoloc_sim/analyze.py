@@ -3,6 +3,11 @@
     python -m uav_geoloc_sim.analyze DIR --out OUT [--uav uav0] [--planner NAME] \
         [--scenario NAME] [--seed N] [--run K]
 
+A bag of a team (``/<uav>/tracks`` of two or more UAVs) without ``--uav`` is reported for the
+team in ``OUT`` (:func:`team_run`: per frame and target, the track of the UAV most certain of
+it, detected when any camera detected it, as ``run_team_pipeline`` scores the team) and for
+each UAV alone in ``OUT/<uav>/``.
+
 Reads the bag ``DIR`` (written by ``python -m bringup.run_all --record DIR`` or
 ``python -m bringup.recorder``) with rosbags only: no rclpy, no message package is imported
 (:mod:`uav_geoloc_sim.bag`).  ``/world/targets``, ``/<uav>/tracks``, ``/<uav>/truth``,
@@ -40,8 +45,12 @@ from typing import Any
 import numpy as np
 
 from uav_geoloc_sim import report, scoring
-from uav_geoloc_sim.bag import BagError, BagRun, read_run
-from uav_msgs_py import topics
+from uav_geoloc_sim.bag import BagError, BagRun, read_run, topic_counts
+from uav_msgs_py import graph, topics
+from uav_msgs_py.geometry.states import TrackArrays
+
+#: The ``--uav`` label of a team's analysis.
+TEAM = "team"
 
 
 @dataclass
@@ -93,6 +102,59 @@ def per_target_table_md(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def bag_uavs(path: str | Path) -> list[str]:
+    """The UAV namespace tokens whose ``/<uav>/tracks`` the bag holds, sorted.
+
+    Raises:
+        BagError: when the bag cannot be read.
+    """
+    found = set()
+    for name in topic_counts(path):
+        row = graph.lookup(name)
+        if row is not None and row.key == "tracks":
+            found.add(name.split("/")[1])
+    return sorted(found)
+
+
+def team_run(runs: list[BagRun]) -> BagRun:
+    """The team's run from every UAV's: the frames all of them hold, each target's track from the
+    UAV whose horizontal covariance trace is smallest (:func:`uav_geoloc_sim.pipeline.team_estimate`),
+    detected when any UAV's camera detected it; truth, nav, point of interest and goal are the
+    first UAV's.
+
+    Raises:
+        BagError: when the UAVs share no frame.
+    """
+    from uav_geoloc_sim.pipeline import team_estimate
+    from uav_geoloc_sim.scoring import RecordBuilder
+
+    r0 = runs[0]
+    common = sorted(set.intersection(*(set(r.stamps_ns.tolist()) for r in runs)))
+    if not common:
+        raise BagError("the UAVs of the bag share no frame")
+    rows = [{int(st): i for i, st in enumerate(r.stamps_ns.tolist())} for r in runs]
+    ids = r0.ids
+    builder = RecordBuilder(ids, r0.record.frame_period_s, keep=True)
+    F, n = len(common), ids.size
+    P, seen = np.full((F, n, 5, 5), np.nan), np.full((F, n), np.nan)
+    pick = [rows[0][st] for st in common]
+    for f, st in enumerate(common):
+        at = [row[st] for row in rows]
+        t = st / 1e9
+        est = team_estimate([TrackArrays(t, ids, r.x_est[i], r.P[i], r.last_seen_s[i]) for r, i in zip(runs, at)])
+        P[f], seen[f] = est.P, est.last_seen_s
+        detected = np.any([r.detected[i] for r, i in zip(runs, at)], axis=0)
+        i0 = at[0]
+        builder.add_frame(t, track_ids=ids, x=est.x, P=est.P, target_ids=ids, p_true_ne_m=r0.p_true_ne_m[i0],
+                          detection_ids=ids[detected], uav_ned_m=r0.uav_ned_m[i0], poi_ned_m=r0.poi_ned_m[i0],
+                          goal_ned_m=r0.goal_ned_m[i0])
+    counts = {t: c for r in runs for t, c in r.counts.items()}
+    unmatched = {t: c for r in runs for t, c in r.unmatched.items()}
+    return BagRun(record=builder.record(), stamps_ns=np.array(common, dtype=np.int64), P=P, last_seen_s=seen,
+                  v_true_ne_mps=r0.v_true_ne_mps[pick], nav_ned_m=r0.nav_ned_m[pick], counts=counts,
+                  unmatched=unmatched, metadata=r0.metadata, salvaged=r0.salvaged)
+
+
 def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAULT_UAV,
             planner: str | None = None, scenario: str | None = None, seed: int | None = None,
             run_index: int | None = None, figures: bool = True) -> Analysis:
@@ -101,7 +163,8 @@ def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAU
     Args:
         bag_dir: the bag directory.
         out_dir: where to write (created).
-        uav: the UAV namespace whose tracks are scored.
+        uav: the UAV namespace whose tracks are scored, or :data:`TEAM`: every UAV of the bag
+            as a team (:func:`team_run`).
         planner, scenario, seed, run_index: labels; default from the bag's ``custom_data``
             (``planner``, ``scenario``, ``seed``, ``run``), else ``graph``, ``unknown``, 0, 0.
         figures: draw the PNGs.
@@ -109,7 +172,7 @@ def analyze(bag_dir: str | Path, out_dir: str | Path, *, uav: str = topics.DEFAU
     Raises:
         BagError: when the bag cannot be read or no frame can be scored.
     """
-    bag = read_run(bag_dir, uav)
+    bag = team_run([read_run(bag_dir, u) for u in bag_uavs(bag_dir)]) if uav == TEAM else read_run(bag_dir, uav)
     meta = bag.metadata
     planner = planner or meta.get("planner", "graph")
     scenario = scenario or meta.get("scenario", "unknown")
@@ -173,7 +236,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m uav_geoloc_sim.analyze", description=__doc__.split("\n")[0])
     ap.add_argument("bag", type=Path, help="the bag directory")
     ap.add_argument("--out", type=Path, required=True, help="output directory")
-    ap.add_argument("--uav", default=topics.DEFAULT_UAV, help="UAV namespace (default %(default)s)")
+    ap.add_argument("--uav", default=None, help="UAV namespace (default: the bag's one UAV; a team's bag: the "
+                    f"team in OUT and each UAV in OUT/<uav>; '{TEAM}': the team only)")
     ap.add_argument("--planner", default=None, help="planner label (default: from the bag, else 'graph')")
     ap.add_argument("--scenario", default=None, help="scenario label (default: from the bag)")
     ap.add_argument("--seed", type=int, default=None, help="seed label (default: from the bag, else 0)")
@@ -181,22 +245,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-figures", action="store_true", help="skip the PNGs")
     args = ap.parse_args(argv)
     try:
-        topics.check_uav(args.uav)
-        res = analyze(args.bag, args.out, uav=args.uav, planner=args.planner, scenario=args.scenario,
-                      seed=args.seed, run_index=args.run, figures=not args.no_figures)
+        if args.uav is not None and args.uav != TEAM:
+            topics.check_uav(args.uav)
+        uavs = bag_uavs(args.bag) if args.uav is None else []
+        jobs = ([(TEAM, args.out)] + [(u, args.out / u) for u in uavs] if len(uavs) > 1
+                else [(args.uav or (uavs[0] if uavs else topics.DEFAULT_UAV), args.out)])
+        results = [(u, analyze(args.bag, out, uav=u, planner=args.planner, scenario=args.scenario, seed=args.seed,
+                               run_index=args.run, figures=not args.no_figures)) for u, out in jobs]
     except (BagError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    for who, res in results:
+        _print_result(args, who if len(results) > 1 else "", res)
+    return 0
+
+
+def _print_result(args: argparse.Namespace, who: str, res: Analysis) -> None:
+    """The lines of one analysis (``who`` prefixes them in a team's report)."""
+    lead = f"{who}: " if who else ""
     if res.run.salvaged:
         print(f"analyze: {args.bag}: {res.run.salvaged}; salvaged {sum(res.run.counts.values())} messages "
               f"from the .mcap and scored what was readable", file=sys.stderr)
     o = res.summary["planners"][res.rows[0]["planner"]]["overall"] if res.rows else {}
-    print(f"{res.run.frames} frames ({int(res.scored.sum())} scored), {len(res.run.ids)} targets: "
+    print(f"{lead}{res.run.frames} frames ({int(res.scored.sum())} scored), {len(res.run.ids)} targets: "
           f"mean |error| N {o.get('mean_abs_error_north_m', float('nan')):.2f} m, "
           f"E {o.get('mean_abs_error_east_m', float('nan')):.2f} m, RMSE {o.get('rmse_m', float('nan')):.2f} m, "
           f"held under 20 m {100 * o.get('held_20m_fraction', float('nan')):.1f} %")
-    print(f"wrote {len(res.files)} files to {args.out}: " + ", ".join(f.name for f in res.files))
-    return 0
+    out = res.files[0].parent if res.files else args.out
+    print(f"{lead}wrote {len(res.files)} files to {out}: " + ", ".join(f.name for f in res.files))
 
 
 if __name__ == "__main__":
