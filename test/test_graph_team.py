@@ -135,3 +135,25 @@ def test_a_planner_of_your_own_flies_one_uav_of_the_team(procs: list[Any], tmp_p
     r = np.hypot(*run.uav_ned_m[:, :2].T)
     assert r[-100:].max() < 220.0  # on (or turning onto) the 150 m circle, not flying straight out
     assert planner.proc.poll() is None  # the user's node is the user's: run_all leaves it running
+
+
+def test_killing_one_uavs_tracker_stops_the_team_run_naming_it(procs: list[Any], tmp_path: Path) -> None:
+    """A UAV's node killed mid-run: run_all names it, exits non-zero, and the bag stays readable."""
+    import psutil
+
+    from uav_geoloc_sim import analyze, bag
+
+    out = tmp_path / "bag"
+    # no stall can end this run in time: only the tracker's death is noticed (no wall-clock limit)
+    p = graph_tests._run_all(procs, "--scenario", "team2", "--planner", "team-holdall", "--duration", "600",
+                             "--record", str(out), "--stall-timeout", "3600")
+    assert p.wait_for("graph matched, stepping", 180.0), p.stderr
+    tracker = [c for c in psutil.Process(p.proc.pid).children()
+               if "uav_tracker.tracker_node" in " ".join(c.cmdline()) and "__ns:=/uav1" in c.cmdline()]
+    assert len(tracker) == 1
+    tracker[0].kill()
+    assert p.wait(180.0) != 0
+    assert "node 'uav1.tracker'" in p.stderr and "SIGKILL" in p.stderr
+    assert bag.is_closed(out), "the recorder must close the bag when a node dies"
+    assert bag.topic_counts(out)["/uav0/tracks"] > 0
+    assert analyze.main([str(out), "--out", str(tmp_path / "analysis"), "--no-figures"]) == 0
