@@ -74,7 +74,7 @@ def test_team_commands_put_each_uavs_nodes_in_its_namespace() -> None:
     assert "uav1.path_planner" not in names and "uav0.path_planner" in names
     assert names[-2:] == ["comms", "world"]
     argv = dict(plan.nodes)["uav1.tracker"]
-    assert "__ns:=/uav1" in argv and "team.index:=1" in argv and "uav:=uav1" in argv
+    assert "__ns:=/uav1" in argv and "team.index:=1" in argv and not any(a.startswith("uav:=") for a in argv)
     assert plan.external_planners == ("uav1",)
 
 
@@ -157,3 +157,36 @@ def test_killing_one_uavs_tracker_stops_the_team_run_naming_it(procs: list[Any],
     assert bag.is_closed(out), "the recorder must close the bag when a node dies"
     assert bag.topic_counts(out)["/uav0/tracks"] > 0
     assert analyze.main([str(out), "--out", str(tmp_path / "analysis"), "--no-figures"]) == 0
+
+
+def test_link_outages_parse_and_take_a_radio_down() -> None:
+    from uav_geoloc_sim.comms import link_up_at, parse_outages
+
+    out = parse_outages("uav1:1-3, uav0:4.5-5", ["uav0", "uav1"])
+    assert out == [(1, 1.0, 3.0), (0, 4.5, 5.0)]
+    assert link_up_at(out, 2, 0.9) is not None and link_up_at(out, 2, 0.9).all()  # type: ignore[union-attr]
+    assert link_up_at(out, 2, 1.0).tolist() == [True, False]  # type: ignore[union-attr]
+    assert link_up_at(out, 2, 3.0).tolist() == [True, True]  # type: ignore[union-attr]
+    assert link_up_at([], 2, 1.0) is None
+    for bad in ("uav2:1-3", "uav1:3-1", "uav1:1", "uav1-1-3"):
+        with pytest.raises(ValueError, match="link outage"):
+            parse_outages(bad, ["uav0", "uav1"])
+
+
+def test_a_uav_whose_link_drops_the_graph_equals_the_pipeline(procs: list[Any], tmp_path: Path) -> None:
+    """``--link-down uav1:1-3``: nothing hangs, the others go on tracking, and the graph is still
+    run_team_pipeline with the same outage, frame by frame."""
+    from uav_geoloc_sim.comms import parse_outages
+    from uav_geoloc_sim.pipeline import run_team_pipeline
+    from uav_geoloc_sim.scenario import load_scenario
+
+    summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
+    p = graph_tests._run_all(procs, "--scenario", "team2", "--seed", "1", "--planner", "team-holdall",
+                             "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz),
+                             "--link-down", "uav1:1-3")
+    assert p.wait(300.0) == 0, p.stderr
+    outages = parse_outages("uav1:1-3", ["uav0", "uav1"])
+    ref = run_team_pipeline(load_scenario("team2"), 1, "team-holdall", duration_s=DURATION_S, record=True,
+                            outages=outages)
+    assert ref.comms["dropped"] > 0
+    _assert_equal_to_pipeline(summary, npz, ref)

@@ -230,13 +230,15 @@ def _team_commands(plan: Plan) -> list[tuple[str, list[str]]]:
         for role in PER_UAV_NODES:
             if role == "path_planner" and u in plan.external_planners:
                 continue
-            params = {"uav": u, **common, **per_node[role], "wait_subscribers": waits.get(role, ""),
-                      "use_sim_time": True}
+            # the namespace names the UAV (node_support.declare_common): a remap of it moves the node
+            params = {**({} if n > 1 else {"uav": u}), **common, **per_node[role],
+                      "wait_subscribers": waits.get(role, ""), "use_sim_time": True}
             out.append((member_name(u, role, n), _node_argv(modules[role], role, params,
                                                             graph.uav_namespace(u) if n > 1 else None)))
     if n > 1:
         out.append(("comms", _node_argv(modules["comms"], "comms", {
-            **common, **run, "wait_subscribers": waits.get("comms", ""), "use_sim_time": True})))
+            **common, **run, "link_down": str(getattr(a, "link_down", "")), "wait_subscribers": waits.get("comms", ""),
+            "use_sim_time": True})))
     out.append(("world", _node_argv(modules["world"], "world", {
         "uav": uavs[0], **common, **_world_parameters(plan), "wait_subscribers": waits.get("world", "")})))
     return out

@@ -49,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="start no path planner: /<uav>/goal comes from a node of your own (in a team: "
                          "of the UAVs named, e.g. --no-planner uav1; every UAV without a name)")
     ap.add_argument("--duration", type=float, default=None, help="seconds (default: the scenario's)")
+    ap.add_argument("--link-down", default="", metavar="UAV:START-END[,...]",
+                    help="a team's radio outages, sim seconds (e.g. uav1:20-30): that UAV neither sends nor hears")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--realtime-factor", type=float, default=1.0,
                     help="realtime mode: sim seconds per wall second (default 1)")
@@ -124,6 +126,15 @@ def validate(args: argparse.Namespace) -> Plan:
         if unknown:
             raise UsageError(f"--no-planner: no UAV {', '.join(unknown)} in this run; its UAVs: {', '.join(uavs)}")
     args.no_planner = bool(external)
+    if args.link_down:
+        from uav_geoloc_sim.comms import parse_outages
+
+        if len(uavs) < 2:
+            raise UsageError("--link-down: the run has no link (a team of two or more UAVs has)")
+        try:
+            parse_outages(args.link_down, uavs)
+        except ValueError as exc:
+            raise UsageError(f"--link-down: {exc}") from None
     for opt, value, top, unit in (("--stall-timeout", args.stall_timeout, "86400", " s"),
                                   ("--startup-timeout", args.startup_timeout, "3600", " s"),
                                   ("--realtime-factor", args.realtime_factor, "1e4", "")):

@@ -213,3 +213,56 @@ def heard_by(deliveries: Sequence[Delivery], receiver: int) -> dict[str, list[De
         if d.receiver == receiver:
             out.setdefault(d.kind, []).append(d)
     return out
+
+
+#: One outage of an aircraft's radio: its team index and the sim-time window ``[start_s, end_s)``.
+Outage = tuple[int, float, float]
+
+
+def parse_outages(spec: str | Sequence[str], names: Sequence[str]) -> list[Outage]:
+    """A fault schedule ``'uav1:10-20,uav0:30-35'`` (or a list of items) -> outages by team index.
+
+    Args:
+        spec: comma-separated ``<uav>:<start_s>-<end_s>`` items (sim seconds, start < end).
+        names: the team's UAV tokens, by team index.
+
+    Returns:
+        ``[(index, start_s, end_s), ...]`` in the given order.
+
+    Raises:
+        ValueError: naming the item that is not ``uav:start-end`` with a known UAV and start < end.
+    """
+    items = [i.strip() for i in spec.split(",") if i.strip()] if isinstance(spec, str) else list(spec)
+    out: list[Outage] = []
+    for item in items:
+        uav, sep, window = item.partition(":")
+        start, dash, end = window.partition("-")
+        try:
+            t0, t1 = float(start), float(end)
+        except ValueError:
+            t0 = t1 = math.nan
+        if not sep or not dash or uav not in names or not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
+            raise ValueError(f"link outage {item!r} is not '<uav>:<start_s>-<end_s>' with a UAV of {list(names)} "
+                             "and start < end")
+        out.append((list(names).index(uav), t0, t1))
+    return out
+
+
+def link_up_at(outages: Sequence[Outage], n_uavs: int, t_s: float) -> BoolArray | None:
+    """Whether each aircraft's radio works at ``t_s`` under ``outages`` (None: every one, no outage).
+
+    Args:
+        outages: from :func:`parse_outages`.
+        n_uavs: the team's size.
+        t_s: the frame time, s.
+
+    Returns:
+        ``(n,)`` bools, False for an aircraft inside one of its outage windows ``[start, end)``.
+    """
+    if not outages:
+        return None
+    up = np.ones(n_uavs, dtype=bool)
+    for k, t0, t1 in outages:
+        if t0 <= t_s < t1:
+            up[k] = False
+    return up

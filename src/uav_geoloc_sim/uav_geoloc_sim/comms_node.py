@@ -16,6 +16,9 @@ each aircraft's measurement, nav, gimbal})``, the shared ``comms`` stream of
   (its own of frame k; another's planned start until heard), what ``known[k]`` is in
   ``run_team_pipeline`` (``uav_msgs_py.wire.layouts.TEAM_NAV_FIELDS``).
 
+``link_down`` (a fault schedule, ``uav1:20-30``: :func:`uav_geoloc_sim.comms.parse_outages`)
+takes a UAV's radio down in those windows of sim time, as ``run_team_pipeline(outages=...)``.
+
 Inputs are decoded and checked as the tracker's (:mod:`uav_msgs_py.plausibility`); what is
 dropped is counted (``drops: {...}`` at exit).
 
@@ -32,9 +35,9 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 
-from uav_geoloc_sim.comms import CommsModel, heard_by
+from uav_geoloc_sim.comms import CommsModel, heard_by, link_up_at, parse_outages
 from uav_geoloc_sim.components import planned_start_nav
-from uav_geoloc_sim.params import RUN_SPECS, load_run
+from uav_geoloc_sim.params import COMMS_SPECS, RUN_SPECS, load_run
 from uav_geoloc_sim.streams import make_team_streams
 from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
@@ -55,6 +58,10 @@ class CommsNode(Node):
         self.scenario = s
         self.names = [a.name for a in s.aircraft]
         n = len(self.names)
+        try:
+            self.outages = parse_outages(ns.declare_specs(self, COMMS_SPECS)["link_down"], self.names)
+        except ValueError as exc:
+            raise ns.ParameterError(f"parameter 'link_down': {exc}") from None
         self.link = CommsModel(s.comms, n, make_team_streams(self.seed, self.run, n)[0]["comms"])
         self.known: list[list[NavState]] = [[planned_start_nav(s, j) for j in range(n)] for _ in range(n)]
         self.cameras = [s.for_uav(k).camera.model() for k in range(n)]
@@ -108,7 +115,8 @@ class CommsNode(Node):
             gimbals = [f[f"joint:{u}"] for u in self.names]
             own = [(k, frame, f[f"det:{u}"], nav, g) for k, (u, nav, g) in enumerate(zip(self.names, navs, gimbals))]
             p = np.array([f[f"truth:{u}"].p_ned_m for u in self.names])
-            heard = self.link.step(frame, p, {"detections": own, "nav": navs, "gimbal": gimbals})
+            heard = self.link.step(frame, p, {"detections": own, "nav": navs, "gimbal": gimbals},
+                                   link_up_at(self.outages, len(self.names), t_s))
             for k, (_, pub_del, _, pub_navs) in enumerate(self.pubs):
                 mine = heard_by(heard, k)
                 known = self.known[k]

@@ -56,6 +56,12 @@ SENSOR_SPECS: tuple[ParamSpec, ...] = (
               "publishes none, as a policy without camera)"),
 )
 
+#: The comms node's own parameter: a fault schedule of radio outages.
+COMMS_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("link_down", "string", "", "radio outages, comma-separated '<uav>:<start_s>-<end_s>' (sim time): "
+              "that UAV neither sends nor hears (uav_geoloc_sim.comms.parse_outages)"),
+)
+
 #: Every node of the graph and its parameters, as the README's table lists them.
 NODE_PARAMETERS: dict[str, tuple[ParamSpec, ...]] = {
     "world": (*COMMON_SPECS, *RUN_SPECS, *WORLD_SPECS),
@@ -63,7 +69,7 @@ NODE_PARAMETERS: dict[str, tuple[ParamSpec, ...]] = {
     "tracker": (*COMMON_SPECS, *TRACKER_SPECS),
     "gimbal_manager": (*COMMON_SPECS, *POLICY_SPECS),
     "path_planner": (*COMMON_SPECS, *POLICY_SPECS, WEIGHTS),
-    "comms": (*COMMON_SPECS, *RUN_SPECS),
+    "comms": (*COMMON_SPECS, *RUN_SPECS, *COMMS_SPECS),
 }
 
 

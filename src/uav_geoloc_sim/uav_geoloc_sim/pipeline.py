@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_geoloc_sim import scoring
-from uav_geoloc_sim.comms import CommsModel, heard_by
+from uav_geoloc_sim.comms import CommsModel, Outage, heard_by, link_up_at
 from uav_geoloc_sim.components import (
     make_cues,
     make_sensor,
@@ -230,7 +230,8 @@ def team_estimate(tracks: list[TrackArrays]) -> TrackArrays:
 
 
 def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", run: int = 0,
-                      duration_s: float | None = None, record: bool = False) -> RunResult:
+                      duration_s: float | None = None, record: bool = False,
+                      outages: list[Outage] | None = None) -> RunResult:
     """Simulate one run of a team in process: every aircraft its cores, tracker and decisions.
 
     Each frame: every aircraft observes with its camera; the link (:class:`CommsModel`,
@@ -248,6 +249,8 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
         planner: a team policy name, or any policy name flown solo by every aircraft.
         duration_s: overrides the scenario's duration.
         record: keep the per-frame arrays of every record.
+        outages: radio outages (:func:`uav_geoloc_sim.comms.parse_outages`): an aircraft neither
+            sends nor hears within its windows (the link's ``link_up``).
 
     Returns:
         The team's :class:`RunResult`: scored on :func:`team_estimate` (its detections those of
@@ -284,7 +287,8 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
             dets, gimbal = a.sensor.observe(tr, targets)
             own.append(Measurement(frame, k, dets if pol.uses_camera else no_detections, nav, gimbal))
         heard = link.step(frame, np.array([tr.p_ned_m for tr in truths]),
-                          {"detections": own, "nav": navs, "gimbal": [m.gimbal for m in own]})
+                          {"detections": own, "nav": navs, "gimbal": [m.gimbal for m in own]},
+                          link_up_at(outages or [], n_uavs, t))
         tracks, pois, goals = [], [], []
         for k, (tracker, pol) in enumerate(zip(trackers, policies)):
             mine = heard_by(heard, k)
@@ -343,6 +347,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--planner", default="baseline", help="policy name or package.module:Class")
     ap.add_argument("--json", type=Path, default=None, help="write the summary JSON here")
     ap.add_argument("--uavs", type=int, default=None, help="fly only the scenario's first N aircraft")
+    ap.add_argument("--link-down", default="", metavar="UAV:START-END[,...]",
+                    help="a team's radio outages, sim seconds (e.g. uav1:20-30): that UAV neither sends nor hears")
     args = ap.parse_args(argv)
     from uav_geoloc_sim.outputs import OutputPathError, check_writable
     from uav_geoloc_sim.params import RUN_SPECS
@@ -360,6 +366,12 @@ def main(argv: list[str] | None = None) -> int:
             scenario = scenario.with_duration(args.duration)
         if args.uavs is not None:
             scenario = first_aircraft(scenario, args.uavs)
+        from uav_geoloc_sim.comms import parse_outages
+
+        try:
+            outages = parse_outages(args.link_down, [a.name for a in scenario.aircraft])
+        except ValueError as exc:
+            raise ScenarioError(f"--link-down: {exc}") from None
         known = policy_names() + team_policy_names()
         if args.planner not in known and ":" not in args.planner:
             raise PolicyError(f"unknown planner {args.planner!r}; known: {', '.join(sorted(known))}")
@@ -373,7 +385,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
-        result = run_pipeline(scenario, args.seed, args.planner, run=args.run)
+        if outages:
+            result = run_team_pipeline(scenario, args.seed, args.planner, run=args.run, outages=outages)
+        else:
+            result = run_pipeline(scenario, args.seed, args.planner, run=args.run)
     except PlannerOutputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -133,12 +133,19 @@ def declare_common(node: Node) -> tuple[str, str, float, dict[str, Peers]]:
     """The parameters every node of the graph has (:data:`uav_msgs_py.params.COMMON_SPECS`):
     ``uav``, ``mode``, ``startup_timeout_s``, ``wait_subscribers``, in that order (the last parsed).
 
+    A node started in a one-token namespace (``-r __ns:=/uav1``) with ``uav`` left at its default
+    is that namespace's UAV: its topics, ``/uav1/...``, then move with a remap of the namespace
+    (the names are the topic table's, relative to the UAV namespace).
+
     Raises:
         ParameterError: for a UAV token that is not one, an unknown mode or a bad wait spec.
     """
-    from uav_msgs_py.topics import check_uav
+    from uav_msgs_py.topics import DEFAULT_UAV, check_uav
 
     v = declare_specs(node, COMMON_SPECS)
+    namespace = node.get_namespace().strip("/")
+    if v["uav"] == DEFAULT_UAV and namespace and "/" not in namespace:
+        v["uav"] = namespace
     try:
         check_uav(v["uav"])
     except ValueError as exc:

@@ -49,7 +49,7 @@ class GimbalManagerNode(Node):
         if self.team is None:
             self.policy = policy_from(values)
             self.manager = self.policy.manager
-        self.policy_name: str = values["planner"]
+        self.policy_name: str = values["planner"] if self.team is not None else self.policy.name
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)

@@ -49,7 +49,7 @@ class PathPlannerNode(Node):
             if weights is not None:  # a planner with weights: settable while the node runs
                 self.planner.weights = ns.declare_specs(self, (weights,))[weights.name]  # type: ignore[attr-defined]
                 ns.on_parameter_change(self, (weights,), self._on_parameter)
-        self.policy_name: str = values["planner"]
+        self.policy_name: str = values["planner"] if self.team is not None else self.policy.name
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         self.exit_code: int | None = None
         self.drops = ns.DropCounter(self)
