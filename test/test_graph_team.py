@@ -25,11 +25,11 @@ FRAMES = 50
 procs = graph_tests.procs
 
 
-def _reference(planner: str = "team-holdall") -> Any:
+def _reference(planner: str = "team-holdall", scenario: str = "team2") -> Any:
     from uav_geoloc_sim.pipeline import run_team_pipeline
     from uav_geoloc_sim.scenario import load_scenario
 
-    ref = run_team_pipeline(load_scenario("team2"), 1, planner, duration_s=DURATION_S, record=True)
+    ref = run_team_pipeline(load_scenario(scenario), 1, planner, duration_s=DURATION_S, record=True)
     assert ref.history is not None
     return ref
 
@@ -44,7 +44,8 @@ def _assert_equal_to_pipeline(summary: Path, npz: Path, ref: Any) -> None:
         assert g["id"] == w["id"] and g["frames_detected"] == w["frames_detected"]
         for k in ("mean_abs_error_north_m", "mean_abs_error_east_m", "rmse_m"):
             assert g[k] == pytest.approx(w[k], abs=1e-6)
-    assert [u["uav"] for u in got["per_uav"]] == [u["uav"] for u in want["per_uav"]] == ["uav0", "uav1"]
+    assert [u["uav"] for u in got["per_uav"]] == [u["uav"] for u in want["per_uav"]]
+    assert len(got["per_uav"]) >= 2
     for g, w in zip(got["per_uav"], want["per_uav"]):
         for k, v in w["overall"].items():
             assert g["overall"][k] == pytest.approx(v, abs=1e-6)
@@ -93,6 +94,17 @@ def test_the_team_graph_equals_the_team_pipeline(procs: list[Any], tmp_path: Pat
     assert "scenario team2, seed 1" in p.out
     if record:
         _assert_the_bag_holds_the_team(out, tmp_path / "analysis", ref)
+
+
+@pytest.mark.parametrize(("scenario", "planner"), [("team3", "team-holdall"), ("team2", "team")])
+def test_three_uavs_and_the_joint_policy_equal_the_pipeline(procs: list[Any], tmp_path: Path, scenario: str,
+                                                            planner: str) -> None:
+    """Three aircraft; and ``team``, whose plan reads its joint choice (the planner node re-runs it)."""
+    summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
+    p = graph_tests._run_all(procs, "--scenario", scenario, "--seed", "1", "--planner", planner,
+                             "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz))
+    assert p.wait(300.0) == 0, p.stderr
+    _assert_equal_to_pipeline(summary, npz, _reference(planner, scenario))
 
 
 def _assert_the_bag_holds_the_team(out: Path, analysis: Path, ref: Any) -> None:
