@@ -17,6 +17,9 @@ Figures (each measured in this run, side by side: these machines are shared and 
   (per-node, per-uav, one), :data:`LAYOUT_REPEATS` rounds interleaved; ``one_over_per_node``
   is the mean fps of ``one`` over that of ``per-node`` (issue 11's goal on ``team2``: >= 2),
   ``rss_mb`` each layout's peak per process (a container is named by its nodes, ``a+b+...``).
+* ``team_processes``: the same on ``team2`` with ``team-holdall`` (:data:`TEAM_DURATION_S`): two
+  UAVs' nodes in their namespaces and the comms node (a namespaced node is named
+  ``<uav>/<module>``).
 """
 
 from __future__ import annotations
@@ -42,6 +45,8 @@ TARGET_RSS_MB = 150.0
 #: The process layouts of ``run_all --processes`` and how many interleaved rounds of each.
 LAYOUTS = ("per-node", "per-uav", "one")
 LAYOUT_REPEATS = 2
+#: The team's layout runs: ``team2``, ``team-holdall``, this long (the team's frames are slower).
+TEAM_DURATION_S = 60.0
 
 
 def _env(domain: int) -> dict[str, str]:
@@ -82,14 +87,17 @@ def _process_name(cmdline: list[str]) -> str | None:
     """A node process's name (its module's last part), a container's by its nodes (``a+b``)."""
     if "bringup.container" in cmdline:
         return "+".join(cmdline[i + 1] for i, a in enumerate(cmdline[:-1]) if a == "--node")
-    return next((a.rsplit(".", 1)[-1] for a in cmdline if a.endswith("_node")), None)
+    name = next((a.rsplit(".", 1)[-1] for a in cmdline if a.endswith("_node")), None)
+    ns = next((a.split(":=", 1)[1].strip("/") for a in cmdline if a.startswith("__ns:=")), "")
+    return f"{ns}/{name}" if ns and name else name
 
 
-def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "per-node") -> dict[str, Any]:
+def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "per-node",
+              scenario: str = "paper") -> dict[str, Any]:
     """One lockstep run_all (``--processes``); its summary fps and the peak RSS of each process."""
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         summary = Path(tmp) / "summary.json"
-        cmd = [sys.executable, "-m", "bringup.run_all", "--scenario", "paper", "--seed", "1", "--planner", planner,
+        cmd = [sys.executable, "-m", "bringup.run_all", "--scenario", scenario, "--seed", "1", "--planner", planner,
                "--duration", str(duration_s), "--summary-json", str(summary), "--domain-id", str(_domain()),
                "--processes", processes]
         proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(0), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -119,14 +127,15 @@ def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "pe
                 "rss_mb": {k: round(v, 1) for k, v in sorted(rss.items())}}
 
 
-def layouts(planner: str, repeats: int = LAYOUT_REPEATS) -> dict[str, Any]:
+def layouts(planner: str, repeats: int = LAYOUT_REPEATS, scenario: str = "paper",
+            duration_s: float = DURATION_S) -> dict[str, Any]:
     """Each ``--processes`` layout, ``repeats`` interleaved rounds: fps per run, the mean,
     the ratio ``one`` / ``per-node`` and each layout's peak RSS per process."""
     got: dict[str, list[dict[str, Any]]] = {layout: [] for layout in LAYOUTS}
     for _ in range(repeats):
         for layout in LAYOUTS:
-            got[layout].append(graph_run(planner, processes=layout))
-    out: dict[str, Any] = {"planner": planner}
+            got[layout].append(graph_run(planner, duration_s, processes=layout, scenario=scenario))
+    out: dict[str, Any] = {"planner": planner, "scenario": scenario}
     means: dict[str, float] = {}
     for layout, runs in got.items():
         ok = [r for r in runs if r["ok"]]
@@ -152,6 +161,7 @@ def run() -> dict[str, Any]:
     floor_before = hop_floor()
     runs = {p: graph_run(p) for p in planners}
     processes = layouts("method2" if "method2" in planners else "baseline")
+    team = layouts("team-holdall", scenario="team2", duration_s=TEAM_DURATION_S) if "team-holdall" in policy_names() else {}
     floor_after = hop_floor()
     floors = [f for f in (floor_before, floor_after) if f > 0]
     floor = sum(floors) / len(floors) if floors else 0.0
@@ -177,6 +187,7 @@ def run() -> dict[str, Any]:
         out["rss_target_met"] = bool(node_rss) and max(node_rss) < TARGET_RSS_MB
         out["fps_target_met"] = base["fps"] >= TARGET_FPS
     out["processes"] = processes
+    out["team_processes"] = team
     return out
 
 
