@@ -146,7 +146,8 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
         out.append((RECORDER[0], [sys.executable, "-m", RECORDER[1], "--out", str(a.record)]
                     + [x for u in uavs for x in ("--uav", u)] + [x for m in meta for x in ("--meta", m)]))
     if getattr(a, "foxglove", None) is not None:
-        out.append((FOXGLOVE[0], [sys.executable, "-m", FOXGLOVE[1], "--port", str(a.foxglove), "--uav", a.uav]))
+        out.append((FOXGLOVE[0], [sys.executable, "-m", FOXGLOVE[1], "--port", str(a.foxglove)]
+                    + [x for u in uavs for x in ("--uav", u)]))
     return out + (_team_commands(plan) if plan.team else _graph_commands(plan))
 
 
