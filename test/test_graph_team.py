@@ -230,3 +230,26 @@ def test_the_links_messages_round_trip_exactly_and_refuse_a_bad_layout() -> None
         cv.measurements_from_msg(cv.heard_navs_to_msg([nav], 1.5))
     with pytest.raises(MalformedMessageError):
         cv.heard_navs_from_msg(cv.detections_to_msg(det, frame_id="x", cx_px=0.0, cy_px=0.0))
+
+
+def test_a_uavs_planner_that_stops_answering_is_named(procs: list[Any], tmp_path: Path) -> None:
+    """uav1's path planner frozen (SIGSTOP) mid-run: the world's stall names /uav1/goal and run_all
+    the node that stopped answering; the run ends non-zero and the bag is readable."""
+    import signal
+
+    import psutil
+
+    from uav_geoloc_sim import bag
+
+    out = tmp_path / "bag"
+    p = graph_tests._run_all(procs, "--scenario", "team2", "--planner", "team-holdall", "--duration", "600",
+                             "--record", str(out), "--stall-timeout", "3")
+    assert p.wait_for("graph matched, stepping", 180.0), p.stderr
+    planner = [c for c in psutil.Process(p.proc.pid).children()
+               if "uav_planner.path_planner_node" in " ".join(c.cmdline()) and "__ns:=/uav1" in c.cmdline()]
+    assert len(planner) == 1
+    planner[0].send_signal(signal.SIGSTOP)
+    assert p.wait(180.0) != 0
+    assert "/uav1/goal" in p.stderr and "node 'uav1.path_planner' (/uav1/goal)" in p.stderr, p.stderr
+    assert bag.is_closed(out)
+    assert bag.topic_counts(out)["/uav1/tracks"] > 0

@@ -58,14 +58,18 @@ def bag_losses(path: Path, uav: str | list[str], n_frames: int) -> str:
     return ", ".join(short) + (" frames" if short else "")
 
 
-def name_stalled_nodes(failure: str, roles: dict[str, graph.Presence]) -> str:
+def name_stalled_nodes(failure: str, roles: dict[str, graph.Presence], team: bool = False) -> str:
     """A stall message with the node that stopped answering appended (the publisher of each
-    topic the world names in it, from the topic table)."""
+    topic the world names in it, from the topic table; in a ``team`` a UAV's node is named as
+    run_all names its child, ``uav1.path_planner``)."""
     if "stall at frame" not in failure:
         return failure
     named = []
     for topic in dict.fromkeys(_STALL_TOPIC_RE.findall(failure)):
         node = graph.publisher_node(topic, roles)
+        row = graph.lookup(topic)
+        if node is not None and team and row is not None and row.per_uav:
+            node = f"{topic.split('/')[1]}.{node}"
         if node is not None:
             named.append(f"node '{node}' ({topic})")
     return failure + (f"\n  stopped answering: {', '.join(named)}" if named else "")

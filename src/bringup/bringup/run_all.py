@@ -202,7 +202,8 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path, guard: supervisor.Si
             if end is None:
                 guard.shield()
                 return EXIT_OK, None
-            failure = name_stalled_nodes(supervisor.describe_end(end, world), roles)  # logs still open
+            failure = name_stalled_nodes(supervisor.describe_end(end, world), roles,  # logs still open
+                                         team=len(plan.uavs) > 1)
             if args.no_planner and evaluation.frames == 0 and isinstance(end, supervisor.Child) and end is not world:
                 failure += (f"\n  (--no-planner: is your planner node running, in ROS_DOMAIN_ID={plan.domain_id}"
                             f" with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, subscribed to "
