@@ -33,7 +33,7 @@ from uav_msgs_py import conversions as cv
 from uav_msgs_py import topics
 from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
-from uav_msgs_py.graph import graph_topics
+from uav_msgs_py.graph import TOPICS, graph_topics
 
 ROOT = Path(__file__).resolve().parents[1]
 UAV = "uav0"
@@ -605,7 +605,8 @@ def test_recorder_rejects_bad_options(tmp_path: Path) -> None:
     assert [e[0] for e in recorder.select_topics([UAV], [topics.tracks_topic(UAV)])] == [
         topics.tracks_topic(UAV)]
     both = recorder.select_topics(["uav0", "uav1"], None)
-    assert len(both) == len({e[0] for e in both}) == 5 + 2 * len(topics.UAV_TOPICS)
+    n_global = sum(1 for t in TOPICS if not t.per_uav)  # five, and two acknowledgements
+    assert len(both) == len({e[0] for e in both}) == n_global + 2 * len(topics.UAV_TOPICS)
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "f").write_text("")
     assert recorder.main(["--out", str(tmp_path / "full")]) == 2
@@ -617,10 +618,13 @@ def test_graph_topics_cover_the_contract() -> None:
     names = [e[0] for e in entries]
     assert names[:5] == [topics.CLOCK_TOPIC, topics.WORLD_TARGETS_TOPIC, "/world/cues", topics.TF_TOPIC,
                          topics.TF_STATIC_TOPIC]
-    assert set(names[5:]) == {topics.uav_topic(r, UAV) for r in topics.UAV_TOPICS}
+    acks = ["/ack/evaluation", "/ack/recorder"]  # flow control (uav_msgs_py.graph.ACK_KEYS)
+    assert names[5:7] == acks
+    assert set(names[7:]) == {topics.uav_topic(r, UAV) for r in topics.UAV_TOPICS}
     from rclpy.qos import DurabilityPolicy
 
     latched = {e[0] for e in entries if e[2].durability == DurabilityPolicy.TRANSIENT_LOCAL}
-    assert latched == {"/world/cues", topics.TF_STATIC_TOPIC, topics.camera_info_topic(UAV)}
+    assert latched == {"/world/cues", topics.TF_STATIC_TOPIC, topics.camera_info_topic(UAV), *acks,
+                       f"/{UAV}/ack/tf"}
     store = bagmod.typestore()
     assert all(e[1] in store.fielddefs for e in entries)

@@ -489,7 +489,7 @@ def test_the_bag_of_a_lockstep_run_holds_every_topic_once_per_frame(procs: list[
     from uav_geoloc_sim import bag
     from uav_geoloc_sim.pipeline import run_pipeline
     from uav_geoloc_sim.scenario import load_scenario
-    from uav_msgs_py.graph import graph_topics
+    from uav_msgs_py.graph import topic_names
 
     out = tmp_path / "bag"
     p = _run_all(procs, "--scenario", "paper", "--seed", "1", "--planner", "baseline", "--duration", "20",
@@ -498,7 +498,7 @@ def test_the_bag_of_a_lockstep_run_holds_every_topic_once_per_frame(procs: list[
     assert bag.is_closed(out)
     counts = bag.topic_counts(out)
     once = {"/world/cues", "/tf_static", "/uav0/camera/camera_info"}
-    per_frame = [t for t, _, _ in graph_topics("uav0") if t not in once and not t.endswith("/markers")]
+    per_frame = [t for t, row in topic_names(["uav0"]) if row.per_frame]
     assert set(per_frame) <= set(counts)
     # /clock: one tick per frame, plus the start-up tick at t = 0 when the recorder already listens
     clock_stamps = [t_ns for _, _, t_ns, _ in bag.iter_raw(out, ["/clock"])]

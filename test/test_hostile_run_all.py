@@ -330,10 +330,11 @@ def test_sigterm_exits_143_and_more_signals_during_clean_up_do_not_abort(runs: l
 
 
 def test_a_paused_recorder_is_a_reported_loss_not_a_silent_one(runs: list[_RunAll], tmp_path: Path) -> None:
-    """The recorder SIGSTOPped while the lockstep world runs: the bag lacks frames; run_all says
-    which topics lack how many and exits 1 (it exited 0 with a partial bag before)."""
+    """The recorder SIGSTOPped while a real-time world runs (it waits for nobody): the bag lacks
+    frames; run_all says which topics lack how many and exits 1 (it exited 0 with a partial bag
+    before).  In lockstep the world waits for the recorder instead (test_flow.py)."""
     out, summary = tmp_path / "bag", tmp_path / "summary.json"
-    r = _RunAll("--duration", "60", "--record", str(out), "--summary-json", str(summary))
+    r = _RunAll("--duration", "20", "--mode", "realtime", "--record", str(out), "--summary-json", str(summary))
     runs.append(r)
     assert r.wait_for("started world", 120.0), r.stderr
     recorder = r.child("bringup.recorder")
@@ -341,12 +342,12 @@ def test_a_paused_recorder_is_a_reported_loss_not_a_silent_one(runs: list[_RunAl
     assert r.wait_for("graph matched, stepping", 120.0), r.stderr
     recorder.suspend()
     try:
-        world.wait(timeout=300.0)  # all 600 frames published while the recorder sleeps
+        world.wait(timeout=300.0)  # all 200 frames published while the recorder sleeps
     finally:
         recorder.resume()
     assert r.wait(120.0) == 1, r.stderr
-    assert f"the bag {out} is incomplete:" in r.stderr and " of 600" in r.stderr
-    assert json.loads(summary.read_text())["frames"] == 600  # the run itself is complete and scored
+    assert f"the bag {out} is incomplete:" in r.stderr and " of 200" in r.stderr
+    assert json.loads(summary.read_text())["frames"] == 200  # the run itself is complete and scored
 
 
 def test_a_stall_names_the_node_that_stopped_answering(runs: list[_RunAll]) -> None:

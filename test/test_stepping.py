@@ -179,3 +179,80 @@ def test_a_far_future_stamp_is_dropped_relative_to_the_last_frame_even_with_a_po
     assert not sync.put("a", 10**15, "bad", now_ns=poisoned_now)
     assert drops == [("a", "future stamp")]
     assert sync.put("a", 2, "k2", now_ns=poisoned_now) and [k for k, _ in sync.pop_ready()] == [2]
+
+
+# ==== flow control: AckGate, FrameProgress, WaitClock ==========================================
+
+
+def test_the_gate_holds_frame_k_until_every_consumer_acknowledged_frame_k_minus_window() -> None:
+    from uav_msgs_py.stepping import AckGate
+
+    gate = AckGate(("tf", "rec"), window=3)
+    for k in range(3):  # the first window frames need no acknowledgement
+        assert gate.may_send() and gate.required_ns is None
+        gate.sent(k * 100)
+    assert gate.required_ns == 0 and gate.lagging() == ["tf", "rec"] and not gate.may_send()
+    assert gate.ack("tf", 0) is None and gate.lagging() == ["rec"]
+    assert gate.ack("rec", 200) is None and gate.may_send()  # cumulative: 200 covers 0
+    gate.sent(300)
+    assert gate.required_ns == 100 and gate.lagging() == ["tf"]
+    assert gate.ack("tf", 100) is None and gate.may_send()
+    assert not gate.all_acked() and gate.lagging(300) == ["tf", "rec"]
+    assert gate.ack("tf", 300) is None and gate.ack("rec", 300) is None and gate.all_acked()
+
+
+def test_the_gate_refuses_acknowledgements_of_frames_not_sent_and_stale_ones() -> None:
+    from uav_msgs_py.stepping import AckGate
+
+    gate = AckGate(("tf",), window=1)
+    assert gate.ack("tf", 0) == FUTURE  # nothing sent yet
+    gate.sent(0)
+    assert gate.ack("tf", 10**15) == FUTURE and gate.acked["tf"] == -1  # a forged 1e6 s moves nothing
+    assert gate.ack("tf", 0) is None and gate.ack("tf", 0) == STALE
+    with pytest.raises(KeyError):
+        gate.ack("someone", 0)
+    with pytest.raises(ValueError, match="window"):
+        AckGate(("tf",), window=0)
+    with pytest.raises(ValueError, match="distinct"):
+        AckGate(("tf", "tf"))
+    assert AckGate((), window=2).all_acked()  # nobody to wait for
+
+
+def test_frame_progress_is_the_frame_every_stream_has_reached() -> None:
+    from uav_msgs_py.stepping import FrameProgress
+
+    p = FrameProgress(("/a", "/b"))
+    assert p.progress == -1
+    assert p.handled("/a", 0) is None and p.handled("/b", 0) == 0
+    assert p.handled("/a", 2) is None and p.handled("/b", 1) == 1  # /a ahead: /b decides
+    assert p.handled("/b", 1) is None and p.handled("/b", 0) is None  # not forward
+    assert p.handled("/other", 9) is None and p.progress == 1  # a stream not followed
+    assert p.handled("/b", 5) == 2
+    assert FrameProgress(()).handled("/a", 1) is None
+
+
+def test_the_wait_clock_leaves_out_a_suspension_of_its_own_process() -> None:
+    from uav_msgs_py.stepping import SUSPENDED_PERIODS, WaitClock
+
+    w = WaitClock(0.5, now_s=100.0)
+    assert w.waited(100.5) == pytest.approx(0.5) and w.waited(101.0) == pytest.approx(1.0)
+    # SIGSTOP at 101.0, SIGCONT at 131.0: the next check comes 30 s late; only one period counts
+    assert w.waited(131.0) == pytest.approx(1.5) and w.suspended_s == pytest.approx(29.5)
+    assert w.waited(131.5) == pytest.approx(2.0)  # from here on the wait is counted again
+    w.restart(132.0)
+    assert w.waited(132.4) == pytest.approx(0.4)
+    late = 132.4 + SUSPENDED_PERIODS * 0.5  # exactly the limit: a late check, still counted
+    assert w.waited(late) == pytest.approx(late - 132.0)
+    with pytest.raises(ValueError, match="period_s"):
+        WaitClock(0.0, 0.0)
+
+
+def test_a_far_future_stamp_moves_no_progress() -> None:
+    from uav_msgs_py.stepping import FrameProgress
+
+    p = FrameProgress(("/a", "/b"), max_lead_ns=1000)
+    assert p.handled("/a", 10**15) is None and p.latest["/a"] == 10**15  # the first one counts (nothing to compare)
+    p = FrameProgress(("/a", "/b"), max_lead_ns=1000)
+    assert p.handled("/a", 0) is None and p.handled("/b", 0) == 0
+    assert p.handled("/a", 10**15) is None and p.latest["/a"] == 0  # a copy stamped 1e6 s ahead: not counted
+    assert p.handled("/a", 1000) is None and p.handled("/b", 900) == 900

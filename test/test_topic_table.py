@@ -45,11 +45,22 @@ OLD_TYPES = ["rosgraph_msgs/msg/Clock", "sensor_msgs/msg/PointCloud2", "sensor_m
              "visualization_msgs/msg/MarkerArray"]
 
 
+#: The flow-control rows (the acknowledgements), added after the references above.
+ACK_ROWS = frozenset(graph.ACK_KEYS.values())
+ACK_NAMES = ("/ack/evaluation", "/ack/recorder", "/{uav}/ack/tf")
+
+
+def data_rows() -> list[graph.Topic]:
+    """The rows of the table but the acknowledgements."""
+    return [t for t in graph.TOPICS if t.key not in ACK_ROWS]
+
+
 def old_profile(name: str) -> object:
-    """graph.topic_qos as it was: clock, latched camera_info and cues, markers, data otherwise."""
+    """graph.topic_qos as it was: clock, latched camera_info and cues, markers, data otherwise
+    (and the acknowledgements latched)."""
     if name == "/clock":
         return qos.CLOCK_QOS
-    if name in ("/world/cues", "/tf_static") or name.endswith("/camera/camera_info"):
+    if name in ("/world/cues", "/tf_static") or name.endswith("/camera/camera_info") or "/ack/" in name:
         return qos.LATCHED_QOS
     if name.endswith("/markers"):
         return qos.MARKER_QOS
@@ -61,11 +72,12 @@ def test_every_role_exists_and_every_row_is_well_formed() -> None:
     assert len(set(keys)) == len(keys) and set(graph.BY_KEY) == set(keys)
     assert len({t.name for t in graph.TOPICS}) == len(graph.TOPICS)
     for t in graph.TOPICS:
-        assert t.publisher in graph.ROLES and t.publisher != graph.RECORDER
+        own_ack = t.key == graph.ACK_KEYS[graph.RECORDER]  # the recorder records its own acknowledgements
+        assert t.publisher in graph.ROLES and (t.publisher != graph.RECORDER or own_ack)
         roles = [s.role for s in t.subscribers]
         assert set(roles) <= set(graph.ROLES), t.key
         assert len(set(roles)) == len(roles) and roles[-1] == graph.RECORDER, t.key
-        assert t.publisher not in roles, t.key
+        assert t.publisher not in roles[:-1] and (t.publisher != graph.RECORDER or own_ack), t.key
         assert re.fullmatch(r"[a-z][a-z0-9_]*/msg/[A-Z][A-Za-z0-9]*", t.msgtype), t.msgtype
         assert t.qos in ("data", "latched", "clock", "marker")
         assert t.per_uav == (not t.name.startswith("/"))
@@ -74,9 +86,9 @@ def test_every_role_exists_and_every_row_is_well_formed() -> None:
 
 
 def test_names_and_types_equal_the_old_tables() -> None:
-    assert [t.name for t in graph.TOPICS] == OLD_TOPICS
-    assert [t.msgtype for t in graph.TOPICS] == OLD_TYPES
-    assert tuple(OLD_TOPICS[N_GLOBAL:]) == topics.UAV_TOPICS
+    assert [t.name for t in data_rows()] == OLD_TOPICS
+    assert [t.msgtype for t in data_rows()] == OLD_TYPES
+    assert (*OLD_TOPICS[N_GLOBAL:], "ack/tf") == topics.UAV_TOPICS
     assert topics.tracks_topic("uav3") == "/uav3/tracks"
     assert topics.camera_info_topic() == "/uav0/camera/camera_info"
     assert topics.WORLD_CUES_TOPIC == "/world/cues" and topics.CLOCK_TOPIC == "/clock"
@@ -97,6 +109,9 @@ def test_qos_of_every_topic_equals_the_old_profiles(uav: str) -> None:
 def test_the_recorder_list_of_a_team_has_the_global_topics_once() -> None:
     team = graph.graph_topics_multi(["uav0", "uav1", "uav0"])
     names = [n for n, _, _ in team]
+    acks = [f.format(uav=u) for f in ACK_NAMES for u in ("uav0", "uav1")]
+    assert set(acks) <= set(names) and len(names) == len(set(names))
+    names = [n for n in names if n not in acks]
     assert names[:N_GLOBAL] == OLD_TOPICS[:N_GLOBAL]
     assert names[N_GLOBAL:] == [f"/{u}/{rel}" for u in ("uav0", "uav1") for rel in OLD_TOPICS[N_GLOBAL:]]
     with pytest.raises(ValueError, match="UAV namespace"):
@@ -129,3 +144,37 @@ def test_subscribers_of_a_reduced_role_are_the_minimal_ones() -> None:
     assert graph.subscribers_of(nav, {"tracker": "full", "path_planner": "reduced"}) == ["tracker"]
     assert graph.subscribers_of(nav, {"tracker": "full", "path_planner": "full"}) == ["tracker",
                                                                                       "path_planner"]
+
+
+def test_the_acknowledging_consumers_follow_the_run() -> None:
+    """The world waits for the acknowledgements of the consumers present; the recorder's covers
+    every per-frame topic whose publisher runs."""
+    from uav_msgs_py import discovery
+
+    full = graph.run_roles(planner=True, external_planner=False, recorder=True, eval_truth=False)
+    assert graph.ack_peers(full) == {"/ack/evaluation": ("run_all_eval",), "/ack/recorder": ("recorder",),
+                                     "/uav0/ack/tf": ("tf",)}
+    bare = graph.run_roles(planner=True, external_planner=False, recorder=False, eval_truth=False, tf=False)
+    assert graph.ack_peers(bare, ["uav2"]) == {"/ack/evaluation": ("run_all_eval",)}
+    assert graph.ack_topic(graph.TF, "uav2") == "/uav2/ack/tf"
+    with pytest.raises(KeyError):
+        graph.ack_topic(graph.TRACKER)
+    spec = discovery.format_peer_spec(graph.ack_peers(full))
+    assert discovery.parse_peer_spec(spec) == graph.ack_peers(full)
+    covered = graph.acked_topics(full)
+    assert covered == [n for n, t in graph.topic_names(["uav0"]) if t.per_frame]
+    assert "/tf" not in graph.acked_topics(bare) and "/uav0/goal" in graph.acked_topics(bare)
+    mine = graph.run_roles(planner=False, external_planner=True, recorder=True, eval_truth=False)
+    assert "/uav0/goal" in graph.acked_topics(mine)  # a planner of your own answers every frame too
+    no_planner = graph.run_roles(planner=False, external_planner=False, recorder=True, eval_truth=False)
+    assert "/uav0/goal" not in graph.acked_topics(no_planner)
+    assert not any(graph.BY_KEY[k].per_frame for k in ACK_ROWS)  # never waited for as data, never a bag loss
+
+
+def test_the_ack_window_stays_below_the_queue_depth() -> None:
+    from uav_geoloc_sim.params import WORLD_SPECS
+    from uav_msgs_py.stepping import DEFAULT_ACK_WINDOW
+
+    spec = next(s for s in WORLD_SPECS if s.name == "ack_window")
+    assert spec.default == DEFAULT_ACK_WINDOW and spec.hi is not None
+    assert 1 <= DEFAULT_ACK_WINDOW <= spec.hi < qos.DATA_DEPTH

@@ -3,7 +3,10 @@
 A node on the caller's rclpy context subscribes ``targets``, ``tracks`` and ``detections`` (and
 the ``truth`` with ``record=True``) of one UAV, pairs the messages by stamp
 (:class:`uav_msgs_py.stepping.StampSync`) and adds each frame to a
-:class:`uav_geoloc_sim.scoring.RecordBuilder`, the record and scorer the pipeline uses.
+:class:`uav_geoloc_sim.scoring.RecordBuilder`, the record and scorer the pipeline uses.  It is
+not in the lockstep loop: it acknowledges each frame scored on ``/ack/evaluation``
+(:class:`uav_msgs_py.node_support.FrameAck`), and the lockstep world keeps within a window of
+it (:class:`uav_msgs_py.stepping.AckGate`).
 """
 
 from __future__ import annotations
@@ -37,9 +40,9 @@ class Evaluation:
         from sensor_msgs.msg import PointCloud2
 
         from uav_msgs_py import conversions as cv
-        from uav_msgs_py import qos, topics
+        from uav_msgs_py import graph, qos, topics
         from uav_msgs_py.node_runner import make_executor
-        from uav_msgs_py.node_support import DropCounter
+        from uav_msgs_py.node_support import DropCounter, FrameAck
         from uav_msgs_py.stepping import StampSync
 
         self.cv = cv
@@ -74,6 +77,7 @@ class Evaluation:
             # deeper than the publishers' history: a busy machine may delay this thread a while
             self.node.create_subscription(msg_type, self.topics[stream], self._callback(stream, fn),
                                           qos.data_qos(EVAL_DEPTH))
+        self.ack = FrameAck(self.node, graph.ack_topic(graph.EVALUATION, uav))
         self.executor = make_executor(context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -99,6 +103,7 @@ class Evaluation:
                                      uav_ned_m=None if truth is None else truth.p_ned_m)
             self.frames += 1
             self.last_wall = time.perf_counter()
+        self.ack.handled(self.sync.last_ns)
 
     def spin_in_background(self) -> None:
         """Spin the node's executor in a daemon thread until :meth:`stop`."""

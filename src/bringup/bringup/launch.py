@@ -4,7 +4,10 @@ Each graph node runs as ``sys.executable -m <pkg>.<node> --ros-args -r __node:=<
 with its parameters from the scenario (:mod:`uav_geoloc_sim.params`) and the subscribers
 its publishers wait for before frame 0, computed from the topic table for the consumers this
 run has: their node names (:func:`uav_msgs_py.graph.wait_peers`) when the nodes match by name
-(:func:`waits_by_name`), else their counts (:func:`uav_msgs_py.graph.wait_counts`).
+(:func:`waits_by_name`), else their counts (:func:`uav_msgs_py.graph.wait_counts`).  The
+world also gets the consumers whose acknowledgements it waits for (``wait_acks``,
+:func:`uav_msgs_py.graph.ack_peers`), the recorder the topics its acknowledgement covers
+(``--ack``, :func:`uav_msgs_py.graph.acked_topics`).
 """
 
 from __future__ import annotations
@@ -96,6 +99,14 @@ def wait_specs(roles: dict[str, graph.Presence], uavs: list[str], *, external_pl
     return {role: format_wait_spec(counts) for role, counts in graph.wait_counts(roles, uavs).items()}
 
 
+def ack_parameters(roles: dict[str, graph.Presence], uav: str) -> dict[str, str]:
+    """The world's flow-control parameter: ``wait_acks``, the consumers of the run that acknowledge
+    frames (:func:`uav_msgs_py.graph.ack_peers`)."""
+    from uav_msgs_py.discovery import format_peer_spec
+
+    return {"wait_acks": format_peer_spec(graph.ack_peers(roles, [uav]))}
+
+
 def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     """``(name, argv)`` of every child process, in start order (the recorder and the Foxglove bridge first)."""
     a, s = plan.args, plan.scenario
@@ -106,7 +117,7 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     run = {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run)}
     per_node: dict[str, dict[str, Any]] = {
         "world": {**run, "duration_s": float(s.duration_s), "stall_timeout_s": float(a.stall_timeout),
-                  "realtime_factor": float(a.realtime_factor)},
+                  "realtime_factor": float(a.realtime_factor), **ack_parameters(roles, a.uav)},
         "sensor": {**run, "camera_enabled": plan.uses_camera},
         "tf": {},
         "tracker": {**ekf_parameters(s, plan.tracker_options),
@@ -119,7 +130,7 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
         meta = [f"scenario={s.name}", f"seed={a.seed}", f"run={a.run}", f"planner={plan.planner_label}",
                 f"mode={a.mode}", f"duration_s={s.duration_s:g}"]
         out.append((RECORDER[0], [sys.executable, "-m", RECORDER[1], "--out", str(a.record), "--uav", a.uav]
-                    + [x for m in meta for x in ("--meta", m)]))
+                    + [x for m in meta for x in ("--meta", m)] + ["--ack", *graph.acked_topics(roles, [a.uav])]))
     if getattr(a, "foxglove", None) is not None:
         out.append((FOXGLOVE[0], [sys.executable, "-m", FOXGLOVE[1], "--port", str(a.foxglove), "--uav", a.uav]))
     for name, module in GRAPH_NODES:

@@ -1,7 +1,7 @@
 """Record every topic of the graph into a rosbag2 bag (MCAP storage), as ``ros2 bag record`` would.
 
     python -m bringup.recorder --out DIR [--uav uav0 [--uav uav1 ...]] [--topics T [T ...]]
-        [--meta KEY=VALUE ...] [--checkpoint-s 1.0]
+        [--meta KEY=VALUE ...] [--checkpoint-s 1.0] [--ack TOPIC [TOPIC ...]]
 
 One rclpy node with a raw subscription (``raw=True``: the callback gets the CDR bytes, nothing
 is deserialised) to every topic of :func:`uav_msgs_py.graph.graph_topics_multi`, each with the QoS
@@ -16,6 +16,13 @@ reader history on its own threads; with KEEP_LAST a backlog beyond the depth is 
 (a 10,000-frame burst lost 52 % at depth 1000), with KEEP_ALL the backlog waits in memory
 and nothing is lost (the same burst: 0 lost, +16 MB while catching up).  History is not part
 of QoS matching, so this changes nothing for the publishers (all KEEP_LAST: never blocked).
+
+Flow control (``--ack``, what run_all passes: :func:`uav_msgs_py.graph.acked_topics`): after
+each message written the recorder notes the stamp it carries on its topic, and publishes on
+``/ack/recorder`` (:class:`uav_msgs_py.node_support.FrameAck`) the stamp every one of the
+``--ack`` topics has reached (:class:`uav_msgs_py.stepping.FrameProgress`); the lockstep world
+keeps within a window of it (:class:`uav_msgs_py.stepping.AckGate`), so even a paused recorder
+loses no frame: the run waits for it.
 
 Protocol with a parent process (``bringup.run_all``):
 
@@ -117,11 +124,19 @@ def select_topics(uavs: Sequence[str], wanted: Sequence[str] | None) -> list[tup
 class Recorder:
     """The recording node: raw subscriptions writing into a :class:`BagWriter`."""
 
-    def __init__(self, node: Any, writer: BagWriter, entries: Sequence[tuple[str, str, Any]]) -> None:
+    def __init__(self, node: Any, writer: BagWriter, entries: Sequence[tuple[str, str, Any]],
+                 acked: Sequence[str] = ()) -> None:
         from rclpy.qos import HistoryPolicy, QoSProfile
+
+        from uav_msgs_py.graph import RECORDER, ack_topic
+        from uav_msgs_py.node_support import FrameAck
+        from uav_msgs_py.stepping import MAX_STAMP_LEAD, FrameProgress, lead_ns
 
         self.node = node
         self.writer = writer
+        # a copy stamped far ahead of its topic's frames is written, but acknowledges nothing
+        self.progress = FrameProgress(acked, lead_ns(float(MAX_STAMP_LEAD.default)))
+        self.ack = FrameAck(node, ack_topic(RECORDER)) if acked else None
         self.subscriptions = []
         self.first_wall: float | None = None
         self.last_wall: float | None = None
@@ -132,14 +147,16 @@ class Recorder:
                 message_class(msgtype), topic, self._callback(topic), sub_qos, raw=True))
 
     def _callback(self, topic: str) -> Any:
-        writer, clock = self.writer, self.node.get_clock()
+        writer, clock, progress, ack = self.writer, self.node.get_clock(), self.progress, self.ack
 
         def on_message(data: bytes) -> None:
             now = time.perf_counter()
             if self.first_wall is None:
                 self.first_wall = now
             self.last_wall = now
-            writer.write(topic, data, clock.now().nanoseconds)
+            moved = progress.handled(topic, writer.write(topic, data, clock.now().nanoseconds))
+            if moved is not None and ack is not None:
+                ack.handled(moved)
 
         return on_message
 
@@ -174,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="store KEY=VALUE in metadata.yaml custom_data (scenario, seed, planner ...)")
     ap.add_argument("--checkpoint-s", type=float, default=1.0,
                     help="write the pending MCAP chunk to disk this often (wall seconds; 0: never)")
+    ap.add_argument("--ack", nargs="+", default=[], metavar="TOPIC",
+                    help="acknowledge on /ack/recorder the stamp every one of these recorded topics has reached "
+                         "(flow control with the lockstep world; default: no acknowledgements)")
     return ap
 
 
@@ -203,6 +223,9 @@ def _record(argv: list[str] | None, stop: threading.Event) -> int:
         for u in uavs:
             topic_names.check_uav(u)
         entries = select_topics(uavs, args.topics)
+        not_recorded = sorted(set(args.ack) - {e[0] for e in entries})
+        if not_recorded:
+            raise ValueError(f"--ack: topic(s) {not_recorded} are not recorded")
         meta = {}
         for kv in args.meta:
             key, sep, value = kv.partition("=")
@@ -229,7 +252,7 @@ def _record(argv: list[str] | None, stop: threading.Event) -> int:
         rclpy.init(args=raw_argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("recorder", context=context,
                                  parameter_overrides=[Parameter("use_sim_time", value=True)])
-        recorder = Recorder(node, writer, entries)
+        recorder = Recorder(node, writer, entries, args.ack)
         executor = EventsExecutor(context=context)
         executor.add_node(node)
         print(READY_LINE, flush=True)

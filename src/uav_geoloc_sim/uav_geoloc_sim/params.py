@@ -26,6 +26,7 @@ from uav_msgs_py.params import (
     read_values,
     render_table,
 )
+from uav_msgs_py.stepping import DEFAULT_ACK_WINDOW
 from uav_planner.params import POLICY_SPECS, WEIGHTS
 from uav_planner.params import planning_parameters as _planning_parameters
 from uav_tracker.params import TRACKER_SPECS
@@ -47,6 +48,12 @@ WORLD_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("duration_s", "double", 0.0, "run length (0: the scenario's)", "s", 0.0, MAX_DURATION_S),
     STALL_TIMEOUT_S,
     ParamSpec("realtime_factor", "double", 1.0, "realtime mode: sim seconds per wall second", "", 0.001, 1.0e4),
+    # flow control (uav_msgs_py.stepping.AckGate): the consumers outside the lockstep loop
+    ParamSpec("wait_acks", "string", "", "lockstep: comma-separated '/ack/topic=node' pairs, the consumers "
+              "that acknowledge frames; frame k is published once each acknowledged frame k - ack_window "
+              "(default: none)"),
+    ParamSpec("ack_window", "integer", DEFAULT_ACK_WINDOW, "lockstep: how many frames an acknowledging "
+              "consumer may be behind (kept below the queues' depth of 50 frames)", "frames", 1, 40),
 )
 
 #: The sensor node's own parameters: ``camera_enabled`` false is a policy that never uses the

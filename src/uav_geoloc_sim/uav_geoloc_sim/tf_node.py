@@ -10,7 +10,10 @@ Subscribes ``/<uav>/truth``, ``/<uav>/nav``, ``/<uav>/gimbal/joint_states``,
 * ``/<uav>/camera/detections_ground`` once per frame (nav, joint_states and detections stamped
   k, once the camera info is known): a ``PointCloud2`` in ``map`` with fields ``id, x, y, z``,
   where each detection's line of sight meets the ground (Eq. (8) with the navigation solution;
-  rays at or above the horizon are left out).
+  rays at or above the horizon are left out);
+* ``/<uav>/ack/tf`` (flow control, :class:`uav_msgs_py.node_support.FrameAck`): the stamp of the
+  last frame whose transforms and ground points are both published; the lockstep world waits
+  for it to stay within its window (:class:`uav_msgs_py.stepping.AckGate`).
 
 The transforms and the ground points are computed by :mod:`uav_geoloc_sim.tf_tree` (ROS-free);
 this node converts and publishes.  ``tf2_msgs`` has no PyPI wheel: ``make venv`` builds the
@@ -31,7 +34,7 @@ from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from tf2_msgs.msg import TFMessage
 
 from uav_geoloc_sim import tf_tree
-from uav_msgs_py import node_runner, qos, topics
+from uav_msgs_py import graph, node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py.wire import readers, values, writers
 from uav_msgs_py.wire.layouts import PinholeParams
@@ -73,14 +76,18 @@ class TfNode(Node):
         self.exit_code: int | None = None
         self.frames = tf_tree.uav_frames(self.uav)
         self.drops = ns.DropCounter(self)
-        self.tf_sync = ns.StampSync(("truth", "nav", "joint_states"))
-        self.det_sync = ns.StampSync(("nav", "joint_states", "detections"))
+        # a copy stamped far ahead (of /clock, or of the last frame) is dropped: it must not move the
+        # node past the real frames (the world waits for this node's acknowledgements)
+        lead = ns.declare_stamp_lead(self)
+        self.tf_sync = ns.StampSync(("truth", "nav", "joint_states"), max_lead_ns=lead)
+        self.det_sync = ns.StampSync(("nav", "joint_states", "detections"), max_lead_ns=lead)
         self.camera: PinholeParams | None = None
         self.t_ground = topics.detections_ground_topic(self.uav)
         self.pub_tf = self.create_publisher(TFMessage, topics.TF_TOPIC, qos.qos_for_topic(topics.TF_TOPIC))
         self.pub_static = self.create_publisher(TFMessage, topics.TF_STATIC_TOPIC,
                                                 qos.qos_for_topic(topics.TF_STATIC_TOPIC))
         self.pub_ground = self.create_publisher(PointCloud2, self.t_ground, qos.DATA_QOS)
+        self.ack = ns.FrameAck(self, graph.ack_topic(graph.TF, self.uav))
 
     def wait_ready(self) -> None:
         """Block until every output topic has the subscribers the graph expects.
@@ -100,6 +107,11 @@ class TfNode(Node):
         self.t_truth, self.t_nav = topics.truth_topic(u), topics.nav_topic(u)
         self.t_joint, self.t_det = topics.gimbal_joint_states_topic(u), topics.detections_topic(u)
         self.t_info = topics.camera_info_topic(u)
+        for sync, streams in ((self.tf_sync, (("truth", self.t_truth), ("nav", self.t_nav), ("joint_states", self.t_joint))),
+                              (self.det_sync, (("nav", self.t_nav), ("joint_states", self.t_joint),
+                                               ("detections", self.t_det)))):
+            for stream, topic in streams:
+                self.drops.attach(sync, stream, topic)
         self.create_subscription(CameraInfo, self.t_info, self._on_camera_info, qos.LATCHED_QOS)
         self.create_subscription(Odometry, self.t_truth, self._on_truth, qos.DATA_QOS)
         self.create_subscription(Odometry, self.t_nav, self._on_nav, qos.DATA_QOS)
@@ -117,14 +129,15 @@ class TfNode(Node):
     def _on_truth(self, msg: Odometry) -> None:
         got = self.drops.convert(self.t_truth, _odometry, msg)
         if got is not None:
-            self.tf_sync.put("truth", *got)
+            self.tf_sync.put("truth", *got, ns.clock_ns(self))
             self._tf()
 
     def _on_nav(self, msg: Odometry) -> None:
         got = self.drops.convert(self.t_nav, _odometry, msg)
         if got is not None:
-            self.tf_sync.put("nav", *got)
-            self.det_sync.put("nav", got[0], got[1][2])
+            now = ns.clock_ns(self)
+            self.tf_sync.put("nav", *got, now)
+            self.det_sync.put("nav", got[0], got[1][2], now)
             self._tf()
             self._ground()
 
@@ -132,8 +145,9 @@ class TfNode(Node):
         gimbal = self.drops.convert(self.t_joint, readers.gimbal_from_msg, msg)
         if gimbal is not None:
             key = values.stamp_ns(msg.header.stamp)
-            self.tf_sync.put("joint_states", key, gimbal)
-            self.det_sync.put("joint_states", key, gimbal)
+            now = ns.clock_ns(self)
+            self.tf_sync.put("joint_states", key, gimbal, now)
+            self.det_sync.put("joint_states", key, gimbal, now)
             self._tf()
             self._ground()
 
@@ -141,7 +155,7 @@ class TfNode(Node):
         # decoded once the principal point is known (camera_info): kept as the message until then
         key = self.drops.convert(self.t_det, values.stamp_ns, msg.header.stamp)
         if key is not None:
-            self.det_sync.put("detections", key, msg)
+            self.det_sync.put("detections", key, msg, ns.clock_ns(self))
             self._ground()
 
     # ---- the frame ------------------------------------------------------------------------
@@ -155,6 +169,11 @@ class TfNode(Node):
                 tf_tree.pose_transform(key, f.map, f.base_link_nav, p_n, q_n),
                 tf_tree.gimbal_transform(f, fr["joint_states"]),
             ]))
+        self._acknowledge()
+
+    def _acknowledge(self) -> None:
+        """Acknowledge the frames whose transforms and ground points are both out."""
+        self.ack.handled(min(self.tf_sync.last_ns, self.det_sync.last_ns))
 
     def _ground(self) -> None:
         cam = self.camera
@@ -171,6 +190,7 @@ class TfNode(Node):
             pts["id"] = det.ids[kept]
             pts["x"], pts["y"], pts["z"] = p_enu[:, 0], p_enu[:, 1], p_enu[:, 2]
             self.pub_ground.publish(writers.cloud_to_msg(pts, t_s=values.time_ns_to_s(key), frame_id=self.frames.map))
+        self._acknowledge()
 
     def destroy_node(self) -> None:
         """Log the malformed messages dropped over the run, then destroy the node."""

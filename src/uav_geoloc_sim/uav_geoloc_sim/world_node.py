@@ -11,6 +11,13 @@ stream).  Subscribes ``/<uav>/goal`` and ``/<uav>/gimbal/point_of_interest``.
   ``stall_timeout_s`` of wall time ends the run with exit code 3 and a message naming the
   topic(s) (and the stamp last received on each).
   ``stall_timeout_s`` may be changed while the world runs (checked at most every 0.5 s).
+  A check that comes far later than its period (the world itself was suspended: SIGSTOP, then
+  SIGCONT) does not count the time it did not run (:class:`uav_msgs_py.stepping.WaitClock`).
+* lockstep flow control: the consumers outside the loop (``wait_acks``: the TF node, run_all's
+  evaluation, the recorder) acknowledge the frames they have handled on their ack topics; frame
+  k is published only once each has acknowledged frame k - ``ack_window``, and the run ends once
+  each has acknowledged the last frame (:class:`uav_msgs_py.stepping.AckGate`).  A consumer
+  silent for ``stall_timeout_s`` while the world holds a frame for it is a stall naming it.
 * realtime: a wall timer at the frame rate (times ``realtime_factor``) advances the world with
   the latest goal received (straight and level before the first).
 
@@ -36,15 +43,16 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
 
 from uav_geoloc_sim.components import make_cues, make_world
 from uav_geoloc_sim.params import RUN_SPECS, STALL_TIMEOUT_S, WORLD_SPECS, load_run
 from uav_geoloc_sim.scenario import Scenario, ScenarioError
 from uav_msgs_py import conversions as cv
-from uav_msgs_py import node_runner, qos, topics
+from uav_msgs_py import discovery, node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
-from uav_msgs_py.stepping import FUTURE, STALE, StampSync
+from uav_msgs_py.stepping import FUTURE, STALE, AckGate, StampSync, WaitClock
 
 
 def nav_sigmas(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -68,6 +76,10 @@ class WorldNode(Node):
         duration = values["duration_s"]
         self.stall_timeout_s: float = values[STALL_TIMEOUT_S.name]
         self.realtime_factor: float = values["realtime_factor"]
+        try:
+            acks = discovery.parse_peer_spec(values["wait_acks"])
+        except ValueError as exc:
+            raise ns.ParameterError(str(exc).replace("wait_subscribers", "wait_acks")) from None
         ns.on_parameter_change(self, WORLD_SPECS, self._on_parameter)
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         if duration > 0.0:
@@ -112,6 +124,16 @@ class WorldNode(Node):
         self.drops.attach(self.replies, "poi", self.t_poi)
         self.sub_goal = self.create_subscription(PointStamped, self.t_goal, self._on_goal, qos.DATA_QOS)
         self.sub_poi = self.create_subscription(PointStamped, self.t_poi, self._on_poi, qos.DATA_QOS)
+        # flow control: the consumers' acknowledgements (a feedback loop: subscribed before the wait)
+        self.ack_peers = acks
+        self.acks = AckGate(tuple(acks), values["ack_window"])
+        self.gated = self.mode == "lockstep" and bool(acks)
+        self.held = False  # frame k computed, not published: a consumer is too far behind
+        self.finishing = False  # the last frame answered: waiting for the last acknowledgements
+        self.sub_acks = {t: self.create_subscription(Header, t, self._ack_callback(t), qos.ACK_READER_QOS)
+                         for t in acks}
+        self.waiting: WaitClock | None = None
+        self.holds, self.held_s, self.hold_start = 0, 0.0, 0.0  # how often and how long frames were held
 
     # ---- start-up -------------------------------------------------------------------------
 
@@ -125,7 +147,8 @@ class WorldNode(Node):
         pubs = {t: (p, ws.get(t, 1)) for t, p in ((topics.WORLD_TARGETS_TOPIC, self.pub_targets),
                                                   (self.t_truth, self.pub_truth), (self.t_nav, self.pub_nav))}
         pubs[topics.CLOCK_TOPIC] = (self.pub_clock, ws.get(topics.CLOCK_TOPIC, 0))
-        subs = {self.t_goal: (self.sub_goal, 1), self.t_poi: (self.sub_poi, 1)}
+        subs: dict[str, tuple[Any, discovery.Peers]] = {self.t_goal: (self.sub_goal, 1), self.t_poi: (self.sub_poi, 1)}
+        subs.update({t: (sub, self.ack_peers[t]) for t, sub in self.sub_acks.items()})
         waited = ns.wait_for_matches(pubs, subs, timeout_s=self.startup_timeout_s, node=self)
         self.get_logger().info(f"graph matched after {waited:.2f} s; {self.n_frames} frames, {self.mode}")
 
@@ -134,16 +157,27 @@ class WorldNode(Node):
         self.foreign = ns.ForeignPublishers(self, self.drops, {self.t_goal: ("path_planner",),
                                                                self.t_poi: ("gimbal_manager",)})
         self.t_start = time.monotonic()
+        period = min(0.5, max(0.01, self.stall_timeout_s / 4.0))
+        self.waiting = WaitClock(period, self.t_start)
         self._publish_frame()
         if self.mode == "realtime":
             self.create_timer(self.dt_s / self.realtime_factor, self._on_tick, clock=node_runner.steady_clock())
         else:
-            period = min(0.5, max(0.01, self.stall_timeout_s / 4.0))
             self.create_timer(period, self._check_stall, clock=node_runner.steady_clock())
 
     # ---- frames ---------------------------------------------------------------------------
 
     def _publish_frame(self) -> None:
+        if self.gated and not self.acks.may_send():  # a consumer is a window behind: hold the frame
+            if not self.held:
+                self.held = True
+                self.holds += 1
+                self._restart_wait()
+                self.hold_start = self.frame_wall
+            return
+        if self.held:
+            self.held = False
+            self.held_s += time.monotonic() - self.hold_start
         t = self.truth.t_s
         self.expect_ns = cv.time_s_to_ns(t)
         # the sensor's inputs first (the critical path), then nav (the tracker waits for the
@@ -153,7 +187,13 @@ class WorldNode(Node):
         self.pub_nav.publish(cv.nav_to_msg(self.nav, child_frame_id=self.base_link,
                                            sigma_p_ned_m=self.sigma_p_ned_m, sigma_att_rad=self.sigma_att_rad))
         self.pub_clock.publish(cv.clock_to_msg(t))
+        self.acks.sent(self.expect_ns)
+        self._restart_wait()
+
+    def _restart_wait(self) -> None:
         self.frame_wall = time.monotonic()
+        if self.waiting is not None:
+            self.waiting.restart(self.frame_wall)
 
     def _advance(self, goal: np.ndarray | None) -> None:
         """Integrate to the next frame (the pipeline's ``uav.step``, ``targets.step``) and publish it."""
@@ -162,15 +202,40 @@ class WorldNode(Node):
         w.targets.step(self.dt_s)
         self.k += 1
         if self.k >= self.n_frames:
-            wall = time.monotonic() - self.t_start
-            self.get_logger().info(f"done: {self.n_frames} frames in {wall:.2f} s wall "
-                                   f"({self.n_frames / max(wall, 1e-9):.0f} frames/s)")
-            self.exit_code = node_runner.EXIT_OK
+            self.finishing = True
+            self._restart_wait()
+            self._finish()
             return
         self.truth = w.uav.truth()
         self.targets = w.targets.truth()
         self.nav = w.navigation.sample(self.truth)
         self._publish_frame()
+
+    def _finish(self) -> None:
+        """End the run once every consumer has acknowledged the last frame (at once if none waits)."""
+        if self.exit_code is not None or (self.gated and not self.acks.all_acked()):
+            return
+        wall = time.monotonic() - self.t_start
+        suspended = self.waiting.suspended_s if self.waiting is not None else 0.0
+        away = f"; {suspended:.1f} s suspended" if suspended > 0.0 else ""
+        held = f"; held {self.holds} times for acknowledgements, {self.held_s:.2f} s in all" if self.gated else ""
+        self.get_logger().info(f"done: {self.n_frames} frames in {wall:.2f} s wall "
+                               f"({self.n_frames / max(wall, 1e-9):.0f} frames/s{away}){held}")
+        self.exit_code = node_runner.EXIT_OK
+
+    def _ack_callback(self, topic: str) -> Any:
+        def on_ack(msg: Header) -> None:
+            key = self.drops.convert(topic, cv.stamp_ns, msg.stamp)
+            if key is None:
+                return
+            refused = self.acks.ack(topic, key)
+            if refused is not None:
+                self.drops.drop(topic, f"acknowledges {cv.time_ns_to_s(key):.3f} s ({refused})", refused)
+            elif self.exit_code is None and self.finishing:
+                self._finish()
+            elif self.exit_code is None and self.held and self.acks.may_send():
+                self._publish_frame()
+        return on_ack
 
     def _on_parameter(self, name: str, value: Any) -> None:
         if name == STALL_TIMEOUT_S.name:
@@ -220,27 +285,47 @@ class WorldNode(Node):
             self._advance(self.latest_goal)
 
     def _check_stall(self) -> None:
-        if self.exit_code is not None:
+        if self.exit_code is not None or self.waiting is None:
             return
-        waited = time.monotonic() - self.frame_wall
+        waited = self.waiting.waited(time.monotonic())  # a suspension of this process is not waiting
         if waited <= self.stall_timeout_s:
             return
-        key = self.expect_ns
-        missing = []
-        for topic, stream in ((self.t_goal, "goal"), (self.t_poi, "poi")):
-            if not self.replies.has(key, stream):
-                last = self.last_seen_ns.get(topic)
-                seen = "nothing received yet" if last is None else f"last received stamped {cv.time_ns_to_s(last):.3f} s"
-                missing.append(f"{topic} ({seen})")
+        within = f"within {self.stall_timeout_s:g} s"
+        if self.held or self.finishing:
+            need = self.acks.required_ns if self.held else self.expect_ns
+            assert need is not None
+            what = (f"frame {self.k} is held until frame {self.k - self.acks.window} (t = {cv.time_ns_to_s(need):.3f} s) "
+                    "is acknowledged" if self.held else "the last frame answered, not acknowledged")
+            lagging = [f"{t} ({self._seen(self.acks.acked[t])}) [node {self._names(self.ack_peers[t])}]"
+                       for t in self.acks.lagging(need)]
+            text = f"{what}; no acknowledgement {within} on {', '.join(lagging)}"
+            t_s = self.truth.t_s if self.held else cv.time_ns_to_s(self.expect_ns)
+        else:
+            key = self.expect_ns
+            missing = []
+            for topic, stream in ((self.t_goal, "goal"), (self.t_poi, "poi")):
+                if not self.replies.has(key, stream):
+                    who = sorted({i.node_name for i in self.get_publishers_info_by_topic(topic)})
+                    missing.append(f"{topic} ({self._seen(self.last_seen_ns.get(topic, -1))}) "
+                                   + (f"[publisher: node {self._names(who)}]" if who else "[no publisher]"))
+            text = f"no reply stamped {cv.time_ns_to_s(key):.3f} s {within} on {', '.join(missing)}"
+            t_s = cv.time_ns_to_s(key)
         # the messages dropped (foreign publishers are logged when seen: they are not messages)
         lost = {t: {r: n for r, n in c.items() if r != ns.FOREIGN_PUBLISHER} for t, c in self.drops.summary().items()}
         lost = {t: c for t, c in lost.items() if c}
         dropped = f"; dropped: {json.dumps(lost, sort_keys=True)}" if lost else ""
-        text = (f"stall at frame {self.k} (t = {cv.time_ns_to_s(key):.3f} s): no reply stamped "
-                f"{cv.time_ns_to_s(key):.3f} s within {self.stall_timeout_s:g} s on {', '.join(missing)}{dropped}")
+        text = f"stall at frame {min(self.k, self.n_frames - 1)} (t = {t_s:.3f} s): {text}{dropped}"
         self.get_logger().error(text)
         print(f"world: {text}", file=sys.stderr, flush=True)
         self.exit_code = node_runner.EXIT_STALL
+
+    @staticmethod
+    def _seen(last_ns: int) -> str:
+        return "nothing received yet" if last_ns < 0 else f"last received stamped {cv.time_ns_to_s(last_ns):.3f} s"
+
+    @staticmethod
+    def _names(names: Any) -> str:
+        return ", ".join(f"'{n}'" for n in names) if not isinstance(names, int) else f"({names} expected)"
 
 
 def main(args: list[str] | None = None) -> int:

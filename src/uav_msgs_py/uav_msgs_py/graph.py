@@ -23,8 +23,11 @@ waits for before frame 0 (:func:`wait_counts`).
 | point_of_interest | ``gimbal/point_of_interest`` | geometry_msgs/PointStamped | data | gimbal_manager | sensor, world, path_planner? |
 | goal | ``goal`` | geometry_msgs/PointStamped | data | path_planner | world |
 | markers | ``markers`` | visualization_msgs/MarkerArray | marker | tracker | (RViz, Foxglove) |
+| ack_tf | ``ack/tf`` | std_msgs/Header | latched | tf | world |
+| ack_evaluation | ``/ack/evaluation`` | std_msgs/Header | latched | evaluation | world |
+| ack_recorder | ``/ack/recorder`` | std_msgs/Header | latched | recorder | world |
 
-The recorder subscribes to every topic.  Global names are absolute; per-UAV names are relative
+The recorder subscribes to every topic (its own acknowledgements too).  Global names are absolute; per-UAV names are relative
 to the UAV namespace (``/uav0/tracks``), so the table generates the topics of any team.
 
 A role may run *reduced*: it then takes only its minimal inputs.  A planner of your own
@@ -122,6 +125,7 @@ POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+HEADER = "std_msgs/msg/Header"
 
 
 def _row(key: str, name: str, msgtype: str, qos: QosKind, publisher: str, subscribers: str,
@@ -153,6 +157,10 @@ TOPICS: tuple[Topic, ...] = (
          "sensor world path_planner?", True),
     _row("goal", "goal", POINT_STAMPED, "data", PATH_PLANNER, "world", True),
     _row("markers", "markers", MARKER_ARRAY, "marker", TRACKER, "", False),
+    # flow control (:data:`ACK_KEYS`): the stamp of the last frame a consumer outside the lockstep loop handled
+    _row("ack_tf", "ack/tf", HEADER, "latched", TF, "world", False),
+    _row("ack_evaluation", "/ack/evaluation", HEADER, "latched", EVALUATION, "world", False),
+    _row("ack_recorder", "/ack/recorder", HEADER, "latched", RECORDER, "world", False),
 )
 # fmt: on
 
@@ -348,6 +356,43 @@ def publisher_node(topic: str, roles: Mapping[str, Presence] | None = None) -> s
     if roles is not None and roles.get(row.publisher) == "reduced":
         return f"{node_name(row.publisher)} (yours)"
     return node_name(row.publisher)
+
+
+# ---- acknowledgements: flow control of the consumers outside the lockstep loop ---------------
+#
+# The TF node, run_all's evaluation and the recorder take every frame but the world does not wait
+# for a reply from them.  Each publishes on its ack topic (``std_msgs/Header``, latched: a late
+# match still gets the last one) the stamp of the last frame it has completely handled, and the
+# lockstep world publishes frame k only once each of them present has acknowledged frame
+# k - window (:class:`uav_msgs_py.stepping.AckGate`), so none falls behind by more than its
+# queues hold.
+
+#: The ack topic (row key) of each acknowledging role.
+ACK_KEYS: dict[str, str] = {TF: "ack_tf", EVALUATION: "ack_evaluation", RECORDER: "ack_recorder"}
+
+
+def ack_topic(role: str, uav: str = DEFAULT_UAV) -> str:
+    """The absolute ack topic of an acknowledging role (:data:`ACK_KEYS`).
+
+    Raises:
+        KeyError: for a role that does not acknowledge.
+    """
+    return BY_KEY[ACK_KEYS[role]].absolute(uav)
+
+
+def ack_peers(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UAV,)
+              ) -> dict[str, tuple[str, ...]]:
+    """The acknowledgements the world waits for: ``{absolute ack topic: (node name,)}`` of every
+    acknowledging role present in the run (the world's ``wait_acks`` parameter)."""
+    keys = {k: r for r, k in ACK_KEYS.items()}
+    return {name: (node_name(keys[row.key]),) for name, row in topic_names(uavs)
+            if row.key in keys and keys[row.key] in roles}
+
+
+def acked_topics(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UAV,)) -> list[str]:
+    """The topics the recorder's acknowledgement covers: every per-frame topic of the run (its
+    publisher present), in :func:`topic_names` order."""
+    return [name for name, row in topic_names(uavs) if row.per_frame and row.publisher in roles]
 
 
 #: What each QoS kind is, as the README's topic table says it.

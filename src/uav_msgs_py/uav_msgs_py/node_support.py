@@ -54,7 +54,7 @@ from uav_msgs_py.params import COMMON_SPECS, MODES, ParameterError, ParamSpec
 from uav_msgs_py.stepping import StampSync
 
 __all__ = ["DROPS_PREFIX", "FOREIGN_PUBLISHER", "IMPLAUSIBLE", "MALFORMED", "MODES", "DropCounter",
-           "ForeignPublishers", "GraphTimeoutError", "ParameterError", "StampSync", "clock_ns", "declare_common",
+           "ForeignPublishers", "FrameAck", "GraphTimeoutError", "ParameterError", "StampSync", "clock_ns", "declare_common",
            "declare_specs", "declare_stamp_lead", "descriptor", "fail", "format_wait_spec", "on_parameter_change",
            "parse_wait_spec", "subscribe_synced", "wait_for_matches"]
 
@@ -372,6 +372,36 @@ class ForeignPublishers:
                 who = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
                 self.drops.drop(topic, f"publisher {who} is not the graph's {'/'.join(sorted(names))}",
                                 FOREIGN_PUBLISHER, message=False)
+
+
+class FrameAck:
+    """A consumer's acknowledgements (flow control, :data:`uav_msgs_py.graph.ACK_KEYS`): the stamp
+    of the last frame it has completely handled, published on its ack topic each time it moves
+    (``std_msgs/Header``, the stamp; latched, :func:`uav_msgs_py.qos.qos_for_topic`).
+
+    Args:
+        node: the consumer's node.
+        topic: its absolute ack topic (:func:`uav_msgs_py.graph.ack_topic`).
+    """
+
+    def __init__(self, node: Node, topic: str) -> None:
+        from std_msgs.msg import Header
+
+        from uav_msgs_py import qos
+
+        self._header = Header
+        self.topic = topic
+        self.publisher = node.create_publisher(Header, topic, qos.qos_for_topic(topic))
+        #: The stamp acknowledged last, ns (-1: nothing yet).
+        self.last_ns = -1
+
+    def handled(self, stamp_ns: int) -> None:
+        """Acknowledge every frame up to ``stamp_ns`` (published only when it moves forward)."""
+        if stamp_ns > self.last_ns:
+            self.last_ns = stamp_ns
+            msg = self._header()
+            msg.stamp.sec, msg.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+            self.publisher.publish(msg)
 
 
 def declare_stamp_lead(node: Node, frame_period_s: float | None = None) -> int:

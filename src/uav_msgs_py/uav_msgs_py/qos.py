@@ -72,6 +72,17 @@ CLOCK_QOS: QoSProfile = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+#: The world's subscriptions to the consumers' acknowledgements (published with
+#: :data:`LATCHED_QOS`, :func:`uav_msgs_py.graph.ack_topic`): transient local, so a late match
+#: still delivers the last one; deeper than 1, so that copies from another publisher cannot
+#: overwrite a real acknowledgement before the world has read it.
+ACK_READER_QOS: QoSProfile = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=DATA_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 #: Visualisation: RELIABLE, KEEP_LAST 10, VOLATILE.
 MARKER_QOS: QoSProfile = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -21,10 +21,17 @@ arrival order across topics (DESIGN.md, "Stepping").  The rules, in one place:
 Every value the rules drop is reported to ``on_drop(stream, reason)`` with one of
 :data:`DROP_REASONS`.  :class:`StampSync` implements the rules; the nodes only feed it decoded,
 checked values and act on the frames it returns.
+
+Flow control, for the consumers outside the lockstep loop (the TF node, run_all's evaluation,
+the recorder): each acknowledges the stamp of the last frame it has completely handled
+(:class:`FrameProgress` for a consumer of several streams), and the world publishes frame k only
+once each has acknowledged frame k - :data:`DEFAULT_ACK_WINDOW` (:class:`AckGate`).  The world's
+stall check leaves out the time the world itself was suspended (:class:`WaitClock`).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -195,3 +202,168 @@ class StampSync:
     def pending(self) -> int:
         """How many stamps are held."""
         return len(self._pending)
+
+
+# ============================================================================================
+# Flow control: the consumers outside the lockstep loop acknowledge frames
+# ============================================================================================
+
+#: The world's window, frames: before it publishes frame k, every consumer that acknowledges
+#: (:data:`uav_msgs_py.graph.ACK_KEYS`) must have acknowledged frame k - window.  A consumer then
+#: never has more than about ``window`` frames outstanding, well below the depth of the writers'
+#: and readers' queues (:data:`uav_msgs_py.qos.DATA_DEPTH`, 50 frames), so a KEEP_LAST queue can
+#: never overwrite a frame it has not taken; and a consumer that keeps up (it handles a frame in
+#: a fraction of the loop's period) is never waited for: the world waits only while a consumer
+#: is more than ``window`` frames behind (descheduled, paused).
+DEFAULT_ACK_WINDOW = 20
+
+
+class AckGate:
+    """The world's flow control: frame k goes out once every consumer has acknowledged frame k - window.
+
+    A consumer acknowledges with the stamp of the last frame it has completely handled
+    (cumulative: one acknowledgement covers every earlier frame).  The frames sent are
+    recorded with :meth:`sent`; :meth:`may_send` tells whether the next one may go.
+
+    Args:
+        consumers: the consumers' names (the world uses their ack topics).
+        window: how many frames a consumer may be behind, at least 1.
+
+    Raises:
+        ValueError: for ``window < 1`` or a repeated consumer.
+    """
+
+    def __init__(self, consumers: Sequence[str], window: int = DEFAULT_ACK_WINDOW) -> None:
+        if window < 1:
+            raise ValueError(f"window must be at least 1 frame, got {window}")
+        if len(set(consumers)) != len(consumers):
+            raise ValueError(f"consumers must be distinct: {tuple(consumers)!r}")
+        self.window = window
+        #: The stamp each consumer acknowledged last (-1: nothing yet).
+        self.acked: dict[str, int] = dict.fromkeys(consumers, -1)
+        self._sent: deque[int] = deque(maxlen=window)
+        self._last_sent = -1
+
+    def ack(self, consumer: str, stamp_ns: int) -> str | None:
+        """Take ``consumer``'s acknowledgement of every frame up to ``stamp_ns``.
+
+        Returns:
+            None when taken; :data:`FUTURE` for a stamp after the last frame sent (no consumer
+            can have handled it), :data:`STALE` for one not after the consumer's last (both
+            ignored).
+
+        Raises:
+            KeyError: for a consumer that is not one of the gate's.
+        """
+        last = self.acked[consumer]
+        if stamp_ns > self._last_sent:
+            return FUTURE
+        if stamp_ns <= last:
+            return STALE
+        self.acked[consumer] = stamp_ns
+        return None
+
+    def sent(self, stamp_ns: int) -> None:
+        """Record that the frame stamped ``stamp_ns`` went out (stamps increase)."""
+        self._sent.append(stamp_ns)
+        self._last_sent = stamp_ns
+
+    @property
+    def required_ns(self) -> int | None:
+        """The stamp every consumer must have acknowledged before the next frame goes (None:
+        the first ``window`` frames need none)."""
+        return self._sent[0] if len(self._sent) == self.window else None
+
+    def lagging(self, stamp_ns: int | None = None) -> list[str]:
+        """The consumers that have not acknowledged ``stamp_ns`` (default :attr:`required_ns`)."""
+        need = self.required_ns if stamp_ns is None else stamp_ns
+        return [] if need is None else [c for c, a in self.acked.items() if a < need]
+
+    def may_send(self) -> bool:
+        """Whether the next frame may go out now."""
+        return not self.lagging()
+
+    def all_acked(self) -> bool:
+        """Whether every consumer has acknowledged the last frame sent (the run may end)."""
+        return not self.lagging(self._last_sent)
+
+
+class FrameProgress:
+    """How far a consumer of several per-frame streams has got: the frame every stream has reached.
+
+    For each stream the latest stamp handled (written, for the recorder) is kept; the progress
+    is the smallest of them, -1 until every stream has one.  With ``max_lead_ns``, a stamp more
+    than that ahead of its stream's latest is not counted (a copy stamped far in the future must
+    not acknowledge frames nobody has handled; the message itself is still handled).
+
+    Args:
+        streams: the streams (topics) the progress is over; none: the progress stays -1.
+        max_lead_ns: the largest step of one stream's stamp that counts, ns (None: any).
+    """
+
+    def __init__(self, streams: Sequence[str], max_lead_ns: int | None = None) -> None:
+        self.latest: dict[str, int] = dict.fromkeys(streams, -1)
+        self.max_lead_ns = max_lead_ns
+
+    def handled(self, stream: str, stamp_ns: int) -> int | None:
+        """Note that ``stream`` has been handled up to ``stamp_ns``.
+
+        Returns:
+            The new progress when it moved, else None (also for a stream not followed).
+        """
+        last = self.latest.get(stream)
+        if last is None or stamp_ns <= last or (
+                self.max_lead_ns is not None and last >= 0 and stamp_ns - last > self.max_lead_ns):
+            return None
+        before = self.progress
+        self.latest[stream] = stamp_ns
+        now = self.progress
+        return now if now > before else None
+
+    @property
+    def progress(self) -> int:
+        """The stamp every stream has reached (-1 before, or without streams)."""
+        return min(self.latest.values(), default=-1)
+
+
+#: A gap between two of the stall checks longer than this many check periods is the process
+#: itself not running (SIGSTOP, a suspended machine, a starved CPU), not a peer being late.
+SUSPENDED_PERIODS = 4.0
+
+
+class WaitClock:
+    """Wall time spent waiting for peers, without the time this process itself did not run.
+
+    The stall check calls :meth:`waited` every ``period_s``; when two calls are far further
+    apart than that (:data:`SUSPENDED_PERIODS`), the process was suspended (SIGSTOP and SIGCONT)
+    or starved, and the gap is not counted: the replies it could not read meanwhile are in its
+    queue, and the executor hands them over after this check, so counting it would report a
+    stall that is none.
+
+    Args:
+        period_s: the check period, s (> 0).
+        now_s: the current wall time (monotonic), s.
+    """
+
+    def __init__(self, period_s: float, now_s: float) -> None:
+        if period_s <= 0.0:
+            raise ValueError(f"period_s must be > 0, got {period_s}")
+        self.period_s = period_s
+        self.since_s = now_s
+        self._last_check_s = now_s
+        #: Wall seconds not counted (the process was not running), over the whole run.
+        self.suspended_s = 0.0
+
+    def restart(self, now_s: float) -> None:
+        """Start a new wait (a frame was published, or held)."""
+        self.since_s = now_s
+
+    def waited(self, now_s: float) -> float:
+        """The seconds waited so far, the gaps of a suspended process left out (the check)."""
+        gap = now_s - self._last_check_s
+        self._last_check_s = now_s
+        if gap > SUSPENDED_PERIODS * self.period_s:
+            credit = gap - self.period_s
+            self.since_s = min(now_s, self.since_s + credit)
+            self.suspended_s += credit
+        return now_s - self.since_s
