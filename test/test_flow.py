@@ -237,3 +237,23 @@ def test_a_world_paused_longer_than_its_stall_timeout_resumes_without_a_false_st
         world.resume()
     assert r.wait(300.0) == 0, r.stderr
     assert "stall" not in r.stderr and json.loads(summary.read_text())["frames"] == 300
+
+
+def test_the_world_waits_for_its_replies_from_the_named_publishers(graph_ctx: Any) -> None:
+    """Another node publishing the point of interest meets a count, not the name: the world does
+    not start before the gimbal manager's publisher is matched (it started early, and lost frame
+    0's reply, in a run under injection)."""
+    from uav_geoloc_sim.world_node import WorldNode
+
+    ctx, _, nodes = graph_ctx
+    world = WorldNode(context=ctx, parameter_overrides=[
+        Parameter("startup_timeout_s", value=0.5), Parameter("duration_s", value=1.0),
+        Parameter("wait_publishers", value=f"{topics.point_of_interest_topic()}=gimbal_manager"),
+        Parameter("wait_subscribers", value=f"{topics.WORLD_TARGETS_TOPIC}=0,/uav0/truth=0,/uav0/nav=0")])
+    intruder = Node("intruder", context=ctx)
+    nodes += [world, intruder]
+    pubs = [intruder.create_publisher(PointStamped, t, qos.DATA_QOS)
+            for t in (topics.point_of_interest_topic(), topics.goal_topic())]
+    ns.wait_for_matches({str(i): (p, 1) for i, p in enumerate(pubs)}, timeout_s=60.0)
+    with pytest.raises(ns.GraphTimeoutError, match="point_of_interest: no publisher from node.s. gimbal_manager"):
+        world.wait_ready()

@@ -178,3 +178,12 @@ def test_the_ack_window_stays_below_the_queue_depth() -> None:
     spec = next(s for s in WORLD_SPECS if s.name == "ack_window")
     assert spec.default == DEFAULT_ACK_WINDOW and spec.hi is not None
     assert 1 <= DEFAULT_ACK_WINDOW <= spec.hi < qos.DATA_DEPTH
+
+
+def test_the_world_waits_for_its_replies_publishers_by_name() -> None:
+    full = graph.run_roles(planner=True, external_planner=False, recorder=False, eval_truth=False)
+    assert graph.publisher_peers(graph.WORLD, full) == {"/uav0/gimbal/point_of_interest": ("gimbal_manager",),
+                                                        "/uav0/goal": ("path_planner",)}
+    mine = graph.run_roles(planner=False, external_planner=True, recorder=False, eval_truth=False)
+    assert graph.publisher_peers(graph.WORLD, mine, ["uav1"]) == {"/uav1/gimbal/point_of_interest": ("gimbal_manager",),
+                                                                 "/uav1/goal": 1}  # yours: by count

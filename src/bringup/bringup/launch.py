@@ -100,11 +100,13 @@ def wait_specs(roles: dict[str, graph.Presence], uavs: list[str], *, external_pl
 
 
 def ack_parameters(roles: dict[str, graph.Presence], uav: str) -> dict[str, str]:
-    """The world's flow-control parameter: ``wait_acks``, the consumers of the run that acknowledge
-    frames (:func:`uav_msgs_py.graph.ack_peers`)."""
+    """The world's waits for its peers by name: ``wait_acks``, the consumers of the run that
+    acknowledge frames (:func:`uav_msgs_py.graph.ack_peers`), and ``wait_publishers``, the
+    publishers of its replies (:func:`uav_msgs_py.graph.publisher_peers`)."""
     from uav_msgs_py.discovery import format_peer_spec
 
-    return {"wait_acks": format_peer_spec(graph.ack_peers(roles, [uav]))}
+    return {"wait_acks": format_peer_spec(graph.ack_peers(roles, [uav])),
+            "wait_publishers": format_peer_spec(graph.publisher_peers(graph.WORLD, roles, [uav]))}
 
 
 def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:

@@ -48,6 +48,8 @@ WORLD_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("duration_s", "double", 0.0, "run length (0: the scenario's)", "s", 0.0, MAX_DURATION_S),
     STALL_TIMEOUT_S,
     ParamSpec("realtime_factor", "double", 1.0, "realtime mode: sim seconds per wall second", "", 0.001, 1.0e4),
+    ParamSpec("wait_publishers", "string", "", "start-up: comma-separated '/topic=node' (or '/topic=count') "
+              "pairs, the publishers of the replies the world waits for before frame 0 (default: 1 each)"),
     # flow control (uav_msgs_py.stepping.AckGate): the consumers outside the lockstep loop
     ParamSpec("wait_acks", "string", "", "lockstep: comma-separated '/ack/topic=node' pairs, the consumers "
               "that acknowledge frames; frame k is published once each acknowledged frame k - ack_window "

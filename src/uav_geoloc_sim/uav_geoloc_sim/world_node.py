@@ -78,8 +78,9 @@ class WorldNode(Node):
         self.realtime_factor: float = values["realtime_factor"]
         try:
             acks = discovery.parse_peer_spec(values["wait_acks"])
+            self.wait_publishers = discovery.parse_peer_spec(values["wait_publishers"])
         except ValueError as exc:
-            raise ns.ParameterError(str(exc).replace("wait_subscribers", "wait_acks")) from None
+            raise ns.ParameterError(str(exc).replace("'wait_subscribers'", "'wait_acks' or 'wait_publishers'")) from None
         ns.on_parameter_change(self, WORLD_SPECS, self._on_parameter)
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         if duration > 0.0:
@@ -147,7 +148,9 @@ class WorldNode(Node):
         pubs = {t: (p, ws.get(t, 1)) for t, p in ((topics.WORLD_TARGETS_TOPIC, self.pub_targets),
                                                   (self.t_truth, self.pub_truth), (self.t_nav, self.pub_nav))}
         pubs[topics.CLOCK_TOPIC] = (self.pub_clock, ws.get(topics.CLOCK_TOPIC, 0))
-        subs: dict[str, tuple[Any, discovery.Peers]] = {self.t_goal: (self.sub_goal, 1), self.t_poi: (self.sub_poi, 1)}
+        wp = self.wait_publishers
+        subs: dict[str, tuple[Any, discovery.Peers]] = {self.t_goal: (self.sub_goal, wp.get(self.t_goal, 1)),
+                                                       self.t_poi: (self.sub_poi, wp.get(self.t_poi, 1))}
         subs.update({t: (sub, self.ack_peers[t]) for t, sub in self.sub_acks.items()})
         waited = ns.wait_for_matches(pubs, subs, timeout_s=self.startup_timeout_s, node=self)
         self.get_logger().info(f"graph matched after {waited:.2f} s; {self.n_frames} frames, {self.mode}")

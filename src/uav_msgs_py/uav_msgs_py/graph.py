@@ -45,6 +45,8 @@ from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
+from uav_msgs_py.discovery import Peers
+
 if TYPE_CHECKING:
     from rclpy.qos import QoSProfile
 
@@ -387,6 +389,29 @@ def ack_peers(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UA
     keys = {k: r for r, k in ACK_KEYS.items()}
     return {name: (node_name(keys[row.key]),) for name, row in topic_names(uavs)
             if row.key in keys and keys[row.key] in roles}
+
+
+def publisher_peers(role: str, roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UAV,)
+                    ) -> dict[str, Peers]:
+    """For each per-frame topic ``role`` subscribes: the publisher's node name it waits for, or
+    the count 1 for a reduced publisher (a planner of your own: its name is not ours to know).
+
+    The world waits so for its replies: a count could be met by another node publishing the
+    same topic (a viewer's bag replay, an intruder) before the real publisher has matched.
+
+    Args:
+        role: the subscribing role.
+        roles: the roles of the run (:func:`run_roles`).
+        uavs: the UAV namespaces of the run.
+
+    Returns:
+        ``{absolute topic: (node name,) or 1}`` for every such topic whose publisher is present.
+    """
+    out: dict[str, Peers] = {}
+    for name, row in topic_names(uavs):
+        if row.per_frame and row.publisher in roles and role in subscribers_of(row, roles):
+            out[name] = 1 if roles[row.publisher] == "reduced" else (node_name(row.publisher),)
+    return out
 
 
 def acked_topics(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UAV,)) -> list[str]:
