@@ -9,7 +9,8 @@ stream).  Subscribes ``/<uav>/goal`` and ``/<uav>/gimbal/point_of_interest``.
   stamped ``t_k`` (matched by stamp, any arrival order), then flies the UAV toward the goal for
   one frame, moves the targets and publishes frame k+1.  A reply missing for
   ``stall_timeout_s`` of wall time ends the run with exit code 3 and a message naming the
-  topic(s) (and the stamp last received on each).
+  topic(s), the stamp last received on each and the node(s) publishing it.  Before frame 0 it
+  waits for its replies' publishers by name (``wait_publishers``; a count where unnamed).
   ``stall_timeout_s`` may be changed while the world runs (checked at most every 0.5 s).
   A check that comes far later than its period (the world itself was suspended: SIGSTOP, then
   SIGCONT) does not count the time it did not run (:class:`uav_msgs_py.stepping.WaitClock`).
