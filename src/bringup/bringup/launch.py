@@ -4,7 +4,10 @@ Each graph node runs as ``sys.executable -m <pkg>.<node> --ros-args -r __node:=<
 with its parameters from the scenario (:mod:`uav_geoloc_sim.params`) and the subscribers
 its publishers wait for before frame 0, computed from the topic table for the consumers this
 run has: their node names (:func:`uav_msgs_py.graph.wait_peers`) when the nodes match by name
-(:func:`waits_by_name`), else their counts (:func:`uav_msgs_py.graph.wait_counts`).
+(:func:`waits_by_name`), else their counts (:func:`uav_msgs_py.graph.wait_counts`).  The
+world also gets the consumers whose acknowledgements it waits for (``wait_acks``,
+:func:`uav_msgs_py.graph.ack_peers`), the recorder the topics its acknowledgement covers
+(``--ack``, :func:`uav_msgs_py.graph.acked_topics`).
 
 A team (a scenario with ``uavs``, or a team policy) starts, per UAV ``<uav>`` of the scenario,
 a sensor, tracker, gimbal manager, path planner and TF node in the namespace ``/<uav>``
@@ -135,6 +138,40 @@ def team_wait_specs(roles_of: dict[str, dict[str, graph.Presence]], uavs: list[s
     return {role: format_wait_spec(counts) for role, counts in merged.items()}  # type: ignore[arg-type]
 
 
+def ack_parameters(roles_of: dict[str, dict[str, graph.Presence]], uavs: list[str]) -> dict[str, str]:
+    """The world's waits for its peers by name: ``wait_acks``, the consumers of the run that
+    acknowledge frames (:func:`uav_msgs_py.graph.ack_peers`), and ``wait_publishers``, the
+    publishers of its replies (:func:`uav_msgs_py.graph.publisher_peers`; each UAV's topics
+    from that UAV's roles, so a planner of your own on one UAV is waited for by count).
+
+    Args:
+        roles_of: each UAV's roles (:func:`uav_msgs_py.graph.run_roles`).
+        uavs: the UAV namespace tokens.
+    """
+    from uav_msgs_py.discovery import Peers, format_peer_spec
+
+    publishers: dict[str, Peers] = {}
+    for uav in uavs:
+        for t, peers in graph.publisher_peers(graph.WORLD, roles_of[uav], uavs).items():
+            row = graph.lookup(t)
+            if row is None or not row.per_uav or t.startswith(f"{graph.uav_namespace(uav)}/"):
+                publishers[t] = peers
+    return {"wait_acks": format_peer_spec(graph.ack_peers(roles_of[uavs[0]], uavs)),
+            "wait_publishers": format_peer_spec(publishers)}
+
+
+def run_roles_of(plan: Plan) -> dict[str, dict[str, graph.Presence]]:
+    """Each UAV's roles in the run of ``plan`` (:func:`uav_msgs_py.graph.run_roles`)."""
+    a = plan.args
+    if not plan.team:
+        return {a.uav: graph.run_roles(planner=not a.no_planner, external_planner=bool(a.no_planner),
+                                       recorder=a.record is not None, eval_truth=a.dump_npz is not None)}
+    n = len(plan.uavs)
+    return {u: graph.run_roles(planner=u not in plan.external_planners, external_planner=u in plan.external_planners,
+                               recorder=a.record is not None, eval_truth=a.dump_npz is not None, comms=n > 1)
+            for u in plan.uavs}
+
+
 def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     """``(name, argv)`` of every child process, in start order (the recorder and the Foxglove bridge first)."""
     a, s = plan.args, plan.scenario
@@ -143,8 +180,10 @@ def node_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     if a.record is not None:
         meta = [f"scenario={s.name}", f"seed={a.seed}", f"run={a.run}", f"planner={plan.planner_label}",
                 f"mode={a.mode}", f"duration_s={s.duration_s:g}"]
+        roles = {r: p for per in run_roles_of(plan).values() for r, p in per.items()}
         out.append((RECORDER[0], [sys.executable, "-m", RECORDER[1], "--out", str(a.record)]
-                    + [x for u in uavs for x in ("--uav", u)] + [x for m in meta for x in ("--meta", m)]))
+                    + [x for u in uavs for x in ("--uav", u)] + [x for m in meta for x in ("--meta", m)]
+                    + ["--ack", *graph.acked_topics(roles, uavs)]))
     if getattr(a, "foxglove", None) is not None:
         out.append((FOXGLOVE[0], [sys.executable, "-m", FOXGLOVE[1], "--port", str(a.foxglove)]
                     + [x for u in uavs for x in ("--uav", u)]))
@@ -165,13 +204,12 @@ def _node_argv(module: str, name: str, params: dict[str, Any], namespace: str | 
 def _graph_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     """The graph nodes of one UAV (no team)."""
     a, s = plan.args, plan.scenario
-    roles = graph.run_roles(planner=not a.no_planner, external_planner=a.no_planner,
-                            recorder=a.record is not None, eval_truth=a.dump_npz is not None)
+    roles = run_roles_of(plan)[a.uav]
     waits = wait_specs(roles, [a.uav], external_planner=a.no_planner)
     common = {"uav": a.uav, "mode": a.mode, "startup_timeout_s": float(a.startup_timeout)}
     run = {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run)}
     per_node: dict[str, dict[str, Any]] = {
-        "world": _world_parameters(plan),
+        "world": {**_world_parameters(plan), **ack_parameters({a.uav: roles}, [a.uav])},
         "sensor": {**run, "camera_enabled": plan.uses_camera},
         "tf": {},
         "tracker": {**ekf_parameters(s, plan.tracker_options),
@@ -204,9 +242,7 @@ def _team_commands(plan: Plan) -> list[tuple[str, list[str]]]:
 
     a, s = plan.args, plan.scenario
     uavs, n = plan.uavs, len(plan.uavs)
-    roles_of = {u: graph.run_roles(planner=u not in plan.external_planners, external_planner=u in plan.external_planners,
-                                   recorder=a.record is not None, eval_truth=a.dump_npz is not None, comms=n > 1)
-                for u in uavs}
+    roles_of = run_roles_of(plan)
     waits = team_wait_specs(roles_of, uavs, plan.external_planners)
     common = {"mode": a.mode, "startup_timeout_s": float(a.startup_timeout)}
     run = {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run)}
@@ -241,7 +277,8 @@ def _team_commands(plan: Plan) -> list[tuple[str, list[str]]]:
             **common, **run, "link_down": str(getattr(a, "link_down", "")), "wait_subscribers": waits.get("comms", ""),
             "use_sim_time": True})))
     out.append(("world", _node_argv(modules["world"], "world", {
-        "uav": uavs[0], **common, **_world_parameters(plan), "wait_subscribers": waits.get("world", "")})))
+        "uav": uavs[0], **common, **_world_parameters(plan), **ack_parameters(roles_of, uavs),
+        "wait_subscribers": waits.get("world", "")})))
     return out
 
 

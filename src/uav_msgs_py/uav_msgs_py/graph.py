@@ -28,8 +28,11 @@ waits for before frame 0 (:func:`wait_counts`).
 
 The ``comms`` rows (``team=True``) exist only in a graph of two or more UAVs: the comms node
 (``uav_geoloc_sim.comms_node``) publishes them per receiving UAV, and a one-UAV graph has none.
+| ack_tf | ``ack/tf`` | std_msgs/Header | latched | tf | world |
+| ack_evaluation | ``/ack/evaluation`` | std_msgs/Header | latched | evaluation | world |
+| ack_recorder | ``/ack/recorder`` | std_msgs/Header | latched | recorder | world |
 
-The recorder subscribes to every topic.  Global names are absolute; per-UAV names are relative
+The recorder subscribes to every topic (its own acknowledgements too).  Global names are absolute; per-UAV names are relative
 to the UAV namespace (``/uav0/tracks``), so the table generates the topics of any team.
 
 A role may run *reduced*: it then takes only its minimal inputs.  A planner of your own
@@ -46,6 +49,8 @@ import re
 from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
+
+from uav_msgs_py.discovery import Peers
 
 if TYPE_CHECKING:
     from rclpy.qos import QoSProfile
@@ -131,6 +136,7 @@ POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+HEADER = "std_msgs/msg/Header"
 
 
 def _row(key: str, name: str, msgtype: str, qos: QosKind, publisher: str, subscribers: str,
@@ -164,6 +170,10 @@ TOPICS: tuple[Topic, ...] = (
     _row("markers", "markers", MARKER_ARRAY, "marker", TRACKER, "", False),
     _row("delivered", "comms/delivered", POINT_CLOUD2, "data", COMMS, "tracker", True, team=True),
     _row("heard_navs", "comms/navs", POINT_CLOUD2, "data", COMMS, "gimbal_manager path_planner?", True, team=True),
+    # flow control (:data:`ACK_KEYS`): the stamp of the last frame a consumer outside the lockstep loop handled
+    _row("ack_tf", "ack/tf", HEADER, "latched", TF, "world", False),
+    _row("ack_evaluation", "/ack/evaluation", HEADER, "latched", EVALUATION, "world", False),
+    _row("ack_recorder", "/ack/recorder", HEADER, "latched", RECORDER, "world", False),
 )
 # fmt: on
 
@@ -363,6 +373,66 @@ def publisher_node(topic: str, roles: Mapping[str, Presence] | None = None) -> s
     if roles is not None and roles.get(row.publisher) == "reduced":
         return f"{node_name(row.publisher)} (yours)"
     return node_name(row.publisher)
+
+
+# ---- acknowledgements: flow control of the consumers outside the lockstep loop ---------------
+#
+# The TF node, run_all's evaluation and the recorder take every frame but the world does not wait
+# for a reply from them.  Each publishes on its ack topic (``std_msgs/Header``, latched: a late
+# match still gets the last one) the stamp of the last frame it has completely handled, and the
+# lockstep world publishes frame k only once each of them present has acknowledged frame
+# k - window (:class:`uav_msgs_py.stepping.AckGate`), so none falls behind by more than its
+# queues hold.
+
+#: The ack topic (row key) of each acknowledging role.
+ACK_KEYS: dict[str, str] = {TF: "ack_tf", EVALUATION: "ack_evaluation", RECORDER: "ack_recorder"}
+
+
+def ack_topic(role: str, uav: str = DEFAULT_UAV) -> str:
+    """The absolute ack topic of an acknowledging role (:data:`ACK_KEYS`).
+
+    Raises:
+        KeyError: for a role that does not acknowledge.
+    """
+    return BY_KEY[ACK_KEYS[role]].absolute(uav)
+
+
+def ack_peers(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UAV,)
+              ) -> dict[str, tuple[str, ...]]:
+    """The acknowledgements the world waits for: ``{absolute ack topic: (node name,)}`` of every
+    acknowledging role present in the run (the world's ``wait_acks`` parameter)."""
+    keys = {k: r for r, k in ACK_KEYS.items()}
+    return {name: (node_name(keys[row.key]),) for name, row in topic_names(uavs)
+            if row.key in keys and keys[row.key] in roles}
+
+
+def publisher_peers(role: str, roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UAV,)
+                    ) -> dict[str, Peers]:
+    """For each per-frame topic ``role`` subscribes: the publisher's node name it waits for, or
+    the count 1 for a reduced publisher (a planner of your own: its name is not ours to know).
+
+    The world waits so for its replies: a count could be met by another node publishing the
+    same topic (a viewer's bag replay, an intruder) before the real publisher has matched.
+
+    Args:
+        role: the subscribing role.
+        roles: the roles of the run (:func:`run_roles`).
+        uavs: the UAV namespaces of the run.
+
+    Returns:
+        ``{absolute topic: (node name,) or 1}`` for every such topic whose publisher is present.
+    """
+    out: dict[str, Peers] = {}
+    for name, row in topic_names(uavs):
+        if row.per_frame and row.publisher in roles and role in subscribers_of(row, roles):
+            out[name] = 1 if roles[row.publisher] == "reduced" else (node_name(row.publisher),)
+    return out
+
+
+def acked_topics(roles: Mapping[str, Presence], uavs: Collection[str] = (DEFAULT_UAV,)) -> list[str]:
+    """The topics the recorder's acknowledgement covers: every per-frame topic of the run (its
+    publisher present), in :func:`topic_names` order."""
+    return [name for name, row in topic_names(uavs) if row.per_frame and row.publisher in roles]
 
 
 #: What each QoS kind is, as the README's topic table says it.
