@@ -135,8 +135,9 @@ def test_the_live_graph_is_served_and_tracks_decode_as_published(live_run: dict[
 def test_channel_specs_cover_the_table_with_latched_flags() -> None:
     specs = foxglove_bridge.channel_specs(["uav0", "uav1"])
     assert [s.topic for s in specs] == [n for n, _ in graph.topic_names(["uav0", "uav1"])]
+    acks = {"/ack/evaluation", "/ack/recorder", "/uav0/ack/tf", "/uav1/ack/tf"}  # flow control, latched
     assert {s.topic for s in specs if s.latched} == {"/world/cues", "/tf_static", "/uav0/camera/camera_info",
-                                                     "/uav1/camera/camera_info"}
+                                                     "/uav1/camera/camera_info", *acks}
     assert foxglove_bridge.schema_text(graph.TF_MESSAGE).startswith("geometry_msgs/TransformStamped[] transforms")
     with pytest.raises(ValueError, match="UAV namespace"):
         foxglove_bridge.channel_specs(["bad/name"])
