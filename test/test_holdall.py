@@ -14,11 +14,17 @@ from uav_planner.holdall import (
     DwellingManager,
     HoldAllConfig,
     LoiterPlanner,
+    ParticleBelief,
     SearchBelief,
     look_value,
+    pair_midpoints,
     turn_hypotheses,
 )
 from uav_planner.policy import make_policy, policy_names
+
+#: the first release's pieces (one-turn hypotheses, one pose per target, no look floor), for the
+#: tests of the pieces that it has and the current holdall keeps
+V1 = {"search_particles": 0, "pair_poses": False, "look_floor_m2": 0.0}
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +74,7 @@ def test_negative_information_moves_weight_off_the_searched_hypotheses():
 def test_dwell_keeps_the_camera_on_a_target_until_it_is_measured(ctx):
     # targets that are never detected exhaust their search within a few usable frames; the
     # discount of exhausted searches (tested below) would then move on: this test is the dwell's
-    m = DwellingManager(ctx, HoldAllConfig(use_dwell=True, dwell_frames=3, exhausted_eps=0.0))
+    m = DwellingManager(ctx, HoldAllConfig(use_dwell=True, dwell_frames=3, exhausted_eps=0.0, **V1))
     p = [[60.0, 0.0], [-60.0, 30.0]]
     v = [[0.0, 0.0], [0.0, 0.0]]
     nav = _nav()
@@ -135,7 +141,8 @@ def test_bad_configuration_is_refused(bad):
 def test_every_ablation_is_registered():
     names = set(policy_names())
     assert {"holdall", "holdall+dwell", "holdall-no-slew", "holdall-no-search", "holdall-no-loiter",
-            "holdall-no-maneuver"} <= names
+            "holdall-no-maneuver", "holdall-v1", "holdall-no-particles", "holdall-no-pairs",
+            "holdall-no-floor"} <= names
     ctx = planning_context(load_scenario("paper"))
     assert make_policy("holdall", ctx).tracker_options["maneuver_nis_gate"] > 0
     assert make_policy("holdall-no-maneuver", ctx).tracker_options == {}
@@ -194,7 +201,7 @@ def test_hypotheses_keep_moving_past_the_search_horizon():
 
 def test_an_exhausted_search_is_not_chosen_again(ctx):
     """Two equal targets; one has been searched everywhere in vain: the other is chosen."""
-    cfg = HoldAllConfig()
+    cfg = HoldAllConfig(**V1)
     m = DwellingManager(ctx, cfg)
     t = 10.0
     tracks = _tracks(t, [[80.0, 0.0], [-80.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]], [0.0, 0.0], sigma=10.0)
@@ -226,3 +233,79 @@ def test_unseen_velocity_decay_is_off_for_the_paper_and_slows_only_unseen_tracks
     paper = TrackBank([0, 1], x, P, 10.0, ctx.ekf, 1000.0)
     paper.predict_to(10.1, _nav(10.1))
     np.testing.assert_allclose(paper.x[:, 2], [5.0, 5.0])
+
+
+def test_a_pose_that_holds_two_close_targets_is_chosen_over_two_poses(ctx):
+    """Two targets 60 m apart are worth more together than a third, more uncertain one alone.
+
+    The footprint 156 m away is about 84 m wide: a pose on one of the two barely holds the other.
+    """
+    p = [[120.0, 30.0], [120.0, -30.0], [-120.0, 0.0]]
+    sig = np.array([8.0, 8.0, 10.0])  # each of the pair is worth less than the third alone
+    tracks = _tracks(0.0, p, np.zeros((3, 2)), [0.0, 0.0, 0.0])
+    tracks.P[:, 0, 0] = tracks.P[:, 1, 1] = sig**2
+    cfg = {"look_floor_m2": 0.0}
+    pair = DwellingManager(ctx, HoldAllConfig(**cfg)).choose(tracks, _nav(), 0.0)
+    np.testing.assert_allclose(pair[:2], [120.0, 0.0], atol=2.0)  # between the two: both in view
+    alone = DwellingManager(ctx, HoldAllConfig(pair_poses=False, **cfg)).choose(tracks, _nav(), 0.0)
+    np.testing.assert_allclose(alone[:2], [-120.0, 0.0], atol=2.0)
+
+
+def test_pair_midpoints_are_every_pair_in_order():
+    pts = np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 4.0]])
+    np.testing.assert_allclose(pair_midpoints(pts), [[1.0, 0.0], [0.0, 2.0], [1.0, 2.0]])
+    assert pair_midpoints(pts[:1]).shape == (0, 2)
+
+
+def test_the_look_floor_moves_on_from_a_target_held_well(ctx):
+    """The camera holds A (variance 400 m^2, no slew); B (1500 m^2) needs a pose change.
+
+    Without a floor A's look is worth 400 / 0.5 s and B's 1500 / 2.5 s: it stays.  With a floor of
+    800 m^2 (what a look cannot bring below) A's look is worth nothing and B's 700 / 2.5 s: it moves.
+    """
+    p = [[100.0, 0.0], [-100.0, 80.0]]
+    tracks = _tracks(5.0, p, np.zeros((2, 2)), [5.0, 5.0])
+    tracks.P[:, 0, 0] = tracks.P[:, 1, 1] = np.array([200.0, 750.0])
+    for floor, focus in ((0.0, 0), (800.0, 1)):
+        m = DwellingManager(ctx, HoldAllConfig(look_floor_m2=floor, pair_poses=False))
+        m.poi = np.array([100.0, 0.0, 0.0])
+        m.choose(tracks, _nav(5.0), 5.0)
+        assert m.focus == focus
+
+
+def test_particles_move_as_the_scenario_s_targets_do():
+    """Straight lines without turns; the outward velocity reflected at the area's edge."""
+    cfg = HoldAllConfig(turn_rate_per_s=0.0, search_particles=50)
+    tracks = _tracks(0.0, [[0.0, 0.0], [240.0, 0.0]], [[3.0, 4.0], [5.0, 0.0]], [0.0, 0.0], sigma=1e-3)
+    tracks.P[:, 2, 2] = tracks.P[:, 3, 3] = 1e-8
+    b = ParticleBelief(tracks.ids, cfg, area_half_width_m=250.0)
+    b.anchor(np.array([True, True]), tracks, 0.0)
+    for k in range(1, 41):
+        pts, w = b.hypotheses(0.1 * k)
+    np.testing.assert_allclose(pts[0], np.tile([12.0, 16.0], (50, 1)), atol=1e-2)
+    np.testing.assert_allclose(pts[1], np.tile([240.0, 0.0], (50, 1)), atol=1.1)  # turned back at 250 m
+    assert np.all(b.v[1, :, 0] < 0.0)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0)
+
+
+def test_particle_misses_lower_the_mass_and_resample_onto_what_is_left():
+    cfg = HoldAllConfig(search_particles=40, p_detect=0.9)
+    tracks = _tracks(0.0, [[0.0, 0.0]], [[0.0, 0.0]], [0.0], sigma=10.0)
+    b = ParticleBelief(tracks.ids, cfg, None)
+    b.anchor(np.array([True]), tracks, 0.0)
+    south = b.p[0, :, 0] < -8.0  # about a fifth of the particles
+    inside = (~south[None, :]).astype(float)  # all but the southern ones in view, no detection
+    share = float(inside.mean())
+    b.record_miss(np.array([True]), inside)
+    assert b.mass[0] == pytest.approx(1.0 - 0.9 * share)
+    np.testing.assert_allclose(b.w[0][~south] / b.w[0][south][0], 0.1)
+    b.record_miss(np.array([True]), inside)  # again: the effective size drops under a quarter
+    # drawn again, nearly all from the particles the misses left (those hold 96 % of the weight)
+    assert (b.p[0, :, 0] < -8.0).mean() >= 0.9
+    np.testing.assert_allclose(b.w[0], 1.0 / 40)
+
+
+def test_holdall_repeats_itself():
+    s = load_scenario("paper")
+    a, b = (run_pipeline(s, seed=3, planner="holdall", duration_s=20.0).overall() for _ in range(2))
+    assert a == b

@@ -5,7 +5,8 @@ change blinds a gimbal that re-decides every second, a target that turns while u
 footprint and is never searched for, and a planner that rewards the largest uncertainty chases
 estimates that are already wrong.  ``holdall`` is separate pieces, each of which can be
 switched off for the ablation (``holdall-no-<piece>``; the dwell, off by default, is switched on
-by ``holdall+dwell``):
+by ``holdall+dwell``; ``holdall-v1`` is the first release's, without the look floor, the pair
+poses and the particles):
 
 * **dwell** (:class:`DwellingManager`, off by default, ``holdall+dwell`` turns it on): a look is
   a commitment.  The manager keeps the camera on its focus target until that target has been
@@ -18,11 +19,22 @@ by ``holdall+dwell``):
   the targets that the same pose would hold besides the focus (the DWG idea of Eq. (17):
   targets close together are worth looking at together).  Departs from Eq. (18), which scores
   one frame and ignores the time a pose change takes.
-* **search** (:func:`turn_hypotheses`, :class:`SearchBelief`): a target unseen since ``t0`` may
-  have turned by +-``turn_angle`` at any time since; its position is a mixture of the straight
-  prediction and two lines of turn hypotheses.  Frames in which a hypothesis lay inside a usable
-  FOV without a detection lower its weight (negative information), so the camera goes to where
-  the target still may be.  Departs from the paper, whose EKF prediction alone says where to look.
+* **look floor** (``look_floor_m2``): a look is worth the variance above a floor, not the
+  variance: a target whose expected squared error is already under the floor (what a look
+  would not bring much lower: the GPS drift every fix carries, the held radius) gets no look,
+  and the camera moves on to the targets that need one.  Short looks at many targets beat long
+  looks at a few: one fix resets a target's error, more frames of the same target add little.
+* **pair poses** (:func:`pair_midpoints`): besides each candidate target's own pose, the midpoint
+  of every pair of candidates is a candidate pose; its value counts every target it holds, so two
+  targets close together are looked at in one pose (one pose change) instead of two.  The focus
+  is then the pair's member it holds most of.
+* **search** (:class:`ParticleBelief`, or :func:`turn_hypotheses` / :class:`SearchBelief` with
+  ``search_particles=0``, the first release's): where a target unseen since its last fix may be,
+  as weighted samples moved as the scenario's targets move (any number of turns, reflection at
+  the area's edges), or as a mixture of the straight prediction and two lines of one-turn
+  hypotheses.  Frames in which a sample lay inside a usable FOV without a detection lower its
+  weight (negative information), so the camera goes to where the target still may be.  Departs
+  from the paper, whose EKF prediction alone says where to look.
 * **loiter** (:class:`LoiterPlanner`): the UAV flies to the point that keeps every estimated
   target within reach of the camera (the most uncertain ones weigh most), so that every target
   stays within reach of the gimbal.  Departs from Eqs. (19)-(23), which fly toward one target and
@@ -81,6 +93,11 @@ class HoldAllConfig:
         p_detect: probability of a detection of a target inside a usable FOV.
         max_look_s: the longest a focus is kept without its dwell being met (slew included).
         max_focus_candidates: how many of the most uncertain targets are scored as the next focus.
+        search_particles: samples per target of the search belief (:class:`ParticleBelief`); 0
+            uses the one-turn hypotheses (:class:`SearchBelief`).
+        particle_seed: the seed of the particles' random generator (a run repeats itself).
+        pair_poses: also score the midpoint of every pair of focus candidates as a pose.
+        look_floor_m2: a target's look is worth its expected squared error above this.
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         maneuver_nis_gate: the tracker's maneuver gate (see ``EkfConfig.maneuver_nis_gate``).
         use_smooth_follow, follow_margin: re-centre on a seen focus in free steps (see
@@ -115,6 +132,10 @@ class HoldAllConfig:
     follow_margin: float = 0.8
     maneuver_nis_gate: float = 16.27  # chi-square, 3 dof, 99.9%
     max_focus_candidates: int = 8
+    search_particles: int = 100
+    particle_seed: int = 0
+    pair_poses: bool = True
+    look_floor_m2: float = 800.0  # tuned on paper seeds 7 and 11 (never on seed 1): README
 
     def __post_init__(self) -> None:
         if self.dwell_frames < 1:
@@ -198,6 +219,13 @@ def turn_hypotheses(p0_ne_m: FloatArray, v0_ne_mps: FloatArray, unseen_s: FloatA
     w[:, 1::2] = share
     w[:, 2::2] = share
     return pts, w / w.sum(axis=1, keepdims=True)
+
+
+def pair_midpoints(points_ne_m: FloatArray) -> FloatArray:
+    """The midpoint of every pair of points (C, 2) -> (C (C - 1) / 2, 2), pairs (i < j) in order."""
+    i, j = np.triu_indices(points_ne_m.shape[0], k=1)
+    out: FloatArray = 0.5 * (points_ne_m[i] + points_ne_m[j])
+    return out
 
 
 def sigma_spread(points_ne_m: FloatArray, P_ne: FloatArray) -> FloatArray:
@@ -284,6 +312,104 @@ class SearchBelief:
         self.log_miss[rows] += np.log1p(-self.cfg.p_detect * inside_fraction[rows])
 
 
+class ParticleBelief:
+    """The search state of every target as weighted samples of the scenario's target motion, batched.
+
+    Each target carries ``K`` particles (position, velocity), drawn from its track's estimate and
+    covariance when it is measured and moved, between measurements, as the scenario says targets
+    move: straight lines, turns of +-``turn_angle`` (random sign) at the events of a Poisson
+    process of rate ``turn_rate``, and reflection of the outward velocity component at the edges
+    of the operating area.  Any number of turns and reflections is represented (the
+    :class:`SearchBelief` of turn hypotheses holds one turn and no edges).  A usable frame in which
+    a particle lay inside the FOV without a detection multiplies its weight by ``1 - p_d``
+    (negative information); ``mass`` is the prior probability the misses left.  Resampled
+    (systematic, per target) when the effective sample size falls under a quarter of ``K``.
+    The interface is :class:`SearchBelief`'s: the manager treats particles as hypotheses.
+    The random draws come from a generator seeded by ``cfg.particle_seed``, so a run repeats.
+    """
+
+    def __init__(self, ids: NDArray[np.int64], cfg: HoldAllConfig, area_half_width_m: float | None) -> None:
+        self.ids = ids.copy()
+        self.cfg = cfg
+        n, K = ids.shape[0], cfg.search_particles
+        self.area = area_half_width_m
+        self.rng = np.random.default_rng(cfg.particle_seed)
+        self.t_s = -math.inf
+        self.p = np.zeros((n, K, 2))
+        self.v = np.zeros((n, K, 2))
+        self.w = np.full((n, K), 1.0 / K)
+        self.mass = np.ones(n)
+        self.anchored = np.zeros(n, dtype=bool)
+
+    def anchor(self, rows: NDArray[np.bool_], tracks: TrackArrays, t_s: float) -> None:
+        """Draw ``rows``' particles from their tracks' position/velocity estimate and covariance."""
+        idx = np.flatnonzero(rows)
+        if idx.size:
+            K = self.p.shape[1]
+            P = tracks.P[idx, :4, :4]
+            L = np.linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + 1e-9 * np.eye(4))
+            z = self.rng.standard_normal((idx.size, K, 4))
+            x = tracks.x[idx, None, :4] + np.einsum("rij,rkj->rki", L, z)
+            self.p[idx], self.v[idx] = x[..., :2], x[..., 2:4]
+            self.w[idx] = 1.0 / K
+            self.mass[idx] = 1.0
+        self.anchored |= rows
+        if not math.isfinite(self.t_s):
+            self.t_s = t_s
+
+    def hypotheses(self, t_s: float) -> tuple[FloatArray, FloatArray]:
+        """Particles moved to ``t_s`` (n, K, 2) and their normalised weights (n, K)."""
+        dt = t_s - self.t_s
+        if dt > 0.0:
+            self._move(dt)
+        self.t_s = t_s
+        return self.p, self.w
+
+    def _move(self, dt: float) -> None:
+        cfg = self.cfg
+        self.p += dt * self.v
+        turn = self.rng.random(self.w.shape) < 1.0 - math.exp(-cfg.turn_rate_per_s * dt)
+        if turn.any():
+            ang = np.where(self.rng.random(int(turn.sum())) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad
+            c, s = np.cos(ang), np.sin(ang)
+            vn, ve = self.v[turn, 0], self.v[turn, 1]
+            self.v[turn] = np.stack([c * vn - s * ve, s * vn + c * ve], axis=1)
+        if self.area is not None:
+            outward = (np.abs(self.p) >= self.area) & (self.p * self.v > 0.0)
+            self.v = np.where(outward, -self.v, self.v)
+
+    def posterior(self) -> FloatArray:
+        """The current normalised weights (n, K)."""
+        return self.w
+
+    def record_miss(self, rows: NDArray[np.bool_], inside_fraction: FloatArray) -> None:
+        """Negative information for ``rows`` (not detected in a usable frame), fractions (n, K)."""
+        lik = 1.0 - self.cfg.p_detect * inside_fraction[rows]
+        w = self.w[rows] * lik
+        total = w.sum(axis=1)
+        self.mass[rows] *= total
+        ok = total > 0.0
+        self.w[rows] = np.where(ok[:, None], w / np.where(ok, total, 1.0)[:, None], self.w[rows])
+        self._resample(np.flatnonzero(rows))
+
+    def _resample(self, idx: NDArray[np.int64]) -> None:
+        K = self.w.shape[1]
+        ess = 1.0 / (self.w[idx] ** 2).sum(axis=1)
+        low = idx[ess < 0.25 * K]
+        if low.size == 0:
+            return
+        c = np.cumsum(self.w[low], axis=1)
+        c[:, -1] = 1.0
+        u = (self.rng.random((low.size, 1)) + np.arange(K)[None, :]) / K
+        # one searchsorted over rows offset by their index (every row's cumsum ends at 1)
+        off = np.arange(low.size)[:, None]
+        pick = np.searchsorted((c + off).ravel(), (u + off).ravel()).reshape(low.size, K) - off * K
+        pick = np.clip(pick, 0, K - 1)
+        rows = low[:, None]
+        self.p[low], self.v[low] = self.p[rows, pick], self.v[rows, pick]
+        self.w[low] = 1.0 / K
+
+
 class DwellingManager:
     """The ``holdall`` gimbal manager: dwell, slew-aware choice, search (see the module docstring).
 
@@ -294,12 +420,13 @@ class DwellingManager:
     def __init__(self, ctx: PlanningContext, cfg: HoldAllConfig | None = None) -> None:
         self.ctx = ctx
         self.cfg = cfg or HoldAllConfig.for_context(ctx)
-        self.belief: SearchBelief | None = None
+        self.belief: SearchBelief | ParticleBelief | None = None
         self.focus: int | None = None  # a row of the tracks
         self.focus_since_s = -math.inf
         self.measured_frames = 0
         self.poi: FloatArray | None = None
         self.blind_until_s = -math.inf
+        self.pose_ne_m: FloatArray | None = None  # a pose chosen for more than its focus (a pair)
 
     def _reaim_angle(self, poi_ne_m: FloatArray, nav: NavState) -> FloatArray:
         """The re-aim angle, seen from the UAV, from the current pointing to ground points (C, 2)."""
@@ -338,7 +465,7 @@ class DwellingManager:
         """Probability mass of every target inside each candidate pose's FOV, shape (C, n)."""
         n, M = wts.shape
         inside = fov_membership(cand_ne_m, spread.reshape(-1, 2), nav, self.ctx.camera)
-        frac = inside.reshape(cand_ne_m.shape[0], n, M, 5).mean(axis=3)
+        frac = inside.reshape(cand_ne_m.shape[0], n, M, spread.shape[2]).mean(axis=3)
         mass: FloatArray = (frac * wts[None]).sum(axis=2)
         return mass
 
@@ -359,7 +486,8 @@ class DwellingManager:
         if tracks.n == 0:
             return ground_point(nav.p_ned_m[:2])
         if self.belief is None or not np.array_equal(self.belief.ids, tracks.ids):
-            self.belief = SearchBelief(tracks.ids, self.cfg)
+            self.belief = (ParticleBelief(tracks.ids, self.cfg, self.ctx.area_half_width_m)
+                           if self.cfg.search_particles > 0 else SearchBelief(tracks.ids, self.cfg))
             self.focus = None
         b = self.belief
         seen_now = tracks.last_seen_s >= t_s - 1e-9
@@ -368,10 +496,10 @@ class DwellingManager:
         usable = t_s >= self.blind_until_s - 1e-9 and self.poi is not None
         if usable and self.cfg.use_search and not seen_now.all():
             # the camera looked at self.poi during the last frame: misses are evidence
-            spread = sigma_spread(pts, tracks.P_ne)
+            spread = self._spread(pts, tracks.P_ne)
             assert self.poi is not None  # usable implies a previous command
             inside = fov_membership(self.poi[None, :2], spread.reshape(-1, 2), nav, self.ctx.camera)[0]
-            b.record_miss(~seen_now, inside.reshape(tracks.n, -1, 5).mean(axis=2))
+            b.record_miss(~seen_now, inside.reshape(spread.shape[:3]).mean(axis=2))
             wts = b.posterior()
         if self.focus is not None and seen_now[self.focus]:
             self.measured_frames += 1
@@ -384,6 +512,13 @@ class DwellingManager:
             self.blind_until_s = t_s + self.ctx.slew_time_s  # as the sensor counts it
         self.poi = poi
         return poi
+
+    def _spread(self, pts: FloatArray, P_ne: FloatArray) -> FloatArray:
+        """The points a pose must hold, (n, M, S, 2): particles as they are (they were drawn
+        from P), turn hypotheses with their track's sigma points (:func:`sigma_spread`)."""
+        if isinstance(self.belief, ParticleBelief) and self.cfg.use_search:
+            return pts[:, :, None, :]
+        return sigma_spread(pts, P_ne)
 
     def _hypotheses(self, tracks: TrackArrays, t_s: float) -> tuple[FloatArray, FloatArray]:
         if self.cfg.use_search:
@@ -430,14 +565,24 @@ class DwellingManager:
         k = self.cfg.max_focus_candidates
         cand = np.arange(tracks.n) if tracks.n <= k else np.argsort(-var, kind="stable")[:k]
         means = (wts[cand, :, None] * pts[cand]).sum(axis=1)
-        cov = self._coverage(means, sigma_spread(pts, tracks.P_ne), wts, nav)  # (C, n)
+        if self.cfg.pair_poses and cand.shape[0] > 1:
+            means = np.vstack([means, pair_midpoints(means)])
+        cov = self._coverage(means, self._spread(pts, tracks.P_ne), wts, nav)  # (C, n)
         if self.cfg.use_search and self.cfg.exhausted_eps > 0.0 and self.belief is not None:
             mass = self.belief.mass
             cov = cov * (mass / (mass + self.cfg.exhausted_eps))[None, :]
         slewing = (self._is_pose_change(means, nav) if self.cfg.use_slew_cost
                    else np.zeros(cand.shape[0], bool))
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
-        self.focus = int(cand[np.argmax(look_value(var, cov, slewing, self.ctx.slew_time_s, dwell_s))])
+        gain = np.maximum(var - self.cfg.look_floor_m2, 0.0)
+        best = int(np.argmax(look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)))
+        if best >= cand.shape[0]:  # a pair pose: the focus is the pair's member it holds most of
+            best_rows = cand
+            self.focus = int(best_rows[np.argmax(cov[best, cand] * gain[cand])])
+            self.pose_ne_m = means[best]
+        else:
+            self.focus = int(cand[best])
+            self.pose_ne_m = None
         self.focus_since_s = t_s
         self.measured_frames = 0
 
@@ -445,6 +590,8 @@ class DwellingManager:
                             wts: FloatArray, max_candidates: int = 12) -> FloatArray:
         assert self.focus is not None
         row = self.focus
+        if self.pose_ne_m is not None:
+            return self._approach(ground_point(self.pose_ne_m), nav)
         seen_recently = tracks.last_seen_s[row] >= tracks.t_s - 2 * self.ctx.frame_period_s
         if seen_recently or not self.cfg.use_search:
             # follow the estimate (small re-aims are free)
@@ -455,7 +602,7 @@ class DwellingManager:
         mean = (wts[row, :, None] * pts[row]).sum(axis=0)
         cand = np.vstack([pts[row, order], mean[None, :]])
         sel = slice(row, row + 1)  # the focus's own hypotheses only: the search is for it
-        score = self._coverage(cand, sigma_spread(pts[sel], tracks.P_ne[sel]), wts[sel], nav)[:, 0]
+        score = self._coverage(cand, self._spread(pts[sel], tracks.P_ne[sel]), wts[sel], nav)[:, 0]
         if self.poi is not None and self.cfg.use_slew_cost:
             # staying on the current pose costs no slew: prefer it unless a move pays
             score = score * np.where(self._is_pose_change(cand, nav), 0.5, 1.0)
@@ -538,6 +685,11 @@ def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
 
 
 register("holdall")(_make("holdall"))
+# the first release's holdall (one-turn hypotheses, one pose per target, every variance worth a look)
+register("holdall-v1")(_make("holdall-v1", search_particles=0, pair_poses=False, look_floor_m2=0.0))
+register("holdall-no-particles")(_make("holdall-no-particles", search_particles=0))
+register("holdall-no-pairs")(_make("holdall-no-pairs", pair_poses=False))
+register("holdall-no-floor")(_make("holdall-no-floor", look_floor_m2=0.0))
 register("holdall+dwell")(_make("holdall+dwell", use_dwell=True))
 register("holdall-no-slew")(_make("holdall-no-slew", use_slew_cost=False))
 register("holdall-no-search")(_make("holdall-no-search", use_search=False))
