@@ -305,6 +305,12 @@ def test_particle_misses_lower_the_mass_and_resample_onto_what_is_left():
     np.testing.assert_allclose(b.w[0], 1.0 / 40)
 
 
+@pytest.mark.parametrize("name", [n for n in policy_names() if n.startswith("holdall")])
+def test_every_holdall_variant_runs(name):
+    r = run_pipeline(load_scenario("paper"), seed=2, planner=name, duration_s=5.0)
+    assert all(math.isfinite(v) for v in r.overall().values())
+
+
 def test_holdall_repeats_itself():
     s = load_scenario("paper")
     a, b = (run_pipeline(s, seed=3, planner="holdall", duration_s=20.0).overall() for _ in range(2))

@@ -572,7 +572,7 @@ class DwellingManager:
             mass = self.belief.mass
             cov = cov * (mass / (mass + self.cfg.exhausted_eps))[None, :]
         slewing = (self._is_pose_change(means, nav) if self.cfg.use_slew_cost
-                   else np.zeros(cand.shape[0], bool))
+                   else np.zeros(means.shape[0], bool))
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
         gain = np.maximum(var - self.cfg.look_floor_m2, 0.0)
         best = int(np.argmax(look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)))
