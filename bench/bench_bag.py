@@ -44,8 +44,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _frame_msgs(k: int, rng: np.random.Generator) -> tuple[Any, Any]:
-    from uav_msgs_py import conversions as cv
     from uav_msgs_py.geometry.states import TargetTruth, TrackArrays
+    from uav_msgs_py.wire.writers import targets_to_msg, tracks_to_msg
 
     t = k * 0.1
     A = rng.normal(size=(N_TARGETS, 5, 5))
@@ -53,7 +53,7 @@ def _frame_msgs(k: int, rng: np.random.Generator) -> tuple[Any, Any]:
     tracks = TrackArrays(t, ids, rng.normal(size=(N_TARGETS, 5)) * 100.0,
                          A @ A.transpose(0, 2, 1) + np.eye(5), np.full(N_TARGETS, t))
     truth = TargetTruth(t, ids, rng.normal(size=(N_TARGETS, 2)) * 100.0, rng.normal(size=(N_TARGETS, 2)))
-    return cv.tracks_to_msg(tracks), cv.targets_to_msg(truth)
+    return tracks_to_msg(tracks), targets_to_msg(truth)
 
 
 def _bench_writer(tmp: Path) -> dict[str, Any]:

@@ -15,9 +15,10 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import topics
 from uav_msgs_py.qos import DATA_QOS
+from uav_msgs_py.wire.readers import nav_from_msg, time_from_msg
+from uav_msgs_py.wire.writers import point_to_msg
 
 RADIUS_M, LEAD_RAD = 150.0, 0.6
 
@@ -31,13 +32,13 @@ class CirclePlanner(Node):
         self.create_subscription(PointCloud2, topics.TRACKS, self.on_tracks, DATA_QOS)
 
     def on_nav(self, msg: Odometry) -> None:
-        self.nav = cv.nav_from_msg(msg)
+        self.nav = nav_from_msg(msg)
 
     def on_tracks(self, msg: PointCloud2) -> None:
         n, e = (0.0, 0.0) if self.nav is None else self.nav.p_ned_m[:2]
         bearing = math.atan2(e, n) + LEAD_RAD  # a point ahead on the circle: fly round it
         goal = [RADIUS_M * math.cos(bearing), RADIUS_M * math.sin(bearing), 0.0]
-        self.pub.publish(cv.point_to_msg(goal, cv.time_from_msg(msg.header.stamp)))
+        self.pub.publish(point_to_msg(goal, time_from_msg(msg.header.stamp)))
 
 
 def main() -> None:

@@ -1,6 +1,6 @@
 """Bags: writing (uav_geoloc_sim.bag.BagWriter, bringup.recorder) and reading back without ROS.
 
-The analysis tests need no rclpy.init: messages are built with uav_msgs_py.conversions and
+The analysis tests need no rclpy.init: messages are built with uav_msgs_py.wire.writers and
 serialised with rclpy.serialization (the CDR bytes a raw subscription delivers), then written
 with rosbags' Writer.  The recorder tests start ``python -m bringup.recorder`` in its own
 ROS_DOMAIN_ID and publish to it from a private rclpy Context; every wait is bounded and every
@@ -29,11 +29,23 @@ from uav_geoloc_sim import bag as bagmod
 from uav_geoloc_sim.bag import BagError, BagWriter, TopicSpec
 from uav_geoloc_sim.pipeline import History, run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import topics
 from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
 from uav_msgs_py.graph import TOPICS, graph_topics
+from uav_msgs_py.wire.layouts import principal_point_px
+from uav_msgs_py.wire.values import time_s_to_ns
+from uav_msgs_py.wire.writers import (
+    camera_info_to_msg,
+    clock_to_msg,
+    detections_to_msg,
+    gimbal_to_msg,
+    header,
+    nav_to_msg,
+    point_to_msg,
+    targets_to_msg,
+    tracks_to_msg,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 UAV = "uav0"
@@ -57,27 +69,27 @@ def _types() -> dict[str, str]:
 def history_messages(h: History, uav: str = UAV) -> list[tuple[str, int, bytes]]:
     """The messages the graph would publish for a recorded history: ``(topic, stamp_ns, cdr)``."""
     out = []
-    cx, cy = cv.principal_point_px(640, 640)
+    cx, cy = principal_point_px(640, 640)
     n = h.ids.shape[0]
     for k, t in enumerate(h.t_s.tolist()):
-        t_ns = cv.time_s_to_ns(t)
+        t_ns = time_s_to_ns(t)
         P = np.zeros((n, 5, 5))
         P[:, range(5), range(5)] = h.P_diag[k]
         msgs = {
-            topics.CLOCK_TOPIC: cv.clock_to_msg(t),
-            topics.WORLD_TARGETS_TOPIC: cv.targets_to_msg(
+            topics.CLOCK_TOPIC: clock_to_msg(t),
+            topics.WORLD_TARGETS_TOPIC: targets_to_msg(
                 TargetTruth(t, h.ids, h.p_true_ne_m[k], np.zeros((n, 2)))),
-            topics.tracks_topic(uav): cv.tracks_to_msg(
+            topics.tracks_topic(uav): tracks_to_msg(
                 TrackArrays(t, h.ids, h.x_est[k], P, np.full(n, -np.inf))),
-            topics.truth_topic(uav): cv.nav_to_msg(
+            topics.truth_topic(uav): nav_to_msg(
                 NavState(t, h.uav_ned_m[k], np.zeros(3), 0.0, 0.0, 0.0),
                 child_frame_id=topics.base_link_frame(uav)),
-            topics.detections_topic(uav): cv.detections_to_msg(
+            topics.detections_topic(uav): detections_to_msg(
                 Detections(t, h.ids[h.detected[k]], np.zeros((int(h.detected[k].sum()), 2))),
                 frame_id=topics.camera_optical_frame(uav), cx_px=cx, cy_px=cy),
-            topics.gimbal_joint_states_topic(uav): cv.gimbal_to_msg(GimbalState(t, 0.0, -1.0, True)),
-            topics.point_of_interest_topic(uav): cv.point_to_msg(h.poi_ned_m[k], t),
-            topics.goal_topic(uav): cv.point_to_msg(h.goal_ned_m[k], t),
+            topics.gimbal_joint_states_topic(uav): gimbal_to_msg(GimbalState(t, 0.0, -1.0, True)),
+            topics.point_of_interest_topic(uav): point_to_msg(h.poi_ned_m[k], t),
+            topics.goal_topic(uav): point_to_msg(h.goal_ned_m[k], t),
         }
         out += [(topic, t_ns, serialize_message(m)) for topic, m in msgs.items()]
     return out
@@ -110,7 +122,7 @@ def recorded(history: History, tmp_path_factory: pytest.TempPathFactory) -> tupl
 
 
 def _assert_equals_history(run: bagmod.BagRun, h: History) -> None:
-    np.testing.assert_array_equal(run.stamps_ns, [cv.time_s_to_ns(t) for t in h.t_s])
+    np.testing.assert_array_equal(run.stamps_ns, [time_s_to_ns(t) for t in h.t_s])
     np.testing.assert_allclose(run.t_s, h.t_s, rtol=0, atol=1e-12)  # ns / 1e9 vs k * dt: last bit
     np.testing.assert_array_equal(run.ids, h.ids)
     for name in ("x_est", "P_diag", "p_true_ne_m", "detected", "uav_ned_m", "poi_ned_m", "goal_ned_m"):
@@ -227,7 +239,7 @@ def test_analysis_imports_no_ros(recorded: tuple[Path, list], tmp_path: Path) ->
         "from uav_geoloc_sim import analyze\n"
         f"assert analyze.main([{str(recorded[0])!r}, '--out', {str(tmp_path / 'a')!r}]) == 0\n"
         "ros = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'sensor_msgs', 'nav_msgs',\n"
-        "       'geometry_msgs', 'rosgraph_msgs', 'visualization_msgs', 'uav_msgs_py.conversions',\n"
+        "       'geometry_msgs', 'rosgraph_msgs', 'visualization_msgs', 'uav_msgs_py.wire.writers',\n"
         "       'uav_msgs_py.qos')\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ros or m in ros)\n"
         "assert not bad, bad\n"
@@ -289,7 +301,7 @@ def test_analyze_salvages_a_damaged_bag_and_says_so(recorded: tuple[Path, list],
 def _marker_array(stamps: list[float]) -> object:
     from visualization_msgs.msg import Marker, MarkerArray
 
-    return MarkerArray(markers=[Marker(header=cv.header(t, "map")) for t in stamps])
+    return MarkerArray(markers=[Marker(header=header(t, "map")) for t in stamps])
 
 
 def test_read_run_refuses_a_gimbal_message_with_mixed_usable_flags(tmp_path: Path) -> None:
@@ -297,15 +309,15 @@ def test_read_run_refuses_a_gimbal_message_with_mixed_usable_flags(tmp_path: Pat
     from sensor_msgs.msg import JointState
 
     t = 0.1
-    bad = JointState(header=cv.header(t, ""), name=list(topics.GIMBAL_JOINTS), position=[0.0, 0.0],
+    bad = JointState(header=header(t, ""), name=list(topics.GIMBAL_JOINTS), position=[0.0, 0.0],
                      effort=[1.0, 0.0])
-    msgs = [(topics.WORLD_TARGETS_TOPIC, cv.targets_to_msg(TargetTruth(t, np.arange(1), np.ones((1, 2)),
+    msgs = [(topics.WORLD_TARGETS_TOPIC, targets_to_msg(TargetTruth(t, np.arange(1), np.ones((1, 2)),
                                                                            np.zeros((1, 2))))),
-            (topics.tracks_topic(UAV), cv.tracks_to_msg(TrackArrays(t, np.arange(1), np.ones((1, 5)),
+            (topics.tracks_topic(UAV), tracks_to_msg(TrackArrays(t, np.arange(1), np.ones((1, 5)),
                                                                     np.eye(5)[None], np.full(1, -np.inf)))),
             (topics.gimbal_joint_states_topic(UAV), bad)]
     path = tmp_path / "bag"
-    write_with_rosbags(path, [(topic, cv.time_s_to_ns(t), serialize_message(m)) for topic, m in msgs])
+    write_with_rosbags(path, [(topic, time_s_to_ns(t), serialize_message(m)) for topic, m in msgs])
     with pytest.raises(MalformedMessageError, match="effort"):
         bagmod.read_run(path, UAV)
 
@@ -493,7 +505,7 @@ def _publish_and_ack(pubs_msgs, timeout_s: float = 10.0) -> None:
 def _test_tracks(k: int) -> object:
     rng = np.random.default_rng(k)
     A = rng.normal(size=(3, 5, 5))
-    return cv.tracks_to_msg(TrackArrays(0.1 * k, np.arange(3), rng.normal(size=(3, 5)) * 100,
+    return tracks_to_msg(TrackArrays(0.1 * k, np.arange(3), rng.normal(size=(3, 5)) * 100,
                                         A @ A.transpose(0, 2, 1) + np.eye(5), np.full(3, -np.inf)))
 
 
@@ -510,7 +522,7 @@ def test_recorder_records_and_closes_on_signal(sig: int, ros_node, recorders, tm
         (topics.CLOCK_TOPIC, Clock), (topics.tracks_topic(UAV), PointCloud2),
         (topics.camera_info_topic(UAV), CameraInfo), (topics.markers_topic(UAV), MarkerArray))}
     # latched before the recorder exists: transient local must still deliver it
-    info = cv.camera_info_to_msg(width_px=640, height_px=640, focal_px=1194.0,
+    info = camera_info_to_msg(width_px=640, height_px=640, focal_px=1194.0,
                                  frame_id=topics.camera_optical_frame(UAV))
     pub[topics.camera_info_topic(UAV)].publish(info)
 
@@ -520,7 +532,7 @@ def test_recorder_records_and_closes_on_signal(sig: int, ros_node, recorders, tm
     rec.wait_line("recorder ready", timeout_s=30)
     _wait_matched(executor, list(pub.values()))
     tracks = [_test_tracks(k) for k in range(10)]
-    clocks = [cv.clock_to_msg(0.1 * k) for k in range(10)]
+    clocks = [clock_to_msg(0.1 * k) for k in range(10)]
     markers = [_marker_array([]), _marker_array([0.5])]
     _publish_and_ack([(pub[topics.tracks_topic(UAV)], tracks), (pub[topics.markers_topic(UAV)], markers)])
     for c in clocks:  # one tick in flight at a time, as the world publishes them
@@ -546,8 +558,8 @@ def test_recorder_records_and_closes_on_signal(sig: int, ros_node, recorders, tm
                topics.camera_info_topic(UAV): CameraInfo, topics.markers_topic(UAV): MarkerArray}
     for topic, _, t_ns, data in bagmod.iter_raw(out):
         got.setdefault(topic, []).append((t_ns, deserialize_message(data, classes[topic])))
-    assert got[topics.tracks_topic(UAV)] == [(cv.time_s_to_ns(0.1 * k), m) for k, m in enumerate(tracks)]
-    assert got[topics.CLOCK_TOPIC] == [(cv.time_s_to_ns(0.1 * k), m) for k, m in enumerate(clocks)]
+    assert got[topics.tracks_topic(UAV)] == [(time_s_to_ns(0.1 * k), m) for k, m in enumerate(tracks)]
+    assert got[topics.CLOCK_TOPIC] == [(time_s_to_ns(0.1 * k), m) for k, m in enumerate(clocks)]
     assert got[topics.camera_info_topic(UAV)] == [(0, info)]
     assert [m for _, m in got[topics.markers_topic(UAV)]] == markers
     assert got[topics.markers_topic(UAV)][1][0] == 500_000_000

@@ -1,4 +1,4 @@
-"""Tests of uav_msgs_py.conversions: exact round trips, layouts, and malformed messages.
+"""Tests of the streams of uav_msgs_py.wire (readers and writers): exact round trips, layouts, and malformed messages.
 
 No rclpy.init is needed: messages are plain Python objects, and rclpy.serialization runs
 without a context (it is used to check that the layouts survive CDR).
@@ -15,10 +15,41 @@ from builtin_interfaces.msg import Time
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState, PointCloud2, PointField
 
-from uav_msgs_py import conversions as cv
 from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
 from uav_msgs_py.wire import cloud, writers
+from uav_msgs_py.wire.cdr import nav_from_cdr
+from uav_msgs_py.wire.cloud import Fields, cloud_layout, fields_of
+from uav_msgs_py.wire.layouts import (
+    DETECTION_FIELDS,
+    TARGET_FIELDS,
+    TRACK_FIELDS,
+    principal_point_px,
+)
+from uav_msgs_py.wire.readers import (
+    camera_info_from_msg,
+    clock_from_msg,
+    detections_from_msg,
+    gimbal_from_msg,
+    nav_covariance_from_msg,
+    nav_from_msg,
+    point_from_msg,
+    stamp_ns,
+    targets_from_msg,
+    time_from_msg,
+    tracks_from_msg,
+)
+from uav_msgs_py.wire.writers import (
+    camera_info_to_msg,
+    clock_to_msg,
+    detections_to_msg,
+    gimbal_to_msg,
+    nav_to_msg,
+    point_to_msg,
+    targets_to_msg,
+    time_to_msg,
+    tracks_to_msg,
+)
 
 
 def _cdr(msg):
@@ -58,43 +89,43 @@ def _tracks(rng: np.random.Generator, n: int, t_s: float = 12.3) -> TrackArrays:
     ],
 )
 def test_time_analytic(t_s: float, sec: int, nanosec: int) -> None:
-    msg = cv.time_to_msg(t_s)
+    msg = time_to_msg(t_s)
     assert (msg.sec, msg.nanosec) == (sec, nanosec)
-    assert cv.stamp_ns(msg) == sec * 10**9 + nanosec
+    assert stamp_ns(msg) == sec * 10**9 + nanosec
 
 
 def test_time_round_trip_exact_for_whole_nanoseconds() -> None:
     rng = np.random.default_rng(10)
     for t_ns in rng.integers(0, 10**15, 2000).tolist() + [k * 100_000_000 for k in range(2000)]:
         t_s = t_ns / 1e9
-        assert cv.time_from_msg(cv.time_to_msg(t_s)) == t_s
-        assert cv.clock_from_msg(_cdr(cv.clock_to_msg(t_s))) == t_s
+        assert time_from_msg(time_to_msg(t_s)) == t_s
+        assert clock_from_msg(_cdr(clock_to_msg(t_s))) == t_s
 
 
 def test_time_round_trip_within_half_a_nanosecond() -> None:
     rng = np.random.default_rng(11)
     for t_s in rng.uniform(0, 1e4, 1000):
-        assert abs(cv.time_from_msg(cv.time_to_msg(t_s)) - t_s) <= 0.5e-9 + 1e-12
+        assert abs(time_from_msg(time_to_msg(t_s)) - t_s) <= 0.5e-9 + 1e-12
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, -0.1, 2.0**31])
 def test_time_rejects(bad: float) -> None:
     with pytest.raises(MalformedMessageError, match="stamp"):
-        cv.time_to_msg(bad)
+        time_to_msg(bad)
 
 
 def test_stamp_rejects_bad_nanosec() -> None:
     with pytest.raises(MalformedMessageError, match="nanosec"):
-        cv.time_from_msg(Time(sec=1, nanosec=1_000_000_000))
+        time_from_msg(Time(sec=1, nanosec=1_000_000_000))
 
 
 # ==== generic PointCloud2 =====================================================================
 
-_FIELDS_MIXED: cv.Fields = (("id", "i4"), ("a", "f8"), ("flag", "u4"), ("b", "f4"), ("c", "f8"))
+_FIELDS_MIXED: Fields = (("id", "i4"), ("a", "f8"), ("flag", "u4"), ("b", "f4"), ("c", "f8"))
 
 
 def _mixed_points(rng: np.random.Generator, n: int) -> np.ndarray:
-    pts = np.empty(n, cv.cloud_layout(_FIELDS_MIXED).dtype)
+    pts = np.empty(n, cloud_layout(_FIELDS_MIXED).dtype)
     pts["id"] = rng.integers(-(2**31), 2**31 - 1, n)
     pts["a"] = rng.normal(size=n) * 1e6
     pts["flag"] = rng.integers(0, 2**32 - 1, n, dtype=np.uint64)
@@ -104,8 +135,8 @@ def _mixed_points(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def test_layout_is_packed_and_cached() -> None:
-    layout = cv.cloud_layout(_FIELDS_MIXED)
-    assert cv.cloud_layout(_FIELDS_MIXED) is layout
+    layout = cloud_layout(_FIELDS_MIXED)
+    assert cloud_layout(_FIELDS_MIXED) is layout
     assert layout.point_step == 4 + 8 + 4 + 4 + 8
     assert [s[:3] for s in layout.signature] == [
         ("id", 0, PointField.INT32),
@@ -140,7 +171,7 @@ def test_generic_converts_foreign_dtype() -> None:
 
 
 def _track_cloud(n: int = 3) -> PointCloud2:
-    return cv.tracks_to_msg(_tracks(np.random.default_rng(14), n))
+    return tracks_to_msg(_tracks(np.random.default_rng(14), n))
 
 
 def _mutate(msg: PointCloud2, **changes) -> PointCloud2:
@@ -185,8 +216,8 @@ def test_non_strict_reads_padding_and_extra_fields() -> None:
         data=array.array("B", pts.tobytes()),
     )
     with pytest.raises(MalformedMessageError):
-        cloud.decode_points(msg, cv.DETECTION_FIELDS)
-    back = cloud.decode_points(msg, cv.DETECTION_FIELDS, strict=False)
+        cloud.decode_points(msg, DETECTION_FIELDS)
+    back = cloud.decode_points(msg, DETECTION_FIELDS, strict=False)
     assert np.array_equal(back["u"], pts["u"]) and np.array_equal(back["v"], pts["v"])
     assert back["id"].tolist() == [5, 6, 7]
 
@@ -194,9 +225,9 @@ def test_non_strict_reads_padding_and_extra_fields() -> None:
 def test_cloud_field_with_count_round_trips() -> None:
     """A ``(name, code, count)`` field is a numpy sub-array and one PointField with that count."""
     fields = (("id", "i4"), ("a", "f4", 3), ("b", "f8"))
-    layout = cv.cloud_layout(fields)
+    layout = cloud_layout(fields)
     assert layout.point_step == 4 + 12 + 8 and layout.signature[1] == ("a", 4, PointField.FLOAT32, 3)
-    assert cv.fields_of(layout.dtype) == fields
+    assert fields_of(layout.dtype) == fields
     pts = np.zeros(4, layout.dtype)
     pts["id"], pts["a"], pts["b"] = np.arange(4), np.arange(12).reshape(4, 3), np.linspace(0, 1, 4)
     msg = writers.cloud_to_msg(pts, t_s=0.0, frame_id="map")
@@ -212,7 +243,7 @@ def test_cloud_field_with_count_round_trips() -> None:
 
 def test_big_endian_cloud_is_read() -> None:
     pts = _mixed_points(np.random.default_rng(16), 6)
-    big = pts.astype(cv.cloud_layout(_FIELDS_MIXED, big_endian=True).dtype)
+    big = pts.astype(cloud_layout(_FIELDS_MIXED, big_endian=True).dtype)
     msg = writers.cloud_to_msg(pts, t_s=0.0, frame_id="map")
     msg.is_bigendian = True
     msg.data = array.array("B", big.tobytes())
@@ -224,11 +255,11 @@ def test_big_endian_cloud_is_read() -> None:
 
 
 def test_track_fields_layout() -> None:
-    names = [f[0] for f in cv.TRACK_FIELDS]
+    names = [f[0] for f in TRACK_FIELDS]
     assert names == ["id", "x", "y", "z", "vx", "vy", "range", "last_seen", "cov"]
-    layout = cv.cloud_layout(cv.TRACK_FIELDS)
+    layout = cloud_layout(TRACK_FIELDS)
     assert layout.point_step == 260 and layout.offset("cov") == 60
-    msg = cv.tracks_to_msg(_tracks(np.random.default_rng(19), 2))
+    msg = tracks_to_msg(_tracks(np.random.default_rng(19), 2))
     got = [(f.name, f.offset, f.datatype, f.count) for f in _cdr(msg).fields]
     assert got[-1] == ("cov", 60, PointField.FLOAT64, 25)
     assert all(c == 1 for *_, c in got[:-1]) and msg.point_step == 260
@@ -237,10 +268,10 @@ def test_track_fields_layout() -> None:
 @pytest.mark.parametrize("n", [0, 1, 5, 1000])
 def test_tracks_round_trip_exact(n: int) -> None:
     tr = _tracks(np.random.default_rng(20 + n), n)
-    msg = cv.tracks_to_msg(tr)
+    msg = tracks_to_msg(tr)
     assert msg.header.frame_id == "map" and msg.width == n
     for m in (msg, _cdr(msg)):
-        back = cv.tracks_from_msg(m)
+        back = tracks_from_msg(m)
         assert back.t_s == tr.t_s
         assert np.array_equal(back.ids, tr.ids) and back.ids.dtype == np.int64
         assert np.array_equal(back.x, tr.x)
@@ -255,7 +286,7 @@ def test_tracks_enu_values() -> None:
     tr = TrackArrays(
         1.0, np.array([42]), np.array([[1.0, 2.0, 5.0, 0.0, 120.0]]), P, np.array([0.5])
     )
-    pts = cloud.decode_points(cv.tracks_to_msg(tr), cv.TRACK_FIELDS, allow_nonfinite=("last_seen",))
+    pts = cloud.decode_points(tracks_to_msg(tr), TRACK_FIELDS, allow_nonfinite=("last_seen",))
     p = pts[0]
     assert (p["id"], p["x"], p["y"], p["z"], p["vx"], p["vy"], p["range"], p["last_seen"]) == (
         42,
@@ -286,7 +317,7 @@ def test_tracks_to_msg_rejects_shapes(change: dict, match: str) -> None:
     tr = _tracks(np.random.default_rng(30), 3)
     fields = {k: getattr(tr, k) for k in ("t_s", "ids", "x", "P", "last_seen_s")} | change
     with pytest.raises(MalformedMessageError, match=match):
-        cv.tracks_to_msg(TrackArrays(**fields))
+        tracks_to_msg(TrackArrays(**fields))
 
 
 @pytest.mark.parametrize("attr", ["x", "P"])
@@ -294,14 +325,14 @@ def test_tracks_to_msg_rejects_nan(attr: str) -> None:
     tr = _tracks(np.random.default_rng(31), 3)
     getattr(tr, attr)[(1,) + (0,) * (getattr(tr, attr).ndim - 1)] = np.nan
     with pytest.raises(MalformedMessageError, match=f"tracks.{attr}"):
-        cv.tracks_to_msg(tr)
+        tracks_to_msg(tr)
 
 
 def test_tracks_frame_checked() -> None:
-    msg = cv.tracks_to_msg(_tracks(np.random.default_rng(32), 2), frame_id="odom")
+    msg = tracks_to_msg(_tracks(np.random.default_rng(32), 2), frame_id="odom")
     with pytest.raises(MalformedMessageError, match="'map'"):
-        cv.tracks_from_msg(msg)
-    assert cv.tracks_from_msg(msg, expected_frame_id=None).n == 2
+        tracks_from_msg(msg)
+    assert tracks_from_msg(msg, expected_frame_id=None).n == 2
 
 
 # ==== targets and detections ==================================================================
@@ -313,7 +344,7 @@ def test_targets_round_trip_exact(n: int) -> None:
     truth = TargetTruth(
         3.2, np.arange(n), rng.normal(size=(n, 2)) * 250, rng.normal(size=(n, 2)) * 5
     )
-    back = cv.targets_from_msg(_cdr(cv.targets_to_msg(truth)))
+    back = targets_from_msg(_cdr(targets_to_msg(truth)))
     assert back.t_s == truth.t_s
     assert np.array_equal(back.ids, truth.ids)
     assert np.array_equal(back.p_ne_m, truth.p_ne_m) and np.array_equal(
@@ -323,7 +354,7 @@ def test_targets_round_trip_exact(n: int) -> None:
 
 def test_targets_enu_values() -> None:
     truth = TargetTruth(0.0, np.array([1]), np.array([[1.0, 0.0]]), np.array([[0.0, 5.0]]))
-    p = cloud.decode_points(cv.targets_to_msg(truth), cv.TARGET_FIELDS)[0]
+    p = cloud.decode_points(targets_to_msg(truth), TARGET_FIELDS)[0]
     assert (p["x"], p["y"], p["z"], p["vx"], p["vy"]) == (0.0, 1.0, 0.0, 5.0, 0.0)
 
 
@@ -332,9 +363,9 @@ def test_detections_round_trip(n: int) -> None:
     rng = np.random.default_rng(50 + n)
     eps = rng.uniform(-320, 320, (n, 2))
     det = Detections(0.7, rng.permutation(n), eps)
-    msg = cv.detections_to_msg(det, frame_id="uav0/camera_optical", cx_px=320.0, cy_px=320.0)
+    msg = detections_to_msg(det, frame_id="uav0/camera_optical", cx_px=320.0, cy_px=320.0)
     assert msg.width == n and len(msg.fields) == 3
-    back = cv.detections_from_msg(
+    back = detections_from_msg(
         _cdr(msg), cx_px=320.0, cy_px=320.0, expected_frame_id="uav0/camera_optical"
     )
     assert back.t_s == det.t_s and np.array_equal(back.ids, det.ids)
@@ -342,8 +373,8 @@ def test_detections_round_trip(n: int) -> None:
     assert np.allclose(back.eps_px, eps, atol=1e-12, rtol=0)  # + cx - cx costs ~1e-13 px
     dyadic = np.round(eps * 1024) / 1024  # exactly representable after adding 320
     det2 = Detections(0.7, det.ids, dyadic)
-    back2 = cv.detections_from_msg(
-        cv.detections_to_msg(det2, frame_id="c", cx_px=320.0, cy_px=320.0), cx_px=320.0, cy_px=320.0
+    back2 = detections_from_msg(
+        detections_to_msg(det2, frame_id="c", cx_px=320.0, cy_px=320.0), cx_px=320.0, cy_px=320.0
     )
     assert np.array_equal(back2.eps_px, dyadic)
 
@@ -351,14 +382,14 @@ def test_detections_round_trip(n: int) -> None:
 def test_detections_pixel_convention() -> None:
     det = Detections(0.0, np.array([3]), np.array([[0.0, -10.0]]))  # centre column, 10 px up
     p = cloud.decode_points(
-        cv.detections_to_msg(det, frame_id="c", cx_px=320.0, cy_px=240.0), cv.DETECTION_FIELDS
+        detections_to_msg(det, frame_id="c", cx_px=320.0, cy_px=240.0), DETECTION_FIELDS
     )
     assert (p["id"][0], p["u"][0], p["v"][0]) == (3, 320.0, 230.0)
 
 
 def test_detections_reject_nan() -> None:
     with pytest.raises(MalformedMessageError, match="eps_px"):
-        cv.detections_to_msg(
+        detections_to_msg(
             Detections(0.0, np.array([1]), np.array([[np.nan, 0.0]])),
             frame_id="c",
             cx_px=0.0,
@@ -383,8 +414,8 @@ def _nav(rng: np.random.Generator) -> NavState:
 @pytest.mark.parametrize("seed", range(20))
 def test_nav_round_trip(seed: int) -> None:
     nav = _nav(np.random.default_rng(seed))
-    msg = cv.nav_to_msg(nav, child_frame_id="uav0/base_link", sigma_p_ned_m=[1.0, 2.0, 3.0])
-    back = cv.nav_from_msg(_cdr(msg), expected_child_frame_id="uav0/base_link")
+    msg = nav_to_msg(nav, child_frame_id="uav0/base_link", sigma_p_ned_m=[1.0, 2.0, 3.0])
+    back = nav_from_msg(_cdr(msg), expected_child_frame_id="uav0/base_link")
     assert back.t_s == nav.t_s
     assert np.array_equal(back.p_ned_m, nav.p_ned_m)  # a permutation: exact
     for a, b in (
@@ -401,7 +432,7 @@ def test_nav_round_trip(seed: int) -> None:
 
 def test_nav_analytic_level_flight_north() -> None:
     nav = NavState(1.0, np.array([10.0, 20.0, -100.0]), np.array([13.0, 0.0, 0.0]), 0.0, 0.0, 0.0)
-    msg = cv.nav_to_msg(nav, child_frame_id="uav0/base_link")
+    msg = nav_to_msg(nav, child_frame_id="uav0/base_link")
     pos, o, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
     assert (pos.x, pos.y, pos.z) == (20.0, 10.0, 100.0)
     assert np.allclose([o.x, o.y, o.z, o.w], [0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5)], atol=1e-16)
@@ -412,7 +443,7 @@ def test_nav_analytic_level_flight_north() -> None:
 
 def test_nav_covariance() -> None:
     nav = _nav(np.random.default_rng(60))
-    msg = cv.nav_to_msg(
+    msg = nav_to_msg(
         nav,
         child_frame_id="b",
         sigma_p_ned_m=[0.2, 0.3, 0.5],
@@ -428,7 +459,7 @@ def test_nav_covariance() -> None:
         and not np.any(twist_cov[3:, :])
         and not np.any(twist_cov[:, 3:])
     )
-    cov = cv.nav_covariance_from_msg(_cdr(msg))
+    cov = nav_covariance_from_msg(_cdr(msg))
     assert np.array_equal(cov.P_p_ned, np.diag([0.2**2, 0.3**2, 0.5**2]))
     assert np.array_equal(cov.P_att, np.diag([0.01**2, 0.02**2, 0.03**2]))
     assert np.allclose(cov.P_v_ned, np.diag([0.1**2, 0.2**2, 0.4**2]), atol=1e-16, rtol=0)
@@ -447,15 +478,15 @@ def test_nav_covariance() -> None:
 )
 def test_nav_to_msg_rejects_sigmas(kwargs: dict, match: str) -> None:
     with pytest.raises(MalformedMessageError, match=match):
-        cv.nav_to_msg(_nav(np.random.default_rng(62)), child_frame_id="b", **kwargs)
+        nav_to_msg(_nav(np.random.default_rng(62)), child_frame_id="b", **kwargs)
 
 
 def test_nav_to_msg_rejects_nan_state() -> None:
     nav = NavState(0.0, np.array([0.0, np.nan, 0.0]), np.zeros(3), 0.0, 0.0, 0.0)
     with pytest.raises(MalformedMessageError, match="p_ned_m"):
-        cv.nav_to_msg(nav, child_frame_id="b")
+        nav_to_msg(nav, child_frame_id="b")
     with pytest.raises(MalformedMessageError, match="roll/pitch/yaw"):
-        cv.nav_to_msg(
+        nav_to_msg(
             NavState(0.0, np.zeros(3), np.zeros(3), 0.0, math.inf, 0.0), child_frame_id="b"
         )
 
@@ -465,11 +496,11 @@ def test_nav_from_cdr_equals_nav_from_msg(seed: int) -> None:
     from rclpy.serialization import serialize_message
 
     rng = np.random.default_rng(70 + seed)
-    msg = cv.nav_to_msg(_nav(rng), child_frame_id="uav0/base_link" + "x" * seed,
+    msg = nav_to_msg(_nav(rng), child_frame_id="uav0/base_link" + "x" * seed,
                         sigma_p_ned_m=[1.0, 2.0, 3.0], sigma_v_ned_mps=0.5, sigma_att_rad=0.01)
-    key, got = cv.nav_from_cdr(serialize_message(msg), expected_child_frame_id="uav0/base_link" + "x" * seed)
-    want = cv.nav_from_msg(_cdr(msg))
-    assert key == cv.stamp_ns(msg.header.stamp) and got.t_s == want.t_s
+    key, got = nav_from_cdr(serialize_message(msg), expected_child_frame_id="uav0/base_link" + "x" * seed)
+    want = nav_from_msg(_cdr(msg))
+    assert key == stamp_ns(msg.header.stamp) and got.t_s == want.t_s
     assert np.array_equal(got.p_ned_m, want.p_ned_m) and np.array_equal(got.v_ned_mps, want.v_ned_mps)
     assert (got.roll_rad, got.pitch_rad, got.yaw_rad) == (want.roll_rad, want.pitch_rad, want.yaw_rad)
 
@@ -477,12 +508,12 @@ def test_nav_from_cdr_equals_nav_from_msg(seed: int) -> None:
 def test_nav_from_cdr_rejects_bytes_that_are_not_odometry() -> None:
     from rclpy.serialization import serialize_message
 
-    good = serialize_message(cv.nav_to_msg(_nav(np.random.default_rng(63)), child_frame_id="b"))
+    good = serialize_message(nav_to_msg(_nav(np.random.default_rng(63)), child_frame_id="b"))
     for bad, match in ((good[:-8], "truncated"), (good[:30], "CDR"), (b"", "encapsulation"),
                        (b"\x07\x07" + good[2:], "encapsulation"),
                        (good[:12] + b"\xff\xff\x00\x00" + good[16:], "frame_id")):
         with pytest.raises(MalformedMessageError, match=match):
-            cv.nav_from_cdr(bad)
+            nav_from_cdr(bad)
 
 
 # ==== gimbal ==================================================================================
@@ -491,14 +522,14 @@ def test_nav_from_cdr_rejects_bytes_that_are_not_odometry() -> None:
 @pytest.mark.parametrize("usable", [True, False])
 def test_gimbal_round_trip_exact(usable: bool) -> None:
     g = GimbalState(4.5, 0.123456789, -0.987654321, usable)
-    msg = cv.gimbal_to_msg(g)
+    msg = gimbal_to_msg(g)
     assert list(msg.name) == ["gimbal_azimuth", "gimbal_elevation"]
     assert list(msg.effort) == ([1.0, 1.0] if usable else [0.0, 0.0]) and list(msg.velocity) == []
-    assert cv.gimbal_from_msg(_cdr(msg)) == g
+    assert gimbal_from_msg(_cdr(msg)) == g
 
 
 def test_gimbal_joints_by_name_and_default_usable() -> None:
-    g = cv.gimbal_from_msg(
+    g = gimbal_from_msg(
         JointState(
             name=["gimbal_elevation", "other", "gimbal_azimuth"], position=[0.5, 9.0, -0.25]
         )
@@ -508,36 +539,36 @@ def test_gimbal_joints_by_name_and_default_usable() -> None:
 
 def test_gimbal_to_msg_rejects_nan() -> None:
     with pytest.raises(MalformedMessageError, match="azimuth"):
-        cv.gimbal_to_msg(GimbalState(0.0, math.nan, 0.0))
+        gimbal_to_msg(GimbalState(0.0, math.nan, 0.0))
 
 
 # ==== points and camera =======================================================================
 
 
 def test_point_analytic_and_round_trip() -> None:
-    msg = cv.point_to_msg([1.0, 0.0, 0.0], 2.0)  # 1 m north
+    msg = point_to_msg([1.0, 0.0, 0.0], 2.0)  # 1 m north
     assert (msg.point.x, msg.point.y, msg.point.z, msg.header.frame_id) == (0.0, 1.0, -0.0, "map")
     rng = np.random.default_rng(70)
     p = rng.normal(size=3) * 500
-    t_s, back = cv.point_from_msg(_cdr(cv.point_to_msg(p, 3.5)))
+    t_s, back = point_from_msg(_cdr(point_to_msg(p, 3.5)))
     assert t_s == 3.5 and np.array_equal(back, p)
 
 
 @pytest.mark.parametrize("bad", [[1.0, 2.0], [0.0, math.inf, 0.0], [[1.0, 2.0, 3.0]]])
 def test_point_rejects(bad) -> None:
     with pytest.raises(MalformedMessageError, match="p_ned_m"):
-        cv.point_to_msg(bad, 0.0)
+        point_to_msg(bad, 0.0)
 
 
 def test_camera_info_round_trip() -> None:
     fov = math.radians(30.0)
     f = 320.0 / math.tan(fov / 2)
-    msg = cv.camera_info_to_msg(
+    msg = camera_info_to_msg(
         width_px=640, height_px=640, focal_px=f, frame_id="uav0/camera_optical", fov_rad=fov
     )
     assert list(msg.k) == [f, 0.0, 320.0, 0.0, f, 320.0, 0.0, 0.0, 1.0]
     assert list(msg.d) == [0.0] * 5 and msg.distortion_model == "plumb_bob"
-    cam = cv.camera_info_from_msg(_cdr(msg), expected_frame_id="uav0/camera_optical")
+    cam = camera_info_from_msg(_cdr(msg), expected_frame_id="uav0/camera_optical")
     assert (cam.width_px, cam.height_px, cam.focal_px, cam.cx_px, cam.cy_px) == (
         640,
         640,
@@ -546,7 +577,7 @@ def test_camera_info_round_trip() -> None:
         320.0,
     )
     assert cam.fov_rad == pytest.approx(fov, abs=1e-15)
-    assert (cam.cx_px, cam.cy_px) == cv.principal_point_px(640, 640)
+    assert (cam.cx_px, cam.cy_px) == principal_point_px(640, 640)
 
 
 @pytest.mark.parametrize(
@@ -561,5 +592,5 @@ def test_camera_info_round_trip() -> None:
 def test_camera_info_to_msg_rejects(kwargs: dict, match: str) -> None:
     args = {"width_px": 640, "height_px": 640, "frame_id": "c"} | kwargs
     with pytest.raises(MalformedMessageError, match=match):
-        cv.camera_info_to_msg(**args)
+        camera_info_to_msg(**args)
 

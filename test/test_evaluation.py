@@ -14,9 +14,9 @@ rclpy = pytest.importorskip("rclpy")
 
 from bringup.evaluation import Evaluation  # noqa: E402
 from uav_geoloc_sim.scenario import load_scenario  # noqa: E402
-from uav_msgs_py import conversions as cv  # noqa: E402
 from uav_msgs_py import qos, topics  # noqa: E402
 from uav_msgs_py.geometry.states import Detections, TargetTruth, TrackArrays  # noqa: E402
+from uav_msgs_py.wire.writers import detections_to_msg, targets_to_msg, tracks_to_msg  # noqa: E402
 
 N_TARGETS = 5  # the paper scenario's targets (the evaluation knows them from the scenario)
 
@@ -63,10 +63,10 @@ def test_every_published_frame_is_scored_and_dumped(context: Any, tmp_path: Path
         n_frames = 4
         for k in range(n_frames):
             truth, tracks, det = _frame(k, rng)
-            pubs[topics.WORLD_TARGETS_TOPIC].publish(cv.targets_to_msg(truth))
-            pubs[topics.tracks_topic("uav0")].publish(cv.tracks_to_msg(tracks))
+            pubs[topics.WORLD_TARGETS_TOPIC].publish(targets_to_msg(truth))
+            pubs[topics.tracks_topic("uav0")].publish(tracks_to_msg(tracks))
             pubs[topics.detections_topic("uav0")].publish(
-                cv.detections_to_msg(det, frame_id=topics.camera_optical_frame("uav0"), cx_px=ev.cx, cy_px=ev.cy))
+                detections_to_msg(det, frame_id=topics.camera_optical_frame("uav0"), cx_px=ev.cx, cy_px=ev.cy))
         for _ in range(400):  # bounded spinning, no sleeps
             if ev.frames == n_frames:
                 break

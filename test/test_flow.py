@@ -31,9 +31,11 @@ from rclpy.parameter import Parameter
 from ros_support import domain_id, private_graph, spin_until
 from std_msgs.msg import Header
 
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
+from uav_msgs_py.wire.readers import time_from_msg
+from uav_msgs_py.wire.values import time_s_to_ns
+from uav_msgs_py.wire.writers import point_to_msg
 
 ACK = "/uav0/ack/tf"  # the helper plays the TF node: its ack topic, its node name
 WINDOW = 3
@@ -75,14 +77,14 @@ class _Rig:
         self.world.start()
 
     def _on_nav(self, msg: Odometry) -> None:
-        t = cv.time_from_msg(msg.header.stamp)
+        t = time_from_msg(msg.header.stamp)
         self.frames.append(t)
-        self.pub_poi.publish(cv.point_to_msg(np.zeros(3), t))
-        self.pub_goal.publish(cv.point_to_msg(np.array([100.0, 0.0, -100.0]), t))
+        self.pub_poi.publish(point_to_msg(np.zeros(3), t))
+        self.pub_goal.publish(point_to_msg(np.array([100.0, 0.0, -100.0]), t))
 
     def ack(self, frame: int) -> None:
         msg = Header()
-        msg.stamp.sec, msg.stamp.nanosec = divmod(cv.time_s_to_ns(self.frames[frame]), 1_000_000_000)
+        msg.stamp.sec, msg.stamp.nanosec = divmod(time_s_to_ns(self.frames[frame]), 1_000_000_000)
         self.pub_ack.publish(msg)
 
     def spin_until(self, cond: Any, executor: Any = None) -> bool:

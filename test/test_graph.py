@@ -32,11 +32,20 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
+from uav_msgs_py.wire.readers import cues_from_msg, stamp_ns, time_from_msg, tracks_from_msg
+from uav_msgs_py.wire.writers import (
+    camera_info_to_msg,
+    cues_to_msg,
+    detections_to_msg,
+    gimbal_to_msg,
+    nav_to_msg,
+    point_to_msg,
+    targets_to_msg,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 _leases: list[Any] = []
@@ -80,13 +89,13 @@ def test_cues_round_trip_and_refuse_nan() -> None:
 
     rng = np.random.default_rng(3)
     p, v = rng.normal(size=(4, 2)) * 100, rng.normal(size=(4, 2))
-    msg = deserialize_message(serialize_message(cv.cues_to_msg(np.arange(4), p, v, 20.0, 2.0)), PointCloud2)
-    c = cv.cues_from_msg(msg)
+    msg = deserialize_message(serialize_message(cues_to_msg(np.arange(4), p, v, 20.0, 2.0)), PointCloud2)
+    c = cues_from_msg(msg)
     assert np.array_equal(c.ids, np.arange(4)) and np.array_equal(c.p_ne_m, p) and np.array_equal(c.v_ne_mps, v)
     assert np.array_equal(c.sigma_p_m, np.full(4, 20.0)) and np.array_equal(c.sigma_v_mps, np.full(4, 2.0))
     p[1, 0] = np.nan
     with pytest.raises(MalformedMessageError, match="cues"):
-        cv.cues_to_msg(np.arange(4), p, v, 20.0, 2.0)
+        cues_to_msg(np.arange(4), p, v, 20.0, 2.0)
 
 
 @pytest.mark.parametrize(("value", "text"), [
@@ -244,7 +253,7 @@ def test_world_stall_names_the_missing_topic(graph_ctx: Any, capsys: pytest.Capt
     helper.create_publisher(PointStamped, topics.goal_topic(), qos.DATA_QOS)
 
     def on_nav(msg: Odometry) -> None:  # answer every frame with a point of interest only
-        pub_poi.publish(cv.point_to_msg(np.zeros(3), cv.time_from_msg(msg.header.stamp)))
+        pub_poi.publish(point_to_msg(np.zeros(3), time_from_msg(msg.header.stamp)))
 
     sub = helper.create_subscription(Odometry, topics.nav_topic(), on_nav, qos.DATA_QOS)
     ex.add_node(world)
@@ -275,7 +284,7 @@ def test_sensor_waits_for_the_previous_point_of_interest(graph_ctx: Any) -> None
     nodes += [sensor, helper]
     got: list[int] = []
     helper.create_subscription(JointState, topics.gimbal_joint_states_topic(),
-                               lambda m: got.append(cv.stamp_ns(m.header.stamp)), qos.DATA_QOS)
+                               lambda m: got.append(stamp_ns(m.header.stamp)), qos.DATA_QOS)
     helper.create_subscription(PointCloud2, topics.detections_topic(), lambda m: None, qos.DATA_QOS)
     pub_truth = helper.create_publisher(Odometry, topics.truth_topic(), qos.DATA_QOS)
     pub_targets = helper.create_publisher(PointCloud2, topics.WORLD_TARGETS_TOPIC, qos.DATA_QOS)
@@ -288,13 +297,13 @@ def test_sensor_waits_for_the_previous_point_of_interest(graph_ctx: Any) -> None
                         timeout_s=60.0)
     targets = TargetTruth(0.0, np.arange(2), np.array([[30.0, 0.0], [0.0, 40.0]]), np.zeros((2, 2)))
     for t in (0.0, 0.1):
-        pub_targets.publish(cv.targets_to_msg(TargetTruth(t, targets.ids, targets.p_ne_m, targets.v_ne_mps)))
-        pub_truth.publish(cv.nav_to_msg(_truth(t), child_frame_id="uav0/base_link"))
+        pub_targets.publish(targets_to_msg(TargetTruth(t, targets.ids, targets.p_ne_m, targets.v_ne_mps)))
+        pub_truth.publish(nav_to_msg(_truth(t), child_frame_id="uav0/base_link"))
     assert _spin_until(ex, lambda: got == [0], 60.0)
     # frame 1's inputs are in the sensor (it decides on their arrival), and still held
     assert _spin_until(ex, lambda: all(sensor.frames.has(100_000_000, k) for k in ("truth", "targets")), 60.0)
     assert got == [0], "frame 1 must wait for the point of interest of frame 0"
-    pub_poi.publish(cv.point_to_msg(np.array([30.0, 0.0, 0.0]), 0.0))
+    pub_poi.publish(point_to_msg(np.array([30.0, 0.0, 0.0]), 0.0))
     assert _spin_until(ex, lambda: got == [0, 100_000_000], 60.0)
 
 
@@ -306,7 +315,7 @@ def test_tracker_drops_a_malformed_frame_and_never_filters_it(graph_ctx: Any) ->
     helper = Node("helper", context=ctx)
     nodes += [tracker, helper]
     tracks: list[Any] = []
-    helper.create_subscription(PointCloud2, topics.tracks_topic(), lambda m: tracks.append(cv.tracks_from_msg(m)),
+    helper.create_subscription(PointCloud2, topics.tracks_topic(), lambda m: tracks.append(tracks_from_msg(m)),
                                qos.DATA_QOS)
     pubs = {
         "info": helper.create_publisher(CameraInfo, topics.camera_info_topic(), qos.LATCHED_QOS),
@@ -321,13 +330,13 @@ def test_tracker_drops_a_malformed_frame_and_never_filters_it(graph_ctx: Any) ->
     tracker.start()
     ns.wait_for_matches({k: (p, 1) for k, p in pubs.items()}, timeout_s=60.0)
     f = 320.0 / math.tan(math.radians(15.0))
-    pubs["info"].publish(cv.camera_info_to_msg(width_px=640, height_px=640, focal_px=f, frame_id="uav0/camera_optical"))
-    pubs["cues"].publish(cv.cues_to_msg([0, 1], [[30.0, 0.0], [0.0, 40.0]], np.zeros((2, 2)), 20.0, 2.0))
+    pubs["info"].publish(camera_info_to_msg(width_px=640, height_px=640, focal_px=f, frame_id="uav0/camera_optical"))
+    pubs["cues"].publish(cues_to_msg([0, 1], [[30.0, 0.0], [0.0, 40.0]], np.zeros((2, 2)), 20.0, 2.0))
 
     def frame(t: float, eps: np.ndarray) -> None:
-        pubs["nav"].publish(cv.nav_to_msg(_truth(t), child_frame_id="uav0/base_link"))
-        pubs["joint"].publish(cv.gimbal_to_msg(GimbalState(t, 0.0, 1.2, True)))
-        det = cv.detections_to_msg(Detections(t, np.array([0]), np.zeros((1, 2))), frame_id="uav0/camera_optical",
+        pubs["nav"].publish(nav_to_msg(_truth(t), child_frame_id="uav0/base_link"))
+        pubs["joint"].publish(gimbal_to_msg(GimbalState(t, 0.0, 1.2, True)))
+        det = detections_to_msg(Detections(t, np.array([0]), np.zeros((1, 2))), frame_id="uav0/camera_optical",
                                    cx_px=320.0, cy_px=320.0)
         raw = np.frombuffer(bytes(det.data), dtype="<i4").copy()
         raw[1:].view("<f8")[:] = eps  # poke the pixel values (NaN cannot be built through the API)

@@ -208,28 +208,29 @@ def test_the_links_messages_round_trip_exactly_and_refuse_a_bad_layout() -> None
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import PointCloud2
 
-    from uav_msgs_py import conversions as cv
     from uav_msgs_py.errors import MalformedMessageError
     from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
+    from uav_msgs_py.wire.readers import heard_navs_from_msg, measurements_from_msg
+    from uav_msgs_py.wire.writers import detections_to_msg, heard_navs_to_msg, measurements_to_msg
 
     rng = np.random.default_rng(5)
     nav = NavState(1.5, rng.normal(size=3) * 100, rng.normal(size=3), 0.01, -0.02, 2.9)
     det = Detections(1.5, np.array([4, 1]), rng.normal(size=(2, 2)) * 50)
     gim = GimbalState(1.5, 0.3, -1.1, True)
     none = Detections(1.5, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
-    msg = cv.measurements_to_msg([(1, 15, det, nav, gim), (0, 15, none, nav, gim)], 1.5)
-    key, got = cv.measurements_from_msg(deserialize_message(serialize_message(msg), PointCloud2))
+    msg = measurements_to_msg([(1, 15, det, nav, gim), (0, 15, none, nav, gim)], 1.5)
+    key, got = measurements_from_msg(deserialize_message(serialize_message(msg), PointCloud2))
     assert key == 1_500_000_000 and len(got) == 1  # a measurement without detections leaves no row
     sender, frame, d, n, g = got[0]
     assert (sender, frame, g) == (1, 15, gim)
     assert np.array_equal(d.ids, det.ids) and np.array_equal(d.eps_px, det.eps_px)
     assert np.array_equal(n.p_ned_m, nav.p_ned_m) and (n.roll_rad, n.yaw_rad) == (nav.roll_rad, nav.yaw_rad)
-    key, navs = cv.heard_navs_from_msg(cv.heard_navs_to_msg([nav, nav], 1.5))
+    key, navs = heard_navs_from_msg(heard_navs_to_msg([nav, nav], 1.5))
     assert len(navs) == 2 and np.array_equal(navs[1].v_ned_mps, nav.v_ned_mps)
     with pytest.raises(MalformedMessageError):
-        cv.measurements_from_msg(cv.heard_navs_to_msg([nav], 1.5))
+        measurements_from_msg(heard_navs_to_msg([nav], 1.5))
     with pytest.raises(MalformedMessageError):
-        cv.heard_navs_from_msg(cv.detections_to_msg(det, frame_id="x", cx_px=0.0, cy_px=0.0))
+        heard_navs_from_msg(detections_to_msg(det, frame_id="x", cx_px=0.0, cy_px=0.0))
 
 
 def test_a_uavs_planner_that_stops_answering_is_named(procs: list[Any], tmp_path: Path) -> None:

@@ -38,10 +38,21 @@ from rclpy.parameter import Parameter
 from ros_support import ROOT, child_env, domain_id, private_graph, spin_until
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import qos, topics
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
+from uav_msgs_py.wire.readers import nav_from_msg, stamp_ns, stamped_point_from_msg, tracks_from_msg
+from uav_msgs_py.wire.values import time_ns_to_s, time_s_to_ns
+from uav_msgs_py.wire.writers import (
+    camera_info_to_msg,
+    cues_to_msg,
+    detections_to_msg,
+    gimbal_to_msg,
+    nav_to_msg,
+    point_to_msg,
+    targets_to_msg,
+    tracks_to_msg,
+)
 
 # the drop reasons and exit code, spelled out so that this file runs (and fails) on the old code
 # too; test_hostile_units.py checks them against uav_msgs_py's constants
@@ -75,7 +86,7 @@ FOCAL_PX = 320.0 / math.tan(math.radians(15.0))
 
 def _det_msg(t: float, eps: np.ndarray) -> PointCloud2:
     """Detections of target 0 at ``eps`` (NaN allowed: poked into the bytes, as an attacker would)."""
-    det = cv.detections_to_msg(Detections(t, np.array([0]), np.zeros((1, 2))), frame_id="uav0/camera_optical",
+    det = detections_to_msg(Detections(t, np.array([0]), np.zeros((1, 2))), frame_id="uav0/camera_optical",
                                cx_px=320.0, cy_px=320.0)
     raw = np.frombuffer(bytes(det.data), dtype="<i4").copy()
     raw[1:].view("<f8")[:] = np.asarray(eps, dtype=float) + 320.0
@@ -105,7 +116,7 @@ class _TrackerRig:
         nodes += [self.tracker, helper]
         self.tracks: list[TrackArrays] = []
         helper.create_subscription(PointCloud2, topics.tracks_topic(),
-                                   lambda m: self.tracks.append(cv.tracks_from_msg(m)), qos.DATA_QOS)
+                                   lambda m: self.tracks.append(tracks_from_msg(m)), qos.DATA_QOS)
         self.pubs = {
             "info": helper.create_publisher(CameraInfo, topics.camera_info_topic(), qos.LATCHED_QOS),
             "cues": helper.create_publisher(PointCloud2, topics.WORLD_CUES_TOPIC, qos.LATCHED_QOS),
@@ -118,19 +129,19 @@ class _TrackerRig:
         self.tracker.wait_ready()
         self.tracker.start()
         ns.wait_for_matches({k: (p, 1) for k, p in self.pubs.items()}, timeout_s=30.0)
-        self.pubs["info"].publish(cv.camera_info_to_msg(width_px=640, height_px=640, focal_px=FOCAL_PX,
+        self.pubs["info"].publish(camera_info_to_msg(width_px=640, height_px=640, focal_px=FOCAL_PX,
                                                         frame_id="uav0/camera_optical"))
-        self.pubs["cues"].publish(cv.cues_to_msg([0, 1], [[30.0, 0.0], [0.0, 40.0]], np.zeros((2, 2)), 20.0, 2.0))
+        self.pubs["cues"].publish(cues_to_msg([0, 1], [[30.0, 0.0], [0.0, 40.0]], np.zeros((2, 2)), 20.0, 2.0))
         assert self.spin_until(lambda: self.tracker.camera is not None and self.tracker.cues is not None)
 
     def spin_until(self, cond: Callable[[], bool]) -> bool:
         return spin_until(self.ex, cond)
 
     def nav(self, t: float, p: Any = (0.0, 0.0, -100.0)) -> None:
-        self.pubs["nav"].publish(cv.nav_to_msg(_truth(t, p), child_frame_id="uav0/base_link"))
+        self.pubs["nav"].publish(nav_to_msg(_truth(t, p), child_frame_id="uav0/base_link"))
 
     def joint(self, t: float) -> None:
-        self.pubs["joint"].publish(cv.gimbal_to_msg(GimbalState(t, 0.0, 1.2, True)))
+        self.pubs["joint"].publish(gimbal_to_msg(GimbalState(t, 0.0, 1.2, True)))
 
     def det(self, t: float, eps: Any = (0.0, 0.0)) -> None:
         self.pubs["det"].publish(_det_msg(t, np.asarray(eps, dtype=float)))
@@ -146,7 +157,7 @@ def test_a_nan_copy_of_the_detections_never_replaces_the_real_ones(graph_ctx: An
     publisher: in this order); nav and joint_states last.  The frame is filtered with the first
     (the old tracker kept the last, the NaN one, and skipped the frame)."""
     rig = _TrackerRig(graph_ctx)
-    key = cv.time_s_to_ns(0.1)
+    key = time_s_to_ns(0.1)
     rig.det(0.1, (5.0, -3.0))
     rig.det(0.1, (100.0, 100.0))
     rig.det(0.1, (np.nan, 0.0))
@@ -227,7 +238,7 @@ def test_the_world_keeps_the_first_valid_goal_and_counts_a_foreign_publisher(gra
     pub_goal = helper.create_publisher(PointStamped, topics.goal_topic(), qos.DATA_QOS)
     pub_poi = helper.create_publisher(PointStamped, topics.point_of_interest_topic(), qos.DATA_QOS)
     navs: list[NavState] = []
-    helper.create_subscription(Odometry, topics.nav_topic(), lambda m: navs.append(cv.nav_from_msg(m)),
+    helper.create_subscription(Odometry, topics.nav_topic(), lambda m: navs.append(nav_from_msg(m)),
                                qos.DATA_QOS)
     ex.add_node(world)
     ex.add_node(helper)
@@ -237,16 +248,16 @@ def test_the_world_keeps_the_first_valid_goal_and_counts_a_foreign_publisher(gra
     goal_topic = topics.goal_topic()
     assert spin_until(ex, lambda: len(navs) == 1)
     ahead = np.array([0.0, 500.0, 0.0])  # east of the UAV, which flies north: it must turn right
-    pub_goal.publish(cv.point_to_msg(ahead, 0.0))
-    far = cv.point_to_msg(np.zeros(3), 0.0)
+    pub_goal.publish(point_to_msg(ahead, 0.0))
+    far = point_to_msg(np.zeros(3), 0.0)
     far.point.y = 1e300
     pub_goal.publish(far)
-    nan = cv.point_to_msg(np.zeros(3), 0.0)
+    nan = point_to_msg(np.zeros(3), 0.0)
     nan.point.x = math.nan
     pub_goal.publish(nan)
     assert spin_until(ex, lambda: world.drops.counts[goal_topic] >= 2
                        or (g := world.replies.get(0, "goal")) is not None and not np.allclose(g, ahead))
-    pub_poi.publish(cv.point_to_msg(np.zeros(3), 0.0))
+    pub_poi.publish(point_to_msg(np.zeros(3), 0.0))
     assert spin_until(ex, lambda: len(navs) == 2)
     assert np.isfinite(navs[1].p_ned_m).all() and np.abs(navs[1].p_ned_m).max() < 1e4
     from uav_geoloc_sim.components import make_world
@@ -318,10 +329,10 @@ def _planner_rig(graph_ctx: Any, cls: str, planner: str) -> tuple[Any, Any, dict
 def _frame(pubs: dict[str, Any], t: float, poi: bool) -> None:
     x = np.array([[30.0, 0.0, 1.0, 0.0, 100.0], [0.0, 40.0, 0.0, 1.0, 100.0]])
     tracks = TrackArrays(t, np.arange(2), x, np.stack([np.eye(5) * 100.0] * 2), np.full(2, -math.inf))
-    pubs["tracks"].publish(cv.tracks_to_msg(tracks))
-    pubs["nav"].publish(cv.nav_to_msg(_truth(t), child_frame_id="uav0/base_link"))
+    pubs["tracks"].publish(tracks_to_msg(tracks))
+    pubs["nav"].publish(nav_to_msg(_truth(t), child_frame_id="uav0/base_link"))
     if poi:  # the path planner's input (the gimbal manager's output)
-        pubs["poi"].publish(cv.point_to_msg(np.array([30.0, 0.0, 0.0]), t))
+        pubs["poi"].publish(point_to_msg(np.array([30.0, 0.0, 0.0]), t))
 
 
 @pytest.mark.parametrize(("cls", "planner", "message"), [
@@ -399,7 +410,7 @@ class Injector:
         n.create_subscription(PointCloud2, topics.tracks_topic(),
                               self._on_tracks, qos.DATA_QOS)
         n.create_subscription(PointStamped, topics.point_of_interest_topic(),
-                              lambda m: self._put("poi", *cv.stamped_point_from_msg(m)), qos.DATA_QOS)
+                              lambda m: self._put("poi", *stamped_point_from_msg(m)), qos.DATA_QOS)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(n)
         self.executor.add_node(bad)
@@ -412,15 +423,15 @@ class Injector:
             self.executor.spin_once(timeout_sec=0.05)
 
     def _on_tracks(self, msg: PointCloud2) -> None:
-        self._put("tracks", cv.stamp_ns(msg.header.stamp), None)
+        self._put("tracks", stamp_ns(msg.header.stamp), None)
 
     def _put(self, stream: str, key: int, value: Any) -> None:
         self.sync.put(stream, key, value)
         for k, f in self.sync.pop_ready():
-            t = cv.time_ns_to_s(k)
+            t = time_ns_to_s(k)
             if INJECT_FROM_S <= t < INJECT_TO_S:
                 self._inject(t)
-            self.pub_goal.publish(cv.point_to_msg(f["poi"], t))  # the baseline's FlyToPoiPlanner
+            self.pub_goal.publish(point_to_msg(f["poi"], t))  # the baseline's FlyToPoiPlanner
 
     def _publish(self, name: str, msg: Any) -> None:
         self.pubs[name].publish(msg)
@@ -433,17 +444,17 @@ class Injector:
                 self._publish("det", _det_msg(s, np.array([np.nan, 0.0])))
         elif self.kind == "nav 1e300":
             for s in (t, nxt):
-                self._publish("nav", cv.nav_to_msg(_truth(s, p=(1e300, 0.0, -100.0)), child_frame_id="uav0/base_link"))
+                self._publish("nav", nav_to_msg(_truth(s, p=(1e300, 0.0, -100.0)), child_frame_id="uav0/base_link"))
         elif self.kind == "frame 1e6 s":
             far = 1.0e6 + t
             targets = TargetTruth(far, np.arange(4), np.zeros((4, 2)), np.zeros((4, 2)))
-            self._publish("targets", cv.targets_to_msg(targets))
+            self._publish("targets", targets_to_msg(targets))
             for name in ("truth", "nav"):
-                self._publish(name, cv.nav_to_msg(_truth(far, p=(0.0, 0.0, -100.0)), child_frame_id="uav0/base_link"))
+                self._publish(name, nav_to_msg(_truth(far, p=(0.0, 0.0, -100.0)), child_frame_id="uav0/base_link"))
         elif self.kind == "foreign publisher":  # valid-looking replies, stamped long ago and far ahead
             for name in ("goal", "poi"):
-                self._publish(name, cv.point_to_msg(np.array([0.0, 3000.0, 0.0]), 0.0))
-                self._publish(name, cv.point_to_msg(np.array([0.0, 3000.0, 0.0]), 1.0e6))
+                self._publish(name, point_to_msg(np.array([0.0, 3000.0, 0.0]), 0.0))
+                self._publish(name, point_to_msg(np.array([0.0, 3000.0, 0.0]), 1.0e6))
 
     def close(self) -> None:
         self._stop.set()

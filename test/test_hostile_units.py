@@ -109,7 +109,8 @@ def test_every_value_a_real_run_puts_on_the_wire_is_inside_the_bounds(monkeypatc
     targets, cues, tracks, point of interest, goal) passes its check, every frame of 120 s."""
     from uav_geoloc_sim import pipeline
     from uav_geoloc_sim.scenario import load_scenario
-    from uav_msgs_py import conversions as cv
+    from uav_msgs_py.wire.readers import nav_from_msg
+    from uav_msgs_py.wire.writers import nav_to_msg
 
     s = load_scenario("paper")
     cam = s.camera.model()
@@ -122,7 +123,7 @@ def test_every_value_a_real_run_puts_on_the_wire_is_inside_the_bounds(monkeypatc
         return run
 
     def nav_on_the_wire(nav: NavState) -> None:
-        pl.check_nav(cv.nav_from_msg(cv.nav_to_msg(nav, child_frame_id="uav0/base_link")))
+        pl.check_nav(nav_from_msg(nav_to_msg(nav, child_frame_id="uav0/base_link")))
 
     def world(*args: Any) -> Any:
         w, rngs = make_world(*args)

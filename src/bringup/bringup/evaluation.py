@@ -28,6 +28,7 @@ import numpy as np
 from uav_geoloc_sim.pipeline import RunResult, team_estimate
 from uav_geoloc_sim.scenario import Scenario
 from uav_geoloc_sim.scoring import RecordBuilder
+from uav_msgs_py.wire.readers import stamp_ns
 
 #: History depth of the evaluation's subscriptions (and its stamp buffer), frames.
 EVAL_DEPTH = 1000
@@ -46,19 +47,25 @@ class Evaluation:
         from rclpy.node import Node
         from sensor_msgs.msg import PointCloud2
 
-        from uav_msgs_py import conversions as cv
         from uav_msgs_py import graph, qos, topics
         from uav_msgs_py.node_runner import make_executor
         from uav_msgs_py.node_support import DropCounter, FrameAck
         from uav_msgs_py.stepping import StampSync
+        from uav_msgs_py.wire.layouts import principal_point_px
+        from uav_msgs_py.wire.readers import (
+            detection_ids_from_msg,
+            detections_from_msg,
+            nav_from_msg,
+            targets_from_msg,
+            tracks_from_msg,
+        )
 
-        self.cv = cv
         s = scenario
         self.scenario = s
         self.n_frames = s.n_frames
         self.record = record
         cam = s.camera.model()
-        self.cx, self.cy = cv.principal_point_px(cam.width_px, cam.height_px)
+        self.cx, self.cy = principal_point_px(cam.width_px, cam.height_px)
         self.node = Node("run_all_eval", context=context)
         self.drops = DropCounter(self.node)
         # no joint_states: the sensor reports detections only in usable frames, so the
@@ -81,10 +88,10 @@ class Evaluation:
         self.last_wall: float | None = None
         self.topics = {"targets": topics.WORLD_TARGETS_TOPIC, "tracks": topics.tracks_topic(u),
                        "detections": topics.detections_topic(u), "truth": topics.truth_topic(u)}
-        ids = (PointCloud2, cv.detection_ids_from_msg)  # a team's cameras may differ: ids only
-        conv = {"targets": (PointCloud2, cv.targets_from_msg), "tracks": (PointCloud2, cv.tracks_from_msg),
-                "detections": (PointCloud2, lambda m: cv.detections_from_msg(m, cx_px=self.cx, cy_px=self.cy).ids),
-                "truth": (Odometry, cv.nav_from_msg)}
+        ids = (PointCloud2, detection_ids_from_msg)  # a team's cameras may differ: ids only
+        conv = {"targets": (PointCloud2, targets_from_msg), "tracks": (PointCloud2, tracks_from_msg),
+                "detections": (PointCloud2, lambda m: detections_from_msg(m, cx_px=self.cx, cy_px=self.cy).ids),
+                "truth": (Odometry, nav_from_msg)}
         for v in self.uavs:
             self.topics.update({f"tracks:{v}": topics.tracks_topic(v), f"detections:{v}": topics.detections_topic(v),
                                 f"truth:{v}": topics.truth_topic(v)})
@@ -106,7 +113,7 @@ class Evaluation:
         def cb(msg: Any) -> None:
             value = self.drops.convert(topic, fn, msg)
             if value is not None:
-                self.sync.put(stream, self.cv.stamp_ns(msg.header.stamp), value)
+                self.sync.put(stream, stamp_ns(msg.header.stamp), value)
                 self._advance()
         return cb
 

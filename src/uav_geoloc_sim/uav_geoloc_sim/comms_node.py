@@ -39,11 +39,15 @@ from uav_geoloc_sim.comms import CommsModel, heard_by, link_up_at, parse_outages
 from uav_geoloc_sim.components import planned_start_nav
 from uav_geoloc_sim.params import COMMS_SPECS, RUN_SPECS, load_run
 from uav_geoloc_sim.streams import make_team_streams
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py.geometry.states import NavState
+from uav_msgs_py.wire.cdr import nav_from_cdr
+from uav_msgs_py.wire.layouts import principal_point_px
+from uav_msgs_py.wire.readers import detections_from_msg, gimbal_from_msg, stamp_ns
+from uav_msgs_py.wire.values import time_ns_to_s
+from uav_msgs_py.wire.writers import heard_navs_to_msg, measurements_to_msg
 
 
 class CommsNode(Node):
@@ -92,10 +96,10 @@ class CommsNode(Node):
         now = partial(ns.clock_ns, self)
         expected: dict[str, tuple[str, ...]] = {topics.CLOCK_TOPIC: ("world",)}
         for u, cam in zip(self.names, self.cameras):
-            cx, cy = cv.principal_point_px(cam.width_px, cam.height_px)
+            cx, cy = principal_point_px(cam.width_px, cam.height_px)
             inputs = (
-                ("truth", Odometry, topics.truth_topic(u), cv.nav_from_cdr, pl.check_nav, True, "world"),
-                ("nav", Odometry, topics.nav_topic(u), cv.nav_from_cdr, pl.check_nav, True, "world"),
+                ("truth", Odometry, topics.truth_topic(u), nav_from_cdr, pl.check_nav, True, "world"),
+                ("nav", Odometry, topics.nav_topic(u), nav_from_cdr, pl.check_nav, True, "world"),
                 ("joint", JointState, topics.gimbal_joint_states_topic(u), _stamped_gimbal, pl.check_gimbal, False,
                  "sensor"),
                 ("det", PointCloud2, topics.detections_topic(u), partial(_stamped_detections, cx=cx, cy=cy),
@@ -109,7 +113,7 @@ class CommsNode(Node):
 
     def _advance(self) -> None:
         for key, f in self.sync.pop_ready():
-            t_s = cv.time_ns_to_s(key)
+            t_s = time_ns_to_s(key)
             frame = self.frame
             navs = [f[f"nav:{u}"] for u in self.names]
             gimbals = [f[f"joint:{u}"] for u in self.names]
@@ -124,17 +128,17 @@ class CommsNode(Node):
                 for d in mine.get("nav", []):
                     if d.payload.t_s >= known[d.sender].t_s:
                         known[d.sender] = d.payload
-                pub_del.publish(cv.measurements_to_msg([d.payload for d in mine.get("detections", [])], t_s))
-                pub_navs.publish(cv.heard_navs_to_msg(known, t_s))
+                pub_del.publish(measurements_to_msg([d.payload for d in mine.get("detections", [])], t_s))
+                pub_navs.publish(heard_navs_to_msg(known, t_s))
             self.frame += 1
 
 
 def _stamped_gimbal(msg: JointState) -> tuple[int, Any]:
-    return cv.stamp_ns(msg.header.stamp), cv.gimbal_from_msg(msg)
+    return stamp_ns(msg.header.stamp), gimbal_from_msg(msg)
 
 
 def _stamped_detections(msg: PointCloud2, cx: float, cy: float) -> tuple[int, Any]:
-    return cv.stamp_ns(msg.header.stamp), cv.detections_from_msg(msg, cx_px=cx, cy_px=cy)
+    return stamp_ns(msg.header.stamp), detections_from_msg(msg, cx_px=cx, cy_px=cy)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -31,12 +31,16 @@ from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from uav_geoloc_sim.components import aircraft_named, make_sensor
 from uav_geoloc_sim.params import RUN_SPECS, SENSOR_SPECS, load_run
 from uav_geoloc_sim.streams import make_streams
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py.geometry.states import Detections, NavState
 from uav_msgs_py.stepping import STALE, StampSync
+from uav_msgs_py.wire.cdr import nav_from_cdr
+from uav_msgs_py.wire.layouts import principal_point_px
+from uav_msgs_py.wire.readers import stamp_ns, stamped_point_from_msg, targets_from_msg
+from uav_msgs_py.wire.values import time_ns_to_s
+from uav_msgs_py.wire.writers import camera_info_to_msg, detections_to_msg, gimbal_to_msg
 
 
 class SensorNode(Node):
@@ -55,7 +59,7 @@ class SensorNode(Node):
         else:
             self.sensor = make_sensor(s, make_streams(self.seed, self.run))
         cam = s.camera.model()
-        self.cx_px, self.cy_px = cv.principal_point_px(cam.width_px, cam.height_px)
+        self.cx_px, self.cy_px = principal_point_px(cam.width_px, cam.height_px)
         self.optical_frame = topics.camera_optical_frame(self.uav)
         self.body_frame = topics.base_link_frame(self.uav)
         self.exit_code: int | None = None
@@ -74,7 +78,7 @@ class SensorNode(Node):
         self.t_det = topics.detections_topic(u)
         self.t_poi = topics.point_of_interest_topic(u)
         info_pub = self.create_publisher(CameraInfo, self.t_info, qos.LATCHED_QOS)
-        info_pub.publish(cv.camera_info_to_msg(width_px=cam.width_px, height_px=cam.height_px,
+        info_pub.publish(camera_info_to_msg(width_px=cam.width_px, height_px=cam.height_px,
                                                focal_px=cam.focal_px, frame_id=self.optical_frame,
                                                fov_rad=cam.fov_rad))
         self._info_pub = info_pub
@@ -101,7 +105,7 @@ class SensorNode(Node):
         now = partial(ns.clock_ns, self)
         # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
         ns.subscribe_synced(self, self.drops, self.frames, "truth", Odometry, self.t_truth,
-                            partial(cv.nav_from_cdr, expected_child_frame_id=self.body_frame), self._advance,
+                            partial(nav_from_cdr, expected_child_frame_id=self.body_frame), self._advance,
                             qos.DATA_QOS, raw=True, check=pl.check_nav, now_ns=now)
         ns.subscribe_synced(self, self.drops, self.frames, "targets", PointCloud2, topics.WORLD_TARGETS_TOPIC,
                             _stamped_targets, self._advance, qos.DATA_QOS, check=pl.check_targets, now_ns=now)
@@ -112,7 +116,7 @@ class SensorNode(Node):
     # ---- callbacks ------------------------------------------------------------------------
 
     def _on_poi(self, msg: PointStamped) -> None:
-        got = self.drops.convert(self.t_poi, cv.stamped_point_from_msg, msg)
+        got = self.drops.convert(self.t_poi, stamped_point_from_msg, msg)
         if got is None or self.drops.convert(self.t_poi, pl.check_point, got[1]) is None:
             return
         key, poi = got
@@ -142,14 +146,14 @@ class SensorNode(Node):
         while (item := self.frames.pop_next()) is not None:
             key, f = item
             if not self.stepped:  # real time: the latest point, over the time since the last frame
-                dt = self.dt_s if self.prev_key is None else cv.time_ns_to_s(key - self.prev_key)
+                dt = self.dt_s if self.prev_key is None else time_ns_to_s(key - self.prev_key)
                 self._step_gimbal(self.latest_poi, dt)
             truth: NavState = f["truth"]
             det, gimbal = self.sensor.observe(truth, f["targets"])
             if not self.camera_enabled:  # a policy without camera: the sensor runs, nothing is seen
                 det = Detections(det.t_s, det.ids[:0], det.eps_px[:0])
-            self.pub_joint.publish(cv.gimbal_to_msg(gimbal, frame_id=self.body_frame))
-            self.pub_det.publish(cv.detections_to_msg(det, frame_id=self.optical_frame,
+            self.pub_joint.publish(gimbal_to_msg(gimbal, frame_id=self.body_frame))
+            self.pub_det.publish(detections_to_msg(det, frame_id=self.optical_frame,
                                                       cx_px=self.cx_px, cy_px=self.cy_px))
             self.prev_key, self.prev_truth, self.stepped = key, truth, False
             if lockstep:
@@ -160,7 +164,7 @@ class SensorNode(Node):
 
 
 def _stamped_targets(msg: PointCloud2) -> tuple[int, Any]:
-    return cv.stamp_ns(msg.header.stamp), cv.targets_from_msg(msg)
+    return stamp_ns(msg.header.stamp), targets_from_msg(msg)
 
 
 def main(args: list[str] | None = None) -> int:

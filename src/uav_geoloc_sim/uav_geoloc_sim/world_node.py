@@ -56,11 +56,13 @@ from uav_geoloc_sim.components import World, make_cues, make_team, make_world
 from uav_geoloc_sim.params import RUN_SPECS, STALL_TIMEOUT_S, WORLD_SPECS, load_run
 from uav_geoloc_sim.scenario import Scenario, ScenarioError
 from uav_geoloc_sim.world import NavigationSource, UavKinematics
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import discovery, node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py.stepping import FUTURE, STALE, AckGate, StampSync, WaitClock
+from uav_msgs_py.wire.readers import stamp_ns, stamped_point_from_msg
+from uav_msgs_py.wire.values import time_ns_to_s, time_s_to_ns
+from uav_msgs_py.wire.writers import clock_to_msg, cues_to_msg, nav_to_msg, targets_to_msg
 
 
 def nav_sigmas(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -164,9 +166,9 @@ class WorldNode(Node):
         self.t_goal, self.t_poi = e0["t_goal"], e0["t_poi"]
         self.pub_truth, self.pub_nav = e0["pub_truth"], e0["pub_nav"]
         self.pub_cues = self.create_publisher(PointCloud2, topics.WORLD_CUES_TOPIC, qos.LATCHED_QOS)
-        self.pub_cues.publish(cv.cues_to_msg(cues.ids, cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m,
+        self.pub_cues.publish(cues_to_msg(cues.ids, cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m,
                                              cues.sigma_v_mps, t_s=self.truth.t_s))
-        self.pub_clock.publish(cv.clock_to_msg(self.truth.t_s))
+        self.pub_clock.publish(clock_to_msg(self.truth.t_s))
         for c in self.crafts:
             e = c.endpoints
             self.drops.attach(self.replies, c.goal_stream, e["t_goal"])
@@ -238,16 +240,16 @@ class WorldNode(Node):
             self.held = False
             self.held_s += time.monotonic() - self.hold_start
         t = self.truth.t_s
-        self.expect_ns = cv.time_s_to_ns(t)
+        self.expect_ns = time_s_to_ns(t)
         # the sensor's inputs first (the critical path), then nav (the tracker waits for the
         # sensor anyway; the manager and planner convert it meanwhile), the clock last
-        self.pub_targets.publish(cv.targets_to_msg(self.targets))
+        self.pub_targets.publish(targets_to_msg(self.targets))
         for c in self.crafts:
             e = c.endpoints
-            e["pub_truth"].publish(cv.nav_to_msg(c.truth, child_frame_id=e["base_link"]))
-            e["pub_nav"].publish(cv.nav_to_msg(c.nav, child_frame_id=e["base_link"], sigma_p_ned_m=c.sigma_p_ned_m,
+            e["pub_truth"].publish(nav_to_msg(c.truth, child_frame_id=e["base_link"]))
+            e["pub_nav"].publish(nav_to_msg(c.nav, child_frame_id=e["base_link"], sigma_p_ned_m=c.sigma_p_ned_m,
                                                sigma_att_rad=c.sigma_att_rad))
-        self.pub_clock.publish(cv.clock_to_msg(t))
+        self.pub_clock.publish(clock_to_msg(t))
         self.acks.sent(self.expect_ns)
         self._restart_wait()
 
@@ -288,12 +290,12 @@ class WorldNode(Node):
 
     def _ack_callback(self, topic: str) -> Any:
         def on_ack(msg: Header) -> None:
-            key = self.drops.convert(topic, cv.stamp_ns, msg.stamp)
+            key = self.drops.convert(topic, stamp_ns, msg.stamp)
             if key is None:
                 return
             refused = self.acks.ack(topic, key)
             if refused is not None:
-                self.drops.drop(topic, f"acknowledges {cv.time_ns_to_s(key):.3f} s ({refused})", refused)
+                self.drops.drop(topic, f"acknowledges {time_ns_to_s(key):.3f} s ({refused})", refused)
             elif self.exit_code is None and self.finishing:
                 self._finish()
             elif self.exit_code is None and self.held and self.acks.may_send():
@@ -314,21 +316,21 @@ class WorldNode(Node):
         Lockstep: stamped exactly the frame in flight, the first valid one kept.  Real time: not
         after the frame in flight, and newer than the last one taken.
         """
-        got = self.drops.convert(topic, cv.stamped_point_from_msg, msg)
+        got = self.drops.convert(topic, stamped_point_from_msg, msg)
         if got is None or self.drops.convert(topic, pl.check_point, got[1]) is None:
             return None
         key = got[0]
         if self.mode == "lockstep":
             if key < self.expect_ns:
-                self.drops.drop(topic, f"stamped {cv.time_ns_to_s(key):.3f} s, before the frame in flight", STALE)
+                self.drops.drop(topic, f"stamped {time_ns_to_s(key):.3f} s, before the frame in flight", STALE)
                 return None
             if not self.replies.put(stream, key, got[1], self.expect_ns):  # future stamp or duplicate
                 return None
         elif key > self.expect_ns:
-            self.drops.drop(topic, f"stamped {cv.time_ns_to_s(key):.3f} s, after the frame in flight", FUTURE)
+            self.drops.drop(topic, f"stamped {time_ns_to_s(key):.3f} s, after the frame in flight", FUTURE)
             return None
         elif key <= self.last_seen_ns.get(topic, -1):
-            self.drops.drop(topic, f"stamped {cv.time_ns_to_s(key):.3f} s, not after the last reply", STALE)
+            self.drops.drop(topic, f"stamped {time_ns_to_s(key):.3f} s, not after the last reply", STALE)
             return None
         self.last_seen_ns[topic] = key
         return got
@@ -358,12 +360,12 @@ class WorldNode(Node):
         if self.held or self.finishing:
             need = self.acks.required_ns if self.held else self.expect_ns
             assert need is not None
-            what = (f"frame {self.k} is held until frame {self.k - self.acks.window} (t = {cv.time_ns_to_s(need):.3f} s) "
+            what = (f"frame {self.k} is held until frame {self.k - self.acks.window} (t = {time_ns_to_s(need):.3f} s) "
                     "is acknowledged" if self.held else "the last frame answered, not acknowledged")
             lagging = [f"{t} ({self._seen(self.acks.acked[t])}) [node {self._names(self.ack_peers[t])}]"
                        for t in self.acks.lagging(need)]
             text = f"{what}; no acknowledgement {within} on {', '.join(lagging)}"
-            t_s = self.truth.t_s if self.held else cv.time_ns_to_s(self.expect_ns)
+            t_s = self.truth.t_s if self.held else time_ns_to_s(self.expect_ns)
         else:
             key = self.expect_ns
             missing = []
@@ -373,8 +375,8 @@ class WorldNode(Node):
                     who = sorted({i.node_name for i in self.get_publishers_info_by_topic(topic)})
                     missing.append(f"{topic} ({self._seen(self.last_seen_ns.get(topic, -1))}) "
                                    + (f"[publisher: node {self._names(who)}]" if who else "[no publisher]"))
-            text = f"no reply stamped {cv.time_ns_to_s(key):.3f} s {within} on {', '.join(missing)}"
-            t_s = cv.time_ns_to_s(key)
+            text = f"no reply stamped {time_ns_to_s(key):.3f} s {within} on {', '.join(missing)}"
+            t_s = time_ns_to_s(key)
         # the messages dropped (foreign publishers are logged when seen: they are not messages)
         lost = {t: {r: n for r, n in c.items() if r != ns.FOREIGN_PUBLISHER} for t, c in self.drops.summary().items()}
         lost = {t: c for t, c in lost.items() if c}
@@ -386,7 +388,7 @@ class WorldNode(Node):
 
     @staticmethod
     def _seen(last_ns: int) -> str:
-        return "nothing received yet" if last_ns < 0 else f"last received stamped {cv.time_ns_to_s(last_ns):.3f} s"
+        return "nothing received yet" if last_ns < 0 else f"last received stamped {time_ns_to_s(last_ns):.3f} s"
 
     @staticmethod
     def _names(names: Any) -> str:

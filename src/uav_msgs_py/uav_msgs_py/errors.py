@@ -10,7 +10,7 @@ class UavMsgsError(Exception):
 class MalformedMessageError(UavMsgsError, ValueError):
     """A message (or a value about to become one) breaks the layout or value contract.
 
-    Raised by every ``*_to_msg`` / ``*_from_msg`` conversion in :mod:`uav_msgs_py.conversions`:
+    Raised by every ``*_to_msg`` / ``*_from_msg`` conversion in :mod:`uav_msgs_py.wire`:
     wrong PointCloud2 field layout, ``point_step`` or data length mismatch, wrong shapes,
     NaN or infinite values, unexpected frame ids or joint names.  The message names the field.
     It is a :class:`ValueError`, so generic handlers keep working.

@@ -475,18 +475,19 @@ def publish_each_frame(node: Any, sync: StampSync, publisher: Any, decide: Calla
         what: names the policy in the message.
         exit_code: the node's exit code for a refused output.
     """
-    from uav_msgs_py import conversions as cv
+    from uav_msgs_py.wire.values import time_ns_to_s
+    from uav_msgs_py.wire.writers import point_to_msg
 
     for key, frame in sync.pop_ready():
         if node.exit_code is not None:
             return
-        t_s = cv.time_ns_to_s(key)
+        t_s = time_ns_to_s(key)
         try:
             point = decide(frame, t_s)
         except refused as exc:
             fail(node, f"{what} at t = {t_s:.3f} s: {exc}", exit_code)
             return
-        publisher.publish(cv.point_to_msg(point, t_s))
+        publisher.publish(point_to_msg(point, t_s))
 
 
 def subscribe_tracks_and_nav(node: Node, drops: DropCounter, sync: StampSync, uav: str,
@@ -509,15 +510,16 @@ def subscribe_tracks_and_nav(node: Node, drops: DropCounter, sync: StampSync, ua
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import PointCloud2
 
-    from uav_msgs_py import conversions as cv
     from uav_msgs_py import plausibility as pl
     from uav_msgs_py import qos, topics
+    from uav_msgs_py.wire.cdr import nav_from_cdr
+    from uav_msgs_py.wire.readers import stamped_tracks_from_msg
 
     t_tracks, t_nav = topics.tracks_topic(uav), topics.nav_topic(uav)
     now = functools.partial(clock_ns, node)
-    subscribe_synced(node, drops, sync, "tracks", PointCloud2, t_tracks, cv.stamped_tracks_from_msg, on_frame,
+    subscribe_synced(node, drops, sync, "tracks", PointCloud2, t_tracks, stamped_tracks_from_msg, on_frame,
                      qos.DATA_QOS, check=pl.check_tracks, now_ns=now)
-    subscribe_synced(node, drops, sync, "nav", Odometry, t_nav, cv.nav_from_cdr, on_frame, qos.DATA_QOS,
+    subscribe_synced(node, drops, sync, "nav", Odometry, t_nav, nav_from_cdr, on_frame, qos.DATA_QOS,
                      raw=True, check=pl.check_nav, now_ns=now)
     return t_tracks, t_nav
 

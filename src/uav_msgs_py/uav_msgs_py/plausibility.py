@@ -1,6 +1,6 @@
 """Physical bounds of every value the graph's messages carry, ROS-free.
 
-A message can be well formed (the layout, shapes and finiteness that :mod:`uav_msgs_py.conversions`
+A message can be well formed (the layout, shapes and finiteness that :mod:`uav_msgs_py.wire`
 checks) and still absurd: a navigation solution 1e300 m away reaches the filter and overflows its
 covariance.  Each node therefore checks every decoded input against these bounds before it holds
 it, and drops (and counts, :class:`~uav_msgs_py.node_support.DropCounter`, reason ``implausible``)
@@ -59,7 +59,7 @@ FloatArray = NDArray[np.float64]
 C = TypeVar("C", bound="_Cues")
 
 
-class _Cues(Protocol):  # uav_msgs_py.conversions.CueArrays, without importing the wire layer
+class _Cues(Protocol):  # uav_msgs_py.wire.layouts.CueArrays, without importing the wire layer
     @property
     def ids(self) -> NDArray[np.int64]: ...
     @property
@@ -165,7 +165,7 @@ def check_tracks(tracks: TrackArrays) -> TrackArrays:
 
 
 def check_cues(cues: C) -> C:
-    """Cues (:class:`~uav_msgs_py.conversions.CueArrays`): positions, speeds and sigmas within
+    """Cues (:class:`~uav_msgs_py.wire.layouts.CueArrays`): positions, speeds and sigmas within
     bounds, ids >= 0.
 
     Raises:

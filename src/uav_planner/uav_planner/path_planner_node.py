@@ -27,10 +27,10 @@ from typing import Any
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
+from uav_msgs_py.wire.readers import stamped_point_from_msg
 from uav_planner.params import POLICY_SPECS, WEIGHTS, policy_from, team_policy_from, weights_spec
 from uav_planner.policy import PlannerOutputError, check_goal
 
@@ -78,7 +78,7 @@ class PathPlannerNode(Node):
         self.t_poi = topics.point_of_interest_topic(self.uav)
         now = partial(ns.clock_ns, self)
         ns.subscribe_synced(self, self.drops, self.sync, "poi", PointStamped, self.t_poi,
-                            cv.stamped_point_from_msg, self._advance, qos.DATA_QOS, check=pl.check_point,
+                            stamped_point_from_msg, self._advance, qos.DATA_QOS, check=pl.check_point,
                             now_ns=now)
         expected = {self.t_tracks: ("tracker",), self.t_nav: ("world",), self.t_poi: ("gimbal_manager",),
                     topics.CLOCK_TOPIC: ("world",)}

@@ -44,7 +44,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from visualization_msgs.msg import Marker, MarkerArray
 
-from uav_msgs_py import conversions as cv
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
@@ -52,7 +51,18 @@ from uav_msgs_py.geometry import frames, ground
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_msgs_py.params import TEAM_INDEX, TEAM_SIZE
 from uav_msgs_py.stepping import EVICTED
-from uav_msgs_py.wire.readers import measurements_from_msg
+from uav_msgs_py.wire.cdr import nav_from_cdr
+from uav_msgs_py.wire.layouts import CueArrays, PinholeParams
+from uav_msgs_py.wire.readers import (
+    camera_info_from_msg,
+    cues_from_msg,
+    detections_from_msg,
+    gimbal_from_msg,
+    measurements_from_msg,
+    stamp_ns,
+)
+from uav_msgs_py.wire.values import time_ns_to_s
+from uav_msgs_py.wire.writers import time_to_msg, tracks_to_msg
 from uav_tracker.ekf import EkfConfig, TrackBank
 from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.params import (
@@ -91,8 +101,8 @@ class TrackerNode(Node):
         self.sync = ns.StampSync(streams, max_lead_ns=ns.declare_stamp_lead(self))
         self._early_det: deque[PointCloud2] = deque(maxlen=self.sync.max_pending)  # before camera_info
         self.bank: TrackBank | None = None
-        self.cues: cv.CueArrays | None = None
-        self.camera: cv.PinholeParams | None = None
+        self.cues: CueArrays | None = None
+        self.camera: PinholeParams | None = None
         self.frames = 0
         self._path: deque[tuple[float, float, float]] = deque(maxlen=120)
 
@@ -128,7 +138,7 @@ class TrackerNode(Node):
         self.create_subscription(PointCloud2, topics.WORLD_CUES_TOPIC, self._on_cues, qos.LATCHED_QOS)
         now = partial(ns.clock_ns, self)
         # raw: decoded straight from the CDR, as nav_from_msg would (~5x faster)
-        ns.subscribe_synced(self, self.drops, self.sync, "nav", Odometry, self.t_nav, cv.nav_from_cdr,
+        ns.subscribe_synced(self, self.drops, self.sync, "nav", Odometry, self.t_nav, nav_from_cdr,
                             self._advance, qos.DATA_QOS, raw=True, check=pl.check_nav, now_ns=now)
         ns.subscribe_synced(self, self.drops, self.sync, "joint_states", JointState, self.t_joint,
                             _stamped_gimbal, self._advance, qos.DATA_QOS, check=pl.check_gimbal, now_ns=now)
@@ -146,7 +156,7 @@ class TrackerNode(Node):
     # ---- callbacks ------------------------------------------------------------------------
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
-        cam = self.drops.convert(self.t_info, cv.camera_info_from_msg, msg)
+        cam = self.drops.convert(self.t_info, camera_info_from_msg, msg)
         if cam is not None and self.camera is None:  # latched, once: the first valid one is kept
             self.camera = cam
             while self._early_det:
@@ -154,7 +164,7 @@ class TrackerNode(Node):
             self._advance()
 
     def _on_cues(self, msg: PointCloud2) -> None:
-        cues = self.drops.convert(topics.WORLD_CUES_TOPIC, cv.cues_from_msg, msg)
+        cues = self.drops.convert(topics.WORLD_CUES_TOPIC, cues_from_msg, msg)
         if cues is not None and self.drops.convert(topics.WORLD_CUES_TOPIC, pl.check_cues, cues) is None:
             return
         if cues is not None and self.cues is None:
@@ -185,7 +195,7 @@ class TrackerNode(Node):
         for key, f in self.sync.pop_ready():
             det = f["detections"]
             nav: NavState = f["nav"]
-            t_s = cv.time_ns_to_s(key)
+            t_s = time_ns_to_s(key)
             if self.bank is None:
                 c = self.cues
                 self.bank = bank_from_cues(c.ids, c.p_ne_m, c.v_ne_mps, c.sigma_p_m, c.sigma_v_mps, nav,
@@ -201,7 +211,7 @@ class TrackerNode(Node):
                 self.bank.predict_to(t_s, nav)
                 self.bank.update(det, nav, f["joint_states"])
                 tracks = self.bank.arrays()
-            self.pub_tracks.publish(cv.tracks_to_msg(tracks))
+            self.pub_tracks.publish(tracks_to_msg(tracks))
             self.frames += 1
             if self.markers_every_n and (self.frames - 1) % self.markers_every_n == 0:
                 # the path is sampled at the marker rate: a few hundred points cost ~1 ms to build
@@ -214,12 +224,12 @@ class TrackerNode(Node):
 
 
 def _stamped_gimbal(msg: JointState) -> tuple[int, Any]:
-    return cv.stamp_ns(msg.header.stamp), cv.gimbal_from_msg(msg)
+    return stamp_ns(msg.header.stamp), gimbal_from_msg(msg)
 
 
-def _checked_detections(msg: PointCloud2, cam: cv.PinholeParams) -> tuple[int, Any]:
-    key = cv.stamp_ns(msg.header.stamp)
-    det = cv.detections_from_msg(msg, cx_px=cam.cx_px, cy_px=cam.cy_px)
+def _checked_detections(msg: PointCloud2, cam: PinholeParams) -> tuple[int, Any]:
+    key = stamp_ns(msg.header.stamp)
+    det = detections_from_msg(msg, cx_px=cam.cx_px, cy_px=cam.cy_px)
     return key, pl.check_detections(det, cam.width_px, cam.height_px)
 
 
@@ -236,7 +246,7 @@ def track_markers(tracks: TrackArrays, path_enu: Any, uav: str,
     """2-sigma covariance ellipses of every track, the UAV's navigation path and the camera's
     ground footprint, in ``map``."""
     out = MarkerArray()
-    stamp = cv.time_to_msg(tracks.t_s)
+    stamp = time_to_msg(tracks.t_s)
     if fov_ne is not None:
         out.markers.append(_line_strip(stamp, f"{uav}/fov", (0.2, 1.0, 0.2),
                                        [Point(x=float(p[1]), y=float(p[0]), z=0.0) for p in (*fov_ne, fov_ne[0])]))

@@ -1,7 +1,7 @@
 """Plain numpy state containers shared by every core (NED frame, SI units).
 
 These are the values that cross the graph: the simulator produces them, the tracker and the
-planners consume them, and :mod:`uav_msgs_py.conversions` turns them into ROS messages at the
+planners consume them, and :mod:`uav_msgs_py.wire` turns them into ROS messages at the
 edge.  They import nothing from ROS.
 """
 
