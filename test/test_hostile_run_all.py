@@ -118,6 +118,11 @@ def test_a_stall_names_the_publisher_of_the_silent_topic() -> None:
     assert "node 'gimbal_manager' (/uav0/gimbal/point_of_interest)" in run_all.name_stalled_nodes(two, roles)
     assert run_all.name_stalled_nodes("node 'tracker' was killed by SIGKILL", roles) == \
         "node 'tracker' was killed by SIGKILL"
+    # a team with a planner of your own on uav1 only: uav0's silent goal is our path planner's
+    team_text = text.replace("/uav0/goal (last", "/uav0/goal (nothing received yet), /uav1/goal (last")
+    roles_of = {"uav0": roles, "uav1": mine}
+    out = run_all.name_stalled_nodes(team_text, mine, team=True, roles_of=roles_of)
+    assert "node 'uav0.path_planner' (/uav0/goal)" in out and "node 'uav1.path_planner (yours)' (/uav1/goal)" in out
 
 
 # ==== 4. drops and losses are reported ========================================================

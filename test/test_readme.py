@@ -1,4 +1,4 @@
-"""The README's topic and parameter tables are the generated ones (the code is the contract)."""
+"""The README's topic and parameter tables are the generated ones, its planner listing the example file."""
 
 from __future__ import annotations
 
@@ -23,3 +23,11 @@ def test_the_topic_table_is_generated_from_the_topic_table() -> None:
 
 def test_the_parameter_table_is_generated_from_the_declarations() -> None:
     assert _block("parameter-table") == parameter_table(), "regenerate: python -m uav_geoloc_sim.params"
+
+
+def test_the_planner_listing_is_the_example_file() -> None:
+    m = re.search(r"`examples/circle_planner_node.py` flies a 150 m circle round the origin:\n\n```python\n(.*?)```",
+                  README, re.S)
+    assert m, "README.md has no listing of examples/circle_planner_node.py"
+    example = (Path(__file__).resolve().parent.parent / "examples" / "circle_planner_node.py").read_text()
+    assert m.group(1).strip() in example, "copy the listing from examples/circle_planner_node.py"

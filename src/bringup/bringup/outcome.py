@@ -58,16 +58,19 @@ def bag_losses(path: Path, uav: str | list[str], n_frames: int) -> str:
     return ", ".join(short) + (" frames" if short else "")
 
 
-def name_stalled_nodes(failure: str, roles: dict[str, graph.Presence], team: bool = False) -> str:
+def name_stalled_nodes(failure: str, roles: dict[str, graph.Presence], team: bool = False,
+                       roles_of: dict[str, dict[str, graph.Presence]] | None = None) -> str:
     """A stall message with the node that stopped answering appended (the publisher of each
     topic the world names in it, from the topic table; in a ``team`` a UAV's node is named as
-    run_all names its child, ``uav1.path_planner``)."""
+    run_all names its child, ``uav1.path_planner``).  ``roles_of`` (each UAV's roles, when they
+    differ: ``--no-planner uav1``) gives a UAV's topic the roles of that UAV."""
     if "stall at frame" not in failure:
         return failure
     named = []
     for topic in dict.fromkeys(_STALL_TOPIC_RE.findall(failure)):
-        node = graph.publisher_node(topic, roles)
         row = graph.lookup(topic)
+        own = roles_of.get(topic.split("/")[1]) if roles_of and row is not None and row.per_uav else None
+        node = graph.publisher_node(topic, own or roles)
         if node is not None and team and row is not None and row.per_uav:
             node = f"{topic.split('/')[1]}.{node}"
         if node is not None:

@@ -52,7 +52,7 @@ from bringup import domains, supervisor
 from bringup import drops as drop_report
 from bringup.evaluation import Evaluation
 from bringup.graph_check import DomainBusyError, open_domain
-from bringup.launch import FOXGLOVE, RECORDER, Plan
+from bringup.launch import FOXGLOVE, RECORDER, Plan, run_roles_of
 from bringup.options import UsageError, build_parser, validate
 from bringup.outcome import bag_losses, collect_drops, name_stalled_nodes
 from uav_geoloc_sim.pipeline import format_table
@@ -203,7 +203,7 @@ def _run(plan: Plan, evaluation: Evaluation, log_dir: Path, guard: supervisor.Si
                 guard.shield()
                 return EXIT_OK, None
             failure = name_stalled_nodes(supervisor.describe_end(end, world), roles,  # logs still open
-                                         team=len(plan.uavs) > 1)
+                                         team=len(plan.uavs) > 1, roles_of=run_roles_of(plan))
             if args.no_planner and evaluation.frames == 0 and isinstance(end, supervisor.Child) and end is not world:
                 failure += (f"\n  (--no-planner: is your planner node running, in ROS_DOMAIN_ID={plan.domain_id}"
                             f" with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, subscribed to "

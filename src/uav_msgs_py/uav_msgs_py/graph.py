@@ -25,12 +25,12 @@ waits for before frame 0 (:func:`wait_counts`).
 | markers | ``markers`` | visualization_msgs/MarkerArray | marker | tracker | (RViz, Foxglove) |
 | delivered | ``comms/delivered`` | sensor_msgs/PointCloud2 | data | comms | tracker (team only) |
 | heard_navs | ``comms/navs`` | sensor_msgs/PointCloud2 | data | comms | gimbal_manager, path_planner? (team only) |
-
-The ``comms`` rows (``team=True``) exist only in a graph of two or more UAVs: the comms node
-(``uav_geoloc_sim.comms_node``) publishes them per receiving UAV, and a one-UAV graph has none.
 | ack_tf | ``ack/tf`` | std_msgs/Header | latched | tf | world |
 | ack_evaluation | ``/ack/evaluation`` | std_msgs/Header | latched | evaluation | world |
 | ack_recorder | ``/ack/recorder`` | std_msgs/Header | latched | recorder | world |
+
+The ``comms`` rows (``team=True``) exist only in a graph of two or more UAVs: the comms node
+(``uav_geoloc_sim.comms_node``) publishes them per receiving UAV, and a one-UAV graph has none.
 
 The recorder subscribes to every topic (its own acknowledgements too).  Global names are absolute; per-UAV names are relative
 to the UAV namespace (``/uav0/tracks``), so the table generates the topics of any team.
