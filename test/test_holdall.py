@@ -14,13 +14,11 @@ from uav_planner.holdall import (
     DwellingManager,
     HoldAllConfig,
     LoiterPlanner,
-    ParticleBelief,
-    SearchBelief,
     look_value,
     pair_midpoints,
-    turn_hypotheses,
 )
 from uav_planner.policy import make_policy, policy_names
+from uav_planner.search import ParticleBelief, SearchBelief, turn_hypotheses
 
 #: the first release's pieces (one-turn hypotheses, one pose per target, no look floor), for the
 #: tests of the pieces that it has and the current holdall keeps

@@ -1,0 +1,218 @@
+"""``holdall``'s search belief: where a target unseen since its last fix may be, batched over targets.
+
+* :class:`ParticleBelief`: weighted samples per target moved as the scenario's targets move (any
+  number of turns at the scenario's rate, reflection at the area's edges); usable frames without
+  a detection lower the weight of the samples they covered (negative information).
+* :class:`SearchBelief` (with :func:`turn_hypotheses`): the first release's mixture of the
+  straight prediction and two lines of one-turn hypotheses (``search_particles=0``).
+
+Both are used by :class:`uav_planner.holdall.DwellingManager` through ``anchor``, ``hypotheses``,
+``posterior`` and ``record_miss``; their settings are :class:`uav_planner.holdall.HoldAllConfig`'s.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_msgs_py.geometry.states import TrackArrays
+
+if TYPE_CHECKING:
+    from uav_planner.holdall import HoldAllConfig
+
+FloatArray = NDArray[np.float64]
+
+
+def turn_hypotheses(p0_ne_m: FloatArray, v0_ne_mps: FloatArray, unseen_s: FloatArray, turn_angle_rad: float,
+                    step_s: float, turn_rate_per_s: float, n_times: int) -> tuple[FloatArray, FloatArray]:
+    """Where targets last seen at ``p0`` moving at ``v0`` may be ``unseen_s`` later, batched.
+
+    Hypothesis 0 goes straight on (the EKF's prediction).  Hypotheses ``1 + 2j`` and ``2 + 2j``
+    turn left and right by ``turn_angle_rad`` at ``tau_j = j * step_s`` (``j < n_times``):
+    ``p = p0 + v0 tau_j + R(+-angle) v0 (unseen - tau_j)``.  Prior weights follow a Poisson
+    turn process of rate ``lambda``: ``exp(-lambda unseen)`` for straight, the rest split evenly
+    over the turn times up to ``unseen`` (zero beyond), each side half.  One turn at most:
+    targets turn every 20-40 s.  The hypotheses are not folded back at the area's edges, as
+    the tracker's prediction is (docs/design-notes.md says why).
+
+    Args:
+        p0_ne_m, v0_ne_mps: anchors, shape (n, 2).
+        unseen_s: time since each anchor, shape (n,).
+
+    Returns:
+        ``(points (n, 1 + 2 n_times, 2), prior weights (n, 1 + 2 n_times))``, rows summing to one.
+    """
+    u = np.asarray(unseen_s, dtype=float)
+    tau = step_s * np.arange(n_times)
+    n, M = u.shape[0], 1 + 2 * n_times
+    c, s = math.cos(turn_angle_rad), math.sin(turn_angle_rad)
+    rot_l = np.array([[c, -s], [s, c]])
+    pts = np.empty((n, M, 2))
+    pts[:, 0] = p0_ne_m + v0_ne_mps * u[:, None]
+    base = p0_ne_m[:, None, :] + tau[None, :, None] * v0_ne_mps[:, None, :]  # (n, J, 2)
+    rest = np.maximum(u[:, None] - tau[None, :], 0.0)[:, :, None]  # (n, J, 1)
+    pts[:, 1::2] = base + rest * (v0_ne_mps @ rot_l.T)[:, None, :]
+    pts[:, 2::2] = base + rest * (v0_ne_mps @ rot_l)[:, None, :]
+    valid = tau[None, :] <= u[:, None]  # (n, J)
+    w = np.zeros((n, M))
+    w[:, 0] = np.exp(-turn_rate_per_s * u)
+    k = np.maximum(valid.sum(axis=1), 1)
+    share = np.where(valid, ((1.0 - w[:, 0]) / (2 * k))[:, None], 0.0)
+    w[:, 1::2] = share
+    w[:, 2::2] = share
+    return pts, w / w.sum(axis=1, keepdims=True)
+
+
+class SearchBelief:
+    """The search state of every target, batched: anchors (last measured states) and miss evidence.
+
+    ``log_miss[i, m]`` accumulates ``log(1 - p_d * f)`` for every usable frame in which a fraction
+    ``f`` of hypothesis ``m`` of target ``i`` lay inside the FOV and the target was not detected
+    (negative information).  A hypothesis keeps its index as the unseen time grows (its turn time
+    is fixed relative to the anchor), so the evidence stays attached to it.
+    """
+
+    def __init__(self, ids: NDArray[np.int64], cfg: HoldAllConfig) -> None:
+        self.ids = ids.copy()
+        self.cfg = cfg
+        n = ids.shape[0]
+        self.n_times = int(math.floor(cfg.max_unseen_s / cfg.hypothesis_step_s)) + 1
+        self.t0_s = np.zeros(n)
+        self.p0_ne_m = np.zeros((n, 2))
+        self.v0_ne_mps = np.zeros((n, 2))
+        self.log_miss = np.zeros((n, 1 + 2 * self.n_times))
+        self.anchored = np.zeros(n, dtype=bool)
+
+    def anchor(self, rows: NDArray[np.bool_], tracks: TrackArrays, t_s: float) -> None:
+        """Re-anchor ``rows`` at their current estimates (measured now, or seen for the first time)."""
+        self.t0_s[rows] = t_s
+        self.p0_ne_m[rows] = tracks.x[rows, :2]
+        self.v0_ne_mps[rows] = tracks.x[rows, 2:4]
+        self.log_miss[rows] = 0.0
+        self.anchored |= rows
+
+    def hypotheses(self, t_s: float) -> tuple[FloatArray, FloatArray]:
+        """Points (n, M, 2) and posterior weights (n, M) (prior x miss evidence), rows normalised.
+
+        With ``extend_hypotheses`` the points keep moving after ``max_unseen_s`` (only the turn
+        times stop there): a frozen hypothesis is a place the target has long left, and searching
+        it only burns the hypothesis' mass (docs/design-notes.md: what it is worth).
+        """
+        unseen = t_s - self.t0_s
+        if not self.cfg.extend_hypotheses:
+            unseen = np.minimum(unseen, self.cfg.max_unseen_s)
+        pts, self._prior = turn_hypotheses(self.p0_ne_m, self.v0_ne_mps, unseen, self.cfg.turn_angle_rad,
+                                           self.cfg.hypothesis_step_s, self.cfg.turn_rate_per_s, self.n_times)
+        return pts, self.posterior()
+
+    def posterior(self) -> FloatArray:
+        """The weights of the last :meth:`hypotheses` call's points under the current evidence."""
+        w = self._prior * np.exp(self.log_miss)
+        total = w.sum(axis=1, keepdims=True)
+        self.mass = total[:, 0]  # prior mass left after the misses: search exhausted when ~0
+        return np.where(total > 0.0, w / np.where(total > 0.0, total, 1.0), self._prior)
+
+    def record_miss(self, rows: NDArray[np.bool_], inside_fraction: FloatArray) -> None:
+        """Negative information for ``rows`` (not detected in a usable frame), fractions (n, M)."""
+        self.log_miss[rows] += np.log1p(-self.cfg.p_detect * inside_fraction[rows])
+
+
+class ParticleBelief:
+    """The search state of every target as weighted samples of the scenario's target motion, batched.
+
+    Each target carries ``K`` particles (position, velocity), drawn from its track's estimate and
+    covariance when it is measured and moved, between measurements, as the scenario says targets
+    move: straight lines, turns of +-``turn_angle`` (random sign) at the events of a Poisson
+    process of rate ``turn_rate``, and reflection of the outward velocity component at the edges
+    of the operating area.  Any number of turns and reflections is represented (the
+    :class:`SearchBelief` of turn hypotheses holds one turn and no edges).  A usable frame in which
+    a particle lay inside the FOV without a detection multiplies its weight by ``1 - p_d``
+    (negative information); ``mass`` is the prior probability the misses left.  Resampled
+    (systematic, per target) when the effective sample size falls under a quarter of ``K``.
+    The interface is :class:`SearchBelief`'s: the manager treats particles as hypotheses.
+    The random draws come from a generator seeded by ``cfg.particle_seed``, so a run repeats.
+    """
+
+    def __init__(self, ids: NDArray[np.int64], cfg: HoldAllConfig, area_half_width_m: float | None) -> None:
+        self.ids = ids.copy()
+        self.cfg = cfg
+        n, K = ids.shape[0], cfg.search_particles
+        self.area = area_half_width_m
+        self.rng = np.random.default_rng(cfg.particle_seed)
+        self.t_s = -math.inf
+        self.p = np.zeros((n, K, 2))
+        self.v = np.zeros((n, K, 2))
+        self.w = np.full((n, K), 1.0 / K)
+        self.mass = np.ones(n)
+        self.anchored = np.zeros(n, dtype=bool)
+
+    def anchor(self, rows: NDArray[np.bool_], tracks: TrackArrays, t_s: float) -> None:
+        """Draw ``rows``' particles from their tracks' position/velocity estimate and covariance."""
+        idx = np.flatnonzero(rows)
+        if idx.size:
+            K = self.p.shape[1]
+            P = tracks.P[idx, :4, :4]
+            L = np.linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + 1e-9 * np.eye(4))
+            z = self.rng.standard_normal((idx.size, K, 4))
+            x = tracks.x[idx, None, :4] + np.einsum("rij,rkj->rki", L, z)
+            self.p[idx], self.v[idx] = x[..., :2], x[..., 2:4]
+            self.w[idx] = 1.0 / K
+            self.mass[idx] = 1.0
+        self.anchored |= rows
+        if not math.isfinite(self.t_s):
+            self.t_s = t_s
+
+    def hypotheses(self, t_s: float) -> tuple[FloatArray, FloatArray]:
+        """Particles moved to ``t_s`` (n, K, 2) and their normalised weights (n, K)."""
+        dt = t_s - self.t_s
+        if dt > 0.0:
+            self._move(dt)
+        self.t_s = t_s
+        return self.p, self.w
+
+    def _move(self, dt: float) -> None:
+        cfg = self.cfg
+        self.p += dt * self.v
+        turn = self.rng.random(self.w.shape) < 1.0 - math.exp(-cfg.turn_rate_per_s * dt)
+        if turn.any():
+            ang = np.where(self.rng.random(int(turn.sum())) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad
+            c, s = np.cos(ang), np.sin(ang)
+            vn, ve = self.v[turn, 0], self.v[turn, 1]
+            self.v[turn] = np.stack([c * vn - s * ve, s * vn + c * ve], axis=1)
+        if self.area is not None:
+            outward = (np.abs(self.p) >= self.area) & (self.p * self.v > 0.0)
+            self.v = np.where(outward, -self.v, self.v)
+
+    def posterior(self) -> FloatArray:
+        """The current normalised weights (n, K)."""
+        return self.w
+
+    def record_miss(self, rows: NDArray[np.bool_], inside_fraction: FloatArray) -> None:
+        """Negative information for ``rows`` (not detected in a usable frame), fractions (n, K)."""
+        lik = 1.0 - self.cfg.p_detect * inside_fraction[rows]
+        w = self.w[rows] * lik
+        total = w.sum(axis=1)
+        self.mass[rows] *= total
+        ok = total > 0.0
+        self.w[rows] = np.where(ok[:, None], w / np.where(ok, total, 1.0)[:, None], self.w[rows])
+        self._resample(np.flatnonzero(rows))
+
+    def _resample(self, idx: NDArray[np.int64]) -> None:
+        K = self.w.shape[1]
+        ess = 1.0 / (self.w[idx] ** 2).sum(axis=1)
+        low = idx[ess < 0.25 * K]
+        if low.size == 0:
+            return
+        c = np.cumsum(self.w[low], axis=1)
+        c[:, -1] = 1.0
+        u = (self.rng.random((low.size, 1)) + np.arange(K)[None, :]) / K
+        # one searchsorted over rows offset by their index (every row's cumsum ends at 1)
+        off = np.arange(low.size)[:, None]
+        pick = np.searchsorted((c + off).ravel(), (u + off).ravel()).reshape(low.size, K) - off * K
+        pick = np.clip(pick, 0, K - 1)
+        rows = low[:, None]
+        self.p[low], self.v[low] = self.p[rows, pick], self.v[rows, pick]
+        self.w[low] = 1.0 / K
