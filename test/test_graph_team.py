@@ -107,6 +107,23 @@ def test_three_uavs_and_the_joint_policy_equal_the_pipeline(procs: list[Any], tm
     _assert_equal_to_pipeline(summary, npz, _reference(planner, scenario))
 
 
+def test_a_team_policy_flies_one_uav_under_its_uav_option(procs: list[Any], tmp_path: Path) -> None:
+    """paper (one UAV) with team-holdall and ``--uav uav4``: the nodes and the evaluation meet on
+    /uav4 (they once ran as uav0 and start-up timed out) and score as run_team_pipeline."""
+    from uav_geoloc_sim.pipeline import run_team_pipeline
+    from uav_geoloc_sim.scenario import load_scenario
+
+    summary = tmp_path / "summary.json"
+    p = graph_tests._run_all(procs, "--scenario", "paper", "--seed", "1", "--planner", "team-holdall", "--uav",
+                             "uav4", "--duration", "1", "--processes", "one", "--summary-json", str(summary))
+    assert p.wait(300.0) == 0, p.stderr
+    got = json.loads(summary.read_text())
+    want = run_team_pipeline(load_scenario("paper"), 1, "team-holdall", duration_s=1.0).to_json_dict()
+    assert got["frames"] == want["frames"] == 10
+    for g, w in zip(got["per_target"], want["per_target"], strict=True):
+        assert g["rmse_m"] == pytest.approx(w["rmse_m"], abs=1e-6)
+
+
 def _assert_the_bag_holds_the_team(out: Path, analysis: Path, ref: Any) -> None:
     """Every UAV's topics once per frame; ``analyze`` reports the team and each UAV as the pipeline."""
     from uav_geoloc_sim import analyze, bag

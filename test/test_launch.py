@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -55,3 +56,25 @@ def test_bad_options_are_usage_errors() -> None:
         _plan("--stall-timeout", "0")
     with pytest.raises(run_all.UsageError, match=r"--realtime-factor must be in \(0, 1e4\], got"):
         _plan("--realtime-factor", "1e5")
+
+
+@pytest.mark.parametrize("planner", ["baseline", "team-holdall"])
+def test_one_uav_flies_as_its_uav_option_with_a_team_policy_too(planner: str) -> None:
+    """``--uav uav4`` on paper: every node, the world and the evaluation's namespace are uav4,
+    a team policy's nodes as well (they ran as uav0 while the evaluation subscribed /uav4)."""
+    plan = _plan("--uav", "uav4", "--planner", planner)
+    assert plan.uavs == ["uav4"] and plan.args.uav == "uav4"
+    for name, cmd in plan.nodes:
+        assert "uav:=uav4" in cmd and not any(a.startswith("__ns:=") for a in cmd), name
+
+
+def test_a_scenario_naming_its_aircraft_refuses_another_uav(tmp_path: Path) -> None:
+    plan = _plan("--scenario", "team2")
+    assert plan.uavs == ["uav0", "uav1"] and plan.args.uav == "uav0"
+    assert _plan("--scenario", "team2", "--uav", "uav1").uavs == ["uav0", "uav1"]
+    with pytest.raises(run_all.UsageError, match=r"--uav: scenario 'team2' names its aircraft \(uav0, uav1\)"):
+        _plan("--scenario", "team2", "--uav", "uav4")
+    one = tmp_path / "one.yaml"  # one aircraft named by a 'uavs' section: it flies under its own name
+    one.write_text((resources.files("uav_geoloc_sim") / "scenarios" / "paper.yaml").read_text()
+                   + "uavs: [{name: solo}]\n")
+    assert _plan("--scenario", str(one), "--planner", "team-holdall").uavs == ["solo"]

@@ -15,7 +15,7 @@ from typing import Any
 from bringup import domains
 from bringup.launch import PROCESS_LAYOUTS, RECORDER, Plan, group_processes, node_commands
 from uav_geoloc_sim import outputs
-from uav_geoloc_sim.scenario import ScenarioError, load_scenario
+from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_msgs_py import topics
 from uav_planner.policy import (
     PolicyError,
@@ -54,7 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--realtime-factor", type=float, default=1.0,
                     help="realtime mode: sim seconds per wall second (default 1)")
-    ap.add_argument("--uav", default="uav0", help="UAV namespace token")
+    ap.add_argument("--uav", default=None,
+                    help="UAV namespace token of a one-UAV scenario (default uav0; a scenario with a 'uavs' "
+                         "section names its aircraft itself)")
     ap.add_argument("--record", type=Path, default=None, metavar="DIR", help="record a bag into DIR")
     ap.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
                     help="serve the graph live over the Foxglove WebSocket protocol on ws://localhost:PORT "
@@ -114,11 +116,8 @@ def validate(args: argparse.Namespace) -> Plan:
         raise UsageError(f"--planner: {exc}") from None
     except Exception as exc:  # a user's class that fails to construct
         raise UsageError(f"--planner: {args.planner!r} cannot be built: {type(exc).__name__}: {exc}") from None
-    try:
-        topics.check_uav(args.uav)
-    except ValueError as exc:
-        raise UsageError(f"--uav: {exc}") from None
-    uavs = [a.name for a in s.aircraft] if team else [args.uav]
+    uavs = run_uavs(s, args.uav)
+    args.uav = uavs[0]
     external: tuple[str, ...] = ()
     if args.no_planner is not None:
         external = tuple(uavs) if args.no_planner == "" else tuple(u.strip() for u in args.no_planner.split(","))
@@ -163,6 +162,29 @@ def validate(args: argparse.Namespace) -> Plan:
     plan.nodes = node_commands(plan)
     plan.processes = group_processes(plan.nodes, args.processes, args.uav)
     return plan
+
+
+def run_uavs(s: Scenario, uav: str | None) -> list[str]:
+    """The UAV namespace tokens of a run: the aircraft a ``uavs`` section names, else ``--uav``.
+
+    One UAV without a ``uavs`` section flies as ``--uav`` (default ``uav0``) with any policy, a
+    team policy too, so its nodes and the evaluation use the same namespace.
+
+    Raises:
+        UsageError: for a bad token, or a ``--uav`` that a scenario naming its aircraft does not fly.
+    """
+    if uav is not None:
+        try:
+            topics.check_uav(uav)
+        except ValueError as exc:
+            raise UsageError(f"--uav: {exc}") from None
+    if not s.uavs:
+        return [uav or topics.DEFAULT_UAV]
+    names = [a.name for a in s.aircraft]
+    if uav is not None and uav not in names:
+        raise UsageError(f"--uav: scenario {s.name!r} names its aircraft ({', '.join(names)}) in its 'uavs' "
+                         f"section; {uav!r} is not one of them (leave --uav out)")
+    return names
 
 
 def check_writable(opt: str, path: Path, *, directory: bool) -> None:
