@@ -225,3 +225,30 @@ def test_the_run_row_carries_every_run_column():
     assert tuple(row) == report.RUN_COLUMNS
     assert all(math.isfinite(v) for k, v in row.items() if k != "planner")
     assert row["nees_pos_all_frames"] == 5 * r.frames
+
+
+def test_a_team_frame_takes_each_targets_most_certain_track_and_every_usable_cameras_detections():
+    """Two aircraft, three targets: per target the track with the smaller horizontal trace; the
+    detections of the aircraft whose gimbal is usable, unique and sorted."""
+    ids = np.array([0, 1, 2], dtype=np.int64)
+
+    def tracks(trace_ne: list[float], x_n: float, seen: list[float]) -> TrackArrays:
+        P = np.zeros((3, 5, 5))
+        P[:, 0, 0] = P[:, 1, 1] = np.asarray(trace_ne) / 2.0
+        x = np.zeros((3, 5))
+        x[:, 0] = x_n
+        return TrackArrays(2.0, ids, x, P, np.asarray(seen))
+
+    a, b = tracks([4.0, 10.0, 6.0], 1.0, [1.0, -math.inf, 0.5]), tracks([8.0, 2.0, 6.0], 2.0, [0.0, 1.5, 1.0])
+    est, det, usable = scoring.team_frame([a, b], [np.array([2, 0]), np.array([1, 2, 1])], [True, True])
+    np.testing.assert_array_equal(est.x[:, 0], [1.0, 2.0, 1.0])  # a tie goes to the first aircraft
+    np.testing.assert_array_equal(est.P[:, 0, 0], [2.0, 1.0, 3.0])
+    np.testing.assert_array_equal(est.last_seen_s, [1.0, 1.5, 1.0])
+    assert det.tolist() == [0, 1, 2] and det.dtype == np.int64 and usable
+    _, det, usable = scoring.team_frame([a, b], [np.array([2, 0]), np.array([1])], [False, True])
+    assert det.tolist() == [1] and usable
+    _, det, usable = scoring.team_frame([a, b], [np.array([2, 0]), np.array([1])], [False, False])
+    assert det.size == 0 and det.dtype == np.int64 and not usable
+    assert scoring.team_frame([a], [np.array([0])])[0] is a  # one aircraft: its own tracks
+    with pytest.raises(ValueError):
+        scoring.team_frame([a, b], [np.array([0])], [True, True])

@@ -10,7 +10,7 @@ it (:class:`uav_msgs_py.stepping.AckGate`).
 
 A team (``uavs``: two or more) is scored as ``run_team_pipeline`` scores it: every UAV's
 tracks and detections of the frame, the team's estimate
-(:func:`uav_geoloc_sim.pipeline.team_estimate`) against truth with the detections of every
+(:func:`uav_geoloc_sim.scoring.team_frame`) against truth with the detections of every
 camera, and each UAV's tracker alone (``per_uav``; the truth, with ``record=True``, is the
 first UAV's).
 """
@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from uav_geoloc_sim.pipeline import RunResult, team_estimate
+from uav_geoloc_sim.pipeline import RunResult
 from uav_geoloc_sim.scenario import Scenario
-from uav_geoloc_sim.scoring import RecordBuilder
+from uav_geoloc_sim.scoring import RecordBuilder, team_frame
 from uav_msgs_py.wire.readers import stamp_ns
 
 #: History depth of the evaluation's subscriptions (and its stamp buffer), frames.
@@ -125,8 +125,9 @@ class Evaluation:
                 per = [(f[f"tracks:{v}"], f[f"detections:{v}"], f.get(f"truth:{v}")) for v in self.uavs]
                 for b, (tr, det_ids, truth) in zip(self.builders, per):
                     b.add_decoded(tr.t_s, tr, f["targets"], det_ids, uav_ned_m=None if truth is None else truth.p_ned_m)
-                seen = np.unique(np.concatenate([d for _, d, _ in per])).astype(np.int64)
-                tracks, truth = team_estimate([tr for tr, _, _ in per]), per[0][2]
+                # no joint_states: detections come only in usable frames (every gimbal usable)
+                tracks, seen, _ = team_frame([tr for tr, _, _ in per], [d for _, d, _ in per])
+                truth = per[0][2]
                 self.builder.add_decoded(tracks.t_s, tracks, f["targets"], seen,
                                          uav_ned_m=None if truth is None else truth.p_ned_m)
             else:

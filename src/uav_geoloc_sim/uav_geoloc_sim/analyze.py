@@ -118,15 +118,14 @@ def bag_uavs(path: str | Path) -> list[str]:
 
 def team_run(runs: list[BagRun]) -> BagRun:
     """The team's run from every UAV's: the frames all of them hold, each target's track from the
-    UAV whose horizontal covariance trace is smallest (:func:`uav_geoloc_sim.pipeline.team_estimate`),
-    detected when any UAV's camera detected it; truth, nav, point of interest and goal are the
+    UAV whose horizontal covariance trace is smallest, detected when any UAV's camera detected it
+    (:func:`uav_geoloc_sim.scoring.team_frame`, as the pipeline and run_all score a team); truth, nav, point of interest and goal are the
     first UAV's.
 
     Raises:
         BagError: when the UAVs share no frame.
     """
-    from uav_geoloc_sim.pipeline import team_estimate
-    from uav_geoloc_sim.scoring import RecordBuilder
+    from uav_geoloc_sim.scoring import RecordBuilder, team_frame
 
     r0 = runs[0]
     common = sorted(set.intersection(*(set(r.stamps_ns.tolist()) for r in runs)))
@@ -141,12 +140,13 @@ def team_run(runs: list[BagRun]) -> BagRun:
     for f, st in enumerate(common):
         at = [row[st] for row in rows]
         t = st / 1e9
-        est = team_estimate([TrackArrays(t, ids, r.x_est[i], r.P[i], r.last_seen_s[i]) for r, i in zip(runs, at)])
+        # a bag's ``detected`` holds detections in usable frames only: every gimbal counts as usable
+        est, detected, _ = team_frame([TrackArrays(t, ids, r.x_est[i], r.P[i], r.last_seen_s[i])
+                                       for r, i in zip(runs, at)], [ids[r.detected[i]] for r, i in zip(runs, at)])
         P[f], seen[f] = est.P, est.last_seen_s
-        detected = np.any([r.detected[i] for r, i in zip(runs, at)], axis=0)
         i0 = at[0]
         builder.add_frame(t, track_ids=ids, x=est.x, P=est.P, target_ids=ids, p_true_ne_m=r0.p_true_ne_m[i0],
-                          detection_ids=ids[detected], uav_ned_m=r0.uav_ned_m[i0], poi_ned_m=r0.poi_ned_m[i0],
+                          detection_ids=detected, uav_ned_m=r0.uav_ned_m[i0], poi_ned_m=r0.poi_ned_m[i0],
                           goal_ned_m=r0.goal_ned_m[i0])
     counts = {t: c for r in runs for t, c in r.counts.items()}
     unmatched = {t: c for r in runs for t, c in r.unmatched.items()}

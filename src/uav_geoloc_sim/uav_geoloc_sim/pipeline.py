@@ -41,7 +41,7 @@ from uav_geoloc_sim.components import (
 )
 from uav_geoloc_sim.oracle import Oracles
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
-from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord
+from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord, team_frame
 from uav_msgs_py.geometry.states import Detections, TrackArrays
 from uav_planner.policy import (
     PlannerOutputError,
@@ -211,24 +211,6 @@ def first_aircraft(scenario: Scenario, n: int) -> Scenario:
     return out
 
 
-def team_estimate(tracks: list[TrackArrays]) -> TrackArrays:
-    """The team's estimate of each target: the track of the aircraft most certain of it.
-
-    Every aircraft's tracker holds the same cued ids in the same order; per target the track
-    with the smallest horizontal covariance trace is taken (what an operator reading every
-    aircraft would report).
-    """
-    if len(tracks) == 1:
-        return tracks[0]
-    P = np.stack([tr.P for tr in tracks])  # (m, n, 5, 5)
-    best = np.argmin(P[:, :, 0, 0] + P[:, :, 1, 1], axis=0)
-    cols = np.arange(best.shape[0])
-    x = np.stack([tr.x for tr in tracks])[best, cols]
-    seen = np.stack([tr.last_seen_s for tr in tracks]).max(axis=0)
-    t0 = tracks[0]
-    return TrackArrays(t0.t_s, t0.ids.copy(), x, P[best, cols], seen)
-
-
 def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", run: int = 0,
                       duration_s: float | None = None, record: bool = False,
                       outages: list[Outage] | None = None) -> RunResult:
@@ -253,7 +235,7 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
             sends nor hears within its windows (the link's ``link_up``).
 
     Returns:
-        The team's :class:`RunResult`: scored on :func:`team_estimate` (its detections those of
+        The team's :class:`RunResult`: scored on :func:`~uav_geoloc_sim.scoring.team_frame` (detections of
         every aircraft with a usable gimbal), with ``per_uav`` each aircraft's tracker scored
         alone (named by the aircraft) and ``comms`` the link's counts.
     """
@@ -304,10 +286,8 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
             goals.append(goal)
             m = own[k]
             builders[k].add_decoded(t, tr_k, targets, m.detections.ids, m.gimbal.usable, truths[k].p_ned_m, poi, goal)
-        seen = [m.detections.ids for m in own if m.gimbal.usable]
-        det_ids = np.unique(np.concatenate(seen)) if seen else np.zeros(0, dtype=np.int64)
-        scored.add_decoded(t, team_estimate(tracks), targets, det_ids, bool(seen), truths[0].p_ned_m, pois[0],
-                           goals[0])
+        est, det_ids, usable = team_frame(tracks, [m.detections.ids for m in own], [m.gimbal.usable for m in own])
+        scored.add_decoded(t, est, targets, det_ids, usable, truths[0].p_ned_m, pois[0], goals[0])
         for a, tr, poi, goal in zip(team, truths, pois, goals):
             a.sensor.command(poi, tr)
             a.sensor.step(tr, dt)
