@@ -35,6 +35,9 @@ def _one_line_error(capsys: pytest.CaptureFixture[str], rc: int, match: str) -> 
     (["--seed", str(2**40)], "--seed must be an integer in 0..4294967295"),
     (["--json", "/proc/no/such.json"], "--json: cannot write"),
     (["--duration", "0.01"], "shorter than one frame"),
+    # one UAV has no link, as run_all says (test_launch)
+    (["--link-down", "uav0:0.2-0.5"], "--link-down: the run has no link (a team of two or more UAVs has)"),
+    (["--scenario", "team2", "--uavs", "1", "--link-down", "uav0:0.2-0.5"], "--link-down: the run has no link"),
 ])
 def test_the_pipeline_refuses_bad_options_in_one_line(capsys: pytest.CaptureFixture[str], argv: list[str],
                                                       match: str) -> None:

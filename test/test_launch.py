@@ -52,6 +52,8 @@ def test_every_node_waits_for_the_peers_of_the_topic_table(tmp_path: Path, argv:
 def test_bad_options_are_usage_errors() -> None:
     with pytest.raises(run_all.UsageError, match="--uav"):
         _plan("--uav", "bad/name")
+    with pytest.raises(run_all.UsageError, match=r"^--link-down: the run has no link \(a team of two or more UAVs has\)$"):
+        _plan("--link-down", "uav0:0.2-0.5")
     with pytest.raises(run_all.UsageError, match=r"--stall-timeout must be in \(0, 86400\] s"):
         _plan("--stall-timeout", "0")
     with pytest.raises(run_all.UsageError, match=r"--realtime-factor must be in \(0, 1e4\], got"):

@@ -128,8 +128,6 @@ def validate(args: argparse.Namespace) -> Plan:
     if args.link_down:
         from uav_geoloc_sim.comms import parse_outages
 
-        if len(uavs) < 2:
-            raise UsageError("--link-down: the run has no link (a team of two or more UAVs has)")
         try:
             parse_outages(args.link_down, uavs)
         except ValueError as exc:

@@ -230,9 +230,13 @@ def parse_outages(spec: str | Sequence[str], names: Sequence[str]) -> list[Outag
         ``[(index, start_s, end_s), ...]`` in the given order.
 
     Raises:
-        ValueError: naming the item that is not ``uav:start-end`` with a known UAV and start < end.
+        ValueError: naming the item that is not ``uav:start-end`` with a known UAV and start < end,
+            or for any item when the team is one UAV (it has no link: run_all and the pipeline
+            refuse ``--link-down`` so).
     """
     items = [i.strip() for i in spec.split(",") if i.strip()] if isinstance(spec, str) else list(spec)
+    if items and len(names) < 2:
+        raise ValueError("the run has no link (a team of two or more UAVs has)")
     out: list[Outage] = []
     for item in items:
         uav, sep, window = item.partition(":")
