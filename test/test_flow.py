@@ -5,9 +5,10 @@ the world keeps within a window of them, and a world suspended by SIGSTOP report
   and acknowledges as a consumer would, or holds its acknowledgements back) on one private
   Context; bounded spinning on events, never on wall-clock margins.
 * run_all tests: a consumer (the recorder, the TF node) or the world SIGSTOPped while a recorded
-  lockstep run steps.  The pause is a few seconds (the world publishes far more than a queue's
-  depth in that time when nothing holds it); the stall timeout is far longer, or, where a stall
-  is the point, shorter, so no assertion depends on how fast the machine is.
+  lockstep run steps.  A paused consumer stays paused until a watcher on the run's domain has
+  seen the world reach the end of its window (however slowly the graph runs); the stall timeout
+  is far longer, or, where a stall is the point, shorter, so no assertion depends on how fast
+  the machine is.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ from std_msgs.msg import Header
 
 from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
-from uav_msgs_py.wire.readers import time_from_msg
+from uav_msgs_py.stepping import DEFAULT_ACK_WINDOW
+from uav_msgs_py.wire.readers import stamp_ns, time_from_msg
 from uav_msgs_py.wire.values import time_s_to_ns
 from uav_msgs_py.wire.writers import point_to_msg
 
@@ -177,27 +179,64 @@ def _stepping(r: _RunAll, module: str) -> psutil.Process:
     return child
 
 
-PAUSE_S = 5.0  # far more frames than a queue holds, at any speed this graph reaches
+class _Watch:
+    """A node on a run_all's domain that follows how far the world and one consumer have got:
+    the consumer's last acknowledgement, and the last frame both replies (goal and point of
+    interest) answered, as frame numbers (-1: none yet)."""
+
+    def __init__(self, ctx: rclpy.Context, nodes: list[Node], ack_topic: str, dt_s: float) -> None:
+        self.node = Node("flow_watch", context=ctx)
+        nodes.append(self.node)
+        self.dt_ns = time_s_to_ns(dt_s)
+        self.acked = -1
+        self.answered: dict[str, int] = {"goal": -1, "poi": -1}
+        self.node.create_subscription(Header, ack_topic, self._on_ack, qos.qos_for_topic(ack_topic))
+        for key, topic in (("goal", topics.goal_topic()), ("poi", topics.point_of_interest_topic())):
+            self.node.create_subscription(PointStamped, topic, lambda m, key=key: self._on_reply(key, m),
+                                          qos.DATA_QOS)
+
+    def _frame(self, stamp: Any) -> int:
+        return round(stamp_ns(stamp) / self.dt_ns)
+
+    def _on_ack(self, msg: Header) -> None:
+        self.acked = max(self.acked, self._frame(msg.stamp))
+
+    def _on_reply(self, key: str, msg: PointStamped) -> None:
+        self.answered[key] = max(self.answered[key], self._frame(msg.header.stamp))
+
+    def world_at_window(self) -> bool:
+        """Whether frame ``acked + window`` is answered: the world, which sends frame k only once
+        frame k - window is acknowledged (:class:`uav_msgs_py.stepping.AckGate`), holds the next."""
+        return min(self.answered.values()) >= self.acked + DEFAULT_ACK_WINDOW
 
 
 @pytest.mark.parametrize("module", ["bringup.recorder", "uav_geoloc_sim.tf_node"])
 def test_a_paused_consumer_makes_the_world_wait_and_nothing_is_lost(runs: list[_RunAll], tmp_path: Path,
-                                                                    module: str) -> None:
-    """A consumer outside the loop SIGSTOPped for a few seconds (the stall timeout is far longer):
-    the world holds its frames, the run completes, and the bag holds every frame of every
-    per-frame topic (before the flow control, both lost frames: the bag was incomplete)."""
+                                                                    module: str, monkeypatch: pytest.MonkeyPatch
+                                                                    ) -> None:
+    """A consumer outside the loop SIGSTOPped until the world has gone a whole window past its last
+    acknowledgement (the stall timeout is far longer): the world holds its frames, the run
+    completes, and the bag holds every frame of every per-frame topic (before the flow control,
+    both lost frames: the bag was incomplete)."""
     from uav_geoloc_sim import bag
+    from uav_geoloc_sim.scenario import load_scenario
+    from uav_msgs_py import graph
 
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # as run_all's
     out, summary, logs = tmp_path / "bag", tmp_path / "summary.json", tmp_path / "logs"
-    r = _RunAll("--duration", "60", "--record", str(out), "--summary-json", str(summary), "--log-dir", str(logs),
-                "--stall-timeout", "600")
-    runs.append(r)
-    consumer = _stepping(r, module)
-    consumer.suspend()
-    try:
-        time.sleep(PAUSE_S)
-    finally:
-        consumer.resume()
+    role = graph.RECORDER if module == "bringup.recorder" else graph.TF
+    with domain_id() as d, private_graph(d) as (ctx, ex, nodes):
+        watch = _Watch(ctx, nodes, graph.ack_topic(role), load_scenario("paper").dt_s)
+        ex.add_node(watch.node)
+        r = _RunAll("--duration", "60", "--record", str(out), "--summary-json", str(summary), "--log-dir",
+                    str(logs), "--stall-timeout", "600", domain=d)
+        runs.append(r)
+        consumer = _stepping(r, module)
+        consumer.suspend()
+        try:
+            assert spin_until(ex, watch.world_at_window, 300.0), (watch.acked, watch.answered, r.stderr)
+        finally:
+            consumer.resume()
     assert r.wait(300.0) == 0, r.stderr
     assert json.loads(summary.read_text())["frames"] == 600
     from bringup.outcome import bag_losses
