@@ -251,7 +251,12 @@ def test_a_far_future_stamp_moves_no_progress() -> None:
     from uav_msgs_py.stepping import FrameProgress
 
     p = FrameProgress(("/a", "/b"), max_lead_ns=1000)
-    assert p.handled("/a", 10**15) is None and p.latest["/a"] == 10**15  # the first one counts (nothing to compare)
+    assert p.handled("/a", 10**15) is None and p.latest["/a"] == 10**15  # no clock: the first one is not bounded
+    p = FrameProgress(("/a", "/b"), max_lead_ns=1000)  # with the caller's clock, the first stamp is bounded too
+    assert p.handled("/a", 10**15, now_ns=0) is None and p.latest["/a"] == -1
+    assert p.handled("/a", 1000, now_ns=0) is None and p.handled("/b", 500, now_ns=0) == 500
+    # then the stream's own latest: a backlog read before its /clock ticks still counts
+    assert p.handled("/b", 1500, now_ns=0) == 1000 and p.handled("/b", 2600, now_ns=0) is None
     p = FrameProgress(("/a", "/b"), max_lead_ns=1000)
     assert p.handled("/a", 0) is None and p.handled("/b", 0) == 0
     assert p.handled("/a", 10**15) is None and p.latest["/a"] == 0  # a copy stamped 1e6 s ahead: not counted

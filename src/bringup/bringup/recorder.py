@@ -154,7 +154,8 @@ class Recorder:
             if self.first_wall is None:
                 self.first_wall = now
             self.last_wall = now
-            moved = progress.handled(topic, writer.write(topic, data, clock.now().nanoseconds))
+            clock_ns = clock.now().nanoseconds  # sim time: the lead rule's reference
+            moved = progress.handled(topic, writer.write(topic, data, clock_ns), clock_ns)
             if moved is not None and ack is not None:
                 ack.handled(moved)
 

@@ -292,28 +292,41 @@ class FrameProgress:
     """How far a consumer of several per-frame streams has got: the frame every stream has reached.
 
     For each stream the latest stamp handled (written, for the recorder) is kept; the progress
-    is the smallest of them, -1 until every stream has one.  With ``max_lead_ns``, a stamp more
-    than that ahead of its stream's latest is not counted (a copy stamped far in the future must
-    not acknowledge frames nobody has handled; the message itself is still handled).
+    is the smallest of them, -1 until every stream has one.  With ``max_lead_ns``, the lead rule
+    of :class:`StampSync`: a stamp more than that ahead of its stream's latest, or a stream's
+    first stamp more than that ahead of the caller's clock (``now_ns``), is not counted, so a
+    copy stamped far in the future, the first of its stream too, acknowledges no frame nobody
+    has handled (the message itself is still handled).  After the first, a stream's own latest
+    is the reference: a consumer that catches up a backlog may read its frames before the
+    ``/clock`` ticks that go with them.
 
     Args:
         streams: the streams (topics) the progress is over; none: the progress stays -1.
-        max_lead_ns: the largest step of one stream's stamp that counts, ns (None: any).
+        max_lead_ns: how far ahead of its stream's latest (of the caller's clock, for the
+            first) a stamp that counts may be, ns (None: any).
     """
 
     def __init__(self, streams: Sequence[str], max_lead_ns: int | None = None) -> None:
         self.latest: dict[str, int] = dict.fromkeys(streams, -1)
         self.max_lead_ns = max_lead_ns
 
-    def handled(self, stream: str, stamp_ns: int) -> int | None:
+    def handled(self, stream: str, stamp_ns: int, now_ns: int | None = None) -> int | None:
         """Note that ``stream`` has been handled up to ``stamp_ns``.
+
+        Args:
+            stream: the stream (topic) handled.
+            stamp_ns: the stamp of the message handled, ns.
+            now_ns: the caller's clock, ns, the lead rule's reference for a stream's first
+                stamp (None: the first stamp is not bounded).
 
         Returns:
             The new progress when it moved, else None (also for a stream not followed).
         """
         last = self.latest.get(stream)
-        if last is None or stamp_ns <= last or (
-                self.max_lead_ns is not None and last >= 0 and stamp_ns - last > self.max_lead_ns):
+        if last is None or stamp_ns <= last:
+            return None
+        ref = last if last >= 0 else now_ns  # the first stamp: the caller's clock
+        if self.max_lead_ns is not None and ref is not None and stamp_ns - ref > self.max_lead_ns:
             return None
         before = self.progress
         self.latest[stream] = stamp_ns
