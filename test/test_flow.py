@@ -298,3 +298,14 @@ def test_the_world_waits_for_its_replies_from_the_named_publishers(graph_ctx: An
     ns.wait_for_matches({str(i): (p, 1) for i, p in enumerate(pubs)}, timeout_s=60.0)
     with pytest.raises(ns.GraphTimeoutError, match="point_of_interest: no publisher from node.s. gimbal_manager"):
         world.wait_ready()
+
+
+@pytest.mark.parametrize(("name", "value", "match"), [
+    ("wait_acks", "ack_tf", r"parameter 'wait_acks': 'ack_tf' is not '/topic=name\+name' or '/topic=count'"),
+    ("wait_publishers", "/uav0/goal=x+", r"parameter 'wait_publishers': '/uav0/goal=x\+': '' is not a node name"),
+])
+def test_a_bad_wait_spec_of_the_world_names_its_parameter(graph_ctx: Any, name: str, value: str, match: str) -> None:
+    from uav_geoloc_sim.world_node import WorldNode
+
+    with pytest.raises(ns.ParameterError, match=f"^{match}$"):
+        WorldNode(context=graph_ctx[0], parameter_overrides=[Parameter(name, value=value)])

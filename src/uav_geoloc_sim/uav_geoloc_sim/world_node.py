@@ -109,10 +109,10 @@ class WorldNode(Node):
         self.stall_timeout_s: float = values[STALL_TIMEOUT_S.name]
         self.realtime_factor: float = values["realtime_factor"]
         try:
-            acks = discovery.parse_peer_spec(values["wait_acks"])
-            self.wait_publishers = discovery.parse_peer_spec(values["wait_publishers"])
+            acks = discovery.parse_peer_spec(values["wait_acks"], "wait_acks")
+            self.wait_publishers = discovery.parse_peer_spec(values["wait_publishers"], "wait_publishers")
         except ValueError as exc:
-            raise ns.ParameterError(str(exc).replace("'wait_subscribers'", "'wait_acks' or 'wait_publishers'")) from None
+            raise ns.ParameterError(str(exc)) from None
         ns.on_parameter_change(self, WORLD_SPECS, self._on_parameter)
         self.uav, self.mode, self.startup_timeout_s, self.wait_subscribers = ns.declare_common(self)
         if duration > 0.0:

@@ -35,11 +35,12 @@ class PeersNotMatchedError(RuntimeError):
     """The named peers did not appear within the timeout; the message names topics and nodes."""
 
 
-def parse_peer_spec(spec: str | Iterable[str]) -> dict[str, Peers]:
+def parse_peer_spec(spec: str | Iterable[str], parameter: str = "wait_subscribers") -> dict[str, Peers]:
     """``'/uav0/tracks=a+b,/uav0/nav=2'`` (or a list of items) -> ``{'/uav0/tracks': ('a', 'b'), '/uav0/nav': 2}``.
 
     Args:
         spec: comma-separated ``topic=name+name`` or ``topic=count`` items.
+        parameter: the parameter ``spec`` is the value of, as the error names it.
 
     Returns:
         Each topic's expected peers (names in the given order, or a count).
@@ -52,14 +53,14 @@ def parse_peer_spec(spec: str | Iterable[str]) -> dict[str, Peers]:
     for item in items:
         topic, sep, value = item.rpartition("=")
         if not sep or not topic.startswith("/"):
-            raise ValueError(f"parameter 'wait_subscribers': {item!r} is not '/topic=name+name' or '/topic=count'")
+            raise ValueError(f"parameter {parameter!r}: {item!r} is not '/topic=name+name' or '/topic=count'")
         if value.isdigit():
             out[topic] = int(value)
             continue
         names = tuple(value.split("+"))
         bad = [n for n in names if not _NAME_RE.match(n)]
         if bad:
-            raise ValueError(f"parameter 'wait_subscribers': {item!r}: {bad[0]!r} is not a node name")
+            raise ValueError(f"parameter {parameter!r}: {item!r}: {bad[0]!r} is not a node name")
         out[topic] = names
     return out
 
