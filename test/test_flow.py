@@ -73,7 +73,8 @@ class _Rig:
         self.wex = world_executor or self.ex
         self.wex.add_node(self.world)
         self.ex.add_node(helper)
-        ns.wait_for_matches({"nav": (self.world.pub_nav, 1), "poi": (self.pub_poi, 1), "goal": (self.pub_goal, 1)},
+        pub_nav = self.world.crafts[0].endpoints["pub_nav"]
+        ns.wait_for_matches({"nav": (pub_nav, 1), "poi": (self.pub_poi, 1), "goal": (self.pub_goal, 1)},
                             {"nav": (sub, 1)}, timeout_s=60.0)
         self.world.wait_ready()  # the ack publisher of node 'tf' is matched
         self.world.start()

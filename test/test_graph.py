@@ -258,7 +258,8 @@ def test_world_stall_names_the_missing_topic(graph_ctx: Any, capsys: pytest.Capt
     sub = helper.create_subscription(Odometry, topics.nav_topic(), on_nav, qos.DATA_QOS)
     ex.add_node(world)
     ex.add_node(helper)
-    ns.wait_for_matches({"nav": (world.pub_nav, 1), "poi": (pub_poi, 1)}, {"nav": (sub, 1)}, timeout_s=60.0)
+    pub_nav = world.crafts[0].endpoints["pub_nav"]
+    ns.wait_for_matches({"nav": (pub_nav, 1), "poi": (pub_poi, 1)}, {"nav": (sub, 1)}, timeout_s=60.0)
     world.wait_ready()
     world.start()
     assert _spin_until(ex, lambda: world.replies.has(world.expect_ns, "poi"), 60.0)

@@ -242,7 +242,8 @@ def test_the_world_keeps_the_first_valid_goal_and_counts_a_foreign_publisher(gra
                                qos.DATA_QOS)
     ex.add_node(world)
     ex.add_node(helper)
-    ns.wait_for_matches({"goal": (pub_goal, 1), "poi": (pub_poi, 1), "nav": (world.pub_nav, 1)}, timeout_s=30.0)
+    pub_nav = world.crafts[0].endpoints["pub_nav"]
+    ns.wait_for_matches({"goal": (pub_goal, 1), "poi": (pub_poi, 1), "nav": (pub_nav, 1)}, timeout_s=30.0)
     world.wait_ready()
     world.start()
     goal_topic = topics.goal_topic()

@@ -138,17 +138,15 @@ class WorldNode(Node):
             cue_rng = rngs["cue"]
         for c in self.crafts:
             c.sample()
-        self.truth, self.nav = self.crafts[0].truth, self.crafts[0].nav
+        self.truth = self.crafts[0].truth  # the first aircraft's truth times the frame
         self.targets = self.world.targets.truth()
         cues = make_cues(s, self.targets, cue_rng)
-        self.sigma_p_ned_m, self.sigma_att_rad = self.crafts[0].sigma_p_ned_m, self.crafts[0].sigma_att_rad
         self.k = 0
         self.expect_ns = -1
         # lockstep: the replies to frame k, by stamp; a reply never leads the frame it answers
         streams = tuple(st for c in self.crafts for st in (c.goal_stream, c.poi_stream))
         self.replies = StampSync(streams, max_lead_ns=0, trust_clock=True)  # now: its own frame
         self.last_seen_ns: dict[str, int] = {}
-        self.latest_goal: np.ndarray | None = None
         self.frame_wall = time.monotonic()
         self.t_start = 0.0
 
@@ -161,10 +159,6 @@ class WorldNode(Node):
             e["t_goal"], e["t_poi"] = topics.goal_topic(u), topics.point_of_interest_topic(u)
             e["pub_truth"] = self.create_publisher(Odometry, e["t_truth"], qos.DATA_QOS)
             e["pub_nav"] = self.create_publisher(Odometry, e["t_nav"], qos.DATA_QOS)
-        e0 = self.crafts[0].endpoints
-        self.base_link, self.t_truth, self.t_nav = e0["base_link"], e0["t_truth"], e0["t_nav"]
-        self.t_goal, self.t_poi = e0["t_goal"], e0["t_poi"]
-        self.pub_truth, self.pub_nav = e0["pub_truth"], e0["pub_nav"]
         self.pub_cues = self.create_publisher(PointCloud2, topics.WORLD_CUES_TOPIC, qos.LATCHED_QOS)
         self.pub_cues.publish(cues_to_msg(cues.ids, cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m,
                                              cues.sigma_v_mps, t_s=self.truth.t_s))
@@ -176,7 +170,6 @@ class WorldNode(Node):
             e["sub_goal"] = self.create_subscription(PointStamped, e["t_goal"], partial(self._on_goal, c),
                                                      qos.DATA_QOS)
             e["sub_poi"] = self.create_subscription(PointStamped, e["t_poi"], partial(self._on_poi, c), qos.DATA_QOS)
-        self.sub_goal, self.sub_poi = e0["sub_goal"], e0["sub_poi"]
         # flow control: the consumers' acknowledgements (a feedback loop: subscribed before the wait)
         self.ack_peers = acks
         self.acks = AckGate(tuple(acks), values["ack_window"])
@@ -272,7 +265,7 @@ class WorldNode(Node):
             return
         for c in self.crafts:
             c.sample()
-        self.truth, self.nav = self.crafts[0].truth, self.crafts[0].nav
+        self.truth = self.crafts[0].truth
         self.targets = w.targets.truth()
         self._publish_frame()
 
@@ -339,7 +332,6 @@ class WorldNode(Node):
         got = self._reply(craft.endpoints["t_goal"], craft.goal_stream, msg)
         if got is not None:
             craft.latest_goal = got[1]
-            self.latest_goal = self.crafts[0].latest_goal
             self._try_step()
 
     def _on_poi(self, craft: _Craft, msg: PointStamped) -> None:
