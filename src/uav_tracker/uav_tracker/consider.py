@@ -38,6 +38,8 @@ from uav_msgs_py.geometry.states import LR, VE, VN, XE, XN
 FloatArray = NDArray[np.float64]
 #: The rows of the state the consider filter estimates: position and velocity (L is derived).
 KIN = slice(XN, VE + 1)
+#: ``(nu, H, T, T R T^T)`` of a ground-point measurement (:func:`ground_terms`).
+GroundTerms = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
 
 
 def gauss_markov_steady_sigma(driving_sigma: float, period_s: float, tau_s: float) -> float:
@@ -93,6 +95,13 @@ def consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatArr
     Returns:
         ``(x+, P+, P_xb+, nis)`` with the normalised innovation squared per row (m,).
     """
+    return _consider_update(x, P, P_xb, nu, H, H_b, R, P_bb)[:4]
+
+
+def _consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatArray, H: FloatArray,
+                     H_b: FloatArray, R: FloatArray, P_bb: FloatArray
+                     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """:func:`consider_update`, and ``M = I - K H`` of the update (m, s, s) last."""
     P_xz, PxbHbt, Rb, S = consider_innovation(P, P_xb, H, H_b, R, P_bb)
     Sinv = np.linalg.inv(S)
     K = P_xz @ Sinv
@@ -108,7 +117,7 @@ def consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatArr
     P_new *= 0.5
     P_xb_new = M @ P_xb - K @ H_b @ P_bb
     nis = np.einsum("mi,mij,mj->m", nu, Sinv, nu)
-    return x_new, P_new, P_xb_new, nis
+    return x_new, P_new, P_xb_new, nis, M
 
 
 def ground_projection(los_ned: FloatArray) -> FloatArray:
@@ -148,11 +157,28 @@ def ground_point_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ne
     Returns:
         ``(x+, P+, P_xb+, nis)``; the NIS has 2 degrees of freedom.
     """
-    nu, H, T, R_g = _ground_terms(x, z_uav_ned_m, los_ned, los_pred_ned, R)
+    terms = ground_terms(x, z_uav_ned_m, los_ned, los_pred_ned, R)
+    return ground_point_update_terms(x, P, P_xb, terms, P_bb)[:4]
+
+
+def ground_point_update_terms(x: FloatArray, P: FloatArray, P_xb: FloatArray, terms: GroundTerms,
+                              P_bb: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """:func:`ground_point_update` from its measurement's terms (:func:`ground_terms`), and its gain.
+
+    Args:
+        x, P, P_xb: as :func:`ground_point_update`.
+        terms: ``(nu, H, T, T R T^T)`` of the measurement (:func:`ground_terms`).
+        P_bb: the bias covariance (3, 3).
+
+    Returns:
+        ``(x+, P+, P_xb+, nis, M)`` with ``M = I - K H`` (m, 4, 4) over the position and velocity
+        rows (what the update applies to any other cross covariance of those rows).
+    """
+    nu, H, T, R_g = terms
     x_new, P_new, P_xb_new = x.copy(), P.copy(), P_xb.copy()
-    x_new[:, KIN], P_new[:, KIN, KIN], P_xb_new[:, KIN], nis = consider_update(
+    x_new[:, KIN], P_new[:, KIN, KIN], P_xb_new[:, KIN], nis, M = _consider_update(
         x[:, KIN], P[:, KIN, KIN], P_xb[:, KIN], nu, H, T, R_g, P_bb)
-    return x_new, P_new, P_xb_new, nis
+    return x_new, P_new, P_xb_new, nis, M
 
 
 def ground_point_innovation(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ned_m: FloatArray,
@@ -162,13 +188,23 @@ def ground_point_innovation(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_ua
 
     The arguments are those of :func:`ground_point_update`.
     """
-    nu, H, T, R_g = _ground_terms(x, z_uav_ned_m, los_ned, los_pred_ned, R)
+    return ground_innovation_terms(P, P_xb, ground_terms(x, z_uav_ned_m, los_ned, los_pred_ned, R), P_bb)
+
+
+def ground_innovation_terms(P: FloatArray, P_xb: FloatArray, terms: GroundTerms,
+                            P_bb: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """:func:`ground_point_innovation` from the measurement's terms (:func:`ground_terms`)."""
+    nu, H, T, R_g = terms
     return nu, consider_innovation(P[:, KIN, KIN], P_xb[:, KIN], H, T, R_g, P_bb)[3]
 
 
-def _ground_terms(x: FloatArray, z_uav_ned_m: FloatArray, los_ned: FloatArray, los_pred_ned: FloatArray,
-                  R: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """``(nu, H, T, T R T^T)`` of the ground-point measurement (see :func:`ground_point_update`)."""
+def ground_terms(x: FloatArray, z_uav_ned_m: FloatArray, los_ned: FloatArray, los_pred_ned: FloatArray,
+                 R: FloatArray) -> GroundTerms:
+    """``(nu, H, T, T R T^T)`` of the ground-point measurement (see :func:`ground_point_update`).
+
+    They depend on the state through the position only, so the maneuver gate's innovation and
+    the update that follows it share them.
+    """
     g = z_uav_ned_m[:2] - (z_uav_ned_m[2] / los_ned[:, 2:3]) * los_ned[:, :2]
     T = ground_projection(los_pred_ned)
     H = np.zeros((x.shape[0], 2, 4))
@@ -208,7 +244,7 @@ def predict_cross(P_xb: FloatArray, dt_s: float, decay: float) -> FloatArray:
 
 
 def range_from_geometry(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ned_m: FloatArray,
-                        P_bb: FloatArray) -> None:
+                        P_bb: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Set the range entries from the flat-ground geometry, in place: ``L = |[x_n, x_e, 0] - z_uav|``.
 
     The range is computed from the *measured* UAV position ``z = p_u + b``, so its error is
@@ -222,10 +258,13 @@ def range_from_geometry(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ne
         x, P, P_xb: states (n, 5), covariances (n, 5, 5), cross covariances (n, 5, 3); changed.
         z_uav_ned_m: the navigation solution's UAV position (3,).
         P_bb: the bias covariance (3, 3).
+
+    Returns:
+        ``(u, L)`` of :func:`predicted_los`, the geometry the range was derived from.
     """
-    if x.shape[0] == 0:
-        return
     u, L = predicted_los(x, z_uav_ned_m)
+    if x.shape[0] == 0:
+        return u, L
     x[:, LR] = L
     row = np.einsum("nk,nkj->nj", u[:, :2], P[:, XN:XE + 1, KIN]) + np.einsum("njk,nk->nj", P_xb[:, KIN], u)
     var = (np.einsum("nj,nj->n", row[:, :2], u[:, :2]) + np.einsum("nk,nkj,nj->n", u[:, :2], P_xb[:, XN:XE + 1], u)
@@ -235,6 +274,7 @@ def range_from_geometry(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ne
     P[:, KIN, LR] = row
     P[:, LR, LR] = var
     P_xb[:, LR] = np.einsum("nk,nkj->nj", u[:, :2], P_xb[:, XN:XE + 1]) + u @ P_bb
+    return u, L
 
 
 def chi2_3_gate_as_2(gate_3: float) -> float:

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,9 +54,11 @@ from uav_msgs_py.geometry.states import (
 )
 from uav_msgs_py.params import ros_param
 from uav_tracker.consider import (
+    GroundTerms,
     chi2_3_gate_as_2,
-    ground_point_innovation,
-    ground_point_update,
+    ground_innovation_terms,
+    ground_point_update_terms,
+    ground_terms,
     predict_cross,
     predicted_los,
     range_from_geometry,
@@ -423,6 +426,25 @@ def edge_signs(x: FloatArray, half_width_m: float) -> FloatArray | None:
     return d
 
 
+class UpdateGain(NamedTuple):
+    """What one :meth:`TrackBank.update_gain` did.
+
+    Attributes:
+        rows: the bank rows it updated (r,), in the order of their detections.
+        M: with the consider bias, ``I - K H`` of each row's ground-point update over the
+            position and velocity rows (r, 4, 4); empty (0, 4, 4) without it.
+        reset: the rows (of ``rows``) whose velocity covariance the maneuver gate reset before
+            the update (r,); all False without the gate.
+    """
+
+    rows: NDArray[np.int64]
+    M: FloatArray
+    reset: NDArray[np.bool_]
+
+
+_NO_GAIN = UpdateGain(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
+
+
 class TrackBank:
     """Every target's EKF as one batched object: ``predict_to`` each frame, ``update`` on detection.
 
@@ -472,25 +494,27 @@ class TrackBank:
         self._order = np.argsort(self.ids)
 
     def _inflate_maneuvers(self, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
-                           los: FloatArray, los_pred: FloatArray, R: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+                           los: FloatArray, R: FloatArray, terms: GroundTerms | None
+                           ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_]]:
         """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig).
 
-        The gate's S includes the consider bias when it is modelled; a reset drops the velocity
-        rows of ``P_xb`` too (cross terms dropped).
+        The gate's S includes the consider bias when it is modelled (``terms``, the ground point's
+        :func:`~uav_tracker.consider.ground_terms`); a reset drops the velocity rows of ``P_xb``
+        too (cross terms dropped).  Returns ``(P, P_xb, reset)``, ``reset`` the rows reset (m,).
         """
         assert self.cfg.maneuver_nis_gate is not None
         gate = self.cfg.maneuver_nis_gate
-        if P_xb is None:
+        if P_xb is None or terms is None:
             h, H = measurement_model(x, los)
             nu = z - h
             S = H @ P @ H.swapaxes(-1, -2) + R
         else:
-            nu, S = ground_point_innovation(x, P, P_xb, z, los, los_pred, R, self.cfg.gps_bias_cov)
+            nu, S = ground_innovation_terms(P, P_xb, terms, self.cfg.gps_bias_cov)
             gate = chi2_3_gate_as_2(gate)
         nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
         bad = nis > gate
         if not bad.any():
-            return P, P_xb
+            return P, P_xb, bad
         P = P.copy()
         k = np.flatnonzero(bad)
         P[k, VN:VE + 1, :] = 0.0
@@ -505,14 +529,23 @@ class TrackBank:
         P[k, XN, XN] += grow
         P[k, XE, XE] += grow
         self.maneuvers += int(k.shape[0])
-        return P, P_xb
+        return P, P_xb, bad
 
     def arrays(self) -> TrackArrays:
         """A snapshot of every track (copies: the caller may keep it)."""
         return TrackArrays(self.t_s, self.ids.copy(), self.x.copy(), self.P.copy(), self.last_seen_s.copy())
 
-    def predict_to(self, t_s: float, nav: NavState) -> None:
-        """Eq. (11) from the bank's time to ``t_s`` (nothing to do when ``t_s`` is not later)."""
+    def predict_to(self, t_s: float, nav: NavState, derive_range: bool = True) -> None:
+        """Eq. (11) from the bank's time to ``t_s`` (nothing to do when ``t_s`` is not later).
+
+        Args:
+            t_s: the time to predict to.
+            nav: the navigation solution at ``t_s``.
+            derive_range: with the consider bias, set the range entries from the geometry at
+                ``nav`` (:func:`~uav_tracker.consider.range_from_geometry`).  False leaves them
+                stale, for a caller that derives them itself before anyone reads them (the
+                position and velocity rows never depend on them).
+        """
         dt = t_s - self.t_s
         if dt <= 0.0:
             return
@@ -537,7 +570,7 @@ class TrackBank:
                 self.x, self.P = self.x * d, self.P * d[:, :, None] * d[:, None, :]
                 if self.P_xb is not None:
                     self.P_xb = self.P_xb * d[:, :, None]
-        if self.P_xb is not None:
+        if self.P_xb is not None and derive_range:
             range_from_geometry(self.x, self.P, self.P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
         self.t_s = float(t_s)
 
@@ -547,13 +580,30 @@ class TrackBank:
 
     def update(self, detections: Detections, nav: NavState, gimbal: GimbalState) -> int:
         """Eq. (12) for every detected track; returns how many tracks were updated."""
+        return int(self.update_gain(detections, nav, gimbal).rows.shape[0])
+
+    def update_gain(self, detections: Detections, nav: NavState, gimbal: GimbalState,
+                    derive_range: bool = True, los_ned: FloatArray | None = None) -> UpdateGain:
+        """:meth:`update`, returning which rows it updated and, with the consider bias, its gain.
+
+        Args:
+            detections, nav, gimbal: as :meth:`update`.
+            derive_range: as :meth:`predict_to`'s (the range entries of the updated rows).
+            los_ned: the detections' unit lines of sight in NED, when the caller has them
+                (``los_inertial`` of the detections with this bank's focal length): a
+                measurement applied by several banks computes them once.
+
+        Returns:
+            The :class:`UpdateGain` of the update (``M`` empty without the consider bias).
+        """
         m = detections.ids.shape[0]
         if m == 0 or not gimbal.usable or self.ids.shape[0] == 0:
-            return 0
+            return _NO_GAIN
         rows, ok = self._rows_of(detections.ids)
-        eps = detections.eps_px
-        los = los_inertial(eps, self.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad, gimbal.azimuth_rad,
-                           gimbal.elevation_rad)
+        if los_ned is None:
+            los_ned = los_inertial(detections.eps_px, self.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
+                                   gimbal.azimuth_rad, gimbal.elevation_rad)
+        los = los_ned
         # unusable: an unknown id, a non-finite pixel (NaN propagates into los), a line of sight
         # at or above the horizon, or a target seen twice in one frame (the first is kept)
         ok &= los[:, 2] > 0.0
@@ -565,24 +615,27 @@ class TrackBank:
         n_ok = int(np.count_nonzero(ok))
         self.rejected += m - n_ok
         if n_ok == 0:
-            return 0
+            return _NO_GAIN
         if n_ok < m:
             rows, los = rows[ok], los[ok]
         x, P = self.x[rows], self.P[rows]
         P_xb = None if self.P_xb is None else self.P_xb[rows]
         axes = euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
+        terms: GroundTerms | None = None
         if P_xb is None:
-            los_pred = los
             R = measurement_covariance(los_range_m(nav.p_ned_m, los), los, axes, self.cfg)
         else:  # the ground-point model: R and the bias Jacobian at the predicted line of sight
             los_pred, L_pred = predicted_los(x, nav.p_ned_m)
             R = measurement_covariance(L_pred, los_pred, axes, self.cfg)
+            terms = ground_terms(x, nav.p_ned_m, los, los_pred, R)
+        reset = np.zeros(n_ok, dtype=bool)
         if self.cfg.maneuver_nis_gate is not None:
-            P, P_xb = self._inflate_maneuvers(x, P, P_xb, nav.p_ned_m, los, los_pred, R)
-        if P_xb is not None and self.P_xb is not None:
-            x, P, P_xb, nis = ground_point_update(x, P, P_xb, nav.p_ned_m, los, los_pred, R,
-                                                  self.cfg.gps_bias_cov)
-            range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
+            P, P_xb, reset = self._inflate_maneuvers(x, P, P_xb, nav.p_ned_m, los, R, terms)
+        M = _NO_GAIN.M
+        if P_xb is not None and self.P_xb is not None and terms is not None:
+            x, P, P_xb, nis, M = ground_point_update_terms(x, P, P_xb, terms, self.cfg.gps_bias_cov)
+            if derive_range:
+                range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
             self.x[rows], self.P[rows], self.P_xb[rows] = x, P, P_xb
             self.nis_sum += float(nis.sum())
             self.nis_count += n_ok
@@ -592,4 +645,4 @@ class TrackBank:
         else:
             self.x[rows], self.P[rows] = geolocation_update(x, P, nav.p_ned_m, los, R)
         self.last_seen_s[rows] = nav.t_s
-        return n_ok
+        return UpdateGain(rows, M, reset)

@@ -27,8 +27,9 @@ The tracker keeps the cross covariance of the tracks with every other aircraft's
 with the same steady ``P_bb``): a measurement of aircraft j is applied by the bank with j's
 cross covariance in place of its own (so the bank's consider update sees j's bias), and every
 other bias's cross covariance is carried through the update as ``(I - K H) P_xk`` with the
-gain K of that update (:func:`_update_gain`, the bank's ground-point gain and maneuver gate
-replicated from :mod:`uav_tracker.consider`).  Between frames each is predicted as the bank
+gain K of that update (:meth:`~uav_tracker.ekf.TrackBank.update_gain`, the bank's ground-point
+gain and maneuver gate).  The range entries are derived once per frame, after the frame's
+updates (the position and velocity rows never read them), not after each update.  Between frames each is predicted as the bank
 predicts its own (:func:`uav_tracker.consider.predict_cross`, the decay of unseen
 velocities, the edge reflection of the known area).
 
@@ -69,16 +70,10 @@ from uav_msgs_py.geometry.states import (
 )
 from uav_tracker.consider import (
     KIN,
-    chi2_3_gate_as_2,
-    consider_innovation,
-    ground_point_innovation,
-    ground_projection,
     predict_cross,
-    predicted_los,
     range_from_geometry,
 )
 from uav_tracker.ekf import TrackBank
-from uav_tracker.measurement import euler_error_axes, measurement_covariance
 
 FloatArray = NDArray[np.float64]
 _MIN_RANGE_M = 1.0
@@ -100,6 +95,20 @@ class Measurement:
     detections: Detections
     nav: NavState
     gimbal: GimbalState
+    _los: dict[float, FloatArray] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def los_ned(self, focal_px: float) -> FloatArray:
+        """The detections' unit lines of sight in NED (``los_inertial``), computed once per focal length.
+
+        Every aircraft that applies the measurement reads the same array (not to be changed).
+        """
+        los = self._los.get(focal_px)
+        if los is None:
+            nav, gimbal = self.nav, self.gimbal
+            los = los_inertial(self.detections.eps_px, focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
+                               gimbal.azimuth_rad, gimbal.elevation_rad)
+            self._los[focal_px] = los
+        return los
 
 
 def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray) -> None:
@@ -134,71 +143,10 @@ def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, 
     if bank.P_xb is None:
         reanchor_range(bank, p_uav_ned_m)
         return
-    range_from_geometry(bank.x, bank.P, bank.P_xb, np.asarray(p_uav_ned_m, dtype=float), bank.cfg.gps_bias_cov)
-    u, _ = predicted_los(bank.x, np.asarray(p_uav_ned_m, dtype=float))
+    u, _ = range_from_geometry(bank.x, bank.P, bank.P_xb, np.asarray(p_uav_ned_m, dtype=float),
+                               bank.cfg.gps_bias_cov)
     for C in cross_bias.values():
         C[:, LR] = np.einsum("nk,nkj->nj", u[:, :2], C[:, XN:XE + 1])
-
-
-def _update_gain(bank: TrackBank, m: Measurement, P_xb: FloatArray
-                 ) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
-    """The rows a measurement will update, ``I - K H`` of each, and which the maneuver gate resets.
-
-    For the bank with the consider bias ``P_xb`` (the measurement's aircraft's): the rows are the
-    bank's rule (a known id, a finite pixel, a line of sight below the horizon, the first
-    detection of a target in the frame, a usable gimbal); the gain is that of the ground-point
-    update (:func:`uav_tracker.consider.ground_point_update`) on the position and velocity
-    rows, after the bank's maneuver gate (``maneuver_nis_gate``, on the ground point's NIS).
-
-    Returns:
-        ``(rows, M, gated)``: ``M`` is (r, 4, 4) over the position and velocity rows.
-    """
-    dets = m.detections
-    none = (np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
-    if dets.ids.shape[0] == 0 or not m.gimbal.usable or bank.ids.shape[0] == 0:
-        return none
-    nav, cfg = m.nav, bank.cfg
-    index = {int(i): r for r, i in enumerate(bank.ids)}
-    los_all = los_inertial(dets.eps_px, bank.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
-                           m.gimbal.azimuth_rad, m.gimbal.elevation_rad)
-    rows, keep = [], []
-    for j, tid in enumerate(dets.ids.tolist()):
-        r = index.get(int(tid))
-        if r is None or r in rows or not (los_all[j, 2] > 0.0):  # NaN fails too
-            continue
-        rows.append(r)
-        keep.append(j)
-    if not rows:
-        return none
-    rr = np.array(rows, dtype=np.int64)
-    los = los_all[keep]
-    x, P, C = bank.x[rr], bank.P[rr], P_xb[rr]
-    z = np.asarray(nav.p_ned_m, dtype=float)
-    los_pred, L_pred = predicted_los(x, z)
-    R = measurement_covariance(L_pred, los_pred, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
-    gated = np.zeros(rr.shape[0], dtype=bool)
-    if cfg.maneuver_nis_gate is not None:
-        nu, S = ground_point_innovation(x, P, C, z, los, los_pred, R, cfg.gps_bias_cov)
-        gated = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0] > chi2_3_gate_as_2(
-            cfg.maneuver_nis_gate)
-        if gated.any():
-            k = np.flatnonzero(gated)
-            P, C = P.copy(), C.copy()
-            P[k, VN:VE + 1, :] = 0.0
-            P[k, :, VN:VE + 1] = 0.0
-            C[k, VN:VE + 1, :] = 0.0
-            P[k, VN, VN] = P[k, VE, VE] = cfg.maneuver_velocity_sigma_mps**2
-            grow = nu[k, 0] ** 2 + nu[k, 1] ** 2
-            P[k, XN, XN] += grow
-            P[k, XE, XE] += grow
-    T = ground_projection(los_pred)
-    H = np.zeros((rr.shape[0], 2, 4))
-    H[:, 0, XN] = 1.0
-    H[:, 1, XE] = 1.0
-    P_xz, _, _, S = consider_innovation(P[:, KIN, KIN], C[:, KIN], H, T, T @ R @ T.swapaxes(-1, -2),
-                                        cfg.gps_bias_cov)
-    K = P_xz @ np.linalg.inv(S)
-    return rr, np.eye(4) - K @ H, gated
 
 
 @dataclass(frozen=True)
@@ -273,8 +221,8 @@ class TeamTracker:
         """The bank's prediction, and every other bias's cross covariance as the bank's own."""
         b = self.bank
         dt = t_s - b.t_s
-        v0 = b.x[:, VN:VE + 1].copy()
-        b.predict_to(t_s, nav)
+        v0 = b.x[:, VN:VE + 1].copy() if self.cross_bias else b.x[:0, VN:VE + 1]
+        b.predict_to(t_s, nav, derive_range=not self.reanchor)  # a team's tracker derives L after the updates
         if dt <= 0.0 or not self.cross_bias:
             return
         cfg = b.cfg
@@ -307,21 +255,22 @@ class TeamTracker:
             if j != own and j not in self.cross_bias:
                 self.cross_bias[j] = np.zeros_like(b.P_xb)
             # the bank applies j's measurement with j's bias as its consider bias
-            others = {k: C for k, C in self.cross_bias.items() if k != j}
+            others = [C for k, C in self.cross_bias.items() if k != j]
+            own_bias = b.P_xb
             if j != own:
-                others[own] = b.P_xb
+                others.append(own_bias)
                 b.P_xb = self.cross_bias[j]
-            rows, M, gated = _update_gain(b, m, b.P_xb)
-            b.update(m.detections, m.nav, m.gimbal)
+            rows, M, reset = b.update_gain(m.detections, m.nav, m.gimbal, derive_range=False,
+                                           los_ned=m.los_ned(b.focal_px))
             if rows.size:
-                for C in others.values():
+                for C in others:
                     Cr = C[rows]
-                    Cr[gated, VN:VE + 1, :] = 0.0
+                    Cr[reset, VN:VE + 1, :] = 0.0
                     Cr[:, KIN] = M @ Cr[:, KIN]
                     C[rows] = Cr
             if j != own:
                 self.cross_bias[j] = b.P_xb
-                b.P_xb = others.pop(own)
+                b.P_xb = own_bias
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
              heard: Iterable[Measurement] = ()) -> TrackArrays:
