@@ -4,6 +4,10 @@ Figures (each measured in this run):
 
 * ``pipeline_fps``: frames per second of ``run_pipeline`` on ``paper`` (100 s, best of 3), and
   ``realtime_factor`` = fps / 10 Hz; target at least 5,000 fps (500x real time).
+* ``team3_fps``: frames per second of ``run_team_pipeline`` on ``team3`` (three aircraft, each its
+  own sensor, team tracker and decisions), per policy (``method2`` per aircraft and
+  ``team-holdall``), :data:`TEAM_DURATION_S` after a short warm-up, best of 3; issue 11's goal
+  is at least 1,000 fps.
 * ``ekf_1000_ms``: one batched predict + update over 1,000 targets, ms per frame (target < 2 ms),
   beside ``ekf_1000_loop_ms``, the same filters run one target at a time (the batched/loop
   ratio is what batching buys).
@@ -24,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from uav_geoloc_sim.components import ekf_config
-from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.pipeline import run_pipeline, run_team_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_tracker.ekf import TrackBank, initial_state
@@ -35,6 +39,22 @@ def _pipeline_fps() -> float:
     best = 0.0
     for _ in range(3):
         r = run_pipeline(s, seed=1, planner="baseline")
+        best = max(best, r.frames / r.wall_s)
+    return best
+
+
+#: The team runs' length, s (and their warm-up's).
+TEAM_DURATION_S = 30.0
+TEAM_WARMUP_S = 3.0
+TEAM_POLICIES = ("method2", "team-holdall")
+
+
+def _team_fps(planner: str) -> float:
+    s = load_scenario("team3")
+    run_team_pipeline(s, 1, planner=planner, duration_s=TEAM_WARMUP_S)
+    best = 0.0
+    for _ in range(3):
+        r = run_team_pipeline(s, 1, planner=planner, duration_s=TEAM_DURATION_S)
         best = max(best, r.frames / r.wall_s)
     return best
 
@@ -71,7 +91,7 @@ def _ekf_ms(n: int, frames: int, one_at_a_time: bool) -> float:
 # parent's peak across exec; the high-water mark of the new address space does not
 _RSS_CHILD = r"""
 import json
-from uav_geoloc_sim.pipeline import run_pipeline
+from uav_geoloc_sim.pipeline import run_pipeline, run_team_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 run_pipeline(load_scenario("paper"), seed=1, planner="baseline", record=True)
 hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM:")][0].split()[1]
@@ -109,6 +129,7 @@ def run() -> dict:
         The figures by name, with their targets.
     """
     fps = _pipeline_fps()
+    team = {p: round(_team_fps(p), 1) for p in TEAM_POLICIES}
     batched = _ekf_ms(1000, 50, one_at_a_time=False)
     loop = _ekf_ms(1000, 3, one_at_a_time=True)
     rss = _child(_RSS_CHILD)
@@ -118,6 +139,8 @@ def run() -> dict:
         "pipeline_fps": round(fps, 1),
         "realtime_factor": round(fps / 10.0, 1),
         "pipeline_fps_target": 5000,
+        "team3_fps": team,
+        "team3_fps_target": 1000,
         "ekf_1000_ms": round(batched, 3),
         "ekf_1000_ms_target": 2.0,
         "ekf_1000_loop_ms": round(loop, 2),

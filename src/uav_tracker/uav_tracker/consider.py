@@ -266,15 +266,33 @@ def range_from_geometry(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ne
     if x.shape[0] == 0:
         return u, L
     x[:, LR] = L
-    row = np.einsum("nk,nkj->nj", u[:, :2], P[:, XN:XE + 1, KIN]) + np.einsum("njk,nk->nj", P_xb[:, KIN], u)
-    var = (np.einsum("nj,nj->n", row[:, :2], u[:, :2]) + np.einsum("nk,nkj,nj->n", u[:, :2], P_xb[:, XN:XE + 1], u)
+    # the products are written out (few rows: numpy's per-call cost is what counts), each sum in
+    # the order np.einsum adds it on this machine, so the results are those of the einsums
+    Pxb = P_xb[:, KIN]
+    row = horizontal_dot(u, P[:, XN:XE + 1, KIN])
+    row += (Pxb[:, :, 0] * u[:, 0:1] + Pxb[:, :, 2] * u[:, 2:3]) + Pxb[:, :, 1] * u[:, 1:2]
+    var = (row[:, 0] * u[:, 0] + row[:, 1] * u[:, 1] + np.einsum("nk,nkj,nj->n", u[:, :2], P_xb[:, XN:XE + 1], u)
            + np.einsum("nk,kj,nj->n", u, P_bb, u))
     var += (0.5 * (P[:, XN, XN] + P[:, XE, XE]) / L) ** 2
     P[:, LR, KIN] = row
     P[:, KIN, LR] = row
     P[:, LR, LR] = var
-    P_xb[:, LR] = np.einsum("nk,nkj->nj", u[:, :2], P_xb[:, XN:XE + 1]) + u @ P_bb
+    P_xb[:, LR] = horizontal_dot(u, P_xb[:, XN:XE + 1]) + u @ P_bb
     return u, L
+
+
+def horizontal_dot(u: FloatArray, M: FloatArray) -> FloatArray:
+    """``u_n M_n + u_e M_e`` per track: the horizontal part of ``u`` times the position rows of M.
+
+    Args:
+        u: vectors whose first two entries are used (n, >= 2).
+        M: the position rows (north, east) of a matrix per track (n, 2, k).
+
+    Returns:
+        (n, k).
+    """
+    out: FloatArray = u[:, 0:1] * M[:, 0] + u[:, 1:2] * M[:, 1]
+    return out
 
 
 def chi2_3_gate_as_2(gate_3: float) -> float:

@@ -70,6 +70,7 @@ from uav_msgs_py.geometry.states import (
 )
 from uav_tracker.consider import (
     KIN,
+    horizontal_dot,
     predict_cross,
     range_from_geometry,
 )
@@ -146,7 +147,7 @@ def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, 
     u, _ = range_from_geometry(bank.x, bank.P, bank.P_xb, np.asarray(p_uav_ned_m, dtype=float),
                                bank.cfg.gps_bias_cov)
     for C in cross_bias.values():
-        C[:, LR] = np.einsum("nk,nkj->nj", u[:, :2], C[:, XN:XE + 1])
+        C[:, LR] = horizontal_dot(u, C[:, XN:XE + 1])
 
 
 @dataclass(frozen=True)
