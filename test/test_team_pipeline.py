@@ -12,7 +12,7 @@ from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipel
 from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
 from uav_msgs_py.geometry.states import NavState
 from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
-from uav_tracker.fusion import Measurement, TeamTracker
+from uav_tracker.fusion import Measurement, TeamTracker, step_team
 
 
 def _camera_frames(name: str, frames: int, seed: int = 2):
@@ -87,6 +87,45 @@ def test_full_comms_every_tracker_equals_one_central_filter(team2_frames, option
         p = frames[-1][1][k].p_ned_m
         d = tk.bank.x[:, :2] - p[:2]
         np.testing.assert_allclose(tk.bank.x[:, 4], np.sqrt((d**2).sum(axis=1) + p[2] ** 2))
+
+
+@pytest.fixture(scope="module")
+def team3_frames():
+    return _camera_frames("team3", 120)
+
+
+@pytest.mark.parametrize("policy", ["method2", "team-holdall"])
+def test_step_team_is_every_trackers_own_step(team3_frames, policy):
+    """A lossy link (each receiver hears a random subset, some of it late) and one tracker with history."""
+    s, cues, frames = team3_frames
+    options = make_aircraft_policy(policy, team_planning_contexts(s), 0).tracker_options
+    navs0 = frames[0][1]
+
+    def trackers():
+        return [TeamTracker(_bank(s, cues, navs0[k], k, options), k, history_frames=2 if k == 2 else 0)
+                for k in range(3)]
+
+    alone, together = trackers(), trackers()
+    rng = np.random.default_rng(7)
+    for f, (meas, navs) in enumerate(frames):
+        heard = []
+        for k in range(3):
+            mine = [m for m in meas if m.sender != k and rng.random() < 0.7]
+            if f >= 2 and rng.random() < 0.3:
+                mine.append(frames[f - 2][0][(k + 1) % 3])  # a late one
+            heard.append(mine)
+        outs = [tk.step(f, navs[k], meas[k], heard[k]) for k, tk in enumerate(alone)]
+        for a, b in zip(outs, step_team(together, f, navs, meas, heard)):
+            for name in ("x", "P", "last_seen_s"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    for a, b in zip(alone, together):
+        assert (a.stale, a.bank.rejected, a.bank.maneuvers, a.bank.nis_count, a.bank.nis_sum) == \
+            (b.stale, b.bank.rejected, b.bank.maneuvers, b.bank.nis_count, b.bank.nis_sum)
+        np.testing.assert_array_equal(a.bank.P_xb, b.bank.P_xb)
+        assert sorted(a.cross_bias) == sorted(b.cross_bias)
+        for j, C in a.cross_bias.items():
+            np.testing.assert_array_equal(C, b.cross_bias[j])
+    assert sum(tk.bank.nis_count for tk in alone) > 50  # the cameras saw targets: the check is not vacuous
 
 
 def test_late_measurements_equal_the_in_sequence_filter(team2_frames):

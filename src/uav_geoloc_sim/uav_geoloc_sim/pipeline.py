@@ -53,7 +53,7 @@ from uav_planner.policy import (
     policy_names,
     team_policy_names,
 )
-from uav_tracker.fusion import Measurement, TeamTracker
+from uav_tracker.fusion import Measurement, TeamTracker, step_team
 
 FloatArray = NDArray[np.float64]
 
@@ -289,17 +289,18 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
         heard = link.step(frame, np.array([tr.p_ned_m for tr in truths]),
                           {"detections": own, "nav": navs, "gimbal": [m.gimbal for m in own]},
                           link_up_at(outages or [], n_uavs, t))
-        tracks, pois, goals = [], [], []
-        for k, (tracker, pol) in enumerate(zip(trackers, policies)):
-            mine = heard_by(heard, k)
+        delivered = [heard_by(heard, k) for k in range(n_uavs)]
+        # every tracker's step (a measurement applied to all that got it at once), then the decisions
+        tracks = step_team(trackers, frame, navs, own,
+                           [[d.payload for d in mine.get("detections", [])] for mine in delivered])
+        pois, goals = [], []
+        for k, (tr_k, pol, mine) in enumerate(zip(tracks, policies, delivered)):
             known[k][k] = navs[k]
             for d in mine.get("nav", []):
                 if d.payload.t_s >= known[k][d.sender].t_s:
                     known[k][d.sender] = d.payload
-            tr_k = tracker.step(frame, navs[k], own[k], [d.payload for d in mine.get("detections", [])])
             poi = check_pointing(pol.choose(tr_k, known[k], t))
             goal = check_goal(pol.plan(tr_k, known[k], poi, t))
-            tracks.append(tr_k)
             pois.append(poi)
             goals.append(goal)
             m = own[k]

@@ -426,6 +426,82 @@ def edge_signs(x: FloatArray, half_width_m: float) -> FloatArray | None:
     return d
 
 
+def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
+                      los: FloatArray, R: FloatArray, terms: GroundTerms | None
+                      ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_]]:
+    """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig).
+
+    The gate's S includes the consider bias when it is modelled (``P_xb`` and ``terms``, the
+    ground point's :func:`~uav_tracker.consider.ground_terms`); a reset drops the velocity rows of
+    ``P_xb`` too (cross terms dropped).
+
+    Returns:
+        ``(P, P_xb, reset)``, ``reset`` the rows reset (m,) (the inputs are not changed).
+    """
+    assert cfg.maneuver_nis_gate is not None
+    gate = cfg.maneuver_nis_gate
+    if P_xb is None or terms is None:
+        h, H = measurement_model(x, los)
+        nu = z - h
+        S = H @ P @ H.swapaxes(-1, -2) + R
+    else:
+        nu, S = ground_innovation_terms(P, P_xb, terms, cfg.gps_bias_cov)
+        gate = chi2_3_gate_as_2(gate)
+    nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
+    bad = nis > gate
+    if not bad.any():
+        return P, P_xb, bad
+    P = P.copy()
+    k = np.flatnonzero(bad)
+    P[k, VN:VE + 1, :] = 0.0
+    P[k, :, VN:VE + 1] = 0.0
+    if P_xb is not None:
+        P_xb = P_xb.copy()
+        P_xb[k, VN:VE + 1, :] = 0.0
+    var_v = cfg.maneuver_velocity_sigma_mps**2
+    P[k, VN, VN] = var_v
+    P[k, VE, VE] = var_v
+    grow = (nu[k, 0] ** 2 + nu[k, 1] ** 2)
+    P[k, XN, XN] += grow
+    P[k, XE, XE] += grow
+    return P, P_xb, bad
+
+
+def consider_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray, nav: NavState,
+                         los_ned: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+                                                       NDArray[np.bool_]]:
+    """Eq. (12) on the ground point with the consider bias, for rows gathered from one or more banks.
+
+    R and the bias Jacobian at the predicted line of sight from ``nav``, the maneuver gate
+    (:func:`inflate_maneuvers`) when ``cfg`` has one, then
+    :func:`~uav_tracker.consider.ground_point_update_terms`.  Each row is computed on its own,
+    so rows of several aircraft's banks (the same measurement) may be stacked in one call.  The
+    range entries of the result are stale (:func:`~uav_tracker.consider.range_from_geometry`).
+
+    Args:
+        cfg: the noise model.
+        x, P, P_xb: the rows' states (m, 5), covariances (m, 5, 5) and cross covariances with the
+            measurement's GPS bias (m, 5, 3).
+        nav: the measurement's navigation solution.
+        los_ned: the rows' measured unit lines of sight (m, 3).
+
+    Returns:
+        ``(x+, P+, P_xb+, nis, M, reset)``: ``M = I - K H`` (m, 4, 4), ``reset`` the rows the
+        maneuver gate reset (m,).
+    """
+    z = nav.p_ned_m
+    los_pred, L_pred = predicted_los(x, z)
+    R = measurement_covariance(L_pred, los_pred, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
+    terms = ground_terms(x, z, los_ned, los_pred, R)
+    reset = np.zeros(x.shape[0], dtype=bool)
+    P_xb_gated: FloatArray | None = P_xb
+    if cfg.maneuver_nis_gate is not None:
+        P, P_xb_gated, reset = inflate_maneuvers(cfg, x, P, P_xb, z, los_ned, R, terms)
+    assert P_xb_gated is not None
+    x, P, P_xb, nis, M = ground_point_update_terms(x, P, P_xb_gated, terms, cfg.gps_bias_cov)
+    return x, P, P_xb, nis, M, reset
+
+
 class UpdateGain(NamedTuple):
     """What one :meth:`TrackBank.update_gain` did.
 
@@ -443,6 +519,7 @@ class UpdateGain(NamedTuple):
 
 
 _NO_GAIN = UpdateGain(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
+_NO_LOS = np.zeros((0, 3))
 
 
 class TrackBank:
@@ -492,44 +569,6 @@ class TrackBank:
         self._Q = cfg.Q()
         self._sorted_ids = np.sort(self.ids)
         self._order = np.argsort(self.ids)
-
-    def _inflate_maneuvers(self, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
-                           los: FloatArray, R: FloatArray, terms: GroundTerms | None
-                           ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_]]:
-        """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig).
-
-        The gate's S includes the consider bias when it is modelled (``terms``, the ground point's
-        :func:`~uav_tracker.consider.ground_terms`); a reset drops the velocity rows of ``P_xb``
-        too (cross terms dropped).  Returns ``(P, P_xb, reset)``, ``reset`` the rows reset (m,).
-        """
-        assert self.cfg.maneuver_nis_gate is not None
-        gate = self.cfg.maneuver_nis_gate
-        if P_xb is None or terms is None:
-            h, H = measurement_model(x, los)
-            nu = z - h
-            S = H @ P @ H.swapaxes(-1, -2) + R
-        else:
-            nu, S = ground_innovation_terms(P, P_xb, terms, self.cfg.gps_bias_cov)
-            gate = chi2_3_gate_as_2(gate)
-        nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
-        bad = nis > gate
-        if not bad.any():
-            return P, P_xb, bad
-        P = P.copy()
-        k = np.flatnonzero(bad)
-        P[k, VN:VE + 1, :] = 0.0
-        P[k, :, VN:VE + 1] = 0.0
-        if P_xb is not None:
-            P_xb = P_xb.copy()
-            P_xb[k, VN:VE + 1, :] = 0.0
-        var_v = self.cfg.maneuver_velocity_sigma_mps**2
-        P[k, VN, VN] = var_v
-        P[k, VE, VE] = var_v
-        grow = (nu[k, 0] ** 2 + nu[k, 1] ** 2)
-        P[k, XN, XN] += grow
-        P[k, XE, XE] += grow
-        self.maneuvers += int(k.shape[0])
-        return P, P_xb, bad
 
     def arrays(self) -> TrackArrays:
         """A snapshot of every track (copies: the caller may keep it)."""
@@ -596,16 +635,56 @@ class TrackBank:
         Returns:
             The :class:`UpdateGain` of the update (``M`` empty without the consider bias).
         """
+        rows, los, rejected = self.select(detections, nav, gimbal, los_ned)
+        self.rejected += rejected
+        if rows.shape[0] == 0:
+            return _NO_GAIN
+        x, P = self.x[rows], self.P[rows]
+        if self.P_xb is not None:
+            x, P, P_xb, nis, M, reset = consider_rows_update(self.cfg, x, P, self.P_xb[rows], nav, los)
+            if derive_range:
+                range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
+            self.x[rows], self.P[rows], self.P_xb[rows] = x, P, P_xb
+            self.note_update(rows, nis, reset, nav.t_s)
+            return UpdateGain(rows, M, reset)
+        n_ok = rows.shape[0]
+        R = measurement_covariance(los_range_m(nav.p_ned_m, los), los, euler_error_axes(nav.roll_rad, nav.pitch_rad,
+                                                                                      nav.yaw_rad), self.cfg)
+        reset = np.zeros(n_ok, dtype=bool)
+        if self.cfg.maneuver_nis_gate is not None:
+            P, _, reset = inflate_maneuvers(self.cfg, x, P, None, nav.p_ned_m, los, R, None)
+            self.maneuvers += int(np.count_nonzero(reset))
+        if n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
+            h, H = measurement_model(x, los)
+            self.x[rows], self.P[rows] = joseph_update(x, P, nav.p_ned_m, h, H, R)
+        else:
+            self.x[rows], self.P[rows] = geolocation_update(x, P, nav.p_ned_m, los, R)
+        self.last_seen_s[rows] = nav.t_s
+        return UpdateGain(rows, _NO_GAIN.M, reset)
+
+    def select(self, detections: Detections, nav: NavState, gimbal: GimbalState, los_ned: FloatArray | None = None
+               ) -> tuple[NDArray[np.int64], FloatArray, int]:
+        """The rows a measurement updates, their detections' lines of sight, and how many it rejects.
+
+        Unusable: an unknown id, a non-finite pixel (NaN propagates into the line of sight), a
+        line of sight at or above the horizon, or a target seen twice in one frame (the first is
+        kept); nothing is usable without detections, a usable gimbal or tracks.  Changes nothing.
+
+        Args:
+            detections, nav, gimbal, los_ned: as :meth:`update_gain`.
+
+        Returns:
+            ``(rows, los, rejected)``: the rows (r,) in the order of their detections, their unit
+            lines of sight in NED (r, 3), the number of detections rejected.
+        """
         m = detections.ids.shape[0]
         if m == 0 or not gimbal.usable or self.ids.shape[0] == 0:
-            return _NO_GAIN
+            return _NO_GAIN.rows, _NO_LOS, 0
         rows, ok = self._rows_of(detections.ids)
         if los_ned is None:
             los_ned = los_inertial(detections.eps_px, self.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
                                    gimbal.azimuth_rad, gimbal.elevation_rad)
         los = los_ned
-        # unusable: an unknown id, a non-finite pixel (NaN propagates into los), a line of sight
-        # at or above the horizon, or a target seen twice in one frame (the first is kept)
         ok &= los[:, 2] > 0.0
         if m > 1 and len(set(rows[ok].tolist())) < int(np.count_nonzero(ok)):
             good = np.flatnonzero(ok)  # among the usable detections, the first of each target
@@ -613,36 +692,19 @@ class TrackBank:
             ok[:] = False
             ok[good[first]] = True
         n_ok = int(np.count_nonzero(ok))
-        self.rejected += m - n_ok
         if n_ok == 0:
-            return _NO_GAIN
+            return _NO_GAIN.rows, _NO_LOS, m
         if n_ok < m:
             rows, los = rows[ok], los[ok]
-        x, P = self.x[rows], self.P[rows]
-        P_xb = None if self.P_xb is None else self.P_xb[rows]
-        axes = euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
-        terms: GroundTerms | None = None
-        if P_xb is None:
-            R = measurement_covariance(los_range_m(nav.p_ned_m, los), los, axes, self.cfg)
-        else:  # the ground-point model: R and the bias Jacobian at the predicted line of sight
-            los_pred, L_pred = predicted_los(x, nav.p_ned_m)
-            R = measurement_covariance(L_pred, los_pred, axes, self.cfg)
-            terms = ground_terms(x, nav.p_ned_m, los, los_pred, R)
-        reset = np.zeros(n_ok, dtype=bool)
-        if self.cfg.maneuver_nis_gate is not None:
-            P, P_xb, reset = self._inflate_maneuvers(x, P, P_xb, nav.p_ned_m, los, R, terms)
-        M = _NO_GAIN.M
-        if P_xb is not None and self.P_xb is not None and terms is not None:
-            x, P, P_xb, nis, M = ground_point_update_terms(x, P, P_xb, terms, self.cfg.gps_bias_cov)
-            if derive_range:
-                range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
-            self.x[rows], self.P[rows], self.P_xb[rows] = x, P, P_xb
-            self.nis_sum += float(nis.sum())
-            self.nis_count += n_ok
-        elif n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
-            h, H = measurement_model(x, los)
-            self.x[rows], self.P[rows] = joseph_update(x, P, nav.p_ned_m, h, H, R)
-        else:
-            self.x[rows], self.P[rows] = geolocation_update(x, P, nav.p_ned_m, los, R)
-        self.last_seen_s[rows] = nav.t_s
-        return UpdateGain(rows, M, reset)
+        return rows, los, m - n_ok
+
+    def note_update(self, rows: NDArray[np.int64], nis: FloatArray, reset: NDArray[np.bool_], t_s: float) -> None:
+        """Count a consider update of ``rows`` done outside the bank (its NIS, maneuvers, time seen).
+
+        :meth:`update_gain` calls it; so does a caller that updated the rows' arrays itself with
+        :func:`consider_rows_update` (several aircraft's banks at once).
+        """
+        self.nis_sum += float(nis.sum())
+        self.nis_count += int(rows.shape[0])
+        self.maneuvers += int(np.count_nonzero(reset))
+        self.last_seen_s[rows] = t_s

@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -74,7 +74,7 @@ from uav_tracker.consider import (
     predict_cross,
     range_from_geometry,
 )
-from uav_tracker.ekf import TrackBank
+from uav_tracker.ekf import TrackBank, consider_rows_update
 
 FloatArray = NDArray[np.float64]
 _MIN_RANGE_M = 1.0
@@ -148,6 +148,98 @@ def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, 
                                bank.cfg.gps_bias_cov)
     for C in cross_bias.values():
         C[:, LR] = horizontal_dot(u, C[:, XN:XE + 1])
+
+
+def _apply_consider(trackers: Sequence[TeamTracker], m: Measurement) -> None:
+    """One measurement of aircraft j to team trackers with the consider bias, as one stacked update.
+
+    Every tracker's bank applies it with its cross covariance with j's bias as the consider bias
+    (:func:`~uav_tracker.ekf.consider_rows_update`) and carries every other bias's cross
+    covariance through the update as ``(I - K H) P_xk``.  The trackers' banks hold the same ids
+    and noise model (:func:`step_team` checks), so the rows are chosen once; each row is
+    computed on its own, so stacking changes no number.
+    """
+    j = m.sender
+    b0 = trackers[0].bank
+    rows, los, rejected = b0.select(m.detections, m.nav, m.gimbal, m.los_ned(b0.focal_px))
+    biases = [t._biases(j) for t in trackers]
+    for t in trackers:
+        t.bank.rejected += rejected
+    r = rows.shape[0]
+    if r == 0:
+        return
+    if len(trackers) == 1:
+        x, P, C = b0.x[rows], b0.P[rows], biases[0][0][rows]
+    else:
+        x = np.concatenate([t.bank.x[rows] for t in trackers])
+        P = np.concatenate([t.bank.P[rows] for t in trackers])
+        C = np.concatenate([bias[rows] for bias, _ in biases])
+        los = np.concatenate([los] * len(trackers))
+    x, P, C, nis, M, reset = consider_rows_update(b0.cfg, x, P, C, m.nav, los)
+    for i, (t, (bias, others)) in enumerate(zip(trackers, biases)):
+        k = slice(i * r, (i + 1) * r)
+        b = t.bank
+        b.x[rows], b.P[rows], bias[rows] = x[k], P[k], C[k]
+        b.note_update(rows, nis[k], reset[k], m.nav.t_s)
+        for Ck in others:
+            Cr = Ck[rows]
+            Cr[reset[k], VN:VE + 1, :] = 0.0
+            Cr[:, KIN] = M[k] @ Cr[:, KIN]
+            Ck[rows] = Cr
+
+
+def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavState],
+              own: Sequence[Measurement | None], heard: Sequence[Iterable[Measurement]]) -> list[TrackArrays]:
+    """Every aircraft's :meth:`TeamTracker.step` of one frame, each measurement applied to all its receivers at once.
+
+    The same numbers as ``[t.step(frame, navs[k], own[k], heard[k]) for k, t in ...]``: the
+    trackers are independent and each applies its measurements in its own order; a measurement
+    that several trackers apply this frame (the same object, e.g. one aircraft's detections that
+    the link delivered to every other) goes through one stacked update
+    (:func:`_apply_consider`) for the trackers whose banks hold the same ids, noise model and
+    focal length.  Trackers without the consider bias, of one aircraft, or keeping a history
+    (the link's latency) step on their own.
+
+    Args:
+        trackers: the team's trackers.
+        frame, navs, own, heard: per tracker, the arguments of :meth:`TeamTracker.step`.
+
+    Returns:
+        Every tracker's tracks after the frame, in the order of ``trackers``.
+    """
+    out: list[TrackArrays | None] = [None] * len(trackers)
+    groups: dict[tuple[int, int, int, object], tuple[Measurement, list[TeamTracker]]] = {}
+    stacked = []
+    for k, t in enumerate(trackers):
+        if not t._stacks():
+            out[k] = t.step(frame, navs[k], own[k], heard[k])
+            continue
+        stacked.append(k)
+        t._predict(navs[k].t_s, navs[k])
+        mine = own[k]
+        now: list[Measurement] = [] if mine is None else [mine]
+        for h in heard[k]:
+            if h.frame == frame:
+                now.append(h)
+            elif h.frame < frame:
+                t.stale += 1
+        seen: dict[int, int] = {}
+        b = t.bank
+        kind = (b.cfg, b.focal_px, b.ids.tobytes())
+        for m in sorted(now, key=lambda m: m.sender):
+            if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
+                continue  # the bank would change nothing
+            occurrence = seen.get(m.sender, 0)
+            seen[m.sender] = occurrence + 1
+            groups.setdefault((m.sender, occurrence, id(m), kind), (m, []))[1].append(t)
+    for key in sorted(groups, key=lambda g: g[:3]):
+        m, group = groups[key]
+        _apply_consider(group, m)
+    for k in stacked:
+        t = trackers[k]
+        _anchor_own(t.bank, navs[k].p_ned_m, t.cross_bias)
+        out[k] = t.bank.arrays()
+    return [tr for tr in out if tr is not None]
 
 
 @dataclass(frozen=True)
@@ -252,26 +344,21 @@ class TeamTracker:
                 reanchor_range(b, m.nav.p_ned_m)
                 b.update(m.detections, m.nav, m.gimbal)
                 continue
-            j, own = m.sender, self.uav_index
-            if j != own and j not in self.cross_bias:
-                self.cross_bias[j] = np.zeros_like(b.P_xb)
-            # the bank applies j's measurement with j's bias as its consider bias
-            others = [C for k, C in self.cross_bias.items() if k != j]
-            own_bias = b.P_xb
-            if j != own:
-                others.append(own_bias)
-                b.P_xb = self.cross_bias[j]
-            rows, M, reset = b.update_gain(m.detections, m.nav, m.gimbal, derive_range=False,
-                                           los_ned=m.los_ned(b.focal_px))
-            if rows.size:
-                for C in others:
-                    Cr = C[rows]
-                    Cr[reset, VN:VE + 1, :] = 0.0
-                    Cr[:, KIN] = M @ Cr[:, KIN]
-                    C[rows] = Cr
-            if j != own:
-                self.cross_bias[j] = b.P_xb
-                b.P_xb = own_bias
+            _apply_consider([self], m)
+
+    def _biases(self, j: int) -> tuple[FloatArray, list[FloatArray]]:
+        """The cross covariance with aircraft j's bias (made on first hearing j) and with every other's."""
+        assert self.bank.P_xb is not None
+        own = self.bank.P_xb
+        if j == self.uav_index:
+            return own, list(self.cross_bias.values())
+        if j not in self.cross_bias:
+            self.cross_bias[j] = np.zeros_like(own)
+        return self.cross_bias[j], [own] + [C for k, C in self.cross_bias.items() if k != j]
+
+    def _stacks(self) -> bool:
+        """Whether :func:`step_team` may apply this tracker's frame with other trackers' (see there)."""
+        return self.reanchor and self.bank.P_xb is not None and self.history_frames == 0
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
              heard: Iterable[Measurement] = ()) -> TrackArrays:
