@@ -44,6 +44,11 @@ in :attr:`TeamTracker.stale`.
 
 With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV tracker's
 ``predict_to`` then ``update``, nothing else.
+
+**A team in one process.**  :func:`step_team` steps every aircraft's tracker of a frame and
+applies a measurement that several of them got (with a perfect link, every aircraft's) to all of
+them in one stacked update: the same numbers as each tracker's own :meth:`TeamTracker.step`
+(which is the one-tracker case of the same code), with a fraction of numpy's per-call cost.
 """
 
 from __future__ import annotations
