@@ -27,11 +27,12 @@ The tracker keeps the cross covariance of the tracks with every other aircraft's
 with the same steady ``P_bb``): a measurement of aircraft j is applied by the bank with j's
 cross covariance in place of its own (so the bank's consider update sees j's bias), and every
 other bias's cross covariance is carried through the update as ``(I - K H) P_xk`` with the
-gain K of that update (:meth:`~uav_tracker.ekf.TrackBank.update_gain`, the bank's ground-point
-gain and maneuver gate).  The range entries are derived once per frame, after the frame's
-updates (the position and velocity rows never read them), not after each update.  Between frames each is predicted as the bank
-predicts its own (:func:`uav_tracker.consider.predict_cross`, the decay of unseen
-velocities, the edge reflection of the known area).
+gain K of that update (:func:`uav_tracker.ekf.consider_rows_update`, the bank's ground-point
+update and maneuver gate).  The range entries are derived once per frame, after the frame's
+updates (the position and velocity rows never read them), not after each update.  Between
+frames each bias's cross covariance is predicted as the bank predicts its own
+(:func:`uav_tracker.consider.predict_cross`, the decay of unseen velocities, the edge
+reflection of the known area).
 
 **Out of sequence.**  Measurements within a frame are applied in team order (sender 0 first),
 whoever sent them.  A measurement that arrives late (the link's latency) is applied as if it
