@@ -218,14 +218,14 @@ def predicted_los(x: FloatArray, z_uav_ned_m: FloatArray) -> tuple[FloatArray, F
 
     Args:
         x: states (n, 5).
-        z_uav_ned_m: the navigation solution's UAV position (3,).
+        z_uav_ned_m: the navigation solution's UAV position (3,), or one per state (n, 3).
 
     Returns:
         ``(u, L)``, shapes (n, 3) and (n,).
     """
     u = np.empty((x.shape[0], 3))
-    u[:, :2] = x[:, :2] - z_uav_ned_m[:2]
-    u[:, 2] = -z_uav_ned_m[2]
+    u[:, :2] = x[:, :2] - z_uav_ned_m[..., :2]
+    u[:, 2] = -z_uav_ned_m[..., 2]
     L = np.linalg.norm(u, axis=1)
     u /= L[:, None]
     return u, L
@@ -256,7 +256,7 @@ def range_from_geometry(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ne
 
     Args:
         x, P, P_xb: states (n, 5), covariances (n, 5, 5), cross covariances (n, 5, 3); changed.
-        z_uav_ned_m: the navigation solution's UAV position (3,).
+        z_uav_ned_m: the navigation solution's UAV position (3,), or one per state (n, 3).
         P_bb: the bias covariance (3, 3).
 
     Returns:

@@ -32,6 +32,7 @@ The measurement model and R live in :mod:`uav_tracker.measurement`.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import NamedTuple
@@ -244,10 +245,11 @@ def _range_rate(x: FloatArray, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArra
     ``L_dot = (p_t - p_u) . (v_t - v_u) / L`` with ``p_t = [x_n, x_e, 0]``, ``v_t = [v_n, v_e, 0]``:
     ``dL_dot/d[x_n, x_e, v_n, v_e, L] = [w_n, w_e, d_n, d_e, -L_dot] / L``.
     """
-    # row = [d_n, d_e, w_n, w_e] with d = p_t - p_u, w = v_t - v_u (horizontal)
-    dw = x[:, :4] - (p_uav_ned_m[0], p_uav_ned_m[1], v_uav_ned_mps[0], v_uav_ned_mps[1])
+    # row = [d_n, d_e, w_n, w_e] with d = p_t - p_u, w = v_t - v_u (horizontal); the UAV's
+    # position and velocity are (3,) or one per track (n, 3)
+    dw = x[:, :4] - np.concatenate([p_uav_ned_m[..., :2], v_uav_ned_mps[..., :2]], axis=-1)
     L = x[:, LR]
-    L_dot = (dw[:, 0] * dw[:, 2] + dw[:, 1] * dw[:, 3] + p_uav_ned_m[2] * v_uav_ned_mps[2]) / L
+    L_dot = (dw[:, 0] * dw[:, 2] + dw[:, 1] * dw[:, 3] + p_uav_ned_m[..., 2] * v_uav_ned_mps[..., 2]) / L
     a = np.empty_like(x)
     a[:, :2] = dw[:, 2:]
     a[:, 2:4] = dw[:, :2]
@@ -502,6 +504,69 @@ def consider_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: Flo
     return x, P, P_xb, nis, M, reset
 
 
+def predict_banks(banks: Sequence[TrackBank], t_s: float, navs: Sequence[NavState], derive_range: bool = True) -> None:
+    """:meth:`TrackBank.predict_to` of several banks at once, each with its own navigation solution.
+
+    The banks share the noise model, the number of tracks and their time (a team's banks: the
+    caller groups them); their rows are stacked into one prediction.  Every step is row by row
+    (Eq. (11) with each row's UAV position and velocity, the unseen decay, the edge reflection,
+    the range from the geometry), so stacking changes no number.
+
+    Args:
+        banks: the banks (changed: ``x``, ``P``, ``P_xb``, ``t_s``).
+        t_s: the time to predict to (nothing to do when it is not later than the banks').
+        navs: each bank's navigation solution at ``t_s``.
+        derive_range: as :meth:`TrackBank.predict_to`'s.
+    """
+    b0 = banks[0]
+    dt = t_s - b0.t_s
+    if dt <= 0.0:
+        return
+    cfg = b0.cfg
+    P_xb: FloatArray | None
+    if len(banks) == 1:
+        x, P, P_xb, last_seen_s = b0.x, b0.P, b0.P_xb, b0.last_seen_s
+        p, v = navs[0].p_ned_m, navs[0].v_ned_mps
+    else:
+        n = b0.ids.shape[0]
+        x = np.concatenate([b.x for b in banks])
+        P = np.concatenate([b.P for b in banks])
+        P_xb = None if b0.P_xb is None else np.concatenate([b.P_xb for b in banks if b.P_xb is not None])
+        last_seen_s = np.concatenate([b.last_seen_s for b in banks])
+        p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
+        v = np.repeat(np.array([nav.v_ned_mps for nav in navs], dtype=float), n, axis=0)
+    x, P = predict(x, P, dt, p, v, b0._Q)
+    if P_xb is not None:
+        P_xb = predict_cross(P_xb, dt, cfg.gps_bias_decay(dt))
+    # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
+    np.maximum(x[:, LR], _MIN_RANGE_M, out=x[:, LR])
+    if cfg.unseen_velocity_decay_s is not None:
+        unseen = t_s - last_seen_s > cfg.unseen_decay_after_s
+        # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb
+        rho = math.exp(-dt / cfg.unseen_velocity_decay_s)
+        k = np.flatnonzero(unseen)
+        x[k, VN:VE + 1] *= rho
+        P[k[:, None], _VEL] *= rho
+        P[k[:, None], :, _VEL] *= rho
+        if P_xb is not None:
+            P_xb[k[:, None], _VEL] *= rho
+    if cfg.area_half_width_m is not None:
+        d = edge_signs(x, cfg.area_half_width_m)
+        if d is not None:
+            x, P = x * d, P * d[:, :, None] * d[:, None, :]
+            if P_xb is not None:
+                P_xb = P_xb * d[:, :, None]
+    if P_xb is not None and derive_range:
+        range_from_geometry(x, P, P_xb, p, cfg.gps_bias_cov)
+    m = x.shape[0] // len(banks)
+    for i, b in enumerate(banks):
+        k_i = slice(i * m, (i + 1) * m)
+        b.x, b.P = x[k_i], P[k_i]
+        if P_xb is not None:
+            b.P_xb = P_xb[k_i]
+        b.t_s = float(t_s)
+
+
 class UpdateGain(NamedTuple):
     """What one :meth:`TrackBank.update_gain` did.
 
@@ -585,33 +650,7 @@ class TrackBank:
                 stale, for a caller that derives them itself before anyone reads them (the
                 position and velocity rows never depend on them).
         """
-        dt = t_s - self.t_s
-        if dt <= 0.0:
-            return
-        self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
-        if self.P_xb is not None:
-            self.P_xb = predict_cross(self.P_xb, dt, self.cfg.gps_bias_decay(dt))
-        # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
-        np.maximum(self.x[:, LR], _MIN_RANGE_M, out=self.x[:, LR])
-        if self.cfg.unseen_velocity_decay_s is not None:
-            unseen = t_s - self.last_seen_s > self.cfg.unseen_decay_after_s
-            # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb
-            rho = math.exp(-dt / self.cfg.unseen_velocity_decay_s)
-            k = np.flatnonzero(unseen)
-            self.x[k, VN:VE + 1] *= rho
-            self.P[k[:, None], _VEL] *= rho
-            self.P[k[:, None], :, _VEL] *= rho
-            if self.P_xb is not None:
-                self.P_xb[k[:, None], _VEL] *= rho
-        if self.cfg.area_half_width_m is not None:
-            d = edge_signs(self.x, self.cfg.area_half_width_m)
-            if d is not None:
-                self.x, self.P = self.x * d, self.P * d[:, :, None] * d[:, None, :]
-                if self.P_xb is not None:
-                    self.P_xb = self.P_xb * d[:, :, None]
-        if self.P_xb is not None and derive_range:
-            range_from_geometry(self.x, self.P, self.P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
-        self.t_s = float(t_s)
+        predict_banks([self], t_s, [nav], derive_range)
 
     def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         pos = np.minimum(np.searchsorted(self._sorted_ids, ids), self._sorted_ids.shape[0] - 1)

@@ -80,7 +80,7 @@ from uav_tracker.consider import (
     predict_cross,
     range_from_geometry,
 )
-from uav_tracker.ekf import TrackBank, consider_rows_update
+from uav_tracker.ekf import TrackBank, consider_rows_update, predict_banks
 
 FloatArray = NDArray[np.float64]
 _MIN_RANGE_M = 1.0
@@ -156,6 +156,38 @@ def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, 
         C[:, LR] = horizontal_dot(u, C[:, XN:XE + 1])
 
 
+def _anchor_group(trackers: Sequence[TeamTracker], navs: Sequence[NavState]) -> None:
+    """:func:`_anchor_own` of team trackers with the consider bias (same noise model and ids), stacked."""
+    if len(trackers) == 1:
+        t = trackers[0]
+        _anchor_own(t.bank, navs[0].p_ned_m, t.cross_bias)
+        return
+    banks = [t.bank for t in trackers]
+    n = banks[0].ids.shape[0]
+    if n == 0:
+        return
+    x = np.concatenate([b.x for b in banks])
+    P = np.concatenate([b.P for b in banks])
+    P_xb = np.concatenate([b.P_xb for b in banks if b.P_xb is not None])
+    z = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
+    u, _ = range_from_geometry(x, P, P_xb, z, banks[0].cfg.gps_bias_cov)
+    for i, t in enumerate(trackers):
+        k = slice(i * n, (i + 1) * n)
+        t.bank.x, t.bank.P, t.bank.P_xb = x[k], P[k], P_xb[k]
+        for C in t.cross_bias.values():
+            C[:, LR] = horizontal_dot(u[k], C[:, XN:XE + 1])
+
+
+def _predict_group(trackers: Sequence[TeamTracker], t_s: float, navs: Sequence[NavState]) -> None:
+    """:meth:`TeamTracker._predict` of trackers whose banks share the noise model, ids and time, stacked."""
+    dt = t_s - trackers[0].bank.t_s
+    v0 = [t.bank.x[:, VN:VE + 1].copy() if t.cross_bias else t.bank.x[:0, VN:VE + 1] for t in trackers]
+    # a team's tracker derives L after the frame's updates
+    predict_banks([t.bank for t in trackers], t_s, navs, derive_range=not trackers[0].reanchor)
+    for t, v in zip(trackers, v0):
+        t._predict_cross(t_s, dt, v)
+
+
 def _apply_consider(trackers: Sequence[TeamTracker], m: Measurement) -> None:
     """One measurement of aircraft j to team trackers with the consider bias, as one stacked update.
 
@@ -215,36 +247,39 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     """
     out: list[TrackArrays | None] = [None] * len(trackers)
     groups: dict[tuple[int, int, int, object], tuple[Measurement, list[TeamTracker]]] = {}
-    stacked = []
+    stacked: dict[tuple[object, float, float], list[int]] = {}
     for k, t in enumerate(trackers):
         if not t._stacks():
             out[k] = t.step(frame, navs[k], own[k], heard[k])
             continue
-        stacked.append(k)
-        t._predict(navs[k].t_s, navs[k])
-        mine = own[k]
-        now: list[Measurement] = [] if mine is None else [mine]
-        for h in heard[k]:
-            if h.frame == frame:
-                now.append(h)
-            elif h.frame < frame:
-                t.stale += 1
-        seen: dict[int, int] = {}
         b = t.bank
-        kind = (b.cfg, b.focal_px, b.ids.tobytes())
-        for m in sorted(now, key=lambda m: m.sender):
-            if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
-                continue  # the bank would change nothing
-            occurrence = seen.get(m.sender, 0)
-            seen[m.sender] = occurrence + 1
-            groups.setdefault((m.sender, occurrence, id(m), kind), (m, []))[1].append(t)
+        kind: object = (b.cfg, b.focal_px, b.ids.tobytes())
+        stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
+    for (kind, _, t_s), ks in stacked.items():
+        _predict_group([trackers[k] for k in ks], t_s, [navs[k] for k in ks])
+        for k in ks:
+            t = trackers[k]
+            mine = own[k]
+            now: list[Measurement] = [] if mine is None else [mine]
+            for h in heard[k]:
+                if h.frame == frame:
+                    now.append(h)
+                elif h.frame < frame:
+                    t.stale += 1
+            seen: dict[int, int] = {}
+            for m in sorted(now, key=lambda m: m.sender):
+                if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
+                    continue  # the bank would change nothing
+                occurrence = seen.get(m.sender, 0)
+                seen[m.sender] = occurrence + 1
+                groups.setdefault((m.sender, occurrence, id(m), kind), (m, []))[1].append(t)
     for key in sorted(groups, key=lambda g: g[:3]):
         m, group = groups[key]
         _apply_consider(group, m)
-    for k in stacked:
-        t = trackers[k]
-        _anchor_own(t.bank, navs[k].p_ned_m, t.cross_bias)
-        out[k] = t.bank.arrays()
+    for ks in stacked.values():
+        _anchor_group([trackers[k] for k in ks], [navs[k] for k in ks])
+        for k in ks:
+            out[k] = trackers[k].bank.arrays()
     return [tr for tr in out if tr is not None]
 
 
@@ -318,10 +353,11 @@ class TeamTracker:
 
     def _predict(self, t_s: float, nav: NavState) -> None:
         """The bank's prediction, and every other bias's cross covariance as the bank's own."""
+        _predict_group([self], t_s, [nav])
+
+    def _predict_cross(self, t_s: float, dt: float, v0: FloatArray) -> None:
+        """Every other bias's cross covariance predicted as the bank's own (after the bank's prediction)."""
         b = self.bank
-        dt = t_s - b.t_s
-        v0 = b.x[:, VN:VE + 1].copy() if self.cross_bias else b.x[:0, VN:VE + 1]
-        b.predict_to(t_s, nav, derive_range=not self.reanchor)  # a team's tracker derives L after the updates
         if dt <= 0.0 or not self.cross_bias:
             return
         cfg = b.cfg
