@@ -214,6 +214,7 @@ def _apply_consider(trackers: Sequence[TeamTracker], m: Measurement) -> None:
         C = np.concatenate([bias[rows] for bias, _ in biases])
         los = np.concatenate([los] * len(trackers))
     x, P, C, nis, M, reset = consider_rows_update(b0.cfg, x, P, C, m.nav, los)
+    any_reset = bool(reset.any())
     for i, (t, (bias, others)) in enumerate(zip(trackers, biases)):
         k = slice(i * r, (i + 1) * r)
         b = t.bank
@@ -221,7 +222,8 @@ def _apply_consider(trackers: Sequence[TeamTracker], m: Measurement) -> None:
         b.note_update(rows, nis[k], reset[k], m.nav.t_s)
         for Ck in others:
             Cr = Ck[rows]
-            Cr[reset[k], VN:VE + 1, :] = 0.0
+            if any_reset:
+                Cr[reset[k], VN:VE + 1, :] = 0.0
             Cr[:, KIN] = M[k] @ Cr[:, KIN]
             Ck[rows] = Cr
 
