@@ -32,8 +32,10 @@ The measurement model and R live in :mod:`uav_tracker.measurement`.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,9 +55,11 @@ from uav_msgs_py.geometry.states import (
 )
 from uav_msgs_py.params import ros_param
 from uav_tracker.consider import (
+    GroundTerms,
     chi2_3_gate_as_2,
-    ground_point_innovation,
-    ground_point_update,
+    ground_innovation_terms,
+    ground_point_update_terms,
+    ground_terms,
     predict_cross,
     predicted_los,
     range_from_geometry,
@@ -241,10 +245,11 @@ def _range_rate(x: FloatArray, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArra
     ``L_dot = (p_t - p_u) . (v_t - v_u) / L`` with ``p_t = [x_n, x_e, 0]``, ``v_t = [v_n, v_e, 0]``:
     ``dL_dot/d[x_n, x_e, v_n, v_e, L] = [w_n, w_e, d_n, d_e, -L_dot] / L``.
     """
-    # row = [d_n, d_e, w_n, w_e] with d = p_t - p_u, w = v_t - v_u (horizontal)
-    dw = x[:, :4] - (p_uav_ned_m[0], p_uav_ned_m[1], v_uav_ned_mps[0], v_uav_ned_mps[1])
+    # row = [d_n, d_e, w_n, w_e] with d = p_t - p_u, w = v_t - v_u (horizontal); the UAV's
+    # position and velocity are (3,) or one per track (n, 3)
+    dw = x[:, :4] - np.concatenate([p_uav_ned_m[..., :2], v_uav_ned_mps[..., :2]], axis=-1)
     L = x[:, LR]
-    L_dot = (dw[:, 0] * dw[:, 2] + dw[:, 1] * dw[:, 3] + p_uav_ned_m[2] * v_uav_ned_mps[2]) / L
+    L_dot = (dw[:, 0] * dw[:, 2] + dw[:, 1] * dw[:, 3] + p_uav_ned_m[..., 2] * v_uav_ned_mps[..., 2]) / L
     a = np.empty_like(x)
     a[:, :2] = dw[:, 2:]
     a[:, 2:4] = dw[:, :2]
@@ -423,6 +428,165 @@ def edge_signs(x: FloatArray, half_width_m: float) -> FloatArray | None:
     return d
 
 
+def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
+                      los: FloatArray, R: FloatArray, terms: GroundTerms | None
+                      ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_]]:
+    """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig).
+
+    The gate's S includes the consider bias when it is modelled (``P_xb`` and ``terms``, the
+    ground point's :func:`~uav_tracker.consider.ground_terms`); a reset drops the velocity rows of
+    ``P_xb`` too (cross terms dropped).
+
+    Returns:
+        ``(P, P_xb, reset)``, ``reset`` the rows reset (m,) (the inputs are not changed).
+    """
+    assert cfg.maneuver_nis_gate is not None
+    gate = cfg.maneuver_nis_gate
+    if P_xb is None or terms is None:
+        h, H = measurement_model(x, los)
+        nu = z - h
+        S = H @ P @ H.swapaxes(-1, -2) + R
+    else:
+        nu, S = ground_innovation_terms(P, P_xb, terms, cfg.gps_bias_cov)
+        gate = chi2_3_gate_as_2(gate)
+    nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
+    bad = nis > gate
+    if not bad.any():
+        return P, P_xb, bad
+    P = P.copy()
+    k = np.flatnonzero(bad)
+    P[k, VN:VE + 1, :] = 0.0
+    P[k, :, VN:VE + 1] = 0.0
+    if P_xb is not None:
+        P_xb = P_xb.copy()
+        P_xb[k, VN:VE + 1, :] = 0.0
+    var_v = cfg.maneuver_velocity_sigma_mps**2
+    P[k, VN, VN] = var_v
+    P[k, VE, VE] = var_v
+    grow = (nu[k, 0] ** 2 + nu[k, 1] ** 2)
+    P[k, XN, XN] += grow
+    P[k, XE, XE] += grow
+    return P, P_xb, bad
+
+
+def consider_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray, nav: NavState,
+                         los_ned: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+                                                       NDArray[np.bool_]]:
+    """Eq. (12) on the ground point with the consider bias, for rows gathered from one or more banks.
+
+    R and the bias Jacobian at the predicted line of sight from ``nav``, the maneuver gate
+    (:func:`inflate_maneuvers`) when ``cfg`` has one, then
+    :func:`~uav_tracker.consider.ground_point_update_terms`.  Each row is computed on its own,
+    so rows of several aircraft's banks (the same measurement) may be stacked in one call.  The
+    range entries of the result are stale (:func:`~uav_tracker.consider.range_from_geometry`).
+
+    Args:
+        cfg: the noise model.
+        x, P, P_xb: the rows' states (m, 5), covariances (m, 5, 5) and cross covariances with the
+            measurement's GPS bias (m, 5, 3).
+        nav: the measurement's navigation solution.
+        los_ned: the rows' measured unit lines of sight (m, 3).
+
+    Returns:
+        ``(x+, P+, P_xb+, nis, M, reset)``: ``M = I - K H`` (m, 4, 4), ``reset`` the rows the
+        maneuver gate reset (m,).
+    """
+    z = nav.p_ned_m
+    los_pred, L_pred = predicted_los(x, z)
+    R = measurement_covariance(L_pred, los_pred, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
+    terms = ground_terms(x, z, los_ned, los_pred, R)
+    reset = np.zeros(x.shape[0], dtype=bool)
+    P_xb_gated: FloatArray | None = P_xb
+    if cfg.maneuver_nis_gate is not None:
+        P, P_xb_gated, reset = inflate_maneuvers(cfg, x, P, P_xb, z, los_ned, R, terms)
+    assert P_xb_gated is not None
+    x, P, P_xb, nis, M = ground_point_update_terms(x, P, P_xb_gated, terms, cfg.gps_bias_cov)
+    return x, P, P_xb, nis, M, reset
+
+
+def predict_banks(banks: Sequence[TrackBank], t_s: float, navs: Sequence[NavState], derive_range: bool = True) -> None:
+    """:meth:`TrackBank.predict_to` of several banks at once, each with its own navigation solution.
+
+    The banks share the noise model, the number of tracks and their time (a team's banks: the
+    caller groups them); their rows are stacked into one prediction.  Every step is row by row
+    (Eq. (11) with each row's UAV position and velocity, the unseen decay, the edge reflection,
+    the range from the geometry), so stacking changes no number.
+
+    Args:
+        banks: the banks (changed: ``x``, ``P``, ``P_xb``, ``t_s``).
+        t_s: the time to predict to (nothing to do when it is not later than the banks').
+        navs: each bank's navigation solution at ``t_s``.
+        derive_range: as :meth:`TrackBank.predict_to`'s.
+    """
+    b0 = banks[0]
+    dt = t_s - b0.t_s
+    if dt <= 0.0:
+        return
+    cfg = b0.cfg
+    P_xb: FloatArray | None
+    if len(banks) == 1:
+        x, P, P_xb, last_seen_s = b0.x, b0.P, b0.P_xb, b0.last_seen_s
+        p, v = navs[0].p_ned_m, navs[0].v_ned_mps
+    else:
+        n = b0.ids.shape[0]
+        x = np.concatenate([b.x for b in banks])
+        P = np.concatenate([b.P for b in banks])
+        P_xb = None if b0.P_xb is None else np.concatenate([b.P_xb for b in banks if b.P_xb is not None])
+        last_seen_s = np.concatenate([b.last_seen_s for b in banks])
+        p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
+        v = np.repeat(np.array([nav.v_ned_mps for nav in navs], dtype=float), n, axis=0)
+    x, P = predict(x, P, dt, p, v, b0._Q)
+    if P_xb is not None:
+        P_xb = predict_cross(P_xb, dt, cfg.gps_bias_decay(dt))
+    # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
+    np.maximum(x[:, LR], _MIN_RANGE_M, out=x[:, LR])
+    if cfg.unseen_velocity_decay_s is not None:
+        unseen = t_s - last_seen_s > cfg.unseen_decay_after_s
+        # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb
+        rho = math.exp(-dt / cfg.unseen_velocity_decay_s)
+        k = np.flatnonzero(unseen)
+        x[k, VN:VE + 1] *= rho
+        P[k[:, None], _VEL] *= rho
+        P[k[:, None], :, _VEL] *= rho
+        if P_xb is not None:
+            P_xb[k[:, None], _VEL] *= rho
+    if cfg.area_half_width_m is not None:
+        d = edge_signs(x, cfg.area_half_width_m)
+        if d is not None:
+            x, P = x * d, P * d[:, :, None] * d[:, None, :]
+            if P_xb is not None:
+                P_xb = P_xb * d[:, :, None]
+    if P_xb is not None and derive_range:
+        range_from_geometry(x, P, P_xb, p, cfg.gps_bias_cov)
+    m = x.shape[0] // len(banks)
+    for i, b in enumerate(banks):
+        k_i = slice(i * m, (i + 1) * m)
+        b.x, b.P = x[k_i], P[k_i]
+        if P_xb is not None:
+            b.P_xb = P_xb[k_i]
+        b.t_s = float(t_s)
+
+
+class UpdateGain(NamedTuple):
+    """What one :meth:`TrackBank.update_gain` did.
+
+    Attributes:
+        rows: the bank rows it updated (r,), in the order of their detections.
+        M: with the consider bias, ``I - K H`` of each row's ground-point update over the
+            position and velocity rows (r, 4, 4); empty (0, 4, 4) without it.
+        reset: the rows (of ``rows``) whose velocity covariance the maneuver gate reset before
+            the update (r,); all False without the gate.
+    """
+
+    rows: NDArray[np.int64]
+    M: FloatArray
+    reset: NDArray[np.bool_]
+
+
+_NO_GAIN = UpdateGain(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
+_NO_LOS = np.zeros((0, 3))
+
+
 class TrackBank:
     """Every target's EKF as one batched object: ``predict_to`` each frame, ``update`` on detection.
 
@@ -471,75 +635,22 @@ class TrackBank:
         self._sorted_ids = np.sort(self.ids)
         self._order = np.argsort(self.ids)
 
-    def _inflate_maneuvers(self, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
-                           los: FloatArray, los_pred: FloatArray, R: FloatArray) -> tuple[FloatArray, FloatArray | None]:
-        """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig).
-
-        The gate's S includes the consider bias when it is modelled; a reset drops the velocity
-        rows of ``P_xb`` too (cross terms dropped).
-        """
-        assert self.cfg.maneuver_nis_gate is not None
-        gate = self.cfg.maneuver_nis_gate
-        if P_xb is None:
-            h, H = measurement_model(x, los)
-            nu = z - h
-            S = H @ P @ H.swapaxes(-1, -2) + R
-        else:
-            nu, S = ground_point_innovation(x, P, P_xb, z, los, los_pred, R, self.cfg.gps_bias_cov)
-            gate = chi2_3_gate_as_2(gate)
-        nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
-        bad = nis > gate
-        if not bad.any():
-            return P, P_xb
-        P = P.copy()
-        k = np.flatnonzero(bad)
-        P[k, VN:VE + 1, :] = 0.0
-        P[k, :, VN:VE + 1] = 0.0
-        if P_xb is not None:
-            P_xb = P_xb.copy()
-            P_xb[k, VN:VE + 1, :] = 0.0
-        var_v = self.cfg.maneuver_velocity_sigma_mps**2
-        P[k, VN, VN] = var_v
-        P[k, VE, VE] = var_v
-        grow = (nu[k, 0] ** 2 + nu[k, 1] ** 2)
-        P[k, XN, XN] += grow
-        P[k, XE, XE] += grow
-        self.maneuvers += int(k.shape[0])
-        return P, P_xb
-
     def arrays(self) -> TrackArrays:
         """A snapshot of every track (copies: the caller may keep it)."""
         return TrackArrays(self.t_s, self.ids.copy(), self.x.copy(), self.P.copy(), self.last_seen_s.copy())
 
-    def predict_to(self, t_s: float, nav: NavState) -> None:
-        """Eq. (11) from the bank's time to ``t_s`` (nothing to do when ``t_s`` is not later)."""
-        dt = t_s - self.t_s
-        if dt <= 0.0:
-            return
-        self.x, self.P = predict(self.x, self.P, dt, nav.p_ned_m, nav.v_ned_mps, self._Q)
-        if self.P_xb is not None:
-            self.P_xb = predict_cross(self.P_xb, dt, self.cfg.gps_bias_decay(dt))
-        # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
-        np.maximum(self.x[:, LR], _MIN_RANGE_M, out=self.x[:, LR])
-        if self.cfg.unseen_velocity_decay_s is not None:
-            unseen = t_s - self.last_seen_s > self.cfg.unseen_decay_after_s
-            # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb
-            rho = math.exp(-dt / self.cfg.unseen_velocity_decay_s)
-            k = np.flatnonzero(unseen)
-            self.x[k, VN:VE + 1] *= rho
-            self.P[k[:, None], _VEL] *= rho
-            self.P[k[:, None], :, _VEL] *= rho
-            if self.P_xb is not None:
-                self.P_xb[k[:, None], _VEL] *= rho
-        if self.cfg.area_half_width_m is not None:
-            d = edge_signs(self.x, self.cfg.area_half_width_m)
-            if d is not None:
-                self.x, self.P = self.x * d, self.P * d[:, :, None] * d[:, None, :]
-                if self.P_xb is not None:
-                    self.P_xb = self.P_xb * d[:, :, None]
-        if self.P_xb is not None:
-            range_from_geometry(self.x, self.P, self.P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
-        self.t_s = float(t_s)
+    def predict_to(self, t_s: float, nav: NavState, derive_range: bool = True) -> None:
+        """Eq. (11) from the bank's time to ``t_s`` (nothing to do when ``t_s`` is not later).
+
+        Args:
+            t_s: the time to predict to.
+            nav: the navigation solution at ``t_s``.
+            derive_range: with the consider bias, set the range entries from the geometry at
+                ``nav`` (:func:`~uav_tracker.consider.range_from_geometry`).  False leaves them
+                stale, for a caller that derives them itself before anyone reads them (the
+                position and velocity rows never depend on them).
+        """
+        predict_banks([self], t_s, [nav], derive_range)
 
     def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         pos = np.minimum(np.searchsorted(self._sorted_ids, ids), self._sorted_ids.shape[0] - 1)
@@ -547,15 +658,72 @@ class TrackBank:
 
     def update(self, detections: Detections, nav: NavState, gimbal: GimbalState) -> int:
         """Eq. (12) for every detected track; returns how many tracks were updated."""
+        return int(self.update_gain(detections, nav, gimbal).rows.shape[0])
+
+    def update_gain(self, detections: Detections, nav: NavState, gimbal: GimbalState,
+                    derive_range: bool = True, los_ned: FloatArray | None = None) -> UpdateGain:
+        """:meth:`update`, returning which rows it updated and, with the consider bias, its gain.
+
+        Args:
+            detections, nav, gimbal: as :meth:`update`.
+            derive_range: as :meth:`predict_to`'s (the range entries of the updated rows).
+            los_ned: the detections' unit lines of sight in NED, when the caller has them
+                (``los_inertial`` of the detections with this bank's focal length): a
+                measurement applied by several banks computes them once.
+
+        Returns:
+            The :class:`UpdateGain` of the update (``M`` empty without the consider bias).
+        """
+        rows, los, rejected = self.select(detections, nav, gimbal, los_ned)
+        self.rejected += rejected
+        if rows.shape[0] == 0:
+            return _NO_GAIN
+        x, P = self.x[rows], self.P[rows]
+        if self.P_xb is not None:
+            x, P, P_xb, nis, M, reset = consider_rows_update(self.cfg, x, P, self.P_xb[rows], nav, los)
+            if derive_range:
+                range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
+            self.x[rows], self.P[rows], self.P_xb[rows] = x, P, P_xb
+            self.note_update(rows, nis, reset, nav.t_s)
+            return UpdateGain(rows, M, reset)
+        n_ok = rows.shape[0]
+        R = measurement_covariance(los_range_m(nav.p_ned_m, los), los, euler_error_axes(nav.roll_rad, nav.pitch_rad,
+                                                                                      nav.yaw_rad), self.cfg)
+        reset = np.zeros(n_ok, dtype=bool)
+        if self.cfg.maneuver_nis_gate is not None:
+            P, _, reset = inflate_maneuvers(self.cfg, x, P, None, nav.p_ned_m, los, R, None)
+            self.maneuvers += int(np.count_nonzero(reset))
+        if n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
+            h, H = measurement_model(x, los)
+            self.x[rows], self.P[rows] = joseph_update(x, P, nav.p_ned_m, h, H, R)
+        else:
+            self.x[rows], self.P[rows] = geolocation_update(x, P, nav.p_ned_m, los, R)
+        self.last_seen_s[rows] = nav.t_s
+        return UpdateGain(rows, _NO_GAIN.M, reset)
+
+    def select(self, detections: Detections, nav: NavState, gimbal: GimbalState, los_ned: FloatArray | None = None
+               ) -> tuple[NDArray[np.int64], FloatArray, int]:
+        """The rows a measurement updates, their detections' lines of sight, and how many it rejects.
+
+        Unusable: an unknown id, a non-finite pixel (NaN propagates into the line of sight), a
+        line of sight at or above the horizon, or a target seen twice in one frame (the first is
+        kept); nothing is usable without detections, a usable gimbal or tracks.  Changes nothing.
+
+        Args:
+            detections, nav, gimbal, los_ned: as :meth:`update_gain`.
+
+        Returns:
+            ``(rows, los, rejected)``: the rows (r,) in the order of their detections, their unit
+            lines of sight in NED (r, 3), the number of detections rejected.
+        """
         m = detections.ids.shape[0]
         if m == 0 or not gimbal.usable or self.ids.shape[0] == 0:
-            return 0
+            return _NO_GAIN.rows, _NO_LOS, 0
         rows, ok = self._rows_of(detections.ids)
-        eps = detections.eps_px
-        los = los_inertial(eps, self.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad, gimbal.azimuth_rad,
-                           gimbal.elevation_rad)
-        # unusable: an unknown id, a non-finite pixel (NaN propagates into los), a line of sight
-        # at or above the horizon, or a target seen twice in one frame (the first is kept)
+        if los_ned is None:
+            los_ned = los_inertial(detections.eps_px, self.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
+                                   gimbal.azimuth_rad, gimbal.elevation_rad)
+        los = los_ned
         ok &= los[:, 2] > 0.0
         if m > 1 and len(set(rows[ok].tolist())) < int(np.count_nonzero(ok)):
             good = np.flatnonzero(ok)  # among the usable detections, the first of each target
@@ -563,33 +731,19 @@ class TrackBank:
             ok[:] = False
             ok[good[first]] = True
         n_ok = int(np.count_nonzero(ok))
-        self.rejected += m - n_ok
         if n_ok == 0:
-            return 0
+            return _NO_GAIN.rows, _NO_LOS, m
         if n_ok < m:
             rows, los = rows[ok], los[ok]
-        x, P = self.x[rows], self.P[rows]
-        P_xb = None if self.P_xb is None else self.P_xb[rows]
-        axes = euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
-        if P_xb is None:
-            los_pred = los
-            R = measurement_covariance(los_range_m(nav.p_ned_m, los), los, axes, self.cfg)
-        else:  # the ground-point model: R and the bias Jacobian at the predicted line of sight
-            los_pred, L_pred = predicted_los(x, nav.p_ned_m)
-            R = measurement_covariance(L_pred, los_pred, axes, self.cfg)
-        if self.cfg.maneuver_nis_gate is not None:
-            P, P_xb = self._inflate_maneuvers(x, P, P_xb, nav.p_ned_m, los, los_pred, R)
-        if P_xb is not None and self.P_xb is not None:
-            x, P, P_xb, nis = ground_point_update(x, P, P_xb, nav.p_ned_m, los, los_pred, R,
-                                                  self.cfg.gps_bias_cov)
-            range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
-            self.x[rows], self.P[rows], self.P_xb[rows] = x, P, P_xb
-            self.nis_sum += float(nis.sum())
-            self.nis_count += n_ok
-        elif n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
-            h, H = measurement_model(x, los)
-            self.x[rows], self.P[rows] = joseph_update(x, P, nav.p_ned_m, h, H, R)
-        else:
-            self.x[rows], self.P[rows] = geolocation_update(x, P, nav.p_ned_m, los, R)
-        self.last_seen_s[rows] = nav.t_s
-        return n_ok
+        return rows, los, m - n_ok
+
+    def note_update(self, rows: NDArray[np.int64], nis: FloatArray, reset: NDArray[np.bool_], t_s: float) -> None:
+        """Count a consider update of ``rows`` done outside the bank (its NIS, maneuvers, time seen).
+
+        :meth:`update_gain` calls it; so does a caller that updated the rows' arrays itself with
+        :func:`consider_rows_update` (several aircraft's banks at once).
+        """
+        self.nis_sum += float(nis.sum())
+        self.nis_count += int(rows.shape[0])
+        self.maneuvers += int(np.count_nonzero(reset))
+        self.last_seen_s[rows] = t_s

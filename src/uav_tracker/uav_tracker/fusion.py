@@ -27,10 +27,12 @@ The tracker keeps the cross covariance of the tracks with every other aircraft's
 with the same steady ``P_bb``): a measurement of aircraft j is applied by the bank with j's
 cross covariance in place of its own (so the bank's consider update sees j's bias), and every
 other bias's cross covariance is carried through the update as ``(I - K H) P_xk`` with the
-gain K of that update (:func:`_update_gain`, the bank's ground-point gain and maneuver gate
-replicated from :mod:`uav_tracker.consider`).  Between frames each is predicted as the bank
-predicts its own (:func:`uav_tracker.consider.predict_cross`, the decay of unseen
-velocities, the edge reflection of the known area).
+gain K of that update (:func:`uav_tracker.ekf.consider_rows_update`, the bank's ground-point
+update and maneuver gate).  The range entries are derived once per frame, after the frame's
+updates (the position and velocity rows never read them), not after each update.  Between
+frames each bias's cross covariance is predicted as the bank predicts its own
+(:func:`uav_tracker.consider.predict_cross`, the decay of unseen velocities, the edge
+reflection of the known area).
 
 **Out of sequence.**  Measurements within a frame are applied in team order (sender 0 first),
 whoever sent them.  A measurement that arrives late (the link's latency) is applied as if it
@@ -43,13 +45,18 @@ in :attr:`TeamTracker.stale`.
 
 With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV tracker's
 ``predict_to`` then ``update``, nothing else.
+
+**A team in one process.**  :func:`step_team` steps every aircraft's tracker of a frame and
+applies a measurement that several of them got (with a perfect link, every aircraft's) to all of
+them in one stacked update: the same numbers as each tracker's own :meth:`TeamTracker.step`
+(which is the one-tracker case of the same code), with a fraction of numpy's per-call cost.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -69,16 +76,11 @@ from uav_msgs_py.geometry.states import (
 )
 from uav_tracker.consider import (
     KIN,
-    chi2_3_gate_as_2,
-    consider_innovation,
-    ground_point_innovation,
-    ground_projection,
+    horizontal_dot,
     predict_cross,
-    predicted_los,
     range_from_geometry,
 )
-from uav_tracker.ekf import TrackBank
-from uav_tracker.measurement import euler_error_axes, measurement_covariance
+from uav_tracker.ekf import TrackBank, consider_rows_update, predict_banks
 
 FloatArray = NDArray[np.float64]
 _MIN_RANGE_M = 1.0
@@ -100,6 +102,20 @@ class Measurement:
     detections: Detections
     nav: NavState
     gimbal: GimbalState
+    _los: dict[float, FloatArray] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def los_ned(self, focal_px: float) -> FloatArray:
+        """The detections' unit lines of sight in NED (``los_inertial``), computed once per focal length.
+
+        Every aircraft that applies the measurement reads the same array (not to be changed).
+        """
+        los = self._los.get(focal_px)
+        if los is None:
+            nav, gimbal = self.nav, self.gimbal
+            los = los_inertial(self.detections.eps_px, focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
+                               gimbal.azimuth_rad, gimbal.elevation_rad)
+            self._los[focal_px] = los
+        return los
 
 
 def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray) -> None:
@@ -134,71 +150,139 @@ def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, 
     if bank.P_xb is None:
         reanchor_range(bank, p_uav_ned_m)
         return
-    range_from_geometry(bank.x, bank.P, bank.P_xb, np.asarray(p_uav_ned_m, dtype=float), bank.cfg.gps_bias_cov)
-    u, _ = predicted_los(bank.x, np.asarray(p_uav_ned_m, dtype=float))
+    u, _ = range_from_geometry(bank.x, bank.P, bank.P_xb, np.asarray(p_uav_ned_m, dtype=float),
+                               bank.cfg.gps_bias_cov)
     for C in cross_bias.values():
-        C[:, LR] = np.einsum("nk,nkj->nj", u[:, :2], C[:, XN:XE + 1])
+        C[:, LR] = horizontal_dot(u, C[:, XN:XE + 1])
 
 
-def _update_gain(bank: TrackBank, m: Measurement, P_xb: FloatArray
-                 ) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
-    """The rows a measurement will update, ``I - K H`` of each, and which the maneuver gate resets.
+def _anchor_group(trackers: Sequence[TeamTracker], navs: Sequence[NavState]) -> None:
+    """:func:`_anchor_own` of team trackers with the consider bias (same noise model and ids), stacked."""
+    if len(trackers) == 1:
+        t = trackers[0]
+        _anchor_own(t.bank, navs[0].p_ned_m, t.cross_bias)
+        return
+    banks = [t.bank for t in trackers]
+    n = banks[0].ids.shape[0]
+    if n == 0:
+        return
+    x = np.concatenate([b.x for b in banks])
+    P = np.concatenate([b.P for b in banks])
+    P_xb = np.concatenate([b.P_xb for b in banks if b.P_xb is not None])
+    z = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
+    u, _ = range_from_geometry(x, P, P_xb, z, banks[0].cfg.gps_bias_cov)
+    for i, t in enumerate(trackers):
+        k = slice(i * n, (i + 1) * n)
+        t.bank.x, t.bank.P, t.bank.P_xb = x[k], P[k], P_xb[k]
+        for C in t.cross_bias.values():
+            C[:, LR] = horizontal_dot(u[k], C[:, XN:XE + 1])
 
-    For the bank with the consider bias ``P_xb`` (the measurement's aircraft's): the rows are the
-    bank's rule (a known id, a finite pixel, a line of sight below the horizon, the first
-    detection of a target in the frame, a usable gimbal); the gain is that of the ground-point
-    update (:func:`uav_tracker.consider.ground_point_update`) on the position and velocity
-    rows, after the bank's maneuver gate (``maneuver_nis_gate``, on the ground point's NIS).
+
+def _predict_group(trackers: Sequence[TeamTracker], t_s: float, navs: Sequence[NavState]) -> None:
+    """:meth:`TeamTracker._predict` of trackers whose banks share the noise model, ids and time, stacked."""
+    dt = t_s - trackers[0].bank.t_s
+    v0 = [t.bank.x[:, VN:VE + 1].copy() if t.cross_bias else t.bank.x[:0, VN:VE + 1] for t in trackers]
+    # a team's tracker derives L after the frame's updates
+    predict_banks([t.bank for t in trackers], t_s, navs, derive_range=not trackers[0].reanchor)
+    for t, v in zip(trackers, v0):
+        t._predict_cross(t_s, dt, v)
+
+
+def _apply_consider(trackers: Sequence[TeamTracker], m: Measurement) -> None:
+    """One measurement of aircraft j to team trackers with the consider bias, as one stacked update.
+
+    Every tracker's bank applies it with its cross covariance with j's bias as the consider bias
+    (:func:`~uav_tracker.ekf.consider_rows_update`) and carries every other bias's cross
+    covariance through the update as ``(I - K H) P_xk``.  The trackers' banks hold the same ids
+    and noise model (:func:`step_team` checks), so the rows are chosen once; each row is
+    computed on its own, so stacking changes no number.
+    """
+    j = m.sender
+    b0 = trackers[0].bank
+    rows, los, rejected = b0.select(m.detections, m.nav, m.gimbal, m.los_ned(b0.focal_px))
+    biases = [t._biases(j) for t in trackers]
+    for t in trackers:
+        t.bank.rejected += rejected
+    r = rows.shape[0]
+    if r == 0:
+        return
+    if len(trackers) == 1:
+        x, P, C = b0.x[rows], b0.P[rows], biases[0][0][rows]
+    else:
+        x = np.concatenate([t.bank.x[rows] for t in trackers])
+        P = np.concatenate([t.bank.P[rows] for t in trackers])
+        C = np.concatenate([bias[rows] for bias, _ in biases])
+        los = np.concatenate([los] * len(trackers))
+    x, P, C, nis, M, reset = consider_rows_update(b0.cfg, x, P, C, m.nav, los)
+    any_reset = bool(reset.any())
+    for i, (t, (bias, others)) in enumerate(zip(trackers, biases)):
+        k = slice(i * r, (i + 1) * r)
+        b = t.bank
+        b.x[rows], b.P[rows], bias[rows] = x[k], P[k], C[k]
+        b.note_update(rows, nis[k], reset[k], m.nav.t_s)
+        for Ck in others:
+            Cr = Ck[rows]
+            if any_reset:
+                Cr[reset[k], VN:VE + 1, :] = 0.0
+            Cr[:, KIN] = M[k] @ Cr[:, KIN]
+            Ck[rows] = Cr
+
+
+def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavState],
+              own: Sequence[Measurement | None], heard: Sequence[Iterable[Measurement]]) -> list[TrackArrays]:
+    """Every aircraft's :meth:`TeamTracker.step` of one frame, each measurement applied to all its receivers at once.
+
+    The same numbers as ``[t.step(frame, navs[k], own[k], heard[k]) for k, t in ...]``: the
+    trackers are independent and each applies its measurements in its own order; a measurement
+    that several trackers apply this frame (the same object, e.g. one aircraft's detections that
+    the link delivered to every other) goes through one stacked update
+    (:func:`_apply_consider`) for the trackers whose banks hold the same ids, noise model and
+    focal length.  Trackers without the consider bias, of one aircraft, or keeping a history
+    (the link's latency) step on their own.
+
+    Args:
+        trackers: the team's trackers.
+        frame, navs, own, heard: per tracker, the arguments of :meth:`TeamTracker.step`.
 
     Returns:
-        ``(rows, M, gated)``: ``M`` is (r, 4, 4) over the position and velocity rows.
+        Every tracker's tracks after the frame, in the order of ``trackers``.
     """
-    dets = m.detections
-    none = (np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
-    if dets.ids.shape[0] == 0 or not m.gimbal.usable or bank.ids.shape[0] == 0:
-        return none
-    nav, cfg = m.nav, bank.cfg
-    index = {int(i): r for r, i in enumerate(bank.ids)}
-    los_all = los_inertial(dets.eps_px, bank.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
-                           m.gimbal.azimuth_rad, m.gimbal.elevation_rad)
-    rows, keep = [], []
-    for j, tid in enumerate(dets.ids.tolist()):
-        r = index.get(int(tid))
-        if r is None or r in rows or not (los_all[j, 2] > 0.0):  # NaN fails too
+    out: list[TrackArrays | None] = [None] * len(trackers)
+    groups: dict[tuple[int, int, int, object], tuple[Measurement, list[TeamTracker]]] = {}
+    stacked: dict[tuple[object, float, float], list[int]] = {}
+    for k, t in enumerate(trackers):
+        if not t._stacks():
+            out[k] = t.step(frame, navs[k], own[k], heard[k])
             continue
-        rows.append(r)
-        keep.append(j)
-    if not rows:
-        return none
-    rr = np.array(rows, dtype=np.int64)
-    los = los_all[keep]
-    x, P, C = bank.x[rr], bank.P[rr], P_xb[rr]
-    z = np.asarray(nav.p_ned_m, dtype=float)
-    los_pred, L_pred = predicted_los(x, z)
-    R = measurement_covariance(L_pred, los_pred, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
-    gated = np.zeros(rr.shape[0], dtype=bool)
-    if cfg.maneuver_nis_gate is not None:
-        nu, S = ground_point_innovation(x, P, C, z, los, los_pred, R, cfg.gps_bias_cov)
-        gated = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0] > chi2_3_gate_as_2(
-            cfg.maneuver_nis_gate)
-        if gated.any():
-            k = np.flatnonzero(gated)
-            P, C = P.copy(), C.copy()
-            P[k, VN:VE + 1, :] = 0.0
-            P[k, :, VN:VE + 1] = 0.0
-            C[k, VN:VE + 1, :] = 0.0
-            P[k, VN, VN] = P[k, VE, VE] = cfg.maneuver_velocity_sigma_mps**2
-            grow = nu[k, 0] ** 2 + nu[k, 1] ** 2
-            P[k, XN, XN] += grow
-            P[k, XE, XE] += grow
-    T = ground_projection(los_pred)
-    H = np.zeros((rr.shape[0], 2, 4))
-    H[:, 0, XN] = 1.0
-    H[:, 1, XE] = 1.0
-    P_xz, _, _, S = consider_innovation(P[:, KIN, KIN], C[:, KIN], H, T, T @ R @ T.swapaxes(-1, -2),
-                                        cfg.gps_bias_cov)
-    K = P_xz @ np.linalg.inv(S)
-    return rr, np.eye(4) - K @ H, gated
+        b = t.bank
+        kind: object = (b.cfg, b.focal_px, b.ids.tobytes())
+        stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
+    for (kind, _, t_s), ks in stacked.items():
+        _predict_group([trackers[k] for k in ks], t_s, [navs[k] for k in ks])
+        for k in ks:
+            t = trackers[k]
+            mine = own[k]
+            now: list[Measurement] = [] if mine is None else [mine]
+            for h in heard[k]:
+                if h.frame == frame:
+                    now.append(h)
+                elif h.frame < frame:
+                    t.stale += 1
+            seen: dict[int, int] = {}
+            for m in sorted(now, key=lambda m: m.sender):
+                if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
+                    continue  # the bank would change nothing
+                occurrence = seen.get(m.sender, 0)
+                seen[m.sender] = occurrence + 1
+                groups.setdefault((m.sender, occurrence, id(m), kind), (m, []))[1].append(t)
+    for key in sorted(groups, key=lambda g: g[:3]):
+        m, group = groups[key]
+        _apply_consider(group, m)
+    for ks in stacked.values():
+        _anchor_group([trackers[k] for k in ks], [navs[k] for k in ks])
+        for k in ks:
+            out[k] = trackers[k].bank.arrays()
+    return [tr for tr in out if tr is not None]
 
 
 @dataclass(frozen=True)
@@ -271,10 +355,11 @@ class TeamTracker:
 
     def _predict(self, t_s: float, nav: NavState) -> None:
         """The bank's prediction, and every other bias's cross covariance as the bank's own."""
+        _predict_group([self], t_s, [nav])
+
+    def _predict_cross(self, t_s: float, dt: float, v0: FloatArray) -> None:
+        """Every other bias's cross covariance predicted as the bank's own (after the bank's prediction)."""
         b = self.bank
-        dt = t_s - b.t_s
-        v0 = b.x[:, VN:VE + 1].copy()
-        b.predict_to(t_s, nav)
         if dt <= 0.0 or not self.cross_bias:
             return
         cfg = b.cfg
@@ -303,25 +388,21 @@ class TeamTracker:
                 reanchor_range(b, m.nav.p_ned_m)
                 b.update(m.detections, m.nav, m.gimbal)
                 continue
-            j, own = m.sender, self.uav_index
-            if j != own and j not in self.cross_bias:
-                self.cross_bias[j] = np.zeros_like(b.P_xb)
-            # the bank applies j's measurement with j's bias as its consider bias
-            others = {k: C for k, C in self.cross_bias.items() if k != j}
-            if j != own:
-                others[own] = b.P_xb
-                b.P_xb = self.cross_bias[j]
-            rows, M, gated = _update_gain(b, m, b.P_xb)
-            b.update(m.detections, m.nav, m.gimbal)
-            if rows.size:
-                for C in others.values():
-                    Cr = C[rows]
-                    Cr[gated, VN:VE + 1, :] = 0.0
-                    Cr[:, KIN] = M @ Cr[:, KIN]
-                    C[rows] = Cr
-            if j != own:
-                self.cross_bias[j] = b.P_xb
-                b.P_xb = others.pop(own)
+            _apply_consider([self], m)
+
+    def _biases(self, j: int) -> tuple[FloatArray, list[FloatArray]]:
+        """The cross covariance with aircraft j's bias (made on first hearing j) and with every other's."""
+        assert self.bank.P_xb is not None
+        own = self.bank.P_xb
+        if j == self.uav_index:
+            return own, list(self.cross_bias.values())
+        if j not in self.cross_bias:
+            self.cross_bias[j] = np.zeros_like(own)
+        return self.cross_bias[j], [own] + [C for k, C in self.cross_bias.items() if k != j]
+
+    def _stacks(self) -> bool:
+        """Whether :func:`step_team` may apply this tracker's frame with other trackers' (see there)."""
+        return self.reanchor and self.bank.P_xb is not None and self.history_frames == 0
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
              heard: Iterable[Measurement] = ()) -> TrackArrays:
