@@ -148,3 +148,25 @@ def test_a_bad_parameter_names_the_node_inside_the_container() -> None:
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr
     assert "tracker: error:" in p.stderr and "in-process node 'tracker' exited with code 2" in p.stderr
+
+
+def test_the_executor_is_chosen_by_name_or_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from uav_msgs_py import node_runner
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        monkeypatch.delenv(node_runner.EXECUTOR_ENV, raising=False)
+        assert type(node_runner.make_executor(ctx)).__name__ == "EventsExecutor"  # the default
+        assert isinstance(node_runner.make_executor(ctx, "single"), SingleThreadedExecutor)
+        monkeypatch.setenv(node_runner.EXECUTOR_ENV, "single")
+        assert isinstance(node_runner.make_executor(ctx), SingleThreadedExecutor)
+        assert type(node_runner.make_executor(ctx, "events")).__name__ == "EventsExecutor"
+        monkeypatch.setenv(node_runner.EXECUTOR_ENV, "multi")
+        with pytest.raises(ValueError, match="UAV_EXECUTOR must be one of events, single"):
+            node_runner.make_executor(ctx)
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -30,7 +30,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from uav_msgs_py.node_support import DropCounter, ForeignPublishers, GraphTimeoutError
 from uav_msgs_py.params import ParameterError
 
-__all__ = ["EXIT_BAD_OUTPUT", "EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK", "EXIT_STALL", "FLUSH_S",
+__all__ = ["EXIT_BAD_OUTPUT", "EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK", "EXIT_STALL", "EXECUTORS",
+           "EXECUTOR_ENV", "FLUSH_S",
            "MEMBER_FAILED", "TEARDOWN_WATCHDOG_S", "GraphNode", "make_executor", "run_node", "run_nodes",
            "steady_clock", "with_sim_time"]
 
@@ -43,21 +44,34 @@ EXIT_BAD_OUTPUT = 5  # a planner returned a goal or point of interest it must no
 
 #: Seconds a node may spend in its ROS teardown before it exits anyway.
 TEARDOWN_WATCHDOG_S = 5.0
+#: The executors :func:`make_executor` builds, and the environment variable that chooses one.
+EXECUTORS = ("events", "single")
+EXECUTOR_ENV = "UAV_EXECUTOR"
 #: Seconds a process of several nodes that ended cleanly waits for its last messages to be acknowledged.
 FLUSH_S = 3.0
 
 
 
 
-def make_executor(context: rclpy.context.Context | None = None) -> Any:
-    """``rclpy.experimental.EventsExecutor`` when it works (2.5x the loop rate of the
-    SingleThreadedExecutor as separate processes, DESIGN.md), else the SingleThreadedExecutor."""
-    try:
-        from rclpy.experimental import EventsExecutor
+def make_executor(context: rclpy.context.Context | None = None, kind: str | None = None) -> Any:
+    """The graph's executor: ``kind`` (default :data:`EXECUTOR_ENV` from the environment, else
+    ``events``) is ``events``, ``rclpy.experimental.EventsExecutor`` (falling back to the
+    SingleThreadedExecutor when it cannot be built), or ``single``, the SingleThreadedExecutor.
 
-        return EventsExecutor(context=context)
-    except Exception:  # noqa: BLE001 - any failure: fall back to the portable executor
-        return SingleThreadedExecutor(context=context)
+    Raises:
+        ValueError: for another ``kind``.
+    """
+    kind = kind or os.environ.get(EXECUTOR_ENV) or "events"
+    if kind not in EXECUTORS:
+        raise ValueError(f"{EXECUTOR_ENV} must be one of {', '.join(EXECUTORS)}, got {kind!r}")
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor(context=context)
+        except Exception:  # noqa: BLE001 - any failure: fall back to the portable executor
+            pass
+    return SingleThreadedExecutor(context=context)
 
 
 def steady_clock() -> Clock:
