@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState, PointCloud2, PointField
 from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
 from uav_msgs_py.wire import cloud, writers
-from uav_msgs_py.wire.cdr import nav_from_cdr
+from uav_msgs_py.wire.cdr import cloud_from_cdr, nav_from_cdr, pose_from_cdr
 from uav_msgs_py.wire.cloud import Fields, cloud_layout, fields_of
 from uav_msgs_py.wire.layouts import (
     DETECTION_FIELDS,
@@ -241,12 +241,18 @@ def test_cloud_field_with_count_round_trips() -> None:
         writers.cloud_to_msg(pts, t_s=0.0, frame_id="map")
 
 
-def test_big_endian_cloud_is_read() -> None:
-    pts = _mixed_points(np.random.default_rng(16), 6)
+def _big_endian_cloud(seed: int, n: int) -> tuple[np.ndarray, PointCloud2]:
+    """Mixed points and a big-endian cloud of them."""
+    pts = _mixed_points(np.random.default_rng(seed), n)
     big = pts.astype(cloud_layout(_FIELDS_MIXED, big_endian=True).dtype)
     msg = writers.cloud_to_msg(pts, t_s=0.0, frame_id="map")
     msg.is_bigendian = True
     msg.data = array.array("B", big.tobytes())
+    return pts, msg
+
+
+def test_big_endian_cloud_is_read() -> None:
+    pts, msg = _big_endian_cloud(16, 6)
     back = cloud.decode_points(msg, _FIELDS_MIXED)
     assert back.tobytes() == pts.tobytes()
 
@@ -503,6 +509,10 @@ def test_nav_from_cdr_equals_nav_from_msg(seed: int) -> None:
     assert key == stamp_ns(msg.header.stamp) and got.t_s == want.t_s
     assert np.array_equal(got.p_ned_m, want.p_ned_m) and np.array_equal(got.v_ned_mps, want.v_ned_mps)
     assert (got.roll_rad, got.pitch_rad, got.yaw_rad) == (want.roll_rad, want.pitch_rad, want.yaw_rad)
+    key2, position, orientation, nav = pose_from_cdr(serialize_message(msg))
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    assert key2 == key and position == (p.x, p.y, p.z) and orientation == (o.x, o.y, o.z, o.w)
+    assert np.array_equal(nav.p_ned_m, got.p_ned_m) and nav.yaw_rad == got.yaw_rad
 
 
 def test_nav_from_cdr_rejects_bytes_that_are_not_odometry() -> None:
@@ -514,6 +524,52 @@ def test_nav_from_cdr_rejects_bytes_that_are_not_odometry() -> None:
                        (good[:12] + b"\xff\xff\x00\x00" + good[16:], "frame_id")):
         with pytest.raises(MalformedMessageError, match=match):
             nav_from_cdr(bad)
+
+
+def _same_cloud(view, msg) -> None:
+    """A :class:`CdrCloud` carries the attributes of the message it was read from."""
+    assert (view.header.stamp.sec, view.header.stamp.nanosec, view.header.frame_id) == (
+        msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id)
+    assert [(f.name, f.offset, f.datatype, f.count) for f in view.fields] == [
+        (f.name, f.offset, f.datatype, f.count) for f in msg.fields]
+    assert (view.height, view.width, view.is_bigendian, view.point_step, view.row_step, view.is_dense) == (
+        msg.height, msg.width, msg.is_bigendian, msg.point_step, msg.row_step, msg.is_dense)
+    assert bytes(view.data) == bytes(msg.data)
+
+
+@pytest.mark.parametrize("n", [0, 1, 5])
+def test_cloud_from_cdr_reads_like_the_message(n: int) -> None:
+    rng = np.random.default_rng(80 + n)
+    tracks = _tracks(rng, n)
+    odd = tracks_to_msg(tracks, frame_id="map" + "x" * n)  # a frame_id of another length
+    _same_cloud(cloud_from_cdr(serialize_message(odd)), _cdr(odd))
+    msg = tracks_to_msg(tracks)
+    buf = serialize_message(msg)
+    for _ in range(2):  # the second read reuses the field list read first
+        view = cloud_from_cdr(buf)
+        _same_cloud(view, _cdr(msg))
+    got, want = tracks_from_msg(view), tracks_from_msg(_cdr(msg))
+    assert np.array_equal(got.ids, want.ids) and np.array_equal(got.x, want.x)
+    assert np.array_equal(got.P, want.P) and np.array_equal(got.last_seen_s, want.last_seen_s)
+    pts = _mixed_points(rng, 4)  # another field list of the same count must not be mistaken
+    other = writers.cloud_to_msg(pts, t_s=1.5, frame_id="map")
+    _same_cloud(cloud_from_cdr(serialize_message(other)), _cdr(other))
+
+
+def test_cloud_from_cdr_big_endian_points() -> None:
+    pts, msg = _big_endian_cloud(17, 3)
+    back = cloud.decode_points(cloud_from_cdr(serialize_message(msg)), _FIELDS_MIXED)
+    assert back.tobytes() == pts.tobytes()
+
+
+def test_cloud_from_cdr_rejects_bytes_that_are_not_a_cloud() -> None:
+    good = serialize_message(tracks_to_msg(_tracks(np.random.default_rng(64), 3)))
+    for bad, match in ((good[:-8], "truncated|fit"), (good[:30], "CDR"), (b"", "encapsulation"),
+                       (b"\x07\x07" + good[2:], "encapsulation"),
+                       (good[:12] + b"\xff\xff\x00\x00" + good[16:], "frame_id"),
+                       (good[:28] + b"\xff\xff\xff\x0f" + good[32:], "fields do not fit")):
+        with pytest.raises(MalformedMessageError, match=match):
+            cloud_from_cdr(bad)
 
 
 # ==== gimbal ==================================================================================

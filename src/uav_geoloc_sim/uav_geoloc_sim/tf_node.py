@@ -37,6 +37,7 @@ from uav_geoloc_sim import tf_tree
 from uav_msgs_py import graph, node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py.wire import readers, values, writers
+from uav_msgs_py.wire.cdr import cloud_from_cdr, pose_from_cdr
 from uav_msgs_py.wire.layouts import PinholeParams
 
 #: The point layout of ``camera/detections_ground`` (ENU metres in ``map``).
@@ -60,11 +61,10 @@ def tf_message(transforms: list[tf_tree.Transform]) -> TFMessage:
     return TFMessage(transforms=[transform_to_msg(t) for t in transforms])
 
 
-def _odometry(msg: Odometry) -> tuple[int, tuple[Any, Any, Any]]:
-    """``(stamp_ns, (position, orientation, NavState))`` of a validated Odometry."""
-    nav = readers.nav_from_msg(msg)
-    p, o = msg.pose.pose.position, msg.pose.pose.orientation
-    return values.stamp_ns(msg.header.stamp), ((p.x, p.y, p.z), (o.x, o.y, o.z, o.w), nav)
+def _odometry(data: bytes) -> tuple[int, tuple[Any, Any, Any]]:
+    """``(stamp_ns, (position, orientation, NavState))`` of a validated Odometry's CDR."""
+    key, position, orientation, nav = pose_from_cdr(data)
+    return key, (position, orientation, nav)
 
 
 class TfNode(Node):
@@ -113,10 +113,11 @@ class TfNode(Node):
             for stream, topic in streams:
                 self.drops.attach(sync, stream, topic)
         self.create_subscription(CameraInfo, self.t_info, self._on_camera_info, qos.LATCHED_QOS)
-        self.create_subscription(Odometry, self.t_truth, self._on_truth, qos.DATA_QOS)
-        self.create_subscription(Odometry, self.t_nav, self._on_nav, qos.DATA_QOS)
+        # raw: the Odometry and the detections read straight from their CDR (no message objects)
+        self.create_subscription(Odometry, self.t_truth, self._on_truth, qos.DATA_QOS, raw=True)
+        self.create_subscription(Odometry, self.t_nav, self._on_nav, qos.DATA_QOS, raw=True)
         self.create_subscription(JointState, self.t_joint, self._on_joint, qos.DATA_QOS)
-        self.create_subscription(PointCloud2, self.t_det, self._on_det, qos.DATA_QOS)
+        self.create_subscription(PointCloud2, self.t_det, self._on_det, qos.DATA_QOS, raw=True)
 
     # ---- callbacks ------------------------------------------------------------------------
 
@@ -126,13 +127,13 @@ class TfNode(Node):
             self.camera = cam
             self._ground()
 
-    def _on_truth(self, msg: Odometry) -> None:
+    def _on_truth(self, msg: bytes) -> None:
         got = self.drops.convert(self.t_truth, _odometry, msg)
         if got is not None:
             self.tf_sync.put("truth", *got, ns.clock_ns(self))
             self._tf()
 
-    def _on_nav(self, msg: Odometry) -> None:
+    def _on_nav(self, msg: bytes) -> None:
         got = self.drops.convert(self.t_nav, _odometry, msg)
         if got is not None:
             now = ns.clock_ns(self)
@@ -151,9 +152,10 @@ class TfNode(Node):
             self._tf()
             self._ground()
 
-    def _on_det(self, msg: PointCloud2) -> None:
-        # decoded once the principal point is known (camera_info): kept as the message until then
-        key = self.drops.convert(self.t_det, values.stamp_ns, msg.header.stamp)
+    def _on_det(self, data: bytes) -> None:
+        # decoded once the principal point is known (camera_info): kept as the CDR's view until then
+        msg = self.drops.convert(self.t_det, cloud_from_cdr, data)
+        key = None if msg is None else self.drops.convert(self.t_det, values.stamp_ns, msg.header.stamp)
         if key is not None:
             self.det_sync.put("detections", key, msg, ns.clock_ns(self))
             self._ground()

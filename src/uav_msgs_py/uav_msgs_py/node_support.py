@@ -446,8 +446,16 @@ def subscribe_synced(node: Node, drops: DropCounter, sync: StampSync, stream: st
     (a malformed or implausible one is dropped and counted by ``drops``, never passed on), put it
     into ``sync`` as ``stream`` (at ``now_ns()`` for the lead rule; what the rules drop is counted
     too) and call ``on_frame`` (which pops the complete frames).  ``raw`` hands ``decode`` the
-    CDR bytes."""
+    CDR bytes.  A ``sensor_msgs/PointCloud2`` is always subscribed raw: its CDR is read into a
+    :class:`~uav_msgs_py.wire.cdr.CdrCloud`, which ``decode`` takes as it takes the message
+    (:func:`~uav_msgs_py.wire.cdr.from_cloud_cdr`; no message objects are built)."""
+    from sensor_msgs.msg import PointCloud2
+
     drops.attach(sync, stream, topic)
+    if msg_type is PointCloud2 and not raw:
+        from uav_msgs_py.wire.cdr import from_cloud_cdr
+
+        decode, raw = from_cloud_cdr(decode), True
 
     def callback(msg: Any) -> None:
         got = drops.convert(topic, decode, msg)

@@ -3,15 +3,18 @@
 In the CDR of ROS 2 Jazzy, a 4-byte encapsulation header (``00 01`` little endian, ``00 00``
 big endian) is followed by the body, whose fields are aligned relative to the end of that
 header.  :func:`nav_from_cdr` reads an Odometry's values straight from its bytes (a raw
-subscription), :func:`stamp_ns_from_cdr` the stamp any stamped message carries (the
+subscription; :func:`pose_from_cdr` with its pose), :func:`cloud_from_cdr` a PointCloud2 as a light view the cloud readers take
+like the message, :func:`stamp_ns_from_cdr` the stamp any stamped message carries (the
 recorder's log time).
 """
 
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
+from dataclasses import dataclass
 from functools import cache, lru_cache
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 from uav_msgs_py.errors import MalformedMessageError
 from uav_msgs_py.geometry.states import NavState
@@ -21,6 +24,8 @@ from uav_msgs_py.wire.values import NS_PER_S, check_frame, stamp_ns_of
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
+
+T = TypeVar("T")
 
 # ============================================================================================
 # nav_msgs/Odometry
@@ -70,6 +75,26 @@ def nav_from_cdr(
     Raises:
         MalformedMessageError: as ``nav_from_msg``, and on bytes that are not an Odometry's CDR.
     """
+    key, _, _, nav = pose_from_cdr(data, expected_frame_id=expected_frame_id,
+                                   expected_child_frame_id=expected_child_frame_id)
+    return key, nav
+
+
+def pose_from_cdr(
+    data: bytes | memoryview,
+    *,
+    expected_frame_id: str | None = MAP_FRAME,
+    expected_child_frame_id: str | None = None,
+) -> tuple[int, tuple[float, float, float], tuple[float, float, float, float], NavState]:
+    """:func:`nav_from_cdr` with the pose as the message carries it.
+
+    Returns:
+        ``(stamp_ns, position (x, y, z), orientation (x, y, z, w), nav)``: the pose's values
+        exactly as serialised (ENU, the body's quaternion), and the state.
+
+    Raises:
+        MalformedMessageError: as :func:`nav_from_cdr`.
+    """
     buf = bytes(data)
     order = _encapsulation(buf, "odometry")
     try:
@@ -84,8 +109,136 @@ def nav_from_cdr(
     check_frame("odometry child_frame_id", child, expected_child_frame_id)
     key = stamp_ns_of(sec, nanosec)
     i = _ODOM_LINEAR
-    return key, nav_state(key / NS_PER_S, (v[0], v[1], v[2]), (v[3], v[4], v[5], v[6]),
-                          (v[i], v[i + 1], v[i + 2]))
+    position, orientation = (v[0], v[1], v[2]), (v[3], v[4], v[5], v[6])
+    return key, position, orientation, nav_state(key / NS_PER_S, position, orientation, (v[i], v[i + 1], v[i + 2]))
+
+
+# ============================================================================================
+# sensor_msgs/PointCloud2
+# ============================================================================================
+
+
+@dataclass(slots=True)
+class CdrStamp:
+    """``builtin_interfaces/Time`` of a :class:`CdrCloud`."""
+
+    sec: int
+    nanosec: int
+
+
+@dataclass(slots=True)
+class CdrHeader:
+    """``std_msgs/Header`` of a :class:`CdrCloud`."""
+
+    stamp: CdrStamp
+    frame_id: str
+
+
+@dataclass(frozen=True, slots=True)
+class CdrField:
+    """``sensor_msgs/PointField`` of a :class:`CdrCloud` (shared by the clouds of a field list)."""
+
+    name: str
+    offset: int
+    datatype: int
+    count: int
+
+
+@dataclass(slots=True)
+class CdrCloud:
+    """A ``sensor_msgs/PointCloud2`` read from its CDR: the message's attributes, the point
+    data a view of the buffer; every cloud reader (``uav_msgs_py.wire.readers``) takes it as it
+    takes the deserialised message."""
+
+    header: CdrHeader
+    height: int
+    width: int
+    fields: tuple[CdrField, ...]
+    is_bigendian: bool
+    point_step: int
+    row_step: int
+    data: memoryview
+    is_dense: bool
+
+
+def _cdr_u32(buf: bytes, off: int, order: str) -> tuple[int, int]:
+    """A uint32 at body offset ``off`` (4-aligned first) and the offset after it."""
+    off = (off + 3) & ~3
+    return cast("int", struct.unpack_from(order + "I", buf, 4 + off)[0]), off + 4
+
+
+def _cdr_byte(buf: bytes, off: int) -> tuple[int, int]:
+    """A byte (uint8, bool) at body offset ``off`` and the offset after it."""
+    if 4 + off >= len(buf):
+        raise struct.error("buffer too short")
+    return buf[4 + off], off + 1
+
+
+#: The field lists read last, per count of fields: (their CDR bytes, the fields). Clouds of a
+#: topic carry the same field list every time; the bytes compared equal, it is not read again.
+_FIELDS_SEEN: dict[tuple[str, int], tuple[bytes, tuple[CdrField, ...]]] = {}
+
+
+def _cdr_fields(buf: bytes, off: int, order: str, n_fields: int) -> tuple[tuple[CdrField, ...], int]:
+    """``n_fields`` PointFields from the 4-aligned body offset ``off``; the offset after them."""
+    seen = _FIELDS_SEEN.get((order, n_fields))
+    if seen is not None and buf.startswith(seen[0], 4 + off):
+        return seen[1], off + len(seen[0])
+    start = off
+    fields = []
+    for _ in range(n_fields):
+        name, off = _cdr_string(buf, off, order, "PointCloud2 field name")
+        f_offset, off = _cdr_u32(buf, off, order)
+        datatype, off = _cdr_byte(buf, off)
+        count, off = _cdr_u32(buf, off, order)
+        fields.append(CdrField(name, f_offset, datatype, count))
+    out = tuple(fields)
+    _FIELDS_SEEN[(order, n_fields)] = (buf[4 + start : 4 + off], out)
+    return out, off
+
+
+def cloud_from_cdr(data: bytes | memoryview) -> CdrCloud:
+    """A serialised ``sensor_msgs/PointCloud2`` (a ``raw=True`` subscription) as a :class:`CdrCloud`.
+
+    Only the CDR is checked here (encapsulation, lengths inside the buffer, UTF-8 strings);
+    the field layout, steps and data length are the readers' checks, as for a message.
+
+    Raises:
+        MalformedMessageError: on bytes that are not a PointCloud2's CDR.
+    """
+    buf = bytes(data)
+    order = _encapsulation(buf, "PointCloud2")
+    try:
+        sec, nanosec = struct.unpack_from(order + "iI", buf, 4)
+        frame_id, off = _cdr_string(buf, 8, order, "PointCloud2 header.frame_id")
+        height, off = _cdr_u32(buf, off, order)
+        width, off = _cdr_u32(buf, off, order)
+        n_fields, off = _cdr_u32(buf, off, order)
+        if n_fields > (len(buf) - 4 - off) // 13:  # a field is at least 13 bytes
+            raise MalformedMessageError(f"PointCloud2 CDR: {n_fields} fields do not fit the buffer")
+        fields, off = _cdr_fields(buf, off, order, n_fields)
+        bigendian, off = _cdr_byte(buf, off)
+        point_step, off = _cdr_u32(buf, off, order)
+        row_step, off = _cdr_u32(buf, off, order)
+        n_data, off = _cdr_u32(buf, off, order)
+        if 4 + off + n_data > len(buf):
+            raise MalformedMessageError(f"PointCloud2 CDR: {n_data} data bytes do not fit the buffer")
+        points = memoryview(buf)[4 + off : 4 + off + n_data]
+        dense, off = _cdr_byte(buf, off + n_data)
+    except struct.error as exc:
+        raise MalformedMessageError(f"PointCloud2 CDR: truncated ({exc})") from None
+    return CdrCloud(CdrHeader(CdrStamp(sec, nanosec), frame_id), height, width, tuple(fields), bool(bigendian),
+                    point_step, row_step, points, bool(dense))
+
+
+def from_cloud_cdr(reader: Callable[[Any], T]) -> Callable[[bytes | memoryview], T]:
+    """``reader`` (a cloud reader of the message) for a raw subscription: the CDR read by
+    :func:`cloud_from_cdr`, then ``reader`` of the view."""
+
+    def read(data: bytes | memoryview) -> T:
+        return reader(cloud_from_cdr(data))
+
+    return read
 
 
 # ============================================================================================
