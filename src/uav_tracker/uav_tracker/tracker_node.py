@@ -51,7 +51,7 @@ from uav_msgs_py.geometry import frames, ground
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_msgs_py.params import TEAM_INDEX, TEAM_SIZE
 from uav_msgs_py.stepping import EVICTED
-from uav_msgs_py.wire.cdr import nav_from_cdr
+from uav_msgs_py.wire.cdr import CdrCloud, cloud_from_cdr, nav_from_cdr
 from uav_msgs_py.wire.layouts import CueArrays, PinholeParams
 from uav_msgs_py.wire.readers import (
     camera_info_from_msg,
@@ -99,7 +99,7 @@ class TrackerNode(Node):
         self.drops = ns.DropCounter(self)
         streams = ("nav", "joint_states", "detections") + (("delivered",) if self.linked else ())
         self.sync = ns.StampSync(streams, max_lead_ns=ns.declare_stamp_lead(self))
-        self._early_det: deque[PointCloud2] = deque(maxlen=self.sync.max_pending)  # before camera_info
+        self._early_det: deque[CdrCloud] = deque(maxlen=self.sync.max_pending)  # before camera_info
         self.bank: TrackBank | None = None
         self.cues: CueArrays | None = None
         self.camera: PinholeParams | None = None
@@ -143,7 +143,7 @@ class TrackerNode(Node):
         ns.subscribe_synced(self, self.drops, self.sync, "joint_states", JointState, self.t_joint,
                             _stamped_gimbal, self._advance, qos.DATA_QOS, check=pl.check_gimbal, now_ns=now)
         self.drops.attach(self.sync, "detections", self.t_det)
-        self.create_subscription(PointCloud2, self.t_det, self._on_det, qos.DATA_QOS)
+        self.create_subscription(PointCloud2, self.t_det, self._on_det, qos.DATA_QOS, raw=True)  # CdrCloud views
         expected = {self.t_nav: ("world",), topics.WORLD_CUES_TOPIC: ("world",), self.t_info: ("sensor",),
                     self.t_joint: ("sensor",), self.t_det: ("sensor",), topics.CLOCK_TOPIC: ("world",)}
         if self.linked:
@@ -171,7 +171,10 @@ class TrackerNode(Node):
             self.cues = cues
             self._advance()
 
-    def _on_det(self, msg: PointCloud2) -> None:
+    def _on_det(self, data: bytes) -> None:
+        msg = self.drops.convert(self.t_det, cloud_from_cdr, data)
+        if msg is None:
+            return
         if self.camera is None:  # decoded once the principal point is known
             if len(self._early_det) == self._early_det.maxlen:
                 self.drops.drop(self.t_det, "too many held before the camera_info", EVICTED)
@@ -179,7 +182,7 @@ class TrackerNode(Node):
         elif self._put_det(msg):
             self._advance()
 
-    def _put_det(self, msg: PointCloud2) -> bool:
+    def _put_det(self, msg: CdrCloud) -> bool:
         """Decode and check detections on arrival; hold the first valid ones per stamp."""
         cam = self.camera
         assert cam is not None
@@ -227,7 +230,7 @@ def _stamped_gimbal(msg: JointState) -> tuple[int, Any]:
     return stamp_ns(msg.header.stamp), gimbal_from_msg(msg)
 
 
-def _checked_detections(msg: PointCloud2, cam: PinholeParams) -> tuple[int, Any]:
+def _checked_detections(msg: CdrCloud, cam: PinholeParams) -> tuple[int, Any]:
     key = stamp_ns(msg.header.stamp)
     det = detections_from_msg(msg, cx_px=cam.cx_px, cy_px=cam.cy_px)
     return key, pl.check_detections(det, cam.width_px, cam.height_px)
