@@ -16,7 +16,10 @@ Figures (each measured in this run, side by side: these machines are shared and 
 * ``processes``: the same lockstep run (method2, else baseline) in each ``--processes`` layout
   (per-node, per-uav, one), :data:`LAYOUT_REPEATS` rounds interleaved; ``one_over_per_node``
   is the mean fps of ``one`` over that of ``per-node`` (issue 11's goal on ``team2``: >= 2),
-  ``rss_mb`` each layout's peak per process (a container is named by its nodes, ``a+b+...``).
+  ``rss_mb`` each layout's peak per process (a container is named by its nodes, ``a+b+...``),
+  ``node_cpu_ms_per_frame`` the CPU the node processes spent per frame in each run (start-up
+  included): steadier than frames/s on a shared machine, and on 2 CPUs ``one`` can reach 2x
+  the frames/s of ``per-node`` only where ``per-node`` spends 4x its CPU per frame.
 * ``team_processes``: the same on ``team2`` with ``team-holdall`` (:data:`TEAM_DURATION_S`): two
   UAVs' nodes in their namespaces and the comms node (a namespaced node is named
   ``<uav>/<module>``).
@@ -94,7 +97,8 @@ def _process_name(cmdline: list[str]) -> str | None:
 
 def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "per-node",
               scenario: str = "paper") -> dict[str, Any]:
-    """One lockstep run_all (``--processes``); its summary fps and the peak RSS of each process."""
+    """One lockstep run_all (``--processes``): its summary fps, the peak RSS of each process and
+    the CPU time of the node processes per frame (start-up included, run_all's own excluded)."""
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         summary = Path(tmp) / "summary.json"
         cmd = [sys.executable, "-m", "bringup.run_all", "--scenario", scenario, "--seed", "1", "--planner", planner,
@@ -103,6 +107,7 @@ def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "pe
         proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(0), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                 text=True)
         rss: dict[str, float] = {}
+        cpu: dict[int, float] = {}  # CPU seconds of each node process, as last sampled
         t0 = time.monotonic()
         try:
             parent = psutil.Process(proc.pid)
@@ -113,6 +118,8 @@ def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "pe
                         name = _process_name(c.cmdline())
                         if name:
                             rss[name] = max(rss.get(name, 0.0), c.memory_info().rss / 1e6)
+                            t = c.cpu_times()
+                            cpu[c.pid] = t.user + t.system
                 except psutil.Error:
                     pass
                 time.sleep(0.1)
@@ -124,6 +131,7 @@ def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "pe
             return {"ok": False, "error": err.strip().splitlines()[-3:] if err else f"exit {proc.returncode}"}
         s = json.loads(summary.read_text())
         return {"ok": True, "fps": float(s["frames_per_second"]), "frames": s["frames"],
+                "node_cpu_ms_per_frame": round(1e3 * sum(cpu.values()) / max(int(s["frames"]), 1), 2),
                 "rss_mb": {k: round(v, 1) for k, v in sorted(rss.items())}}
 
 
@@ -144,6 +152,7 @@ def layouts(planner: str, repeats: int = LAYOUT_REPEATS, scenario: str = "paper"
         if ok:
             means[layout] = sum(r["fps"] for r in ok) / len(ok)
             out[layout] = {"fps": [round(r["fps"], 1) for r in ok], "mean_fps": round(means[layout], 1),
+                           "node_cpu_ms_per_frame": [r["node_cpu_ms_per_frame"] for r in ok],
                            "rss_mb": {k: max(r["rss_mb"].get(k, 0.0) for r in ok)
                                       for k in sorted({k for r in ok for k in r["rss_mb"]})}}
     if "one" in means and "per-node" in means:
