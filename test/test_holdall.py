@@ -130,7 +130,8 @@ def test_loiter_keeps_every_target_in_reach_when_it_can(ctx):
     assert d.max() <= planner.reach_m + 1.0
 
 
-@pytest.mark.parametrize("bad", [{"dwell_frames": 0}, {"p_detect": 1.0}, {"hypothesis_step_s": 0.0}])
+@pytest.mark.parametrize("bad", [{"dwell_frames": 0}, {"p_detect": 1.0}, {"hypothesis_step_s": 0.0},
+                                 {"search_particles": -1}, {"look_floor_m2": -1.0}])
 def test_bad_configuration_is_refused(bad):
     with pytest.raises(ValueError):
         HoldAllConfig(**bad)
@@ -284,6 +285,23 @@ def test_particles_move_as_the_scenario_s_targets_do():
     np.testing.assert_allclose(pts[1], np.tile([240.0, 0.0], (50, 1)), atol=1.1)  # turned back at 250 m
     assert np.all(b.v[1, :, 0] < 0.0)
     np.testing.assert_allclose(w.sum(axis=1), 1.0)
+
+
+def test_particles_redrawn_at_a_fix_are_where_the_fix_is():
+    """A target measured at t has its particles at its estimate of t, not one frame further on."""
+    cfg = HoldAllConfig(turn_rate_per_s=0.0, search_particles=20)
+    first = _tracks(0.0, [[0.0, 0.0], [50.0, 0.0]], [[0.0, 5.0], [0.0, 5.0]], [0.0, 0.0], sigma=1e-3)
+    first.P[:, 2, 2] = first.P[:, 3, 3] = 1e-8
+    b = ParticleBelief(first.ids, cfg, area_half_width_m=None)
+    b.anchor(np.array([True, True]), first, 0.0)
+    b.hypotheses(0.1)
+    # target 0 measured at 0.2 s where it then is (1.0 m east); target 1 not measured
+    fix = _tracks(0.2, [[0.0, 1.0], [50.0, 1.0]], [[0.0, 5.0], [0.0, 5.0]], [0.2, 0.0], sigma=1e-3)
+    fix.P[:, 2, 2] = fix.P[:, 3, 3] = 1e-8
+    b.anchor(np.array([True, False]), fix, 0.2)
+    pts, _ = b.hypotheses(0.2)
+    np.testing.assert_allclose(pts[0], np.tile([0.0, 1.0], (20, 1)), atol=1e-2)
+    np.testing.assert_allclose(pts[1], np.tile([50.0, 1.0], (20, 1)), atol=1e-2)  # moved once to 0.2 s
 
 
 def test_particle_misses_lower_the_mass_and_resample_onto_what_is_left():

@@ -146,6 +146,9 @@ class HoldAllConfig:
             raise ValueError(f"p_detect must lie in (0, 1), got {self.p_detect}")
         if self.hypothesis_step_s <= 0.0 or self.max_unseen_s <= 0.0 or self.turn_rate_per_s < 0.0:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
+        if self.search_particles < 0 or self.look_floor_m2 < 0.0:
+            raise ValueError(f"search_particles and look_floor_m2 must be non-negative, got {self.search_particles} "
+                             f"and {self.look_floor_m2}")
 
     @classmethod
     def for_context(cls, ctx: PlanningContext, **changes: Any) -> HoldAllConfig:

@@ -150,7 +150,14 @@ class ParticleBelief:
         self.anchored = np.zeros(n, dtype=bool)
 
     def anchor(self, rows: NDArray[np.bool_], tracks: TrackArrays, t_s: float) -> None:
-        """Draw ``rows``' particles from their tracks' position/velocity estimate and covariance."""
+        """Draw ``rows``' particles from their tracks' position/velocity estimate and covariance.
+
+        The belief's clock is first advanced to ``t_s`` (every other target's particles moved
+        there, as :meth:`hypotheses` would), so that the redrawn particles, which are at
+        ``t_s``, are not moved once more by the next :meth:`hypotheses` call of the same frame.
+        """
+        if math.isfinite(self.t_s):
+            self.hypotheses(t_s)
         idx = np.flatnonzero(rows)
         if idx.size:
             K = self.p.shape[1]
@@ -162,8 +169,7 @@ class ParticleBelief:
             self.w[idx] = 1.0 / K
             self.mass[idx] = 1.0
         self.anchored |= rows
-        if not math.isfinite(self.t_s):
-            self.t_s = t_s
+        self.t_s = t_s
 
     def hypotheses(self, t_s: float) -> tuple[FloatArray, FloatArray]:
         """Particles moved to ``t_s`` (n, K, 2) and their normalised weights (n, K)."""
