@@ -72,3 +72,66 @@ def test_the_in_range_oracle_sees_only_what_is_in_range():
     r = run_pipeline(load_scenario("paper"), 2, "baseline", duration_s=20.0, oracle=True)
     every, in_range = r.oracles["every_frame"].sums.detected, r.oracles["in_range"].sums.detected
     assert (every == r.frames).all() and (in_range <= every).all() and in_range.sum() < every.sum()
+
+
+def test_the_team_oracle_of_one_aircraft_is_the_one_uav_oracle():
+    from uav_geoloc_sim.pipeline import run_team_pipeline
+
+    s = load_scenario("paper")
+    one = run_pipeline(s, 2, "holdall", duration_s=8.0, oracle=True)
+    team = run_team_pipeline(s, 2, "holdall", duration_s=8.0, oracle=True)
+    for name in scoring.ORACLE_NAMES:
+        a, b = one.oracles[name].sums, team.oracles[name].sums
+        np.testing.assert_array_equal(a.abs_n, b.abs_n)
+        np.testing.assert_array_equal(a.held, b.held)
+
+
+def test_a_team_oracle_measures_with_every_aircraft_and_each_has_its_own_streams():
+    s = load_scenario("team2")
+    r = run_pipeline(s, 2, "team-holdall", duration_s=8.0, oracle=True)
+    assert set(r.oracles) == set(scoring.ORACLE_NAMES)
+    assert np.all(r.oracles["every_frame"].sums.detected == r.frames)
+    a, b = (oracle_streams(2, 0, k)[0].standard_normal(3) for k in (0, 1))
+    assert not np.allclose(a, b)
+
+
+def test_truth_view_puts_the_means_at_the_truth_and_keeps_the_rest():
+    from uav_geoloc_sim.oracle import truth_view
+    from uav_msgs_py.geometry.states import TrackArrays
+
+    truth = _targets()
+    ids = np.array([3, 0], dtype=np.int64)
+    x = np.zeros((2, 5))
+    x[:, 4] = 150.0
+    P = np.tile(np.eye(5), (2, 1, 1))
+    view = truth_view(TrackArrays(1.0, ids, x, P, np.array([0.5, -np.inf])), truth)
+    np.testing.assert_array_equal(view.x[:, :2], truth.p_ne_m[[3, 0]])
+    np.testing.assert_array_equal(view.x[:, 4], 150.0)
+    assert view.P is P and view.last_seen_s[0] == 0.5
+
+
+def test_a_clairvoyant_holdall_looks_where_a_lost_target_is():
+    """Its search belief is the truth: a target unseen for 20 s is looked at where it is."""
+    from uav_geoloc_sim.components import planning_context
+    from uav_geoloc_sim.oracle import ClairvoyantManager
+    from uav_msgs_py.geometry.states import TrackArrays
+    from uav_planner.holdall import DwellingManager
+
+    ctx = planning_context(load_scenario("paper"))
+    m = ClairvoyantManager(DwellingManager(ctx))
+    P = np.diag([900.0, 900.0, 4.0, 4.0, 4.0])[None]
+    tracks = TrackArrays(20.0, np.array([0]), np.array([[60.0, -40.0, 0.0, 5.0, 150.0]]), P, np.array([0.0]))
+    poi = m.choose(tracks, _nav(roll=0.0, pitch=0.0, yaw=0.0), 20.0)
+    np.testing.assert_allclose(poi[:2], [60.0, -40.0])
+
+
+def test_clairvoyant_decisions_run_and_differ_and_leave_the_tracker_on_the_camera():
+    s = load_scenario("paper")
+    own = run_pipeline(s, 2, "holdall", duration_s=15.0)
+    seer = run_pipeline(s, 2, "holdall", duration_s=15.0, clairvoyant=True)
+    assert own.overall() != seer.overall()
+    assert all(np.isfinite(v) for v in seer.overall().values())
+    # the scored estimates are the tracker's, not the truth the decisions saw
+    assert seer.overall()["mean_abs_error_north_m"] > 0.5
+    team = run_pipeline(load_scenario("team2"), 2, "team-holdall", duration_s=8.0, clairvoyant=True)
+    assert all(np.isfinite(v) for v in team.overall().values())

@@ -3,10 +3,15 @@
     python -m uav_geoloc_sim.diagnose --scenario paper --planners none method1 method2 holdall \
         --runs 20 --seed 1 [--out FILE.md] [--no-oracle]
     python -m uav_geoloc_sim.diagnose --scenario team3 --uavs 1,2,3 --planners team-holdall holdall
+    python -m uav_geoloc_sim.diagnose --scenario paper --planners holdall --clairvoyant
 
 With ``--uavs`` every planner is flown by the scenario's first N aircraft for each N (rows
 ``planner@N``, the same seeds), scored on the team's estimate; a target is out of reach when it
-is beyond every aircraft's reach.  Team runs have no oracles.
+is beyond every aircraft's reach.  A team's oracles measure with every aircraft's camera
+(:class:`uav_geoloc_sim.oracle.TeamOracles`).  ``--clairvoyant`` adds, for every planner, a row
+``planner@truth``: the same runs with the planner's decisions made on the true target states
+(the tracker still on the camera; :func:`uav_geoloc_sim.oracle.truth_view`), the yardstick of
+what better knowledge of where the targets are could buy.
 
 For every target-frame of every run it asks: was the target detected, was it within the
 camera's reach (horizontal distance at which the slant range equals the camera range), how long
@@ -24,6 +29,7 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +40,7 @@ from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_planner.policy import PolicyError, policy_names
 
-__all__ = ["ErrorBudget", "budget", "format_budgets", "main", "reach_m", "time_unseen_s"]
+__all__ = ["ErrorBudget", "budget", "format_budgets", "format_yardsticks", "main", "reach_m", "time_unseen_s"]
 
 
 def reach_m(s: Scenario) -> float:
@@ -58,6 +64,26 @@ def format_budgets(budgets: dict[str, ErrorBudget], runs: int, scenario: str) ->
     return "\n".join(lines)
 
 
+def format_yardsticks(summary: dict[str, Any]) -> str:
+    """Each planner's error and within-20 m share beside its oracles' (Markdown), from a summary.
+
+    Args:
+        summary: a :func:`uav_geoloc_sim.report.summarize` document made with run rows.
+    """
+    def cell(d: dict[str, Any]) -> str:
+        n, e, h = (float(d.get(k, math.nan)) for k in ("mean_abs_error_north_m", "mean_abs_error_east_m",
+                                                       "held_20m_fraction"))
+        return f"{n:.1f} / {e:.1f} | {100 * h:.1f}%"
+
+    lines = ["| planner | error N / E m | within 20 m | every-frame oracle N / E m | within 20 m "
+             "| in-range oracle N / E m | within 20 m |", "|---|---|---|---|---|---|---|"]
+    for name, d in summary["planners"].items():
+        orc = d.get("oracle", {})
+        lines.append(f"| {name} | {cell(d['overall'])} | {cell(orc.get('every_frame', {}))} | "
+                     f"{cell(orc.get('in_range', {}))} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point; returns the exit code (2 for bad options)."""
     ap = argparse.ArgumentParser(prog="python -m uav_geoloc_sim.diagnose", description=__doc__.split("\n")[0])
@@ -69,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown) here")
     ap.add_argument("--no-oracle", action="store_true", help="skip the oracles (no floor table)")
     ap.add_argument("--uavs", default="", metavar="N,N,...", help="fly the first N aircraft for each N")
+    ap.add_argument("--clairvoyant", action="store_true",
+                    help="also fly every planner with its decisions on the true target states (rows planner@truth)")
     args = ap.parse_args(argv)
     try:
         s = load_scenario(args.scenario)
@@ -80,19 +108,21 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             raise PolicyError(f"unknown planner {unknown[0]!r}; known: {', '.join(policy_names())}")
         sizes = [int(n) for n in args.uavs.split(",") if n.strip()]
-        flown = [(p, s, p) for p in args.planners] if not sizes else \
-            [(f"{p}@{n}", first_aircraft(s, n), p) for n in sizes for p in args.planners]
-        oracle = not args.no_oracle and not sizes and not s.uavs
+        flown = [(p, s, p, False) for p in args.planners] if not sizes else \
+            [(f"{p}@{n}", first_aircraft(s, n), p, False) for n in sizes for p in args.planners]
+        if args.clairvoyant:
+            flown = [row for f in flown for row in (f, (f"{f[0]}@truth", f[1], f[2], True))]
+        oracle = not args.no_oracle
     except (ScenarioError, PolicyError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     budgets: dict[str, ErrorBudget] = {}
     rows: list[dict[str, object]] = []
     run_rows: list[dict[str, object]] = []
-    for label, sc, p in flown:
+    for label, sc, p, truth in flown:
         hs, team_ne = [], []
         for r in range(args.runs):
-            res = run_pipeline(sc, args.seed, p, run=r, record=True, oracle=oracle)
+            res = run_pipeline(sc, args.seed, p, run=r, record=True, oracle=oracle, clairvoyant=truth)
             assert res.history is not None  # record=True keeps it
             hs.append(res.history)
             team_ne.append(np.stack([u.history.uav_ned_m[:, :2] for u in res.per_uav if u.history is not None],
@@ -105,7 +135,9 @@ def main(argv: list[str] | None = None) -> int:
         doc = report.summarize(rows, [f[0] for f in flown], scenario=s.name, runs=args.runs, duration_s=s.duration_s,
                                run_rows=run_rows)
         text += (f"\n\nThe floor on `{s.name}`, {args.runs} runs per planner.\n\n"
-                 + "\n".join(report.format_floor_table(doc)))
+                 + "\n".join(report.format_floor_table(doc))
+                 + "\n\nWithin 20 m: the share of target-frames with a horizontal error under 20 m.\n\n"
+                 + format_yardsticks(doc))
     print(text)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

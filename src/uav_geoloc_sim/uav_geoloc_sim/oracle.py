@@ -21,11 +21,28 @@ target's own aimed camera (:meth:`OracleSensor.observe`).
 The oracles draw their noise from streams of their own (:func:`oracle_streams`), so running them
 changes nothing in the run they shadow; the two oracles of a run share one sensor (the in-range
 oracle's detections are the every-frame oracle's, thinned).
+
+A team's oracles (:class:`TeamOracles`) do the same with one oracle camera per aircraft (its own
+navigation solution, so its own GPS drift, and its own oracle streams), fused by one
+:class:`~uav_tracker.fusion.TeamTracker` (the central filter a perfect link gives every aircraft).
+
+A third yardstick is not a floor of the measurements but of the decisions' knowledge:
+**clairvoyant decisions** (:func:`truth_view`, :func:`clairvoyant_policy`).  The policy's gimbal
+manager and path planner see the tracks with their means replaced by the targets' true position
+and velocity (the tracker's covariance and last-seen times kept, so a look is valued as the
+policy values it), while the tracker still only uses the camera's measurements and is scored
+as usual.  ``holdall``'s manager is given the truth as its search belief (a target is where it
+is, not somewhere among its particles).  The gap between a policy and its clairvoyant self is
+what searching costs; the gap between the clairvoyant policy and the oracles is what one
+schedule of looks (a camera that holds a few targets at a time and is blind while it slews)
+costs against measuring everything.  It is a yardstick, not a policy one could fly.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -45,7 +62,10 @@ from uav_msgs_py.geometry.rotations import (
     R_inertial_to_camera,
     gimbal_angles_from_los_body,
 )
-from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth
+from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
+from uav_planner.holdall import DwellingManager
+from uav_planner.policy import AircraftPolicy, Policy
+from uav_tracker.fusion import Measurement, TeamTracker
 
 FloatArray = NDArray[np.float64]
 
@@ -54,9 +74,14 @@ FloatArray = NDArray[np.float64]
 ORACLE_STREAM_KEYS = (1000, 1001)
 
 
-def oracle_streams(seed: int, run: int) -> tuple[np.random.Generator, np.random.Generator]:
-    """The oracles' ``(pixel, encoder)`` generators of ``(seed, run)``, independent of the run's own."""
-    return tuple(np.random.default_rng(np.random.SeedSequence([int(seed), int(run)], spawn_key=(k,)))
+def oracle_streams(seed: int, run: int, uav_index: int = 0) -> tuple[np.random.Generator, np.random.Generator]:
+    """The oracles' ``(pixel, encoder)`` generators of ``(seed, run)``, independent of the run's own.
+
+    Aircraft 0's are the one-UAV oracle's; aircraft ``k >= 1`` of a team has its own, one level
+    further down (spawn key ``(key, k)``).
+    """
+    extra = () if uav_index == 0 else (int(uav_index),)
+    return tuple(np.random.default_rng(np.random.SeedSequence([int(seed), int(run)], spawn_key=(k, *extra)))
                  for k in ORACLE_STREAM_KEYS)  # type: ignore[return-value]
 
 
@@ -139,7 +164,7 @@ class Oracles:
         """One frame of both oracles: detect, predict to the frame time, update, score."""
         dets, gimbal, in_range = self.sensor.observe(truth, nav, targets)
         for name in ORACLE_NAMES:
-            d = dets if name == "every_frame" else Detections(dets.t_s, dets.ids[in_range], dets.eps_px[in_range])
+            d = _oracle_detections(name, dets, in_range)
             bank = self.banks[name]
             bank.predict_to(truth.t_s, nav)
             bank.update(d, nav, gimbal)
@@ -148,3 +173,108 @@ class Oracles:
     def records(self) -> dict[str, RunRecord]:
         """Each oracle's record so far (sums only), by name."""
         return {name: b.record() for name, b in self.scored.items()}
+
+
+def _oracle_detections(name: str, dets: Detections, in_range: NDArray[np.bool_]) -> Detections:
+    """The oracle ``name``'s share of an oracle sensor's detections (all, or those in range)."""
+    return dets if name == "every_frame" else Detections(dets.t_s, dets.ids[in_range], dets.eps_px[in_range])
+
+
+class TeamOracles:
+    """Both oracles of a team run: one oracle camera per aircraft, one central filter each.
+
+    Every aircraft's oracle camera (:class:`OracleSensor`, the aircraft's own camera model and
+    oracle streams) detects every target every frame from that aircraft's true pose; the
+    tracker reads each detection with that aircraft's navigation solution (so with its own GPS
+    drift).  A :class:`~uav_tracker.fusion.TeamTracker` per oracle applies every aircraft's
+    detections of the frame (the central filter a perfect link gives every aircraft), anchored
+    on aircraft 0.  The in-range oracle keeps each aircraft's detections within its camera's
+    slant range.  With one aircraft it is the one-UAV oracle of :class:`Oracles`.
+
+    Args:
+        scenario: the run's (team) scenario.
+        seed, run: the run's identity (the oracle streams of every aircraft).
+        cues: the run's initial cues.
+        navs0: every aircraft's navigation solution at the first frame.
+        tracker_options: the policy's tracker options.
+    """
+
+    def __init__(self, scenario: Scenario, seed: int, run: int, cues: Cues, navs0: Sequence[NavState],
+                 tracker_options: dict[str, Any] | None) -> None:
+        n = scenario.n_uavs
+        views = [scenario.for_uav(k) for k in range(n)]
+        self.sensors = [OracleSensor(v.camera.model(), math.radians(v.navigation.gimbal_encoder_sigma_deg),
+                                     *oracle_streams(seed, run, k)) for k, v in enumerate(views)]
+        self.trackers = {name: TeamTracker(make_track_bank(views[0], cues, navs0[0], tracker_options), 0,
+                                           reanchor=n > 1) for name in ORACLE_NAMES}
+        self.scored = {name: RecordBuilder(cues.ids, scenario.dt_s) for name in ORACLE_NAMES}
+        self.frame = 0
+
+    def step(self, truths: Sequence[NavState], navs: Sequence[NavState], targets: TargetTruth) -> None:
+        """One frame of both oracles: every aircraft detects, each central filter applies them all, score."""
+        seen = [sensor.observe(tr, nav, targets) for sensor, tr, nav in zip(self.sensors, truths, navs)]
+        for name in ORACLE_NAMES:
+            ms = [Measurement(self.frame, k, _oracle_detections(name, d, r), navs[k], g)
+                  for k, (d, g, r) in enumerate(seen)]
+            tracks = self.trackers[name].step(self.frame, navs[0], ms[0], ms[1:])
+            ids = np.unique(np.concatenate([m.detections.ids for m in ms]))
+            self.scored[name].add_decoded(truths[0].t_s, tracks, targets, ids, True)
+        self.frame += 1
+
+    def records(self) -> dict[str, RunRecord]:
+        """Each oracle's record so far (sums only), by name."""
+        return {name: b.record() for name, b in self.scored.items()}
+
+
+def truth_view(tracks: TrackArrays, targets: TargetTruth) -> TrackArrays:
+    """The tracks as clairvoyant decisions see them: means at the truth, covariance and last-seen kept.
+
+    Args:
+        tracks: the tracker's estimates (every id among ``targets.ids``).
+        targets: the targets' true states.
+
+    Returns:
+        A copy of ``tracks`` whose position and velocity are the targets' true ones (``L`` kept).
+    """
+    order = np.argsort(targets.ids, kind="stable")
+    rows = order[np.searchsorted(targets.ids, tracks.ids, sorter=order)]
+    x = tracks.x.copy()
+    x[:, :2] = targets.p_ne_m[rows]
+    x[:, 2:4] = targets.v_ne_mps[rows]
+    return TrackArrays(tracks.t_s, tracks.ids, x, tracks.P, tracks.last_seen_s)
+
+
+class ClairvoyantManager(DwellingManager):
+    """``holdall``'s gimbal manager whose search belief is the truth (see the module docstring).
+
+    Given :func:`truth_view` tracks, its hypotheses are each target's (true) mean, counted as
+    held by a pose exactly when it lies in the pose's footprint; the search (particles, misses,
+    the exhausted discount) is off.  Everything else (the look value, the look floor, pair
+    poses, the slew cost, smooth following) is the manager's own.
+    """
+
+    def __init__(self, manager: DwellingManager) -> None:
+        super().__init__(manager.ctx, dataclasses.replace(manager.cfg, use_search=False))
+
+    def _spread(self, pts: FloatArray, P_ne: FloatArray) -> FloatArray:
+        return pts[:, :, None, :]
+
+
+def clairvoyant_policy(policy: Policy) -> Policy:
+    """``policy`` with clairvoyant decisions: ``holdall``'s manager searches nothing (see above).
+
+    Fed :func:`truth_view` tracks, any policy decides on the truth; a :class:`DwellingManager`
+    is replaced by its :class:`ClairvoyantManager`.
+    """
+    if isinstance(policy.manager, DwellingManager):
+        return dataclasses.replace(policy, manager=ClairvoyantManager(policy.manager))
+    return policy
+
+
+def clairvoyant_aircraft(aircraft: AircraftPolicy) -> AircraftPolicy:
+    """A team aircraft's decisions made clairvoyant: its one-UAV policy (solo or ``team-holdall``)
+    passed through :func:`clairvoyant_policy`; any other aircraft policy only gets the truth view."""
+    inner = getattr(aircraft, "policy", None)
+    if isinstance(inner, Policy):
+        aircraft.policy = clairvoyant_policy(inner)  # type: ignore[attr-defined]
+    return aircraft

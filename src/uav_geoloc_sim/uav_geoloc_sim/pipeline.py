@@ -39,7 +39,13 @@ from uav_geoloc_sim.components import (
     planning_context,
     team_planning_contexts,
 )
-from uav_geoloc_sim.oracle import Oracles
+from uav_geoloc_sim.oracle import (
+    Oracles,
+    TeamOracles,
+    clairvoyant_aircraft,
+    clairvoyant_policy,
+    truth_view,
+)
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord
 from uav_msgs_py.geometry.states import Detections, TrackArrays
@@ -136,7 +142,8 @@ class RunResult:
 
 
 def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: int = 0,
-                 duration_s: float | None = None, record: bool = False, oracle: bool = False) -> RunResult:
+                 duration_s: float | None = None, record: bool = False, oracle: bool = False,
+                 clairvoyant: bool = False) -> RunResult:
     """Simulate one run in process and score every track against truth at every frame.
 
     A policy whose ``uses_camera`` is False gets no detection (the sensor still runs, so every
@@ -151,15 +158,19 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
             (memory grows with frames x targets).
         oracle: also run the oracles along this run's path (:mod:`uav_geoloc_sim.oracle`);
             they change nothing in the run itself.
+        clairvoyant: the yardstick of clairvoyant decisions (:func:`uav_geoloc_sim.oracle.truth_view`):
+            the policy decides on the true target states, the tracker still on the camera.
 
     Returns:
         The run's :class:`RunResult`.  A scenario with a ``uavs`` section, or a team policy,
-        runs :func:`run_team_pipeline` (without oracles).
+        runs :func:`run_team_pipeline`.
     """
     s = scenario if duration_s is None else scenario.with_duration(duration_s)
     if s.uavs or planner in team_policy_names():
-        return run_team_pipeline(s, seed, planner, run, record=record)
+        return run_team_pipeline(s, seed, planner, run, record=record, oracle=oracle, clairvoyant=clairvoyant)
     policy = make_policy(planner, planning_context(s))
+    if clairvoyant:
+        policy = clairvoyant_policy(policy)
     world, rngs = make_world(s, seed, run)
     sensor = make_sensor(s, rngs)
     dt, n_frames = s.dt_s, s.n_frames
@@ -186,9 +197,10 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
         bank.predict_to(t, nav)
         bank.update(dets, nav, gimbal)
         tracks: TrackArrays = bank.arrays()
+        seen_by_policy = truth_view(tracks, targets) if clairvoyant else tracks
         # the same checks as the graph's manager and planner nodes (a bad output is refused, named)
-        poi = check_pointing(policy.manager.choose(tracks, nav, t))
-        goal = check_goal(policy.planner.plan(tracks, nav, poi, t))
+        poi = check_pointing(policy.manager.choose(seen_by_policy, nav, t))
+        goal = check_goal(policy.planner.plan(seen_by_policy, nav, poi, t))
         scored.add_decoded(t, tracks, targets, dets.ids, gimbal.usable, truth_uav.p_ned_m, poi, goal)
         sensor.command(poi, truth_uav)
         sensor.step(truth_uav, dt)
@@ -231,7 +243,8 @@ def team_estimate(tracks: list[TrackArrays]) -> TrackArrays:
 
 def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", run: int = 0,
                       duration_s: float | None = None, record: bool = False,
-                      outages: list[Outage] | None = None) -> RunResult:
+                      outages: list[Outage] | None = None, oracle: bool = False,
+                      clairvoyant: bool = False) -> RunResult:
     """Simulate one run of a team in process: every aircraft its cores, tracker and decisions.
 
     Each frame: every aircraft observes with its camera; the link (:class:`CommsModel`,
@@ -251,6 +264,8 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
         record: keep the per-frame arrays of every record.
         outages: radio outages (:func:`uav_geoloc_sim.comms.parse_outages`): an aircraft neither
             sends nor hears within its windows (the link's ``link_up``).
+        oracle: also run the team's oracles (:class:`uav_geoloc_sim.oracle.TeamOracles`).
+        clairvoyant: every aircraft decides on the true target states (as :func:`run_pipeline`).
 
     Returns:
         The team's :class:`RunResult`: scored on :func:`team_estimate` (its detections those of
@@ -261,6 +276,8 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
     n_uavs = s.n_uavs
     ctxs = team_planning_contexts(s)
     policies = [make_aircraft_policy(planner, ctxs, k) for k in range(n_uavs)]
+    if clairvoyant:
+        policies = [clairvoyant_aircraft(p) for p in policies]
     field_, team, shared = make_team(s, seed, run)
     link = CommsModel(s.comms, n_uavs, shared["comms"])
     dt, n_frames = s.dt_s, s.n_frames
@@ -274,6 +291,7 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
     known = [[navs[j] if j == k else planned_start_nav(s, j) for j in range(n_uavs)] for k in range(n_uavs)]
     builders = [RecordBuilder(cues.ids, dt, keep=record) for _ in range(n_uavs)]
     scored = RecordBuilder(cues.ids, dt, keep=record)
+    oracles = TeamOracles(s, seed, run, cues, navs, policies[0].tracker_options) if oracle else None
     no_detections = Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
     t0 = time.perf_counter()
     for frame in range(n_frames):
@@ -286,6 +304,8 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
         for k, (a, tr, nav, pol) in enumerate(zip(team, truths, navs, policies)):
             dets, gimbal = a.sensor.observe(tr, targets)
             own.append(Measurement(frame, k, dets if pol.uses_camera else no_detections, nav, gimbal))
+        if oracles is not None:
+            oracles.step(truths, navs, targets)
         heard = link.step(frame, np.array([tr.p_ned_m for tr in truths]),
                           {"detections": own, "nav": navs, "gimbal": [m.gimbal for m in own]},
                           link_up_at(outages or [], n_uavs, t))
@@ -297,8 +317,9 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
                 if d.payload.t_s >= known[k][d.sender].t_s:
                     known[k][d.sender] = d.payload
             tr_k = tracker.step(frame, navs[k], own[k], [d.payload for d in mine.get("detections", [])])
-            poi = check_pointing(pol.choose(tr_k, known[k], t))
-            goal = check_goal(pol.plan(tr_k, known[k], poi, t))
+            seen_by_policy = truth_view(tr_k, targets) if clairvoyant else tr_k
+            poi = check_pointing(pol.choose(seen_by_policy, known[k], t))
+            goal = check_goal(pol.plan(seen_by_policy, known[k], poi, t))
             tracks.append(tr_k)
             pois.append(poi)
             goals.append(goal)
@@ -317,7 +338,8 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
     rejected = sum(tk.bank.rejected for tk in trackers)
     per_uav = [RunResult.from_record(s.name, seed, run, a.name, s.duration_s, n_frames, wall, b.record(),
                                      tk.bank.rejected) for a, b, tk in zip(team, builders, trackers)]
-    out = RunResult.from_record(s.name, seed, run, planner, s.duration_s, n_frames, wall, scored.record(), rejected)
+    out = RunResult.from_record(s.name, seed, run, planner, s.duration_s, n_frames, wall, scored.record(), rejected,
+                                oracles.records() if oracles is not None else None)
     out.per_uav = per_uav
     out.comms = dict(link.stats, stale=sum(tk.stale for tk in trackers))
     return out
