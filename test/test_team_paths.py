@@ -139,3 +139,21 @@ def test_misuse_is_refused(ctx):
         TeamPathPlanner([ctx], horizon_s=-1.0)
     with pytest.raises(ValueError, match="at least one aircraft"):
         TeamPathPlanner([])
+
+
+def test_team_holdall_share_also_holds_the_other_group_s_targets_in_reach(ctx):
+    """+share: aircraft 0 (west) also holds an eastern target that lies within its reach."""
+    from uav_planner.team_policies import TeamHoldAll
+
+    p = np.array(_WEST + _EAST)
+    n = p.shape[0]
+    x = np.column_stack([p, np.zeros((n, 2)), np.full(n, 150.0)])
+    tracks = TrackArrays(0.0, np.arange(10, 10 + n), x, np.tile(np.eye(5), (n, 1, 1)), np.zeros(n))
+    navs = [_nav(0.0, -20.0), _nav(0.0, 300.0)]  # the eastern pair is 220-235 m from aircraft 0
+    plain, share = TeamHoldAll([ctx, ctx], 0), TeamHoldAll([ctx, ctx], 0, share_in_reach=True)
+    assert share.name == "team-holdall+share" and share.reach_m is not None
+    reach = share.reach_m
+    d = np.linalg.norm(p - navs[0].p_ned_m[:2], axis=1)
+    assert plain._mine(tracks, navs, 0.0).ids.tolist() == [10, 11, 12]
+    assert share._mine(tracks, navs, 0.0).ids.tolist() == [10, 11, 12] + [int(i) for i in np.arange(13, 15)[d[3:] <= reach]]
+    assert (d[3:] <= reach).any() and not (d[3:] <= reach).all()

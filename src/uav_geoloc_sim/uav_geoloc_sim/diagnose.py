@@ -131,13 +131,13 @@ def main(argv: list[str] | None = None) -> int:
             run_rows.append(scoring.run_row(res.history, label, r, args.seed, res.oracles))
         budgets[label] = budget(hs, reach_m(s), s.dt_s, team_ne)
     text = format_budgets(budgets, args.runs, s.name)
+    doc = report.summarize(rows, [f[0] for f in flown], scenario=s.name, runs=args.runs, duration_s=s.duration_s,
+                           run_rows=run_rows)
     if oracle:
-        doc = report.summarize(rows, [f[0] for f in flown], scenario=s.name, runs=args.runs, duration_s=s.duration_s,
-                               run_rows=run_rows)
         text += (f"\n\nThe floor on `{s.name}`, {args.runs} runs per planner.\n\n"
-                 + "\n".join(report.format_floor_table(doc))
-                 + "\n\nWithin 20 m: the share of target-frames with a horizontal error under 20 m.\n\n"
-                 + format_yardsticks(doc))
+                 + "\n".join(report.format_floor_table(doc)))
+    text += ("\n\nWithin 20 m: the share of target-frames with a horizontal error under 20 m (oracles n/a "
+             "with --no-oracle).\n\n" + format_yardsticks(doc))
     print(text)
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

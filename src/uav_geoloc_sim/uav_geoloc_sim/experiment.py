@@ -13,7 +13,8 @@ side by side in the tables, with the paired differences against the first label:
         --planners team-holdall holdall --runs 20 --no-oracle --out out/team3
 
 Team runs are scored on the team's estimate (:func:`uav_geoloc_sim.pipeline.team_estimate`) and
-have no oracles; the sample run adds ``fig_team.png`` (every aircraft's path and camera
+against the team's oracles (:class:`uav_geoloc_sim.oracle.TeamOracles`: every aircraft's camera
+on every target); the sample run adds ``fig_team.png`` (every aircraft's path and camera
 footprints).
 
 The default planners are ``method1 method2 none``: ``none`` (the camera never used, the paper's

@@ -12,6 +12,10 @@
   (:func:`~uav_planner.team.team_assignment`, re-assigned every ``reassign_period_s``), and
   each aircraft runs ``holdall`` (its manager, planner and tracker options) on its own group's
   tracks only (all tracks while its group is empty): coordination by division of labour.
+* ``team-holdall+share``: the same, and each aircraft also looks at the other groups' targets
+  within its camera's reach (:meth:`TeamHoldAll._mine`).  A target two aircraft can reach may
+  then be fixed by both, and their independent GPS drifts average in the shared track; the
+  division of labour still keeps every target some aircraft's.
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -20,6 +24,7 @@ perfect link every copy computes the same decision.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -92,15 +97,23 @@ class TeamHoldAll(AircraftPolicy):
         index: this aircraft's team index.
         reassign_period_s: how often the targets are re-partitioned (``None``: every decision
             period of the first aircraft).
+        share_in_reach: also hold the other groups' targets whose estimate lies within this
+            aircraft's reach (the ground distance at which the slant range is the camera's
+            range); the name is then ``team-holdall+share``.
 
     Attributes:
         policy: the aircraft's own ``holdall`` policy.
         assignment: the latest team assignment (``None`` before the first).
     """
 
-    def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None) -> None:
+    def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
+                 share_in_reach: bool = False) -> None:
         self.policy = make_policy("holdall", ctxs[index])
-        super().__init__("team-holdall", index, self.policy.tracker_options)
+        super().__init__("team-holdall+share" if share_in_reach else "team-holdall", index,
+                         self.policy.tracker_options)
+        own = ctxs[index]
+        self.reach_m = (math.sqrt(max(own.camera.range_m**2 - own.altitude_m**2, 0.0)) if share_in_reach
+                        else None)
         self.ctxs = tuple(ctxs)
         self.period_s = ctxs[0].decision_period_s if reassign_period_s is None else float(reassign_period_s)
         self.assignment: TeamAssignment | None = None
@@ -115,6 +128,9 @@ class TeamHoldAll(AircraftPolicy):
             self.assignment = team_assignment(tracks, uav_ne, self._speeds, self.period_s, self.assignment)
             self._next_s = t_s + self.period_s
         keep = np.isin(tracks.ids, self.assignment.ids_of_uav[self.index])
+        if self.reach_m is not None and keep.any():
+            d = np.linalg.norm(tracks.p_ne_m - navs[self.index].p_ned_m[:2], axis=1)
+            keep |= d <= self.reach_m
         if not keep.any():
             return tracks
         return TrackArrays(tracks.t_s, tracks.ids[keep], tracks.x[keep], tracks.P[keep], tracks.last_seen_s[keep])
@@ -132,3 +148,9 @@ class TeamHoldAll(AircraftPolicy):
 def team_holdall(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
     """``holdall`` per aircraft on the targets the team assignment gives it."""
     return TeamHoldAll(ctxs, index)
+
+
+@register_team("team-holdall+share")
+def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``team-holdall``, each aircraft also holding the other groups' targets within its reach."""
+    return TeamHoldAll(ctxs, index, share_in_reach=True)
