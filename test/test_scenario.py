@@ -225,6 +225,16 @@ def test_team_scenarios_are_paper_with_more_aircraft():
     assert {(a.north_m, a.east_m) for a in load_scenario("team2").aircraft} == {(0.0, -125.0), (0.0, 125.0)}
 
 
+@pytest.mark.parametrize("key,value", [("fov_deg", 40.0), ("width_px", 320), ("pixel_sigma_px", 3.0)])
+def test_a_team_refuses_a_camera_its_receivers_would_misread(key, value):
+    d = _paper_dict()
+    d["uavs"] = [{}, {"camera": {key: value}}]
+    with pytest.raises(ScenarioError, match=rf"uavs\[1\]\.camera\.{key}.*must share"):
+        scenario_from_dict(d)
+    d["uavs"] = [{"camera": {key: value}}]  # one aircraft: nobody reads its pixels but itself
+    assert getattr(scenario_from_dict(d).aircraft[0].camera, key) == value
+
+
 def test_uavs_as_a_count_and_as_a_list_with_overrides():
     d = _paper_dict()
     d["uavs"] = 3
@@ -232,13 +242,13 @@ def test_uavs_as_a_count_and_as_a_list_with_overrides():
     assert s.uav_names == ("uav0", "uav1", "uav2")
     assert all(a.uav == s.uav and (a.north_m, a.east_m) == (0.0, 0.0) for a in s.aircraft)
     d["uavs"] = [{}, {"name": "scout", "north_m": 50.0, "east_m": -20.0, "heading_deg": 90.0,
-                      "altitude_m": 120.0, "camera": {"fov_deg": 40.0}}]
+                      "altitude_m": 120.0, "camera": {"range_m": 300.0}}]
     s = scenario_from_dict(d)
     a0, a1 = s.aircraft
     assert a0.name == "uav0" and a0.uav == s.uav and a0.camera == s.camera
     assert (a1.name, a1.north_m, a1.east_m, a1.heading_deg) == ("scout", 50.0, -20.0, 90.0)
     assert a1.uav.altitude_m == 120.0 and a1.uav.speed_mps == s.uav.speed_mps
-    assert a1.camera.fov_deg == 40.0 and a1.camera.range_m == s.camera.range_m
+    assert a1.camera.range_m == 300.0 and a1.camera.fov_deg == s.camera.fov_deg
     v = s.for_uav(1)
     assert v.uav == a1.uav and v.camera == a1.camera and v.n_uavs == 1
     with pytest.raises(IndexError):

@@ -385,6 +385,11 @@ def _build_comms(data: Any) -> CommsConfig:
     return out
 
 
+#: The camera values every aircraft of a team must share: a receiving tracker turns a sender's
+#: pixel offsets into lines of sight, and sets their noise, with its own camera model.
+_SHARED_CAMERA_KEYS = ("fov_deg", "width_px", "height_px", "pixel_sigma_px")
+
+
 def _build_aircraft(entry: Any, k: int, base_uav: UavConfig, base_camera: CameraConfig) -> AircraftConfig:
     prefix = f"uavs[{k}]."
     if not isinstance(entry, dict):
@@ -425,6 +430,14 @@ def _build_team(data: Any, base_uav: UavConfig, base_camera: CameraConfig) -> tu
     for k, n in enumerate(names):
         if n in names[:k]:
             raise ScenarioError(f"scenario key 'uavs[{k}].name': value {n!r} is used twice; names must differ")
+    for k, a in enumerate(team[1:], start=1):
+        for key in _SHARED_CAMERA_KEYS:
+            if getattr(a.camera, key) != getattr(team[0].camera, key):
+                raise ScenarioError(
+                    f"scenario key 'uavs[{k}].camera.{key}': value {getattr(a.camera, key)!r} differs from "
+                    f"uavs[0]'s {getattr(team[0].camera, key)!r}; the aircraft of a team must share the "
+                    f"camera's {', '.join(_SHARED_CAMERA_KEYS)} (a receiver reads a sender's pixels with "
+                    f"its own camera model); range_m may differ")
     return team
 
 
