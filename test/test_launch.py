@@ -49,6 +49,14 @@ def test_every_node_waits_for_the_peers_of_the_topic_table(tmp_path: Path, argv:
             assert cmd[cmd.index("-r") + 1] == f"__node:={name}"
 
 
+def test_a_bad_executor_in_the_environment_is_a_usage_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("UAV_EXECUTOR", "multi")
+    with pytest.raises(run_all.UsageError, match=r"^UAV_EXECUTOR must be one of events, single, got 'multi'$"):
+        _plan()
+    monkeypatch.setenv("UAV_EXECUTOR", "single")
+    assert _plan().scenario.name == "paper"
+
+
 def test_bad_options_are_usage_errors() -> None:
     with pytest.raises(run_all.UsageError, match="--uav"):
         _plan("--uav", "bad/name")

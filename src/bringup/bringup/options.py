@@ -94,6 +94,12 @@ def validate(args: argparse.Namespace) -> Plan:
             s = s.with_duration(args.duration)
     except ScenarioError as exc:
         raise UsageError(f"--scenario: {exc}") from None
+    from uav_msgs_py.node_runner import executor_kind
+
+    try:
+        executor_kind()  # every node of the run reads it: refuse a bad one before anything starts
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     from uav_geoloc_sim.params import RUN_SPECS
 
     ranges = {spec.name: spec for spec in RUN_SPECS}

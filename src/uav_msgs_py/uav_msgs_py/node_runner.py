@@ -32,7 +32,7 @@ from uav_msgs_py.params import ParameterError
 
 __all__ = ["EXIT_BAD_OUTPUT", "EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK", "EXIT_STALL", "EXECUTORS",
            "EXECUTOR_ENV", "FLUSH_S",
-           "MEMBER_FAILED", "TEARDOWN_WATCHDOG_S", "GraphNode", "make_executor", "run_node", "run_nodes",
+           "MEMBER_FAILED", "TEARDOWN_WATCHDOG_S", "GraphNode", "executor_kind", "make_executor", "run_node", "run_nodes",
            "steady_clock", "with_sim_time"]
 
 #: Exit codes of the nodes (run_all maps them to messages).
@@ -53,24 +53,35 @@ FLUSH_S = 3.0
 
 
 
-def make_executor(context: rclpy.context.Context | None = None, kind: str | None = None) -> Any:
-    """The graph's executor: ``kind`` (default :data:`EXECUTOR_ENV` from the environment, else
-    ``events``) is ``events``, ``rclpy.experimental.EventsExecutor`` (falling back to the
-    SingleThreadedExecutor when it cannot be built), or ``single``, the SingleThreadedExecutor.
+def executor_kind(kind: str | None = None) -> str:
+    """The executor :func:`make_executor` builds: ``kind``, else :data:`EXECUTOR_ENV` from the
+    environment, else ``events``.
 
     Raises:
-        ValueError: for another ``kind``.
+        ValueError: naming :data:`EXECUTOR_ENV` for a kind not in :data:`EXECUTORS`.
     """
     kind = kind or os.environ.get(EXECUTOR_ENV) or "events"
     if kind not in EXECUTORS:
         raise ValueError(f"{EXECUTOR_ENV} must be one of {', '.join(EXECUTORS)}, got {kind!r}")
-    if kind == "events":
+    return kind
+
+
+def make_executor(context: rclpy.context.Context | None = None, kind: str | None = None) -> Any:
+    """The graph's executor (:func:`executor_kind`): ``events``, ``rclpy.experimental.EventsExecutor``
+    (falling back, with a warning on stderr, to the SingleThreadedExecutor when it cannot be
+    built), or ``single``, the SingleThreadedExecutor.
+
+    Raises:
+        ValueError: for another ``kind``.
+    """
+    if executor_kind(kind) == "events":
         try:
             from rclpy.experimental import EventsExecutor
 
             return EventsExecutor(context=context)
-        except Exception:  # noqa: BLE001 - any failure: fall back to the portable executor
-            pass
+        except Exception as exc:  # noqa: BLE001 - any failure: fall back to the portable executor
+            print(f"warning: the events executor could not be built ({exc}); using the "
+                  f"SingleThreadedExecutor", file=sys.stderr, flush=True)
     return SingleThreadedExecutor(context=context)
 
 
@@ -152,6 +163,7 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
     code = EXIT_OK
     executor = None
     try:
+        executor_kind()  # a bad UAV_EXECUTOR is a usage error, not a node's traceback
         for name, factory in factories:
             where[0] = name
             nodes.append((name, factory()))
