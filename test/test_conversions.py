@@ -556,6 +556,17 @@ def test_cloud_from_cdr_reads_like_the_message(n: int) -> None:
     _same_cloud(cloud_from_cdr(serialize_message(other)), _cdr(other))
 
 
+def test_the_field_list_cache_stays_bounded() -> None:
+    from uav_msgs_py.wire import cdr
+
+    for n in range(1, 3 * cdr.FIELDS_SEEN_MAX):  # a stream of ever new field counts
+        names = tuple(f"f{i}" for i in range(n))
+        pts = np.zeros(2, dtype=[(name, "<f4") for name in names])
+        msg = writers.cloud_to_msg(pts, t_s=0.0, frame_id="map")
+        assert [f.name for f in cloud_from_cdr(serialize_message(msg)).fields] == list(names)
+        assert len(cdr._FIELDS_SEEN) <= cdr.FIELDS_SEEN_MAX
+
+
 def test_cloud_from_cdr_big_endian_points() -> None:
     pts, msg = _big_endian_cloud(17, 3)
     back = cloud.decode_points(cloud_from_cdr(serialize_message(msg)), _FIELDS_MIXED)

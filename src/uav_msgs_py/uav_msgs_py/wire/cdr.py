@@ -177,6 +177,9 @@ def _cdr_byte(buf: bytes, off: int) -> tuple[int, int]:
 #: The field lists read last, per count of fields: (their CDR bytes, the fields). Clouds of a
 #: topic carry the same field list every time; the bytes compared equal, it is not read again.
 _FIELDS_SEEN: dict[tuple[str, int], tuple[bytes, tuple[CdrField, ...]]] = {}
+#: At most this many field lists are kept (a hostile stream of ever new field counts would grow
+#: the cache without bound): past it the cache starts again empty.
+FIELDS_SEEN_MAX = 64
 
 
 def _cdr_fields(buf: bytes, off: int, order: str, n_fields: int) -> tuple[tuple[CdrField, ...], int]:
@@ -193,6 +196,8 @@ def _cdr_fields(buf: bytes, off: int, order: str, n_fields: int) -> tuple[tuple[
         count, off = _cdr_u32(buf, off, order)
         fields.append(CdrField(name, f_offset, datatype, count))
     out = tuple(fields)
+    if len(_FIELDS_SEEN) >= FIELDS_SEEN_MAX:
+        _FIELDS_SEEN.clear()
     _FIELDS_SEEN[(order, n_fields)] = (buf[4 + start : 4 + off], out)
     return out, off
 
