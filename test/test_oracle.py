@@ -108,6 +108,8 @@ def test_truth_view_puts_the_means_at_the_truth_and_keeps_the_rest():
     np.testing.assert_array_equal(view.x[:, :2], truth.p_ne_m[[3, 0]])
     np.testing.assert_array_equal(view.x[:, 4], 150.0)
     assert view.P is P and view.last_seen_s[0] == 0.5
+    with pytest.raises(ValueError, match=r"tracks \[7\] have no true target"):
+        truth_view(TrackArrays(1.0, np.array([3, 7]), x, P, np.array([0.5, -np.inf])), truth)
 
 
 def test_a_clairvoyant_holdall_looks_where_a_lost_target_is():
@@ -130,8 +132,10 @@ def test_clairvoyant_decisions_run_and_differ_and_leave_the_tracker_on_the_camer
     own = run_pipeline(s, 2, "holdall", duration_s=15.0)
     seer = run_pipeline(s, 2, "holdall", duration_s=15.0, clairvoyant=True)
     assert own.overall() != seer.overall()
+    assert (own.planner, seer.planner) == ("holdall", "holdall@truth")  # never reported as the planner's own
     assert all(np.isfinite(v) for v in seer.overall().values())
     # the scored estimates are the tracker's, not the truth the decisions saw
     assert seer.overall()["mean_abs_error_north_m"] > 0.5
     team = run_pipeline(load_scenario("team2"), 2, "team-holdall", duration_s=8.0, clairvoyant=True)
     assert all(np.isfinite(v) for v in team.overall().values())
+    assert team.planner == "team-holdall@truth"

@@ -36,6 +36,7 @@ import numpy as np
 from uav_geoloc_sim import report, scoring
 from uav_geoloc_sim.budget import ErrorBudget, time_unseen_s
 from uav_geoloc_sim.budget import error_budget as budget
+from uav_geoloc_sim.oracle import CLAIRVOYANT_SUFFIX
 from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
 from uav_planner.policy import PolicyError, policy_names
@@ -73,6 +74,8 @@ def format_yardsticks(summary: dict[str, Any]) -> str:
     def cell(d: dict[str, Any]) -> str:
         n, e, h = (float(d.get(k, math.nan)) for k in ("mean_abs_error_north_m", "mean_abs_error_east_m",
                                                        "held_20m_fraction"))
+        if math.isnan(n):
+            return "n/a | n/a"
         return f"{n:.1f} / {e:.1f} | {100 * h:.1f}%"
 
     lines = ["| planner | error N / E m | within 20 m | every-frame oracle N / E m | within 20 m "
@@ -111,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         flown = [(p, s, p, False) for p in args.planners] if not sizes else \
             [(f"{p}@{n}", first_aircraft(s, n), p, False) for n in sizes for p in args.planners]
         if args.clairvoyant:
-            flown = [row for f in flown for row in (f, (f"{f[0]}@truth", f[1], f[2], True))]
+            flown = [row for f in flown for row in (f, (f"{f[0]}{CLAIRVOYANT_SUFFIX}", f[1], f[2], True))]
         oracle = not args.no_oracle
     except (ScenarioError, PolicyError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -69,6 +69,9 @@ from uav_tracker.fusion import Measurement, TeamTracker
 
 FloatArray = NDArray[np.float64]
 
+#: The suffix of a run's planner name when its decisions were clairvoyant (:func:`truth_view`).
+CLAIRVOYANT_SUFFIX = "@truth"
+
 #: The spawn keys of the oracles' pixel and encoder streams under ``SeedSequence([seed, run])``,
 #: far beyond those of :data:`uav_geoloc_sim.streams.COMPONENTS` (so never one of theirs).
 ORACLE_STREAM_KEYS = (1000, 1001)
@@ -236,6 +239,9 @@ def truth_view(tracks: TrackArrays, targets: TargetTruth) -> TrackArrays:
     Returns:
         A copy of ``tracks`` whose position and velocity are the targets' true ones (``L`` kept).
     """
+    missing = np.setdiff1d(tracks.ids, targets.ids)
+    if missing.size:
+        raise ValueError(f"truth_view: tracks {missing.tolist()} have no true target")
     order = np.argsort(targets.ids, kind="stable")
     rows = order[np.searchsorted(targets.ids, tracks.ids, sorter=order)]
     x = tracks.x.copy()

@@ -40,6 +40,7 @@ from uav_geoloc_sim.components import (
     team_planning_contexts,
 )
 from uav_geoloc_sim.oracle import (
+    CLAIRVOYANT_SUFFIX,
     Oracles,
     TeamOracles,
     clairvoyant_aircraft,
@@ -207,8 +208,14 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
         world.uav.step(goal, dt)
         world.targets.step(dt)
     wall = time.perf_counter() - t0
-    return RunResult.from_record(s.name, seed, run, planner, s.duration_s, n_frames, wall, scored.record(),
-                                 bank.rejected, oracles.records() if oracles is not None else None)
+    return RunResult.from_record(s.name, seed, run, run_label(planner, clairvoyant), s.duration_s, n_frames, wall,
+                                 scored.record(), bank.rejected, oracles.records() if oracles is not None else None)
+
+
+def run_label(planner: str, clairvoyant: bool) -> str:
+    """The planner name a run's result carries: ``planner@truth`` for clairvoyant decisions, so a
+    truth-informed result is never reported as the planner's own."""
+    return f"{planner}{CLAIRVOYANT_SUFFIX}" if clairvoyant else planner
 
 
 def first_aircraft(scenario: Scenario, n: int) -> Scenario:
@@ -319,8 +326,8 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
     rejected = sum(tk.bank.rejected for tk in trackers)
     per_uav = [RunResult.from_record(s.name, seed, run, a.name, s.duration_s, n_frames, wall, b.record(),
                                      tk.bank.rejected) for a, b, tk in zip(team, builders, trackers)]
-    out = RunResult.from_record(s.name, seed, run, planner, s.duration_s, n_frames, wall, scored.record(), rejected,
-                                oracles.records() if oracles is not None else None)
+    out = RunResult.from_record(s.name, seed, run, run_label(planner, clairvoyant), s.duration_s, n_frames, wall,
+                                scored.record(), rejected, oracles.records() if oracles is not None else None)
     out.per_uav = per_uav
     out.comms = dict(link.stats, stale=sum(tk.stale for tk in trackers))
     return out
