@@ -211,6 +211,10 @@ class _Watch:
         return min(self.answered.values()) >= self.acked + DEFAULT_ACK_WINDOW
 
 
+#: Frames of the paused-consumer runs (``paper`` at 10 Hz).
+PAUSED_RUN_FRAMES = 3000
+
+
 @pytest.mark.parametrize("module", ["bringup.recorder", "uav_geoloc_sim.tf_node"])
 def test_a_paused_consumer_makes_the_world_wait_and_nothing_is_lost(runs: list[_RunAll], tmp_path: Path,
                                                                     module: str, monkeypatch: pytest.MonkeyPatch
@@ -229,20 +233,24 @@ def test_a_paused_consumer_makes_the_world_wait_and_nothing_is_lost(runs: list[_
     with domain_id() as d, private_graph(d) as (ctx, ex, nodes):
         watch = _Watch(ctx, nodes, graph.ack_topic(role), load_scenario("paper").dt_s)
         ex.add_node(watch.node)
-        r = _RunAll("--duration", "60", "--record", str(out), "--summary-json", str(summary), "--log-dir",
-                    str(logs), "--stall-timeout", "600", domain=d)
+        # 3,000 frames: long enough that the consumer is suspended far from the run's end, where
+        # the world could never get a whole window past its last acknowledgement
+        r = _RunAll("--duration", str(PAUSED_RUN_FRAMES / 10), "--record", str(out), "--summary-json",
+                    str(summary), "--log-dir", str(logs), "--stall-timeout", "600", domain=d)
         runs.append(r)
         consumer = _stepping(r, module)
         consumer.suspend()
         try:
-            assert spin_until(ex, watch.world_at_window, 300.0), (watch.acked, watch.answered, r.stderr)
+            spin_until(ex, lambda: watch.world_at_window() or r.proc.poll() is not None, 200.0)
+            assert watch.world_at_window(), ("the world never got a window past the paused consumer",
+                                             watch.acked, watch.answered, r.proc.poll(), r.stderr)
         finally:
             consumer.resume()
     assert r.wait(300.0) == 0, r.stderr
-    assert json.loads(summary.read_text())["frames"] == 600
+    assert json.loads(summary.read_text())["frames"] == PAUSED_RUN_FRAMES
     from bringup.outcome import bag_losses
 
-    assert bag.is_closed(out) and bag_losses(out, "uav0", 600) == ""
+    assert bag.is_closed(out) and bag_losses(out, "uav0", PAUSED_RUN_FRAMES) == ""
     world_log = (logs / "world.log").read_text()
     held = int(world_log.split("; held ")[1].split(" times")[0])
     assert held >= 1, world_log  # the world did wait
