@@ -20,9 +20,9 @@ from uav_planner.holdall import (
 from uav_planner.policy import make_policy, policy_names
 from uav_planner.search import ParticleBelief, SearchBelief, turn_hypotheses
 
-#: the first release's pieces (one-turn hypotheses, one pose per target, no look floor), for the
-#: tests of the pieces that it has and the current holdall keeps
-V1 = {"search_particles": 0, "pair_poses": False, "look_floor_m2": 0.0}
+#: the first release's pieces (one-turn hypotheses, one pose per target, no sweep, no look floor),
+#: for the tests of the pieces that it has and the current holdall keeps
+V1 = {"search_particles": 0, "pair_poses": False, "look_floor_m2": 0.0, "sweep_poses": False}
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +131,7 @@ def test_loiter_keeps_every_target_in_reach_when_it_can(ctx):
 
 
 @pytest.mark.parametrize("bad", [{"dwell_frames": 0}, {"p_detect": 1.0}, {"hypothesis_step_s": 0.0},
-                                 {"search_particles": -1}, {"look_floor_m2": -1.0}])
+                                 {"search_particles": -1}, {"look_floor_m2": -1.0}, {"sweep_directions": 0}])
 def test_bad_configuration_is_refused(bad):
     with pytest.raises(ValueError):
         HoldAllConfig(**bad)
@@ -141,7 +141,7 @@ def test_every_ablation_is_registered():
     names = set(policy_names())
     assert {"holdall", "holdall+dwell", "holdall-no-slew", "holdall-no-search", "holdall-no-loiter",
             "holdall-no-maneuver", "holdall-v1", "holdall-no-particles", "holdall-no-pairs",
-            "holdall-no-floor"} <= names
+            "holdall-no-floor", "holdall-no-sweep"} <= names
     ctx = planning_context(load_scenario("paper"))
     assert make_policy("holdall", ctx).tracker_options["maneuver_nis_gate"] > 0
     assert make_policy("holdall-no-maneuver", ctx).tracker_options == {}
@@ -331,3 +331,30 @@ def test_holdall_repeats_itself():
     s = load_scenario("paper")
     a, b = (run_pipeline(s, seed=3, planner="holdall", duration_s=20.0).overall() for _ in range(2))
     assert a == b
+
+
+def test_a_lost_target_beside_the_footprint_is_swept_to_without_a_pose_change(ctx):
+    """A lost target's cloud lies ~18 deg beside the pointing (out of view, a pose change away).
+
+    A free step toward it (within ``follow_margin`` of the 7.5 deg threshold) brings the cloud
+    into the footprint at once: the sweep takes it (no blind frames); without the sweep the
+    manager slews to the cloud and is blind for 2 s.
+    """
+    t, nav = 20.0, _nav(20.0)
+    tracks = _tracks(t, [[100.0, 45.0]], [[0.0, 0.0]], [5.0], sigma=20.0)
+    cloud = np.array([100.0, 45.0]) + np.random.default_rng(0).normal(0.0, 2.0, (100, 2))
+    for sweep in (True, False):
+        m = DwellingManager(ctx, HoldAllConfig(sweep_poses=sweep))
+        m.poi = np.array([100.0, 0.0, 0.0])
+        b = m.belief = ParticleBelief(tracks.ids, m.cfg, ctx.area_half_width_m)
+        b.p[0], b.v[0], b.t_s, b.anchored[:] = cloud, 0.0, t, True
+        assert m._is_pose_change(cloud.mean(axis=0)[None, :], nav)[0]
+        steps = m._free_steps(nav)
+        assert steps.shape == (16, 2) and not m._is_pose_change(steps, nav).any()
+        poi = m.choose(tracks, nav, t)
+        assert m.focus == 0
+        if sweep:
+            assert m.blind_until_s < t and poi[1] > 5.0  # moved toward the cloud, still usable
+            assert m._coverage(poi[None, :2], b.p[:, :, None, :], b.w, nav)[0, 0] > 0.9
+        else:
+            assert m.blind_until_s == pytest.approx(t + ctx.slew_time_s)

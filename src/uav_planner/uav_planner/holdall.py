@@ -6,7 +6,7 @@ footprint and is never searched for, and a planner that rewards the largest unce
 estimates that are already wrong.  ``holdall`` is separate pieces, each of which can be
 switched off for the ablation (``holdall-no-<piece>``; the dwell, off by default, is switched on
 by ``holdall+dwell``; ``holdall-v1`` is the first release's, without the look floor, the pair
-poses and the particles):
+poses, the sweep and the particles):
 
 * **dwell** (:class:`DwellingManager`, off by default, ``holdall+dwell`` turns it on): a look is
   a commitment.  The manager keeps the camera on its focus target until that target has been
@@ -28,6 +28,12 @@ poses and the particles):
   of every pair of candidates is a candidate pose; its value counts every target it holds, so two
   targets close together are looked at in one pose (one pose change) instead of two.  The focus
   is then the pair's member it holds most of.
+* **sweep** (:meth:`DwellingManager._free_steps`): besides the targets' poses, the current
+  pointing moved by a free re-aim (within ``follow_margin`` of the pose-change threshold) in
+  each of ``sweep_directions`` directions is a candidate pose, valued as any other (no slew in
+  its cost).  A search that missed can then move the footprint across the target's cloud one
+  frame at a time, where a pose change to the next place blinds the camera for 2 s.  Departs
+  from the paper, which has no search.
 * **search** (:mod:`uav_planner.search`: :class:`~uav_planner.search.ParticleBelief`, or
   :func:`~uav_planner.search.turn_hypotheses` / :class:`~uav_planner.search.SearchBelief` with
   ``search_particles=0``, the first release's): where a target unseen since its last fix may be,
@@ -99,6 +105,8 @@ class HoldAllConfig:
             uses the one-turn hypotheses (:class:`SearchBelief`).
         particle_seed: the seed of the particles' random generator (a run repeats itself).
         pair_poses: also score the midpoint of every pair of focus candidates as a pose.
+        sweep_poses: also score the current pointing moved by a free re-aim as a pose (the sweep).
+        sweep_directions: how many directions on the ground the sweep's free steps go.
         look_floor_m2: a target's look is worth its expected squared error above this.
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         maneuver_nis_gate: the tracker's maneuver gate (see ``EkfConfig.maneuver_nis_gate``).
@@ -137,6 +145,8 @@ class HoldAllConfig:
     search_particles: int = 100
     particle_seed: int = 0
     pair_poses: bool = True
+    sweep_poses: bool = True
+    sweep_directions: int = 16
     look_floor_m2: float = 800.0  # tuned on paper seeds 7 and 11 (never on seed 1): README
 
     def __post_init__(self) -> None:
@@ -146,6 +156,8 @@ class HoldAllConfig:
             raise ValueError(f"p_detect must lie in (0, 1), got {self.p_detect}")
         if self.hypothesis_step_s <= 0.0 or self.max_unseen_s <= 0.0 or self.turn_rate_per_s < 0.0:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
+        if self.sweep_directions < 1:
+            raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
         if self.search_particles < 0 or self.look_floor_m2 < 0.0:
             raise ValueError(f"search_particles and look_floor_m2 must be non-negative, got {self.search_particles} "
                              f"and {self.look_floor_m2}")
@@ -274,6 +286,27 @@ class DwellingManager:
             return target_ned_m  # too far for small steps: a pose change
         return ground_point(cand[int(np.argmax(ok))])
 
+    def _free_steps(self, nav: NavState) -> FloatArray:
+        """Ground points a free re-aim away from the current pointing, one per direction, (D, 2).
+
+        In each of ``sweep_directions`` directions on the ground, the farthest of a few steps
+        whose re-aim angle stays within ``follow_margin`` of the pose-change threshold (no
+        blind frames): a look there sweeps the footprint across the ground, one frame at a time,
+        where a pose change costs ``slew_time_s``.  Empty before the first command.
+        """
+        if self.poi is None:
+            return np.zeros((0, 2))
+        limit = self.cfg.follow_margin * self.ctx.slew_threshold_rad
+        reach = 2.0 * float(np.linalg.norm(self.poi - nav.p_ned_m)) * math.tan(limit)
+        ang = 2.0 * math.pi * np.arange(self.cfg.sweep_directions) / self.cfg.sweep_directions
+        dirs = np.column_stack([np.cos(ang), np.sin(ang)])
+        cand = self.poi[None, None, :2] + (reach * self._APPROACH_STEPS)[:, None, None] * dirs[None]  # (S, D, 2)
+        ok = (self._reaim_angle(cand.reshape(-1, 2), nav) <= limit).reshape(cand.shape[:2])
+        first = np.argmax(ok, axis=0)  # the largest free step per direction
+        keep = ok.any(axis=0)
+        out: FloatArray = cand[first[keep], np.flatnonzero(keep)]
+        return out
+
     def _coverage(self, cand_ne_m: FloatArray, spread: FloatArray, wts: FloatArray, nav: NavState) -> FloatArray:
         """Probability mass of every target inside each candidate pose's FOV, shape (C, n)."""
         n, M = wts.shape
@@ -380,6 +413,8 @@ class DwellingManager:
         means = (wts[cand, :, None] * pts[cand]).sum(axis=1)
         if self.cfg.pair_poses and cand.shape[0] > 1:
             means = np.vstack([means, pair_midpoints(means)])
+        if self.cfg.sweep_poses and self.cfg.use_search:
+            means = np.vstack([means, self._free_steps(nav)])
         cov = self._coverage(means, self._spread(pts, tracks.P_ne), wts, nav)  # (C, n)
         if self.cfg.use_search and self.cfg.exhausted_eps > 0.0 and self.belief is not None:
             mass = self.belief.mass
@@ -389,7 +424,7 @@ class DwellingManager:
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
         gain = np.maximum(var - self.cfg.look_floor_m2, 0.0)
         best = int(np.argmax(look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)))
-        if best >= cand.shape[0]:  # a pair pose: the focus is the pair's member it holds most of
+        if best >= cand.shape[0]:  # a pair or sweep pose: the focus is the candidate it holds most of
             best_rows = cand
             self.focus = int(best_rows[np.argmax(cov[best, cand] * gain[cand])])
             self.pose_ne_m = means[best]
@@ -498,8 +533,9 @@ def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
 
 
 register("holdall")(_make("holdall"))
-# the first release's holdall (one-turn hypotheses, one pose per target, every variance worth a look)
-register("holdall-v1")(_make("holdall-v1", search_particles=0, pair_poses=False, look_floor_m2=0.0))
+# the first release's holdall (one-turn hypotheses, one pose per target, no sweep, every variance worth a look)
+register("holdall-v1")(_make("holdall-v1", search_particles=0, pair_poses=False, look_floor_m2=0.0,
+                             sweep_poses=False))
 register("holdall-no-particles")(_make("holdall-no-particles", search_particles=0))
 register("holdall-no-pairs")(_make("holdall-no-pairs", pair_poses=False))
 register("holdall-no-floor")(_make("holdall-no-floor", look_floor_m2=0.0))
@@ -507,4 +543,5 @@ register("holdall+dwell")(_make("holdall+dwell", use_dwell=True))
 register("holdall-no-slew")(_make("holdall-no-slew", use_slew_cost=False))
 register("holdall-no-search")(_make("holdall-no-search", use_search=False))
 register("holdall-no-loiter")(_make("holdall-no-loiter", use_loiter=False))
+register("holdall-no-sweep")(_make("holdall-no-sweep", sweep_poses=False))
 register("holdall-no-maneuver")(_make("holdall-no-maneuver", use_maneuver=False))
