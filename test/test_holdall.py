@@ -333,6 +333,22 @@ def test_holdall_repeats_itself():
     assert a == b
 
 
+@pytest.mark.parametrize("north_m", [150.0, 220.0, 5000.0])
+def test_the_sweep_never_walks_the_pointing_out_of_the_camera_range(ctx, north_m):
+    """A free step grows with the slant range: from a pointing near (or past) the range, the steps
+    that would leave it are dropped (they walked a widecam pointing off toward the horizon)."""
+    nav = _nav(20.0)
+    m = DwellingManager(ctx, HoldAllConfig())
+    m.poi = np.array([north_m, 0.0, 0.0])
+    steps = m._free_steps(nav)
+    slant = np.hypot(np.linalg.norm(steps - nav.p_ned_m[:2], axis=1), nav.p_ned_m[2])
+    assert (slant <= ctx.camera.range_m).all()
+    if north_m == 150.0:
+        assert steps.shape == (16, 2)  # well inside the range: every direction has its step
+    if north_m == 5000.0:
+        assert steps.shape == (0, 2)  # past the range: no step is kept
+
+
 def test_a_lost_target_beside_the_footprint_is_swept_to_without_a_pose_change(ctx):
     """A lost target's cloud lies ~18 deg beside the pointing (out of view, a pose change away).
 

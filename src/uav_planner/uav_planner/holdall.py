@@ -292,7 +292,9 @@ class DwellingManager:
         In each of ``sweep_directions`` directions on the ground, the farthest of a few steps
         whose re-aim angle stays within ``follow_margin`` of the pose-change threshold (no
         blind frames): a look there sweeps the footprint across the ground, one frame at a time,
-        where a pose change costs ``slew_time_s``.  Empty before the first command.
+        where a pose change costs ``slew_time_s``.  Only points within the camera's range of
+        the UAV are kept (a free step grows with the slant range, so steps from a far pointing
+        would otherwise walk it off toward the horizon).  Empty before the first command.
         """
         if self.poi is None:
             return np.zeros((0, 2))
@@ -305,7 +307,9 @@ class DwellingManager:
         first = np.argmax(ok, axis=0)  # the largest free step per direction
         keep = ok.any(axis=0)
         out: FloatArray = cand[first[keep], np.flatnonzero(keep)]
-        return out
+        slant = np.hypot(np.linalg.norm(out - nav.p_ned_m[:2], axis=1), nav.p_ned_m[2])
+        kept: FloatArray = out[slant <= self.ctx.camera.range_m]
+        return kept
 
     def _coverage(self, cand_ne_m: FloatArray, spread: FloatArray, wts: FloatArray, nav: NavState) -> FloatArray:
         """Probability mass of every target inside each candidate pose's FOV, shape (C, n)."""
