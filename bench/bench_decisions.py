@@ -31,7 +31,8 @@ from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.dwg_mpc import DwgMpcManager
 from uav_planner.paths import Method2Planner
 from uav_planner.policy import PlanningContext
-from uav_tracker.ekf import EkfConfig, initial_state
+from uav_tracker.ekf_config import EkfConfig
+from uav_tracker.tracks import initial_state
 
 SIZES = (5, 100)
 LIMITS_MS = {"dwg_mpc_5": 1.0, "dwg_mpc_100": 20.0, "method2_5": 20.0, "method2_100": 20.0}

@@ -3,7 +3,7 @@
 The GPS Gauss-Markov error (north, east and down) is carried as consider states
 (``EkfConfig.gps_bias_sigma_ned_m``, set by ``components.ekf_config``, with the ground-point
 measurement of ``uav_tracker.consider``) and the target turns as the velocity noise density
-``uav_tracker.ekf.turn_velocity_density``, so P must describe the real error, that bias and the
+``uav_tracker.ekf_config.turn_velocity_density``, so P must describe the real error, that bias and the
 unseen turns included.  Each run's time-averaged NEES counts as one chi-square(2)
 sample (a conservative band: the time average varies less than one sample), and the mean over
 runs must lie in the two-sided 95% band of ``chi2(2 R) / R``; the filter without the consider

@@ -25,7 +25,7 @@ from uav_planner.dwg_mpc import (
     product_trace_criterion,
 )
 from uav_planner.policy import PlanningContext, make_policy
-from uav_tracker.ekf import EkfConfig
+from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.measurement import euler_error_axes, measurement_covariance, measurement_model
 
 

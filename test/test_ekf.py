@@ -27,15 +27,15 @@ from uav_tracker.consider import (
     range_from_geometry,
 )
 from uav_tracker.ekf import (
-    EkfConfig,
     TrackBank,
     geolocation_update,
-    initial_state,
     joseph_update,
     measurement_model,
     predict,
     state_derivative,
 )
+from uav_tracker.ekf_config import EkfConfig
+from uav_tracker.tracks import initial_state
 
 FOCAL = 320.0 / math.tan(math.radians(15.0))
 

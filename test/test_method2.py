@@ -18,7 +18,8 @@ from uav_planner.paths import (
     variance_rate_product_integral,
 )
 from uav_planner.policy import PlanningContext, make_policy
-from uav_tracker.ekf import EkfConfig, predict
+from uav_tracker.ekf import predict
+from uav_tracker.ekf_config import EkfConfig
 
 
 def _ctx(speed=10.0, q=0.0) -> PlanningContext:

@@ -36,7 +36,7 @@ def _all_specs() -> list[params.ParamSpec]:
 def test_every_config_field_is_a_parameter() -> None:
     from uav_planner.params import CAMERA_SPECS, PLATFORM_SPECS
     from uav_planner.policy import PlanningContext
-    from uav_tracker.ekf import EkfConfig
+    from uav_tracker.ekf_config import EkfConfig
     from uav_tracker.params import EKF_SPECS
 
     assert [s.attr for s in EKF_SPECS] == [f.name for f in dataclasses.fields(EkfConfig)]

@@ -59,7 +59,7 @@ from uav_msgs_py.geometry.rotations import (
 )
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.policy import PlanningContext, ground_point
-from uav_tracker.ekf import EkfConfig
+from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.measurement import euler_error_axes, measurement_covariance, measurement_model
 
 FloatArray = NDArray[np.float64]

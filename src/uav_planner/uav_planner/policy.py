@@ -25,7 +25,7 @@ from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_msgs_py.params import ros_param
 from uav_msgs_py.plausibility import MAX_ABS_POSITION_M
-from uav_tracker.ekf import EkfConfig
+from uav_tracker.ekf_config import EkfConfig
 
 FloatArray = NDArray[np.float64]
 
@@ -145,7 +145,7 @@ class PathPlanner(Protocol):
 class Policy:
     """One complete decision layer: a gimbal manager and a path planner under one name.
 
-    ``tracker_options`` are :class:`~uav_tracker.ekf.EkfConfig` fields the policy needs set in
+    ``tracker_options`` are :class:`~uav_tracker.ekf_config.EkfConfig` fields the policy needs set in
     the tracker (e.g. ``maneuver_nis_gate``); empty for the paper's EKF.  Whoever builds the
     tracker (the pipeline, ``run_all`` for the tracker node) applies them.  ``uses_camera``
     False means that no detection ever reaches the tracker (the ``none`` yardsticks); whoever

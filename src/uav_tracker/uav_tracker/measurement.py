@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from uav_msgs_py.geometry.states import LR, STATE_DIM, XE, XN
 
 if TYPE_CHECKING:
-    from uav_tracker.ekf import EkfConfig
+    from uav_tracker.ekf_config import EkfConfig
 
 FloatArray = NDArray[np.float64]
 _I3 = np.eye(3)

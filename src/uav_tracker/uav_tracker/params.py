@@ -1,6 +1,6 @@
 """The tracker's ROS parameters: the filter's noise model (``ekf.*``) and the tracker node's options.
 
-The ``ekf.*`` specs come from :class:`~uav_tracker.ekf.EkfConfig`'s field metadata; the
+The ``ekf.*`` specs come from :class:`~uav_tracker.ekf_config.EkfConfig`'s field metadata; the
 gimbal manager and path planner declare the same specs (their predicted covariances use the
 same model).  ROS-free: :func:`uav_msgs_py.node_support.declare_specs` declares them.
 """
@@ -22,7 +22,7 @@ from uav_msgs_py.params import (
     values_from_config,
 )
 from uav_tracker.consider import gauss_markov_steady_sigma
-from uav_tracker.ekf import EkfConfig, turn_velocity_density
+from uav_tracker.ekf_config import EkfConfig, turn_velocity_density
 from uav_tracker.measurement import camera_los_sigma_rad
 
 #: The ``paper`` scenario's noise model: the defaults when a node runs on its own (a test

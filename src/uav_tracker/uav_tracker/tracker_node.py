@@ -63,7 +63,8 @@ from uav_msgs_py.wire.readers import (
 )
 from uav_msgs_py.wire.values import time_ns_to_s
 from uav_msgs_py.wire.writers import time_to_msg, tracks_to_msg
-from uav_tracker.ekf import EkfConfig, TrackBank
+from uav_tracker.ekf import TrackBank
+from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.params import (
     EKF_SPECS,

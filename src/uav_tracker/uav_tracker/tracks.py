@@ -8,10 +8,13 @@ state.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
-from uav_msgs_py.geometry.states import STATE_DIM, NavState
-from uav_tracker.ekf import EkfConfig, TrackBank, initial_state
+from uav_msgs_py.geometry.states import LR, STATE_DIM, NavState
+from uav_tracker.ekf import TrackBank
+from uav_tracker.ekf_config import EkfConfig
+
+FloatArray = NDArray[np.float64]
 
 
 def bank_from_cues(ids: ArrayLike, p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: ArrayLike,
@@ -30,7 +33,7 @@ def bank_from_cues(ids: ArrayLike, p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma
 
     Returns:
         The bank at ``nav0.t_s``; with one sigma for all targets the states come from one
-        batched :func:`~uav_tracker.ekf.initial_state` call, per-target sigmas one target at a time.
+        batched :func:`initial_state` call, per-target sigmas one target at a time.
     """
     p = np.asarray(p_ne_m, dtype=float).reshape(-1, 2)
     v = np.asarray(v_ne_mps, dtype=float).reshape(-1, 2)
@@ -45,3 +48,30 @@ def bank_from_cues(ids: ArrayLike, p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma
         for i in range(n):
             x[i:i + 1], P[i:i + 1] = initial_state(p[i], v[i], float(sp[i]), float(sv[i]), nav0.p_ned_m)
     return TrackBank(np.asarray(ids), x, P, nav0.t_s, cfg, focal_px, nav0.p_ned_m)
+
+
+def initial_state(p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: float, sigma_v_mps: float,
+                  p_uav_ned_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Tracks from cues: ``x = [p, v, L(p)]`` with ``L = |p_t - p_u|`` and P0 by the Jacobian of L.
+
+    The range state is correlated with the cued position: ``P0 = G diag(sp^2, sp^2, sv^2,
+    sv^2) G^T`` with ``G = [I_4; dL/dp, 0]``, plus ``(sp^2 / L)^2`` on L: the spread of the
+    second-order term of ``|p - p_u|`` that the linear map leaves out.
+    """
+    p = np.atleast_2d(np.asarray(p_ne_m, dtype=float))
+    v = np.atleast_2d(np.asarray(v_ne_mps, dtype=float))
+    n = p.shape[0]
+    rel = np.column_stack([p - p_uav_ned_m[:2], np.full(n, -p_uav_ned_m[2])])
+    L = np.linalg.norm(rel, axis=1)
+    x = np.column_stack([p, v, L])
+    G = np.zeros((n, STATE_DIM, 4))
+    G[:, :4, :4] = np.eye(4)
+    G[:, LR, 0] = rel[:, 0] / L
+    G[:, LR, 1] = rel[:, 1] / L
+    D = np.diag([sigma_p_m**2, sigma_p_m**2, sigma_v_mps**2, sigma_v_mps**2])
+    P = G @ D @ np.swapaxes(G, -1, -2)
+    # L is a function of p only to first order: the second-order term of |p - p_u|,
+    # (|e|^2 - (u.e)^2) / (2 L), has a spread of at most sigma_p^2 / L; it keeps P0 positive
+    # definite and stops the filter from trusting a linearised L-p relation the data do not obey
+    P[:, LR, LR] += 1e-6 * sigma_p_m**2 + (sigma_p_m**2 / L) ** 2
+    return x, P

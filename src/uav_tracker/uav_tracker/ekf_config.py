@@ -1,0 +1,160 @@
+"""The EKF's configuration (:class:`EkfConfig`, every field a ROS parameter ``ekf.*``) and the
+turn model's equivalent velocity noise (:func:`turn_velocity_density`).
+
+The filter's equations are in :mod:`uav_tracker.ekf`; this module holds what parametrises them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_msgs_py.params import ros_param
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """Noise model of the filter.
+
+    Attributes:
+        q_velocity: process noise spectral density on each velocity component, (m/s)^2/s
+            (``uav_geoloc_sim.components.ekf_config`` adds the targets' turns to the scenario's
+            value: :func:`turn_velocity_density`).
+        q_range: process noise spectral density on L, m^2/s (not used with the consider bias:
+            the range is then derived from the geometry).
+        gps_sigma_ned_m: GPS noise per axis (north, east, down) in R, m: the Gauss-Markov driving
+            sigma; the slow drift of the GPS error is ``gps_bias_sigma_ned_m``'s.
+        attitude_sigma_rad: roll, pitch, yaw noise, rad.
+        los_sigma_rad: isotropic line-of-sight angle noise of the camera-gimbal (encoder and
+            pixel noise combined), rad.
+        floor_sigma_m: isotropic noise floor of the measured point, m: what the model leaves
+            out (terrain that is not flat, a target's centroid above the ground).  It keeps R
+            positive definite where every other noise is zero (angle noise says nothing along
+            the line of sight).
+        maneuver_nis_gate: None for the paper's EKF.  Otherwise a measurement whose normalised
+            innovation squared exceeds this gate (chi-square, 3 dof) is taken as evidence of an
+            unseen maneuver: before the update, the track's velocity covariance is reset to
+            ``maneuver_velocity_sigma_mps^2 I`` (cross terms dropped) and its position
+            covariance grows by the innovation, so the filter follows the turn instead of
+            averaging it away.  With the consider bias (a 2-D ground-point innovation) the gate
+            applies at the same tail probability (:func:`~uav_tracker.consider.chi2_3_gate_as_2`).
+            Departs from the paper (used by the ``holdall`` policy).
+        maneuver_velocity_sigma_mps: the velocity uncertainty after a detected maneuver.
+        unseen_velocity_decay_s: None for the paper's EKF.  Otherwise the predicted velocity of
+            a track that has not been measured for more than ``unseen_decay_after_s`` decays as
+            ``v <- v exp(-dt / tau)``: a target that turns by +-90 deg at random times has the
+            expected velocity ``v0 P(no turn yet)``, so the mean position of a long-unseen
+            target stops running away along its last heading.  The decay is the transition of
+            a first-order Gauss-Markov velocity and applies to P as well (``P <- D P D``,
+            ``D = diag(1, 1, rho, rho, 1)``); with ``q_velocity`` matched to the turns
+            (``2 sigma_v^2 / tau``) the velocity variance levels off instead of growing without
+            bound.  Departs from the paper (used by the ``holdall`` policy).
+        unseen_decay_after_s: the time unseen after which the decay applies.
+        area_half_width_m: None for the paper's EKF.  Otherwise the known square the targets
+            stay in: a prediction that reaches its edge moving outward turns back, as targets
+            do (the velocity component and its covariance terms change sign).  Departs from
+            the paper (used by the ``holdall`` policy).
+        gps_bias_sigma_ned_m: all zero for the paper's EKF.  Otherwise the steady sigma per axis
+            (north, east, down) of the Gauss-Markov GPS error, carried as consider states on the
+            ground-point measurement with the range from the geometry (see the module
+            docstring): P then includes the navigation error common to all tracks.
+        gps_bias_tau_s: the Gauss-Markov time constant of that error, s; None: a constant bias.
+    """
+
+    # ROS parameters ``ekf.<name>`` (uav_tracker.params); the ranges are physical bounds: a
+    # noise sigma up to 100 m or 0.5 rad (29 deg) is already far beyond any working sensor.
+    q_velocity: float = field(metadata=ros_param(
+        "q_velocity", "process noise density on each velocity", "(m/s)^2/s", 0.0, 100.0))
+    q_range: float = field(metadata=ros_param(
+        "q_range", "process noise density on the range state L", "m^2/s", 0.0, 1.0e4))
+    gps_sigma_ned_m: tuple[float, float, float] = field(metadata=ros_param(
+        "gps_sigma_ned_m", "white GPS noise per axis north, east, down", "m", 0.0, 100.0, length=3))
+    attitude_sigma_rad: tuple[float, float, float] = field(metadata=ros_param(
+        "attitude_sigma_rad", "roll, pitch, yaw noise", "rad", 0.0, 0.5, length=3))
+    los_sigma_rad: float = field(metadata=ros_param(
+        "los_sigma_rad", "isotropic line-of-sight noise (pixel + encoder)", "rad", 0.0, 0.5))
+    floor_sigma_m: float = field(metadata=ros_param(
+        "floor_sigma_m", "isotropic noise floor of the measured point (keeps R positive definite)",
+        "m", 1.0e-6, 100.0))
+    maneuver_nis_gate: float | None = field(default=None, metadata=ros_param(
+        "maneuver_nis_gate", "NIS above which a detection resets the velocity covariance "
+        "(maneuver; chi-square, 3 dof)", "", 0.0, 1.0e4, optional=True))
+    maneuver_velocity_sigma_mps: float = field(default=5.0, metadata=ros_param(
+        "maneuver_velocity_sigma_mps", "velocity sigma after a detected maneuver", "m/s", 0.0, 100.0))
+    area_half_width_m: float | None = field(default=None, metadata=ros_param(
+        "area_half_width_m", "half width of the known square the targets stay in (predictions "
+        "turn back at its edges)", "m", 0.0, 1.0e5, optional=True))
+    unseen_velocity_decay_s: float | None = field(default=None, metadata=ros_param(
+        "unseen_velocity_decay_s", "time constant of the expected-velocity decay of unseen tracks",
+        "s", 0.0, 3600.0, optional=True))
+    unseen_decay_after_s: float = field(default=0.0, metadata=ros_param(
+        "unseen_decay_after_s", "how long a track is unseen before its velocity decays", "s", 0.0, 3600.0))
+    gps_bias_sigma_ned_m: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata=ros_param(
+        "gps_bias_sigma_ned_m", "steady sigma of the Gauss-Markov GPS bias per axis north, east, down, "
+        "carried as consider states (all zero: not modelled, the paper's EKF)", "m", 0.0, 100.0, length=3))
+    gps_bias_tau_s: float | None = field(default=None, metadata=ros_param(
+        "gps_bias_tau_s", "time constant of the Gauss-Markov GPS bias (off: a constant bias)", "s",
+        1.0e-3, 1.0e6, optional=True))
+
+    @cached_property
+    def gps_bias_var_ned_m2(self) -> FloatArray | None:
+        """Steady variances of the consider GPS bias per axis (the diagonal of ``P_bb``), or None."""
+        if self.gps_bias_sigma_ned_m is None:
+            return None
+        var = np.asarray(self.gps_bias_sigma_ned_m, dtype=float) ** 2
+        return var if np.any(var > 0.0) else None
+
+    @cached_property
+    def gps_bias_cov(self) -> FloatArray:
+        """``P_bb`` (3, 3): zeros without the consider model.
+
+        A planner that predicts the value of a look from the 5x5 P alone (no ``P_xb``) may add it
+        to R: the bias then counts as an independent error of that look, a conservative stand-in
+        for the consider update (a look cannot take the position below the bias).
+        """
+        var = self.gps_bias_var_ned_m2
+        return np.zeros((3, 3)) if var is None else np.diag(var)
+
+    def gps_bias_decay(self, dt_s: float) -> float:
+        """``a(dt) = exp(-dt / tau)`` of the consider bias (1 for a constant bias)."""
+        return 1.0 if self.gps_bias_tau_s is None else math.exp(-dt_s / self.gps_bias_tau_s)
+
+    @cached_property
+    def R_white(self) -> FloatArray:
+        """The part of R that does not depend on the geometry: GPS white noise and the floor."""
+        return np.diag(np.asarray(self.gps_sigma_ned_m) ** 2 + self.floor_sigma_m**2)
+
+    @cached_property
+    def attitude_var_rad2(self) -> FloatArray | None:
+        """Roll, pitch, yaw variances, or None when all are zero."""
+        var = np.asarray(self.attitude_sigma_rad, dtype=float) ** 2
+        return var if np.any(var > 0.0) else None
+
+    def Q(self) -> FloatArray:
+        """Continuous process noise density of Eq. (11): ``diag(0, 0, q_v, q_v, q_L)``."""
+        return np.diag([0.0, 0.0, self.q_velocity, self.q_velocity, self.q_range])
+
+
+def turn_velocity_density(speed_mps: float, turn_angle_deg: float, mean_interval_s: float) -> float:
+    """The white velocity noise density per axis equivalent to random turns, (m/s)^2/s.
+
+    A turn by ``+-theta`` at speed ``v`` changes the velocity by ``|dv|^2 = 2 v^2 (1 - cos theta)``,
+    half of it per axis, once every ``mean_interval_s`` on average.  A white density ``q`` grows
+    the velocity variance per axis by ``q`` per second, so ``q = v^2 (1 - cos theta) / T_mean``
+    matches the rate at which the turns make a held velocity wrong.
+
+    Args:
+        speed_mps: the targets' speed.
+        turn_angle_deg: the turn angle theta (either sign).
+        mean_interval_s: the mean time between turns (positive).
+
+    Returns:
+        The density ``q``.
+    """
+    return speed_mps**2 * (1.0 - math.cos(math.radians(turn_angle_deg))) / mean_interval_s
