@@ -166,9 +166,18 @@ def test_a_planner_of_your_own_flies_one_uav_of_the_team(procs: list[Any], tmp_p
     assert planner.proc.poll() is None  # the user's node is the user's: run_all leaves it running
 
 
+def _uav_child(p: Any, module: str, uav: str) -> Any:
+    """The one child process of run_all ``p`` running ``module`` in ``/uav``'s namespace."""
+    import psutil
+
+    found = [c for c in psutil.Process(p.proc.pid).children()
+             if module in " ".join(c.cmdline()) and f"__ns:=/{uav}" in c.cmdline()]
+    assert len(found) == 1, (module, uav)
+    return found[0]
+
+
 def test_killing_one_uavs_tracker_stops_the_team_run_naming_it(procs: list[Any], tmp_path: Path) -> None:
     """A UAV's node killed mid-run: run_all names it, exits non-zero, and the bag stays readable."""
-    import psutil
 
     from uav_geoloc_sim import analyze, bag
 
@@ -177,10 +186,7 @@ def test_killing_one_uavs_tracker_stops_the_team_run_naming_it(procs: list[Any],
     p = graph_tests._run_all(procs, "--scenario", "team2", "--planner", "team-holdall", "--duration", "600",
                              "--record", str(out), "--stall-timeout", "3600")
     assert p.wait_for("graph matched, stepping", 180.0), p.stderr
-    tracker = [c for c in psutil.Process(p.proc.pid).children()
-               if "uav_tracker.tracker_node" in " ".join(c.cmdline()) and "__ns:=/uav1" in c.cmdline()]
-    assert len(tracker) == 1
-    tracker[0].kill()
+    _uav_child(p, "uav_tracker.tracker_node", "uav1").kill()
     assert p.wait(180.0) != 0
     assert "node 'uav1.tracker'" in p.stderr and "SIGKILL" in p.stderr
     assert bag.is_closed(out), "the recorder must close the bag when a node dies"
@@ -255,18 +261,13 @@ def test_a_uavs_planner_that_stops_answering_is_named(procs: list[Any], tmp_path
     the node that stopped answering; the run ends non-zero and the bag is readable."""
     import signal
 
-    import psutil
-
     from uav_geoloc_sim import bag
 
     out = tmp_path / "bag"
     p = graph_tests._run_all(procs, "--scenario", "team2", "--planner", "team-holdall", "--duration", "600",
                              "--record", str(out), "--stall-timeout", "3")
     assert p.wait_for("graph matched, stepping", 180.0), p.stderr
-    planner = [c for c in psutil.Process(p.proc.pid).children()
-               if "uav_planner.path_planner_node" in " ".join(c.cmdline()) and "__ns:=/uav1" in c.cmdline()]
-    assert len(planner) == 1
-    planner[0].send_signal(signal.SIGSTOP)
+    _uav_child(p, "uav_planner.path_planner_node", "uav1").send_signal(signal.SIGSTOP)
     assert p.wait(180.0) != 0
     assert "/uav1/goal" in p.stderr and "node 'uav1.path_planner' (/uav1/goal)" in p.stderr, p.stderr
     assert bag.is_closed(out)
