@@ -109,12 +109,13 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
         Whether each point is seen, shape (...).
     """
     p = np.asarray(p_cam, dtype=float)
-    z = p[..., 2]
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
     t = math.tan(camera.half_fov_rad)
-    ok: NDArray[np.bool_] = np.abs(p[..., 0]) <= t * z  # also false behind the camera (z < 0)
-    ok &= np.abs(p[..., 1]) <= (t * camera.height_px / camera.width_px) * z
+    ok: NDArray[np.bool_] = np.abs(x) <= t * z  # also false behind the camera (z < 0)
+    ok &= np.abs(y) <= (t * camera.height_px / camera.width_px) * z
     ok &= z > 0.0
-    ok &= (p * p).sum(axis=-1) <= camera.range_m**2
+    # the squared range by components, summed in order as a sum over the last axis is
+    ok &= (x * x + y * y) + z * z <= camera.range_m**2
     return ok
 
 

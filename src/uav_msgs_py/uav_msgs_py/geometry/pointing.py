@@ -43,9 +43,16 @@ def pointing_angle_rad(los_a: ArrayLike, los_b: ArrayLike) -> FloatArray:
         b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
         cx, cy, cz = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
         return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), a0 * b0 + a1 * b1 + a2 * b2)  # type: ignore[return-value]
-    cross = np.cross(a, b)
-    dot = np.einsum("...k,...k->...", a, b)
-    angle_rad: FloatArray = np.arctan2(np.sqrt(np.einsum("...k,...k->...", cross, cross)), dot)
+    # by components (np.cross and einsum cost more per call than the arithmetic); the sums of
+    # three terms are taken in einsum's order (terms 0 and 2, then 1), so the angles are those of
+    # np.cross and einsum to the last bit
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    cx = a1 * b2 - a2 * b1
+    cy = a2 * b0 - a0 * b2
+    cz = a0 * b1 - a1 * b0
+    dot = (a0 * b0 + a2 * b2) + a1 * b1
+    angle_rad: FloatArray = np.arctan2(np.sqrt((cx * cx + cz * cz) + cy * cy), dot)
     return angle_rad
 
 

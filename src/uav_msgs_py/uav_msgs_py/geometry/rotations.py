@@ -40,9 +40,12 @@ def _scalars(*values: object) -> bool:
 
 def _stack(rows: list[list[Any]]) -> FloatArray:
     """Build (..., 3, 3) from nine broadcastable arrays."""
-    arrs = np.broadcast_arrays(*[np.asarray(e, dtype=float) for row in rows for e in row])
-    out = np.stack(arrs, axis=-1)
-    return out.reshape(out.shape[:-1] + (3, 3))
+    shape = np.broadcast_shapes(*[np.shape(e) for row in rows for e in row])
+    out: FloatArray = np.empty(shape + (3, 3))
+    for i, row in enumerate(rows):
+        for j, e in enumerate(row):
+            out[..., i, j] = e
+    return out
 
 
 def R_inertial_to_body(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> FloatArray:
