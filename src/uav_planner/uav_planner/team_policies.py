@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.policy import (
@@ -119,6 +120,21 @@ class TeamHoldAll(AircraftPolicy):
         self.assignment: TeamAssignment | None = None
         self._speeds = np.array([c.uav_speed_mps for c in self.ctxs])
         self._next_s = -np.inf
+        # the group's rows of the last ids under the last assignment, and the last call's tracks
+        # and subset (choose and plan read the same tracks in a frame: the subset is taken once)
+        self._rows_of: tuple[TeamAssignment, bytes, NDArray[np.bool_]] | None = None
+        self._last: tuple[TrackArrays, NDArray[np.bool_], TrackArrays] | None = None
+
+    def _group_rows(self, tracks: TrackArrays) -> NDArray[np.bool_]:
+        """Which rows of ``tracks`` are the ids of this aircraft's group (computed once per assignment and ids)."""
+        assert self.assignment is not None
+        key = tracks.ids.tobytes()
+        cached = self._rows_of
+        if cached is not None and cached[0] is self.assignment and cached[1] == key:
+            return cached[2]
+        keep = np.isin(tracks.ids, self.assignment.ids_of_uav[self.index])
+        self._rows_of = (self.assignment, key, keep)
+        return keep
 
     def _mine(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> TrackArrays:
         if tracks.n == 0:
@@ -127,13 +143,18 @@ class TeamHoldAll(AircraftPolicy):
             uav_ne = np.array([nav.p_ned_m[:2] for nav in navs])
             self.assignment = team_assignment(tracks, uav_ne, self._speeds, self.period_s, self.assignment)
             self._next_s = t_s + self.period_s
-        keep = np.isin(tracks.ids, self.assignment.ids_of_uav[self.index])
+        keep = self._group_rows(tracks)
         if self.reach_m is not None and keep.any():
             d = np.linalg.norm(tracks.p_ne_m - navs[self.index].p_ned_m[:2], axis=1)
-            keep |= d <= self.reach_m
+            keep = keep | (d <= self.reach_m)
         if not keep.any():
             return tracks
-        return TrackArrays(tracks.t_s, tracks.ids[keep], tracks.x[keep], tracks.P[keep], tracks.last_seen_s[keep])
+        last = self._last
+        if last is not None and last[0] is tracks and np.array_equal(last[1], keep):
+            return last[2]
+        mine = TrackArrays(tracks.t_s, tracks.ids[keep], tracks.x[keep], tracks.P[keep], tracks.last_seen_s[keep])
+        self._last = (tracks, keep, mine)
+        return mine
 
     def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
         """holdall's look, over the targets of this aircraft's group."""
