@@ -46,12 +46,12 @@ def pointing_angle_rad(los_a: ArrayLike, los_b: ArrayLike) -> FloatArray:
     # by components (np.cross and einsum cost more per call than the arithmetic); the sums of
     # three terms are taken in einsum's order (terms 0 and 2, then 1), so the angles are those of
     # np.cross and einsum to the last bit
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    cx = a1 * b2 - a2 * b1
-    cy = a2 * b0 - a0 * b2
-    cz = a0 * b1 - a1 * b0
-    dot = (a0 * b0 + a2 * b2) + a1 * b1
+    u0, u1, u2 = a[..., 0], a[..., 1], a[..., 2]
+    w0, w1, w2 = b[..., 0], b[..., 1], b[..., 2]
+    cx = u1 * w2 - u2 * w1
+    cy = u2 * w0 - u0 * w2
+    cz = u0 * w1 - u1 * w0
+    dot = (u0 * w0 + u2 * w2) + u1 * w1
     angle_rad: FloatArray = np.arctan2(np.sqrt((cx * cx + cz * cz) + cy * cy), dot)
     return angle_rad
 
