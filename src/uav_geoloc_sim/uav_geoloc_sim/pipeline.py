@@ -48,7 +48,7 @@ from uav_geoloc_sim.oracle import (
     truth_view,
 )
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
-from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord, team_frame
+from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord, StackedBuilders, team_frame
 from uav_msgs_py.geometry.states import Detections, TrackArrays
 from uav_planner.policy import (
     PlannerOutputError,
@@ -280,6 +280,7 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
     known = [[navs[j] if j == k else planned_start_nav(s, j) for j in range(n_uavs)] for k in range(n_uavs)]
     builders = [RecordBuilder(cues.ids, dt, keep=record) for _ in range(n_uavs)]
     scored = RecordBuilder(cues.ids, dt, keep=record)
+    scoring_frame = StackedBuilders(builders + [scored])  # every aircraft's record and the team's, one frame at a time
     oracles = TeamOracles(s, seed, run, cues, navs, policies[0].tracker_options) if oracle else None
     no_detections = Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
     t0 = time.perf_counter()
@@ -313,10 +314,12 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
             goal = check_goal(pol.plan(seen_by_policy, known[k], poi, t))
             pois.append(poi)
             goals.append(goal)
-            m = own[k]
-            builders[k].add_decoded(t, tr_k, targets, m.detections.ids, m.gimbal.usable, truths[k].p_ned_m, poi, goal)
-        est, det_ids, usable = team_frame(tracks, [m.detections.ids for m in own], [m.gimbal.usable for m in own])
-        scored.add_decoded(t, est, targets, det_ids, usable, truths[0].p_ned_m, pois[0], goals[0])
+        own_ids = [m.detections.ids for m in own]
+        own_usable = [m.gimbal.usable for m in own]
+        est, det_ids, usable = team_frame(tracks, own_ids, own_usable)
+        scoring_frame.add_decoded(t, tracks + [est], targets, own_ids + [det_ids], own_usable + [usable],
+                                  [tr.p_ned_m for tr in truths] + [truths[0].p_ned_m], pois + [pois[0]],
+                                  goals + [goals[0]])
         for a, tr, poi, goal in zip(team, truths, pois, goals):
             a.sensor.command(poi, tr)
             a.sensor.step(tr, dt)

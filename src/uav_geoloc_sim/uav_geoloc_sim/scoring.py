@@ -130,10 +130,22 @@ class ErrorSums:
                 added without them; a covariance that is not positive definite is left out).
             usable: the gimbal's usable flag (a frame not usable counts in ``blind_frames``).
         """
-        d = est_ne - true_ne
-        self.abs_n += np.abs(d[:, 0])
-        self.abs_e += np.abs(d[:, 1])
-        sq = d[:, 0] ** 2 + d[:, 1] ** 2
+        self.accumulate(est_ne - true_ne, detected, P_ne)
+        self.blind_frames += not usable
+        self.frames += 1
+
+    def accumulate(self, d: FloatArray, detected: BoolArray, P_ne: FloatArray | None = None) -> None:
+        """The per-target sums of one frame (what :meth:`add` adds but its frame counts), element by element.
+
+        Args:
+            d: estimate minus truth, north/east (..., n, 2), metres: the sums' own shape
+                (:class:`StackedBuilders` keeps several records' sums in one (B, n) array).
+            detected: detections (..., n).
+            P_ne: as :meth:`add`'s, (..., n, 2, 2).
+        """
+        self.abs_n += np.abs(d[..., 0])
+        self.abs_e += np.abs(d[..., 1])
+        sq = d[..., 0] ** 2 + d[..., 1] ** 2
         self.sq += sq
         self.held += sq < HELD_RADIUS_M**2
         self.detected += detected
@@ -148,23 +160,21 @@ class ErrorSums:
             self.nees_all_frames += ok
             self.nees_measured += np.where(measured, nees, 0.0)
             self.nees_measured_frames += measured
-        self.blind_frames += not usable
-        self.frames += 1
 
 
 def position_nees(d_ne: FloatArray, P_ne: FloatArray) -> FloatArray:
     """The 2-D NEES ``d^T P^-1 d`` of position errors, batched (NaN where P is not positive definite).
 
     Args:
-        d_ne: estimate minus truth, north/east (n, 2), metres.
-        P_ne: the estimates' covariances (n, 2, 2), m^2.
+        d_ne: estimate minus truth, north/east (..., n, 2), metres.
+        P_ne: the estimates' covariances (..., n, 2, 2), m^2.
 
     Returns:
-        (n,): the normalised estimation error squared of each row.
+        (..., n): the normalised estimation error squared of each row.
     """
-    a, b, c = P_ne[:, 0, 0], 0.5 * (P_ne[:, 0, 1] + P_ne[:, 1, 0]), P_ne[:, 1, 1]
+    a, b, c = P_ne[..., 0, 0], 0.5 * (P_ne[..., 0, 1] + P_ne[..., 1, 0]), P_ne[..., 1, 1]
     det = a * c - b * b
-    dn, de = d_ne[:, 0], d_ne[:, 1]
+    dn, de = d_ne[..., 0], d_ne[..., 1]
     with np.errstate(divide="ignore", invalid="ignore"):
         nees = (c * dn * dn - 2.0 * b * dn * de + a * de * de) / det
     return np.where((det > 0.0) & (a > 0.0), nees, math.nan)
@@ -368,14 +378,75 @@ class RecordBuilder:
                          skipped_frames=self.skipped_frames, **arrays)
 
 
+class StackedBuilders:
+    """Several :class:`RecordBuilder` of the same known ids, fed one frame at a time with their sums stacked.
+
+    A team's run scores every aircraft's tracker and the team's estimate on the same frames;
+    the builders' running sums are rows of one (B, n) array each, so a frame is added to all of
+    them with one set of numpy calls.  Every sum is element by element: each builder's numbers
+    are those of its own :meth:`RecordBuilder.add_decoded`.  A frame whose tracks or truth are
+    not in the known ids' order, or builders that keep their per-frame arrays, go through each
+    builder's own :meth:`RecordBuilder.add_decoded` (on the same sums).
+
+    Args:
+        builders: fresh builders (no frame added yet) of the same ids, frame period and ``keep``.
+
+    Raises:
+        ValueError: for builders that differ in those or already hold frames.
+    """
+
+    def __init__(self, builders: Sequence[RecordBuilder]) -> None:
+        self.builders = list(builders)
+        b0 = self.builders[0]
+        for b in self.builders:
+            if (not np.array_equal(b.ids, b0.ids) or b.frame_period_s != b0.frame_period_s or b.keep != b0.keep
+                    or b.sums.frames != 0):
+                raise ValueError("stacked builders must be fresh and share ids, frame period and keep")
+        self.keep = b0.keep
+        self._index = b0._index
+        n, m = b0.ids.size, len(self.builders)
+        self._sums = ErrorSums(n, measured_window_frames=b0.sums.measured_window_frames)
+        for name in _SUM_ARRAYS:
+            stacked = np.zeros((m, n), dtype=getattr(self._sums, name).dtype)
+            setattr(self._sums, name, stacked)
+            for i, b in enumerate(self.builders):
+                setattr(b.sums, name, stacked[i])  # a view: the builder's own sums
+
+    def add_decoded(self, t_s: float, tracks: Sequence[TrackArrays], targets: TargetTruth,
+                    detection_ids: Sequence[ArrayLike], usable: Sequence[bool],
+                    uav_ned_m: Sequence[ArrayLike | None], poi_ned_m: Sequence[ArrayLike | None],
+                    goal_ned_m: Sequence[ArrayLike | None]) -> None:
+        """Every builder's :meth:`RecordBuilder.add_decoded` of one frame (per builder, one entry of each sequence)."""
+        known = self._index
+        if self.keep or not known.is_known_order(targets.ids) or not all(known.is_known_order(tr.ids) for tr in tracks):
+            for b, tr, ids, u, uav, poi, goal in zip(self.builders, tracks, detection_ids, usable, uav_ned_m,
+                                                     poi_ned_m, goal_ned_m, strict=True):
+                b.add_decoded(t_s, tr, targets, ids, u, uav, poi, goal)
+            return
+        detected = np.zeros((len(self.builders), known.known.size), dtype=bool)
+        for i, (b, ids, u) in enumerate(zip(self.builders, detection_ids, usable, strict=True)):
+            det_idx, det_ok = known.lookup(ids)
+            b.dropped_detections += int(det_ok.size - det_ok.sum())
+            detected[i, det_idx] = bool(u)
+        x = np.stack([tr.x for tr in tracks])
+        P = np.stack([tr.P for tr in tracks])
+        self._sums.accumulate(x[:, :, :2] - np.asarray(targets.p_ne_m, dtype=np.float64), detected, P[:, :, :2, :2])
+        for b, u in zip(self.builders, usable):
+            b.sums.blind_frames += not u
+            b.sums.frames += 1
+
+
+_SUM_ARRAYS = ("abs_n", "abs_e", "sq", "held", "detected", "unseen_frames", "longest_unseen_frames",
+               "ever_detected", "nees_measured", "nees_measured_frames", "nees_all", "nees_all_frames")
+
+
 _ARRAY_FIELDS = ("t_s", "x_est", "P_diag", "p_true_ne_m", "detected", "usable", "scored", "uav_ned_m",
                  "poi_ned_m", "goal_ned_m")
 
 
 def _copy_sums(s: ErrorSums) -> ErrorSums:
     c = ErrorSums(s.n, s.frames, s.measured_window_frames, s.blind_frames)
-    for name in ("abs_n", "abs_e", "sq", "held", "detected", "unseen_frames", "longest_unseen_frames",
-                 "ever_detected", "nees_measured", "nees_measured_frames", "nees_all", "nees_all_frames"):
+    for name in _SUM_ARRAYS:
         setattr(c, name, getattr(s, name).copy())
     return c
 
