@@ -172,6 +172,8 @@ class CommsModel:
         ok = delivery_mask(in_range, u, self.cfg.drop_probability,
                            None if link_up is None else np.asarray(link_up, dtype=bool))
         due = int(frame) + self.cfg.latency_frames
+        in_range_l, ok_l = in_range.tolist(), ok.tolist()  # Python lists: cheaper to read one by one
+        stats = self.stats
         for k, kind in enumerate(self.kinds):
             msgs = outgoing.get(kind)
             if msgs is None:
@@ -184,11 +186,11 @@ class CommsModel:
                 for j in range(n):
                     if j == i:
                         continue
-                    self.stats["sent"] += 1
-                    if not in_range[i, j]:
-                        self.stats["out_of_range"] += 1
-                    elif not ok[k, i, j]:
-                        self.stats["dropped"] += 1
+                    stats["sent"] += 1
+                    if not in_range_l[i][j]:
+                        stats["out_of_range"] += 1
+                    elif not ok_l[k][i][j]:
+                        stats["dropped"] += 1
                     else:
                         self._queue.append((due, Delivery(int(frame), kind, i, j, payload)))
         out: list[Delivery] = []
