@@ -364,7 +364,34 @@ def predict_banks(banks: Sequence[TrackBank], t_s: float, navs: Sequence[NavStat
         last_seen_s = np.concatenate([b.last_seen_s for b in banks])
         p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
         v = np.repeat(np.array([nav.v_ned_mps for nav in navs], dtype=float), n, axis=0)
-    x, P = predict(x, P, dt, p, v, b0._Q)
+    x, P, P_xb = predict_rows(cfg, b0._Q, x, P, P_xb, last_seen_s, t_s, dt, p, v, derive_range)
+    m = x.shape[0] // len(banks)
+    for i, b in enumerate(banks):
+        k_i = slice(i * m, (i + 1) * m)
+        b.x, b.P = x[k_i], P[k_i]
+        if P_xb is not None:
+            b.P_xb = P_xb[k_i]
+        b.t_s = float(t_s)
+
+
+def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_xb: FloatArray | None,
+                 last_seen_s: FloatArray, t_s: float, dt: float, p: FloatArray, v: FloatArray,
+                 derive_range: bool = True) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    """The prediction of :func:`predict_banks` on rows already stacked (new arrays; the inputs are not changed).
+
+    Args:
+        cfg: the noise model; Q: its ``cfg.Q()``.
+        x, P, P_xb: the rows' states (m, 5), covariances (m, 5, 5) and consider cross covariances
+            (m, 5, 3) or None.
+        last_seen_s: the rows' times of their last update (m,).
+        t_s: the time predicted to; dt: the step from the rows' time (positive).
+        p, v: the UAV's navigation position and velocity, (3,) or one per row (m, 3).
+        derive_range: as :func:`predict_banks`'s.
+
+    Returns:
+        ``(x, P, P_xb)`` at ``t_s``.
+    """
+    x, P = predict(x, P, dt, p, v, Q)
     if P_xb is not None:
         P_xb = predict_cross(P_xb, dt, cfg.gps_bias_decay(dt))
     # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
@@ -387,13 +414,7 @@ def predict_banks(banks: Sequence[TrackBank], t_s: float, navs: Sequence[NavStat
                 P_xb = P_xb * d[:, :, None]
     if P_xb is not None and derive_range:
         range_from_geometry(x, P, P_xb, p, cfg.gps_bias_cov)
-    m = x.shape[0] // len(banks)
-    for i, b in enumerate(banks):
-        k_i = slice(i * m, (i + 1) * m)
-        b.x, b.P = x[k_i], P[k_i]
-        if P_xb is not None:
-            b.P_xb = P_xb[k_i]
-        b.t_s = float(t_s)
+    return x, P, P_xb
 
 
 class UpdateGain(NamedTuple):

@@ -65,6 +65,7 @@ from numpy.typing import NDArray
 from uav_msgs_py.geometry.ground import los_inertial
 from uav_msgs_py.geometry.states import (
     LR,
+    STATE_DIM,
     VE,
     VN,
     XE,
@@ -80,7 +81,7 @@ from uav_tracker.consider import (
     predict_cross,
     range_from_geometry,
 )
-from uav_tracker.ekf import TrackBank, consider_rows_update, predict_banks
+from uav_tracker.ekf import TrackBank, consider_rows_update, predict_banks, predict_rows
 
 FloatArray = NDArray[np.float64]
 _MIN_RANGE_M = 1.0
@@ -233,11 +234,10 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     """Every aircraft's :meth:`TeamTracker.step` of one frame, each measurement applied to all its receivers at once.
 
     The same numbers as ``[t.step(frame, navs[k], own[k], heard[k]) for k, t in ...]``: the
-    trackers are independent and each applies its measurements in its own order; a measurement
-    that several trackers apply this frame (the same object, e.g. one aircraft's detections that
-    the link delivered to every other) goes through one stacked update
-    (:func:`_apply_consider`) for the trackers whose banks hold the same ids, noise model and
-    focal length.  Trackers without the consider bias, of one aircraft, or keeping a history
+    trackers are independent and each applies its measurements in its own order; the trackers
+    whose banks hold the same ids, noise model, focal length and time are stepped as one stack
+    (:func:`_step_stack`: one prediction, each measurement one update of all its receivers, one
+    re-anchoring).  Trackers without the consider bias, of one aircraft, or keeping a history
     (the link's latency) step on their own.
 
     Args:
@@ -248,7 +248,6 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
         Every tracker's tracks after the frame, in the order of ``trackers``.
     """
     out: list[TrackArrays | None] = [None] * len(trackers)
-    groups: dict[tuple[int, int, int, object], tuple[Measurement, list[TeamTracker]]] = {}
     stacked: dict[tuple[object, float, float], list[int]] = {}
     for k, t in enumerate(trackers):
         if not t._stacks():
@@ -257,10 +256,12 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
         b = t.bank
         kind: object = (b.cfg, b.focal_px, b.ids.tobytes())
         stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
-    for (kind, _, t_s), ks in stacked.items():
-        _predict_group([trackers[k] for k in ks], t_s, [navs[k] for k in ks])
-        for k in ks:
-            t = trackers[k]
+    for (_, _, t_s), ks in stacked.items():
+        group = [trackers[k] for k in ks]
+        # the frame's measurements: each with the trackers (positions in the group) that apply it
+        by_key: dict[tuple[int, int, int], tuple[Measurement, list[int]]] = {}
+        for i, k in enumerate(ks):
+            t = group[i]
             mine = own[k]
             now: list[Measurement] = [] if mine is None else [mine]
             for h in heard[k]:
@@ -274,15 +275,150 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                     continue  # the bank would change nothing
                 occurrence = seen.get(m.sender, 0)
                 seen[m.sender] = occurrence + 1
-                groups.setdefault((m.sender, occurrence, id(m), kind), (m, []))[1].append(t)
-    for key in sorted(groups, key=lambda g: g[:3]):
-        m, group = groups[key]
-        _apply_consider(group, m)
-    for ks in stacked.values():
-        _anchor_group([trackers[k] for k in ks], [navs[k] for k in ks])
+                by_key.setdefault((m.sender, occurrence, id(m)), (m, []))[1].append(i)
+        order = [by_key[key] for key in sorted(by_key)]
+        group_navs = [navs[k] for k in ks]
+        if len(group) > 1 and group[0].bank.ids.shape[0] > 0:
+            for k, tracks in zip(ks, _step_stack(group, t_s, group_navs, order)):
+                out[k] = tracks
+            continue
+        _predict_group(group, t_s, group_navs)
+        for m, receivers in order:
+            _apply_consider([group[i] for i in receivers], m)
+        _anchor_group(group, group_navs)
         for k in ks:
             out[k] = trackers[k].bank.arrays()
     return [tr for tr in out if tr is not None]
+
+
+def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavState],
+                order: Sequence[tuple[Measurement, list[int]]]) -> list[TrackArrays]:
+    """One frame of team trackers whose banks share ids, noise model, focal length and time, as one stack.
+
+    The same steps as :func:`_predict_group`, :func:`_apply_consider` of each measurement (in
+    ``order``, to the trackers it names) and :func:`_anchor_group`, on the trackers' rows stacked:
+    states, covariances and times (T n rows), and every cross covariance with every aircraft's
+    bias in one array ``B`` (T, A, n, 5, 3), ``B[i, a]`` tracker i's with aircraft a's bias (its
+    bank's ``P_xb`` at its own index; zeros where it has not heard a).  Every step is row by row,
+    so stacking changes no number.  The banks and ``cross_bias`` then hold views of the stack.
+
+    Args:
+        group: the trackers (at least one track each).
+        t_s: the frame time.
+        navs: each tracker's navigation solution of the frame.
+        order: the frame's measurements in the order applied, each with the positions in
+            ``group`` of the trackers that apply it.
+
+    Returns:
+        Each tracker's tracks after the frame.
+    """
+    T = len(group)
+    b0 = group[0].bank
+    cfg, n = b0.cfg, b0.ids.shape[0]
+    own_of = [t.uav_index for t in group]
+    heard = [list(t.cross_bias) for t in group]  # in the order first heard, as cross_bias keeps them
+    A = 1 + max(own_of + [a for h in heard for a in h] + [m.sender for m, _ in order])
+    zeros = np.zeros((n, STATE_DIM, 3))
+    blocks: list[FloatArray] = []
+    for t in group:
+        assert t.bank.P_xb is not None  # a stacking tracker has the consider bias
+        blocks += [t.bank.P_xb if a == t.uav_index else t.cross_bias.get(a, zeros) for a in range(A)]
+    B = np.stack(blocks).reshape(T, A, n, STATE_DIM, 3)
+    x = np.concatenate([t.bank.x for t in group])
+    P = np.concatenate([t.bank.P for t in group])
+    seen_s = np.concatenate([t.bank.last_seen_s for t in group])
+    tt = np.arange(T)
+    dt = t_s - b0.t_s
+    if dt > 0.0:
+        v0 = x[:, VN:VE + 1].copy()
+        p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
+        v = np.repeat(np.array([nav.v_ned_mps for nav in navs], dtype=float), n, axis=0)
+        # a team's tracker derives L after the frame's updates
+        x, P, P_own = predict_rows(cfg, b0._Q, x, P, B[tt, own_of].reshape(T * n, STATE_DIM, 3), seen_s, t_s, dt,
+                                   p, v, derive_range=False)
+        assert P_own is not None
+        B[tt, own_of] = P_own.reshape(T, n, STATE_DIM, 3)
+        pt, pa = _pairs(heard)
+        if pt.shape[0]:  # every other bias's cross covariance, as TeamTracker._predict_cross
+            G = predict_cross(B[pt, pa].reshape(-1, STATE_DIM, 3), dt, cfg.gps_bias_decay(dt))
+            G = G.reshape(pt.shape[0], n, STATE_DIM, 3)
+            if cfg.unseen_velocity_decay_s is not None:
+                unseen = (t_s - seen_s > cfg.unseen_decay_after_s).reshape(T, n)[pt]
+                G[unseen, VN:VE + 1] *= math.exp(-dt / cfg.unseen_velocity_decay_s)
+            flipped = (v0 * x[:, VN:VE + 1] < 0.0).reshape(T, n, 2)[pt]
+            if flipped.any():
+                G[:, :, VN:VE + 1, :] *= np.where(flipped, -1.0, 1.0)[..., None]
+            B[pt, pa] = G
+    x3 = x.reshape(T, n, STATE_DIM)
+    P3 = P.reshape(T, n, STATE_DIM, STATE_DIM)
+    seen3 = seen_s.reshape(T, n)
+    for m, receivers in order:
+        j = m.sender
+        rows, los, rejected = b0.select(m.detections, m.nav, m.gimbal, m.los_ned(b0.focal_px))
+        for i in receivers:
+            group[i].bank.rejected += rejected
+            if j != own_of[i] and j not in heard[i]:
+                heard[i].append(j)  # its cross covariance starts at zero (B's zeros)
+        r = rows.shape[0]
+        if r == 0:
+            continue
+        k = len(receivers)
+        ri = np.array(receivers)[:, None]
+        rr = rows[None, :]
+        xs, Ps, C, nis, M, reset = consider_rows_update(
+            cfg, x3[ri, rr].reshape(k * r, STATE_DIM), P3[ri, rr].reshape(k * r, STATE_DIM, STATE_DIM),
+            B[ri, j, rr].reshape(k * r, STATE_DIM, 3), m.nav, np.concatenate([los] * k) if k > 1 else los)
+        x3[ri, rr] = xs.reshape(k, r, STATE_DIM)
+        P3[ri, rr] = Ps.reshape(k, r, STATE_DIM, STATE_DIM)
+        B[ri, j, rr] = C.reshape(k, r, STATE_DIM, 3)
+        seen3[ri, rr] = m.nav.t_s
+        reset2 = reset.reshape(k, r)
+        for i, nis_i, resets in zip(receivers, nis.reshape(k, r).sum(axis=1).tolist(),
+                                    np.count_nonzero(reset2, axis=1).tolist()):
+            b = group[i].bank
+            b.nis_sum += nis_i
+            b.nis_count += r
+            b.maneuvers += resets
+        # every other bias's cross covariance through the update, (I - K H) P_xk
+        slots = [(q_i, i, a) for q_i, i in enumerate(receivers) for a in [own_of[i]] + heard[i] if a != j]
+        if not slots:
+            continue
+        qa, ta, aa = (np.array(c) for c in zip(*slots))
+        ta, aa = ta[:, None], aa[:, None]
+        G = B[ta, aa, rr]
+        if reset.any():
+            G[reset2[qa], VN:VE + 1, :] = 0.0
+        G[:, :, KIN] = M.reshape(k, r, 4, 4)[qa] @ G[:, :, KIN]
+        B[ta, aa, rr] = G
+    # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_group)
+    P_own = B[tt, own_of].reshape(T * n, STATE_DIM, 3)
+    z = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
+    u, _ = range_from_geometry(x, P, P_own, z, cfg.gps_bias_cov)
+    B[tt, own_of] = P_own.reshape(T, n, STATE_DIM, 3)
+    pt, pa = _pairs(heard)
+    if pt.shape[0]:
+        G = B[pt, pa]
+        u3 = u.reshape(T, n, 3)[pt]
+        B[pt, pa, :, LR] = u3[..., 0:1] * G[:, :, XN] + u3[..., 1:2] * G[:, :, XE]
+    xc, Pc, seen_c = x.copy(), P.copy(), seen_s.copy()
+    out = []
+    for i, t in enumerate(group):
+        k_i = slice(i * n, (i + 1) * n)
+        b = t.bank
+        b.x, b.P, b.P_xb, b.last_seen_s = x[k_i], P[k_i], B[i, own_of[i]], seen_s[k_i]
+        if dt > 0.0:
+            b.t_s = float(t_s)
+        for a in heard[i]:
+            t.cross_bias[a] = B[i, a]
+        out.append(TrackArrays(b.t_s, b.ids.copy(), xc[k_i], Pc[k_i], seen_c[k_i]))
+    return out
+
+
+def _pairs(heard: Sequence[Sequence[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """``(i, a)`` index arrays of every tracker i's cross covariance with a heard aircraft a."""
+    pt = [i for i, h in enumerate(heard) for _ in h]
+    pa = [a for h in heard for a in h]
+    return np.array(pt, dtype=np.int64), np.array(pa, dtype=np.int64)
 
 
 @dataclass(frozen=True)
