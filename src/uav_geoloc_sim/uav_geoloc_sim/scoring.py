@@ -425,6 +425,8 @@ class StackedBuilders:
             return
         detected = np.zeros((len(self.builders), known.known.size), dtype=bool)
         for i, (b, ids, u) in enumerate(zip(self.builders, detection_ids, usable, strict=True)):
+            if np.size(ids) == 0:
+                continue  # most frames: nothing detected, nothing dropped
             det_idx, det_ok = known.lookup(ids)
             b.dropped_detections += int(det_ok.size - det_ok.sum())
             detected[i, det_idx] = bool(u)
@@ -521,7 +523,8 @@ def team_frame(tracks: Sequence[TrackArrays], detection_ids: Sequence[ArrayLike]
     """
     flags = [True] * len(detection_ids) if usable is None else [bool(u) for u in usable]
     seen = [np.asarray(d, dtype=np.int64).reshape(-1) for d, ok in zip(detection_ids, flags, strict=True) if ok]
-    ids = np.unique(np.concatenate(seen)) if seen else np.zeros(0, dtype=np.int64)
+    any_ids = any(d.size for d in seen)
+    ids = np.unique(np.concatenate(seen)) if any_ids else np.zeros(0, dtype=np.int64)
     return team_estimate(tracks), ids, bool(seen)
 
 

@@ -46,10 +46,11 @@ def _check_output(value: Any, what: str) -> FloatArray:
         raise PlannerOutputError(f"{what}: not an array of numbers ({exc}): {value!r:.200}") from None
     if p.shape != (3,):
         raise PlannerOutputError(f"{what}: expected a NED point of shape (3,), got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise PlannerOutputError(f"{what}: non-finite coordinate in {p.tolist()}")
-    if not np.all(np.abs(p) <= MAX_ABS_POSITION_M):
-        raise PlannerOutputError(f"{what}: coordinate beyond {MAX_ABS_POSITION_M:g} m in {p.tolist()}")
+    coords = p.tolist()  # three numbers: the math module, without numpy's per-call cost
+    if not all(math.isfinite(c) for c in coords):
+        raise PlannerOutputError(f"{what}: non-finite coordinate in {coords}")
+    if not all(abs(c) <= MAX_ABS_POSITION_M for c in coords):
+        raise PlannerOutputError(f"{what}: coordinate beyond {MAX_ABS_POSITION_M:g} m in {coords}")
     return p
 
 
