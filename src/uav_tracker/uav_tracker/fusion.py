@@ -329,9 +329,9 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
     seen_s = np.concatenate([t.bank.last_seen_s for t in group])
     tt = np.arange(T)
     dt = t_s - b0.t_s
+    p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)  # read only
     if dt > 0.0:
         v0 = x[:, VN:VE + 1].copy()
-        p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
         v = np.repeat(np.array([nav.v_ned_mps for nav in navs], dtype=float), n, axis=0)
         # a team's tracker derives L after the frame's updates
         x, P, P_own = predict_rows(cfg, b0._Q, x, P, B[tt, own_of].reshape(T * n, STATE_DIM, 3), seen_s, t_s, dt,
@@ -363,22 +363,28 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
         if r == 0:
             continue
         k = len(receivers)
-        ri = np.array(receivers)[:, None]
-        rr = rows[None, :]
+        # every tracker (the perfect link's case): a slice and np.take, cheaper than index pairs
+        ri: slice | NDArray[np.int64] = slice(None) if k == T else np.array(receivers)[:, None]
+        rr = rows if k == T else rows[None, :]
+        if k == T:
+            x_r, P_r, C_r = x3.take(rows, axis=1), P3.take(rows, axis=1), B[:, j].take(rows, axis=1)
+        else:
+            x_r, P_r, C_r = x3[ri, rr], P3[ri, rr], B[ri, j, rr]
         xs, Ps, C, nis, M, reset = consider_rows_update(
-            cfg, x3[ri, rr].reshape(k * r, STATE_DIM), P3[ri, rr].reshape(k * r, STATE_DIM, STATE_DIM),
-            B[ri, j, rr].reshape(k * r, STATE_DIM, 3), m.nav, np.concatenate([los] * k) if k > 1 else los)
+            cfg, x_r.reshape(k * r, STATE_DIM), P_r.reshape(k * r, STATE_DIM, STATE_DIM),
+            C_r.reshape(k * r, STATE_DIM, 3), m.nav, np.concatenate([los] * k) if k > 1 else los)
         x3[ri, rr] = xs.reshape(k, r, STATE_DIM)
         P3[ri, rr] = Ps.reshape(k, r, STATE_DIM, STATE_DIM)
         B[ri, j, rr] = C.reshape(k, r, STATE_DIM, 3)
         seen3[ri, rr] = m.nav.t_s
         reset2 = reset.reshape(k, r)
-        for i, nis_i, resets in zip(receivers, nis.reshape(k, r).sum(axis=1).tolist(),
-                                    np.count_nonzero(reset2, axis=1).tolist()):
+        any_reset = bool(reset.any())
+        resets = np.count_nonzero(reset2, axis=1).tolist() if any_reset else [0] * k
+        for i, nis_i, resets_i in zip(receivers, nis.reshape(k, r).sum(axis=1).tolist(), resets):
             b = group[i].bank
             b.nis_sum += nis_i
             b.nis_count += r
-            b.maneuvers += resets
+            b.maneuvers += resets_i
         # every other bias's cross covariance through the update, (I - K H) P_xk
         slots = [(q_i, i, a) for q_i, i in enumerate(receivers) for a in [own_of[i]] + heard[i] if a != j]
         if not slots:
@@ -386,14 +392,13 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
         qa, ta, aa = (np.array(c) for c in zip(*slots))
         ta, aa = ta[:, None], aa[:, None]
         G = B[ta, aa, rr]
-        if reset.any():
+        if any_reset:
             G[reset2[qa], VN:VE + 1, :] = 0.0
         G[:, :, KIN] = M.reshape(k, r, 4, 4)[qa] @ G[:, :, KIN]
         B[ta, aa, rr] = G
     # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_group)
     P_own = B[tt, own_of].reshape(T * n, STATE_DIM, 3)
-    z = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
-    u, _ = range_from_geometry(x, P, P_own, z, cfg.gps_bias_cov)
+    u, _ = range_from_geometry(x, P, P_own, p, cfg.gps_bias_cov)
     B[tt, own_of] = P_own.reshape(T, n, STATE_DIM, 3)
     pt, pa = _pairs(heard)
     if pt.shape[0]:
