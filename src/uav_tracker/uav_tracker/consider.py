@@ -202,10 +202,12 @@ def ground_terms(x: FloatArray, z_uav_ned_m: FloatArray, los_ned: FloatArray, lo
                  R: FloatArray) -> GroundTerms:
     """``(nu, H, T, T R T^T)`` of the ground-point measurement (see :func:`ground_point_update`).
 
+    ``z_uav_ned_m`` is the navigation solution's UAV position (3,), or one per row (m, 3).
+
     They depend on the state through the position only, so the maneuver gate's innovation and
     the update that follows it share them.
     """
-    g = z_uav_ned_m[:2] - (z_uav_ned_m[2] / los_ned[:, 2:3]) * los_ned[:, :2]
+    g = z_uav_ned_m[..., :2] - (z_uav_ned_m[..., 2:3] / los_ned[:, 2:3]) * los_ned[:, :2]
     T = ground_projection(los_pred_ned)
     H = np.zeros((x.shape[0], 2, 4))
     H[:, 0, XN] = 1.0

@@ -63,9 +63,11 @@ from uav_tracker.consider import (
 )
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.measurement import (  # dwg_mpc and the tests import these from here too
+    attitude_covariance,
     euler_error_axes,
     los_range_m,
     measurement_covariance,
+    measurement_covariance_of,
     measurement_model,
 )
 
@@ -320,9 +322,31 @@ def consider_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: Flo
         ``(x+, P+, P_xb+, nis, M, reset)``: ``M = I - K H`` (m, 4, 4), ``reset`` the rows the
         maneuver gate reset (m,).
     """
-    z = nav.p_ned_m
+    return consider_rows_update_at(cfg, x, P, P_xb, nav.p_ned_m,
+                                   attitude_covariance(euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg),
+                                   los_ned)
+
+
+def consider_rows_update_at(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray, z: FloatArray,
+                            sigma_att: FloatArray | None, los_ned: FloatArray
+                            ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
+    """:func:`consider_rows_update` from the navigation solution's position and attitude errors, per row if need be.
+
+    Rows of several measurements (different aircraft's navigation solutions) are updated in
+    one call with ``z`` (m, 3) and ``sigma_att`` (m, 3, 3) per row; each row's numbers are
+    those of its own measurement's :func:`consider_rows_update`.
+
+    Args:
+        cfg, x, P, P_xb, los_ned: as :func:`consider_rows_update`.
+        z: the navigation solution's UAV position (3,), or one per row (m, 3).
+        sigma_att: :func:`~uav_tracker.measurement.attitude_covariance` of its attitude (3, 3),
+            one per row (m, 3, 3), or None.
+
+    Returns:
+        As :func:`consider_rows_update`.
+    """
     los_pred, L_pred = predicted_los(x, z)
-    R = measurement_covariance(L_pred, los_pred, euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
+    R = measurement_covariance_of(L_pred, los_pred, sigma_att, cfg)
     terms = ground_terms(x, z, los_ned, los_pred, R)
     reset = np.zeros(x.shape[0], dtype=bool)
     P_xb_gated: FloatArray | None = P_xb

@@ -81,7 +81,15 @@ from uav_tracker.consider import (
     predict_cross,
     range_from_geometry,
 )
-from uav_tracker.ekf import TrackBank, consider_rows_update, predict_banks, predict_rows
+from uav_tracker.ekf import (
+    TrackBank,
+    consider_rows_update,
+    consider_rows_update_at,
+    predict_banks,
+    predict_rows,
+)
+from uav_tracker.ekf_config import EkfConfig
+from uav_tracker.measurement import attitude_covariance, euler_error_axes
 
 FloatArray = NDArray[np.float64]
 _MIN_RANGE_M = 1.0
@@ -352,6 +360,8 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
     x3 = x.reshape(T, n, STATE_DIM)
     P3 = P.reshape(T, n, STATE_DIM, STATE_DIM)
     seen3 = seen_s.reshape(T, n)
+    pending: list[_Pending] = []  # measurements on disjoint rows: one update for all of them
+    taken: set[int] = set()
     for m, receivers in order:
         j = m.sender
         rows, los, rejected = b0.select(m.detections, m.nav, m.gimbal, m.los_ned(b0.focal_px))
@@ -359,43 +369,17 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
             group[i].bank.rejected += rejected
             if j != own_of[i] and j not in heard[i]:
                 heard[i].append(j)  # its cross covariance starts at zero (B's zeros)
-        r = rows.shape[0]
-        if r == 0:
+        if rows.shape[0] == 0:
             continue
-        k = len(receivers)
-        # every tracker (the perfect link's case): a slice and np.take, cheaper than index pairs
-        ri: slice | NDArray[np.int64] = slice(None) if k == T else np.array(receivers)[:, None]
-        rr = rows if k == T else rows[None, :]
-        if k == T:
-            x_r, P_r, C_r = x3.take(rows, axis=1), P3.take(rows, axis=1), B[:, j].take(rows, axis=1)
-        else:
-            x_r, P_r, C_r = x3[ri, rr], P3[ri, rr], B[ri, j, rr]
-        xs, Ps, C, nis, M, reset = consider_rows_update(
-            cfg, x_r.reshape(k * r, STATE_DIM), P_r.reshape(k * r, STATE_DIM, STATE_DIM),
-            C_r.reshape(k * r, STATE_DIM, 3), m.nav, np.concatenate([los] * k) if k > 1 else los)
-        x3[ri, rr] = xs.reshape(k, r, STATE_DIM)
-        P3[ri, rr] = Ps.reshape(k, r, STATE_DIM, STATE_DIM)
-        B[ri, j, rr] = C.reshape(k, r, STATE_DIM, 3)
-        seen3[ri, rr] = m.nav.t_s
-        reset2 = reset.reshape(k, r)
-        any_reset = bool(reset.any())
-        resets = np.count_nonzero(reset2, axis=1).tolist() if any_reset else [0] * k
-        for i, nis_i, resets_i in zip(receivers, nis.reshape(k, r).sum(axis=1).tolist(), resets):
-            b = group[i].bank
-            b.nis_sum += nis_i
-            b.nis_count += r
-            b.maneuvers += resets_i
-        # every other bias's cross covariance through the update, (I - K H) P_xk
+        row_set = set(rows.tolist())
+        if not taken.isdisjoint(row_set):  # a row the pending ones update: they go first
+            _apply_pending(cfg, pending, x3, P3, B, seen3, group)
+            pending, taken = [], set()
+        # the other biases whose cross covariance the update carries: those heard by now
         slots = [(q_i, i, a) for q_i, i in enumerate(receivers) for a in [own_of[i]] + heard[i] if a != j]
-        if not slots:
-            continue
-        qa, ta, aa = (np.array(c) for c in zip(*slots))
-        ta, aa = ta[:, None], aa[:, None]
-        G = B[ta, aa, rr]
-        if any_reset:
-            G[reset2[qa], VN:VE + 1, :] = 0.0
-        G[:, :, KIN] = M.reshape(k, r, 4, 4)[qa] @ G[:, :, KIN]
-        B[ta, aa, rr] = G
+        pending.append(_Pending(m, receivers, rows, los, slots))
+        taken |= row_set
+    _apply_pending(cfg, pending, x3, P3, B, seen3, group)
     # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_group)
     P_own = B[tt, own_of].reshape(T * n, STATE_DIM, 3)
     u, _ = range_from_geometry(x, P, P_own, p, cfg.gps_bias_cov)
@@ -417,6 +401,87 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
             t.cross_bias[a] = B[i, a]
         out.append(TrackArrays(b.t_s, b.ids.copy(), xc[k_i], Pc[k_i], seen_c[k_i]))
     return out
+
+
+@dataclass(frozen=True)
+class _Pending:
+    """A measurement :func:`_step_stack` applies: its receivers (group positions), rows, lines of
+    sight, and the ``(receiver position, tracker, aircraft)`` of every other bias it carries."""
+
+    m: Measurement
+    receivers: list[int]
+    rows: NDArray[np.int64]
+    los: FloatArray
+    slots: list[tuple[int, int, int]]
+
+
+def _apply_pending(cfg: EkfConfig, pending: Sequence[_Pending], x3: FloatArray, P3: FloatArray, B: FloatArray,
+                   seen3: FloatArray, group: Sequence[TeamTracker]) -> None:
+    """The updates of measurements on disjoint rows, in one :func:`~uav_tracker.ekf.consider_rows_update_at`.
+
+    The stack (``x3`` (T, n, 5), ``P3``, ``B``, ``seen3``) is changed in place; each
+    measurement's rows of every receiver are those its own :func:`_apply_consider` gives (no
+    row is updated twice, and every row's numbers are its own).
+    """
+    if not pending:
+        return
+    T = x3.shape[0]
+    parts = []
+    for q in pending:
+        k, r, j = len(q.receivers), q.rows.shape[0], q.m.sender
+        if k == T:  # every tracker (the perfect link's case): np.take, cheaper than index pairs
+            x_r, P_r, C_r = x3.take(q.rows, axis=1), P3.take(q.rows, axis=1), B[:, j].take(q.rows, axis=1)
+        else:
+            ri, rr = np.array(q.receivers)[:, None], q.rows[None, :]
+            x_r, P_r, C_r = x3[ri, rr], P3[ri, rr], B[ri, j, rr]
+        parts.append((x_r.reshape(k * r, STATE_DIM), P_r.reshape(k * r, STATE_DIM, STATE_DIM),
+                      C_r.reshape(k * r, STATE_DIM, 3), np.concatenate([q.los] * k) if k > 1 else q.los))
+    if len(pending) == 1:
+        result = consider_rows_update(cfg, *parts[0][:3], pending[0].m.nav, parts[0][3])
+    else:
+        sizes = [p[0].shape[0] for p in parts]
+        navs = [q.m.nav for q in pending]
+        z = np.concatenate([np.broadcast_to(nav.p_ned_m, (size, 3)) for nav, size in zip(navs, sizes)])
+        sigma_rows: FloatArray | None = None
+        if cfg.attitude_var_rad2 is not None:
+            blocks = []
+            for nav, size in zip(navs, sizes):
+                sigma = attitude_covariance(euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
+                assert sigma is not None
+                blocks.append(np.broadcast_to(sigma, (size, 3, 3)))
+            sigma_rows = np.concatenate(blocks)
+        x_a, P_a, C_a, los_a = (np.concatenate([p[c] for p in parts]) for c in range(4))
+        result = consider_rows_update_at(cfg, x_a, P_a, C_a, z, sigma_rows, los_a)
+    start = 0
+    for q in pending:
+        k, r, j = len(q.receivers), q.rows.shape[0], q.m.sender
+        stop = start + k * r
+        xs, Ps, C, nis, M, reset = (a[start:stop] for a in result)
+        start = stop
+        ri_: slice | NDArray[np.int64] = slice(None) if k == T else np.array(q.receivers)[:, None]
+        rr_ = q.rows if k == T else q.rows[None, :]
+        x3[ri_, rr_] = xs.reshape(k, r, STATE_DIM)
+        P3[ri_, rr_] = Ps.reshape(k, r, STATE_DIM, STATE_DIM)
+        B[ri_, j, rr_] = C.reshape(k, r, STATE_DIM, 3)
+        seen3[ri_, rr_] = q.m.nav.t_s
+        reset2 = reset.reshape(k, r)
+        any_reset = bool(reset.any())
+        resets = np.count_nonzero(reset2, axis=1).tolist() if any_reset else [0] * k
+        for i, nis_i, resets_i in zip(q.receivers, nis.reshape(k, r).sum(axis=1).tolist(), resets):
+            b = group[i].bank
+            b.nis_sum += nis_i
+            b.nis_count += r
+            b.maneuvers += resets_i
+        # every other bias's cross covariance through the update, (I - K H) P_xk
+        if not q.slots:
+            continue
+        qa, ta, aa = (np.array(c) for c in zip(*q.slots))
+        ta, aa = ta[:, None], aa[:, None]
+        G = B[ta, aa, rr_]
+        if any_reset:
+            G[reset2[qa], VN:VE + 1, :] = 0.0
+        G[:, :, KIN] = M.reshape(k, r, 4, 4)[qa] @ G[:, :, KIN]
+        B[ta, aa, rr_] = G
 
 
 def _pairs(heard: Sequence[Sequence[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:

@@ -84,13 +84,34 @@ def measurement_covariance(L_m: FloatArray, los_ned: FloatArray, attitude_error_
     ``l`` the isotropic part is ``sigma_los^2 (I - l l^T)``.  ``R_gps`` is the Gauss-Markov
     driving sigma per axis: the slow drift itself is not in R (see the module docstring).
     """
+    return measurement_covariance_of(L_m, los_ned, attitude_covariance(attitude_error_axes, cfg), cfg)
+
+
+def attitude_covariance(attitude_error_axes: FloatArray, cfg: EkfConfig) -> FloatArray | None:
+    """``Sigma_att = E diag(sigma_roll^2, sigma_pitch^2, sigma_yaw^2) E^T`` (3, 3) of one attitude
+    (:func:`euler_error_axes`, ``E``); None when the noise model has no attitude errors."""
+    if cfg.attitude_var_rad2 is None:
+        return None
+    sigma: FloatArray = (attitude_error_axes * cfg.attitude_var_rad2) @ attitude_error_axes.T
+    return sigma
+
+
+def measurement_covariance_of(L_m: FloatArray, los_ned: FloatArray, sigma_att: FloatArray | None,
+                              cfg: EkfConfig) -> FloatArray:
+    """:func:`measurement_covariance` from the attitude errors' covariance (:func:`attitude_covariance`).
+
+    Args:
+        L_m: the slant ranges (m,).
+        los_ned: unit lines of sight (m, 3).
+        sigma_att: (3, 3), or one per row (m, 3, 3) (rows of several measurements), or None.
+        cfg: the noise model.
+    """
     R = los_ned[:, :, None] * los_ned[:, None, :]
     R -= _I3
     R *= -(cfg.los_sigma_rad**2)
-    if cfg.attitude_var_rad2 is not None:
+    if sigma_att is not None:
         S = _skew(los_ned)
-        Sigma_att = (attitude_error_axes * cfg.attitude_var_rad2) @ attitude_error_axes.T
-        R += S @ Sigma_att @ S.swapaxes(-1, -2)
+        R += S @ sigma_att @ S.swapaxes(-1, -2)
     R *= (L_m * L_m)[:, None, None]
     R += cfg.R_white
     return R
