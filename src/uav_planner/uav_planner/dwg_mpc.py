@@ -54,7 +54,7 @@ from uav_msgs_py.geometry.camera import CameraModel, footprint_radius_m, in_view
 from uav_msgs_py.geometry.pointing import is_pose_change
 from uav_msgs_py.geometry.rotations import (
     R_inertial_to_body,
-    R_inertial_to_camera,
+    R_inertial_to_camera_via,
     gimbal_angles_from_los_body,
 )
 from uav_msgs_py.geometry.states import NavState, TrackArrays
@@ -203,7 +203,7 @@ def fov_membership(points_ne_m: FloatArray, p_targets_ne_m: FloatArray, nav: Nav
     los_i[:, :2] = points_ne_m - p_u[:2]
     los_i[:, 2] = -p_u[2]
     az, el = gimbal_angles_from_los_body(los_i @ R_i_b.T)
-    R_i_c = R_inertial_to_camera(nav.roll_rad, nav.pitch_rad, nav.yaw_rad, az, el)  # (C, 3, 3)
+    R_i_c = R_inertial_to_camera_via(R_i_b, az, el)  # (C, 3, 3)
     n = p_targets_ne_m.shape[0]
     rel = np.empty((n, 3))
     rel[:, :2] = p_targets_ne_m - p_u[:2]

@@ -174,7 +174,21 @@ def R_inertial_to_camera(
     Returns:
         The rotation(s), shape (..., 3, 3) over the broadcast shape of the angles.
     """
-    return R_GIMBAL_TO_CAMERA @ R_body_to_gimbal(azimuth, elevation) @ R_inertial_to_body(roll, pitch, yaw)
+    return R_inertial_to_camera_via(R_inertial_to_body(roll, pitch, yaw), azimuth, elevation)
+
+
+def R_inertial_to_camera_via(R_i_b: FloatArray, azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
+    """:func:`R_inertial_to_camera` from the attitude's :func:`R_inertial_to_body` already at hand.
+
+    Args:
+        R_i_b: ``R_inertial_to_body(roll, pitch, yaw)``, shape (..., 3, 3).
+        azimuth, elevation: gimbal angles of Eq. (1), radians; scalars or broadcastable arrays.
+
+    Returns:
+        The rotation(s), shape (..., 3, 3).
+    """
+    R_i_c: FloatArray = R_GIMBAL_TO_CAMERA @ R_body_to_gimbal(azimuth, elevation) @ R_i_b
+    return R_i_c
 
 
 def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArray]:
