@@ -371,6 +371,7 @@ class DwgMpcManager:
         self._pair: tuple[int, int] | None = None
         self._poi_ned_m: FloatArray | None = None
         self._next_decision_s = -math.inf
+        self._rows_of: tuple[tuple[bytes, tuple[int, int]], tuple[int, int] | None] | None = None
 
     def decide(self, tracks: TrackArrays, nav: NavState, t_s: float) -> DwgMpcDecision:
         """One decision, Eqs. (17)-(18): candidates, FOV test, criterion, argmin.
@@ -433,11 +434,14 @@ class DwgMpcManager:
     def _rows(self, tracks: TrackArrays) -> tuple[int, int] | None:
         if self._pair is None:
             return None
+        key = (tracks.ids.tobytes(), self._pair)  # the same ids and pair every frame between decisions
+        if self._rows_of is not None and self._rows_of[0] == key:
+            return self._rows_of[1]
         ra = np.flatnonzero(tracks.ids == self._pair[0])
         rb = np.flatnonzero(tracks.ids == self._pair[1])
-        if ra.size == 0 or rb.size == 0:
-            return None
-        return int(ra[0]), int(rb[0])
+        rows = None if ra.size == 0 or rb.size == 0 else (int(ra[0]), int(rb[0]))
+        self._rows_of = (key, rows)
+        return rows
 
     def _count(self, pair: tuple[int, int], point_ne_m: FloatArray, nav: NavState) -> None:
         self.stats["decisions"] += 1

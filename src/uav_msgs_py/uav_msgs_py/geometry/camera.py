@@ -16,6 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 from uav_msgs_py.geometry.rotations import R_CAMERA_TO_GIMBAL, R_gimbal_to_body
 
 FloatArray = NDArray[np.float64]
+#: Up to this many points :func:`in_view` tests one by one (numpy's per-call cost dominates there).
+_FEW_POINTS = 16
 
 
 @dataclass(frozen=True)
@@ -109,13 +111,19 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
         Whether each point is seen, shape (...).
     """
     p = np.asarray(p_cam, dtype=float)
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
     t = math.tan(camera.half_fov_rad)
+    t_y = t * camera.height_px / camera.width_px
+    r2 = camera.range_m**2
+    if p.size <= _FEW_POINTS * 3:  # a few points (a camera's targets): Python floats, the same IEEE tests
+        flags = [abs(x) <= t * z and abs(y) <= t_y * z and z > 0.0 and (x * x + y * y) + z * z <= r2
+                 for x, y, z in p.reshape(-1, 3).tolist()]
+        return np.array(flags, dtype=bool).reshape(p.shape[:-1])
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
     ok: NDArray[np.bool_] = np.abs(x) <= t * z  # also false behind the camera (z < 0)
-    ok &= np.abs(y) <= (t * camera.height_px / camera.width_px) * z
+    ok &= np.abs(y) <= t_y * z
     ok &= z > 0.0
     # the squared range by components, summed in order as a sum over the last axis is
-    ok &= (x * x + y * y) + z * z <= camera.range_m**2
+    ok &= (x * x + y * y) + z * z <= r2
     return ok
 
 
