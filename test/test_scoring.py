@@ -252,3 +252,34 @@ def test_a_team_frame_takes_each_targets_most_certain_track_and_every_usable_cam
     assert scoring.team_frame([a], [np.array([0])])[0] is a  # one aircraft: its own tracks
     with pytest.raises(ValueError):
         scoring.team_frame([a, b], [np.array([0])], [True, True])
+
+
+def test_stacked_builders_equal_each_builders_own_frames():
+    """Three records fed as one stack equal three fed one by one, to the bit (detections, unknown
+    ids, a blind frame, an indefinite P, tracks out of the known order)."""
+    rng = np.random.default_rng(3)
+    ids = np.array([0, 1, 2])
+    targets = TargetTruth(0.0, ids, np.zeros((3, 2)), np.zeros((3, 2)))
+    alone = [scoring.RecordBuilder(ids, 0.1) for _ in range(3)]
+    stacked = scoring.StackedBuilders([scoring.RecordBuilder(ids, 0.1) for _ in range(3)])
+    for f in range(40):
+        order = ids[::-1] if f == 7 else ids  # one frame out of the known order
+        tracks = []
+        for _ in range(3):
+            P = np.tile(np.eye(5), (3, 1, 1)) * rng.uniform(1.0, 30.0, (3, 1, 1))
+            if f == 5:
+                P[1, 1, 1] = -1.0  # not positive definite: left out of the NEES sums
+            tracks.append(TrackArrays(0.1 * f, order, _x(rng.normal(0.0, 25.0, (3, 2))), P, np.zeros(3)))
+        det = [rng.choice([0, 1, 2, 7, -1], rng.integers(0, 3), replace=False) for _ in range(3)]
+        usable = [bool(rng.random() < 0.8) for _ in range(3)]
+        truth = TargetTruth(0.1 * f, ids, rng.normal(0.0, 50.0, (3, 2)), targets.v_ne_mps)
+        for b, tr, d, u in zip(alone, tracks, det, usable):
+            b.add_decoded(0.1 * f, tr, truth, d, u)
+        stacked.add_decoded(0.1 * f, tracks, truth, det, usable, [None] * 3, [None] * 3, [None] * 3)
+    for a, b in zip(alone, stacked.builders):
+        ra, rb = a.record(), b.record()
+        assert (ra.sums.frames, ra.sums.blind_frames, ra.dropped_detections, ra.skipped_frames) == \
+            (rb.sums.frames, rb.sums.blind_frames, rb.dropped_detections, rb.skipped_frames)
+        for name in scoring._SUM_ARRAYS:
+            np.testing.assert_array_equal(getattr(ra.sums, name), getattr(rb.sums, name))
+    assert sum(a.record().dropped_detections for a in alone) > 0 and alone[0].sums.detected.sum() > 0

@@ -94,15 +94,17 @@ def team3_frames():
     return _camera_frames("team3", 120)
 
 
+@pytest.mark.parametrize("lossy", [True, False], ids=["lossy", "perfect"])
 @pytest.mark.parametrize("policy", ["method2", "team-holdall"])
-def test_step_team_is_every_trackers_own_step(team3_frames, policy):
-    """A lossy link (each receiver hears a random subset, some of it late) and one tracker with history."""
+def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy):
+    """A lossy link (each receiver hears a random subset, some of it late) and one tracker with
+    history; and a perfect link (every tracker in one stack, every measurement to all of them)."""
     s, cues, frames = team3_frames
     options = make_aircraft_policy(policy, team_planning_contexts(s), 0).tracker_options
     navs0 = frames[0][1]
 
     def trackers():
-        return [TeamTracker(_bank(s, cues, navs0[k], k, options), k, history_frames=2 if k == 2 else 0)
+        return [TeamTracker(_bank(s, cues, navs0[k], k, options), k, history_frames=2 if k == 2 and lossy else 0)
                 for k in range(3)]
 
     alone, together = trackers(), trackers()
@@ -110,8 +112,8 @@ def test_step_team_is_every_trackers_own_step(team3_frames, policy):
     for f, (meas, navs) in enumerate(frames):
         heard = []
         for k in range(3):
-            mine = [m for m in meas if m.sender != k and rng.random() < 0.7]
-            if f >= 2 and rng.random() < 0.3:
+            mine = [m for m in meas if m.sender != k and (not lossy or rng.random() < 0.7)]
+            if lossy and f >= 2 and rng.random() < 0.3:
                 mine.append(frames[f - 2][0][(k + 1) % 3])  # a late one
             heard.append(mine)
         outs = [tk.step(f, navs[k], meas[k], heard[k]) for k, tk in enumerate(alone)]
