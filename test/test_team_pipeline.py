@@ -94,11 +94,13 @@ def team3_frames():
     return _camera_frames("team3", 120)
 
 
-@pytest.mark.parametrize("lossy", [True, False], ids=["lossy", "perfect"])
+@pytest.mark.parametrize(("lossy", "seed"), [(True, 7), (True, 8), (True, 9), (False, 0)],
+                         ids=["lossy-7", "lossy-8", "lossy-9", "perfect"])
 @pytest.mark.parametrize("policy", ["method2", "team-holdall"])
-def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy):
-    """A lossy link (each receiver hears a random subset, some of it late) and one tracker with
-    history; and a perfect link (every tracker in one stack, every measurement to all of them)."""
+def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy, seed):
+    """A lossy link (each receiver hears a random subset drawn with ``seed``, some of it late)
+    and one tracker with history; and a perfect link (every tracker in one stack, every
+    measurement to all of them)."""
     s, cues, frames = team3_frames
     options = make_aircraft_policy(policy, team_planning_contexts(s), 0).tracker_options
     navs0 = frames[0][1]
@@ -108,7 +110,7 @@ def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy):
                 for k in range(3)]
 
     alone, together = trackers(), trackers()
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     for f, (meas, navs) in enumerate(frames):
         heard = []
         for k in range(3):

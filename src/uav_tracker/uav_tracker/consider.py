@@ -29,6 +29,7 @@ the planners read keeps its meaning and shape.
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -103,7 +104,7 @@ def _consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatAr
                      ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """:func:`consider_update`, and ``M = I - K H`` of the update (m, s, s) last."""
     P_xz, PxbHbt, Rb, S = consider_innovation(P, P_xb, H, H_b, R, P_bb)
-    Sinv = np.linalg.inv(S)
+    Sinv = cast(FloatArray, np.linalg.inv(S))
     K = P_xz @ Sinv
     Kt = K.swapaxes(-1, -2)
     x_new = x + (K @ nu[:, :, None])[:, :, 0]
@@ -116,8 +117,30 @@ def _consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatAr
     P_new += P_new.swapaxes(-1, -2)
     P_new *= 0.5
     P_xb_new = M @ P_xb - K @ H_b @ P_bb
-    nis = np.einsum("mi,mij,mj->m", nu, Sinv, nu)
-    return x_new, P_new, P_xb_new, nis, M
+    return x_new, P_new, P_xb_new, bilinear_form(nu, Sinv, nu), M
+
+
+def bilinear_form(v: FloatArray, A: FloatArray, w: FloatArray) -> FloatArray:
+    """``v^T A w`` per row, its terms ``(v_i A_ij) w_j`` added one by one (i, then j) whatever the row count.
+
+    ``np.einsum`` adds the same terms in another order for one row than for several (this order
+    is its order for several rows on this machine), so a row's result would depend on the rows
+    stacked with it; this sum does not.
+
+    Args:
+        v: vectors (m, k).
+        A: matrices (m, k, l), or one for every row (k, l).
+        w: vectors (m, l).
+
+    Returns:
+        (m,).
+    """
+    terms = v[:, :, None] * A * w[:, None, :]
+    k, l = terms.shape[1:]
+    out: FloatArray = terms[:, 0, 0]
+    for n in range(1, k * l):
+        out = out + terms[:, n // l, n % l]
+    return out
 
 
 def ground_projection(los_ned: FloatArray) -> FloatArray:
@@ -269,11 +292,12 @@ def range_from_geometry(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ne
         return u, L
     x[:, LR] = L
     # the products are written out (few rows: numpy's per-call cost is what counts), each sum in
-    # the order np.einsum adds it on this machine, so the results are those of the einsums
+    # one order for any number of rows (that of np.einsum on several rows on this machine); the
+    # einsum with the one P_bb for every row adds in the same order for one row as for several
     Pxb = P_xb[:, KIN]
     row = horizontal_dot(u, P[:, XN:XE + 1, KIN])
     row += (Pxb[:, :, 0] * u[:, 0:1] + Pxb[:, :, 2] * u[:, 2:3]) + Pxb[:, :, 1] * u[:, 1:2]
-    var = (row[:, 0] * u[:, 0] + row[:, 1] * u[:, 1] + np.einsum("nk,nkj,nj->n", u[:, :2], P_xb[:, XN:XE + 1], u)
+    var = (row[:, 0] * u[:, 0] + row[:, 1] * u[:, 1] + bilinear_form(u[:, :2], P_xb[:, XN:XE + 1], u)
            + np.einsum("nk,kj,nj->n", u, P_bb, u))
     var += (0.5 * (P[:, XN, XN] + P[:, XE, XE]) / L) ** 2
     P[:, LR, KIN] = row
