@@ -32,7 +32,6 @@ The measurement model and R live in :mod:`uav_tracker.measurement`.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -357,51 +356,14 @@ def consider_rows_update_at(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: 
     return x, P, P_xb, nis, M, reset
 
 
-def predict_banks(banks: Sequence[TrackBank], t_s: float, navs: Sequence[NavState], derive_range: bool = True) -> None:
-    """:meth:`TrackBank.predict_to` of several banks at once, each with its own navigation solution.
-
-    The banks share the noise model, the number of tracks and their time (a team's banks: the
-    caller groups them); their rows are stacked into one prediction.  Every step is row by row
-    (Eq. (11) with each row's UAV position and velocity, the unseen decay, the edge reflection,
-    the range from the geometry), so stacking changes no number.
-
-    Args:
-        banks: the banks (changed: ``x``, ``P``, ``P_xb``, ``t_s``).
-        t_s: the time to predict to (nothing to do when it is not later than the banks').
-        navs: each bank's navigation solution at ``t_s``.
-        derive_range: as :meth:`TrackBank.predict_to`'s.
-    """
-    b0 = banks[0]
-    dt = t_s - b0.t_s
-    if dt <= 0.0:
-        return
-    cfg = b0.cfg
-    P_xb: FloatArray | None
-    if len(banks) == 1:
-        x, P, P_xb, last_seen_s = b0.x, b0.P, b0.P_xb, b0.last_seen_s
-        p, v = navs[0].p_ned_m, navs[0].v_ned_mps
-    else:
-        n = b0.ids.shape[0]
-        x = np.concatenate([b.x for b in banks])
-        P = np.concatenate([b.P for b in banks])
-        P_xb = None if b0.P_xb is None else np.concatenate([b.P_xb for b in banks if b.P_xb is not None])
-        last_seen_s = np.concatenate([b.last_seen_s for b in banks])
-        p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
-        v = np.repeat(np.array([nav.v_ned_mps for nav in navs], dtype=float), n, axis=0)
-    x, P, P_xb = predict_rows(cfg, b0._Q, x, P, P_xb, last_seen_s, t_s, dt, p, v, derive_range)
-    m = x.shape[0] // len(banks)
-    for i, b in enumerate(banks):
-        k_i = slice(i * m, (i + 1) * m)
-        b.x, b.P = x[k_i], P[k_i]
-        if P_xb is not None:
-            b.P_xb = P_xb[k_i]
-        b.t_s = float(t_s)
-
-
 def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_xb: FloatArray | None,
                  last_seen_s: FloatArray, t_s: float, dt: float, p: FloatArray, v: FloatArray,
                  derive_range: bool = True) -> tuple[FloatArray, FloatArray, FloatArray | None]:
-    """The prediction of :func:`predict_banks` on rows already stacked (new arrays; the inputs are not changed).
+    """The prediction of :meth:`TrackBank.predict_to` on rows (new arrays; the inputs are not changed).
+
+    Every step is row by row (Eq. (11) with each row's UAV position and velocity, the unseen
+    decay, the edge reflection, the range from the geometry), so rows of several banks stacked
+    (a team's, :func:`uav_tracker.fusion.step_team`) get the numbers each bank gets alone.
 
     Args:
         cfg: the noise model; Q: its ``cfg.Q()``.
@@ -410,7 +372,7 @@ def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_
         last_seen_s: the rows' times of their last update (m,).
         t_s: the time predicted to; dt: the step from the rows' time (positive).
         p, v: the UAV's navigation position and velocity, (3,) or one per row (m, 3).
-        derive_range: as :func:`predict_banks`'s.
+        derive_range: as :meth:`TrackBank.predict_to`'s.
 
     Returns:
         ``(x, P, P_xb)`` at ``t_s``.
@@ -524,7 +486,12 @@ class TrackBank:
                 stale, for a caller that derives them itself before anyone reads them (the
                 position and velocity rows never depend on them).
         """
-        predict_banks([self], t_s, [nav], derive_range)
+        dt = t_s - self.t_s
+        if dt <= 0.0:
+            return
+        x, P, P_xb = predict_rows(self.cfg, self._Q, self.x, self.P, self.P_xb, self.last_seen_s, t_s, dt,
+                                  nav.p_ned_m, nav.v_ned_mps, derive_range)
+        self.x, self.P, self.P_xb, self.t_s = x, P, P_xb, float(t_s)
 
     def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
         pos = np.minimum(np.searchsorted(self._sorted_ids, ids), self._sorted_ids.shape[0] - 1)

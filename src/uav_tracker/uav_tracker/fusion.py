@@ -85,7 +85,6 @@ from uav_tracker.ekf import (
     TrackBank,
     consider_rows_update,
     consider_rows_update_at,
-    predict_banks,
     predict_rows,
 )
 from uav_tracker.ekf_config import EkfConfig
@@ -165,78 +164,6 @@ def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, 
         C[:, LR] = horizontal_dot(u, C[:, XN:XE + 1])
 
 
-def _anchor_group(trackers: Sequence[TeamTracker], navs: Sequence[NavState]) -> None:
-    """:func:`_anchor_own` of team trackers with the consider bias (same noise model and ids), stacked."""
-    if len(trackers) == 1:
-        t = trackers[0]
-        _anchor_own(t.bank, navs[0].p_ned_m, t.cross_bias)
-        return
-    banks = [t.bank for t in trackers]
-    n = banks[0].ids.shape[0]
-    if n == 0:
-        return
-    x = np.concatenate([b.x for b in banks])
-    P = np.concatenate([b.P for b in banks])
-    P_xb = np.concatenate([b.P_xb for b in banks if b.P_xb is not None])
-    z = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)
-    u, _ = range_from_geometry(x, P, P_xb, z, banks[0].cfg.gps_bias_cov)
-    for i, t in enumerate(trackers):
-        k = slice(i * n, (i + 1) * n)
-        t.bank.x, t.bank.P, t.bank.P_xb = x[k], P[k], P_xb[k]
-        for C in t.cross_bias.values():
-            C[:, LR] = horizontal_dot(u[k], C[:, XN:XE + 1])
-
-
-def _predict_group(trackers: Sequence[TeamTracker], t_s: float, navs: Sequence[NavState]) -> None:
-    """:meth:`TeamTracker._predict` of trackers whose banks share the noise model, ids and time, stacked."""
-    dt = t_s - trackers[0].bank.t_s
-    v0 = [t.bank.x[:, VN:VE + 1].copy() if t.cross_bias else t.bank.x[:0, VN:VE + 1] for t in trackers]
-    # a team's tracker derives L after the frame's updates
-    predict_banks([t.bank for t in trackers], t_s, navs, derive_range=not trackers[0].reanchor)
-    for t, v in zip(trackers, v0):
-        t._predict_cross(t_s, dt, v)
-
-
-def _apply_consider(trackers: Sequence[TeamTracker], m: Measurement) -> None:
-    """One measurement of aircraft j to team trackers with the consider bias, as one stacked update.
-
-    Every tracker's bank applies it with its cross covariance with j's bias as the consider bias
-    (:func:`~uav_tracker.ekf.consider_rows_update`) and carries every other bias's cross
-    covariance through the update as ``(I - K H) P_xk``.  The trackers' banks hold the same ids
-    and noise model (:func:`step_team` checks), so the rows are chosen once; each row is
-    computed on its own, so stacking changes no number.
-    """
-    j = m.sender
-    b0 = trackers[0].bank
-    rows, los, rejected = b0.select(m.detections, m.nav, m.gimbal, m.los_ned(b0.focal_px))
-    biases = [t._biases(j) for t in trackers]
-    for t in trackers:
-        t.bank.rejected += rejected
-    r = rows.shape[0]
-    if r == 0:
-        return
-    if len(trackers) == 1:
-        x, P, C = b0.x[rows], b0.P[rows], biases[0][0][rows]
-    else:
-        x = np.concatenate([t.bank.x[rows] for t in trackers])
-        P = np.concatenate([t.bank.P[rows] for t in trackers])
-        C = np.concatenate([bias[rows] for bias, _ in biases])
-        los = np.concatenate([los] * len(trackers))
-    x, P, C, nis, M, reset = consider_rows_update(b0.cfg, x, P, C, m.nav, los)
-    any_reset = bool(reset.any())
-    for i, (t, (bias, others)) in enumerate(zip(trackers, biases)):
-        k = slice(i * r, (i + 1) * r)
-        b = t.bank
-        b.x[rows], b.P[rows], bias[rows] = x[k], P[k], C[k]
-        b.note_update(rows, nis[k], reset[k], m.nav.t_s)
-        for Ck in others:
-            Cr = Ck[rows]
-            if any_reset:
-                Cr[reset[k], VN:VE + 1, :] = 0.0
-            Cr[:, KIN] = M[k] @ Cr[:, KIN]
-            Ck[rows] = Cr
-
-
 def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavState],
               own: Sequence[Measurement | None], heard: Sequence[Iterable[Measurement]]) -> list[TrackArrays]:
     """Every aircraft's :meth:`TeamTracker.step` of one frame, each measurement applied to all its receivers at once.
@@ -246,7 +173,8 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     whose banks hold the same ids, noise model, focal length and time are stepped as one stack
     (:func:`_step_stack`: one prediction, each measurement one update of all its receivers, one
     re-anchoring).  Trackers without the consider bias, of one aircraft, or keeping a history
-    (the link's latency) step on their own.
+    (the link's latency), and a group of one tracker or of empty banks, run their own
+    :meth:`TeamTracker.step`.
 
     Args:
         trackers: the team's trackers.
@@ -258,14 +186,18 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     out: list[TrackArrays | None] = [None] * len(trackers)
     stacked: dict[tuple[object, float, float], list[int]] = {}
     for k, t in enumerate(trackers):
-        if not t._stacks():
+        if t._stacks():
+            b = t.bank
+            kind: object = (b.cfg, b.focal_px, b.ids.tobytes())
+            stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
+        else:
             out[k] = t.step(frame, navs[k], own[k], heard[k])
-            continue
-        b = t.bank
-        kind: object = (b.cfg, b.focal_px, b.ids.tobytes())
-        stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
     for (_, _, t_s), ks in stacked.items():
         group = [trackers[k] for k in ks]
+        if len(group) == 1 or group[0].bank.ids.shape[0] == 0:  # nothing to stack
+            for k in ks:
+                out[k] = trackers[k].step(frame, navs[k], own[k], heard[k])
+            continue
         # the frame's measurements: each with the trackers (positions in the group) that apply it
         by_key: dict[tuple[int, int, int], tuple[Measurement, list[int]]] = {}
         for i, k in enumerate(ks):
@@ -285,17 +217,8 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                 seen[m.sender] = occurrence + 1
                 by_key.setdefault((m.sender, occurrence, id(m)), (m, []))[1].append(i)
         order = [by_key[key] for key in sorted(by_key)]
-        group_navs = [navs[k] for k in ks]
-        if len(group) > 1 and group[0].bank.ids.shape[0] > 0:
-            for k, tracks in zip(ks, _step_stack(group, t_s, group_navs, order)):
-                out[k] = tracks
-            continue
-        _predict_group(group, t_s, group_navs)
-        for m, receivers in order:
-            _apply_consider([group[i] for i in receivers], m)
-        _anchor_group(group, group_navs)
-        for k in ks:
-            out[k] = trackers[k].bank.arrays()
+        for k, tracks in zip(ks, _step_stack(group, t_s, [navs[k] for k in ks], order)):
+            out[k] = tracks
     return [tr for tr in out if tr is not None]
 
 
@@ -303,8 +226,9 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
                 order: Sequence[tuple[Measurement, list[int]]]) -> list[TrackArrays]:
     """One frame of team trackers whose banks share ids, noise model, focal length and time, as one stack.
 
-    The same steps as :func:`_predict_group`, :func:`_apply_consider` of each measurement (in
-    ``order``, to the trackers it names) and :func:`_anchor_group`, on the trackers' rows stacked:
+    The steps of :meth:`TeamTracker.step` (the prediction, :meth:`TeamTracker._apply_consider` of
+    each measurement in ``order`` by the trackers it names, the re-anchoring on the own aircraft)
+    on the trackers' rows stacked:
     states, covariances and times (T n rows), and every cross covariance with every aircraft's
     bias in one array ``B`` (T, A, n, 5, 3), ``B[i, a]`` tracker i's with aircraft a's bias (its
     bank's ``P_xb`` at its own index; zeros where it has not heard a).  Every step is row by row,
@@ -380,7 +304,7 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
         pending.append(_Pending(m, receivers, rows, los, slots))
         taken |= row_set
     _apply_pending(cfg, pending, x3, P3, B, seen3, group)
-    # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_group)
+    # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_own)
     P_own = B[tt, own_of].reshape(T * n, STATE_DIM, 3)
     u, _ = range_from_geometry(x, P, P_own, p, cfg.gps_bias_cov)
     B[tt, own_of] = P_own.reshape(T, n, STATE_DIM, 3)
@@ -420,8 +344,9 @@ def _apply_pending(cfg: EkfConfig, pending: Sequence[_Pending], x3: FloatArray, 
     """The updates of measurements on disjoint rows, in one :func:`~uav_tracker.ekf.consider_rows_update_at`.
 
     The stack (``x3`` (T, n, 5), ``P3``, ``B``, ``seen3``) is changed in place; each
-    measurement's rows of every receiver are those its own :func:`_apply_consider` gives (no
-    row is updated twice, and every row's numbers are its own).
+    measurement's rows of every receiver are those the receiver's own
+    :meth:`TeamTracker._apply_consider` gives (no row is updated twice, and every row's numbers
+    are its own).
     """
     if not pending:
         return
@@ -561,7 +486,12 @@ class TeamTracker:
 
     def _predict(self, t_s: float, nav: NavState) -> None:
         """The bank's prediction, and every other bias's cross covariance as the bank's own."""
-        _predict_group([self], t_s, [nav])
+        b = self.bank
+        dt = t_s - b.t_s
+        v0 = b.x[:, VN:VE + 1].copy() if self.cross_bias else b.x[:0, VN:VE + 1]
+        # a team's tracker derives L after the frame's updates
+        b.predict_to(t_s, nav, derive_range=not self.reanchor)
+        self._predict_cross(t_s, dt, v0)
 
     def _predict_cross(self, t_s: float, dt: float, v0: FloatArray) -> None:
         """Every other bias's cross covariance predicted as the bank's own (after the bank's prediction)."""
@@ -594,7 +524,31 @@ class TeamTracker:
                 reanchor_range(b, m.nav.p_ned_m)
                 b.update(m.detections, m.nav, m.gimbal)
                 continue
-            _apply_consider([self], m)
+            self._apply_consider(m)
+
+    def _apply_consider(self, m: Measurement) -> None:
+        """One measurement of aircraft j with the consider bias.
+
+        The bank applies it with its cross covariance with j's bias as the consider bias
+        (:func:`~uav_tracker.ekf.consider_rows_update`), and every other bias's cross covariance
+        is carried through the update as ``(I - K H) P_xk``.
+        """
+        b = self.bank
+        rows, los, rejected = b.select(m.detections, m.nav, m.gimbal, m.los_ned(b.focal_px))
+        bias, others = self._biases(m.sender)
+        b.rejected += rejected
+        if rows.shape[0] == 0:
+            return
+        x, P, C, nis, M, reset = consider_rows_update(b.cfg, b.x[rows], b.P[rows], bias[rows], m.nav, los)
+        b.x[rows], b.P[rows], bias[rows] = x, P, C
+        b.note_update(rows, nis, reset, m.nav.t_s)
+        any_reset = bool(reset.any())
+        for Ck in others:
+            Cr = Ck[rows]
+            if any_reset:
+                Cr[reset, VN:VE + 1, :] = 0.0
+            Cr[:, KIN] = M @ Cr[:, KIN]
+            Ck[rows] = Cr
 
     def _biases(self, j: int) -> tuple[FloatArray, list[FloatArray]]:
         """The cross covariance with aircraft j's bias (made on first hearing j) and with every other's."""
