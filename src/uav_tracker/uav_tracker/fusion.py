@@ -48,8 +48,12 @@ With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV t
 
 **A team in one process.**  :func:`step_team` steps every aircraft's tracker of a frame and
 applies a measurement that several of them got (with a perfect link, every aircraft's) to all of
-them in one stacked update: the same numbers as each tracker's own :meth:`TeamTracker.step`
-(which is the one-tracker case of the same code), with a fraction of numpy's per-call cost.
+them in one stacked update (:func:`_step_stack`), with a fraction of numpy's per-call cost.  A
+tracker node runs :meth:`TeamTracker.step`, the in-process pipeline :func:`step_team`: separate
+code that computes every row with the same operations in the same order, so a row's numbers do
+not depend on the rows stacked with it (the sums ``np.einsum`` would add in another order for
+one row than for several are written by components, :func:`uav_tracker.consider.bilinear_form`);
+test/test_team_pipeline.py keeps the two equal to the bit on several link draws.
 """
 
 from __future__ import annotations
