@@ -94,30 +94,17 @@ def team3_frames():
     return _camera_frames("team3", 120)
 
 
-@pytest.mark.parametrize(("lossy", "seed"), [(True, 7), (True, 8), (True, 9), (False, 0)],
-                         ids=["lossy-7", "lossy-8", "lossy-9", "perfect"])
-@pytest.mark.parametrize("policy", ["method2", "team-holdall"])
-def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy, seed):
-    """A lossy link (each receiver hears a random subset drawn with ``seed``, some of it late)
-    and one tracker with history; and a perfect link (every tracker in one stack, every
-    measurement to all of them)."""
-    s, cues, frames = team3_frames
-    options = make_aircraft_policy(policy, team_planning_contexts(s), 0).tracker_options
+def _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history=(0, 0, 0)):
+    """Step two copies of a team's trackers, one by ``TeamTracker.step``, one by ``step_team``, and
+    compare everything to the bit.  ``links(f, meas)`` gives each tracker's heard list of frame f."""
     navs0 = frames[0][1]
 
     def trackers():
-        return [TeamTracker(_bank(s, cues, navs0[k], k, options), k, history_frames=2 if k == 2 and lossy else 0)
-                for k in range(3)]
+        return [TeamTracker(_bank(s, cues, navs0[k], k, options), k, history_frames=history[k]) for k in range(3)]
 
     alone, together = trackers(), trackers()
-    rng = np.random.default_rng(seed)
     for f, (meas, navs) in enumerate(frames):
-        heard = []
-        for k in range(3):
-            mine = [m for m in meas if m.sender != k and (not lossy or rng.random() < 0.7)]
-            if lossy and f >= 2 and rng.random() < 0.3:
-                mine.append(frames[f - 2][0][(k + 1) % 3])  # a late one
-            heard.append(mine)
+        heard = links(f, meas)
         outs = [tk.step(f, navs[k], meas[k], heard[k]) for k, tk in enumerate(alone)]
         for a, b in zip(outs, step_team(together, f, navs, meas, heard)):
             for name in ("x", "P", "last_seen_s"):
@@ -126,10 +113,63 @@ def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy, seed)
         assert (a.stale, a.bank.rejected, a.bank.maneuvers, a.bank.nis_count, a.bank.nis_sum) == \
             (b.stale, b.bank.rejected, b.bank.maneuvers, b.bank.nis_count, b.bank.nis_sum)
         np.testing.assert_array_equal(a.bank.P_xb, b.bank.P_xb)
-        assert sorted(a.cross_bias) == sorted(b.cross_bias)
+        assert list(a.cross_bias) == list(b.cross_bias)
         for j, C in a.cross_bias.items():
             np.testing.assert_array_equal(C, b.cross_bias[j])
     assert sum(tk.bank.nis_count for tk in alone) > 50  # the cameras saw targets: the check is not vacuous
+    return alone
+
+
+@pytest.mark.parametrize(("lossy", "seed", "history"),
+                         [(True, 7, (0, 0, 2)), (True, 8, (0, 0, 2)), (True, 9, (0, 2, 2)), (False, 0, (0, 0, 0))],
+                         ids=["lossy-7", "lossy-8", "lossy-9", "perfect"])
+@pytest.mark.parametrize("policy", ["method2", "team-holdall"])
+def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy, seed, history):
+    """A lossy link (each receiver hears a random subset drawn with ``seed``, some of it late)
+    and trackers with history (with two of them, the third is a group of one); and a perfect
+    link (every tracker in one stack, every measurement to all of them)."""
+    s, cues, frames = team3_frames
+    options = make_aircraft_policy(policy, team_planning_contexts(s), 0).tracker_options
+    rng = np.random.default_rng(seed)
+
+    def links(f, meas):
+        heard = []
+        for k in range(3):
+            mine = [m for m in meas if m.sender != k and (not lossy or rng.random() < 0.7)]
+            if lossy and f >= 2 and rng.random() < 0.3:
+                mine.append(frames[f - 2][0][(k + 1) % 3])  # a late one
+            heard.append(mine)
+        return heard
+
+    _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history)
+
+
+def test_step_team_carries_the_other_biases_through_gate_resets(team3_frames):
+    """A maneuver gate low enough to reset often: a reset row's velocity rows of every other
+    bias's cross covariance are zeroed before the update's gain carries them."""
+    s, cues, frames = team3_frames
+    options = {**make_aircraft_policy("team-holdall", team_planning_contexts(s), 0).tracker_options,
+               "maneuver_nis_gate": 1.0}
+    alone = _assert_step_team_is_every_trackers_own_step(
+        s, cues, frames, options, lambda f, meas: [[m for m in meas if m.sender != k] for k in range(3)])
+    assert all(tk.bank.maneuvers > 0 for tk in alone) and all(len(tk.cross_bias) == 2 for tk in alone)
+
+
+def test_step_team_applies_a_measurement_of_unknown_ids_as_each_tracker(team3_frames):
+    """Tracker k hears aircraft k+1 and, of aircraft k+2, a measurement whose ids the bank does not
+    hold (it selects no row: rejected, and k+2's cross covariance starts at zero)."""
+    s, cues, frames = team3_frames
+    options = make_aircraft_policy("method2", team_planning_contexts(s), 0).tracker_options
+
+    def foreign(m):
+        return dataclasses.replace(m, detections=dataclasses.replace(m.detections, ids=m.detections.ids + 1000))
+
+    def links(f, meas):
+        return [[meas[(k + 1) % 3], foreign(meas[(k + 2) % 3])] for k in range(3)]
+
+    alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links)
+    assert all(tk.bank.rejected > 0 and len(tk.cross_bias) == 2 for tk in alone)
+    assert all(not tk.cross_bias[(k + 2) % 3].any() for k, tk in enumerate(alone))
 
 
 def test_late_measurements_equal_the_in_sequence_filter(team2_frames):
