@@ -434,7 +434,7 @@ class DwgMpcManager:
     def _rows(self, tracks: TrackArrays) -> tuple[int, int] | None:
         if self._pair is None:
             return None
-        key = (tracks.ids.tobytes(), self._pair)  # the same ids and pair every frame between decisions
+        key = (tracks.ids.dtype.str.encode() + tracks.ids.tobytes(), self._pair)  # the same ids (and dtype) and pair
         if self._rows_of is not None and self._rows_of[0] == key:
             return self._rows_of[1]
         ra = np.flatnonzero(tracks.ids == self._pair[0])

@@ -192,7 +192,7 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     for k, t in enumerate(trackers):
         if t._stacks():
             b = t.bank
-            kind: object = (b.cfg, b.focal_px, b.ids.tobytes())
+            kind: object = (b.cfg, b.focal_px, b.ids.dtype.str, b.ids.tobytes())
             stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
         else:
             out[k] = t.step(frame, navs[k], own[k], heard[k])
