@@ -130,6 +130,44 @@ def test_loiter_keeps_every_target_in_reach_when_it_can(ctx):
     assert d.max() <= planner.reach_m + 1.0
 
 
+def _cloud_view(ids, points):
+    """A belief view of one cloud per target: the given points, equal weights."""
+    pts = np.asarray(points, float)
+    return lambda: (np.asarray(ids), pts, np.full(pts.shape[:2], 1.0 / pts.shape[1]))
+
+
+def test_belief_loiter_keeps_the_cloud_in_reach_not_the_estimate(ctx):
+    # two targets: one at the origin, one estimated 200 m north whose search cloud has run on to ~350 m
+    tracks = _tracks(0.0, [[0.0, 0.0], [200.0, 0.0]], np.zeros((2, 2)), [0.0, 0.0])
+    cloud = np.array([[[0.0, 0.0]] * 4, [[340.0, -10.0], [340.0, 10.0], [360.0, -10.0], [360.0, 10.0]]])
+    plain = LoiterPlanner(ctx).plan(tracks, _nav(), np.zeros(3), 0.0)
+    planner = LoiterPlanner(ctx, belief=_cloud_view([0, 1], cloud))
+    goal = planner.plan(tracks, _nav(), np.zeros(3), 0.0)
+    assert abs(plain[0] - 100.0) < 10.0 and goal[0] > plain[0] + 50.0  # the goal follows the cloud north
+    d = np.linalg.norm(cloud.reshape(-1, 2) - goal[:2], axis=1)
+    assert d.max() <= planner.reach_m + 1.0  # and holds all of it
+
+
+def test_belief_loiter_falls_back_to_the_estimates_on_other_tracks(ctx):
+    p = [[150.0, 150.0], [-130.0, 140.0], [60.0, -140.0]]
+    tracks = _tracks(0.0, p, np.zeros((3, 2)), [0.0, 0.0, 0.0])
+    stale = _cloud_view([0, 1, 7], np.zeros((3, 4, 2)))  # a belief of another track set
+    plain = LoiterPlanner(ctx).plan(tracks, _nav(), np.zeros(3), 0.0)
+    np.testing.assert_array_equal(LoiterPlanner(ctx, belief=stale).plan(tracks, _nav(), np.zeros(3), 0.0), plain)
+    np.testing.assert_array_equal(LoiterPlanner(ctx, belief=lambda: None).plan(tracks, _nav(), np.zeros(3), 0.0),
+                                  plain)
+
+
+def test_belief_loiter_reads_the_managers_belief(ctx):
+    pol = make_policy("holdall+belief-loiter", ctx)
+    assert pol.planner.belief is not None and make_policy("holdall", ctx).planner.belief is None
+    tracks = _tracks(0.0, [[0.0, 0.0], [100.0, 0.0]], np.zeros((2, 2)), [0.0, 0.0])
+    pol.manager.choose(tracks, _nav(), 0.0)
+    ids, pts, wts = pol.planner.belief()
+    np.testing.assert_array_equal(ids, tracks.ids)
+    assert pts.shape == (2, HoldAllConfig().search_particles, 2) and wts.shape == pts.shape[:2]
+
+
 @pytest.mark.parametrize("bad", [{"dwell_frames": 0}, {"p_detect": 1.0}, {"hypothesis_step_s": 0.0},
                                  {"search_particles": -1}, {"look_floor_m2": -1.0}, {"sweep_directions": 0}])
 def test_bad_configuration_is_refused(bad):
@@ -141,7 +179,7 @@ def test_every_ablation_is_registered():
     names = set(policy_names())
     assert {"holdall", "holdall+dwell", "holdall-no-slew", "holdall-no-search", "holdall-no-loiter",
             "holdall-no-maneuver", "holdall-v1", "holdall-no-particles", "holdall-no-pairs",
-            "holdall-no-floor", "holdall-no-sweep"} <= names
+            "holdall-no-floor", "holdall-no-sweep", "holdall+belief-loiter"} <= names
     ctx = planning_context(load_scenario("paper"))
     assert make_policy("holdall", ctx).tracker_options["maneuver_nis_gate"] > 0
     assert make_policy("holdall-no-maneuver", ctx).tracker_options == {}

@@ -157,3 +157,13 @@ def test_team_holdall_share_also_holds_the_other_group_s_targets_in_reach(ctx):
     assert plain._mine(tracks, navs, 0.0).ids.tolist() == [10, 11, 12]
     assert share._mine(tracks, navs, 0.0).ids.tolist() == [10, 11, 12] + [int(i) for i in np.arange(13, 15)[d[3:] <= reach]]
     assert (d[3:] <= reach).any() and not (d[3:] <= reach).all()
+
+
+def test_team_holdall_belief_loiter_runs_holdall_belief_loiter_per_aircraft(ctx):
+    from uav_planner.policy import make_aircraft_policy
+    from uav_planner.team_policies import TeamHoldAll
+
+    pol = make_aircraft_policy("team-holdall+belief-loiter", [ctx, ctx], 1)
+    assert isinstance(pol, TeamHoldAll) and pol.name == "team-holdall+belief-loiter"
+    assert pol.policy.name == "holdall+belief-loiter" and pol.policy.planner.belief is not None
+    assert TeamHoldAll([ctx, ctx], 1).policy.planner.belief is None  # team-holdall: the estimates' loiter

@@ -77,6 +77,8 @@ from uav_planner.policy import FlyToPoiPlanner, PlanningContext, Policy, ground_
 from uav_planner.search import ParticleBelief, SearchBelief
 
 FloatArray = NDArray[np.float64]
+#: A source of the search belief: (track ids, points (n, M, 2), weights (n, M)) or None.
+BeliefView = Callable[[], "tuple[NDArray[np.int64], FloatArray, FloatArray] | None"]
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,8 @@ class HoldAllConfig:
         sweep_directions: how many directions on the ground the sweep's free steps go.
         look_floor_m2: a target's look is worth its expected squared error above this.
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
+        loiter_belief: the loiter planner keeps the search belief's points in reach (the
+            particles, weighted) instead of the tracks' estimates (:class:`LoiterPlanner`).
         maneuver_nis_gate: the tracker's maneuver gate (see ``EkfConfig.maneuver_nis_gate``).
         use_smooth_follow, follow_margin: re-centre on a seen focus in free steps (see
             :meth:`DwellingManager._approach`).
@@ -148,6 +152,7 @@ class HoldAllConfig:
     sweep_poses: bool = True
     sweep_directions: int = 16
     look_floor_m2: float = 800.0  # tuned on paper seeds 7 and 11 (never on seed 1): README
+    loiter_belief: bool = False  # measured, does not pay on paper (README); holdall+belief-loiter
 
     def __post_init__(self) -> None:
         if self.dwell_frames < 1:
@@ -252,6 +257,7 @@ class DwellingManager:
         self.poi: FloatArray | None = None
         self.blind_until_s = -math.inf
         self.pose_ne_m: FloatArray | None = None  # a pose chosen for more than its focus (a pair)
+        self._belief_view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None = None
 
     def _reaim_angle(self, poi_ne_m: FloatArray, nav: NavState) -> FloatArray:
         """The re-aim angle, seen from the UAV, from the current pointing to ground points (C, 2)."""
@@ -351,6 +357,8 @@ class DwellingManager:
             inside = fov_membership(self.poi[None, :2], spread.reshape(-1, 2), nav, self.ctx.camera)[0]
             b.record_miss(~seen_now, inside.reshape(spread.shape[:3]).mean(axis=2))
             wts = b.posterior()
+        if self.cfg.use_search:
+            self._belief_view = (tracks.ids, pts, wts)
         if self.focus is not None and seen_now[self.focus]:
             self.measured_frames += 1
         if not usable and self.poi is not None:
@@ -362,6 +370,13 @@ class DwellingManager:
             self.blind_until_s = t_s + self.ctx.slew_time_s  # as the sensor counts it
         self.poi = poi
         return poi
+
+    def belief_view(self) -> tuple[NDArray[np.int64], FloatArray, FloatArray] | None:
+        """The search belief of the last :meth:`choose`: track ids (n,), points (n, M, 2), weights (n, M).
+
+        ``None`` before the first choice with the search on.
+        """
+        return self._belief_view
 
     def _spread(self, pts: FloatArray, P_ne: FloatArray) -> FloatArray:
         """The points a pose must hold, (n, M, S, 2): particles as they are (they were drawn
@@ -472,10 +487,12 @@ class LoiterPlanner:
     goal.  Departs from Eqs. (19)-(23), which fly toward one target and leave the others behind.
     """
 
-    def __init__(self, ctx: PlanningContext, reach_fraction: float = 0.85, grid: int = 15) -> None:
+    def __init__(self, ctx: PlanningContext, reach_fraction: float = 0.85, grid: int = 15,
+                 belief: BeliefView | None = None) -> None:
         if not 0.0 < reach_fraction <= 1.0 or grid < 2:
             raise ValueError("reach_fraction must lie in (0, 1] and grid be at least 2")
         self.ctx = ctx
+        self.belief = belief
         slant = reach_fraction * ctx.camera.range_m
         self.reach_m = math.sqrt(max(slant**2 - ctx.altitude_m**2, 1.0))
         self._grid = grid
@@ -504,15 +521,26 @@ class LoiterPlanner:
         self._goal = self._plan(tracks)
         return self._goal
 
+    def _points(self, tracks: TrackArrays) -> tuple[FloatArray, FloatArray]:
+        """Where each target may be: the belief's points (n, M, 2) and weights (n, M) when the
+        planner has a belief of these tracks, else each track's estimate ((n, 1, 2), weight 1)."""
+        view = self.belief() if self.belief is not None else None
+        if view is not None and np.array_equal(view[0], tracks.ids):
+            return view[1], view[2]
+        return tracks.p_ne_m[:, None, :], np.ones((tracks.n, 1))
+
     def _plan(self, tracks: TrackArrays) -> FloatArray:
-        p = tracks.p_ne_m
+        pts, wts = self._points(tracks)
         w = 1.0 + np.sqrt(tracks.P[:, 0, 0] + tracks.P[:, 1, 1]) / 10.0
+        p = (wts[:, :, None] * pts).sum(axis=1)  # (n, 2)
         lo, hi = p.min(axis=0), p.max(axis=0)
         best = 0.5 * (lo + hi)
         for _ in range(2):  # a grid over the targets' bounding box, then a finer one around its best
             cand = lo + self._unit * (hi - lo)  # (G, 2)
             d = np.linalg.norm(cand[:, None, :] - p[None, :, :], axis=2)  # (G, n)
-            cost = (np.maximum(d - self.reach_m, 0.0) ** 2) @ w + 1e-3 * (d**2).sum(axis=1)
+            dk = np.linalg.norm(cand[:, None, None, :] - pts[None], axis=3)  # (G, n, M)
+            hinge = (np.maximum(dk - self.reach_m, 0.0) ** 2 * wts[None]).sum(axis=2)  # (G, n)
+            cost = hinge @ w + 1e-3 * (d**2).sum(axis=1)
             best = cand[int(np.argmin(cost))]
             step = (hi - lo) / (self._grid - 1)
             lo, hi = best - step, best + step
@@ -522,7 +550,10 @@ class LoiterPlanner:
 def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
     def factory(ctx: PlanningContext) -> Policy:
         cfg = HoldAllConfig.for_context(ctx, **switches)
-        planner = LoiterPlanner(ctx) if cfg.use_loiter else FlyToPoiPlanner(ctx)
+        manager = DwellingManager(ctx, cfg)
+        planner: LoiterPlanner | FlyToPoiPlanner = (
+            LoiterPlanner(ctx, belief=manager.belief_view if cfg.loiter_belief else None)
+            if cfg.use_loiter else FlyToPoiPlanner(ctx))
         tracker: dict[str, float] = {}
         if cfg.use_maneuver:
             tracker["maneuver_nis_gate"] = cfg.maneuver_nis_gate
@@ -531,7 +562,7 @@ def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
             if cfg.unseen_velocity_decay_s > 0.0:
                 tracker["unseen_velocity_decay_s"] = cfg.unseen_velocity_decay_s
                 tracker["unseen_decay_after_s"] = cfg.unseen_decay_after_s
-        return Policy(name, DwellingManager(ctx, cfg), planner, tracker)
+        return Policy(name, manager, planner, tracker)
 
     return factory
 
@@ -549,3 +580,4 @@ register("holdall-no-search")(_make("holdall-no-search", use_search=False))
 register("holdall-no-loiter")(_make("holdall-no-loiter", use_loiter=False))
 register("holdall-no-sweep")(_make("holdall-no-sweep", sweep_poses=False))
 register("holdall-no-maneuver")(_make("holdall-no-maneuver", use_maneuver=False))
+register("holdall+belief-loiter")(_make("holdall+belief-loiter", loiter_belief=True))

@@ -101,6 +101,8 @@ class TeamHoldAll(AircraftPolicy):
         share_in_reach: also hold the other groups' targets whose estimate lies within this
             aircraft's reach (the ground distance at which the slant range is the camera's
             range); the name is then ``team-holdall+share``.
+        base: the one-UAV policy each aircraft runs on its group (a ``holdall`` variant); the
+            name is then ``team-<base>`` (without ``share_in_reach``).
 
     Attributes:
         policy: the aircraft's own ``holdall`` policy.
@@ -108,9 +110,9 @@ class TeamHoldAll(AircraftPolicy):
     """
 
     def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
-                 share_in_reach: bool = False) -> None:
-        self.policy = make_policy("holdall", ctxs[index])
-        super().__init__("team-holdall+share" if share_in_reach else "team-holdall", index,
+                 share_in_reach: bool = False, base: str = "holdall") -> None:
+        self.policy = make_policy(base, ctxs[index])
+        super().__init__("team-holdall+share" if share_in_reach else f"team-{base}", index,
                          self.policy.tracker_options)
         own = ctxs[index]
         self.reach_m = (math.sqrt(max(own.camera.range_m**2 - own.altitude_m**2, 0.0)) if share_in_reach
@@ -175,3 +177,9 @@ def team_holdall(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
 def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
     """``team-holdall``, each aircraft also holding the other groups' targets within its reach."""
     return TeamHoldAll(ctxs, index, share_in_reach=True)
+
+
+@register_team("team-holdall+belief-loiter")
+def team_holdall_belief_loiter(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``team-holdall`` whose aircraft fly ``holdall+belief-loiter``'s path (the search belief kept in reach)."""
+    return TeamHoldAll(ctxs, index, base="holdall+belief-loiter")
