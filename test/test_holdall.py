@@ -133,7 +133,7 @@ def test_loiter_keeps_every_target_in_reach_when_it_can(ctx):
 def _cloud_view(ids, points):
     """A belief view of one cloud per target: the given points, equal weights."""
     pts = np.asarray(points, float)
-    return lambda: (np.asarray(ids), pts, np.full(pts.shape[:2], 1.0 / pts.shape[1]))
+    return lambda tracks, nav, t_s: (np.asarray(ids), pts, np.full(pts.shape[:2], 1.0 / pts.shape[1]))
 
 
 def test_belief_loiter_keeps_the_cloud_in_reach_not_the_estimate(ctx):
@@ -154,7 +154,7 @@ def test_belief_loiter_falls_back_to_the_estimates_on_other_tracks(ctx):
     stale = _cloud_view([0, 1, 7], np.zeros((3, 4, 2)))  # a belief of another track set
     plain = LoiterPlanner(ctx).plan(tracks, _nav(), np.zeros(3), 0.0)
     np.testing.assert_array_equal(LoiterPlanner(ctx, belief=stale).plan(tracks, _nav(), np.zeros(3), 0.0), plain)
-    np.testing.assert_array_equal(LoiterPlanner(ctx, belief=lambda: None).plan(tracks, _nav(), np.zeros(3), 0.0),
+    np.testing.assert_array_equal(LoiterPlanner(ctx, belief=lambda tracks, nav, t_s: None).plan(tracks, _nav(), np.zeros(3), 0.0),
                                   plain)
 
 
@@ -163,9 +163,24 @@ def test_belief_loiter_reads_the_managers_belief(ctx):
     assert pol.planner.belief is not None and make_policy("holdall", ctx).planner.belief is None
     tracks = _tracks(0.0, [[0.0, 0.0], [100.0, 0.0]], np.zeros((2, 2)), [0.0, 0.0])
     pol.manager.choose(tracks, _nav(), 0.0)
-    ids, pts, wts = pol.planner.belief()
+    ids, pts, wts = pol.planner.belief(tracks, _nav(), 0.0)
     np.testing.assert_array_equal(ids, tracks.ids)
     assert pts.shape == (2, HoldAllConfig().search_particles, 2) and wts.shape == pts.shape[:2]
+
+
+def test_a_planner_only_copy_of_belief_loiter_plans_as_the_policy_does(ctx):
+    """The graph's path planner node holds a copy whose manager never chooses: its planner steps
+    that manager itself, so its goals are those of the in-process policy (manager, then planner)."""
+    both, alone = make_policy("holdall+belief-loiter", ctx), make_policy("holdall+belief-loiter", ctx)
+    for k in range(40):
+        t = 0.1 * k
+        seen = [t if k % 7 == 0 else 0.0, t if k < 5 else 0.0, 0.0]
+        tracks = _tracks(t, [[50.0 + 5 * t, 0.0], [-120.0, 30.0 - 4 * t], [260.0, 200.0]],
+                         [[5.0, 0.0], [0.0, -4.0], [0.0, 0.0]], seen, sigma=3.0 + t)
+        nav = _nav(t, (13.0 * t, 0.0))
+        poi = both.manager.choose(tracks, nav, t)
+        np.testing.assert_array_equal(alone.planner.plan(tracks, nav, poi, t), both.planner.plan(tracks, nav, poi, t))
+    assert alone.manager.belief_at(tracks, nav, t)[0].tolist() == [0, 1, 2]
 
 
 @pytest.mark.parametrize("bad", [{"dwell_frames": 0}, {"p_detect": 1.0}, {"hypothesis_step_s": 0.0},

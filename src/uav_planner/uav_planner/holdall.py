@@ -77,8 +77,9 @@ from uav_planner.policy import FlyToPoiPlanner, PlanningContext, Policy, ground_
 from uav_planner.search import ParticleBelief, SearchBelief
 
 FloatArray = NDArray[np.float64]
-#: A source of the search belief: (track ids, points (n, M, 2), weights (n, M)) or None.
-BeliefView = Callable[[], "tuple[NDArray[np.int64], FloatArray, FloatArray] | None"]
+#: A source of the search belief at a frame ``(tracks, nav, t_s)``: (track ids, points (n, M, 2),
+#: weights (n, M)), or None.
+BeliefView = Callable[[TrackArrays, NavState, float], "tuple[NDArray[np.int64], FloatArray, FloatArray] | None"]
 
 
 @dataclass(frozen=True)
@@ -258,6 +259,7 @@ class DwellingManager:
         self.blind_until_s = -math.inf
         self.pose_ne_m: FloatArray | None = None  # a pose chosen for more than its focus (a pair)
         self._belief_view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None = None
+        self._belief_t_s: float | None = None
 
     def _reaim_angle(self, poi_ne_m: FloatArray, nav: NavState) -> FloatArray:
         """The re-aim angle, seen from the UAV, from the current pointing to ground points (C, 2)."""
@@ -358,7 +360,7 @@ class DwellingManager:
             b.record_miss(~seen_now, inside.reshape(spread.shape[:3]).mean(axis=2))
             wts = b.posterior()
         if self.cfg.use_search:
-            self._belief_view = (tracks.ids, pts, wts)
+            self._belief_view, self._belief_t_s = (tracks.ids, pts, wts), t_s
         if self.focus is not None and seen_now[self.focus]:
             self.measured_frames += 1
         if not usable and self.poi is not None:
@@ -371,12 +373,17 @@ class DwellingManager:
         self.poi = poi
         return poi
 
-    def belief_view(self) -> tuple[NDArray[np.int64], FloatArray, FloatArray] | None:
-        """The search belief of the last :meth:`choose`: track ids (n,), points (n, M, 2), weights (n, M).
+    def belief_at(self, tracks: TrackArrays, nav: NavState,
+                  t_s: float) -> tuple[NDArray[np.int64], FloatArray, FloatArray] | None:
+        """The search belief at frame ``t_s``: track ids (n,), points (n, M, 2), weights (n, M).
 
-        ``None`` before the first choice with the search on.
+        When :meth:`choose` has not run at ``t_s`` (a copy of the policy that only plans, as the
+        graph's path planner node holds), it runs here on the same inputs first, so that copy's
+        belief is the one the gimbal manager has.  ``None`` with the search off or no tracks.
         """
-        return self._belief_view
+        if self._belief_t_s is None or abs(self._belief_t_s - t_s) > 1e-9:
+            self.choose(tracks, nav, t_s)
+        return self._belief_view if self._belief_t_s is not None and abs(self._belief_t_s - t_s) <= 1e-9 else None
 
     def _spread(self, pts: FloatArray, P_ne: FloatArray) -> FloatArray:
         """The points a pose must hold, (n, M, S, 2): particles as they are (they were drawn
@@ -485,6 +492,13 @@ class LoiterPlanner:
     ``r_reach`` is the ground distance at which the slant range is ``reach_fraction`` of the
     camera range, and ``w_i`` grows with the target's uncertainty.  The UAV then circles over the
     goal.  Departs from Eqs. (19)-(23), which fly toward one target and leave the others behind.
+
+    With a ``belief`` (``holdall+belief-loiter``: the gimbal manager's
+    :meth:`DwellingManager.belief_at`) the hinge term is the expectation over the search
+    belief's weighted points of each target, ``sum_k w_ik max(0, d_ik - r_reach)^2``, and ``d_i``
+    is the distance to the belief's mean: the path keeps where a lost target may be in reach,
+    not its drifting estimate.  The belief is read every frame (it may step a planner-only copy
+    of the manager); without one, or for other tracks, the estimates are used.
     """
 
     def __init__(self, ctx: PlanningContext, reach_fraction: float = 0.85, grid: int = 15,
@@ -515,22 +529,24 @@ class LoiterPlanner:
         """
         if tracks.n == 0:
             return np.asarray(poi_ned_m, dtype=float).copy()
+        view = self.belief(tracks, nav, t_s) if self.belief is not None else None  # every frame: it may step a copy
         if self._goal is not None and t_s < self._next_plan_s - 1e-9:
             return self._goal  # re-planned once per decision period: the targets move ~5 m in it
         self._next_plan_s = t_s + self.ctx.decision_period_s
-        self._goal = self._plan(tracks)
+        self._goal = self._plan(tracks, view)
         return self._goal
 
-    def _points(self, tracks: TrackArrays) -> tuple[FloatArray, FloatArray]:
-        """Where each target may be: the belief's points (n, M, 2) and weights (n, M) when the
-        planner has a belief of these tracks, else each track's estimate ((n, 1, 2), weight 1)."""
-        view = self.belief() if self.belief is not None else None
+    @staticmethod
+    def _points(tracks: TrackArrays, view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None
+                ) -> tuple[FloatArray, FloatArray]:
+        """Where each target may be: the belief's points (n, M, 2) and weights (n, M) when ``view``
+        is a belief of these tracks, else each track's estimate ((n, 1, 2), weight 1)."""
         if view is not None and np.array_equal(view[0], tracks.ids):
             return view[1], view[2]
         return tracks.p_ne_m[:, None, :], np.ones((tracks.n, 1))
 
-    def _plan(self, tracks: TrackArrays) -> FloatArray:
-        pts, wts = self._points(tracks)
+    def _plan(self, tracks: TrackArrays, view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None) -> FloatArray:
+        pts, wts = self._points(tracks, view)
         w = 1.0 + np.sqrt(tracks.P[:, 0, 0] + tracks.P[:, 1, 1]) / 10.0
         p = (wts[:, :, None] * pts).sum(axis=1)  # (n, 2)
         lo, hi = p.min(axis=0), p.max(axis=0)
@@ -552,7 +568,7 @@ def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
         cfg = HoldAllConfig.for_context(ctx, **switches)
         manager = DwellingManager(ctx, cfg)
         planner: LoiterPlanner | FlyToPoiPlanner = (
-            LoiterPlanner(ctx, belief=manager.belief_view if cfg.loiter_belief else None)
+            LoiterPlanner(ctx, belief=manager.belief_at if cfg.loiter_belief else None)
             if cfg.use_loiter else FlyToPoiPlanner(ctx))
         tracker: dict[str, float] = {}
         if cfg.use_maneuver:
