@@ -515,6 +515,29 @@ def test_nav_from_cdr_equals_nav_from_msg(seed: int) -> None:
     assert np.array_equal(nav.p_ned_m, got.p_ned_m) and nav.yaw_rad == got.yaw_rad
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_pose_from_cdr_of_a_message_equals_its_cdr(seed: int) -> None:
+    """A message delivered in-process (uav_msgs_py.intra) reads as its CDR does, checks included."""
+    from rclpy.serialization import serialize_message
+
+    msg = nav_to_msg(_nav(np.random.default_rng(90 + seed)), child_frame_id="uav0/base_link")
+    k1, p1, o1, n1 = pose_from_cdr(msg, expected_child_frame_id="uav0/base_link")
+    k2, p2, o2, n2 = pose_from_cdr(serialize_message(msg), expected_child_frame_id="uav0/base_link")
+    assert (k1, p1, o1) == (k2, p2, o2) and n1.t_s == n2.t_s
+    assert np.array_equal(n1.p_ned_m, n2.p_ned_m) and np.array_equal(n1.v_ned_mps, n2.v_ned_mps)
+    assert (n1.roll_rad, n1.pitch_rad, n1.yaw_rad) == (n2.roll_rad, n2.pitch_rad, n2.yaw_rad)
+    assert nav_from_cdr(msg, expected_child_frame_id="uav0/base_link")[0] == k2
+    with pytest.raises(MalformedMessageError, match="child_frame_id"):
+        pose_from_cdr(msg, expected_child_frame_id="uav1/base_link")
+    with pytest.raises(MalformedMessageError, match="not an Odometry"):
+        pose_from_cdr(Time())
+
+
+def test_cloud_from_cdr_passes_a_message_through() -> None:
+    msg = _track_cloud(2)
+    assert cloud_from_cdr(msg) is msg
+
+
 def test_nav_from_cdr_rejects_bytes_that_are_not_odometry() -> None:
     from rclpy.serialization import serialize_message
 

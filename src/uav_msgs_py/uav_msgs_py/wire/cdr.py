@@ -95,6 +95,8 @@ def pose_from_cdr(
     Raises:
         MalformedMessageError: as :func:`nav_from_cdr`.
     """
+    if not isinstance(data, (bytes, bytearray, memoryview)):  # a message delivered in-process
+        return _pose_from_message(data, expected_frame_id, expected_child_frame_id)
     buf = bytes(data)
     order = _encapsulation(buf, "odometry")
     try:
@@ -111,6 +113,24 @@ def pose_from_cdr(
     i = _ODOM_LINEAR
     position, orientation = (v[0], v[1], v[2]), (v[3], v[4], v[5], v[6])
     return key, position, orientation, nav_state(key / NS_PER_S, position, orientation, (v[i], v[i + 1], v[i + 2]))
+
+
+def _pose_from_message(msg: Any, expected_frame_id: str | None, expected_child_frame_id: str | None,
+                       ) -> tuple[int, tuple[float, float, float], tuple[float, float, float, float], NavState]:
+    """:func:`pose_from_cdr` of a ``nav_msgs/Odometry`` message object (one that
+    :mod:`uav_msgs_py.intra` delivered without serialising it): the same values and checks."""
+    try:
+        stamp, pose, lin = msg.header.stamp, msg.pose.pose, msg.twist.twist.linear
+        frame_id, child = msg.header.frame_id, msg.child_frame_id
+        p, o = pose.position, pose.orientation
+        position, orientation = (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)
+        v_flu = (lin.x, lin.y, lin.z)
+    except AttributeError as exc:
+        raise MalformedMessageError(f"odometry: not an Odometry ({exc})") from None
+    check_frame("odometry header.frame_id", frame_id, expected_frame_id)
+    check_frame("odometry child_frame_id", child, expected_child_frame_id)
+    key = stamp_ns_of(stamp.sec, stamp.nanosec)
+    return key, position, orientation, nav_state(key / NS_PER_S, position, orientation, v_flu)
 
 
 # ============================================================================================
@@ -206,11 +226,15 @@ def cloud_from_cdr(data: bytes | memoryview) -> CdrCloud:
     """A serialised ``sensor_msgs/PointCloud2`` (a ``raw=True`` subscription) as a :class:`CdrCloud`.
 
     Only the CDR is checked here (encapsulation, lengths inside the buffer, UTF-8 strings);
-    the field layout, steps and data length are the readers' checks, as for a message.
+    the field layout, steps and data length are the readers' checks, as for a message.  A
+    message object (one that :mod:`uav_msgs_py.intra` delivered without serialising it) is
+    returned as it is: the cloud readers take it as they take a :class:`CdrCloud`.
 
     Raises:
         MalformedMessageError: on bytes that are not a PointCloud2's CDR.
     """
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        return cast(CdrCloud, data)
     buf = bytes(data)
     order = _encapsulation(buf, "PointCloud2")
     try:
