@@ -9,7 +9,10 @@ same ones its own process would take after ``python -m PKG.MODULE``; they reach 
 ``cli_args`` and apply to it alone.  No global ``use_sim_time`` is set: each node says its own
 (the world runs on the wall clock, the others on ``/clock``).  The nodes run through
 :func:`uav_msgs_py.node_runner.run_nodes`: built in order, their start-up waits concurrent,
-one executor.  The process exits with the first failing node's code (the line
+one executor; what one node publishes reaches the others in the process without DDS or
+serialisation (:mod:`uav_msgs_py.intra`: the message object, in publishing order, with the
+topic's QoS; DDS carries it only to subscribers in other processes; ``UAV_INTRA=0`` in the
+environment turns this off).  The process exits with the first failing node's code (the line
 :data:`uav_msgs_py.node_runner.MEMBER_FAILED` on stderr names it) and prints one
 ``NAME: drops: {...}`` line per node; every node's log lines carry its name.
 """

@@ -114,10 +114,10 @@ class TfNode(Node):
                 self.drops.attach(sync, stream, topic)
         self.create_subscription(CameraInfo, self.t_info, self._on_camera_info, qos.LATCHED_QOS)
         # raw: the Odometry and the detections read straight from their CDR (no message objects)
-        self.create_subscription(Odometry, self.t_truth, self._on_truth, qos.DATA_QOS, raw=True)
-        self.create_subscription(Odometry, self.t_nav, self._on_nav, qos.DATA_QOS, raw=True)
+        ns.subscribe_raw(self, Odometry, self.t_truth, self._on_truth, qos.DATA_QOS)
+        ns.subscribe_raw(self, Odometry, self.t_nav, self._on_nav, qos.DATA_QOS)
         self.create_subscription(JointState, self.t_joint, self._on_joint, qos.DATA_QOS)
-        self.create_subscription(PointCloud2, self.t_det, self._on_det, qos.DATA_QOS, raw=True)
+        ns.subscribe_raw(self, PointCloud2, self.t_det, self._on_det, qos.DATA_QOS)
 
     # ---- callbacks ------------------------------------------------------------------------
 

@@ -30,8 +30,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from uav_msgs_py.node_support import DropCounter, ForeignPublishers, GraphTimeoutError
 from uav_msgs_py.params import ParameterError
 
-__all__ = ["EXIT_BAD_OUTPUT", "EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK", "EXIT_STALL", "EXECUTORS",
-           "EXECUTOR_ENV", "FLUSH_S",
+__all__ = ["DDS_POLL_S", "EXIT_BAD_OUTPUT", "EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK", "EXIT_STALL",
+           "EXECUTORS", "EXECUTOR_ENV", "FLUSH_S",
            "MEMBER_FAILED", "TEARDOWN_WATCHDOG_S", "GraphNode", "executor_kind", "make_executor", "run_node", "run_nodes",
            "steady_clock", "with_sim_time"]
 
@@ -49,6 +49,10 @@ EXECUTORS = ("events", "single")
 EXECUTOR_ENV = "UAV_EXECUTOR"
 #: Seconds a process of several nodes that ended cleanly waits for its last messages to be acknowledged.
 FLUSH_S = 3.0
+#: While the deliveries inside a process of several nodes keep its loop busy, the executor looks
+#: at DDS's events (other processes' messages, timers) at most this often, s: a look with nothing
+#: to do costs about as much as a dozen deliveries.
+DDS_POLL_S = 0.005
 
 
 
@@ -143,7 +147,9 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
     each (a node's peers may be its neighbours in this process, whose input subscriptions exist
     only once they started; starts are serialised).  The executor spins every node until one of
     them ends (its ``exit_code``) or a signal arrives.  Several nodes: each one's drop summary
-    line is prefixed by its name (``tracker: drops: {...}``), a failure ends the process with
+    line is prefixed by its name (``tracker: drops: {...}``), their messages to each other go
+    through the process's :class:`uav_msgs_py.intra.IntraBus` (not serialised; on DDS only for
+    subscribers in other processes; ``UAV_INTRA=0`` turns it off), a failure ends the process with
     the failing node's code and the :data:`MEMBER_FAILED` line on stderr, and a clean end first
     waits (:data:`FLUSH_S` at most) until the subscribers acknowledged every reliable message.
 
@@ -156,7 +162,11 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
         The exit code of the first node that failed (in build order when several end together),
         else :data:`EXIT_OK`; the codes are :func:`run_node`'s.
     """
+    from uav_msgs_py import intra
+
+    local = len(factories) > 1 and intra.configure_dds()  # before rclpy starts Fast DDS
     rclpy.init(args=with_sim_time(args) if sim_time else (list(sys.argv) if args is None else list(args)))
+    bus = intra.install(rclpy.get_default_context()) if local else None
     nodes: list[tuple[str, GraphNode]] = []
     where = [factories[0][0] if factories else "node"]  # the node an exception belongs to
     building = True
@@ -181,8 +191,15 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
             profiler = cProfile.Profile()
             profiler.enable()
         try:
+            poll_at = 0.0
             while rclpy.ok() and all(node.exit_code is None for _, node in nodes):
-                executor.spin_once(timeout_sec=0.25)
+                if bus is not None and bus.spin_some():  # the process's own deliveries; DDS's in between
+                    now = time.monotonic()
+                    if now >= poll_at:
+                        poll_at = now + DDS_POLL_S
+                        executor.spin_once(timeout_sec=0)
+                else:
+                    executor.spin_once(timeout_sec=0.25)
         finally:
             if profiler is not None and profile_dir:
                 profiler.disable()
@@ -224,6 +241,8 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
         for _, node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+        if bus is not None:
+            intra.uninstall()
         watchdog.cancel()
     return code
 

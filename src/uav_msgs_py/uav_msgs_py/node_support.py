@@ -56,7 +56,7 @@ from uav_msgs_py.stepping import StampSync
 __all__ = ["DROPS_PREFIX", "FOREIGN_PUBLISHER", "IMPLAUSIBLE", "MALFORMED", "MODES", "DropCounter",
            "ForeignPublishers", "FrameAck", "GraphTimeoutError", "ParameterError", "StampSync", "clock_ns", "declare_common",
            "declare_specs", "declare_stamp_lead", "descriptor", "fail", "format_wait_spec", "on_parameter_change",
-           "parse_wait_spec", "subscribe_synced", "wait_for_matches"]
+           "parse_wait_spec", "subscribe_raw", "subscribe_synced", "wait_for_matches"]
 
 T = TypeVar("T")
 
@@ -446,7 +446,9 @@ def subscribe_synced(node: Node, drops: DropCounter, sync: StampSync, stream: st
     (a malformed or implausible one is dropped and counted by ``drops``, never passed on), put it
     into ``sync`` as ``stream`` (at ``now_ns()`` for the lead rule; what the rules drop is counted
     too) and call ``on_frame`` (which pops the complete frames).  ``raw`` hands ``decode`` the
-    CDR bytes.  A ``sensor_msgs/PointCloud2`` is always subscribed raw: its CDR is read into a
+    CDR bytes, or the message itself when a node of the same process published it
+    (:func:`subscribe_raw`: the :mod:`uav_msgs_py.wire.cdr` readers take both).  A
+    ``sensor_msgs/PointCloud2`` is always subscribed raw: its CDR is read into a
     :class:`~uav_msgs_py.wire.cdr.CdrCloud`, which ``decode`` takes as it takes the message
     (:func:`~uav_msgs_py.wire.cdr.from_cloud_cdr`; no message objects are built)."""
     from sensor_msgs.msg import PointCloud2
@@ -464,7 +466,20 @@ def subscribe_synced(node: Node, drops: DropCounter, sync: StampSync, stream: st
         if sync.put(stream, got[0], got[1], None if now_ns is None else now_ns()):
             on_frame()
 
-    return node.create_subscription(msg_type, topic, callback, qos_profile, raw=raw)
+    if raw:
+        return subscribe_raw(node, msg_type, topic, callback, qos_profile)
+    return node.create_subscription(msg_type, topic, callback, qos_profile)
+
+
+def subscribe_raw(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
+    """A raw subscription (``callback`` gets the CDR bytes) whose callback also takes the
+    message object, which a publisher in the same process delivers as it is
+    (:mod:`uav_msgs_py.intra`; the :mod:`uav_msgs_py.wire.cdr` readers take both)."""
+    from uav_msgs_py import intra
+
+    sub = node.create_subscription(msg_type, topic, callback, qos_profile, raw=True)
+    intra.takes_messages(sub)
+    return sub
 
 
 def publish_each_frame(node: Any, sync: StampSync, publisher: Any, decide: Callable[[dict[str, Any], float], Any],

@@ -144,7 +144,7 @@ class TrackerNode(Node):
         ns.subscribe_synced(self, self.drops, self.sync, "joint_states", JointState, self.t_joint,
                             _stamped_gimbal, self._advance, qos.DATA_QOS, check=pl.check_gimbal, now_ns=now)
         self.drops.attach(self.sync, "detections", self.t_det)
-        self.create_subscription(PointCloud2, self.t_det, self._on_det, qos.DATA_QOS, raw=True)  # CdrCloud views
+        ns.subscribe_raw(self, PointCloud2, self.t_det, self._on_det, qos.DATA_QOS)  # CdrCloud views
         expected = {self.t_nav: ("world",), topics.WORLD_CUES_TOPIC: ("world",), self.t_info: ("sensor",),
                     self.t_joint: ("sensor",), self.t_det: ("sensor",), topics.CLOCK_TOPIC: ("world",)}
         if self.linked:
