@@ -18,7 +18,8 @@ Figures (each measured in this run, side by side: these machines are shared and 
   is the mean fps of ``one`` over that of ``per-node`` (issue 11's goal on ``team2``: >= 2),
   ``rss_mb`` each layout's peak per process (a container is named by its nodes, ``a+b+...``),
   ``node_cpu_ms_per_frame`` the CPU the node processes spent per frame in each run (start-up
-  included): steadier than frames/s on a shared machine, and on 2 CPUs ``one`` can reach 2x
+  included) and ``stepping_cpu_ms_per_frame`` the same from the first frame on (start-up
+  excluded): steadier than frames/s on a shared machine, and on 2 CPUs ``one`` can reach 2x
   the frames/s of ``per-node`` only where ``per-node`` spends 4x its CPU per frame.
 * ``team_processes``: the same on ``team2`` with ``team-holdall`` (:data:`TEAM_DURATION_S`): two
   UAVs' nodes in their namespaces and the comms node (a namespaced node is named
@@ -33,6 +34,7 @@ import random
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -95,19 +97,37 @@ def _process_name(cmdline: list[str]) -> str | None:
     return f"{ns}/{name}" if ns and name else name
 
 
+#: What run_all prints on stderr when the graph starts stepping (start-up is over).
+STEPPING = "graph matched, stepping"
+
+
 def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "per-node",
               scenario: str = "paper") -> dict[str, Any]:
     """One lockstep run_all (``--processes``): its summary fps, the peak RSS of each process and
-    the CPU time of the node processes per frame (start-up included, run_all's own excluded)."""
+    the CPU time of the node processes per frame: ``node_cpu_ms_per_frame`` over the whole run
+    (start-up included, run_all's own excluded) and ``stepping_cpu_ms_per_frame`` from the
+    moment run_all says the graph steps (:data:`STEPPING`) to the end (start-up excluded)."""
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         summary = Path(tmp) / "summary.json"
         cmd = [sys.executable, "-m", "bringup.run_all", "--scenario", scenario, "--seed", "1", "--planner", planner,
                "--duration", str(duration_s), "--summary-json", str(summary), "--domain-id", str(_domain()),
                "--processes", processes]
-        proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(0), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                text=True)
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(0), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        err_chunks: list[bytes] = []
+        stepping = threading.Event()
+
+        def read_stderr() -> None:  # tqdm's progress has no newlines: read chunks
+            assert proc.stderr is not None
+            while chunk := os.read(proc.stderr.fileno(), 4096):
+                err_chunks.append(chunk)
+                if not stepping.is_set() and STEPPING.encode() in b"".join(err_chunks[-2:]):
+                    stepping.set()
+
+        reader = threading.Thread(target=read_stderr, daemon=True)
+        reader.start()
         rss: dict[str, float] = {}
         cpu: dict[int, float] = {}  # CPU seconds of each node process, as last sampled
+        cpu_at_stepping: float | None = None
         t0 = time.monotonic()
         try:
             parent = psutil.Process(proc.pid)
@@ -122,17 +142,25 @@ def graph_run(planner: str, duration_s: float = DURATION_S, processes: str = "pe
                             cpu[c.pid] = t.user + t.system
                 except psutil.Error:
                     pass
+                if cpu_at_stepping is None and stepping.is_set():
+                    cpu_at_stepping = sum(cpu.values())
                 time.sleep(0.1)
         finally:
             if proc.poll() is None:
                 proc.kill()
-            _, err = proc.communicate()
+            proc.wait()
+            reader.join(timeout=10)
+        err = b"".join(err_chunks).decode(errors="replace")
         if proc.returncode != 0 or not summary.exists():
             return {"ok": False, "error": err.strip().splitlines()[-3:] if err else f"exit {proc.returncode}"}
         s = json.loads(summary.read_text())
-        return {"ok": True, "fps": float(s["frames_per_second"]), "frames": s["frames"],
-                "node_cpu_ms_per_frame": round(1e3 * sum(cpu.values()) / max(int(s["frames"]), 1), 2),
-                "rss_mb": {k: round(v, 1) for k, v in sorted(rss.items())}}
+        frames = max(int(s["frames"]), 1)
+        out = {"ok": True, "fps": float(s["frames_per_second"]), "frames": s["frames"],
+               "node_cpu_ms_per_frame": round(1e3 * sum(cpu.values()) / frames, 2),
+               "rss_mb": {k: round(v, 1) for k, v in sorted(rss.items())}}
+        if cpu_at_stepping is not None:
+            out["stepping_cpu_ms_per_frame"] = round(1e3 * (sum(cpu.values()) - cpu_at_stepping) / frames, 2)
+        return out
 
 
 def layouts(planner: str, repeats: int = LAYOUT_REPEATS, scenario: str = "paper",
@@ -153,6 +181,7 @@ def layouts(planner: str, repeats: int = LAYOUT_REPEATS, scenario: str = "paper"
             means[layout] = sum(r["fps"] for r in ok) / len(ok)
             out[layout] = {"fps": [round(r["fps"], 1) for r in ok], "mean_fps": round(means[layout], 1),
                            "node_cpu_ms_per_frame": [r["node_cpu_ms_per_frame"] for r in ok],
+                           "stepping_cpu_ms_per_frame": [r.get("stepping_cpu_ms_per_frame") for r in ok],
                            "rss_mb": {k: max(r["rss_mb"].get(k, 0.0) for r in ok)
                                       for k in sorted({k for r in ok for k in r["rss_mb"]})}}
     if "one" in means and "per-node" in means:
