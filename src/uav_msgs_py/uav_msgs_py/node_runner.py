@@ -51,8 +51,9 @@ EXECUTOR_ENV = "UAV_EXECUTOR"
 FLUSH_S = 3.0
 #: While the deliveries inside a process of several nodes keep its loop busy, the executor looks
 #: at DDS's events (other processes' messages, timers) at most this often, s: a look with nothing
-#: to do costs about as much as a dozen deliveries.
-DDS_POLL_S = 0.005
+#: to do costs about as much as a dozen deliveries.  Once the process's own deliveries run out,
+#: the loop waits on DDS and serves its events at once.
+DDS_POLL_S = 0.02
 
 
 
