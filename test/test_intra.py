@@ -178,6 +178,20 @@ def test_configure_dds_only_for_fast_dds_without_a_user_profile(tmp_path: Path) 
     assert not intra.configure_dds({intra.ENV: "0"})
 
 
+def test_a_participant_that_matches_its_own_endpoints_gets_no_bus() -> None:
+    """This process's Fast DDS was not told to ignore its own endpoints (no profile before its
+    first rclpy.init): the probe sees the match, so run_nodes would make no bus (no duplicates)."""
+    import rclpy
+
+    with domain_id() as domain:
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            assert not intra.ignores_local_endpoints(context)
+        finally:
+            rclpy.try_shutdown(context=context)
+
+
 _END_TO_END = textwrap.dedent("""
     import json, time
     import rclpy
@@ -188,6 +202,7 @@ _END_TO_END = textwrap.dedent("""
 
     assert intra.configure_dds()
     rclpy.init()
+    assert intra.ignores_local_endpoints(rclpy.get_default_context())
     bus = intra.install(rclpy.get_default_context())
     other = Context()
     rclpy.init(context=other)  # another participant: what another process would be

@@ -12,8 +12,9 @@ gets the latched message from DDS).
 So that a local subscriber does not get a DDS copy as well, the process's DDS participant
 ignores its own endpoints (Fast DDS's ``fastdds.ignore_local_endpoints``, :func:`configure_dds`,
 set before rclpy starts): DDS then matches and delivers only between processes, and this bus
-only inside one.  Without that guarantee (another RMW, a profiles file of the user's) there is
-no bus and the nodes talk through DDS as they do in a process of their own.
+only inside one.  Without that guarantee (another RMW, a profiles file of the user's, a process
+that started rclpy before: :func:`ignores_local_endpoints` probes it) there is no bus and the
+nodes talk through DDS as they do in a process of their own.
 
 What a subscriber sees is what DDS would give it:
 
@@ -48,8 +49,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DDS_PROFILE", "ENV", "IntraBus", "active_bus", "compatible", "configure_dds", "install",
-           "takes_messages", "uninstall"]
+__all__ = ["DDS_PROFILE", "ENV", "IntraBus", "active_bus", "compatible", "configure_dds", "ignores_local_endpoints",
+           "install", "takes_messages", "uninstall"]
 
 #: ``UAV_INTRA=0`` in a process's environment turns the bus off (every message through DDS).
 ENV = "UAV_INTRA"
@@ -98,6 +99,29 @@ def configure_dds(environ: dict[str, str] | None = None) -> bool:
         return False
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
     return True
+
+
+def ignores_local_endpoints(context: Any) -> bool:
+    """Whether DDS leaves the endpoints of this process unmatched with each other (:func:`configure_dds`
+    took effect: Fast DDS reads its profiles once per process, so not in a process that started
+    rclpy before): a probe publisher and subscription on a private topic, looked at right after
+    they are made (Fast DDS matches the endpoints of one participant as it makes them).
+
+    Args:
+        context: the started rclpy context whose participant is probed (call before :func:`install`).
+    """
+    from rclpy.node import Node
+    from std_msgs.msg import Header
+
+    name = f"intra_probe_{os.getpid()}"
+    node = Node(name, context=context, use_global_arguments=False, start_parameter_services=False,
+                enable_rosout=False)
+    try:
+        publisher = node.create_publisher(Header, f"/_{name}", 1)
+        node.create_subscription(Header, f"/_{name}", lambda _msg: None, 1)
+        return bool(publisher.get_subscription_count() == 0)
+    finally:
+        node.destroy_node()
 
 
 def compatible(pub_qos: Any, sub_qos: Any) -> bool:
@@ -224,6 +248,9 @@ class IntraBus:
                     w.readers = [x for x in w.readers if x is not r]
                 r.history.clear()
             for topic, writers in self._writers.items():
+                for w in writers:
+                    if w.handle is endpoint:
+                        w.readers = []
                 self._writers[topic] = [w for w in writers if w.handle is not endpoint]
 
     # ---- messages -------------------------------------------------------------------------
@@ -288,7 +315,8 @@ def install(context: Any) -> IntraBus:
     """Route the endpoints of every node of ``context`` through a new :class:`IntraBus` (a patch
     of ``rclpy.node.Node``'s ``create_publisher``, ``create_subscription``, ``destroy_publisher``
     and ``destroy_subscription``; the nodes of other contexts are left as they are).  Call it after
-    :func:`configure_dds` returned True and ``rclpy.init``, before the nodes are built.
+    :func:`configure_dds` returned True, ``rclpy.init`` and :func:`ignores_local_endpoints`
+    returned True, before the nodes are built.
 
     Raises:
         RuntimeError: when a bus is installed already.

@@ -167,7 +167,8 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
 
     local = len(factories) > 1 and intra.configure_dds()  # before rclpy starts Fast DDS
     rclpy.init(args=with_sim_time(args) if sim_time else (list(sys.argv) if args is None else list(args)))
-    bus = intra.install(rclpy.get_default_context()) if local else None
+    context = rclpy.get_default_context()
+    bus = intra.install(context) if local and intra.ignores_local_endpoints(context) else None
     nodes: list[tuple[str, GraphNode]] = []
     where = [factories[0][0] if factories else "node"]  # the node an exception belongs to
     building = True
