@@ -251,3 +251,69 @@ def test_end_to_end_local_once_external_through_dds() -> None:
     assert sorted(got["local"]) == ["0", "1", "2", "q0", "q1", "q2"]  # each once: no copy through DDS
     assert got["outside"] == ["0", "1", "2"]
     assert got["sent_dds"] == 3  # /intra_quiet has no subscriber outside the process
+
+
+def test_configure_dds_takes_its_own_profile_variable_as_its_own(tmp_path: Path) -> None:
+    """A second call (or a child that inherited the variable) still configures; :func:`intra.unset_dds`
+    takes out only the module's own variable."""
+    env = {"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}
+    assert intra.configure_dds(env) and intra.configure_dds(env)
+    intra.unset_dds(env)
+    assert env == {"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}
+    mine = {"FASTDDS_DEFAULT_PROFILES_FILE": str(tmp_path / "mine.xml")}
+    intra.unset_dds(mine)
+    assert mine == {"FASTDDS_DEFAULT_PROFILES_FILE": str(tmp_path / "mine.xml")}
+
+
+_TWICE = textwrap.dedent("""
+    import json, os, sys
+    from rclpy.node import Node
+    from std_msgs.msg import Header
+    from uav_msgs_py import intra, node_runner, qos
+
+    class Pair(Node):
+        # node 'a' publishes until node 'b' hears it; both end then (a 60 s guard ends them with 9)
+        heard = []
+        def __init__(self, name):
+            super().__init__(name)
+            self.exit_code = None
+        def wait_ready(self):
+            pass
+        def start(self):
+            if self.get_name() == "a":
+                pub = self.create_publisher(Header, "/twice", qos.DATA_QOS)
+                self.create_timer(0.05, lambda: pub.publish(Header(frame_id="x")))
+            else:
+                self.create_subscription(Header, "/twice", lambda m: Pair.heard.append(m.frame_id), qos.DATA_QOS)
+            self.create_timer(0.05, self.check, clock=node_runner.steady_clock())
+            self.create_timer(60.0, lambda: setattr(self, "exit_code", 9), clock=node_runner.steady_clock())
+        def check(self):
+            if Pair.heard:
+                self.exit_code = 0
+
+    codes, envs = [], []
+    for off in ("1", "1", "0"):
+        os.environ[intra.ENV] = off
+        Pair.heard = []
+        codes.append(node_runner.run_nodes([("a", lambda: Pair("a")), ("b", lambda: Pair("b"))], ["x"],
+                                           sim_time=False))
+        envs.append(os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"))
+    print(json.dumps({"codes": codes, "envs": envs}))
+""")
+
+
+def test_run_nodes_twice_in_one_process_and_without_a_bus_a_clear_error() -> None:
+    """The second run_nodes of a process gets its bus again; the environment keeps no profile
+    variable for child processes; and with the bus off (``UAV_INTRA=0``) in that process (its Fast
+    DDS read the profile once: it still ignores the process's own endpoints), the start-up ends at
+    once with an error naming the cause."""
+    with domain_id() as domain:
+        env = child_env(domain)
+        env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+        out = subprocess.run([sys.executable, "-c", _TWICE], cwd=ROOT, env=env, capture_output=True, text=True,
+                             timeout=200)
+    assert out.returncode == 0, out.stderr[-2000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["codes"] == [0, 0, 4], out.stderr[-2000:]
+    assert got["envs"] == [None, None, None]
+    assert "ignores its own endpoints" in out.stderr and "UAV_INTRA=0" in out.stderr

@@ -14,7 +14,11 @@ ignores its own endpoints (Fast DDS's ``fastdds.ignore_local_endpoints``, :func:
 set before rclpy starts): DDS then matches and delivers only between processes, and this bus
 only inside one.  Without that guarantee (another RMW, a profiles file of the user's, a process
 that started rclpy before: :func:`ignores_local_endpoints` probes it) there is no bus and the
-nodes talk through DDS as they do in a process of their own.
+nodes talk through DDS as they do in a process of their own.  Fast DDS reads the profile once per
+process: a process whose DDS ignores its own endpoints but that has no bus (``UAV_INTRA=0`` after
+an earlier run with the bus) ends at start with :class:`LocalEndpointsIgnoredError`
+(:func:`attach`), and the profile variable leaves the environment once the participant is made
+(:func:`unset_dds`: child processes do not inherit it).
 
 What a subscriber sees is what DDS would give it:
 
@@ -49,8 +53,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DDS_PROFILE", "ENV", "IntraBus", "active_bus", "compatible", "configure_dds", "ignores_local_endpoints",
-           "install", "takes_messages", "uninstall"]
+from uav_msgs_py.errors import UavMsgsError
+
+__all__ = ["DDS_PROFILE", "ENV", "IntraBus", "LocalEndpointsIgnoredError", "active_bus", "attach", "compatible",
+           "configure_dds", "ignores_local_endpoints", "install", "profile_path", "takes_messages", "uninstall",
+           "unset_dds"]
 
 #: ``UAV_INTRA=0`` in a process's environment turns the bus off (every message through DDS).
 ENV = "UAV_INTRA"
@@ -76,10 +83,16 @@ _FASTRTPS = ("rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
 _PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
+def profile_path() -> Path:
+    """Where :func:`configure_dds` writes :data:`DDS_PROFILE` (the system's temporary directory)."""
+    return Path(tempfile.gettempdir()) / "uav_geoloc_intra_fastdds.xml"
+
+
 def configure_dds(environ: dict[str, str] | None = None) -> bool:
     """Make this process's DDS participant ignore its own endpoints (:data:`DDS_PROFILE`), before
     rclpy starts; True when it is set (the bus may then run), False when it cannot be: ``UAV_INTRA=0``,
-    an RMW other than Fast DDS, or a profiles file of the user's in the environment.
+    an RMW other than Fast DDS, or a profiles file of the user's in the environment (a variable
+    naming :func:`profile_path`, left by an earlier call, is this module's own, not the user's).
 
     Args:
         environ: the environment to set (default ``os.environ``, which Fast DDS reads at ``rclpy.init``).
@@ -87,9 +100,9 @@ def configure_dds(environ: dict[str, str] | None = None) -> bool:
     env = os.environ if environ is None else environ
     if env.get(ENV, "1") == "0" or env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") not in _FASTRTPS:
         return False
-    if any(env.get(v) for v in _PROFILE_VARS):
+    path = profile_path()
+    if any(env.get(v) and env[v] != str(path) for v in _PROFILE_VARS):
         return False
-    path = Path(tempfile.gettempdir()) / "uav_geoloc_intra_fastdds.xml"
     try:
         if not path.exists() or path.read_text() != DDS_PROFILE:
             tmp = path.with_suffix(f".{os.getpid()}.tmp")
@@ -99,6 +112,60 @@ def configure_dds(environ: dict[str, str] | None = None) -> bool:
         return False
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
     return True
+
+
+def unset_dds(environ: dict[str, str] | None = None) -> None:
+    """Take :func:`configure_dds`'s profiles variable out of the environment again (once the
+    process's participant is made: its first node), so that child processes do not inherit it; a
+    user's own profiles file stays.
+
+    Args:
+        environ: the environment (default ``os.environ``).
+    """
+    env = os.environ if environ is None else environ
+    for v in _PROFILE_VARS:
+        if env.get(v) == str(profile_path()):
+            del env[v]
+
+
+class LocalEndpointsIgnoredError(UavMsgsError, RuntimeError):
+    """The process's DDS participant ignores its own endpoints but it has no bus: its nodes could
+    not hear each other (the message names the profiles file)."""
+
+
+def attach(context: Any, wanted: bool) -> IntraBus | None:
+    """The process's bus, probed (:func:`ignores_local_endpoints`, which makes the process's
+    participant; :func:`unset_dds` then): installed (:func:`install`) when ``wanted`` and DDS
+    ignores the process's own endpoints, None when DDS matches them.
+
+    Args:
+        context: the started rclpy context of the process's nodes.
+        wanted: :func:`configure_dds` returned True (several nodes, a bus allowed).
+
+    Returns:
+        The installed bus, or None (the nodes talk through DDS).
+
+    Raises:
+        LocalEndpointsIgnoredError: DDS ignores the process's own endpoints and no bus is
+            wanted (``UAV_INTRA=0``, a user's profiles file that sets ``ignore_local_endpoints``,
+            or a process whose Fast DDS read :data:`DDS_PROFILE` before): the nodes would never
+            match each other.
+    """
+    try:
+        ignored = ignores_local_endpoints(context)
+    finally:
+        unset_dds()  # the participant is made (the probe's node): no child inherits the profile
+    if not ignored:
+        return None
+    if wanted:
+        return install(context)
+    files = [f"{v}={os.environ[v]}" for v in _PROFILE_VARS if os.environ.get(v)]
+    source = f"from {', '.join(files)}" if files else "from a profile Fast DDS read earlier in this process"
+    off = f" ({ENV}=0)" if os.environ.get(ENV) == "0" else ""
+    raise LocalEndpointsIgnoredError(
+        f"this process's DDS participant ignores its own endpoints (fastdds.ignore_local_endpoints, {source})"
+        f" but it has no intra-process bus{off}: its nodes could not hear each other; run them without"
+        " that profile")
 
 
 def ignores_local_endpoints(context: Any) -> bool:

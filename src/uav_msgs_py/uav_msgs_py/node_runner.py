@@ -166,15 +166,19 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
     from uav_msgs_py import intra
 
     local = len(factories) > 1 and intra.configure_dds()  # before rclpy starts Fast DDS
+    if len(factories) == 1:
+        intra.unset_dds()  # a single node never runs with the profile (a child that inherited it)
     rclpy.init(args=with_sim_time(args) if sim_time else (list(sys.argv) if args is None else list(args)))
     context = rclpy.get_default_context()
-    bus = intra.install(context) if local and intra.ignores_local_endpoints(context) else None
+    bus = None
     nodes: list[tuple[str, GraphNode]] = []
     where = [factories[0][0] if factories else "node"]  # the node an exception belongs to
     building = True
     code = EXIT_OK
     executor = None
     try:
+        if len(factories) > 1:  # the nodes must hear each other: through a bus, or through DDS
+            bus = intra.attach(context, local)
         executor_kind()  # a bad UAV_EXECUTOR is a usage error, not a node's traceback
         for name, factory in factories:
             where[0] = name
@@ -216,6 +220,10 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
             raise
         print(f"{where[0]}: error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_BAD_PARAMETER
+    except intra.LocalEndpointsIgnoredError as exc:  # the process's, no node's
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        where[0] = ""
+        code = EXIT_GRAPH_TIMEOUT
     except GraphTimeoutError as exc:
         print(f"{where[0]}: error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_GRAPH_TIMEOUT
