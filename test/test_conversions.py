@@ -684,3 +684,38 @@ def test_camera_info_to_msg_rejects(kwargs: dict, match: str) -> None:
     with pytest.raises(MalformedMessageError, match=match):
         camera_info_to_msg(**args)
 
+
+
+# ==== shared messages =========================================================================
+
+
+def _views(value: object) -> list[np.ndarray]:
+    """The arrays of a reader's result (a dataclass, a tuple, an array)."""
+    if isinstance(value, np.ndarray):
+        return [value]
+    if isinstance(value, (tuple, list)):
+        return [a for v in value for a in _views(v)]
+    return [a for v in getattr(value, "__dict__", {}).values() for a in _views(v)]
+
+
+def test_readers_return_no_writable_view_of_a_message() -> None:
+    """A message delivered in-process is shared by its subscribers (its ``data`` an array.array,
+    whose frombuffer view would be writable): what a reader returns over the message's memory is
+    read-only, and the message itself stays as it was."""
+    rng = np.random.default_rng(5)
+    truth = TargetTruth(1.0, np.arange(3), rng.normal(size=(3, 2)), rng.normal(size=(3, 2)))
+    odom = nav_to_msg(_nav(rng), child_frame_id="uav0/base_link", sigma_p_ned_m=[1.0, 2.0, 3.0])
+    cases = [(tracks_to_msg(_tracks(rng, 4)), tracks_from_msg), (targets_to_msg(truth), targets_from_msg),
+             (odom, nav_covariance_from_msg), (odom, nav_from_msg)]
+    for msg, read in cases:
+        memory = [msg.data] if hasattr(msg, "data") else [msg.pose.covariance, msg.twist.covariance]
+        before = [bytes(np.asarray(m)) for m in memory]
+        for arr in _views(read(msg)):
+            shared = any(np.shares_memory(arr, np.asarray(m)) for m in memory)
+            assert not (shared and arr.flags.writeable), read.__name__
+        assert [bytes(np.asarray(m)) for m in memory] == before
+        assert all(np.asarray(m).flags.writeable for m in memory if isinstance(m, np.ndarray))
+    ids, f = cloud.id_f8_read(tracks_to_msg(_tracks(rng, 2)), 2, 32)
+    assert not f.flags.writeable and ids.flags.writeable  # the ids are a new array
+    with pytest.raises(ValueError, match="read-only"):
+        f[0, 0] = 1.0

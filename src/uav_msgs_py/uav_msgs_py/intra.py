@@ -36,7 +36,9 @@ What a subscriber sees is what DDS would give it:
 
 A local subscriber receives the published object itself, shared with the other local
 subscribers: a publisher must not change a message after publishing it, nor a subscriber a
-message it received (the graph's nodes build a new message per publish and only read theirs).
+message it received (the graph's nodes build a new message per publish and only read theirs;
+the arrays the :mod:`uav_msgs_py.wire` readers return over a message's memory are read-only, so
+an in-place edit raises instead of changing another subscriber's input).
 
 :func:`install` routes every ``create_publisher``/``create_subscription`` of the nodes of one
 context through the bus (a patch of ``rclpy.node.Node``'s methods, undone by :func:`uninstall`),

@@ -356,9 +356,14 @@ def id_f8_grid(n: int, nf: int) -> tuple[NDArray[np.int32], FloatArray]:
 
 
 def id_f8_read(msg: Any, n: int, nf: int) -> tuple[NDArray[np.int64], FloatArray]:
-    """Ids (n,) and float fields (n, nf) of a validated ``(id int32, nf x float64)`` cloud."""
+    """Ids (n,) and float fields (n, nf) of a validated ``(id int32, nf x float64)`` cloud.
+
+    The float fields are a read-only view of ``msg.data`` (a message delivered in-process is
+    shared by its subscribers: an in-place edit raises instead of changing the others' input).
+    """
     order = ">" if msg.is_bigendian else "<"
     grid = np.frombuffer(msg.data, dtype=order + "i4").reshape(n, 1 + 2 * nf)
+    grid.flags.writeable = False  # over an array.array (an in-process message) frombuffer's view is writable
     ids = grid[:, 0].astype(np.int64)
     values = grid[:, 1:].view(order + "f8")
     if msg.is_bigendian:

@@ -101,7 +101,9 @@ def check_frame(what: str, frame_id: str, expected: str | None) -> None:
 def float_array(
     name: str, value: ArrayLike, shape: tuple[int, ...], finite: bool = True
 ) -> FloatArray:
-    """``value`` as float64 of exactly ``shape`` (-1 = any length), all finite unless told.
+    """``value`` as float64 of exactly ``shape`` (-1 = any length), all finite unless told; a
+    read-only view when it is ``value``'s own memory (a message's array: the subscribers of a
+    message delivered in-process share it), else a new array.
 
     Raises:
         MalformedMessageError: on a value that is not a float array of that shape, or a
@@ -116,6 +118,9 @@ def float_array(
         raise MalformedMessageError(f"{name}: expected shape {want}, got {arr.shape}")
     if finite:
         require_finite(name, arr)
+    if arr is value or arr.base is not None:  # value's memory: never written through this array
+        arr = arr.view()
+        arr.flags.writeable = False
     return arr
 
 
