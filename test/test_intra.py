@@ -15,6 +15,7 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
+import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_support import ROOT, child_env, domain_id
 from std_msgs.msg import Header
@@ -24,6 +25,8 @@ from uav_msgs_py import intra, qos
 
 class FakePublisher:
     """What the bus needs of an rclpy publisher; ``external`` DDS subscribers matched."""
+
+    msg_type = Header
 
     def __init__(self, external: int = 0) -> None:
         self.external = external
@@ -167,6 +170,25 @@ def test_raw_subscription_gets_cdr_unless_it_takes_messages() -> None:
     bus.spin_some()
     assert isinstance(cdr[0], bytes) and deserialize_message(cdr[0], Header) == msg
     assert objects == [msg] and objects[0] is msg
+
+
+def test_publish_checks_the_type_as_rclpy_and_takes_cdr_bytes() -> None:
+    """A message of another type raises rclpy's TypeError before anything is delivered; CDR bytes
+    reach a local subscriber as the message they decode to, and DDS as the bytes."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
+    bus = intra.IntraBus()
+    pub = _pub(bus, "/t", external=1)
+    got: list[Any] = []
+    _sub(bus, "/t", got)
+    with pytest.raises(TypeError, match="Expected .*Header.*, got .*String"):
+        pub.publish(String(data="x"))
+    assert bus.pending() == 0 and pub.sent == []
+    cdr = serialize_message(_header("c"))
+    pub.publish(cdr)
+    bus.spin_some()
+    assert got == [_header("c")] and pub.sent == [cdr]
 
 
 def test_configure_dds_only_for_fast_dds_without_a_user_profile(tmp_path: Path) -> None:

@@ -235,12 +235,13 @@ class _Reader:
 class _Writer:
     """A publisher of the process: its DDS side, its latched history (transient local)."""
 
-    __slots__ = ("dds_count", "dds_publish", "handle", "history", "qos", "readers", "topic", "transient")
+    __slots__ = ("dds_count", "dds_publish", "handle", "history", "msg_type", "qos", "readers", "topic", "transient")
 
     def __init__(self, handle: Any, topic: str, qos: Any) -> None:
         self.handle = handle
         self.topic = topic
         self.qos = qos
+        self.msg_type: type = handle.msg_type
         self.dds_publish: Callable[[Any], None] = handle.publish
         self.dds_count: Callable[[], int] = handle.get_subscription_count
         self.transient = _transient(qos)
@@ -252,7 +253,7 @@ class IntraBus:
     """The publishers and subscriptions of one process's nodes, and the deliveries between them.
 
     :meth:`add_publisher` and :meth:`add_subscription` take the rclpy endpoints (anything with
-    ``publish``/``get_subscription_count``, or ``get_publisher_count``) and replace, on that
+    ``msg_type``, ``publish`` and ``get_subscription_count``, or ``get_publisher_count``) and replace, on that
     object, ``publish`` and the match counts by the bus's; :meth:`spin_some` runs the pending
     deliveries.  Endpoints may be added from several threads (the nodes' start-up); deliveries
     run in the thread that calls :meth:`spin_some`.
@@ -326,7 +327,20 @@ class IntraBus:
 
     def publish(self, writer: _Writer, msg: Any) -> None:
         """Queue ``msg`` for each matched reader of the process; write it on DDS when DDS has a
-        matched subscriber, or always for a transient-local publisher."""
+        matched subscriber, or always for a transient-local publisher.  As rclpy's ``publish``,
+        ``msg`` is a message of the publisher's type or its CDR bytes (the local readers get the
+        message it decodes to).
+
+        Raises:
+            TypeError: rclpy's, for anything else (before any delivery).
+        """
+        cdr = None
+        if not isinstance(msg, writer.msg_type):
+            if not isinstance(msg, bytes):
+                raise TypeError(f"Expected {writer.msg_type}, got {type(msg)}")
+            from rclpy.serialization import deserialize_message
+
+            cdr, msg = msg, deserialize_message(msg, writer.msg_type)
         for r in writer.readers:
             r.history.append(msg)
             self._pending.append(r)
@@ -334,7 +348,7 @@ class IntraBus:
         if writer.transient:
             writer.history.append(msg)
         if writer.transient or writer.dds_count() > 0:
-            writer.dds_publish(msg)
+            writer.dds_publish(msg if cdr is None else cdr)
             self.sent_dds += 1
 
     def pending(self) -> int:
