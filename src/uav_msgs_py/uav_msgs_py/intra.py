@@ -20,6 +20,10 @@ an earlier run with the bus) ends at start with :class:`LocalEndpointsIgnoredErr
 (:func:`attach`), and the profile variable leaves the environment once the participant is made
 (:func:`unset_dds`: child processes do not inherit it).
 
+The bus carries topics only: since DDS ignores the process's own endpoints, a service or action
+client and its server in one process do not match (the graph's nodes use none; a node's
+parameter services still answer clients in other processes).
+
 What a subscriber sees is what DDS would give it:
 
 * order: the deliveries of the process run first in, first out, in publishing order;
