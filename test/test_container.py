@@ -130,15 +130,34 @@ _NODES = textwrap.dedent('''
 ''')
 
 
-def test_nodes_that_wait_for_each_other_start_in_one_process_and_the_first_failure_ends_it() -> None:
+def _run_script(code: str) -> subprocess.CompletedProcess[str]:
+    """``python -c code`` on a domain of its own."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    p = subprocess.run([sys.executable, "-c", _NODES], cwd=ROOT, env=env, capture_output=True, text=True,
-                       timeout=120)
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_nodes_that_wait_for_each_other_start_in_one_process_and_the_first_failure_ends_it() -> None:
+    p = _run_script(_NODES)
     assert p.returncode == 3, p.stderr
     assert "in-process node 'down' exited with code 3" in p.stderr
     assert container.member_drops(p.stdout, "up") == {"/pong": {"stale": 1}}
     assert container.member_drops(p.stdout, "down") == {}
+
+
+def test_a_callback_that_raises_names_its_node_and_ends_the_process() -> None:
+    """A node's callback raises: the process ends with a traceback, code 1 and the member line
+    naming that node and the exception (the node whose method raised, not the node that ran first)."""
+    nodes = _NODES.replace("    def on_ping(self, msg):\n        self.exit_code = 3\n",
+                           "    def on_ping(self, msg):\n        self.check(msg)\n"
+                           "    def check(self, msg):\n        raise RuntimeError('ping not wanted')\n")
+    assert nodes != _NODES
+    p = _run_script(nodes)
+    assert p.returncode == 1, p.stderr
+    assert "Traceback" in p.stderr
+    assert "in-process node 'down' exited with code 1: RuntimeError: ping not wanted" in p.stderr
+    assert container.member_drops(p.stdout, "up") == {"/pong": {"stale": 1}}
 
 
 def test_a_bad_parameter_names_the_node_inside_the_container() -> None:

@@ -81,6 +81,20 @@ def test_a_planner_that_raises_in_init_is_one_line(tmp_path: Path) -> None:
     assert len(lines) == 1 and "no weights file" in lines[0] and "Traceback" not in p.stderr
 
 
+def test_a_planner_that_raises_in_its_callback_is_named_in_one_process(tmp_path: Path) -> None:
+    """``--processes one``: a path planner of the user's whose ``plan`` raises ends the run with a
+    message naming the node and the exception (not the world's drop line)."""
+    (tmp_path / "raising_planner_mod.py").write_text(
+        "class Bad:\n    def __init__(self, *a, **k):\n        pass\n"
+        "    def plan(self, tracks, nav, poi, t):\n        raise RuntimeError('planner broke')\n")
+    p = subprocess.run([sys.executable, "-m", "bringup.run_all", "--planner", "raising_planner_mod:Bad",
+                        "--duration", "5", "--processes", "one"],
+                       cwd=ROOT, env=_env(extra_path=tmp_path), capture_output=True, text=True, timeout=300)
+    assert p.returncode != 0
+    assert "error after" in p.stderr and "path_planner" in p.stderr and "RuntimeError: planner broke" in p.stderr, \
+        p.stderr[-3000:]
+
+
 # ==== 9. signals ==============================================================================
 
 

@@ -71,13 +71,15 @@ class Child:
         return f"{who}; last lines of {self.log_path}:\n{self.tail()}"
 
 
-#: A container's line naming the node that ended it (``uav_msgs_py.node_runner.MEMBER_FAILED``).
-_MEMBER_FAILED_RE = re.compile(r"in-process node '([^']+)' exited with code (-?\d+)")
+#: A container's line naming the node that ended it (``uav_msgs_py.node_runner.MEMBER_FAILED``,
+#: then ``: <exception>`` when a callback of the node raised).
+_MEMBER_FAILED_RE = re.compile(r"in-process node '([^']+)' exited with code (-?\d+)(?:: (.*))?")
 
 
 def member_failure(child: Child) -> str | None:
-    """``node 'tracker' exited with code 5 (in process 'container')`` from a container's log, or
-    None when its log names no failed node."""
+    """``node 'tracker' exited with code 5 (in process 'container')`` from a container's log
+    (``...: RuntimeError: ...`` after it when the node's callback raised), or None when its log
+    names no failed node."""
     try:
         text = child.log_path.read_text(errors="replace")
     except OSError:
@@ -85,8 +87,8 @@ def member_failure(child: Child) -> str | None:
     found = _MEMBER_FAILED_RE.findall(text)
     if not found:
         return None
-    name, code = found[-1]
-    return f"node '{name}' exited with code {code} (in process '{child.name}')"
+    name, code, raised = found[-1]
+    return f"node '{name}' exited with code {code} (in process '{child.name}')" + (f": {raised}" if raised else "")
 
 
 def child_env(domain_id: int) -> dict[str, str]:
@@ -276,7 +278,8 @@ def main_failure(main: Child) -> str:
     """The main child's own words about why it ended (the world's stall error names the topic)."""
     text = main.log_path.read_text(errors="replace") if main.log_path.exists() else ""
     for line in reversed(text.splitlines()):
-        if line.startswith("world: ") or "stall at frame" in line or "graph not matched" in line:
+        if ((line.startswith("world: ") and not line.startswith("world: drops: "))  # not a container's drop line
+                or "stall at frame" in line or "graph not matched" in line):
             return line.removeprefix("world: ")
     return member_failure(main) or f"the {main.name} {main.describe_exit()}"
 

@@ -19,6 +19,7 @@ import os
 import sys
 import threading
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -30,8 +31,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from uav_msgs_py.node_support import DropCounter, ForeignPublishers, GraphTimeoutError
 from uav_msgs_py.params import ParameterError
 
-__all__ = ["DDS_POLL_S", "EXIT_BAD_OUTPUT", "EXIT_BAD_PARAMETER", "EXIT_GRAPH_TIMEOUT", "EXIT_OK", "EXIT_STALL",
-           "EXECUTORS", "EXECUTOR_ENV", "FLUSH_S",
+__all__ = ["DDS_POLL_S", "EXIT_BAD_OUTPUT", "EXIT_BAD_PARAMETER", "EXIT_CALLBACK", "EXIT_GRAPH_TIMEOUT", "EXIT_OK",
+           "EXIT_STALL", "EXECUTORS", "EXECUTOR_ENV", "FLUSH_S",
            "MEMBER_FAILED", "TEARDOWN_WATCHDOG_S", "GraphNode", "executor_kind", "make_executor", "run_node", "run_nodes",
            "steady_clock", "with_sim_time"]
 
@@ -135,8 +136,11 @@ def run_node(factory: Callable[[], GraphNode], args: Sequence[str] | None, *, si
 
 
 #: The line a process of several nodes (:func:`run_nodes`) prints on stderr when one of them
-#: ends it with a failure; run_all's supervisor reads it to name the node.
+#: ends it with a failure (followed by ``: <exception>`` when a callback of the node raised);
+#: run_all's supervisor reads it to name the node.
 MEMBER_FAILED = "in-process node '{name}' exited with code {code}"
+#: The exit code of a process of several nodes when a node's callback raised (a traceback's code).
+EXIT_CALLBACK = 1
 
 
 def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Sequence[str] | None, *,
@@ -151,8 +155,9 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
     line is prefixed by its name (``tracker: drops: {...}``), their messages to each other go
     through the process's :class:`uav_msgs_py.intra.IntraBus` (not serialised; on DDS only for
     subscribers in other processes; ``UAV_INTRA=0`` turns it off), a failure ends the process with
-    the failing node's code and the :data:`MEMBER_FAILED` line on stderr, and a clean end first
-    waits (:data:`FLUSH_S` at most) until the subscribers acknowledged every reliable message.
+    the failing node's code and the :data:`MEMBER_FAILED` line on stderr (a callback that raises:
+    its traceback, :data:`EXIT_CALLBACK`, and the line naming the node whose method is the
+    innermost in the traceback, with the exception), and a clean end first waits (:data:`FLUSH_S` at most) until the subscribers acknowledged every reliable message.
 
     Args:
         factories: ``(node name, factory)`` pairs, in build order.
@@ -175,6 +180,7 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
     where = [factories[0][0] if factories else "node"]  # the node an exception belongs to
     building = True
     code = EXIT_OK
+    reason = ""  # what a node's callback raised
     executor = None
     try:
         if len(factories) > 1:  # the nodes must hear each other: through a bus, or through DDS
@@ -206,11 +212,20 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
                         executor.spin_once(timeout_sec=0)
                 else:
                     executor.spin_once(timeout_sec=0.25)
+        except ExternalShutdownException:
+            raise
+        except Exception as exc:
+            if len(nodes) == 1:
+                raise  # the traceback ends the node's own process, which names it
+            where[0], code = _owner(exc, nodes), EXIT_CALLBACK
+            traceback.print_exc()
+            reason = f"{type(exc).__name__}: {exc}"
         finally:
             if profiler is not None and profile_dir:
                 profiler.disable()
                 profiler.dump_stats(os.path.join(profile_dir, f"{'+'.join(n for n, _ in factories)}.prof"))
-        code = _first_code(nodes, where)
+        if code == EXIT_OK:
+            code = _first_code(nodes, where)
         if len(nodes) > 1 and code == EXIT_OK:
             _flush(nodes, FLUSH_S)
     except (ParameterError, ParameterException, ValueError) as exc:
@@ -240,7 +255,8 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
             if isinstance(drops, DropCounter):  # one machine-readable line, read by run_all
                 print(f"{name}: {drops.summary_line()}" if several else drops.summary_line(), flush=True)
         if several and code != EXIT_OK and where[0]:
-            print(MEMBER_FAILED.format(name=where[0], code=code), file=sys.stderr, flush=True)
+            print(MEMBER_FAILED.format(name=where[0], code=code) + (f": {reason}" if reason else ""),
+                  file=sys.stderr, flush=True)
         # Fast DDS rarely hangs in participant teardown (DESIGN.md): never let that hold the exit
         watchdog = threading.Timer(TEARDOWN_WATCHDOG_S, _hard_exit, args=(code,))
         watchdog.daemon = True
@@ -255,6 +271,18 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
             intra.uninstall()
         watchdog.cancel()
     return code
+
+
+def _owner(exc: BaseException, nodes: Sequence[tuple[str, GraphNode]]) -> str:
+    """The name of the node whose method is the innermost of ``exc``'s traceback (the node whose
+    callback raised), else every node's name joined by ``+``."""
+    by_id = {id(node): name for name, node in nodes}
+    owner = ""
+    tb = exc.__traceback__
+    while tb is not None:
+        owner = by_id.get(id(tb.tb_frame.f_locals.get("self")), owner)
+        tb = tb.tb_next
+    return owner or "+".join(name for name, _ in nodes)
 
 
 def _flush(nodes: Sequence[tuple[str, GraphNode]], timeout_s: float) -> None:
