@@ -515,6 +515,29 @@ def test_nav_from_cdr_equals_nav_from_msg(seed: int) -> None:
     assert np.array_equal(nav.p_ned_m, got.p_ned_m) and nav.yaw_rad == got.yaw_rad
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_pose_from_cdr_of_a_message_equals_its_cdr(seed: int) -> None:
+    """A message delivered in-process (uav_msgs_py.intra) reads as its CDR does, checks included."""
+    from rclpy.serialization import serialize_message
+
+    msg = nav_to_msg(_nav(np.random.default_rng(90 + seed)), child_frame_id="uav0/base_link")
+    k1, p1, o1, n1 = pose_from_cdr(msg, expected_child_frame_id="uav0/base_link")
+    k2, p2, o2, n2 = pose_from_cdr(serialize_message(msg), expected_child_frame_id="uav0/base_link")
+    assert (k1, p1, o1) == (k2, p2, o2) and n1.t_s == n2.t_s
+    assert np.array_equal(n1.p_ned_m, n2.p_ned_m) and np.array_equal(n1.v_ned_mps, n2.v_ned_mps)
+    assert (n1.roll_rad, n1.pitch_rad, n1.yaw_rad) == (n2.roll_rad, n2.pitch_rad, n2.yaw_rad)
+    assert nav_from_cdr(msg, expected_child_frame_id="uav0/base_link")[0] == k2
+    with pytest.raises(MalformedMessageError, match="child_frame_id"):
+        pose_from_cdr(msg, expected_child_frame_id="uav1/base_link")
+    with pytest.raises(MalformedMessageError, match="not an Odometry"):
+        pose_from_cdr(Time())
+
+
+def test_cloud_from_cdr_passes_a_message_through() -> None:
+    msg = _track_cloud(2)
+    assert cloud_from_cdr(msg) is msg
+
+
 def test_nav_from_cdr_rejects_bytes_that_are_not_odometry() -> None:
     from rclpy.serialization import serialize_message
 
@@ -661,3 +684,38 @@ def test_camera_info_to_msg_rejects(kwargs: dict, match: str) -> None:
     with pytest.raises(MalformedMessageError, match=match):
         camera_info_to_msg(**args)
 
+
+
+# ==== shared messages =========================================================================
+
+
+def _views(value: object) -> list[np.ndarray]:
+    """The arrays of a reader's result (a dataclass, a tuple, an array)."""
+    if isinstance(value, np.ndarray):
+        return [value]
+    if isinstance(value, (tuple, list)):
+        return [a for v in value for a in _views(v)]
+    return [a for v in getattr(value, "__dict__", {}).values() for a in _views(v)]
+
+
+def test_readers_return_no_writable_view_of_a_message() -> None:
+    """A message delivered in-process is shared by its subscribers (its ``data`` an array.array,
+    whose frombuffer view would be writable): what a reader returns over the message's memory is
+    read-only, and the message itself stays as it was."""
+    rng = np.random.default_rng(5)
+    truth = TargetTruth(1.0, np.arange(3), rng.normal(size=(3, 2)), rng.normal(size=(3, 2)))
+    odom = nav_to_msg(_nav(rng), child_frame_id="uav0/base_link", sigma_p_ned_m=[1.0, 2.0, 3.0])
+    cases = [(tracks_to_msg(_tracks(rng, 4)), tracks_from_msg), (targets_to_msg(truth), targets_from_msg),
+             (odom, nav_covariance_from_msg), (odom, nav_from_msg)]
+    for msg, read in cases:
+        memory = [msg.data] if hasattr(msg, "data") else [msg.pose.covariance, msg.twist.covariance]
+        before = [bytes(np.asarray(m)) for m in memory]
+        for arr in _views(read(msg)):
+            shared = any(np.shares_memory(arr, np.asarray(m)) for m in memory)
+            assert not (shared and arr.flags.writeable), read.__name__
+        assert [bytes(np.asarray(m)) for m in memory] == before
+        assert all(np.asarray(m).flags.writeable for m in memory if isinstance(m, np.ndarray))
+    ids, f = cloud.id_f8_read(tracks_to_msg(_tracks(rng, 2)), 2, 32)
+    assert not f.flags.writeable and ids.flags.writeable  # the ids are a new array
+    with pytest.raises(ValueError, match="read-only"):
+        f[0, 0] = 1.0
