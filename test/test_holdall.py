@@ -16,6 +16,8 @@ from uav_planner.holdall import (
     LoiterPlanner,
     look_value,
     pair_midpoints,
+    predicted_variance,
+    relook_deadline_s,
 )
 from uav_planner.policy import make_policy, policy_names
 from uav_planner.search import ParticleBelief, SearchBelief, turn_hypotheses
@@ -184,7 +186,8 @@ def test_a_planner_only_copy_of_belief_loiter_plans_as_the_policy_does(ctx):
 
 
 @pytest.mark.parametrize("bad", [{"dwell_frames": 0}, {"p_detect": 1.0}, {"hypothesis_step_s": 0.0},
-                                 {"search_particles": -1}, {"look_floor_m2": -1.0}, {"sweep_directions": 0}])
+                                 {"search_particles": -1}, {"look_floor_m2": -1.0}, {"sweep_directions": 0},
+                                 {"lookahead_s": -1.0}, {"relook_radius_m": -1.0}])
 def test_bad_configuration_is_refused(bad):
     with pytest.raises(ValueError):
         HoldAllConfig(**bad)
@@ -323,6 +326,89 @@ def test_the_look_floor_moves_on_from_a_target_held_well(ctx):
         m.poi = np.array([100.0, 0.0, 0.0])
         m.choose(tracks, _nav(5.0), 5.0)
         assert m.focus == focus
+
+
+def test_predicted_variance_is_the_error_now_at_zero_horizon_and_grows_as_the_model_says():
+    """h = 0: the EKF variance plus the belief's spread (``_variances``).  h > 0: the constant-velocity
+    prediction of P, the points moved straight on, and lambda 2 (1 - cos theta) E|v|^2 h^3 / 3."""
+    P = np.tile(np.diag([4.0, 9.0, 0.25, 1.0, 4.0]), (1, 1, 1))
+    P[0, 0, 2] = P[0, 2, 0] = 0.5
+    pts = np.array([[[0.0, 0.0], [10.0, 0.0]]])
+    vel = np.array([[[5.0, 0.0], [0.0, 5.0]]])
+    wts = np.array([[0.5, 0.5]])
+    tracks = TrackArrays(0.0, np.arange(1), np.zeros((1, 5)), P, np.zeros(1))
+    now = predicted_variance(P, pts, vel, wts, 0.0, math.pi / 2, 1.0 / 30.0)
+    np.testing.assert_allclose(now, DwellingManager._variances(tracks, pts, wts))
+    np.testing.assert_allclose(now, 13.0 + 25.0)  # spread of two points 10 m apart: 5^2
+    h = 2.0
+    ekf = 13.0 + 2 * h * 0.5 + h * h * 1.25
+    # moved: (10, 0) and (10, 10), still 10 m apart: spread 25
+    turns = (1.0 / 30.0) * 2.0 * 1.0 * 25.0 * h**3 / 3.0
+    np.testing.assert_allclose(predicted_variance(P, pts, vel, wts, h, math.pi / 2, 1.0 / 30.0),
+                               ekf + 25.0 + turns)
+    h = 4.0  # the points cross: (20, 0) and (10, 20), 10 and 20 m apart: spread (100 + 400) / 4
+    ekf = 13.0 + 2 * h * 0.5 + h * h * 1.25
+    turns = (1.0 / 30.0) * 2.0 * 25.0 * h**3 / 3.0
+    np.testing.assert_allclose(predicted_variance(P, pts, vel, wts, h, math.pi / 2, 1.0 / 30.0),
+                               ekf + 125.0 + turns)
+    # without the points' velocities the EKF's velocity variance stands for E|v|^2
+    np.testing.assert_allclose(predicted_variance(P, pts, None, wts, h, math.pi / 2, 0.0), ekf + 25.0)
+
+
+def test_the_lookahead_re_fixes_a_spreading_target_before_it_crosses_the_floor(ctx):
+    """A (600 m^2 now, its cloud splitting at 10 m/s either way) and B (850 m^2, standing still):
+    now only B is over the 800 m^2 floor and gets the look; 3 s on A's cloud has spread to
+    600 + (30 m)^2 (and the turns to come) and A is the one worth a look."""
+    p = [[100.0, 0.0], [-100.0, 80.0]]
+    tracks = _tracks(5.0, p, np.zeros((2, 2)), [0.0, 0.0])
+    tracks.P[:, 0, 0] = tracks.P[:, 1, 1] = np.array([300.0, 425.0])
+    tracks.P[:, 2, 2] = tracks.P[:, 3, 3] = 0.0
+    cfg = dict(look_floor_m2=800.0, pair_poses=False, sweep_poses=False, exhausted_eps=0.0)
+    focus = {}
+    for h in (0.0, 3.0):
+        m = DwellingManager(ctx, HoldAllConfig(lookahead_s=h, **cfg))
+        m.poi = np.array([0.0, 200.0, 0.0])
+        b = ParticleBelief(tracks.ids, m.cfg, None)
+        b.t_s = 5.0
+        b.anchored[:] = True
+        b.p[:] = np.array(p)[:, None, :]
+        b.v[:] = 0.0
+        b.v[0, ::2] = [10.0, 0.0]
+        b.v[0, 1::2] = [-10.0, 0.0]
+        m.belief = b
+        m._choose_focus(tracks, _nav(5.0), 5.0, b.p, b.w)
+        focus[h] = m.focus
+    assert focus == {0.0: 1, 3.0: 0}
+
+
+def test_the_relook_deadline_is_when_the_turn_term_reaches_the_radius():
+    """lambda 2 (1 - cos theta) v^2 u^3 / 3 = r^2: 5 m/s, right-angle turns every 30 s, r = 10 m:
+    u^3 = 3 * 100 * 30 / (2 * 25) = 180 s^3; a target standing still never needs a re-look."""
+    u = relook_deadline_s(np.array([5.0, 0.0]), 10.0, math.pi / 2, 1.0 / 30.0)
+    np.testing.assert_allclose(u[0], 180.0 ** (1.0 / 3.0))
+    assert u[1] == math.inf
+    assert relook_deadline_s(np.array([5.0]), 10.0, 0.0, 1.0 / 30.0)[0] == math.inf
+    P = np.zeros((1, 5, 5))
+    pts, vel, wts = np.zeros((1, 1, 2)), np.array([[[5.0, 0.0]]]), np.ones((1, 1))
+    np.testing.assert_allclose(predicted_variance(P, pts, vel, wts, u[0], math.pi / 2, 1.0 / 30.0), 100.0)
+
+
+def test_a_target_past_its_relook_deadline_gets_a_look_under_the_floor(ctx):
+    """A (600 m^2, moving at 5 m/s, unseen for 8 s: past its 5.6 s deadline for r = 10 m) and B
+    (850 m^2, standing still, just seen): the floor gives B the look; without the floor for A
+    (the re-look) A's 600 m^2 beats B's 50 m^2 over the floor."""
+    p = [[100.0, 0.0], [-100.0, 80.0]]
+    tracks = _tracks(8.0, p, [[5.0, 0.0], [0.0, 0.0]], [0.0, 8.0])
+    tracks.P[:, 0, 0] = tracks.P[:, 1, 1] = np.array([300.0, 425.0])
+    tracks.P[:, 2, 2] = tracks.P[:, 3, 3] = 0.0
+    focus = {}
+    for r in (0.0, 10.0):
+        m = DwellingManager(ctx, HoldAllConfig(relook_radius_m=r, look_floor_m2=800.0, pair_poses=False,
+                                               sweep_poses=False, use_search=False))
+        m.poi = np.array([0.0, 200.0, 0.0])
+        m.choose(tracks, _nav(8.0), 8.0)
+        focus[r] = m.focus
+    assert focus == {0.0: 1, 10.0: 0}
 
 
 def test_particles_move_as_the_scenario_s_targets_do():

@@ -111,6 +111,14 @@ class HoldAllConfig:
         sweep_poses: also score the current pointing moved by a free re-aim as a pose (the sweep).
         sweep_directions: how many directions on the ground the sweep's free steps go.
         look_floor_m2: a target's look is worth its expected squared error above this.
+        lookahead_s: a look's worth is the expected squared error the target would have this
+            long after the decision without it (:func:`predicted_variance`: the error's growth
+            over the time the camera spends elsewhere, so a target whose cloud is spreading is
+            re-fixed before it is lost); 0 uses the error now.
+        relook_radius_m: a target unseen for longer than its re-look deadline
+            (:func:`relook_deadline_s`: the time after which the turns it may have made since its
+            last fix put it this far, RMS, from the straight prediction) is worth its whole
+            expected squared error (no look floor); 0 turns it off.
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         loiter_belief: the loiter planner keeps the search belief's points in reach (the
             particles, weighted) instead of the tracks' estimates (:class:`LoiterPlanner`).
@@ -153,6 +161,8 @@ class HoldAllConfig:
     sweep_poses: bool = True
     sweep_directions: int = 16
     look_floor_m2: float = 800.0  # tuned on paper seeds 7 and 11 (never on seed 1): README
+    lookahead_s: float = 0.0
+    relook_radius_m: float = 0.0
     loiter_belief: bool = False  # measured, does not pay on paper (README); holdall+belief-loiter
 
     def __post_init__(self) -> None:
@@ -164,9 +174,10 @@ class HoldAllConfig:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
         if self.sweep_directions < 1:
             raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
-        if self.search_particles < 0 or self.look_floor_m2 < 0.0:
-            raise ValueError(f"search_particles and look_floor_m2 must be non-negative, got {self.search_particles} "
-                             f"and {self.look_floor_m2}")
+        if self.search_particles < 0 or self.look_floor_m2 < 0.0 or min(self.lookahead_s, self.relook_radius_m) < 0.0:
+            raise ValueError(f"search_particles, look_floor_m2, lookahead_s and relook_radius_m must be non-negative, "
+                             f"got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s} and "
+                             f"{self.relook_radius_m}")
 
     @classmethod
     def for_context(cls, ctx: PlanningContext, **changes: Any) -> HoldAllConfig:
@@ -202,6 +213,63 @@ def turn_velocity_decay_s(turn_angle_rad: float, turn_interval_s: float) -> floa
     """
     loss = round(1.0 - math.cos(turn_angle_rad), 12)
     return turn_interval_s / loss if loss > 0.0 else 0.0
+
+
+def predicted_variance(P: FloatArray, pts: FloatArray, vel: FloatArray | None, wts: FloatArray, horizon_s: float,
+                       turn_angle_rad: float, turn_rate_per_s: float) -> FloatArray:
+    """Each target's expected squared position error ``horizon_s`` from now if it is not measured, (n,).
+
+    The sum of three terms: the EKF's position variance predicted by constant velocity,
+    ``tr(P_pp + h (P_pv + P_vp) + h^2 P_vv)``; the spread of the search belief's points each
+    moved straight on for ``h`` (``pts + h vel``, weighted; without ``vel``, the points as they
+    are); and the spread the turns to come add: a turn of ``+-theta`` at a Poisson time
+    ``tau`` in ``[0, h]`` (rate ``lambda``) displaces the target by ``(R(+-theta) - I) v (h -
+    tau)``, of squared norm ``2 (1 - cos theta) |v|^2 (h - tau)^2``, so to first order in
+    ``lambda h`` the added variance is ``lambda 2 (1 - cos theta) E|v|^2 h^3 / 3`` (``E|v|^2``
+    over the points' weighted velocities, or the EKF's mean and variance without them).
+    With ``h = 0`` this is the error now (the EKF's variance plus the belief's spread).
+
+    Args:
+        P: the tracks' covariances (n, >=4, >=4), position then velocity.
+        pts: the belief's points (n, M, 2); vel: their velocities (n, M, 2) or ``None``.
+        wts: the points' weights (n, M), rows summing to one.
+        horizon_s: h, s.
+        turn_angle_rad, turn_rate_per_s: the turn model (theta, lambda).
+    """
+    h = float(horizon_s)
+    moved = pts if vel is None or h == 0.0 else pts + h * vel
+    mean = (wts[:, :, None] * moved).sum(axis=1)
+    spread = (wts * ((moved - mean[:, None, :]) ** 2).sum(axis=2)).sum(axis=1)
+    Ppp = P[:, 0, 0] + P[:, 1, 1]
+    if h == 0.0:  # the error now (the sum as the choice has always made it, to the bit)
+        now: FloatArray = Ppp + spread
+        return now
+    Pvv = P[:, 2, 2] + P[:, 3, 3]
+    ekf = Ppp + 2.0 * h * (P[:, 0, 2] + P[:, 1, 3]) + h * h * Pvv
+    v2 = (wts * (vel**2).sum(axis=2)).sum(axis=1) if vel is not None else Pvv
+    turns = turn_rate_per_s * 2.0 * (1.0 - math.cos(turn_angle_rad)) * v2 * h**3 / 3.0
+    out: FloatArray = ekf + spread + turns
+    return out
+
+
+def relook_deadline_s(speed_mps: FloatArray, radius_m: float, turn_angle_rad: float,
+                      turn_rate_per_s: float) -> FloatArray:
+    """How long a target may go unseen before the turns it may have made put it ``radius_m`` off, (n,).
+
+    The turn term of :func:`predicted_variance` after ``u`` unseen seconds is
+    ``lambda 2 (1 - cos theta) v^2 u^3 / 3``; it reaches ``r^2`` at
+    ``u = (3 r^2 / (lambda 2 (1 - cos theta) v^2))^(1/3)`` (infinite for a target standing still
+    or a model without turns).
+
+    Args:
+        speed_mps: each target's speed estimate (n,).
+        radius_m: r.
+        turn_angle_rad, turn_rate_per_s: the turn model (theta, lambda).
+    """
+    rate = turn_rate_per_s * 2.0 * (1.0 - math.cos(turn_angle_rad)) * np.asarray(speed_mps, float) ** 2 / 3.0
+    with np.errstate(divide="ignore"):
+        out: FloatArray = np.cbrt(np.where(rate > 0.0, radius_m**2 / np.where(rate > 0.0, rate, 1.0), np.inf))
+    return out
 
 
 def pair_midpoints(points_ne_m: FloatArray) -> FloatArray:
@@ -415,10 +483,7 @@ class DwellingManager:
     @staticmethod
     def _variances(tracks: TrackArrays, pts: FloatArray, wts: FloatArray) -> FloatArray:
         """Per-target expected squared error: EKF position variance plus hypothesis spread (n,)."""
-        mean = (wts[:, :, None] * pts).sum(axis=1)
-        spread = (wts * ((pts - mean[:, None, :]) ** 2).sum(axis=2)).sum(axis=1)
-        variance_m2: FloatArray = tracks.P[:, 0, 0] + tracks.P[:, 1, 1] + spread
-        return variance_m2
+        return predicted_variance(tracks.P, pts, None, wts, 0.0, 0.0, 0.0)
 
     def _choose_focus(self, tracks: TrackArrays, nav: NavState, t_s: float, pts: FloatArray,
                       wts: FloatArray) -> None:
@@ -432,6 +497,10 @@ class DwellingManager:
         slew, again and again, to a target it cannot find.  Departs from the paper (no search).
         """
         var = self._variances(tracks, pts, wts)
+        if self.cfg.lookahead_s > 0.0:
+            vel = self.belief.v if isinstance(self.belief, ParticleBelief) and self.cfg.use_search else None
+            var = predicted_variance(tracks.P, pts, vel, wts, self.cfg.lookahead_s, self.cfg.turn_angle_rad,
+                                     self.cfg.turn_rate_per_s)
         # candidate poses: the own best pose (hypothesis mean) of the most uncertain targets; the
         # best look is one of them, and scoring only these keeps a decision cheap for many targets
         k = self.cfg.max_focus_candidates
@@ -448,7 +517,12 @@ class DwellingManager:
         slewing = (self._is_pose_change(means, nav) if self.cfg.use_slew_cost
                    else np.zeros(means.shape[0], bool))
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
-        gain = np.maximum(var - self.cfg.look_floor_m2, 0.0)
+        floor = np.full(tracks.n, self.cfg.look_floor_m2)
+        if self.cfg.relook_radius_m > 0.0:
+            deadline = relook_deadline_s(np.linalg.norm(tracks.x[:, 2:4], axis=1), self.cfg.relook_radius_m,
+                                         self.cfg.turn_angle_rad, self.cfg.turn_rate_per_s)
+            floor = np.where(t_s - tracks.last_seen_s > deadline, 0.0, floor)
+        gain = np.maximum(var - floor, 0.0)
         best = int(np.argmax(look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)))
         if best >= cand.shape[0]:  # a pair or sweep pose: the focus is the candidate it holds most of
             best_rows = cand
@@ -597,3 +671,9 @@ register("holdall-no-loiter")(_make("holdall-no-loiter", use_loiter=False))
 register("holdall-no-sweep")(_make("holdall-no-sweep", sweep_poses=False))
 register("holdall-no-maneuver")(_make("holdall-no-maneuver", use_maneuver=False))
 register("holdall+belief-loiter")(_make("holdall+belief-loiter", loiter_belief=True))
+# a look valued by the error the target would have a few seconds on (team-holdall+lookahead's piece)
+register("holdall+lookahead")(_make("holdall+lookahead", lookahead_s=3.0))
+register("holdall+lookahead6")(_make("holdall+lookahead6", lookahead_s=6.0))
+# no look floor for a target unseen past its re-look deadline (team-holdall+relook's piece)
+register("holdall+relook")(_make("holdall+relook", relook_radius_m=10.0))
+register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))

@@ -183,3 +183,27 @@ def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftP
 def team_holdall_belief_loiter(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
     """``team-holdall`` whose aircraft fly ``holdall+belief-loiter``'s path (the search belief kept in reach)."""
     return TeamHoldAll(ctxs, index, base="holdall+belief-loiter")
+
+
+@register_team("team-holdall+lookahead")
+def team_holdall_lookahead(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``team-holdall`` whose looks are valued by the error 3 s on (``holdall+lookahead``)."""
+    return TeamHoldAll(ctxs, index, base="holdall+lookahead")
+
+
+@register_team("team-holdall+lookahead6")
+def team_holdall_lookahead6(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``team-holdall`` whose looks are valued by the error 6 s on (``holdall+lookahead6``)."""
+    return TeamHoldAll(ctxs, index, base="holdall+lookahead6")
+
+
+@register_team("team-holdall+relook")
+def team_holdall_relook(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``team-holdall`` without the look floor for a target past its re-look deadline (``holdall+relook``)."""
+    return TeamHoldAll(ctxs, index, base="holdall+relook")
+
+
+@register_team("team-holdall+relook20")
+def team_holdall_relook20(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``team-holdall+relook`` with a 20 m re-look radius (``holdall+relook20``)."""
+    return TeamHoldAll(ctxs, index, base="holdall+relook20")
