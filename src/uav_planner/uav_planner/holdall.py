@@ -24,6 +24,13 @@ poses, the sweep and the particles):
   would not bring much lower: the GPS drift every fix carries, the held radius) gets no look,
   and the camera moves on to the targets that need one.  Short looks at many targets beat long
   looks at a few: one fix resets a target's error, more frames of the same target add little.
+* **look-ahead** (``lookahead_s``, off by default; ``holdall+lookahead2`` etc.): a look is worth
+  the expected squared error the target would have ``lookahead_s`` on without it
+  (:func:`predicted_variance`: the EKF's constant-velocity prediction, the belief's points moved
+  straight on, the turns to come), not the error now, so a target whose cloud is spreading
+  is re-fixed before it crosses the floor.  A re-look deadline (``relook_radius_m``, off by
+  default; ``holdall+relook``) drops the floor for a target unseen past
+  :func:`relook_deadline_s` instead.
 * **pair poses** (:func:`pair_midpoints`): besides each candidate target's own pose, the midpoint
   of every pair of candidates is a candidate pose; its value counts every target it holds, so two
   targets close together are looked at in one pose (one pose change) instead of two.  The focus
@@ -674,6 +681,8 @@ register("holdall+belief-loiter")(_make("holdall+belief-loiter", loiter_belief=T
 # a look valued by the error the target would have a few seconds on (team-holdall+lookahead's piece)
 register("holdall+lookahead")(_make("holdall+lookahead", lookahead_s=3.0))
 register("holdall+lookahead6")(_make("holdall+lookahead6", lookahead_s=6.0))
+register("holdall+lookahead2")(_make("holdall+lookahead2", lookahead_s=2.0))
+register("holdall+lookahead4")(_make("holdall+lookahead4", lookahead_s=4.0))
 # no look floor for a target unseen past its re-look deadline (team-holdall+relook's piece)
 register("holdall+relook")(_make("holdall+relook", relook_radius_m=10.0))
 register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))

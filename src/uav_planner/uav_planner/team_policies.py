@@ -16,6 +16,13 @@
   within its camera's reach (:meth:`TeamHoldAll._mine`).  A target two aircraft can reach may
   then be fixed by both, and their independent GPS drifts average in the shared track; the
   division of labour still keeps every target some aircraft's.
+* ``team-holdall+lookahead2`` (and ``+lookahead`` / ``+lookahead4`` / ``+lookahead6``: 3, 4, 6
+  s): the same, each aircraft valuing a look by the error its target would have 2 s on
+  without it (:func:`~uav_planner.holdall.predicted_variance`), so that a group member whose
+  cloud is spreading is re-fixed before it crosses the look floor.
+* ``team-holdall+relook`` (``+relook20``): the same, a target unseen past its re-look deadline
+  (:func:`~uav_planner.holdall.relook_deadline_s`, radius 10 m / 20 m) worth a look without
+  the floor.
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -25,7 +32,7 @@ perfect link every copy computes the same decision.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -185,25 +192,15 @@ def team_holdall_belief_loiter(ctxs: Sequence[PlanningContext], index: int) -> A
     return TeamHoldAll(ctxs, index, base="holdall+belief-loiter")
 
 
-@register_team("team-holdall+lookahead")
-def team_holdall_lookahead(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team-holdall`` whose looks are valued by the error 3 s on (``holdall+lookahead``)."""
-    return TeamHoldAll(ctxs, index, base="holdall+lookahead")
+def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
+    """The ``team-<base>`` factory: ``team-holdall`` whose aircraft run the ``holdall`` variant ``base``."""
+    def factory(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+        return TeamHoldAll(ctxs, index, base=base)
+
+    return factory
 
 
-@register_team("team-holdall+lookahead6")
-def team_holdall_lookahead6(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team-holdall`` whose looks are valued by the error 6 s on (``holdall+lookahead6``)."""
-    return TeamHoldAll(ctxs, index, base="holdall+lookahead6")
-
-
-@register_team("team-holdall+relook")
-def team_holdall_relook(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team-holdall`` without the look floor for a target past its re-look deadline (``holdall+relook``)."""
-    return TeamHoldAll(ctxs, index, base="holdall+relook")
-
-
-@register_team("team-holdall+relook20")
-def team_holdall_relook20(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team-holdall+relook`` with a 20 m re-look radius (``holdall+relook20``)."""
-    return TeamHoldAll(ctxs, index, base="holdall+relook20")
+# team-holdall with the value of a look 2 (3, 4, 6) s on, or a re-look deadline (radius 10 m, 20 m)
+for _base in ("holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
+              "holdall+relook", "holdall+relook20"):
+    register_team(f"team-{_base}")(_team_on(_base))
