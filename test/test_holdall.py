@@ -351,8 +351,17 @@ def test_predicted_variance_is_the_error_now_at_zero_horizon_and_grows_as_the_mo
     turns = (1.0 / 30.0) * 2.0 * 25.0 * h**3 / 3.0
     np.testing.assert_allclose(predicted_variance(P, pts, vel, wts, h, math.pi / 2, 1.0 / 30.0),
                                ekf + 125.0 + turns)
-    # without the points' velocities the EKF's velocity variance stands for E|v|^2
-    np.testing.assert_allclose(predicted_variance(P, pts, None, wts, h, math.pi / 2, 0.0), ekf + 25.0)
+    # without the points' velocities the points stay and the EKF's velocity variance stands for E|v|^2
+    turns = (1.0 / 30.0) * 2.0 * 1.25 * h**3 / 3.0
+    np.testing.assert_allclose(predicted_variance(P, pts, None, wts, h, math.pi / 2, 1.0 / 30.0),
+                               ekf + 25.0 + turns)
+
+
+@pytest.mark.parametrize("field", ["lookahead_s", "relook_radius_m", "look_floor_m2"])
+@pytest.mark.parametrize("value", [-1.0, float("nan")])
+def test_a_negative_or_nan_lookahead_radius_or_floor_is_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        HoldAllConfig(**{field: value})
 
 
 def test_the_lookahead_re_fixes_a_spreading_target_before_it_crosses_the_floor(ctx):

@@ -231,7 +231,7 @@ def run_nodes(factories: Sequence[tuple[str, Callable[[], GraphNode]]], args: Se
     except (ParameterError, ParameterException, ValueError) as exc:
         if not building:
             if len(factories) > 1:
-                code = 1  # the traceback's exit code, for the MEMBER_FAILED line
+                code = EXIT_CALLBACK  # the traceback's exit code, for the MEMBER_FAILED line
             raise
         print(f"{where[0]}: error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_BAD_PARAMETER

@@ -181,8 +181,8 @@ class HoldAllConfig:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
         if self.sweep_directions < 1:
             raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
-        if self.search_particles < 0 or self.look_floor_m2 < 0.0 or min(self.lookahead_s, self.relook_radius_m) < 0.0:
-            raise ValueError(f"search_particles, look_floor_m2, lookahead_s and relook_radius_m must be non-negative, "
+        if self.search_particles < 0 or not all(v >= 0.0 for v in (self.look_floor_m2, self.lookahead_s, self.relook_radius_m)):
+            raise ValueError(f"search_particles, look_floor_m2, lookahead_s and relook_radius_m must be non-negative numbers, "
                              f"got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s} and "
                              f"{self.relook_radius_m}")
 
@@ -233,7 +233,8 @@ def predicted_variance(P: FloatArray, pts: FloatArray, vel: FloatArray | None, w
     ``tau`` in ``[0, h]`` (rate ``lambda``) displaces the target by ``(R(+-theta) - I) v (h -
     tau)``, of squared norm ``2 (1 - cos theta) |v|^2 (h - tau)^2``, so to first order in
     ``lambda h`` the added variance is ``lambda 2 (1 - cos theta) E|v|^2 h^3 / 3`` (``E|v|^2``
-    over the points' weighted velocities, or the EKF's mean and variance without them).
+    over the points' weighted velocities; without them only the trace of the EKF's velocity
+    covariance, the mean speed not being passed: a coarse stand-in no registered policy uses).
     With ``h = 0`` this is the error now (the EKF's variance plus the belief's spread).
 
     Args:
@@ -503,11 +504,12 @@ class DwellingManager:
         mass the misses left); each target's coverage is scaled by it, so the camera does not
         slew, again and again, to a target it cannot find.  Departs from the paper (no search).
         """
-        var = self._variances(tracks, pts, wts)
         if self.cfg.lookahead_s > 0.0:
             vel = self.belief.v if isinstance(self.belief, ParticleBelief) and self.cfg.use_search else None
             var = predicted_variance(tracks.P, pts, vel, wts, self.cfg.lookahead_s, self.cfg.turn_angle_rad,
                                      self.cfg.turn_rate_per_s)
+        else:
+            var = self._variances(tracks, pts, wts)
         # candidate poses: the own best pose (hypothesis mean) of the most uncertain targets; the
         # best look is one of them, and scoring only these keeps a decision cheap for many targets
         k = self.cfg.max_focus_candidates

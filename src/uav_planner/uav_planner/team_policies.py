@@ -186,12 +186,6 @@ def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftP
     return TeamHoldAll(ctxs, index, share_in_reach=True)
 
 
-@register_team("team-holdall+belief-loiter")
-def team_holdall_belief_loiter(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team-holdall`` whose aircraft fly ``holdall+belief-loiter``'s path (the search belief kept in reach)."""
-    return TeamHoldAll(ctxs, index, base="holdall+belief-loiter")
-
-
 def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
     """The ``team-<base>`` factory: ``team-holdall`` whose aircraft run the ``holdall`` variant ``base``."""
     def factory(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
@@ -200,7 +194,8 @@ def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPo
     return factory
 
 
-# team-holdall with the value of a look 2 (3, 4, 6) s on, or a re-look deadline (radius 10 m, 20 m)
-for _base in ("holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
+# team-holdall whose aircraft fly holdall+belief-loiter's path (the search belief kept in reach), with
+# the value of a look 2 (3, 4, 6) s on, or with a re-look deadline (radius 10 m, 20 m)
+for _base in ("holdall+belief-loiter", "holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
               "holdall+relook", "holdall+relook20"):
     register_team(f"team-{_base}")(_team_on(_base))
