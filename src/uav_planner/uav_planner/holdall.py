@@ -69,6 +69,7 @@ targets section through :class:`~uav_planner.policy.PlanningContext`
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -282,9 +283,18 @@ def relook_deadline_s(speed_mps: FloatArray, radius_m: float, turn_angle_rad: fl
 
 def pair_midpoints(points_ne_m: FloatArray) -> FloatArray:
     """The midpoint of every pair of points (C, 2) -> (C (C - 1) / 2, 2), pairs (i < j) in order."""
-    i, j = np.triu_indices(points_ne_m.shape[0], k=1)
+    i, j = _pair_rows(points_ne_m.shape[0])
     out: FloatArray = 0.5 * (points_ne_m[i] + points_ne_m[j])
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _pair_rows(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``np.triu_indices(n, k=1)``, made once per ``n`` (read-only: callers only index with them)."""
+    i, j = np.triu_indices(n, k=1)
+    i.flags.writeable = False
+    j.flags.writeable = False
+    return i, j
 
 
 def sigma_spread(points_ne_m: FloatArray, P_ne: FloatArray) -> FloatArray:
@@ -336,13 +346,17 @@ class DwellingManager:
         self.pose_ne_m: FloatArray | None = None  # a pose chosen for more than its focus (a pair)
         self._belief_view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None = None
         self._belief_t_s: float | None = None
+        ang = 2.0 * math.pi * np.arange(self.cfg.sweep_directions) / self.cfg.sweep_directions
+        self._sweep_dirs = np.column_stack([np.cos(ang), np.sin(ang)])  # (D, 2): the sweep's ground directions
 
     def _reaim_angle(self, poi_ne_m: FloatArray, nav: NavState) -> FloatArray:
         """The re-aim angle, seen from the UAV, from the current pointing to ground points (C, 2)."""
         pts = np.atleast_2d(poi_ne_m)
         if self.poi is None:
             return np.full(pts.shape[0], np.inf)
-        a = np.column_stack([pts - nav.p_ned_m[:2], np.full(pts.shape[0], -nav.p_ned_m[2])])
+        a = np.empty((pts.shape[0], 3))
+        np.subtract(pts, nav.p_ned_m[:2], out=a[:, :2])
+        a[:, 2] = -nav.p_ned_m[2]
         return pointing_angle_rad(a, self.poi - nav.p_ned_m)
 
     def _is_pose_change(self, poi_ne_m: FloatArray, nav: NavState) -> NDArray[np.bool_]:
@@ -384,9 +398,7 @@ class DwellingManager:
             return np.zeros((0, 2))
         limit = self.cfg.follow_margin * self.ctx.slew_threshold_rad
         reach = 2.0 * float(np.linalg.norm(self.poi - nav.p_ned_m)) * math.tan(limit)
-        ang = 2.0 * math.pi * np.arange(self.cfg.sweep_directions) / self.cfg.sweep_directions
-        dirs = np.column_stack([np.cos(ang), np.sin(ang)])
-        cand = self.poi[None, None, :2] + (reach * self._APPROACH_STEPS)[:, None, None] * dirs[None]  # (S, D, 2)
+        cand = self.poi[None, None, :2] + (reach * self._APPROACH_STEPS)[:, None, None] * self._sweep_dirs[None]  # (S, D, 2)
         ok = (self._reaim_angle(cand.reshape(-1, 2), nav) <= limit).reshape(cand.shape[:2])
         first = np.argmax(ok, axis=0)  # the largest free step per direction
         keep = ok.any(axis=0)
