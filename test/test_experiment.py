@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from uav_geoloc_sim import report, stats
-from uav_geoloc_sim.experiment import ExperimentConfig, main, make_tasks, validate
+from uav_geoloc_sim.experiment import ExperimentConfig, format_overall, main, make_tasks, validate
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.runs import run_task
 from uav_geoloc_sim.scenario import load_scenario
@@ -204,12 +204,16 @@ def test_paired_difference_and_difference_pct():
         for p, v in (("A", a), ("B", b)):
             rows.append({"planner": p, "run": k, "seed": 1, "target_id": 0, "mean_abs_error_north_m": v,
                          "mean_abs_error_east_m": v, "rmse_m": v, "frames_detected": 0,
-                         "held_20m_fraction": 0.0, "longest_unseen_s": 0.0})
+                         "held_20m_fraction": 0.5 if p == "A" else 0.5 + 0.01 * (k + 1), "longest_unseen_s": 0.0})
     d = report.paired_overall_difference(rows, "A", "B", "mean_abs_error_north_m")
     assert d == pytest.approx([-6.0, -10.0, -14.0])
     s = report.summarize(rows, ["A", "B"], scenario="x", runs=3, duration_s=1.0)
     assert s["paired_differences"]["B-A"]["north_m"]["mean"] == pytest.approx(-10.0)
     assert s["paired_differences"]["B-A"]["difference_pct_north"] == pytest.approx(50.0)
+    held = s["paired_differences"]["B-A"]["held_20m_points"]  # B holds 1, 2, 3 points more
+    assert held["mean"] == pytest.approx(2.0) and held["runs"] == 3
+    assert held["ci95"][0] < 2.0 < held["ci95"][1]
+    assert "+2.0" in format_overall(s)
     assert report.difference_pct(241.86, 67.4) == pytest.approx(72.13, abs=0.01)  # the paper's 72 %
 
 

@@ -389,6 +389,11 @@ def format_overall(summary: dict[str, Any]) -> str:
     def num(v: float | None, fmt: str) -> str:
         return "n/a" if v is None or not math.isfinite(v) else format(v, fmt)
 
+    def held_points(h: dict[str, Any] | None) -> str:
+        if h is None or h["mean"] is None:
+            return f"{'n/a':>8}"
+        return f"{h['mean']:>+7.1f} {ci(h['ci95'])}"
+
     lines = [f"{'planner':>12} {'north m':>8} {'95% CI':>16} {'east m':>8} {'95% CI':>16} {'held<20m':>8} "
              f"{'x floor':>7} {'NEES meas':>9} {'blind':>6}"]
     for p, d in summary["planners"].items():
@@ -400,7 +405,8 @@ def format_overall(summary: dict[str, Any]) -> str:
                      f"{num(100 * o['blind_fraction'] if 'blind_fraction' in o else None, '.0f'):>5}%")
     for key, d in summary.get("paired_differences", {}).items():
         lines.append(f"{key:>12} {d['north_m']['mean']:>8.1f} {ci(d['north_m']['ci95']):>16} "
-                     f"{d['east_m']['mean']:>8.1f} {ci(d['east_m']['ci95']):>16}   (paired)")
+                     f"{d['east_m']['mean']:>8.1f} {ci(d['east_m']['ci95']):>16} "
+                     f"{held_points(d.get('held_20m_points'))}   (paired; held<20m in points)")
     return "\n".join(lines)
 
 

@@ -293,6 +293,9 @@ def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], *, sce
             ma = doc["planners"][a]["overall"][col]
             entry[f"{axis}_m"] = {"mean": _json_num(m), "ci95": _ci_list(lo, hi), "runs": int(d.size)}
             entry[f"difference_pct_{axis}"] = _json_num(difference_pct(ma, doc["planners"][b]["overall"][col]))
+        held = 100.0 * paired_overall_difference(rows, a, b, "held_20m_fraction")  # percentage points
+        m, lo, hi = t_ci95(held)
+        entry["held_20m_points"] = {"mean": _json_num(m), "ci95": _ci_list(lo, hi), "runs": int(held.size)}
         doc["paired_differences"][f"{b}-{a}"] = entry
     if extra:
         doc.update(extra)
