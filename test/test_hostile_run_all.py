@@ -291,6 +291,23 @@ class _RunAll(graph_tests._Proc):
         return found[0]
 
 
+def test_the_free_domain_used_longest_ago_is_taken_so_a_released_one_rests(tmp_path: Path) -> None:
+    """A domain just given back may still carry its last graph's participants: every id of the
+    range is used once before any is used again, and then the one given back first."""
+    order = []
+    for _ in range(4):
+        lease = domains.allocate(10, 13, directory=tmp_path)
+        order.append(lease.domain_id)
+        lease.release()
+    assert sorted(order) == [10, 11, 12, 13]
+    again = domains.allocate(10, 13, directory=tmp_path)
+    assert again.domain_id == order[0]
+    again.release()
+    then = domains.allocate(10, 13, directory=tmp_path)
+    assert then.domain_id == order[1]
+    then.release()
+
+
 @pytest.fixture
 def runs() -> Iterator[list[_RunAll]]:
     started: list[_RunAll] = []

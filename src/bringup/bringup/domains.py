@@ -3,7 +3,11 @@
 :func:`allocate` picks an id in a range and holds an exclusive ``flock`` on
 ``<lock dir>/<id>.lock`` (default ``$TMPDIR/uav_geoloc_domains``) until :meth:`DomainLease.release`
 or the process ends (the kernel drops the lock of a dead process: no stale locks).  Two
-processes that allocate through here never get the same id.  Processes that pick ids some
+processes that allocate through here never get the same id.  Of the free ids it takes the one
+used longest ago (the lock file's modification time, set when an id is taken and when it is given
+back): a domain just given back may still carry the last graph's participants for a while (a
+process group being torn down, discovery announcements in flight), and a new graph that matched
+those instead of its own nodes would publish its first frame to nobody and stall.  Processes that pick ids some
 other way are not seen by the lock; :func:`bringup.run_all` also looks for another graph's
 nodes on the domain (:func:`uav_msgs_py.discovery.graph_nodes_present`).
 """
@@ -12,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import math
 import os
 import random
 import tempfile
@@ -35,9 +40,10 @@ class DomainLease:
     fd: int
 
     def release(self) -> None:
-        """Give the id back (idempotent)."""
+        """Give the id back (idempotent); the lock file's time says when (:func:`allocate`)."""
         if self.fd >= 0:
             with contextlib.suppress(OSError):
+                os.utime(self.fd)
                 fcntl.flock(self.fd, fcntl.LOCK_UN)
                 os.close(self.fd)
             self.fd = -1
@@ -70,9 +76,18 @@ def try_lock(domain_id: int, directory: Path | None = None) -> DomainLease | Non
     return DomainLease(domain_id, fd)
 
 
+def _last_used(path: Path) -> float:
+    """When the id of lock file ``path`` was last taken or given back (-inf: never)."""
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return -math.inf
+
+
 def allocate(lo: int = 1, hi: int = MAX_DOMAIN_ID, *, exclude: set[int] | None = None,
              directory: Path | None = None) -> DomainLease:
-    """Hold a free domain id in ``lo..hi`` (a random start, then every id in turn).
+    """Hold the free domain id of ``lo..hi`` used longest ago (never used first, ties in random
+    order; the time of use is the lock file's, see the module).
 
     Args:
         lo: lowest id (inclusive).
@@ -86,11 +101,10 @@ def allocate(lo: int = 1, hi: int = MAX_DOMAIN_ID, *, exclude: set[int] | None =
     Raises:
         NoFreeDomainError: when every id of the range is held or excluded.
     """
-    ids = list(range(lo, hi + 1))
-    start = random.SystemRandom().randrange(len(ids))
-    for d in ids[start:] + ids[:start]:
-        if exclude and d in exclude:
-            continue
+    base = directory or lock_dir()
+    rng = random.SystemRandom()
+    for _, _, d in sorted((_last_used(base / f"{d}.lock"), rng.random(), d)
+                          for d in range(lo, hi + 1) if not (exclude and d in exclude)):
         lease = try_lock(d, directory)
         if lease is not None:
             return lease
