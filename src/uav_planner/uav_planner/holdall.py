@@ -69,7 +69,6 @@ targets section through :class:`~uav_planner.policy.PlanningContext`
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -81,13 +80,18 @@ from numpy.typing import NDArray
 from uav_msgs_py.geometry.pointing import pointing_angle_rad
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.dwg_mpc import fov_membership
+from uav_planner.loiter import LoiterPlanner
+from uav_planner.looks import (
+    look_value,
+    pair_midpoints,
+    predicted_variance,
+    relook_deadline_s,
+    sigma_spread,
+)
 from uav_planner.policy import FlyToPoiPlanner, PlanningContext, Policy, ground_point, register
 from uav_planner.search import ParticleBelief, SearchBelief
 
 FloatArray = NDArray[np.float64]
-#: A source of the search belief at a frame ``(tracks, nav, t_s)``: (track ids, points (n, M, 2),
-#: weights (n, M)), or None.
-BeliefView = Callable[[TrackArrays, NavState, float], "tuple[NDArray[np.int64], FloatArray, FloatArray] | None"]
 
 
 @dataclass(frozen=True)
@@ -221,110 +225,6 @@ def turn_velocity_decay_s(turn_angle_rad: float, turn_interval_s: float) -> floa
     """
     loss = round(1.0 - math.cos(turn_angle_rad), 12)
     return turn_interval_s / loss if loss > 0.0 else 0.0
-
-
-def predicted_variance(P: FloatArray, pts: FloatArray, vel: FloatArray | None, wts: FloatArray, horizon_s: float,
-                       turn_angle_rad: float, turn_rate_per_s: float) -> FloatArray:
-    """Each target's expected squared position error ``horizon_s`` from now if it is not measured, (n,).
-
-    The sum of three terms: the EKF's position variance predicted by constant velocity,
-    ``tr(P_pp + h (P_pv + P_vp) + h^2 P_vv)``; the spread of the search belief's points each
-    moved straight on for ``h`` (``pts + h vel``, weighted; without ``vel``, the points as they
-    are); and the spread the turns to come add: a turn of ``+-theta`` at a Poisson time
-    ``tau`` in ``[0, h]`` (rate ``lambda``) displaces the target by ``(R(+-theta) - I) v (h -
-    tau)``, of squared norm ``2 (1 - cos theta) |v|^2 (h - tau)^2``, so to first order in
-    ``lambda h`` the added variance is ``lambda 2 (1 - cos theta) E|v|^2 h^3 / 3`` (``E|v|^2``
-    over the points' weighted velocities; without them only the trace of the EKF's velocity
-    covariance, the mean speed not being passed: a coarse stand-in no registered policy uses).
-    With ``h = 0`` this is the error now (the EKF's variance plus the belief's spread).
-
-    Args:
-        P: the tracks' covariances (n, >=4, >=4), position then velocity.
-        pts: the belief's points (n, M, 2); vel: their velocities (n, M, 2) or ``None``.
-        wts: the points' weights (n, M), rows summing to one.
-        horizon_s: h, s.
-        turn_angle_rad, turn_rate_per_s: the turn model (theta, lambda).
-    """
-    h = float(horizon_s)
-    moved = pts if vel is None or h == 0.0 else pts + h * vel
-    mean = (wts[:, :, None] * moved).sum(axis=1)
-    spread = (wts * ((moved - mean[:, None, :]) ** 2).sum(axis=2)).sum(axis=1)
-    Ppp = P[:, 0, 0] + P[:, 1, 1]
-    if h == 0.0:  # the error now (the sum as the choice has always made it, to the bit)
-        now: FloatArray = Ppp + spread
-        return now
-    Pvv = P[:, 2, 2] + P[:, 3, 3]
-    ekf = Ppp + 2.0 * h * (P[:, 0, 2] + P[:, 1, 3]) + h * h * Pvv
-    v2 = (wts * (vel**2).sum(axis=2)).sum(axis=1) if vel is not None else Pvv
-    turns = turn_rate_per_s * 2.0 * (1.0 - math.cos(turn_angle_rad)) * v2 * h**3 / 3.0
-    out: FloatArray = ekf + spread + turns
-    return out
-
-
-def relook_deadline_s(speed_mps: FloatArray, radius_m: float, turn_angle_rad: float,
-                      turn_rate_per_s: float) -> FloatArray:
-    """How long a target may go unseen before the turns it may have made put it ``radius_m`` off, (n,).
-
-    The turn term of :func:`predicted_variance` after ``u`` unseen seconds is
-    ``lambda 2 (1 - cos theta) v^2 u^3 / 3``; it reaches ``r^2`` at
-    ``u = (3 r^2 / (lambda 2 (1 - cos theta) v^2))^(1/3)`` (infinite for a target standing still
-    or a model without turns).
-
-    Args:
-        speed_mps: each target's speed estimate (n,).
-        radius_m: r.
-        turn_angle_rad, turn_rate_per_s: the turn model (theta, lambda).
-    """
-    rate = turn_rate_per_s * 2.0 * (1.0 - math.cos(turn_angle_rad)) * np.asarray(speed_mps, float) ** 2 / 3.0
-    with np.errstate(divide="ignore"):
-        out: FloatArray = np.cbrt(np.where(rate > 0.0, radius_m**2 / np.where(rate > 0.0, rate, 1.0), np.inf))
-    return out
-
-
-def pair_midpoints(points_ne_m: FloatArray) -> FloatArray:
-    """The midpoint of every pair of points (C, 2) -> (C (C - 1) / 2, 2), pairs (i < j) in order."""
-    i, j = _pair_rows(points_ne_m.shape[0])
-    out: FloatArray = 0.5 * (points_ne_m[i] + points_ne_m[j])
-    return out
-
-
-@functools.lru_cache(maxsize=64)
-def _pair_rows(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """``np.triu_indices(n, k=1)``, made once per ``n`` (read-only: callers only index with them)."""
-    i, j = np.triu_indices(n, k=1)
-    i.flags.writeable = False
-    j.flags.writeable = False
-    return i, j
-
-
-def sigma_spread(points_ne_m: FloatArray, P_ne: FloatArray) -> FloatArray:
-    """Each hypothesis point and +-1 sigma along the principal axes of its track's ``P_ne``.
-
-    A pose then only counts a target as covered as far as its uncertainty is covered.
-
-    Args:
-        points_ne_m: (n, M, 2); P_ne: (n, 2, 2).
-
-    Returns:
-        (n, M, 5, 2).
-    """
-    evals, evecs = np.linalg.eigh(P_ne)
-    axes = evecs * np.sqrt(np.maximum(evals, 0.0))[:, None, :]  # columns: the sigma axes
-    offsets = np.zeros((P_ne.shape[0], 5, 2))
-    offsets[:, 1], offsets[:, 2] = axes[:, :, 0], -axes[:, :, 0]
-    offsets[:, 3], offsets[:, 4] = axes[:, :, 1], -axes[:, :, 1]
-    return points_ne_m[:, :, None, :] + offsets[:, None, :, :]
-
-
-def look_value(variance_m2: FloatArray, covered: FloatArray, slewing: NDArray[np.bool_], slew_s: float,
-               dwell_s: float) -> FloatArray:
-    """Expected information of each candidate look per second of camera time, shape (C,).
-
-    ``sum_i var_i * covered_ci / (dwell + slew_c)``: every target the pose would hold contributes
-    its current positional variance times the probability that it is inside (its hypothesis
-    weight within the FOV); a pose change adds ``slew_s`` blind seconds to the cost.
-    """
-    return (covered @ variance_m2) / (dwell_s + np.where(slewing, slew_s, 0.0))
 
 
 class DwellingManager:
@@ -576,86 +476,6 @@ class DwellingManager:
             # staying on the current pose costs no slew: prefer it unless a move pays
             score = score * np.where(self._is_pose_change(cand, nav), 0.5, 1.0)
         return ground_point(cand[int(np.argmax(score))])
-
-
-class LoiterPlanner:
-    """Fly to the point from which every target stays within reach of the camera.
-
-    The goal minimises ``sum_i w_i max(0, d_i - r_reach)^2 + eps d_i^2`` over a grid spanning the
-    targets' estimated positions (then a finer grid around the best), where ``d_i`` is the
-    horizontal distance to target i,
-    ``r_reach`` is the ground distance at which the slant range is ``reach_fraction`` of the
-    camera range, and ``w_i`` grows with the target's uncertainty.  The UAV then circles over the
-    goal.  Departs from Eqs. (19)-(23), which fly toward one target and leave the others behind.
-
-    With a ``belief`` (``holdall+belief-loiter``: the gimbal manager's
-    :meth:`DwellingManager.belief_at`) the hinge term is the expectation over the search
-    belief's weighted points of each target, ``sum_k w_ik max(0, d_ik - r_reach)^2``, and ``d_i``
-    is the distance to the belief's mean: the path keeps where a lost target may be in reach,
-    not its drifting estimate.  The belief is read every frame (it may step a planner-only copy
-    of the manager); without one, or for other tracks, the estimates are used.
-    """
-
-    def __init__(self, ctx: PlanningContext, reach_fraction: float = 0.85, grid: int = 15,
-                 belief: BeliefView | None = None) -> None:
-        if not 0.0 < reach_fraction <= 1.0 or grid < 2:
-            raise ValueError("reach_fraction must lie in (0, 1] and grid be at least 2")
-        self.ctx = ctx
-        self.belief = belief
-        slant = reach_fraction * ctx.camera.range_m
-        self.reach_m = math.sqrt(max(slant**2 - ctx.altitude_m**2, 1.0))
-        self._grid = grid
-        self._goal: FloatArray | None = None
-        self._next_plan_s = -math.inf
-        u = np.linspace(0.0, 1.0, grid)
-        self._unit = np.stack(np.meshgrid(u, u, indexing="ij"), axis=-1).reshape(-1, 2)
-
-    def plan(self, tracks: TrackArrays, nav: NavState, poi_ned_m: FloatArray, t_s: float) -> FloatArray:
-        """The point the UAV should fly toward: the loiter point of every target, re-made each decision period.
-
-        Args:
-            tracks: the tracker's estimates at ``t_s``.
-            nav: the UAV's navigation state.
-            poi_ned_m: the gimbal manager's point of interest (the goal when there is no track).
-            t_s: the frame's time, s.
-
-        Returns:
-            The goal point, NED m, shape (3,).
-        """
-        if tracks.n == 0:
-            return np.asarray(poi_ned_m, dtype=float).copy()
-        view = self.belief(tracks, nav, t_s) if self.belief is not None else None  # every frame: it may step a copy
-        if self._goal is not None and t_s < self._next_plan_s - 1e-9:
-            return self._goal  # re-planned once per decision period: the targets move ~5 m in it
-        self._next_plan_s = t_s + self.ctx.decision_period_s
-        self._goal = self._plan(tracks, view)
-        return self._goal
-
-    @staticmethod
-    def _points(tracks: TrackArrays, view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None
-                ) -> tuple[FloatArray, FloatArray]:
-        """Where each target may be: the belief's points (n, M, 2) and weights (n, M) when ``view``
-        is a belief of these tracks, else each track's estimate ((n, 1, 2), weight 1)."""
-        if view is not None and np.array_equal(view[0], tracks.ids):
-            return view[1], view[2]
-        return tracks.p_ne_m[:, None, :], np.ones((tracks.n, 1))
-
-    def _plan(self, tracks: TrackArrays, view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None) -> FloatArray:
-        pts, wts = self._points(tracks, view)
-        w = 1.0 + np.sqrt(tracks.P[:, 0, 0] + tracks.P[:, 1, 1]) / 10.0
-        p = (wts[:, :, None] * pts).sum(axis=1)  # (n, 2)
-        lo, hi = p.min(axis=0), p.max(axis=0)
-        best = 0.5 * (lo + hi)
-        for _ in range(2):  # a grid over the targets' bounding box, then a finer one around its best
-            cand = lo + self._unit * (hi - lo)  # (G, 2)
-            d = np.linalg.norm(cand[:, None, :] - p[None, :, :], axis=2)  # (G, n)
-            dk = np.linalg.norm(cand[:, None, None, :] - pts[None], axis=3)  # (G, n, M)
-            hinge = (np.maximum(dk - self.reach_m, 0.0) ** 2 * wts[None]).sum(axis=2)  # (G, n)
-            cost = hinge @ w + 1e-3 * (d**2).sum(axis=1)
-            best = cand[int(np.argmin(cost))]
-            step = (hi - lo) / (self._grid - 1)
-            lo, hi = best - step, best + step
-        return ground_point(best)
 
 
 def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:

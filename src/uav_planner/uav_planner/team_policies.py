@@ -18,10 +18,10 @@
   division of labour still keeps every target some aircraft's.
 * ``team-holdall+lookahead2`` (and ``+lookahead`` / ``+lookahead4`` / ``+lookahead6``: 3, 4, 6
   s): the same, each aircraft valuing a look by the error its target would have 2 s on
-  without it (:func:`~uav_planner.holdall.predicted_variance`), so that a group member whose
+  without it (:func:`~uav_planner.looks.predicted_variance`), so that a group member whose
   cloud is spreading is re-fixed before it crosses the look floor.
 * ``team-holdall+relook`` (``+relook20``): the same, a target unseen past its re-look deadline
-  (:func:`~uav_planner.holdall.relook_deadline_s`, radius 10 m / 20 m) worth a look without
+  (:func:`~uav_planner.looks.relook_deadline_s`, radius 10 m / 20 m) worth a look without
   the floor.
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
