@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from uav_geoloc_sim import budget, scoring
+from uav_geoloc_sim import budget, scoring, team_scoring
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import TargetTruth, TrackArrays
@@ -240,18 +240,18 @@ def test_a_team_frame_takes_each_targets_most_certain_track_and_every_usable_cam
         return TrackArrays(2.0, ids, x, P, np.asarray(seen))
 
     a, b = tracks([4.0, 10.0, 6.0], 1.0, [1.0, -math.inf, 0.5]), tracks([8.0, 2.0, 6.0], 2.0, [0.0, 1.5, 1.0])
-    est, det, usable = scoring.team_frame([a, b], [np.array([2, 0]), np.array([1, 2, 1])], [True, True])
+    est, det, usable = team_scoring.team_frame([a, b], [np.array([2, 0]), np.array([1, 2, 1])], [True, True])
     np.testing.assert_array_equal(est.x[:, 0], [1.0, 2.0, 1.0])  # a tie goes to the first aircraft
     np.testing.assert_array_equal(est.P[:, 0, 0], [2.0, 1.0, 3.0])
     np.testing.assert_array_equal(est.last_seen_s, [1.0, 1.5, 1.0])
     assert det.tolist() == [0, 1, 2] and det.dtype == np.int64 and usable
-    _, det, usable = scoring.team_frame([a, b], [np.array([2, 0]), np.array([1])], [False, True])
+    _, det, usable = team_scoring.team_frame([a, b], [np.array([2, 0]), np.array([1])], [False, True])
     assert det.tolist() == [1] and usable
-    _, det, usable = scoring.team_frame([a, b], [np.array([2, 0]), np.array([1])], [False, False])
+    _, det, usable = team_scoring.team_frame([a, b], [np.array([2, 0]), np.array([1])], [False, False])
     assert det.size == 0 and det.dtype == np.int64 and not usable
-    assert scoring.team_frame([a], [np.array([0])])[0] is a  # one aircraft: its own tracks
+    assert team_scoring.team_frame([a], [np.array([0])])[0] is a  # one aircraft: its own tracks
     with pytest.raises(ValueError):
-        scoring.team_frame([a, b], [np.array([0])], [True, True])
+        team_scoring.team_frame([a, b], [np.array([0])], [True, True])
 
 
 def test_stacked_builders_equal_each_builders_own_frames():

@@ -10,7 +10,7 @@ it (:class:`uav_msgs_py.stepping.AckGate`).
 
 A team (``uavs``: two or more) is scored as ``run_team_pipeline`` scores it: every UAV's
 tracks and detections of the frame, the team's estimate
-(:func:`uav_geoloc_sim.scoring.team_frame`) against truth with the detections of every
+(:func:`uav_geoloc_sim.team_scoring.team_frame`) against truth with the detections of every
 camera, and each UAV's tracker alone (``per_uav``; the truth, with ``record=True``, is the
 first UAV's).
 """
@@ -27,7 +27,8 @@ import numpy as np
 
 from uav_geoloc_sim.pipeline import RunResult
 from uav_geoloc_sim.scenario import Scenario
-from uav_geoloc_sim.scoring import RecordBuilder, team_frame
+from uav_geoloc_sim.scoring import RecordBuilder
+from uav_geoloc_sim.team_scoring import team_frame
 from uav_msgs_py.wire.readers import stamp_ns
 
 #: History depth of the evaluation's subscriptions (and its stamp buffer), frames.

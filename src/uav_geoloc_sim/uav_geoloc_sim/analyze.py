@@ -119,13 +119,14 @@ def bag_uavs(path: str | Path) -> list[str]:
 def team_run(runs: list[BagRun]) -> BagRun:
     """The team's run from every UAV's: the frames all of them hold, each target's track from the
     UAV whose horizontal covariance trace is smallest, detected when any UAV's camera detected it
-    (:func:`uav_geoloc_sim.scoring.team_frame`, as the pipeline and run_all score a team); truth, nav, point of interest and goal are the
+    (:func:`uav_geoloc_sim.team_scoring.team_frame`, as the pipeline and run_all score a team); truth, nav, point of interest and goal are the
     first UAV's.
 
     Raises:
         BagError: when the UAVs share no frame.
     """
-    from uav_geoloc_sim.scoring import RecordBuilder, team_frame
+    from uav_geoloc_sim.scoring import RecordBuilder
+    from uav_geoloc_sim.team_scoring import team_frame
 
     r0 = runs[0]
     common = sorted(set.intersection(*(set(r.stamps_ns.tolist()) for r in runs)))

@@ -12,7 +12,7 @@ side by side in the tables, with the paired differences against the first label:
     python -m uav_geoloc_sim.experiment --scenario team3 --uavs 1,2,3 \
         --planners team-holdall holdall --runs 20 --no-oracle --out out/team3
 
-Team runs are scored on the team's estimate (:func:`uav_geoloc_sim.scoring.team_estimate`) and
+Team runs are scored on the team's estimate (:func:`uav_geoloc_sim.team_scoring.team_estimate`) and
 against the team's oracles (:class:`uav_geoloc_sim.oracle.TeamOracles`: every aircraft's camera
 on every target); the sample run adds ``fig_team.png`` (every aircraft's path and camera
 footprints).

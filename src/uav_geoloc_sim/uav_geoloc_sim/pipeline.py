@@ -48,7 +48,8 @@ from uav_geoloc_sim.oracle import (
     truth_view,
 )
 from uav_geoloc_sim.scenario import Scenario, ScenarioError, load_scenario
-from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord, StackedBuilders, team_frame
+from uav_geoloc_sim.scoring import ErrorSums, RecordBuilder, RunRecord, StackedBuilders
+from uav_geoloc_sim.team_scoring import team_frame
 from uav_msgs_py.geometry.states import Detections, TrackArrays
 from uav_planner.policy import (
     PlannerOutputError,
@@ -257,7 +258,7 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
         clairvoyant: every aircraft decides on the true target states (as :func:`run_pipeline`).
 
     Returns:
-        The team's :class:`RunResult`: scored on :func:`~uav_geoloc_sim.scoring.team_frame` (detections of
+        The team's :class:`RunResult`: scored on :func:`~uav_geoloc_sim.team_scoring.team_frame` (detections of
         every aircraft with a usable gimbal), with ``per_uav`` each aircraft's tracker scored
         alone (named by the aircraft) and ``comms`` the link's counts.
     """
