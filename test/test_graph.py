@@ -240,7 +240,8 @@ def test_world_stall_names_the_missing_topic(graph_ctx: Any, capsys: pytest.Capt
     """Frame 0's point of interest arrives, its goal never does: the world stops naming /uav0/goal.
 
     The stall timeout is long until the world holds frame 0's point of interest (however slow
-    the machine), then short: the stall can only be the goal's."""
+    the machine), then short: the stall can only be the goal's.  Before the run's first reply
+    the limit is at least the start-up timeout."""
     from uav_geoloc_sim.world_node import WorldNode
 
     ctx, ex, nodes = graph_ctx
@@ -261,9 +262,13 @@ def test_world_stall_names_the_missing_topic(graph_ctx: Any, capsys: pytest.Capt
     pub_nav = world.crafts[0].endpoints["pub_nav"]
     ns.wait_for_matches({"nav": (pub_nav, 1), "poi": (pub_poi, 1)}, {"nav": (sub, 1)}, timeout_s=60.0)
     world.wait_ready()
+    world.set_parameters([Parameter("stall_timeout_s", value=0.3)])
+    assert world.stall_limit_s() == world.startup_timeout_s  # no reply yet: frame 0 is start-up
+    world.set_parameters([Parameter("stall_timeout_s", value=600.0)])
     world.start()
     assert _spin_until(ex, lambda: world.replies.has(world.expect_ns, "poi"), 60.0)
     world.set_parameters([Parameter("stall_timeout_s", value=0.3)])
+    assert world.stall_limit_s() == 0.3  # a reply came: the stall timeout alone
     assert _spin_until(ex, lambda: world.exit_code is not None, 60.0)
     assert world.exit_code == node_runner.EXIT_STALL
     err = capsys.readouterr().err
