@@ -426,6 +426,17 @@ class DwellingManager:
         # best look is one of them, and scoring only these keeps a decision cheap for many targets
         k = self.cfg.max_focus_candidates
         cand = np.arange(tracks.n) if tracks.n <= k else np.argsort(-var, kind="stable")[:k]
+        floor = np.full(tracks.n, self.cfg.look_floor_m2)
+        if self.cfg.relook_radius_m > 0.0:
+            deadline = relook_deadline_s(np.linalg.norm(tracks.x[:, 2:4], axis=1), self.cfg.relook_radius_m,
+                                         self.cfg.turn_angle_rad, self.cfg.turn_rate_per_s)
+            floor = np.where(t_s - tracks.last_seen_s > deadline, 0.0, floor)
+        gain = np.maximum(var - floor, 0.0)
+        if not gain.any():  # no target is worth a look: every pose is worth 0, and the first is chosen
+            self.focus, self.pose_ne_m = int(cand[0]), None
+            self.focus_since_s = t_s
+            self.measured_frames = 0
+            return
         means = (wts[cand, :, None] * pts[cand]).sum(axis=1)
         if self.cfg.pair_poses and cand.shape[0] > 1:
             means = np.vstack([means, pair_midpoints(means)])
@@ -438,12 +449,6 @@ class DwellingManager:
         slewing = (self._is_pose_change(means, nav) if self.cfg.use_slew_cost
                    else np.zeros(means.shape[0], bool))
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
-        floor = np.full(tracks.n, self.cfg.look_floor_m2)
-        if self.cfg.relook_radius_m > 0.0:
-            deadline = relook_deadline_s(np.linalg.norm(tracks.x[:, 2:4], axis=1), self.cfg.relook_radius_m,
-                                         self.cfg.turn_angle_rad, self.cfg.turn_rate_per_s)
-            floor = np.where(t_s - tracks.last_seen_s > deadline, 0.0, floor)
-        gain = np.maximum(var - floor, 0.0)
         best = int(np.argmax(look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)))
         if best >= cand.shape[0]:  # a pair or sweep pose: the focus is the candidate it holds most of
             best_rows = cand
