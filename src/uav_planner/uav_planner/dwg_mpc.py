@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.camera import CameraModel, footprint_radius_m, in_view
 from uav_msgs_py.geometry.pointing import is_pose_change
 from uav_msgs_py.geometry.rotations import (
@@ -228,7 +229,7 @@ def positive_definite(P: FloatArray, floor: float = 1e-6) -> FloatArray:
         ``P`` (the same object) or the repaired copy, shape (n, k, k).
     """
     try:
-        np.linalg.cholesky(P)
+        linalg.cholesky(P)
         return P
     except np.linalg.LinAlgError:
         w, V = np.linalg.eigh(P)
@@ -272,7 +273,7 @@ def measured_covariance(tracks: TrackArrays, nav: NavState, cfg: EkfConfig,
         P = tracks.P
     HP = H @ P  # (n, 3, 5)
     S = HP @ np.swapaxes(H, -1, -2) + R
-    P_post = P - np.swapaxes(HP, -1, -2) @ np.linalg.solve(S, HP)
+    P_post = P - np.swapaxes(HP, -1, -2) @ linalg.solve(S, HP)
     return 0.5 * (P_post + np.swapaxes(P_post, -1, -2))
 
 

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.states import TrackArrays
 
 if TYPE_CHECKING:
@@ -157,12 +158,15 @@ class ParticleBelief:
         ``t_s``, are not moved once more by the next :meth:`hypotheses` call of the same frame.
         """
         if math.isfinite(self.t_s):
-            self.hypotheses(t_s)
+            if rows.all() and t_s - self.t_s > 0.0:  # every particle is redrawn: only the move's draws matter
+                self._move(t_s - self.t_s, draws_only=True)
+            else:
+                self.hypotheses(t_s)
         idx = np.flatnonzero(rows)
         if idx.size:
             K = self.p.shape[1]
             P = tracks.P[idx, :4, :4]
-            L = np.linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + 1e-9 * np.eye(4))
+            L = linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + 1e-9 * np.eye(4))
             z = self.rng.standard_normal((idx.size, K, 4))
             x = tracks.x[idx, None, :4] + np.einsum("rij,rkj->rki", L, z)
             self.p[idx], self.v[idx] = x[..., :2], x[..., 2:4]
@@ -179,10 +183,17 @@ class ParticleBelief:
         self.t_s = t_s
         return self.p, self.w
 
-    def _move(self, dt: float) -> None:
+    def _move(self, dt: float, draws_only: bool = False) -> None:
+        """Move every particle on by ``dt``; ``draws_only``: take the move's random draws alone (the
+        generator then stands where the move leaves it), for particles about to be redrawn."""
         cfg = self.cfg
-        self.p += dt * self.v
+        if not draws_only:
+            self.p += dt * self.v
         turn = self.rng.random(self.w.shape) < 1.0 - math.exp(-cfg.turn_rate_per_s * dt)
+        if draws_only:
+            if turn.any():
+                self.rng.random(int(turn.sum()))
+            return
         if turn.any():
             ang = np.where(self.rng.random(int(turn.sum())) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad
             c, s = np.cos(ang), np.sin(ang)

@@ -29,11 +29,11 @@ the planners read keeps its meaning and shape.
 from __future__ import annotations
 
 import math
-from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.states import LR, VE, VN, XE, XN
 
 FloatArray = NDArray[np.float64]
@@ -104,7 +104,7 @@ def _consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatAr
                      ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """:func:`consider_update`, and ``M = I - K H`` of the update (m, s, s) last."""
     P_xz, PxbHbt, Rb, S = consider_innovation(P, P_xb, H, H_b, R, P_bb)
-    Sinv = cast(FloatArray, np.linalg.inv(S))
+    Sinv = linalg.inv(S)
     K = P_xz @ Sinv
     Kt = K.swapaxes(-1, -2)
     x_new = x + (K @ nu[:, :, None])[:, :, 0]

@@ -37,6 +37,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.ground import los_inertial
 from uav_msgs_py.geometry.states import (
     LR,
@@ -159,10 +160,11 @@ def inv_sym3(S: FloatArray) -> FloatArray:
 
     Several times faster than ``np.linalg.inv`` on large (n, 3, 3) stacks, and exact to rounding
     for the well-conditioned innovation covariances of Eq. (12) (R has a positive floor); small
-    stacks, where numpy's per-call overhead dominates, go to ``np.linalg.inv``.
+    stacks, where numpy's per-call overhead dominates, go to its LAPACK call
+    (:func:`uav_msgs_py.geometry.linalg.inv`).
     """
     if S.shape[0] <= _SMALL_BATCH:
-        return np.asarray(np.linalg.inv(S), dtype=np.float64)
+        return linalg.inv(S)
     a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 0, 2]
     d, e, f = S[:, 1, 1], S[:, 1, 2], S[:, 2, 2]
     A = d * f - e * e
@@ -279,7 +281,7 @@ def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatA
     else:
         nu, S = ground_innovation_terms(P, P_xb, terms, cfg.gps_bias_cov)
         gate = chi2_3_gate_as_2(gate)
-    nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
+    nis = (nu[:, None, :] @ linalg.solve(S, nu[:, :, None]))[:, 0, 0]
     bad = nis > gate
     if not bad.any():
         return P, P_xb, bad
