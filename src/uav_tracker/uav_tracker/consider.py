@@ -41,6 +41,10 @@ FloatArray = NDArray[np.float64]
 KIN = slice(XN, VE + 1)
 #: ``(nu, H, T, T R T^T)`` of a ground-point measurement (:func:`ground_terms`).
 GroundTerms = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+#: ``(P_xz, P_xb H_b^T, H_b P_bb H_b^T + R, S)`` of an update (:func:`consider_innovation`).
+Innovation = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+_I4 = np.eye(4)
+_I4.flags.writeable = False
 
 
 def gauss_markov_steady_sigma(driving_sigma: float, period_s: float, tau_s: float) -> float:
@@ -100,15 +104,16 @@ def consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatArr
 
 
 def _consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatArray, H: FloatArray,
-                     H_b: FloatArray, R: FloatArray, P_bb: FloatArray
+                     H_b: FloatArray, R: FloatArray, P_bb: FloatArray, innovation: Innovation | None = None
                      ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """:func:`consider_update`, and ``M = I - K H`` of the update (m, s, s) last."""
-    P_xz, PxbHbt, Rb, S = consider_innovation(P, P_xb, H, H_b, R, P_bb)
+    """:func:`consider_update`, and ``M = I - K H`` of the update (m, s, s) last; ``innovation``:
+    :func:`consider_innovation` of these arguments, when the caller has it already."""
+    P_xz, PxbHbt, Rb, S = consider_innovation(P, P_xb, H, H_b, R, P_bb) if innovation is None else innovation
     Sinv = linalg.inv(S)
     K = P_xz @ Sinv
     Kt = K.swapaxes(-1, -2)
     x_new = x + (K @ nu[:, :, None])[:, :, 0]
-    M = np.eye(x.shape[1]) - K @ H
+    M = (_I4 if x.shape[1] == 4 else np.eye(x.shape[1])) - K @ H
     MPxbHbtKt = M @ PxbHbt @ Kt
     P_new = M @ P @ M.swapaxes(-1, -2)
     P_new -= MPxbHbtKt
@@ -185,13 +190,16 @@ def ground_point_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ne
 
 
 def ground_point_update_terms(x: FloatArray, P: FloatArray, P_xb: FloatArray, terms: GroundTerms,
-                              P_bb: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+                              P_bb: FloatArray, innovation: Innovation | None = None
+                              ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """:func:`ground_point_update` from its measurement's terms (:func:`ground_terms`), and its gain.
 
     Args:
         x, P, P_xb: as :func:`ground_point_update`.
         terms: ``(nu, H, T, T R T^T)`` of the measurement (:func:`ground_terms`).
         P_bb: the bias covariance (3, 3).
+        innovation: :func:`ground_innovation` of the same arguments, when the caller has it (the
+            maneuver gate's, when it reset no row); None computes it.
 
     Returns:
         ``(x+, P+, P_xb+, nis, M)`` with ``M = I - K H`` (m, 4, 4) over the position and velocity
@@ -200,7 +208,7 @@ def ground_point_update_terms(x: FloatArray, P: FloatArray, P_xb: FloatArray, te
     nu, H, T, R_g = terms
     x_new, P_new, P_xb_new = x.copy(), P.copy(), P_xb.copy()
     x_new[:, KIN], P_new[:, KIN, KIN], P_xb_new[:, KIN], nis, M = _consider_update(
-        x[:, KIN], P[:, KIN, KIN], P_xb[:, KIN], nu, H, T, R_g, P_bb)
+        x[:, KIN], P[:, KIN, KIN], P_xb[:, KIN], nu, H, T, R_g, P_bb, innovation)
     return x_new, P_new, P_xb_new, nis, M
 
 
@@ -217,8 +225,13 @@ def ground_point_innovation(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_ua
 def ground_innovation_terms(P: FloatArray, P_xb: FloatArray, terms: GroundTerms,
                             P_bb: FloatArray) -> tuple[FloatArray, FloatArray]:
     """:func:`ground_point_innovation` from the measurement's terms (:func:`ground_terms`)."""
-    nu, H, T, R_g = terms
-    return nu, consider_innovation(P[:, KIN, KIN], P_xb[:, KIN], H, T, R_g, P_bb)[3]
+    return terms[0], ground_innovation(P, P_xb, terms, P_bb)[3]
+
+
+def ground_innovation(P: FloatArray, P_xb: FloatArray, terms: GroundTerms, P_bb: FloatArray) -> Innovation:
+    """:func:`consider_innovation` of the ground-point update of ``P``, ``P_xb`` (position and velocity rows)."""
+    _, H, T, R_g = terms
+    return consider_innovation(P[:, KIN, KIN], P_xb[:, KIN], H, T, R_g, P_bb)
 
 
 def ground_terms(x: FloatArray, z_uav_ned_m: FloatArray, los_ned: FloatArray, los_pred_ned: FloatArray,

@@ -53,8 +53,9 @@ from uav_msgs_py.geometry.states import (
 )
 from uav_tracker.consider import (
     GroundTerms,
+    Innovation,
     chi2_3_gate_as_2,
-    ground_innovation_terms,
+    ground_innovation,
     ground_point_update_terms,
     ground_terms,
     predict_cross,
@@ -272,19 +273,30 @@ def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatA
     Returns:
         ``(P, P_xb, reset)``, ``reset`` the rows reset (m,) (the inputs are not changed).
     """
+    return _inflate_maneuvers(cfg, x, P, P_xb, z, los, R, terms)[:3]
+
+
+def _inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
+                       los: FloatArray, R: FloatArray, terms: GroundTerms | None
+                       ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_], Innovation | None]:
+    """:func:`inflate_maneuvers`, and last the gate's :func:`~uav_tracker.consider.ground_innovation`
+    when no row was reset (the update's own then; None otherwise or without the consider bias)."""
     assert cfg.maneuver_nis_gate is not None
+    innovation: Innovation | None = None
     gate = cfg.maneuver_nis_gate
     if P_xb is None or terms is None:
         h, H = measurement_model(x, los)
         nu = z - h
         S = H @ P @ H.swapaxes(-1, -2) + R
     else:
-        nu, S = ground_innovation_terms(P, P_xb, terms, cfg.gps_bias_cov)
+        nu = terms[0]
+        innovation = ground_innovation(P, P_xb, terms, cfg.gps_bias_cov)
+        S = innovation[3]
         gate = chi2_3_gate_as_2(gate)
     nis = (nu[:, None, :] @ linalg.solve(S, nu[:, :, None]))[:, 0, 0]
     bad = nis > gate
     if not bad.any():
-        return P, P_xb, bad
+        return P, P_xb, bad, innovation
     P = P.copy()
     k = np.flatnonzero(bad)
     P[k, VN:VE + 1, :] = 0.0
@@ -298,7 +310,7 @@ def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatA
     grow = (nu[k, 0] ** 2 + nu[k, 1] ** 2)
     P[k, XN, XN] += grow
     P[k, XE, XE] += grow
-    return P, P_xb, bad
+    return P, P_xb, bad, None
 
 
 def consider_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray, nav: NavState,
@@ -351,10 +363,11 @@ def consider_rows_update_at(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: 
     terms = ground_terms(x, z, los_ned, los_pred, R)
     reset = np.zeros(x.shape[0], dtype=bool)
     P_xb_gated: FloatArray | None = P_xb
+    innovation: Innovation | None = None
     if cfg.maneuver_nis_gate is not None:
-        P, P_xb_gated, reset = inflate_maneuvers(cfg, x, P, P_xb, z, los_ned, R, terms)
+        P, P_xb_gated, reset, innovation = _inflate_maneuvers(cfg, x, P, P_xb, z, los_ned, R, terms)
     assert P_xb_gated is not None
-    x, P, P_xb, nis, M = ground_point_update_terms(x, P, P_xb_gated, terms, cfg.gps_bias_cov)
+    x, P, P_xb, nis, M = ground_point_update_terms(x, P, P_xb_gated, terms, cfg.gps_bias_cov, innovation)
     return x, P, P_xb, nis, M, reset
 
 

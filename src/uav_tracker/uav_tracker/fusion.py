@@ -254,15 +254,19 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
     own_of = [t.uav_index for t in group]
     heard = [list(t.cross_bias) for t in group]  # in the order first heard, as cross_bias keeps them
     A = 1 + max(own_of + [a for h in heard for a in h] + [m.sender for m, _ in order])
-    zeros = np.zeros((n, STATE_DIM, 3))
-    blocks: list[FloatArray] = []
-    for t in group:
-        assert t.bank.P_xb is not None  # a stacking tracker has the consider bias
-        blocks += [t.bank.P_xb if a == t.uav_index else t.cross_bias.get(a, zeros) for a in range(A)]
-    B = np.stack(blocks).reshape(T, A, n, STATE_DIM, 3)
-    x = np.concatenate([t.bank.x for t in group])
-    P = np.concatenate([t.bank.P for t in group])
-    seen_s = np.concatenate([t.bank.last_seen_s for t in group])
+    kept = _kept_stack(group, A)
+    if kept is not None:  # the banks still hold the views of the last frame's stack: it is their stack
+        x, P, seen_s, B = kept.x, kept.P, kept.seen_s, kept.B
+    else:
+        zeros = np.zeros((n, STATE_DIM, 3))
+        blocks: list[FloatArray] = []
+        for t in group:
+            assert t.bank.P_xb is not None  # a stacking tracker has the consider bias
+            blocks += [t.bank.P_xb if a == t.uav_index else t.cross_bias.get(a, zeros) for a in range(A)]
+        B = np.stack(blocks).reshape(T, A, n, STATE_DIM, 3)
+        x = np.concatenate([t.bank.x for t in group])
+        P = np.concatenate([t.bank.P for t in group])
+        seen_s = np.concatenate([t.bank.last_seen_s for t in group])
     tt = np.arange(T)
     dt = t_s - b0.t_s
     p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)  # read only
@@ -319,6 +323,7 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
         B[pt, pa, :, LR] = u3[..., 0:1] * G[:, :, XN] + u3[..., 1:2] * G[:, :, XE]
     xc, Pc, seen_c = x.copy(), P.copy(), seen_s.copy()
     out = []
+    stack = _Stack(tuple(group), A, x, P, seen_s, B)
     for i, t in enumerate(group):
         k_i = slice(i * n, (i + 1) * n)
         b = t.bank
@@ -327,8 +332,42 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
             b.t_s = float(t_s)
         for a in heard[i]:
             t.cross_bias[a] = B[i, a]
+        stack.views.append((b.x, b.P, b.P_xb, b.last_seen_s, dict(t.cross_bias)))
+        t._stack = stack
         out.append(TrackArrays(b.t_s, b.ids.copy(), xc[k_i], Pc[k_i], seen_c[k_i]))
     return out
+
+
+@dataclass
+class _Stack:
+    """The stack :func:`_step_stack` left its group's banks holding views of, and those views."""
+
+    group: tuple[TeamTracker, ...]
+    A: int
+    x: FloatArray
+    P: FloatArray
+    seen_s: FloatArray
+    B: FloatArray
+    views: list[tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, dict[int, FloatArray]]] = field(
+        default_factory=list)
+
+
+def _kept_stack(group: Sequence[TeamTracker], A: int) -> _Stack | None:
+    """The last frame's stack of ``group`` when every bank and cross covariance is still its view.
+
+    The stack is then what stacking the banks afresh would give (the same memory): the blocks of
+    aircraft not heard are still zeros, since :func:`_step_stack` writes only the own and heard ones.
+    """
+    kept = group[0]._stack
+    if kept is None or kept.A != A or kept.group != tuple(group):
+        return None
+    for t, (x, P, P_xb, seen, cross) in zip(group, kept.views):
+        b = t.bank
+        if (b.x is not x or b.P is not P or b.P_xb is not P_xb or b.last_seen_s is not seen
+                or t.cross_bias.keys() != cross.keys()
+                or any(t.cross_bias[a] is not C for a, C in cross.items())):
+            return None
+    return kept
 
 
 @dataclass(frozen=True)
@@ -473,6 +512,7 @@ class TeamTracker:
         self.stale = 0
         self.cross_bias: dict[int, FloatArray] = {}
         self._history: deque[_Frame] = deque()
+        self._stack: _Stack | None = None  # the stack step_team's last frame left the bank a view of
 
     def _save(self) -> _BankState:
         b = self.bank
