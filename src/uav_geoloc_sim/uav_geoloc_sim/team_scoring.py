@@ -55,5 +55,6 @@ def team_frame(tracks: Sequence[TrackArrays], detection_ids: Sequence[ArrayLike]
     flags = [True] * len(detection_ids) if usable is None else [bool(u) for u in usable]
     seen = [np.asarray(d, dtype=np.int64).reshape(-1) for d, ok in zip(detection_ids, flags, strict=True) if ok]
     any_ids = any(d.size for d in seen)
-    ids = np.unique(np.concatenate(seen)) if any_ids else np.zeros(0, dtype=np.int64)
+    # np.unique's sorted ids, by a set (a few ids: numpy's per-call cost is what counts)
+    ids = np.array(sorted(set(np.concatenate(seen).tolist())), dtype=np.int64) if any_ids else np.zeros(0, dtype=np.int64)
     return team_estimate(tracks), ids, bool(seen)

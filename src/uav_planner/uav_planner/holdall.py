@@ -248,6 +248,7 @@ class DwellingManager:
         self._belief_t_s: float | None = None
         ang = 2.0 * math.pi * np.arange(self.cfg.sweep_directions) / self.cfg.sweep_directions
         self._sweep_dirs = np.column_stack([np.cos(ang), np.sin(ang)])  # (D, 2): the sweep's ground directions
+        self._free_step: FloatArray | None = None  # the last point _approach re-aimed to without a pose change
 
     def _reaim_angle(self, poi_ne_m: FloatArray, nav: NavState) -> FloatArray:
         """The re-aim angle, seen from the UAV, from the current pointing to ground points (C, 2)."""
@@ -282,7 +283,8 @@ class DwellingManager:
         ok = self._reaim_angle(cand, nav) <= self.cfg.follow_margin * self.ctx.slew_threshold_rad
         if not ok.any():
             return target_ned_m  # too far for small steps: a pose change
-        return ground_point(cand[int(np.argmax(ok))])
+        self._free_step = ground_point(cand[int(np.argmax(ok))])
+        return self._free_step
 
     def _free_steps(self, nav: NavState) -> FloatArray:
         """Ground points a free re-aim away from the current pointing, one per direction, (D, 2).
@@ -356,7 +358,8 @@ class DwellingManager:
         if self._focus_done(tracks, t_s):
             self._choose_focus(tracks, nav, t_s, pts, wts)
         poi = self._pointing_for_focus(tracks, nav, pts, wts)
-        if self._is_pose_change(poi[:2], nav)[0]:
+        free = poi is self._free_step and self.cfg.follow_margin < 1.0  # a free step of _approach is no pose change
+        if not free and self._is_pose_change(poi[:2], nav)[0]:
             self.blind_until_s = t_s + self.ctx.slew_time_s  # as the sensor counts it
         self.poi = poi
         return poi

@@ -25,6 +25,8 @@ if TYPE_CHECKING:
     from uav_planner.holdall import HoldAllConfig
 
 FloatArray = NDArray[np.float64]
+_JITTER = 1e-9 * np.eye(4)  # added to a covariance before its Cholesky factor
+_JITTER.flags.writeable = False
 
 
 def turn_hypotheses(p0_ne_m: FloatArray, v0_ne_mps: FloatArray, unseen_s: FloatArray, turn_angle_rad: float,
@@ -166,7 +168,7 @@ class ParticleBelief:
         if idx.size:
             K = self.p.shape[1]
             P = tracks.P[idx, :4, :4]
-            L = linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + 1e-9 * np.eye(4))
+            L = linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + _JITTER)
             z = self.rng.standard_normal((idx.size, K, 4))
             x = tracks.x[idx, None, :4] + np.einsum("rij,rkj->rki", L, z)
             self.p[idx], self.v[idx] = x[..., :2], x[..., 2:4]

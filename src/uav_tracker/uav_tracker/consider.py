@@ -28,6 +28,7 @@ the planners read keeps its meaning and shape.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -245,10 +246,17 @@ def ground_terms(x: FloatArray, z_uav_ned_m: FloatArray, los_ned: FloatArray, lo
     """
     g = z_uav_ned_m[..., :2] - (z_uav_ned_m[..., 2:3] / los_ned[:, 2:3]) * los_ned[:, :2]
     T = ground_projection(los_pred_ned)
-    H = np.zeros((x.shape[0], 2, 4))
+    return g - x[:, :2], _ground_H(x.shape[0]), T, T @ R @ T.swapaxes(-1, -2)
+
+
+@functools.lru_cache(maxsize=64)
+def _ground_H(m: int) -> FloatArray:
+    """The ground point's ``H = [I_2, 0]`` over the position and velocity rows, (m, 2, 4), read-only."""
+    H = np.zeros((m, 2, 4))
     H[:, 0, XN] = 1.0
     H[:, 1, XE] = 1.0
-    return g - x[:, :2], H, T, T @ R @ T.swapaxes(-1, -2)
+    H.flags.writeable = False
+    return H
 
 
 def predicted_los(x: FloatArray, z_uav_ned_m: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -264,7 +272,7 @@ def predicted_los(x: FloatArray, z_uav_ned_m: FloatArray) -> tuple[FloatArray, F
     u = np.empty((x.shape[0], 3))
     u[:, :2] = x[:, :2] - z_uav_ned_m[..., :2]
     u[:, 2] = -z_uav_ned_m[..., 2]
-    L = np.linalg.norm(u, axis=1)
+    L = np.sqrt(np.add.reduce(u * u, axis=1))  # np.linalg.norm(u, axis=1)'s sum, without its wrapper
     u /= L[:, None]
     return u, L
 

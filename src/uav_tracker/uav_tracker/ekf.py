@@ -509,7 +509,7 @@ class TrackBank:
         self.x, self.P, self.P_xb, self.t_s = x, P, P_xb, float(t_s)
 
     def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-        pos = np.minimum(np.searchsorted(self._sorted_ids, ids), self._sorted_ids.shape[0] - 1)
+        pos = np.minimum(self._sorted_ids.searchsorted(ids), self._sorted_ids.shape[0] - 1)
         return self._order[pos], self._sorted_ids[pos] == ids
 
     def update(self, detections: Detections, nav: NavState, gimbal: GimbalState) -> int:

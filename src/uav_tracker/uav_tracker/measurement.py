@@ -49,12 +49,14 @@ def measurement_model(x: FloatArray, los_ned: FloatArray) -> tuple[FloatArray, F
     return h, H
 
 
+#: Where each entry of ``[v]_x`` is in ``[0, v_0, v_1, v_2, -v_0, -v_1, -v_2]`` (row by row).
+_SKEW_TAKE = np.array([0, 6, 2, 3, 0, 4, 5, 1, 0])
+
+
 def _skew(v: FloatArray) -> FloatArray:
     """``[v]_x``, the cross-product matrix, batched: ``[v]_x w = v x w``."""
-    S = np.zeros(v.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    u = np.concatenate([np.zeros(v.shape[:-1] + (1,)), v, -v], axis=-1)
+    S: FloatArray = u[..., _SKEW_TAKE].reshape(v.shape[:-1] + (3, 3))
     return S
 
 

@@ -205,7 +205,7 @@ def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArr
         x, y, z = float(lb[0]), float(lb[1]), float(lb[2])
         r = math.sqrt(x * x + y * y + z * z)
         return math.atan2(y, x), math.asin(max(-1.0, min(1.0, z / r)))  # type: ignore[return-value]
-    norm = np.linalg.norm(lb, axis=-1)
+    norm = np.sqrt(np.add.reduce(lb * lb, axis=-1))  # np.linalg.norm(lb, axis=-1)'s sum, without its wrapper
     az = np.arctan2(lb[..., 1], lb[..., 0])
     el = np.arcsin(np.clip(lb[..., 2] / norm, -1.0, 1.0))
     return az, el
