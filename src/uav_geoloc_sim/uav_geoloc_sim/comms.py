@@ -171,32 +171,43 @@ class CommsModel:
         in_range = link_in_range(p, self.cfg.range_m)
         ok = delivery_mask(in_range, u, self.cfg.drop_probability,
                            None if link_up is None else np.asarray(link_up, dtype=bool))
-        due = int(frame) + self.cfg.latency_frames
+        sent_frame = int(frame)
+        due = sent_frame + self.cfg.latency_frames
         in_range_l, ok_l = in_range.tolist(), ok.tolist()  # Python lists: cheaper to read one by one
-        stats = self.stats
+        # due now with nothing in flight (no latency): heard at once, in the order sent
+        out: list[Delivery] = []
+        now: list[Delivery] | None = out if due <= sent_frame and not self._queue else None
+        sent = out_of_range = dropped = 0
         for k, kind in enumerate(self.kinds):
             msgs = outgoing.get(kind)
             if msgs is None:
                 continue
             if len(msgs) != n:
                 raise ValueError(f"outgoing[{kind!r}] needs one entry per aircraft ({n}), got {len(msgs)}")
+            ok_k = ok_l[k]
             for i, payload in enumerate(msgs):
                 if payload is None:
                     continue
+                in_range_i, ok_i = in_range_l[i], ok_k[i]
                 for j in range(n):
                     if j == i:
                         continue
-                    stats["sent"] += 1
-                    if not in_range_l[i][j]:
-                        stats["out_of_range"] += 1
-                    elif not ok_l[k][i][j]:
-                        stats["dropped"] += 1
+                    sent += 1
+                    if not in_range_i[j]:
+                        out_of_range += 1
+                    elif not ok_i[j]:
+                        dropped += 1
+                    elif now is not None:
+                        now.append(Delivery(sent_frame, kind, i, j, payload))
                     else:
-                        self._queue.append((due, Delivery(int(frame), kind, i, j, payload)))
-        out: list[Delivery] = []
+                        self._queue.append((due, Delivery(sent_frame, kind, i, j, payload)))
+        stats = self.stats
+        stats["sent"] += sent
+        stats["out_of_range"] += out_of_range
+        stats["dropped"] += dropped
         while self._queue and self._queue[0][0] <= frame:
             out.append(self._queue.popleft()[1])
-        self.stats["delivered"] += len(out)
+        stats["delivered"] += len(out)
         return out
 
 

@@ -430,8 +430,8 @@ class StackedBuilders:
             det_idx, det_ok = known.lookup(ids)
             b.dropped_detections += int(det_ok.size - det_ok.sum())
             detected[i, det_idx] = bool(u)
-        x = np.stack([tr.x for tr in tracks])
-        P = np.stack([tr.P for tr in tracks])
+        x = np.array([tr.x for tr in tracks])  # np.stack's array (the same shapes), with less per-call cost
+        P = np.array([tr.P for tr in tracks])
         self._sums.accumulate(x[:, :, :2] - np.asarray(targets.p_ne_m, dtype=np.float64), detected, P[:, :, :2, :2])
         for b, u in zip(self.builders, usable):
             b.sums.blind_frames += not u

@@ -26,11 +26,11 @@ def team_estimate(tracks: Sequence[TrackArrays]) -> TrackArrays:
     """
     if len(tracks) == 1:
         return tracks[0]
-    P = np.stack([tr.P for tr in tracks])  # (m, n, 5, 5)
+    P = np.array([tr.P for tr in tracks])  # (m, n, 5, 5); np.stack's array (the same shapes), with less per-call cost
     best = np.argmin(P[:, :, 0, 0] + P[:, :, 1, 1], axis=0)
     cols = np.arange(best.shape[0])
-    x = np.stack([tr.x for tr in tracks])[best, cols]
-    seen = np.stack([tr.last_seen_s for tr in tracks]).max(axis=0)
+    x = np.array([tr.x for tr in tracks])[best, cols]
+    seen = np.array([tr.last_seen_s for tr in tracks]).max(axis=0)
     t0 = tracks[0]
     return TrackArrays(t0.t_s, t0.ids.copy(), x, P[best, cols], seen)
 

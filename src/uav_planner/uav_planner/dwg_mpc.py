@@ -428,8 +428,8 @@ class DwgMpcManager:
             self._next_decision_s = t_s + self.ctx.decision_period_s
             rows = self._rows(tracks)
             assert rows is not None
-        p = tracks.p_ne_m
-        self._poi_ned_m = ground_point(0.5 * (p[rows[0]] + p[rows[1]]))
+        (an, ae), (bn, be) = tracks.x[list(rows), :2].tolist()  # the pair's mean in floats: numpy's IEEE sums, cheaper
+        self._poi_ned_m = np.array([0.5 * (an + bn), 0.5 * (ae + be), 0.0])
         return self._poi_ned_m.copy()
 
     def _rows(self, tracks: TrackArrays) -> tuple[int, int] | None:

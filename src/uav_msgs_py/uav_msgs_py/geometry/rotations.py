@@ -40,7 +40,14 @@ def _scalars(*values: object) -> bool:
 
 def _stack(rows: list[list[Any]]) -> FloatArray:
     """Build (..., 3, 3) from nine broadcastable arrays."""
-    shape = np.broadcast_shapes(*[np.shape(e) for row in rows for e in row])
+    flat = [e for row in rows for e in row]
+    first = flat[0]
+    if isinstance(first, np.ndarray) and all(isinstance(e, np.ndarray) and e.shape == first.shape for e in flat):
+        same: FloatArray = np.empty(first.shape + (9,))  # one shape (the common case): no broadcast to work out
+        for k, e in enumerate(flat):
+            same[..., k] = e
+        return same.reshape(first.shape + (3, 3))
+    shape = np.broadcast_shapes(*[np.shape(e) for e in flat])
     out: FloatArray = np.empty(shape + (3, 3))
     for i, row in enumerate(rows):
         for j, e in enumerate(row):
@@ -207,5 +214,5 @@ def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArr
         return math.atan2(y, x), math.asin(max(-1.0, min(1.0, z / r)))  # type: ignore[return-value]
     norm = np.sqrt(np.add.reduce(lb * lb, axis=-1))  # np.linalg.norm(lb, axis=-1)'s sum, without its wrapper
     az = np.arctan2(lb[..., 1], lb[..., 0])
-    el = np.arcsin(np.clip(lb[..., 2] / norm, -1.0, 1.0))
+    el = np.arcsin(np.minimum(np.maximum(lb[..., 2] / norm, -1.0), 1.0))  # np.clip's values, two ufunc calls
     return az, el
