@@ -228,6 +228,14 @@ def heard_by(deliveries: Sequence[Delivery], receiver: int) -> dict[str, list[De
     return out
 
 
+def heard_by_each(deliveries: Sequence[Delivery], n_uavs: int) -> list[dict[str, list[Delivery]]]:
+    """:func:`heard_by` of every aircraft ``0 .. n_uavs - 1``, in one pass over the deliveries."""
+    out: list[dict[str, list[Delivery]]] = [{} for _ in range(n_uavs)]
+    for d in deliveries:
+        out[d.receiver].setdefault(d.kind, []).append(d)
+    return out
+
+
 #: One outage of an aircraft's radio: its team index and the sim-time window ``[start_s, end_s)``.
 Outage = tuple[int, float, float]
 

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_geoloc_sim import scoring
-from uav_geoloc_sim.comms import CommsModel, Outage, heard_by, link_up_at
+from uav_geoloc_sim.comms import CommsModel, Outage, heard_by_each, link_up_at
 from uav_geoloc_sim.components import (
     make_cues,
     make_sensor,
@@ -300,7 +300,7 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
         heard = link.step(frame, np.array([tr.p_ned_m for tr in truths]),
                           {"detections": own, "nav": navs, "gimbal": [m.gimbal for m in own]},
                           link_up_at(outages or [], n_uavs, t))
-        delivered = [heard_by(heard, k) for k in range(n_uavs)]
+        delivered = heard_by_each(heard, n_uavs)
         # every tracker's step (a measurement applied to all that got it at once), then the decisions
         tracks = step_team(trackers, frame, navs, own,
                            [[d.payload for d in mine.get("detections", [])] for mine in delivered])

@@ -428,7 +428,7 @@ class StackedBuilders:
             if np.size(ids) == 0:
                 continue  # most frames: nothing detected, nothing dropped
             det_idx, det_ok = known.lookup(ids)
-            b.dropped_detections += int(det_ok.size - det_ok.sum())
+            b.dropped_detections += int(det_ok.size - np.count_nonzero(det_ok))
             detected[i, det_idx] = bool(u)
         x = np.array([tr.x for tr in tracks])  # np.stack's array (the same shapes), with less per-call cost
         P = np.array([tr.P for tr in tracks])

@@ -402,11 +402,12 @@ def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_
         # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb
         rho = math.exp(-dt / cfg.unseen_velocity_decay_s)
         k = np.flatnonzero(unseen)
-        x[k, VN:VE + 1] *= rho
-        P[k[:, None], _VEL] *= rho
-        P[k[:, None], :, _VEL] *= rho
-        if P_xb is not None:
-            P_xb[k[:, None], _VEL] *= rho
+        if k.size:
+            x[k, VN:VE + 1] *= rho
+            P[k[:, None], _VEL] *= rho
+            P[k[:, None], :, _VEL] *= rho
+            if P_xb is not None:
+                P_xb[k[:, None], _VEL] *= rho
     if cfg.area_half_width_m is not None:
         d = edge_signs(x, cfg.area_half_width_m)
         if d is not None:

@@ -78,7 +78,7 @@ def los_camera_from_pixels(eps_px: ArrayLike, focal_px: float) -> FloatArray:
     v = np.empty(eps.shape[:-1] + (3,))
     v[..., :2] = eps
     v[..., 2] = focal_px
-    v /= np.sqrt((v * v).sum(axis=-1, keepdims=True))
+    v /= np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))  # the sum of .sum(), without its wrapper
     return v
 
 
