@@ -7,7 +7,9 @@ Figures (each measured in this run):
 * ``team3_fps``: frames per second of ``run_team_pipeline`` on ``team3`` (three aircraft, each its
   own sensor, team tracker and decisions), per policy (``method2`` per aircraft and
   ``team-holdall``), :data:`TEAM_DURATION_S` after a short warm-up, best of 3; issue 11's goal
-  is at least 1,000 fps.
+  is at least 1,000 fps.  ``team3_fps_cpu`` is the same in frames per CPU-second of the process
+  (``time.process_time``: what other work on a shared machine takes away counts less), and
+  ``team3_fps_cpu_over_target`` its ratio to the goal (above 1: met).
 * ``ekf_1000_ms``: one batched predict + update over 1,000 targets, ms per frame (target < 2 ms),
   beside ``ekf_1000_loop_ms``, the same filters run one target at a time (the batched/loop
   ratio is what batching buys).
@@ -48,16 +50,22 @@ def _pipeline_fps() -> float:
 TEAM_DURATION_S = 30.0
 TEAM_WARMUP_S = 3.0
 TEAM_POLICIES = ("method2", "team-holdall")
+#: Issue 11's goal for the in-process team3 run, frames per second.
+TEAM_FPS_TARGET = 1000
 
 
-def _team_fps(planner: str) -> float:
+def _team_fps(planner: str) -> tuple[float, float]:
+    """Frames per wall second and per CPU-second of the team3 run of ``planner``, each the best of 3."""
     s = load_scenario("team3")
     run_team_pipeline(s, 1, planner=planner, duration_s=TEAM_WARMUP_S)
-    best = 0.0
+    best, best_cpu = 0.0, 0.0
     for _ in range(3):
+        c0 = time.process_time()
         r = run_team_pipeline(s, 1, planner=planner, duration_s=TEAM_DURATION_S)
+        cpu = time.process_time() - c0
         best = max(best, r.frames / r.wall_s)
-    return best
+        best_cpu = max(best_cpu, r.frames / cpu if cpu > 0.0 else math.inf)
+    return best, best_cpu
 
 
 def _bank(n: int, rng: np.random.Generator) -> tuple[TrackBank, NavState]:
@@ -130,7 +138,7 @@ def run() -> dict:
         The figures by name, with their targets.
     """
     fps = _pipeline_fps()
-    team = {p: round(_team_fps(p), 1) for p in TEAM_POLICIES}
+    team_runs = {p: _team_fps(p) for p in TEAM_POLICIES}
     batched = _ekf_ms(1000, 50, one_at_a_time=False)
     loop = _ekf_ms(1000, 3, one_at_a_time=True)
     rss = _child(_RSS_CHILD)
@@ -140,8 +148,10 @@ def run() -> dict:
         "pipeline_fps": round(fps, 1),
         "realtime_factor": round(fps / 10.0, 1),
         "pipeline_fps_target": 5000,
-        "team3_fps": team,
-        "team3_fps_target": 1000,
+        "team3_fps": {p: round(w, 1) for p, (w, _) in team_runs.items()},
+        "team3_fps_cpu": {p: round(c, 1) for p, (_, c) in team_runs.items()},
+        "team3_fps_target": TEAM_FPS_TARGET,
+        "team3_fps_cpu_over_target": {p: round(c / TEAM_FPS_TARGET, 2) for p, (_, c) in team_runs.items()},
         "ekf_1000_ms": round(batched, 3),
         "ekf_1000_ms_target": 2.0,
         "ekf_1000_loop_ms": round(loop, 2),

@@ -1,11 +1,12 @@
 """Rotations (1), (2), (9), the camera model (3)-(5), (7), geolocation (8), the footprint and the
-pose-change rule: analytic checks."""
+pose-change rule: analytic checks; the small-matrix linear algebra against numpy's own."""
 
 import math
 
 import numpy as np
 import pytest
 
+from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.camera import (
     CameraModel,
     focal_length_px,
@@ -243,3 +244,28 @@ def test_pose_change_is_a_re_aim_above_a_quarter_fov():
     assert is_pose_change([0.0, tilt[1], 100.0], down, thr)
     np.testing.assert_array_equal(is_pose_change(np.array([[tilt[0], 0, 100], [tilt[1], 0, 100]]), down, thr),
                                   [False, True])
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+@pytest.mark.parametrize("m", [1, 3])
+def test_small_linalg_is_numpys_to_the_bit(k, m):
+    rng = np.random.default_rng(k * 10 + m)
+    a = rng.standard_normal((m, k, k))
+    spd = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(k)
+    b = rng.standard_normal((m, k, 2))
+    assert np.array_equal(linalg.cholesky(spd), np.linalg.cholesky(spd))
+    assert np.array_equal(linalg.inv(a), np.linalg.inv(a))
+    assert np.array_equal(linalg.solve(a, b), np.linalg.solve(a, b))
+    view = spd[:, ::-1, ::-1]  # not contiguous: the same numbers as numpy's
+    assert np.array_equal(linalg.cholesky(view), np.linalg.cholesky(view))
+
+
+def test_small_linalg_raises_numpys_error():
+    not_pd = np.array([[[1.0, 2.0], [2.0, 1.0]]])
+    singular = np.array([[[1.0, 2.0], [2.0, 4.0]]])
+    with pytest.raises(np.linalg.LinAlgError):
+        linalg.cholesky(not_pd)
+    with pytest.raises(np.linalg.LinAlgError):
+        linalg.inv(singular)
+    with pytest.raises(np.linalg.LinAlgError):
+        linalg.solve(singular, np.ones((1, 2, 1)))

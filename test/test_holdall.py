@@ -446,6 +446,22 @@ def test_particles_redrawn_at_a_fix_are_where_the_fix_is():
     np.testing.assert_allclose(pts[1], np.tile([50.0, 1.0], (20, 1)), atol=1e-2)  # moved once to 0.2 s
 
 
+def test_particles_all_redrawn_take_only_the_move_s_draws():
+    """Every target fixed: the skipped move leaves the particles and the generator as the full move would."""
+    cfg = HoldAllConfig(search_particles=30, turn_rate_per_s=0.5)  # many turns: the second draw is taken
+    start = _tracks(0.0, [[0.0, 0.0], [240.0, 0.0]], [[3.0, 4.0], [5.0, 0.0]], [0.0, 0.0], sigma=2.0)
+    fix = _tracks(0.3, [[1.0, 1.0], [241.0, 0.0]], [[3.0, 4.0], [5.0, 0.0]], [0.3, 0.3], sigma=2.0)
+    fast, full = (ParticleBelief(start.ids, cfg, area_half_width_m=250.0) for _ in range(2))
+    for b in (fast, full):
+        b.anchor(np.array([True, True]), start, 0.0)
+    full.hypotheses(0.3)  # the move taken in full, then the redraw
+    full.anchor(np.array([True, True]), fix, 0.3)
+    fast.anchor(np.array([True, True]), fix, 0.3)  # the redraw with the move's draws only
+    for name in ("p", "v", "w", "mass"):
+        assert np.array_equal(getattr(fast, name), getattr(full, name)), name
+    assert fast.rng.random() == full.rng.random()
+
+
 def test_particle_misses_lower_the_mass_and_resample_onto_what_is_left():
     cfg = HoldAllConfig(search_particles=40, p_detect=0.9)
     tracks = _tracks(0.0, [[0.0, 0.0]], [[0.0, 0.0]], [0.0], sigma=10.0)

@@ -47,9 +47,10 @@ def _check_output(value: Any, what: str) -> FloatArray:
     if p.shape != (3,):
         raise PlannerOutputError(f"{what}: expected a NED point of shape (3,), got shape {p.shape}")
     coords = p.tolist()  # three numbers: the math module, without numpy's per-call cost
-    if not all(math.isfinite(c) for c in coords):
+    n, e, d = coords
+    if not (math.isfinite(n) and math.isfinite(e) and math.isfinite(d)):
         raise PlannerOutputError(f"{what}: non-finite coordinate in {coords}")
-    if not all(abs(c) <= MAX_ABS_POSITION_M for c in coords):
+    if not (abs(n) <= MAX_ABS_POSITION_M and abs(e) <= MAX_ABS_POSITION_M and abs(d) <= MAX_ABS_POSITION_M):
         raise PlannerOutputError(f"{what}: coordinate beyond {MAX_ABS_POSITION_M:g} m in {coords}")
     return p
 

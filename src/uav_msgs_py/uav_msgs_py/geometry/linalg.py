@@ -15,6 +15,7 @@ import numpy as np
 from numpy.linalg import LinAlgError
 from numpy.typing import NDArray
 
+_gufuncs: Any
 try:  # the gufuncs behind np.linalg (private, present in numpy 1.x and 2.x)
     from numpy.linalg import _umath_linalg as _gufuncs
 except ImportError:  # pragma: no cover - another numpy: its public functions, same numbers
@@ -38,7 +39,7 @@ def cholesky(a: FloatArray) -> FloatArray:
         numpy.linalg.LinAlgError: when a matrix is not positive definite.
     """
     if _gufuncs is None:  # pragma: no cover
-        return np.linalg.cholesky(a)
+        return np.asarray(np.linalg.cholesky(a), dtype=np.float64)
     with np.errstate(call=_not_positive_definite, invalid="call", over="ignore", divide="ignore", under="ignore"):
         out: FloatArray = _gufuncs.cholesky_lo(a, signature="d->d")
     return out
@@ -51,7 +52,7 @@ def inv(a: FloatArray) -> FloatArray:
         numpy.linalg.LinAlgError: when a matrix is singular.
     """
     if _gufuncs is None:  # pragma: no cover
-        return np.linalg.inv(a)
+        return np.asarray(np.linalg.inv(a), dtype=np.float64)
     with np.errstate(call=_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
         out: FloatArray = _gufuncs.inv(a, signature="d->d")
     return out
@@ -64,7 +65,7 @@ def solve(a: FloatArray, b: FloatArray) -> FloatArray:
         numpy.linalg.LinAlgError: when a matrix is singular.
     """
     if _gufuncs is None:  # pragma: no cover
-        return np.linalg.solve(a, b)
+        return np.asarray(np.linalg.solve(a, b), dtype=np.float64)
     with np.errstate(call=_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
         out: FloatArray = _gufuncs.solve(a, b, signature="dd->d")
     return out
