@@ -25,8 +25,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,9 +38,8 @@ BoolArray = NDArray[np.bool_]
 MESSAGE_KINDS: tuple[str, ...] = ("detections", "nav", "gimbal")
 
 
-@dataclass(frozen=True)
-class Delivery:
-    """One message heard by one aircraft.
+class Delivery(NamedTuple):
+    """One message heard by one aircraft (a named tuple: several are made every frame).
 
     Attributes:
         sent_frame: the frame it was sent in (its measurements are of that frame).

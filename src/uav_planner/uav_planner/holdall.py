@@ -333,7 +333,7 @@ class DwellingManager:
         """
         if tracks.n == 0:
             return ground_point(nav.p_ned_m[:2])
-        if self.belief is None or not np.array_equal(self.belief.ids, tracks.ids):
+        if self.belief is None or not _same_ids(self.belief.ids, tracks.ids):
             self.belief = (ParticleBelief(tracks.ids, self.cfg, self.ctx.area_half_width_m)
                            if self.cfg.search_particles > 0 else SearchBelief(tracks.ids, self.cfg))
             self.focus = None
@@ -484,6 +484,13 @@ class DwellingManager:
             # staying on the current pose costs no slew: prefer it unless a move pays
             score = score * np.where(self._is_pose_change(cand, nav), 0.5, 1.0)
         return ground_point(cand[int(np.argmax(score))])
+
+
+def _same_ids(a: NDArray[np.int64], b: NDArray[np.int64]) -> bool:
+    """``np.array_equal`` of two id arrays: by their bytes when they share an integer dtype (cheaper per call)."""
+    if a.dtype == b.dtype and a.dtype.kind in "iu":
+        return a.shape == b.shape and a.tobytes() == b.tobytes()
+    return bool(np.array_equal(a, b))
 
 
 def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:

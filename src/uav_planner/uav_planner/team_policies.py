@@ -159,7 +159,7 @@ class TeamHoldAll(AircraftPolicy):
         if not keep.any():
             return tracks
         last = self._last
-        if last is not None and last[0] is tracks and np.array_equal(last[1], keep):
+        if last is not None and last[0] is tracks and (last[1] is keep or np.array_equal(last[1], keep)):
             return last[2]
         mine = TrackArrays(tracks.t_s, tracks.ids[keep], tracks.x[keep], tracks.P[keep], tracks.last_seen_s[keep])
         self._last = (tracks, keep, mine)
