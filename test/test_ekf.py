@@ -18,6 +18,7 @@ from uav_msgs_py.geometry.rotations import (
 )
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
 from uav_tracker.consider import (
+    bilinear_form,
     chi2_3_gate_as_2,
     consider_update,
     gauss_markov_steady_sigma,
@@ -398,3 +399,20 @@ def test_nees_with_a_consider_gps_bias_lies_in_the_95_percent_band(bias_scale):
         assert avg < lo
         err_arr = np.array(err)
         assert np.all(np.abs(err_arr.mean(axis=0)) < 3.0 * err_arr.std(axis=0) / math.sqrt(M)), err_arr.mean(axis=0)
+
+
+@pytest.mark.parametrize("m", [1, 2, 7])
+@pytest.mark.parametrize("k, l", [(2, 2), (2, 3), (1, 1)])
+def test_bilinear_form_adds_term_by_term_whatever_the_rows(m, k, l):
+    """``v^T A w`` summed in the order (i, then j), one term after another, for any row count."""
+    rng = np.random.default_rng(m * 100 + k * 10 + l)
+    v, w = rng.standard_normal((m, k)) * 1e3, rng.standard_normal((m, l)) * 1e-3
+    A = rng.standard_normal((m, k, l))
+    out = bilinear_form(v, A, w)
+    for r in range(m):
+        terms = [float(v[r, i] * A[r, i, j] * w[r, j]) for i in range(k) for j in range(l)]
+        acc = terms[0]
+        for t in terms[1:]:
+            acc = acc + t
+        assert out[r] == acc
+    assert np.array_equal(bilinear_form(v[:1], A[:1], w[:1]), out[:1])  # a row alone: the same bits

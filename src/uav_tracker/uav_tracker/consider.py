@@ -142,10 +142,9 @@ def bilinear_form(v: FloatArray, A: FloatArray, w: FloatArray) -> FloatArray:
         (m,).
     """
     terms = v[:, :, None] * A * w[:, None, :]
-    k, l = terms.shape[1:]
-    out: FloatArray = terms[:, 0, 0]
-    for n in range(1, k * l):
-        out = out + terms[:, n // l, n % l]
+    # a running sum is added strictly in order (each partial sum from the one before): the last
+    # one is ((v_0 A_00) w_0 + (v_0 A_01) w_1) + ..., term by term
+    out: FloatArray = np.add.accumulate(terms.reshape(terms.shape[0], -1), axis=1)[:, -1]
     return out
 
 
