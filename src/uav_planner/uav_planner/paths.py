@@ -90,7 +90,7 @@ def variance_rate_product_integral(P: FloatArray, q_velocity: float, T_s: FloatA
 
 def _scale(*terms: FloatArray) -> float:
     """The largest magnitude of a term over the candidates (1 when it is zero everywhere)."""
-    m = max(float(np.max(np.abs(t))) if t.size else 0.0 for t in terms)
+    m = max(float(np.maximum.reduce(np.abs(t), axis=None)) if t.size else 0.0 for t in terms)  # np.max, unwrapped
     return m if m > 0.0 and math.isfinite(m) else 1.0
 
 
