@@ -70,7 +70,7 @@ class TargetField:
             ang = self._turn * self.rng.choice((-1.0, 1.0), size=k)
             c, s = np.cos(ang), np.sin(ang)
             vn, ve = self.v_ne_mps[turning, 0], self.v_ne_mps[turning, 1]
-            self.v_ne_mps[turning] = np.stack([c * vn - s * ve, s * vn + c * ve], axis=1)
+            self.v_ne_mps[turning] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
             self.next_turn_s[turning] = self.t_s + self._draw_intervals(k)
         a = self.cfg.area_half_width_m
         outward = (np.abs(self.p_ne_m) >= a) & (self.p_ne_m * self.v_ne_mps > 0.0)

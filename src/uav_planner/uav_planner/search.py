@@ -200,7 +200,7 @@ class ParticleBelief:
             ang = np.where(self.rng.random(int(turn.sum())) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad
             c, s = np.cos(ang), np.sin(ang)
             vn, ve = self.v[turn, 0], self.v[turn, 1]
-            self.v[turn] = np.stack([c * vn - s * ve, s * vn + c * ve], axis=1)
+            self.v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
         if self.area is not None:
             outward = (np.abs(self.p) >= self.area) & (self.p * self.v > 0.0)
             self.v = np.where(outward, -self.v, self.v)

@@ -129,10 +129,11 @@ class TeamHoldAll(AircraftPolicy):
         self.assignment: TeamAssignment | None = None
         self._speeds = np.array([c.uav_speed_mps for c in self.ctxs])
         self._next_s = -np.inf
-        # the group's rows of the last ids under the last assignment, and the last call's tracks
-        # and subset (choose and plan read the same tracks in a frame: the subset is taken once)
+        # the group's rows of the last ids under the last assignment, and the last call's tracks,
+        # rows, subset and assignment (choose and plan read the same tracks in a frame: the subset
+        # is taken once)
         self._rows_of: tuple[TeamAssignment, bytes, NDArray[np.bool_]] | None = None
-        self._last: tuple[TrackArrays, NDArray[np.bool_], TrackArrays] | None = None
+        self._last: tuple[TrackArrays, NDArray[np.bool_], TrackArrays, TeamAssignment | None] | None = None
 
     def _group_rows(self, tracks: TrackArrays) -> NDArray[np.bool_]:
         """Which rows of ``tracks`` are the ids of this aircraft's group (computed once per assignment and ids)."""
@@ -152,17 +153,19 @@ class TeamHoldAll(AircraftPolicy):
             uav_ne = np.array([nav.p_ned_m[:2] for nav in navs])
             self.assignment = team_assignment(tracks, uav_ne, self._speeds, self.period_s, self.assignment)
             self._next_s = t_s + self.period_s
+        last = self._last
+        if last is not None and last[0] is tracks and last[3] is self.assignment and self.reach_m is None:
+            return last[2]  # choose's subset, for plan: the same tracks and assignment
         keep = self._group_rows(tracks)
         if self.reach_m is not None and keep.any():
             d = np.linalg.norm(tracks.p_ne_m - navs[self.index].p_ned_m[:2], axis=1)
             keep = keep | (d <= self.reach_m)
         if not keep.any():
             return tracks
-        last = self._last
         if last is not None and last[0] is tracks and (last[1] is keep or np.array_equal(last[1], keep)):
             return last[2]
         mine = TrackArrays(tracks.t_s, tracks.ids[keep], tracks.x[keep], tracks.P[keep], tracks.last_seen_s[keep])
-        self._last = (tracks, keep, mine)
+        self._last = (tracks, keep, mine, self.assignment)
         return mine
 
     def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
