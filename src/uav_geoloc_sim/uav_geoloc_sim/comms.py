@@ -25,8 +25,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,9 +38,8 @@ BoolArray = NDArray[np.bool_]
 MESSAGE_KINDS: tuple[str, ...] = ("detections", "nav", "gimbal")
 
 
-@dataclass(frozen=True)
-class Delivery:
-    """One message heard by one aircraft.
+class Delivery(NamedTuple):
+    """One message heard by one aircraft (a named tuple: several are made every frame).
 
     Attributes:
         sent_frame: the frame it was sent in (its measurements are of that frame).
@@ -171,32 +169,43 @@ class CommsModel:
         in_range = link_in_range(p, self.cfg.range_m)
         ok = delivery_mask(in_range, u, self.cfg.drop_probability,
                            None if link_up is None else np.asarray(link_up, dtype=bool))
-        due = int(frame) + self.cfg.latency_frames
+        sent_frame = int(frame)
+        due = sent_frame + self.cfg.latency_frames
         in_range_l, ok_l = in_range.tolist(), ok.tolist()  # Python lists: cheaper to read one by one
-        stats = self.stats
+        # due now with nothing in flight (no latency): heard at once, in the order sent
+        out: list[Delivery] = []
+        now: list[Delivery] | None = out if due <= sent_frame and not self._queue else None
+        sent = out_of_range = dropped = 0
         for k, kind in enumerate(self.kinds):
             msgs = outgoing.get(kind)
             if msgs is None:
                 continue
             if len(msgs) != n:
                 raise ValueError(f"outgoing[{kind!r}] needs one entry per aircraft ({n}), got {len(msgs)}")
+            ok_k = ok_l[k]
             for i, payload in enumerate(msgs):
                 if payload is None:
                     continue
+                in_range_i, ok_i = in_range_l[i], ok_k[i]
                 for j in range(n):
                     if j == i:
                         continue
-                    stats["sent"] += 1
-                    if not in_range_l[i][j]:
-                        stats["out_of_range"] += 1
-                    elif not ok_l[k][i][j]:
-                        stats["dropped"] += 1
+                    sent += 1
+                    if not in_range_i[j]:
+                        out_of_range += 1
+                    elif not ok_i[j]:
+                        dropped += 1
+                    elif now is not None:
+                        now.append(Delivery(sent_frame, kind, i, j, payload))
                     else:
-                        self._queue.append((due, Delivery(int(frame), kind, i, j, payload)))
-        out: list[Delivery] = []
+                        self._queue.append((due, Delivery(sent_frame, kind, i, j, payload)))
+        stats = self.stats
+        stats["sent"] += sent
+        stats["out_of_range"] += out_of_range
+        stats["dropped"] += dropped
         while self._queue and self._queue[0][0] <= frame:
             out.append(self._queue.popleft()[1])
-        self.stats["delivered"] += len(out)
+        stats["delivered"] += len(out)
         return out
 
 
@@ -214,6 +223,14 @@ def heard_by(deliveries: Sequence[Delivery], receiver: int) -> dict[str, list[De
     for d in deliveries:
         if d.receiver == receiver:
             out.setdefault(d.kind, []).append(d)
+    return out
+
+
+def heard_by_each(deliveries: Sequence[Delivery], n_uavs: int) -> list[dict[str, list[Delivery]]]:
+    """:func:`heard_by` of every aircraft ``0 .. n_uavs - 1``, in one pass over the deliveries."""
+    out: list[dict[str, list[Delivery]]] = [{} for _ in range(n_uavs)]
+    for d in deliveries:
+        out[d.receiver].setdefault(d.kind, []).append(d)
     return out
 
 

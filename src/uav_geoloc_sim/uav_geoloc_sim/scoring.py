@@ -428,10 +428,10 @@ class StackedBuilders:
             if np.size(ids) == 0:
                 continue  # most frames: nothing detected, nothing dropped
             det_idx, det_ok = known.lookup(ids)
-            b.dropped_detections += int(det_ok.size - det_ok.sum())
+            b.dropped_detections += int(det_ok.size - np.count_nonzero(det_ok))
             detected[i, det_idx] = bool(u)
-        x = np.stack([tr.x for tr in tracks])
-        P = np.stack([tr.P for tr in tracks])
+        x = np.array([tr.x for tr in tracks])  # np.stack's array (the same shapes), with less per-call cost
+        P = np.array([tr.P for tr in tracks])
         self._sums.accumulate(x[:, :, :2] - np.asarray(targets.p_ne_m, dtype=np.float64), detected, P[:, :, :2, :2])
         for b, u in zip(self.builders, usable):
             b.sums.blind_frames += not u

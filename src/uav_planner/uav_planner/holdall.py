@@ -248,6 +248,7 @@ class DwellingManager:
         self._belief_t_s: float | None = None
         ang = 2.0 * math.pi * np.arange(self.cfg.sweep_directions) / self.cfg.sweep_directions
         self._sweep_dirs = np.column_stack([np.cos(ang), np.sin(ang)])  # (D, 2): the sweep's ground directions
+        self._free_step: FloatArray | None = None  # the last point _approach re-aimed to without a pose change
 
     def _reaim_angle(self, poi_ne_m: FloatArray, nav: NavState) -> FloatArray:
         """The re-aim angle, seen from the UAV, from the current pointing to ground points (C, 2)."""
@@ -282,7 +283,8 @@ class DwellingManager:
         ok = self._reaim_angle(cand, nav) <= self.cfg.follow_margin * self.ctx.slew_threshold_rad
         if not ok.any():
             return target_ned_m  # too far for small steps: a pose change
-        return ground_point(cand[int(np.argmax(ok))])
+        self._free_step = ground_point(cand[int(np.argmax(ok))])
+        return self._free_step
 
     def _free_steps(self, nav: NavState) -> FloatArray:
         """Ground points a free re-aim away from the current pointing, one per direction, (D, 2).
@@ -331,7 +333,7 @@ class DwellingManager:
         """
         if tracks.n == 0:
             return ground_point(nav.p_ned_m[:2])
-        if self.belief is None or not np.array_equal(self.belief.ids, tracks.ids):
+        if self.belief is None or not _same_ids(self.belief.ids, tracks.ids):
             self.belief = (ParticleBelief(tracks.ids, self.cfg, self.ctx.area_half_width_m)
                            if self.cfg.search_particles > 0 else SearchBelief(tracks.ids, self.cfg))
             self.focus = None
@@ -356,7 +358,8 @@ class DwellingManager:
         if self._focus_done(tracks, t_s):
             self._choose_focus(tracks, nav, t_s, pts, wts)
         poi = self._pointing_for_focus(tracks, nav, pts, wts)
-        if self._is_pose_change(poi[:2], nav)[0]:
+        free = poi is self._free_step and self.cfg.follow_margin < 1.0  # a free step of _approach is no pose change
+        if not free and self._is_pose_change(poi[:2], nav)[0]:
             self.blind_until_s = t_s + self.ctx.slew_time_s  # as the sensor counts it
         self.poi = poi
         return poi
@@ -426,6 +429,17 @@ class DwellingManager:
         # best look is one of them, and scoring only these keeps a decision cheap for many targets
         k = self.cfg.max_focus_candidates
         cand = np.arange(tracks.n) if tracks.n <= k else np.argsort(-var, kind="stable")[:k]
+        floor = np.full(tracks.n, self.cfg.look_floor_m2)
+        if self.cfg.relook_radius_m > 0.0:
+            deadline = relook_deadline_s(np.linalg.norm(tracks.x[:, 2:4], axis=1), self.cfg.relook_radius_m,
+                                         self.cfg.turn_angle_rad, self.cfg.turn_rate_per_s)
+            floor = np.where(t_s - tracks.last_seen_s > deadline, 0.0, floor)
+        gain = np.maximum(var - floor, 0.0)
+        if not gain.any():  # no target is worth a look: every pose is worth 0, and the first is chosen
+            self.focus, self.pose_ne_m = int(cand[0]), None
+            self.focus_since_s = t_s
+            self.measured_frames = 0
+            return
         means = (wts[cand, :, None] * pts[cand]).sum(axis=1)
         if self.cfg.pair_poses and cand.shape[0] > 1:
             means = np.vstack([means, pair_midpoints(means)])
@@ -438,12 +452,6 @@ class DwellingManager:
         slewing = (self._is_pose_change(means, nav) if self.cfg.use_slew_cost
                    else np.zeros(means.shape[0], bool))
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
-        floor = np.full(tracks.n, self.cfg.look_floor_m2)
-        if self.cfg.relook_radius_m > 0.0:
-            deadline = relook_deadline_s(np.linalg.norm(tracks.x[:, 2:4], axis=1), self.cfg.relook_radius_m,
-                                         self.cfg.turn_angle_rad, self.cfg.turn_rate_per_s)
-            floor = np.where(t_s - tracks.last_seen_s > deadline, 0.0, floor)
-        gain = np.maximum(var - floor, 0.0)
         best = int(np.argmax(look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)))
         if best >= cand.shape[0]:  # a pair or sweep pose: the focus is the candidate it holds most of
             best_rows = cand
@@ -476,6 +484,13 @@ class DwellingManager:
             # staying on the current pose costs no slew: prefer it unless a move pays
             score = score * np.where(self._is_pose_change(cand, nav), 0.5, 1.0)
         return ground_point(cand[int(np.argmax(score))])
+
+
+def _same_ids(a: NDArray[np.int64], b: NDArray[np.int64]) -> bool:
+    """``np.array_equal`` of two id arrays: by their bytes when they share an integer dtype (cheaper per call)."""
+    if a.dtype == b.dtype and a.dtype.kind in "iu":
+        return a.shape == b.shape and a.tobytes() == b.tobytes()
+    return bool(np.array_equal(a, b))
 
 
 def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:

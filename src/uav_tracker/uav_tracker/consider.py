@@ -28,12 +28,13 @@ the planners read keeps its meaning and shape.
 
 from __future__ import annotations
 
+import functools
 import math
-from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.states import LR, VE, VN, XE, XN
 
 FloatArray = NDArray[np.float64]
@@ -41,6 +42,10 @@ FloatArray = NDArray[np.float64]
 KIN = slice(XN, VE + 1)
 #: ``(nu, H, T, T R T^T)`` of a ground-point measurement (:func:`ground_terms`).
 GroundTerms = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+#: ``(P_xz, P_xb H_b^T, H_b P_bb H_b^T + R, S)`` of an update (:func:`consider_innovation`).
+Innovation = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+_I4 = np.eye(4)
+_I4.flags.writeable = False
 
 
 def gauss_markov_steady_sigma(driving_sigma: float, period_s: float, tau_s: float) -> float:
@@ -100,15 +105,16 @@ def consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatArr
 
 
 def _consider_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, nu: FloatArray, H: FloatArray,
-                     H_b: FloatArray, R: FloatArray, P_bb: FloatArray
+                     H_b: FloatArray, R: FloatArray, P_bb: FloatArray, innovation: Innovation | None = None
                      ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """:func:`consider_update`, and ``M = I - K H`` of the update (m, s, s) last."""
-    P_xz, PxbHbt, Rb, S = consider_innovation(P, P_xb, H, H_b, R, P_bb)
-    Sinv = cast(FloatArray, np.linalg.inv(S))
+    """:func:`consider_update`, and ``M = I - K H`` of the update (m, s, s) last; ``innovation``:
+    :func:`consider_innovation` of these arguments, when the caller has it already."""
+    P_xz, PxbHbt, Rb, S = consider_innovation(P, P_xb, H, H_b, R, P_bb) if innovation is None else innovation
+    Sinv = linalg.inv(S)
     K = P_xz @ Sinv
     Kt = K.swapaxes(-1, -2)
     x_new = x + (K @ nu[:, :, None])[:, :, 0]
-    M = np.eye(x.shape[1]) - K @ H
+    M = (_I4 if x.shape[1] == 4 else np.eye(x.shape[1])) - K @ H
     MPxbHbtKt = M @ PxbHbt @ Kt
     P_new = M @ P @ M.swapaxes(-1, -2)
     P_new -= MPxbHbtKt
@@ -136,10 +142,9 @@ def bilinear_form(v: FloatArray, A: FloatArray, w: FloatArray) -> FloatArray:
         (m,).
     """
     terms = v[:, :, None] * A * w[:, None, :]
-    k, l = terms.shape[1:]
-    out: FloatArray = terms[:, 0, 0]
-    for n in range(1, k * l):
-        out = out + terms[:, n // l, n % l]
+    # a running sum is added strictly in order (each partial sum from the one before): the last
+    # one is ((v_0 A_00) w_0 + (v_0 A_01) w_1) + ..., term by term
+    out: FloatArray = np.add.accumulate(terms.reshape(terms.shape[0], -1), axis=1)[:, -1]
     return out
 
 
@@ -185,13 +190,16 @@ def ground_point_update(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ne
 
 
 def ground_point_update_terms(x: FloatArray, P: FloatArray, P_xb: FloatArray, terms: GroundTerms,
-                              P_bb: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+                              P_bb: FloatArray, innovation: Innovation | None = None
+                              ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """:func:`ground_point_update` from its measurement's terms (:func:`ground_terms`), and its gain.
 
     Args:
         x, P, P_xb: as :func:`ground_point_update`.
         terms: ``(nu, H, T, T R T^T)`` of the measurement (:func:`ground_terms`).
         P_bb: the bias covariance (3, 3).
+        innovation: :func:`ground_innovation` of the same arguments, when the caller has it (the
+            maneuver gate's, when it reset no row); None computes it.
 
     Returns:
         ``(x+, P+, P_xb+, nis, M)`` with ``M = I - K H`` (m, 4, 4) over the position and velocity
@@ -200,7 +208,7 @@ def ground_point_update_terms(x: FloatArray, P: FloatArray, P_xb: FloatArray, te
     nu, H, T, R_g = terms
     x_new, P_new, P_xb_new = x.copy(), P.copy(), P_xb.copy()
     x_new[:, KIN], P_new[:, KIN, KIN], P_xb_new[:, KIN], nis, M = _consider_update(
-        x[:, KIN], P[:, KIN, KIN], P_xb[:, KIN], nu, H, T, R_g, P_bb)
+        x[:, KIN], P[:, KIN, KIN], P_xb[:, KIN], nu, H, T, R_g, P_bb, innovation)
     return x_new, P_new, P_xb_new, nis, M
 
 
@@ -217,8 +225,13 @@ def ground_point_innovation(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_ua
 def ground_innovation_terms(P: FloatArray, P_xb: FloatArray, terms: GroundTerms,
                             P_bb: FloatArray) -> tuple[FloatArray, FloatArray]:
     """:func:`ground_point_innovation` from the measurement's terms (:func:`ground_terms`)."""
-    nu, H, T, R_g = terms
-    return nu, consider_innovation(P[:, KIN, KIN], P_xb[:, KIN], H, T, R_g, P_bb)[3]
+    return terms[0], ground_innovation(P, P_xb, terms, P_bb)[3]
+
+
+def ground_innovation(P: FloatArray, P_xb: FloatArray, terms: GroundTerms, P_bb: FloatArray) -> Innovation:
+    """:func:`consider_innovation` of the ground-point update of ``P``, ``P_xb`` (position and velocity rows)."""
+    _, H, T, R_g = terms
+    return consider_innovation(P[:, KIN, KIN], P_xb[:, KIN], H, T, R_g, P_bb)
 
 
 def ground_terms(x: FloatArray, z_uav_ned_m: FloatArray, los_ned: FloatArray, los_pred_ned: FloatArray,
@@ -232,10 +245,17 @@ def ground_terms(x: FloatArray, z_uav_ned_m: FloatArray, los_ned: FloatArray, lo
     """
     g = z_uav_ned_m[..., :2] - (z_uav_ned_m[..., 2:3] / los_ned[:, 2:3]) * los_ned[:, :2]
     T = ground_projection(los_pred_ned)
-    H = np.zeros((x.shape[0], 2, 4))
+    return g - x[:, :2], _ground_H(x.shape[0]), T, T @ R @ T.swapaxes(-1, -2)
+
+
+@functools.lru_cache(maxsize=64)
+def _ground_H(m: int) -> FloatArray:
+    """The ground point's ``H = [I_2, 0]`` over the position and velocity rows, (m, 2, 4), read-only."""
+    H = np.zeros((m, 2, 4))
     H[:, 0, XN] = 1.0
     H[:, 1, XE] = 1.0
-    return g - x[:, :2], H, T, T @ R @ T.swapaxes(-1, -2)
+    H.flags.writeable = False
+    return H
 
 
 def predicted_los(x: FloatArray, z_uav_ned_m: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -251,7 +271,7 @@ def predicted_los(x: FloatArray, z_uav_ned_m: FloatArray) -> tuple[FloatArray, F
     u = np.empty((x.shape[0], 3))
     u[:, :2] = x[:, :2] - z_uav_ned_m[..., :2]
     u[:, 2] = -z_uav_ned_m[..., 2]
-    L = np.linalg.norm(u, axis=1)
+    L = np.sqrt(np.add.reduce(u * u, axis=1))  # np.linalg.norm(u, axis=1)'s sum, without its wrapper
     u /= L[:, None]
     return u, L
 

@@ -37,6 +37,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.ground import los_inertial
 from uav_msgs_py.geometry.states import (
     LR,
@@ -52,8 +53,9 @@ from uav_msgs_py.geometry.states import (
 )
 from uav_tracker.consider import (
     GroundTerms,
+    Innovation,
     chi2_3_gate_as_2,
-    ground_innovation_terms,
+    ground_innovation,
     ground_point_update_terms,
     ground_terms,
     predict_cross,
@@ -159,10 +161,11 @@ def inv_sym3(S: FloatArray) -> FloatArray:
 
     Several times faster than ``np.linalg.inv`` on large (n, 3, 3) stacks, and exact to rounding
     for the well-conditioned innovation covariances of Eq. (12) (R has a positive floor); small
-    stacks, where numpy's per-call overhead dominates, go to ``np.linalg.inv``.
+    stacks, where numpy's per-call overhead dominates, go to its LAPACK call
+    (:func:`uav_msgs_py.geometry.linalg.inv`).
     """
     if S.shape[0] <= _SMALL_BATCH:
-        return np.asarray(np.linalg.inv(S), dtype=np.float64)
+        return linalg.inv(S)
     a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 0, 2]
     d, e, f = S[:, 1, 1], S[:, 1, 2], S[:, 2, 2]
     A = d * f - e * e
@@ -270,19 +273,30 @@ def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatA
     Returns:
         ``(P, P_xb, reset)``, ``reset`` the rows reset (m,) (the inputs are not changed).
     """
+    return _inflate_maneuvers(cfg, x, P, P_xb, z, los, R, terms)[:3]
+
+
+def _inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
+                       los: FloatArray, R: FloatArray, terms: GroundTerms | None
+                       ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_], Innovation | None]:
+    """:func:`inflate_maneuvers`, and last the gate's :func:`~uav_tracker.consider.ground_innovation`
+    when no row was reset (the update's own then; None otherwise or without the consider bias)."""
     assert cfg.maneuver_nis_gate is not None
+    innovation: Innovation | None = None
     gate = cfg.maneuver_nis_gate
     if P_xb is None or terms is None:
         h, H = measurement_model(x, los)
         nu = z - h
         S = H @ P @ H.swapaxes(-1, -2) + R
     else:
-        nu, S = ground_innovation_terms(P, P_xb, terms, cfg.gps_bias_cov)
+        nu = terms[0]
+        innovation = ground_innovation(P, P_xb, terms, cfg.gps_bias_cov)
+        S = innovation[3]
         gate = chi2_3_gate_as_2(gate)
-    nis = (nu[:, None, :] @ np.linalg.solve(S, nu[:, :, None]))[:, 0, 0]
+    nis = (nu[:, None, :] @ linalg.solve(S, nu[:, :, None]))[:, 0, 0]
     bad = nis > gate
     if not bad.any():
-        return P, P_xb, bad
+        return P, P_xb, bad, innovation
     P = P.copy()
     k = np.flatnonzero(bad)
     P[k, VN:VE + 1, :] = 0.0
@@ -296,7 +310,7 @@ def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatA
     grow = (nu[k, 0] ** 2 + nu[k, 1] ** 2)
     P[k, XN, XN] += grow
     P[k, XE, XE] += grow
-    return P, P_xb, bad
+    return P, P_xb, bad, None
 
 
 def consider_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray, nav: NavState,
@@ -349,10 +363,11 @@ def consider_rows_update_at(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: 
     terms = ground_terms(x, z, los_ned, los_pred, R)
     reset = np.zeros(x.shape[0], dtype=bool)
     P_xb_gated: FloatArray | None = P_xb
+    innovation: Innovation | None = None
     if cfg.maneuver_nis_gate is not None:
-        P, P_xb_gated, reset = inflate_maneuvers(cfg, x, P, P_xb, z, los_ned, R, terms)
+        P, P_xb_gated, reset, innovation = _inflate_maneuvers(cfg, x, P, P_xb, z, los_ned, R, terms)
     assert P_xb_gated is not None
-    x, P, P_xb, nis, M = ground_point_update_terms(x, P, P_xb_gated, terms, cfg.gps_bias_cov)
+    x, P, P_xb, nis, M = ground_point_update_terms(x, P, P_xb_gated, terms, cfg.gps_bias_cov, innovation)
     return x, P, P_xb, nis, M, reset
 
 
@@ -387,11 +402,12 @@ def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_
         # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb
         rho = math.exp(-dt / cfg.unseen_velocity_decay_s)
         k = np.flatnonzero(unseen)
-        x[k, VN:VE + 1] *= rho
-        P[k[:, None], _VEL] *= rho
-        P[k[:, None], :, _VEL] *= rho
-        if P_xb is not None:
-            P_xb[k[:, None], _VEL] *= rho
+        if k.size:
+            x[k, VN:VE + 1] *= rho
+            P[k[:, None], _VEL] *= rho
+            P[k[:, None], :, _VEL] *= rho
+            if P_xb is not None:
+                P_xb[k[:, None], _VEL] *= rho
     if cfg.area_half_width_m is not None:
         d = edge_signs(x, cfg.area_half_width_m)
         if d is not None:
@@ -494,7 +510,7 @@ class TrackBank:
         self.x, self.P, self.P_xb, self.t_s = x, P, P_xb, float(t_s)
 
     def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-        pos = np.minimum(np.searchsorted(self._sorted_ids, ids), self._sorted_ids.shape[0] - 1)
+        pos = np.minimum(self._sorted_ids.searchsorted(ids), self._sorted_ids.shape[0] - 1)
         return self._order[pos], self._sorted_ids[pos] == ids
 
     def update(self, detections: Detections, nav: NavState, gimbal: GimbalState) -> int:
