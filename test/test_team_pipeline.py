@@ -12,7 +12,8 @@ from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipel
 from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
 from uav_msgs_py.geometry.states import NavState
 from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
-from uav_tracker.fusion import Measurement, TeamTracker, step_team
+from uav_tracker.fusion import Measurement, TeamTracker
+from uav_tracker.team_step import step_team
 
 
 def _camera_frames(name: str, frames: int, seed: int = 2):

@@ -61,7 +61,8 @@ from uav_planner.policy import (
     policy_names,
     team_policy_names,
 )
-from uav_tracker.fusion import Measurement, TeamTracker, step_team
+from uav_tracker.fusion import Measurement, TeamTracker
+from uav_tracker.team_step import step_team
 
 FloatArray = NDArray[np.float64]
 

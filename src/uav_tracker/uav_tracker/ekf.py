@@ -378,7 +378,7 @@ def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_
 
     Every step is row by row (Eq. (11) with each row's UAV position and velocity, the unseen
     decay, the edge reflection, the range from the geometry), so rows of several banks stacked
-    (a team's, :func:`uav_tracker.fusion.step_team`) get the numbers each bank gets alone.
+    (a team's, :func:`uav_tracker.team_step.step_team`) get the numbers each bank gets alone.
 
     Args:
         cfg: the noise model; Q: its ``cfg.Q()``.

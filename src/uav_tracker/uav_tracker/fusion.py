@@ -46,22 +46,18 @@ in :attr:`TeamTracker.stale`.
 With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV tracker's
 ``predict_to`` then ``update``, nothing else.
 
-**A team in one process.**  :func:`step_team` steps every aircraft's tracker of a frame and
-applies a measurement that several of them got (with a perfect link, every aircraft's) to all of
-them in one stacked update (:func:`_step_stack`), with a fraction of numpy's per-call cost.  A
-tracker node runs :meth:`TeamTracker.step`, the in-process pipeline :func:`step_team`: separate
-code that computes every row with the same operations in the same order, so a row's numbers do
-not depend on the rows stacked with it (the sums ``np.einsum`` would add in another order for
-one row than for several are written by components, :func:`uav_tracker.consider.bilinear_form`);
-test/test_team_pipeline.py keeps the two equal to the bit on several link draws.
+**A team in one process.**  :func:`uav_tracker.team_step.step_team` steps every aircraft's
+tracker of a frame as one stack (the in-process pipeline); a tracker node runs
+:meth:`TeamTracker.step`.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,7 +65,6 @@ from numpy.typing import NDArray
 from uav_msgs_py.geometry.ground import los_inertial
 from uav_msgs_py.geometry.states import (
     LR,
-    STATE_DIM,
     VE,
     VN,
     XE,
@@ -88,11 +83,10 @@ from uav_tracker.consider import (
 from uav_tracker.ekf import (
     TrackBank,
     consider_rows_update,
-    consider_rows_update_at,
-    predict_rows,
 )
-from uav_tracker.ekf_config import EkfConfig
-from uav_tracker.measurement import attitude_covariance, euler_error_axes
+
+if TYPE_CHECKING:  # the stack step_team leaves a tracker's bank a view of
+    from uav_tracker.team_step import KeptStack
 
 FloatArray = NDArray[np.float64]
 _MIN_RANGE_M = 1.0
@@ -168,297 +162,6 @@ def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, 
         C[:, LR] = horizontal_dot(u, C[:, XN:XE + 1])
 
 
-def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavState],
-              own: Sequence[Measurement | None], heard: Sequence[Iterable[Measurement]]) -> list[TrackArrays]:
-    """Every aircraft's :meth:`TeamTracker.step` of one frame, each measurement applied to all its receivers at once.
-
-    The same numbers as ``[t.step(frame, navs[k], own[k], heard[k]) for k, t in ...]``: the
-    trackers are independent and each applies its measurements in its own order; the trackers
-    whose banks hold the same ids, noise model, focal length and time are stepped as one stack
-    (:func:`_step_stack`: one prediction, each measurement one update of all its receivers, one
-    re-anchoring).  Trackers without the consider bias, of one aircraft, or keeping a history
-    (the link's latency), and a group of one tracker or of empty banks, run their own
-    :meth:`TeamTracker.step`.
-
-    Args:
-        trackers: the team's trackers.
-        frame, navs, own, heard: per tracker, the arguments of :meth:`TeamTracker.step`.
-
-    Returns:
-        Every tracker's tracks after the frame, in the order of ``trackers``.
-    """
-    out: list[TrackArrays | None] = [None] * len(trackers)
-    stacked: dict[tuple[object, float, float], list[int]] = {}
-    for k, t in enumerate(trackers):
-        if t._stacks():
-            b = t.bank
-            kind: object = (b.cfg, b.focal_px, b.ids.dtype.str, b.ids.tobytes())
-            stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
-        else:
-            out[k] = t.step(frame, navs[k], own[k], heard[k])
-    for (_, _, t_s), ks in stacked.items():
-        group = [trackers[k] for k in ks]
-        if len(group) == 1 or group[0].bank.ids.shape[0] == 0:  # nothing to stack
-            for k in ks:
-                out[k] = trackers[k].step(frame, navs[k], own[k], heard[k])
-            continue
-        # the frame's measurements: each with the trackers (positions in the group) that apply it
-        by_key: dict[tuple[int, int, int], tuple[Measurement, list[int]]] = {}
-        for i, k in enumerate(ks):
-            t = group[i]
-            mine = own[k]
-            now: list[Measurement] = [] if mine is None else [mine]
-            for h in heard[k]:
-                if h.frame == frame:
-                    now.append(h)
-                elif h.frame < frame:
-                    t.stale += 1
-            seen: dict[int, int] = {}
-            for m in sorted(now, key=lambda m: m.sender):
-                if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
-                    continue  # the bank would change nothing
-                occurrence = seen.get(m.sender, 0)
-                seen[m.sender] = occurrence + 1
-                by_key.setdefault((m.sender, occurrence, id(m)), (m, []))[1].append(i)
-        order = [by_key[key] for key in sorted(by_key)]
-        for k, tracks in zip(ks, _step_stack(group, t_s, [navs[k] for k in ks], order)):
-            out[k] = tracks
-    return [tr for tr in out if tr is not None]
-
-
-def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavState],
-                order: Sequence[tuple[Measurement, list[int]]]) -> list[TrackArrays]:
-    """One frame of team trackers whose banks share ids, noise model, focal length and time, as one stack.
-
-    The steps of :meth:`TeamTracker.step` (the prediction, :meth:`TeamTracker._apply_consider` of
-    each measurement in ``order`` by the trackers it names, the re-anchoring on the own aircraft)
-    on the trackers' rows stacked:
-    states, covariances and times (T n rows), and every cross covariance with every aircraft's
-    bias in one array ``B`` (T, A, n, 5, 3), ``B[i, a]`` tracker i's with aircraft a's bias (its
-    bank's ``P_xb`` at its own index; zeros where it has not heard a).  Every step is row by row,
-    so stacking changes no number.  The banks and ``cross_bias`` then hold views of the stack.
-
-    Args:
-        group: the trackers (at least one track each).
-        t_s: the frame time.
-        navs: each tracker's navigation solution of the frame.
-        order: the frame's measurements in the order applied, each with the positions in
-            ``group`` of the trackers that apply it.
-
-    Returns:
-        Each tracker's tracks after the frame.
-    """
-    T = len(group)
-    b0 = group[0].bank
-    cfg, n = b0.cfg, b0.ids.shape[0]
-    own_of = [t.uav_index for t in group]
-    heard = [list(t.cross_bias) for t in group]  # in the order first heard, as cross_bias keeps them
-    A = 1 + max(own_of + [a for h in heard for a in h] + [m.sender for m, _ in order])
-    kept = _kept_stack(group, A)
-    if kept is not None:  # the banks still hold the views of the last frame's stack: it is their stack
-        x, P, seen_s, B = kept.x, kept.P, kept.seen_s, kept.B
-    else:
-        zeros = np.zeros((n, STATE_DIM, 3))
-        blocks: list[FloatArray] = []
-        for t in group:
-            assert t.bank.P_xb is not None  # a stacking tracker has the consider bias
-            blocks += [t.bank.P_xb if a == t.uav_index else t.cross_bias.get(a, zeros) for a in range(A)]
-        B = np.stack(blocks).reshape(T, A, n, STATE_DIM, 3)
-        x = np.concatenate([t.bank.x for t in group])
-        P = np.concatenate([t.bank.P for t in group])
-        seen_s = np.concatenate([t.bank.last_seen_s for t in group])
-    tt = np.arange(T)
-    dt = t_s - b0.t_s
-    p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)  # read only
-    if dt > 0.0:
-        v0 = x[:, VN:VE + 1].copy()
-        v = np.repeat(np.array([nav.v_ned_mps for nav in navs], dtype=float), n, axis=0)
-        # a team's tracker derives L after the frame's updates
-        x, P, P_own = predict_rows(cfg, b0._Q, x, P, B[tt, own_of].reshape(T * n, STATE_DIM, 3), seen_s, t_s, dt,
-                                   p, v, derive_range=False)
-        assert P_own is not None
-        B[tt, own_of] = P_own.reshape(T, n, STATE_DIM, 3)
-        pt, pa = _pairs(heard)
-        if pt.shape[0]:  # every other bias's cross covariance, as TeamTracker._predict_cross
-            G = predict_cross(B[pt, pa].reshape(-1, STATE_DIM, 3), dt, cfg.gps_bias_decay(dt))
-            G = G.reshape(pt.shape[0], n, STATE_DIM, 3)
-            if cfg.unseen_velocity_decay_s is not None:
-                unseen = (t_s - seen_s > cfg.unseen_decay_after_s).reshape(T, n)[pt]
-                G[unseen, VN:VE + 1] *= math.exp(-dt / cfg.unseen_velocity_decay_s)
-            flipped = (v0 * x[:, VN:VE + 1] < 0.0).reshape(T, n, 2)[pt]
-            if flipped.any():
-                G[:, :, VN:VE + 1, :] *= np.where(flipped, -1.0, 1.0)[..., None]
-            B[pt, pa] = G
-    x3 = x.reshape(T, n, STATE_DIM)
-    P3 = P.reshape(T, n, STATE_DIM, STATE_DIM)
-    seen3 = seen_s.reshape(T, n)
-    pending: list[_Pending] = []  # measurements on disjoint rows: one update for all of them
-    taken: set[int] = set()
-    for m, receivers in order:
-        j = m.sender
-        rows, los, rejected = b0.select(m.detections, m.nav, m.gimbal, m.los_ned(b0.focal_px))
-        for i in receivers:
-            group[i].bank.rejected += rejected
-            if j != own_of[i] and j not in heard[i]:
-                heard[i].append(j)  # its cross covariance starts at zero (B's zeros)
-        if rows.shape[0] == 0:
-            continue
-        row_set = set(rows.tolist())
-        if not taken.isdisjoint(row_set):  # a row the pending ones update: they go first
-            _apply_pending(cfg, pending, x3, P3, B, seen3, group)
-            pending, taken = [], set()
-        # the other biases whose cross covariance the update carries: those heard by now
-        slots = [(q_i, i, a) for q_i, i in enumerate(receivers) for a in [own_of[i]] + heard[i] if a != j]
-        pending.append(_Pending(m, receivers, rows, los, slots))
-        taken |= row_set
-    _apply_pending(cfg, pending, x3, P3, B, seen3, group)
-    # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_own)
-    P_own = B[tt, own_of].reshape(T * n, STATE_DIM, 3)
-    u, _ = range_from_geometry(x, P, P_own, p, cfg.gps_bias_cov)
-    B[tt, own_of] = P_own.reshape(T, n, STATE_DIM, 3)
-    pt, pa = _pairs(heard)
-    if pt.shape[0]:
-        G = B[pt, pa]
-        u3 = u.reshape(T, n, 3)[pt]
-        B[pt, pa, :, LR] = u3[..., 0:1] * G[:, :, XN] + u3[..., 1:2] * G[:, :, XE]
-    xc, Pc, seen_c = x.copy(), P.copy(), seen_s.copy()
-    out = []
-    stack = _Stack(tuple(group), A, x, P, seen_s, B)
-    for i, t in enumerate(group):
-        k_i = slice(i * n, (i + 1) * n)
-        b = t.bank
-        b.x, b.P, b.P_xb, b.last_seen_s = x[k_i], P[k_i], B[i, own_of[i]], seen_s[k_i]
-        if dt > 0.0:
-            b.t_s = float(t_s)
-        for a in heard[i]:
-            t.cross_bias[a] = B[i, a]
-        stack.views.append((b.x, b.P, b.P_xb, b.last_seen_s, dict(t.cross_bias)))
-        t._stack = stack
-        out.append(TrackArrays(b.t_s, b.ids.copy(), xc[k_i], Pc[k_i], seen_c[k_i]))
-    return out
-
-
-@dataclass
-class _Stack:
-    """The stack :func:`_step_stack` left its group's banks holding views of, and those views."""
-
-    group: tuple[TeamTracker, ...]
-    A: int
-    x: FloatArray
-    P: FloatArray
-    seen_s: FloatArray
-    B: FloatArray
-    views: list[tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, dict[int, FloatArray]]] = field(
-        default_factory=list)
-
-
-def _kept_stack(group: Sequence[TeamTracker], A: int) -> _Stack | None:
-    """The last frame's stack of ``group`` when every bank and cross covariance is still its view.
-
-    The stack is then what stacking the banks afresh would give (the same memory): the blocks of
-    aircraft not heard are still zeros, since :func:`_step_stack` writes only the own and heard ones.
-    """
-    kept = group[0]._stack
-    if kept is None or kept.A != A or kept.group != tuple(group):
-        return None
-    for t, (x, P, P_xb, seen, cross) in zip(group, kept.views):
-        b = t.bank
-        if (b.x is not x or b.P is not P or b.P_xb is not P_xb or b.last_seen_s is not seen
-                or t.cross_bias.keys() != cross.keys()
-                or any(t.cross_bias[a] is not C for a, C in cross.items())):
-            return None
-    return kept
-
-
-@dataclass(frozen=True)
-class _Pending:
-    """A measurement :func:`_step_stack` applies: its receivers (group positions), rows, lines of
-    sight, and the ``(receiver position, tracker, aircraft)`` of every other bias it carries."""
-
-    m: Measurement
-    receivers: list[int]
-    rows: NDArray[np.int64]
-    los: FloatArray
-    slots: list[tuple[int, int, int]]
-
-
-def _apply_pending(cfg: EkfConfig, pending: Sequence[_Pending], x3: FloatArray, P3: FloatArray, B: FloatArray,
-                   seen3: FloatArray, group: Sequence[TeamTracker]) -> None:
-    """The updates of measurements on disjoint rows, in one :func:`~uav_tracker.ekf.consider_rows_update_at`.
-
-    The stack (``x3`` (T, n, 5), ``P3``, ``B``, ``seen3``) is changed in place; each
-    measurement's rows of every receiver are those the receiver's own
-    :meth:`TeamTracker._apply_consider` gives (no row is updated twice, and every row's numbers
-    are its own).
-    """
-    if not pending:
-        return
-    T = x3.shape[0]
-    parts = []
-    for q in pending:
-        k, r, j = len(q.receivers), q.rows.shape[0], q.m.sender
-        if k == T:  # every tracker (the perfect link's case): np.take, cheaper than index pairs
-            x_r, P_r, C_r = x3.take(q.rows, axis=1), P3.take(q.rows, axis=1), B[:, j].take(q.rows, axis=1)
-        else:
-            ri, rr = np.array(q.receivers)[:, None], q.rows[None, :]
-            x_r, P_r, C_r = x3[ri, rr], P3[ri, rr], B[ri, j, rr]
-        parts.append((x_r.reshape(k * r, STATE_DIM), P_r.reshape(k * r, STATE_DIM, STATE_DIM),
-                      C_r.reshape(k * r, STATE_DIM, 3), np.concatenate([q.los] * k) if k > 1 else q.los))
-    if len(pending) == 1:
-        result = consider_rows_update(cfg, *parts[0][:3], pending[0].m.nav, parts[0][3])
-    else:
-        sizes = [p[0].shape[0] for p in parts]
-        navs = [q.m.nav for q in pending]
-        z = np.concatenate([np.broadcast_to(nav.p_ned_m, (size, 3)) for nav, size in zip(navs, sizes)])
-        sigma_rows: FloatArray | None = None
-        if cfg.attitude_var_rad2 is not None:
-            blocks = []
-            for nav, size in zip(navs, sizes):
-                sigma = attitude_covariance(euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
-                assert sigma is not None
-                blocks.append(np.broadcast_to(sigma, (size, 3, 3)))
-            sigma_rows = np.concatenate(blocks)
-        x_a, P_a, C_a, los_a = (np.concatenate([p[c] for p in parts]) for c in range(4))
-        result = consider_rows_update_at(cfg, x_a, P_a, C_a, z, sigma_rows, los_a)
-    start = 0
-    for q in pending:
-        k, r, j = len(q.receivers), q.rows.shape[0], q.m.sender
-        stop = start + k * r
-        xs, Ps, C, nis, M, reset = (a[start:stop] for a in result)
-        start = stop
-        ri_: slice | NDArray[np.int64] = slice(None) if k == T else np.array(q.receivers)[:, None]
-        rr_ = q.rows if k == T else q.rows[None, :]
-        x3[ri_, rr_] = xs.reshape(k, r, STATE_DIM)
-        P3[ri_, rr_] = Ps.reshape(k, r, STATE_DIM, STATE_DIM)
-        B[ri_, j, rr_] = C.reshape(k, r, STATE_DIM, 3)
-        seen3[ri_, rr_] = q.m.nav.t_s
-        reset2 = reset.reshape(k, r)
-        any_reset = bool(reset.any())
-        resets = np.count_nonzero(reset2, axis=1).tolist() if any_reset else [0] * k
-        for i, nis_i, resets_i in zip(q.receivers, nis.reshape(k, r).sum(axis=1).tolist(), resets):
-            b = group[i].bank
-            b.nis_sum += nis_i
-            b.nis_count += r
-            b.maneuvers += resets_i
-        # every other bias's cross covariance through the update, (I - K H) P_xk
-        if not q.slots:
-            continue
-        qa, ta, aa = (np.array(c) for c in zip(*q.slots))
-        ta, aa = ta[:, None], aa[:, None]
-        G = B[ta, aa, rr_]
-        if any_reset:
-            G[reset2[qa], VN:VE + 1, :] = 0.0
-        G[:, :, KIN] = M.reshape(k, r, 4, 4)[qa] @ G[:, :, KIN]
-        B[ta, aa, rr_] = G
-
-
-def _pairs(heard: Sequence[Sequence[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """``(i, a)`` index arrays of every tracker i's cross covariance with a heard aircraft a."""
-    pt = [i for i, h in enumerate(heard) for _ in h]
-    pa = [a for h in heard for a in h]
-    return np.array(pt, dtype=np.int64), np.array(pa, dtype=np.int64)
-
-
 @dataclass(frozen=True)
 class _BankState:
     """What :class:`TeamTracker` stores of a bank to roll it back (every field the filter changes)."""
@@ -500,6 +203,8 @@ class TeamTracker:
         stale: measurements dropped for arriving later than the history reaches.
         cross_bias: the tracks' cross covariances (n, 5, 3) with each other aircraft's GPS bias,
             by team index (filled as aircraft are heard; empty without the consider bias).
+        stack_cache: the stack :func:`uav_tracker.team_step.step_team`'s last frame left this
+            tracker's bank a view of (None: none; only step_team reads it).
     """
 
     def __init__(self, bank: TrackBank, uav_index: int, history_frames: int = 0, reanchor: bool = True) -> None:
@@ -512,7 +217,7 @@ class TeamTracker:
         self.stale = 0
         self.cross_bias: dict[int, FloatArray] = {}
         self._history: deque[_Frame] = deque()
-        self._stack: _Stack | None = None  # the stack step_team's last frame left the bank a view of
+        self.stack_cache: KeptStack | None = None  # the stack step_team's last frame left the bank a view of
 
     def _save(self) -> _BankState:
         b = self.bank
@@ -604,8 +309,9 @@ class TeamTracker:
             self.cross_bias[j] = np.zeros_like(own)
         return self.cross_bias[j], [own] + [C for k, C in self.cross_bias.items() if k != j]
 
-    def _stacks(self) -> bool:
-        """Whether :func:`step_team` may apply this tracker's frame with other trackers' (see there)."""
+    def stackable(self) -> bool:
+        """Whether :func:`uav_tracker.team_step.step_team` may apply this tracker's frame with other
+        trackers' (see there)."""
         return self.reanchor and self.bank.P_xb is not None and self.history_frames == 0
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
