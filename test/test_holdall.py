@@ -351,7 +351,7 @@ def test_predicted_variance_is_the_error_now_at_zero_horizon_and_grows_as_the_mo
                                ekf + 25.0 + turns)
 
 
-@pytest.mark.parametrize("field", ["lookahead_s", "relook_radius_m", "look_floor_m2"])
+@pytest.mark.parametrize("field", ["lookahead_s", "relook_radius_m", "look_floor_m2", "unfixed_weight"])
 @pytest.mark.parametrize("value", [-1.0, float("nan")])
 def test_a_negative_or_nan_lookahead_radius_or_floor_is_refused(field, value):
     with pytest.raises(ValueError, match=field):
@@ -412,6 +412,23 @@ def test_a_target_past_its_relook_deadline_gets_a_look_under_the_floor(ctx):
         m.choose(tracks, _nav(8.0), 8.0)
         focus[r] = m.focus
     assert focus == {0.0: 1, 10.0: 0}
+
+
+def test_a_target_never_fixed_gets_the_look_over_a_fixed_one_above_the_floor(ctx):
+    """A (fixed at 5 s, 900 m^2, in view) and B (never fixed: only its cue, 700 m^2, a pose change
+    away): with the 800 m^2 floor A's 100 m^2 over it is worth 100 / 0.5 s and B nothing; with
+    ``unfixed_weight`` B has no floor and its 700 m^2 / 2.5 s beats A.  A fix ends B's priority."""
+    p = [[100.0, 0.0], [-100.0, 80.0]]
+    focus = {}
+    for w, seen_b in ((0.0, -math.inf), (1.0, -math.inf), (1.0, 4.0)):
+        tracks = _tracks(5.0, p, np.zeros((2, 2)), [5.0, seen_b])
+        tracks.P[:, 0, 0] = tracks.P[:, 1, 1] = np.array([450.0, 350.0])
+        m = DwellingManager(ctx, HoldAllConfig(unfixed_weight=w, look_floor_m2=800.0, pair_poses=False,
+                                               sweep_poses=False, use_search=False))
+        m.poi = np.array([100.0, 0.0, 0.0])
+        m.choose(tracks, _nav(5.0), 5.0)
+        focus[(w, seen_b)] = m.focus
+    assert focus == {(0.0, -math.inf): 0, (1.0, -math.inf): 1, (1.0, 4.0): 0}
 
 
 def test_particles_move_as_the_scenario_s_targets_do():
