@@ -169,16 +169,17 @@ def test_team_holdall_belief_loiter_runs_holdall_belief_loiter_per_aircraft(ctx)
     assert TeamHoldAll([ctx, ctx], 1).policy.planner.belief is None  # team-holdall: the estimates' loiter
 
 
-@pytest.mark.parametrize(("name", "lookahead_s", "relook_m"), [
-    ("team-holdall", 0.0, 0.0), ("team-holdall+lookahead2", 2.0, 0.0), ("team-holdall+lookahead", 3.0, 0.0),
-    ("team-holdall+lookahead4", 4.0, 0.0), ("team-holdall+lookahead6", 6.0, 0.0),
-    ("team-holdall+relook", 0.0, 10.0), ("team-holdall+relook20", 0.0, 20.0)])
-def test_team_holdall_variants_run_their_holdall_variant_per_aircraft(ctx, name, lookahead_s, relook_m):
+@pytest.mark.parametrize(("name", "lookahead_s", "relook_m", "unfixed"), [
+    ("team-holdall", 0.0, 0.0, 0.0), ("team-holdall+lookahead2", 2.0, 0.0, 0.0), ("team-holdall+lookahead", 3.0, 0.0, 0.0),
+    ("team-holdall+lookahead4", 4.0, 0.0, 0.0), ("team-holdall+lookahead6", 6.0, 0.0, 0.0),
+    ("team-holdall+relook", 0.0, 10.0, 0.0), ("team-holdall+relook20", 0.0, 20.0, 0.0),
+    ("team-holdall+lookahead2+first", 2.0, 0.0, 1.0)])
+def test_team_holdall_variants_run_their_holdall_variant_per_aircraft(ctx, name, lookahead_s, relook_m, unfixed):
     from uav_planner.policy import make_aircraft_policy
     from uav_planner.team_policies import TeamHoldAll
 
     pol = make_aircraft_policy(name, [ctx, ctx], 1)
     assert isinstance(pol, TeamHoldAll) and pol.name == name
     cfg = pol.policy.manager.cfg
-    assert (cfg.lookahead_s, cfg.relook_radius_m) == (lookahead_s, relook_m)
+    assert (cfg.lookahead_s, cfg.relook_radius_m, cfg.unfixed_weight) == (lookahead_s, relook_m, unfixed)
     assert cfg.look_floor_m2 == 800.0  # only the value of a look changes, not the floor

@@ -31,6 +31,9 @@ poses, the sweep and the particles):
   is re-fixed before it crosses the floor.  A re-look deadline (``relook_radius_m``, off by
   default; ``holdall+relook``) drops the floor for a target unseen past
   :func:`relook_deadline_s` instead.
+* **first fixes** (``unfixed_weight``, off by default; ``holdall+lookahead2+first``): a target
+  never fixed (its cue only) has no look floor, so the first looks go to the targets not found
+  yet even when their cue's variance is near the floor.
 * **pair poses** (:func:`pair_midpoints`): besides each candidate target's own pose, the midpoint
   of every pair of candidates is a candidate pose; its value counts every target it holds, so two
   targets close together are looked at in one pose (one pose change) instead of two.  The focus
@@ -133,17 +136,7 @@ class HoldAllConfig:
             expected squared error (no look floor); 0 turns it off.
         unfixed_weight: a target never fixed (no measurement since its cue) is worth its whole
             expected squared error (no look floor) times this, so the first looks go to the
-            targets the team has not found yet; 0 turns it off (the floor as for any target).
-        under_floor_weight: the share of the expected squared error under the look floor a look
-            is still worth (a soft floor: ``max(var - floor, 0) + w min(var, floor)``), so that
-            when every target is under the floor the camera waits on the one nearest to needing a
-            look, not on the first row; 0 is the hard floor.
-        idle_free_looks: when no target is worth a look (every one under the floor), the
-            camera goes where the expected squared errors it would hold are largest among the
-            poses it reaches without a pose change (the current one, the sweep's free steps),
-            instead of to the first candidate's pose; off: the first candidate's.
-        pair_view_loiter: with two targets the loiter stands off along the pair's axis, both
-            within half a FOV of each other seen from the UAV (``LoiterPlanner(pair_angle_rad=)``).
+            targets not found yet; 0 turns it off (the floor as for any target).
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         loiter_belief: the loiter planner keeps the search belief's points in reach (the
             particles, weighted) instead of the tracks' estimates (:class:`LoiterPlanner`).
@@ -189,9 +182,6 @@ class HoldAllConfig:
     lookahead_s: float = 0.0
     relook_radius_m: float = 0.0
     unfixed_weight: float = 0.0
-    under_floor_weight: float = 0.0
-    idle_free_looks: bool = False
-    pair_view_loiter: bool = False
     loiter_belief: bool = False  # measured, does not pay on paper (README); holdall+belief-loiter
 
     def __post_init__(self) -> None:
@@ -461,18 +451,13 @@ class DwellingManager:
             deadline = relook_deadline_s(np.linalg.norm(tracks.x[:, 2:4], axis=1), self.cfg.relook_radius_m,
                                          self.cfg.turn_angle_rad, self.cfg.turn_rate_per_s)
             floor = np.where(t_s - tracks.last_seen_s > deadline, 0.0, floor)
-        if self.cfg.unfixed_weight > 0.0:
-            unfixed = np.isneginf(tracks.last_seen_s)
+        unfixed = np.isneginf(tracks.last_seen_s) if self.cfg.unfixed_weight > 0.0 else None
+        if unfixed is not None:
             floor = np.where(unfixed, 0.0, floor)
         gain = np.maximum(var - floor, 0.0)
-        if self.cfg.under_floor_weight > 0.0:
-            gain = gain + self.cfg.under_floor_weight * np.minimum(var, floor)
-        if self.cfg.unfixed_weight > 0.0:
+        if unfixed is not None:
             gain = np.where(unfixed, self.cfg.unfixed_weight * gain, gain)
-        value = look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)
-        if self.cfg.idle_free_looks and not (value > 0.0).any() and not slewing.all():
-            value = np.where(slewing, -1.0, cov @ var)  # idle: the free pose holding the most error
-        best = int(np.argmax(value))
+        best = int(np.argmax(look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)))
         if best >= cand.shape[0]:  # a pair or sweep pose: the focus is the candidate it holds most of
             best_rows = cand
             self.focus = int(best_rows[np.argmax(cov[best, cand] * gain[cand])])
@@ -511,8 +496,7 @@ def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
         cfg = HoldAllConfig.for_context(ctx, **switches)
         manager = DwellingManager(ctx, cfg)
         planner: LoiterPlanner | FlyToPoiPlanner = (
-            LoiterPlanner(ctx, belief=manager.belief_at if cfg.loiter_belief else None,
-                          pair_angle_rad=0.5 * ctx.camera.fov_rad if cfg.pair_view_loiter else None)
+            LoiterPlanner(ctx, belief=manager.belief_at if cfg.loiter_belief else None)
             if cfg.use_loiter else FlyToPoiPlanner(ctx))
         tracker: dict[str, float] = {}
         if cfg.use_maneuver:
@@ -549,19 +533,5 @@ register("holdall+lookahead4")(_make("holdall+lookahead4", lookahead_s=4.0))
 # no look floor for a target unseen past its re-look deadline (team-holdall+relook's piece)
 register("holdall+relook")(_make("holdall+relook", relook_radius_m=10.0))
 register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))
-# the first looks at the targets never fixed (no floor, their worth times 1 / 3); a lower floor with the look-ahead
+# the 2 s look-ahead, and no look floor for a target never fixed (team-holdall+lookahead2+first's piece)
 register("holdall+lookahead2+first")(_make("holdall+lookahead2+first", lookahead_s=2.0, unfixed_weight=1.0))
-register("holdall+lookahead2+first3")(_make("holdall+lookahead2+first3", lookahead_s=2.0, unfixed_weight=3.0))
-register("holdall+lookahead2+floor400")(_make("holdall+lookahead2+floor400", lookahead_s=2.0, look_floor_m2=400.0))
-register("holdall+lookahead2+floor600")(_make("holdall+lookahead2+floor600", lookahead_s=2.0, look_floor_m2=600.0))
-register("holdall+lookahead2+soft05")(_make("holdall+lookahead2+soft05", lookahead_s=2.0, under_floor_weight=0.05))
-register("holdall+lookahead2+soft20")(_make("holdall+lookahead2+soft20", lookahead_s=2.0, under_floor_weight=0.2))
-register("holdall+lookahead2+idle")(_make("holdall+lookahead2+idle", lookahead_s=2.0, idle_free_looks=True))
-register("holdall+lookahead2+floor1000")(_make("holdall+lookahead2+floor1000", lookahead_s=2.0, look_floor_m2=1000.0))
-register("holdall+lookahead2+floor1300")(_make("holdall+lookahead2+floor1300", lookahead_s=2.0, look_floor_m2=1300.0))
-register("holdall+lookahead2+pairview")(_make("holdall+lookahead2+pairview", lookahead_s=2.0, pair_view_loiter=True))
-register("holdall+lookahead2+pairview+soft05")(_make("holdall+lookahead2+pairview+soft05", lookahead_s=2.0,
-                                                     pair_view_loiter=True, under_floor_weight=0.05))
-register("holdall+lookahead2+pairview+idle")(_make("holdall+lookahead2+pairview+idle", lookahead_s=2.0,
-                                                   pair_view_loiter=True, idle_free_looks=True))
-register("holdall+lookahead2+dwell")(_make("holdall+lookahead2+dwell", lookahead_s=2.0, use_dwell=True))

@@ -36,20 +36,14 @@ class LoiterPlanner:
     is the distance to the belief's mean: the path keeps where a lost target may be in reach,
     not its drifting estimate.  The belief is read every frame (it may step a planner-only copy
     of the manager); without one, or for other tracks, the estimates are used.
-
-    With ``pair_angle_rad`` and two targets the cost also has ``(r_reach max(0, a - pair_angle))^2``,
-    ``a`` the angle between the lines of sight to the two, over a grid widened by the reach: the
-    UAV stands off along the pair's axis, where both fit in one footprint (one pose, no pose
-    change between them), instead of between them, where they lie in opposite directions.
     """
 
     def __init__(self, ctx: PlanningContext, reach_fraction: float = 0.85, grid: int = 15,
-                 belief: BeliefView | None = None, pair_angle_rad: float | None = None) -> None:
+                 belief: BeliefView | None = None) -> None:
         if not 0.0 < reach_fraction <= 1.0 or grid < 2:
             raise ValueError("reach_fraction must lie in (0, 1] and grid be at least 2")
         self.ctx = ctx
         self.belief = belief
-        self.pair_angle_rad = pair_angle_rad
         slant = reach_fraction * ctx.camera.range_m
         self.reach_m = math.sqrt(max(slant**2 - ctx.altitude_m**2, 1.0))
         self._grid = grid
@@ -94,21 +88,12 @@ class LoiterPlanner:
         p = (wts[:, :, None] * pts).sum(axis=1)  # (n, 2)
         lo, hi = p.min(axis=0), p.max(axis=0)
         best = 0.5 * (lo + hi)
-        pair = self.pair_angle_rad is not None and tracks.n == 2
-        if pair:
-            lo, hi = lo - self.reach_m, hi + self.reach_m
         for _ in range(2):  # a grid over the targets' bounding box, then a finer one around its best
             cand = lo + self._unit * (hi - lo)  # (G, 2)
             d = np.linalg.norm(cand[:, None, :] - p[None, :, :], axis=2)  # (G, n)
             dk = np.linalg.norm(cand[:, None, None, :] - pts[None], axis=3)  # (G, n, M)
             hinge = (np.maximum(dk - self.reach_m, 0.0) ** 2 * wts[None]).sum(axis=2)  # (G, n)
             cost = hinge @ w + 1e-3 * (d**2).sum(axis=1)
-            if pair:
-                assert self.pair_angle_rad is not None
-                los = np.concatenate([p[None, :, :] - cand[:, None, :], np.full((cand.shape[0], 2, 1), self.ctx.altitude_m)], axis=2)
-                los /= np.linalg.norm(los, axis=2, keepdims=True)
-                ang = np.arccos(np.clip((los[:, 0] * los[:, 1]).sum(axis=1), -1.0, 1.0))
-                cost = cost + (self.reach_m * np.maximum(ang - self.pair_angle_rad, 0.0)) ** 2
             best = cand[int(np.argmin(cost))]
             step = (hi - lo) / (self._grid - 1)
             lo, hi = best - step, best + step

@@ -89,23 +89,19 @@ def farthest_point_seeds(points_ne_m: FloatArray, k: int) -> FloatArray:
 
 
 def kmeans_ne(points_ne_m: FloatArray, k: int, init_ne_m: FloatArray | None = None,
-              max_iter: int = KMEANS_MAX_ITER, balanced: bool = False) -> tuple[IntArray, FloatArray]:
+              max_iter: int = KMEANS_MAX_ITER) -> tuple[IntArray, FloatArray]:
     """Partition points into ``k`` groups by k-means (Lloyd's iterations), batched and deterministic.
 
     Each iteration labels every point with its nearest centroid (ties: the lower group) and
     moves each centroid to its group's mean; a group left empty is re-seeded at the point
     farthest from its centroid among the groups of two or more, so every group keeps a point.  Stops when the
-    labels settle or after ``max_iter`` iterations.  ``balanced`` labels with a capacity instead:
-    no group holds more than ``ceil(n / k)`` points, the labels of least summed squared distance
-    under that limit (``linear_sum_assignment`` of the points to ``ceil(n / k)`` slots per group),
-    so five targets and three aircraft make groups of 2 / 2 / 1, never 3 / 1 / 1.
+    labels settle or after ``max_iter`` iterations.
 
     Args:
         points_ne_m: the points, shape (n, 2), ``n >= 1``.
         k: how many groups, ``1 <= k <= n``.
         init_ne_m: initial centroids, shape (k, 2) (``None``: :func:`farthest_point_seeds`).
         max_iter: most iterations.
-        balanced: label with the capacity ``ceil(n / k)`` per group.
 
     Returns:
         ``(labels, centroids)``: each point's group, shape (n,), in ``0 .. k-1``, and the
@@ -124,7 +120,7 @@ def kmeans_ne(points_ne_m: FloatArray, k: int, init_ne_m: FloatArray | None = No
     labels = np.full(n, -1, dtype=np.int64)
     for _ in range(max(int(max_iter), 1)):
         d2 = np.sum((p[:, None, :] - c[None, :, :]) ** 2, axis=2)  # (n, k)
-        new = _capacity_labels(d2) if balanced else np.argmin(d2, axis=1).astype(np.int64)
+        new = np.argmin(d2, axis=1).astype(np.int64)
         counts = np.bincount(new, minlength=k)
         for g in np.flatnonzero(counts == 0):  # an empty group takes the worst-fitting point
             fit = d2[np.arange(n), new]
@@ -140,15 +136,6 @@ def kmeans_ne(points_ne_m: FloatArray, k: int, init_ne_m: FloatArray | None = No
         np.add.at(sums, labels, p)
         c = sums / counts[:, None]
     return labels, c
-
-
-def _capacity_labels(d2: FloatArray) -> IntArray:
-    """Each point's group (n,) of least summed ``d2`` (n, k) with at most ``ceil(n / k)`` points per group."""
-    n, k = d2.shape
-    cap = -(-n // k)
-    _, slots = linear_sum_assignment(np.repeat(d2, cap, axis=1))  # slot s is group s // cap
-    labels: IntArray = (slots // cap).astype(np.int64)
-    return labels
 
 
 def assign_groups(centroids_ne_m: FloatArray, uav_ne_m: FloatArray, speeds_mps: FloatArray) -> IntArray:
@@ -194,7 +181,7 @@ class TeamAssignment:
 
 
 def team_assignment(tracks: TrackArrays, uav_ne_m: FloatArray, speeds_mps: FloatArray, horizon_s: float,
-                    previous: TeamAssignment | None = None, balanced: bool = False) -> TeamAssignment:
+                    previous: TeamAssignment | None = None) -> TeamAssignment:
     """Partition the tracks into groups and give each aircraft one (module docstring, steps 1-3).
 
     Args:
@@ -204,7 +191,6 @@ def team_assignment(tracks: TrackArrays, uav_ne_m: FloatArray, speeds_mps: Float
         horizon_s: the look-ahead of the predicted positions, seconds.
         previous: the last plan's assignment; its centroids warm-start k-means when the number
             of groups is unchanged.
-        balanced: no group larger than ``ceil(n / k)`` (:func:`kmeans_ne`).
 
     Returns:
         The assignment.
@@ -217,7 +203,7 @@ def team_assignment(tracks: TrackArrays, uav_ne_m: FloatArray, speeds_mps: Float
         raise ValueError(f"a team assignment needs tracks and aircraft, got {tracks.n} tracks, {m} aircraft")
     k = min(m, tracks.n)
     init = previous.centroids_ne_m if previous is not None and previous.centroids_ne_m.shape[0] == k else None
-    labels, centroids = kmeans_ne(predicted_ne_m(tracks, horizon_s), k, init, balanced=balanced)
+    labels, centroids = kmeans_ne(predicted_ne_m(tracks, horizon_s), k, init)
     group = assign_groups(centroids, uav_ne_m, speeds_mps)
     ids = tuple(tracks.ids[labels == g].copy() for g in group)
     return TeamAssignment(labels, centroids, group, ids)

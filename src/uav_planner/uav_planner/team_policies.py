@@ -23,6 +23,8 @@
 * ``team-holdall+relook`` (``+relook20``): the same, a target unseen past its re-look deadline
   (:func:`~uav_planner.looks.relook_deadline_s`, radius 10 m / 20 m) worth a look without
   the floor.
+* ``team-holdall+lookahead2+first``: ``+lookahead2``, and a target the team has never fixed
+  (its cue only) worth a look without the floor (``HoldAllConfig.unfixed_weight``).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -110,8 +112,6 @@ class TeamHoldAll(AircraftPolicy):
             range); the name is then ``team-holdall+share``.
         base: the one-UAV policy each aircraft runs on its group (a ``holdall`` variant); the
             name is then ``team-<base>`` (without ``share_in_reach``).
-        balanced: partition with no group larger than ``ceil(n / m)`` targets
-            (:func:`~uav_planner.team.team_assignment`); the name then ends in ``+balanced``.
 
     Attributes:
         policy: the aircraft's own ``holdall`` policy.
@@ -119,11 +119,10 @@ class TeamHoldAll(AircraftPolicy):
     """
 
     def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
-                 share_in_reach: bool = False, base: str = "holdall", balanced: bool = False) -> None:
+                 share_in_reach: bool = False, base: str = "holdall") -> None:
         self.policy = make_policy(base, ctxs[index])
-        name = "team-holdall+share" if share_in_reach else f"team-{base}"
-        super().__init__(name + ("+balanced" if balanced else ""), index, self.policy.tracker_options)
-        self.balanced = balanced
+        super().__init__("team-holdall+share" if share_in_reach else f"team-{base}", index,
+                         self.policy.tracker_options)
         own = ctxs[index]
         self.reach_m = (math.sqrt(max(own.camera.range_m**2 - own.altitude_m**2, 0.0)) if share_in_reach
                         else None)
@@ -153,8 +152,7 @@ class TeamHoldAll(AircraftPolicy):
             return tracks
         if t_s >= self._next_s - 1e-9 or self.assignment is None:
             uav_ne = np.array([nav.p_ned_m[:2] for nav in navs])
-            self.assignment = team_assignment(tracks, uav_ne, self._speeds, self.period_s, self.assignment,
-                                              balanced=self.balanced)
+            self.assignment = team_assignment(tracks, uav_ne, self._speeds, self.period_s, self.assignment)
             self._next_s = t_s + self.period_s
         keep = self._group_rows(tracks)
         if self.reach_m is not None and keep.any():
@@ -190,37 +188,17 @@ def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftP
     return TeamHoldAll(ctxs, index, share_in_reach=True)
 
 
-def _team_on(base: str, balanced: bool = False) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
+def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
     """The ``team-<base>`` factory: ``team-holdall`` whose aircraft run the ``holdall`` variant ``base``."""
     def factory(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-        return TeamHoldAll(ctxs, index, base=base, balanced=balanced)
+        return TeamHoldAll(ctxs, index, base=base)
 
     return factory
 
 
 # team-holdall whose aircraft fly holdall+belief-loiter's path (the search belief kept in reach), with
-# the value of a look 2 (3, 4, 6) s on, or with a re-look deadline (radius 10 m, 20 m)
+# the value of a look 2 (3, 4, 6) s on, or with a re-look deadline (radius 10 m, 20 m), or 2 s on and
+# the targets never fixed without the floor
 for _base in ("holdall+belief-loiter", "holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
-              "holdall+relook", "holdall+relook20"):
+              "holdall+relook", "holdall+relook20", "holdall+lookahead2+first"):
     register_team(f"team-{_base}")(_team_on(_base))
-# the same on a balanced partition (no group of more than ceil(n / m) targets)
-for _base in ("holdall+lookahead2+first", "holdall+lookahead2+first3", "holdall+lookahead2+floor400",
-              "holdall+lookahead2+floor600", "holdall+lookahead2+soft05", "holdall+lookahead2+soft20",
-              "holdall+lookahead2+idle", "holdall+lookahead2+floor1000", "holdall+lookahead2+floor1300",
-              "holdall+lookahead2+pairview", "holdall+lookahead2+pairview+soft05", "holdall+lookahead2+pairview+idle",
-              "holdall+lookahead2+dwell"):
-    register_team(f"team-{_base}")(_team_on(_base))
-for _base in ("holdall+lookahead2",):
-    register_team(f"team-{_base}+balanced")(_team_on(_base, balanced=True))
-
-
-def _team_reassign(period_s: float) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
-    def factory(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-        p = TeamHoldAll(ctxs, index, reassign_period_s=period_s, base="holdall+lookahead2")
-        p.name = f"team-holdall+lookahead2+reassign{period_s:g}"
-        return p
-    return factory
-
-
-for _p in (5.0, 15.0):
-    register_team(f"team-holdall+lookahead2+reassign{_p:g}")(_team_reassign(_p))
