@@ -31,6 +31,9 @@ poses, the sweep and the particles):
   is re-fixed before it crosses the floor.  A re-look deadline (``relook_radius_m``, off by
   default; ``holdall+relook``) drops the floor for a target unseen past
   :func:`relook_deadline_s` instead.
+* **first fixes** (``unfixed_weight``, off by default; ``holdall+lookahead2+first``): a target
+  never fixed (its cue only) has no look floor, so the first looks go to the targets not found
+  yet even when their cue's variance is near the floor.
 * **pair poses** (:func:`pair_midpoints`): besides each candidate target's own pose, the midpoint
   of every pair of candidates is a candidate pose; its value counts every target it holds, so two
   targets close together are looked at in one pose (one pose change) instead of two.  The focus
@@ -131,6 +134,9 @@ class HoldAllConfig:
             (:func:`relook_deadline_s`: the time after which the turns it may have made since its
             last fix put it this far, RMS, from the straight prediction) is worth its whole
             expected squared error (no look floor); 0 turns it off.
+        unfixed_weight: a target never fixed (no measurement since its cue) is worth its whole
+            expected squared error (no look floor) times this, so the first looks go to the
+            targets not found yet; 0 turns it off (the floor as for any target).
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         loiter_belief: the loiter planner keeps the search belief's points in reach (the
             particles, weighted) instead of the tracks' estimates (:class:`LoiterPlanner`).
@@ -175,6 +181,7 @@ class HoldAllConfig:
     look_floor_m2: float = 800.0  # tuned on paper seeds 7 and 11 (never on seed 1): README
     lookahead_s: float = 0.0
     relook_radius_m: float = 0.0
+    unfixed_weight: float = 0.0
     loiter_belief: bool = False  # measured, does not pay on paper (README); holdall+belief-loiter
 
     def __post_init__(self) -> None:
@@ -186,10 +193,11 @@ class HoldAllConfig:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
         if self.sweep_directions < 1:
             raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
-        if self.search_particles < 0 or not all(v >= 0.0 for v in (self.look_floor_m2, self.lookahead_s, self.relook_radius_m)):
-            raise ValueError(f"search_particles, look_floor_m2, lookahead_s and relook_radius_m must be non-negative numbers, "
-                             f"got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s} and "
-                             f"{self.relook_radius_m}")
+        if self.search_particles < 0 or not all(v >= 0.0 for v in (self.look_floor_m2, self.lookahead_s, self.relook_radius_m,
+                                                                   self.unfixed_weight)):
+            raise ValueError(f"search_particles, look_floor_m2, lookahead_s, relook_radius_m and unfixed_weight must be "
+                             f"non-negative numbers, got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, "
+                             f"{self.relook_radius_m} and {self.unfixed_weight}")
 
     @classmethod
     def for_context(cls, ctx: PlanningContext, **changes: Any) -> HoldAllConfig:
@@ -434,7 +442,12 @@ class DwellingManager:
             deadline = relook_deadline_s(np.linalg.norm(tracks.x[:, 2:4], axis=1), self.cfg.relook_radius_m,
                                          self.cfg.turn_angle_rad, self.cfg.turn_rate_per_s)
             floor = np.where(t_s - tracks.last_seen_s > deadline, 0.0, floor)
+        unfixed = np.isneginf(tracks.last_seen_s) if self.cfg.unfixed_weight > 0.0 else None
+        if unfixed is not None:
+            floor = np.where(unfixed, 0.0, floor)
         gain = np.maximum(var - floor, 0.0)
+        if unfixed is not None:
+            gain = np.where(unfixed, self.cfg.unfixed_weight * gain, gain)
         if not gain.any():  # no target is worth a look: every pose is worth 0, and the first is chosen
             self.focus, self.pose_ne_m = int(cand[0]), None
             self.focus_since_s = t_s
@@ -535,3 +548,5 @@ register("holdall+lookahead4")(_make("holdall+lookahead4", lookahead_s=4.0))
 # no look floor for a target unseen past its re-look deadline (team-holdall+relook's piece)
 register("holdall+relook")(_make("holdall+relook", relook_radius_m=10.0))
 register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))
+# the 2 s look-ahead, and no look floor for a target never fixed (team-holdall+lookahead2+first's piece)
+register("holdall+lookahead2+first")(_make("holdall+lookahead2+first", lookahead_s=2.0, unfixed_weight=1.0))

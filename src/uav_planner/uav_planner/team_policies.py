@@ -23,6 +23,8 @@
 * ``team-holdall+relook`` (``+relook20``): the same, a target unseen past its re-look deadline
   (:func:`~uav_planner.looks.relook_deadline_s`, radius 10 m / 20 m) worth a look without
   the floor.
+* ``team-holdall+lookahead2+first``: ``+lookahead2``, and a target the team has never fixed
+  (its cue only) worth a look without the floor (``HoldAllConfig.unfixed_weight``).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -198,7 +200,8 @@ def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPo
 
 
 # team-holdall whose aircraft fly holdall+belief-loiter's path (the search belief kept in reach), with
-# the value of a look 2 (3, 4, 6) s on, or with a re-look deadline (radius 10 m, 20 m)
+# the value of a look 2 (3, 4, 6) s on, or with a re-look deadline (radius 10 m, 20 m), or 2 s on and
+# the targets never fixed without the floor
 for _base in ("holdall+belief-loiter", "holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
-              "holdall+relook", "holdall+relook20"):
+              "holdall+relook", "holdall+relook20", "holdall+lookahead2+first"):
     register_team(f"team-{_base}")(_team_on(_base))
