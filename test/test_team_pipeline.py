@@ -188,6 +188,18 @@ def test_late_measurements_equal_the_in_sequence_filter(team2_frames):
     np.testing.assert_allclose(out_late.x, out_ref.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(out_late.P, out_ref.P, rtol=0, atol=1e-9)
     assert late.stale == 0
+    # the replayed frames themselves (the range rows too) are the frames of a tracker that had
+    # every measurement on time: each replayed frame ends re-anchored on the own aircraft
+    on_time = TeamTracker(_bank(s, cues, navs0[0]), 0, history_frames=lat)
+    late = TeamTracker(_bank(s, cues, navs0[0]), 0, history_frames=lat)
+    for f, (meas, navs) in enumerate(frames[:40]):
+        on_time.step(f, navs[0], meas[0], [meas[1]])
+        late.step(f, navs[0], meas[0], [frames[f - lat][0][1]] if f >= lat else [])
+        if f >= 2 * lat:  # every frame of the history has had its late measurement
+            e_late, e_on = late._history[0], on_time._history[0]
+            assert e_late.frame == e_on.frame
+            np.testing.assert_allclose(e_late.state.x, e_on.state.x, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(e_late.state.P, e_on.state.P, rtol=0, atol=1e-6)
     # the late tracker without history would have dropped every remote measurement
     stale = TeamTracker(_bank(s, cues, navs0[0]), 0)
     for f, (meas, navs) in enumerate(frames[:10]):

@@ -365,6 +365,8 @@ class TeamTracker:
                     self._restore(e.state)
                     replay = True
                 self._apply(e.measurements.values())
+                if self.reanchor and e.frame != frame:  # as the frame ended on time (the last: below)
+                    _anchor_own(self.bank, e.nav.p_ned_m, self.cross_bias)
         if self.reanchor:
             _anchor_own(self.bank, nav.p_ned_m, self.cross_bias)
         return self.bank.arrays()
