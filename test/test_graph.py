@@ -240,7 +240,7 @@ def test_world_stall_names_the_missing_topic(graph_ctx: Any, capsys: pytest.Capt
     """Frame 0's point of interest arrives, its goal never does: the world stops naming /uav0/goal.
 
     The stall timeout is long until the world holds frame 0's point of interest (however slow
-    the machine), then short: the stall can only be the goal's.  Before the run's first reply
+    the machine), then short: the stall can only be the goal's.  Before the aircraft's first reply
     the limit is at least the start-up timeout."""
     from uav_geoloc_sim.world_node import WorldNode
 

@@ -352,8 +352,8 @@ def test_predicted_variance_is_the_error_now_at_zero_horizon_and_grows_as_the_mo
 
 
 @pytest.mark.parametrize("field", ["lookahead_s", "relook_radius_m", "look_floor_m2", "unfixed_weight"])
-@pytest.mark.parametrize("value", [-1.0, float("nan")])
-def test_a_negative_or_nan_lookahead_radius_or_floor_is_refused(field, value):
+@pytest.mark.parametrize("value", [-1.0, float("nan"), float("inf")])
+def test_a_negative_nan_or_infinite_lookahead_radius_or_floor_is_refused(field, value):
     with pytest.raises(ValueError, match=field):
         HoldAllConfig(**{field: value})
 

@@ -5,7 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from uav_geoloc_sim.comms import MESSAGE_KINDS, CommsModel, delivery_mask, heard_by, link_in_range
+from uav_geoloc_sim.comms import (
+    MESSAGE_KINDS,
+    CommsModel,
+    delivery_mask,
+    heard_by,
+    heard_by_each,
+    link_in_range,
+)
 from uav_geoloc_sim.scenario import CommsConfig
 
 _P3 = np.array([[0.0, 0.0, -100.0], [300.0, 0.0, -100.0], [0.0, 400.0, -100.0]])
@@ -29,6 +36,9 @@ def test_perfect_link_delivers_everything_at_once_and_never_to_the_sender():
     assert model.stats == {"sent": 90, "delivered": 90, "dropped": 0, "out_of_range": 0}
     by_kind = heard_by(heard[0], 2)
     assert set(by_kind) == set(MESSAGE_KINDS) and [d.sender for d in by_kind["nav"]] == [0, 1]
+    each = heard_by_each(heard[0], 3)
+    assert each == [heard_by(heard[0], k) for k in range(3)]
+    assert heard_by_each(heard[0], 2) == each[:2] and heard_by(heard[0], 5) == heard_by(heard[0], -1) == {}
 
 
 def test_deterministic_under_a_seed_and_independent_of_the_traffic():

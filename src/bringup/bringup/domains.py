@@ -7,7 +7,9 @@ processes that allocate through here never get the same id.  Of the free ids it 
 used longest ago (the lock file's modification time, set when an id is taken and when it is given
 back): a domain just given back may still carry the last graph's participants for a while (a
 process group being torn down, discovery announcements in flight), and a new graph that matched
-those instead of its own nodes would publish its first frame to nobody and stall.  Processes that pick ids some
+those instead of its own nodes would publish its first frame to nobody and stall.  (A holder
+killed without :meth:`DomainLease.release` leaves the time it took the id: the id may then come
+round sooner, once every id of the range has been used.)  Processes that pick ids some
 other way are not seen by the lock; :func:`bringup.run_all` also looks for another graph's
 nodes on the domain (:func:`uav_msgs_py.discovery.graph_nodes_present`).
 """
@@ -44,7 +46,9 @@ class DomainLease:
         if self.fd >= 0:
             with contextlib.suppress(OSError):
                 os.utime(self.fd)
+            with contextlib.suppress(OSError):
                 fcntl.flock(self.fd, fcntl.LOCK_UN)
+            with contextlib.suppress(OSError):
                 os.close(self.fd)
             self.fd = -1
 

@@ -219,18 +219,23 @@ def heard_by(deliveries: Sequence[Delivery], receiver: int) -> dict[str, list[De
     Returns:
         ``{kind: [Delivery, ...]}`` for the kinds it heard anything of.
     """
-    out: dict[str, list[Delivery]] = {}
-    for d in deliveries:
-        if d.receiver == receiver:
-            out.setdefault(d.kind, []).append(d)
-    return out
+    return heard_by_each(deliveries, receiver + 1)[receiver] if receiver >= 0 else {}
 
 
 def heard_by_each(deliveries: Sequence[Delivery], n_uavs: int) -> list[dict[str, list[Delivery]]]:
-    """:func:`heard_by` of every aircraft ``0 .. n_uavs - 1``, in one pass over the deliveries."""
+    """:func:`heard_by` of every aircraft ``0 .. n_uavs - 1``, in one pass over the deliveries.
+
+    Args:
+        deliveries: what :meth:`CommsModel.step` returned.
+        n_uavs: how many aircraft (a delivery to another index is nobody's here).
+
+    Returns:
+        Per aircraft, ``{kind: [Delivery, ...]}`` for the kinds it heard anything of.
+    """
     out: list[dict[str, list[Delivery]]] = [{} for _ in range(n_uavs)]
     for d in deliveries:
-        out[d.receiver].setdefault(d.kind, []).append(d)
+        if 0 <= d.receiver < n_uavs:
+            out[d.receiver].setdefault(d.kind, []).append(d)
     return out
 
 

@@ -9,9 +9,9 @@ stream).  Subscribes ``/<uav>/goal`` and ``/<uav>/gimbal/point_of_interest``.
   stamped ``t_k`` (matched by stamp, any arrival order), then flies the UAV toward the goal for
   one frame, moves the targets and publishes frame k+1.  A reply missing for
   ``stall_timeout_s`` of wall time ends the run with exit code 3 and a message naming the
-  topic(s), the stamp last received on each and the node(s) publishing it (until the first
-  reply of the run, at least ``startup_timeout_s``: frame 0 still waits on the start-up of the
-  nodes downstream).  Before frame 0 it
+  topic(s), the stamp last received on each and the node(s) publishing it (until every
+  aircraft's first reply, at least ``startup_timeout_s``: frame 0 still waits on the start-up
+  of the nodes downstream).  Before frame 0 it
   waits for its replies' publishers by name (``wait_publishers``; a count where unnamed).
   ``stall_timeout_s`` may be changed while the world runs (checked at most every 0.5 s).
   A check that comes far later than its period (the world itself was suspended: SIGSTOP, then
@@ -346,10 +346,11 @@ class WorldNode(Node):
 
     def stall_limit_s(self) -> float:
         """How long a missing reply may take: ``stall_timeout_s``, but at least
-        ``startup_timeout_s`` until the first reply of the run has arrived (frame 0 is still
-        start-up: the world matched its own peers, the nodes downstream may still be matching
+        ``startup_timeout_s`` until every aircraft has sent its first reply (frame 0 is still
+        start-up: the world matched its own peers, each aircraft's nodes may still be matching
         theirs)."""
-        if self.last_seen_ns:
+        if all(c.endpoints["t_goal"] in self.last_seen_ns or c.endpoints["t_poi"] in self.last_seen_ns
+               for c in self.crafts):
             return self.stall_timeout_s
         return max(self.stall_timeout_s, self.startup_timeout_s)
 

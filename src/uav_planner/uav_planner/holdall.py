@@ -193,10 +193,10 @@ class HoldAllConfig:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
         if self.sweep_directions < 1:
             raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
-        if self.search_particles < 0 or not all(v >= 0.0 for v in (self.look_floor_m2, self.lookahead_s, self.relook_radius_m,
-                                                                   self.unfixed_weight)):
+        if self.search_particles < 0 or not all(math.isfinite(v) and v >= 0.0 for v in (
+                self.look_floor_m2, self.lookahead_s, self.relook_radius_m, self.unfixed_weight)):
             raise ValueError(f"search_particles, look_floor_m2, lookahead_s, relook_radius_m and unfixed_weight must be "
-                             f"non-negative numbers, got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, "
+                             f"finite non-negative numbers, got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, "
                              f"{self.relook_radius_m} and {self.unfixed_weight}")
 
     @classmethod

@@ -20,6 +20,8 @@ try:  # the gufuncs behind np.linalg (private, present in numpy 1.x and 2.x)
     from numpy.linalg import _umath_linalg as _gufuncs
 except ImportError:  # pragma: no cover - another numpy: its public functions, same numbers
     _gufuncs = None
+if _gufuncs is not None and not all(hasattr(_gufuncs, f) for f in ("cholesky_lo", "inv", "solve")):
+    _gufuncs = None  # pragma: no cover - a numpy whose gufuncs are named otherwise
 
 FloatArray = NDArray[np.float64]
 
@@ -35,6 +37,12 @@ def _singular(*_: Any) -> NoReturn:
 def cholesky(a: FloatArray) -> FloatArray:
     """``np.linalg.cholesky(a)`` (the lower factor) of float64 matrices (..., k, k).
 
+    Args:
+        a: symmetric positive definite float64 matrices (..., k, k).
+
+    Returns:
+        Their lower Cholesky factors (..., k, k).
+
     Raises:
         numpy.linalg.LinAlgError: when a matrix is not positive definite.
     """
@@ -48,6 +56,12 @@ def cholesky(a: FloatArray) -> FloatArray:
 def inv(a: FloatArray) -> FloatArray:
     """``np.linalg.inv(a)`` of float64 matrices (..., k, k).
 
+    Args:
+        a: float64 matrices (..., k, k).
+
+    Returns:
+        Their inverses (..., k, k).
+
     Raises:
         numpy.linalg.LinAlgError: when a matrix is singular.
     """
@@ -60,6 +74,13 @@ def inv(a: FloatArray) -> FloatArray:
 
 def solve(a: FloatArray, b: FloatArray) -> FloatArray:
     """``np.linalg.solve(a, b)`` of float64 matrices (..., k, k) and right-hand sides (..., k, m).
+
+    Args:
+        a: float64 matrices (..., k, k).
+        b: float64 right-hand sides (..., k, m).
+
+    Returns:
+        ``x`` with ``a x = b`` (..., k, m).
 
     Raises:
         numpy.linalg.LinAlgError: when a matrix is singular.
