@@ -33,7 +33,7 @@ from uav_geoloc_sim.components import ekf_config
 from uav_geoloc_sim.pipeline import run_pipeline, run_team_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
-from uav_tracker.ekf import TrackBank
+from uav_tracker.track_bank import TrackBank
 from uav_tracker.tracks import initial_state
 
 

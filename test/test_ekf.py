@@ -28,7 +28,6 @@ from uav_tracker.consider import (
     range_from_geometry,
 )
 from uav_tracker.ekf import (
-    TrackBank,
     geolocation_update,
     joseph_update,
     measurement_model,
@@ -36,6 +35,7 @@ from uav_tracker.ekf import (
     state_derivative,
 )
 from uav_tracker.ekf_config import EkfConfig
+from uav_tracker.track_bank import TrackBank
 from uav_tracker.tracks import initial_state
 
 FOCAL = 320.0 / math.tan(math.radians(15.0))

@@ -266,7 +266,7 @@ def test_an_exhausted_search_is_not_chosen_again(ctx):
 
 
 def test_unseen_velocity_decay_is_off_for_the_paper_and_slows_only_unseen_tracks(ctx):
-    from uav_tracker.ekf import TrackBank
+    from uav_tracker.track_bank import TrackBank
 
     assert ctx.ekf.unseen_velocity_decay_s is None  # the paper's EKF
     assert make_policy("holdall", ctx).tracker_options["unseen_velocity_decay_s"] == pytest.approx(30.0)

@@ -24,9 +24,9 @@ from uav_msgs_py.geometry.states import NavState, TargetTruth
 from uav_msgs_py.params import ParameterError
 from uav_planner.policy import PlanningContext
 from uav_tracker.consider import gauss_markov_steady_sigma
-from uav_tracker.ekf import TrackBank
 from uav_tracker.ekf_config import EkfConfig, turn_velocity_density
 from uav_tracker.measurement import camera_los_sigma_rad
+from uav_tracker.track_bank import TrackBank
 from uav_tracker.tracks import bank_from_cues
 
 FloatArray = NDArray[np.float64]

@@ -1,6 +1,6 @@
 """The GPS Gauss-Markov error as Schmidt-Kalman consider states, on the ground-point measurement.
 
-Used by :class:`uav_tracker.ekf.TrackBank` when ``EkfConfig.gps_bias_sigma_ned_m`` is set
+Used by :class:`uav_tracker.track_bank.TrackBank` when ``EkfConfig.gps_bias_sigma_ned_m`` is set
 (docs/consistent-filter.md has the derivation).
 
 The GPS error per axis is ``b_{k+1} = a b_k + w_k``, ``a = exp(-T/tau)``, ``w ~ N(0, sigma_w^2)``

@@ -26,19 +26,19 @@ Resolutions of the paper (DESIGN.md):
   drift is a common bias of all tracks that P does not describe.
 * The covariance update uses the Joseph form (stays symmetric positive definite).
 
-The measurement model and R live in :mod:`uav_tracker.measurement`.
+The measurement model and R live in :mod:`uav_tracker.measurement`; the bank of every target's
+filter that applies these steps, :class:`uav_tracker.track_bank.TrackBank`, in
+:mod:`uav_tracker.track_bank`.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from uav_msgs_py.geometry import linalg
-from uav_msgs_py.geometry.ground import los_inertial
 from uav_msgs_py.geometry.states import (
     LR,
     STATE_DIM,
@@ -46,10 +46,7 @@ from uav_msgs_py.geometry.states import (
     VN,
     XE,
     XN,
-    Detections,
-    GimbalState,
     NavState,
-    TrackArrays,
 )
 from uav_tracker.consider import (
     GroundTerms,
@@ -66,15 +63,13 @@ from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.measurement import (  # dwg_mpc and the tests import these from here too
     attitude_covariance,
     euler_error_axes,
-    los_range_m,
-    measurement_covariance,
     measurement_covariance_of,
     measurement_model,
 )
 
 FloatArray = NDArray[np.float64]
 _I5 = np.eye(STATE_DIM)
-_SMALL_BATCH = 16
+SMALL_BATCH = 16
 _MIN_RANGE_M = 1.0
 _VEL = np.array([VN, VE])
 
@@ -164,7 +159,7 @@ def inv_sym3(S: FloatArray) -> FloatArray:
     stacks, where numpy's per-call overhead dominates, go to its LAPACK call
     (:func:`uav_msgs_py.geometry.linalg.inv`).
     """
-    if S.shape[0] <= _SMALL_BATCH:
+    if S.shape[0] <= SMALL_BATCH:
         return linalg.inv(S)
     a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 0, 2]
     d, e, f = S[:, 1, 1], S[:, 1, 2], S[:, 2, 2]
@@ -374,7 +369,8 @@ def consider_rows_update_at(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: 
 def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_xb: FloatArray | None,
                  last_seen_s: FloatArray, t_s: float, dt: float, p: FloatArray, v: FloatArray,
                  derive_range: bool = True) -> tuple[FloatArray, FloatArray, FloatArray | None]:
-    """The prediction of :meth:`TrackBank.predict_to` on rows (new arrays; the inputs are not changed).
+    """The prediction of :meth:`uav_tracker.track_bank.TrackBank.predict_to` on rows (new arrays;
+    the inputs are not changed).
 
     Every step is row by row (Eq. (11) with each row's UAV position and velocity, the unseen
     decay, the edge reflection, the range from the geometry), so rows of several banks stacked
@@ -387,7 +383,7 @@ def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_
         last_seen_s: the rows' times of their last update (m,).
         t_s: the time predicted to; dt: the step from the rows' time (positive).
         p, v: the UAV's navigation position and velocity, (3,) or one per row (m, 3).
-        derive_range: as :meth:`TrackBank.predict_to`'s.
+        derive_range: as :meth:`uav_tracker.track_bank.TrackBank.predict_to`'s.
 
     Returns:
         ``(x, P, P_xb)`` at ``t_s``.
@@ -417,190 +413,3 @@ def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_
     if P_xb is not None and derive_range:
         range_from_geometry(x, P, P_xb, p, cfg.gps_bias_cov)
     return x, P, P_xb
-
-
-class UpdateGain(NamedTuple):
-    """What one :meth:`TrackBank.update_gain` did.
-
-    Attributes:
-        rows: the bank rows it updated (r,), in the order of their detections.
-        M: with the consider bias, ``I - K H`` of each row's ground-point update over the
-            position and velocity rows (r, 4, 4); empty (0, 4, 4) without it.
-        reset: the rows (of ``rows``) whose velocity covariance the maneuver gate reset before
-            the update (r,); all False without the gate.
-    """
-
-    rows: NDArray[np.int64]
-    M: FloatArray
-    reset: NDArray[np.bool_]
-
-
-_NO_GAIN = UpdateGain(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
-_NO_LOS = np.zeros((0, 3))
-
-
-class TrackBank:
-    """Every target's EKF as one batched object: ``predict_to`` each frame, ``update`` on detection.
-
-    Detections that cannot be used (an unknown id, a non-finite pixel, a line of sight above the
-    horizon) are dropped and counted in :attr:`rejected`; they never reach the filter.
-
-    With the consider GPS bias (``cfg.gps_bias_sigma_ned_m``), :attr:`P_xb` (n, 5, 3) holds each
-    track's cross covariance with it and :attr:`P` stays the honest 5x5 error covariance of the
-    target state (what :meth:`arrays` hands out).  :attr:`nis_sum` and :attr:`nis_count`
-    accumulate the normalised innovation squared of the updates (3 dof), for consistency checks.
-    """
-
-    def __init__(self, ids: ArrayLike, x: FloatArray, P: FloatArray, t_s: float, cfg: EkfConfig,
-                 focal_px: float, p_uav_ned_m: FloatArray | None = None) -> None:
-        """Build the bank.
-
-        Args:
-            ids: target ids (n,).
-            x, P: initial states (n, 5) and covariances (n, 5, 5), e.g. from :func:`initial_state`.
-            t_s: their time.
-            cfg: the noise model.
-            focal_px: the camera's focal length, px.
-            p_uav_ned_m: the navigation solution's UAV position the initial ranges were computed
-                from; with the consider bias it sets the initial ``P_xb``
-                (:func:`initial_consider_cross`).  None: ``P_xb`` starts at zero.
-        """
-        self.ids = np.asarray(ids, dtype=np.int64)
-        self.x = np.array(x, dtype=float)
-        self.P = np.array(P, dtype=float)
-        self.P_xb: FloatArray | None = None
-        if cfg.gps_bias_var_ned_m2 is not None:
-            self.P_xb = np.zeros((self.ids.shape[0], STATE_DIM, 3))
-            if p_uav_ned_m is not None:
-                range_from_geometry(self.x, self.P, self.P_xb, np.asarray(p_uav_ned_m, dtype=float),
-                                    cfg.gps_bias_cov)
-        self.nis_sum = 0.0
-        self.nis_count = 0
-        self.nis_dof = 2 if self.P_xb is not None else 3
-        self.t_s = float(t_s)
-        self.cfg = cfg
-        self.focal_px = focal_px
-        self.last_seen_s = np.full(self.ids.shape[0], -np.inf)
-        self.rejected = 0
-        self.maneuvers = 0
-        self._Q = cfg.Q()
-        self._sorted_ids = np.sort(self.ids)
-        self._order = np.argsort(self.ids)
-
-    def arrays(self) -> TrackArrays:
-        """A snapshot of every track (copies: the caller may keep it)."""
-        return TrackArrays(self.t_s, self.ids.copy(), self.x.copy(), self.P.copy(), self.last_seen_s.copy())
-
-    def predict_to(self, t_s: float, nav: NavState, derive_range: bool = True) -> None:
-        """Eq. (11) from the bank's time to ``t_s`` (nothing to do when ``t_s`` is not later).
-
-        Args:
-            t_s: the time to predict to.
-            nav: the navigation solution at ``t_s``.
-            derive_range: with the consider bias, set the range entries from the geometry at
-                ``nav`` (:func:`~uav_tracker.consider.range_from_geometry`).  False leaves them
-                stale, for a caller that derives them itself before anyone reads them (the
-                position and velocity rows never depend on them).
-        """
-        dt = t_s - self.t_s
-        if dt <= 0.0:
-            return
-        x, P, P_xb = predict_rows(self.cfg, self._Q, self.x, self.P, self.P_xb, self.last_seen_s, t_s, dt,
-                                  nav.p_ned_m, nav.v_ned_mps, derive_range)
-        self.x, self.P, self.P_xb, self.t_s = x, P, P_xb, float(t_s)
-
-    def _rows_of(self, ids: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-        pos = np.minimum(self._sorted_ids.searchsorted(ids), self._sorted_ids.shape[0] - 1)
-        return self._order[pos], self._sorted_ids[pos] == ids
-
-    def update(self, detections: Detections, nav: NavState, gimbal: GimbalState) -> int:
-        """Eq. (12) for every detected track; returns how many tracks were updated."""
-        return int(self.update_gain(detections, nav, gimbal).rows.shape[0])
-
-    def update_gain(self, detections: Detections, nav: NavState, gimbal: GimbalState,
-                    derive_range: bool = True, los_ned: FloatArray | None = None) -> UpdateGain:
-        """:meth:`update`, returning which rows it updated and, with the consider bias, its gain.
-
-        Args:
-            detections, nav, gimbal: as :meth:`update`.
-            derive_range: as :meth:`predict_to`'s (the range entries of the updated rows).
-            los_ned: the detections' unit lines of sight in NED, when the caller has them
-                (``los_inertial`` of the detections with this bank's focal length): a
-                measurement applied by several banks computes them once.
-
-        Returns:
-            The :class:`UpdateGain` of the update (``M`` empty without the consider bias).
-        """
-        rows, los, rejected = self.select(detections, nav, gimbal, los_ned)
-        self.rejected += rejected
-        if rows.shape[0] == 0:
-            return _NO_GAIN
-        x, P = self.x[rows], self.P[rows]
-        if self.P_xb is not None:
-            x, P, P_xb, nis, M, reset = consider_rows_update(self.cfg, x, P, self.P_xb[rows], nav, los)
-            if derive_range:
-                range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
-            self.x[rows], self.P[rows], self.P_xb[rows] = x, P, P_xb
-            self.note_update(rows, nis, reset, nav.t_s)
-            return UpdateGain(rows, M, reset)
-        n_ok = rows.shape[0]
-        R = measurement_covariance(los_range_m(nav.p_ned_m, los), los, euler_error_axes(nav.roll_rad, nav.pitch_rad,
-                                                                                      nav.yaw_rad), self.cfg)
-        reset = np.zeros(n_ok, dtype=bool)
-        if self.cfg.maneuver_nis_gate is not None:
-            P, _, reset = inflate_maneuvers(self.cfg, x, P, None, nav.p_ned_m, los, R, None)
-            self.maneuvers += int(np.count_nonzero(reset))
-        if n_ok <= _SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
-            h, H = measurement_model(x, los)
-            self.x[rows], self.P[rows] = joseph_update(x, P, nav.p_ned_m, h, H, R)
-        else:
-            self.x[rows], self.P[rows] = geolocation_update(x, P, nav.p_ned_m, los, R)
-        self.last_seen_s[rows] = nav.t_s
-        return UpdateGain(rows, _NO_GAIN.M, reset)
-
-    def select(self, detections: Detections, nav: NavState, gimbal: GimbalState, los_ned: FloatArray | None = None
-               ) -> tuple[NDArray[np.int64], FloatArray, int]:
-        """The rows a measurement updates, their detections' lines of sight, and how many it rejects.
-
-        Unusable: an unknown id, a non-finite pixel (NaN propagates into the line of sight), a
-        line of sight at or above the horizon, or a target seen twice in one frame (the first is
-        kept); nothing is usable without detections, a usable gimbal or tracks.  Changes nothing.
-
-        Args:
-            detections, nav, gimbal, los_ned: as :meth:`update_gain`.
-
-        Returns:
-            ``(rows, los, rejected)``: the rows (r,) in the order of their detections, their unit
-            lines of sight in NED (r, 3), the number of detections rejected.
-        """
-        m = detections.ids.shape[0]
-        if m == 0 or not gimbal.usable or self.ids.shape[0] == 0:
-            return _NO_GAIN.rows, _NO_LOS, 0
-        rows, ok = self._rows_of(detections.ids)
-        if los_ned is None:
-            los_ned = los_inertial(detections.eps_px, self.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
-                                   gimbal.azimuth_rad, gimbal.elevation_rad)
-        los = los_ned
-        ok &= los[:, 2] > 0.0
-        if m > 1 and len(set(rows[ok].tolist())) < int(np.count_nonzero(ok)):
-            good = np.flatnonzero(ok)  # among the usable detections, the first of each target
-            _, first = np.unique(rows[good], return_index=True)
-            ok[:] = False
-            ok[good[first]] = True
-        n_ok = int(np.count_nonzero(ok))
-        if n_ok == 0:
-            return _NO_GAIN.rows, _NO_LOS, m
-        if n_ok < m:
-            rows, los = rows[ok], los[ok]
-        return rows, los, m - n_ok
-
-    def note_update(self, rows: NDArray[np.int64], nis: FloatArray, reset: NDArray[np.bool_], t_s: float) -> None:
-        """Count a consider update of ``rows`` done outside the bank (its NIS, maneuvers, time seen).
-
-        :meth:`update_gain` calls it; so does a caller that updated the rows' arrays itself with
-        :func:`consider_rows_update` (several aircraft's banks at once).
-        """
-        self.nis_sum += float(nis.sum())
-        self.nis_count += int(rows.shape[0])
-        self.maneuvers += int(np.count_nonzero(reset))
-        self.last_seen_s[rows] = t_s

@@ -1,7 +1,7 @@
 """One aircraft's tracker in a team: its own camera plus what the link delivered, in time order.
 
 Each aircraft of a team runs one :class:`TeamTracker` around its own
-:class:`~uav_tracker.ekf.TrackBank` (built as for one UAV).  Every frame it predicts the bank
+:class:`~uav_tracker.track_bank.TrackBank` (built as for one UAV).  Every frame it predicts the bank
 to the frame time with its own navigation solution and applies the frame's measurements: its
 own, and every other aircraft's (detections with that aircraft's navigation solution and
 gimbal state) that the link delivered.  The same class serves the in-process pipeline and a
@@ -80,10 +80,8 @@ from uav_tracker.consider import (
     predict_cross,
     range_from_geometry,
 )
-from uav_tracker.ekf import (
-    TrackBank,
-    consider_rows_update,
-)
+from uav_tracker.ekf import consider_rows_update
+from uav_tracker.track_bank import TrackBank
 
 if TYPE_CHECKING:  # the stack step_team leaves a tracker's bank a view of
     from uav_tracker.team_step import KeptStack

@@ -63,7 +63,6 @@ from uav_msgs_py.wire.readers import (
 )
 from uav_msgs_py.wire.values import time_ns_to_s
 from uav_msgs_py.wire.writers import time_to_msg, tracks_to_msg
-from uav_tracker.ekf import TrackBank
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.params import (
@@ -73,6 +72,7 @@ from uav_tracker.params import (
     TRACKER_SPECS,
     ekf_config_from,
 )
+from uav_tracker.track_bank import TrackBank
 from uav_tracker.tracks import bank_from_cues
 
 

@@ -11,8 +11,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from uav_msgs_py.geometry.states import LR, STATE_DIM, NavState
-from uav_tracker.ekf import TrackBank
 from uav_tracker.ekf_config import EkfConfig
+from uav_tracker.track_bank import TrackBank
 
 FloatArray = NDArray[np.float64]
 
