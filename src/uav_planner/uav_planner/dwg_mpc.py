@@ -58,7 +58,7 @@ from uav_msgs_py.geometry.rotations import (
     R_inertial_to_camera_via,
     gimbal_angles_from_los_body,
 )
-from uav_msgs_py.geometry.states import NavState, TrackArrays
+from uav_msgs_py.geometry.states import NavState, TrackArrays, ids_key
 from uav_planner.policy import PlanningContext, ground_point
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.measurement import euler_error_axes, measurement_covariance, measurement_model
@@ -435,7 +435,7 @@ class DwgMpcManager:
     def _rows(self, tracks: TrackArrays) -> tuple[int, int] | None:
         if self._pair is None:
             return None
-        key = (tracks.ids.dtype.str.encode() + tracks.ids.tobytes(), self._pair)  # the same ids (and dtype) and pair
+        key = (ids_key(tracks.ids), self._pair)  # the same ids and pair every frame between decisions
         if self._rows_of is not None and self._rows_of[0] == key:
             return self._rows_of[1]
         ra = np.flatnonzero(tracks.ids == self._pair[0])

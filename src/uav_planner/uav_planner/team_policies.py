@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.states import NavState, TrackArrays
+from uav_msgs_py.geometry.states import NavState, TrackArrays, ids_key
 from uav_planner.policy import (
     AircraftPolicy,
     FloatArray,
@@ -140,7 +140,7 @@ class TeamHoldAll(AircraftPolicy):
     def _group_rows(self, tracks: TrackArrays) -> NDArray[np.bool_]:
         """Which rows of ``tracks`` are the ids of this aircraft's group (computed once per assignment and ids)."""
         assert self.assignment is not None
-        key = tracks.ids.dtype.str.encode() + tracks.ids.tobytes()  # the dtype (fixed length) and the values
+        key = ids_key(tracks.ids)
         cached = self._rows_of
         if cached is not None and cached[0] is self.assignment and cached[1] == key:
             return cached[2]

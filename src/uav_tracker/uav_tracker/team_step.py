@@ -28,6 +28,7 @@ from uav_msgs_py.geometry.states import (
     XN,
     NavState,
     TrackArrays,
+    ids_key,
 )
 from uav_tracker.consider import (
     KIN,
@@ -70,7 +71,7 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     for k, t in enumerate(trackers):
         if t.stackable():
             b = t.bank
-            kind: object = (b.cfg, b.focal_px, b.ids.dtype.str, b.ids.tobytes())
+            kind: object = (b.cfg, b.focal_px, ids_key(b.ids))
             stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
         else:
             out[k] = t.step(frame, navs[k], own[k], heard[k])

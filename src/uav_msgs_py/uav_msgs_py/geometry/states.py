@@ -17,6 +17,12 @@ XN, XE, VN, VE, LR = 0, 1, 2, 3, 4
 STATE_DIM = 5
 
 
+def ids_key(ids: NDArray[np.integer]) -> bytes:
+    """A track id array as a cache key: its dtype (a fixed-length code) and its bytes, so equal
+    keys are equal arrays of one dtype (and equal bytes of another dtype are another key)."""
+    return ids.dtype.str.encode() + ids.tobytes()
+
+
 @dataclass(frozen=True)
 class NavState:
     """What the UAV believes (or, for truth, what is) about itself at time ``t_s``.
