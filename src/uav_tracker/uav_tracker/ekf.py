@@ -70,7 +70,8 @@ from uav_tracker.measurement import (  # dwg_mpc and the tests import these from
 FloatArray = NDArray[np.float64]
 _I5 = np.eye(STATE_DIM)
 SMALL_BATCH = 16
-_MIN_RANGE_M = 1.0
+#: The least slant range a track may have, m (Eq. (10) divides by L; a guard no consistent run reaches).
+MIN_RANGE_M = 1.0
 _VEL = np.array([VN, VE])
 
 
@@ -392,7 +393,7 @@ def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_
     if P_xb is not None:
         P_xb = predict_cross(P_xb, dt, cfg.gps_bias_decay(dt))
     # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
-    np.maximum(x[:, LR], _MIN_RANGE_M, out=x[:, LR])
+    np.maximum(x[:, LR], MIN_RANGE_M, out=x[:, LR])
     if cfg.unseen_velocity_decay_s is not None:
         unseen = t_s - last_seen_s > cfg.unseen_decay_after_s
         # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb

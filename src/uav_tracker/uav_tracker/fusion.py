@@ -80,14 +80,13 @@ from uav_tracker.consider import (
     predict_cross,
     range_from_geometry,
 )
-from uav_tracker.ekf import consider_rows_update
+from uav_tracker.ekf import MIN_RANGE_M, consider_rows_update
 from uav_tracker.track_bank import TrackBank
 
 if TYPE_CHECKING:  # the stack step_team leaves a tracker's bank a view of
     from uav_tracker.team_step import KeptStack
 
 FloatArray = NDArray[np.float64]
-_MIN_RANGE_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -138,7 +137,7 @@ def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray) -> None:
     p = np.asarray(p_uav_ned_m, dtype=float)
     x, P = bank.x, bank.P
     d = x[:, XN:XE + 1] - p[:2]
-    L = np.maximum(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + p[2] ** 2), _MIN_RANGE_M)
+    L = np.maximum(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + p[2] ** 2), MIN_RANGE_M)
     J = d / L[:, None]  # dL/d[x_n, x_e], (n, 2)
     row = np.einsum("nk,nkj->nj", J, P[:, XN:XE + 1, :])  # J P over the position rows, (n, 5)
     row[:, LR] = np.einsum("nk,nk->n", row[:, XN:XE + 1], J) + float(bank.cfg.R_white[2, 2])
