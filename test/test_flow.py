@@ -205,10 +205,10 @@ class _Watch:
     def _on_reply(self, key: str, msg: PointStamped) -> None:
         self.answered[key] = max(self.answered[key], self._frame(msg.header.stamp))
 
-    def world_at_window(self) -> bool:
-        """Whether frame ``acked + window`` is answered: the world, which sends frame k only once
-        frame k - window is acknowledged (:class:`uav_msgs_py.stepping.AckGate`), holds the next."""
-        return min(self.answered.values()) >= self.acked + DEFAULT_ACK_WINDOW
+    def world_at_window(self, short: int = 0) -> bool:
+        """Whether frame ``acked + window - short`` is answered: the world, which sends frame k only
+        once frame k - window is acknowledged (:class:`uav_msgs_py.stepping.AckGate`), holds the next."""
+        return min(self.answered.values()) >= self.acked + DEFAULT_ACK_WINDOW - short
 
 
 #: Frames of the paused-consumer runs (``paper`` at 10 Hz).
@@ -241,9 +241,13 @@ def test_a_paused_consumer_makes_the_world_wait_and_nothing_is_lost(runs: list[_
         consumer = _stepping(r, module)
         consumer.suspend()
         try:
-            spin_until(ex, lambda: watch.world_at_window() or r.proc.poll() is not None, 200.0)
-            assert watch.world_at_window(), ("the world never got a window past the paused consumer",
-                                             watch.acked, watch.answered, r.proc.poll(), r.stderr)
+            spin_until(ex, lambda: watch.world_at_window(short=1) or r.proc.poll() is not None, 200.0)
+            # the consumer's last acknowledgement may have reached this watch and not the world when
+            # the consumer stopped (its writer sends to one reader after the other): the world then
+            # holds one frame earlier; otherwise the next frame comes at once
+            spin_until(ex, lambda: watch.world_at_window() or r.proc.poll() is not None, 30.0)
+            assert watch.world_at_window(short=1), ("the world never got a window past the paused consumer",
+                                                    watch.acked, watch.answered, r.proc.poll(), r.stderr)
         finally:
             consumer.resume()
     assert r.wait(300.0) == 0, r.stderr
