@@ -182,13 +182,14 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
                 heard[i].append(j)  # its cross covariance starts at zero (B's zeros)
         if rows.shape[0] == 0:
             continue
-        row_set = set(rows.tolist())
+        rows_list = rows.tolist()
+        row_set = set(rows_list)
         if not taken.isdisjoint(row_set):  # a row the pending ones update: they go first
             _apply_pending(cfg, pending, x3, P3, B, seen3, group)
             pending, taken = [], set()
         # the other biases whose cross covariance the update carries: those heard by now
         slots = [(q_i, i, a) for q_i, i in enumerate(receivers) for a in [own_of[i]] + heard[i] if a != j]
-        pending.append(_Pending(m, receivers, rows, los, slots))
+        pending.append(_Pending(m, receivers, rows, los, slots, rows_list))
         taken |= row_set
     _apply_pending(cfg, pending, x3, P3, B, seen3, group)
     # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_own)
@@ -259,6 +260,7 @@ class _Pending:
     rows: NDArray[np.int64]
     los: FloatArray
     slots: list[tuple[int, int, int]]
+    rows_list: list[int]
 
 
 def _apply_pending(cfg: EkfConfig, pending: Sequence[_Pending], x3: FloatArray, P3: FloatArray, B: FloatArray,
@@ -268,25 +270,20 @@ def _apply_pending(cfg: EkfConfig, pending: Sequence[_Pending], x3: FloatArray, 
     The stack (``x3`` (T, n, 5), ``P3``, ``B``, ``seen3``) is changed in place; each
     measurement's rows of every receiver are those the receiver's own
     :meth:`TeamTracker._apply_consider` gives (no row is updated twice, and every row's numbers
-    are its own).
+    are its own).  Every measurement's (receiver, row) pairs are gathered and scattered with one
+    index of the stack (:func:`_pending_index`: the rows in the order of the measurements, then
+    their receivers, then their rows), and every other bias's cross covariance goes through its
+    update in one product; no row's numbers change with the rows beside it.
     """
     if not pending:
         return
-    T = x3.shape[0]
-    parts = []
-    for q in pending:
-        k, r, j = len(q.receivers), q.rows.shape[0], q.m.sender
-        if k == T:  # every tracker (the perfect link's case): np.take, cheaper than index pairs
-            x_r, P_r, C_r = x3.take(q.rows, axis=1), P3.take(q.rows, axis=1), B[:, j].take(q.rows, axis=1)
-        else:
-            ri, rr = np.array(q.receivers)[:, None], q.rows[None, :]
-            x_r, P_r, C_r = x3[ri, rr], P3[ri, rr], B[ri, j, rr]
-        parts.append((x_r.reshape(k * r, STATE_DIM), P_r.reshape(k * r, STATE_DIM, STATE_DIM),
-                      C_r.reshape(k * r, STATE_DIM, 3), np.concatenate([q.los] * k) if k > 1 else q.los))
+    ti, ji, ri, ti_s, ai_s, ri_s, mi_s = _pending_index(pending)
+    x_a, P_a, C_a = x3[ti, ri], P3[ti, ri], B[ti, ji, ri]
+    los_a = np.concatenate([q.los for q in pending for _ in q.receivers])
     if len(pending) == 1:
-        result = consider_rows_update(cfg, *parts[0][:3], pending[0].m.nav, parts[0][3])
+        xs, Ps, C, nis, M, reset = consider_rows_update(cfg, x_a, P_a, C_a, pending[0].m.nav, los_a)
     else:
-        sizes = [p[0].shape[0] for p in parts]
+        sizes = [len(q.receivers) * q.rows.shape[0] for q in pending]
         navs = [q.m.nav for q in pending]
         z = np.concatenate([np.broadcast_to(nav.p_ned_m, (size, 3)) for nav, size in zip(navs, sizes)])
         sigma_rows: FloatArray | None = None
@@ -297,38 +294,59 @@ def _apply_pending(cfg: EkfConfig, pending: Sequence[_Pending], x3: FloatArray, 
                 assert sigma is not None
                 blocks.append(np.broadcast_to(sigma, (size, 3, 3)))
             sigma_rows = np.concatenate(blocks)
-        x_a, P_a, C_a, los_a = (np.concatenate([p[c] for p in parts]) for c in range(4))
-        result = consider_rows_update_at(cfg, x_a, P_a, C_a, z, sigma_rows, los_a)
+        xs, Ps, C, nis, M, reset = consider_rows_update_at(cfg, x_a, P_a, C_a, z, sigma_rows, los_a)
+    x3[ti, ri] = xs
+    P3[ti, ri] = Ps
+    B[ti, ji, ri] = C
+    seen3[ti, ri] = [q.m.nav.t_s for q in pending for _ in q.receivers for _ in q.rows_list]
+    any_reset = bool(reset.any())
     start = 0
     for q in pending:
-        k, r, j = len(q.receivers), q.rows.shape[0], q.m.sender
+        k, r = len(q.receivers), q.rows.shape[0]
         stop = start + k * r
-        xs, Ps, C, nis, M, reset = (a[start:stop] for a in result)
+        nis_q = nis[start:stop].reshape(k, r).sum(axis=1).tolist()
+        resets = np.count_nonzero(reset[start:stop].reshape(k, r), axis=1).tolist() if any_reset else [0] * k
         start = stop
-        ri_: slice | NDArray[np.int64] = slice(None) if k == T else np.array(q.receivers)[:, None]
-        rr_ = q.rows if k == T else q.rows[None, :]
-        x3[ri_, rr_] = xs.reshape(k, r, STATE_DIM)
-        P3[ri_, rr_] = Ps.reshape(k, r, STATE_DIM, STATE_DIM)
-        B[ri_, j, rr_] = C.reshape(k, r, STATE_DIM, 3)
-        seen3[ri_, rr_] = q.m.nav.t_s
-        reset2 = reset.reshape(k, r)
-        any_reset = bool(reset.any())
-        resets = np.count_nonzero(reset2, axis=1).tolist() if any_reset else [0] * k
-        for i, nis_i, resets_i in zip(q.receivers, nis.reshape(k, r).sum(axis=1).tolist(), resets):
+        for i, nis_i, resets_i in zip(q.receivers, nis_q, resets):
             b = group[i].bank
             b.nis_sum += nis_i
             b.nis_count += r
             b.maneuvers += resets_i
-        # every other bias's cross covariance through the update, (I - K H) P_xk
-        if not q.slots:
-            continue
-        qa, ta, aa = (np.array(c) for c in zip(*q.slots))
-        ta, aa = ta[:, None], aa[:, None]
-        G = B[ta, aa, rr_]
-        if any_reset:
-            G[reset2[qa], VN:VE + 1, :] = 0.0
-        G[:, :, KIN] = M.reshape(k, r, 4, 4)[qa] @ G[:, :, KIN]
-        B[ta, aa, rr_] = G
+    # every other bias's cross covariance through its row's update, (I - K H) P_xk
+    if mi_s.shape[0] == 0:
+        return
+    G = B[ti_s, ai_s, ri_s]
+    if any_reset:
+        G[reset[mi_s], VN:VE + 1, :] = 0.0
+    G[:, KIN] = M[mi_s] @ G[:, KIN]
+    B[ti_s, ai_s, ri_s] = G
+
+
+def _pending_index(pending: Sequence[_Pending]) -> tuple[NDArray[np.int64], ...]:
+    """The stack's index of :func:`_apply_pending`'s updates.
+
+    Returns:
+        ``(t, j, r)``: per updated row, the receiver (its position in the group), the sender
+        and the row, measurement by measurement, receiver by receiver, row by row; and
+        ``(t, a, r, m)``: per row of another bias's cross covariance the update carries (a
+        measurement's slots), the receiver, the aircraft, the row and the updated row's
+        position in the first index.
+    """
+    t, j, r, ts, as_, rs, ms = [], [], [], [], [], [], []
+    start = 0
+    for q in pending:
+        rows, n_r = q.rows_list, len(q.rows_list)
+        for i in q.receivers:
+            t += [i] * n_r
+            r += rows
+        j += [q.m.sender] * (len(q.receivers) * n_r)
+        for q_i, i, a in q.slots:
+            ts += [i] * n_r
+            as_ += [a] * n_r
+            rs += rows
+            ms += range(start + q_i * n_r, start + (q_i + 1) * n_r)
+        start += len(q.receivers) * n_r
+    return tuple(np.array(c, dtype=np.int64) for c in (t, j, r, ts, as_, rs, ms))
 
 
 def _pairs(heard: Sequence[Sequence[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
