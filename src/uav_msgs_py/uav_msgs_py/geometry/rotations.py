@@ -82,14 +82,36 @@ def R_inertial_to_body(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> Flo
     )
 
 
+#: The last few attitudes' :func:`_R_inertial_to_body_scalar` (read-only arrays), by their angles.
+_BODY_CACHE: dict[tuple[float, ...], FloatArray] = {}
+_BODY_CACHE_SIZE = 32
+
+
 def _R_inertial_to_body_scalar(roll: float, pitch: float, yaw: float) -> FloatArray:
-    """Eq. (9) for one attitude, with the math module (the per-frame path)."""
+    """Eq. (9) for one attitude, with the math module (the per-frame path).
+
+    A frame asks for the same attitude several times (the sensor's view and its gimbal
+    command, a measurement's line of sight and the planner's FOV test), so the last few
+    matrices are kept, read-only, by their angles (with the sign of a zero angle, which the
+    signs of the matrix's zero entries follow): the same array, the same numbers.
+    """
+    key: tuple[float, ...] = (roll, pitch, yaw)
+    if roll == 0.0 or pitch == 0.0 or yaw == 0.0:
+        key = (roll, pitch, yaw, math.copysign(1.0, roll), math.copysign(1.0, pitch), math.copysign(1.0, yaw))
+    R = _BODY_CACHE.get(key)
+    if R is not None:
+        return R
     cf, sf = math.cos(roll), math.sin(roll)
     ct, st = math.cos(pitch), math.sin(pitch)
     cp, sp = math.cos(yaw), math.sin(yaw)
-    return np.array([[ct * cp, ct * sp, -st],
-                     [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
-                     [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct]])
+    R = np.array([[ct * cp, ct * sp, -st],
+                  [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
+                  [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct]])
+    R.flags.writeable = False
+    if len(_BODY_CACHE) >= _BODY_CACHE_SIZE:
+        _BODY_CACHE.clear()
+    _BODY_CACHE[key] = R
+    return R
 
 
 def R_body_to_inertial(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> FloatArray:
