@@ -134,19 +134,20 @@ class TeamHoldAll(AircraftPolicy):
         # the group's rows of the last ids under the last assignment, and the last call's tracks,
         # rows, subset and assignment (choose and plan read the same tracks in a frame: the subset
         # is taken once)
-        self._rows_of: tuple[TeamAssignment, bytes, NDArray[np.bool_]] | None = None
+        self._rows_of: tuple[TeamAssignment, bytes, NDArray[np.bool_], NDArray[np.int64]] | None = None
         self._last: tuple[TrackArrays, NDArray[np.bool_], TrackArrays, TeamAssignment | None] | None = None
 
-    def _group_rows(self, tracks: TrackArrays) -> NDArray[np.bool_]:
-        """Which rows of ``tracks`` are the ids of this aircraft's group (computed once per assignment and ids)."""
+    def _group_rows(self, tracks: TrackArrays) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+        """Which rows of ``tracks`` are the ids of this aircraft's group, as a mask and as an index
+        (computed once per assignment and ids)."""
         assert self.assignment is not None
         key = ids_key(tracks.ids)
         cached = self._rows_of
         if cached is not None and cached[0] is self.assignment and cached[1] == key:
-            return cached[2]
+            return cached[2], cached[3]
         keep = np.isin(tracks.ids, self.assignment.ids_of_uav[self.index])
-        self._rows_of = (self.assignment, key, keep)
-        return keep
+        self._rows_of = (self.assignment, key, keep, np.flatnonzero(keep))
+        return keep, self._rows_of[3]
 
     def _mine(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> TrackArrays:
         if tracks.n == 0:
@@ -158,8 +159,15 @@ class TeamHoldAll(AircraftPolicy):
         last = self._last
         if last is not None and last[0] is tracks and last[3] is self.assignment and self.reach_m is None:
             return last[2]  # choose's subset, for plan: the same tracks and assignment
-        keep = self._group_rows(tracks)
-        if self.reach_m is not None and keep.any():
+        keep, rows = self._group_rows(tracks)
+        if self.reach_m is None:  # the group's rows, by their index (the mask's rows, a cheaper take)
+            if rows.shape[0] == 0:
+                return tracks
+            mine = TrackArrays(tracks.t_s, tracks.ids.take(rows), tracks.x.take(rows, axis=0),
+                               tracks.P.take(rows, axis=0), tracks.last_seen_s.take(rows))
+            self._last = (tracks, keep, mine, self.assignment)
+            return mine
+        if keep.any():
             d = np.linalg.norm(tracks.p_ne_m - navs[self.index].p_ned_m[:2], axis=1)
             keep = keep | (d <= self.reach_m)
         if not keep.any():
