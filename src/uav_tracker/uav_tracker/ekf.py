@@ -49,6 +49,7 @@ from uav_msgs_py.geometry.states import (
     NavState,
 )
 from uav_tracker.consider import (
+    KIN,
     GroundTerms,
     Innovation,
     chi2_3_gate_as_2,
@@ -72,7 +73,6 @@ _I5 = np.eye(STATE_DIM)
 SMALL_BATCH = 16
 #: The least slant range a track may have, m (Eq. (10) divides by L; a guard no consistent run reaches).
 MIN_RANGE_M = 1.0
-_VEL = np.array([VN, VE])
 
 
 def state_derivative(x: FloatArray, p_uav_ned_m: FloatArray, v_uav_ned_mps: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -150,6 +150,34 @@ def predict(x: FloatArray, P: FloatArray, dt_s: float, p_uav_ned_m: FloatArray, 
     y *= dt_s
     y += x
     return y, FPFt
+
+
+def predict_kinematics(x: FloatArray, P: FloatArray, dt_s: float, Q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """:func:`predict` of the position and velocity entries alone; the range entries are left as they were.
+
+    For a filter whose range is derived from the geometry after the frame's updates (the consider
+    bias: :func:`~uav_tracker.consider.range_from_geometry` writes every range entry of ``x``
+    and ``P``).  No position or velocity entry of :func:`predict` reads a range entry or the
+    range rate (A's position rows are unit entries on the velocity, its velocity rows zeros),
+    and each is computed here with :func:`predict`'s operations in its order (the zero rows of
+    ``A`` included: ``0 + P``), so they are :func:`predict`'s to the bit.
+
+    Returns:
+        New ``(x, P)`` (the inputs are not changed).
+    """
+    x_new = x.copy()
+    x_new[:, XN:XE + 1] = x[:, VN:VE + 1] * dt_s + x[:, XN:XE + 1]
+    x_new[:, VN:VE + 1] += 0.0
+    FP = P[:, KIN, KIN] + 0.0  # F P = P + dt A P: the position rows gain dt times the velocity rows
+    FP[:, XN:XE + 1] = P[:, VN:VE + 1, KIN] * dt_s + P[:, XN:XE + 1, KIN]
+    FPFt = FP + 0.0  # (F P) F^T: the same on the columns
+    FPFt[:, :, XN:XE + 1] = FP[:, :, VN:VE + 1] * dt_s + FP[:, :, XN:XE + 1]
+    FPFt += (dt_s * Q)[KIN, KIN]
+    FPFt += FPFt.swapaxes(-1, -2)
+    FPFt *= 0.5
+    P_new = P.copy()
+    P_new[:, KIN, KIN] = FPFt
+    return x_new, P_new
 
 
 def inv_sym3(S: FloatArray) -> FloatArray:
@@ -384,27 +412,33 @@ def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_
         last_seen_s: the rows' times of their last update (m,).
         t_s: the time predicted to; dt: the step from the rows' time (positive).
         p, v: the UAV's navigation position and velocity, (3,) or one per row (m, 3).
-        derive_range: as :meth:`uav_tracker.track_bank.TrackBank.predict_to`'s.
+        derive_range: as :meth:`uav_tracker.track_bank.TrackBank.predict_to`'s; False with the
+            consider bias leaves the range entries as they were (:func:`predict_kinematics`).
 
     Returns:
         ``(x, P, P_xb)`` at ``t_s``.
     """
-    x, P = predict(x, P, dt, p, v, Q)
+    if P_xb is not None and not derive_range:  # the caller derives the range entries
+        x, P = predict_kinematics(x, P, dt, Q)
+    else:
+        x, P = predict(x, P, dt, p, v, Q)
     if P_xb is not None:
         P_xb = predict_cross(P_xb, dt, cfg.gps_bias_decay(dt))
     # a guard, inactive in any consistent run (L >= the altitude): Eq. (10) divides by L
     np.maximum(x[:, LR], MIN_RANGE_M, out=x[:, LR])
     if cfg.unseen_velocity_decay_s is not None:
         unseen = t_s - last_seen_s > cfg.unseen_decay_after_s
-        # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb
-        rho = math.exp(-dt / cfg.unseen_velocity_decay_s)
-        k = np.flatnonzero(unseen)
-        if k.size:
-            x[k, VN:VE + 1] *= rho
-            P[k[:, None], _VEL] *= rho
-            P[k[:, None], :, _VEL] *= rho
+        if unseen.any():
+            # the transition v <- rho v of a first-order Gauss-Markov velocity, on x, P and P_xb;
+            # every row is multiplied by its factor, the seen rows' 1 changing no bit (cheaper
+            # than indexing the unseen rows)
+            rho = np.where(unseen, math.exp(-dt / cfg.unseen_velocity_decay_s), 1.0)
+            x[:, VN:VE + 1] *= rho[:, None]
+            rho3 = rho[:, None, None]
+            P[:, VN:VE + 1] *= rho3
+            P[:, :, VN:VE + 1] *= rho3
             if P_xb is not None:
-                P_xb[k[:, None], _VEL] *= rho
+                P_xb[:, VN:VE + 1] *= rho3
     if cfg.area_half_width_m is not None:
         d = edge_signs(x, cfg.area_half_width_m)
         if d is not None:

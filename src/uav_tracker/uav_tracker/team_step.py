@@ -163,7 +163,9 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
             G = G.reshape(pt.shape[0], n, STATE_DIM, 3)
             if cfg.unseen_velocity_decay_s is not None:
                 unseen = (t_s - seen_s > cfg.unseen_decay_after_s).reshape(T, n)[pt]
-                G[unseen, VN:VE + 1] *= math.exp(-dt / cfg.unseen_velocity_decay_s)
+                if unseen.any():  # every row by its factor (1 for the seen: no bit changes), as predict_rows
+                    rho = np.where(unseen, math.exp(-dt / cfg.unseen_velocity_decay_s), 1.0)
+                    G[:, :, VN:VE + 1] *= rho[:, :, None, None]
             flipped = (v0 * x[:, VN:VE + 1] < 0.0).reshape(T, n, 2)[pt]
             if flipped.any():
                 G[:, :, VN:VE + 1, :] *= np.where(flipped, -1.0, 1.0)[..., None]
