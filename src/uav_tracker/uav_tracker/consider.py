@@ -206,6 +206,8 @@ def ground_point_update_terms(x: FloatArray, P: FloatArray, P_xb: FloatArray, te
         rows (what the update applies to any other cross covariance of those rows).
     """
     nu, H, T, R_g = terms
+    if innovation is None:
+        innovation = ground_innovation(P, P_xb, terms, P_bb)
     x_new, P_new, P_xb_new = x.copy(), P.copy(), P_xb.copy()
     x_new[:, KIN], P_new[:, KIN, KIN], P_xb_new[:, KIN], nis, M = _consider_update(
         x[:, KIN], P[:, KIN, KIN], P_xb[:, KIN], nu, H, T, R_g, P_bb, innovation)
@@ -229,9 +231,19 @@ def ground_innovation_terms(P: FloatArray, P_xb: FloatArray, terms: GroundTerms,
 
 
 def ground_innovation(P: FloatArray, P_xb: FloatArray, terms: GroundTerms, P_bb: FloatArray) -> Innovation:
-    """:func:`consider_innovation` of the ground-point update of ``P``, ``P_xb`` (position and velocity rows)."""
-    _, H, T, R_g = terms
-    return consider_innovation(P[:, KIN, KIN], P_xb[:, KIN], H, T, R_g, P_bb)
+    """:func:`consider_innovation` of the ground-point update of ``P``, ``P_xb`` (position and velocity rows).
+
+    ``H = [I_2, 0]``: ``P H^T`` is P's position columns and ``H P H^T`` its position block,
+    taken as slices; each entry of those products is ``P_ik 1`` plus exact zeros (a finite P),
+    the same number.
+    """
+    _, _, T, R_g = terms
+    Pk = P[:, KIN, KIN]
+    PxbHbt = P_xb[:, KIN] @ T.swapaxes(-1, -2)
+    HPxbHbt = PxbHbt[:, XN:XE + 1]
+    Rb = T @ P_bb @ T.swapaxes(-1, -2) + R_g
+    S = Pk[:, XN:XE + 1, XN:XE + 1] + HPxbHbt + HPxbHbt.swapaxes(-1, -2) + Rb
+    return Pk[:, :, XN:XE + 1] + PxbHbt, PxbHbt, Rb, S
 
 
 def ground_terms(x: FloatArray, z_uav_ned_m: FloatArray, los_ned: FloatArray, los_pred_ned: FloatArray,
