@@ -69,18 +69,6 @@ def turn_hypotheses(p0_ne_m: FloatArray, v0_ne_mps: FloatArray, unseen_s: FloatA
     return pts, w / w.sum(axis=1, keepdims=True)
 
 
-def _factor_times(L: FloatArray, z: FloatArray) -> FloatArray:
-    """``np.einsum("rij,rkj->rki", L, z)`` for 4x4 factors ``L`` (r, 4, 4) and samples ``z`` (r, K, 4).
-
-    Each entry's four terms ``L_ij z_kj`` are added as ``(j=0 + j=2) + (j=1 + j=3)``, the order
-    ``np.einsum`` adds them in on this machine (its two-lane loop), so the particles are einsum's
-    to the bit; written as one product and three sums, a fraction of einsum's cost for this shape.
-    """
-    t = z[:, :, :, None] * L.transpose(0, 2, 1)[:, None]  # t[r, k, j, i] = z_kj L_ij
-    out: FloatArray = (t[:, :, 0] + t[:, :, 2]) + (t[:, :, 1] + t[:, :, 3])
-    return out
-
-
 class SearchBelief:
     """The search state of every target, batched: anchors (last measured states) and miss evidence.
 
@@ -171,23 +159,18 @@ class ParticleBelief:
         there, as :meth:`hypotheses` would), so that the redrawn particles, which are at
         ``t_s``, are not moved once more by the next :meth:`hypotheses` call of the same frame.
         """
-        every = bool(rows.all())
         if math.isfinite(self.t_s):
-            if every and t_s - self.t_s > 0.0:  # every particle is redrawn: only the move's draws matter
+            if rows.all() and t_s - self.t_s > 0.0:  # every particle is redrawn: only the move's draws matter
                 self._move(t_s - self.t_s, draws_only=True)
             else:
                 self.hypotheses(t_s)
-        idx: NDArray[np.int64] | slice = slice(None)  # every row: slices, cheaper than an index
-        r = rows.shape[0]
-        if not every:
-            idx = np.flatnonzero(rows)
-            r = idx.size
-        if r:
+        idx = np.flatnonzero(rows)
+        if idx.size:
             K = self.p.shape[1]
             P = tracks.P[idx, :4, :4]
             L = linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + _JITTER)
-            z = self.rng.standard_normal((r, K, 4))
-            x = tracks.x[idx, None, :4] + _factor_times(L, z)
+            z = self.rng.standard_normal((idx.size, K, 4))
+            x = tracks.x[idx, None, :4] + np.einsum("rij,rkj->rki", L, z)
             self.p[idx], self.v[idx] = x[..., :2], x[..., 2:4]
             self.w[idx] = 1.0 / K
             self.mass[idx] = 1.0
