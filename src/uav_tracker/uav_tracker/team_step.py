@@ -287,15 +287,12 @@ def _apply_pending(cfg: EkfConfig, pending: Sequence[_Pending], x3: FloatArray, 
     else:
         sizes = [len(q.receivers) * q.rows.shape[0] for q in pending]
         navs = [q.m.nav for q in pending]
-        z = np.concatenate([np.broadcast_to(nav.p_ned_m, (size, 3)) for nav, size in zip(navs, sizes)])
+        z = np.repeat(np.array([nav.p_ned_m for nav in navs]), sizes, axis=0)  # each measurement's, per row
         sigma_rows: FloatArray | None = None
         if cfg.attitude_var_rad2 is not None:
-            blocks = []
-            for nav, size in zip(navs, sizes):
-                sigma = attitude_covariance(euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
-                assert sigma is not None
-                blocks.append(np.broadcast_to(sigma, (size, 3, 3)))
-            sigma_rows = np.concatenate(blocks)
+            sigmas = [attitude_covariance(euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
+                      for nav in navs]
+            sigma_rows = np.repeat(np.array(sigmas), sizes, axis=0)
         xs, Ps, C, nis, M, reset = consider_rows_update_at(cfg, x_a, P_a, C_a, z, sigma_rows, los_a)
     x3[ti, ri] = xs
     P3[ti, ri] = Ps
@@ -334,7 +331,13 @@ def _pending_index(pending: Sequence[_Pending]) -> tuple[NDArray[np.int64], ...]
         measurement's slots), the receiver, the aircraft, the row and the updated row's
         position in the first index.
     """
-    t, j, r, ts, as_, rs, ms = [], [], [], [], [], [], []
+    t: list[int] = []
+    j: list[int] = []
+    r: list[int] = []
+    ts: list[int] = []
+    as_: list[int] = []
+    rs: list[int] = []
+    ms: list[int] = []
     start = 0
     for q in pending:
         rows, n_r = q.rows_list, len(q.rows_list)
