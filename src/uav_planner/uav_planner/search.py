@@ -192,12 +192,13 @@ class ParticleBelief:
         if not draws_only:
             self.p += dt * self.v
         turn = self.rng.random(self.w.shape) < 1.0 - math.exp(-cfg.turn_rate_per_s * dt)
+        turns = int(np.count_nonzero(turn))
         if draws_only:
-            if turn.any():
-                self.rng.random(int(turn.sum()))
+            if turns:
+                self.rng.random(turns)
             return
-        if turn.any():
-            ang = np.where(self.rng.random(int(turn.sum())) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad
+        if turns:
+            ang = np.where(self.rng.random(turns) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad
             c, s = np.cos(ang), np.sin(ang)
             vn, ve = self.v[turn, 0], self.v[turn, 1]
             self.v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
