@@ -58,6 +58,8 @@ class UpdateGain(NamedTuple):
 
 _NO_GAIN = UpdateGain(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=bool))
 _NO_LOS = np.zeros((0, 3))
+#: Up to this many detections :meth:`TrackBank.select` takes its rows with Python lists.
+_FEW_DETECTIONS = 16
 
 
 class TrackBank:
@@ -107,6 +109,8 @@ class TrackBank:
         self._Q = cfg.Q()
         self._sorted_ids = np.sort(self.ids)
         self._order = np.argsort(self.ids)
+        known = np.unique(self.ids)
+        self._row_of: dict[int, int] = dict(zip(known.tolist(), self._rows_of(known)[0].tolist()))
 
     def arrays(self) -> TrackArrays:
         """A snapshot of every track (copies: the caller may keep it)."""
@@ -197,11 +201,13 @@ class TrackBank:
         m = detections.ids.shape[0]
         if m == 0 or not gimbal.usable or self.ids.shape[0] == 0:
             return _NO_GAIN.rows, _NO_LOS, 0
-        rows, ok = self._rows_of(detections.ids)
         if los_ned is None:
             los_ned = los_inertial(detections.eps_px, self.focal_px, nav.roll_rad, nav.pitch_rad, nav.yaw_rad,
                                    gimbal.azimuth_rad, gimbal.elevation_rad)
         los = los_ned
+        if m <= _FEW_DETECTIONS:
+            return self._select_few(detections.ids, los)
+        rows, ok = self._rows_of(detections.ids)
         ok &= los[:, 2] > 0.0
         if m > 1 and len(set(rows[ok].tolist())) < int(np.count_nonzero(ok)):
             good = np.flatnonzero(ok)  # among the usable detections, the first of each target
@@ -214,6 +220,27 @@ class TrackBank:
         if n_ok < m:
             rows, los = rows[ok], los[ok]
         return rows, los, m - n_ok
+
+    def _select_few(self, ids: NDArray[np.int64], los: FloatArray) -> tuple[NDArray[np.int64], FloatArray, int]:
+        """:meth:`select` of a few detections with Python lists (numpy's per-call cost is what counts).
+
+        The same tests one detection at a time, in order: a known id, a line of sight below the
+        horizon (a NaN fails it), and the first usable detection of each target; the same rows,
+        lines of sight and count.
+        """
+        row_of = self._row_of
+        rows: list[int] = []
+        kept: list[int] = []
+        for k, (i, down) in enumerate(zip(ids.tolist(), los[:, 2].tolist())):
+            r = row_of.get(i)
+            if r is None or not down > 0.0 or r in rows:
+                continue
+            rows.append(r)
+            kept.append(k)
+        m = ids.shape[0]
+        if not rows:
+            return _NO_GAIN.rows, _NO_LOS, m
+        return np.array(rows, dtype=np.int64), los if len(rows) == m else los[kept], m - len(rows)
 
     def note_update(self, rows: NDArray[np.int64], nis: FloatArray, reset: NDArray[np.bool_], t_s: float) -> None:
         """Count a consider update of ``rows`` done outside the bank (its NIS, maneuvers, time seen).
