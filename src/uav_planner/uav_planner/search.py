@@ -204,7 +204,8 @@ class ParticleBelief:
             self.v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
         if self.area is not None:
             outward = (np.abs(self.p) >= self.area) & (self.p * self.v > 0.0)
-            self.v = np.where(outward, -self.v, self.v)
+            if outward.any():
+                self.v = np.where(outward, -self.v, self.v)
 
     def posterior(self) -> FloatArray:
         """The current normalised weights (n, K)."""
