@@ -17,11 +17,16 @@ from uav_msgs_py.geometry.rotations import (
     gimbal_angles_from_los_body,
 )
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
+from uav_tracker import track_bank
 from uav_tracker.consider import (
+    KIN,
+    _ground_H,
     bilinear_form,
     chi2_3_gate_as_2,
+    consider_innovation,
     consider_update,
     gauss_markov_steady_sigma,
+    ground_innovation,
     ground_point_innovation,
     ground_projection,
     predict_cross,
@@ -32,6 +37,7 @@ from uav_tracker.ekf import (
     joseph_update,
     measurement_model,
     predict,
+    predict_kinematics,
     state_derivative,
 )
 from uav_tracker.ekf_config import EkfConfig
@@ -416,3 +422,63 @@ def test_bilinear_form_adds_term_by_term_whatever_the_rows(m, k, l):
             acc = acc + t
         assert out[r] == acc
     assert np.array_equal(bilinear_form(v[:1], A[:1], w[:1]), out[:1])  # a row alone: the same bits
+
+
+def test_predict_kinematics_equals_predicts_position_and_velocity_entries_to_the_bit():
+    """The team trackers' prediction (range entries left for the geometry) equals Eq. (11)'s
+    position and velocity entries, with signed zeros, a zero velocity and a NaN range."""
+    rng = np.random.default_rng(21)
+    n = 40
+    x = np.column_stack([rng.uniform(-200, 200, (n, 2)), rng.normal(0, 5, (n, 2)), rng.uniform(100, 250, n)])
+    x[0, 2:4] = 0.0
+    x[1, 2:4] = -0.0
+    x[2, 4] = np.nan
+    A = rng.standard_normal((n, 5, 5))
+    P = A @ A.swapaxes(-1, -2) + 10.0 * np.eye(5)
+    P[3, 0, 2] = P[3, 2, 0] = -0.0
+    Q = np.diag([0, 0, 0.1, 0.1, 1.0])
+    pu, vu = np.array([10.0, -20.0, -100.0]), np.array([13.0, 0.0, 0.0])
+    x_ref, P_ref = predict(x, P, 0.1, pu, vu, Q)
+    x_k, P_k = predict_kinematics(x, P, 0.1, Q)
+    assert x_k[:, :4].tobytes() == x_ref[:, :4].tobytes()
+    assert P_k[:, :4, :4].tobytes() == P_ref[:, :4, :4].tobytes()
+    assert x_k[:, 4].tobytes() == x[:, 4].tobytes() and P_k[:, 4].tobytes() == P[:, 4].tobytes()
+
+
+def test_ground_innovation_by_slices_equals_the_product_with_h():
+    rng = np.random.default_rng(22)
+    m = 7
+    _, P, P_xb, P_bb = _random_augmented(rng, m)
+    T = rng.standard_normal((m, 2, 3))
+    B = rng.standard_normal((m, 2, 2))
+    terms = (rng.standard_normal((m, 2)), _ground_H(m), T, B @ B.swapaxes(-1, -2) + np.eye(2))
+    got = ground_innovation(P, P_xb, terms, P_bb)
+    want = consider_innovation(P[:, KIN, KIN], P_xb[:, KIN], terms[1], T, terms[3], P_bb)
+    for g, w in zip(got, want):
+        assert g.tobytes() == w.tobytes()
+
+
+def test_select_of_a_few_detections_equals_the_array_path(monkeypatch):
+    """:meth:`TrackBank.select`'s list path (up to 16 detections) against its array path: unknown
+    ids, duplicates, lines of sight above the horizon and NaN, in random order."""
+    cfg = ekf_config(load_scenario("paper"))
+    nav = _circle_nav(0.0)
+    ids = np.array([4, 1, 7, 3])
+    x0, P0 = initial_state(np.zeros((4, 2)), np.zeros((4, 2)), 20.0, 2.0, nav.p_ned_m)
+    bank = TrackBank(ids, x0, P0, 0.0, cfg, FOCAL)
+    gim = GimbalState(0.0, 0.0, -1.0, True)
+    rng = np.random.default_rng(23)
+    cases = []
+    for _ in range(300):
+        m = int(rng.integers(1, 9))
+        det_ids = rng.choice([1, 3, 4, 7, 9, 1, 4], size=m)
+        los = _random_los(rng, m)
+        los[rng.random(m) < 0.2, 2] *= -1.0
+        los[rng.random(m) < 0.1, 2] = np.nan
+        cases.append((Detections(0.0, det_ids, np.zeros((m, 2))), los))
+    few = [bank.select(d, nav, gim, los) for d, los in cases]
+    monkeypatch.setattr(track_bank, "_FEW_DETECTIONS", -1)
+    for (d, los), (rows, los_f, rej) in zip(cases, few):
+        rows_a, los_a, rej_a = bank.select(d, nav, gim, los)
+        assert rows.tolist() == rows_a.tolist() and rej == rej_a
+        assert los_f.tobytes() == los_a.tobytes()

@@ -269,3 +269,16 @@ def test_small_linalg_raises_numpys_error():
         linalg.inv(singular)
     with pytest.raises(np.linalg.LinAlgError):
         linalg.solve(singular, np.ones((1, 2, 1)))
+
+
+@pytest.mark.parametrize("angles", [(0.0, 0.1, 0.2), (-0.0, 0.1, 0.2), (0.1, -0.0, -0.0), (0.3, -0.2, 3.0)])
+def test_scalar_attitude_cache_gives_the_array_paths_matrix_read_only(angles):
+    """Eq. (9) for plain numbers (kept by its angles, signed zeros apart) is the array path's
+    matrix to the bit, on the first call and on the cached second; it cannot be written."""
+    want = R_inertial_to_body(*(np.array([a]) for a in angles))[0]
+    first = R_inertial_to_body(*angles)
+    second = R_inertial_to_body(*angles)
+    assert first.tobytes() == want.tobytes() and second.tobytes() == want.tobytes()
+    assert not second.flags.writeable
+    with pytest.raises(ValueError):
+        second[0, 0] = 1.0

@@ -234,8 +234,9 @@ def ground_innovation(P: FloatArray, P_xb: FloatArray, terms: GroundTerms, P_bb:
     """:func:`consider_innovation` of the ground-point update of ``P``, ``P_xb`` (position and velocity rows).
 
     ``H = [I_2, 0]``: ``P H^T`` is P's position columns and ``H P H^T`` its position block,
-    taken as slices; each entry of those products is ``P_ik 1`` plus exact zeros (a finite P),
-    the same number.
+    taken as slices; each entry of those products is ``P_ik 1`` plus exact zeros, the same
+    number for a finite P (the only kind a track holds).  A non-finite entry elsewhere in a row
+    (a broken filter) no longer spreads into ``S`` as the product's ``0 * inf`` did.
     """
     _, _, T, R_g = terms
     Pk = P[:, KIN, KIN]

@@ -153,14 +153,15 @@ def predict(x: FloatArray, P: FloatArray, dt_s: float, p_uav_ned_m: FloatArray, 
 
 
 def predict_kinematics(x: FloatArray, P: FloatArray, dt_s: float, Q: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """:func:`predict` of the position and velocity entries alone; the range entries are left as they were.
+    """Eq. (11) (:func:`predict`) of the position and velocity entries alone; the range entries are left as they were.
 
     For a filter whose range is derived from the geometry after the frame's updates (the consider
     bias: :func:`~uav_tracker.consider.range_from_geometry` writes every range entry of ``x``
     and ``P``).  No position or velocity entry of :func:`predict` reads a range entry or the
     range rate (A's position rows are unit entries on the velocity, its velocity rows zeros),
     and each is computed here with :func:`predict`'s operations in its order (the zero rows of
-    ``A`` included: ``0 + P``), so they are :func:`predict`'s to the bit.
+    ``A`` included: ``0 + P``), so they are :func:`predict`'s to the bit (test_ekf checks it:
+    a change to :func:`predict` must be made here too).
 
     Returns:
         New ``(x, P)`` (the inputs are not changed).

@@ -245,15 +245,17 @@ class TeamTracker:
         if dt <= 0.0 or not self.cross_bias:
             return
         cfg = b.cfg
-        unseen = np.zeros(0, dtype=np.int64)
+        rho: FloatArray | None = None  # the unseen velocity decay's factor per row (1 for a seen row), as predict_rows
         if cfg.unseen_velocity_decay_s is not None:
-            unseen = np.flatnonzero(t_s - b.last_seen_s > cfg.unseen_decay_after_s)
-        rho = 1.0 if cfg.unseen_velocity_decay_s is None else math.exp(-dt / cfg.unseen_velocity_decay_s)
+            unseen = t_s - b.last_seen_s > cfg.unseen_decay_after_s
+            if unseen.any():
+                rho = np.where(unseen, math.exp(-dt / cfg.unseen_velocity_decay_s), 1.0)[:, None, None]
         # a velocity whose sign the prediction changed was reflected at the area's edge
         flipped = v0 * b.x[:, VN:VE + 1] < 0.0
         for k, C in self.cross_bias.items():
             C = predict_cross(C, dt, cfg.gps_bias_decay(dt))
-            C[unseen, VN:VE + 1] *= rho
+            if rho is not None:
+                C[:, VN:VE + 1] *= rho
             if flipped.any():
                 C[:, VN:VE + 1, :] *= np.where(flipped, -1.0, 1.0)[:, :, None]
             self.cross_bias[k] = C

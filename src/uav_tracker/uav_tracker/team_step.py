@@ -254,8 +254,9 @@ def _kept_stack(group: Sequence[TeamTracker], A: int) -> KeptStack | None:
 
 @dataclass(frozen=True)
 class _Pending:
-    """A measurement :func:`_step_stack` applies: its receivers (group positions), rows, lines of
-    sight, and the ``(receiver position, tracker, aircraft)`` of every other bias it carries."""
+    """A measurement :func:`_step_stack` applies: its receivers (group positions), rows (an
+    array and the same as a list, which the index of :func:`_apply_pending` is built from), lines
+    of sight, and the ``(receiver position, tracker, aircraft)`` of every other bias it carries."""
 
     m: Measurement
     receivers: list[int]
@@ -321,11 +322,13 @@ def _apply_pending(cfg: EkfConfig, pending: Sequence[_Pending], x3: FloatArray, 
     B[ti_s, ai_s, ri_s] = G
 
 
-def _pending_index(pending: Sequence[_Pending]) -> tuple[NDArray[np.int64], ...]:
+def _pending_index(pending: Sequence[_Pending]) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                                                         NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                                                         NDArray[np.int64]]:
     """The stack's index of :func:`_apply_pending`'s updates.
 
     Returns:
-        ``(t, j, r)``: per updated row, the receiver (its position in the group), the sender
+        Seven arrays: ``(t, j, r)``: per updated row, the receiver (its position in the group), the sender
         and the row, measurement by measurement, receiver by receiver, row by row; and
         ``(t, a, r, m)``: per row of another bias's cross covariance the update carries (a
         measurement's slots), the receiver, the aircraft, the row and the updated row's
@@ -351,7 +354,8 @@ def _pending_index(pending: Sequence[_Pending]) -> tuple[NDArray[np.int64], ...]
             rs += rows
             ms += range(start + q_i * n_r, start + (q_i + 1) * n_r)
         start += len(q.receivers) * n_r
-    return tuple(np.array(c, dtype=np.int64) for c in (t, j, r, ts, as_, rs, ms))
+    t_a, j_a, r_a, ts_a, as_a, rs_a, ms_a = (np.array(c, dtype=np.int64) for c in (t, j, r, ts, as_, rs, ms))
+    return t_a, j_a, r_a, ts_a, as_a, rs_a, ms_a
 
 
 def _pairs(heard: Sequence[Sequence[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:

@@ -66,7 +66,9 @@ def R_inertial_to_body(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> Flo
         roll, pitch, yaw: body attitude, radians; scalars or broadcastable arrays.
 
     Returns:
-        The rotation(s), shape (..., 3, 3) over the broadcast shape of the angles.
+        The rotation(s), shape (..., 3, 3) over the broadcast shape of the angles.  For plain
+        numbers a shared, read-only array (:func:`_R_inertial_to_body_scalar`'s cache): copy it
+        before writing into it.
     """
     if _scalars(roll, pitch, yaw):
         return _R_inertial_to_body_scalar(float(roll), float(pitch), float(yaw))  # type: ignore[arg-type]
@@ -91,8 +93,9 @@ def _R_inertial_to_body_scalar(roll: float, pitch: float, yaw: float) -> FloatAr
     """Eq. (9) for one attitude, with the math module (the per-frame path).
 
     A frame asks for the same attitude several times (the sensor's view and its gimbal
-    command, a measurement's line of sight and the planner's FOV test), so the last few
-    matrices are kept, read-only, by their angles (with the sign of a zero angle, which the
+    command, a measurement's line of sight and the planner's FOV test), so up to
+    ``_BODY_CACHE_SIZE`` matrices are kept (then all are dropped and the cache starts again),
+    read-only, by their angles (with the sign of a zero angle, which the
     signs of the matrix's zero entries follow): the same array, the same numbers.
     """
     key: tuple[float, ...] = (roll, pitch, yaw)
@@ -121,7 +124,8 @@ def R_body_to_inertial(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> Flo
         roll, pitch, yaw: body attitude, radians; scalars or broadcastable arrays.
 
     Returns:
-        The rotation(s), shape (..., 3, 3).
+        The rotation(s), shape (..., 3, 3); for plain numbers a read-only view of a shared array
+        (see :func:`R_inertial_to_body`).
     """
     return R_inertial_to_body(roll, pitch, yaw).swapaxes(-1, -2)
 
