@@ -183,3 +183,43 @@ def test_team_holdall_variants_run_their_holdall_variant_per_aircraft(ctx, name,
     cfg = pol.policy.manager.cfg
     assert (cfg.lookahead_s, cfg.relook_radius_m, cfg.unfixed_weight) == (lookahead_s, relook_m, unfixed)
     assert cfg.look_floor_m2 == 800.0  # only the value of a look changes, not the floor
+
+
+def test_team_holdall_lonehelp_looks_at_another_group_s_target_and_holds_its_own(ctx):
+    """+lonehelp: aircraft 1 (east) with a lone target (id 13, under the floor) looks at id 14 of
+    the other group when 14 is over the floor and in its reach, holds 13 when no look is worth
+    anything, and plans its path on its own group; plain team-holdall never looks at 14."""
+    from uav_planner.policy import make_aircraft_policy
+    from uav_planner.team_policies import TeamHoldAll
+
+    p = np.array(_WEST + [[0.0, 200.0], [60.0, 100.0]])
+    navs = [_nav(0.0, -200.0), _nav(0.0, 200.0)]
+
+    def tracks(sig14):
+        n = p.shape[0]
+        P = np.tile(np.diag([9.0, 9.0, 0.01, 0.01, 4.0]), (n, 1, 1))
+        P[4, 0, 0] = P[4, 1, 1] = sig14**2
+        x = np.column_stack([p, np.zeros((n, 2)), np.full(n, 150.0)])
+        return TrackArrays(0.0, np.arange(10, 10 + n), x, P, np.zeros(n))
+
+    from uav_planner.team import TeamAssignment
+
+    # the groups: aircraft 0 the west three and 14, aircraft 1 the lone 13
+    fixed = TeamAssignment(np.array([0, 0, 0, 1, 0]), np.array([[0.0, -100.0], [0.0, 200.0]]), np.array([0, 1]),
+                           (np.array([10, 11, 12, 14]), np.array([13])))
+
+    def aircraft(name):
+        pol = make_aircraft_policy(name, [ctx, ctx], 1)
+        assert isinstance(pol, TeamHoldAll) and pol.name == name
+        pol._next_s, pol.assignment = np.inf, fixed  # keep the hand-made assignment
+        return pol
+
+    looks = {}
+    for sig14 in (5.0, 40.0):
+        for name in ("team-holdall+lookahead2+lonehelp", "team-holdall+lookahead2"):
+            pol = aircraft(name)
+            pol.choose(tracks(sig14), navs, 0.0)
+            m = pol.policy.manager
+            looks[(name[-4:], sig14)] = int(m.belief.ids[m.focus])
+    assert looks == {("help", 5.0): 13, ("ead2", 5.0): 13, ("help", 40.0): 14, ("ead2", 40.0): 13}
+    assert aircraft("team-holdall+lookahead2+lonehelp")._mine(tracks(40.0), navs, 0.0).ids.tolist() == [13]  # its path's

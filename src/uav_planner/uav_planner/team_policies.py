@@ -25,6 +25,13 @@
   the floor.
 * ``team-holdall+lookahead2+first``: ``+lookahead2``, and a target the team has never fixed
   (its cue only) worth a look without the floor (``HoldAllConfig.unfixed_weight``).
+* ``team-holdall+lookahead2+lonehelp``: ``+lookahead2``, and an aircraft whose group is one
+  target chooses its looks over every target (a look at another group's target in reach when
+  it is worth one, by the same look-ahead value), holding its own target when none is
+  (:attr:`~uav_planner.holdall.DwellingManager.idle_ids`); its path stays its group's.
+* ``team-holdall+lookahead2+stay`` (``HoldAllConfig.idle_stay``), ``+near1`` / ``+near2``
+  (``HoldAllConfig.loiter_precision_power``): ``+lookahead2`` whose aircraft hold their current
+  focus when no look is worth anything, or loiter nearer their most uncertain targets.
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -41,6 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.states import NavState, TrackArrays, ids_key
+from uav_planner.holdall import DwellingManager
 from uav_planner.policy import (
     AircraftPolicy,
     FloatArray,
@@ -112,6 +120,9 @@ class TeamHoldAll(AircraftPolicy):
             range); the name is then ``team-holdall+share``.
         base: the one-UAV policy each aircraft runs on its group (a ``holdall`` variant); the
             name is then ``team-<base>`` (without ``share_in_reach``).
+        lone_help: while this aircraft's group is one target (of several), its looks are chosen
+            over every track, its own target held when no look is worth anything; the name is
+            then ``team-<base>+lonehelp``.
 
     Attributes:
         policy: the aircraft's own ``holdall`` policy.
@@ -119,10 +130,11 @@ class TeamHoldAll(AircraftPolicy):
     """
 
     def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
-                 share_in_reach: bool = False, base: str = "holdall") -> None:
+                 share_in_reach: bool = False, base: str = "holdall", lone_help: bool = False) -> None:
         self.policy = make_policy(base, ctxs[index])
-        super().__init__("team-holdall+share" if share_in_reach else f"team-{base}", index,
-                         self.policy.tracker_options)
+        super().__init__("team-holdall+share" if share_in_reach else f"team-{base}" + ("+lonehelp" if lone_help else ""),
+                         index, self.policy.tracker_options)
+        self.lone_help = lone_help
         own = ctxs[index]
         self.reach_m = (math.sqrt(max(own.camera.range_m**2 - own.altitude_m**2, 0.0)) if share_in_reach
                         else None)
@@ -171,8 +183,15 @@ class TeamHoldAll(AircraftPolicy):
         return mine
 
     def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
-        """holdall's look, over the targets of this aircraft's group."""
-        return self.policy.manager.choose(self._mine(tracks, navs, t_s), navs[self.index], t_s)
+        """holdall's look, over the targets of this aircraft's group (every target for a lone helper)."""
+        mine = self._mine(tracks, navs, t_s)
+        manager = self.policy.manager
+        if self.lone_help and isinstance(manager, DwellingManager):
+            lone = mine.n == 1 and tracks.n > 1
+            manager.idle_ids = mine.ids if lone else None
+            if lone:
+                return manager.choose(tracks, navs[self.index], t_s)
+        return manager.choose(mine, navs[self.index], t_s)
 
     def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
         """holdall's goal, over the targets of this aircraft's group."""
@@ -203,5 +222,12 @@ def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPo
 # the value of a look 2 (3, 4, 6) s on, or with a re-look deadline (radius 10 m, 20 m), or 2 s on and
 # the targets never fixed without the floor
 for _base in ("holdall+belief-loiter", "holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
-              "holdall+relook", "holdall+relook20", "holdall+lookahead2+first"):
+              "holdall+relook", "holdall+relook20", "holdall+lookahead2+first", "holdall+lookahead2+stay",
+              "holdall+lookahead2+near1", "holdall+lookahead2+near2"):
     register_team(f"team-{_base}")(_team_on(_base))
+
+
+@register_team("team-holdall+lookahead2+lonehelp")
+def team_holdall_lonehelp(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``team-holdall+lookahead2``, an aircraft with a lone target also looking at the others' targets."""
+    return TeamHoldAll(ctxs, index, base="holdall+lookahead2", lone_help=True)
