@@ -603,3 +603,23 @@ def test_the_precision_loiter_moves_toward_the_most_uncertain_target(ctx):
     assert make_policy("holdall+lookahead2+near2", ctx).planner.precision_power == 2.0
     with pytest.raises(ValueError, match="precision_power"):
         LoiterPlanner(ctx, precision_power=-1.0)
+
+
+def test_a_least_look_keeps_a_detected_focus_for_its_frames(ctx):
+    """The camera on A (a look, detected 1 frame, now under the floor) and B over the floor: by
+    default the camera moves on to B; with ``min_look_frames=5`` A is kept until its 5th frame,
+    and a focus held idle (no look worth anything) is not kept."""
+    tracks = _tracks(5.0, [[100.0, 0.0], [-100.0, 80.0]], np.zeros((2, 2)), [5.0, 0.0])
+    tracks.P[1, 0, 0] = tracks.P[1, 1, 1] = 900.0
+    focus = {}
+    for frames, looking in ((0, True), (5, True), (5, False)):
+        m = DwellingManager(ctx, HoldAllConfig(look_floor_m2=800.0, pair_poses=False, sweep_poses=False,
+                                               use_search=False, min_look_frames=frames))
+        m.belief = SearchBelief(tracks.ids, m.cfg)
+        m.poi = np.array([100.0, 0.0, 0.0])
+        m.focus, m._looking, m.measured_frames = 0, looking, 1
+        m.choose(tracks, _nav(5.0), 5.0)
+        focus[(frames, looking)] = (m.focus, m.measured_frames)
+    assert focus == {(0, True): (1, 0), (5, True): (0, 2), (5, False): (1, 0)}
+    with pytest.raises(ValueError, match="min_look_frames"):
+        HoldAllConfig(min_look_frames=-1)

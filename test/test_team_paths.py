@@ -195,12 +195,13 @@ def test_team_holdall_lonehelp_looks_at_another_group_s_target_and_holds_its_own
     p = np.array(_WEST + [[0.0, 200.0], [60.0, 100.0]])
     navs = [_nav(0.0, -200.0), _nav(0.0, 200.0)]
 
-    def tracks(sig14):
+    def tracks(sig14, sig11=3.0, seen14=0.0):
         n = p.shape[0]
         P = np.tile(np.diag([9.0, 9.0, 0.01, 0.01, 4.0]), (n, 1, 1))
         P[4, 0, 0] = P[4, 1, 1] = sig14**2
+        P[1, 0, 0] = P[1, 1, 1] = sig11**2
         x = np.column_stack([p, np.zeros((n, 2)), np.full(n, 150.0)])
-        return TrackArrays(0.0, np.arange(10, 10 + n), x, P, np.zeros(n))
+        return TrackArrays(0.0, np.arange(10, 10 + n), x, P, np.array([0.0, 0.0, 0.0, 0.0, seen14]))
 
     from uav_planner.team import TeamAssignment
 
@@ -223,3 +224,22 @@ def test_team_holdall_lonehelp_looks_at_another_group_s_target_and_holds_its_own
             looks[(name[-4:], sig14)] = int(m.belief.ids[m.focus])
     assert looks == {("help", 5.0): 13, ("ead2", 5.0): 13, ("help", 40.0): 14, ("ead2", 40.0): 13}
     assert aircraft("team-holdall+lookahead2+lonehelp")._mine(tracks(40.0), navs, 0.0).ids.tolist() == [13]  # its path's
+    # +lonespare leaves the other group's most needed member (14 alone over the floor) to its owner,
+    # and takes 14 when 11 (out of its reach) is the owner's more needed look
+    spare = {}
+    for sig11 in (3.0, 60.0):
+        pol = aircraft("team-holdall+lookahead2+lonespare")
+        pol.choose(tracks(40.0, sig11), navs, 0.0)
+        m = pol.policy.manager
+        spare[sig11] = int(m.belief.ids[m.focus])
+    assert spare == {3.0: 13, 60.0: 14}
+    # +lonefirst takes only the other groups' first fixes: 14 over the floor is its owner's unless never fixed
+    first = {}
+    for seen14 in (0.0, -np.inf):
+        pol = aircraft("team-holdall+lookahead2+first+lonefirst")
+        pol.choose(tracks(40.0, 3.0, seen14), navs, 0.0)
+        m = pol.policy.manager
+        first[seen14] = int(m.belief.ids[m.focus])
+    assert first == {0.0: 13, -np.inf: 14}
+    with pytest.raises(ValueError, match="lone_help"):
+        TeamHoldAll([ctx, ctx], 1, lone_help="some")

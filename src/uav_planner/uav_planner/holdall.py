@@ -38,6 +38,9 @@ poses, the sweep and the particles):
   row); ``idle_stay`` (off by default; ``holdall+lookahead2+stay``) keeps the current focus
   instead (no pose change back to the first), and :attr:`DwellingManager.idle_ids` (set by a
   team policy) names the targets to hold then (``team-holdall+lookahead2+lonehelp``).
+* **least look** (``min_look_frames``, off by default; ``holdall+lookahead2+look5``): a look
+  at a target worth one, once it is detected, lasts this many measured frames before the
+  camera may move on (a one-frame fix carries the frame's whole attitude and pixel noise).
 * **pair poses** (:func:`pair_midpoints`): besides each candidate target's own pose, the midpoint
   of every pair of candidates is a candidate pose; its value counts every target it holds, so two
   targets close together are looked at in one pose (one pose change) instead of two.  The focus
@@ -141,6 +144,9 @@ class HoldAllConfig:
         unfixed_weight: a target never fixed (no measurement since its cue) is worth its whole
             expected squared error (no look floor) times this, so the first looks go to the
             targets not found yet; 0 turns it off (the floor as for any target).
+        min_look_frames: a focus chosen for its look's worth, once detected, is kept until it has
+            been measured this many frames (0: re-decided every frame); a focus held because no
+            look is worth anything is not kept.
         idle_stay: when no look is worth anything, keep the current focus (no pose change)
             instead of taking the first candidate.
         loiter_precision_power: the loiter point's pull term weighs each target's squared
@@ -191,6 +197,7 @@ class HoldAllConfig:
     lookahead_s: float = 0.0
     relook_radius_m: float = 0.0
     unfixed_weight: float = 0.0
+    min_look_frames: int = 0
     idle_stay: bool = False
     loiter_precision_power: float = 0.0
     loiter_belief: bool = False  # measured, does not pay on paper (README); holdall+belief-loiter
@@ -204,12 +211,13 @@ class HoldAllConfig:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
         if self.sweep_directions < 1:
             raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
-        if self.search_particles < 0 or not all(math.isfinite(v) and v >= 0.0 for v in (
+        if self.search_particles < 0 or self.min_look_frames < 0 or not all(math.isfinite(v) and v >= 0.0 for v in (
                 self.look_floor_m2, self.lookahead_s, self.relook_radius_m, self.unfixed_weight,
                 self.loiter_precision_power)):
-            raise ValueError(f"search_particles, look_floor_m2, lookahead_s, relook_radius_m and unfixed_weight must be "
-                             f"finite non-negative numbers, got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, "
-                             f"{self.relook_radius_m} and {self.unfixed_weight}")
+            raise ValueError(f"min_look_frames, search_particles, look_floor_m2, lookahead_s, relook_radius_m, unfixed_weight "
+                             f"and loiter_precision_power must be finite non-negative numbers, got {self.min_look_frames}, "
+                             f"{self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, {self.relook_radius_m}, "
+                             f"{self.unfixed_weight} and {self.loiter_precision_power}")
 
     @classmethod
     def for_context(cls, ctx: PlanningContext, **changes: Any) -> HoldAllConfig:
@@ -271,6 +279,9 @@ class DwellingManager:
         self._free_step: FloatArray | None = None  # the last point _approach re-aimed to without a pose change
         #: ids to hold when no look is worth anything (a team's own group); None: the first candidate
         self.idle_ids: NDArray[np.int64] | None = None
+        self._looking = False  # the focus was chosen for its look's worth (not held idle)
+        #: a team policy's change of every target's look worth (tracks, gains) -> gains; None: none
+        self.gain_filter: Callable[[TrackArrays, FloatArray], FloatArray] | None = None
 
     def _reaim_angle(self, poi_ne_m: FloatArray, nav: NavState) -> FloatArray:
         """The re-aim angle, seen from the UAV, from the current pointing to ground points (C, 2)."""
@@ -414,6 +425,8 @@ class DwellingManager:
     def _focus_done(self, tracks: TrackArrays, t_s: float) -> bool:
         if self.focus is None:
             return True
+        if self.cfg.min_look_frames > 0 and self._looking and 0 < self.measured_frames < self.cfg.min_look_frames:
+            return not tracks.last_seen_s[self.focus] >= t_s - 1e-9  # seen: keep the look; lost: choose again
         if not self.cfg.use_dwell:
             return True  # re-decide every frame (hysteresis only through the slew cost)
         if self.measured_frames >= self.cfg.dwell_frames:
@@ -462,6 +475,8 @@ class DwellingManager:
         gain = np.maximum(var - floor, 0.0)
         if unfixed is not None:
             gain = np.where(unfixed, self.cfg.unfixed_weight * gain, gain)
+        if self.gain_filter is not None:
+            gain = self.gain_filter(tracks, gain)
         if not gain.any():  # no target is worth a look: every pose is worth 0, and the first is chosen
             self._idle_focus(tracks, cand, t_s)
             return
@@ -482,6 +497,7 @@ class DwellingManager:
         if self.idle_ids is not None and value[best] <= 0.0:  # nothing worth a look in reach: hold the own group
             self._idle_focus(tracks, cand, t_s)
             return
+        self._looking = True
         if best >= cand.shape[0]:  # a pair or sweep pose: the focus is the candidate it holds most of
             best_rows = cand
             self.focus = int(best_rows[np.argmax(cov[best, cand] * gain[cand])])
@@ -502,6 +518,7 @@ class DwellingManager:
         elif self.cfg.idle_stay and self.focus is not None and self.focus < tracks.n:
             focus = self.focus
         self.focus, self.pose_ne_m = focus, None
+        self._looking = False
         self.focus_since_s = t_s
         self.measured_frames = 0
 
@@ -585,3 +602,11 @@ register("holdall+lookahead2+first")(_make("holdall+lookahead2+first", lookahead
 register("holdall+lookahead2+stay")(_make("holdall+lookahead2+stay", lookahead_s=2.0, idle_stay=True))
 register("holdall+lookahead2+near1")(_make("holdall+lookahead2+near1", lookahead_s=2.0, loiter_precision_power=1.0))
 register("holdall+lookahead2+near2")(_make("holdall+lookahead2+near2", lookahead_s=2.0, loiter_precision_power=2.0))
+# a look, once its target is detected, held 5 / 10 measured frames (team-holdall+lookahead2+look5 / +look10's piece)
+register("holdall+lookahead2+look5")(_make("holdall+lookahead2+look5", lookahead_s=2.0, min_look_frames=5))
+register("holdall+lookahead2+look10")(_make("holdall+lookahead2+look10", lookahead_s=2.0, min_look_frames=10))
+# holding the current focus when no look is worth anything halves a re-look's pose changes: with a lower look floor
+register("holdall+lookahead2+stay+floor400")(_make("holdall+lookahead2+stay+floor400", lookahead_s=2.0, idle_stay=True,
+                                                   look_floor_m2=400.0))
+register("holdall+lookahead2+stay+floor600")(_make("holdall+lookahead2+stay+floor600", lookahead_s=2.0, idle_stay=True,
+                                                   look_floor_m2=600.0))
