@@ -241,5 +241,15 @@ def test_team_holdall_lonehelp_looks_at_another_group_s_target_and_holds_its_own
         m = pol.policy.manager
         first[seen14] = int(m.belief.ids[m.focus])
     assert first == {0.0: 13, -np.inf: 14}
+    # +lonelost also takes another group's target unseen for longer than LOST_AFTER_S (a search), and
+    # +lonefirst does not
+    lost = {}
+    for name in ("team-holdall+lookahead2+lonelost", "team-holdall+lookahead2+first+lonefirst"):
+        for seen14 in (0.0, -10.0):
+            pol = aircraft(name)
+            pol.choose(tracks(40.0, 3.0, seen14), navs, 0.0)
+            m = pol.policy.manager
+            lost[(name[-4:], seen14)] = int(m.belief.ids[m.focus])
+    assert lost == {("lost", 0.0): 13, ("lost", -10.0): 14, ("irst", 0.0): 13, ("irst", -10.0): 13}
     with pytest.raises(ValueError, match="lone_help"):
         TeamHoldAll([ctx, ctx], 1, lone_help="some")

@@ -110,7 +110,10 @@ def team_maneuver(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy
 
 
 #: TeamHoldAll's lone_help modes and the suffix each adds to the policy's name
-_LONE_HELP = {"": "", "all": "+lonehelp", "spare": "+lonespare", "unfixed": "+lonefirst"}
+_LONE_HELP = {"": "", "all": "+lonehelp", "spare": "+lonespare", "unfixed": "+lonefirst", "lost": "+lonelost"}
+#: how long a target unseen counts as lost for a lone helper (``lone_help="lost"``), s: longer than a
+#: group's usual re-look gap
+LOST_AFTER_S = 6.0
 
 
 class TeamHoldAll(AircraftPolicy):
@@ -131,8 +134,9 @@ class TeamHoldAll(AircraftPolicy):
             target's look (the name is then ``team-<base>+lonehelp``); ``"spare"`` the member
             of each other group worth the most is left to its owner, the lone aircraft takes
             only the looks its owner has no time for (``+lonespare``); ``"unfixed"`` of the other
-            groups' targets only those never fixed (``+lonefirst``: first fixes sooner); ``""``
-            off.  (:attr:`~uav_planner.holdall.DwellingManager.gain_filter`.)
+            groups' targets only those never fixed (``+lonefirst``: first fixes sooner); ``"lost"``
+            only those never fixed or unseen for :data:`LOST_AFTER_S` (``+lonelost``: a second
+            camera on a search); ``""`` off.  (:attr:`~uav_planner.holdall.DwellingManager.gain_filter`.)
 
     Attributes:
         policy: the aircraft's own ``holdall`` policy.
@@ -218,8 +222,10 @@ class TeamHoldAll(AircraftPolicy):
                 continue
             if self.lone_help == "spare":
                 out[rows[np.argmax(gain[rows])]] = 0.0  # the owner's own next look
-            else:  # "unfixed": only first fixes
-                out[rows[np.isfinite(tracks.last_seen_s[rows])]] = 0.0
+            else:  # "unfixed": only first fixes; "lost": and the searches
+                seen = tracks.last_seen_s[rows]
+                kept = np.isfinite(seen) & ((tracks.t_s - seen < LOST_AFTER_S) if self.lone_help == "lost" else True)
+                out[rows[kept]] = 0.0
         return out
 
     def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
@@ -273,3 +279,9 @@ def team_holdall_lonespare(ctxs: Sequence[PlanningContext], index: int) -> Aircr
 def team_holdall_lonefirst(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
     """``team-holdall+lookahead2+first``, a lone aircraft also making the other groups' first fixes."""
     return TeamHoldAll(ctxs, index, base="holdall+lookahead2+first", lone_help="unfixed")
+
+
+@register_team("team-holdall+lookahead2+lonelost")
+def team_holdall_lonelost(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``team-holdall+lookahead2``, a lone aircraft also looking for the other groups' lost or never fixed targets."""
+    return TeamHoldAll(ctxs, index, base="holdall+lookahead2", lone_help="lost")
