@@ -251,5 +251,6 @@ def test_team_holdall_lonehelp_looks_at_another_group_s_target_and_holds_its_own
             m = pol.policy.manager
             lost[(name[-4:], seen14)] = int(m.belief.ids[m.focus])
     assert lost == {("lost", 0.0): 13, ("lost", -10.0): 14, ("irst", 0.0): 13, ("irst", -10.0): 13}
+    assert aircraft("team-holdall+lookahead2+lonefirst").lone_help == "unfixed"
     with pytest.raises(ValueError, match="lone_help"):
         TeamHoldAll([ctx, ctx], 1, lone_help="some")

@@ -29,9 +29,15 @@
   target chooses its looks over every target (a look at another group's target in reach when
   it is worth one, by the same look-ahead value), holding its own target when none is
   (:attr:`~uav_planner.holdall.DwellingManager.idle_ids`); its path stays its group's.
+  ``+lonespare``, ``+lonelost`` and ``+lonefirst`` (``+first+lonefirst`` on
+  ``+lookahead2+first``) restrict its looks at the other groups' targets to those their
+  owners have no time for, to the lost or never fixed ones, and to the never fixed ones
+  (``TeamHoldAll``'s ``lone_help``).
 * ``team-holdall+lookahead2+stay`` (``HoldAllConfig.idle_stay``), ``+near1`` / ``+near2``
   (``HoldAllConfig.loiter_precision_power``): ``+lookahead2`` whose aircraft hold their current
-  focus when no look is worth anything, or loiter nearer their most uncertain targets.
+  focus when no look is worth anything, or loiter nearer their most uncertain targets
+  (``+stay+floor400`` / ``+stay+floor600``: holding the focus, with a look floor of 400 /
+  600 m^2).
 * ``team-holdall+lookahead2+look5`` (``+look10``): ``+lookahead2`` whose looks, once their
   target is detected, last 5 (10) measured frames (``HoldAllConfig.min_look_frames``).
 
@@ -285,3 +291,9 @@ def team_holdall_lonefirst(ctxs: Sequence[PlanningContext], index: int) -> Aircr
 def team_holdall_lonelost(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
     """``team-holdall+lookahead2``, a lone aircraft also looking for the other groups' lost or never fixed targets."""
     return TeamHoldAll(ctxs, index, base="holdall+lookahead2", lone_help="lost")
+
+
+@register_team("team-holdall+lookahead2+lonefirst")
+def team_holdall_lonefirst_floor(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``+first+lonefirst`` without ``+first``: the other groups' first fixes valued above the look floor."""
+    return TeamHoldAll(ctxs, index, base="holdall+lookahead2", lone_help="unfixed")
