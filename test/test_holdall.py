@@ -351,7 +351,8 @@ def test_predicted_variance_is_the_error_now_at_zero_horizon_and_grows_as_the_mo
                                ekf + 25.0 + turns)
 
 
-@pytest.mark.parametrize("field", ["lookahead_s", "relook_radius_m", "look_floor_m2", "unfixed_weight"])
+@pytest.mark.parametrize("field", ["lookahead_s", "relook_radius_m", "look_floor_m2", "unfixed_weight",
+                                   "loiter_precision_power", "velocity_dwell_sigma_mps"])
 @pytest.mark.parametrize("value", [-1.0, float("nan"), float("inf")])
 def test_a_negative_nan_or_infinite_lookahead_radius_or_floor_is_refused(field, value):
     with pytest.raises(ValueError, match=field):
@@ -623,3 +624,22 @@ def test_a_least_look_keeps_a_detected_focus_for_its_frames(ctx):
     assert focus == {(0, True): (1, 0), (5, True): (0, 2), (5, False): (1, 0)}
     with pytest.raises(ValueError, match="min_look_frames"):
         HoldAllConfig(min_look_frames=-1)
+
+
+def test_a_velocity_dwell_keeps_a_look_until_the_velocity_is_known(ctx):
+    """The camera on A (a look, detected, under the floor) and B over the floor: A's velocity
+    sigma 7 m/s (a maneuver reset) keeps the look with ``velocity_dwell_sigma_mps=4``; at 1 m/s,
+    or without the option, the camera moves on to B."""
+    focus = {}
+    for bound, var_v in ((0.0, 25.0), (4.0, 25.0), (4.0, 0.5)):
+        tracks = _tracks(5.0, [[100.0, 0.0], [-100.0, 80.0]], np.zeros((2, 2)), [5.0, 0.0])
+        tracks.P[1, 0, 0] = tracks.P[1, 1, 1] = 900.0
+        tracks.P[0, 2, 2] = tracks.P[0, 3, 3] = var_v
+        m = DwellingManager(ctx, HoldAllConfig(look_floor_m2=800.0, pair_poses=False, sweep_poses=False,
+                                               use_search=False, velocity_dwell_sigma_mps=bound))
+        m.belief = SearchBelief(tracks.ids, m.cfg)
+        m.poi = np.array([100.0, 0.0, 0.0])
+        m.focus, m._looking, m.measured_frames = 0, True, 1
+        m.choose(tracks, _nav(5.0), 5.0)
+        focus[(bound, var_v)] = m.focus
+    assert focus == {(0.0, 25.0): 1, (4.0, 25.0): 0, (4.0, 0.5): 1}

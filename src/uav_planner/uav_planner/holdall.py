@@ -41,6 +41,9 @@ poses, the sweep and the particles):
 * **least look** (``min_look_frames``, off by default; ``holdall+lookahead2+look5``): a look
   at a target worth one, once it is detected, lasts this many measured frames before the
   camera may move on (a one-frame fix carries the frame's whole attitude and pixel noise).
+  A velocity dwell (``velocity_dwell_sigma_mps``, off by default; ``holdall+lookahead2+vdwell4``)
+  keeps a detected focus while its velocity sigma is over a bound (after the maneuver gate
+  reset it), so a target that turned leaves the camera with its new velocity learnt.
 * **pair poses** (:func:`pair_midpoints`): besides each candidate target's own pose, the midpoint
   of every pair of candidates is a candidate pose; its value counts every target it holds, so two
   targets close together are looked at in one pose (one pose change) instead of two.  The focus
@@ -147,6 +150,9 @@ class HoldAllConfig:
         min_look_frames: a focus chosen for its look's worth, once detected, is kept until it has
             been measured this many frames (0: re-decided every frame); a focus held because no
             look is worth anything is not kept.
+        velocity_dwell_sigma_mps: a detected focus chosen for its look's worth is kept while its velocity sigma
+            (``sqrt(P_vn + P_ve)``) is over this, for at most ``max_dwell_frames`` measured
+            frames; 0 turns it off.
         idle_stay: when no look is worth anything, keep the current focus (no pose change)
             instead of taking the first candidate.
         loiter_precision_power: the loiter point's pull term weighs each target's squared
@@ -198,6 +204,7 @@ class HoldAllConfig:
     relook_radius_m: float = 0.0
     unfixed_weight: float = 0.0
     min_look_frames: int = 0
+    velocity_dwell_sigma_mps: float = 0.0
     idle_stay: bool = False
     loiter_precision_power: float = 0.0
     loiter_belief: bool = False  # measured, does not pay on paper (README); holdall+belief-loiter
@@ -213,11 +220,12 @@ class HoldAllConfig:
             raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
         if self.search_particles < 0 or self.min_look_frames < 0 or not all(math.isfinite(v) and v >= 0.0 for v in (
                 self.look_floor_m2, self.lookahead_s, self.relook_radius_m, self.unfixed_weight,
-                self.loiter_precision_power)):
-            raise ValueError(f"min_look_frames, search_particles, look_floor_m2, lookahead_s, relook_radius_m, unfixed_weight "
-                             f"and loiter_precision_power must be finite non-negative numbers, got {self.min_look_frames}, "
-                             f"{self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, {self.relook_radius_m}, "
-                             f"{self.unfixed_weight} and {self.loiter_precision_power}")
+                self.loiter_precision_power, self.velocity_dwell_sigma_mps)):
+            raise ValueError(f"min_look_frames, search_particles, look_floor_m2, lookahead_s, relook_radius_m, unfixed_weight, "
+                             f"loiter_precision_power and velocity_dwell_sigma_mps must be finite non-negative numbers, got "
+                             f"{self.min_look_frames}, {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, "
+                             f"{self.relook_radius_m}, {self.unfixed_weight}, {self.loiter_precision_power} and "
+                             f"{self.velocity_dwell_sigma_mps}")
 
     @classmethod
     def for_context(cls, ctx: PlanningContext, **changes: Any) -> HoldAllConfig:
@@ -425,6 +433,11 @@ class DwellingManager:
     def _focus_done(self, tracks: TrackArrays, t_s: float) -> bool:
         if self.focus is None:
             return True
+        if (self.cfg.velocity_dwell_sigma_mps > 0.0 and self._looking
+                and 0 < self.measured_frames < self.cfg.max_dwell_frames and tracks.last_seen_s[self.focus] >= t_s - 1e-9):
+            P = tracks.P[self.focus]
+            if math.sqrt(max(float(P[2, 2] + P[3, 3]), 0.0)) > self.cfg.velocity_dwell_sigma_mps:
+                return False  # seen, its velocity not known yet: keep the look
         if self.cfg.min_look_frames > 0 and self._looking and 0 < self.measured_frames < self.cfg.min_look_frames:
             return not tracks.last_seen_s[self.focus] >= t_s - 1e-9  # seen: keep the look; lost: choose again
         if not self.cfg.use_dwell:
@@ -610,3 +623,5 @@ register("holdall+lookahead2+stay+floor400")(_make("holdall+lookahead2+stay+floo
                                                    look_floor_m2=400.0))
 register("holdall+lookahead2+stay+floor600")(_make("holdall+lookahead2+stay+floor600", lookahead_s=2.0, idle_stay=True,
                                                    look_floor_m2=600.0))
+# a detected focus kept while its velocity sigma is over 4 m/s (after a maneuver reset): +vdwell4's piece
+register("holdall+lookahead2+vdwell4")(_make("holdall+lookahead2+vdwell4", lookahead_s=2.0, velocity_dwell_sigma_mps=4.0))

@@ -39,7 +39,9 @@
   (``+stay+floor400`` / ``+stay+floor600``: holding the focus, with a look floor of 400 /
   600 m^2).
 * ``team-holdall+lookahead2+look5`` (``+look10``): ``+lookahead2`` whose looks, once their
-  target is detected, last 5 (10) measured frames (``HoldAllConfig.min_look_frames``).
+  target is detected, last 5 (10) measured frames (``HoldAllConfig.min_look_frames``);
+  ``+vdwell4``: a detected focus kept while its velocity sigma is over 4 m/s
+  (``HoldAllConfig.velocity_dwell_sigma_mps``).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -265,7 +267,8 @@ def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPo
 for _base in ("holdall+belief-loiter", "holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
               "holdall+relook", "holdall+relook20", "holdall+lookahead2+first", "holdall+lookahead2+stay",
               "holdall+lookahead2+near1", "holdall+lookahead2+near2", "holdall+lookahead2+look5",
-              "holdall+lookahead2+look10", "holdall+lookahead2+stay+floor400", "holdall+lookahead2+stay+floor600"):
+              "holdall+lookahead2+look10", "holdall+lookahead2+stay+floor400", "holdall+lookahead2+stay+floor600",
+              "holdall+lookahead2+vdwell4"):
     register_team(f"team-{_base}")(_team_on(_base))
 
 
