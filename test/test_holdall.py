@@ -606,40 +606,34 @@ def test_the_precision_loiter_moves_toward_the_most_uncertain_target(ctx):
         LoiterPlanner(ctx, precision_power=-1.0)
 
 
-def test_a_least_look_keeps_a_detected_focus_for_its_frames(ctx):
-    """The camera on A (a look, detected 1 frame, now under the floor) and B over the floor: by
-    default the camera moves on to B; with ``min_look_frames=5`` A is kept until its 5th frame,
-    and a focus held idle (no look worth anything) is not kept."""
+def _on_a_look(ctx, var_v=0.25, looking=True, **cfg):
+    """The camera on A (a look, detected 1 frame, now under the floor, velocity variance ``var_v``
+    per axis) and B over the floor; the focus after the next choice and A's measured frames."""
     tracks = _tracks(5.0, [[100.0, 0.0], [-100.0, 80.0]], np.zeros((2, 2)), [5.0, 0.0])
     tracks.P[1, 0, 0] = tracks.P[1, 1, 1] = 900.0
-    focus = {}
-    for frames, looking in ((0, True), (5, True), (5, False)):
-        m = DwellingManager(ctx, HoldAllConfig(look_floor_m2=800.0, pair_poses=False, sweep_poses=False,
-                                               use_search=False, min_look_frames=frames))
-        m.belief = SearchBelief(tracks.ids, m.cfg)
-        m.poi = np.array([100.0, 0.0, 0.0])
-        m.focus, m._looking, m.measured_frames = 0, looking, 1
-        m.choose(tracks, _nav(5.0), 5.0)
-        focus[(frames, looking)] = (m.focus, m.measured_frames)
-    assert focus == {(0, True): (1, 0), (5, True): (0, 2), (5, False): (1, 0)}
+    tracks.P[0, 2, 2] = tracks.P[0, 3, 3] = var_v
+    m = DwellingManager(ctx, HoldAllConfig(look_floor_m2=800.0, pair_poses=False, sweep_poses=False,
+                                           use_search=False, **cfg))
+    m.belief = SearchBelief(tracks.ids, m.cfg)
+    m.poi = np.array([100.0, 0.0, 0.0])
+    m.focus, m._looking, m.measured_frames = 0, looking, 1
+    m.choose(tracks, _nav(5.0), 5.0)
+    return m.focus, m.measured_frames
+
+
+def test_a_least_look_keeps_a_detected_focus_for_its_frames(ctx):
+    """By default the camera moves on to B; with ``min_look_frames=5`` A is kept until its 5th
+    frame, and a focus held idle (no look worth anything) is not kept."""
+    assert _on_a_look(ctx, min_look_frames=0) == (1, 0)
+    assert _on_a_look(ctx, min_look_frames=5) == (0, 2)
+    assert _on_a_look(ctx, looking=False, min_look_frames=5) == (1, 0)
     with pytest.raises(ValueError, match="min_look_frames"):
         HoldAllConfig(min_look_frames=-1)
 
 
 def test_a_velocity_dwell_keeps_a_look_until_the_velocity_is_known(ctx):
-    """The camera on A (a look, detected, under the floor) and B over the floor: A's velocity
-    sigma 7 m/s (a maneuver reset) keeps the look with ``velocity_dwell_sigma_mps=4``; at 1 m/s,
-    or without the option, the camera moves on to B."""
-    focus = {}
-    for bound, var_v in ((0.0, 25.0), (4.0, 25.0), (4.0, 0.5)):
-        tracks = _tracks(5.0, [[100.0, 0.0], [-100.0, 80.0]], np.zeros((2, 2)), [5.0, 0.0])
-        tracks.P[1, 0, 0] = tracks.P[1, 1, 1] = 900.0
-        tracks.P[0, 2, 2] = tracks.P[0, 3, 3] = var_v
-        m = DwellingManager(ctx, HoldAllConfig(look_floor_m2=800.0, pair_poses=False, sweep_poses=False,
-                                               use_search=False, velocity_dwell_sigma_mps=bound))
-        m.belief = SearchBelief(tracks.ids, m.cfg)
-        m.poi = np.array([100.0, 0.0, 0.0])
-        m.focus, m._looking, m.measured_frames = 0, True, 1
-        m.choose(tracks, _nav(5.0), 5.0)
-        focus[(bound, var_v)] = m.focus
-    assert focus == {(0.0, 25.0): 1, (4.0, 25.0): 0, (4.0, 0.5): 1}
+    """A's velocity sigma 7 m/s (a maneuver reset) keeps the look with
+    ``velocity_dwell_sigma_mps=4``; at 1 m/s, or without the option, the camera moves on to B."""
+    assert _on_a_look(ctx, var_v=25.0)[0] == 1
+    assert _on_a_look(ctx, var_v=25.0, velocity_dwell_sigma_mps=4.0)[0] == 0
+    assert _on_a_look(ctx, var_v=0.5, velocity_dwell_sigma_mps=4.0)[0] == 1
