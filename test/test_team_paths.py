@@ -183,3 +183,74 @@ def test_team_holdall_variants_run_their_holdall_variant_per_aircraft(ctx, name,
     cfg = pol.policy.manager.cfg
     assert (cfg.lookahead_s, cfg.relook_radius_m, cfg.unfixed_weight) == (lookahead_s, relook_m, unfixed)
     assert cfg.look_floor_m2 == 800.0  # only the value of a look changes, not the floor
+
+
+def test_team_holdall_lonehelp_looks_at_another_group_s_target_and_holds_its_own(ctx):
+    """+lonehelp: aircraft 1 (east) with a lone target (id 13, under the floor) looks at id 14 of
+    the other group when 14 is over the floor and in its reach, holds 13 when no look is worth
+    anything, and plans its path on its own group; plain team-holdall never looks at 14."""
+    from uav_planner.policy import make_aircraft_policy
+    from uav_planner.team_policies import TeamHoldAll
+
+    p = np.array(_WEST + [[0.0, 200.0], [60.0, 100.0]])
+    navs = [_nav(0.0, -200.0), _nav(0.0, 200.0)]
+
+    def tracks(sig14, sig11=3.0, seen14=0.0):
+        n = p.shape[0]
+        P = np.tile(np.diag([9.0, 9.0, 0.01, 0.01, 4.0]), (n, 1, 1))
+        P[4, 0, 0] = P[4, 1, 1] = sig14**2
+        P[1, 0, 0] = P[1, 1, 1] = sig11**2
+        x = np.column_stack([p, np.zeros((n, 2)), np.full(n, 150.0)])
+        return TrackArrays(0.0, np.arange(10, 10 + n), x, P, np.array([0.0, 0.0, 0.0, 0.0, seen14]))
+
+    from uav_planner.team import TeamAssignment
+
+    # the groups: aircraft 0 the west three and 14, aircraft 1 the lone 13
+    fixed = TeamAssignment(np.array([0, 0, 0, 1, 0]), np.array([[0.0, -100.0], [0.0, 200.0]]), np.array([0, 1]),
+                           (np.array([10, 11, 12, 14]), np.array([13])))
+
+    def aircraft(name):
+        pol = make_aircraft_policy(name, [ctx, ctx], 1)
+        assert isinstance(pol, TeamHoldAll) and pol.name == name
+        pol._next_s, pol.assignment = np.inf, fixed  # keep the hand-made assignment
+        return pol
+
+    looks = {}
+    for sig14 in (5.0, 40.0):
+        for name in ("team-holdall+lookahead2+lonehelp", "team-holdall+lookahead2"):
+            pol = aircraft(name)
+            pol.choose(tracks(sig14), navs, 0.0)
+            m = pol.policy.manager
+            looks[(name[-4:], sig14)] = int(m.belief.ids[m.focus])
+    assert looks == {("help", 5.0): 13, ("ead2", 5.0): 13, ("help", 40.0): 14, ("ead2", 40.0): 13}
+    assert aircraft("team-holdall+lookahead2+lonehelp")._mine(tracks(40.0), navs, 0.0).ids.tolist() == [13]  # its path's
+    # +lonespare leaves the other group's most needed member (14 alone over the floor) to its owner,
+    # and takes 14 when 11 (out of its reach) is the owner's more needed look
+    spare = {}
+    for sig11 in (3.0, 60.0):
+        pol = aircraft("team-holdall+lookahead2+lonespare")
+        pol.choose(tracks(40.0, sig11), navs, 0.0)
+        m = pol.policy.manager
+        spare[sig11] = int(m.belief.ids[m.focus])
+    assert spare == {3.0: 13, 60.0: 14}
+    # +lonefirst takes only the other groups' first fixes: 14 over the floor is its owner's unless never fixed
+    first = {}
+    for seen14 in (0.0, -np.inf):
+        pol = aircraft("team-holdall+lookahead2+first+lonefirst")
+        pol.choose(tracks(40.0, 3.0, seen14), navs, 0.0)
+        m = pol.policy.manager
+        first[seen14] = int(m.belief.ids[m.focus])
+    assert first == {0.0: 13, -np.inf: 14}
+    # +lonelost also takes another group's target unseen for longer than LOST_AFTER_S (a search), and
+    # +lonefirst does not
+    lost = {}
+    for name in ("team-holdall+lookahead2+lonelost", "team-holdall+lookahead2+first+lonefirst"):
+        for seen14 in (0.0, -10.0):
+            pol = aircraft(name)
+            pol.choose(tracks(40.0, 3.0, seen14), navs, 0.0)
+            m = pol.policy.manager
+            lost[(name[-4:], seen14)] = int(m.belief.ids[m.focus])
+    assert lost == {("lost", 0.0): 13, ("lost", -10.0): 14, ("irst", 0.0): 13, ("irst", -10.0): 13}
+    assert aircraft("team-holdall+lookahead2+lonefirst").lone_help == "unfixed"
+    with pytest.raises(ValueError, match="lone_help"):
+        TeamHoldAll([ctx, ctx], 1, lone_help="some")
