@@ -351,8 +351,7 @@ def test_predicted_variance_is_the_error_now_at_zero_horizon_and_grows_as_the_mo
                                ekf + 25.0 + turns)
 
 
-@pytest.mark.parametrize("field", ["lookahead_s", "relook_radius_m", "look_floor_m2", "unfixed_weight",
-                                   "loiter_precision_power", "velocity_dwell_sigma_mps"])
+@pytest.mark.parametrize("field", ["lookahead_s", "relook_radius_m", "look_floor_m2", "unfixed_weight"])
 @pytest.mark.parametrize("value", [-1.0, float("nan"), float("inf")])
 def test_a_negative_nan_or_infinite_lookahead_radius_or_floor_is_refused(field, value):
     with pytest.raises(ValueError, match=field):
@@ -550,90 +549,3 @@ def test_a_lost_target_beside_the_footprint_is_swept_to_without_a_pose_change(ct
             assert m._coverage(poi[None, :2], b.p[:, :, None, :], b.w, nav)[0, 0] > 0.9
         else:
             assert m.blind_until_s == pytest.approx(t + ctx.slew_time_s)
-
-
-def _idle_manager(ctx, **cfg):
-    """A manager over two targets both under the look floor (no look worth anything), looking at B."""
-    tracks = _tracks(5.0, [[100.0, 0.0], [-100.0, 80.0]], np.zeros((2, 2)), [5.0, 5.0])
-    m = DwellingManager(ctx, HoldAllConfig(look_floor_m2=800.0, pair_poses=False, sweep_poses=False,
-                                           use_search=False, **cfg))
-    m.belief = SearchBelief(tracks.ids, m.cfg)
-    m.poi = np.array([-100.0, 80.0, 0.0])
-    m.focus = 1
-    return m, tracks
-
-
-def test_with_idle_stay_the_camera_holds_its_focus_when_no_look_is_worth_anything(ctx):
-    """A and B both under the floor, the camera on B: the first candidate (A, a pose change away)
-    is the focus by default; with ``idle_stay`` B is kept."""
-    focus = {}
-    for stay in (False, True):
-        m, tracks = _idle_manager(ctx, idle_stay=stay)
-        m.choose(tracks, _nav(5.0), 5.0)
-        focus[stay] = m.focus
-    assert focus == {False: 0, True: 1}
-
-
-def test_idle_ids_name_the_target_held_when_no_look_is_worth_anything(ctx):
-    """Both under the floor: the focus is the row of ``idle_ids`` (B), not the first candidate; and
-    a target over the floor but out of the camera's reach (A moved 1 km off) is no look either."""
-    m, tracks = _idle_manager(ctx)
-    m.focus = None
-    m.idle_ids = np.array([1])
-    m.choose(tracks, _nav(5.0), 5.0)
-    assert m.focus == 1
-    far = _tracks(5.0, [[1000.0, 0.0], [-100.0, 80.0]], np.zeros((2, 2)), [0.0, 5.0], sigma=30.0)
-    far.P[1, 0, 0] = far.P[1, 1, 1] = 9.0
-    m.focus = None
-    m.choose(far, _nav(5.0), 5.0)
-    assert m.focus == 1
-    m.idle_ids = None  # without it: A, the only target over the floor (its look worth 0, out of reach)
-    m.focus = None
-    m.choose(far, _nav(5.0), 5.0)
-    assert m.focus == 0
-
-
-def test_the_precision_loiter_moves_toward_the_most_uncertain_target(ctx):
-    """Two targets 200 m apart, both in reach of their midpoint: the plain loiter goes to the
-    midpoint; with the pull weighted by sigma (or sigma^2) the goal moves toward the uncertain one."""
-    tracks = _tracks(0.0, [[0.0, 0.0], [200.0, 0.0]], np.zeros((2, 2)), [0.0, 0.0])
-    tracks.P[1, 0, 0] = tracks.P[1, 1, 1] = 9.0 * 16.0  # B's sigma 4x A's
-    goals = {k: LoiterPlanner(ctx, precision_power=k).plan(tracks, _nav(), np.zeros(3), 0.0)[0] for k in (0.0, 1.0, 2.0)}
-    assert abs(goals[0.0] - 100.0) < 5.0
-    assert goals[0.0] + 40.0 < goals[1.0] < goals[2.0]
-    assert make_policy("holdall+lookahead2+near2", ctx).planner.precision_power == 2.0
-    with pytest.raises(ValueError, match="precision_power"):
-        LoiterPlanner(ctx, precision_power=-1.0)
-
-
-def _on_a_look(ctx, var_v=0.25, looking=True, **cfg):
-    """The camera on A (a look, detected 1 frame, now under the floor, velocity variance ``var_v``
-    per axis) and B over the floor; the focus after the next choice and A's measured frames."""
-    tracks = _tracks(5.0, [[100.0, 0.0], [-100.0, 80.0]], np.zeros((2, 2)), [5.0, 0.0])
-    tracks.P[1, 0, 0] = tracks.P[1, 1, 1] = 900.0
-    tracks.P[0, 2, 2] = tracks.P[0, 3, 3] = var_v
-    m = DwellingManager(ctx, HoldAllConfig(look_floor_m2=800.0, pair_poses=False, sweep_poses=False,
-                                           use_search=False, **cfg))
-    m.belief = SearchBelief(tracks.ids, m.cfg)
-    m.poi = np.array([100.0, 0.0, 0.0])
-    m.focus, m._looking, m.measured_frames = 0, looking, 1
-    m.choose(tracks, _nav(5.0), 5.0)
-    return m.focus, m.measured_frames
-
-
-def test_a_least_look_keeps_a_detected_focus_for_its_frames(ctx):
-    """By default the camera moves on to B; with ``min_look_frames=5`` A is kept until its 5th
-    frame, and a focus held idle (no look worth anything) is not kept."""
-    assert _on_a_look(ctx, min_look_frames=0) == (1, 0)
-    assert _on_a_look(ctx, min_look_frames=5) == (0, 2)
-    assert _on_a_look(ctx, looking=False, min_look_frames=5) == (1, 0)
-    with pytest.raises(ValueError, match="min_look_frames"):
-        HoldAllConfig(min_look_frames=-1)
-
-
-def test_a_velocity_dwell_keeps_a_look_until_the_velocity_is_known(ctx):
-    """A's velocity sigma 7 m/s (a maneuver reset) keeps the look with
-    ``velocity_dwell_sigma_mps=4``; at 1 m/s, or without the option, the camera moves on to B."""
-    assert _on_a_look(ctx, var_v=25.0)[0] == 1
-    assert _on_a_look(ctx, var_v=25.0, velocity_dwell_sigma_mps=4.0)[0] == 0
-    assert _on_a_look(ctx, var_v=0.5, velocity_dwell_sigma_mps=4.0)[0] == 1

@@ -34,16 +34,6 @@ poses, the sweep and the particles):
 * **first fixes** (``unfixed_weight``, off by default; ``holdall+lookahead2+first``): a target
   never fixed (its cue only) has no look floor, so the first looks go to the targets not found
   yet even when their cue's variance is near the floor.
-* **idle focus**: when no look is worth anything the focus is the first candidate (the lowest
-  row); ``idle_stay`` (off by default; ``holdall+lookahead2+stay``) keeps the current focus
-  instead (no pose change back to the first), and :attr:`DwellingManager.idle_ids` (set by a
-  team policy) names the targets to hold then (``team-holdall+lookahead2+lonehelp``).
-* **least look** (``min_look_frames``, off by default; ``holdall+lookahead2+look5``): a look
-  at a target worth one, once it is detected, lasts this many measured frames before the
-  camera may move on (a one-frame fix carries the frame's whole attitude and pixel noise).
-  A velocity dwell (``velocity_dwell_sigma_mps``, off by default; ``holdall+lookahead2+vdwell4``)
-  keeps a detected focus while its velocity sigma is over a bound (after the maneuver gate
-  reset it), so a target that turned leaves the camera with its new velocity learnt.
 * **pair poses** (:func:`pair_midpoints`): besides each candidate target's own pose, the midpoint
   of every pair of candidates is a candidate pose; its value counts every target it holds, so two
   targets close together are looked at in one pose (one pose change) instead of two.  The focus
@@ -147,17 +137,6 @@ class HoldAllConfig:
         unfixed_weight: a target never fixed (no measurement since its cue) is worth its whole
             expected squared error (no look floor) times this, so the first looks go to the
             targets not found yet; 0 turns it off (the floor as for any target).
-        min_look_frames: a focus chosen for its look's worth, once detected, is kept until it has
-            been measured this many frames (0: re-decided every frame); a focus held because no
-            look is worth anything is not kept.
-        velocity_dwell_sigma_mps: a detected focus chosen for its look's worth is kept while its velocity sigma
-            (``sqrt(P_vn + P_ve)``) is over this, for at most ``max_dwell_frames`` measured
-            frames; 0 turns it off.
-        idle_stay: when no look is worth anything, keep the current focus (no pose change)
-            instead of taking the first candidate.
-        loiter_precision_power: the loiter point's pull term weighs each target's squared
-            distance by its position sigma to this power (:class:`LoiterPlanner`); 0 weighs them
-            alike.
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         loiter_belief: the loiter planner keeps the search belief's points in reach (the
             particles, weighted) instead of the tracks' estimates (:class:`LoiterPlanner`).
@@ -203,10 +182,6 @@ class HoldAllConfig:
     lookahead_s: float = 0.0
     relook_radius_m: float = 0.0
     unfixed_weight: float = 0.0
-    min_look_frames: int = 0
-    velocity_dwell_sigma_mps: float = 0.0
-    idle_stay: bool = False
-    loiter_precision_power: float = 0.0
     loiter_belief: bool = False  # measured, does not pay on paper (README); holdall+belief-loiter
 
     def __post_init__(self) -> None:
@@ -218,14 +193,11 @@ class HoldAllConfig:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
         if self.sweep_directions < 1:
             raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
-        if self.search_particles < 0 or self.min_look_frames < 0 or not all(math.isfinite(v) and v >= 0.0 for v in (
-                self.look_floor_m2, self.lookahead_s, self.relook_radius_m, self.unfixed_weight,
-                self.loiter_precision_power, self.velocity_dwell_sigma_mps)):
-            raise ValueError(f"min_look_frames, search_particles, look_floor_m2, lookahead_s, relook_radius_m, unfixed_weight, "
-                             f"loiter_precision_power and velocity_dwell_sigma_mps must be finite non-negative numbers, got "
-                             f"{self.min_look_frames}, {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, "
-                             f"{self.relook_radius_m}, {self.unfixed_weight}, {self.loiter_precision_power} and "
-                             f"{self.velocity_dwell_sigma_mps}")
+        if self.search_particles < 0 or not all(math.isfinite(v) and v >= 0.0 for v in (
+                self.look_floor_m2, self.lookahead_s, self.relook_radius_m, self.unfixed_weight)):
+            raise ValueError(f"search_particles, look_floor_m2, lookahead_s, relook_radius_m and unfixed_weight must be "
+                             f"finite non-negative numbers, got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, "
+                             f"{self.relook_radius_m} and {self.unfixed_weight}")
 
     @classmethod
     def for_context(cls, ctx: PlanningContext, **changes: Any) -> HoldAllConfig:
@@ -285,11 +257,6 @@ class DwellingManager:
         ang = 2.0 * math.pi * np.arange(self.cfg.sweep_directions) / self.cfg.sweep_directions
         self._sweep_dirs = np.column_stack([np.cos(ang), np.sin(ang)])  # (D, 2): the sweep's ground directions
         self._free_step: FloatArray | None = None  # the last point _approach re-aimed to without a pose change
-        #: ids to hold when no look is worth anything (a team's own group); None: the first candidate
-        self.idle_ids: NDArray[np.int64] | None = None
-        self._looking = False  # the focus was chosen for its look's worth (not held idle)
-        #: a team policy's change of every target's look worth (tracks, gains) -> gains; None: none
-        self.gain_filter: Callable[[TrackArrays, FloatArray], FloatArray] | None = None
 
     def _reaim_angle(self, poi_ne_m: FloatArray, nav: NavState) -> FloatArray:
         """The re-aim angle, seen from the UAV, from the current pointing to ground points (C, 2)."""
@@ -433,13 +400,6 @@ class DwellingManager:
     def _focus_done(self, tracks: TrackArrays, t_s: float) -> bool:
         if self.focus is None:
             return True
-        if (self.cfg.velocity_dwell_sigma_mps > 0.0 and self._looking
-                and 0 < self.measured_frames < self.cfg.max_dwell_frames and tracks.last_seen_s[self.focus] >= t_s - 1e-9):
-            P = tracks.P[self.focus]
-            if math.sqrt(max(float(P[2, 2] + P[3, 3]), 0.0)) > self.cfg.velocity_dwell_sigma_mps:
-                return False  # seen, its velocity not known yet: keep the look
-        if self.cfg.min_look_frames > 0 and self._looking and 0 < self.measured_frames < self.cfg.min_look_frames:
-            return not tracks.last_seen_s[self.focus] >= t_s - 1e-9  # seen: keep the look; lost: choose again
         if not self.cfg.use_dwell:
             return True  # re-decide every frame (hysteresis only through the slew cost)
         if self.measured_frames >= self.cfg.dwell_frames:
@@ -488,10 +448,10 @@ class DwellingManager:
         gain = np.maximum(var - floor, 0.0)
         if unfixed is not None:
             gain = np.where(unfixed, self.cfg.unfixed_weight * gain, gain)
-        if self.gain_filter is not None:
-            gain = self.gain_filter(tracks, gain)
         if not gain.any():  # no target is worth a look: every pose is worth 0, and the first is chosen
-            self._idle_focus(tracks, cand, t_s)
+            self.focus, self.pose_ne_m = int(cand[0]), None
+            self.focus_since_s = t_s
+            self.measured_frames = 0
             return
         means = (wts[cand, :, None] * pts[cand]).sum(axis=1)
         if self.cfg.pair_poses and cand.shape[0] > 1:
@@ -505,12 +465,7 @@ class DwellingManager:
         slewing = (self._is_pose_change(means, nav) if self.cfg.use_slew_cost
                    else np.zeros(means.shape[0], bool))
         dwell_s = self.cfg.dwell_frames * self.ctx.frame_period_s
-        value = look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)
-        best = int(np.argmax(value))
-        if self.idle_ids is not None and value[best] <= 0.0:  # nothing worth a look in reach: hold the own group
-            self._idle_focus(tracks, cand, t_s)
-            return
-        self._looking = True
+        best = int(np.argmax(look_value(gain, cov, slewing, self.ctx.slew_time_s, dwell_s)))
         if best >= cand.shape[0]:  # a pair or sweep pose: the focus is the candidate it holds most of
             best_rows = cand
             self.focus = int(best_rows[np.argmax(cov[best, cand] * gain[cand])])
@@ -518,20 +473,6 @@ class DwellingManager:
         else:
             self.focus = int(cand[best])
             self.pose_ne_m = None
-        self.focus_since_s = t_s
-        self.measured_frames = 0
-
-    def _idle_focus(self, tracks: TrackArrays, cand: NDArray[np.intp], t_s: float) -> None:
-        """The focus when no look is worth anything: the first row of :attr:`idle_ids`, else the
-        current focus with ``idle_stay``, else the first candidate."""
-        focus = int(cand[0])
-        rows = np.flatnonzero(np.isin(tracks.ids, self.idle_ids)) if self.idle_ids is not None else None
-        if rows is not None and rows.size:
-            focus = int(rows[0])
-        elif self.cfg.idle_stay and self.focus is not None and self.focus < tracks.n:
-            focus = self.focus
-        self.focus, self.pose_ne_m = focus, None
-        self._looking = False
         self.focus_since_s = t_s
         self.measured_frames = 0
 
@@ -570,8 +511,7 @@ def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
         cfg = HoldAllConfig.for_context(ctx, **switches)
         manager = DwellingManager(ctx, cfg)
         planner: LoiterPlanner | FlyToPoiPlanner = (
-            LoiterPlanner(ctx, belief=manager.belief_at if cfg.loiter_belief else None,
-                          precision_power=cfg.loiter_precision_power)
+            LoiterPlanner(ctx, belief=manager.belief_at if cfg.loiter_belief else None)
             if cfg.use_loiter else FlyToPoiPlanner(ctx))
         tracker: dict[str, float] = {}
         if cfg.use_maneuver:
@@ -610,18 +550,3 @@ register("holdall+relook")(_make("holdall+relook", relook_radius_m=10.0))
 register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))
 # the 2 s look-ahead, and no look floor for a target never fixed (team-holdall+lookahead2+first's piece)
 register("holdall+lookahead2+first")(_make("holdall+lookahead2+first", lookahead_s=2.0, unfixed_weight=1.0))
-# which target is held when no look is worth anything, and the loiter's pull by each target's sigma (or
-# variance): team-holdall+lookahead2+stay / +near1 / +near2's pieces
-register("holdall+lookahead2+stay")(_make("holdall+lookahead2+stay", lookahead_s=2.0, idle_stay=True))
-register("holdall+lookahead2+near1")(_make("holdall+lookahead2+near1", lookahead_s=2.0, loiter_precision_power=1.0))
-register("holdall+lookahead2+near2")(_make("holdall+lookahead2+near2", lookahead_s=2.0, loiter_precision_power=2.0))
-# a look, once its target is detected, held 5 / 10 measured frames (team-holdall+lookahead2+look5 / +look10's piece)
-register("holdall+lookahead2+look5")(_make("holdall+lookahead2+look5", lookahead_s=2.0, min_look_frames=5))
-register("holdall+lookahead2+look10")(_make("holdall+lookahead2+look10", lookahead_s=2.0, min_look_frames=10))
-# holding the current focus when no look is worth anything halves a re-look's pose changes: with a lower look floor
-register("holdall+lookahead2+stay+floor400")(_make("holdall+lookahead2+stay+floor400", lookahead_s=2.0, idle_stay=True,
-                                                   look_floor_m2=400.0))
-register("holdall+lookahead2+stay+floor600")(_make("holdall+lookahead2+stay+floor600", lookahead_s=2.0, idle_stay=True,
-                                                   look_floor_m2=600.0))
-# a detected focus kept while its velocity sigma is over 4 m/s (after a maneuver reset): +vdwell4's piece
-register("holdall+lookahead2+vdwell4")(_make("holdall+lookahead2+vdwell4", lookahead_s=2.0, velocity_dwell_sigma_mps=4.0))

@@ -36,18 +36,12 @@ class LoiterPlanner:
     is the distance to the belief's mean: the path keeps where a lost target may be in reach,
     not its drifting estimate.  The belief is read every frame (it may step a planner-only copy
     of the manager); without one, or for other tracks, the estimates are used.
-
-    With ``precision_power`` ``k > 0`` the pull term is ``eps sum_i s_i d_i^2`` with ``s_i`` the
-    target's position sigma to the power ``k`` over the mean of those: the goal moves toward the
-    targets whose error is largest (the next to be re-fixed), so their fixes are made from nearer,
-    where the GPS's down drift displaces a fix less.
     """
 
     def __init__(self, ctx: PlanningContext, reach_fraction: float = 0.85, grid: int = 15,
-                 belief: BeliefView | None = None, precision_power: float = 0.0) -> None:
-        if not 0.0 < reach_fraction <= 1.0 or grid < 2 or not precision_power >= 0.0:
-            raise ValueError("reach_fraction must lie in (0, 1], grid be at least 2 and precision_power non-negative")
-        self.precision_power = float(precision_power)
+                 belief: BeliefView | None = None) -> None:
+        if not 0.0 < reach_fraction <= 1.0 or grid < 2:
+            raise ValueError("reach_fraction must lie in (0, 1] and grid be at least 2")
         self.ctx = ctx
         self.belief = belief
         slant = reach_fraction * ctx.camera.range_m
@@ -90,12 +84,7 @@ class LoiterPlanner:
 
     def _plan(self, tracks: TrackArrays, view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None) -> FloatArray:
         pts, wts = self._points(tracks, view)
-        sigma = np.sqrt(tracks.P[:, 0, 0] + tracks.P[:, 1, 1])
-        w = 1.0 + sigma / 10.0
-        pull = None
-        if self.precision_power > 0.0:
-            s = np.maximum(sigma, 1e-6) ** self.precision_power
-            pull = s / s.mean()
+        w = 1.0 + np.sqrt(tracks.P[:, 0, 0] + tracks.P[:, 1, 1]) / 10.0
         p = (wts[:, :, None] * pts).sum(axis=1)  # (n, 2)
         lo, hi = p.min(axis=0), p.max(axis=0)
         best = 0.5 * (lo + hi)
@@ -104,7 +93,7 @@ class LoiterPlanner:
             d = np.linalg.norm(cand[:, None, :] - p[None, :, :], axis=2)  # (G, n)
             dk = np.linalg.norm(cand[:, None, None, :] - pts[None], axis=3)  # (G, n, M)
             hinge = (np.maximum(dk - self.reach_m, 0.0) ** 2 * wts[None]).sum(axis=2)  # (G, n)
-            cost = hinge @ w + 1e-3 * ((d**2).sum(axis=1) if pull is None else d**2 @ pull)
+            cost = hinge @ w + 1e-3 * (d**2).sum(axis=1)
             best = cand[int(np.argmin(cost))]
             step = (hi - lo) / (self._grid - 1)
             lo, hi = best - step, best + step

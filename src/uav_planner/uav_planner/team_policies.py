@@ -25,23 +25,6 @@
   the floor.
 * ``team-holdall+lookahead2+first``: ``+lookahead2``, and a target the team has never fixed
   (its cue only) worth a look without the floor (``HoldAllConfig.unfixed_weight``).
-* ``team-holdall+lookahead2+lonehelp``: ``+lookahead2``, and an aircraft whose group is one
-  target chooses its looks over every target (a look at another group's target in reach when
-  it is worth one, by the same look-ahead value), holding its own target when none is
-  (:attr:`~uav_planner.holdall.DwellingManager.idle_ids`); its path stays its group's.
-  ``+lonespare``, ``+lonelost`` and ``+lonefirst`` (``+first+lonefirst`` on
-  ``+lookahead2+first``) restrict its looks at the other groups' targets to those their
-  owners have no time for, to the lost or never fixed ones, and to the never fixed ones
-  (``TeamHoldAll``'s ``lone_help``).
-* ``team-holdall+lookahead2+stay`` (``HoldAllConfig.idle_stay``), ``+near1`` / ``+near2``
-  (``HoldAllConfig.loiter_precision_power``): ``+lookahead2`` whose aircraft hold their current
-  focus when no look is worth anything, or loiter nearer their most uncertain targets
-  (``+stay+floor400`` / ``+stay+floor600``: holding the focus, with a look floor of 400 /
-  600 m^2).
-* ``team-holdall+lookahead2+look5`` (``+look10``): ``+lookahead2`` whose looks, once their
-  target is detected, last 5 (10) measured frames (``HoldAllConfig.min_look_frames``);
-  ``+vdwell4``: a detected focus kept while its velocity sigma is over 4 m/s
-  (``HoldAllConfig.velocity_dwell_sigma_mps``).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -58,7 +41,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.states import NavState, TrackArrays, ids_key
-from uav_planner.holdall import DwellingManager
 from uav_planner.policy import (
     AircraftPolicy,
     FloatArray,
@@ -117,13 +99,6 @@ def team_maneuver(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy
     return TeamAircraft("team-maneuver", ctxs, index, make_policy("holdall", ctxs[index]).tracker_options)
 
 
-#: TeamHoldAll's lone_help modes and the suffix each adds to the policy's name
-_LONE_HELP = {"": "", "all": "+lonehelp", "spare": "+lonespare", "unfixed": "+lonefirst", "lost": "+lonelost"}
-#: how long a target unseen counts as lost for a lone helper (``lone_help="lost"``), s: longer than a
-#: group's usual re-look gap
-LOST_AFTER_S = 6.0
-
-
 class TeamHoldAll(AircraftPolicy):
     """One aircraft of ``team-holdall``: ``holdall`` on the targets the team assignment gives it.
 
@@ -137,14 +112,6 @@ class TeamHoldAll(AircraftPolicy):
             range); the name is then ``team-holdall+share``.
         base: the one-UAV policy each aircraft runs on its group (a ``holdall`` variant); the
             name is then ``team-<base>`` (without ``share_in_reach``).
-        lone_help: while this aircraft's group is one target (of several), its looks are chosen
-            over every track, its own target held when no look is worth anything: ``"all"`` any
-            target's look (the name is then ``team-<base>+lonehelp``); ``"spare"`` the member
-            of each other group worth the most is left to its owner, the lone aircraft takes
-            only the looks its owner has no time for (``+lonespare``); ``"unfixed"`` of the other
-            groups' targets only those never fixed (``+lonefirst``: first fixes sooner); ``"lost"``
-            only those never fixed or unseen for :data:`LOST_AFTER_S` (``+lonelost``: a second
-            camera on a search); ``""`` off.  (:attr:`~uav_planner.holdall.DwellingManager.gain_filter`.)
 
     Attributes:
         policy: the aircraft's own ``holdall`` policy.
@@ -152,13 +119,10 @@ class TeamHoldAll(AircraftPolicy):
     """
 
     def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
-                 share_in_reach: bool = False, base: str = "holdall", lone_help: str = "") -> None:
-        if lone_help not in _LONE_HELP:
-            raise ValueError(f"lone_help must be one of {sorted(_LONE_HELP)}, got {lone_help!r}")
+                 share_in_reach: bool = False, base: str = "holdall") -> None:
         self.policy = make_policy(base, ctxs[index])
-        super().__init__("team-holdall+share" if share_in_reach else f"team-{base}{_LONE_HELP[lone_help]}", index,
+        super().__init__("team-holdall+share" if share_in_reach else f"team-{base}", index,
                          self.policy.tracker_options)
-        self.lone_help = lone_help
         own = ctxs[index]
         self.reach_m = (math.sqrt(max(own.camera.range_m**2 - own.altitude_m**2, 0.0)) if share_in_reach
                         else None)
@@ -215,34 +179,8 @@ class TeamHoldAll(AircraftPolicy):
         return mine
 
     def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
-        """holdall's look, over the targets of this aircraft's group (every target for a lone helper)."""
-        mine = self._mine(tracks, navs, t_s)
-        manager = self.policy.manager
-        if self.lone_help and isinstance(manager, DwellingManager):
-            lone = mine.n == 1 and tracks.n > 1
-            manager.idle_ids = mine.ids if lone else None
-            manager.gain_filter = self._help_gains if lone and self.lone_help != "all" else None
-            if lone:
-                return manager.choose(tracks, navs[self.index], t_s)
-        return manager.choose(mine, navs[self.index], t_s)
-
-    def _help_gains(self, tracks: TrackArrays, gain: FloatArray) -> FloatArray:
-        """A lone helper's look worths (``lone_help``): the other groups' looks it leaves to their owners at 0."""
-        assert self.assignment is not None
-        out = gain.copy()
-        for k, ids in enumerate(self.assignment.ids_of_uav):
-            if k == self.index:
-                continue
-            rows = np.flatnonzero(np.isin(tracks.ids, ids))
-            if not rows.size:
-                continue
-            if self.lone_help == "spare":
-                out[rows[np.argmax(gain[rows])]] = 0.0  # the owner's own next look
-            else:  # "unfixed": only first fixes; "lost": and the searches
-                seen = tracks.last_seen_s[rows]
-                kept = np.isfinite(seen) & ((tracks.t_s - seen < LOST_AFTER_S) if self.lone_help == "lost" else True)
-                out[rows[kept]] = 0.0
-        return out
+        """holdall's look, over the targets of this aircraft's group."""
+        return self.policy.manager.choose(self._mine(tracks, navs, t_s), navs[self.index], t_s)
 
     def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
         """holdall's goal, over the targets of this aircraft's group."""
@@ -273,38 +211,5 @@ def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPo
 # the value of a look 2 (3, 4, 6) s on, or with a re-look deadline (radius 10 m, 20 m), or 2 s on and
 # the targets never fixed without the floor
 for _base in ("holdall+belief-loiter", "holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
-              "holdall+relook", "holdall+relook20", "holdall+lookahead2+first", "holdall+lookahead2+stay",
-              "holdall+lookahead2+near1", "holdall+lookahead2+near2", "holdall+lookahead2+look5",
-              "holdall+lookahead2+look10", "holdall+lookahead2+stay+floor400", "holdall+lookahead2+stay+floor600",
-              "holdall+lookahead2+vdwell4"):
+              "holdall+relook", "holdall+relook20", "holdall+lookahead2+first"):
     register_team(f"team-{_base}")(_team_on(_base))
-
-
-@register_team("team-holdall+lookahead2+lonehelp")
-def team_holdall_lonehelp(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team-holdall+lookahead2``, an aircraft with a lone target also looking at the others' targets."""
-    return TeamHoldAll(ctxs, index, base="holdall+lookahead2", lone_help="all")
-
-
-@register_team("team-holdall+lookahead2+lonespare")
-def team_holdall_lonespare(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``+lonehelp``, the lone aircraft leaving each other group's most needed member to its owner."""
-    return TeamHoldAll(ctxs, index, base="holdall+lookahead2", lone_help="spare")
-
-
-@register_team("team-holdall+lookahead2+first+lonefirst")
-def team_holdall_lonefirst(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team-holdall+lookahead2+first``, a lone aircraft also making the other groups' first fixes."""
-    return TeamHoldAll(ctxs, index, base="holdall+lookahead2+first", lone_help="unfixed")
-
-
-@register_team("team-holdall+lookahead2+lonelost")
-def team_holdall_lonelost(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team-holdall+lookahead2``, a lone aircraft also looking for the other groups' lost or never fixed targets."""
-    return TeamHoldAll(ctxs, index, base="holdall+lookahead2", lone_help="lost")
-
-
-@register_team("team-holdall+lookahead2+lonefirst")
-def team_holdall_lonefirst_floor(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``+first+lonefirst`` without ``+first``: the other groups' first fixes valued above the look floor."""
-    return TeamHoldAll(ctxs, index, base="holdall+lookahead2", lone_help="unfixed")
