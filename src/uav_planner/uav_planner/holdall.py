@@ -72,6 +72,7 @@ targets section through :class:`~uav_planner.policy.PlanningContext`
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -140,6 +141,16 @@ class HoldAllConfig:
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         loiter_belief: the loiter planner keeps the search belief's points in reach (the
             particles, weighted) instead of the tracks' estimates (:class:`LoiterPlanner`).
+        miss_fov_scale: a frame without a detection is evidence against the points inside the
+            FOV scaled by this (below 1: a margin inside the footprint, for the pointing's and the
+            attitude's errors, so a point near the footprint's edge is not ruled out); 1 uses the FOV.
+        particle_roughen_m: after a resampling, each particle's position moves by a normal draw
+            of this standard deviation per axis (regularisation: the copies of one particle spread
+            apart); 0 turns it off.
+        reseed_mass: a target whose search mass fell below this has its particles drawn again
+            from its track (:meth:`ParticleBelief.reseed`); 0 turns it off.
+        turn_interval_spread_s: the particles turn at renewal times, intervals uniform on the
+            mean interval +- this (:meth:`ParticleBelief._move_renewal`); 0: at the Poisson rate.
         maneuver_nis_gate: the tracker's maneuver gate (see ``EkfConfig.maneuver_nis_gate``).
         use_smooth_follow, follow_margin: re-centre on a seen focus in free steps (see
             :meth:`DwellingManager._approach`).
@@ -183,8 +194,14 @@ class HoldAllConfig:
     relook_radius_m: float = 0.0
     unfixed_weight: float = 0.0
     loiter_belief: bool = False  # measured, does not pay on paper (README); holdall+belief-loiter
+    miss_fov_scale: float = 1.0
+    particle_roughen_m: float = 0.0
+    reseed_mass: float = 0.0
+    turn_interval_spread_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.turn_interval_spread_s > 0.0 and not 0.0 < self.turn_interval_spread_s < 1.0 / self.turn_rate_per_s:
+            raise ValueError(f"turn_interval_spread_s must lie below the mean interval, got {self.turn_interval_spread_s}")
         if self.dwell_frames < 1:
             raise ValueError(f"dwell_frames must be at least 1, got {self.dwell_frames}")
         if not 0.0 < self.p_detect < 1.0:
@@ -193,8 +210,11 @@ class HoldAllConfig:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
         if self.sweep_directions < 1:
             raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
+        if not 0.0 < self.miss_fov_scale <= 1.0:
+            raise ValueError(f"miss_fov_scale must lie in (0, 1], got {self.miss_fov_scale}")
         if self.search_particles < 0 or not all(math.isfinite(v) and v >= 0.0 for v in (
-                self.look_floor_m2, self.lookahead_s, self.relook_radius_m, self.unfixed_weight)):
+                self.look_floor_m2, self.lookahead_s, self.relook_radius_m, self.unfixed_weight,
+                self.particle_roughen_m, self.reseed_mass, self.turn_interval_spread_s)):
             raise ValueError(f"search_particles, look_floor_m2, lookahead_s, relook_radius_m and unfixed_weight must be "
                              f"finite non-negative numbers, got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, "
                              f"{self.relook_radius_m} and {self.unfixed_weight}")
@@ -254,6 +274,8 @@ class DwellingManager:
         self.pose_ne_m: FloatArray | None = None  # a pose chosen for more than its focus (a pair)
         self._belief_view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None = None
         self._belief_t_s: float | None = None
+        self._miss_camera = (ctx.camera if self.cfg.miss_fov_scale == 1.0 else dataclasses.replace(
+            ctx.camera, fov_rad=self.cfg.miss_fov_scale * ctx.camera.fov_rad))  # the footprint misses rule out
         ang = 2.0 * math.pi * np.arange(self.cfg.sweep_directions) / self.cfg.sweep_directions
         self._sweep_dirs = np.column_stack([np.cos(ang), np.sin(ang)])  # (D, 2): the sweep's ground directions
         self._free_step: FloatArray | None = None  # the last point _approach re-aimed to without a pose change
@@ -354,8 +376,10 @@ class DwellingManager:
             # the camera looked at self.poi during the last frame: misses are evidence
             spread = self._spread(pts, tracks.P_ne)
             assert self.poi is not None  # usable implies a previous command
-            inside = fov_membership(self.poi[None, :2], spread.reshape(-1, 2), nav, self.ctx.camera)[0]
+            inside = fov_membership(self.poi[None, :2], spread.reshape(-1, 2), nav, self._miss_camera)[0]
             b.record_miss(~seen_now, inside.reshape(spread.shape[:3]).mean(axis=2))
+            if isinstance(b, ParticleBelief) and self.cfg.reseed_mass > 0.0:
+                b.reseed(tracks)  # in place: pts are b.p
             wts = b.posterior()
         if self.cfg.use_search:
             self._belief_view, self._belief_t_s = (tracks.ids, pts, wts), t_s
@@ -550,3 +574,11 @@ register("holdall+relook")(_make("holdall+relook", relook_radius_m=10.0))
 register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))
 # the 2 s look-ahead, and no look floor for a target never fixed (team-holdall+lookahead2+first's piece)
 register("holdall+lookahead2+first")(_make("holdall+lookahead2+first", lookahead_s=2.0, unfixed_weight=1.0))
+# the search belief's options (issue 9: the search is the gap to clairvoyant decisions)
+register("holdall+p300")(_make("holdall+p300", search_particles=300))
+register("holdall+pd07")(_make("holdall+pd07", p_detect=0.7))
+register("holdall+margin")(_make("holdall+margin", miss_fov_scale=0.8))
+register("holdall+roughen")(_make("holdall+roughen", particle_roughen_m=3.0))
+register("holdall+reseed")(_make("holdall+reseed", reseed_mass=0.05))
+register("holdall+renewal")(_make("holdall+renewal", turn_interval_spread_s=10.0))
+register("holdall+first")(_make("holdall+first", unfixed_weight=1.0))

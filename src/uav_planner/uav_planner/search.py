@@ -151,6 +151,13 @@ class ParticleBelief:
         self.w = np.full((n, K), 1.0 / K)
         self.mass = np.ones(n)
         self.anchored = np.zeros(n, dtype=bool)
+        self.next_turn_s: FloatArray | None = None  # renewal turns: each particle's next turn time
+
+    def _intervals(self, shape: tuple[int, ...]) -> FloatArray:
+        """Renewal turn intervals, uniform on the mean interval +- ``cfg.turn_interval_spread_s``."""
+        mean, half = 1.0 / self.cfg.turn_rate_per_s, self.cfg.turn_interval_spread_s
+        out: FloatArray = self.rng.uniform(mean - half, mean + half, size=shape)
+        return out
 
     def anchor(self, rows: NDArray[np.bool_], tracks: TrackArrays, t_s: float) -> None:
         """Draw ``rows``' particles from their tracks' position/velocity estimate and covariance.
@@ -189,6 +196,9 @@ class ParticleBelief:
         """Move every particle on by ``dt``; ``draws_only``: take the move's random draws alone (the
         generator then stands where the move leaves it), for particles about to be redrawn."""
         cfg = self.cfg
+        if cfg.turn_interval_spread_s > 0.0:
+            self._move_renewal(dt, draws_only)
+            return
         if not draws_only:
             self.p += dt * self.v
         turn = self.rng.random(self.w.shape) < 1.0 - math.exp(-cfg.turn_rate_per_s * dt)
@@ -202,6 +212,34 @@ class ParticleBelief:
             vn, ve = self.v[turn, 0], self.v[turn, 1]
             self.v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
         if self.area is not None:
+            outward = (np.abs(self.p) >= self.area) & (self.p * self.v > 0.0)
+            self.v = np.where(outward, -self.v, self.v)
+
+    def _move_renewal(self, dt: float, draws_only: bool) -> None:
+        """:meth:`_move` with turns at each particle's own renewal times (``turn_interval_spread_s``).
+
+        The scenario's targets turn after intervals drawn uniformly around the mean (not at a
+        Poisson rate): no target turns twice within the shortest interval, and none before it
+        from the run's start.  Each particle carries its next turn time (the first drawn one
+        interval after the belief's first frame, taken as the start of every target's clock)
+        through re-draws and resampling; when the move passes it the particle turns (random
+        sign) and draws its next interval.
+        """
+        t1 = self.t_s + dt
+        if self.next_turn_s is None:
+            self.next_turn_s = self.t_s + self._intervals(self.w.shape)  # the belief's first frame: every clock's start
+        if not draws_only:
+            self.p += dt * self.v
+        turn = self.next_turn_s <= t1 + 1e-9
+        if turn.any():
+            k = int(turn.sum())
+            self.next_turn_s[turn] += self._intervals((k,))
+            ang = np.where(self.rng.random(k) < 0.5, -1.0, 1.0) * self.cfg.turn_angle_rad
+            if not draws_only:
+                c, s = np.cos(ang), np.sin(ang)
+                vn, ve = self.v[turn, 0], self.v[turn, 1]
+                self.v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T
+        if self.area is not None and not draws_only:
             outward = (np.abs(self.p) >= self.area) & (self.p * self.v > 0.0)
             self.v = np.where(outward, -self.v, self.v)
 
@@ -219,6 +257,23 @@ class ParticleBelief:
         self.w[rows] = np.where(ok[:, None], w / np.where(ok, total, 1.0)[:, None], self.w[rows])
         self._resample(np.flatnonzero(rows))
 
+    def reseed(self, tracks: TrackArrays) -> NDArray[np.bool_]:
+        """Redraw the particles of targets whose search is used up from their tracks' estimates.
+
+        With ``cfg.reseed_mass > 0``: a target whose ``mass`` (the prior probability its misses
+        left) fell below it is not where its particles are; they are drawn again from its
+        track's current estimate and covariance (the tracker's prediction, whose covariance has
+        grown with the time unseen), and its mass is set back to one (a new search).  Off
+        (``0``): nothing changes.
+
+        Returns:
+            The rows redrawn (n,).
+        """
+        low = self.anchored & (self.mass < self.cfg.reseed_mass)
+        if low.any():
+            self.anchor(low, tracks, self.t_s)
+        return low
+
     def _resample(self, idx: NDArray[np.int64]) -> None:
         K = self.w.shape[1]
         ess = 1.0 / (self.w[idx] ** 2).sum(axis=1)
@@ -234,4 +289,8 @@ class ParticleBelief:
         pick = np.clip(pick, 0, K - 1)
         rows = low[:, None]
         self.p[low], self.v[low] = self.p[rows, pick], self.v[rows, pick]
+        if self.next_turn_s is not None:
+            self.next_turn_s[low] = self.next_turn_s[rows, pick]
         self.w[low] = 1.0 / K
+        if self.cfg.particle_roughen_m > 0.0:  # regularisation: copies of one particle spread apart
+            self.p[low] += self.cfg.particle_roughen_m * self.rng.standard_normal(self.p[low].shape)
