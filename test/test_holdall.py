@@ -181,7 +181,9 @@ def test_a_planner_only_copy_of_belief_loiter_plans_as_the_policy_does(ctx):
 
 @pytest.mark.parametrize("bad", [{"dwell_frames": 0}, {"p_detect": 1.0}, {"hypothesis_step_s": 0.0},
                                  {"search_particles": -1}, {"look_floor_m2": -1.0}, {"sweep_directions": 0},
-                                 {"lookahead_s": -1.0}, {"relook_radius_m": -1.0}])
+                                 {"lookahead_s": -1.0}, {"relook_radius_m": -1.0},
+                                 {"miss_fov_scale": 0.0}, {"particle_roughen_m": -1.0}, {"reseed_mass": -1.0},
+                                 {"turn_interval_spread_s": 30.0}])
 def test_bad_configuration_is_refused(bad):
     with pytest.raises(ValueError):
         HoldAllConfig(**bad)
@@ -549,3 +551,64 @@ def test_a_lost_target_beside_the_footprint_is_swept_to_without_a_pose_change(ct
             assert m._coverage(poi[None, :2], b.p[:, :, None, :], b.w, nav)[0, 0] > 0.9
         else:
             assert m.blind_until_s == pytest.approx(t + ctx.slew_time_s)
+
+
+def test_renewal_turns_wait_the_shortest_interval_then_come():
+    """Turn clocks: no particle turns within the shortest interval; by the longest, every one has."""
+    cfg = HoldAllConfig(search_particles=50, turn_interval_spread_s=10.0)  # intervals 20-40 s, as paper's targets
+    tracks = _tracks(0.0, [[0.0, 0.0]], [[5.0, 0.0]], [0.0], sigma=1e-3)
+    tracks.P[:, 2, 2] = tracks.P[:, 3, 3] = 1e-8
+    b = ParticleBelief(tracks.ids, cfg, area_half_width_m=None)
+    b.anchor(np.array([True]), tracks, 0.0)
+    for k in range(1, 196):
+        b.hypotheses(0.1 * k)
+    np.testing.assert_allclose(b.v[0], np.tile([5.0, 0.0], (50, 1)), atol=1e-3)  # 19.5 s: no turn yet
+    for k in range(196, 401):
+        b.hypotheses(0.1 * k)
+    assert np.all(np.abs(b.v[0, :, 0]) < 1e-6) or np.all(np.abs(b.v[0, :, 0] - 5.0) > 1.0)  # 40 s: each turned
+    assert np.all(b.next_turn_s[0] >= 40.0)
+    poisson = ParticleBelief(tracks.ids, HoldAllConfig(search_particles=50), area_half_width_m=None)
+    poisson.anchor(np.array([True]), tracks, 0.0)
+    for k in range(1, 196):
+        poisson.hypotheses(0.1 * k)
+    assert np.any(np.abs(poisson.v[0, :, 0] - 5.0) > 1.0)  # the Poisson model turns some before 20 s
+
+
+def test_roughening_spreads_the_copies_a_resampling_makes():
+    for rough, distinct in ((0.0, lambda d: d < 20), (2.0, lambda d: d == 40)):
+        cfg = HoldAllConfig(search_particles=40, particle_roughen_m=rough)
+        tracks = _tracks(0.0, [[0.0, 0.0]], [[0.0, 0.0]], [0.0], sigma=10.0)
+        b = ParticleBelief(tracks.ids, cfg, None)
+        b.anchor(np.array([True]), tracks, 0.0)
+        keep = np.zeros((1, 40))
+        keep[0, np.argsort(b.p[0, :, 0])[8:]] = 1.0  # all but the 8 southernmost missed in view
+        b.record_miss(np.array([True]), keep)
+        b.record_miss(np.array([True]), keep)  # resampled, nearly all onto the 8
+        assert distinct(np.unique(b.p[0].round(9), axis=0).shape[0]), rough
+
+
+def test_a_used_up_search_is_drawn_again_from_the_track():
+    cfg = HoldAllConfig(search_particles=40, reseed_mass=0.05)
+    tracks = _tracks(0.0, [[0.0, 0.0]], [[0.0, 0.0]], [0.0], sigma=5.0)
+    b = ParticleBelief(tracks.ids, cfg, None)
+    b.anchor(np.array([True]), tracks, 0.0)
+    b.record_miss(np.array([True]), np.ones((1, 40)))  # everything searched: mass 0.1
+    assert not b.reseed(tracks).any() and b.mass[0] == pytest.approx(0.1)
+    b.record_miss(np.array([True]), np.ones((1, 40)))  # 0.01: under the threshold
+    moved = _tracks(0.0, [[100.0, 0.0]], [[0.0, 0.0]], [0.0], sigma=5.0)
+    assert b.reseed(moved).all() and b.mass[0] == 1.0
+    assert abs(float(b.p[0, :, 0].mean()) - 100.0) < 5.0
+    off = ParticleBelief(tracks.ids, HoldAllConfig(search_particles=40), None)
+    off.anchor(np.array([True]), tracks, 0.0)
+    off.record_miss(np.array([True]), np.ones((1, 40)))
+    off.record_miss(np.array([True]), np.ones((1, 40)))
+    assert not off.reseed(moved).any()
+
+
+def test_the_miss_margin_leaves_a_point_at_the_footprint_s_edge_possible(ctx):
+    from uav_planner.dwg_mpc import fov_membership
+    nav = _nav()
+    edge = np.array([[100.0 * math.tan(math.radians(14.0)), 0.0]])  # 14 deg off nadir: inside the 15 deg half FOV
+    for scale, inside in ((1.0, True), (0.8, False)):
+        m = DwellingManager(ctx, HoldAllConfig.for_context(ctx, miss_fov_scale=scale))
+        assert bool(fov_membership(np.zeros((1, 2)), edge, nav, m._miss_camera)[0, 0]) is inside

@@ -52,6 +52,13 @@ poses, the sweep and the particles):
   hypotheses.  Frames in which a sample lay inside a usable FOV without a detection lower its
   weight (negative information), so the camera goes to where the target still may be.  Departs
   from the paper, whose EKF prediction alone says where to look.
+* **softened negative information** (``p_detect``, ``miss_fov_scale``; ``holdall+soft5``, off
+  by default): a frame without a detection is weaker evidence against the points it covered.
+  The frames of one pose share their pointing and attitude errors, so a point that one frame
+  wrongly rules out (the target near the footprint's edge, outside the real footprint) is ruled
+  out by the next frames too: independent misses at the measured detection rate kill the
+  particles at the target in a few frames.  A smaller per-frame ``p_detect`` and a footprint
+  shrunk by ``miss_fov_scale`` for the misses temper that.
 * **loiter** (:class:`LoiterPlanner`): the UAV flies to the point that keeps every estimated
   target within reach of the camera (the most uncertain ones weigh most), so that every target
   stays within reach of the gimbal.  Departs from Eqs. (19)-(23), which fly toward one target and
@@ -149,6 +156,9 @@ class HoldAllConfig:
             apart); 0 turns it off.
         reseed_mass: a target whose search mass fell below this has its particles drawn again
             from its track (:meth:`ParticleBelief.reseed`); 0 turns it off.
+        gain_power: a look is worth ``var^p - floor^p`` (``p`` this, above zero) instead of
+            ``var - floor``: below 1 a lost target's large expected squared error weighs less
+            against the re-fixes (``0.5``: the error's RMS, as the mean error scores it).
         turn_interval_spread_s: the particles turn at renewal times, intervals uniform on the
             mean interval +- this (:meth:`ParticleBelief._move_renewal`); 0: at the Poisson rate.
         maneuver_nis_gate: the tracker's maneuver gate (see ``EkfConfig.maneuver_nis_gate``).
@@ -198,6 +208,7 @@ class HoldAllConfig:
     particle_roughen_m: float = 0.0
     reseed_mass: float = 0.0
     turn_interval_spread_s: float = 0.0
+    gain_power: float = 1.0
 
     def __post_init__(self) -> None:
         if self.turn_interval_spread_s > 0.0 and not 0.0 < self.turn_interval_spread_s < 1.0 / self.turn_rate_per_s:
@@ -210,6 +221,8 @@ class HoldAllConfig:
             raise ValueError("hypothesis_step_s and max_unseen_s must be positive, turn_rate_per_s non-negative")
         if self.sweep_directions < 1:
             raise ValueError(f"sweep_directions must be at least 1, got {self.sweep_directions}")
+        if not 0.0 < self.gain_power <= 2.0:
+            raise ValueError(f"gain_power must lie in (0, 2], got {self.gain_power}")
         if not 0.0 < self.miss_fov_scale <= 1.0:
             raise ValueError(f"miss_fov_scale must lie in (0, 1], got {self.miss_fov_scale}")
         if self.search_particles < 0 or not all(math.isfinite(v) and v >= 0.0 for v in (
@@ -469,7 +482,10 @@ class DwellingManager:
         unfixed = np.isneginf(tracks.last_seen_s) if self.cfg.unfixed_weight > 0.0 else None
         if unfixed is not None:
             floor = np.where(unfixed, 0.0, floor)
-        gain = np.maximum(var - floor, 0.0)
+        if self.cfg.gain_power != 1.0:  # the error's power above the floor's (1: the squared error)
+            gain = np.maximum(var**self.cfg.gain_power - floor**self.cfg.gain_power, 0.0)
+        else:
+            gain = np.maximum(var - floor, 0.0)
         if unfixed is not None:
             gain = np.where(unfixed, self.cfg.unfixed_weight * gain, gain)
         if not gain.any():  # no target is worth a look: every pose is worth 0, and the first is chosen
@@ -574,11 +590,28 @@ register("holdall+relook")(_make("holdall+relook", relook_radius_m=10.0))
 register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))
 # the 2 s look-ahead, and no look floor for a target never fixed (team-holdall+lookahead2+first's piece)
 register("holdall+lookahead2+first")(_make("holdall+lookahead2+first", lookahead_s=2.0, unfixed_weight=1.0))
-# the search belief's options (issue 9: the search is the gap to clairvoyant decisions)
-register("holdall+p300")(_make("holdall+p300", search_particles=300))
-register("holdall+pd07")(_make("holdall+pd07", p_detect=0.7))
-register("holdall+margin")(_make("holdall+margin", miss_fov_scale=0.8))
-register("holdall+roughen")(_make("holdall+roughen", particle_roughen_m=3.0))
-register("holdall+reseed")(_make("holdall+reseed", reseed_mass=0.05))
-register("holdall+renewal")(_make("holdall+renewal", turn_interval_spread_s=10.0))
-register("holdall+first")(_make("holdall+first", unfixed_weight=1.0))
+# the search belief's and the look value's options of issue 9 (measured on paper's development
+# seeds: README, "The search belief"); holdall+soft5, the softened negative information, paid on every one
+_SEARCH_VARIANTS: dict[str, dict[str, Any]] = {
+    "holdall+soft5": {"miss_fov_scale": 0.8, "p_detect": 0.5},
+    "holdall+soft": {"miss_fov_scale": 0.8, "p_detect": 0.7},
+    "holdall+soft3": {"miss_fov_scale": 0.8, "p_detect": 0.3},
+    "holdall+soft7": {"miss_fov_scale": 0.7, "p_detect": 0.7},
+    "holdall+soft5m9": {"miss_fov_scale": 0.9, "p_detect": 0.5},
+    "holdall+pd07": {"p_detect": 0.7},
+    "holdall+pd05": {"p_detect": 0.5},
+    "holdall+margin": {"miss_fov_scale": 0.8},
+    "holdall+margin9": {"miss_fov_scale": 0.9},
+    "holdall+p300": {"search_particles": 300},
+    "holdall+roughen": {"particle_roughen_m": 3.0},
+    "holdall+reseed": {"reseed_mass": 0.05},
+    "holdall+renewal": {"turn_interval_spread_s": 10.0},  # paper's 20-40 s (the context gives the mean only)
+    "holdall+first": {"unfixed_weight": 1.0},
+    "holdall+eps03": {"exhausted_eps": 0.3},
+    "holdall+eps003": {"exhausted_eps": 0.03},
+    "holdall+sqrtgain": {"gain_power": 0.5},
+    "holdall+gain075": {"gain_power": 0.75},
+    "holdall+gain15": {"gain_power": 1.5},
+}
+for _name, _switches in _SEARCH_VARIANTS.items():
+    register(_name)(_make(_name, **_switches))

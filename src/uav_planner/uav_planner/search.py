@@ -207,10 +207,17 @@ class ParticleBelief:
                 self.rng.random(int(turn.sum()))
             return
         if turn.any():
-            ang = np.where(self.rng.random(int(turn.sum())) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad
-            c, s = np.cos(ang), np.sin(ang)
-            vn, ve = self.v[turn, 0], self.v[turn, 1]
-            self.v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
+            self._turn(turn, np.where(self.rng.random(int(turn.sum())) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad)
+        self._reflect()
+
+    def _turn(self, turn: NDArray[np.bool_], ang: FloatArray) -> None:
+        """Rotate the velocity of the particles ``turn`` (n, K) by ``ang`` (one angle each, rad)."""
+        c, s = np.cos(ang), np.sin(ang)
+        vn, ve = self.v[turn, 0], self.v[turn, 1]
+        self.v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
+
+    def _reflect(self) -> None:
+        """Reflect the outward velocity component of the particles at the area's edges."""
         if self.area is not None:
             outward = (np.abs(self.p) >= self.area) & (self.p * self.v > 0.0)
             self.v = np.where(outward, -self.v, self.v)
@@ -236,12 +243,9 @@ class ParticleBelief:
             self.next_turn_s[turn] += self._intervals((k,))
             ang = np.where(self.rng.random(k) < 0.5, -1.0, 1.0) * self.cfg.turn_angle_rad
             if not draws_only:
-                c, s = np.cos(ang), np.sin(ang)
-                vn, ve = self.v[turn, 0], self.v[turn, 1]
-                self.v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T
-        if self.area is not None and not draws_only:
-            outward = (np.abs(self.p) >= self.area) & (self.p * self.v > 0.0)
-            self.v = np.where(outward, -self.v, self.v)
+                self._turn(turn, ang)
+        if not draws_only:
+            self._reflect()
 
     def posterior(self) -> FloatArray:
         """The current normalised weights (n, K)."""
