@@ -183,7 +183,7 @@ def test_a_planner_only_copy_of_belief_loiter_plans_as_the_policy_does(ctx):
                                  {"search_particles": -1}, {"look_floor_m2": -1.0}, {"sweep_directions": 0},
                                  {"lookahead_s": -1.0}, {"relook_radius_m": -1.0},
                                  {"miss_fov_scale": 0.0}, {"particle_roughen_m": -1.0}, {"reseed_mass": -1.0},
-                                 {"turn_interval_spread_s": 30.0}])
+                                 {"turn_interval_spread_s": 30.0}, {"gain_power": 0.0}])
 def test_bad_configuration_is_refused(bad):
     with pytest.raises(ValueError):
         HoldAllConfig(**bad)
@@ -612,3 +612,18 @@ def test_the_miss_margin_leaves_a_point_at_the_footprint_s_edge_possible(ctx):
     for scale, inside in ((1.0, True), (0.8, False)):
         m = DwellingManager(ctx, HoldAllConfig.for_context(ctx, miss_fov_scale=scale))
         assert bool(fov_membership(np.zeros((1, 2)), edge, nav, m._miss_camera)[0, 0]) is inside
+
+
+def test_a_gain_power_under_one_weighs_a_large_error_less_against_a_re_fix(ctx):
+    """A (1,200 m^2, in view) and B (3,000 m^2, a pose change away), floor 800 m^2: the squared error
+    (power 1) makes B's 2,200 / 2.5 s beat A's 400 / 0.5 s; its root (power 0.5) makes A's
+    (34.6 - 28.3) / 0.5 s beat B's (54.8 - 28.3) / 2.5 s."""
+    p = [[100.0, 0.0], [-100.0, 80.0]]
+    tracks = _tracks(5.0, p, np.zeros((2, 2)), [5.0, 5.0])
+    tracks.P[:, 0, 0] = tracks.P[:, 1, 1] = np.array([600.0, 1500.0])
+    for power, focus in ((1.0, 1), (0.5, 0)):
+        m = DwellingManager(ctx, HoldAllConfig(gain_power=power, look_floor_m2=800.0, pair_poses=False,
+                                               sweep_poses=False, use_search=False))
+        m.poi = np.array([100.0, 0.0, 0.0])
+        m.choose(tracks, _nav(5.0), 5.0)
+        assert m.focus == focus, power
