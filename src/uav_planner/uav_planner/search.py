@@ -135,6 +135,9 @@ class ParticleBelief:
     a particle lay inside the FOV without a detection multiplies its weight by ``1 - p_d``
     (negative information); ``mass`` is the prior probability the misses left.  Resampled
     (systematic, per target) when the effective sample size falls under a quarter of ``K``.
+    Options of the configuration, all off by default: turns at renewal times instead of the
+    Poisson rate (``turn_interval_spread_s``, :meth:`_move_renewal`), a position jitter after a
+    resampling (``particle_roughen_m``), and a redraw of a used-up search (:meth:`reseed`).
     The interface is :class:`SearchBelief`'s: the manager treats particles as hypotheses.
     The random draws come from a generator seeded by ``cfg.particle_seed``, so a run repeats.
     """
