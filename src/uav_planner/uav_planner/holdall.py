@@ -619,3 +619,4 @@ _SOFT5 = _SEARCH_VARIANTS["holdall+soft5"]
 register("holdall+soft5+p300")(_make("holdall+soft5+p300", search_particles=300, **_SOFT5))
 register("holdall+soft5+roughen")(_make("holdall+soft5+roughen", particle_roughen_m=3.0, **_SOFT5))
 register("holdall+soft5+eps003")(_make("holdall+soft5+eps003", exhausted_eps=0.03, **_SOFT5))
+register("holdall+soft5+p600")(_make("holdall+soft5+p600", search_particles=600, **_SOFT5))
