@@ -183,3 +183,13 @@ def test_team_holdall_variants_run_their_holdall_variant_per_aircraft(ctx, name,
     cfg = pol.policy.manager.cfg
     assert (cfg.lookahead_s, cfg.relook_radius_m, cfg.unfixed_weight) == (lookahead_s, relook_m, unfixed)
     assert cfg.look_floor_m2 == 800.0  # only the value of a look changes, not the floor
+
+
+def test_team_holdall_lookahead2_soft5_runs_the_softened_search_per_aircraft(ctx):
+    from uav_planner.policy import make_aircraft_policy
+
+    pol = make_aircraft_policy("team-holdall+lookahead2+soft5", [ctx, ctx], 0)
+    cfg = pol.policy.manager.cfg
+    base = make_aircraft_policy("team-holdall+lookahead2", [ctx, ctx], 0).policy.manager.cfg
+    assert pol.policy.name == "holdall+lookahead2+soft5" and cfg.lookahead_s == 2.0
+    assert (cfg.p_detect, cfg.miss_fov_scale) == (0.5, 0.8) != (base.p_detect, base.miss_fov_scale)

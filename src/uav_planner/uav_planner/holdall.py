@@ -620,3 +620,5 @@ register("holdall+soft5+p300")(_make("holdall+soft5+p300", search_particles=300,
 register("holdall+soft5+roughen")(_make("holdall+soft5+roughen", particle_roughen_m=3.0, **_SOFT5))
 register("holdall+soft5+eps003")(_make("holdall+soft5+eps003", exhausted_eps=0.03, **_SOFT5))
 register("holdall+soft5+p600")(_make("holdall+soft5+p600", search_particles=600, **_SOFT5))
+# the softened negative information with the 2 s look-ahead (team-holdall+lookahead2+soft5's piece)
+register("holdall+lookahead2+soft5")(_make("holdall+lookahead2+soft5", lookahead_s=2.0, **_SOFT5))

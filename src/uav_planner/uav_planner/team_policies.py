@@ -25,6 +25,9 @@
   the floor.
 * ``team-holdall+lookahead2+first``: ``+lookahead2``, and a target the team has never fixed
   (its cue only) worth a look without the floor (``HoldAllConfig.unfixed_weight``).
+* ``team-holdall+lookahead2+soft5``: ``+lookahead2``, each aircraft's search belief taking a
+  frame without a detection as weaker evidence (``holdall+soft5``: detection probability 0.5,
+  misses counted over 0.8 of the FOV).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -209,7 +212,7 @@ def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPo
 
 # team-holdall whose aircraft fly holdall+belief-loiter's path (the search belief kept in reach), with
 # the value of a look 2 (3, 4, 6) s on, or with a re-look deadline (radius 10 m, 20 m), or 2 s on and
-# the targets never fixed without the floor
+# the targets never fixed without the floor, or 2 s on with the softened negative information
 for _base in ("holdall+belief-loiter", "holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
-              "holdall+relook", "holdall+relook20", "holdall+lookahead2+first"):
+              "holdall+relook", "holdall+relook20", "holdall+lookahead2+first", "holdall+lookahead2+soft5"):
     register_team(f"team-{_base}")(_team_on(_base))
