@@ -183,9 +183,12 @@ def test_a_planner_only_copy_of_belief_loiter_plans_as_the_policy_does(ctx):
                                  {"search_particles": -1}, {"look_floor_m2": -1.0}, {"sweep_directions": 0},
                                  {"lookahead_s": -1.0}, {"relook_radius_m": -1.0},
                                  {"miss_fov_scale": 0.0}, {"particle_roughen_m": -1.0}, {"reseed_mass": -1.0},
-                                 {"turn_interval_spread_s": 30.0}, {"gain_power": 0.0}])
+                                 {"turn_interval_spread_s": 30.0}, {"gain_power": 0.0}, {"gain_power": 2.5},
+                                 {"p_detect": 0.0}, {"reseed_mass": 1.0},
+                                 {"turn_interval_spread_s": 5.0, "turn_rate_per_s": 0.0},
+                                 {"turn_interval_spread_s": -1.0}])
 def test_bad_configuration_is_refused(bad):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=next(iter(bad))):
         HoldAllConfig(**bad)
 
 
@@ -565,7 +568,8 @@ def test_renewal_turns_wait_the_shortest_interval_then_come():
     np.testing.assert_allclose(b.v[0], np.tile([5.0, 0.0], (50, 1)), atol=1e-3)  # 19.5 s: no turn yet
     for k in range(196, 401):
         b.hypotheses(0.1 * k)
-    assert np.all(np.abs(b.v[0, :, 0]) < 1e-6) or np.all(np.abs(b.v[0, :, 0] - 5.0) > 1.0)  # 40 s: each turned
+    assert np.all(np.abs(b.v[0, :, 0] - 5.0) > 1.0)  # 40 s: each has turned (once or more, +-90 deg each)
+    np.testing.assert_allclose(np.linalg.norm(b.v[0], axis=1), 5.0, atol=1e-3)  # at the same speed
     assert np.all(b.next_turn_s[0] >= 40.0)
     poisson = ParticleBelief(tracks.ids, HoldAllConfig(search_particles=50), area_half_width_m=None)
     poisson.anchor(np.array([True]), tracks, 0.0)

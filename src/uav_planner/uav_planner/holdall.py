@@ -52,13 +52,13 @@ poses, the sweep and the particles):
   hypotheses.  Frames in which a sample lay inside a usable FOV without a detection lower its
   weight (negative information), so the camera goes to where the target still may be.  Departs
   from the paper, whose EKF prediction alone says where to look.
-* **softened negative information** (``p_detect``, ``miss_fov_scale``; ``holdall+soft5``, off
-  by default): a frame without a detection is weaker evidence against the points it covered.
-  The frames of one pose share their pointing and attitude errors, so a point that one frame
-  wrongly rules out (the target near the footprint's edge, outside the real footprint) is ruled
-  out by the next frames too: independent misses at the measured detection rate kill the
-  particles at the target in a few frames.  A smaller per-frame ``p_detect`` and a footprint
-  shrunk by ``miss_fov_scale`` for the misses temper that.
+* **softened negative information** (``p_detect`` below its 0.9 and ``miss_fov_scale`` below 1;
+  ``holdall+soft5``, not the default): a frame without a detection is weaker evidence against
+  the points it covered.  The frames of one pose share their pointing and attitude errors, so a
+  point that one frame wrongly rules out (the target near the footprint's edge, outside the
+  real footprint) is ruled out by the next frames too, where independent misses at the
+  detection rate would multiply.  A smaller per-frame ``p_detect`` and a footprint shrunk by
+  ``miss_fov_scale`` for the misses temper that.
 * **loiter** (:class:`LoiterPlanner`): the UAV flies to the point that keeps every estimated
   target within reach of the camera (the most uncertain ones weigh most), so that every target
   stays within reach of the gimbal.  Departs from Eqs. (19)-(23), which fly toward one target and
@@ -124,7 +124,9 @@ class HoldAllConfig:
             anchor are not hypothesised).
         extend_hypotheses: keep moving every hypothesis past ``max_unseen_s`` (see
             :meth:`SearchBelief.hypotheses`); False freezes them there, as before.
-        p_detect: probability of a detection of a target inside a usable FOV.
+        p_detect: the weight of a frame without a detection as evidence: a point inside a usable
+            FOV keeps ``1 - p_detect`` of its weight (the detection probability, were the frames'
+            misses independent; ``holdall+soft5``'s 0.5 is a softer weight than the 0.9 default).
         max_look_s: the longest a focus is kept without its dwell being met (slew included).
         max_focus_candidates: how many of the most uncertain targets are scored as the next focus.
         search_particles: samples per target of the search belief (:class:`ParticleBelief`); 0
@@ -153,10 +155,11 @@ class HoldAllConfig:
             attitude's errors, so a point near the footprint's edge is not ruled out); 1 uses the FOV.
         particle_roughen_m: after a resampling, each particle's position moves by a normal draw
             of this standard deviation per axis (regularisation: the copies of one particle spread
-            apart); 0 turns it off.
-        reseed_mass: a target whose search mass fell below this has its particles drawn again
-            from its track (:meth:`ParticleBelief.reseed`); 0 turns it off.
-        gain_power: a look is worth ``var^p - floor^p`` (``p`` this, above zero) instead of
+            apart); 0 turns it off.  Like ``reseed_mass`` and ``turn_interval_spread_s``, an option
+            of the particles: without them (``search_particles`` 0) it does nothing.
+        reseed_mass: a target whose search mass fell below this (in [0, 1)) has its particles
+            drawn again from its track (:meth:`ParticleBelief.reseed`); 0 turns it off.
+        gain_power: a look is worth ``var^p - floor^p`` (``p`` this, in (0, 2]) instead of
             ``var - floor``: below 1 a lost target's large expected squared error weighs less
             against the re-fixes (``0.5``: the error's RMS, as the mean error scores it).
         turn_interval_spread_s: the particles turn at renewal times, intervals uniform on the
@@ -211,8 +214,6 @@ class HoldAllConfig:
     gain_power: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.turn_interval_spread_s > 0.0 and not 0.0 < self.turn_interval_spread_s < 1.0 / self.turn_rate_per_s:
-            raise ValueError(f"turn_interval_spread_s must lie below the mean interval, got {self.turn_interval_spread_s}")
         if self.dwell_frames < 1:
             raise ValueError(f"dwell_frames must be at least 1, got {self.dwell_frames}")
         if not 0.0 < self.p_detect < 1.0:
@@ -225,12 +226,20 @@ class HoldAllConfig:
             raise ValueError(f"gain_power must lie in (0, 2], got {self.gain_power}")
         if not 0.0 < self.miss_fov_scale <= 1.0:
             raise ValueError(f"miss_fov_scale must lie in (0, 1], got {self.miss_fov_scale}")
-        if self.search_particles < 0 or not all(math.isfinite(v) and v >= 0.0 for v in (
-                self.look_floor_m2, self.lookahead_s, self.relook_radius_m, self.unfixed_weight,
-                self.particle_roughen_m, self.reseed_mass, self.turn_interval_spread_s)):
-            raise ValueError(f"search_particles, look_floor_m2, lookahead_s, relook_radius_m and unfixed_weight must be "
-                             f"finite non-negative numbers, got {self.search_particles}, {self.look_floor_m2}, {self.lookahead_s}, "
-                             f"{self.relook_radius_m} and {self.unfixed_weight}")
+        if self.search_particles < 0:
+            raise ValueError(f"search_particles must be non-negative, got {self.search_particles}")
+        for field in ("look_floor_m2", "lookahead_s", "relook_radius_m", "unfixed_weight", "particle_roughen_m",
+                      "reseed_mass", "turn_interval_spread_s"):
+            value = getattr(self, field)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{field} must be a finite non-negative number, got {value}")
+        if self.reseed_mass >= 1.0:
+            raise ValueError(f"reseed_mass must lie in [0, 1) (a search's mass is at most 1), got {self.reseed_mass}")
+        if self.turn_interval_spread_s > 0.0 and not (
+                self.turn_rate_per_s > 0.0 and self.turn_interval_spread_s < 1.0 / self.turn_rate_per_s):
+            raise ValueError(f"turn_interval_spread_s must lie below the mean turn interval (1 / turn_rate_per_s, "
+                             f"which must be positive), got {self.turn_interval_spread_s} with turn_rate_per_s "
+                             f"{self.turn_rate_per_s}")
 
     @classmethod
     def for_context(cls, ctx: PlanningContext, **changes: Any) -> HoldAllConfig:
@@ -483,7 +492,7 @@ class DwellingManager:
         if unfixed is not None:
             floor = np.where(unfixed, 0.0, floor)
         if self.cfg.gain_power != 1.0:  # the error's power above the floor's (1: the squared error)
-            gain = np.maximum(var**self.cfg.gain_power - floor**self.cfg.gain_power, 0.0)
+            gain = np.maximum(np.maximum(var, 0.0)**self.cfg.gain_power - floor**self.cfg.gain_power, 0.0)
         else:
             gain = np.maximum(var - floor, 0.0)
         if unfixed is not None:
@@ -591,7 +600,8 @@ register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))
 # the 2 s look-ahead, and no look floor for a target never fixed (team-holdall+lookahead2+first's piece)
 register("holdall+lookahead2+first")(_make("holdall+lookahead2+first", lookahead_s=2.0, unfixed_weight=1.0))
 # the search belief's and the look value's options of issue 9 (measured on paper's development
-# seeds: README, "The search belief"); holdall+soft5, the softened negative information, paid on every one
+# seeds: README, "The search belief"); holdall+renewal assumes paper's 20-40 s turn intervals
+# (the context carries the mean interval only)
 _SEARCH_VARIANTS: dict[str, dict[str, Any]] = {
     "holdall+soft5": {"miss_fov_scale": 0.8, "p_detect": 0.5},
     "holdall+soft": {"miss_fov_scale": 0.8, "p_detect": 0.7},

@@ -235,7 +235,10 @@ class ParticleBelief:
         from the run's start.  Each particle carries its next turn time (the first drawn one
         interval after the belief's first frame, taken as the start of every target's clock)
         through re-draws and resampling; when the move passes it the particle turns (random
-        sign) and draws its next interval.
+        sign) and draws its next interval, at most one turn per particle and move (a move is
+        a frame, far shorter than the shortest interval).  A belief built anew (the manager
+        rebuilds it when the track ids change) starts every clock again: an approximation of
+        the targets' own phases.
         """
         t1 = self.t_s + dt
         if self.next_turn_s is None:
