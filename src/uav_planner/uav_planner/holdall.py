@@ -483,7 +483,7 @@ class DwellingManager:
         # best look is one of them, and scoring only these keeps a decision cheap for many targets
         k = self.cfg.max_focus_candidates
         cand = np.arange(tracks.n) if tracks.n <= k else np.argsort(-var, kind="stable")[:k]
-        floor: FloatArray | float = self.cfg.look_floor_m2  # every target's, unless below
+        floor: FloatArray | float = self.cfg.look_floor_m2  # one scalar for every target, unless a target's is lowered (np.where below)
         if self.cfg.relook_radius_m > 0.0:
             deadline = relook_deadline_s(np.linalg.norm(tracks.x[:, 2:4], axis=1), self.cfg.relook_radius_m,
                                          self.cfg.turn_angle_rad, self.cfg.turn_rate_per_s)
