@@ -81,7 +81,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -91,7 +90,6 @@ from numpy.typing import NDArray
 from uav_msgs_py.geometry.pointing import pointing_angle_rad
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.dwg_mpc import fov_membership
-from uav_planner.loiter import LoiterPlanner
 from uav_planner.looks import (
     look_value,
     pair_midpoints,
@@ -99,7 +97,7 @@ from uav_planner.looks import (
     relook_deadline_s,
     sigma_spread,
 )
-from uav_planner.policy import FlyToPoiPlanner, PlanningContext, Policy, ground_point, register
+from uav_planner.policy import PlanningContext, ground_point
 from uav_planner.search import ParticleBelief, SearchBelief
 
 FloatArray = NDArray[np.float64]
@@ -553,82 +551,3 @@ def _same_ids(a: NDArray[np.int64], b: NDArray[np.int64]) -> bool:
     if a.dtype == b.dtype and a.dtype.kind in "iu":
         return a.shape == b.shape and a.tobytes() == b.tobytes()
     return bool(np.array_equal(a, b))
-
-
-def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
-    def factory(ctx: PlanningContext) -> Policy:
-        cfg = HoldAllConfig.for_context(ctx, **switches)
-        manager = DwellingManager(ctx, cfg)
-        planner: LoiterPlanner | FlyToPoiPlanner = (
-            LoiterPlanner(ctx, belief=manager.belief_at if cfg.loiter_belief else None)
-            if cfg.use_loiter else FlyToPoiPlanner(ctx))
-        tracker: dict[str, float] = {}
-        if cfg.use_maneuver:
-            tracker["maneuver_nis_gate"] = cfg.maneuver_nis_gate
-            if ctx.area_half_width_m is not None:
-                tracker["area_half_width_m"] = ctx.area_half_width_m
-            if cfg.unseen_velocity_decay_s > 0.0:
-                tracker["unseen_velocity_decay_s"] = cfg.unseen_velocity_decay_s
-                tracker["unseen_decay_after_s"] = cfg.unseen_decay_after_s
-        return Policy(name, manager, planner, tracker)
-
-    return factory
-
-
-register("holdall")(_make("holdall"))
-# the first release's holdall (one-turn hypotheses, one pose per target, no sweep, every variance worth a look)
-register("holdall-v1")(_make("holdall-v1", search_particles=0, pair_poses=False, look_floor_m2=0.0,
-                             sweep_poses=False))
-register("holdall-no-particles")(_make("holdall-no-particles", search_particles=0))
-register("holdall-no-pairs")(_make("holdall-no-pairs", pair_poses=False))
-register("holdall-no-floor")(_make("holdall-no-floor", look_floor_m2=0.0))
-register("holdall+dwell")(_make("holdall+dwell", use_dwell=True))
-register("holdall-no-slew")(_make("holdall-no-slew", use_slew_cost=False))
-register("holdall-no-search")(_make("holdall-no-search", use_search=False))
-register("holdall-no-loiter")(_make("holdall-no-loiter", use_loiter=False))
-register("holdall-no-sweep")(_make("holdall-no-sweep", sweep_poses=False))
-register("holdall-no-maneuver")(_make("holdall-no-maneuver", use_maneuver=False))
-register("holdall+belief-loiter")(_make("holdall+belief-loiter", loiter_belief=True))
-# a look valued by the error the target would have a few seconds on (team-holdall+lookahead's piece)
-register("holdall+lookahead")(_make("holdall+lookahead", lookahead_s=3.0))
-register("holdall+lookahead6")(_make("holdall+lookahead6", lookahead_s=6.0))
-register("holdall+lookahead2")(_make("holdall+lookahead2", lookahead_s=2.0))
-register("holdall+lookahead4")(_make("holdall+lookahead4", lookahead_s=4.0))
-# no look floor for a target unseen past its re-look deadline (team-holdall+relook's piece)
-register("holdall+relook")(_make("holdall+relook", relook_radius_m=10.0))
-register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))
-# the 2 s look-ahead, and no look floor for a target never fixed (team-holdall+lookahead2+first's piece)
-register("holdall+lookahead2+first")(_make("holdall+lookahead2+first", lookahead_s=2.0, unfixed_weight=1.0))
-# the search belief's and the look value's options of issue 9 (measured on paper's development
-# seeds: README, "The search belief"); holdall+renewal assumes paper's 20-40 s turn intervals
-# (the context carries the mean interval only)
-_SEARCH_VARIANTS: dict[str, dict[str, Any]] = {
-    "holdall+soft5": {"miss_fov_scale": 0.8, "p_detect": 0.5},
-    "holdall+soft": {"miss_fov_scale": 0.8, "p_detect": 0.7},
-    "holdall+soft3": {"miss_fov_scale": 0.8, "p_detect": 0.3},
-    "holdall+soft7": {"miss_fov_scale": 0.7, "p_detect": 0.7},
-    "holdall+soft5m9": {"miss_fov_scale": 0.9, "p_detect": 0.5},
-    "holdall+pd07": {"p_detect": 0.7},
-    "holdall+pd05": {"p_detect": 0.5},
-    "holdall+margin": {"miss_fov_scale": 0.8},
-    "holdall+margin9": {"miss_fov_scale": 0.9},
-    "holdall+p300": {"search_particles": 300},
-    "holdall+roughen": {"particle_roughen_m": 3.0},
-    "holdall+reseed": {"reseed_mass": 0.05},
-    "holdall+renewal": {"turn_interval_spread_s": 10.0},  # paper's 20-40 s (the context gives the mean only)
-    "holdall+first": {"unfixed_weight": 1.0},
-    "holdall+eps03": {"exhausted_eps": 0.3},
-    "holdall+eps003": {"exhausted_eps": 0.03},
-    "holdall+sqrtgain": {"gain_power": 0.5},
-    "holdall+gain075": {"gain_power": 0.75},
-    "holdall+gain15": {"gain_power": 1.5},
-}
-for _name, _switches in _SEARCH_VARIANTS.items():
-    register(_name)(_make(_name, **_switches))
-_SOFT5 = _SEARCH_VARIANTS["holdall+soft5"]
-register("holdall+soft5+p300")(_make("holdall+soft5+p300", search_particles=300, **_SOFT5))
-register("holdall+soft5+roughen")(_make("holdall+soft5+roughen", particle_roughen_m=3.0, **_SOFT5))
-register("holdall+soft5+eps003")(_make("holdall+soft5+eps003", exhausted_eps=0.03, **_SOFT5))
-register("holdall+soft5+p600")(_make("holdall+soft5+p600", search_particles=600, **_SOFT5))
-# the softened negative information with the 2 s look-ahead (team-holdall+lookahead2+soft5's piece)
-register("holdall+lookahead2+soft5")(_make("holdall+lookahead2+soft5", lookahead_s=2.0, **_SOFT5))

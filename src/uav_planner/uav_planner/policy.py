@@ -340,7 +340,7 @@ def make_aircraft_policy(name: str, ctxs: Sequence[PlanningContext], index: int)
 
 def _load_builtin_policies() -> None:
     # modules that register more policies on import; absent ones are simply not there yet
-    for mod in ("uav_planner.paper_policies", "uav_planner.holdall", "uav_planner.team_policies"):
+    for mod in ("uav_planner.paper_policies", "uav_planner.holdall_variants", "uav_planner.team_policies"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:
