@@ -456,9 +456,9 @@ def _planners() -> list[str]:
     from uav_planner.policy import policy_names
 
     # holdall also checks that the policy's tracker options reach the tracker node, none that a
-    # policy without camera reaches the sensor node (camera_enabled), holdall+belief-loiter that a
+    # policy without camera reaches the sensor node (camera_enabled), holdall-v2+belief-loiter that a
     # path planner reading the manager's belief steps its own copy of the manager
-    return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none", "holdall+belief-loiter")
+    return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none", "holdall-v2+belief-loiter")
                            if p in policy_names()]
 
 

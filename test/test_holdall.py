@@ -13,7 +13,7 @@ from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.holdall import DwellingManager, HoldAllConfig
 from uav_planner.loiter import LoiterPlanner
 from uav_planner.looks import look_value, pair_midpoints, predicted_variance, relook_deadline_s
-from uav_planner.policy import make_policy, policy_names
+from uav_planner.policy import make_aircraft_policy, make_policy, policy_names
 from uav_planner.search import ParticleBelief, SearchBelief, turn_hypotheses
 
 #: the first release's pieces (one-turn hypotheses, one pose per target, no sweep, no look floor),
@@ -155,7 +155,7 @@ def test_belief_loiter_falls_back_to_the_estimates_on_other_tracks(ctx):
 
 
 def test_belief_loiter_reads_the_managers_belief(ctx):
-    pol = make_policy("holdall+belief-loiter", ctx)
+    pol = make_policy("holdall-v2+belief-loiter", ctx)
     assert pol.planner.belief is not None and make_policy("holdall", ctx).planner.belief is None
     tracks = _tracks(0.0, [[0.0, 0.0], [100.0, 0.0]], np.zeros((2, 2)), [0.0, 0.0])
     pol.manager.choose(tracks, _nav(), 0.0)
@@ -167,7 +167,7 @@ def test_belief_loiter_reads_the_managers_belief(ctx):
 def test_a_planner_only_copy_of_belief_loiter_plans_as_the_policy_does(ctx):
     """The graph's path planner node holds a copy whose manager never chooses: its planner steps
     that manager itself, so its goals are those of the in-process policy (manager, then planner)."""
-    both, alone = make_policy("holdall+belief-loiter", ctx), make_policy("holdall+belief-loiter", ctx)
+    both, alone = make_policy("holdall-v2+belief-loiter", ctx), make_policy("holdall-v2+belief-loiter", ctx)
     for k in range(40):
         t = 0.1 * k
         seen = [t if k % 7 == 0 else 0.0, t if k < 5 else 0.0, 0.0]
@@ -196,10 +196,34 @@ def test_every_ablation_is_registered():
     names = set(policy_names())
     assert {"holdall", "holdall+dwell", "holdall-no-slew", "holdall-no-search", "holdall-no-loiter",
             "holdall-no-maneuver", "holdall-v1", "holdall-no-particles", "holdall-no-pairs",
-            "holdall-no-floor", "holdall-no-sweep", "holdall+belief-loiter"} <= names
+            "holdall-no-floor", "holdall-no-sweep", "holdall-v2+belief-loiter"} <= names
     ctx = planning_context(load_scenario("paper"))
     assert make_policy("holdall", ctx).tracker_options["maneuver_nis_gate"] > 0
     assert make_policy("holdall-no-maneuver", ctx).tracker_options == {}
+
+
+def test_holdall_is_the_softened_search_with_300_particles_and_its_ablations_switch_one_piece():
+    """``holdall`` is holdall-v2's configuration with p_detect 0.5, misses over 0.8 of the FOV and
+    300 particles; each ablation differs from it in its own switches only; the development
+    variants and the team's aircraft keep holdall-v2 (the configuration's defaults)."""
+    from uav_planner.holdall_variants import HOLDALL
+
+    ctx = planning_context(load_scenario("paper"))
+
+    def cfg(name):
+        return make_policy(name, ctx).manager.cfg
+
+    v2 = cfg("holdall-v2")
+    assert v2 == HoldAllConfig.for_context(ctx)
+    assert (cfg("holdall").p_detect, cfg("holdall").miss_fov_scale, cfg("holdall").search_particles) == (0.5, 0.8, 300)
+    assert cfg("holdall") == dataclasses.replace(v2, **HOLDALL) == cfg("holdall-v2+soft5+p300")
+    assert cfg("holdall-no-floor") == dataclasses.replace(cfg("holdall"), look_floor_m2=0.0)
+    assert cfg("holdall-no-soft") == dataclasses.replace(v2, search_particles=300) == cfg("holdall-v2+p300")
+    assert cfg("holdall-no-p300") == cfg("holdall-v2+soft5")
+    assert cfg("holdall-v2+lookahead2") == dataclasses.replace(v2, lookahead_s=2.0)
+    team = make_aircraft_policy("team-holdall", [ctx, ctx], 0)
+    assert team.name == "team-holdall" and team.policy.name == "holdall-v2" and team.policy.manager.cfg == v2
+    assert make_aircraft_policy("team-holdall+lookahead2", [ctx, ctx], 1).policy.name == "holdall-v2+lookahead2"
 
 
 def test_holdall_runs_unchanged_on_ten_targets_and_degrades_gracefully():

@@ -165,7 +165,7 @@ def test_team_holdall_belief_loiter_runs_holdall_belief_loiter_per_aircraft(ctx)
 
     pol = make_aircraft_policy("team-holdall+belief-loiter", [ctx, ctx], 1)
     assert isinstance(pol, TeamHoldAll) and pol.name == "team-holdall+belief-loiter"
-    assert pol.policy.name == "holdall+belief-loiter" and pol.policy.planner.belief is not None
+    assert pol.policy.name == "holdall-v2+belief-loiter" and pol.policy.planner.belief is not None
     assert TeamHoldAll([ctx, ctx], 1).policy.planner.belief is None  # team-holdall: the estimates' loiter
 
 
@@ -191,5 +191,5 @@ def test_team_holdall_lookahead2_soft5_runs_the_softened_search_per_aircraft(ctx
     pol = make_aircraft_policy("team-holdall+lookahead2+soft5", [ctx, ctx], 0)
     cfg = pol.policy.manager.cfg
     base = make_aircraft_policy("team-holdall+lookahead2", [ctx, ctx], 0).policy.manager.cfg
-    assert pol.policy.name == "holdall+lookahead2+soft5" and cfg.lookahead_s == 2.0
+    assert pol.policy.name == "holdall-v2+lookahead2+soft5" and cfg.lookahead_s == 2.0
     assert (cfg.p_detect, cfg.miss_fov_scale) == (0.5, 0.8) != (base.p_detect, base.miss_fov_scale)

@@ -6,7 +6,9 @@ footprint and is never searched for, and a planner that rewards the largest unce
 estimates that are already wrong.  ``holdall`` is separate pieces, each of which can be
 switched off for the ablation (``holdall-no-<piece>``; the dwell, off by default, is switched on
 by ``holdall+dwell``; ``holdall-v1`` is the first release's, without the look floor, the pair
-poses, the sweep and the particles):
+poses, the sweep and the particles; ``holdall-v2`` the previous release's, this configuration's
+defaults, without the softened negative information and with 100 particles; the registered
+names are in :mod:`uav_planner.holdall_variants`):
 
 * **dwell** (:class:`DwellingManager`, off by default, ``holdall+dwell`` turns it on): a look is
   a commitment.  The manager keeps the camera on its focus target until that target has been
@@ -24,14 +26,14 @@ poses, the sweep and the particles):
   would not bring much lower: the GPS drift every fix carries, the held radius) gets no look,
   and the camera moves on to the targets that need one.  Short looks at many targets beat long
   looks at a few: one fix resets a target's error, more frames of the same target add little.
-* **look-ahead** (``lookahead_s``, off by default; ``holdall+lookahead2`` etc.): a look is worth
+* **look-ahead** (``lookahead_s``, off by default; ``holdall-v2+lookahead2`` etc.): a look is worth
   the expected squared error the target would have ``lookahead_s`` on without it
   (:func:`predicted_variance`: the EKF's constant-velocity prediction, the belief's points moved
   straight on, the turns to come), not the error now, so a target whose cloud is spreading
   is re-fixed before it crosses the floor.  A re-look deadline (``relook_radius_m``, off by
-  default; ``holdall+relook``) drops the floor for a target unseen past
+  default; ``holdall-v2+relook``) drops the floor for a target unseen past
   :func:`relook_deadline_s` instead.
-* **first fixes** (``unfixed_weight``, off by default; ``holdall+lookahead2+first``): a target
+* **first fixes** (``unfixed_weight``, off by default; ``holdall-v2+lookahead2+first``): a target
   never fixed (its cue only) has no look floor, so the first looks go to the targets not found
   yet even when their cue's variance is near the floor.
 * **pair poses** (:func:`pair_midpoints`): besides each candidate target's own pose, the midpoint
@@ -53,7 +55,7 @@ poses, the sweep and the particles):
   weight (negative information), so the camera goes to where the target still may be.  Departs
   from the paper, whose EKF prediction alone says where to look.
 * **softened negative information** (``p_detect`` below its 0.9 and ``miss_fov_scale`` below 1;
-  ``holdall+soft5``, not the default): a frame without a detection is weaker evidence against
+  off in the configuration's defaults, on in ``holdall``: 0.5 and 0.8): a frame without a detection is weaker evidence against
   the points it covered.  The frames of one pose share their pointing and attitude errors, so a
   point that one frame wrongly rules out (the target near the footprint's edge, outside the
   real footprint) is ruled out by the next frames too, where independent misses at the
@@ -124,7 +126,7 @@ class HoldAllConfig:
             :meth:`SearchBelief.hypotheses`); False freezes them there, as before.
         p_detect: the weight of a frame without a detection as evidence: a point inside a usable
             FOV keeps ``1 - p_detect`` of its weight (the detection probability, were the frames'
-            misses independent; ``holdall+soft5``'s 0.5 is a softer weight than the 0.9 default).
+            misses independent; ``holdall``'s 0.5 is a softer weight than the 0.9 default).
         max_look_s: the longest a focus is kept without its dwell being met (slew included).
         max_focus_candidates: how many of the most uncertain targets are scored as the next focus.
         search_particles: samples per target of the search belief (:class:`ParticleBelief`); 0
@@ -204,7 +206,7 @@ class HoldAllConfig:
     lookahead_s: float = 0.0
     relook_radius_m: float = 0.0
     unfixed_weight: float = 0.0
-    loiter_belief: bool = False  # measured, does not pay on paper (README); holdall+belief-loiter
+    loiter_belief: bool = False  # measured, does not pay on paper (README); holdall-v2+belief-loiter
     miss_fov_scale: float = 1.0
     particle_roughen_m: float = 0.0
     reseed_mass: float = 0.0

@@ -38,63 +38,73 @@ def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
     return factory
 
 
-register("holdall")(_make("holdall"))
+# holdall: the best measured single-UAV policy, the configuration's defaults with the search's
+# softened negative information and 300 particles per target (README, "The search belief")
+HOLDALL: dict[str, Any] = {"miss_fov_scale": 0.8, "p_detect": 0.5, "search_particles": 300}
+register("holdall")(_make("holdall", **HOLDALL))
+# the previous release's holdall: the configuration's defaults (the team policies' aircraft run it)
+register("holdall-v2")(_make("holdall-v2"))
 # the first release's holdall (one-turn hypotheses, one pose per target, no sweep, every variance worth a look)
 register("holdall-v1")(_make("holdall-v1", search_particles=0, pair_poses=False, look_floor_m2=0.0,
                              sweep_poses=False))
-register("holdall-no-particles")(_make("holdall-no-particles", search_particles=0))
-register("holdall-no-pairs")(_make("holdall-no-pairs", pair_poses=False))
-register("holdall-no-floor")(_make("holdall-no-floor", look_floor_m2=0.0))
-register("holdall+dwell")(_make("holdall+dwell", use_dwell=True))
-register("holdall-no-slew")(_make("holdall-no-slew", use_slew_cost=False))
-register("holdall-no-search")(_make("holdall-no-search", use_search=False))
-register("holdall-no-loiter")(_make("holdall-no-loiter", use_loiter=False))
-register("holdall-no-sweep")(_make("holdall-no-sweep", sweep_poses=False))
-register("holdall-no-maneuver")(_make("holdall-no-maneuver", use_maneuver=False))
-register("holdall+belief-loiter")(_make("holdall+belief-loiter", loiter_belief=True))
-# a look valued by the error the target would have a few seconds on (team-holdall+lookahead's piece)
-register("holdall+lookahead")(_make("holdall+lookahead", lookahead_s=3.0))
-register("holdall+lookahead6")(_make("holdall+lookahead6", lookahead_s=6.0))
-register("holdall+lookahead2")(_make("holdall+lookahead2", lookahead_s=2.0))
-register("holdall+lookahead4")(_make("holdall+lookahead4", lookahead_s=4.0))
-# no look floor for a target unseen past its re-look deadline (team-holdall+relook's piece)
-register("holdall+relook")(_make("holdall+relook", relook_radius_m=10.0))
-register("holdall+relook20")(_make("holdall+relook20", relook_radius_m=20.0))
-# the 2 s look-ahead, and no look floor for a target never fixed (team-holdall+lookahead2+first's piece)
-register("holdall+lookahead2+first")(_make("holdall+lookahead2+first", lookahead_s=2.0, unfixed_weight=1.0))
-# the search belief's and the look value's options of issue 9 (measured on paper's development
-# seeds: README, "The search belief"); holdall+renewal assumes paper's 20-40 s turn intervals
-# (the context carries the mean interval only)
-_SEARCH_VARIANTS: dict[str, dict[str, Any]] = {
-    "holdall+soft5": {"miss_fov_scale": 0.8, "p_detect": 0.5},
-    "holdall+soft": {"miss_fov_scale": 0.8, "p_detect": 0.7},
-    "holdall+soft3": {"miss_fov_scale": 0.8, "p_detect": 0.3},
-    "holdall+soft7": {"miss_fov_scale": 0.7, "p_detect": 0.7},
-    "holdall+soft5m9": {"miss_fov_scale": 0.9, "p_detect": 0.5},
-    "holdall+pd07": {"p_detect": 0.7},
-    "holdall+pd05": {"p_detect": 0.5},
-    "holdall+margin": {"miss_fov_scale": 0.8},
-    "holdall+margin9": {"miss_fov_scale": 0.9},
-    "holdall+p300": {"search_particles": 300},
-    "holdall+roughen": {"particle_roughen_m": 3.0},
-    "holdall+reseed": {"reseed_mass": 0.05},
-    "holdall+renewal": {"turn_interval_spread_s": 10.0},  # paper's 20-40 s (the context gives the mean only)
-    "holdall+first": {"unfixed_weight": 1.0},
-    "holdall+eps03": {"exhausted_eps": 0.3},
-    "holdall+eps003": {"exhausted_eps": 0.03},
-    "holdall+sqrtgain": {"gain_power": 0.5},
-    "holdall+gain075": {"gain_power": 0.75},
-    "holdall+gain15": {"gain_power": 1.5},
+# holdall with one piece switched off (or the dwell on): the ablations
+_ABLATIONS: dict[str, dict[str, Any]] = {
+    "holdall-no-particles": {"search_particles": 0},
+    "holdall-no-pairs": {"pair_poses": False},
+    "holdall-no-floor": {"look_floor_m2": 0.0},
+    "holdall+dwell": {"use_dwell": True},
+    "holdall-no-slew": {"use_slew_cost": False},
+    "holdall-no-search": {"use_search": False},
+    "holdall-no-loiter": {"use_loiter": False},
+    "holdall-no-sweep": {"sweep_poses": False},
+    "holdall-no-maneuver": {"use_maneuver": False},
+    "holdall-no-soft": {"miss_fov_scale": 1.0, "p_detect": 0.9},
+    "holdall-no-p300": {"search_particles": 100},
 }
-for _name, _switches in _SEARCH_VARIANTS.items():
-    register(_name)(_make(_name, **_switches))
-# holdall+soft5 with one more switch each (the last: team-holdall+lookahead2+soft5's piece)
-_SOFT5_WITH: dict[str, dict[str, Any]] = {
-    "holdall+soft5+p300": {"search_particles": 300},
-    "holdall+soft5+roughen": {"particle_roughen_m": 3.0},
-    "holdall+soft5+eps003": {"exhausted_eps": 0.03},
-    "holdall+soft5+p600": {"search_particles": 600},
-    "holdall+lookahead2+soft5": {"lookahead_s": 2.0},
+for _name, _switches in _ABLATIONS.items():
+    register(_name)(_make(_name, **{**HOLDALL, **_switches}))
+# the development variants, each holdall-v2 with its switches (measured against holdall-v2: README,
+# "Paths tried", "The search belief", "A team of UAVs"): the loiter over the search belief; a look
+# valued by the error the target would have a few seconds on; no look floor for a target unseen past
+# its re-look deadline, or never fixed; the search belief's and the look value's options of issue 9
+# (holdall-v2+renewal assumes paper's 20-40 s turn intervals: the context carries the mean interval only)
+_V2_VARIANTS: dict[str, dict[str, Any]] = {
+    "belief-loiter": {"loiter_belief": True},
+    "lookahead": {"lookahead_s": 3.0},
+    "lookahead6": {"lookahead_s": 6.0},
+    "lookahead2": {"lookahead_s": 2.0},
+    "lookahead4": {"lookahead_s": 4.0},
+    "relook": {"relook_radius_m": 10.0},
+    "relook20": {"relook_radius_m": 20.0},
+    "lookahead2+first": {"lookahead_s": 2.0, "unfixed_weight": 1.0},
+    "soft5": {"miss_fov_scale": 0.8, "p_detect": 0.5},
+    "soft": {"miss_fov_scale": 0.8, "p_detect": 0.7},
+    "soft3": {"miss_fov_scale": 0.8, "p_detect": 0.3},
+    "soft7": {"miss_fov_scale": 0.7, "p_detect": 0.7},
+    "soft5m9": {"miss_fov_scale": 0.9, "p_detect": 0.5},
+    "pd07": {"p_detect": 0.7},
+    "pd05": {"p_detect": 0.5},
+    "margin": {"miss_fov_scale": 0.8},
+    "margin9": {"miss_fov_scale": 0.9},
+    "p300": {"search_particles": 300},
+    "roughen": {"particle_roughen_m": 3.0},
+    "reseed": {"reseed_mass": 0.05},
+    "renewal": {"turn_interval_spread_s": 10.0},
+    "first": {"unfixed_weight": 1.0},
+    "eps03": {"exhausted_eps": 0.3},
+    "eps003": {"exhausted_eps": 0.03},
+    "sqrtgain": {"gain_power": 0.5},
+    "gain075": {"gain_power": 0.75},
+    "gain15": {"gain_power": 1.5},
 }
-for _name, _switches in _SOFT5_WITH.items():
-    register(_name)(_make(_name, **_switches, **_SEARCH_VARIANTS["holdall+soft5"]))
+# holdall-v2+soft5 with one more switch each (+p300 is holdall's configuration)
+_SOFT5 = _V2_VARIANTS["soft5"]
+_V2_VARIANTS.update({
+    "soft5+p300": {**_SOFT5, "search_particles": 300},
+    "soft5+roughen": {**_SOFT5, "particle_roughen_m": 3.0},
+    "soft5+eps003": {**_SOFT5, "exhausted_eps": 0.03},
+    "soft5+p600": {**_SOFT5, "search_particles": 600},
+    "lookahead2+soft5": {**_SOFT5, "lookahead_s": 2.0},
+})
+for _suffix, _switches in _V2_VARIANTS.items():
+    register(f"holdall-v2+{_suffix}")(_make(f"holdall-v2+{_suffix}", **_switches))

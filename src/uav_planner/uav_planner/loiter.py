@@ -30,7 +30,7 @@ class LoiterPlanner:
     camera range, and ``w_i`` grows with the target's uncertainty.  The UAV then circles over the
     goal.  Departs from Eqs. (19)-(23), which fly toward one target and leave the others behind.
 
-    With a ``belief`` (``holdall+belief-loiter``: the gimbal manager's
+    With a ``belief`` (``holdall-v2+belief-loiter``: the gimbal manager's
     :meth:`DwellingManager.belief_at`) the hinge term is the expectation over the search
     belief's weighted points of each target, ``sum_k w_ik max(0, d_ik - r_reach)^2``, and ``d_i``
     is the distance to the belief's mean: the path keeps where a lost target may be in reach,

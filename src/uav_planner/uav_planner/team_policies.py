@@ -10,8 +10,11 @@
   known area, velocity decay of unseen tracks).
 * ``team-holdall``: the targets partitioned among the aircraft as ``team`` does
   (:func:`~uav_planner.team.team_assignment`, re-assigned every ``reassign_period_s``), and
-  each aircraft runs ``holdall`` (its manager, planner and tracker options) on its own group's
-  tracks only (all tracks while its group is empty): coordination by division of labour.
+  each aircraft runs ``holdall-v2`` (the previous release's ``holdall``: its manager, planner and
+  tracker options) on its own group's tracks only (all tracks while its group is empty):
+  coordination by division of labour.  The team policies keep ``holdall-v2`` and its variants
+  ``holdall-v2+<x>`` (``team-holdall+<x>``): ``holdall``'s softened search without the
+  look-ahead does not pay on ``team3`` (README, "A team of UAVs").
 * ``team-holdall+share``: the same, and each aircraft also looks at the other groups' targets
   within its camera's reach (:meth:`TeamHoldAll._mine`).  A target two aircraft can reach may
   then be fixed by both, and their independent GPS drifts average in the shared track; the
@@ -26,7 +29,7 @@
 * ``team-holdall+lookahead2+first``: ``+lookahead2``, and a target the team has never fixed
   (its cue only) worth a look without the floor (``HoldAllConfig.unfixed_weight``).
 * ``team-holdall+lookahead2+soft5``: ``+lookahead2``, each aircraft's search belief taking a
-  frame without a detection as weaker evidence (``holdall+soft5``: detection probability 0.5,
+  frame without a detection as weaker evidence (``holdall-v2+soft5``: detection probability 0.5,
   misses counted over 0.8 of the FOV).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
@@ -103,7 +106,7 @@ def team_maneuver(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy
 
 
 class TeamHoldAll(AircraftPolicy):
-    """One aircraft of ``team-holdall``: ``holdall`` on the targets the team assignment gives it.
+    """One aircraft of ``team-holdall``: ``holdall-v2`` on the targets the team assignment gives it.
 
     Args:
         ctxs: every aircraft's planning context, by team index.
@@ -113,19 +116,20 @@ class TeamHoldAll(AircraftPolicy):
         share_in_reach: also hold the other groups' targets whose estimate lies within this
             aircraft's reach (the ground distance at which the slant range is the camera's
             range); the name is then ``team-holdall+share``.
-        base: the one-UAV policy each aircraft runs on its group (a ``holdall`` variant); the
-            name is then ``team-<base>`` (without ``share_in_reach``).
+        base: the one-UAV policy each aircraft runs on its group (``holdall-v2`` or one of its
+            variants ``holdall-v2+<x>``); the name is then ``team-holdall+<x>`` (without
+            ``share_in_reach``).
 
     Attributes:
-        policy: the aircraft's own ``holdall`` policy.
+        policy: the aircraft's own ``holdall-v2`` (variant) policy.
         assignment: the latest team assignment (``None`` before the first).
     """
 
     def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
-                 share_in_reach: bool = False, base: str = "holdall") -> None:
+                 share_in_reach: bool = False, base: str = "holdall-v2") -> None:
         self.policy = make_policy(base, ctxs[index])
-        super().__init__("team-holdall+share" if share_in_reach else f"team-{base}", index,
-                         self.policy.tracker_options)
+        name = "team-holdall+share" if share_in_reach else "team-holdall" + base.removeprefix("holdall-v2")
+        super().__init__(name, index, self.policy.tracker_options)
         own = ctxs[index]
         self.reach_m = (math.sqrt(max(own.camera.range_m**2 - own.altitude_m**2, 0.0)) if share_in_reach
                         else None)
@@ -192,7 +196,7 @@ class TeamHoldAll(AircraftPolicy):
 
 @register_team("team-holdall")
 def team_holdall(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``holdall`` per aircraft on the targets the team assignment gives it."""
+    """``holdall-v2`` per aircraft on the targets the team assignment gives it."""
     return TeamHoldAll(ctxs, index)
 
 
@@ -203,16 +207,16 @@ def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftP
 
 
 def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
-    """The ``team-<base>`` factory: ``team-holdall`` whose aircraft run the ``holdall`` variant ``base``."""
+    """The ``team-holdall+<x>`` factory: ``team-holdall`` whose aircraft run ``holdall-v2+<x>`` (``base``)."""
     def factory(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
         return TeamHoldAll(ctxs, index, base=base)
 
     return factory
 
 
-# team-holdall whose aircraft fly holdall+belief-loiter's path (the search belief kept in reach), with
+# team-holdall whose aircraft fly holdall-v2+belief-loiter's path (the search belief kept in reach), with
 # the value of a look 2 (3, 4, 6) s on, or with a re-look deadline (radius 10 m, 20 m), or 2 s on and
 # the targets never fixed without the floor, or 2 s on with the softened negative information
-for _base in ("holdall+belief-loiter", "holdall+lookahead2", "holdall+lookahead", "holdall+lookahead4", "holdall+lookahead6",
-              "holdall+relook", "holdall+relook20", "holdall+lookahead2+first", "holdall+lookahead2+soft5"):
-    register_team(f"team-{_base}")(_team_on(_base))
+for _x in ("belief-loiter", "lookahead2", "lookahead", "lookahead4", "lookahead6", "relook", "relook20",
+           "lookahead2+first", "lookahead2+soft5"):
+    register_team(f"team-holdall+{_x}")(_team_on(f"holdall-v2+{_x}"))
