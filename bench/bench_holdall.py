@@ -9,6 +9,8 @@ Figures (medians over repeated frames, measured in this run):
 * ``method1_decision_ms_5``: the paper's manager on the same tracks, for scale.
 * ``pipeline_fps_holdall`` beside ``pipeline_fps_method1``: frames per second of 100 s of
   `paper` (best of 2), and their ratio; target: holdall above 2,000 frames/s.
+* ``decision_ms_5_v2`` and ``pipeline_fps_holdall_v2``: the same for ``holdall-v2`` (the previous
+  release's ``holdall``, 100 particles per target instead of 300), and ``holdall_over_v2_fps``.
 """
 
 from __future__ import annotations
@@ -71,8 +73,8 @@ def run() -> dict:
         The figures by name, with their targets.
     """
     d5, d50 = _decision_ms("holdall", 5), _decision_ms("holdall", 50)
-    m5 = _decision_ms("method1", 5)
-    fps_h, fps_m = _fps("holdall"), _fps("method1")
+    m5, v5 = _decision_ms("method1", 5), _decision_ms("holdall-v2", 5)
+    fps_h, fps_m, fps_v = _fps("holdall"), _fps("method1"), _fps("holdall-v2")
     return {
         "decision_ms_5": round(d5, 3), "decision_ms_5_target": 2.0,
         "decision_ms_50": round(d50, 3), "decision_ms_50_target": 20.0,
@@ -80,6 +82,8 @@ def run() -> dict:
         "pipeline_fps_holdall": round(fps_h, 1), "pipeline_fps_holdall_target": 2000,
         "pipeline_fps_method1": round(fps_m, 1),
         "holdall_over_method1_fps": round(fps_h / fps_m, 3),
+        "decision_ms_5_v2": round(v5, 3), "pipeline_fps_holdall_v2": round(fps_v, 1),
+        "holdall_over_v2_fps": round(fps_h / fps_v, 3),
     }
 
 
