@@ -8,7 +8,8 @@ Figures (medians over repeated frames, measured in this run):
   every frame); targets: under 2 ms and 20 ms.
 * ``method1_decision_ms_5``: the paper's manager on the same tracks, for scale.
 * ``pipeline_fps_holdall`` beside ``pipeline_fps_method1``: frames per second of 100 s of
-  `paper` (best of 2), and their ratio; target: holdall above 2,000 frames/s.
+  `paper` (best of 2), and their ratio; target: holdall above 2,000 frames/s (which
+  ``holdall-v2`` meets and ``holdall``'s 300 particles miss: the README's benchmark table).
 * ``decision_ms_5_v2`` and ``pipeline_fps_holdall_v2``: the same for ``holdall-v2`` (the previous
   release's ``holdall``, 100 particles per target instead of 300), and ``holdall_over_v2_fps``.
 """

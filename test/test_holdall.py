@@ -15,6 +15,7 @@ from uav_planner.loiter import LoiterPlanner
 from uav_planner.looks import look_value, pair_midpoints, predicted_variance, relook_deadline_s
 from uav_planner.policy import make_aircraft_policy, make_policy, policy_names
 from uav_planner.search import ParticleBelief, SearchBelief, turn_hypotheses
+from uav_planner.team_policies import TeamHoldAll
 
 #: the first release's pieces (one-turn hypotheses, one pose per target, no sweep, no look floor),
 #: for the tests of the pieces that it has and the current holdall keeps
@@ -224,6 +225,8 @@ def test_holdall_is_the_softened_search_with_300_particles_and_its_ablations_swi
     team = make_aircraft_policy("team-holdall", [ctx, ctx], 0)
     assert team.name == "team-holdall" and team.policy.name == "holdall-v2" and team.policy.manager.cfg == v2
     assert make_aircraft_policy("team-holdall+lookahead2", [ctx, ctx], 1).policy.name == "holdall-v2+lookahead2"
+    with pytest.raises(ValueError, match="holdall-v2"):
+        TeamHoldAll([ctx, ctx], 0, base="holdall")
 
 
 def test_holdall_runs_unchanged_on_ten_targets_and_degrades_gracefully():

@@ -107,7 +107,10 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class HoldAllConfig:
-    """Parameters of ``holdall`` (defaults chosen, see each piece's docstring).
+    """Parameters of the ``holdall`` policies (see each piece's docstring).
+
+    The defaults are ``holdall-v2``'s; ``holdall`` sets ``p_detect`` 0.5, ``miss_fov_scale`` 0.8 and
+    ``search_particles`` 300 (:data:`uav_planner.holdall_variants.HOLDALL`).
 
     Attributes:
         dwell_frames: frames of measurement before the focus may move on.

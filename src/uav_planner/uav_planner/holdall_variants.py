@@ -1,4 +1,5 @@
-"""The registered ``holdall`` policies: ``holdall`` itself, its ablations and its variants.
+"""The registered ``holdall`` policies: ``holdall`` itself, its ablations, the earlier releases'
+``holdall-v1`` and ``holdall-v2``, and ``holdall-v2``'s development variants ``holdall-v2+<x>``.
 
 Each name is :mod:`uav_planner.holdall`'s manager with a :class:`~uav_planner.holdall.HoldAllConfig`
 of its own switches, the loiter path (or the fly-to-point one without it) and the tracker options

@@ -101,8 +101,8 @@ def team(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
 
 @register_team("team-maneuver")
 def team_maneuver(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team`` with ``holdall``'s tracker options."""
-    return TeamAircraft("team-maneuver", ctxs, index, make_policy("holdall", ctxs[index]).tracker_options)
+    """``team`` with ``holdall-v2``'s tracker options (``holdall``'s are the same)."""
+    return TeamAircraft("team-maneuver", ctxs, index, make_policy("holdall-v2", ctxs[index]).tracker_options)
 
 
 class TeamHoldAll(AircraftPolicy):
@@ -127,6 +127,8 @@ class TeamHoldAll(AircraftPolicy):
 
     def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
                  share_in_reach: bool = False, base: str = "holdall-v2") -> None:
+        if base != "holdall-v2" and not base.startswith("holdall-v2+"):
+            raise ValueError(f"team-holdall's base must be holdall-v2 or holdall-v2+<x>, not {base!r}")
         self.policy = make_policy(base, ctxs[index])
         name = "team-holdall+share" if share_in_reach else "team-holdall" + base.removeprefix("holdall-v2")
         super().__init__(name, index, self.policy.tracker_options)
