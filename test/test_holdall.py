@@ -655,3 +655,48 @@ def test_a_gain_power_under_one_weighs_a_large_error_less_against_a_re_fix(ctx):
         m.poi = np.array([100.0, 0.0, 0.0])
         m.choose(tracks, _nav(5.0), 5.0)
         assert m.focus == focus, power
+
+
+def _random_frames(seed, frames):
+    """Random UAV states, candidate poses and target clouds, some wide, some on the FOV's edges."""
+    rng = np.random.default_rng(seed)
+    for _ in range(frames):
+        p_u = np.array([*rng.uniform(-300.0, 300.0, 2), -rng.uniform(60.0, 200.0)])
+        nav = NavState(0.0, p_u, np.array([13.0, 0.0, 0.0]), *rng.normal(0.0, 0.2, 2), rng.uniform(-math.pi, math.pi))
+        C, n, M, S = int(rng.integers(1, 40)), int(rng.integers(1, 7)), int(rng.integers(1, 120)), int(rng.choice([1, 5]))
+        cand = p_u[:2] + rng.normal(0.0, 150.0, (C, 2))
+        centre = p_u[:2] + rng.normal(0.0, 200.0, (n, 1, 1, 2))
+        spread = centre + rng.normal(0.0, 1.0, (n, M, S, 2)) * rng.choice([1.0, 10.0, 100.0], (n, 1, 1, 1))
+        yield cand, spread, nav
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.8])
+def test_fov_inside_is_fov_membership_to_the_bit_for_the_pairs_it_keeps_and_none_it_leaves_out(ctx, scale):
+    from uav_planner.dwg_mpc import fov_membership
+    from uav_planner.holdall import fov_inside
+    camera = dataclasses.replace(ctx.camera, fov_rad=scale * ctx.camera.fov_rad)
+    left_out = 0
+    for cand, spread, nav in _random_frames(3, 300):
+        C, (n, M, S) = cand.shape[0], spread.shape[:3]
+        ref = fov_membership(cand, spread.reshape(-1, 2), nav, camera).reshape(C, n, M, S)
+        poses, rows, inside = fov_inside(cand, spread, nav, camera)
+        np.testing.assert_array_equal(inside, ref[poses, rows])
+        kept = np.zeros((C, n), bool)
+        kept[poses, rows] = True
+        assert not ref[~kept].any()
+        left_out += int((~kept).sum())
+    assert left_out > 0  # the bounds leave pairs out
+
+
+def test_coverage_is_the_full_membership_s_weighted_mass_to_the_bit(ctx):
+    from uav_planner.dwg_mpc import fov_membership
+    m = DwellingManager(ctx, HoldAllConfig.for_context(ctx))
+    rng = np.random.default_rng(5)
+    for cand, spread, nav in _random_frames(4, 200):
+        C, (n, M, S) = cand.shape[0], spread.shape[:3]
+        wts = rng.random((n, M))
+        wts /= wts.sum(axis=1, keepdims=True)
+        # the expression _coverage had before it left out the pairs fov_inside bounds
+        inside = fov_membership(cand, spread.reshape(-1, 2), nav, ctx.camera)
+        ref = (inside.reshape(C, n, M, S).mean(axis=3) * wts[None]).sum(axis=2)
+        np.testing.assert_array_equal(m._coverage(cand, spread, wts, nav), ref)

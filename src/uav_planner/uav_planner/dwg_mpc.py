@@ -178,6 +178,26 @@ def dwg_candidates(G: FloatArray, p_ne_m: FloatArray, top_k: int | None = None,
     return first, neighbour, points
 
 
+def pose_rotations(points_ne_m: FloatArray, nav: NavState) -> FloatArray:
+    """The inertial-to-camera rotation of the gimbal pointed at each candidate ground point, (C, 3, 3).
+
+    The gimbal angles of Eqs. (5), (7) for the line of sight from the UAV's current position to
+    each point, in the navigation solution's body frame (:func:`fov_membership`'s poses).
+
+    Args:
+        points_ne_m: candidate ground points, shape (C, 2).
+        nav: the UAV's navigation solution (position and attitude).
+    """
+    p_u = nav.p_ned_m
+    R_i_b = R_inertial_to_body(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
+    los_i = np.empty((points_ne_m.shape[0], 3))
+    los_i[:, :2] = points_ne_m - p_u[:2]
+    los_i[:, 2] = -p_u[2]
+    az, el = gimbal_angles_from_los_body(los_i @ R_i_b.T)
+    R_i_c: FloatArray = R_inertial_to_camera_via(R_i_b, az, el)
+    return R_i_c
+
+
 def fov_membership(points_ne_m: FloatArray, p_targets_ne_m: FloatArray, nav: NavState,
                    camera: CameraModel) -> BoolArray:
     """Which targets each candidate pose would hold in the FOV and range, batched (C, n).
@@ -198,13 +218,7 @@ def fov_membership(points_ne_m: FloatArray, p_targets_ne_m: FloatArray, nav: Nav
         Boolean membership, shape (C, n).
     """
     p_u = nav.p_ned_m
-    R_i_b = R_inertial_to_body(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
-    C = points_ne_m.shape[0]
-    los_i = np.empty((C, 3))
-    los_i[:, :2] = points_ne_m - p_u[:2]
-    los_i[:, 2] = -p_u[2]
-    az, el = gimbal_angles_from_los_body(los_i @ R_i_b.T)
-    R_i_c = R_inertial_to_camera_via(R_i_b, az, el)  # (C, 3, 3)
+    R_i_c = pose_rotations(points_ne_m, nav)
     n = p_targets_ne_m.shape[0]
     rel = np.empty((n, 3))
     rel[:, :2] = p_targets_ne_m - p_u[:2]
