@@ -700,3 +700,42 @@ def test_coverage_is_the_full_membership_s_weighted_mass_to_the_bit(ctx):
         inside = fov_membership(cand, spread.reshape(-1, 2), nav, ctx.camera)
         ref = (inside.reshape(C, n, M, S).mean(axis=3) * wts[None]).sum(axis=2)
         np.testing.assert_array_equal(m._coverage(cand, spread, wts, nav), ref)
+
+
+@pytest.mark.parametrize("height_px", [640, 480])
+def test_in_view_is_its_previous_expression_to_the_bit(ctx, height_px):
+    from uav_msgs_py.geometry.camera import in_view
+    camera = dataclasses.replace(ctx.camera, height_px=height_px)
+    t = math.tan(camera.half_fov_rad)
+    t_y, r2 = t * camera.height_px / camera.width_px, camera.range_m**2
+    rng = np.random.default_rng(6)
+    p = rng.normal(0.0, 100.0, (7, 400, 3))
+    p[0, :, 0] = t * p[0, :, 2]  # on the edges, at the range, behind, at the centre, not a number
+    p[1, :, 1] = -t_y * p[1, :, 2]
+    p[2] *= camera.range_m / np.linalg.norm(p[2], axis=1, keepdims=True)
+    p[3, :, 2] = -np.abs(p[3, :, 2])
+    p[4, :50] = 0.0
+    p[5, :50, 1] = np.nan
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    ref = (np.abs(x) <= t * z) & (np.abs(y) <= t_y * z) & (z > 0.0) & ((x * x + y * y) + z * z <= r2)
+    np.testing.assert_array_equal(in_view(p, camera), ref)
+    np.testing.assert_array_equal(in_view(p[:, ::3], camera), ref[:, ::3])  # a strided view
+
+
+def test_particle_turns_and_reflections_are_their_previous_expressions_to_the_bit():
+    cfg = HoldAllConfig(search_particles=300)
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        b = ParticleBelief(np.arange(5), cfg, 500.0)
+        b.p, b.v = rng.uniform(-520.0, 520.0, (5, 300, 2)), rng.normal(0.0, 5.0, (5, 300, 2))
+        p, v = b.p.copy(), b.v.copy()
+        turn = rng.random((5, 300)) < 0.05
+        ang = rng.choice([-1.0, 1.0], int(turn.sum())) * cfg.turn_angle_rad
+        b._turn(turn, ang)
+        c, s = np.cos(ang), np.sin(ang)
+        vn, ve = v[turn, 0], v[turn, 1]
+        v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # the expressions _turn had
+        np.testing.assert_array_equal(b.v, v)
+        b._reflect()
+        outward = (np.abs(p) >= 500.0) & (p * v > 0.0)  # and _reflect had
+        np.testing.assert_array_equal(b.v, np.where(outward, -v, v))

@@ -217,15 +217,20 @@ class ParticleBelief:
     def _turn(self, turn: NDArray[np.bool_], ang: FloatArray) -> None:
         """Rotate the velocity of the particles ``turn`` (n, K) by ``ang`` (one angle each, rad)."""
         c, s = np.cos(ang), np.sin(ang)
-        vn, ve = self.v[turn, 0], self.v[turn, 1]
-        self.v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
+        idx = np.flatnonzero(turn)  # the mask's particles in its order, found once
+        v = self.v.reshape(-1, 2)
+        vn, ve = v[idx, 0], v[idx, 1]
+        v[idx, 0] = c * vn - s * ve
+        v[idx, 1] = s * vn + c * ve
+        self.v = v.reshape(self.v.shape)  # the same array (a view) when v is contiguous, as it is kept
 
     def _reflect(self) -> None:
         """Reflect the outward velocity component of the particles at the area's edges."""
         if self.area is not None:
-            outward = (np.abs(self.p) >= self.area) & (self.p * self.v > 0.0)
-            if outward.any():
-                self.v = np.where(outward, -self.v, self.v)
+            outward = np.abs(self.p) >= self.area
+            if outward.any():  # few particles are at an edge: the products only then
+                outward &= self.p * self.v > 0.0
+                np.negative(self.v, out=self.v, where=outward)
 
     def _move_renewal(self, dt: float, draws_only: bool) -> None:
         """:meth:`_move` with turns at each particle's own renewal times (``turn_interval_spread_s``).

@@ -118,13 +118,21 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
         flags = [abs(x) <= t * z and abs(y) <= t_y * z and z > 0.0 and (x * x + y * y) + z * z <= r2
                  for x, y, z in p.reshape(-1, 3).tolist()]
         return np.array(flags, dtype=bool).reshape(p.shape[:-1])
-    x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    ok: NDArray[np.bool_] = np.abs(x) <= t * z  # also false behind the camera (z < 0)
-    ok &= np.abs(y) <= t_y * z
+    q = p.reshape(-1, 3)
+    x, y, z = q[:, 0].copy(), q[:, 1].copy(), q[:, 2].copy()  # contiguous, worked on in place
+    tz = t * z
+    ok: NDArray[np.bool_] = np.abs(x) <= tz  # also false behind the camera (z < 0)
+    ok &= np.abs(y) <= (tz if t_y == t else t_y * z)  # the same product when the image is square
     ok &= z > 0.0
-    # the squared range by components, summed in order as a sum over the last axis is
-    ok &= (x * x + y * y) + z * z <= r2
-    return ok
+    # the squared range by components, summed in order as a sum over the last axis is:
+    # (x * x + y * y) + z * z
+    x *= x
+    y *= y
+    x += y
+    z *= z
+    x += z
+    ok &= x <= r2
+    return ok.reshape(p.shape[:-1])
 
 
 def los_body_from_camera(l_cam: ArrayLike, azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
