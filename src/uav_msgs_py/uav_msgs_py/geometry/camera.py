@@ -118,21 +118,25 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
         flags = [abs(x) <= t * z and abs(y) <= t_y * z and z > 0.0 and (x * x + y * y) + z * z <= r2
                  for x, y, z in p.reshape(-1, 3).tolist()]
         return np.array(flags, dtype=bool).reshape(p.shape[:-1])
-    q = p.reshape(-1, 3)
-    x, y, z = q[:, 0].copy(), q[:, 1].copy(), q[:, 2].copy()  # contiguous, worked on in place
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    # two work arrays reused for every product (fresh temporaries cost more than the arithmetic)
     tz = t * z
-    ok: NDArray[np.bool_] = np.abs(x) <= tz  # also false behind the camera (z < 0)
-    ok &= np.abs(y) <= (tz if t_y == t else t_y * z)  # the same product when the image is square
+    a = np.abs(x)
+    ok: NDArray[np.bool_] = a <= tz  # also false behind the camera (z < 0)
+    np.abs(y, out=a)
+    if t_y != t:  # the same product when the image is square
+        np.multiply(t_y, z, out=tz)
+    ok &= a <= tz
     ok &= z > 0.0
     # the squared range by components, summed in order as a sum over the last axis is:
     # (x * x + y * y) + z * z
-    x *= x
-    y *= y
-    x += y
-    z *= z
-    x += z
-    ok &= x <= r2
-    return ok.reshape(p.shape[:-1])
+    np.multiply(x, x, out=a)
+    np.multiply(y, y, out=tz)
+    a += tz
+    np.multiply(z, z, out=tz)
+    a += tz
+    ok &= a <= r2
+    return ok
 
 
 def los_body_from_camera(l_cam: ArrayLike, azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
