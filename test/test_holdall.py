@@ -663,7 +663,8 @@ def _random_frames(seed, frames):
     for _ in range(frames):
         p_u = np.array([*rng.uniform(-300.0, 300.0, 2), -rng.uniform(60.0, 200.0)])
         nav = NavState(0.0, p_u, np.array([13.0, 0.0, 0.0]), *rng.normal(0.0, 0.2, 2), rng.uniform(-math.pi, math.pi))
-        C, n, M, S = int(rng.integers(1, 40)), int(rng.integers(1, 7)), int(rng.integers(1, 120)), int(rng.choice([1, 5]))
+        C, n, S = int(rng.integers(1, 40)), int(rng.integers(1, 7)), int(rng.choice([1, 5]))
+        M = int(rng.choice([int(rng.integers(1, 120)), 50, 300]))  # 25 points and more a multiple of 25: grouped
         cand = p_u[:2] + rng.normal(0.0, 150.0, (C, 2))
         centre = p_u[:2] + rng.normal(0.0, 200.0, (n, 1, 1, 2))
         spread = centre + rng.normal(0.0, 1.0, (n, M, S, 2)) * rng.choice([1.0, 10.0, 100.0], (n, 1, 1, 1))
