@@ -658,3 +658,88 @@ def test_a_gain_power_under_one_weighs_a_large_error_less_against_a_re_fix(ctx):
         m.poi = np.array([100.0, 0.0, 0.0])
         m.choose(tracks, _nav(5.0), 5.0)
         assert m.focus == focus, power
+
+
+def _random_frames(seed, frames):
+    """Random UAV states, candidate poses and target clouds, some wide, some on the FOV's edges."""
+    rng = np.random.default_rng(seed)
+    for _ in range(frames):
+        p_u = np.array([*rng.uniform(-300.0, 300.0, 2), -rng.uniform(60.0, 200.0)])
+        nav = NavState(0.0, p_u, np.array([13.0, 0.0, 0.0]), *rng.normal(0.0, 0.2, 2), rng.uniform(-math.pi, math.pi))
+        C, n, S = int(rng.integers(1, 40)), int(rng.integers(1, 7)), int(rng.choice([1, 5]))
+        M = int(rng.choice([int(rng.integers(1, 120)), 50, 300]))  # 25 points and more a multiple of 25: grouped
+        cand = p_u[:2] + rng.normal(0.0, 150.0, (C, 2))
+        centre = p_u[:2] + rng.normal(0.0, 200.0, (n, 1, 1, 2))
+        spread = centre + rng.normal(0.0, 1.0, (n, M, S, 2)) * rng.choice([1.0, 10.0, 100.0], (n, 1, 1, 1))
+        yield cand, spread, nav
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.8])
+def test_fov_inside_is_fov_membership_to_the_bit_for_the_pairs_it_keeps_and_none_it_leaves_out(ctx, scale):
+    from uav_planner.dwg_mpc import fov_membership
+    from uav_planner.holdall import fov_inside
+    camera = dataclasses.replace(ctx.camera, fov_rad=scale * ctx.camera.fov_rad)
+    left_out = 0
+    for cand, spread, nav in _random_frames(3, 300):
+        C, (n, M, S) = cand.shape[0], spread.shape[:3]
+        ref = fov_membership(cand, spread.reshape(-1, 2), nav, camera).reshape(C, n, M, S)
+        poses, rows, inside = fov_inside(cand, spread, nav, camera)
+        np.testing.assert_array_equal(inside, ref[poses, rows])
+        kept = np.zeros((C, n), bool)
+        kept[poses, rows] = True
+        assert not ref[~kept].any()
+        left_out += int((~kept).sum())
+    assert left_out > 0  # the bounds leave pairs out
+
+
+def test_coverage_is_the_full_membership_s_weighted_mass_to_the_bit(ctx):
+    from uav_planner.dwg_mpc import fov_membership
+    m = DwellingManager(ctx, HoldAllConfig.for_context(ctx))
+    rng = np.random.default_rng(5)
+    for cand, spread, nav in _random_frames(4, 200):
+        C, (n, M, S) = cand.shape[0], spread.shape[:3]
+        wts = rng.random((n, M))
+        wts /= wts.sum(axis=1, keepdims=True)
+        # the expression _coverage had before it left out the pairs fov_inside bounds
+        inside = fov_membership(cand, spread.reshape(-1, 2), nav, ctx.camera)
+        ref = (inside.reshape(C, n, M, S).mean(axis=3) * wts[None]).sum(axis=2)
+        np.testing.assert_array_equal(m._coverage(cand, spread, wts, nav), ref)
+
+
+@pytest.mark.parametrize("height_px", [640, 480])
+def test_in_view_is_its_previous_expression_to_the_bit(ctx, height_px):
+    from uav_msgs_py.geometry.camera import in_view
+    camera = dataclasses.replace(ctx.camera, height_px=height_px)
+    t = math.tan(camera.half_fov_rad)
+    t_y, r2 = t * camera.height_px / camera.width_px, camera.range_m**2
+    rng = np.random.default_rng(6)
+    p = rng.normal(0.0, 100.0, (7, 400, 3))
+    p[0, :, 0] = t * p[0, :, 2]  # on the edges, at the range, behind, at the centre, not a number
+    p[1, :, 1] = -t_y * p[1, :, 2]
+    p[2] *= camera.range_m / np.linalg.norm(p[2], axis=1, keepdims=True)
+    p[3, :, 2] = -np.abs(p[3, :, 2])
+    p[4, :50] = 0.0
+    p[5, :50, 1] = np.nan
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    ref = (np.abs(x) <= t * z) & (np.abs(y) <= t_y * z) & (z > 0.0) & ((x * x + y * y) + z * z <= r2)
+    np.testing.assert_array_equal(in_view(p, camera), ref)
+    np.testing.assert_array_equal(in_view(p[:, ::3], camera), ref[:, ::3])  # a strided view
+
+
+def test_particle_turns_and_reflections_are_their_previous_expressions_to_the_bit():
+    cfg = HoldAllConfig(search_particles=300)
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        b = ParticleBelief(np.arange(5), cfg, 500.0)
+        b.p, b.v = rng.uniform(-520.0, 520.0, (5, 300, 2)), rng.normal(0.0, 5.0, (5, 300, 2))
+        p, v = b.p.copy(), b.v.copy()
+        turn = rng.random((5, 300)) < 0.05
+        ang = rng.choice([-1.0, 1.0], int(turn.sum())) * cfg.turn_angle_rad
+        b._turn(turn, ang)
+        c, s = np.cos(ang), np.sin(ang)
+        vn, ve = v[turn, 0], v[turn, 1]
+        v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # the expressions _turn had
+        np.testing.assert_array_equal(b.v, v)
+        b._reflect()
+        outward = (np.abs(p) >= 500.0) & (p * v > 0.0)  # and _reflect had
+        np.testing.assert_array_equal(b.v, np.where(outward, -v, v))

@@ -119,11 +119,23 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
                  for x, y, z in p.reshape(-1, 3).tolist()]
         return np.array(flags, dtype=bool).reshape(p.shape[:-1])
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
-    ok: NDArray[np.bool_] = np.abs(x) <= t * z  # also false behind the camera (z < 0)
-    ok &= np.abs(y) <= t_y * z
+    # two work arrays reused for every product (fresh temporaries cost more than the arithmetic)
+    tz = t * z
+    a = np.abs(x)
+    ok: NDArray[np.bool_] = a <= tz  # also false behind the camera (z < 0)
+    np.abs(y, out=a)
+    if t_y != t:  # the same product when the image is square
+        np.multiply(t_y, z, out=tz)
+    ok &= a <= tz
     ok &= z > 0.0
-    # the squared range by components, summed in order as a sum over the last axis is
-    ok &= (x * x + y * y) + z * z <= r2
+    # the squared range by components, summed in order as a sum over the last axis is:
+    # (x * x + y * y) + z * z
+    np.multiply(x, x, out=a)
+    np.multiply(y, y, out=tz)
+    a += tz
+    np.multiply(z, z, out=tz)
+    a += tz
+    ok &= a <= r2
     return ok
 
 
