@@ -103,7 +103,7 @@ def make_track_bank(s: Scenario, cues: Cues, nav0: NavState,
     """
     cfg = dataclasses.replace(ekf_config(s), **(tracker_options or {}))
     return bank_from_cues(cues.ids, cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m, cues.sigma_v_mps, nav0,
-                          cfg, s.camera.model().focal_px)
+                          cfg, s.camera.model().focal_px, s.camera.model())
 
 
 @dataclass

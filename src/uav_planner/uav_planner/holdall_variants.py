@@ -109,3 +109,25 @@ _V2_VARIANTS.update({
 })
 for _suffix, _switches in _V2_VARIANTS.items():
     register(f"holdall-v2+{_suffix}")(_make(f"holdall-v2+{_suffix}", **_switches))
+
+
+def _with_tracker(name: str, base: Callable[[PlanningContext], Policy],
+                  **options: float) -> Callable[[PlanningContext], Policy]:
+    """The factory of ``base``'s policy under the name ``name`` with more tracker options."""
+    def factory(ctx: PlanningContext) -> Policy:
+        p = base(ctx)
+        return Policy(name, p.manager, p.planner, {**p.tracker_options, **options}, p.uses_camera)
+
+    return factory
+
+
+# holdall with the tracker's own negative information (uav_tracker.negative_info): a development
+# measurement; the in-process pipeline only (the tracker node does not apply it)
+_NEGINFO: dict[str, dict[str, float]] = {
+    "holdall+neginfo": {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 0.8},
+    "holdall+neginfo9": {"negative_info_p_detect": 0.9, "negative_info_fov_scale": 0.8},
+    "holdall+neginfo3": {"negative_info_p_detect": 0.3, "negative_info_fov_scale": 0.8},
+    "holdall+neginfo5f": {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 1.0},
+}
+for _name, _opts in _NEGINFO.items():
+    register(_name)(_with_tracker(_name, _make("holdall", **HOLDALL), **_opts))

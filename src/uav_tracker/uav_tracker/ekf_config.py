@@ -65,6 +65,12 @@ class EkfConfig:
             ground-point measurement with the range from the geometry (see the module
             docstring): P then includes the navigation error common to all tracks.
         gps_bias_tau_s: the Gauss-Markov time constant of that error, s; None: a constant bias.
+        negative_info_p_detect: None for the paper's EKF.  Otherwise a usable frame without a
+            detection of a track moves the track out of the camera's footprint, with this
+            per-frame detection probability inside it (:mod:`uav_tracker.negative_info`; the bank
+            needs the camera model).  Departs from the paper (the ``holdall+neginfo`` policies).
+        negative_info_fov_scale: the FOV of the footprint those misses rule out, as a fraction
+            of the camera's (a margin for the pointing's and attitude's errors).
     """
 
     # ROS parameters ``ekf.<name>`` (uav_tracker.params); the ranges are physical bounds: a
@@ -101,6 +107,12 @@ class EkfConfig:
     gps_bias_tau_s: float | None = field(default=None, metadata=ros_param(
         "gps_bias_tau_s", "time constant of the Gauss-Markov GPS bias (off: a constant bias)", "s",
         1.0e-3, 1.0e6, optional=True))
+    negative_info_p_detect: float | None = field(default=None, metadata=ros_param(
+        "negative_info_p_detect", "detection probability inside the footprint of a usable frame's miss "
+        "(off: no negative information, the paper's EKF)", "", 0.0, 0.999, optional=True))
+    negative_info_fov_scale: float = field(default=0.8, metadata=ros_param(
+        "negative_info_fov_scale", "FOV of the footprint a miss rules out, as a fraction of the camera's",
+        "", 0.05, 1.0))
 
     @cached_property
     def gps_bias_var_ned_m2(self) -> FloatArray | None:

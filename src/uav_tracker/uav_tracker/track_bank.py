@@ -7,11 +7,13 @@ covariances and applies those steps to the rows a frame concerns.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.ground import los_inertial
 from uav_msgs_py.geometry.states import (
     STATE_DIM,
@@ -36,6 +38,7 @@ from uav_tracker.measurement import (
     measurement_covariance,
     measurement_model,
 )
+from uav_tracker.negative_info import miss_update, standard_samples
 
 FloatArray = NDArray[np.float64]
 
@@ -60,6 +63,8 @@ _NO_GAIN = UpdateGain(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros
 _NO_LOS = np.zeros((0, 3))
 #: Up to this many detections :meth:`TrackBank.select` takes its rows with Python lists.
 _FEW_DETECTIONS = 16
+#: The sample points of a track's position Gaussian for :meth:`TrackBank.miss_update`.
+_MISS_SAMPLES = 100
 
 
 class TrackBank:
@@ -75,7 +80,7 @@ class TrackBank:
     """
 
     def __init__(self, ids: ArrayLike, x: FloatArray, P: FloatArray, t_s: float, cfg: EkfConfig,
-                 focal_px: float, p_uav_ned_m: FloatArray | None = None) -> None:
+                 focal_px: float, p_uav_ned_m: FloatArray | None = None, camera: CameraModel | None = None) -> None:
         """Build the bank.
 
         Args:
@@ -87,6 +92,11 @@ class TrackBank:
             p_uav_ned_m: the navigation solution's UAV position the initial ranges were computed
                 from; with the consider bias it sets the initial ``P_xb``
                 (:func:`initial_consider_cross`).  None: ``P_xb`` starts at zero.
+            camera: the camera model, needed by the negative information
+                (``cfg.negative_info_p_detect``) only.
+
+        Raises:
+            ValueError: for the negative information without a camera model.
         """
         self.ids = np.asarray(ids, dtype=np.int64)
         self.x = np.array(x, dtype=float)
@@ -107,6 +117,13 @@ class TrackBank:
         self.rejected = 0
         self.maneuvers = 0
         self._Q = cfg.Q()
+        self.misses = 0
+        self._miss_camera: CameraModel | None = None
+        if cfg.negative_info_p_detect is not None:
+            if camera is None:
+                raise ValueError("the negative information (negative_info_p_detect) needs the camera model")
+            self._miss_camera = dataclasses.replace(camera, fov_rad=cfg.negative_info_fov_scale * camera.fov_rad)
+            self._miss_samples = standard_samples(_MISS_SAMPLES)
         self._sorted_ids = np.sort(self.ids)
         self._order = np.argsort(self.ids)
         known = np.unique(self.ids)
@@ -182,6 +199,37 @@ class TrackBank:
             self.x[rows], self.P[rows] = geolocation_update(x, P, nav.p_ned_m, los, R)
         self.last_seen_s[rows] = nav.t_s
         return UpdateGain(rows, _NO_GAIN.M, reset)
+
+    def miss_update(self, detections: Detections, nav: NavState, gimbal: GimbalState) -> int:
+        """Negative information of a frame: every track it did not detect moves out of the footprint.
+
+        Nothing without ``cfg.negative_info_p_detect`` or a usable gimbal.  Otherwise the
+        tracks without a detection in ``detections`` (any of their ids, used or rejected) get
+        :func:`uav_tracker.negative_info.miss_update` with the footprint of ``nav`` and
+        ``gimbal`` (with the consider bias, their cross covariances too and the range entries
+        from the geometry).  Call it after :meth:`update` on the same frame.
+
+        Returns:
+            How many tracks changed (counted in :attr:`misses` too).
+        """
+        cam = self._miss_camera
+        if cam is None or not gimbal.usable or self.ids.shape[0] == 0:
+            return 0
+        missed = ~np.isin(self.ids, detections.ids)
+        rows = np.flatnonzero(missed)
+        if rows.shape[0] == 0:
+            return 0
+        assert self.cfg.negative_info_p_detect is not None
+        P_xb = None if self.P_xb is None else self.P_xb[rows]
+        x, P, P_xb, changed = miss_update(self.x[rows], self.P[rows], P_xb, nav, gimbal, cam,
+                                          self.cfg.negative_info_p_detect, self._miss_samples)
+        if self.P_xb is not None and P_xb is not None:
+            range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
+            self.P_xb[rows] = P_xb
+        self.x[rows], self.P[rows] = x, P
+        n = int(np.count_nonzero(changed))
+        self.misses += n
+        return n
 
     def select(self, detections: Detections, nav: NavState, gimbal: GimbalState, los_ned: FloatArray | None = None
                ) -> tuple[NDArray[np.int64], FloatArray, int]:

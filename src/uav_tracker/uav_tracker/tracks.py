@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import LR, STATE_DIM, NavState
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.track_bank import TrackBank
@@ -18,7 +19,8 @@ FloatArray = NDArray[np.float64]
 
 
 def bank_from_cues(ids: ArrayLike, p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: ArrayLike,
-                   sigma_v_mps: ArrayLike, nav0: NavState, cfg: EkfConfig, focal_px: float) -> TrackBank:
+                   sigma_v_mps: ArrayLike, nav0: NavState, cfg: EkfConfig, focal_px: float,
+                   camera: CameraModel | None = None) -> TrackBank:
     """One EKF per cued target, with P0 matching the cue and L from the geometry (first frame).
 
     Args:
@@ -30,6 +32,7 @@ def bank_from_cues(ids: ArrayLike, p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma
         nav0: the navigation solution of the first frame (its time starts the bank).
         cfg: the filter's noise model.
         focal_px: the camera's focal length, px.
+        camera: the camera model (:class:`TrackBank`'s, for the negative information).
 
     Returns:
         The bank at ``nav0.t_s``; with one sigma for all targets the states come from one
@@ -47,7 +50,7 @@ def bank_from_cues(ids: ArrayLike, p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma
         P = np.zeros((n, STATE_DIM, STATE_DIM))
         for i in range(n):
             x[i:i + 1], P[i:i + 1] = initial_state(p[i], v[i], float(sp[i]), float(sv[i]), nav0.p_ned_m)
-    return TrackBank(np.asarray(ids), x, P, nav0.t_s, cfg, focal_px, nav0.p_ned_m)
+    return TrackBank(np.asarray(ids), x, P, nav0.t_s, cfg, focal_px, nav0.p_ned_m, camera)
 
 
 def initial_state(p_ne_m: ArrayLike, v_ne_mps: ArrayLike, sigma_p_m: float, sigma_v_mps: float,

@@ -1,0 +1,106 @@
+"""The tracker's negative information (uav_tracker.negative_info, TrackBank.miss_update) on hand-built cases."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from uav_msgs_py.geometry.camera import CameraModel
+from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
+from uav_tracker.ekf_config import EkfConfig
+from uav_tracker.negative_info import footprint_inside, miss_update, standard_samples
+from uav_tracker.track_bank import TrackBank
+
+CAM = CameraModel(fov_rad=math.radians(30.0), width_px=640, height_px=640, range_m=250.0, pixel_sigma_px=2.0)
+# level flight at 100 m over the origin, the camera straight down: the footprint is the square |n|, |e| <= 26.8 m
+NAV = NavState(0.0, np.array([0.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]), 0.0, 0.0, 0.0)
+DOWN = GimbalState(0.0, 0.0, math.pi / 2.0, True)
+CFG = EkfConfig(q_velocity=0.1, q_range=1.0, gps_sigma_ned_m=(0.2, 0.2, 0.4), attitude_sigma_rad=(0.0, 0.0, 0.0),
+                los_sigma_rad=0.001, floor_sigma_m=0.1)
+
+
+def _track(n: float, e: float, sigma_m: float) -> tuple[np.ndarray, np.ndarray]:
+    x = np.array([[n, e, 5.0, 0.0, 100.0]])
+    P = np.diag([sigma_m**2, sigma_m**2, 1.0, 1.0, 4.0])[None]
+    P[0, 0, 2] = P[0, 2, 0] = 0.5 * sigma_m  # position-velocity correlation: the velocity follows the position
+    return x, P
+
+
+def _spd(P: np.ndarray) -> bool:
+    return bool(np.allclose(P, np.swapaxes(P, -1, -2)) and (np.linalg.eigvalsh(P) > 0.0).all())
+
+
+def test_samples_have_exact_standard_moments() -> None:
+    z = standard_samples(100)
+    np.testing.assert_allclose(z.mean(axis=0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(z.T @ z / 100, np.eye(2), atol=1e-12)
+
+
+def test_footprint_straight_down_is_the_ground_square() -> None:
+    half = 100.0 * math.tan(math.radians(15.0))
+    pts = np.array([[0.0, 0.0], [half - 0.5, 0.0], [0.0, -(half - 0.5)], [half + 0.5, 0.0], [0.0, 40.0]])
+    assert footprint_inside(pts, NAV, DOWN, CAM).tolist() == [True, True, True, False, False]
+
+
+def test_miss_at_the_footprint_centre_spreads_the_track() -> None:
+    x, P = _track(0.0, 0.0, 20.0)
+    x1, P1, _, changed = miss_update(x, P, None, NAV, DOWN, CAM, 0.9, standard_samples(100))
+    assert changed.tolist() == [True]
+    assert np.abs(x1[0, :2]).max() < 1.0  # the footprint is symmetric about the mean: it barely moves
+    assert P1[0, 0, 0] > P[0, 0, 0] and P1[0, 1, 1] > P[0, 1, 1]  # the mass left is outside: wider
+    assert _spd(P1[:, :4, :4])
+
+
+def test_miss_off_centre_pushes_the_mean_away_and_the_velocity_with_it() -> None:
+    x, P = _track(0.0, 10.0, 20.0)  # east of the centre
+    x1, P1, _, _ = miss_update(x, P, None, NAV, DOWN, CAM, 0.9, standard_samples(100))
+    assert x1[0, 1] > x[0, 1] + 5.0  # pushed east, out of the footprint
+    assert abs(x1[0, 0] - x[0, 0]) < 1.0
+    # the north velocity follows the north position by their correlation, the east one nothing
+    assert x1[0, 2] - x[0, 2] == pytest.approx(P[0, 0, 2] / P[0, 0, 0] * (x1[0, 0] - x[0, 0]), abs=1e-9)
+    assert x1[0, 3] == x[0, 3]
+    assert _spd(P1[:, :4, :4])
+    # a weaker detection probability moves it less
+    x5, _, _, _ = miss_update(x, P, None, NAV, DOWN, CAM, 0.5, standard_samples(100))
+    assert x[0, 1] < x5[0, 1] < x1[0, 1]
+
+
+def test_a_track_far_outside_is_unchanged_to_the_bit() -> None:
+    x, P = _track(150.0, -120.0, 5.0)
+    B = np.ones((1, 5, 3))
+    x1, P1, B1, changed = miss_update(x, P, B, NAV, DOWN, CAM, 0.9, standard_samples(100))
+    assert changed.tolist() == [False]
+    assert np.array_equal(x1, x) and np.array_equal(P1, P) and B1 is not None and np.array_equal(B1, B)
+
+
+def test_the_joint_covariance_with_the_consider_bias_stays_psd() -> None:
+    x, P = _track(0.0, 8.0, 15.0)
+    P_bb = np.diag([4.0, 4.0, 9.0])
+    B = np.zeros((1, 5, 3))
+    B[0, 0, 0] = B[0, 1, 1] = 0.6 * math.sqrt(P[0, 0, 0] * 4.0)  # correlated with the bias
+    prior = np.block([[P[0, :4, :4], B[0, :4]], [B[0, :4].T, P_bb]])
+    assert (np.linalg.eigvalsh(prior) > 0.0).all()
+    _, P1, B1, _ = miss_update(x, P, B, NAV, DOWN, CAM, 0.9, standard_samples(100))
+    assert B1 is not None
+    joint = np.block([[P1[0, :4, :4], B1[0, :4]], [B1[0, :4].T, P_bb]])
+    assert (np.linalg.eigvalsh(joint) > -1e-9).all()
+
+
+def test_bank_applies_it_to_undetected_tracks_of_usable_frames_only() -> None:
+    x = np.array([[0.0, 10.0, 5.0, 0.0, 100.0], [5.0, 5.0, 0.0, 5.0, 100.0]])
+    P = np.stack([np.diag([400.0, 400.0, 1.0, 1.0, 4.0])] * 2)
+    cfg = dataclasses.replace(CFG, negative_info_p_detect=0.9)
+    bank = TrackBank([1, 2], x, P, 0.0, cfg, CAM.focal_px, camera=CAM)
+    seen_2 = Detections(0.0, np.array([2]), np.zeros((1, 2)))
+    assert bank.miss_update(seen_2, NAV, dataclasses.replace(DOWN, usable=False)) == 0
+    assert np.array_equal(bank.x, x)
+    assert bank.miss_update(seen_2, NAV, DOWN) == 1
+    assert bank.x[0, 1] > 12.0 and np.array_equal(bank.x[1], x[1])
+    assert _spd(bank.P[:, :4, :4])
+    with pytest.raises(ValueError, match="camera"):
+        TrackBank([1], x[:1], P[:1], 0.0, cfg, CAM.focal_px)
+    off = TrackBank([1], x[:1], P[:1], 0.0, CFG, CAM.focal_px)  # the option off: nothing, without a camera
+    assert off.miss_update(Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2))), NAV, DOWN) == 0
