@@ -15,6 +15,7 @@ NEES, and the CPU time of the misses against the whole frame.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -32,17 +33,34 @@ from uav_geoloc_sim.components import (
 )
 from uav_geoloc_sim.scenario import load_scenario
 from uav_geoloc_sim.scoring import RecordBuilder, held_fraction, overall
+from uav_msgs_py.geometry.states import TrackArrays
 from uav_planner.policy import check_goal, check_pointing, make_policy
+from uav_planner.search import ParticleBelief
 from uav_tracker.track_bank import TrackBank
+
+
+def particle_view(tracks: TrackArrays, manager: Any, t_s: float, unseen_s: float = 1.0) -> TrackArrays:
+    """``tracks`` with the position of every track unseen for more than ``unseen_s`` replaced by
+    the weighted mean of the manager's search particles (the offline study's yardstick); the
+    tracks themselves when the manager keeps no particles."""
+    b = getattr(manager, "belief", None)
+    if not isinstance(b, ParticleBelief):
+        return tracks
+    mean = np.einsum("nk,nkj->nj", b.w, b.p)
+    x = tracks.x.copy()
+    old = t_s - tracks.last_seen_s > unseen_s
+    x[old, :2] = mean[old]
+    return dataclasses.replace(tracks, x=x)
 
 
 def run_one(scenario: str, seed: int, run: int, planner: str,
             settings: list[tuple[float, float]]) -> tuple[list[dict[str, float]], float, float]:
-    """One run of ``planner`` with a shadow bank per setting.
+    """One run of ``planner`` with a shadow bank per setting (and the particle-mean view).
 
     Returns:
-        ``(rows, frame_s, miss_s)``: per bank (the policy's first, then each setting) its overall
-        errors, held share and NEES sums; the CPU seconds of the frames and of the shadows' misses.
+        ``(rows, frame_s, miss_s)``: per bank (the policy's first, then each setting, then the
+        policy's tracks with :func:`particle_view`) its overall errors, held share and NEES sums;
+        the CPU seconds of the frames and of the shadows' misses.
     """
     s = load_scenario(scenario)
     policy = make_policy(planner, planning_context(s))
@@ -56,7 +74,7 @@ def run_one(scenario: str, seed: int, run: int, planner: str,
     for pd, scale in settings:
         opts = {**policy.tracker_options, "negative_info_p_detect": pd, "negative_info_fov_scale": scale}
         banks.append(make_track_bank(s, cues, nav, opts))
-    scored = [RecordBuilder(b.ids, s.dt_s) for b in banks]
+    scored = [RecordBuilder(b.ids, s.dt_s) for b in [*banks, banks[0]]]
     frame_s = miss_s = 0.0
     for k in range(s.n_frames):
         if k > 0:
@@ -77,8 +95,9 @@ def run_one(scenario: str, seed: int, run: int, planner: str,
         poi = check_pointing(policy.manager.choose(tracks, nav, t))
         goal = check_goal(policy.planner.plan(tracks, nav, poi, t))
         frame_s += time.process_time() - c0
-        for b, r in zip(banks, scored):
-            r.add_decoded(t, b.arrays(), targets, dets.ids, gimbal.usable, truth_uav.p_ned_m, poi, goal)
+        views = [b.arrays() for b in banks] + [particle_view(tracks, policy.manager, t)]
+        for v, r in zip(views, scored):
+            r.add_decoded(t, v, targets, dets.ids, gimbal.usable, truth_uav.p_ned_m, poi, goal)
         sensor.command(poi, truth_uav)
         sensor.step(truth_uav, s.dt_s)
         world.uav.step(goal, s.dt_s)
@@ -112,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     settings = [(float(a), float(b)) for a, b in (x.split(":") for x in args.settings)]
-    names = [args.planner] + [f"neginfo pd {pd:g} fov x{sc:g}" for pd, sc in settings]
+    names = [args.planner] + [f"neginfo pd {pd:g} fov x{sc:g}" for pd, sc in settings] + ["particle mean >1 s"]
     out: dict[str, Any] = {"planner": args.planner, "settings": args.settings, "seeds": {}}
     for seed in args.seeds:
         per_run = []
