@@ -128,6 +128,8 @@ _NEGINFO: dict[str, dict[str, float]] = {
     "holdall+neginfo9": {"negative_info_p_detect": 0.9, "negative_info_fov_scale": 0.8},
     "holdall+neginfo3": {"negative_info_p_detect": 0.3, "negative_info_fov_scale": 0.8},
     "holdall+neginfo5f": {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 1.0},
+    "holdall+neginfo1": {"negative_info_p_detect": 0.1, "negative_info_fov_scale": 0.8},
+    "holdall+neginfo3f": {"negative_info_p_detect": 0.3, "negative_info_fov_scale": 1.0},
 }
 for _name, _opts in _NEGINFO.items():
     register(_name)(_with_tracker(_name, _make("holdall", **HOLDALL), **_opts))
