@@ -227,6 +227,14 @@ def test_markers_every_n_changes_on_a_running_tracker(ctx: rclpy.Context) -> Non
         node.destroy_node()
 
 
+def test_a_team_tracker_node_refuses_the_negative_information_by_name(ctx: rclpy.Context) -> None:
+    from uav_tracker.tracker_node import TrackerNode
+
+    params = [Parameter("team.index", value=0), Parameter("ekf.negative_info_p_detect", value=0.1)]
+    with pytest.raises(ValueError, match="negative_info_p_detect.*not supported for a team"):
+        TrackerNode(context=ctx, parameter_overrides=params)
+
+
 def test_stall_timeout_changes_on_a_running_world(ctx: rclpy.Context) -> None:
     from uav_geoloc_sim.world_node import WorldNode
 

@@ -216,6 +216,12 @@ def test_one_aircraft_team_loop_is_the_one_uav_pipeline():
         assert team.per_target() == one.per_target()
 
 
+def test_a_team_refuses_the_trackers_negative_information_by_name():
+    s = load_scenario("paper").with_duration(1.0)
+    with pytest.raises(ValueError, match="negative_info_p_detect.*not supported for a team"):
+        run_team_pipeline(s, 1, "holdall+neginfo1")
+
+
 def test_adding_an_aircraft_leaves_the_targets_motion_alone():
     s = load_scenario("team3").with_duration(5.0)
     runs = [run_team_pipeline(first_aircraft(s, n), 7, "method2", record=True) for n in (1, 2, 3)]

@@ -81,6 +81,7 @@ from uav_tracker.consider import (
     range_from_geometry,
 )
 from uav_tracker.ekf import MIN_RANGE_M, consider_rows_update
+from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.track_bank import TrackBank
 
 if TYPE_CHECKING:  # the stack step_team leaves a tracker's bank a view of
@@ -184,6 +185,21 @@ class _Frame:
     measurements: dict[int, Measurement] = field(default_factory=dict)
 
 
+def check_team_config(cfg: EkfConfig) -> None:
+    """Refuse a filter configuration the team's tracker does not apply.
+
+    Args:
+        cfg: the aircraft's filter configuration.
+
+    Raises:
+        ValueError: naming ``negative_info_p_detect`` when it is set (the negative
+            information is not supported for a team yet).
+    """
+    if cfg.negative_info_p_detect is not None:
+        raise ValueError("negative_info_p_detect (ekf.negative_info_p_detect, the tracker's negative "
+                         "information) is not supported for a team yet")
+
+
 class TeamTracker:
     """One aircraft's tracker over its own and the link's measurements (module docstring).
 
@@ -194,6 +210,10 @@ class TeamTracker:
             latency in frames; 0: none is kept).
         reanchor: re-anchor ``L`` on each measurement's aircraft (True for a team; False for
             one aircraft, which then runs exactly as the one-UAV tracker).
+
+    Raises:
+        ValueError: ``history_frames`` negative, or a bank configuration the team does not
+            apply (:func:`check_team_config`).
 
     Attributes:
         bank: the track bank.
@@ -207,6 +227,7 @@ class TeamTracker:
     def __init__(self, bank: TrackBank, uav_index: int, history_frames: int = 0, reanchor: bool = True) -> None:
         if history_frames < 0:
             raise ValueError(f"history_frames must be >= 0, got {history_frames}")
+        check_team_config(bank.cfg)
         self.bank = bank
         self.uav_index = int(uav_index)
         self.history_frames = int(history_frames)

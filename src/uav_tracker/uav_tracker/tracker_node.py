@@ -64,7 +64,7 @@ from uav_msgs_py.wire.readers import (
 from uav_msgs_py.wire.values import time_ns_to_s
 from uav_msgs_py.wire.writers import time_to_msg, tracks_to_msg
 from uav_tracker.ekf_config import EkfConfig
-from uav_tracker.fusion import Measurement, TeamTracker
+from uav_tracker.fusion import Measurement, TeamTracker, check_team_config
 from uav_tracker.params import (
     EKF_SPECS,
     MARKERS_EVERY_N,
@@ -94,6 +94,8 @@ class TrackerNode(Node):
         self.team_index: int = values[TEAM_INDEX.name]
         self.team_size: int = values[TEAM_SIZE.name]
         self.latency_frames: int = values[TEAM_LATENCY_FRAMES.name]
+        if self.team_index >= 0:
+            check_team_config(self.cfg)  # refused by name, not silently left out
         self.linked = self.team_index >= 0 and self.team_size > 1  # frames also wait for the link's delivery
         self.team: TeamTracker | None = None
         self.exit_code: int | None = None
