@@ -235,6 +235,25 @@ def test_a_team_tracker_node_refuses_the_negative_information_by_name(ctx: rclpy
         TrackerNode(context=ctx, parameter_overrides=params)
 
 
+def test_the_tracker_nodes_camera_model_is_the_scenarios(ctx: rclpy.Context) -> None:
+    import dataclasses
+
+    from uav_geoloc_sim.params import tracker_parameters
+    from uav_geoloc_sim.scenario import load_scenario
+    from uav_msgs_py.wire.layouts import PinholeParams
+    from uav_tracker.tracker_node import TrackerNode
+
+    s = load_scenario("paper")
+    cam = dataclasses.replace(s.camera, range_m=180.0).model()  # not the default: it travels
+    node = TrackerNode(context=ctx, parameter_overrides=[Parameter("camera.range_m", value=cam.range_m)])
+    try:
+        info = PinholeParams(cam.width_px, cam.height_px, cam.focal_px, cam.width_px / 2, cam.height_px / 2, "c")
+        assert node._camera_model(info) == dataclasses.replace(cam, pixel_sigma_px=0.0)
+    finally:
+        node.destroy_node()
+    assert tracker_parameters(s)["camera.range_m"] == s.camera.range_m
+
+
 def test_stall_timeout_changes_on_a_running_world(ctx: rclpy.Context) -> None:
     from uav_geoloc_sim.world_node import WorldNode
 

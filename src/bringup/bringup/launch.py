@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from uav_geoloc_sim.params import ekf_parameters, planning_parameters
+from uav_geoloc_sim.params import planning_parameters, tracker_parameters
 from uav_geoloc_sim.scenario import Scenario
 from uav_msgs_py import graph
 from uav_msgs_py.params import ros_args
@@ -212,7 +212,7 @@ def _graph_commands(plan: Plan) -> list[tuple[str, list[str]]]:
         "world": {**_world_parameters(plan), **ack_parameters({a.uav: roles}, [a.uav])},
         "sensor": {**run, "camera_enabled": plan.uses_camera},
         "tf": {},
-        "tracker": {**ekf_parameters(s, plan.tracker_options),
+        "tracker": {**tracker_parameters(s, plan.tracker_options),
                     "markers_every_n": 0 if a.no_markers else max(1, int(round(s.frame_rate_hz)))},
         "gimbal_manager": {"planner": a.planner, **planning_parameters(s)},
         "path_planner": {"planner": a.planner, **planning_parameters(s)},
@@ -258,7 +258,7 @@ def _team_commands(plan: Plan) -> list[tuple[str, list[str]]]:
         per_node: dict[str, dict[str, Any]] = {
             "sensor": {**run, "camera_enabled": policy.uses_camera},
             "tf": {},
-            "tracker": {**ekf_parameters(sk, policy.tracker_options), **team, "team.size": n,
+            "tracker": {**tracker_parameters(sk, policy.tracker_options), **team, "team.size": n,
                         "team.latency_frames": int(s.comms.latency_frames),
                         "markers_every_n": 0 if a.no_markers else max(1, int(round(s.frame_rate_hz)))},
             "gimbal_manager": decide,

@@ -29,7 +29,7 @@ from uav_msgs_py.params import (
 from uav_msgs_py.stepping import DEFAULT_ACK_WINDOW
 from uav_planner.params import POLICY_SPECS, WEIGHTS
 from uav_planner.params import planning_parameters as _planning_parameters
-from uav_tracker.params import TRACKER_SPECS
+from uav_tracker.params import CAMERA_RANGE_M, TRACKER_SPECS
 from uav_tracker.params import ekf_parameters as _ekf_parameters
 
 #: What names one run: the scenario and the random streams (world and sensor nodes).
@@ -105,6 +105,11 @@ def ekf_parameters(s: Scenario, tracker_options: Mapping[str, Any] | None = None
     return _ekf_parameters(ekf_config(s), tracker_options)
 
 
+def tracker_parameters(s: Scenario, tracker_options: Mapping[str, Any] | None = None) -> dict[str, ParamValue]:
+    """The scenario's parameters of the tracker node: :func:`ekf_parameters` and ``camera.range_m``."""
+    return {**ekf_parameters(s, tracker_options), CAMERA_RANGE_M.name: s.camera.range_m}
+
+
 def planning_parameters(s: Scenario) -> dict[str, ParamValue]:
     """The ``camera.*``, ``ekf.*`` and platform parameters of the manager and planner nodes."""
     return _planning_parameters(planning_context(s))
@@ -120,7 +125,7 @@ def check_node_parameters(s: Scenario) -> None:
         ScenarioError: naming the scenario and the node parameter that its values put out of the
             parameter's range (e.g. a derived line-of-sight noise).
     """
-    nodes = {"tracker": (TRACKER_SPECS, ekf_parameters(s)), "gimbal_manager": (POLICY_SPECS, planning_parameters(s))}
+    nodes = {"tracker": (TRACKER_SPECS, tracker_parameters(s)), "gimbal_manager": (POLICY_SPECS, planning_parameters(s))}
     for node, (specs, values) in nodes.items():
         try:
             read_values(specs, values)

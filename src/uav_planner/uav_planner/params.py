@@ -36,7 +36,13 @@ from uav_planner.policy import (
     make_aircraft_policy,
     make_policy,
 )
-from uav_tracker.params import DEFAULT_EKF, EKF_SPECS, ekf_config_from, ekf_parameters
+from uav_tracker.params import (
+    CAMERA_RANGE_M,
+    DEFAULT_EKF,
+    EKF_SPECS,
+    ekf_config_from,
+    ekf_parameters,
+)
 
 #: The ``paper`` scenario's camera (the default when a node runs on its own).
 DEFAULT_CAMERA = CameraModel(fov_rad=math.radians(30.0), width_px=640, height_px=640, range_m=250.0,
@@ -55,8 +61,7 @@ CAMERA_SPECS: tuple[ParamSpec, ...] = (
               attr="width_px"),
     ParamSpec("camera.height_px", "integer", DEFAULT_CAMERA.height_px, "image height", "px", 1, 16384,
               attr="height_px"),
-    ParamSpec("camera.range_m", "double", DEFAULT_CAMERA.range_m, "largest slant range of a detection",
-              "m", 1.0, 1.0e5, attr="range_m"),
+    CAMERA_RANGE_M,
     ParamSpec("camera.pixel_sigma_px", "double", DEFAULT_CAMERA.pixel_sigma_px, "1-sigma pixel noise",
               "px", 0.0, 100.0, attr="pixel_sigma_px"),
 )

@@ -51,8 +51,14 @@ TEAM_LATENCY_FRAMES = ParamSpec("team.latency_frames", "integer", 0, "frames the
                                 "measurement (the history a late one may roll the tracker back over)",
                                 "frames", 0, 100000)
 
+#: The camera's detection range (the CameraInfo does not carry it): the tracker's footprint of the
+#: negative information (``ekf.negative_info_p_detect``); the planner nodes declare the same spec.
+CAMERA_RANGE_M = ParamSpec("camera.range_m", "double", 250.0, "largest slant range of a detection",
+                           "m", 1.0, 1.0e5, attr="range_m")
+
 #: The tracker node's own parameters (besides the common ones).
-TRACKER_SPECS: tuple[ParamSpec, ...] = (*EKF_SPECS, MARKERS_EVERY_N, TEAM_INDEX, TEAM_SIZE, TEAM_LATENCY_FRAMES)
+TRACKER_SPECS: tuple[ParamSpec, ...] = (*EKF_SPECS, CAMERA_RANGE_M, MARKERS_EVERY_N, TEAM_INDEX, TEAM_SIZE,
+                                        TEAM_LATENCY_FRAMES)
 
 
 def ekf_config_from(values: Mapping[str, Any]) -> EkfConfig:

@@ -15,8 +15,9 @@ filtered.  Detections that arrive before the camera_info are held (raw) until it
 Per frame k (nav, joint_states and detections all stamped k, matched by stamp in any arrival
 order): at the first frame the bank starts from the cues with ``P0`` matching them and ``L``
 from the geometry (:func:`uav_tracker.tracks.bank_from_cues`, as the pipeline), then
-``predict_to(t_k, nav_k)`` and ``update(detections_k, nav_k, gimbal_k)``: the call order of
-the in-process pipeline.  The noise model comes in as ROS parameters (``ekf.*``,
+``predict_to(t_k, nav_k)``, ``update(detections_k, nav_k, gimbal_k)`` and ``miss_update`` (the
+same arguments; nothing unless ``ekf.negative_info_p_detect`` is set: its camera model is the
+CameraInfo's with ``camera.range_m``): the call order of the in-process pipeline.  The noise model comes in as ROS parameters (``ekf.*``,
 :mod:`uav_tracker.params`; run_all fills them from the scenario), so this package never reads a
 scenario file.  ``markers_every_n`` may be changed while the node runs.
 
@@ -24,7 +25,8 @@ In a team (``team.index`` >= 0) the bank is wrapped in the aircraft's
 :class:`~uav_tracker.fusion.TeamTracker` (``team.latency_frames`` of history) and, with two or
 more aircraft (``team.size``), frame k also waits for ``/<uav>/comms/delivered`` stamped k (what
 the comms node's link delivered to this UAV, possibly nothing): ``TeamTracker.step(k, nav_k,
-own_k, delivered_k)``, the team pipeline's call (k counts the frames from 0: lockstep).
+own_k, delivered_k)``, the team pipeline's call (k counts the frames from 0: lockstep); a team
+refuses ``ekf.negative_info_p_detect`` (:func:`~uav_tracker.fusion.check_team_config`).
 
     python -m uav_tracker.tracker_node --ros-args -p uav:=uav0
 """
@@ -48,6 +50,7 @@ from uav_msgs_py import node_runner, qos, topics
 from uav_msgs_py import node_support as ns
 from uav_msgs_py import plausibility as pl
 from uav_msgs_py.geometry import frames, ground
+from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_msgs_py.params import TEAM_INDEX, TEAM_SIZE
 from uav_msgs_py.stepping import EVICTED
@@ -66,6 +69,7 @@ from uav_msgs_py.wire.writers import time_to_msg, tracks_to_msg
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.fusion import Measurement, TeamTracker, check_team_config
 from uav_tracker.params import (
+    CAMERA_RANGE_M,
     EKF_SPECS,
     MARKERS_EVERY_N,
     TEAM_LATENCY_FRAMES,
@@ -90,6 +94,7 @@ class TrackerNode(Node):
         values = ns.declare_specs(self, TRACKER_SPECS)
         self.cfg = ekf_config_from(values)
         self.markers_every_n: int = values[MARKERS_EVERY_N.name]
+        self.range_m: float = values[CAMERA_RANGE_M.name]
         ns.on_parameter_change(self, TRACKER_SPECS, self._on_parameter)
         self.team_index: int = values[TEAM_INDEX.name]
         self.team_size: int = values[TEAM_SIZE.name]
@@ -194,6 +199,14 @@ class TrackerNode(Node):
 
     # ---- the frame ------------------------------------------------------------------------
 
+    def _camera_model(self, cam: PinholeParams) -> CameraModel:
+        """The camera model of the CameraInfo (FOV from its focal length and width) and ``camera.range_m``.
+
+        The footprint of the negative information needs no pixel noise (0 here).
+        """
+        return CameraModel(fov_rad=cam.fov_rad, width_px=cam.width_px, height_px=cam.height_px,
+                           range_m=self.range_m, pixel_sigma_px=0.0)
+
     def _advance(self) -> None:
         if self.camera is None or self.cues is None:
             return
@@ -205,7 +218,7 @@ class TrackerNode(Node):
             if self.bank is None:
                 c = self.cues
                 self.bank = bank_from_cues(c.ids, c.p_ne_m, c.v_ne_mps, c.sigma_p_m, c.sigma_v_mps, nav,
-                                           self.cfg, cam.focal_px)
+                                           self.cfg, cam.focal_px, self._camera_model(cam))
                 if self.team_index >= 0:
                     self.team = TeamTracker(self.bank, self.team_index, history_frames=self.latency_frames,
                                             reanchor=self.team_size > 1)
@@ -216,6 +229,7 @@ class TrackerNode(Node):
             else:
                 self.bank.predict_to(t_s, nav)
                 self.bank.update(det, nav, f["joint_states"])
+                self.bank.miss_update(det, nav, f["joint_states"])  # nothing without ekf.negative_info_p_detect
                 tracks = self.bank.arrays()
             self.pub_tracks.publish(tracks_to_msg(tracks))
             self.frames += 1
