@@ -457,8 +457,10 @@ def _planners() -> list[str]:
 
     # holdall also checks that the policy's tracker options reach the tracker node, none that a
     # policy without camera reaches the sensor node (camera_enabled), holdall-v2+belief-loiter that a
-    # path planner reading the manager's belief steps its own copy of the manager
-    return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none", "holdall-v2+belief-loiter")
+    # path planner reading the manager's belief steps its own copy of the manager, holdall+neginfo1
+    # the tracker's negative information (its camera model from the CameraInfo and camera.range_m)
+    return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none", "holdall-v2+belief-loiter",
+                                       "holdall+neginfo1")
                            if p in policy_names()]
 
 
