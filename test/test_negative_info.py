@@ -10,8 +10,14 @@ import pytest
 
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState
+from uav_tracker import negative_info
 from uav_tracker.ekf_config import EkfConfig
-from uav_tracker.negative_info import footprint_inside, miss_update, standard_samples
+from uav_tracker.negative_info import (
+    footprint_inside,
+    may_touch_footprint,
+    miss_update,
+    standard_samples,
+)
 from uav_tracker.track_bank import TrackBank
 
 CAM = CameraModel(fov_rad=math.radians(30.0), width_px=640, height_px=640, range_m=250.0, pixel_sigma_px=2.0)
@@ -74,6 +80,32 @@ def test_a_track_far_outside_is_unchanged_to_the_bit() -> None:
     x1, P1, B1, changed = miss_update(x, P, B, NAV, DOWN, CAM, 0.9, standard_samples(100))
     assert changed.tolist() == [False]
     assert np.array_equal(x1, x) and np.array_equal(P1, P) and B1 is not None and np.array_equal(B1, B)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_prefilter_changes_nothing_to_the_bit(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(seed)
+    r = 400
+    x = np.zeros((r, 5))
+    x[:, :2] = rng.uniform(-400.0, 400.0, (r, 2))
+    x[:, 2:4] = rng.normal(0.0, 5.0, (r, 2))
+    x[:, 4] = 150.0
+    A = rng.normal(0.0, 1.0, (r, 5, 5)) * np.exp(rng.uniform(0.0, 4.0, (r, 1, 1)))
+    P = A @ np.swapaxes(A, -1, -2) + np.eye(5)[None]
+    B = rng.normal(0.0, 0.1, (r, 5, 3))
+    nav = NavState(0.0, np.array([20.0, -30.0, -rng.uniform(60.0, 200.0)]), np.array([13.0, 0.0, 0.0]),
+                   0.05, -0.03, rng.uniform(-math.pi, math.pi))
+    gimbal = GimbalState(0.0, rng.uniform(-math.pi, math.pi), rng.uniform(0.3, math.pi / 2.0), True)
+    samples = standard_samples(100)
+    got = miss_update(x, P, B, nav, gimbal, CAM, 0.5, samples)
+    near = may_touch_footprint(x[:, :2], P[:, :2, :2], nav, gimbal, CAM, samples)
+    pts = x[:, None, :2] + samples @ np.swapaxes(np.linalg.cholesky(P[:, :2, :2]), -1, -2)
+    assert not footprint_inside(pts[~near], nav, gimbal, CAM).any(), "a skipped track had a sample inside"
+    assert 0 < near.sum() < r and got[3].any()
+    monkeypatch.setattr(negative_info, "may_touch_footprint", lambda m, *_: np.ones(m.shape[0], dtype=bool))
+    want = miss_update(x, P, B, nav, gimbal, CAM, 0.5, samples)
+    for g, w in zip(got, want):
+        assert g is not None and w is not None and np.array_equal(g, w)
 
 
 def test_the_joint_covariance_with_the_consider_bias_stays_psd() -> None:

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.camera import CameraModel, in_view
+from uav_msgs_py.geometry.ground import fov_footprint_ne
 from uav_msgs_py.geometry.rotations import R_inertial_to_camera
 from uav_msgs_py.geometry.states import GimbalState, NavState
 
@@ -83,6 +84,41 @@ def footprint_inside(points_ne_m: FloatArray, nav: NavState, gimbal: GimbalState
     return in_view(rel @ R_i_c.T, camera)
 
 
+def may_touch_footprint(m_ne: FloatArray, S: FloatArray, nav: NavState, gimbal: GimbalState, camera: CameraModel,
+                        samples: FloatArray) -> NDArray[np.bool_]:
+    """Which tracks may have a sample point in the footprint (a cheap, conservative prefilter).
+
+    The footprint lies in the ground disk the camera's range reaches around the UAV (radius
+    ``sqrt(range^2 - h^2)`` at height ``h``) and, when every corner ray of the image (made
+    square, of the larger side) meets the ground, in the circle about those four ground points'
+    mean through the farthest of them (the footprint is inside their convex hull).  A sample
+    point ``m + L z`` is at most ``max|z| sqrt(trace S)`` from the mean.  A track whose bound
+    stays outside either circle (with a margin for rounding) has no sample inside:
+    :func:`miss_update` leaves it unchanged, as the sample test would.
+
+    Args:
+        m_ne: the tracks' position means (r, 2), m.
+        S: their position covariances (r, 2, 2), m^2.
+        nav, gimbal: the frame's navigation solution and measured gimbal angles.
+        camera: the (scaled) camera model.
+        samples: :func:`standard_samples` (k, 2).
+
+    Returns:
+        The tracks that need the sample test (r,).
+    """
+    h = float(-nav.p_ned_m[2])
+    reach = math.sqrt(max(camera.range_m**2 - h * h, 0.0)) * (1.0 + 1e-9) + 1e-3
+    spread = float(np.sqrt(np.max(np.sum(samples * samples, axis=1)))) * np.sqrt(S[:, 0, 0] + S[:, 1, 1])
+    out: NDArray[np.bool_] = np.hypot(m_ne[:, 0] - nav.p_ned_m[0], m_ne[:, 1] - nav.p_ned_m[1]) - spread <= reach
+    side = float(max(camera.width_px, camera.height_px))
+    corners = fov_footprint_ne(nav, gimbal, camera.focal_px, side, side)
+    if corners is not None:
+        centre = corners.mean(axis=0)
+        radius = float(np.max(np.hypot(*(corners - centre).T))) * (1.0 + 1e-9) + 1e-3
+        out &= np.hypot(m_ne[:, 0] - centre[0], m_ne[:, 1] - centre[1]) - spread <= radius
+    return out
+
+
 def miss_update(x: FloatArray, P: FloatArray, P_xb: FloatArray | None, nav: NavState, gimbal: GimbalState,
                 camera: CameraModel, p_detect: float, samples: FloatArray
                 ) -> tuple[FloatArray, FloatArray, FloatArray | None, NDArray[np.bool_]]:
@@ -100,26 +136,31 @@ def miss_update(x: FloatArray, P: FloatArray, P_xb: FloatArray | None, nav: NavS
     Returns:
         ``(x', P', P_xb', changed)``: the updated states, covariances and cross covariances (new
         arrays; None without ``P_xb``) and which rows had a sample inside the footprint (the
-        others are returned unchanged).
+        others are returned unchanged; :func:`may_touch_footprint` spares them the sample test).
     """
-    m = x[:, :2]
-    S = P[:, :2, :2]
+    x1, P1 = x.copy(), P.copy()
+    B1 = None if P_xb is None else P_xb.copy()
+    changed: NDArray[np.bool_] = np.zeros(x.shape[0], dtype=bool)
+    near = np.flatnonzero(may_touch_footprint(x[:, :2], P[:, :2, :2], nav, gimbal, camera, samples))
+    if near.shape[0] == 0:
+        return x1, P1, B1, changed
+    m = x[near, :2]
+    S = P[near, :2, :2]
     L = np.linalg.cholesky(S)
     pts = m[:, None, :] + samples @ np.swapaxes(L, -1, -2)  # (r, k, 2)
     inside = footprint_inside(pts, nav, gimbal, camera)
-    changed: NDArray[np.bool_] = np.asarray(inside.any(axis=1))
-    x1, P1 = x.copy(), P.copy()
-    B1 = None if P_xb is None else P_xb.copy()
-    if not changed.any():
+    hit = inside.any(axis=1)
+    changed[near] = hit
+    if not hit.any():
         return x1, P1, B1, changed
-    c = np.flatnonzero(changed)
-    w = 1.0 - p_detect * inside[c]  # (c, k), each at least 1 - p_detect > 0
+    c = near[hit]
+    inside, Lc = inside[hit], L[hit]
+    w = 1.0 - p_detect * inside  # (c, k), each at least 1 - p_detect > 0
     w /= w.sum(axis=1, keepdims=True)
     z = samples[None, :, :]  # in whitened coordinates: S' = L C L^T, m' = m + L mu
     mu = np.einsum("ck,kj->cj", w, samples)
     d = z - mu[:, None, :]
     C = np.einsum("ck,cki,ckj->cij", w, d, d)
-    Lc = L[c]
     # A = P_xp S^-1 = P_xp L^-T L^-1; with G = P_xp L^-T: x' = x + G mu, P' = P + G (C - I) G^T
     G = np.linalg.solve(Lc, np.swapaxes(P[c][:, :, :2], -1, -2))  # L^-1 P_px  (c, 2, d)
     G = np.swapaxes(G, -1, -2)  # (c, d, 2)
