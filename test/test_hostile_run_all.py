@@ -57,6 +57,13 @@ def test_bad_values_and_unwritable_outputs_are_usage_errors(argv: tuple[str, ...
         _validate(*argv)
 
 
+def test_a_team_run_of_a_policy_with_the_trackers_negative_information_is_a_usage_error() -> None:
+    """The team's tracker does not apply it: refused before launch, naming the option."""
+    with pytest.raises(run_all.UsageError, match=r"--planner holdall\+neginfo1: negative_info_p_detect .* team"):
+        _validate("--scenario", "team2", "--planner", "holdall+neginfo1")
+    _validate("--scenario", "paper", "--planner", "holdall+neginfo1")  # one aircraft: fine
+
+
 @pytest.mark.parametrize("opt", ["--summary-json", "--dump-npz", "--log-dir", "--record"])
 def test_an_output_below_a_file_is_a_usage_error(tmp_path: Path, opt: str) -> None:
     blocker = tmp_path / "a_file"

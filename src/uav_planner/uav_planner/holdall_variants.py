@@ -121,8 +121,9 @@ def _with_tracker(name: str, base: Callable[[PlanningContext], Policy],
     return factory
 
 
-# holdall with the tracker's own negative information (uav_tracker.negative_info): a development
-# measurement; the in-process pipeline only (the tracker node does not apply it)
+# holdall with the tracker's own negative information (uav_tracker.negative_info, in process and in
+# the tracker node; one aircraft only, a team run refuses it): p_detect 0.5, 0.9, 0.3, 0.1 over 0.8 of
+# the FOV, 0.5 and 0.3 over all of it (README, "The tracker's own negative information")
 _NEGINFO: dict[str, dict[str, float]] = {
     "holdall+neginfo": {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 0.8},
     "holdall+neginfo9": {"negative_info_p_detect": 0.9, "negative_info_fov_scale": 0.8},
