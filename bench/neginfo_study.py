@@ -87,9 +87,9 @@ def run_one(scenario: str, seed: int, run: int, planner: str,
         for j, bank in enumerate(banks):
             bank.predict_to(t, nav)
             bank.update(dets, nav, gimbal)
+            c1 = time.process_time()
+            bank.miss_update(dets, nav, gimbal)  # nothing unless the bank's option is on (the policy's may be)
             if j > 0:
-                c1 = time.process_time()
-                bank.miss_update(dets, nav, gimbal)
                 miss_s += time.process_time() - c1
         tracks = banks[0].arrays()
         poi = check_pointing(policy.manager.choose(tracks, nav, t))

@@ -136,3 +136,43 @@ def test_bank_applies_it_to_undetected_tracks_of_usable_frames_only() -> None:
         TrackBank([1], x[:1], P[:1], 0.0, cfg, CAM.focal_px)
     off = TrackBank([1], x[:1], P[:1], 0.0, CFG, CAM.focal_px)  # the option off: nothing, without a camera
     assert off.miss_update(Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2))), NAV, DOWN) == 0
+
+
+def test_a_degenerate_position_covariance_is_left_unchanged_and_the_others_still_update() -> None:
+    """A singular (or NaN) S among the tracks near the footprint: that track is left as it is, the
+    frame goes on for the others (one bad row does not stop the Cholesky of all)."""
+    x1, P1 = _track(0.0, 10.0, 20.0)
+    x = np.concatenate([x1, x1, x1])
+    P = np.concatenate([P1, P1, P1])
+    P[1, :2, :2] = [[400.0, 400.0], [400.0, 400.0]]  # singular
+    P[2, 0, 0] = np.nan
+    x2, P2, _, changed = miss_update(x, P, None, NAV, DOWN, CAM, 0.9, standard_samples(100))
+    assert changed.tolist() == [True, False, False]
+    np.testing.assert_array_equal(x2[1:], x[1:])
+    np.testing.assert_array_equal(P2[1:], P[1:])
+    assert x2[0, 1] > x[0, 1] + 5.0
+
+
+@pytest.mark.parametrize(("p_detect", "fov_scale", "name"), [(1.0, 0.8, "negative_info_p_detect"),
+                                                              (0.0, 0.8, "negative_info_p_detect"),
+                                                              (0.5, 0.0, "negative_info_fov_scale"),
+                                                              (0.5, 1.5, "negative_info_fov_scale")])
+def test_a_bank_refuses_a_bad_negative_information_setting_by_name(p_detect: float, fov_scale: float,
+                                                                    name: str) -> None:
+    cfg = dataclasses.replace(CFG, negative_info_p_detect=p_detect, negative_info_fov_scale=fov_scale)
+    x, P = _track(0.0, 0.0, 20.0)
+    with pytest.raises(ValueError, match=name):
+        TrackBank([0], x, P, 0.0, cfg, 1000.0, camera=CAM)
+
+
+def test_a_no_camera_yardstick_drops_the_trackers_negative_information() -> None:
+    from uav_geoloc_sim.components import planning_context
+    from uav_geoloc_sim.scenario import load_scenario
+    from uav_planner.policy import Policy, make_policy, without_camera
+
+    ctx = planning_context(load_scenario("paper"))
+    shadowed = make_policy("holdall+neginfo1", ctx)
+    assert shadowed.tracker_options["negative_info_p_detect"] == 0.1
+    blind: Policy = without_camera("none-neginfo", "holdall+neginfo1")(ctx)
+    assert not blind.uses_camera and not any(k.startswith("negative_info_") for k in blind.tracker_options)
+    assert blind.tracker_options == make_policy("holdall", ctx).tracker_options

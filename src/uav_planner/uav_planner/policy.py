@@ -231,13 +231,17 @@ def without_camera(name: str, shadowed: str) -> PolicyFactory:
     """A factory of the policy ``shadowed`` with the camera never used, registered as ``name``.
 
     The policy keeps the shadowed policy's manager, planner and tracker options, so its tracks
-    are predicted from their cues exactly as the shadowed policy's tracker would; its
+    are predicted from their cues exactly as the shadowed policy's tracker would (without the
+    tracker's negative information, which needs a camera); its
     ``uses_camera`` is False, so no detection is made.
     """
 
     def factory(ctx: PlanningContext) -> Policy:
         p = make_policy(shadowed, ctx)
-        return Policy(name, p.manager, p.planner, dict(p.tracker_options), uses_camera=False)
+        # no camera, no misses: the tracker's negative information would rule out a footprint
+        # nobody looked through
+        options = {k: v for k, v in p.tracker_options.items() if not k.startswith("negative_info_")}
+        return Policy(name, p.manager, p.planner, options, uses_camera=False)
 
     return factory
 

@@ -109,7 +109,7 @@ class EkfConfig:
         1.0e-3, 1.0e6, optional=True))
     negative_info_p_detect: float | None = field(default=None, metadata=ros_param(
         "negative_info_p_detect", "detection probability inside the footprint of a usable frame's miss "
-        "(off: no negative information, the paper's EKF)", "", 0.0, 0.999, optional=True))
+        "(off: no negative information, the paper's EKF)", "", 0.001, 0.999, optional=True))
     negative_info_fov_scale: float = field(default=0.8, metadata=ros_param(
         "negative_info_fov_scale", "FOV of the footprint a miss rules out, as a fraction of the camera's",
         "", 0.05, 1.0))

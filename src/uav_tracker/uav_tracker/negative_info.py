@@ -7,7 +7,9 @@ is ``N(p; m, S) (1 - p_d 1[p inside]) / Z``: a mixture of the Gaussian truncated
 of the footprint and, with weight ``1 - p_d``, to its inside.  :func:`miss_update` replaces it
 by the Gaussian of the same mean and covariance (moment matching), computed on a fixed set of
 sample points of the position Gaussian whose own first two moments are exactly ``N(0, I)``'s:
-a track whose samples all lie outside the footprint (or all inside) is unchanged to the bit.
+a track whose samples all lie outside the footprint is unchanged to the bit (one whose samples
+all lie inside has the same density after normalising: it changes by rounding only).  A track
+whose position covariance is not positive definite (or not finite) is left unchanged.
 
 The likelihood depends on the position only, so the whole state follows from the position's
 moments exactly as for a linear-Gaussian conditional: ``x' = x + A (m' - m)`` and ``P' = P +
@@ -142,6 +144,13 @@ def miss_update(x: FloatArray, P: FloatArray, P_xb: FloatArray | None, nav: NavS
     B1 = None if P_xb is None else P_xb.copy()
     changed: NDArray[np.bool_] = np.zeros(x.shape[0], dtype=bool)
     near = np.flatnonzero(may_touch_footprint(x[:, :2], P[:, :2, :2], nav, gimbal, camera, samples))
+    if near.shape[0] == 0:
+        return x1, P1, B1, changed
+    S = P[near, :2, :2]
+    a, b, d = S[:, 0, 0], S[:, 1, 0], S[:, 1, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):  # a degenerate S is left out, unchanged
+        factor = (a > 0.0) & (d - (b / np.sqrt(a)) ** 2 > 0.0)  # the Cholesky factor's pivots, positive
+    near = near[factor]
     if near.shape[0] == 0:
         return x1, P1, B1, changed
     m = x[near, :2]

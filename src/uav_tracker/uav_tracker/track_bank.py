@@ -96,7 +96,8 @@ class TrackBank:
                 (``cfg.negative_info_p_detect``) only.
 
         Raises:
-            ValueError: for the negative information without a camera model.
+            ValueError: for the negative information without a camera model, or with a detection
+                probability outside (0, 1) or an FOV scale outside (0, 1].
         """
         self.ids = np.asarray(ids, dtype=np.int64)
         self.x = np.array(x, dtype=float)
@@ -120,6 +121,10 @@ class TrackBank:
         self.misses = 0
         self._miss_camera: CameraModel | None = None
         if cfg.negative_info_p_detect is not None:
+            if not 0.0 < cfg.negative_info_p_detect < 1.0:
+                raise ValueError(f"negative_info_p_detect must be in (0, 1), got {cfg.negative_info_p_detect}")
+            if not 0.0 < cfg.negative_info_fov_scale <= 1.0:
+                raise ValueError(f"negative_info_fov_scale must be in (0, 1], got {cfg.negative_info_fov_scale}")
             if camera is None:
                 raise ValueError("the negative information (negative_info_p_detect) needs the camera model")
             self._miss_camera = dataclasses.replace(camera, fov_rad=cfg.negative_info_fov_scale * camera.fov_rad)
