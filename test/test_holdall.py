@@ -676,8 +676,7 @@ def _random_frames(seed, frames):
 
 @pytest.mark.parametrize("scale", [1.0, 0.8])
 def test_fov_inside_is_fov_membership_to_the_bit_for_the_pairs_it_keeps_and_none_it_leaves_out(ctx, scale):
-    from uav_planner.dwg_mpc import fov_membership
-    from uav_planner.holdall import fov_inside
+    from uav_planner.dwg_mpc import fov_inside, fov_membership
     camera = dataclasses.replace(ctx.camera, fov_rad=scale * ctx.camera.fov_rad)
     left_out = 0
     for cand, spread, nav in _random_frames(3, 300):

@@ -52,6 +52,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.camera import CameraModel, footprint_radius_m, in_view
+from uav_msgs_py.geometry.ground import ground_offsets_ned
 from uav_msgs_py.geometry.pointing import is_pose_change
 from uav_msgs_py.geometry.rotations import (
     R_inertial_to_body,
@@ -188,12 +189,8 @@ def pose_rotations(points_ne_m: FloatArray, nav: NavState) -> FloatArray:
         points_ne_m: candidate ground points, shape (C, 2).
         nav: the UAV's navigation solution (position and attitude).
     """
-    p_u = nav.p_ned_m
     R_i_b = R_inertial_to_body(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
-    los_i = np.empty((points_ne_m.shape[0], 3))
-    los_i[:, :2] = points_ne_m - p_u[:2]
-    los_i[:, 2] = -p_u[2]
-    az, el = gimbal_angles_from_los_body(los_i @ R_i_b.T)
+    az, el = gimbal_angles_from_los_body(ground_offsets_ned(points_ne_m, nav.p_ned_m) @ R_i_b.T)
     R_i_c: FloatArray = R_inertial_to_camera_via(R_i_b, az, el)
     return R_i_c
 
@@ -217,14 +214,70 @@ def fov_membership(points_ne_m: FloatArray, p_targets_ne_m: FloatArray, nav: Nav
     Returns:
         Boolean membership, shape (C, n).
     """
-    p_u = nav.p_ned_m
     R_i_c = pose_rotations(points_ne_m, nav)
-    n = p_targets_ne_m.shape[0]
-    rel = np.empty((n, 3))
-    rel[:, :2] = p_targets_ne_m - p_u[:2]
-    rel[:, 2] = -p_u[2]
-    p_cam = rel @ np.swapaxes(R_i_c, -1, -2)  # (C, n, 3)
+    p_cam = ground_offsets_ned(p_targets_ne_m, nav.p_ned_m) @ np.swapaxes(R_i_c, -1, -2)  # (C, n, 3)
     return in_view(p_cam, camera)
+
+
+#: The margin (rad) by which a target's points must lie outside a pose's view for
+#: :func:`fov_inside` to leave the pair out, far above the rounding of the exact test.
+_CONE_MARGIN_RAD = 1e-6
+#: :func:`fov_inside` bounds the pairs of at least this many (pose, target) pairs, and tests every
+#: pair of fewer (a cost, not a result: both give the same membership).
+_PRUNE_MIN_PAIRS = 16
+
+
+def fov_inside(cand_ne_m: FloatArray, spread: FloatArray, nav: NavState, camera: CameraModel
+               ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.bool_]]:
+    """Which points of each target each candidate pose holds in view, for the pairs that may hold any.
+
+    The membership of :func:`uav_planner.dwg_mpc.fov_membership` (the same rotations, products and
+    :func:`~uav_msgs_py.geometry.camera.in_view` test, so the same booleans to the bit), without
+    testing the (pose, target) pairs none of whose points can be in view: a target's points lie
+    in the ball around the centre of their bounding box through its corners (widened); when
+    the ball lies beyond the camera's range, or its angular distance from the pose's optical
+    axis exceeds the FOV's half diagonal by :data:`_CONE_MARGIN_RAD`, every point of it fails
+    the test, and the pair is left out (none of its points in view).
+
+    Args:
+        cand_ne_m: candidate ground points, shape (C, 2).
+        spread: the points of each target, shape (n, M, S, 2) (M hypotheses, S points each).
+        nav: the UAV's navigation solution (position and attitude).
+        camera: the camera model.
+
+    Returns:
+        ``(poses (P,), targets (P,), inside (P, M, S))``: the pairs kept and their points' membership.
+    """
+    n, M, S = spread.shape[:3]
+    C = cand_ne_m.shape[0]
+    ground = spread.reshape(n, M * S, 2)
+    if C * n < _PRUNE_MIN_PAIRS:  # too few pairs for the bounds to pay: every pair, as fov_membership tests it
+        inside = fov_membership(cand_ne_m, ground.reshape(-1, 2), nav, camera).reshape(C * n, M, S)
+        return np.repeat(np.arange(C), n), np.tile(np.arange(n), C), inside
+    p_u = nav.p_ned_m
+    R_i_c = pose_rotations(cand_ne_m, nav)  # (C, 3, 3)
+    by_axis = np.ascontiguousarray(ground.transpose(0, 2, 1))  # (n, 2, M S): contiguous reductions
+    lo, hi = by_axis.min(axis=2), by_axis.max(axis=2)  # (n, 2); NaN points keep every pair
+    centre = 0.5 * (lo + hi) - p_u[:2]  # the bounding box's centre, from the UAV
+    half = 0.5 * (hi - lo)
+    radius = np.sqrt(half[:, 0] * half[:, 0] + half[:, 1] * half[:, 1]) * (1.0 + 1e-9) + 1e-6
+    dist = np.sqrt(centre[:, 0] * centre[:, 0] + centre[:, 1] * centre[:, 1] + p_u[2] * p_u[2])  # (n,)
+    # a ball at distance d of radius r < d spans asin(r / d) around its centre's direction; its
+    # points are out of view when the centre is more than that plus the half diagonal off axis
+    sin_b = radius / dist
+    t = math.tan(camera.half_fov_rad)
+    half_diagonal = math.atan(math.hypot(t, t * camera.height_px / camera.width_px)) + _CONE_MARGIN_RAD
+    with np.errstate(invalid="ignore"):  # a NaN bound keeps its pairs
+        cos_limit = np.where(sin_b < 1.0, np.sqrt(1.0 - sin_b * sin_b) * math.cos(half_diagonal)
+                             - sin_b * math.sin(half_diagonal), -np.inf)  # cos(asin(r / d) + half diagonal)
+    axis = R_i_c[:, 2, :]  # each pose's optical axis (the camera's z), (C, 3)
+    dot = axis[:, :2] @ centre.T - (axis[:, 2] * p_u[2])[:, None]  # (C, n): axis . centre
+    out = dot < cos_limit[None, :] * (np.sqrt((axis * axis).sum(axis=1))[:, None] * dist[None, :])
+    out |= (dist - radius > camera.range_m * (1.0 + 1e-9) + 1e-6)[None, :]
+    poses, rows = np.nonzero(~out)
+    rel = ground_offsets_ned(ground, p_u)  # (n, M S, 3)
+    p_cam = rel[rows] @ np.swapaxes(R_i_c[poses], -1, -2)  # (P, M S, 3): fov_membership's products, row by row
+    return poses, rows, in_view(p_cam, camera).reshape(rows.shape[0], M, S)
 
 
 def positive_definite(P: FloatArray, floor: float = 1e-6) -> FloatArray:

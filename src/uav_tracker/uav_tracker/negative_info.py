@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.camera import CameraModel, in_view
-from uav_msgs_py.geometry.ground import fov_footprint_ne
+from uav_msgs_py.geometry.ground import fov_footprint_ne, ground_offsets_ned
 from uav_msgs_py.geometry.rotations import R_inertial_to_camera
 from uav_msgs_py.geometry.states import GimbalState, NavState
 
@@ -80,10 +80,7 @@ def footprint_inside(points_ne_m: FloatArray, nav: NavState, gimbal: GimbalState
         The membership, shape (...).
     """
     R_i_c = R_inertial_to_camera(nav.roll_rad, nav.pitch_rad, nav.yaw_rad, gimbal.azimuth_rad, gimbal.elevation_rad)
-    rel = np.empty(points_ne_m.shape[:-1] + (3,))
-    rel[..., :2] = points_ne_m - nav.p_ned_m[:2]
-    rel[..., 2] = -nav.p_ned_m[2]
-    return in_view(rel @ R_i_c.T, camera)
+    return in_view(ground_offsets_ned(points_ne_m, nav.p_ned_m) @ R_i_c.T, camera)
 
 
 def may_touch_footprint(m_ne: FloatArray, S: FloatArray, nav: NavState, gimbal: GimbalState, camera: CameraModel,

@@ -27,6 +27,23 @@ class GeolocationError(ValueError):
     """A line of sight that never meets the ground (it points at or above the horizon)."""
 
 
+def ground_offsets_ned(points_ne_m: ArrayLike, p_uav_ned_m: FloatArray) -> FloatArray:
+    """The NED vectors from the UAV to ground points (on the flat ground, down 0): ``p_k - p_u``.
+
+    Args:
+        points_ne_m: ground points north, east, shape (..., 2), m.
+        p_uav_ned_m: the UAV's position in NED, shape (3,), m.
+
+    Returns:
+        The vectors, shape (..., 3).
+    """
+    p = np.asarray(points_ne_m, dtype=float)
+    rel = np.empty(p.shape[:-1] + (3,))
+    rel[..., :2] = p - p_uav_ned_m[:2]
+    rel[..., 2] = -p_uav_ned_m[2]
+    return rel
+
+
 def los_inertial(eps_px: ArrayLike, focal_px: float, roll: float, pitch: float, yaw: float,
                  azimuth: float, elevation: float) -> FloatArray:
     """Unit lines of sight in NED to pixels: ``R_b^i R_g^b R_c^g l^c`` of Eq. (8).
