@@ -18,8 +18,10 @@ from uav_planner.loiter import LoiterPlanner
 from uav_planner.policy import FlyToPoiPlanner, PlanningContext, Policy, register
 
 
-def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
-    """The factory of the policy ``name``: holdall with ``switches`` on the context's turn model."""
+def _make(name: str, tracker_extra: dict[str, float] | None = None, **switches: Any
+          ) -> Callable[[PlanningContext], Policy]:
+    """The factory of the policy ``name``: holdall with ``switches`` on the context's turn model
+    (and ``tracker_extra``, tracker options no switch of the manager sets)."""
     def factory(ctx: PlanningContext) -> Policy:
         cfg = HoldAllConfig.for_context(ctx, **switches)
         manager = DwellingManager(ctx, cfg)
@@ -34,6 +36,7 @@ def _make(name: str, **switches: Any) -> Callable[[PlanningContext], Policy]:
             if cfg.unseen_velocity_decay_s > 0.0:
                 tracker["unseen_velocity_decay_s"] = cfg.unseen_velocity_decay_s
                 tracker["unseen_decay_after_s"] = cfg.unseen_decay_after_s
+        tracker.update(tracker_extra or {})
         return Policy(name, manager, planner, tracker)
 
     return factory
@@ -111,16 +114,6 @@ for _suffix, _switches in _V2_VARIANTS.items():
     register(f"holdall-v2+{_suffix}")(_make(f"holdall-v2+{_suffix}", **_switches))
 
 
-def _with_tracker(name: str, base: Callable[[PlanningContext], Policy],
-                  **options: float) -> Callable[[PlanningContext], Policy]:
-    """The factory of ``base``'s policy under the name ``name`` with more tracker options."""
-    def factory(ctx: PlanningContext) -> Policy:
-        p = base(ctx)
-        return Policy(name, p.manager, p.planner, {**p.tracker_options, **options}, p.uses_camera)
-
-    return factory
-
-
 # holdall with the tracker's own negative information (uav_tracker.negative_info, in process and in
 # the tracker node; one aircraft only, a team run refuses it): p_detect 0.5, 0.9, 0.3, 0.1 over 0.8 of
 # the FOV, 0.5 and 0.3 over all of it (README, "The tracker's own negative information")
@@ -133,4 +126,4 @@ _NEGINFO: dict[str, dict[str, float]] = {
     "holdall+neginfo3f": {"negative_info_p_detect": 0.3, "negative_info_fov_scale": 1.0},
 }
 for _name, _opts in _NEGINFO.items():
-    register(_name)(_with_tracker(_name, _make("holdall", **HOLDALL), **_opts))
+    register(_name)(_make(_name, _opts, **HOLDALL))
