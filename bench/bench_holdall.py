@@ -10,8 +10,11 @@ Figures (medians over repeated frames, measured in this run):
 * ``pipeline_fps_holdall`` beside ``pipeline_fps_method1``: frames per second of 100 s of
   `paper` (best of 2), and their ratio; target: holdall above 2,000 frames/s (which
   ``holdall-v2`` meets and ``holdall``'s 300 particles miss: the README's benchmark table).
-* ``decision_ms_5_v2`` and ``pipeline_fps_holdall_v2``: the same for ``holdall-v2`` (the previous
-  release's ``holdall``, 100 particles per target instead of 300), and ``holdall_over_v2_fps``.
+* ``decision_ms_5_v2`` and ``pipeline_fps_holdall_v2``: the same for ``holdall-v2`` (100 particles
+  per target instead of 300), and ``holdall_over_v2_fps``.
+* ``pipeline_fps_holdall_v3`` and ``holdall_over_v3_fps``: the pipeline of ``holdall-v3`` (the
+  previous release's ``holdall``: the same decisions' code without the tracker's negative
+  information), so the ratio is the negative information's cost.
 """
 
 from __future__ import annotations
@@ -75,7 +78,7 @@ def run() -> dict:
     """
     d5, d50 = _decision_ms("holdall", 5), _decision_ms("holdall", 50)
     m5, v5 = _decision_ms("method1", 5), _decision_ms("holdall-v2", 5)
-    fps_h, fps_m, fps_v = _fps("holdall"), _fps("method1"), _fps("holdall-v2")
+    fps_h, fps_m, fps_v, fps_3 = _fps("holdall"), _fps("method1"), _fps("holdall-v2"), _fps("holdall-v3")
     return {
         "decision_ms_5": round(d5, 3), "decision_ms_5_target": 2.0,
         "decision_ms_50": round(d50, 3), "decision_ms_50_target": 20.0,
@@ -85,6 +88,7 @@ def run() -> dict:
         "holdall_over_method1_fps": round(fps_h / fps_m, 3),
         "decision_ms_5_v2": round(v5, 3), "pipeline_fps_holdall_v2": round(fps_v, 1),
         "holdall_over_v2_fps": round(fps_h / fps_v, 3),
+        "pipeline_fps_holdall_v3": round(fps_3, 1), "holdall_over_v3_fps": round(fps_h / fps_3, 3),
     }
 
 

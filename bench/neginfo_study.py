@@ -1,6 +1,6 @@
 """Study of the tracker's negative information on a policy's own runs: shadow track banks.
 
-Each run flies the policy (``holdall`` by default) exactly as :func:`uav_geoloc_sim.pipeline.run_pipeline`
+Each run flies the policy (``holdall-v3`` by default: ``holdall`` without the negative information) exactly as :func:`uav_geoloc_sim.pipeline.run_pipeline`
 does; beside its tracker, shadow banks with ``negative_info_p_detect`` / ``negative_info_fov_scale``
 settings take the same detections, navigation and gimbal states and add
 :meth:`uav_tracker.track_bank.TrackBank.miss_update`.  The decisions are the policy's on its own
@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the study; print its table (and ``--json``)."""
     ap = argparse.ArgumentParser(prog="python -m bench.neginfo_study", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="paper")
-    ap.add_argument("--planner", default="holdall")
+    ap.add_argument("--planner", default="holdall-v3")
     ap.add_argument("--seeds", type=int, nargs="+", default=[7, 11, 13])
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--settings", nargs="+", default=["0.5:0.8", "0.9:0.8"], metavar="PD:SCALE")

@@ -455,12 +455,11 @@ def _run_all(procs: list[_Proc], *args: str, domain: int | None = None) -> _Proc
 def _planners() -> list[str]:
     from uav_planner.policy import policy_names
 
-    # holdall also checks that the policy's tracker options reach the tracker node, none that a
-    # policy without camera reaches the sensor node (camera_enabled), holdall-v2+belief-loiter that a
-    # path planner reading the manager's belief steps its own copy of the manager, holdall+neginfo1
-    # the tracker's negative information (its camera model from the CameraInfo and camera.range_m)
-    return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none", "holdall-v2+belief-loiter",
-                                       "holdall+neginfo1")
+    # holdall also checks that the policy's tracker options reach the tracker node (among them the
+    # tracker's negative information: its camera model from the CameraInfo and camera.range_m), none
+    # that a policy without camera reaches the sensor node (camera_enabled), holdall-v2+belief-loiter
+    # that a path planner reading the manager's belief steps its own copy of the manager
+    return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none", "holdall-v2+belief-loiter")
                            if p in policy_names()]
 
 

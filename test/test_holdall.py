@@ -200,24 +200,36 @@ def test_every_ablation_is_registered():
             "holdall-no-floor", "holdall-no-sweep", "holdall-v2+belief-loiter"} <= names
     ctx = planning_context(load_scenario("paper"))
     assert make_policy("holdall", ctx).tracker_options["maneuver_nis_gate"] > 0
-    assert make_policy("holdall-no-maneuver", ctx).tracker_options == {}
+    # the maneuver's tracker options go, the tracker's negative information stays
+    assert make_policy("holdall-no-maneuver", ctx).tracker_options == {"negative_info_p_detect": 0.1,
+                                                                       "negative_info_fov_scale": 0.8}
 
 
-def test_holdall_is_the_softened_search_with_300_particles_and_its_ablations_switch_one_piece():
-    """``holdall`` is holdall-v2's configuration with p_detect 0.5, misses over 0.8 of the FOV and
-    300 particles; each ablation differs from it in its own switches only; the development
-    variants and the team's aircraft keep holdall-v2 (the configuration's defaults)."""
-    from uav_planner.holdall_variants import HOLDALL
+def test_holdall_is_v3_with_the_trackers_negative_information_and_its_ablations_switch_one_piece():
+    """``holdall`` is ``holdall-v3`` (holdall-v2's configuration with p_detect 0.5, misses over 0.8 of
+    the FOV and 300 particles) with the tracker's negative information (p_detect 0.1 over 0.8 of the
+    FOV); each ablation differs from it in its own switches only (``holdall-no-neginfo`` is
+    ``holdall-v3``); the development variants and the team's aircraft keep holdall-v2 (the
+    configuration's defaults)."""
+    from uav_planner.holdall_variants import HOLDALL_TRACKER, HOLDALL_V3
 
     ctx = planning_context(load_scenario("paper"))
 
     def cfg(name):
         return make_policy(name, ctx).manager.cfg
 
+    def tracker(name):
+        return make_policy(name, ctx).tracker_options
+
     v2 = cfg("holdall-v2")
     assert v2 == HoldAllConfig.for_context(ctx)
     assert (cfg("holdall").p_detect, cfg("holdall").miss_fov_scale, cfg("holdall").search_particles) == (0.5, 0.8, 300)
-    assert cfg("holdall") == dataclasses.replace(v2, **HOLDALL) == cfg("holdall-v2+soft5+p300")
+    assert cfg("holdall") == dataclasses.replace(v2, **HOLDALL_V3) == cfg("holdall-v2+soft5+p300") == cfg("holdall-v3")
+    assert tracker("holdall") == {**tracker("holdall-v3"), "negative_info_p_detect": 0.1, "negative_info_fov_scale": 0.8}
+    assert tracker("holdall") == {**tracker("holdall-v3"), **HOLDALL_TRACKER} == tracker("holdall-v3+neginfo1")
+    assert "negative_info_p_detect" not in tracker("holdall-v3")
+    assert (cfg("holdall-no-neginfo"), tracker("holdall-no-neginfo")) == (cfg("holdall-v3"), tracker("holdall-v3"))
+    assert tracker("holdall-no-floor") == tracker("holdall") == tracker("holdall-no-soft")
     assert cfg("holdall-no-floor") == dataclasses.replace(cfg("holdall"), look_floor_m2=0.0)
     assert cfg("holdall-no-soft") == dataclasses.replace(v2, search_particles=300) == cfg("holdall-v2+p300")
     assert cfg("holdall-no-p300") == cfg("holdall-v2+soft5")

@@ -171,8 +171,8 @@ def test_a_no_camera_yardstick_drops_the_trackers_negative_information() -> None
     from uav_planner.policy import Policy, make_policy, without_camera
 
     ctx = planning_context(load_scenario("paper"))
-    shadowed = make_policy("holdall+neginfo1", ctx)
+    shadowed = make_policy("holdall", ctx)
     assert shadowed.tracker_options["negative_info_p_detect"] == 0.1
-    blind: Policy = without_camera("none-neginfo", "holdall+neginfo1")(ctx)
+    blind: Policy = without_camera("none-neginfo", "holdall")(ctx)
     assert not blind.uses_camera and not any(k.startswith("negative_info_") for k in blind.tracker_options)
-    assert blind.tracker_options == make_policy("holdall", ctx).tracker_options
+    assert blind.tracker_options == make_policy("holdall-v3", ctx).tracker_options

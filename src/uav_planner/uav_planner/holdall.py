@@ -109,8 +109,9 @@ FloatArray = NDArray[np.float64]
 class HoldAllConfig:
     """Parameters of the ``holdall`` policies (see each piece's docstring).
 
-    The defaults are ``holdall-v2``'s; ``holdall`` sets ``p_detect`` 0.5, ``miss_fov_scale`` 0.8 and
-    ``search_particles`` 300 (:data:`uav_planner.holdall_variants.HOLDALL`).
+    The defaults are ``holdall-v2``'s; ``holdall`` and ``holdall-v3`` set ``p_detect`` 0.5,
+    ``miss_fov_scale`` 0.8 and ``search_particles`` 300 (:data:`uav_planner.holdall_variants.HOLDALL_V3`;
+    ``holdall`` turns the tracker's negative information on too).
 
     Attributes:
         dwell_frames: frames of measurement before the focus may move on.

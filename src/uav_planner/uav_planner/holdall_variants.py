@@ -1,5 +1,6 @@
 """The registered ``holdall`` policies: ``holdall`` itself, its ablations, the earlier releases'
-``holdall-v1`` and ``holdall-v2``, and ``holdall-v2``'s development variants ``holdall-v2+<x>``.
+``holdall-v1``, ``holdall-v2`` and ``holdall-v3``, ``holdall-v2``'s development variants
+``holdall-v2+<x>`` and ``holdall-v3``'s with the tracker's negative information ``holdall-v3+neginfo<x>``.
 
 Each name is :mod:`uav_planner.holdall`'s manager with a :class:`~uav_planner.holdall.HoldAllConfig`
 of its own switches, the loiter path (or the fly-to-point one without it) and the tracker options
@@ -42,11 +43,15 @@ def _make(name: str, tracker_extra: dict[str, float] | None = None, **switches: 
     return factory
 
 
-# holdall: the best measured single-UAV policy, the configuration's defaults with the search's
-# softened negative information and 300 particles per target (README, "The search belief")
-HOLDALL: dict[str, Any] = {"miss_fov_scale": 0.8, "p_detect": 0.5, "search_particles": 300}
-register("holdall")(_make("holdall", **HOLDALL))
-# the previous release's holdall: the configuration's defaults (the team policies' aircraft run it)
+# holdall-v3: the previous release's holdall, the configuration's defaults with the search's softened
+# negative information and 300 particles per target (README, "The search belief")
+HOLDALL_V3: dict[str, Any] = {"miss_fov_scale": 0.8, "p_detect": 0.5, "search_particles": 300}
+# holdall: the best measured single-UAV policy: holdall-v3 with the tracker's own negative information
+# at p_detect 0.1 over 0.8 of the FOV (README, "The tracker's own negative information")
+HOLDALL_TRACKER: dict[str, float] = {"negative_info_p_detect": 0.1, "negative_info_fov_scale": 0.8}
+register("holdall")(_make("holdall", HOLDALL_TRACKER, **HOLDALL_V3))
+register("holdall-v3")(_make("holdall-v3", **HOLDALL_V3))
+# the release before: the configuration's defaults (the team policies' aircraft run it)
 register("holdall-v2")(_make("holdall-v2"))
 # the first release's holdall (one-turn hypotheses, one pose per target, no sweep, every variance worth a look)
 register("holdall-v1")(_make("holdall-v1", search_particles=0, pair_poses=False, look_floor_m2=0.0,
@@ -66,7 +71,9 @@ _ABLATIONS: dict[str, dict[str, Any]] = {
     "holdall-no-p300": {"search_particles": 100},
 }
 for _name, _switches in _ABLATIONS.items():
-    register(_name)(_make(_name, **{**HOLDALL, **_switches}))
+    register(_name)(_make(_name, HOLDALL_TRACKER, **{**HOLDALL_V3, **_switches}))
+# holdall without the tracker's negative information is holdall-v3
+register("holdall-no-neginfo")(_make("holdall-no-neginfo", **HOLDALL_V3))
 # the development variants, each holdall-v2 with its switches (measured against holdall-v2: README,
 # "Paths tried", "The search belief", "A team of UAVs"): the loiter over the search belief; a look
 # valued by the error the target would have a few seconds on; no look floor for a target unseen past
@@ -114,16 +121,16 @@ for _suffix, _switches in _V2_VARIANTS.items():
     register(f"holdall-v2+{_suffix}")(_make(f"holdall-v2+{_suffix}", **_switches))
 
 
-# holdall with the tracker's own negative information (uav_tracker.negative_info, in process and in
-# the tracker node; one aircraft only, a team run refuses it): p_detect 0.5, 0.9, 0.3, 0.1 over 0.8 of
-# the FOV, 0.5 and 0.3 over all of it (README, "The tracker's own negative information")
+# holdall-v3 with the tracker's own negative information (uav_tracker.negative_info, in process and in
+# the tracker node): p_detect 0.5, 0.9, 0.3, 0.1 over 0.8 of the FOV, 0.5 and 0.3 over all of it (README,
+# "The tracker's own negative information"; +neginfo1 is holdall's configuration)
 _NEGINFO: dict[str, dict[str, float]] = {
-    "holdall+neginfo": {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 0.8},
-    "holdall+neginfo9": {"negative_info_p_detect": 0.9, "negative_info_fov_scale": 0.8},
-    "holdall+neginfo3": {"negative_info_p_detect": 0.3, "negative_info_fov_scale": 0.8},
-    "holdall+neginfo5f": {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 1.0},
-    "holdall+neginfo1": {"negative_info_p_detect": 0.1, "negative_info_fov_scale": 0.8},
-    "holdall+neginfo3f": {"negative_info_p_detect": 0.3, "negative_info_fov_scale": 1.0},
+    "neginfo": {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 0.8},
+    "neginfo9": {"negative_info_p_detect": 0.9, "negative_info_fov_scale": 0.8},
+    "neginfo3": {"negative_info_p_detect": 0.3, "negative_info_fov_scale": 0.8},
+    "neginfo5f": {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 1.0},
+    "neginfo1": HOLDALL_TRACKER,
+    "neginfo3f": {"negative_info_p_detect": 0.3, "negative_info_fov_scale": 1.0},
 }
-for _name, _opts in _NEGINFO.items():
-    register(_name)(_make(_name, _opts, **HOLDALL))
+for _suffix, _opts in _NEGINFO.items():
+    register(f"holdall-v3+{_suffix}")(_make(f"holdall-v3+{_suffix}", _opts, **HOLDALL_V3))
