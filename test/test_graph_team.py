@@ -96,10 +96,13 @@ def test_the_team_graph_equals_the_team_pipeline(procs: list[Any], tmp_path: Pat
         _assert_the_bag_holds_the_team(out, tmp_path / "analysis", ref)
 
 
-@pytest.mark.parametrize(("scenario", "planner"), [("team3", "team-holdall"), ("team2", "team")])
+@pytest.mark.parametrize(("scenario", "planner"), [("team3", "team-holdall"), ("team2", "team"),
+                                                   ("team2", "holdall+neginfo1")])
 def test_three_uavs_and_the_joint_policy_equal_the_pipeline(procs: list[Any], tmp_path: Path, scenario: str,
                                                             planner: str) -> None:
-    """Three aircraft; and ``team``, whose plan reads its joint choice (the planner node re-runs it)."""
+    """Three aircraft; ``team``, whose plan reads its joint choice (the planner node re-runs it);
+    and a policy per aircraft with the tracker's negative information (every tracker takes the
+    misses of its own and the delivered frames, those without a detection too)."""
     summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
     p = graph_tests._run_all(procs, "--scenario", scenario, "--seed", "1", "--planner", planner,
                              "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz))
@@ -243,11 +246,15 @@ def test_the_links_messages_round_trip_exactly_and_refuse_a_bad_layout() -> None
     none = Detections(1.5, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
     msg = measurements_to_msg([(1, 15, det, nav, gim), (0, 15, none, nav, gim)], 1.5)
     key, got = measurements_from_msg(deserialize_message(serialize_message(msg), PointCloud2))
-    assert key == 1_500_000_000 and len(got) == 1  # a measurement without detections leaves no row
+    # a measurement without detections is delivered too (one row of id -1): its frame is a miss
+    assert key == 1_500_000_000 and len(got) == 2 and msg.width == 3
     sender, frame, d, n, g = got[0]
     assert (sender, frame, g) == (1, 15, gim)
     assert np.array_equal(d.ids, det.ids) and np.array_equal(d.eps_px, det.eps_px)
     assert np.array_equal(n.p_ned_m, nav.p_ned_m) and (n.roll_rad, n.yaw_rad) == (nav.roll_rad, nav.yaw_rad)
+    sender, frame, d, n, g = got[1]
+    assert (sender, frame, g, d.ids.shape, d.eps_px.shape) == (0, 15, gim, (0,), (0, 2))
+    assert np.array_equal(n.p_ned_m, nav.p_ned_m)
     key, navs = heard_navs_from_msg(heard_navs_to_msg([nav, nav], 1.5))
     assert len(navs) == 2 and np.array_equal(navs[1].v_ned_mps, nav.v_ned_mps)
     with pytest.raises(MalformedMessageError):

@@ -57,11 +57,19 @@ def test_bad_values_and_unwritable_outputs_are_usage_errors(argv: tuple[str, ...
         _validate(*argv)
 
 
-def test_a_team_run_of_a_policy_with_the_trackers_negative_information_is_a_usage_error() -> None:
-    """The team's tracker does not apply it: refused before launch, naming the option."""
-    with pytest.raises(run_all.UsageError, match=r"--planner holdall\+neginfo1: negative_info_p_detect .* team"):
-        _validate("--scenario", "team2", "--planner", "holdall+neginfo1")
-    _validate("--scenario", "paper", "--planner", "holdall+neginfo1")  # one aircraft: fine
+def test_a_team_run_of_the_trackers_negative_information_needs_one_camera_range(tmp_path: Path) -> None:
+    """The team's trackers apply it (holdall+neginfo1 per aircraft, team-holdall+neginfo1); a team
+    whose aircraft's camera ranges differ is refused before launch, naming the option."""
+    for planner in ("holdall+neginfo1", "team-holdall+neginfo1"):
+        assert _validate("--scenario", "team2", "--planner", planner).tracker_options["negative_info_p_detect"] == 0.1
+    text = (ROOT / "src/uav_geoloc_sim/uav_geoloc_sim/scenarios/team2.yaml").read_text()
+    assert text.count("    east_m: 125.0 ") == 1
+    far = tmp_path / "team2_far.yaml"
+    far.write_text(text.replace("    east_m: 125.0 ", "    camera: {range_m: 300.0}\n    east_m: 125.0 "))
+    _validate("--scenario", str(far), "--planner", "team-holdall")  # without it: fine
+    with pytest.raises(run_all.UsageError, match=r"--planner holdall\+neginfo1: negative_info_p_detect .* one camera "
+                                                 r"range for the whole team"):
+        _validate("--scenario", str(far), "--planner", "holdall+neginfo1")
 
 
 @pytest.mark.parametrize("opt", ["--summary-json", "--dump-npz", "--log-dir", "--record"])

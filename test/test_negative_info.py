@@ -176,3 +176,55 @@ def test_a_no_camera_yardstick_drops_the_trackers_negative_information() -> None
     blind: Policy = without_camera("none-neginfo", "holdall+neginfo1")(ctx)
     assert not blind.uses_camera and not any(k.startswith("negative_info_") for k in blind.tracker_options)
     assert blind.tracker_options == make_policy("holdall", ctx).tracker_options
+
+
+def test_a_delivered_miss_moves_a_team_trackers_track_out_of_the_senders_footprint() -> None:
+    """Aircraft 0's tracker (its own frame unusable) applies aircraft 1's delivered frame without a
+    detection: the track east of 1's footprint centre is pushed east, out of it; the far one is
+    unchanged to the bit; every bias's cross covariance goes through the same map, so the joint
+    covariance of the state with the three aircraft's (independent) biases stays PSD; L is the
+    range from aircraft 0 after the frame."""
+    from uav_tracker.fusion import Measurement, TeamTracker
+
+    cfg = dataclasses.replace(CFG, gps_bias_sigma_ned_m=(2.0, 2.0, 3.0), gps_bias_tau_s=100.0,
+                              negative_info_p_detect=0.9)
+    nav0 = NavState(0.0, np.array([300.0, -300.0, -100.0]), np.array([13.0, 0.0, 0.0]), 0.0, 0.0, 0.0)
+    x = np.array([[0.0, 10.0, 5.0, 0.0, 100.0], [400.0, 400.0, 0.0, 5.0, 100.0]])
+    P = np.stack([np.diag([400.0, 400.0, 1.0, 1.0, 4.0])] * 2)
+    bank = TrackBank([1, 2], x, P, 0.0, cfg, CAM.focal_px, p_uav_ned_m=nav0.p_ned_m, camera=CAM)
+    assert bank.P_xb is not None
+    P_bb = cfg.gps_bias_cov
+    tracker = TeamTracker(bank, 0)
+    for k, C in enumerate([bank.P_xb, np.zeros((2, 5, 3)), np.zeros((2, 5, 3))]):  # correlated with each bias
+        C[:, 0, 0] = C[:, 1, 1] = (0.3 + 0.1 * k) * math.sqrt(400.0 * P_bb[0, 0])
+        if k:
+            tracker.cross_bias[k] = C
+    none = Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
+    before = [bank.P_xb.copy()] + [C.copy() for C in tracker.cross_bias.values()]
+    x0, P0 = bank.x.copy(), bank.P.copy()
+    tracker.step(0, nav0, Measurement(0, 0, none, nav0, dataclasses.replace(DOWN, usable=False)),
+                 [Measurement(0, 1, none, NAV, DOWN)])
+    assert bank.misses == 1
+    assert bank.x[0, 1] > x[0, 1] + 4.0  # pushed east, away from aircraft 1's footprint centre
+    scaled = dataclasses.replace(CAM, fov_rad=0.8 * CAM.fov_rad)
+
+    def mass_inside(m: np.ndarray, S: np.ndarray) -> float:  # of the position Gaussian, in the footprint
+        z = np.random.default_rng(0).standard_normal((20000, 2))
+        return float(footprint_inside(m + z @ np.linalg.cholesky(S).T, NAV, DOWN, scaled).mean())
+
+    assert mass_inside(bank.x[0, :2], bank.P[0, :2, :2]) < 0.8 * mass_inside(x0[0, :2], P0[0, :2, :2])
+    np.testing.assert_array_equal(bank.x[1, :4], x0[1, :4])
+    np.testing.assert_array_equal(bank.P[1, :4, :4], P0[1, :4, :4])
+    after = [bank.P_xb] + list(tracker.cross_bias.values())
+    assert all(np.array_equal(a[1, :4], b[1, :4]) for a, b in zip(after, before))
+    assert all(not np.array_equal(a[0, :4], b[0, :4]) for a, b in zip(after, before))
+    # the same map of the errors as one miss_update over the three biases side by side
+    want = miss_update(x0[:1], P0[:1], np.concatenate([b[:1] for b in before], axis=2), NAV, DOWN,
+                       scaled, 0.9, standard_samples(100))[2]
+    assert want is not None
+    np.testing.assert_allclose(np.concatenate([a[:1, :4] for a in after], axis=2), want[:, :4], rtol=0, atol=1e-12)
+    B = np.concatenate([a[0, :4] for a in after], axis=1)  # (4, 9)
+    joint = np.block([[bank.P[0, :4, :4], B], [B.T, np.kron(np.eye(3), P_bb)]])
+    assert (np.linalg.eigvalsh(joint) > -1e-9).all()
+    d = bank.x[:, :2] - nav0.p_ned_m[:2]
+    np.testing.assert_allclose(bank.x[:, 4], np.sqrt((d**2).sum(axis=1) + nav0.p_ned_m[2] ** 2))

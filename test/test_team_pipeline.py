@@ -12,7 +12,7 @@ from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipel
 from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
 from uav_msgs_py.geometry.states import NavState
 from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
-from uav_tracker.fusion import Measurement, TeamTracker
+from uav_tracker.fusion import Measurement, TeamTracker, reanchor_range
 from uav_tracker.team_step import step_team
 
 
@@ -62,17 +62,42 @@ def _central_filter(s, cues, frames, options=None):
     return out
 
 
+def _central_bank(s, cues, frames, options):
+    """One TrackBank over every camera (the paper's EKF): predicted with aircraft 0's nav; per
+    camera in team order, L re-anchored on it, its update, its misses."""
+    bank = _bank(s, cues, frames[0][1][0], 0, options)
+    assert bank.P_xb is None and bank.applies_misses
+    out = []
+    for meas, navs in frames:
+        bank.predict_to(navs[0].t_s, navs[0])
+        for m in meas:
+            if m.gimbal.usable:
+                reanchor_range(bank, m.nav.p_ned_m)
+            bank.update(m.detections, m.nav, m.gimbal)
+            bank.miss_update(m.detections, m.nav, m.gimbal)
+        out.append((bank.x.copy(), bank.P.copy(), bank.last_seen_s.copy()))
+    return out
+
+
 #: the consider GPS bias (the default) and the paper's EKF without it
-BIAS_MODELS = [None, {"gps_bias_sigma_ned_m": (0.0, 0.0, 0.0)}]
+PAPER_EKF = {"gps_bias_sigma_ned_m": (0.0, 0.0, 0.0)}
+BIAS_MODELS = [None, PAPER_EKF]
+#: the tracker's own negative information (a detection probability that moves the tracks far)
+NEGATIVE_INFO = {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 0.8}
 
 
-@pytest.mark.parametrize("options", BIAS_MODELS, ids=["consider", "paper-ekf"])
+@pytest.mark.parametrize("options", [*BIAS_MODELS, NEGATIVE_INFO, {**PAPER_EKF, **NEGATIVE_INFO}],
+                         ids=["consider", "paper-ekf", "consider+neginfo", "paper-ekf+neginfo"])
 def test_full_comms_every_tracker_equals_one_central_filter(team2_frames, options):
+    """With the negative information too: the central filter takes every camera's misses after its
+    update (the paper's EKF: one TrackBank doing just that, camera by camera)."""
     s, cues, frames = team2_frames
     navs0 = frames[0][1]
     trackers = [TeamTracker(_bank(s, cues, navs0[k], k, options), k) for k in range(2)]
-    assert (trackers[0].bank.P_xb is None) == (options is not None)
-    central = _central_filter(s, cues, frames, options)
+    paper_ekf = options is not None and "gps_bias_sigma_ned_m" in options
+    neginfo = options is not None and "negative_info_p_detect" in options
+    assert (trackers[0].bank.P_xb is None) == paper_ekf
+    central = (_central_bank if paper_ekf and neginfo else _central_filter)(s, cues, frames, options)
     for f, (meas, navs) in enumerate(frames):
         outs = [tk.step(f, navs[k], meas[k], [m for m in meas if m.sender != k]) for k, tk in enumerate(trackers)]
         x, P, seen = central[f]
@@ -81,7 +106,8 @@ def test_full_comms_every_tracker_equals_one_central_filter(team2_frames, option
             np.testing.assert_allclose(tr.P[:, :4, :4], P[:, :4, :4], rtol=0, atol=1e-9)
             np.testing.assert_array_equal(tr.last_seen_s, seen)
     assert np.isfinite(central[-1][2]).sum() >= 2  # the cameras saw targets: the check is not vacuous
-    if options is None:
+    assert all((tk.bank.misses > 20) == neginfo for tk in trackers)
+    if not paper_ekf:
         assert sorted(trackers[0].cross_bias) == [1] and sorted(trackers[1].cross_bias) == [0]
     # each tracker's L is the range from its own aircraft
     for k, tk in enumerate(trackers):
@@ -145,6 +171,22 @@ def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy, seed,
     _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history)
 
 
+def test_step_team_with_the_negative_information_is_every_trackers_own_step(team3_frames):
+    """The stack does not apply the misses: such trackers are not stacked (their own step), so
+    step_team gives the per-tracker numbers to the bit, over a lossy link with a late message."""
+    s, cues, frames = team3_frames
+    options = make_aircraft_policy("team-holdall+neginfo1", team_planning_contexts(s), 0).tracker_options
+    assert options["negative_info_p_detect"] == 0.1
+    rng = np.random.default_rng(7)
+
+    def links(f, meas):
+        return [[m for m in meas if m.sender != k and rng.random() < 0.7]
+                + ([frames[f - 2][0][(k + 1) % 3]] if f >= 2 and rng.random() < 0.3 else []) for k in range(3)]
+
+    alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, (0, 0, 2))
+    assert all(not tk.stackable() and tk.bank.misses > 0 for tk in alone)
+
+
 def test_step_team_carries_the_other_biases_through_gate_resets(team3_frames):
     """A maneuver gate low enough to reset often: a reset row's velocity rows of every other
     bias's cross covariance are zeroed before the update's gain carries them."""
@@ -173,12 +215,14 @@ def test_step_team_applies_a_measurement_of_unknown_ids_as_each_tracker(team3_fr
     assert all(not tk.cross_bias[(k + 2) % 3].any() for k, tk in enumerate(alone))
 
 
-def test_late_measurements_equal_the_in_sequence_filter(team2_frames):
+@pytest.mark.parametrize("options", [None, NEGATIVE_INFO], ids=["consider", "consider+neginfo"])
+def test_late_measurements_equal_the_in_sequence_filter(team2_frames, options):
+    """A late frame is re-run with its misses (the negative information) as on time."""
     s, cues, frames = team2_frames
     lat = 3
     navs0 = frames[0][1]
-    late = TeamTracker(_bank(s, cues, navs0[0]), 0, history_frames=lat)
-    ref = TeamTracker(_bank(s, cues, navs0[0]), 0)
+    late = TeamTracker(_bank(s, cues, navs0[0], 0, options), 0, history_frames=lat)
+    ref = TeamTracker(_bank(s, cues, navs0[0], 0, options), 0)
     last = len(frames) - 1
     for f, (meas, navs) in enumerate(frames):
         heard_late = [frames[f - lat][0][1]] if f >= lat else []
@@ -188,10 +232,12 @@ def test_late_measurements_equal_the_in_sequence_filter(team2_frames):
     np.testing.assert_allclose(out_late.x, out_ref.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(out_late.P, out_ref.P, rtol=0, atol=1e-9)
     assert late.stale == 0
-    # the replayed frames themselves (the range rows too) are the frames of a tracker that had
+    assert late.bank.misses == ref.bank.misses and (late.bank.misses > 20) == (options is not None)
+    if options is None:
+        return    # the replayed frames themselves (the range rows too) are the frames of a tracker that had
     # every measurement on time: each replayed frame ends re-anchored on the own aircraft
-    on_time = TeamTracker(_bank(s, cues, navs0[0]), 0, history_frames=lat)
-    late = TeamTracker(_bank(s, cues, navs0[0]), 0, history_frames=lat)
+    on_time = TeamTracker(_bank(s, cues, navs0[0], 0, options), 0, history_frames=lat)
+    late = TeamTracker(_bank(s, cues, navs0[0], 0, options), 0, history_frames=lat)
     for f, (meas, navs) in enumerate(frames[:40]):
         on_time.step(f, navs[0], meas[0], [meas[1]])
         late.step(f, navs[0], meas[0], [frames[f - lat][0][1]] if f >= lat else [])
@@ -201,7 +247,7 @@ def test_late_measurements_equal_the_in_sequence_filter(team2_frames):
             np.testing.assert_allclose(e_late.state.x, e_on.state.x, rtol=0, atol=1e-9)
             np.testing.assert_allclose(e_late.state.P, e_on.state.P, rtol=0, atol=1e-6)
     # the late tracker without history would have dropped every remote measurement
-    stale = TeamTracker(_bank(s, cues, navs0[0]), 0)
+    stale = TeamTracker(_bank(s, cues, navs0[0], 0, options), 0)
     for f, (meas, navs) in enumerate(frames[:10]):
         stale.step(f, navs[0], meas[0], [frames[f - lat][0][1]] if f >= lat else [])
     assert stale.stale == 10 - lat
@@ -209,17 +255,26 @@ def test_late_measurements_equal_the_in_sequence_filter(team2_frames):
 
 def test_one_aircraft_team_loop_is_the_one_uav_pipeline():
     s = load_scenario("paper").with_duration(15.0)
-    for planner in ("method2", "holdall"):
+    for planner in ("method2", "holdall", "holdall+neginfo1"):
         one = run_pipeline(s, 4, planner)
         team = run_team_pipeline(s, 4, planner)
         assert team.overall() == one.overall()
         assert team.per_target() == one.per_target()
 
 
-def test_a_team_refuses_the_trackers_negative_information_by_name():
-    s = load_scenario("paper").with_duration(1.0)
-    with pytest.raises(ValueError, match="negative_info_p_detect.*not supported for a team"):
-        run_team_pipeline(s, 1, "holdall+neginfo1")
+def test_a_team_takes_the_trackers_negative_information_unless_its_camera_ranges_differ():
+    """Every aircraft's tracker applies it; a team whose aircraft's camera ranges
+    differ is refused by name (a receiver rules out a sender's footprint with its own camera)."""
+    s = load_scenario("team2").with_duration(3.0)
+    for planner in ("holdall+neginfo1", "team-holdall+neginfo1"):
+        r = run_team_pipeline(s, 1, planner)
+        assert r.frames == 30 and len(r.per_uav) == 2
+    a1 = s.aircraft[1]
+    far = dataclasses.replace(s, uavs=(s.aircraft[0], dataclasses.replace(a1, camera=dataclasses.replace(
+        a1.camera, range_m=300.0))))
+    run_team_pipeline(far, 1, "team-holdall")  # without the negative information: fine
+    with pytest.raises(ValueError, match="negative_info_p_detect.*one camera range for the whole team"):
+        run_team_pipeline(far, 1, "team-holdall+neginfo1")
 
 
 def test_adding_an_aircraft_leaves_the_targets_motion_alone():

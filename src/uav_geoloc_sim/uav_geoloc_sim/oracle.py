@@ -192,7 +192,9 @@ class TeamOracles:
     drift).  A :class:`~uav_tracker.fusion.TeamTracker` per oracle applies every aircraft's
     detections of the frame (the central filter a perfect link gives every aircraft), anchored
     on aircraft 0.  The in-range oracle keeps each aircraft's detections within its camera's
-    slant range.  With one aircraft it is the one-UAV oracle of :class:`Oracles`.
+    slant range.  Like the one-UAV oracle it applies no negative information (the policy's
+    ``negative_info_*`` options are dropped).  With one aircraft it is the one-UAV oracle of
+    :class:`Oracles`.
 
     Args:
         scenario: the run's (team) scenario.
@@ -208,7 +210,9 @@ class TeamOracles:
         views = [scenario.for_uav(k) for k in range(n)]
         self.sensors = [OracleSensor(v.camera.model(), math.radians(v.navigation.gimbal_encoder_sigma_deg),
                                      *oracle_streams(seed, run, k)) for k, v in enumerate(views)]
-        self.trackers = {name: TeamTracker(make_track_bank(views[0], cues, navs0[0], tracker_options), 0,
+        # no misses, as the one-UAV oracle's bank (it sees every target it can: nothing to rule out)
+        options = {k: v for k, v in (tracker_options or {}).items() if not k.startswith("negative_info_")}
+        self.trackers = {name: TeamTracker(make_track_bank(views[0], cues, navs0[0], options), 0,
                                            reanchor=n > 1) for name in ORACLE_NAMES}
         self.scored = {name: RecordBuilder(cues.ids, scenario.dt_s) for name in ORACLE_NAMES}
         self.frame = 0

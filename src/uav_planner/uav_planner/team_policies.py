@@ -31,6 +31,9 @@
 * ``team-holdall+lookahead2+soft5``: ``+lookahead2``, each aircraft's search belief taking a
   frame without a detection as weaker evidence (``holdall-v2+soft5``: detection probability 0.5,
   misses counted over 0.8 of the FOV).
+* ``team-holdall+neginfo1``: ``team-holdall`` whose aircraft's trackers take the tracker's own
+  negative information (as ``holdall+neginfo1``: detection probability 0.1 over 0.8 of the FOV),
+  every camera frame a tracker applies, its own and the link's (:mod:`uav_tracker.fusion`).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -119,6 +122,9 @@ class TeamHoldAll(AircraftPolicy):
         base: the one-UAV policy each aircraft runs on its group (``holdall-v2`` or one of its
             variants ``holdall-v2+<x>``); the name is then ``team-holdall+<x>`` (without
             ``share_in_reach``).
+        tracker_extra: tracker options added to the base policy's (e.g. the negative
+            information), under the name ``name``.
+        name: the policy name (None: from ``share_in_reach`` and ``base`` as above).
 
     Attributes:
         policy: the aircraft's own ``holdall-v2`` (variant) policy.
@@ -126,12 +132,14 @@ class TeamHoldAll(AircraftPolicy):
     """
 
     def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
-                 share_in_reach: bool = False, base: str = "holdall-v2") -> None:
+                 share_in_reach: bool = False, base: str = "holdall-v2", tracker_extra: dict[str, Any] | None = None,
+                 name: str | None = None) -> None:
         if base != "holdall-v2" and not base.startswith("holdall-v2+"):
             raise ValueError(f"team-holdall's base must be holdall-v2 or holdall-v2+<x>, not {base!r}")
         self.policy = make_policy(base, ctxs[index])
-        name = "team-holdall+share" if share_in_reach else "team-holdall" + base.removeprefix("holdall-v2")
-        super().__init__(name, index, self.policy.tracker_options)
+        if name is None:
+            name = "team-holdall+share" if share_in_reach else "team-holdall" + base.removeprefix("holdall-v2")
+        super().__init__(name, index, {**self.policy.tracker_options, **(tracker_extra or {})})
         own = ctxs[index]
         self.reach_m = (math.sqrt(max(own.camera.range_m**2 - own.altitude_m**2, 0.0)) if share_in_reach
                         else None)
@@ -206,6 +214,13 @@ def team_holdall(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
 def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
     """``team-holdall``, each aircraft also holding the other groups' targets within its reach."""
     return TeamHoldAll(ctxs, index, share_in_reach=True)
+
+
+@register_team("team-holdall+neginfo1")
+def team_holdall_neginfo1(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
+    """``team-holdall``, each aircraft's tracker with ``holdall+neginfo1``'s negative information."""
+    return TeamHoldAll(ctxs, index, tracker_extra={"negative_info_p_detect": 0.1, "negative_info_fov_scale": 0.8},
+                       name="team-holdall+neginfo1")
 
 
 def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:

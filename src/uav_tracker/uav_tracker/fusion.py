@@ -34,28 +34,40 @@ frames each bias's cross covariance is predicted as the bank predicts its own
 (:func:`uav_tracker.consider.predict_cross`, the decay of unseen velocities, the edge
 reflection of the known area).
 
+**Negative information** (``EkfConfig.negative_info_p_detect``, :mod:`uav_tracker.negative_info`).
+Every camera frame the tracker applies is also a miss of the tracks it did not detect: after
+aircraft j's detection update, :meth:`~uav_tracker.track_bank.TrackBank.miss_update` moves them
+out of j's footprint (j's navigation solution, j's measured gimbal angles, the tracker's own
+camera model with the FOV scaled: the team shares the camera, :func:`check_team_config`).  A
+frame of j with a usable gimbal and no detection is a miss of every track, so it is applied too
+(the link delivers it, the graph's ``comms/delivered`` carries it as a row without a
+detection).  The miss maps the state's errors whatever they are correlated with, so the bank's
+own bias's and every other bias's cross covariance go through the same map; the range entries
+are derived after the frame, as for the updates.
+
 **Out of sequence.**  Measurements within a frame are applied in team order (sender 0 first),
 whoever sent them.  A measurement that arrives late (the link's latency) is applied as if it
 had arrived on time: the tracker keeps, for the last ``history_frames`` frames, the bank's
 state after the frame's prediction and before its updates, with the frame's navigation
 solution and measurements; a late one rolls the bank back to its frame and re-runs the frames
-since (re-prediction from the stored state).  The result is exactly the filter that had every
+since (re-prediction from the stored state, the misses re-run with the updates).  The result is exactly the filter that had every
 measurement at its own frame.  A measurement older than the history is dropped and counted
 in :attr:`TeamTracker.stale`.
 
 With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV tracker's
-``predict_to`` then ``update``, nothing else.
+``predict_to``, ``update`` and ``miss_update``, nothing else.
 
 **A team in one process.**  :func:`uav_tracker.team_step.step_team` steps every aircraft's
 tracker of a frame as one stack (the in-process pipeline); a tracker node runs
-:meth:`TeamTracker.step`.
+:meth:`TeamTracker.step`; a tracker with the negative information is not stacked (its own
+:meth:`TeamTracker.step`, :meth:`TeamTracker.stackable`).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -171,6 +183,7 @@ class _BankState:
     last_seen_s: FloatArray
     rejected: int
     maneuvers: int
+    misses: int
     nis_sum: float
     nis_count: int
     cross_bias: dict[int, FloatArray]
@@ -185,19 +198,24 @@ class _Frame:
     measurements: dict[int, Measurement] = field(default_factory=dict)
 
 
-def check_team_config(cfg: EkfConfig) -> None:
-    """Refuse a filter configuration the team's tracker does not apply.
+def check_team_config(cfg: EkfConfig, camera_ranges_m: Sequence[float]) -> None:
+    """Refuse a team configuration the team's trackers do not apply.
+
+    A tracker rules out the footprint of every camera frame it applies with its own camera model
+    (as it reads every camera's pixels with its own focal length: the scenario makes the team
+    share the FOV and image size), so with the negative information the team's camera ranges
+    must agree too.
 
     Args:
         cfg: the aircraft's filter configuration.
+        camera_ranges_m: every aircraft's camera range, by team index.
 
     Raises:
-        ValueError: naming ``negative_info_p_detect`` when it is set (the negative
-            information is not supported for a team yet).
+        ValueError: naming ``negative_info_p_detect`` when it is set and the ranges differ.
     """
-    if cfg.negative_info_p_detect is not None:
+    if cfg.negative_info_p_detect is not None and len(set(camera_ranges_m)) > 1:
         raise ValueError("negative_info_p_detect (ekf.negative_info_p_detect, the tracker's negative "
-                         "information) is not supported for a team yet")
+                         f"information) needs one camera range for the whole team, got {list(camera_ranges_m)}")
 
 
 class TeamTracker:
@@ -212,8 +230,7 @@ class TeamTracker:
             one aircraft, which then runs exactly as the one-UAV tracker).
 
     Raises:
-        ValueError: ``history_frames`` negative, or a bank configuration the team does not
-            apply (:func:`check_team_config`).
+        ValueError: ``history_frames`` negative.
 
     Attributes:
         bank: the track bank.
@@ -227,7 +244,6 @@ class TeamTracker:
     def __init__(self, bank: TrackBank, uav_index: int, history_frames: int = 0, reanchor: bool = True) -> None:
         if history_frames < 0:
             raise ValueError(f"history_frames must be >= 0, got {history_frames}")
-        check_team_config(bank.cfg)
         self.bank = bank
         self.uav_index = int(uav_index)
         self.history_frames = int(history_frames)
@@ -240,7 +256,7 @@ class TeamTracker:
     def _save(self) -> _BankState:
         b = self.bank
         return _BankState(b.t_s, b.x.copy(), b.P.copy(), None if b.P_xb is None else b.P_xb.copy(),
-                          b.last_seen_s.copy(), b.rejected, b.maneuvers, b.nis_sum, b.nis_count,
+                          b.last_seen_s.copy(), b.rejected, b.maneuvers, b.misses, b.nis_sum, b.nis_count,
                           {k: v.copy() for k, v in self.cross_bias.items()})
 
     def _restore(self, state: _BankState) -> None:
@@ -248,7 +264,8 @@ class TeamTracker:
         b.t_s, b.x, b.P = state.t_s, state.x.copy(), state.P.copy()
         b.P_xb = None if state.P_xb is None else state.P_xb.copy()
         b.last_seen_s = state.last_seen_s.copy()
-        b.rejected, b.maneuvers, b.nis_sum, b.nis_count = state.rejected, state.maneuvers, state.nis_sum, state.nis_count
+        b.rejected, b.maneuvers, b.misses = state.rejected, state.maneuvers, state.misses
+        b.nis_sum, b.nis_count = state.nis_sum, state.nis_count
         self.cross_bias = {k: v.copy() for k, v in state.cross_bias.items()}
 
     def _predict(self, t_s: float, nav: NavState) -> None:
@@ -282,18 +299,26 @@ class TeamTracker:
             self.cross_bias[k] = C
 
     def _apply(self, measurements: Iterable[Measurement]) -> None:
+        """Each measurement in team order: its camera's update, then its camera's misses."""
         b = self.bank
+        misses = b.applies_misses
         for m in sorted(measurements, key=lambda m: m.sender):
             if not self.reanchor:
                 b.update(m.detections, m.nav, m.gimbal)
+                b.miss_update(m.detections, m.nav, m.gimbal)  # nothing without the negative information
                 continue
-            if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
+            detected = m.detections.ids.shape[0] > 0
+            if not m.gimbal.usable or not (detected or misses):
                 continue  # the bank would change nothing
             if b.P_xb is None:  # the paper's EKF: L is a state the measurement uses
                 reanchor_range(b, m.nav.p_ned_m)
                 b.update(m.detections, m.nav, m.gimbal)
+                b.miss_update(m.detections, m.nav, m.gimbal)
                 continue
-            self._apply_consider(m)
+            if detected:
+                self._apply_consider(m)
+            if misses:  # every bias's cross covariance through the miss's map; L after the frame
+                b.miss_update(m.detections, m.nav, m.gimbal, list(self.cross_bias.values()), derive_range=False)
 
     def _apply_consider(self, m: Measurement) -> None:
         """One measurement of aircraft j with the consider bias.
@@ -331,8 +356,9 @@ class TeamTracker:
 
     def stackable(self) -> bool:
         """Whether :func:`uav_tracker.team_step.step_team` may apply this tracker's frame with other
-        trackers' (see there)."""
-        return self.reanchor and self.bank.P_xb is not None and self.history_frames == 0
+        trackers' (see there; not with the negative information, which the stack does not apply)."""
+        return (self.reanchor and self.bank.P_xb is not None and self.history_frames == 0
+                and not self.bank.applies_misses)
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
              heard: Iterable[Measurement] = ()) -> TrackArrays:

@@ -55,9 +55,9 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     trackers are independent and each applies its measurements in its own order; the trackers
     whose banks hold the same ids, noise model, focal length and time are stepped as one stack
     (:func:`_step_stack`: one prediction, each measurement one update of all its receivers, one
-    re-anchoring).  Trackers without the consider bias, of one aircraft, or keeping a history
-    (the link's latency), and a group of one tracker or of empty banks, run their own
-    :meth:`TeamTracker.step`.
+    re-anchoring).  Trackers without the consider bias, of one aircraft, keeping a history
+    (the link's latency) or applying the negative information, and a group of one tracker or of
+    empty banks, run their own :meth:`TeamTracker.step` (:meth:`TeamTracker.stackable`).
 
     Args:
         trackers: the team's trackers.

@@ -8,6 +8,7 @@ covariances and applies those steps to the rows a frame concerns.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -205,7 +206,13 @@ class TrackBank:
         self.last_seen_s[rows] = nav.t_s
         return UpdateGain(rows, _NO_GAIN.M, reset)
 
-    def miss_update(self, detections: Detections, nav: NavState, gimbal: GimbalState) -> int:
+    @property
+    def applies_misses(self) -> bool:
+        """Whether :meth:`miss_update` does anything (``cfg.negative_info_p_detect`` is set)."""
+        return self._miss_camera is not None
+
+    def miss_update(self, detections: Detections, nav: NavState, gimbal: GimbalState,
+                    cross: Sequence[FloatArray] = (), derive_range: bool = True) -> int:
         """Negative information of a frame: every track it did not detect moves out of the footprint.
 
         Nothing without ``cfg.negative_info_p_detect`` or a usable gimbal.  Otherwise the
@@ -213,6 +220,15 @@ class TrackBank:
         :func:`uav_tracker.negative_info.miss_update` with the footprint of ``nav`` and
         ``gimbal`` (with the consider bias, their cross covariances too and the range entries
         from the geometry).  Call it after :meth:`update` on the same frame.
+
+        Args:
+            detections, nav, gimbal: the frame's, as :meth:`update`.
+            cross: more cross covariances of the tracks (n, 5, b) with other consider biases (a
+                team's other aircraft's GPS biases), changed in place.  The miss maps the
+                errors, whatever bias they are correlated with, so each goes through the same
+                map as :attr:`P_xb` (stacked beside it along the bias axis, one call).
+            derive_range: as :meth:`predict_to`'s (the range entries of the changed rows; False
+                leaves them for the caller to derive, as a team's tracker does after the frame).
 
         Returns:
             How many tracks changed (counted in :attr:`misses` too).
@@ -225,12 +241,19 @@ class TrackBank:
         if rows.shape[0] == 0:
             return 0
         assert self.cfg.negative_info_p_detect is not None
-        P_xb = None if self.P_xb is None else self.P_xb[rows]
+        biases = ([] if self.P_xb is None else [self.P_xb]) + list(cross)
+        P_xb = (None if not biases else biases[0][rows] if len(biases) == 1
+                else np.concatenate([B[rows] for B in biases], axis=2))
         x, P, P_xb, changed = miss_update(self.x[rows], self.P[rows], P_xb, nav, gimbal, cam,
                                           self.cfg.negative_info_p_detect, self._miss_samples)
-        if self.P_xb is not None and P_xb is not None:
-            range_from_geometry(x, P, P_xb, nav.p_ned_m, self.cfg.gps_bias_cov)
-            self.P_xb[rows] = P_xb
+        if P_xb is not None:
+            if self.P_xb is not None and derive_range:
+                range_from_geometry(x, P, P_xb[:, :, :3], nav.p_ned_m, self.cfg.gps_bias_cov)
+            start = 0
+            for B in biases:
+                w = B.shape[2]
+                B[rows] = P_xb[:, :, start:start + w]
+                start += w
         self.x[rows], self.P[rows] = x, P
         n = int(np.count_nonzero(changed))
         self.misses += n

@@ -25,8 +25,10 @@ In a team (``team.index`` >= 0) the bank is wrapped in the aircraft's
 :class:`~uav_tracker.fusion.TeamTracker` (``team.latency_frames`` of history) and, with two or
 more aircraft (``team.size``), frame k also waits for ``/<uav>/comms/delivered`` stamped k (what
 the comms node's link delivered to this UAV, possibly nothing): ``TeamTracker.step(k, nav_k,
-own_k, delivered_k)``, the team pipeline's call (k counts the frames from 0: lockstep); a team
-refuses ``ekf.negative_info_p_detect`` (:func:`~uav_tracker.fusion.check_team_config`).
+own_k, delivered_k)``, the team pipeline's call (k counts the frames from 0: lockstep), with the
+negative information of every camera frame it applies when ``ekf.negative_info_p_detect`` is set
+(run_all refuses it before launch for a team whose camera ranges differ:
+:func:`~uav_tracker.fusion.check_team_config`).
 
     python -m uav_tracker.tracker_node --ros-args -p uav:=uav0
 """
@@ -67,7 +69,7 @@ from uav_msgs_py.wire.readers import (
 from uav_msgs_py.wire.values import time_ns_to_s
 from uav_msgs_py.wire.writers import time_to_msg, tracks_to_msg
 from uav_tracker.ekf_config import EkfConfig
-from uav_tracker.fusion import Measurement, TeamTracker, check_team_config
+from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.params import (
     CAMERA_RANGE_M,
     EKF_SPECS,
@@ -99,8 +101,6 @@ class TrackerNode(Node):
         self.team_index: int = values[TEAM_INDEX.name]
         self.team_size: int = values[TEAM_SIZE.name]
         self.latency_frames: int = values[TEAM_LATENCY_FRAMES.name]
-        if self.team_index >= 0:
-            check_team_config(self.cfg)  # refused by name, not silently left out
         self.linked = self.team_index >= 0 and self.team_size > 1  # frames also wait for the link's delivery
         self.team: TeamTracker | None = None
         self.exit_code: int | None = None

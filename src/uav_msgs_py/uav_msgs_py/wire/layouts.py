@@ -58,7 +58,8 @@ CUE_FIELDS: Fields = (
 )
 
 #: ``/<uav>/comms/delivered`` fields (NED, as the cores hold them: the link's payload, not a
-#: geometry a viewer draws): one row per detection of a delivered measurement, the sender's
+#: geometry a viewer draws): one row per detection of a delivered measurement (a measurement
+#: without detections: one row of id :data:`NO_DETECTION_ID`, a frame's miss), the sender's
 #: team index and frame, the target id and the pixel offsets ``eps`` from the image centre
 #: (Eq. (3)), then the sender's navigation solution (time, ``p_ned``, ``v_ned``, roll, pitch,
 #: yaw) and gimbal state (azimuth, elevation, usable 1.0/0.0) of that frame.
@@ -73,6 +74,10 @@ MEASUREMENT_FIELDS: Fields = (
     ("nav_att", "f8", 3),
     ("gimbal", "f8", 3),
 )
+
+#: The ``id`` of the one ``comms/delivered`` row of a measurement without detections (target ids
+#: are >= 0): the receiver still applies the frame's negative information.
+NO_DETECTION_ID = -1
 
 #: ``/<uav>/comms/navs`` fields (NED): one row per aircraft, its team index, then the latest
 #: navigation solution of it the receiving UAV has heard (time, ``p_ned``, ``v_ned``, roll,

@@ -25,6 +25,7 @@ from uav_msgs_py.wire.layouts import (
     DETECTION_FIELDS,
     ENU_STATE_NAMES,
     MEASUREMENT_FIELDS,
+    NO_DETECTION_ID,
     TARGET_FIELDS,
     TEAM_NAV_FIELDS,
     TRACK_FIELDS,
@@ -461,7 +462,8 @@ def measurements_from_msg(msg: Any) -> tuple[int, list[DeliveredMeasurement]]:
     """``/<uav>/comms/delivered`` -> its stamp and the measurements it carries (inverse of
     ``measurements_to_msg``; exact).
 
-    Rows of one ``(sender, frame)`` are one measurement, in the order they come.
+    Rows of one ``(sender, frame)`` are one measurement, in the order they come; a row of id
+    :data:`~uav_msgs_py.wire.layouts.NO_DETECTION_ID` is a measurement without detections.
 
     Returns:
         ``(stamp_ns, [(sender, frame, detections, nav, gimbal), ...])``.
@@ -482,6 +484,7 @@ def measurements_from_msg(msg: Any) -> tuple[int, list[DeliveredMeasurement]]:
         r0 = p[0]
         nav = _nav_of(r0["nav_t"], r0["nav_p"], r0["nav_v"], r0["nav_att"])
         g = r0["gimbal"]
+        p = p[p["id"] != NO_DETECTION_ID]
         det = Detections(nav.t_s, p["id"].astype(np.int64), np.array(p["eps"], dtype=np.float64).reshape(-1, 2))
         out.append((sender, frame, det, nav, GimbalState(nav.t_s, float(g[0]), float(g[1]), bool(g[2] > 0.5))))
     return key, out

@@ -39,6 +39,7 @@ from uav_msgs_py.wire.layouts import (
     CUE_FIELDS,
     DETECTION_FIELDS,
     MEASUREMENT_FIELDS,
+    NO_DETECTION_ID,
     TARGET_FIELDS,
     TEAM_NAV_FIELDS,
     TRACK_FIELDS,
@@ -445,7 +446,9 @@ def camera_info_to_msg(
 def measurements_to_msg(items: Sequence[tuple[int, int, Detections, NavState, GimbalState]], t_s: float,
                         frame_id: str = MAP_FRAME) -> PointCloud2:
     """Delivered measurements -> ``PointCloud2`` with :data:`MEASUREMENT_FIELDS` (exact; empty
-    when none): one row per detection, a measurement without detections leaves no row.
+    when none): one row per detection, a measurement without detections one row of id
+    :data:`~uav_msgs_py.wire.layouts.NO_DETECTION_ID` (its frame is still a miss of every track
+    for a receiver with the negative information).
 
     Args:
         items: ``(sender, frame, detections, sender's nav, sender's gimbal)`` each.
@@ -455,21 +458,22 @@ def measurements_to_msg(items: Sequence[tuple[int, int, Detections, NavState, Gi
     Raises:
         MalformedMessageError: on a non-finite value.
     """
-    n = sum(int(d.ids.shape[0]) for _, _, d, _, _ in items)
+    n = sum(max(int(d.ids.shape[0]), 1) for _, _, d, _, _ in items)
     pts = np.zeros(n, cloud_layout(MEASUREMENT_FIELDS).dtype)
     r = 0
     for sender, frame, det, nav, g in items:
         m = int(det.ids.shape[0])
-        if not m:
-            continue
-        rows = slice(r, r + m)
-        pts["sender"][rows], pts["frame"][rows], pts["id"][rows] = sender, frame, det.ids
-        pts["eps"][rows] = det.eps_px
+        rows = slice(r, r + max(m, 1))
+        pts["sender"][rows], pts["frame"][rows] = sender, frame
+        if m:
+            pts["id"][rows], pts["eps"][rows] = det.ids, det.eps_px
+        else:  # eps stays 0
+            pts["id"][rows] = NO_DETECTION_ID
         pts["nav_t"][rows] = nav.t_s
         pts["nav_p"][rows], pts["nav_v"][rows] = nav.p_ned_m, nav.v_ned_mps
         pts["nav_att"][rows] = (nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
         pts["gimbal"][rows] = (g.azimuth_rad, g.elevation_rad, 1.0 if g.usable else 0.0)
-        r += m
+        r += max(m, 1)
     return cloud_to_msg(pts, t_s=t_s, frame_id=frame_id, fields=MEASUREMENT_FIELDS)
 
 
