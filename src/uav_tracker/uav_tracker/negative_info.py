@@ -126,7 +126,8 @@ def miss_update(x: FloatArray, P: FloatArray, P_xb: FloatArray | None, nav: NavS
     Args:
         x: states (r, d), the position north, east in the first two entries.
         P: covariances (r, d, d), symmetric positive definite.
-        P_xb: the consider cross covariances (r, d, b), or None.
+        P_xb: the consider cross covariances (r, d, b), or None; several biases' side by side
+            (a team's aircraft) each go through the same map (it does not depend on them).
         nav, gimbal: the frame's navigation solution and measured gimbal angles.
         camera: the camera whose footprint the misses rule out (FOV scaled by the caller).
         p_detect: the detection probability of a target inside the footprint, in (0, 1).
