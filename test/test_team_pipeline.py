@@ -266,6 +266,12 @@ def test_a_team_takes_the_trackers_negative_information_unless_its_camera_ranges
     """Every aircraft's tracker applies it; a team whose aircraft's camera ranges
     differ is refused by name (a receiver rules out a sender's footprint with its own camera)."""
     s = load_scenario("team2").with_duration(3.0)
+    ctxs = team_planning_contexts(s)
+    for name, base in (("team-holdall+neginfo1", "team-holdall"),
+                       ("team-holdall+lookahead2+soft5+neginfo1", "team-holdall+lookahead2+soft5")):
+        pol, ref = make_aircraft_policy(name, ctxs, 1), make_aircraft_policy(base, ctxs, 1)
+        assert pol.name == name and pol.tracker_options == {**ref.tracker_options, "negative_info_p_detect": 0.1,
+                                                            "negative_info_fov_scale": 0.8}
     for planner in ("holdall+neginfo1", "team-holdall+neginfo1"):
         r = run_team_pipeline(s, 1, planner)
         assert r.frames == 30 and len(r.per_uav) == 2

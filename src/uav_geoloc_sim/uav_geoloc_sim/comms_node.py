@@ -10,8 +10,9 @@ each aircraft's measurement, nav, gimbal})``, the shared ``comms`` stream of
 
 * ``/<uav>/comms/delivered``: the other aircraft's measurements the link delivered to it this
   frame (of frame k, or late ones), each with its sender's navigation solution and gimbal state
-  (``uav_msgs_py.wire.layouts.MEASUREMENT_FIELDS``); an empty cloud when nothing arrived, so the
-  tracker can wait for it every frame;
+  (``uav_msgs_py.wire.layouts.MEASUREMENT_FIELDS``; a measurement without detections too, as
+  one row of ``NO_DETECTION_ID``: its frame is a miss for the tracker's negative information);
+  an empty cloud when nothing arrived, so the tracker can wait for it every frame;
 * ``/<uav>/comms/navs``: every aircraft's latest navigation solution the receiver has heard
   (its own of frame k; another's planned start until heard), what ``known[k]`` is in
   ``run_team_pipeline`` (``uav_msgs_py.wire.layouts.TEAM_NAV_FIELDS``).

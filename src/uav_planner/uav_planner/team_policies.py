@@ -31,9 +31,10 @@
 * ``team-holdall+lookahead2+soft5``: ``+lookahead2``, each aircraft's search belief taking a
   frame without a detection as weaker evidence (``holdall-v2+soft5``: detection probability 0.5,
   misses counted over 0.8 of the FOV).
-* ``team-holdall+neginfo1``: ``team-holdall`` whose aircraft's trackers take the tracker's own
-  negative information (as ``holdall+neginfo1``: detection probability 0.1 over 0.8 of the FOV),
-  every camera frame a tracker applies, its own and the link's (:mod:`uav_tracker.fusion`).
+* ``team-holdall+neginfo1`` (``team-holdall+lookahead2+soft5+neginfo1``): ``team-holdall``
+  (``+lookahead2+soft5``) whose aircraft's trackers take the tracker's own negative information
+  (as ``holdall+neginfo1``: detection probability 0.1 over 0.8 of the FOV), of every camera
+  frame a tracker applies, its own and the link's (:mod:`uav_tracker.fusion`).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -216,17 +217,12 @@ def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftP
     return TeamHoldAll(ctxs, index, share_in_reach=True)
 
 
-@register_team("team-holdall+neginfo1")
-def team_holdall_neginfo1(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team-holdall``, each aircraft's tracker with ``holdall+neginfo1``'s negative information."""
-    return TeamHoldAll(ctxs, index, tracker_extra={"negative_info_p_detect": 0.1, "negative_info_fov_scale": 0.8},
-                       name="team-holdall+neginfo1")
-
-
-def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
-    """The ``team-holdall+<x>`` factory: ``team-holdall`` whose aircraft run ``holdall-v2+<x>`` (``base``)."""
+def _team_on(base: str, tracker_extra: dict[str, Any] | None = None,
+             name: str | None = None) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
+    """The ``team-holdall+<x>`` factory: ``team-holdall`` whose aircraft run ``holdall-v2+<x>`` (``base``),
+    their trackers with ``tracker_extra`` too (named ``name``)."""
     def factory(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-        return TeamHoldAll(ctxs, index, base=base)
+        return TeamHoldAll(ctxs, index, base=base, tracker_extra=tracker_extra, name=name)
 
     return factory
 
@@ -237,3 +233,8 @@ def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPo
 for _x in ("belief-loiter", "lookahead2", "lookahead", "lookahead4", "lookahead6", "relook", "relook20",
            "lookahead2+first", "lookahead2+soft5"):
     register_team(f"team-holdall+{_x}")(_team_on(f"holdall-v2+{_x}"))
+# team-holdall (and the best team policy, +lookahead2+soft5) with holdall+neginfo1's negative information in
+# every aircraft's tracker: p_detect 0.1 over 0.8 of the FOV (uav_tracker.fusion)
+for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5")):
+    _name = f"team-holdall{_x}+neginfo1"
+    register_team(_name)(_team_on(_base, {"negative_info_p_detect": 0.1, "negative_info_fov_scale": 0.8}, _name))
