@@ -50,9 +50,9 @@ whoever sent them.  A measurement that arrives late (the link's latency) is appl
 had arrived on time: the tracker keeps, for the last ``history_frames`` frames, the bank's
 state after the frame's prediction and before its updates, with the frame's navigation
 solution and measurements; a late one rolls the bank back to its frame and re-runs the frames
-since (re-prediction from the stored state, the misses re-run with the updates).  The result is exactly the filter that had every
-measurement at its own frame.  A measurement older than the history is dropped and counted
-in :attr:`TeamTracker.stale`.
+since (re-prediction from the stored state; each frame's updates and misses).  The result is
+exactly the filter that had every measurement at its own frame.  A measurement older than the
+history is dropped and counted in :attr:`TeamTracker.stale`.
 
 With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV tracker's
 ``predict_to``, ``update`` and ``miss_update``, nothing else.
