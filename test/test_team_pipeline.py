@@ -144,6 +144,9 @@ def _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links
         for j, C in a.cross_bias.items():
             np.testing.assert_array_equal(C, b.cross_bias[j])
     assert sum(tk.bank.nis_count for tk in alone) > 50  # the cameras saw targets: the check is not vacuous
+    assert all((tk.stack_cache is not None) == (h == 0 and history.count(0) > 1) for tk, h in zip(together, history))
+    for a, b in zip(alone, together):
+        assert a.bank.misses == b.bank.misses
     return alone
 
 
@@ -171,20 +174,24 @@ def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy, seed,
     _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history)
 
 
-def test_step_team_with_the_negative_information_is_every_trackers_own_step(team3_frames):
-    """The stack does not apply the misses: such trackers are not stacked (their own step), so
-    step_team gives the per-tracker numbers to the bit, over a lossy link with a late message."""
+@pytest.mark.parametrize(("lossy", "history"), [(True, (0, 0, 2)), (False, (0, 0, 0))], ids=["lossy", "perfect"])
+def test_step_team_with_the_negative_information_is_every_trackers_own_step(team3_frames, lossy, history):
+    """The stack applies each measurement's misses after its update, tracker by tracker: the
+    per-tracker numbers to the bit (misses counted alike), over a lossy link with a late message
+    and a tracker with history (not stacked), and a perfect one (all three stacked)."""
     s, cues, frames = team3_frames
     options = make_aircraft_policy("team-holdall+neginfo1", team_planning_contexts(s), 0).tracker_options
     assert options["negative_info_p_detect"] == 0.1
     rng = np.random.default_rng(7)
 
     def links(f, meas):
+        if not lossy:
+            return [[m for m in meas if m.sender != k] for k in range(3)]
         return [[m for m in meas if m.sender != k and rng.random() < 0.7]
                 + ([frames[f - 2][0][(k + 1) % 3]] if f >= 2 and rng.random() < 0.3 else []) for k in range(3)]
 
-    alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, (0, 0, 2))
-    assert all(not tk.stackable() and tk.bank.misses > 0 for tk in alone)
+    alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history)
+    assert all(tk.bank.misses > 20 for tk in alone)
 
 
 def test_step_team_carries_the_other_biases_through_gate_resets(team3_frames):

@@ -59,8 +59,7 @@ With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV t
 
 **A team in one process.**  :func:`uav_tracker.team_step.step_team` steps every aircraft's
 tracker of a frame as one stack (the in-process pipeline); a tracker node runs
-:meth:`TeamTracker.step`; a tracker with the negative information is not stacked (its own
-:meth:`TeamTracker.step`, :meth:`TeamTracker.stackable`).
+:meth:`TeamTracker.step`.
 """
 
 from __future__ import annotations
@@ -356,9 +355,8 @@ class TeamTracker:
 
     def stackable(self) -> bool:
         """Whether :func:`uav_tracker.team_step.step_team` may apply this tracker's frame with other
-        trackers' (see there; not with the negative information, which the stack does not apply)."""
-        return (self.reanchor and self.bank.P_xb is not None and self.history_frames == 0
-                and not self.bank.applies_misses)
+        trackers' (see there)."""
+        return self.reanchor and self.bank.P_xb is not None and self.history_frames == 0
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
              heard: Iterable[Measurement] = ()) -> TrackArrays:

@@ -55,9 +55,10 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     trackers are independent and each applies its measurements in its own order; the trackers
     whose banks hold the same ids, noise model, focal length and time are stepped as one stack
     (:func:`_step_stack`: one prediction, each measurement one update of all its receivers, one
-    re-anchoring).  Trackers without the consider bias, of one aircraft, keeping a history
-    (the link's latency) or applying the negative information, and a group of one tracker or of
-    empty banks, run their own :meth:`TeamTracker.step` (:meth:`TeamTracker.stackable`).
+    re-anchoring; with the negative information, each measurement's misses after its update,
+    tracker by tracker on its rows of the stack).  Trackers without the consider bias, of one
+    aircraft, or keeping a history (the link's latency), and a group of one tracker or of empty
+    banks, run their own :meth:`TeamTracker.step`.
 
     Args:
         trackers: the team's trackers.
@@ -93,8 +94,9 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                 elif h.frame < frame:
                     t.stale += 1
             seen: dict[int, int] = {}
+            misses = t.bank.applies_misses
             for m in sorted(now, key=lambda m: m.sender):
-                if m.detections.ids.shape[0] == 0 or not m.gimbal.usable:
+                if not m.gimbal.usable or not (m.detections.ids.shape[0] or misses):
                     continue  # the bank would change nothing
                 occurrence = seen.get(m.sender, 0)
                 seen[m.sender] = occurrence + 1
@@ -110,8 +112,10 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
     """One frame of team trackers whose banks share ids, noise model, focal length and time, as one stack.
 
     The steps of :meth:`TeamTracker.step` (the prediction, :meth:`TeamTracker._apply_consider` of
-    each measurement in ``order`` by the trackers it names, the re-anchoring on the own aircraft)
-    on the trackers' rows stacked:
+    each measurement in ``order`` by the trackers it names and, with the negative information,
+    its misses by each of them (:meth:`~uav_tracker.track_bank.TrackBank.miss_update_on` on the
+    tracker's rows and cross covariances in its bank's order), the re-anchoring on the own
+    aircraft) on the trackers' rows stacked:
     states, covariances and times (T n rows), and every cross covariance with every aircraft's
     bias in one array ``B`` (T, A, n, 5, 3), ``B[i, a]`` tracker i's with aircraft a's bias (its
     bank's ``P_xb`` at its own index; zeros where it has not heard a).  Every step is row by row,
@@ -175,24 +179,31 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
     seen3 = seen_s.reshape(T, n)
     pending: list[_Pending] = []  # measurements on disjoint rows: one update for all of them
     taken: set[int] = set()
+    misses = b0.applies_misses
     for m, receivers in order:
         j = m.sender
         rows, los, rejected = b0.select(m.detections, m.nav, m.gimbal, m.los_ned(b0.focal_px))
+        detected = m.detections.ids.shape[0] > 0  # (without detections: only its misses)
         for i in receivers:
             group[i].bank.rejected += rejected
-            if j != own_of[i] and j not in heard[i]:
+            if detected and j != own_of[i] and j not in heard[i]:
                 heard[i].append(j)  # its cross covariance starts at zero (B's zeros)
-        if rows.shape[0] == 0:
-            continue
-        rows_list = rows.tolist()
-        row_set = set(rows_list)
-        if not taken.isdisjoint(row_set):  # a row the pending ones update: they go first
+        if rows.shape[0]:
+            rows_list = rows.tolist()
+            row_set = set(rows_list)
+            if not taken.isdisjoint(row_set):  # a row the pending ones update: they go first
+                _apply_pending(cfg, pending, x3, P3, B, seen3, group)
+                pending, taken = [], set()
+            # the other biases whose cross covariance the update carries: those heard by now
+            slots = [(q_i, i, a) for q_i, i in enumerate(receivers) for a in [own_of[i]] + heard[i] if a != j]
+            pending.append(_Pending(m, receivers, rows, los, slots, rows_list))
+            taken |= row_set
+        if misses:  # after the measurement's update, before the next one's: each receiver's rows as its bank
             _apply_pending(cfg, pending, x3, P3, B, seen3, group)
             pending, taken = [], set()
-        # the other biases whose cross covariance the update carries: those heard by now
-        slots = [(q_i, i, a) for q_i, i in enumerate(receivers) for a in [own_of[i]] + heard[i] if a != j]
-        pending.append(_Pending(m, receivers, rows, los, slots, rows_list))
-        taken |= row_set
+            for i in receivers:
+                group[i].bank.miss_update_on(x3[i], P3[i], [B[i, a] for a in [own_of[i]] + heard[i]], m.detections,
+                                             m.nav, m.gimbal)
     _apply_pending(cfg, pending, x3, P3, B, seen3, group)
     # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_own)
     P_own = B[tt, own_of].reshape(T * n, STATE_DIM, 3)

@@ -233,6 +233,29 @@ class TrackBank:
         Returns:
             How many tracks changed (counted in :attr:`misses` too).
         """
+        own = [] if self.P_xb is None else [self.P_xb]
+        return self.miss_update_on(self.x, self.P, own + list(cross), detections, nav, gimbal,
+                                   derive_range and self.P_xb is not None)
+
+    def miss_update_on(self, x: FloatArray, P: FloatArray, biases: Sequence[FloatArray], detections: Detections,
+                       nav: NavState, gimbal: GimbalState, derive_range: bool = False) -> int:
+        """:meth:`miss_update` on arrays laid out as this bank's (its ids, noise model and camera).
+
+        A team's stacked step (:func:`uav_tracker.team_step.step_team`) applies a tracker's
+        misses to its rows of the stack: the same calls, on the same shapes, as the bank's own.
+
+        Args:
+            x, P: the tracks' states (n, 5) and covariances (n, 5, 5), in the bank's row order;
+                changed in place.
+            biases: the tracks' cross covariances (n, 5, b) with every consider bias, changed in
+                place (stacked side by side for one call).
+            detections, nav, gimbal: as :meth:`miss_update`.
+            derive_range: derive the changed rows' range entries, ``biases[0]`` the
+                navigation solution's bias (:func:`~uav_tracker.consider.range_from_geometry`).
+
+        Returns:
+            How many tracks changed (counted in :attr:`misses` too).
+        """
         cam = self._miss_camera
         if cam is None or not gimbal.usable or self.ids.shape[0] == 0:
             return 0
@@ -241,20 +264,19 @@ class TrackBank:
         if rows.shape[0] == 0:
             return 0
         assert self.cfg.negative_info_p_detect is not None
-        biases = ([] if self.P_xb is None else [self.P_xb]) + list(cross)
         P_xb = (None if not biases else biases[0][rows] if len(biases) == 1
                 else np.concatenate([B[rows] for B in biases], axis=2))
-        x, P, P_xb, changed = miss_update(self.x[rows], self.P[rows], P_xb, nav, gimbal, cam,
-                                          self.cfg.negative_info_p_detect, self._miss_samples)
+        x1, P1, P_xb, changed = miss_update(x[rows], P[rows], P_xb, nav, gimbal, cam,
+                                            self.cfg.negative_info_p_detect, self._miss_samples)
         if P_xb is not None:
-            if self.P_xb is not None and derive_range:
-                range_from_geometry(x, P, P_xb[:, :, :3], nav.p_ned_m, self.cfg.gps_bias_cov)
+            if derive_range:
+                range_from_geometry(x1, P1, P_xb[:, :, :3], nav.p_ned_m, self.cfg.gps_bias_cov)
             start = 0
             for B in biases:
                 w = B.shape[2]
                 B[rows] = P_xb[:, :, start:start + w]
                 start += w
-        self.x[rows], self.P[rows] = x, P
+        x[rows], P[rows] = x1, P1
         n = int(np.count_nonzero(changed))
         self.misses += n
         return n
