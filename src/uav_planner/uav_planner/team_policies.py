@@ -31,6 +31,10 @@
 * ``team-holdall+lookahead2+soft5``: ``+lookahead2``, each aircraft's search belief taking a
   frame without a detection as weaker evidence (``holdall-v2+soft5``: detection probability 0.5,
   misses counted over 0.8 of the FOV).
+* ``team-holdall+neginfo1`` (``team-holdall+lookahead2+soft5+neginfo1``): ``team-holdall``
+  (``+lookahead2+soft5``) whose aircraft's trackers take the tracker's own negative information
+  (as ``holdall``'s: detection probability 0.1 over 0.8 of the FOV), of every camera
+  frame a tracker applies, its own and the link's (:mod:`uav_tracker.fusion`).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -47,6 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.states import NavState, TrackArrays, ids_key
+from uav_planner.holdall_variants import HOLDALL_TRACKER
 from uav_planner.policy import (
     AircraftPolicy,
     FloatArray,
@@ -119,6 +124,9 @@ class TeamHoldAll(AircraftPolicy):
         base: the one-UAV policy each aircraft runs on its group (``holdall-v2`` or one of its
             variants ``holdall-v2+<x>``); the name is then ``team-holdall+<x>`` (without
             ``share_in_reach``).
+        tracker_extra: tracker options added to the base policy's (e.g. the negative
+            information), under the name ``name``.
+        name: the policy name (None: from ``share_in_reach`` and ``base`` as above).
 
     Attributes:
         policy: the aircraft's own ``holdall-v2`` (variant) policy.
@@ -126,12 +134,14 @@ class TeamHoldAll(AircraftPolicy):
     """
 
     def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
-                 share_in_reach: bool = False, base: str = "holdall-v2") -> None:
+                 share_in_reach: bool = False, base: str = "holdall-v2", tracker_extra: dict[str, Any] | None = None,
+                 name: str | None = None) -> None:
         if base != "holdall-v2" and not base.startswith("holdall-v2+"):
             raise ValueError(f"team-holdall's base must be holdall-v2 or holdall-v2+<x>, not {base!r}")
         self.policy = make_policy(base, ctxs[index])
-        name = "team-holdall+share" if share_in_reach else "team-holdall" + base.removeprefix("holdall-v2")
-        super().__init__(name, index, self.policy.tracker_options)
+        if name is None:
+            name = "team-holdall+share" if share_in_reach else "team-holdall" + base.removeprefix("holdall-v2")
+        super().__init__(name, index, {**self.policy.tracker_options, **(tracker_extra or {})})
         own = ctxs[index]
         self.reach_m = (math.sqrt(max(own.camera.range_m**2 - own.altitude_m**2, 0.0)) if share_in_reach
                         else None)
@@ -208,10 +218,12 @@ def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftP
     return TeamHoldAll(ctxs, index, share_in_reach=True)
 
 
-def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
-    """The ``team-holdall+<x>`` factory: ``team-holdall`` whose aircraft run ``holdall-v2+<x>`` (``base``)."""
+def _team_on(base: str, tracker_extra: dict[str, Any] | None = None,
+             name: str | None = None) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
+    """The ``team-holdall+<x>`` factory: ``team-holdall`` whose aircraft run ``holdall-v2+<x>`` (``base``),
+    their trackers with ``tracker_extra`` too (named ``name``)."""
     def factory(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-        return TeamHoldAll(ctxs, index, base=base)
+        return TeamHoldAll(ctxs, index, base=base, tracker_extra=tracker_extra, name=name)
 
     return factory
 
@@ -222,3 +234,8 @@ def _team_on(base: str) -> Callable[[Sequence[PlanningContext], int], AircraftPo
 for _x in ("belief-loiter", "lookahead2", "lookahead", "lookahead4", "lookahead6", "relook", "relook20",
            "lookahead2+first", "lookahead2+soft5"):
     register_team(f"team-holdall+{_x}")(_team_on(f"holdall-v2+{_x}"))
+# team-holdall (and the best team policy, +lookahead2+soft5) with holdall's negative information in
+# every aircraft's tracker: p_detect 0.1 over 0.8 of the FOV (uav_tracker.fusion)
+for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5")):
+    _name = f"team-holdall{_x}+neginfo1"
+    register_team(_name)(_team_on(_base, HOLDALL_TRACKER, _name))
