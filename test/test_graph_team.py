@@ -259,6 +259,12 @@ def test_the_links_messages_round_trip_exactly_and_refuse_a_bad_layout() -> None
     assert len(navs) == 2 and np.array_equal(navs[1].v_ned_mps, nav.v_ned_mps)
     with pytest.raises(MalformedMessageError):
         measurements_from_msg(heard_navs_to_msg([nav], 1.5))
+    with pytest.raises(MalformedMessageError, match="target ids must be >= 0"):  # a hostile id
+        measurements_from_msg(measurements_to_msg([(1, 15, Detections(1.5, np.array([-2]), np.zeros((1, 2))),
+                                                    nav, gim)], 1.5))
+    with pytest.raises(MalformedMessageError, match="beside detections"):  # -1 among real rows
+        measurements_from_msg(measurements_to_msg([(1, 15, Detections(1.5, np.array([3, -1]), np.zeros((2, 2))),
+                                                    nav, gim)], 1.5))
     with pytest.raises(MalformedMessageError):
         heard_navs_from_msg(detections_to_msg(det, frame_id="x", cx_px=0.0, cy_px=0.0))
 

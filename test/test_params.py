@@ -227,12 +227,18 @@ def test_markers_every_n_changes_on_a_running_tracker(ctx: rclpy.Context) -> Non
         node.destroy_node()
 
 
-def test_a_team_tracker_node_refuses_the_negative_information_by_name(ctx: rclpy.Context) -> None:
+def test_a_team_tracker_node_takes_the_negative_information(ctx: rclpy.Context) -> None:
+    """A team's tracker applies it (the refusal of earlier releases is gone; a team whose camera
+    ranges differ is refused before launch: test_hostile_run_all.py)."""
     from uav_tracker.tracker_node import TrackerNode
 
     params = [Parameter("team.index", value=0), Parameter("ekf.negative_info_p_detect", value=0.1)]
-    with pytest.raises(ValueError, match="negative_info_p_detect.*not supported for a team"):
-        TrackerNode(context=ctx, parameter_overrides=params)
+    node = TrackerNode(context=ctx, parameter_overrides=params)
+    try:
+        assert node.cfg.negative_info_p_detect == pytest.approx(0.1)
+        assert node.get_parameter("ekf.negative_info_p_detect").value == pytest.approx(0.1)
+    finally:
+        node.destroy_node()
 
 
 def test_the_tracker_nodes_camera_model_is_the_scenarios(ctx: rclpy.Context) -> None:

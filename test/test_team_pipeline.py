@@ -240,8 +240,7 @@ def test_late_measurements_equal_the_in_sequence_filter(team2_frames, options):
     np.testing.assert_allclose(out_late.P, out_ref.P, rtol=0, atol=1e-9)
     assert late.stale == 0
     assert late.bank.misses == ref.bank.misses and (late.bank.misses > 20) == (options is not None)
-    if options is None:
-        return    # the replayed frames themselves (the range rows too) are the frames of a tracker that had
+    # the replayed frames themselves (the range rows too) are the frames of a tracker that had
     # every measurement on time: each replayed frame ends re-anchored on the own aircraft
     on_time = TeamTracker(_bank(s, cues, navs0[0], 0, options), 0, history_frames=lat)
     late = TeamTracker(_bank(s, cues, navs0[0], 0, options), 0, history_frames=lat)

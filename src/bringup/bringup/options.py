@@ -120,9 +120,11 @@ def validate(args: argparse.Namespace) -> Plan:
         else:
             policy = make_policy(args.planner, planning_context(s))
         tracker_options, uses_camera = policy.tracker_options, policy.uses_camera
-        if team:  # what a team's tracker does not apply is refused here, not by a node that dies
-            check_team_config(dataclasses.replace(ekf_config(s), **tracker_options),
-                              [a.camera.range_m for a in s.aircraft])
+        if team:  # what a team's tracker does not apply is refused here (every aircraft's), not by a node that dies
+            ctxs = team_planning_contexts(s)
+            for k in range(len(s.aircraft)):
+                options = make_aircraft_policy(args.planner, ctxs, k).tracker_options if k else tracker_options
+                check_team_config(dataclasses.replace(ekf_config(s), **options), [a.camera.range_m for a in s.aircraft])
     except PolicyError as exc:
         raise UsageError(f"--planner: {exc}") from None
     except ValueError as exc:  # check_team_config

@@ -6,9 +6,11 @@ footprint and is never searched for, and a planner that rewards the largest unce
 estimates that are already wrong.  ``holdall`` is separate pieces, each of which can be
 switched off for the ablation (``holdall-no-<piece>``; the dwell, off by default, is switched on
 by ``holdall+dwell``; ``holdall-v1`` is the first release's, without the look floor, the pair
-poses, the sweep and the particles; ``holdall-v2`` the previous release's, this configuration's
-defaults, without the softened negative information and with 100 particles; the registered
-names are in :mod:`uav_planner.holdall_variants`):
+poses, the sweep and the particles; ``holdall-v2`` the release after it, this configuration's
+defaults, without the softened negative information and with 100 particles; ``holdall-v3`` the
+previous release's, ``holdall`` without the tracker's own negative information
+(:mod:`uav_tracker.negative_info`, a tracker option the policy turns on); the registered names
+are in :mod:`uav_planner.holdall_variants`):
 
 * **dwell** (:class:`DwellingManager`, off by default, ``holdall+dwell`` turns it on): a look is
   a commitment.  The manager keeps the camera on its focus target until that target has been

@@ -68,7 +68,8 @@ class EkfConfig:
         negative_info_p_detect: None for the paper's EKF.  Otherwise a usable frame without a
             detection of a track moves the track out of the camera's footprint, with this
             per-frame detection probability inside it (:mod:`uav_tracker.negative_info`; the bank
-            needs the camera model).  Departs from the paper (``holdall`` and the ``holdall-v3+neginfo`` policies).
+            needs the camera model).  Departs from the paper (``holdall``, the ``holdall-v3+neginfo``
+            policies and the team policies ``team-holdall...+neginfo1``).
         negative_info_fov_scale: the FOV of the footprint those misses rule out, as a fraction
             of the camera's (a margin for the pointing's and attitude's errors).
     """

@@ -469,12 +469,17 @@ def measurements_from_msg(msg: Any) -> tuple[int, list[DeliveredMeasurement]]:
         ``(stamp_ns, [(sender, frame, detections, nav, gimbal), ...])``.
 
     Raises:
-        MalformedMessageError: on a wrong layout, a non-finite value or a negative index.
+        MalformedMessageError: on a wrong layout, a non-finite value, a negative index, an id
+            below ``NO_DETECTION_ID`` or a row of ``NO_DETECTION_ID`` beside detections of its
+            measurement.
     """
     pts = decode_points(msg, MEASUREMENT_FIELDS)
     key = stamp_ns(msg.header.stamp)
     if pts.shape[0] and ((pts["sender"] < 0).any() or (pts["frame"] < 0).any()):
         raise MalformedMessageError("delivered fields 'sender', 'frame': indices must be >= 0")
+    if pts.shape[0] and (pts["id"] < NO_DETECTION_ID).any():
+        raise MalformedMessageError(f"delivered field 'id': target ids must be >= 0 ({NO_DETECTION_ID}: "
+                                    "a measurement without detections)")
     groups: dict[tuple[int, int], list[int]] = {}
     for r, (i, f) in enumerate(zip(pts["sender"].tolist(), pts["frame"].tolist())):
         groups.setdefault((i, f), []).append(r)
@@ -484,7 +489,11 @@ def measurements_from_msg(msg: Any) -> tuple[int, list[DeliveredMeasurement]]:
         r0 = p[0]
         nav = _nav_of(r0["nav_t"], r0["nav_p"], r0["nav_v"], r0["nav_att"])
         g = r0["gimbal"]
-        p = p[p["id"] != NO_DETECTION_ID]
+        empty = p["id"] == NO_DETECTION_ID
+        if empty.any() and p.shape[0] > 1:
+            raise MalformedMessageError(f"delivered measurement of sender {sender}, frame {frame}: a row of id "
+                                        f"{NO_DETECTION_ID} (no detections) beside detections")
+        p = p[~empty]
         det = Detections(nav.t_s, p["id"].astype(np.int64), np.array(p["eps"], dtype=np.float64).reshape(-1, 2))
         out.append((sender, frame, det, nav, GimbalState(nav.t_s, float(g[0]), float(g[1]), bool(g[2] > 0.5))))
     return key, out
