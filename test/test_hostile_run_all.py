@@ -57,19 +57,19 @@ def test_bad_values_and_unwritable_outputs_are_usage_errors(argv: tuple[str, ...
         _validate(*argv)
 
 
-def test_a_team_run_of_the_trackers_negative_information_needs_one_camera_range(tmp_path: Path) -> None:
-    """The team's trackers apply it (holdall per aircraft, team-holdall+neginfo1); a team
-    whose aircraft's camera ranges differ is refused before launch, naming the option."""
+def test_a_team_run_of_the_trackers_negative_information_gives_every_tracker_each_camera_range(tmp_path: Path) -> None:
+    """The team's trackers apply it (holdall per aircraft, team-holdall+neginfo1), each sender's
+    frames at the sender's camera range: a team whose ranges differ launches, every tracker with
+    every aircraft's range (``team.camera_ranges_m``)."""
     for planner in ("holdall", "team-holdall+neginfo1"):
         assert _validate("--scenario", "team2", "--planner", planner).tracker_options["negative_info_p_detect"] == 0.1
     text = (ROOT / "src/uav_geoloc_sim/uav_geoloc_sim/scenarios/team2.yaml").read_text()
     assert text.count("    east_m: 125.0 ") == 1
     far = tmp_path / "team2_far.yaml"
     far.write_text(text.replace("    east_m: 125.0 ", "    camera: {range_m: 300.0}\n    east_m: 125.0 "))
-    _validate("--scenario", str(far), "--planner", "team-holdall")  # without it: fine
-    with pytest.raises(run_all.UsageError, match=r"--planner holdall: negative_info_p_detect .* one camera "
-                                                 r"range for the whole team"):
-        _validate("--scenario", str(far), "--planner", "holdall")
+    nodes = dict(_validate("--scenario", str(far), "--planner", "holdall").nodes)
+    for uav in ("uav0", "uav1"):
+        assert "team.camera_ranges_m:='[250.0,300.0]'" in nodes[f"{uav}.tracker"]
 
 
 @pytest.mark.parametrize("opt", ["--summary-json", "--dump-npz", "--log-dir", "--record"])

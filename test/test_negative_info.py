@@ -228,3 +228,26 @@ def test_a_delivered_miss_moves_a_team_trackers_track_out_of_the_senders_footpri
     assert (np.linalg.eigvalsh(joint) > -1e-9).all()
     d = bank.x[:, :2] - nav0.p_ned_m[:2]
     np.testing.assert_allclose(bank.x[:, 4], np.sqrt((d**2).sum(axis=1) + nav0.p_ned_m[2] ** 2))
+
+
+def test_a_senders_frame_misses_at_the_senders_camera_range() -> None:
+    """In a team each aircraft's frame rules out its own footprint: at 100 m a camera of 90 m range
+    sees nothing, one of 250 m the ground square; a receiver with the short camera applies a
+    sender's frame with the sender's range (``camera_ranges_m``), not its own."""
+    from uav_tracker.fusion import Measurement, TeamTracker
+
+    short = dataclasses.replace(CAM, range_m=90.0)
+    cfg = dataclasses.replace(CFG, negative_info_p_detect=0.9)
+    none = Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
+    x, P = _track(0.0, 0.0, 20.0)
+
+    def misses(ranges: tuple[float, float] | None) -> int:
+        bank = TrackBank([1], x.copy(), P.copy(), 0.0, cfg, short.focal_px, camera=short)
+        tracker = TeamTracker(bank, 0, camera_ranges_m=ranges)
+        tracker.step(0, NAV, Measurement(0, 0, none, NAV, DOWN), [Measurement(0, 1, none, NAV, DOWN)])
+        return bank.misses
+
+    assert misses(None) == 0 and misses((90.0, 90.0)) == 0  # both frames at 90 m: out of range, nothing
+    assert misses((90.0, 250.0)) == 1  # the sender's frame at its 250 m: the track is in its footprint
+    bank = TrackBank([1], x.copy(), P.copy(), 0.0, cfg, short.focal_px, camera=short)
+    assert bank.miss_update(none, NAV, DOWN) == 0 and bank.miss_update(none, NAV, DOWN, range_m=250.0) == 1

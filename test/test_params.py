@@ -228,17 +228,23 @@ def test_markers_every_n_changes_on_a_running_tracker(ctx: rclpy.Context) -> Non
 
 
 def test_a_team_tracker_node_takes_the_negative_information(ctx: rclpy.Context) -> None:
-    """A team's tracker applies it (the refusal of earlier releases is gone; a team whose camera
-    ranges differ is refused before launch: test_hostile_run_all.py)."""
+    """A team's tracker applies it (the refusal of earlier releases is gone), each aircraft's frames
+    at its camera range (``team.camera_ranges_m``; a bad value is refused by name)."""
+    from uav_msgs_py.params import ParameterError
     from uav_tracker.tracker_node import TrackerNode
 
-    params = [Parameter("team.index", value=0), Parameter("ekf.negative_info_p_detect", value=0.1)]
+    params = [Parameter("team.index", value=0), Parameter("team.size", value=2),
+              Parameter("ekf.negative_info_p_detect", value=0.1), Parameter("team.camera_ranges_m", value="[250, 300.5]")]
     node = TrackerNode(context=ctx, parameter_overrides=params)
     try:
         assert node.cfg.negative_info_p_detect == pytest.approx(0.1)
         assert node.get_parameter("ekf.negative_info_p_detect").value == pytest.approx(0.1)
+        assert node.camera_ranges_m == (250.0, 300.5)
     finally:
         node.destroy_node()
+    for bad in ("[250]", '[250, "x"]', "[250, 0.5]", "{", "[250, true]"):  # wrong length, type, range, JSON
+        with pytest.raises(ParameterError, match="team.camera_ranges_m"):
+            TrackerNode(context=ctx, parameter_overrides=[*params[:3], Parameter("team.camera_ranges_m", value=bad)])
 
 
 def test_the_tracker_nodes_camera_model_is_the_scenarios(ctx: rclpy.Context) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -268,9 +269,9 @@ def test_one_aircraft_team_loop_is_the_one_uav_pipeline():
         assert team.per_target() == one.per_target()
 
 
-def test_a_team_takes_the_trackers_negative_information_unless_its_camera_ranges_differ():
-    """Every aircraft's tracker applies it; a team whose aircraft's camera ranges
-    differ is refused by name (a receiver rules out a sender's footprint with its own camera)."""
+def test_a_team_takes_the_trackers_negative_information_at_each_aircrafts_camera_range():
+    """Every aircraft's tracker applies it, each sender's frames at the sender's camera range (a
+    team whose ranges differ runs; test_negative_info.py has the hand-built case)."""
     s = load_scenario("team2").with_duration(3.0)
     ctxs = team_planning_contexts(s)
     for name, base in (("team-holdall+neginfo1", "team-holdall"),
@@ -284,9 +285,9 @@ def test_a_team_takes_the_trackers_negative_information_unless_its_camera_ranges
     a1 = s.aircraft[1]
     far = dataclasses.replace(s, uavs=(s.aircraft[0], dataclasses.replace(a1, camera=dataclasses.replace(
         a1.camera, range_m=300.0))))
-    run_team_pipeline(far, 1, "team-holdall")  # without the negative information: fine
-    with pytest.raises(ValueError, match="negative_info_p_detect.*one camera range for the whole team"):
-        run_team_pipeline(far, 1, "team-holdall+neginfo1")
+    same = run_team_pipeline(s, 1, "holdall").overall()
+    other = run_team_pipeline(far, 1, "holdall").overall()
+    assert all(math.isfinite(v) for v in other.values()) and set(other) == set(same)  # it runs
 
 
 def test_adding_an_aircraft_leaves_the_targets_motion_alone():

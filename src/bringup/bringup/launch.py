@@ -239,6 +239,7 @@ def _team_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     from uav_geoloc_sim.components import team_planning_contexts
     from uav_planner.params import team_contexts_value
     from uav_planner.policy import make_aircraft_policy
+    from uav_tracker.params import camera_ranges_value
 
     a, s = plan.args, plan.scenario
     uavs, n = plan.uavs, len(plan.uavs)
@@ -248,6 +249,7 @@ def _team_commands(plan: Plan) -> list[tuple[str, list[str]]]:
     run = {"scenario": str(a.scenario), "seed": int(a.seed), "run": int(a.run)}
     ctxs = team_planning_contexts(s)
     contexts = team_contexts_value(ctxs)
+    ranges = camera_ranges_value(s.for_uav(k).camera.range_m for k in range(n))  # each tracker's misses by sender
     modules = dict((*GRAPH_NODES, COMMS_NODE))
     out: list[tuple[str, list[str]]] = []
     for k, u in enumerate(uavs):
@@ -259,7 +261,7 @@ def _team_commands(plan: Plan) -> list[tuple[str, list[str]]]:
             "sensor": {**run, "camera_enabled": policy.uses_camera},
             "tf": {},
             "tracker": {**tracker_parameters(sk, policy.tracker_options), **team, "team.size": n,
-                        "team.latency_frames": int(s.comms.latency_frames),
+                        "team.latency_frames": int(s.comms.latency_frames), "team.camera_ranges_m": ranges,
                         "markers_every_n": 0 if a.no_markers else max(1, int(round(s.frame_rate_hz)))},
             "gimbal_manager": decide,
             "path_planner": decide,

@@ -8,7 +8,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import importlib.util
 from pathlib import Path
 from typing import Any
@@ -87,8 +86,7 @@ def validate(args: argparse.Namespace) -> Plan:
     Raises:
         UsageError: naming the option and what is wrong with it.
     """
-    from uav_geoloc_sim.components import ekf_config, planning_context, team_planning_contexts
-    from uav_tracker.fusion import check_team_config
+    from uav_geoloc_sim.components import planning_context, team_planning_contexts
 
     try:
         s = load_scenario(args.scenario)
@@ -120,15 +118,8 @@ def validate(args: argparse.Namespace) -> Plan:
         else:
             policy = make_policy(args.planner, planning_context(s))
         tracker_options, uses_camera = policy.tracker_options, policy.uses_camera
-        if team:  # what a team's tracker does not apply is refused here (every aircraft's), not by a node that dies
-            ctxs = team_planning_contexts(s)
-            for k in range(len(s.aircraft)):
-                options = make_aircraft_policy(args.planner, ctxs, k).tracker_options if k else tracker_options
-                check_team_config(dataclasses.replace(ekf_config(s), **options), [a.camera.range_m for a in s.aircraft])
     except PolicyError as exc:
         raise UsageError(f"--planner: {exc}") from None
-    except ValueError as exc:  # check_team_config
-        raise UsageError(f"--planner {args.planner}: {exc}") from None
     except Exception as exc:  # a user's class that fails to construct
         raise UsageError(f"--planner: {args.planner!r} cannot be built: {type(exc).__name__}: {exc}") from None
     uavs = run_uavs(s, args.uav)

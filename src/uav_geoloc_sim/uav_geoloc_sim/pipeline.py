@@ -61,7 +61,7 @@ from uav_planner.policy import (
     policy_names,
     team_policy_names,
 )
-from uav_tracker.fusion import Measurement, TeamTracker, check_team_config
+from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.team_step import step_team
 
 FloatArray = NDArray[np.float64]
@@ -277,11 +277,10 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
     targets = field_.truth()
     navs = [a.navigation.sample(tr) for a, tr in zip(team, truths)]
     cues = make_cues(s, targets, shared["cue"])
+    ranges = [a.camera.range_m for a in s.aircraft]  # each aircraft's frames' misses at its camera's range
     trackers = [TeamTracker(make_track_bank(a.scenario, cues, nav, pol.tracker_options), k,
-                            history_frames=s.comms.latency_frames, reanchor=n_uavs > 1)
+                            history_frames=s.comms.latency_frames, reanchor=n_uavs > 1, camera_ranges_m=ranges)
                 for k, (a, nav, pol) in enumerate(zip(team, navs, policies))]
-    for tk in trackers:  # what the team's trackers do not apply, refused by name
-        check_team_config(tk.bank.cfg, [a.camera.range_m for a in s.aircraft])
     known = [[navs[j] if j == k else planned_start_nav(s, j) for j in range(n_uavs)] for k in range(n_uavs)]
     builders = [RecordBuilder(cues.ids, dt, keep=record) for _ in range(n_uavs)]
     scored = RecordBuilder(cues.ids, dt, keep=record)

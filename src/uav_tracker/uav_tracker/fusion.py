@@ -38,7 +38,8 @@ reflection of the known area).
 Every camera frame the tracker applies is also a miss of the tracks it did not detect: after
 aircraft j's detection update, :meth:`~uav_tracker.track_bank.TrackBank.miss_update` moves them
 out of j's footprint (j's navigation solution, j's measured gimbal angles, the tracker's own
-camera model with the FOV scaled: the team shares the camera, :func:`check_team_config`).  A
+camera model with the FOV scaled, at j's camera range: the team shares the FOV and image size,
+each aircraft has its range, ``camera_ranges_m``).  A
 frame of j with a usable gimbal and no detection is a miss of every track, so it is applied too
 (the link delivers it, the graph's ``comms/delivered`` carries it as a row without a
 detection).  The miss maps the state's errors whatever they are correlated with, so the bank's
@@ -92,7 +93,6 @@ from uav_tracker.consider import (
     range_from_geometry,
 )
 from uav_tracker.ekf import MIN_RANGE_M, consider_rows_update
-from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.track_bank import TrackBank
 
 if TYPE_CHECKING:  # the stack step_team leaves a tracker's bank a view of
@@ -197,26 +197,6 @@ class _Frame:
     measurements: dict[int, Measurement] = field(default_factory=dict)
 
 
-def check_team_config(cfg: EkfConfig, camera_ranges_m: Sequence[float]) -> None:
-    """Refuse a team configuration the team's trackers do not apply.
-
-    A tracker rules out the footprint of every camera frame it applies with its own camera model
-    (as it reads every camera's pixels with its own focal length: the scenario makes the team
-    share the FOV and image size), so with the negative information the team's camera ranges
-    must agree too.
-
-    Args:
-        cfg: the aircraft's filter configuration.
-        camera_ranges_m: every aircraft's camera range, by team index.
-
-    Raises:
-        ValueError: naming ``negative_info_p_detect`` when it is set and the ranges differ.
-    """
-    if cfg.negative_info_p_detect is not None and len(set(camera_ranges_m)) > 1:
-        raise ValueError("negative_info_p_detect (ekf.negative_info_p_detect, the tracker's negative "
-                         f"information) needs one camera range for the whole team, got {list(camera_ranges_m)}")
-
-
 class TeamTracker:
     """One aircraft's tracker over its own and the link's measurements (module docstring).
 
@@ -227,6 +207,8 @@ class TeamTracker:
             latency in frames; 0: none is kept).
         reanchor: re-anchor ``L`` on each measurement's aircraft (True for a team; False for
             one aircraft, which then runs exactly as the one-UAV tracker).
+        camera_ranges_m: every aircraft's camera range by team index, m: the footprint of its
+            frames' misses (None: every aircraft's as the bank's own camera's).
 
     Raises:
         ValueError: ``history_frames`` negative.
@@ -240,9 +222,11 @@ class TeamTracker:
             tracker's bank a view of (None: none; only step_team reads it).
     """
 
-    def __init__(self, bank: TrackBank, uav_index: int, history_frames: int = 0, reanchor: bool = True) -> None:
+    def __init__(self, bank: TrackBank, uav_index: int, history_frames: int = 0, reanchor: bool = True,
+                 camera_ranges_m: Sequence[float] | None = None) -> None:
         if history_frames < 0:
             raise ValueError(f"history_frames must be >= 0, got {history_frames}")
+        self.camera_ranges_m = None if camera_ranges_m is None else tuple(float(r) for r in camera_ranges_m)
         self.bank = bank
         self.uav_index = int(uav_index)
         self.history_frames = int(history_frames)
@@ -251,6 +235,11 @@ class TeamTracker:
         self.cross_bias: dict[int, FloatArray] = {}
         self._history: deque[_Frame] = deque()
         self.stack_cache: KeptStack | None = None  # the stack step_team's last frame left the bank a view of
+
+    def camera_range_of(self, j: int) -> float | None:
+        """Aircraft j's camera range for its frames' misses (None: the bank's own camera's)."""
+        r = self.camera_ranges_m
+        return r[j] if r is not None and 0 <= j < len(r) else None
 
     def _save(self) -> _BankState:
         b = self.bank
@@ -306,18 +295,20 @@ class TeamTracker:
                 b.update(m.detections, m.nav, m.gimbal)
                 b.miss_update(m.detections, m.nav, m.gimbal)  # nothing without the negative information
                 continue
+            range_m = self.camera_range_of(m.sender)
             detected = m.detections.ids.shape[0] > 0
             if not m.gimbal.usable or not (detected or misses):
                 continue  # the bank would change nothing
             if b.P_xb is None:  # the paper's EKF: L is a state the measurement uses
                 reanchor_range(b, m.nav.p_ned_m)
                 b.update(m.detections, m.nav, m.gimbal)
-                b.miss_update(m.detections, m.nav, m.gimbal)
+                b.miss_update(m.detections, m.nav, m.gimbal, range_m=range_m)
                 continue
             if detected:
                 self._apply_consider(m)
             if misses:  # every bias's cross covariance through the miss's map; L after the frame
-                b.miss_update(m.detections, m.nav, m.gimbal, list(self.cross_bias.values()), derive_range=False)
+                b.miss_update(m.detections, m.nav, m.gimbal, list(self.cross_bias.values()), derive_range=False,
+                              range_m=range_m)
 
     def _apply_consider(self, m: Measurement) -> None:
         """One measurement of aircraft j with the consider bias.

@@ -8,6 +8,7 @@ same model).  ROS-free: :func:`uav_msgs_py.node_support.declare_specs` declares 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -15,6 +16,7 @@ from typing import Any
 from uav_msgs_py.params import (
     TEAM_INDEX,
     TEAM_SIZE,
+    ParameterError,
     ParamSpec,
     ParamValue,
     config_kwargs,
@@ -56,9 +58,48 @@ TEAM_LATENCY_FRAMES = ParamSpec("team.latency_frames", "integer", 0, "frames the
 CAMERA_RANGE_M = ParamSpec("camera.range_m", "double", 250.0, "largest slant range of a detection",
                            "m", 1.0, 1.0e5, attr="range_m")
 
+#: Every aircraft's camera range in a team (JSON): the footprint of each aircraft's frames' misses.
+TEAM_CAMERA_RANGES_M = ParamSpec("team.camera_ranges_m", "string", "", "with team.index >= 0: a JSON list, by "
+                                 "team index, of every aircraft's camera range in m (the footprint of its "
+                                 "frames' misses, ekf.negative_info_p_detect); empty: each as camera.range_m")
+
 #: The tracker node's own parameters (besides the common ones).
 TRACKER_SPECS: tuple[ParamSpec, ...] = (*EKF_SPECS, CAMERA_RANGE_M, MARKERS_EVERY_N, TEAM_INDEX, TEAM_SIZE,
-                                        TEAM_LATENCY_FRAMES)
+                                        TEAM_LATENCY_FRAMES, TEAM_CAMERA_RANGES_M)
+
+
+def camera_ranges_from(value: str, team_size: int) -> tuple[float, ...] | None:
+    """The ``team.camera_ranges_m`` value -> every aircraft's camera range (None when empty).
+
+    Args:
+        value: the parameter's value.
+        team_size: the team's size (``team.size``).
+
+    Returns:
+        The ranges by team index, m, or None.
+
+    Raises:
+        ParameterError: naming the parameter, for a value that is not a JSON list of
+            ``team_size`` numbers in ``camera.range_m``'s range.
+    """
+    if not value:
+        return None
+    name, lo, hi = TEAM_CAMERA_RANGES_M.name, CAMERA_RANGE_M.lo, CAMERA_RANGE_M.hi
+    assert lo is not None and hi is not None
+    try:
+        raw = json.loads(value)
+    except ValueError as exc:
+        raise ParameterError(f"parameter {name!r}: not JSON: {exc}") from None
+    if (not isinstance(raw, list) or len(raw) != team_size
+            or not all(isinstance(r, (int, float)) and not isinstance(r, bool) and lo <= r <= hi for r in raw)):
+        raise ParameterError(f"parameter {name!r}: must be a list of {team_size} ranges in [{lo:g}, {hi:g}] m, "
+                             f"got {value[:60]!r}")
+    return tuple(float(r) for r in raw)
+
+
+def camera_ranges_value(ranges_m: Any) -> str:
+    """The ``team.camera_ranges_m`` value of every aircraft's camera range (what a launcher passes)."""
+    return json.dumps([float(r) for r in ranges_m], separators=(",", ":"))
 
 
 def ekf_config_from(values: Mapping[str, Any]) -> EkfConfig:

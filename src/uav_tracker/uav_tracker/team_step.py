@@ -203,7 +203,7 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
             pending, taken = [], set()
             for i in receivers:
                 group[i].bank.miss_update_on(x3[i], P3[i], [B[i, a] for a in [own_of[i]] + heard[i]], m.detections,
-                                             m.nav, m.gimbal)
+                                             m.nav, m.gimbal, range_m=group[i].camera_range_of(j))
     _apply_pending(cfg, pending, x3, P3, B, seen3, group)
     # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_own)
     P_own = B[tt, own_of].reshape(T * n, STATE_DIM, 3)

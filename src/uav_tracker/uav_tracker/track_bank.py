@@ -212,7 +212,7 @@ class TrackBank:
         return self._miss_camera is not None
 
     def miss_update(self, detections: Detections, nav: NavState, gimbal: GimbalState,
-                    cross: Sequence[FloatArray] = (), derive_range: bool = True) -> int:
+                    cross: Sequence[FloatArray] = (), derive_range: bool = True, range_m: float | None = None) -> int:
         """Negative information of a frame: every track it did not detect moves out of the footprint.
 
         Nothing without ``cfg.negative_info_p_detect`` or a usable gimbal.  Otherwise the
@@ -229,16 +229,19 @@ class TrackBank:
                 map as :attr:`P_xb` (stacked beside it along the bias axis, one call).
             derive_range: as :meth:`predict_to`'s (the range entries of the changed rows; False
                 leaves them for the caller to derive, as a team's tracker does after the frame).
+            range_m: the slant range of the camera whose frame it is (another aircraft's, in a
+                team); None: the bank's own camera's.
 
         Returns:
             How many tracks changed (counted in :attr:`misses` too).
         """
         own = [] if self.P_xb is None else [self.P_xb]
         return self.miss_update_on(self.x, self.P, own + list(cross), detections, nav, gimbal,
-                                   derive_range and self.P_xb is not None)
+                                   derive_range and self.P_xb is not None, range_m)
 
     def miss_update_on(self, x: FloatArray, P: FloatArray, biases: Sequence[FloatArray], detections: Detections,
-                       nav: NavState, gimbal: GimbalState, derive_range: bool = False) -> int:
+                       nav: NavState, gimbal: GimbalState, derive_range: bool = False,
+                       range_m: float | None = None) -> int:
         """:meth:`miss_update` on arrays laid out as this bank's (its ids, noise model and camera).
 
         A team's stacked step (:func:`uav_tracker.team_step.step_team`) applies a tracker's
@@ -252,6 +255,7 @@ class TrackBank:
             detections, nav, gimbal: as :meth:`miss_update`.
             derive_range: derive the changed rows' range entries, ``biases[0]`` the
                 navigation solution's bias (:func:`~uav_tracker.consider.range_from_geometry`).
+            range_m: as :meth:`miss_update`.
 
         Returns:
             How many tracks changed (counted in :attr:`misses` too).
@@ -259,6 +263,8 @@ class TrackBank:
         cam = self._miss_camera
         if cam is None or not gimbal.usable or self.ids.shape[0] == 0:
             return 0
+        if range_m is not None and range_m != cam.range_m:  # another aircraft's camera: its own range
+            cam = dataclasses.replace(cam, range_m=float(range_m))
         missed = ~np.isin(self.ids, detections.ids)
         rows = np.flatnonzero(missed)
         if rows.shape[0] == 0:

@@ -27,8 +27,7 @@ more aircraft (``team.size``), frame k also waits for ``/<uav>/comms/delivered``
 the comms node's link delivered to this UAV, possibly nothing): ``TeamTracker.step(k, nav_k,
 own_k, delivered_k)``, the team pipeline's call (k counts the frames from 0: lockstep), with the
 negative information of every camera frame it applies when ``ekf.negative_info_p_detect`` is set
-(run_all refuses it before launch for a team whose camera ranges differ:
-:func:`~uav_tracker.fusion.check_team_config`).
+(each aircraft's frames at its camera range, ``team.camera_ranges_m``).
 
     python -m uav_tracker.tracker_node --ros-args -p uav:=uav0
 """
@@ -74,8 +73,10 @@ from uav_tracker.params import (
     CAMERA_RANGE_M,
     EKF_SPECS,
     MARKERS_EVERY_N,
+    TEAM_CAMERA_RANGES_M,
     TEAM_LATENCY_FRAMES,
     TRACKER_SPECS,
+    camera_ranges_from,
     ekf_config_from,
 )
 from uav_tracker.track_bank import TrackBank
@@ -101,6 +102,7 @@ class TrackerNode(Node):
         self.team_index: int = values[TEAM_INDEX.name]
         self.team_size: int = values[TEAM_SIZE.name]
         self.latency_frames: int = values[TEAM_LATENCY_FRAMES.name]
+        self.camera_ranges_m = camera_ranges_from(values[TEAM_CAMERA_RANGES_M.name], self.team_size)
         self.linked = self.team_index >= 0 and self.team_size > 1  # frames also wait for the link's delivery
         self.team: TeamTracker | None = None
         self.exit_code: int | None = None
@@ -221,7 +223,7 @@ class TrackerNode(Node):
                                            self.cfg, cam.focal_px, self._camera_model(cam))
                 if self.team_index >= 0:
                     self.team = TeamTracker(self.bank, self.team_index, history_frames=self.latency_frames,
-                                            reanchor=self.team_size > 1)
+                                            reanchor=self.team_size > 1, camera_ranges_m=self.camera_ranges_m)
             if self.team is not None:
                 heard = [Measurement(frame, sender, d, n, g) for sender, frame, d, n, g in f.get("delivered", ())]
                 tracks = self.team.step(self.frames, nav, Measurement(self.frames, self.team_index, det, nav,
