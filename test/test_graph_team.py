@@ -110,6 +110,25 @@ def test_three_uavs_and_the_joint_policy_equal_the_pipeline(procs: list[Any], tm
     _assert_equal_to_pipeline(summary, npz, _reference(planner, scenario))
 
 
+def test_a_team_of_two_camera_ranges_equals_the_pipeline(procs: list[Any], tmp_path: Path) -> None:
+    """team2 with uav1's camera range 180 m and ``holdall`` per aircraft: each tracker node takes
+    every sender's frames' misses at the sender's range (``team.camera_ranges_m``), as in process."""
+    from uav_geoloc_sim.pipeline import run_team_pipeline
+    from uav_geoloc_sim.scenario import load_scenario
+
+    text = (Path(__file__).resolve().parent.parent / "src/uav_geoloc_sim/uav_geoloc_sim/scenarios/team2.yaml").read_text()
+    assert text.count("    east_m: 125.0 ") == 1
+    scenario = tmp_path / "team2_ranges.yaml"
+    scenario.write_text(text.replace("    east_m: 125.0 ", "    camera: {range_m: 180.0}\n    east_m: 125.0 "))
+    summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
+    p = graph_tests._run_all(procs, "--scenario", str(scenario), "--seed", "1", "--planner", "holdall",
+                             "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz))
+    assert p.wait(300.0) == 0, p.stderr
+    ref = run_team_pipeline(load_scenario(scenario), 1, "holdall", duration_s=DURATION_S, record=True)
+    assert [a.camera.range_m for a in load_scenario(scenario).aircraft] == [250.0, 180.0]
+    _assert_equal_to_pipeline(summary, npz, ref)
+
+
 def test_a_team_policy_flies_one_uav_under_its_uav_option(procs: list[Any], tmp_path: Path) -> None:
     """paper (one UAV) with team-holdall and ``--uav uav4``: the nodes and the evaluation meet on
     /uav4 (they once ran as uav0 and start-up timed out) and score as run_team_pipeline."""
