@@ -37,11 +37,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.camera import CameraModel, in_view
+from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.ground import fov_footprint_ne, ground_offsets_ned
 from uav_msgs_py.geometry.rotations import R_inertial_to_camera
 from uav_msgs_py.geometry.states import GimbalState, NavState
 
 FloatArray = NDArray[np.float64]
+_I2 = np.eye(2)
 
 
 def standard_samples(k: int) -> FloatArray:
@@ -109,6 +111,8 @@ def may_touch_footprint(m_ne: FloatArray, S: FloatArray, nav: NavState, gimbal: 
     reach = math.sqrt(max(camera.range_m**2 - h * h, 0.0)) * (1.0 + 1e-9) + 1e-3
     spread = float(np.sqrt(np.max(np.sum(samples * samples, axis=1)))) * np.sqrt(S[:, 0, 0] + S[:, 1, 1])
     out: NDArray[np.bool_] = np.hypot(m_ne[:, 0] - nav.p_ned_m[0], m_ne[:, 1] - nav.p_ned_m[1]) - spread <= reach
+    if not out.any():  # every track beyond the range's disk: the footprint's circle cannot add one
+        return out
     side = float(max(camera.width_px, camera.height_px))
     corners = fov_footprint_ne(nav, gimbal, camera.focal_px, side, side)
     if corners is not None:
@@ -153,7 +157,7 @@ def miss_update(x: FloatArray, P: FloatArray, P_xb: FloatArray | None, nav: NavS
         return x1, P1, B1, changed
     m = x[near, :2]
     S = P[near, :2, :2]
-    L = np.linalg.cholesky(S)
+    L = linalg.cholesky(S)
     pts = m[:, None, :] + samples @ np.swapaxes(L, -1, -2)  # (r, k, 2)
     inside = footprint_inside(pts, nav, gimbal, camera)
     hit = inside.any(axis=1)
@@ -169,13 +173,13 @@ def miss_update(x: FloatArray, P: FloatArray, P_xb: FloatArray | None, nav: NavS
     d = z - mu[:, None, :]
     C = np.einsum("ck,cki,ckj->cij", w, d, d)
     # A = P_xp S^-1 = P_xp L^-T L^-1; with G = P_xp L^-T: x' = x + G mu, P' = P + G (C - I) G^T
-    G = np.linalg.solve(Lc, np.swapaxes(P[c][:, :, :2], -1, -2))  # L^-1 P_px  (c, 2, d)
+    G = linalg.solve(Lc, np.swapaxes(P[c][:, :, :2], -1, -2))  # L^-1 P_px  (c, 2, d)
     G = np.swapaxes(G, -1, -2)  # (c, d, 2)
     x1[c] = x[c] + np.einsum("cij,cj->ci", G, mu)
-    Pn = P[c] + G @ (C - np.eye(2)) @ np.swapaxes(G, -1, -2)
+    Pn = P[c] + G @ (C - _I2) @ np.swapaxes(G, -1, -2)
     P1[c] = 0.5 * (Pn + np.swapaxes(Pn, -1, -2))
     if B1 is not None and P_xb is not None:
         # P_xb' = P_xb + G (L_C - I) L^-1 P_pb
-        W = np.linalg.solve(Lc, P_xb[c][:, :2, :])  # L^-1 P_pb  (c, 2, b)
-        B1[c] = P_xb[c] + G @ (np.linalg.cholesky(C) - np.eye(2)) @ W
+        W = linalg.solve(Lc, P_xb[c][:, :2, :])  # L^-1 P_pb  (c, 2, b)
+        B1[c] = P_xb[c] + G @ (linalg.cholesky(C) - _I2) @ W
     return x1, P1, B1, changed

@@ -265,7 +265,7 @@ class TrackBank:
             return 0
         if range_m is not None and range_m != cam.range_m:  # another aircraft's camera: its own range
             cam = dataclasses.replace(cam, range_m=float(range_m))
-        missed = ~np.isin(self.ids, detections.ids)
+        missed = ~(self.ids[:, None] == detections.ids[None, :]).any(axis=1)  # np.isin's, without its overhead
         rows = np.flatnonzero(missed)
         if rows.shape[0] == 0:
             return 0
