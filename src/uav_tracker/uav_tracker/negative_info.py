@@ -36,8 +36,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from uav_msgs_py.geometry.camera import CameraModel, in_view
 from uav_msgs_py.geometry import linalg
+from uav_msgs_py.geometry.camera import CameraModel, in_view
 from uav_msgs_py.geometry.ground import fov_footprint_ne, ground_offsets_ned
 from uav_msgs_py.geometry.rotations import R_inertial_to_camera
 from uav_msgs_py.geometry.states import GimbalState, NavState
