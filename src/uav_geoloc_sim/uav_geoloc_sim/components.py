@@ -102,8 +102,9 @@ def make_track_bank(s: Scenario, cues: Cues, nav0: NavState,
     fields of the scenario's :class:`EkfConfig`.
     """
     cfg = dataclasses.replace(ekf_config(s), **(tracker_options or {}))
+    camera = s.camera.model()
     return bank_from_cues(cues.ids, cues.p_ne_m, cues.v_ne_mps, cues.sigma_p_m, cues.sigma_v_mps, nav0,
-                          cfg, s.camera.model().focal_px, s.camera.model())
+                          cfg, camera.focal_px, camera)
 
 
 @dataclass

@@ -107,6 +107,12 @@ from uav_planner.search import ParticleBelief, SearchBelief
 FloatArray = NDArray[np.float64]
 
 
+def _fraction_in_view(inside: NDArray[np.bool_]) -> NDArray[Any]:
+    """The share of each hypothesis's points in view, (P, M), from :func:`fov_inside`'s (P, M, S)
+    (one point: its flag, which is the mean's 0.0 / 1.0 without the reduction)."""
+    return inside[:, :, 0] if inside.shape[2] == 1 else inside.mean(axis=2)
+
+
 @dataclass(frozen=True)
 class HoldAllConfig:
     """Parameters of the ``holdall`` policies (see each piece's docstring).
@@ -372,7 +378,7 @@ class DwellingManager:
         poses, rows, inside = fov_inside(cand_ne_m, spread, nav, self.ctx.camera)
         # a pair left out holds none of its target's points: its mass is the sum of zero fractions
         mass: FloatArray = np.repeat((0.0 * wts).sum(axis=1)[None, :], cand_ne_m.shape[0], axis=0)
-        frac = inside[:, :, 0] if inside.shape[2] == 1 else inside.mean(axis=2)  # one point: the mean's 0.0 / 1.0
+        frac = _fraction_in_view(inside)
         mass[poses, rows] = (frac * wts[rows]).sum(axis=1)
         return mass
 
@@ -407,7 +413,7 @@ class DwellingManager:
             assert self.poi is not None  # usable implies a previous command
             _, rows, inside = fov_inside(self.poi[None, :2], spread, nav, self._miss_camera)
             inside_fraction = np.zeros(spread.shape[:2])  # a target left out: no point in view
-            inside_fraction[rows] = inside[:, :, 0] if inside.shape[2] == 1 else inside.mean(axis=2)
+            inside_fraction[rows] = _fraction_in_view(inside)
             b.record_miss(~seen_now, inside_fraction)
             if isinstance(b, ParticleBelief) and self.cfg.reseed_mass > 0.0:
                 b.reseed(tracks)  # in place: pts are b.p
