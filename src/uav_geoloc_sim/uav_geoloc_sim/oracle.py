@@ -56,6 +56,7 @@ from uav_msgs_py.geometry.camera import (
     los_camera_from_pixels,
     pixels_from_camera_point,
 )
+from uav_msgs_py.geometry.ground import ground_offsets_ned
 from uav_msgs_py.geometry.rotations import (
     R_camera_to_inertial,
     R_inertial_to_body,
@@ -65,6 +66,7 @@ from uav_msgs_py.geometry.rotations import (
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TargetTruth, TrackArrays
 from uav_planner.holdall import DwellingManager
 from uav_planner.policy import AircraftPolicy, Policy
+from uav_tracker.ekf_config import without_negative_info
 from uav_tracker.fusion import Measurement, TeamTracker
 
 FloatArray = NDArray[np.float64]
@@ -127,7 +129,7 @@ class OracleSensor:
         n, cam, t = targets.ids.shape[0], self.camera, truth.t_s
         enc = self.encoder_sigma_rad * self.encoder_rng.standard_normal((n, 2))
         eps = cam.pixel_sigma_px * self.pixel_rng.standard_normal((n, 2))
-        los_true = np.column_stack([targets.p_ne_m - truth.p_ned_m[:2], np.full(n, -truth.p_ned_m[2])])
+        los_true = ground_offsets_ned(targets.p_ne_m, truth.p_ned_m)
         az, el = gimbal_angles_from_los_body(los_true @ R_inertial_to_body(
             truth.roll_rad, truth.pitch_rad, truth.yaw_rad).T)
         R_c_i = R_camera_to_inertial(nav.roll_rad, nav.pitch_rad, nav.yaw_rad, az + enc[:, 0], el + enc[:, 1])
@@ -211,7 +213,7 @@ class TeamOracles:
         self.sensors = [OracleSensor(v.camera.model(), math.radians(v.navigation.gimbal_encoder_sigma_deg),
                                      *oracle_streams(seed, run, k)) for k, v in enumerate(views)]
         # no misses, as the one-UAV oracle's bank (it sees every target it can: nothing to rule out)
-        options = {k: v for k, v in (tracker_options or {}).items() if not k.startswith("negative_info_")}
+        options = without_negative_info(tracker_options or {})
         self.trackers = {name: TeamTracker(make_track_bank(views[0], cues, navs0[0], options), 0,
                                            reanchor=n > 1) for name in ORACLE_NAMES}
         self.scored = {name: RecordBuilder(cues.ids, scenario.dt_s) for name in ORACLE_NAMES}

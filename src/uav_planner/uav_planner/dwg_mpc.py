@@ -327,10 +327,7 @@ def measured_covariance(tracks: TrackArrays, nav: NavState, cfg: EkfConfig,
     Returns:
         Posterior covariances, shape (n, 5, 5).
     """
-    n = tracks.n
-    rel = np.empty((n, 3))
-    rel[:, :2] = tracks.p_ne_m - nav.p_ned_m[:2]
-    rel[:, 2] = -nav.p_ned_m[2]
+    rel = ground_offsets_ned(tracks.p_ne_m, nav.p_ned_m)
     rng = np.sqrt(np.einsum("nk,nk->n", rel, rel))
     los = rel / rng[:, None]
     _, H = measurement_model(tracks.x, los)

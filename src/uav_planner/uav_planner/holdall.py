@@ -83,7 +83,6 @@ targets section through :class:`~uav_planner.policy.PlanningContext`
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -91,6 +90,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from uav_msgs_py.geometry.ground import ground_offsets_ned
 from uav_msgs_py.geometry.pointing import pointing_angle_rad
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.dwg_mpc import fov_inside
@@ -308,8 +308,7 @@ class DwellingManager:
         self.pose_ne_m: FloatArray | None = None  # a pose chosen for more than its focus (a pair)
         self._belief_view: tuple[NDArray[np.int64], FloatArray, FloatArray] | None = None
         self._belief_t_s: float | None = None
-        self._miss_camera = (ctx.camera if self.cfg.miss_fov_scale == 1.0 else dataclasses.replace(
-            ctx.camera, fov_rad=self.cfg.miss_fov_scale * ctx.camera.fov_rad))  # the footprint misses rule out
+        self._miss_camera = ctx.camera.with_fov_scale(self.cfg.miss_fov_scale)  # the footprint misses rule out
         ang = 2.0 * math.pi * np.arange(self.cfg.sweep_directions) / self.cfg.sweep_directions
         self._sweep_dirs = np.column_stack([np.cos(ang), np.sin(ang)])  # (D, 2): the sweep's ground directions
         self._free_step: FloatArray | None = None  # the last point _approach re-aimed to without a pose change
@@ -319,10 +318,7 @@ class DwellingManager:
         pts = np.atleast_2d(poi_ne_m)
         if self.poi is None:
             return np.full(pts.shape[0], np.inf)
-        a = np.empty((pts.shape[0], 3))
-        np.subtract(pts, nav.p_ned_m[:2], out=a[:, :2])
-        a[:, 2] = -nav.p_ned_m[2]
-        return pointing_angle_rad(a, self.poi - nav.p_ned_m)
+        return pointing_angle_rad(ground_offsets_ned(pts, nav.p_ned_m), self.poi - nav.p_ned_m)
 
     def _is_pose_change(self, poi_ne_m: FloatArray, nav: NavState) -> NDArray[np.bool_]:
         """Which ground points (C, 2) are a pose change away from the current pointing."""

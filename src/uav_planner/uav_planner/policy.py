@@ -25,7 +25,7 @@ from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_msgs_py.params import ros_param
 from uav_msgs_py.plausibility import MAX_ABS_POSITION_M
-from uav_tracker.ekf_config import EkfConfig
+from uav_tracker.ekf_config import EkfConfig, without_negative_info
 
 FloatArray = NDArray[np.float64]
 
@@ -240,8 +240,7 @@ def without_camera(name: str, shadowed: str) -> PolicyFactory:
         p = make_policy(shadowed, ctx)
         # no camera, no misses: the tracker's negative information would rule out a footprint
         # nobody looked through
-        options = {k: v for k, v in p.tracker_options.items() if not k.startswith("negative_info_")}
-        return Policy(name, p.manager, p.planner, options, uses_camera=False)
+        return Policy(name, p.manager, p.planner, without_negative_info(p.tracker_options), uses_camera=False)
 
     return factory
 

@@ -106,7 +106,7 @@ def team(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
 
 @register_team("team-maneuver")
 def team_maneuver(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-    """``team`` with ``holdall-v2``'s tracker options (``holdall``'s are the same)."""
+    """``team`` with ``holdall-v2``'s tracker options (``holdall``'s add the tracker's negative information)."""
     return TeamAircraft("team-maneuver", ctxs, index, make_policy("holdall-v2", ctxs[index]).tracker_options)
 
 

@@ -7,8 +7,10 @@ The filter's equations are in :mod:`uav_tracker.ekf`; this module holds what par
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -171,3 +173,10 @@ def turn_velocity_density(speed_mps: float, turn_angle_deg: float, mean_interval
         The density ``q``.
     """
     return speed_mps**2 * (1.0 - math.cos(math.radians(turn_angle_deg))) / mean_interval_s
+
+
+def without_negative_info(options: Mapping[str, Any]) -> dict[str, Any]:
+    """Tracker options (fields of :class:`EkfConfig`) less the negative information's
+    (``negative_info_*``): for a tracker that never looks through the camera (a no-camera
+    yardstick, an oracle that sees every target)."""
+    return {k: v for k, v in options.items() if not k.startswith("negative_info_")}

@@ -152,11 +152,10 @@ def miss_update(x: FloatArray, P: FloatArray, P_xb: FloatArray | None, nav: NavS
     a, b, d = S[:, 0, 0], S[:, 1, 0], S[:, 1, 1]
     with np.errstate(invalid="ignore", divide="ignore"):  # a degenerate S is left out, unchanged
         factor = (a > 0.0) & (d - (b / np.sqrt(a)) ** 2 > 0.0)  # the Cholesky factor's pivots, positive
-    near = near[factor]
+    near, S = near[factor], S[factor]
     if near.shape[0] == 0:
         return x1, P1, B1, changed
     m = x[near, :2]
-    S = P[near, :2, :2]
     L = linalg.cholesky(S)
     pts = m[:, None, :] + samples @ np.swapaxes(L, -1, -2)  # (r, k, 2)
     inside = footprint_inside(pts, nav, gimbal, camera)

@@ -128,7 +128,7 @@ class TrackBank:
                 raise ValueError(f"negative_info_fov_scale must be in (0, 1], got {cfg.negative_info_fov_scale}")
             if camera is None:
                 raise ValueError("the negative information (negative_info_p_detect) needs the camera model")
-            self._miss_camera = dataclasses.replace(camera, fov_rad=cfg.negative_info_fov_scale * camera.fov_rad)
+            self._miss_camera = camera.with_fov_scale(cfg.negative_info_fov_scale)
             self._miss_samples = standard_samples(_MISS_SAMPLES)
         self._sorted_ids = np.sort(self.ids)
         self._order = np.argsort(self.ids)

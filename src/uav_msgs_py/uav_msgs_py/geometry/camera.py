@@ -7,6 +7,7 @@ axis ``k^c``.  All functions broadcast over leading dimensions (targets, candida
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -47,6 +48,11 @@ class CameraModel:
     def half_fov_rad(self) -> float:
         """Half the full field of view, radians."""
         return self.fov_rad / 2.0
+
+    def with_fov_scale(self, scale: float) -> CameraModel:
+        """This camera with its field of view scaled by ``scale`` (itself when 1): the footprint
+        a frame without a detection rules out, with a margin for the pointing's errors."""
+        return self if scale == 1.0 else dataclasses.replace(self, fov_rad=scale * self.fov_rad)
 
 
 def focal_length_px(fov_rad: float, width_px: float) -> float:
