@@ -416,8 +416,10 @@ class RecorderProcess:
             try:
                 line = self.lines.get(timeout=0.1)
             except queue.Empty:
-                if self.proc.poll() is not None and self.lines.empty():
-                    break
+                if self.proc.poll() is not None:
+                    self._reader.join(timeout=10.0)  # the process is gone: its last lines are read
+                    if self.lines.empty():
+                        break
                 continue
             if line.startswith(prefix):
                 return line

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import random
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -11,6 +10,8 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
+
+from ros_support import domain_id  # noqa: E402
 
 from bringup.evaluation import Evaluation  # noqa: E402
 from uav_geoloc_sim.scenario import load_scenario  # noqa: E402
@@ -24,12 +25,13 @@ N_TARGETS = 5  # the paper scenario's targets (the evaluation knows them from th
 @pytest.fixture
 def context(monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.SystemRandom().randint(100, 232))
-    try:
-        yield ctx
-    finally:
-        rclpy.shutdown(context=ctx)
+    with domain_id() as d:  # leased: no other test's or run_all's graph on it
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=d)
+        try:
+            yield ctx
+        finally:
+            rclpy.shutdown(context=ctx)
 
 
 def _frame(k: int, rng: np.random.Generator) -> tuple[TargetTruth, TrackArrays, Detections]:

@@ -239,6 +239,12 @@ def test_a_paused_consumer_makes_the_world_wait_and_nothing_is_lost(runs: list[_
                     str(summary), "--log-dir", str(logs), "--stall-timeout", "600", domain=d)
         runs.append(r)
         consumer = _stepping(r, module)
+        # the watch's own subscriptions matched (a message on each): discovery between this process
+        # and the run's may finish frames after the world's, and a volatile reply missed before is
+        # never seen (on a slow machine the watch once heard no goal, and the test failed)
+        assert spin_until(ex, lambda: min(watch.acked, *watch.answered.values()) >= 0
+                          or r.proc.poll() is not None, 120.0), ("the watch heard nothing", watch.acked,
+                                                                 watch.answered)
         consumer.suspend()
         try:
             spin_until(ex, lambda: watch.world_at_window(short=1) or r.proc.poll() is not None, 200.0)

@@ -407,6 +407,7 @@ class Injector:
             "poi": bad.create_publisher(PointStamped, topics.point_of_interest_topic(), qos.DATA_QOS),
         }
         self.injected = 0
+        self.readers_matched = False
         self.sync = StampSync(("tracks", "poi"))
         n.create_subscription(PointCloud2, topics.tracks_topic(),
                               self._on_tracks, qos.DATA_QOS)
@@ -426,9 +427,23 @@ class Injector:
     def _on_tracks(self, msg: PointCloud2) -> None:
         self._put("tracks", stamp_ns(msg.header.stamp), None)
 
+    def _wait_for_readers(self) -> None:
+        """Block (in the spin thread, before frame 0 is answered: the start-up limit holds the
+        world) until the goal and every stream this kind attacks is matched by its named readers:
+        discovery with this process may finish after the graph's own, and what is sent before is
+        lost (the graph waits for this node's planner endpoints, not for the intruder's)."""
+        from uav_msgs_py import discovery
+
+        wanted = [(self.pub_goal, ("world",))] + [(self.pubs[n], r) for n, r in INJECTION_READERS[self.kind].items()]
+        for pub, readers in wanted:
+            discovery.wait_for_peers(self.node, {pub.topic_name: (pub, readers)}, timeout_s=50.0)
+
     def _put(self, stream: str, key: int, value: Any) -> None:
         self.sync.put(stream, key, value)
         for k, f in self.sync.pop_ready():
+            if not self.readers_matched:
+                self._wait_for_readers()
+                self.readers_matched = True
             t = time_ns_to_s(k)
             if INJECT_FROM_S <= t < INJECT_TO_S:
                 self._inject(t)
@@ -479,6 +494,14 @@ def _node_drops(log_dir: Path) -> dict[str, dict[str, dict[str, int]]]:
 def _reasons(drops: dict[str, dict[str, dict[str, int]]], node: str, topic: str) -> dict[str, int]:
     return drops.get(node, {}).get(topic, {})
 
+
+#: the nodes that must read each stream an injection writes before it starts
+INJECTION_READERS: dict[str, dict[str, tuple[str, ...]]] = {
+    "nan duplicate": {"det": ("tracker",)},
+    "nav 1e300": {"nav": ("tracker", "gimbal_manager")},
+    "frame 1e6 s": {"truth": ("sensor",), "targets": ("sensor",), "nav": ("tracker",)},
+    "foreign publisher": {"goal": ("world",), "poi": ("world", "sensor")},
+}
 
 # what each injection must show in the nodes' drop lines: (node, topic, reason)
 EXPECTED_DROPS: dict[str, list[tuple[str, str, str]]] = {
