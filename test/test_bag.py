@@ -536,9 +536,10 @@ def test_recorder_records_and_closes_on_signal(sig: int, ros_node, recorders, tm
     tracks = [_test_tracks(k) for k in range(10)]
     clocks = [clock_to_msg(0.1 * k) for k in range(10)]
     markers = [_marker_array([]), _marker_array([0.5])]
-    _publish_and_ack([(pub[topics.tracks_topic(UAV)], tracks), (pub[topics.markers_topic(UAV)], markers)])
-    for c in clocks:  # one tick in flight at a time, as the world publishes them
-        _publish_and_ack([(pub[topics.CLOCK_TOPIC], [c])])
+    # the /clock writer keeps 50 ticks (qos.CLOCK_QOS), so ten in flight all reach the reliable
+    # recorder: one wait for the acknowledgements (each takes up to the heartbeat period, 3 s)
+    _publish_and_ack([(pub[topics.tracks_topic(UAV)], tracks), (pub[topics.markers_topic(UAV)], markers),
+                      (pub[topics.CLOCK_TOPIC], clocks)])
     # the camera_info sample reaches the recorder on matching: wait until it is acknowledged too
     from rclpy.duration import Duration
 
