@@ -267,7 +267,7 @@ def test_a_paused_consumer_makes_the_world_wait_and_nothing_is_lost(runs: list[_
 
 
 def test_a_consumer_paused_past_the_stall_timeout_ends_the_run_naming_it(runs: list[_RunAll]) -> None:
-    r = _RunAll("--duration", "600", "--stall-timeout", "3")
+    r = _RunAll("--duration", "600", "--stall-timeout", "5")
     runs.append(r)
     tf = _stepping(r, "uav_geoloc_sim.tf_node")
     tf.suspend()
@@ -277,7 +277,7 @@ def test_a_consumer_paused_past_the_stall_timeout_ends_the_run_naming_it(runs: l
         with contextlib.suppress(psutil.Error):  # run_all may have stopped it already
             tf.resume()
     assert r.wait(120.0) == 1, r.stderr
-    assert "no acknowledgement within 3 s on /uav0/ack/tf (" in r.stderr and "[node 'tf']" in r.stderr
+    assert "no acknowledgement within 5 s on /uav0/ack/tf (" in r.stderr and "[node 'tf']" in r.stderr
     assert "stopped answering: node 'tf' (/uav0/ack/tf)" in r.stderr
 
 

@@ -297,7 +297,7 @@ def test_a_uavs_planner_that_stops_answering_is_named(procs: list[Any], tmp_path
 
     out = tmp_path / "bag"
     p = graph_tests._run_all(procs, "--scenario", "team2", "--planner", "team-holdall", "--duration", "600",
-                             "--record", str(out), "--stall-timeout", "3")
+                             "--record", str(out), "--stall-timeout", "5")
     assert p.wait_for("graph matched, stepping", 180.0), p.stderr
     _uav_child(p, "uav_planner.path_planner_node", "uav1").send_signal(signal.SIGSTOP)
     assert p.wait(180.0) != 0

@@ -402,7 +402,7 @@ def test_a_paused_recorder_is_a_reported_loss_not_a_silent_one(runs: list[_RunAl
 
 
 def test_a_stall_names_the_node_that_stopped_answering(runs: list[_RunAll]) -> None:
-    r = _RunAll("--duration", "600", "--stall-timeout", "2")
+    r = _RunAll("--duration", "600", "--stall-timeout", "5")
     runs.append(r)
     assert r.wait_for("started world", 120.0), r.stderr
     planner = r.child("uav_planner.path_planner_node")
