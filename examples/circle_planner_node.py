@@ -16,6 +16,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
 from uav_msgs_py import topics
+from uav_msgs_py.node_support import wait_for_matches
 from uav_msgs_py.qos import DATA_QOS
 from uav_msgs_py.wire.readers import nav_from_msg, time_from_msg
 from uav_msgs_py.wire.writers import point_to_msg
@@ -43,8 +44,12 @@ class CirclePlanner(Node):
 
 def main() -> None:
     rclpy.init()
+    node = CirclePlanner()
     try:
-        rclpy.spin(CirclePlanner())
+        # a goal sent before the world's subscription has matched this publisher is lost (and the
+        # lockstep world then waits for it): wait for the world by name, as the graph's planner does
+        wait_for_matches({node.pub.topic_name: (node.pub, ("world",))}, timeout_s=600.0, node=node)
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
 
