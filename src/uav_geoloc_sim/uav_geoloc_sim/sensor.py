@@ -178,6 +178,8 @@ class CameraGimbal:
         p_cam = targets.p_ne_m @ R_i_c[:, :2].T
         p_cam -= R_i_c @ truth.p_ned_m
         seen = in_view(p_cam, self.camera)
+        if not seen.any():  # most frames: no target in view (no pixel noise drawn either way)
+            return Detections(t, targets.ids[:0].copy(), np.zeros((0, 2))), gimbal
         eps = pixels_from_camera_point(p_cam[seen], self.camera.focal_px)
         eps = eps + self.camera.pixel_sigma_px * self.pixel_rng.standard_normal(eps.shape)
         return Detections(t, targets.ids[seen], eps), gimbal

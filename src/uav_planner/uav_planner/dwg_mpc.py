@@ -191,6 +191,8 @@ def pose_rotations(points_ne_m: FloatArray, nav: NavState) -> FloatArray:
     """
     R_i_b = R_inertial_to_body(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
     az, el = gimbal_angles_from_los_body(ground_offsets_ned(points_ne_m, nav.p_ned_m) @ R_i_b.T)
+    if az.shape == (1,):  # one pose (the miss evidence's): the rotation's scalar path, the same numbers
+        return R_inertial_to_camera_via(R_i_b, float(az[0]), float(el[0]))[None]
     R_i_c: FloatArray = R_inertial_to_camera_via(R_i_b, az, el)
     return R_i_c
 
@@ -253,7 +255,8 @@ def fov_inside(cand_ne_m: FloatArray, spread: FloatArray, nav: NavState, camera:
     ground = spread.reshape(n, M * S, 2)
     if C * n < _PRUNE_MIN_PAIRS:  # too few pairs for the bounds to pay: every pair, as fov_membership tests it
         inside = fov_membership(cand_ne_m, ground.reshape(-1, 2), nav, camera).reshape(C * n, M, S)
-        return np.repeat(np.arange(C), n), np.tile(np.arange(n), C), inside
+        pair = np.arange(C * n)  # np.repeat(np.arange(C), n) and np.tile(np.arange(n), C), the same integers
+        return pair // n, pair % n, inside
     p_u = nav.p_ned_m
     R_i_c = pose_rotations(cand_ne_m, nav)  # (C, 3, 3)
     by_axis = np.ascontiguousarray(ground.transpose(0, 2, 1))  # (n, 2, M S): contiguous reductions

@@ -91,7 +91,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.ground import ground_offsets_ned
-from uav_msgs_py.geometry.pointing import pointing_angle_rad
+from uav_msgs_py.geometry.pointing import pointing_angle_rad, pointing_angles_few
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.dwg_mpc import fov_inside
 from uav_planner.looks import (
@@ -325,6 +325,7 @@ class DwellingManager:
         return self._reaim_angle(poi_ne_m, nav) > self.ctx.slew_threshold_rad
 
     _APPROACH_STEPS = np.array([1.0, 0.8, 0.6, 0.45, 0.3, 0.2, 0.1])
+    _APPROACH_STEPS_LIST = _APPROACH_STEPS.tolist()
 
     def _approach(self, target_ned_m: FloatArray, nav: NavState) -> FloatArray:
         """Re-centre on a target in view without a pose change: the largest step toward it that is free.
@@ -339,12 +340,19 @@ class DwellingManager:
         """
         if self.poi is None or not self.cfg.use_smooth_follow:
             return target_ned_m
-        cand = self.poi[None, :2] + self._APPROACH_STEPS[:, None] * (target_ned_m[None, :2] - self.poi[None, :2])
-        ok = self._reaim_angle(cand, nav) <= self.cfg.follow_margin * self.ctx.slew_threshold_rad
-        if not ok.any():
-            return target_ned_m  # too far for small steps: a pose change
-        self._free_step = ground_point(cand[int(np.argmax(ok))])
-        return self._free_step
+        # the steps' points and their re-aim angles (:meth:`_reaim_angle`) with Python floats: the
+        # same operations as on arrays, ``poi + s (target - poi)`` per entry, the same numbers
+        q0, q1, q2 = self.poi.tolist()
+        u0, u1, u2 = nav.p_ned_m.tolist()
+        d0, d1 = float(target_ned_m[0]) - q0, float(target_ned_m[1]) - q1
+        cand = [(q0 + s * d0, q1 + s * d1) for s in self._APPROACH_STEPS_LIST]
+        angles = pointing_angles_few([(c0 - u0, c1 - u1, -u2) for c0, c1 in cand], (q0 - u0, q1 - u1, q2 - u2))
+        limit = self.cfg.follow_margin * self.ctx.slew_threshold_rad
+        for c, angle in zip(cand, angles.tolist()):
+            if angle <= limit:  # the largest free step
+                self._free_step = np.array([c[0], c[1], 0.0])
+                return self._free_step
+        return target_ned_m  # too far for small steps: a pose change
 
     def _free_steps(self, nav: NavState) -> FloatArray:
         """Ground points a free re-aim away from the current pointing, one per direction, (D, 2).

@@ -169,17 +169,20 @@ class ParticleBelief:
         there, as :meth:`hypotheses` would), so that the redrawn particles, which are at
         ``t_s``, are not moved once more by the next :meth:`hypotheses` call of the same frame.
         """
+        every = bool(rows.all())
         if math.isfinite(self.t_s):
-            if rows.all() and t_s - self.t_s > 0.0:  # every particle is redrawn: only the move's draws matter
+            if every and t_s - self.t_s > 0.0:  # every particle is redrawn: only the move's draws matter
                 self._move(t_s - self.t_s, draws_only=True)
             else:
                 self.hypotheses(t_s)
-        idx = np.flatnonzero(rows)
-        if idx.size:
+        # the rows redrawn: all of them by a slice (views, not fancy-indexed copies: the same numbers)
+        idx: slice | NDArray[np.int64] = slice(None) if every else np.flatnonzero(rows)
+        r = rows.shape[0] if every else int(idx.size)  # type: ignore[union-attr]
+        if r:
             K = self.p.shape[1]
             P = tracks.P[idx, :4, :4]
             L = linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + _JITTER)
-            z = self.rng.standard_normal((idx.size, K, 4))
+            z = self.rng.standard_normal((r, K, 4))
             x = tracks.x[idx, None, :4] + np.einsum("rij,rkj->rki", L, z)
             self.p[idx], self.v[idx] = x[..., :2], x[..., 2:4]
             self.w[idx] = 1.0 / K

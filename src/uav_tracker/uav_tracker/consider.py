@@ -354,6 +354,7 @@ def horizontal_dot(u: FloatArray, M: FloatArray) -> FloatArray:
     return out
 
 
+@functools.lru_cache(maxsize=16)
 def chi2_3_gate_as_2(gate_3: float) -> float:
     """The chi-square (2 dof) value with the same upper tail probability as ``gate_3`` (3 dof).
 

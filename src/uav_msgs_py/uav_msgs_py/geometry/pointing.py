@@ -10,12 +10,15 @@ manager all decide it with :func:`is_pose_change`.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
+#: Up to this many lines of sight against one, :func:`pointing_angle_rad` multiplies Python floats.
+_FEW_PAIRS = 16
 #: The fraction of the FOV angle above which a re-aim is a pose change (DESIGN.md).
 POSE_CHANGE_FOV_FRACTION = 0.25
 
@@ -43,6 +46,8 @@ def pointing_angle_rad(los_a: ArrayLike, los_b: ArrayLike) -> FloatArray:
         b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
         cx, cy, cz = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
         return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), a0 * b0 + a1 * b1 + a2 * b2)  # type: ignore[return-value]
+    if b.shape == (3,) and a.ndim == 2 and a.shape[1] == 3 and a.shape[0] <= _FEW_PAIRS:
+        return pointing_angles_few(a.tolist(), b.tolist())
     # by components (np.cross and einsum cost more per call than the arithmetic); the sums of
     # three terms are taken in einsum's order (terms 0 and 2, then 1), so the angles are those of
     # np.cross and einsum to the last bit
@@ -53,6 +58,29 @@ def pointing_angle_rad(los_a: ArrayLike, los_b: ArrayLike) -> FloatArray:
     cz = u0 * w1 - u1 * w0
     dot = (u0 * w0 + u2 * w2) + u1 * w1
     angle_rad: FloatArray = np.arctan2(np.sqrt((cx * cx + cz * cz) + cy * cy), dot)
+    return angle_rad
+
+
+def pointing_angles_few(los_a: Sequence[Sequence[float]], los_b: Sequence[float]) -> FloatArray:
+    """:func:`pointing_angle_rad` of a few lines of sight against one, from Python floats (m,).
+
+    The products of :func:`pointing_angle_rad`'s array path one pair at a time in Python floats
+    (the same IEEE operations in the same order; the square root is correctly rounded either
+    way) and numpy's ``arctan2`` on them, which gives the same angle for any array length: the
+    same angles to the bit, without numpy's per-call cost.
+
+    Args:
+        los_a: lines of sight, each three floats (m of them, m may be 0).
+        los_b: the other line of sight, three floats.
+    """
+    b0, b1, b2 = los_b
+    norms: list[float] = []
+    dots: list[float] = []
+    for a0, a1, a2 in los_a:
+        cx, cy, cz = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        norms.append(math.sqrt((cx * cx + cz * cz) + cy * cy))
+        dots.append((a0 * b0 + a2 * b2) + a1 * b1)
+    angle_rad: FloatArray = np.arctan2(np.array(norms, dtype=np.float64), np.array(dots, dtype=np.float64))
     return angle_rad
 
 

@@ -35,7 +35,10 @@ R_CAMERA_TO_GIMBAL: FloatArray = R_GIMBAL_TO_CAMERA.T.copy()
 
 def _scalars(*values: object) -> bool:
     """True for plain numbers (``np.float64`` is a ``float``): then the ``math`` path is taken."""
-    return all(isinstance(v, (float, int)) for v in values)
+    for v in values:  # noqa: SIM110 - a loop, not all() over a generator: this runs several times a frame
+        if not isinstance(v, (float, int)):
+            return False
+    return True
 
 
 def _stack(rows: list[list[Any]]) -> FloatArray:
