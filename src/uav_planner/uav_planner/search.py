@@ -176,8 +176,9 @@ class ParticleBelief:
             else:
                 self.hypotheses(t_s)
         # the rows redrawn: all of them by a slice (views, not fancy-indexed copies: the same numbers)
-        idx: slice | NDArray[np.int64] = slice(None) if every else np.flatnonzero(rows)
-        r = rows.shape[0] if every else int(idx.size)  # type: ignore[union-attr]
+        flat = np.flatnonzero(rows)
+        idx: slice | NDArray[np.int64] = slice(None) if every else flat
+        r = int(flat.size)
         if r:
             K = self.p.shape[1]
             P = tracks.P[idx, :4, :4]

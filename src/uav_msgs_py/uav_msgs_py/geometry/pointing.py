@@ -72,6 +72,9 @@ def pointing_angles_few(los_a: Sequence[Sequence[float]], los_b: Sequence[float]
     Args:
         los_a: lines of sight, each three floats (m of them, m may be 0).
         los_b: the other line of sight, three floats.
+
+    Returns:
+        The angles between each of ``los_a`` and ``los_b``, rad, shape (m,).
     """
     b0, b1, b2 = los_b
     norms: list[float] = []
