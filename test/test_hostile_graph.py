@@ -24,6 +24,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -375,6 +376,8 @@ def nan_pointing_policy(ctx: Any) -> Any:
 
 DURATION_S = 5.0
 INJECT_FROM_S, INJECT_TO_S = 0.5, 3.0
+#: How long the injector waits for its readers before frame 0 (the run's stall timeout is longer).
+READERS_TIMEOUT_S = 60.0
 
 
 class Injector:
@@ -408,6 +411,7 @@ class Injector:
         }
         self.injected = 0
         self.readers_matched = False
+        self.error: str | None = None  # why the injector could not start (its readers never matched)
         self.sync = StampSync(("tracks", "poi"))
         n.create_subscription(PointCloud2, topics.tracks_topic(),
                               self._on_tracks, qos.DATA_QOS)
@@ -427,22 +431,43 @@ class Injector:
     def _on_tracks(self, msg: PointCloud2) -> None:
         self._put("tracks", stamp_ns(msg.header.stamp), None)
 
+    def _attacked(self) -> list[tuple[Any, tuple[str, ...]]]:
+        """The goal's writer and each writer this kind attacks with, beside the nodes that must
+        read it (those whose drops :data:`EXPECTED_DROPS` expects)."""
+        by_topic = {p.topic_name: p for p in self.pubs.values()}  # one writer per topic
+        readers: dict[str, list[str]] = {}
+        for node, topic, _ in EXPECTED_DROPS[self.kind]:
+            readers.setdefault(topic, []).append(node)
+        return [(self.pub_goal, ("world",))] + [(by_topic[t], tuple(dict.fromkeys(n))) for t, n in readers.items()]
+
     def _wait_for_readers(self) -> None:
-        """Block (in the spin thread, before frame 0 is answered: the start-up limit holds the
-        world) until the goal and every stream this kind attacks is matched by its named readers:
-        discovery with this process may finish after the graph's own, and what is sent before is
-        lost (the graph waits for this node's planner endpoints, not for the intruder's)."""
+        """Block (in the spin thread, before frame 0 is answered; the test's stall timeout is
+        longer than this wait) until the goal's and every attacking writer has matched every
+        reader the graph lists on its topic, the expected ones among them: discovery with this
+        process may finish after the graph's own, and a sample sent before is lost.  A timeout
+        is kept in :attr:`error` (the test asserts on it) and the frame is not answered."""
         from uav_msgs_py import discovery
 
-        wanted = [(self.pub_goal, ("world",))] + [(self.pubs[n], r) for n, r in INJECTION_READERS[self.kind].items()]
-        for pub, readers in wanted:
-            discovery.wait_for_peers(self.node, {pub.topic_name: (pub, readers)}, timeout_s=50.0)
+        deadline = time.monotonic() + READERS_TIMEOUT_S
+        for pub, named in self._attacked():
+            while True:
+                seen = discovery.endpoint_nodes(self.node, pub.topic_name, "subscriptions")
+                if all(seen[n] for n in named) and pub.get_subscription_count() >= sum(seen.values()):
+                    break
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"{pub.topic_name}: readers {dict(seen)} (want {named}), "
+                                       f"{pub.get_subscription_count()} matched")
+                time.sleep(0.01)
 
     def _put(self, stream: str, key: int, value: Any) -> None:
         self.sync.put(stream, key, value)
         for k, f in self.sync.pop_ready():
             if not self.readers_matched:
-                self._wait_for_readers()
+                try:
+                    self._wait_for_readers()
+                except TimeoutError as exc:
+                    self.error = str(exc)
+                    return
                 self.readers_matched = True
             t = time_ns_to_s(k)
             if INJECT_FROM_S <= t < INJECT_TO_S:
@@ -495,14 +520,6 @@ def _reasons(drops: dict[str, dict[str, dict[str, int]]], node: str, topic: str)
     return drops.get(node, {}).get(topic, {})
 
 
-#: the nodes that must read each stream an injection writes before it starts
-INJECTION_READERS: dict[str, dict[str, tuple[str, ...]]] = {
-    "nan duplicate": {"det": ("tracker",)},
-    "nav 1e300": {"nav": ("tracker", "gimbal_manager")},
-    "frame 1e6 s": {"truth": ("sensor",), "targets": ("sensor",), "nav": ("tracker",)},
-    "foreign publisher": {"goal": ("world",), "poi": ("world", "sensor")},
-}
-
 # what each injection must show in the nodes' drop lines: (node, topic, reason)
 EXPECTED_DROPS: dict[str, list[tuple[str, str, str]]] = {
     "nan duplicate": [("tracker", topics.detections_topic(), MALFORMED)],
@@ -526,7 +543,8 @@ def test_a_lockstep_graph_under_injection_gives_the_summary_of_a_clean_run(domai
     summary, logs = tmp_path / "summary.json", tmp_path / "logs"
     proc = subprocess.Popen([sys.executable, "-m", "bringup.run_all", "--domain-id", str(domain), "--scenario", "paper",
                              "--seed", "1", "--planner", "baseline", "--no-planner", "--duration", str(DURATION_S),
-                             "--summary-json", str(summary), "--log-dir", str(logs)],
+                             "--summary-json", str(summary), "--log-dir", str(logs),
+                             "--stall-timeout", str(2 * READERS_TIMEOUT_S)],
                             cwd=ROOT, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     try:
@@ -537,6 +555,7 @@ def test_a_lockstep_graph_under_injection_gives_the_summary_of_a_clean_run(domai
         pytest.fail(f"run_all did not finish:\n{err}")
     finally:
         injector.close()
+    assert injector.error is None, injector.error
     assert proc.returncode == 0, err
     assert injector.injected > 0
     got = json.loads(summary.read_text())
