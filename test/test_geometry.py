@@ -25,6 +25,7 @@ from uav_msgs_py.geometry.ground import (
 from uav_msgs_py.geometry.pointing import (
     is_pose_change,
     pointing_angle_rad,
+    pointing_angles_few,
     pose_change_threshold_rad,
 )
 from uav_msgs_py.geometry.rotations import (
@@ -233,6 +234,22 @@ def test_pointing_angle_batched_equals_scalar_and_broadcasts():
     np.testing.assert_allclose(batched, [pointing_angle_rad(x, b) for x in a], atol=1e-15)
     cos = (a @ b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b))
     np.testing.assert_allclose(batched, np.arccos(cos), atol=1e-7)
+
+
+def test_a_few_pointing_angles_from_floats_equal_the_array_path_to_the_bit():
+    """pointing_angles_few (taken by pointing_angle_rad for up to 16 lines of sight against one)
+    gives the array path's angles exactly, signed zeros, zero vectors and NaN included."""
+    rng = np.random.default_rng(29)
+    a, b = rng.normal(size=(40, 3)) * 300.0, rng.normal(size=3) * 300.0
+    a[1] = 0.0
+    a[2] = [-0.0, 0.0, -0.0]
+    a[3] = 2.0 * b  # parallel
+    a[4, 1] = np.nan
+    full = pointing_angle_rad(a, b)  # 40 lines of sight: the array path
+    for m in (0, 1, 5, 16):
+        assert np.array_equal(pointing_angles_few(a[:m].tolist(), b.tolist()), full[:m], equal_nan=True)
+        assert np.array_equal(pointing_angle_rad(a[:m], b), full[:m], equal_nan=True)
+    assert pointing_angle_rad(a[:17], b).tolist()[:4] == full[:4].tolist()
 
 
 def test_pose_change_is_a_re_aim_above_a_quarter_fov():
