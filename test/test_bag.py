@@ -536,10 +536,10 @@ def test_recorder_records_and_closes_on_signal(sig: int, ros_node, recorders, tm
     tracks = [_test_tracks(k) for k in range(10)]
     clocks = [clock_to_msg(0.1 * k) for k in range(10)]
     markers = [_marker_array([]), _marker_array([0.5])]
+    _publish_and_ack([(pub[topics.tracks_topic(UAV)], tracks), (pub[topics.markers_topic(UAV)], markers)])
     # the /clock writer keeps 50 ticks (qos.CLOCK_QOS), so ten in flight all reach the reliable
-    # recorder: one wait for the acknowledgements (each takes up to the heartbeat period, 3 s)
-    _publish_and_ack([(pub[topics.tracks_topic(UAV)], tracks), (pub[topics.markers_topic(UAV)], markers),
-                      (pub[topics.CLOCK_TOPIC], clocks)])
+    # recorder: one wait for their acknowledgements (it takes up to the heartbeat period, 3 s)
+    _publish_and_ack([(pub[topics.CLOCK_TOPIC], clocks)])
     # the camera_info sample reaches the recorder on matching: wait until it is acknowledged too
     from rclpy.duration import Duration
 
@@ -564,8 +564,11 @@ def test_recorder_records_and_closes_on_signal(sig: int, ros_node, recorders, tm
     assert got[topics.tracks_topic(UAV)] == [(time_s_to_ns(0.1 * k), m) for k, m in enumerate(tracks)]
     assert got[topics.CLOCK_TOPIC] == [(time_s_to_ns(0.1 * k), m) for k, m in enumerate(clocks)]
     assert got[topics.camera_info_topic(UAV)] == [(0, info)]
-    assert [m for _, m in got[topics.markers_topic(UAV)]] == markers
-    assert got[topics.markers_topic(UAV)][1][0] == 500_000_000
+    # the unstamped (empty) array is logged at the recorder's sim clock when it handles it, which
+    # may be after some ticks (it then sorts after the stamped one); the stamped one at its stamp
+    by_size = {len(m.markers): (t_ns, m) for t_ns, m in got[topics.markers_topic(UAV)]}
+    assert {k: m for k, (_, m) in by_size.items()} == {0: markers[0], 1: markers[1]}
+    assert by_size[1][0] == 500_000_000
     # bytes from a raw subscription are exact: rosbags' strict reader decodes every one
     from rosbags.highlevel import AnyReader
 
