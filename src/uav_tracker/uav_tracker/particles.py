@@ -1,0 +1,275 @@
+"""Weighted samples of the scenario's target motion, batched over targets: :class:`ParticleBelief`.
+
+Each target's particles (position, velocity) are drawn from its track's estimate and move as the
+scenario's targets move (Poisson or renewal turns of the scenario's angle, reflection at the area's
+edges); frames without a detection lower the weight of the particles they covered.  Two users:
+``holdall``'s search belief (:mod:`uav_planner.search`, the manager's) and the tracker's particle
+estimate of long-unseen targets (:class:`uav_tracker.track_bank.TrackBank`, ``particle_estimate_*``).
+The settings are any object with :class:`ParticleConfig`'s attributes
+(:class:`uav_planner.holdall.HoldAllConfig`, or :class:`ParticleModel`).
+
+Pure numpy, no ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uav_msgs_py.geometry import linalg
+from uav_msgs_py.geometry.states import TrackArrays
+
+FloatArray = NDArray[np.float64]
+_JITTER = 1e-9 * np.eye(4)  # added to a covariance before its Cholesky factor
+_JITTER.flags.writeable = False
+
+
+class ParticleConfig(Protocol):
+    """The settings :class:`ParticleBelief` reads (read-only attributes)."""
+
+    @property
+    def search_particles(self) -> int:
+        """Particles per target."""
+
+    @property
+    def particle_seed(self) -> int:
+        """The seed of the particles' random generator."""
+
+    @property
+    def turn_rate_per_s(self) -> float:
+        """The targets' prior turn rate (1 / mean interval)."""
+
+    @property
+    def turn_angle_rad(self) -> float:
+        """The turn angle (either sign)."""
+
+    @property
+    def turn_interval_spread_s(self) -> float:
+        """Renewal turns, intervals uniform on the mean +- this; 0: Poisson turns."""
+
+    @property
+    def p_detect(self) -> float:
+        """The detection probability of a particle inside a usable frame's footprint."""
+
+    @property
+    def reseed_mass(self) -> float:
+        """Redraw a search whose mass fell below this; 0: never."""
+
+    @property
+    def particle_roughen_m(self) -> float:
+        """Position jitter after a resampling, m; 0: none."""
+
+
+@dataclass(frozen=True)
+class ParticleModel:
+    """A plain :class:`ParticleConfig` (the tracker's particle estimate builds one from its options).
+
+    Attributes: as :class:`ParticleConfig`'s.
+    """
+
+    search_particles: int
+    particle_seed: int
+    turn_rate_per_s: float
+    turn_angle_rad: float
+    p_detect: float
+    turn_interval_spread_s: float = 0.0
+    reseed_mass: float = 0.0
+    particle_roughen_m: float = 0.0
+
+
+class ParticleBelief:
+    """The search state of every target as weighted samples of the scenario's target motion, batched.
+
+    Each target carries ``K`` particles (position, velocity), drawn from its track's estimate and
+    covariance when it is measured and moved, between measurements, as the scenario says targets
+    move: straight lines, turns of +-``turn_angle`` (random sign) at the events of a Poisson
+    process of rate ``turn_rate``, and reflection of the outward velocity component at the edges
+    of the operating area.  Any number of turns and reflections is represented (the
+    :class:`SearchBelief` of turn hypotheses holds one turn and no edges).  A usable frame in which
+    a particle lay inside the FOV without a detection multiplies its weight by ``1 - p_d``
+    (negative information); ``mass`` is the prior probability the misses left.  Resampled
+    (systematic, per target) when the effective sample size falls under a quarter of ``K``.
+    Options of the configuration, all off by default: turns at renewal times instead of the
+    Poisson rate (``turn_interval_spread_s``, :meth:`_move_renewal`), a position jitter after a
+    resampling (``particle_roughen_m``), and a redraw of a used-up search (:meth:`reseed`).
+    The interface is :class:`SearchBelief`'s: the manager treats particles as hypotheses.
+    The random draws come from a generator seeded by ``cfg.particle_seed``, so a run repeats.
+    """
+
+    def __init__(self, ids: NDArray[np.int64], cfg: ParticleConfig, area_half_width_m: float | None) -> None:
+        self.ids = ids.copy()
+        self.cfg = cfg
+        n, K = ids.shape[0], cfg.search_particles
+        self.area = area_half_width_m
+        self.rng = np.random.default_rng(cfg.particle_seed)
+        self.t_s = -math.inf
+        self.p = np.zeros((n, K, 2))
+        self.v = np.zeros((n, K, 2))
+        self.w = np.full((n, K), 1.0 / K)
+        self.mass = np.ones(n)
+        self.anchored = np.zeros(n, dtype=bool)
+        self.next_turn_s: FloatArray | None = None  # renewal turns: each particle's next turn time
+
+    def _intervals(self, shape: tuple[int, ...]) -> FloatArray:
+        """Renewal turn intervals, uniform on the mean interval +- ``cfg.turn_interval_spread_s``."""
+        mean, half = 1.0 / self.cfg.turn_rate_per_s, self.cfg.turn_interval_spread_s
+        out: FloatArray = self.rng.uniform(mean - half, mean + half, size=shape)
+        return out
+
+    def anchor(self, rows: NDArray[np.bool_], tracks: TrackArrays, t_s: float) -> None:
+        """Draw ``rows``' particles from their tracks' position/velocity estimate and covariance.
+
+        The belief's clock is first advanced to ``t_s`` (every other target's particles moved
+        there, as :meth:`hypotheses` would), so that the redrawn particles, which are at
+        ``t_s``, are not moved once more by the next :meth:`hypotheses` call of the same frame.
+        """
+        every = bool(rows.all())
+        if math.isfinite(self.t_s):
+            if every and t_s - self.t_s > 0.0:  # every particle is redrawn: only the move's draws matter
+                self._move(t_s - self.t_s, draws_only=True)
+            else:
+                self.hypotheses(t_s)
+        # the rows redrawn: all of them by a slice (views, not fancy-indexed copies: the same numbers)
+        flat = np.flatnonzero(rows)
+        idx: slice | NDArray[np.int64] = slice(None) if every else flat
+        r = int(flat.size)
+        if r:
+            K = self.p.shape[1]
+            P = tracks.P[idx, :4, :4]
+            L = linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + _JITTER)
+            z = self.rng.standard_normal((r, K, 4))
+            x = tracks.x[idx, None, :4] + np.einsum("rij,rkj->rki", L, z)
+            self.p[idx], self.v[idx] = x[..., :2], x[..., 2:4]
+            self.w[idx] = 1.0 / K
+            self.mass[idx] = 1.0
+        self.anchored |= rows
+        self.t_s = t_s
+
+    def hypotheses(self, t_s: float) -> tuple[FloatArray, FloatArray]:
+        """Particles moved to ``t_s`` (n, K, 2) and their normalised weights (n, K)."""
+        dt = t_s - self.t_s
+        if dt > 0.0:
+            self._move(dt)
+        self.t_s = t_s
+        return self.p, self.w
+
+    def _move(self, dt: float, draws_only: bool = False) -> None:
+        """Move every particle on by ``dt``; ``draws_only``: take the move's random draws alone (the
+        generator then stands where the move leaves it), for particles about to be redrawn."""
+        cfg = self.cfg
+        if cfg.turn_interval_spread_s > 0.0:
+            self._move_renewal(dt, draws_only)
+            return
+        if not draws_only:
+            self.p += dt * self.v
+        turn = self.rng.random(self.w.shape) < 1.0 - math.exp(-cfg.turn_rate_per_s * dt)
+        turns = int(np.count_nonzero(turn))
+        if draws_only:
+            if turns:
+                self.rng.random(turns)
+            return
+        if turns:
+            self._turn(turn, np.where(self.rng.random(turns) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad)
+        self._reflect()
+
+    def _turn(self, turn: NDArray[np.bool_], ang: FloatArray) -> None:
+        """Rotate the velocity of the particles ``turn`` (n, K) by ``ang`` (one angle each, rad)."""
+        c, s = np.cos(ang), np.sin(ang)
+        idx = np.flatnonzero(turn)  # the mask's particles in its order, found once
+        v = self.v.reshape(-1, 2)
+        vn, ve = v[idx, 0], v[idx, 1]
+        v[idx, 0] = c * vn - s * ve
+        v[idx, 1] = s * vn + c * ve
+        self.v = v.reshape(self.v.shape)  # the same array (a view) when v is contiguous, as it is kept
+
+    def _reflect(self) -> None:
+        """Reflect the outward velocity component of the particles at the area's edges."""
+        if self.area is not None:
+            outward = np.abs(self.p) >= self.area
+            if outward.any():  # few particles are at an edge: the products only then
+                outward &= self.p * self.v > 0.0
+                np.negative(self.v, out=self.v, where=outward)
+
+    def _move_renewal(self, dt: float, draws_only: bool) -> None:
+        """:meth:`_move` with turns at each particle's own renewal times (``turn_interval_spread_s``).
+
+        The scenario's targets turn after intervals drawn uniformly around the mean (not at a
+        Poisson rate): no target turns twice within the shortest interval, and none before it
+        from the run's start.  Each particle carries its next turn time (the first drawn one
+        interval after the belief's first frame, taken as the start of every target's clock)
+        through re-draws and resampling; when the move passes it the particle turns (random
+        sign) and draws its next interval, at most one turn per particle and move (a move is
+        a frame, far shorter than the shortest interval).  A belief built anew (the manager
+        rebuilds it when the track ids change) starts every clock again: an approximation of
+        the targets' own phases.
+        """
+        t1 = self.t_s + dt
+        if self.next_turn_s is None:
+            self.next_turn_s = self.t_s + self._intervals(self.w.shape)  # the belief's first frame: every clock's start
+        if not draws_only:
+            self.p += dt * self.v
+        turn = self.next_turn_s <= t1 + 1e-9
+        if turn.any():
+            k = int(turn.sum())
+            self.next_turn_s[turn] += self._intervals((k,))
+            ang = np.where(self.rng.random(k) < 0.5, -1.0, 1.0) * self.cfg.turn_angle_rad
+            if not draws_only:
+                self._turn(turn, ang)
+        if not draws_only:
+            self._reflect()
+
+    def posterior(self) -> FloatArray:
+        """The current normalised weights (n, K)."""
+        return self.w
+
+    def record_miss(self, rows: NDArray[np.bool_], inside_fraction: FloatArray) -> None:
+        """Negative information for ``rows`` (not detected in a usable frame), fractions (n, K)."""
+        lik = 1.0 - self.cfg.p_detect * inside_fraction[rows]
+        w = self.w[rows] * lik
+        total = w.sum(axis=1)
+        self.mass[rows] *= total
+        ok = total > 0.0
+        self.w[rows] = np.where(ok[:, None], w / np.where(ok, total, 1.0)[:, None], self.w[rows])
+        self._resample(np.flatnonzero(rows))
+
+    def reseed(self, tracks: TrackArrays) -> NDArray[np.bool_]:
+        """Redraw the particles of targets whose search is used up from their tracks' estimates.
+
+        With ``cfg.reseed_mass > 0``: a target whose ``mass`` (the prior probability its misses
+        left) fell below it is not where its particles are; they are drawn again from its
+        track's current estimate and covariance (the tracker's prediction, whose covariance has
+        grown with the time unseen), and its mass is set back to one (a new search).  Off
+        (``0``): nothing changes.
+
+        Returns:
+            The rows redrawn (n,).
+        """
+        low = self.anchored & (self.mass < self.cfg.reseed_mass)
+        if low.any():
+            self.anchor(low, tracks, self.t_s)
+        return low
+
+    def _resample(self, idx: NDArray[np.int64]) -> None:
+        K = self.w.shape[1]
+        ess = 1.0 / (self.w[idx] ** 2).sum(axis=1)
+        low = idx[ess < 0.25 * K]
+        if low.size == 0:
+            return
+        c = np.cumsum(self.w[low], axis=1)
+        c[:, -1] = 1.0
+        u = (self.rng.random((low.size, 1)) + np.arange(K)[None, :]) / K
+        # one searchsorted over rows offset by their index (every row's cumsum ends at 1)
+        off = np.arange(low.size)[:, None]
+        pick = np.searchsorted((c + off).ravel(), (u + off).ravel()).reshape(low.size, K) - off * K
+        pick = np.clip(pick, 0, K - 1)
+        rows = low[:, None]
+        self.p[low], self.v[low] = self.p[rows, pick], self.v[rows, pick]
+        if self.next_turn_s is not None:
+            self.next_turn_s[low] = self.next_turn_s[rows, pick]
+        self.w[low] = 1.0 / K
+        if self.cfg.particle_roughen_m > 0.0:  # regularisation: copies of one particle spread apart
+            self.p[low] += self.cfg.particle_roughen_m * self.rng.standard_normal(self.p[low].shape)
