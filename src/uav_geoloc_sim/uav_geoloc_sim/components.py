@@ -53,15 +53,18 @@ def ekf_config(s: Scenario) -> EkfConfig:
         # point and derives the range from the geometry: docs/consistent-filter.md)
         gps_bias_sigma_ned_m=(gm_n, gm_n, gm_d),
         gps_bias_tau_s=nav.gps_tau_s,
+        # the targets' turn model (the particle estimate's prior; planning_context's too)
+        target_turn_angle_rad=s.targets.turn_angle_deg / 180.0 * math.pi,
+        target_turn_interval_s=0.5 * (s.targets.turn_interval_min_s + s.targets.turn_interval_max_s),
     )
 
 
 def planning_context(s: Scenario) -> PlanningContext:
     """The planning context of the scenario's aircraft: camera, filter, platform, decision rate."""
-    cam = s.camera.model()
+    cam, ekf = s.camera.model(), ekf_config(s)
     return PlanningContext(
         camera=cam,
-        ekf=ekf_config(s),
+        ekf=ekf,
         uav_speed_mps=s.uav.speed_mps,
         altitude_m=s.uav.altitude_m,
         decision_period_s=s.decision.period_s,
@@ -69,8 +72,8 @@ def planning_context(s: Scenario) -> PlanningContext:
         slew_threshold_rad=pose_change_threshold_rad(cam.fov_rad, s.gimbal.slew_threshold_fov_fraction),
         frame_period_s=s.dt_s,
         area_half_width_m=s.targets.area_half_width_m,
-        target_turn_angle_rad=s.targets.turn_angle_deg / 180.0 * math.pi,
-        target_turn_interval_s=0.5 * (s.targets.turn_interval_min_s + s.targets.turn_interval_max_s),
+        target_turn_angle_rad=ekf.target_turn_angle_rad,
+        target_turn_interval_s=ekf.target_turn_interval_s,
     )
 
 

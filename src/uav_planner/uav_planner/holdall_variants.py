@@ -1,6 +1,7 @@
 """The registered ``holdall`` policies: ``holdall`` itself, its ablations, the earlier releases'
 ``holdall-v1``, ``holdall-v2`` and ``holdall-v3``, ``holdall-v2``'s development variants
-``holdall-v2+<x>`` and ``holdall-v3``'s with the tracker's negative information ``holdall-v3+neginfo<x>``.
+``holdall-v2+<x>``, ``holdall-v3``'s with the tracker's negative information ``holdall-v3+neginfo<x>`` and
+``holdall+pest`` (the tracker's particle estimate of long-unseen tracks).
 
 Each name is :mod:`uav_planner.holdall`'s manager with a :class:`~uav_planner.holdall.HoldAllConfig`
 of its own switches, the loiter path (or the fly-to-point one without it) and the tracker options
@@ -19,7 +20,7 @@ from uav_planner.loiter import LoiterPlanner
 from uav_planner.policy import FlyToPoiPlanner, PlanningContext, Policy, register
 
 
-def _make(name: str, tracker_extra: dict[str, float] | None = None, **switches: Any
+def _make(name: str, tracker_extra: dict[str, float | int] | None = None, **switches: Any
           ) -> Callable[[PlanningContext], Policy]:
     """The factory of the policy ``name``: holdall with ``switches`` on the context's turn model
     (and ``tracker_extra``, tracker options no switch of the manager sets)."""
@@ -29,7 +30,7 @@ def _make(name: str, tracker_extra: dict[str, float] | None = None, **switches: 
         planner: LoiterPlanner | FlyToPoiPlanner = (
             LoiterPlanner(ctx, belief=manager.belief_at if cfg.loiter_belief else None)
             if cfg.use_loiter else FlyToPoiPlanner(ctx))
-        tracker: dict[str, float] = {}
+        tracker: dict[str, float | int] = {}
         if cfg.use_maneuver:
             tracker["maneuver_nis_gate"] = cfg.maneuver_nis_gate
             if ctx.area_half_width_m is not None:
@@ -134,3 +135,7 @@ _NEGINFO: dict[str, dict[str, float]] = {
 }
 for _suffix, _opts in _NEGINFO.items():
     register(f"holdall-v3+{_suffix}")(_make(f"holdall-v3+{_suffix}", _opts, **HOLDALL_V3))
+
+# holdall with the tracker's particle estimate of long-unseen tracks (uav_tracker.particles.ParticleEstimate:
+# 300 particles per track, published for tracks unseen over 2 s; issue 9's re-acquisition after unseen turns)
+register("holdall+pest")(_make("holdall+pest", {**HOLDALL_TRACKER, "particle_estimate_count": 300}, **HOLDALL_V3))

@@ -74,6 +74,23 @@ class EkfConfig:
             policies and the team policies ``team-holdall...+neginfo1``).
         negative_info_fov_scale: the FOV of the footprint those misses rule out, as a fraction
             of the camera's (a margin for the pointing's and attitude's errors).
+        particle_estimate_count: 0 for the paper's EKF.  Otherwise the bank also keeps this many
+            particles per track (:class:`uav_tracker.particles.ParticleEstimate`: drawn from the
+            EKF's estimate when the track is measured, moved by the targets' turn model, weighted
+            down inside the measured footprint of usable frames without a detection), and a
+            track unseen for longer than ``particle_estimate_after_s`` is published with the
+            particles' mean and covariance instead of the EKF's (the EKF's own state is kept).
+            Needs the camera model; a team's tracker refuses it.  Departs from the paper
+            (``holdall+pest``).
+        particle_estimate_after_s: how long a track is unseen before its particle estimate is
+            published.
+        particle_estimate_p_detect: the detection probability of a particle inside a usable
+            frame's footprint.
+        particle_estimate_fov_scale: the FOV of that footprint, as a fraction of the camera's.
+        particle_estimate_seed: the seed of the particles' random generator (a run repeats).
+        target_turn_angle_rad: the targets' turn angle (either sign) the particles assume
+            (``uav_geoloc_sim.components.ekf_config`` sets the scenario's).
+        target_turn_interval_s: the targets' mean interval between turns, s (likewise).
     """
 
     # ROS parameters ``ekf.<name>`` (uav_tracker.params); the ranges are physical bounds: a
@@ -116,6 +133,25 @@ class EkfConfig:
     negative_info_fov_scale: float = field(default=0.8, metadata=ros_param(
         "negative_info_fov_scale", "FOV of the footprint a miss rules out, as a fraction of the camera's",
         "", 0.05, 1.0))
+    particle_estimate_count: int = field(default=0, metadata=ros_param(
+        "particle_estimate_count", "particles per track of the particle estimate published for long-unseen "
+        "tracks (0: off, the paper's EKF)", "", 0, 100000))
+    particle_estimate_after_s: float = field(default=2.0, metadata=ros_param(
+        "particle_estimate_after_s", "how long a track is unseen before its particle estimate is published",
+        "s", 0.0, 3600.0))
+    particle_estimate_p_detect: float = field(default=0.97, metadata=ros_param(
+        "particle_estimate_p_detect", "detection probability of a particle inside a usable frame's footprint",
+        "", 0.001, 0.999))
+    particle_estimate_fov_scale: float = field(default=0.8, metadata=ros_param(
+        "particle_estimate_fov_scale", "FOV of the particles' miss footprint, as a fraction of the camera's",
+        "", 0.05, 1.0))
+    particle_estimate_seed: int = field(default=0, metadata=ros_param(
+        "particle_estimate_seed", "seed of the particle estimate's random generator (32-bit)", "", 0, 2**32 - 1))
+    target_turn_angle_rad: float = field(default=math.pi / 2, metadata=ros_param(
+        "target_turn_angle_rad", "the targets' turn angle the particle estimate assumes", "rad", 0.0, math.pi))
+    target_turn_interval_s: float = field(default=30.0, metadata=ros_param(
+        "target_turn_interval_s", "the targets' mean interval between turns the particle estimate assumes",
+        "s", 1.0e-3, 1.0e6))
 
     @cached_property
     def gps_bias_var_ned_m2(self) -> FloatArray | None:
@@ -177,6 +213,7 @@ def turn_velocity_density(speed_mps: float, turn_angle_deg: float, mean_interval
 
 def without_negative_info(options: Mapping[str, Any]) -> dict[str, Any]:
     """Tracker options (fields of :class:`EkfConfig`) less the negative information's
-    (``negative_info_*``): for a tracker that never looks through the camera (a no-camera
+    (``negative_info_*``, and the particle estimate's ``particle_estimate_*``, whose misses are
+    negative information too): for a tracker that never looks through the camera (a no-camera
     yardstick, an oracle that sees every target)."""
-    return {k: v for k, v in options.items() if not k.startswith("negative_info_")}
+    return {k: v for k, v in options.items() if not k.startswith(("negative_info_", "particle_estimate_"))}

@@ -211,7 +211,8 @@ class TeamTracker:
             frames' misses (None: every aircraft's as the bank's own camera's).
 
     Raises:
-        ValueError: ``history_frames`` negative.
+        ValueError: ``history_frames`` negative, or the bank keeps a particle estimate
+            (``particle_estimate_count``: one-UAV trackers only).
 
     Attributes:
         bank: the track bank.
@@ -226,6 +227,9 @@ class TeamTracker:
                  camera_ranges_m: Sequence[float] | None = None) -> None:
         if history_frames < 0:
             raise ValueError(f"history_frames must be >= 0, got {history_frames}")
+        if bank.cfg.particle_estimate_count > 0:
+            raise ValueError("particle_estimate_count: a team's tracker keeps no particle estimate (a one-UAV "
+                             f"tracker's option), got {bank.cfg.particle_estimate_count}")
         self.camera_ranges_m = None if camera_ranges_m is None else tuple(float(r) for r in camera_ranges_m)
         self.bank = bank
         self.uav_index = int(uav_index)

@@ -4,7 +4,8 @@ Each target's particles (position, velocity) are drawn from its track's estimate
 scenario's targets move (Poisson or renewal turns of the scenario's angle, reflection at the area's
 edges); frames without a detection lower the weight of the particles they covered.  Two users:
 ``holdall``'s search belief (:mod:`uav_planner.search`, the manager's) and the tracker's particle
-estimate of long-unseen targets (:class:`uav_tracker.track_bank.TrackBank`, ``particle_estimate_*``).
+estimate of long-unseen targets (:class:`ParticleEstimate`, kept by
+:class:`uav_tracker.track_bank.TrackBank` with ``particle_estimate_count``).
 The settings are any object with :class:`ParticleConfig`'s attributes
 (:class:`uav_planner.holdall.HoldAllConfig`, or :class:`ParticleModel`).
 
@@ -21,7 +22,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry import linalg
-from uav_msgs_py.geometry.states import TrackArrays
+from uav_msgs_py.geometry.camera import CameraModel
+from uav_msgs_py.geometry.states import GimbalState, NavState, TrackArrays
+from uav_tracker.negative_info import footprint_inside
 
 FloatArray = NDArray[np.float64]
 _JITTER = 1e-9 * np.eye(4)  # added to a covariance before its Cholesky factor
@@ -273,3 +276,74 @@ class ParticleBelief:
         self.w[low] = 1.0 / K
         if self.cfg.particle_roughen_m > 0.0:  # regularisation: copies of one particle spread apart
             self.p[low] += self.cfg.particle_roughen_m * self.rng.standard_normal(self.p[low].shape)
+
+
+#: Added to the particles' covariance before it is published (keeps it positive definite when
+#: resampled copies of one particle coincide).
+_ESTIMATE_JITTER = 1e-6 * np.eye(4)
+_ESTIMATE_JITTER.flags.writeable = False
+
+
+class ParticleEstimate:
+    """The tracker's particle estimate of every track, batched: a :class:`ParticleBelief` it steps each frame.
+
+    :meth:`step` re-draws the particles of the tracks measured in the frame (and of those never
+    drawn) from the EKF's position/velocity estimate and covariance, moves every other one to the
+    frame's time by the belief's turn model and, when the gimbal is usable, weights the unseen
+    tracks' particles down inside the frame's measured footprint
+    (:func:`uav_tracker.negative_info.footprint_inside`, the camera given already FOV-scaled),
+    resampling as the belief does.  :attr:`mean` (n, 4) and :attr:`cov` (n, 4, 4) are then the
+    weighted particles' position/velocity mean and covariance (symmetric, plus a small jitter).
+
+    Args:
+        ids: the tracks' ids (n,), the bank's row order.
+        model: the particles' settings.
+        area_half_width_m: the square the targets stay in (reflection at its edges), or None.
+        camera: the camera whose footprint the misses rule out (FOV scaled by the caller).
+    """
+
+    def __init__(self, ids: NDArray[np.int64], model: ParticleConfig, area_half_width_m: float | None,
+                 camera: CameraModel) -> None:
+        self.belief = ParticleBelief(ids, model, area_half_width_m)
+        self.camera = camera
+        n = ids.shape[0]
+        self.t_s = -math.inf  # the time of the last step (nothing stepped yet)
+        self.mean = np.zeros((n, 4))
+        self.cov = np.zeros((n, 4, 4))
+
+    def step(self, tracks: TrackArrays, seen: NDArray[np.bool_], nav: NavState, gimbal: GimbalState) -> None:
+        """One frame: anchor ``seen`` rows (and undrawn ones) on ``tracks``, move, weight the misses.
+
+        Args:
+            tracks: the EKF's tracks at the frame's time ``tracks.t_s`` (only ``x`` and ``P`` read).
+            seen: the rows measured in the frame (n,).
+            nav, gimbal: the frame's navigation solution and measured gimbal angles.
+        """
+        b, t_s = self.belief, tracks.t_s
+        b.anchor(seen | ~b.anchored, tracks, t_s)
+        p, _ = b.hypotheses(t_s)
+        unseen = ~seen
+        if gimbal.usable and unseen.any():
+            inside = np.zeros(p.shape[:2])
+            inside[unseen] = footprint_inside(p[unseen], nav, gimbal, self.camera)
+            b.record_miss(unseen, inside)
+        X = np.concatenate([b.p, b.v], axis=2)  # (n, K, 4)
+        w = b.w
+        self.mean = np.einsum("nk,nkd->nd", w, X)
+        d = X - self.mean[:, None, :]
+        C = np.einsum("nk,nki,nkj->nij", w, d, d)
+        self.cov = 0.5 * (C + C.transpose(0, 2, 1)) + _ESTIMATE_JITTER
+        self.t_s = t_s
+
+    def publish(self, x: FloatArray, P: FloatArray, rows: NDArray[np.bool_]) -> None:
+        """Put the particle estimate of ``rows`` into tracks' ``x`` (n, 5) and ``P`` (n, 5, 5), in place.
+
+        ``x[:, :4]`` and ``P[:, :4, :4]`` of those rows become :attr:`mean` and :attr:`cov`, the
+        cross terms between them and the range entry zero (so P stays positive definite); the
+        range entry is kept.
+        """
+        if rows.any():
+            x[rows, :4] = self.mean[rows]
+            P[rows, :4, :4] = self.cov[rows]
+            P[rows, :4, 4] = 0.0
+            P[rows, 4, :4] = 0.0

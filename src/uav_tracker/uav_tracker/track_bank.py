@@ -40,6 +40,7 @@ from uav_tracker.measurement import (
     measurement_model,
 )
 from uav_tracker.negative_info import miss_update, standard_samples
+from uav_tracker.particles import ParticleEstimate, ParticleModel
 
 FloatArray = NDArray[np.float64]
 
@@ -78,6 +79,11 @@ class TrackBank:
     track's cross covariance with it and :attr:`P` stays the honest 5x5 error covariance of the
     target state (what :meth:`arrays` hands out).  :attr:`nis_sum` and :attr:`nis_count`
     accumulate the normalised innovation squared of the updates (3 dof), for consistency checks.
+
+    With ``cfg.particle_estimate_count`` the bank also keeps a
+    :class:`~uav_tracker.particles.ParticleEstimate` that :meth:`miss_update` steps, and
+    :meth:`arrays` hands out its mean and covariance for the tracks unseen longer than
+    ``cfg.particle_estimate_after_s`` (the EKF's own state is not changed by it).
     """
 
     def __init__(self, ids: ArrayLike, x: FloatArray, P: FloatArray, t_s: float, cfg: EkfConfig,
@@ -94,11 +100,13 @@ class TrackBank:
                 from; with the consider bias it sets the initial ``P_xb``
                 (:func:`initial_consider_cross`).  None: ``P_xb`` starts at zero.
             camera: the camera model, needed by the negative information
-                (``cfg.negative_info_p_detect``) only.
+                (``cfg.negative_info_p_detect``) and the particle estimate
+                (``cfg.particle_estimate_count``) only.
 
         Raises:
-            ValueError: for the negative information without a camera model, or with a detection
-                probability outside (0, 1) or an FOV scale outside (0, 1].
+            ValueError: for the negative information or the particle estimate without a camera
+                model, or with a detection probability outside (0, 1) or an FOV scale outside
+                (0, 1]; for a negative particle count or a turn interval that is not positive.
         """
         self.ids = np.asarray(ids, dtype=np.int64)
         self.x = np.array(x, dtype=float)
@@ -130,14 +138,46 @@ class TrackBank:
                 raise ValueError("the negative information (negative_info_p_detect) needs the camera model")
             self._miss_camera = camera.with_fov_scale(cfg.negative_info_fov_scale)
             self._miss_samples = standard_samples(_MISS_SAMPLES)
+        self._particles = self._particle_estimate(cfg, camera)
         self._sorted_ids = np.sort(self.ids)
         self._order = np.argsort(self.ids)
         known = np.unique(self.ids)
         self._row_of: dict[int, int] = dict(zip(known.tolist(), self._rows_of(known)[0].tolist()))
 
+    def _particle_estimate(self, cfg: EkfConfig, camera: CameraModel | None) -> ParticleEstimate | None:
+        """The particle estimate ``cfg.particle_estimate_count`` asks for (None: off), checked."""
+        count = cfg.particle_estimate_count
+        if count == 0:
+            return None
+        if count < 0:
+            raise ValueError(f"particle_estimate_count must be >= 0, got {count}")
+        if not 0.0 < cfg.particle_estimate_p_detect < 1.0:
+            raise ValueError(f"particle_estimate_p_detect must be in (0, 1), got {cfg.particle_estimate_p_detect}")
+        if not 0.0 < cfg.particle_estimate_fov_scale <= 1.0:
+            raise ValueError(f"particle_estimate_fov_scale must be in (0, 1], got {cfg.particle_estimate_fov_scale}")
+        if not cfg.target_turn_interval_s > 0.0:
+            raise ValueError(f"target_turn_interval_s must be positive, got {cfg.target_turn_interval_s}")
+        if camera is None:
+            raise ValueError("the particle estimate (particle_estimate_count) needs the camera model")
+        model = ParticleModel(search_particles=int(count), particle_seed=int(cfg.particle_estimate_seed),
+                              turn_rate_per_s=1.0 / cfg.target_turn_interval_s,
+                              turn_angle_rad=cfg.target_turn_angle_rad, p_detect=cfg.particle_estimate_p_detect)
+        return ParticleEstimate(self.ids, model, cfg.area_half_width_m,
+                                camera.with_fov_scale(cfg.particle_estimate_fov_scale))
+
     def arrays(self) -> TrackArrays:
-        """A snapshot of every track (copies: the caller may keep it)."""
-        return TrackArrays(self.t_s, self.ids.copy(), self.x.copy(), self.P.copy(), self.last_seen_s.copy())
+        """A snapshot of every track (copies: the caller may keep it).
+
+        With the particle estimate, the tracks unseen for longer than
+        ``cfg.particle_estimate_after_s`` carry its mean and covariance
+        (:meth:`~uav_tracker.particles.ParticleEstimate.publish`) when it was stepped at the
+        bank's time (:meth:`miss_update` of this frame); otherwise every track is the EKF's.
+        """
+        x, P = self.x.copy(), self.P.copy()
+        pe = self._particles
+        if pe is not None and pe.t_s == self.t_s:
+            pe.publish(x, P, self.t_s - self.last_seen_s > self.cfg.particle_estimate_after_s)
+        return TrackArrays(self.t_s, self.ids.copy(), x, P, self.last_seen_s.copy())
 
     def predict_to(self, t_s: float, nav: NavState, derive_range: bool = True) -> None:
         """Eq. (11) from the bank's time to ``t_s`` (nothing to do when ``t_s`` is not later).
@@ -219,7 +259,9 @@ class TrackBank:
         tracks without a detection in ``detections`` (any of their ids, used or rejected) get
         :func:`uav_tracker.negative_info.miss_update` with the footprint of ``nav`` and
         ``gimbal`` (with the consider bias, their cross covariances too and the range entries
-        from the geometry).  Call it after :meth:`update` on the same frame.
+        from the geometry).  Call it after :meth:`update` on the same frame.  With the particle
+        estimate it then steps it (:meth:`~uav_tracker.particles.ParticleEstimate.step`, the rows
+        measured in the frame re-drawn from the EKF), usable gimbal or not.
 
         Args:
             detections, nav, gimbal: the frame's, as :meth:`update`.
@@ -236,8 +278,12 @@ class TrackBank:
             How many tracks changed (counted in :attr:`misses` too).
         """
         own = [] if self.P_xb is None else [self.P_xb]
-        return self.miss_update_on(self.x, self.P, own + list(cross), detections, nav, gimbal,
-                                   derive_range and self.P_xb is not None, range_m)
+        n = self.miss_update_on(self.x, self.P, own + list(cross), detections, nav, gimbal,
+                                derive_range and self.P_xb is not None, range_m)
+        if self._particles is not None:
+            ekf = TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s)
+            self._particles.step(ekf, self.last_seen_s >= nav.t_s, nav, gimbal)
+        return n
 
     def miss_update_on(self, x: FloatArray, P: FloatArray, biases: Sequence[FloatArray], detections: Detections,
                        nav: NavState, gimbal: GimbalState, derive_range: bool = False,

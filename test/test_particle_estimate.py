@@ -1,0 +1,193 @@
+"""The tracker's particle estimate of long-unseen tracks (uav_tracker.particles.ParticleEstimate in TrackBank)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from uav_msgs_py.geometry.camera import CameraModel
+from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TrackArrays
+from uav_tracker.ekf_config import EkfConfig, without_negative_info
+from uav_tracker.fusion import TeamTracker
+from uav_tracker.particles import ParticleBelief, ParticleModel
+from uav_tracker.track_bank import TrackBank
+
+CAM = CameraModel(fov_rad=math.radians(30.0), width_px=640, height_px=640, range_m=250.0, pixel_sigma_px=2.0)
+# level flight at 100 m over the origin, the camera straight down: the footprint is the square |n|, |e| <= 26.8 m
+NAV = NavState(0.0, np.array([0.0, 0.0, -100.0]), np.array([13.0, 0.0, 0.0]), 0.0, 0.0, 0.0)
+DOWN = GimbalState(0.0, 0.0, math.pi / 2.0, True)
+CFG = EkfConfig(q_velocity=0.1, q_range=1.0, gps_sigma_ned_m=(0.2, 0.2, 0.4), attitude_sigma_rad=(0.0, 0.0, 0.0),
+                los_sigma_rad=0.001, floor_sigma_m=0.1)
+PEST = dataclasses.replace(CFG, particle_estimate_count=300, particle_estimate_seed=3, area_half_width_m=300.0)
+NONE = Detections(0.0, np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
+
+
+def _tracks(*ne: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    x = np.array([[n, e, 0.0, 0.0, math.sqrt(n * n + e * e + 100.0**2)] for n, e in ne])  # L from the geometry
+    P = np.stack([np.diag([400.0, 400.0, 1.0, 1.0, 4.0])] * len(ne))
+    return x, P
+
+
+def _frame(bank: TrackBank, k: int, dets: Detections = NONE, usable: bool = True) -> TrackArrays:
+    """Frame ``k`` at 10 Hz over the origin: predict, update, misses; the published tracks."""
+    t = 0.1 * k
+    nav = dataclasses.replace(NAV, t_s=t)
+    gimbal = dataclasses.replace(DOWN, t_s=t, usable=usable)
+    bank.predict_to(t, nav)
+    bank.update(dataclasses.replace(dets, t_s=t), nav, gimbal)
+    bank.miss_update(dataclasses.replace(dets, t_s=t), nav, gimbal)
+    return bank.arrays()
+
+
+def _spd(P: np.ndarray) -> bool:
+    return bool(np.array_equal(P, np.swapaxes(P, -1, -2)) and (np.linalg.eigvalsh(P) > 0.0).all())
+
+
+def test_an_unseen_track_behind_a_miss_footprint_is_published_outside_it_the_ekf_unchanged() -> None:
+    x, P = _tracks((0.0, 10.0))  # east of the footprint's centre, never seen
+    bank = TrackBank([1], x, P, 0.0, PEST, CAM.focal_px, camera=CAM)
+    plain = TrackBank([1], x, P, 0.0, CFG, CAM.focal_px, camera=CAM)
+    for k in range(10):
+        pub = _frame(bank, k)
+        ekf = _frame(plain, k)
+    assert np.array_equal(bank.x, plain.x) and np.array_equal(bank.P, plain.P)  # the EKF's own state
+    assert np.array_equal(ekf.x, plain.x)
+    half = 0.8 * 100.0 * math.tan(math.radians(15.0))
+    assert pub.x[0, 1] > 10.0 + 5.0  # pushed east, out of the footprint
+    assert abs(pub.x[0, 1]) > 0.5 * half
+    assert pub.P[0, 1, 1] != plain.P[0, 1, 1]
+    assert np.all(pub.P[0, :4, 4] == 0.0) and np.all(pub.P[0, 4, :4] == 0.0)
+    assert pub.x[0, 4] == plain.x[0, 4] and pub.P[0, 4, 4] == plain.P[0, 4, 4]  # the range entry is the EKF's
+
+
+def test_a_track_seen_within_after_s_publishes_the_ekfs_state_exactly() -> None:
+    x, P = _tracks((0.0, 0.0), (0.0, 10.0))
+    bank = TrackBank([1, 2], x, P, 0.0, PEST, CAM.focal_px, camera=CAM)
+    seen_1 = Detections(0.0, np.array([1]), np.zeros((1, 2)))  # track 1 at the image centre
+    pub = _frame(bank, 0, seen_1)
+    for k in range(1, 20):  # 1.9 s unseen: still under particle_estimate_after_s (2 s)
+        assert np.array_equal(pub.x[0], bank.x[0]) and np.array_equal(pub.P[0], bank.P[0])
+        assert not np.array_equal(pub.x[1], bank.x[1])  # never seen: the particles'
+        pub = _frame(bank, k)
+    assert np.array_equal(pub.x[0], bank.x[0]) and np.array_equal(pub.P[0], bank.P[0])
+    for k in range(20, 23):  # past it: the particles'
+        pub = _frame(bank, k)
+    assert not np.array_equal(pub.x[0], bank.x[0])
+
+
+def test_the_published_covariance_stays_symmetric_positive_definite() -> None:
+    x, P = _tracks((0.0, 0.0), (15.0, -10.0), (200.0, 50.0))
+    x[:, 2:4] = [[0.0, 0.0], [0.0, -5.0], [3.0, 3.0]]  # track 1 holds still under the camera: seen now and then
+    from uav_geoloc_sim.components import ekf_config
+    from uav_geoloc_sim.scenario import load_scenario
+
+    # paper's noise model (the consider GPS bias: the range from the geometry) with holdall's tracker options
+    cfg = dataclasses.replace(ekf_config(load_scenario("paper")), negative_info_p_detect=0.1, maneuver_nis_gate=16.0,
+                              particle_estimate_count=300, area_half_width_m=300.0)
+    bank = TrackBank([1, 2, 3], x, P, 0.0, cfg, CAM.focal_px, NAV.p_ned_m, camera=CAM)
+    rng = np.random.default_rng(0)
+    for k in range(500):
+        ids = np.array([1]) if k % 97 == 0 else np.zeros(0, dtype=np.int64)
+        pub = _frame(bank, k, Detections(0.0, ids, np.zeros((ids.shape[0], 2))), usable=bool(rng.random() < 0.7))
+        assert _spd(pub.P), k
+        assert np.isfinite(pub.x).all()
+
+
+def test_banks_of_one_seed_publish_the_same_arrays() -> None:
+    x, P = _tracks((0.0, 5.0), (20.0, -20.0))
+    a, b = (TrackBank([1, 2], x, P, 0.0, PEST, CAM.focal_px, camera=CAM) for _ in range(2))
+    other = TrackBank([1, 2], x, P, 0.0, dataclasses.replace(PEST, particle_estimate_seed=4), CAM.focal_px, camera=CAM)
+    for k in range(40):
+        pa, pb, po = _frame(a, k), _frame(b, k), _frame(other, k)
+        assert np.array_equal(pa.x, pb.x) and np.array_equal(pa.P, pb.P)
+    assert not np.array_equal(pa.x, po.x)
+
+
+def test_off_the_bank_publishes_its_ekf_and_arrays_before_a_step_do_too() -> None:
+    x, P = _tracks((0.0, 10.0))
+    bank = TrackBank([1], x, P, 0.0, PEST, CAM.focal_px, camera=CAM)
+    assert np.array_equal(bank.arrays().x, x)  # not stepped at the bank's time: the EKF's
+    _frame(bank, 0)
+    bank.predict_to(0.1, dataclasses.replace(NAV, t_s=0.1))
+    assert np.array_equal(bank.arrays().x, bank.x)  # predicted past the last step: the EKF's
+
+
+@pytest.mark.parametrize(("change", "name"), [
+    ({"particle_estimate_count": -1}, "particle_estimate_count"),
+    ({"particle_estimate_p_detect": 1.0}, "particle_estimate_p_detect"),
+    ({"particle_estimate_fov_scale": 0.0}, "particle_estimate_fov_scale"),
+    ({"target_turn_interval_s": 0.0}, "target_turn_interval_s"),
+])
+def test_a_bank_refuses_a_bad_particle_setting_by_name(change: dict[str, float], name: str) -> None:
+    x, P = _tracks((0.0, 0.0))
+    with pytest.raises(ValueError, match=name):
+        TrackBank([1], x, P, 0.0, dataclasses.replace(PEST, **change), CAM.focal_px, camera=CAM)
+    with pytest.raises(ValueError, match="camera"):
+        TrackBank([1], x, P, 0.0, PEST, CAM.focal_px)
+
+
+def test_a_teams_tracker_refuses_the_particle_estimate() -> None:
+    x, P = _tracks((0.0, 0.0))
+    with pytest.raises(ValueError, match="particle_estimate_count"):
+        TeamTracker(TrackBank([1], x, P, 0.0, PEST, CAM.focal_px, camera=CAM), 0)
+
+
+def test_run_all_refuses_the_particle_estimate_for_a_team_before_launch() -> None:
+    from bringup import run_all
+
+    args = run_all.build_parser().parse_args(["--duration", "1", "--domain-id", "7", "--scenario", "team2",
+                                             "--planner", "holdall+pest"])
+    with pytest.raises(run_all.UsageError, match="particle_estimate_count"):
+        run_all.validate(args)
+
+
+def test_the_variant_is_holdall_with_the_particle_estimate_and_a_no_camera_yardstick_drops_it() -> None:
+    from uav_geoloc_sim.components import ekf_config, planning_context
+    from uav_geoloc_sim.scenario import load_scenario
+    from uav_planner.policy import make_policy
+
+    s = load_scenario("paper")
+    ctx = planning_context(s)
+    opts = make_policy("holdall+pest", ctx).tracker_options
+    assert opts == {**make_policy("holdall", ctx).tracker_options, "particle_estimate_count": 300}
+    assert "particle_estimate_count" not in without_negative_info(opts)
+    cfg = ekf_config(s)  # the scenario's turn model, as the planning context's
+    assert (cfg.target_turn_angle_rad, cfg.target_turn_interval_s) == (ctx.target_turn_angle_rad,
+                                                                       ctx.target_turn_interval_s)
+
+
+def test_the_moved_particle_belief_repeats_and_reads_any_config_of_its_attributes() -> None:
+    from uav_planner.holdall import HoldAllConfig
+    from uav_planner.search import ParticleBelief as FromSearch
+
+    assert FromSearch is ParticleBelief  # one place
+    hc = HoldAllConfig(search_particles=50, particle_seed=5, p_detect=0.5)
+    plain = ParticleModel(search_particles=50, particle_seed=5, turn_rate_per_s=hc.turn_rate_per_s,
+                          turn_angle_rad=hc.turn_angle_rad, p_detect=0.5)
+    x, P = _tracks((0.0, 10.0), (40.0, 0.0))
+    x[:, 2] = 5.0
+    tracks = TrackArrays(0.0, np.array([1, 2]), x, P, np.full(2, -np.inf))
+    out = []
+    for cfg in (hc, hc, plain):
+        b = ParticleBelief(tracks.ids, cfg, 300.0)
+        b.anchor(np.ones(2, dtype=bool), tracks, 0.0)
+        for k in range(1, 30):
+            p, _ = b.hypotheses(0.1 * k)
+            b.record_miss(np.ones(2, dtype=bool), (np.abs(p) < 20.0).all(axis=2).astype(float))
+        out.append((b.p.copy(), b.v.copy(), b.w.copy()))
+    for o in out[1:]:
+        assert all(np.array_equal(u, v) for u, v in zip(out[0], o))
+
+
+def test_holdall_and_holdall_pest_runs_repeat() -> None:
+    from uav_geoloc_sim.pipeline import run_pipeline
+    from uav_geoloc_sim.scenario import load_scenario
+
+    s = load_scenario("paper")
+    for planner in ("holdall", "holdall+pest"):
+        a, b = (run_pipeline(s, 3, planner=planner, duration_s=15.0) for _ in range(2))
+        for f in dataclasses.fields(a.sums):
+            assert np.array_equal(getattr(a.sums, f.name), getattr(b.sums, f.name)), (planner, f.name)
