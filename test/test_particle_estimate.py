@@ -46,9 +46,11 @@ def _spd(P: np.ndarray) -> bool:
     return bool(np.array_equal(P, np.swapaxes(P, -1, -2)) and (np.linalg.eigvalsh(P) > 0.0).all())
 
 
-def test_an_unseen_track_behind_a_miss_footprint_is_published_outside_it_the_ekf_unchanged() -> None:
+@pytest.mark.parametrize("covariance", [False, True])
+def test_an_unseen_track_behind_a_miss_footprint_is_published_outside_it_the_ekf_unchanged(covariance: bool) -> None:
     x, P = _tracks((0.0, 10.0))  # east of the footprint's centre, never seen
-    bank = TrackBank([1], x, P, 0.0, PEST, CAM.focal_px, camera=CAM)
+    cfg = dataclasses.replace(PEST, particle_estimate_covariance=covariance)
+    bank = TrackBank([1], x, P, 0.0, cfg, CAM.focal_px, camera=CAM)
     plain = TrackBank([1], x, P, 0.0, CFG, CAM.focal_px, camera=CAM)
     for k in range(10):
         pub = _frame(bank, k)
@@ -58,9 +60,12 @@ def test_an_unseen_track_behind_a_miss_footprint_is_published_outside_it_the_ekf
     half = 0.8 * 100.0 * math.tan(math.radians(15.0))
     assert pub.x[0, 1] > 10.0 + 5.0  # pushed east, out of the footprint
     assert abs(pub.x[0, 1]) > 0.5 * half
+    assert pub.x[0, 4] == plain.x[0, 4] and pub.P[0, 4, 4] == plain.P[0, 4, 4]  # the range entry is the EKF's
+    if not covariance:  # the mean only: the EKF's covariance
+        assert np.array_equal(pub.P, plain.P)
+        return
     assert pub.P[0, 1, 1] != plain.P[0, 1, 1]
     assert np.all(pub.P[0, :4, 4] == 0.0) and np.all(pub.P[0, 4, :4] == 0.0)
-    assert pub.x[0, 4] == plain.x[0, 4] and pub.P[0, 4, 4] == plain.P[0, 4, 4]  # the range entry is the EKF's
 
 
 def test_a_track_seen_within_after_s_publishes_the_ekfs_state_exactly() -> None:
@@ -86,7 +91,8 @@ def test_the_published_covariance_stays_symmetric_positive_definite() -> None:
 
     # paper's noise model (the consider GPS bias: the range from the geometry) with holdall's tracker options
     cfg = dataclasses.replace(ekf_config(load_scenario("paper")), negative_info_p_detect=0.1, maneuver_nis_gate=16.0,
-                              particle_estimate_count=300, area_half_width_m=300.0)
+                              particle_estimate_count=300, particle_estimate_covariance=True,
+                              area_half_width_m=300.0)
     bank = TrackBank([1, 2, 3], x, P, 0.0, cfg, CAM.focal_px, NAV.p_ned_m, camera=CAM)
     rng = np.random.default_rng(0)
     for k in range(500):
@@ -153,6 +159,7 @@ def test_the_variant_is_holdall_with_the_particle_estimate_and_a_no_camera_yards
     ctx = planning_context(s)
     opts = make_policy("holdall+pest", ctx).tracker_options
     assert opts == {**make_policy("holdall", ctx).tracker_options, "particle_estimate_count": 300}
+    assert make_policy("holdall+pestcov", ctx).tracker_options == {**opts, "particle_estimate_covariance": True}
     assert "particle_estimate_count" not in without_negative_info(opts)
     cfg = ekf_config(s)  # the scenario's turn model, as the planning context's
     assert (cfg.target_turn_angle_rad, cfg.target_turn_interval_s) == (ctx.target_turn_angle_rad,
@@ -187,7 +194,7 @@ def test_holdall_and_holdall_pest_runs_repeat() -> None:
     from uav_geoloc_sim.scenario import load_scenario
 
     s = load_scenario("paper")
-    for planner in ("holdall", "holdall+pest"):
+    for planner in ("holdall", "holdall+pest", "holdall+pestcov"):
         a, b = (run_pipeline(s, 3, planner=planner, duration_s=15.0) for _ in range(2))
         for f in dataclasses.fields(a.sums):
             assert np.array_equal(getattr(a.sums, f.name), getattr(b.sums, f.name)), (planner, f.name)

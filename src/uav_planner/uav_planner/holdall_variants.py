@@ -1,7 +1,7 @@
 """The registered ``holdall`` policies: ``holdall`` itself, its ablations, the earlier releases'
 ``holdall-v1``, ``holdall-v2`` and ``holdall-v3``, ``holdall-v2``'s development variants
 ``holdall-v2+<x>``, ``holdall-v3``'s with the tracker's negative information ``holdall-v3+neginfo<x>`` and
-``holdall+pest`` (the tracker's particle estimate of long-unseen tracks).
+``holdall+pest``, ``holdall+pestcov`` (the tracker's particle estimate of long-unseen tracks).
 
 Each name is :mod:`uav_planner.holdall`'s manager with a :class:`~uav_planner.holdall.HoldAllConfig`
 of its own switches, the loiter path (or the fly-to-point one without it) and the tracker options
@@ -137,5 +137,8 @@ for _suffix, _opts in _NEGINFO.items():
     register(f"holdall-v3+{_suffix}")(_make(f"holdall-v3+{_suffix}", _opts, **HOLDALL_V3))
 
 # holdall with the tracker's particle estimate of long-unseen tracks (uav_tracker.particles.ParticleEstimate:
-# 300 particles per track, published for tracks unseen over 2 s; issue 9's re-acquisition after unseen turns)
-register("holdall+pest")(_make("holdall+pest", {**HOLDALL_TRACKER, "particle_estimate_count": 300}, **HOLDALL_V3))
+# 300 particles per track, their mean published for tracks unseen over 2 s, with the EKF's covariance; issue
+# 9's re-acquisition after unseen turns); +pestcov publishes the particles' covariance too
+_PEST: dict[str, float | int] = {**HOLDALL_TRACKER, "particle_estimate_count": 300}
+register("holdall+pest")(_make("holdall+pest", _PEST, **HOLDALL_V3))
+register("holdall+pestcov")(_make("holdall+pestcov", {**_PEST, "particle_estimate_covariance": True}, **HOLDALL_V3))

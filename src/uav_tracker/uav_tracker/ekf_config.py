@@ -79,11 +79,15 @@ class EkfConfig:
             EKF's estimate when the track is measured, moved by the targets' turn model, weighted
             down inside the measured footprint of usable frames without a detection), and a
             track unseen for longer than ``particle_estimate_after_s`` is published with the
-            particles' mean and covariance instead of the EKF's (the EKF's own state is kept).
+            particles' mean (and, with ``particle_estimate_covariance``, covariance) instead of
+            the EKF's (the EKF's own state is kept).
             Needs the camera model; a team's tracker refuses it.  Departs from the paper
             (``holdall+pest``).
         particle_estimate_after_s: how long a track is unseen before its particle estimate is
             published.
+        particle_estimate_covariance: publish the particles' covariance with their mean (the
+            position/velocity block, its cross terms with the range entry zero); False: the
+            mean only, with the EKF's covariance.
         particle_estimate_p_detect: the detection probability of a particle inside a usable
             frame's footprint.
         particle_estimate_fov_scale: the FOV of that footprint, as a fraction of the camera's.
@@ -139,6 +143,9 @@ class EkfConfig:
     particle_estimate_after_s: float = field(default=2.0, metadata=ros_param(
         "particle_estimate_after_s", "how long a track is unseen before its particle estimate is published",
         "s", 0.0, 3600.0))
+    particle_estimate_covariance: bool = field(default=False, metadata=ros_param(
+        "particle_estimate_covariance", "publish the particles' covariance with their mean (false: the mean "
+        "with the EKF's covariance)"))
     particle_estimate_p_detect: float = field(default=0.97, metadata=ros_param(
         "particle_estimate_p_detect", "detection probability of a particle inside a usable frame's footprint",
         "", 0.001, 0.999))

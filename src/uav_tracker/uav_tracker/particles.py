@@ -335,15 +335,17 @@ class ParticleEstimate:
         self.cov = 0.5 * (C + C.transpose(0, 2, 1)) + _ESTIMATE_JITTER
         self.t_s = t_s
 
-    def publish(self, x: FloatArray, P: FloatArray, rows: NDArray[np.bool_]) -> None:
+    def publish(self, x: FloatArray, P: FloatArray, rows: NDArray[np.bool_], covariance: bool) -> None:
         """Put the particle estimate of ``rows`` into tracks' ``x`` (n, 5) and ``P`` (n, 5, 5), in place.
 
-        ``x[:, :4]`` and ``P[:, :4, :4]`` of those rows become :attr:`mean` and :attr:`cov`, the
-        cross terms between them and the range entry zero (so P stays positive definite); the
-        range entry is kept.
+        ``x[:, :4]`` of those rows becomes :attr:`mean`; with ``covariance``, ``P[:, :4, :4]``
+        becomes :attr:`cov` and the cross terms between it and the range entry zero (so P stays
+        positive definite), otherwise P is left as it is.  The range entry is kept.
         """
         if rows.any():
             x[rows, :4] = self.mean[rows]
+            if not covariance:
+                return
             P[rows, :4, :4] = self.cov[rows]
             P[rows, :4, 4] = 0.0
             P[rows, 4, :4] = 0.0

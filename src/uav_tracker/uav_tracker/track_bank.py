@@ -82,7 +82,7 @@ class TrackBank:
 
     With ``cfg.particle_estimate_count`` the bank also keeps a
     :class:`~uav_tracker.particles.ParticleEstimate` that :meth:`miss_update` steps, and
-    :meth:`arrays` hands out its mean and covariance for the tracks unseen longer than
+    :meth:`arrays` hands out its mean (and covariance) for the tracks unseen longer than
     ``cfg.particle_estimate_after_s`` (the EKF's own state is not changed by it).
     """
 
@@ -169,14 +169,16 @@ class TrackBank:
         """A snapshot of every track (copies: the caller may keep it).
 
         With the particle estimate, the tracks unseen for longer than
-        ``cfg.particle_estimate_after_s`` carry its mean and covariance
+        ``cfg.particle_estimate_after_s`` carry its mean (and covariance, with
+        ``cfg.particle_estimate_covariance``)
         (:meth:`~uav_tracker.particles.ParticleEstimate.publish`) when it was stepped at the
         bank's time (:meth:`miss_update` of this frame); otherwise every track is the EKF's.
         """
         x, P = self.x.copy(), self.P.copy()
         pe = self._particles
         if pe is not None and pe.t_s == self.t_s:
-            pe.publish(x, P, self.t_s - self.last_seen_s > self.cfg.particle_estimate_after_s)
+            pe.publish(x, P, self.t_s - self.last_seen_s > self.cfg.particle_estimate_after_s,
+                       self.cfg.particle_estimate_covariance)
         return TrackArrays(self.t_s, self.ids.copy(), x, P, self.last_seen_s.copy())
 
     def predict_to(self, t_s: float, nav: NavState, derive_range: bool = True) -> None:
