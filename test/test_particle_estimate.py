@@ -83,6 +83,22 @@ def test_a_track_seen_within_after_s_publishes_the_ekfs_state_exactly() -> None:
     assert not np.array_equal(pub.x[0], bank.x[0])
 
 
+def test_a_rejected_detection_is_no_miss_for_the_particles() -> None:
+    """A track detected in the footprint's centre every frame but with a NaN pixel (rejected): the
+    EKF takes neither an update nor a miss, and the particles are not weighted down either (they
+    were, before: the mass of the search went to ~1e-6 in four frames)."""
+    x, P = _tracks((0.0, 0.0))
+    bank = TrackBank([1], x, P, 0.0, PEST, CAM.focal_px, camera=CAM)
+    nan = Detections(0.0, np.array([1]), np.array([[np.nan, 0.0]]))
+    for k in range(4):
+        _frame(bank, k, nan)
+    assert bank.rejected == 4 and bank.misses == 0
+    assert bank._particles is not None and bank._particles.belief.mass[0] == 1.0
+    for k in range(4, 6):  # no detection at all: now it is a miss
+        _frame(bank, k)
+    assert bank._particles.belief.mass[0] < 0.9
+
+
 def test_the_published_covariance_stays_symmetric_positive_definite() -> None:
     x, P = _tracks((0.0, 0.0), (15.0, -10.0), (200.0, 50.0))
     x[:, 2:4] = [[0.0, 0.0], [0.0, -5.0], [3.0, 3.0]]  # track 1 holds still under the camera: seen now and then

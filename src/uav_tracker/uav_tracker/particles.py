@@ -311,18 +311,21 @@ class ParticleEstimate:
         self.mean = np.zeros((n, 4))
         self.cov = np.zeros((n, 4, 4))
 
-    def step(self, tracks: TrackArrays, seen: NDArray[np.bool_], nav: NavState, gimbal: GimbalState) -> None:
+    def step(self, tracks: TrackArrays, seen: NDArray[np.bool_], missed: NDArray[np.bool_], nav: NavState,
+             gimbal: GimbalState) -> None:
         """One frame: anchor ``seen`` rows (and undrawn ones) on ``tracks``, move, weight the misses.
 
         Args:
             tracks: the EKF's tracks at the frame's time ``tracks.t_s`` (only ``x`` and ``P`` read).
             seen: the rows measured in the frame (n,).
+            missed: the rows the frame has no detection of (n,): a row detected but not measured
+                (its detection rejected) is neither re-drawn nor weighted down, only moved.
             nav, gimbal: the frame's navigation solution and measured gimbal angles.
         """
         b, t_s = self.belief, tracks.t_s
         b.anchor(seen | ~b.anchored, tracks, t_s)
         p, _ = b.hypotheses(t_s)
-        unseen = ~seen
+        unseen = missed & ~seen
         if gimbal.usable and unseen.any():
             inside = np.zeros(p.shape[:2])
             inside[unseen] = footprint_inside(p[unseen], nav, gimbal, self.camera)
@@ -341,6 +344,11 @@ class ParticleEstimate:
         ``x[:, :4]`` of those rows becomes :attr:`mean`; with ``covariance``, ``P[:, :4, :4]``
         becomes :attr:`cov` and the cross terms between it and the range entry zero (so P stays
         positive definite), otherwise P is left as it is.  The range entry is kept.
+
+        Args:
+            x, P: the tracks' states and covariances to publish, changed in place.
+            rows: the tracks that take the particle estimate (n,).
+            covariance: also put the particles' covariance in.
         """
         if rows.any():
             x[rows, :4] = self.mean[rows]

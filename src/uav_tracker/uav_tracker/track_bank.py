@@ -284,8 +284,13 @@ class TrackBank:
                                 derive_range and self.P_xb is not None, range_m)
         if self._particles is not None:
             ekf = TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s)
-            self._particles.step(ekf, self.last_seen_s >= nav.t_s, nav, gimbal)
+            self._particles.step(ekf, self.last_seen_s >= nav.t_s, self._missed(detections), nav, gimbal)
         return n
+
+    def _missed(self, detections: Detections) -> NDArray[np.bool_]:
+        """The rows without a detection in ``detections`` (n,): a rejected detection is no miss."""
+        missed: NDArray[np.bool_] = ~(self.ids[:, None] == detections.ids[None, :]).any(axis=1)  # np.isin's, cheaper
+        return missed
 
     def miss_update_on(self, x: FloatArray, P: FloatArray, biases: Sequence[FloatArray], detections: Detections,
                        nav: NavState, gimbal: GimbalState, derive_range: bool = False,
@@ -313,8 +318,7 @@ class TrackBank:
             return 0
         if range_m is not None and range_m != cam.range_m:  # another aircraft's camera: its own range
             cam = dataclasses.replace(cam, range_m=float(range_m))
-        missed = ~(self.ids[:, None] == detections.ids[None, :]).any(axis=1)  # np.isin's, without its overhead
-        rows = np.flatnonzero(missed)
+        rows = np.flatnonzero(self._missed(detections))
         if rows.shape[0] == 0:
             return 0
         assert self.cfg.negative_info_p_detect is not None
