@@ -292,8 +292,8 @@ class ParticleEstimate:
     frame's time by the belief's turn model and, when the gimbal is usable, weights the unseen
     tracks' particles down inside the frame's measured footprint
     (:func:`uav_tracker.negative_info.footprint_inside`, the camera given already FOV-scaled),
-    resampling as the belief does.  :attr:`mean` (n, 4) and :attr:`cov` (n, 4, 4) are then the
-    weighted particles' position/velocity mean and covariance (symmetric, plus a small jitter).
+    resampling as the belief does.  :meth:`publish` takes the weighted particles' position/velocity
+    mean (and covariance: symmetric, plus a small jitter) when a track needs them.
 
     Args:
         ids: the tracks' ids (n,), the bank's row order.
@@ -306,10 +306,7 @@ class ParticleEstimate:
                  camera: CameraModel) -> None:
         self.belief = ParticleBelief(ids, model, area_half_width_m)
         self.camera = camera
-        n = ids.shape[0]
         self.t_s = -math.inf  # the time of the last step (nothing stepped yet)
-        self.mean = np.zeros((n, 4))
-        self.cov = np.zeros((n, 4, 4))
 
     def step(self, tracks: TrackArrays, seen: NDArray[np.bool_], missed: NDArray[np.bool_], nav: NavState,
              gimbal: GimbalState) -> None:
@@ -330,20 +327,16 @@ class ParticleEstimate:
             inside = np.zeros(p.shape[:2])
             inside[unseen] = footprint_inside(p[unseen], nav, gimbal, self.camera)
             b.record_miss(unseen, inside)
-        X = np.concatenate([b.p, b.v], axis=2)  # (n, K, 4)
-        w = b.w
-        self.mean = np.einsum("nk,nkd->nd", w, X)
-        d = X - self.mean[:, None, :]
-        C = np.einsum("nk,nki,nkj->nij", w, d, d)
-        self.cov = 0.5 * (C + C.transpose(0, 2, 1)) + _ESTIMATE_JITTER
         self.t_s = t_s
 
     def publish(self, x: FloatArray, P: FloatArray, rows: NDArray[np.bool_], covariance: bool) -> None:
         """Put the particle estimate of ``rows`` into tracks' ``x`` (n, 5) and ``P`` (n, 5, 5), in place.
 
-        ``x[:, :4]`` of those rows becomes :attr:`mean`; with ``covariance``, ``P[:, :4, :4]``
-        becomes :attr:`cov` and the cross terms between it and the range entry zero (so P stays
-        positive definite), otherwise P is left as it is.  The range entry is kept.
+        ``x[:, :4]`` of those rows becomes the weighted particles' mean; with ``covariance``,
+        ``P[:, :4, :4]`` becomes their covariance and the cross terms between it and the range
+        entry zero (so P stays positive definite), otherwise P is left as it is.  The range entry
+        is kept.  The moments are taken here, from the belief as the last :meth:`step` left it
+        (every track's, in one batch), and only when some track takes them.
 
         Args:
             x, P: the tracks' states and covariances to publish, changed in place.
@@ -351,9 +344,14 @@ class ParticleEstimate:
             covariance: also put the particles' covariance in.
         """
         if rows.any():
-            x[rows, :4] = self.mean[rows]
+            b = self.belief
+            X = np.concatenate([b.p, b.v], axis=2)  # (n, K, 4)
+            mean = np.einsum("nk,nkd->nd", b.w, X)
+            x[rows, :4] = mean[rows]
             if not covariance:
                 return
-            P[rows, :4, :4] = self.cov[rows]
+            d = X - mean[:, None, :]
+            C = np.einsum("nk,nki,nkj->nij", b.w, d, d)
+            P[rows, :4, :4] = (0.5 * (C + C.transpose(0, 2, 1)) + _ESTIMATE_JITTER)[rows]
             P[rows, :4, 4] = 0.0
             P[rows, 4, :4] = 0.0
