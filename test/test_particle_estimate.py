@@ -11,7 +11,7 @@ import pytest
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TrackArrays
 from uav_tracker.ekf_config import EkfConfig, without_negative_info
-from uav_tracker.fusion import TeamTracker
+from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.particles import ParticleBelief, ParticleModel
 from uav_tracker.track_bank import TrackBank
 
@@ -151,19 +151,63 @@ def test_a_bank_refuses_a_bad_particle_setting_by_name(change: dict[str, float],
         TrackBank([1], x, P, 0.0, PEST, CAM.focal_px)
 
 
-def test_a_teams_tracker_refuses_the_particle_estimate() -> None:
+def _team_frame(tk: TeamTracker, k: int, own_usable: bool, heard_dets: Detections | None) -> TrackArrays:
+    """Frame ``k`` of aircraft 0's team tracker: its own camera straight down over (0, -300) (usable or
+    not, seeing nothing), and aircraft 1's frame over the origin delivered (None: nothing heard)."""
+    t = 0.1 * k
+    nav0 = dataclasses.replace(NAV, t_s=t, p_ned_m=np.array([0.0, -300.0, -100.0]))
+    own = Measurement(k, 0, dataclasses.replace(NONE, t_s=t), nav0, dataclasses.replace(DOWN, t_s=t, usable=own_usable))
+    heard = [] if heard_dets is None else [Measurement(k, 1, dataclasses.replace(heard_dets, t_s=t),
+                                                       dataclasses.replace(NAV, t_s=t), dataclasses.replace(DOWN, t_s=t))]
+    return tk.step(k, nav0, own, heard)
+
+
+@pytest.mark.parametrize("consider", [False, True], ids=["paper-ekf", "consider"])
+def test_a_teams_tracker_pushes_its_particles_out_of_a_delivered_frames_footprint(consider: bool) -> None:
+    """Aircraft 0 is blind or looks elsewhere; aircraft 1's frames over the origin, delivered, miss
+    the track at (0, 10): its published mean leaves aircraft 1's footprint, the EKF's does not (no
+    negative information), and without the link it stays where it was."""
+    bias = {"gps_bias_sigma_ned_m": (2.0, 2.0, 4.0), "gps_bias_tau_s": 60.0} if consider else {}
+    cfg = dataclasses.replace(PEST, **bias)
+    x, P = _tracks((0.0, 10.0))
+    out = {}
+    for label, usable, dets in (("link", False, NONE), ("link+own", True, NONE), ("deaf", True, None)):
+        tk = TeamTracker(TrackBank([1], x, P, 0.0, cfg, CAM.focal_px, np.array([0.0, -300.0, -100.0]), camera=CAM), 0)
+        for k in range(10):
+            pub = _team_frame(tk, k, usable, dets)
+        assert tk.bank.misses == 0 and abs(tk.bank.x[0, 1] - 10.0) < 1.0  # the EKF takes no miss
+        out[label] = pub.x[0, 1]
+    half = 0.8 * 100.0 * math.tan(math.radians(15.0))
+    assert out["link"] > 10.0 + 5.0 and out["link"] > 0.5 * half  # pushed east, out of aircraft 1's footprint
+    assert out["link+own"] == out["link"]  # the own frame over (0, -300) holds none of the particles
+    assert abs(out["deaf"] - 10.0) < 3.0
+
+
+def test_a_teams_tracker_redraws_a_track_detected_by_another_aircraft() -> None:
+    """A delivered detection re-anchors the track's particles on the EKF: while it is recent the
+    published track is the EKF's to the bit; once unseen past after_s again, the particles'."""
     x, P = _tracks((0.0, 0.0))
-    with pytest.raises(ValueError, match="particle_estimate_count"):
-        TeamTracker(TrackBank([1], x, P, 0.0, PEST, CAM.focal_px, camera=CAM), 0)
+    tk = TeamTracker(TrackBank([1], x, P, 0.0, PEST, CAM.focal_px, np.array([0.0, -300.0, -100.0]), camera=CAM), 0)
+    for k in range(25):
+        pub = _team_frame(tk, k, False, NONE)
+    assert not np.array_equal(pub.x, tk.bank.x)  # unseen, never detected: the particles'
+    pub = _team_frame(tk, 25, False, Detections(0.0, np.array([1]), np.zeros((1, 2))))
+    assert tk.bank.last_seen_s[0] == pytest.approx(2.5)
+    for k in range(26, 45):
+        assert np.array_equal(pub.x, tk.bank.x) and np.array_equal(pub.P, tk.bank.P)
+        pub = _team_frame(tk, k, False, None)
+    for k in range(45, 48):
+        pub = _team_frame(tk, k, False, None)
+    assert not np.array_equal(pub.x, tk.bank.x)
 
 
-def test_run_all_refuses_the_particle_estimate_for_a_team_before_launch() -> None:
+def test_run_all_takes_the_particle_estimate_for_a_team() -> None:
     from bringup import run_all
 
     args = run_all.build_parser().parse_args(["--duration", "1", "--domain-id", "7", "--scenario", "team2",
                                              "--planner", "holdall+pest"])
-    with pytest.raises(run_all.UsageError, match="particle_estimate_count"):
-        run_all.validate(args)
+    plan = run_all.validate(args)
+    assert plan.tracker_options["particle_estimate_count"] == 300
 
 
 def test_the_variant_is_holdall_with_the_particle_estimate_and_a_no_camera_yardstick_drops_it() -> None:

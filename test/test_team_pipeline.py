@@ -175,6 +175,18 @@ def test_step_team_is_every_trackers_own_step(team3_frames, policy, lossy, seed,
     _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history)
 
 
+def _links(frames, lossy, rng):
+    """Each tracker's heard list of a frame: every other aircraft's measurement (perfect), or 70% of
+    them and 30% of the time the next aircraft's of two frames before, late (lossy, drawn with rng)."""
+    def links(f, meas):
+        if not lossy:
+            return [[m for m in meas if m.sender != k] for k in range(3)]
+        return [[m for m in meas if m.sender != k and rng.random() < 0.7]
+                + ([frames[f - 2][0][(k + 1) % 3]] if f >= 2 and rng.random() < 0.3 else []) for k in range(3)]
+
+    return links
+
+
 @pytest.mark.parametrize(("lossy", "history"), [(True, (0, 0, 2)), (False, (0, 0, 0))], ids=["lossy", "perfect"])
 def test_step_team_with_the_negative_information_is_every_trackers_own_step(team3_frames, lossy, history):
     """The stack applies each measurement's misses after its update, tracker by tracker: the
@@ -183,16 +195,24 @@ def test_step_team_with_the_negative_information_is_every_trackers_own_step(team
     s, cues, frames = team3_frames
     options = make_aircraft_policy("team-holdall+neginfo1", team_planning_contexts(s), 0).tracker_options
     assert options["negative_info_p_detect"] == 0.1
-    rng = np.random.default_rng(7)
-
-    def links(f, meas):
-        if not lossy:
-            return [[m for m in meas if m.sender != k] for k in range(3)]
-        return [[m for m in meas if m.sender != k and rng.random() < 0.7]
-                + ([frames[f - 2][0][(k + 1) % 3]] if f >= 2 and rng.random() < 0.3 else []) for k in range(3)]
-
+    links = _links(frames, lossy, np.random.default_rng(7))
     alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history)
     assert all(tk.bank.misses > 20 for tk in alone)
+
+
+@pytest.mark.parametrize(("lossy", "history"), [(True, (0, 0, 2)), (False, (0, 0, 0))], ids=["lossy", "perfect"])
+@pytest.mark.parametrize("neginfo", [False, True], ids=["plain", "neginfo"])
+def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_frames, lossy, history, neginfo):
+    """Each tracker's particle estimate is stepped once after the stack's frame over the cameras it
+    applied: the published tracks (the particles' mean for tracks unseen past after_s) to the bit."""
+    s, cues, frames = team3_frames
+    policy = "team-holdall+neginfo1" if neginfo else "team-holdall"
+    options = {**make_aircraft_policy(policy, team_planning_contexts(s), 0).tracker_options,
+               "particle_estimate_count": 40, "particle_estimate_after_s": 0.5}
+    links = _links(frames, lossy, np.random.default_rng(3))
+    alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history)
+    for tk in alone:  # the estimate is published: not the EKF's state for the long-unseen tracks
+        assert tk.bank.keeps_estimate and not np.array_equal(tk.bank.arrays().x, tk.bank.x)
 
 
 def test_step_team_carries_the_other_biases_through_gate_resets(team3_frames):

@@ -122,9 +122,6 @@ def validate(args: argparse.Namespace) -> Plan:
         raise UsageError(f"--planner: {exc}") from None
     except Exception as exc:  # a user's class that fails to construct
         raise UsageError(f"--planner: {args.planner!r} cannot be built: {type(exc).__name__}: {exc}") from None
-    if team and tracker_options.get("particle_estimate_count", 0) > 0:  # the team's tracker refuses it
-        raise UsageError(f"--planner: {args.planner!r} sets the tracker's particle_estimate_count, which a team's "
-                         "tracker does not support (one-UAV runs only)")
     uavs = run_uavs(s, args.uav)
     args.uav = uavs[0]
     external: tuple[str, ...] = ()

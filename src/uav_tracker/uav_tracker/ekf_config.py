@@ -81,7 +81,8 @@ class EkfConfig:
             track unseen for longer than ``particle_estimate_after_s`` is published with the
             particles' mean (and, with ``particle_estimate_covariance``, covariance) instead of
             the EKF's (the EKF's own state is kept).
-            Needs the camera model; a team's tracker refuses it.  Departs from the paper
+            Needs the camera model; a team's tracker steps it over every camera frame it
+            applies (:mod:`uav_tracker.fusion`).  Departs from the paper
             (``holdall+pest``).
         particle_estimate_after_s: how long a track is unseen before its particle estimate is
             published.

@@ -46,6 +46,15 @@ detection).  The miss maps the state's errors whatever they are correlated with,
 own bias's and every other bias's cross covariance go through the same map; the range entries
 are derived after the frame, as for the updates.
 
+**The particle estimate** (``EkfConfig.particle_estimate_count``, :mod:`uav_tracker.particles`).
+A team's tracker steps it once per frame, after the frame's updates and re-anchoring
+(:meth:`TeamTracker.step_estimate`): the tracks whose last detection time changed in the frame
+(by any camera, late measurements included) are re-drawn from the EKF, every particle is moved
+once, and each usable camera frame applied on time weights the tracks it missed down inside
+its own footprint (its aircraft's navigation solution and gimbal, the estimate's FOV, its
+camera range).  A late measurement's misses are not applied to the particles (an
+approximation: they have moved on since its frame, and the EKF's replay has the misses).
+
 **Out of sequence.**  Measurements within a frame are applied in team order (sender 0 first),
 whoever sent them.  A measurement that arrives late (the link's latency) is applied as if it
 had arrived on time: the tracker keeps, for the last ``history_frames`` frames, the bank's
@@ -56,7 +65,7 @@ exactly the filter that had every measurement at its own frame.  A measurement o
 history is dropped and counted in :attr:`TeamTracker.stale`.
 
 With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV tracker's
-``predict_to``, ``update`` and ``miss_update``, nothing else.
+``predict_to``, ``update`` and ``miss_update`` (which steps the particle estimate), nothing else.
 
 **A team in one process.**  :func:`uav_tracker.team_step.step_team` steps every aircraft's
 tracker of a frame as one stack (the in-process pipeline); a tracker node runs
@@ -211,8 +220,7 @@ class TeamTracker:
             frames' misses (None: every aircraft's as the bank's own camera's).
 
     Raises:
-        ValueError: ``history_frames`` negative, or the bank keeps a particle estimate
-            (``particle_estimate_count``: one-UAV trackers only).
+        ValueError: ``history_frames`` negative.
 
     Attributes:
         bank: the track bank.
@@ -227,9 +235,6 @@ class TeamTracker:
                  camera_ranges_m: Sequence[float] | None = None) -> None:
         if history_frames < 0:
             raise ValueError(f"history_frames must be >= 0, got {history_frames}")
-        if bank.cfg.particle_estimate_count > 0:
-            raise ValueError("particle_estimate_count: a team's tracker keeps no particle estimate (a one-UAV "
-                             f"tracker's option), got {bank.cfg.particle_estimate_count}")
         self.camera_ranges_m = None if camera_ranges_m is None else tuple(float(r) for r in camera_ranges_m)
         self.bank = bank
         self.uav_index = int(uav_index)
@@ -306,13 +311,13 @@ class TeamTracker:
             if b.P_xb is None:  # the paper's EKF: L is a state the measurement uses
                 reanchor_range(b, m.nav.p_ned_m)
                 b.update(m.detections, m.nav, m.gimbal)
-                b.miss_update(m.detections, m.nav, m.gimbal, range_m=range_m)
+                b.miss_update(m.detections, m.nav, m.gimbal, range_m=range_m, estimate=False)
                 continue
             if detected:
                 self._apply_consider(m)
             if misses:  # every bias's cross covariance through the miss's map; L after the frame
                 b.miss_update(m.detections, m.nav, m.gimbal, list(self.cross_bias.values()), derive_range=False,
-                              range_m=range_m)
+                              range_m=range_m, estimate=False)
 
     def _apply_consider(self, m: Measurement) -> None:
         """One measurement of aircraft j with the consider bias.
@@ -367,6 +372,7 @@ class TeamTracker:
         Returns:
             The tracks after the frame (``L`` anchored on the own aircraft).
         """
+        seen_before = self.bank.last_seen_s.copy() if self.steps_estimate else None
         self._predict(nav.t_s, nav)
         now = [] if own is None else [own]
         late: dict[int, list[Measurement]] = {}
@@ -408,4 +414,34 @@ class TeamTracker:
                     _anchor_own(self.bank, e.nav.p_ned_m, self.cross_bias)
         if self.reanchor:
             _anchor_own(self.bank, nav.p_ned_m, self.cross_bias)
+        if seen_before is not None:
+            self.step_estimate(seen_before, now)
         return self.bank.arrays()
+
+    @property
+    def steps_estimate(self) -> bool:
+        """Whether :meth:`step` steps the bank's particle estimate itself (a team's, re-anchoring tracker)."""
+        return self.reanchor and self.bank.keeps_estimate
+
+    def step_estimate(self, seen_before: FloatArray, measurements: Iterable[Measurement]) -> None:
+        """The bank's particle estimate after a frame: once, over every camera frame applied on time.
+
+        The rows whose last detection time changed in the frame (``seen_before``: the bank's
+        :attr:`~uav_tracker.track_bank.TrackBank.last_seen_s` before it; a late measurement's
+        rows too) are re-drawn from the EKF, then each usable frame of ``measurements`` weights
+        its misses down inside its own camera's footprint
+        (:meth:`~uav_tracker.track_bank.TrackBank.step_estimate`).  A late measurement's misses
+        are not applied to the particles (they have moved on since its frame; the EKF's replay
+        has them).  Nothing without the particle estimate or for one aircraft (``reanchor=False``:
+        its bank steps the estimate in ``miss_update``, as one UAV's).
+
+        Args:
+            seen_before: the bank's last detection times before the frame (n,).
+            measurements: the frame's measurements applied on time (the own one and the link's).
+        """
+        if not self.steps_estimate:
+            return
+        b = self.bank
+        frames = [(m.detections, m.nav, m.gimbal, self.camera_range_of(m.sender))
+                  for m in sorted(measurements, key=lambda m: m.sender) if m.gimbal.usable]
+        b.step_estimate(b.last_seen_s != seen_before, frames)

@@ -15,6 +15,7 @@ Pure numpy, no ROS.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -310,7 +311,7 @@ class ParticleEstimate:
 
     def step(self, tracks: TrackArrays, seen: NDArray[np.bool_], missed: NDArray[np.bool_], nav: NavState,
              gimbal: GimbalState) -> None:
-        """One frame: anchor ``seen`` rows (and undrawn ones) on ``tracks``, move, weight the misses.
+        """One frame of one camera: anchor ``seen`` rows (and undrawn ones) on ``tracks``, move, weight the misses.
 
         Args:
             tracks: the EKF's tracks at the frame's time ``tracks.t_s`` (only ``x`` and ``P`` read).
@@ -319,14 +320,32 @@ class ParticleEstimate:
                 (its detection rejected) is neither re-drawn nor weighted down, only moved.
             nav, gimbal: the frame's navigation solution and measured gimbal angles.
         """
+        self.step_frames(tracks, seen, [(missed, nav, gimbal, self.camera)])
+
+    def step_frames(self, tracks: TrackArrays, seen: NDArray[np.bool_],
+                    frames: Sequence[tuple[NDArray[np.bool_], NavState, GimbalState, CameraModel]]) -> None:
+        """:meth:`step` with the misses of several cameras' frames of the same time (a team's tracker).
+
+        The ``seen`` rows (and undrawn ones) are re-drawn and every particle moved once; then each
+        usable frame in turn weights the rows it missed and no camera measured down inside its own
+        footprint (its aircraft's navigation solution, gimbal and camera), resampling as the
+        belief does.
+
+        Args:
+            tracks, seen: as :meth:`step` (``seen``: the rows any of the frames, or a late
+                measurement applied since the last step, measured).
+            frames: per camera frame, the rows it has no detection of, its navigation solution,
+                measured gimbal angles and camera (FOV scaled as :attr:`camera`; its own range).
+        """
         b, t_s = self.belief, tracks.t_s
         b.anchor(seen | ~b.anchored, tracks, t_s)
         p, _ = b.hypotheses(t_s)
-        unseen = missed & ~seen
-        if gimbal.usable and unseen.any():
-            inside = np.zeros(p.shape[:2])
-            inside[unseen] = footprint_inside(p[unseen], nav, gimbal, self.camera)
-            b.record_miss(unseen, inside)
+        for missed, nav, gimbal, camera in frames:
+            unseen = missed & ~seen
+            if gimbal.usable and unseen.any():
+                inside = np.zeros(p.shape[:2])
+                inside[unseen] = footprint_inside(p[unseen], nav, gimbal, camera)
+                b.record_miss(unseen, inside)
         self.t_s = t_s
 
     def publish(self, x: FloatArray, P: FloatArray, rows: NDArray[np.bool_], covariance: bool) -> None:

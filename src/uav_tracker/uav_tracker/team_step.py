@@ -84,6 +84,7 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
             continue
         # the frame's measurements: each with the trackers (positions in the group) that apply it
         by_key: dict[tuple[int, int, int], tuple[Measurement, list[int]]] = {}
+        nows: list[list[Measurement]] = []  # each tracker's measurements of the frame (for the particle estimate)
         for i, k in enumerate(ks):
             t = group[i]
             mine = own[k]
@@ -93,6 +94,7 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                     now.append(h)
                 elif h.frame < frame:
                     t.stale += 1
+            nows.append(now)
             seen: dict[int, int] = {}
             misses = t.bank.applies_misses
             for m in sorted(now, key=lambda m: m.sender):
@@ -102,7 +104,12 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                 seen[m.sender] = occurrence + 1
                 by_key.setdefault((m.sender, occurrence, id(m)), (m, []))[1].append(i)
         order = [by_key[key] for key in sorted(by_key)]
-        for k, tracks in zip(ks, _step_stack(group, t_s, [navs[k] for k in ks], order)):
+        before = [t.bank.last_seen_s.copy() if t.steps_estimate else None for t in group]
+        for i, (k, tracks) in enumerate(zip(ks, _step_stack(group, t_s, [navs[k] for k in ks], order))):
+            seen_before = before[i]
+            if seen_before is not None:  # the particle estimate, as TeamTracker.step: over the frame's cameras
+                group[i].step_estimate(seen_before, nows[i])
+                tracks = group[i].bank.arrays()
             out[k] = tracks
     return [tr for tr in out if tr is not None]
 

@@ -81,7 +81,8 @@ class TrackBank:
     accumulate the normalised innovation squared of the updates (3 dof), for consistency checks.
 
     With ``cfg.particle_estimate_count`` the bank also keeps a
-    :class:`~uav_tracker.particles.ParticleEstimate` that :meth:`miss_update` steps, and
+    :class:`~uav_tracker.particles.ParticleEstimate` that :meth:`miss_update` steps (a team's
+    tracker: :meth:`step_estimate`, once per frame over all its cameras), and
     :meth:`arrays` hands out its mean (and covariance) for the tracks unseen longer than
     ``cfg.particle_estimate_after_s`` (the EKF's own state is not changed by it).
     """
@@ -254,7 +255,8 @@ class TrackBank:
         return self._miss_camera is not None
 
     def miss_update(self, detections: Detections, nav: NavState, gimbal: GimbalState,
-                    cross: Sequence[FloatArray] = (), derive_range: bool = True, range_m: float | None = None) -> int:
+                    cross: Sequence[FloatArray] = (), derive_range: bool = True, range_m: float | None = None,
+                    estimate: bool = True) -> int:
         """Negative information of a frame: every track it did not detect moves out of the footprint.
 
         Nothing without ``cfg.negative_info_p_detect`` or a usable gimbal.  Otherwise the
@@ -275,6 +277,8 @@ class TrackBank:
                 leaves them for the caller to derive, as a team's tracker does after the frame).
             range_m: the slant range of the camera whose frame it is (another aircraft's, in a
                 team); None: the bank's own camera's.
+            estimate: step the particle estimate with this frame (False: a team's tracker steps
+                it once after all of a frame's cameras, :meth:`step_estimate`).
 
         Returns:
             How many tracks changed (counted in :attr:`misses` too).
@@ -282,10 +286,40 @@ class TrackBank:
         own = [] if self.P_xb is None else [self.P_xb]
         n = self.miss_update_on(self.x, self.P, own + list(cross), detections, nav, gimbal,
                                 derive_range and self.P_xb is not None, range_m)
-        if self._particles is not None:
+        if self._particles is not None and estimate:
             ekf = TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s)
             self._particles.step(ekf, self.last_seen_s >= nav.t_s, self._missed(detections), nav, gimbal)
         return n
+
+    @property
+    def keeps_estimate(self) -> bool:
+        """Whether the bank keeps a particle estimate (``cfg.particle_estimate_count``)."""
+        return self._particles is not None
+
+    def step_estimate(self, seen: NDArray[np.bool_],
+                      frames: Sequence[tuple[Detections, NavState, GimbalState, float | None]]) -> None:
+        """Step the particle estimate once with several cameras' frames of the bank's time (a team's tracker).
+
+        :meth:`~uav_tracker.particles.ParticleEstimate.step_frames`: the ``seen`` rows re-drawn
+        from the EKF, every particle moved to the bank's time, then each frame's misses (the
+        rows without a detection in it) inside its camera's footprint: the estimate's camera
+        (FOV scaled) at the frame's camera range.  Nothing without the particle estimate.
+
+        Args:
+            seen: the rows measured since the last step (n,), late measurements included.
+            frames: per camera frame applied at the bank's time, its detections, navigation
+                solution, measured gimbal angles and camera range (None: the bank's camera's).
+        """
+        pe = self._particles
+        if pe is None:
+            return
+        cams = []
+        for detections, nav, gimbal, range_m in frames:
+            cam = pe.camera
+            if range_m is not None and range_m != cam.range_m:  # another aircraft's camera: its own range
+                cam = dataclasses.replace(cam, range_m=float(range_m))
+            cams.append((self._missed(detections), nav, gimbal, cam))
+        pe.step_frames(TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s), seen, cams)
 
     def _missed(self, detections: Detections) -> NDArray[np.bool_]:
         """The rows without a detection in ``detections`` (n,): a rejected detection is no miss."""
