@@ -35,10 +35,10 @@
   (``+lookahead2+soft5``) whose aircraft's trackers take the tracker's own negative information
   (as ``holdall``'s: detection probability 0.1 over 0.8 of the FOV), of every camera
   frame a tracker applies, its own and the link's (:mod:`uav_tracker.fusion`).
-* ``team-holdall+pest``, ``team-holdall+neginfo1+pest`` (and ``team-holdall+lookahead2+soft5+pest``,
-  ``...+lookahead2+soft5+neginfo1+pest``): the same, each aircraft's tracker also keeping the
-  particle estimate of long-unseen tracks (300 particles per track; ``holdall``'s one-UAV tracker
-  option), stepped over every camera frame it applies.
+* ``team-holdall+pest`` (``team-holdall+lookahead2+soft5+pest``): ``team-holdall``
+  (``+lookahead2+soft5``) whose aircraft's trackers keep the particle estimate of long-unseen
+  tracks (300 particles per track, as ``holdall``'s), stepped over every camera frame a tracker
+  applies (:mod:`uav_tracker.fusion`).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -245,8 +245,6 @@ for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahea
     register_team(_name)(_team_on(_base, HOLDALL_TRACKER, _name))
 # team-holdall (and +lookahead2+soft5) with the tracker's particle estimate of long-unseen tracks in every
 # aircraft's tracker (300 particles per track, stepped over every camera frame the tracker applies;
-# uav_tracker.fusion), alone and with the negative information too (holdall's one-UAV tracker options)
+# uav_tracker.fusion)
 for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5")):
     register_team(f"team-holdall{_x}+pest")(_team_on(_base, {"particle_estimate_count": 300}, f"team-holdall{_x}+pest"))
-    register_team(f"team-holdall{_x}+neginfo1+pest")(
-        _team_on(_base, {**HOLDALL_TRACKER, "particle_estimate_count": 300}, f"team-holdall{_x}+neginfo1+pest"))

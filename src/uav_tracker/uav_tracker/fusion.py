@@ -48,11 +48,17 @@ are derived after the frame, as for the updates.
 
 **The particle estimate** (``EkfConfig.particle_estimate_count``, :mod:`uav_tracker.particles`).
 A team's tracker steps it once per frame, after the frame's updates and re-anchoring
-(:meth:`TeamTracker.step_estimate`): the tracks whose last detection time changed in the frame
-(by any camera, late measurements included) are re-drawn from the EKF, every particle is moved
-once, and each usable camera frame applied on time weights the tracks it missed down inside
-its own footprint (its aircraft's navigation solution and gimbal, the estimate's FOV, its
-camera range).  A late measurement's misses are not applied to the particles (an
+(:meth:`TeamTracker.step_estimate`): the tracks that *left view* (measured in the tracker's
+previous frame, by any camera or a late measurement, and not in this one) are re-drawn from the
+EKF's prediction, every particle is moved once, and each usable camera frame applied on time
+weights the tracks it missed and no camera measured down inside its own footprint (its
+aircraft's navigation solution and gimbal, the estimate's FOV, its camera range).  A team sees
+a track in long runs of frames (three cameras: about half the target-frames), and a track's
+particles are read only once it has been unseen for ``particle_estimate_after_s``: a draw at
+every detection (as the one-UAV bank does, whose detections are rare) would be overwritten by
+the next one, so the team's tracker draws once, from the EKF's prediction one frame past the
+last detection (the same estimate as a draw at the detection moved one frame, without that
+frame's turns).  A late measurement's misses are not applied to the particles (an
 approximation: they have moved on since its frame, and the EKF's replay has the misses).
 
 **Out of sequence.**  Measurements within a frame are applied in team order (sender 0 first),
@@ -244,6 +250,7 @@ class TeamTracker:
         self.cross_bias: dict[int, FloatArray] = {}
         self._history: deque[_Frame] = deque()
         self.stack_cache: KeptStack | None = None  # the stack step_team's last frame left the bank a view of
+        self._in_view: NDArray[np.bool_] | None = None  # the particle estimate's rows measured in the last frame
 
     def camera_range_of(self, j: int) -> float | None:
         """Aircraft j's camera range for its frames' misses (None: the bank's own camera's)."""
@@ -428,12 +435,12 @@ class TeamTracker:
 
         The rows whose last detection time changed in the frame (``seen_before``: the bank's
         :attr:`~uav_tracker.track_bank.TrackBank.last_seen_s` before it; a late measurement's
-        rows too) are re-drawn from the EKF, then each usable frame of ``measurements`` weights
-        its misses down inside its own camera's footprint
-        (:meth:`~uav_tracker.track_bank.TrackBank.step_estimate`).  A late measurement's misses
-        are not applied to the particles (they have moved on since its frame; the EKF's replay
-        has them).  Nothing without the particle estimate or for one aircraft (``reanchor=False``:
-        its bank steps the estimate in ``miss_update``, as one UAV's).
+        rows too) are this frame's seen rows; those seen in the previous frame and not in this
+        one (the rows that left view) are re-drawn from the EKF; then each usable frame of
+        ``measurements`` weights its misses of the unseen rows down inside its own camera's
+        footprint (:meth:`~uav_tracker.track_bank.TrackBank.step_estimate`; module docstring).
+        Nothing without the particle estimate or for one aircraft (``reanchor=False``: its bank
+        steps the estimate in ``miss_update``, as one UAV's).
 
         Args:
             seen_before: the bank's last detection times before the frame (n,).
@@ -444,4 +451,7 @@ class TeamTracker:
         b = self.bank
         frames = [(m.detections, m.nav, m.gimbal, self.camera_range_of(m.sender))
                   for m in sorted(measurements, key=lambda m: m.sender) if m.gimbal.usable]
-        b.step_estimate(b.last_seen_s != seen_before, frames)
+        seen = b.last_seen_s != seen_before
+        before = self._in_view if self._in_view is not None else np.zeros_like(seen)
+        b.step_estimate(before & ~seen, seen, frames)
+        self._in_view = seen

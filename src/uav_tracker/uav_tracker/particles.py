@@ -320,25 +320,28 @@ class ParticleEstimate:
                 (its detection rejected) is neither re-drawn nor weighted down, only moved.
             nav, gimbal: the frame's navigation solution and measured gimbal angles.
         """
-        self.step_frames(tracks, seen, [(missed, nav, gimbal, self.camera)])
+        self.step_frames(tracks, seen, seen, [(missed, nav, gimbal, self.camera)])
 
-    def step_frames(self, tracks: TrackArrays, seen: NDArray[np.bool_],
+    def step_frames(self, tracks: TrackArrays, redraw: NDArray[np.bool_], seen: NDArray[np.bool_],
                     frames: Sequence[tuple[NDArray[np.bool_], NavState, GimbalState, CameraModel]]) -> None:
         """:meth:`step` with the misses of several cameras' frames of the same time (a team's tracker).
 
-        The ``seen`` rows (and undrawn ones) are re-drawn and every particle moved once; then each
-        usable frame in turn weights the rows it missed and no camera measured down inside its own
-        footprint (its aircraft's navigation solution, gimbal and camera), resampling as the
-        belief does.
+        The ``redraw`` rows (and undrawn ones) are re-drawn from ``tracks`` and every particle
+        moved once; then each usable frame in turn weights the rows it missed and no camera
+        measured (not ``seen``) down inside its own footprint (its aircraft's navigation solution,
+        gimbal and camera), resampling as the belief does.
 
         Args:
-            tracks, seen: as :meth:`step` (``seen``: the rows any of the frames, or a late
-                measurement applied since the last step, measured).
+            tracks: as :meth:`step`.
+            redraw: the rows to draw again from ``tracks`` (n,): :meth:`step`'s ``seen``; a team's
+                tracker's, the rows that left view (see :mod:`uav_tracker.fusion`).
+            seen: the rows any of the frames, or a late measurement applied since the last step,
+                measured (n,): no miss of theirs is applied.
             frames: per camera frame, the rows it has no detection of, its navigation solution,
                 measured gimbal angles and camera (FOV scaled as :attr:`camera`; its own range).
         """
         b, t_s = self.belief, tracks.t_s
-        b.anchor(seen | ~b.anchored, tracks, t_s)
+        b.anchor(redraw | ~b.anchored, tracks, t_s)
         p, _ = b.hypotheses(t_s)
         for missed, nav, gimbal, camera in frames:
             unseen = missed & ~seen

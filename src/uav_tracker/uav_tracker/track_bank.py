@@ -296,16 +296,18 @@ class TrackBank:
         """Whether the bank keeps a particle estimate (``cfg.particle_estimate_count``)."""
         return self._particles is not None
 
-    def step_estimate(self, seen: NDArray[np.bool_],
+    def step_estimate(self, redraw: NDArray[np.bool_], seen: NDArray[np.bool_],
                       frames: Sequence[tuple[Detections, NavState, GimbalState, float | None]]) -> None:
         """Step the particle estimate once with several cameras' frames of the bank's time (a team's tracker).
 
-        :meth:`~uav_tracker.particles.ParticleEstimate.step_frames`: the ``seen`` rows re-drawn
+        :meth:`~uav_tracker.particles.ParticleEstimate.step_frames`: the ``redraw`` rows re-drawn
         from the EKF, every particle moved to the bank's time, then each frame's misses (the
-        rows without a detection in it) inside its camera's footprint: the estimate's camera
-        (FOV scaled) at the frame's camera range.  Nothing without the particle estimate.
+        rows without a detection in it, less the ``seen`` ones) inside its camera's footprint:
+        the estimate's camera (FOV scaled) at the frame's camera range.  Nothing without the
+        particle estimate.
 
         Args:
+            redraw: the rows to draw again from the EKF (n,).
             seen: the rows measured since the last step (n,), late measurements included.
             frames: per camera frame applied at the bank's time, its detections, navigation
                 solution, measured gimbal angles and camera range (None: the bank's camera's).
@@ -319,7 +321,7 @@ class TrackBank:
             if range_m is not None and range_m != cam.range_m:  # another aircraft's camera: its own range
                 cam = dataclasses.replace(cam, range_m=float(range_m))
             cams.append((self._missed(detections), nav, gimbal, cam))
-        pe.step_frames(TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s), seen, cams)
+        pe.step_frames(TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s), redraw, seen, cams)
 
     def _missed(self, detections: Detections) -> NDArray[np.bool_]:
         """The rows without a detection in ``detections`` (n,): a rejected detection is no miss."""
