@@ -166,13 +166,16 @@ def _team_frame(tk: TeamTracker, k: int, own_usable: bool, heard_dets: Detection
 def test_a_teams_tracker_pushes_its_particles_out_of_a_delivered_frames_footprint(consider: bool) -> None:
     """Aircraft 0 is blind or looks elsewhere; aircraft 1's frames over the origin, delivered, miss
     the track at (0, 10): its published mean leaves aircraft 1's footprint, the EKF's does not (no
-    negative information), and without the link it stays where it was."""
+    negative information), and without the link, or with aircraft 1's camera range short of its
+    altitude (its footprint holds nothing), it stays where it was."""
     bias = {"gps_bias_sigma_ned_m": (2.0, 2.0, 4.0), "gps_bias_tau_s": 60.0} if consider else {}
     cfg = dataclasses.replace(PEST, **bias)
     x, P = _tracks((0.0, 10.0))
     out = {}
-    for label, usable, dets in (("link", False, NONE), ("link+own", True, NONE), ("deaf", True, None)):
-        tk = TeamTracker(TrackBank([1], x, P, 0.0, cfg, CAM.focal_px, np.array([0.0, -300.0, -100.0]), camera=CAM), 0)
+    for label, usable, dets, ranges in (("link", False, NONE, None), ("link+own", True, NONE, None),
+                                        ("deaf", True, None, None), ("short", False, NONE, (250.0, 90.0))):
+        bank = TrackBank([1], x, P, 0.0, cfg, CAM.focal_px, np.array([0.0, -300.0, -100.0]), camera=CAM)
+        tk = TeamTracker(bank, 0, camera_ranges_m=ranges)
         for k in range(10):
             pub = _team_frame(tk, k, usable, dets)
         assert tk.bank.misses == 0 and abs(tk.bank.x[0, 1] - 10.0) < 1.0  # the EKF takes no miss
@@ -180,25 +183,33 @@ def test_a_teams_tracker_pushes_its_particles_out_of_a_delivered_frames_footprin
     half = 0.8 * 100.0 * math.tan(math.radians(15.0))
     assert out["link"] > 10.0 + 5.0 and out["link"] > 0.5 * half  # pushed east, out of aircraft 1's footprint
     assert out["link+own"] == out["link"]  # the own frame over (0, -300) holds none of the particles
-    assert abs(out["deaf"] - 10.0) < 3.0
+    assert abs(out["deaf"] - 10.0) < 3.0 and abs(out["short"] - 10.0) < 3.0
 
 
 def test_a_teams_tracker_redraws_a_track_detected_by_another_aircraft() -> None:
     """A delivered detection re-anchors the track's particles on the EKF: while it is recent the
-    published track is the EKF's to the bit; once unseen past after_s again, the particles'."""
-    x, P = _tracks((0.0, 0.0))
-    tk = TeamTracker(TrackBank([1], x, P, 0.0, PEST, CAM.focal_px, np.array([0.0, -300.0, -100.0]), camera=CAM), 0)
-    for k in range(25):
-        pub = _team_frame(tk, k, False, NONE)
-    assert not np.array_equal(pub.x, tk.bank.x)  # unseen, never detected: the particles'
-    pub = _team_frame(tk, 25, False, Detections(0.0, np.array([1]), np.zeros((1, 2))))
-    assert tk.bank.last_seen_s[0] == pytest.approx(2.5)
-    for k in range(26, 45):
-        assert np.array_equal(pub.x, tk.bank.x) and np.array_equal(pub.P, tk.bank.P)
-        pub = _team_frame(tk, k, False, None)
-    for k in range(45, 48):
-        pub = _team_frame(tk, k, False, None)
-    assert not np.array_equal(pub.x, tk.bank.x)
+    published track is the EKF's to the bit; once unseen past after_s again, the particles', drawn
+    when it left view: around the EKF's estimate, not where the misses had pushed the old ones."""
+    x, P = _tracks((0.0, 10.0))
+    pubs = []
+    for detect in (True, False):
+        tk = TeamTracker(TrackBank([1], x, P, 0.0, PEST, CAM.focal_px, np.array([0.0, -300.0, -100.0]), camera=CAM), 0)
+        for k in range(25):
+            pub = _team_frame(tk, k, False, NONE)
+        assert pub.x[0, 1] > 15.0  # unseen, never detected: the particles', pushed east
+        pub = _team_frame(tk, 25, False, Detections(0.0, np.array([1]), np.zeros((1, 2))) if detect else NONE)
+        assert (tk.bank.last_seen_s[0] == pytest.approx(2.5)) == detect
+        for k in range(26, 45):
+            if detect:
+                assert np.array_equal(pub.x, tk.bank.x) and np.array_equal(pub.P, tk.bank.P)
+            pub = _team_frame(tk, k, False, None)
+        for k in range(45, 48):
+            pub = _team_frame(tk, k, False, None)
+        assert not np.array_equal(pub.x, tk.bank.x)
+        pubs.append((pub.x[0, :2], tk.bank.x[0, :2]))
+    (mean, ekf), (pushed, _) = pubs
+    assert abs(ekf[1]) < 2.0 and np.linalg.norm(mean - ekf) < 3.0  # the detection at the image centre
+    assert pushed[1] > 15.0
 
 
 def test_run_all_takes_the_particle_estimate_for_a_team() -> None:

@@ -199,7 +199,7 @@ def run_pipeline(scenario: Scenario, seed: int, planner: str = "baseline", run: 
             oracles.step(truth_uav, nav, targets)
         bank.predict_to(t, nav)
         bank.update(dets, nav, gimbal)
-        bank.miss_update(dets, nav, gimbal)  # nothing unless the policy's tracker takes negative information
+        bank.miss_update(dets, nav, gimbal)  # the negative information and the particle estimate, if the tracker takes them
         tracks: TrackArrays = bank.arrays()
         seen_by_policy = truth_view(tracks, targets) if clairvoyant else tracks
         # the same checks as the graph's manager and planner nodes (a bad output is refused, named)

@@ -38,7 +38,7 @@
 * ``team-holdall+pest`` (``team-holdall+lookahead2+soft5+pest``): ``team-holdall``
   (``+lookahead2+soft5``) whose aircraft's trackers keep the particle estimate of long-unseen
   tracks (300 particles per track, as ``holdall``'s), stepped over every camera frame a tracker
-  applies (:mod:`uav_tracker.fusion`).
+  applies on time (:mod:`uav_tracker.fusion`).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -244,7 +244,7 @@ for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahea
     _name = f"team-holdall{_x}+neginfo1"
     register_team(_name)(_team_on(_base, HOLDALL_TRACKER, _name))
 # team-holdall (and +lookahead2+soft5) with the tracker's particle estimate of long-unseen tracks in every
-# aircraft's tracker (300 particles per track, stepped over every camera frame the tracker applies;
+# aircraft's tracker (300 particles per track, stepped over every camera frame the tracker applies on time;
 # uav_tracker.fusion)
 for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5")):
     register_team(f"team-holdall{_x}+pest")(_team_on(_base, {"particle_estimate_count": 300}, f"team-holdall{_x}+pest"))

@@ -82,7 +82,7 @@ class EkfConfig:
             particles' mean (and, with ``particle_estimate_covariance``, covariance) instead of
             the EKF's (the EKF's own state is kept).
             Needs the camera model; a team's tracker steps it over every camera frame it
-            applies (:mod:`uav_tracker.fusion`).  Departs from the paper
+            applies on time (:mod:`uav_tracker.fusion`).  Departs from the paper
             (``holdall+pest``).
         particle_estimate_after_s: how long a track is unseen before its particle estimate is
             published.

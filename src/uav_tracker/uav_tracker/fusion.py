@@ -50,8 +50,10 @@ are derived after the frame, as for the updates.
 A team's tracker steps it once per frame, after the frame's updates and re-anchoring
 (:meth:`TeamTracker.step_estimate`): the tracks that *left view* (measured in the tracker's
 previous frame, by any camera or a late measurement, and not in this one) are re-drawn from the
-EKF's prediction, every particle is moved once, and each usable camera frame applied on time
-weights the tracks it missed and no camera measured down inside its own footprint (its
+EKF (its prediction, with the frame's misses when the tracker takes the negative information:
+those rows then take no more of the frame's misses), every particle is moved once, and each
+usable camera frame applied on time weights the tracks it missed and no camera measured down
+inside its own footprint (its
 aircraft's navigation solution and gimbal, the estimate's FOV, its camera range).  A team sees
 a track in long runs of frames (three cameras: about half the target-frames), and a track's
 particles are read only once it has been unseen for ``particle_estimate_after_s``: a draw at
@@ -309,7 +311,7 @@ class TeamTracker:
         for m in sorted(measurements, key=lambda m: m.sender):
             if not self.reanchor:
                 b.update(m.detections, m.nav, m.gimbal)
-                b.miss_update(m.detections, m.nav, m.gimbal)  # nothing without the negative information
+                b.miss_update(m.detections, m.nav, m.gimbal)  # the negative information and the particle estimate
                 continue
             range_m = self.camera_range_of(m.sender)
             detected = m.detections.ids.shape[0] > 0
@@ -388,11 +390,13 @@ class TeamTracker:
                 now.append(m)
             elif m.frame < frame:
                 late.setdefault(m.frame, []).append(m)
+        on_time: Iterable[Measurement] = now  # the frame's own measurements, as applied
         if self.history_frames == 0:
             self.stale += sum(len(v) for v in late.values())
             self._apply(now)
         else:
             entry = _Frame(frame, nav.t_s, nav, self._save(), {m.sender: m for m in now})
+            on_time = entry.measurements.values()
             self._history.append(entry)
             while self._history and self._history[0].frame < frame - self.history_frames:
                 self._history.popleft()
@@ -422,7 +426,7 @@ class TeamTracker:
         if self.reanchor:
             _anchor_own(self.bank, nav.p_ned_m, self.cross_bias)
         if seen_before is not None:
-            self.step_estimate(seen_before, now)
+            self.step_estimate(seen_before, on_time)
         return self.bank.arrays()
 
     @property
@@ -433,25 +437,30 @@ class TeamTracker:
     def step_estimate(self, seen_before: FloatArray, measurements: Iterable[Measurement]) -> None:
         """The bank's particle estimate after a frame: once, over every camera frame applied on time.
 
-        The rows whose last detection time changed in the frame (``seen_before``: the bank's
+        The rows whose last detection time moved on in the frame (``seen_before``: the bank's
         :attr:`~uav_tracker.track_bank.TrackBank.last_seen_s` before it; a late measurement's
         rows too) are this frame's seen rows; those seen in the previous frame and not in this
         one (the rows that left view) are re-drawn from the EKF; then each usable frame of
-        ``measurements`` weights its misses of the unseen rows down inside its own camera's
+        ``measurements`` weights its misses of the other unseen rows down inside its own camera's
         footprint (:meth:`~uav_tracker.track_bank.TrackBank.step_estimate`; module docstring).
+        With the negative information the rows drawn take none of this frame's misses (the EKF
+        they are drawn from has them).
         Nothing without the particle estimate or for one aircraft (``reanchor=False``: its bank
         steps the estimate in ``miss_update``, as one UAV's).
 
         Args:
             seen_before: the bank's last detection times before the frame (n,).
-            measurements: the frame's measurements applied on time (the own one and the link's).
+            measurements: the frame's measurements applied on time (the own one and the link's,
+                as :meth:`step` applied them).
         """
         if not self.steps_estimate:
             return
         b = self.bank
         frames = [(m.detections, m.nav, m.gimbal, self.camera_range_of(m.sender))
                   for m in sorted(measurements, key=lambda m: m.sender) if m.gimbal.usable]
-        seen = b.last_seen_s != seen_before
+        seen = b.last_seen_s > seen_before  # (a replay's gate may move a row's last detection back: not seen)
         before = self._in_view if self._in_view is not None else np.zeros_like(seen)
-        b.step_estimate(before & ~seen, seen, frames)
+        left = before & ~seen
+        # with the negative information the EKF a left row is drawn from already took the frame's misses
+        b.step_estimate(left, seen | left if b.applies_misses else seen, frames)
         self._in_view = seen

@@ -322,21 +322,22 @@ class ParticleEstimate:
         """
         self.step_frames(tracks, seen, seen, [(missed, nav, gimbal, self.camera)])
 
-    def step_frames(self, tracks: TrackArrays, redraw: NDArray[np.bool_], seen: NDArray[np.bool_],
+    def step_frames(self, tracks: TrackArrays, redraw: NDArray[np.bool_], no_miss: NDArray[np.bool_],
                     frames: Sequence[tuple[NDArray[np.bool_], NavState, GimbalState, CameraModel]]) -> None:
         """:meth:`step` with the misses of several cameras' frames of the same time (a team's tracker).
 
         The ``redraw`` rows (and undrawn ones) are re-drawn from ``tracks`` and every particle
-        moved once; then each usable frame in turn weights the rows it missed and no camera
-        measured (not ``seen``) down inside its own footprint (its aircraft's navigation solution,
+        moved once; then each usable frame in turn weights the rows it missed (less the
+        ``no_miss`` ones) down inside its own footprint (its aircraft's navigation solution,
         gimbal and camera), resampling as the belief does.
 
         Args:
             tracks: as :meth:`step`.
             redraw: the rows to draw again from ``tracks`` (n,): :meth:`step`'s ``seen``; a team's
                 tracker's, the rows that left view (see :mod:`uav_tracker.fusion`).
-            seen: the rows any of the frames, or a late measurement applied since the last step,
-                measured (n,): no miss of theirs is applied.
+            no_miss: the rows no frame's miss weights (n,): those measured (by any of the frames,
+                or a late measurement applied since the last step), and a team's tracker's rows
+                drawn from an EKF that already took the frames' misses.
             frames: per camera frame, the rows it has no detection of, its navigation solution,
                 measured gimbal angles and camera (FOV scaled as :attr:`camera`; its own range).
         """
@@ -344,7 +345,7 @@ class ParticleEstimate:
         b.anchor(redraw | ~b.anchored, tracks, t_s)
         p, _ = b.hypotheses(t_s)
         for missed, nav, gimbal, camera in frames:
-            unseen = missed & ~seen
+            unseen = missed & ~no_miss
             if gimbal.usable and unseen.any():
                 inside = np.zeros(p.shape[:2])
                 inside[unseen] = footprint_inside(p[unseen], nav, gimbal, camera)

@@ -173,7 +173,8 @@ class TrackBank:
         ``cfg.particle_estimate_after_s`` carry its mean (and covariance, with
         ``cfg.particle_estimate_covariance``)
         (:meth:`~uav_tracker.particles.ParticleEstimate.publish`) when it was stepped at the
-        bank's time (:meth:`miss_update` of this frame); otherwise every track is the EKF's.
+        bank's time (:meth:`miss_update` or :meth:`step_estimate` of this frame); otherwise every
+        track is the EKF's.
         """
         x, P = self.x.copy(), self.P.copy()
         pe = self._particles
@@ -296,19 +297,21 @@ class TrackBank:
         """Whether the bank keeps a particle estimate (``cfg.particle_estimate_count``)."""
         return self._particles is not None
 
-    def step_estimate(self, redraw: NDArray[np.bool_], seen: NDArray[np.bool_],
+    def step_estimate(self, redraw: NDArray[np.bool_], no_miss: NDArray[np.bool_],
                       frames: Sequence[tuple[Detections, NavState, GimbalState, float | None]]) -> None:
         """Step the particle estimate once with several cameras' frames of the bank's time (a team's tracker).
 
         :meth:`~uav_tracker.particles.ParticleEstimate.step_frames`: the ``redraw`` rows re-drawn
         from the EKF, every particle moved to the bank's time, then each frame's misses (the
-        rows without a detection in it, less the ``seen`` ones) inside its camera's footprint:
+        rows without a detection in it, less the ``no_miss`` ones) inside its camera's footprint:
         the estimate's camera (FOV scaled) at the frame's camera range.  Nothing without the
         particle estimate.
 
         Args:
             redraw: the rows to draw again from the EKF (n,).
-            seen: the rows measured since the last step (n,), late measurements included.
+            no_miss: the rows no frame's miss weights (n,): those measured since the last step
+                (late measurements included), and any the caller drew from an EKF that took the
+                frames' misses.
             frames: per camera frame applied at the bank's time, its detections, navigation
                 solution, measured gimbal angles and camera range (None: the bank's camera's).
         """
@@ -321,7 +324,7 @@ class TrackBank:
             if range_m is not None and range_m != cam.range_m:  # another aircraft's camera: its own range
                 cam = dataclasses.replace(cam, range_m=float(range_m))
             cams.append((self._missed(detections), nav, gimbal, cam))
-        pe.step_frames(TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s), redraw, seen, cams)
+        pe.step_frames(TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s), redraw, no_miss, cams)
 
     def _missed(self, detections: Detections) -> NDArray[np.bool_]:
         """The rows without a detection in ``detections`` (n,): a rejected detection is no miss."""

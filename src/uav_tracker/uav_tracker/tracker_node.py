@@ -16,8 +16,9 @@ Per frame k (nav, joint_states and detections all stamped k, matched by stamp in
 order): at the first frame the bank starts from the cues with ``P0`` matching them and ``L``
 from the geometry (:func:`uav_tracker.tracks.bank_from_cues`, as the pipeline), then
 ``predict_to(t_k, nav_k)``, ``update(detections_k, nav_k, gimbal_k)`` and ``miss_update`` (the
-same arguments; nothing unless ``ekf.negative_info_p_detect`` is set: its camera model is the
-CameraInfo's with ``camera.range_m``): the call order of the in-process pipeline.  The noise model comes in as ROS parameters (``ekf.*``,
+same arguments: the negative information with ``ekf.negative_info_p_detect``, the particle
+estimate with ``ekf.particle_estimate_count``, their camera model the CameraInfo's with
+``camera.range_m``): the call order of the in-process pipeline.  The noise model comes in as ROS parameters (``ekf.*``,
 :mod:`uav_tracker.params`; run_all fills them from the scenario), so this package never reads a
 scenario file.  ``markers_every_n`` may be changed while the node runs.
 
@@ -231,7 +232,7 @@ class TrackerNode(Node):
             else:
                 self.bank.predict_to(t_s, nav)
                 self.bank.update(det, nav, f["joint_states"])
-                self.bank.miss_update(det, nav, f["joint_states"])  # nothing without ekf.negative_info_p_detect
+                self.bank.miss_update(det, nav, f["joint_states"])  # ekf.negative_info_p_detect; steps the particle estimate
                 tracks = self.bank.arrays()
             self.pub_tracks.publish(tracks_to_msg(tracks))
             self.frames += 1
