@@ -456,12 +456,12 @@ def _planners() -> list[str]:
     from uav_planner.policy import policy_names
 
     # holdall also checks that the policy's tracker options reach the tracker node (among them the
-    # tracker's negative information: its camera model from the CameraInfo and camera.range_m), none
-    # that a policy without camera reaches the sensor node (camera_enabled), holdall-v2+belief-loiter
-    # that a path planner reading the manager's belief steps its own copy of the manager, holdall+pest
-    # that the tracker node's particle estimate (its ekf.particle_estimate_* and turn model) is the pipeline's
+    # tracker's negative information: its camera model from the CameraInfo and camera.range_m, and its
+    # particle estimate: its ekf.particle_estimate_* and turn model), none that a policy without camera
+    # reaches the sensor node (camera_enabled), holdall-v2+belief-loiter that a path planner reading the
+    # manager's belief steps its own copy of the manager, holdall-v4 the tracker without the particle estimate
     return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none", "holdall-v2+belief-loiter",
-                                       "holdall+pest") if p in policy_names()]
+                                       "holdall-v4") if p in policy_names()]
 
 
 def _layouts() -> list[tuple[str, str]]:

@@ -200,18 +200,21 @@ def test_every_ablation_is_registered():
             "holdall-no-floor", "holdall-no-sweep", "holdall-v2+belief-loiter"} <= names
     ctx = planning_context(load_scenario("paper"))
     assert make_policy("holdall", ctx).tracker_options["maneuver_nis_gate"] > 0
-    # the maneuver's tracker options go, the tracker's negative information stays
+    # the maneuver's tracker options go, the tracker's negative information and particle estimate stay
     assert make_policy("holdall-no-maneuver", ctx).tracker_options == {"negative_info_p_detect": 0.1,
-                                                                       "negative_info_fov_scale": 0.8}
+                                                                       "negative_info_fov_scale": 0.8,
+                                                                       "particle_estimate_count": 300}
 
 
-def test_holdall_is_v3_with_the_trackers_negative_information_and_its_ablations_switch_one_piece():
-    """``holdall`` is ``holdall-v3`` (holdall-v2's configuration with p_detect 0.5, misses over 0.8 of
-    the FOV and 300 particles) with the tracker's negative information (p_detect 0.1 over 0.8 of the
-    FOV); each ablation differs from it in its own switches only (``holdall-no-neginfo`` is
-    ``holdall-v3``); the development variants and the team's aircraft keep holdall-v2 (the
-    configuration's defaults)."""
-    from uav_planner.holdall_variants import HOLDALL_TRACKER, HOLDALL_V3
+def test_holdall_is_v4_with_the_particle_estimate_and_its_ablations_switch_one_piece():
+    """``holdall`` is ``holdall-v4`` (the previous release's: ``holdall-v3``, holdall-v2's configuration
+    with p_detect 0.5, misses over 0.8 of the FOV and 300 particles, with the tracker's negative
+    information, p_detect 0.1 over 0.8 of the FOV) with the tracker's particle estimate (300 particles
+    per track); ``holdall-v4`` is holdall without it; each ablation differs from holdall in its own
+    switches only (``holdall-no-neginfo`` keeps the particle estimate); ``holdall+pest`` is gone (it
+    is holdall); the development variants and the team's aircraft keep holdall-v2 (the configuration's
+    defaults)."""
+    from uav_planner.holdall_variants import HOLDALL_TRACKER, HOLDALL_V3, HOLDALL_V4_TRACKER
 
     ctx = planning_context(load_scenario("paper"))
 
@@ -224,12 +227,18 @@ def test_holdall_is_v3_with_the_trackers_negative_information_and_its_ablations_
     v2 = cfg("holdall-v2")
     assert v2 == HoldAllConfig.for_context(ctx)
     assert (cfg("holdall").p_detect, cfg("holdall").miss_fov_scale, cfg("holdall").search_particles) == (0.5, 0.8, 300)
-    assert cfg("holdall") == dataclasses.replace(v2, **HOLDALL_V3) == cfg("holdall-v2+soft5+p300") == cfg("holdall-v3")
-    assert tracker("holdall") == {**tracker("holdall-v3"), "negative_info_p_detect": 0.1, "negative_info_fov_scale": 0.8}
-    assert tracker("holdall") == {**tracker("holdall-v3"), **HOLDALL_TRACKER} == tracker("holdall-v3+neginfo1")
+    assert (cfg("holdall") == dataclasses.replace(v2, **HOLDALL_V3) == cfg("holdall-v2+soft5+p300") == cfg("holdall-v3")
+            == cfg("holdall-v4"))
+    assert tracker("holdall-v4") == {**tracker("holdall-v3"), "negative_info_p_detect": 0.1, "negative_info_fov_scale": 0.8}
+    assert tracker("holdall-v4") == {**tracker("holdall-v3"), **HOLDALL_V4_TRACKER} == tracker("holdall-v3+neginfo1")
+    assert tracker("holdall") == {**tracker("holdall-v4"), "particle_estimate_count": 300}
+    assert tracker("holdall") == {**tracker("holdall-v3"), **HOLDALL_TRACKER}
+    assert tracker("holdall+pestcov") == {**tracker("holdall"), "particle_estimate_covariance": True}
+    assert "holdall+pest" not in policy_names() and "holdall-no-pest" not in policy_names()
     assert "negative_info_p_detect" not in tracker("holdall-v3")
-    assert (cfg("holdall-no-neginfo"), tracker("holdall-no-neginfo")) == (cfg("holdall-v3"), tracker("holdall-v3"))
-    assert tracker("holdall-no-floor") == tracker("holdall") == tracker("holdall-no-soft")
+    assert cfg("holdall-no-neginfo") == cfg("holdall")
+    assert tracker("holdall-no-neginfo") == {**tracker("holdall-v3"), "particle_estimate_count": 300}
+    assert tracker("holdall-no-floor") == tracker("holdall") == tracker("holdall-no-soft") == tracker("holdall+dwell")
     assert cfg("holdall-no-floor") == dataclasses.replace(cfg("holdall"), look_floor_m2=0.0)
     assert cfg("holdall-no-soft") == dataclasses.replace(v2, search_particles=300) == cfg("holdall-v2+p300")
     assert cfg("holdall-no-p300") == cfg("holdall-v2+soft5")

@@ -165,7 +165,7 @@ def test_a_bank_refuses_a_bad_negative_information_setting_by_name(p_detect: flo
         TrackBank([0], x, P, 0.0, cfg, 1000.0, camera=CAM)
 
 
-def test_a_no_camera_yardstick_drops_the_trackers_negative_information() -> None:
+def test_a_no_camera_yardstick_drops_the_trackers_negative_information_and_particle_estimate() -> None:
     from uav_geoloc_sim.components import planning_context
     from uav_geoloc_sim.scenario import load_scenario
     from uav_planner.policy import Policy, make_policy, without_camera
@@ -174,8 +174,10 @@ def test_a_no_camera_yardstick_drops_the_trackers_negative_information() -> None
     shadowed = make_policy("holdall", ctx)
     assert shadowed.tracker_options["negative_info_p_detect"] == 0.1
     blind: Policy = without_camera("none-neginfo", "holdall")(ctx)
-    assert not blind.uses_camera and not any(k.startswith("negative_info_") for k in blind.tracker_options)
+    assert not blind.uses_camera and not any(k.startswith(("negative_info_", "particle_estimate_"))
+                                             for k in blind.tracker_options)
     assert blind.tracker_options == make_policy("holdall-v3", ctx).tracker_options
+    assert make_policy("none-holdall", ctx).tracker_options == blind.tracker_options
 
 
 def test_a_delivered_miss_moves_a_team_trackers_track_out_of_the_senders_footprint() -> None:

@@ -161,21 +161,22 @@ def test_run_all_refuses_the_particle_estimate_for_a_team_before_launch() -> Non
     from bringup import run_all
 
     args = run_all.build_parser().parse_args(["--duration", "1", "--domain-id", "7", "--scenario", "team2",
-                                             "--planner", "holdall+pest"])
+                                             "--planner", "holdall"])
     with pytest.raises(run_all.UsageError, match="particle_estimate_count"):
         run_all.validate(args)
 
 
-def test_the_variant_is_holdall_with_the_particle_estimate_and_a_no_camera_yardstick_drops_it() -> None:
+def test_holdall_is_holdall_v4_with_the_particle_estimate_and_a_no_camera_yardstick_drops_it() -> None:
     from uav_geoloc_sim.components import ekf_config, planning_context
     from uav_geoloc_sim.scenario import load_scenario
     from uav_planner.policy import make_policy
 
     s = load_scenario("paper")
     ctx = planning_context(s)
-    opts = make_policy("holdall+pest", ctx).tracker_options
-    assert opts == {**make_policy("holdall", ctx).tracker_options, "particle_estimate_count": 300}
+    opts = make_policy("holdall", ctx).tracker_options
+    assert opts == {**make_policy("holdall-v4", ctx).tracker_options, "particle_estimate_count": 300}
     assert make_policy("holdall+pestcov", ctx).tracker_options == {**opts, "particle_estimate_covariance": True}
+    assert without_negative_info(opts) == make_policy("none-holdall", ctx).tracker_options
     assert "particle_estimate_count" not in without_negative_info(opts)
     cfg = ekf_config(s)  # the scenario's turn model, as the planning context's
     assert (cfg.target_turn_angle_rad, cfg.target_turn_interval_s) == (ctx.target_turn_angle_rad,
@@ -205,12 +206,12 @@ def test_the_moved_particle_belief_repeats_and_reads_any_config_of_its_attribute
         assert all(np.array_equal(u, v) for u, v in zip(out[0], o))
 
 
-def test_holdall_and_holdall_pest_runs_repeat() -> None:
+def test_holdall_v4_and_holdall_runs_repeat() -> None:
     from uav_geoloc_sim.pipeline import run_pipeline
     from uav_geoloc_sim.scenario import load_scenario
 
     s = load_scenario("paper")
-    for planner in ("holdall", "holdall+pest", "holdall+pestcov"):
+    for planner in ("holdall-v4", "holdall", "holdall+pestcov"):
         a, b = (run_pipeline(s, 3, planner=planner, duration_s=15.0) for _ in range(2))
         for f in dataclasses.fields(a.sums):
             assert np.array_equal(getattr(a.sums, f.name), getattr(b.sums, f.name)), (planner, f.name)

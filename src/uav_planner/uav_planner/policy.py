@@ -232,8 +232,8 @@ def without_camera(name: str, shadowed: str) -> PolicyFactory:
 
     The policy keeps the shadowed policy's manager, planner and tracker options, so its tracks
     are predicted from their cues exactly as the shadowed policy's tracker would (without the
-    tracker's negative information, which needs a camera); its
-    ``uses_camera`` is False, so no detection is made.
+    tracker's negative information and its particle estimate, whose particles are weighted by the
+    same misses: both need a camera); its ``uses_camera`` is False, so no detection is made.
     """
 
     def factory(ctx: PlanningContext) -> Policy:
@@ -245,7 +245,9 @@ def without_camera(name: str, shadowed: str) -> PolicyFactory:
     return factory
 
 
-# the no-camera yardsticks: ``none`` shadows baseline (the paper's EKF), ``none-holdall`` holdall
+# the no-camera yardsticks: ``none`` shadows baseline (the paper's EKF), ``none-holdall`` holdall (its
+# tracker options less the negative information and the particle estimate: the same tracker as
+# holdall-v4's without a camera)
 register("none")(without_camera("none", "baseline"))
 register("none-holdall")(without_camera("none-holdall", "holdall"))
 

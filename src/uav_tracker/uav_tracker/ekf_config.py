@@ -82,7 +82,7 @@ class EkfConfig:
             particles' mean (and, with ``particle_estimate_covariance``, covariance) instead of
             the EKF's (the EKF's own state is kept).
             Needs the camera model; a team's tracker refuses it.  Departs from the paper
-            (``holdall+pest``).
+            (``holdall``).
         particle_estimate_after_s: how long a track is unseen before its particle estimate is
             published.
         particle_estimate_covariance: publish the particles' covariance with their mean (the
