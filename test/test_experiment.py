@@ -269,7 +269,7 @@ def test_none_policies_make_no_detection_and_keep_the_shadowed_tracker():
     for name, shadowed in (("none", "baseline"), ("none-holdall", "holdall")):
         p = make_policy(name, ctx)
         kept = {k: v for k, v in make_policy(shadowed, ctx).tracker_options.items()
-                if not k.startswith("negative_info_")}  # no camera, no misses
+                if not k.startswith(("negative_info_", "particle_estimate_"))}  # no camera, no misses
         assert not p.uses_camera and p.tracker_options == kept
         r = run_pipeline(s, 1, name, duration_s=10.0)
         assert r.sums.detected.sum() == 0 and r.rejected_detections == 0
