@@ -8,8 +8,10 @@ switched off for the ablation (``holdall-no-<piece>``; the dwell, off by default
 by ``holdall+dwell``; ``holdall-v1`` is the first release's, without the look floor, the pair
 poses, the sweep and the particles; ``holdall-v2`` the release after it, this configuration's
 defaults, without the softened negative information and with 100 particles; ``holdall-v3`` the
-previous release's, ``holdall`` without the tracker's own negative information
-(:mod:`uav_tracker.negative_info`, a tracker option the policy turns on); the registered names
+one after, ``holdall-v4`` without the tracker's own negative information
+(:mod:`uav_tracker.negative_info`, a tracker option the policy turns on); ``holdall-v4`` the
+previous release's, ``holdall`` without the tracker's particle estimate of long-unseen tracks
+(:class:`uav_tracker.particles.ParticleEstimate`, another tracker option); the registered names
 are in :mod:`uav_planner.holdall_variants`):
 
 * **dwell** (:class:`DwellingManager`, off by default, ``holdall+dwell`` turns it on): a look is
@@ -117,9 +119,9 @@ def _fraction_in_view(inside: NDArray[np.bool_]) -> NDArray[Any]:
 class HoldAllConfig:
     """Parameters of the ``holdall`` policies (see each piece's docstring).
 
-    The defaults are ``holdall-v2``'s; ``holdall`` and ``holdall-v3`` set ``p_detect`` 0.5,
-    ``miss_fov_scale`` 0.8 and ``search_particles`` 300 (:data:`uav_planner.holdall_variants.HOLDALL_V3`;
-    ``holdall`` turns the tracker's negative information on too).
+    The defaults are ``holdall-v2``'s; ``holdall``, ``holdall-v4`` and ``holdall-v3`` set ``p_detect``
+    0.5, ``miss_fov_scale`` 0.8 and ``search_particles`` 300 (:data:`uav_planner.holdall_variants.HOLDALL_V3`;
+    ``holdall-v4`` turns the tracker's negative information on too, ``holdall`` also its particle estimate).
 
     Attributes:
         dwell_frames: frames of measurement before the focus may move on.

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.states import NavState, TrackArrays, ids_key
-from uav_planner.holdall_variants import HOLDALL_TRACKER
+from uav_planner.holdall_variants import HOLDALL_V4_TRACKER
 from uav_planner.policy import (
     AircraftPolicy,
     FloatArray,
@@ -234,8 +234,8 @@ def _team_on(base: str, tracker_extra: dict[str, Any] | None = None,
 for _x in ("belief-loiter", "lookahead2", "lookahead", "lookahead4", "lookahead6", "relook", "relook20",
            "lookahead2+first", "lookahead2+soft5"):
     register_team(f"team-holdall+{_x}")(_team_on(f"holdall-v2+{_x}"))
-# team-holdall (and the best team policy, +lookahead2+soft5) with holdall's negative information in
+# team-holdall (and the best team policy, +lookahead2+soft5) with holdall-v4's negative information in
 # every aircraft's tracker: p_detect 0.1 over 0.8 of the FOV (uav_tracker.fusion)
 for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5")):
     _name = f"team-holdall{_x}+neginfo1"
-    register_team(_name)(_team_on(_base, HOLDALL_TRACKER, _name))
+    register_team(_name)(_team_on(_base, HOLDALL_V4_TRACKER, _name))
