@@ -13,8 +13,10 @@ Figures (medians over repeated frames, measured in this run):
 * ``decision_ms_5_v2`` and ``pipeline_fps_holdall_v2``: the same for ``holdall-v2`` (100 particles
   per target instead of 300), and ``holdall_over_v2_fps``.
 * ``pipeline_fps_holdall_v3`` and ``holdall_over_v3_fps``: the pipeline of ``holdall-v3`` (the
-  previous release's ``holdall``: the same decisions' code without the tracker's negative
-  information), so the ratio is the negative information's cost.
+  same decisions' code without the tracker's negative information and particle estimate).
+* ``pipeline_fps_holdall_v4`` and ``holdall_over_v4_fps``: the pipeline of ``holdall-v4`` (the
+  previous release's ``holdall``: ``holdall`` without the tracker's particle estimate), so the
+  ratio is the particle estimate's cost.
 """
 
 from __future__ import annotations
@@ -78,7 +80,8 @@ def run() -> dict:
     """
     d5, d50 = _decision_ms("holdall", 5), _decision_ms("holdall", 50)
     m5, v5 = _decision_ms("method1", 5), _decision_ms("holdall-v2", 5)
-    fps_h, fps_m, fps_v, fps_3 = _fps("holdall"), _fps("method1"), _fps("holdall-v2"), _fps("holdall-v3")
+    fps_h, fps_m, fps_v, fps_3, fps_4 = (_fps(p) for p in ("holdall", "method1", "holdall-v2", "holdall-v3",
+                                                            "holdall-v4"))
     return {
         "decision_ms_5": round(d5, 3), "decision_ms_5_target": 2.0,
         "decision_ms_50": round(d50, 3), "decision_ms_50_target": 20.0,
@@ -89,6 +92,7 @@ def run() -> dict:
         "decision_ms_5_v2": round(v5, 3), "pipeline_fps_holdall_v2": round(fps_v, 1),
         "holdall_over_v2_fps": round(fps_h / fps_v, 3),
         "pipeline_fps_holdall_v3": round(fps_3, 1), "holdall_over_v3_fps": round(fps_h / fps_3, 3),
+        "pipeline_fps_holdall_v4": round(fps_4, 1), "holdall_over_v4_fps": round(fps_h / fps_4, 3),
     }
 
 
