@@ -83,7 +83,7 @@ class EkfConfig:
             the EKF's (the EKF's own state is kept).
             Needs the camera model; a team's tracker steps it over every camera frame it
             applies on time (:mod:`uav_tracker.fusion`).  Departs from the paper
-            (``holdall+pest``).
+            (``holdall``).
         particle_estimate_after_s: how long a track is unseen before its particle estimate is
             published.
         particle_estimate_covariance: publish the particles' covariance with their mean (the
