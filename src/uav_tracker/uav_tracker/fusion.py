@@ -53,8 +53,8 @@ previous frame, by any camera or a late measurement, and not in this one) are re
 EKF (its prediction, with the frame's misses when the tracker takes the negative information:
 those rows then take no more of the frame's misses), every particle is moved once, and each
 usable camera frame applied on time weights the tracks it missed and no camera measured down
-inside its own footprint (its
-aircraft's navigation solution and gimbal, the estimate's FOV, its camera range).  A team sees
+inside its own footprint (its aircraft's navigation solution and gimbal, the estimate's FOV, its
+camera range).  A team sees
 a track in long runs of frames (three cameras: about half the target-frames), and a track's
 particles are read only once it has been unseen for ``particle_estimate_after_s``: a draw at
 every detection (as the one-UAV bank does, whose detections are rare) would be overwritten by
