@@ -8,8 +8,8 @@ switched off for the ablation (``holdall-no-<piece>``; the dwell, off by default
 by ``holdall+dwell``; ``holdall-v1`` is the first release's, without the look floor, the pair
 poses, the sweep and the particles; ``holdall-v2`` the release after it, this configuration's
 defaults, without the softened negative information and with 100 particles; ``holdall-v3`` the
-one after, ``holdall-v4`` without the tracker's own negative information
-(:mod:`uav_tracker.negative_info`, a tracker option the policy turns on); ``holdall-v4`` the
+one after (``holdall-v4`` without the tracker's own negative information,
+:mod:`uav_tracker.negative_info`, a tracker option the policy turns on); ``holdall-v4`` the
 previous release's, ``holdall`` without the tracker's particle estimate of long-unseen tracks
 (:class:`uav_tracker.particles.ParticleEstimate`, another tracker option); the registered names
 are in :mod:`uav_planner.holdall_variants`):
