@@ -42,6 +42,18 @@ def domain_id() -> Iterator[int]:
 
 
 @contextmanager
+def leased_context() -> Iterator[rclpy.Context]:
+    """A private Context on a leased domain (:func:`domain_id`), shut down when the block ends."""
+    with domain_id() as d:
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=d)
+        try:
+            yield ctx
+        finally:
+            rclpy.try_shutdown(context=ctx)
+
+
+@contextmanager
 def private_graph(domain: int) -> Iterator[tuple[rclpy.Context, Any, list[Node]]]:
     """A private Context on ``domain``, an executor on it, and a list of nodes destroyed (and
     the context shut down) when the block ends."""

@@ -11,7 +11,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from ros_support import domain_id  # noqa: E402
+from ros_support import leased_context  # noqa: E402
 
 from bringup.evaluation import Evaluation  # noqa: E402
 from uav_geoloc_sim.scenario import load_scenario  # noqa: E402
@@ -25,13 +25,8 @@ N_TARGETS = 5  # the paper scenario's targets (the evaluation knows them from th
 @pytest.fixture
 def context(monkeypatch: pytest.MonkeyPatch) -> Iterator[Any]:
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    with domain_id() as d:  # leased: no other test's or run_all's graph on it
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=d)
-        try:
-            yield ctx
-        finally:
-            rclpy.shutdown(context=ctx)
+    with leased_context() as ctx:  # leased: no other test's or run_all's graph on it
+        yield ctx
 
 
 def _frame(k: int, rng: np.random.Generator) -> tuple[TargetTruth, TrackArrays, Detections]:

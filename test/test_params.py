@@ -4,7 +4,6 @@ running nodes, the README table, track start-up, and the rule that no node impor
 from __future__ import annotations
 
 import dataclasses
-import random
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,6 +14,7 @@ import pytest
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from ros_support import leased_context
 
 from uav_msgs_py import params
 from uav_msgs_py.geometry.states import NavState
@@ -189,20 +189,10 @@ def test_track_start_up_is_one_function_for_scalar_and_per_target_sigmas() -> No
 # Settable parameters on running nodes (a private Context each)
 # ============================================================================================
 
-_used_domains: set[int] = set()
-
-
 @pytest.fixture
 def ctx() -> Iterator[rclpy.Context]:
-    rng = random.SystemRandom()
-    domain = rng.choice([d for d in range(1, 233) if d not in _used_domains])
-    _used_domains.add(domain)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    try:
+    with leased_context() as context:  # a leased domain: no other test's or run_all's graph on it
         yield context
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 def _set(node: Node, name: str, value: Any) -> bool:

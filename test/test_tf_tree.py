@@ -149,20 +149,15 @@ def test_rclpy_tf2_msgs_and_rosbags_agree() -> None:
 def test_the_dds_type_hash_is_the_upstream_one() -> None:
     """What rclpy announces on the wire for the built tf2_msgs: rosbags' (upstream Jazzy) hash."""
     import rclpy
-    from ros_support import domain_id
+    from ros_support import leased_context
     from tf2_msgs.msg import TFMessage
 
     from uav_geoloc_sim.bag import typestore
 
-    with domain_id() as d:  # leased: no other graph's publisher on the probe's topic
-        context = rclpy.Context()
-        rclpy.init(context=context, domain_id=d)
-        try:
-            node = rclpy.create_node("tf_hash_probe", context=context)
-            node.create_publisher(TFMessage, "/tf_hash_probe", 1)
-            (info,) = node.get_publishers_info_by_topic("/tf_hash_probe")
-            assert str(info.topic_type_hash) == typestore().hash_rihs01(tf_tree.TF_MESSAGE)
-            assert info.topic_type == tf_tree.TF_MESSAGE
-            node.destroy_node()
-        finally:
-            rclpy.shutdown(context=context)
+    with leased_context() as context:  # leased: no other graph's publisher on the probe's topic
+        node = rclpy.create_node("tf_hash_probe", context=context)
+        node.create_publisher(TFMessage, "/tf_hash_probe", 1)
+        (info,) = node.get_publishers_info_by_topic("/tf_hash_probe")
+        assert str(info.topic_type_hash) == typestore().hash_rihs01(tf_tree.TF_MESSAGE)
+        assert info.topic_type == tf_tree.TF_MESSAGE
+        node.destroy_node()
