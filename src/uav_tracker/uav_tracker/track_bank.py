@@ -69,6 +69,13 @@ _FEW_DETECTIONS = 16
 _MISS_SAMPLES = 100
 
 
+def _at_range(camera: CameraModel, range_m: float | None) -> CameraModel:
+    """``camera`` at another aircraft's camera range (None, or its own: ``camera`` itself)."""
+    if range_m is None or range_m == camera.range_m:
+        return camera
+    return dataclasses.replace(camera, range_m=float(range_m))
+
+
 class TrackBank:
     """Every target's EKF as one batched object: ``predict_to`` each frame, ``update`` on detection.
 
@@ -318,12 +325,8 @@ class TrackBank:
         pe = self._particles
         if pe is None:
             return
-        cams = []
-        for detections, nav, gimbal, range_m in frames:
-            cam = pe.camera
-            if range_m is not None and range_m != cam.range_m:  # another aircraft's camera: its own range
-                cam = dataclasses.replace(cam, range_m=float(range_m))
-            cams.append((self._missed(detections), nav, gimbal, cam))
+        cams = [(self._missed(detections), nav, gimbal, _at_range(pe.camera, range_m))
+                for detections, nav, gimbal, range_m in frames]
         pe.step_frames(TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s), redraw, no_miss, cams)
 
     def _missed(self, detections: Detections) -> NDArray[np.bool_]:
@@ -355,8 +358,7 @@ class TrackBank:
         cam = self._miss_camera
         if cam is None or not gimbal.usable or self.ids.shape[0] == 0:
             return 0
-        if range_m is not None and range_m != cam.range_m:  # another aircraft's camera: its own range
-            cam = dataclasses.replace(cam, range_m=float(range_m))
+        cam = _at_range(cam, range_m)
         rows = np.flatnonzero(self._missed(detections))
         if rows.shape[0] == 0:
             return 0
