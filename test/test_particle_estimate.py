@@ -12,7 +12,13 @@ from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TrackArrays
 from uav_tracker.ekf_config import EkfConfig, without_negative_info
 from uav_tracker.fusion import Measurement, TeamTracker
-from uav_tracker.particles import ParticleBelief, ParticleModel
+from uav_tracker.particles import (
+    EstimateFrame,
+    ParticleBelief,
+    ParticleEstimate,
+    ParticleModel,
+    step_estimates,
+)
 from uav_tracker.track_bank import TrackBank
 
 CAM = CameraModel(fov_rad=math.radians(30.0), width_px=640, height_px=640, range_m=250.0, pixel_sigma_px=2.0)
@@ -270,3 +276,48 @@ def test_holdall_v4_and_holdall_runs_repeat() -> None:
         a, b = (run_pipeline(s, 3, planner=planner, duration_s=15.0) for _ in range(2))
         for f in dataclasses.fields(a.sums):
             assert np.array_equal(getattr(a.sums, f.name), getattr(b.sums, f.name)), (planner, f.name)
+
+
+def test_step_estimates_of_several_estimates_is_each_ones_step_frames(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Three estimates (different seeds) stepped together equal each stepped alone, to the bit: the
+    same camera frames for two of them, another aircraft's frame in one's second round, a frame one
+    of them lacks, and the misses heavy enough to resample."""
+    ids = np.array([1, 2, 3])
+    x, P = _tracks((0.0, 10.0), (5.0, -5.0), (40.0, 0.0))
+    model = ParticleModel(search_particles=60, particle_seed=0, turn_rate_per_s=0.2, turn_angle_rad=math.pi / 2.0,
+                          p_detect=0.9)
+
+    def estimates() -> list[ParticleEstimate]:
+        return [ParticleEstimate(ids, dataclasses.replace(model, particle_seed=s), 300.0, CAM) for s in (1, 2, 3)]
+
+    alone, together = estimates(), estimates()
+    resampled = [0]  # rows whose effective sample size fell under K / 4, as _resample tests it
+    resample = ParticleBelief._resample
+
+    def counting(self: ParticleBelief, idx: np.ndarray, w: np.ndarray) -> None:
+        resampled[0] += int(np.count_nonzero(1.0 / (w**2).sum(axis=1) < 0.25 * w.shape[1]))
+        resample(self, idx, w)
+
+    monkeypatch.setattr(ParticleBelief, "_resample", counting)
+    other = dataclasses.replace(NAV, p_ned_m=np.array([10.0, 5.0, -100.0]))
+    for k in range(15):
+        t = 0.1 * k
+        tracks = TrackArrays(t, ids, x, P, np.full(3, -np.inf))
+        navs = [dataclasses.replace(NAV, t_s=t), dataclasses.replace(other, t_s=t)]
+        gimbal = dataclasses.replace(DOWN, t_s=t)
+        missed = [np.array([True, True, k % 3 != 0]), np.array([True, k % 2 == 0, True])]
+        cam2 = dataclasses.replace(CAM, range_m=200.0)
+        frames = [[(missed[0], navs[0], gimbal, CAM), (missed[1], navs[1], gimbal, cam2)],
+                  [(missed[0], navs[0], gimbal, CAM), (missed[1], navs[1], gimbal, cam2)],
+                  [(missed[1], navs[1], gimbal, cam2)] if k % 4 else []]
+        redraw = np.array([k % 5 == 0, False, False])
+        no_miss = np.array([False, False, k == 3])
+        for e, f in zip(alone, frames):
+            e.step_frames(tracks, redraw, no_miss, f)
+        step_estimates([EstimateFrame(e, tracks, redraw, no_miss, f) for e, f in zip(together, frames)])
+        for a, b in zip(alone, together):
+            assert a.t_s == b.t_s == t
+            for name in ("p", "v", "w", "mass", "anchored"):
+                np.testing.assert_array_equal(getattr(a.belief, name), getattr(b.belief, name))
+    assert resampled[0] > 0  # some row was resampled: the resampling's path is compared too
+    assert not np.array_equal(alone[0].belief.p, alone[1].belief.p)  # the seeds differ

@@ -48,7 +48,7 @@ are derived after the frame, as for the updates.
 
 **The particle estimate** (``EkfConfig.particle_estimate_count``, :mod:`uav_tracker.particles`).
 A team's tracker steps it once per frame, after the frame's updates and re-anchoring
-(:meth:`TeamTracker.step_estimate`): the tracks that *left view* (measured in the tracker's
+(:meth:`TeamTracker.estimate_frame`): the tracks that *left view* (measured in the tracker's
 previous frame, by any camera or a late measurement, and not in this one) are re-drawn from the
 EKF (its prediction, with the frame's misses when the tracker takes the negative information:
 those rows then take no more of the frame's misses), every particle is moved once, and each
@@ -110,6 +110,7 @@ from uav_tracker.consider import (
     range_from_geometry,
 )
 from uav_tracker.ekf import MIN_RANGE_M, consider_rows_update
+from uav_tracker.particles import EstimateFrame, step_estimates
 from uav_tracker.track_bank import TrackBank
 
 if TYPE_CHECKING:  # the stack step_team leaves a tracker's bank a view of
@@ -437,15 +438,28 @@ class TeamTracker:
     def step_estimate(self, seen_before: FloatArray, measurements: Iterable[Measurement]) -> None:
         """The bank's particle estimate after a frame: once, over every camera frame applied on time.
 
+        :meth:`estimate_frame`'s step, run (:func:`~uav_tracker.particles.step_estimates`).
+
+        Args:
+            seen_before, measurements: as :meth:`estimate_frame`.
+        """
+        step = self.estimate_frame(seen_before, measurements)
+        if step is not None:
+            step_estimates([step])
+
+    def estimate_frame(self, seen_before: FloatArray, measurements: Iterable[Measurement]) -> EstimateFrame | None:
+        """The bank's particle estimate's step of a frame, to run (by :meth:`step_estimate`, or with other trackers').
+
         The rows whose last detection time moved on in the frame (``seen_before``: the bank's
         :attr:`~uav_tracker.track_bank.TrackBank.last_seen_s` before it; a late measurement's
         rows too) are this frame's seen rows; those seen in the previous frame and not in this
         one (the rows that left view) are re-drawn from the EKF; then each usable frame of
         ``measurements`` weights its misses of the other unseen rows down inside its own camera's
-        footprint (:meth:`~uav_tracker.track_bank.TrackBank.step_estimate`; module docstring).
+        footprint (:meth:`~uav_tracker.track_bank.TrackBank.estimate_frame`; module docstring).
         With the negative information the rows drawn take none of this frame's misses (the EKF
-        they are drawn from has them).
-        Nothing without the particle estimate or for one aircraft (``reanchor=False``: its bank
+        they are drawn from has them).  The tracker takes the frame's seen rows as the
+        previous frame's for the next one: run the step returned before the next frame.
+        None without the particle estimate or for one aircraft (``reanchor=False``: its bank
         steps the estimate in ``miss_update``, as one UAV's).
 
         Args:
@@ -454,13 +468,13 @@ class TeamTracker:
                 as :meth:`step` applied them).
         """
         if not self.steps_estimate:
-            return
+            return None
         b = self.bank
         frames = [(m.detections, m.nav, m.gimbal, self.camera_range_of(m.sender))
                   for m in sorted(measurements, key=lambda m: m.sender) if m.gimbal.usable]
         seen = b.last_seen_s > seen_before  # (a replay's gate may move a row's last detection back: not seen)
         before = self._in_view if self._in_view is not None else np.zeros_like(seen)
         left = before & ~seen
-        # with the negative information the EKF a left row is drawn from already took the frame's misses
-        b.step_estimate(left, seen | left if b.applies_misses else seen, frames)
         self._in_view = seen
+        # with the negative information the EKF a left row is drawn from already took the frame's misses
+        return b.estimate_frame(left, seen | left if b.applies_misses else seen, frames)

@@ -5,7 +5,8 @@ scenario's targets move (Poisson or renewal turns of the scenario's angle, refle
 edges); frames without a detection lower the weight of the particles they covered.  Two users:
 ``holdall``'s search belief (:mod:`uav_planner.search`, the manager's) and the tracker's particle
 estimate of long-unseen targets (:class:`ParticleEstimate`, kept by
-:class:`uav_tracker.track_bank.TrackBank` with ``particle_estimate_count``).
+:class:`uav_tracker.track_bank.TrackBank` with ``particle_estimate_count``; a team's trackers'
+estimates are stepped together, :func:`step_estimates`).
 The settings are any object with :class:`ParticleConfig`'s attributes
 (:class:`uav_planner.holdall.HoldAllConfig`, or :class:`ParticleModel`).
 
@@ -232,13 +233,8 @@ class ParticleBelief:
 
     def record_miss(self, rows: NDArray[np.bool_], inside_fraction: FloatArray) -> None:
         """Negative information for ``rows`` (not detected in a usable frame), fractions (n, K)."""
-        lik = 1.0 - self.cfg.p_detect * inside_fraction[rows]
-        w = self.w[rows] * lik
-        total = w.sum(axis=1)
-        self.mass[rows] *= total
-        ok = total > 0.0
-        self.w[rows] = np.where(ok[:, None], w / np.where(ok, total, 1.0)[:, None], self.w[rows])
-        self._resample(np.flatnonzero(rows))
+        w = _weigh_misses(self.w, self.mass, rows, inside_fraction[rows], self.cfg.p_detect)
+        self._resample(np.flatnonzero(rows), w)
 
     def reseed(self, tracks: TrackArrays) -> NDArray[np.bool_]:
         """Redraw the particles of targets whose search is used up from their tracks' estimates.
@@ -257,9 +253,15 @@ class ParticleBelief:
             self.anchor(low, tracks, self.t_s)
         return low
 
-    def _resample(self, idx: NDArray[np.int64]) -> None:
+    def _resample(self, idx: NDArray[np.int64], w: FloatArray) -> None:
+        """Resample the rows ``idx`` whose effective sample size fell under a quarter of ``K``.
+
+        Args:
+            idx: the rows just weighted (r,).
+            w: their weights, ``self.w[idx]`` (r, K).
+        """
         K = self.w.shape[1]
-        ess = 1.0 / (self.w[idx] ** 2).sum(axis=1)
+        ess = 1.0 / (w**2).sum(axis=1)
         low = idx[ess < 0.25 * K]
         if low.size == 0:
             return
@@ -277,6 +279,31 @@ class ParticleBelief:
         self.w[low] = 1.0 / K
         if self.cfg.particle_roughen_m > 0.0:  # regularisation: copies of one particle spread apart
             self.p[low] += self.cfg.particle_roughen_m * self.rng.standard_normal(self.p[low].shape)
+
+
+def _weigh_misses(w: FloatArray, mass: FloatArray, rows: NDArray[np.bool_],
+                  inside: FloatArray | NDArray[np.bool_], p_detect: float) -> FloatArray:
+    """Multiply the weights of ``rows`` by their particles' miss likelihood and normalise them, in place.
+
+    Args:
+        w: the weights (..., K), normalised per row; changed in place.
+        mass: the rows' prior probability the misses left (...), changed in place.
+        rows: the rows missed (...).
+        inside: their particles' fraction inside the footprint (r, K), ``rows``' order (or
+            whether each is inside).
+        p_detect: the detection probability inside.
+
+    Returns:
+        The rows' new weights (r, K) (a row whose every particle was ruled out keeps its old ones).
+    """
+    lik = 1.0 - p_detect * inside
+    wr = w[rows] * lik
+    total = wr.sum(axis=1)
+    mass[rows] *= total
+    ok = total > 0.0
+    out: FloatArray = np.where(ok[:, None], wr / np.where(ok, total, 1.0)[:, None], w[rows])
+    w[rows] = out
+    return out
 
 
 #: Added to the particles' covariance before it is published (keeps it positive definite when
@@ -341,16 +368,7 @@ class ParticleEstimate:
             frames: per camera frame, the rows it has no detection of, its navigation solution,
                 measured gimbal angles and camera (FOV scaled as :attr:`camera`; its own range).
         """
-        b, t_s = self.belief, tracks.t_s
-        b.anchor(redraw | ~b.anchored, tracks, t_s)
-        p, _ = b.hypotheses(t_s)
-        for missed, nav, gimbal, camera in frames:
-            unseen = missed & ~no_miss
-            if gimbal.usable and unseen.any():
-                inside = np.zeros(p.shape[:2])
-                inside[unseen] = footprint_inside(p[unseen], nav, gimbal, camera)
-                b.record_miss(unseen, inside)
-        self.t_s = t_s
+        step_estimates([EstimateFrame(self, tracks, redraw, no_miss, frames)])
 
     def publish(self, x: FloatArray, P: FloatArray, rows: NDArray[np.bool_], covariance: bool) -> None:
         """Put the particle estimate of ``rows`` into tracks' ``x`` (n, 5) and ``P`` (n, 5, 5), in place.
@@ -378,3 +396,69 @@ class ParticleEstimate:
             P[rows, :4, :4] = (0.5 * (C + C.transpose(0, 2, 1)) + _ESTIMATE_JITTER)[rows]
             P[rows, :4, 4] = 0.0
             P[rows, 4, :4] = 0.0
+
+
+@dataclass(frozen=True)
+class EstimateFrame:
+    """One :meth:`ParticleEstimate.step_frames` call, its arguments held for :func:`step_estimates`."""
+
+    estimate: ParticleEstimate
+    tracks: TrackArrays
+    redraw: NDArray[np.bool_]
+    no_miss: NDArray[np.bool_]
+    frames: Sequence[tuple[NDArray[np.bool_], NavState, GimbalState, CameraModel]]
+
+
+def step_estimates(steps: Sequence[EstimateFrame]) -> None:
+    """Every :meth:`ParticleEstimate.step_frames` of ``steps`` (distinct estimates), their misses weighed together.
+
+    The same numbers as ``[s.estimate.step_frames(s.tracks, s.redraw, s.no_miss, s.frames) for s in
+    steps]``: each estimate is re-drawn and moved by its own belief (its own random draws), then
+    the estimates of the same shape, detection probability and time are stacked (their beliefs'
+    arrays become views of the stack) and their frames taken in rounds, the r-th frame of each
+    estimate in round r (so each estimate weighs its frames in its own order); the estimates whose
+    r-th frame is the same camera frame (navigation solution, gimbal state and camera) test their
+    particles against its footprint in one :func:`~uav_tracker.negative_info.footprint_inside` and
+    weigh them in one :func:`_weigh_misses` (every row's numbers its own: elementwise, or reduced
+    over its own particles), each then resampled by its own belief.
+    """
+    stacks: dict[tuple[tuple[int, ...], float, float], list[EstimateFrame]] = {}
+    for s in steps:
+        b, t_s = s.estimate.belief, s.tracks.t_s
+        b.anchor(s.redraw | ~b.anchored, s.tracks, t_s)
+        b.hypotheses(t_s)
+        stacks.setdefault((b.w.shape, b.cfg.p_detect, t_s), []).append(s)
+    for (shape, p_detect, t_s), group in stacks.items():
+        beliefs = [s.estimate.belief for s in group]
+        if len(group) == 1:  # views of its own arrays, nothing copied
+            b = beliefs[0]
+            p, w, mass = b.p[None], b.w[None], b.mass[None]
+        else:
+            p, v, w, mass = (np.stack(a) for a in zip(*[(b.p, b.v, b.w, b.mass) for b in beliefs]))
+            for i, b in enumerate(beliefs):
+                b.p, b.v, b.w, b.mass = p[i], v[i], w[i], mass[i]
+        for r in range(max(len(s.frames) for s in group)):
+            by_frame: dict[tuple[int, int, CameraModel], list[tuple[int, NDArray[np.bool_]]]] = {}
+            cams: dict[tuple[int, int, CameraModel], tuple[NavState, GimbalState, CameraModel]] = {}
+            for i, s in enumerate(group):
+                if r >= len(s.frames):
+                    continue
+                missed, nav, gimbal, camera = s.frames[r]
+                unseen = missed & ~s.no_miss
+                if gimbal.usable and unseen.any():
+                    key = (id(nav), id(gimbal), camera)
+                    cams[key] = (nav, gimbal, camera)
+                    by_frame.setdefault(key, []).append((i, unseen))
+            for key, members in by_frame.items():
+                rows: NDArray[np.bool_] = np.zeros((len(group), shape[0]), dtype=np.bool_)
+                for i, unseen in members:
+                    rows[i] = unseen
+                inside = footprint_inside(p[rows], *cams[key])
+                w_rows = _weigh_misses(w, mass, rows, inside, p_detect)
+                start = 0
+                for i, unseen in members:
+                    idx = np.flatnonzero(unseen)
+                    beliefs[i]._resample(idx, w_rows[start:start + idx.shape[0]])
+                    start += idx.shape[0]
+        for s in group:
+            s.estimate.t_s = t_s

@@ -43,6 +43,7 @@ from uav_tracker.ekf import (
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.measurement import attitude_covariance, euler_error_axes
+from uav_tracker.particles import EstimateFrame, step_estimates
 
 FloatArray = NDArray[np.float64]
 
@@ -56,7 +57,8 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     whose banks hold the same ids, noise model, focal length and time are stepped as one stack
     (:func:`_step_stack`: one prediction, each measurement one update of all its receivers, one
     re-anchoring; with the negative information, each measurement's misses after its update,
-    tracker by tracker on its rows of the stack).  Trackers without the consider bias, of one
+    tracker by tracker on its rows of the stack; with the particle estimate, then every tracker's
+    estimate at once, :func:`~uav_tracker.particles.step_estimates`).  Trackers without the consider bias, of one
     aircraft, or keeping a history (the link's latency), and a group of one tracker or of empty
     banks, run their own :meth:`TeamTracker.step`.
 
@@ -105,12 +107,19 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                 by_key.setdefault((m.sender, occurrence, id(m)), (m, []))[1].append(i)
         order = [by_key[key] for key in sorted(by_key)]
         before = [t.bank.last_seen_s.copy() if t.steps_estimate else None for t in group]
+        estimates: list[EstimateFrame] = []
         for i, (k, tracks) in enumerate(zip(ks, _step_stack(group, t_s, [navs[k] for k in ks], order))):
+            out[k] = tracks
             seen_before = before[i]
             if seen_before is not None:  # the particle estimate, as TeamTracker.step: over the frame's cameras
-                group[i].step_estimate(seen_before, nows[i])
-                tracks = group[i].bank.arrays()
-            out[k] = tracks
+                step = group[i].estimate_frame(seen_before, nows[i])
+                if step is not None:
+                    estimates.append(step)
+        if estimates:  # every tracker's at once, then their tracks with it
+            step_estimates(estimates)
+            for i, k in enumerate(ks):
+                if before[i] is not None:
+                    out[k] = group[i].bank.arrays()
     return [tr for tr in out if tr is not None]
 
 

@@ -40,7 +40,7 @@ from uav_tracker.measurement import (
     measurement_model,
 )
 from uav_tracker.negative_info import miss_update, standard_samples
-from uav_tracker.particles import ParticleEstimate, ParticleModel
+from uav_tracker.particles import EstimateFrame, ParticleEstimate, ParticleModel
 
 FloatArray = NDArray[np.float64]
 
@@ -89,7 +89,7 @@ class TrackBank:
 
     With ``cfg.particle_estimate_count`` the bank also keeps a
     :class:`~uav_tracker.particles.ParticleEstimate` that :meth:`miss_update` steps (a team's
-    tracker: :meth:`step_estimate`, once per frame over all its cameras), and
+    tracker: :meth:`estimate_frame`, once per frame over all its cameras), and
     :meth:`arrays` hands out its mean (and covariance) for the tracks unseen longer than
     ``cfg.particle_estimate_after_s`` (the EKF's own state is not changed by it).
     """
@@ -180,7 +180,7 @@ class TrackBank:
         ``cfg.particle_estimate_after_s`` carry its mean (and covariance, with
         ``cfg.particle_estimate_covariance``)
         (:meth:`~uav_tracker.particles.ParticleEstimate.publish`) when it was stepped at the
-        bank's time (:meth:`miss_update` or :meth:`step_estimate` of this frame); otherwise every
+        bank's time (:meth:`miss_update` or :meth:`estimate_frame`'s step of this frame); otherwise every
         track is the EKF's.
         """
         x, P = self.x.copy(), self.P.copy()
@@ -286,7 +286,7 @@ class TrackBank:
             range_m: the slant range of the camera whose frame it is (another aircraft's, in a
                 team); None: the bank's own camera's.
             estimate: step the particle estimate with this frame (False: a team's tracker steps
-                it once after all of a frame's cameras, :meth:`step_estimate`).
+                it once after all of a frame's cameras, :meth:`estimate_frame`).
 
         Returns:
             How many tracks changed (counted in :attr:`misses` too).
@@ -304,15 +304,17 @@ class TrackBank:
         """Whether the bank keeps a particle estimate (``cfg.particle_estimate_count``)."""
         return self._particles is not None
 
-    def step_estimate(self, redraw: NDArray[np.bool_], no_miss: NDArray[np.bool_],
-                      frames: Sequence[tuple[Detections, NavState, GimbalState, float | None]]) -> None:
-        """Step the particle estimate once with several cameras' frames of the bank's time (a team's tracker).
+    def estimate_frame(self, redraw: NDArray[np.bool_], no_miss: NDArray[np.bool_],
+                       frames: Sequence[tuple[Detections, NavState, GimbalState, float | None]]
+                       ) -> EstimateFrame | None:
+        """The particle estimate's step with several cameras' frames of the bank's time (a team's tracker), to run.
 
-        :meth:`~uav_tracker.particles.ParticleEstimate.step_frames`: the ``redraw`` rows re-drawn
-        from the EKF, every particle moved to the bank's time, then each frame's misses (the
-        rows without a detection in it, less the ``no_miss`` ones) inside its camera's footprint:
-        the estimate's camera (FOV scaled) at the frame's camera range.  Nothing without the
-        particle estimate.
+        :meth:`~uav_tracker.particles.ParticleEstimate.step_frames`'s arguments
+        (:func:`~uav_tracker.particles.step_estimates` runs it, with other trackers' at once):
+        the ``redraw`` rows re-drawn from the EKF, every particle moved to the bank's time, then
+        each frame's misses (the rows without a detection in it, less the ``no_miss`` ones)
+        inside its camera's footprint: the estimate's camera (FOV scaled) at the frame's camera
+        range.  None without the particle estimate.
 
         Args:
             redraw: the rows to draw again from the EKF (n,).
@@ -324,10 +326,11 @@ class TrackBank:
         """
         pe = self._particles
         if pe is None:
-            return
+            return None
         cams = [(self._missed(detections), nav, gimbal, _at_range(pe.camera, range_m))
                 for detections, nav, gimbal, range_m in frames]
-        pe.step_frames(TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s), redraw, no_miss, cams)
+        return EstimateFrame(pe, TrackArrays(self.t_s, self.ids, self.x, self.P, self.last_seen_s), redraw, no_miss,
+                             cams)
 
     def _missed(self, detections: Detections) -> NDArray[np.bool_]:
         """The rows without a detection in ``detections`` (n,): a rejected detection is no miss."""
