@@ -138,10 +138,15 @@ class ParticleBelief:
                 self._move(t_s - self.t_s, draws_only=True)
             else:
                 self.hypotheses(t_s)
+        self._draw(rows, tracks, t_s)
+
+    def _draw(self, rows: NDArray[np.bool_], tracks: TrackArrays, t_s: float) -> None:
+        """:meth:`anchor`'s draw of ``rows``' particles from their tracks, the belief moved to ``t_s``
+        (or about to be redrawn whole: then unmoved or moved, the same)."""
         # the rows redrawn: all of them by a slice (views, not fancy-indexed copies: the same numbers)
         flat = np.flatnonzero(rows)
-        idx: slice | NDArray[np.int64] = slice(None) if every else flat
         r = int(flat.size)
+        idx: slice | NDArray[np.int64] = slice(None) if r == rows.shape[0] else flat
         if r:
             K = self.p.shape[1]
             P = tracks.P[idx, :4, :4]
@@ -165,39 +170,30 @@ class ParticleBelief:
     def _move(self, dt: float, draws_only: bool = False) -> None:
         """Move every particle on by ``dt``; ``draws_only``: take the move's random draws alone (the
         generator then stands where the move leaves it), for particles about to be redrawn."""
-        cfg = self.cfg
-        if cfg.turn_interval_spread_s > 0.0:
+        if self.cfg.turn_interval_spread_s > 0.0:
             self._move_renewal(dt, draws_only)
             return
+        turn, ang = self._turn_draws(dt)
         if not draws_only:
-            self.p += dt * self.v
+            _move_on(self.p, self.v, dt, turn, ang, self.area)
+
+    def _turn_draws(self, dt: float) -> tuple[NDArray[np.bool_], FloatArray]:
+        """The Poisson move's random draws over ``dt``: which particles turn (n, K), and their angles in its order."""
+        cfg = self.cfg
         turn = self.rng.random(self.w.shape) < 1.0 - math.exp(-cfg.turn_rate_per_s * dt)
         turns = int(np.count_nonzero(turn))
-        if draws_only:
-            if turns:
-                self.rng.random(turns)
-            return
-        if turns:
-            self._turn(turn, np.where(self.rng.random(turns) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad)
-        self._reflect()
+        if not turns:
+            return turn, _NO_ANGLES
+        ang: FloatArray = np.where(self.rng.random(turns) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad
+        return turn, ang
 
     def _turn(self, turn: NDArray[np.bool_], ang: FloatArray) -> None:
         """Rotate the velocity of the particles ``turn`` (n, K) by ``ang`` (one angle each, rad)."""
-        c, s = np.cos(ang), np.sin(ang)
-        idx = np.flatnonzero(turn)  # the mask's particles in its order, found once
-        v = self.v.reshape(-1, 2)
-        vn, ve = v[idx, 0], v[idx, 1]
-        v[idx, 0] = c * vn - s * ve
-        v[idx, 1] = s * vn + c * ve
-        self.v = v.reshape(self.v.shape)  # the same array (a view) when v is contiguous, as it is kept
+        _rotate(self.v, turn, ang)
 
     def _reflect(self) -> None:
         """Reflect the outward velocity component of the particles at the area's edges."""
-        if self.area is not None:
-            outward = np.abs(self.p) >= self.area
-            if outward.any():  # few particles are at an edge: the products only then
-                outward &= self.p * self.v > 0.0
-                np.negative(self.v, out=self.v, where=outward)
+        _reflect_at(self.p, self.v, self.area)
 
     def _move_renewal(self, dt: float, draws_only: bool) -> None:
         """:meth:`_move` with turns at each particle's own renewal times (``turn_interval_spread_s``).
@@ -279,6 +275,47 @@ class ParticleBelief:
         self.w[low] = 1.0 / K
         if self.cfg.particle_roughen_m > 0.0:  # regularisation: copies of one particle spread apart
             self.p[low] += self.cfg.particle_roughen_m * self.rng.standard_normal(self.p[low].shape)
+
+
+_NO_ANGLES = np.zeros(0)
+_NO_ANGLES.flags.writeable = False
+
+
+def _move_on(p: FloatArray, v: FloatArray, dt: float, turn: NDArray[np.bool_], ang: FloatArray,
+             area: float | None) -> None:
+    """Particles (..., 2) moved on by ``dt`` in place: straight, then turned, then reflected at the area's edges.
+
+    Args:
+        p, v: positions and velocities (..., 2), changed in place (``v`` C-contiguous).
+        dt: the time step, s.
+        turn: the particles that turn (...), and ``ang`` their angles (rad) in its order.
+        area: the area's half width (None: no edges).
+    """
+    p += dt * v
+    if ang.shape[0]:
+        _rotate(v, turn, ang)
+    _reflect_at(p, v, area)
+
+
+def _rotate(v: FloatArray, turn: NDArray[np.bool_], ang: FloatArray) -> None:
+    """Rotate the velocities ``v`` (..., 2, C-contiguous, changed in place) of the particles ``turn`` by ``ang``."""
+    if not v.flags.c_contiguous:  # the flat view below would be a copy
+        raise ValueError("the velocities must be C-contiguous")
+    c, s = np.cos(ang), np.sin(ang)
+    idx = np.flatnonzero(turn)  # the mask's particles in its order, found once
+    flat = v.reshape(-1, 2)  # a view
+    vn, ve = flat[idx, 0], flat[idx, 1]
+    flat[idx, 0] = c * vn - s * ve
+    flat[idx, 1] = s * vn + c * ve
+
+
+def _reflect_at(p: FloatArray, v: FloatArray, area: float | None) -> None:
+    """Reflect the outward velocity component (``v`` changed in place) of the particles at ``p`` at the area's edges."""
+    if area is not None:
+        outward = np.abs(p) >= area
+        if outward.any():  # few particles are at an edge: the products only then
+            outward &= p * v > 0.0
+            np.negative(v, out=v, where=outward)
 
 
 def _weigh_misses(w: FloatArray, mass: FloatArray, rows: NDArray[np.bool_],
@@ -413,30 +450,45 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
     """Every :meth:`ParticleEstimate.step_frames` of ``steps`` (distinct estimates), their misses weighed together.
 
     The same numbers as ``[s.estimate.step_frames(s.tracks, s.redraw, s.no_miss, s.frames) for s in
-    steps]``: each estimate is re-drawn and moved by its own belief (its own random draws), then
-    the estimates of the same shape, detection probability and time are stacked (their beliefs'
-    arrays become views of the stack) and their frames taken in rounds, the r-th frame of each
+    steps]``: the estimates of the same shape, detection probability, area and times (the step's
+    and the belief's last) are stacked (their beliefs' arrays become views of the stack), moved in
+    one move of all their particles (:func:`_move_on`: with Poisson turns, each belief's own turn
+    draws; renewal turns, each belief's own move), each re-drawn by its own belief (its own random
+    draws, after the move's, as :meth:`ParticleBelief.anchor` takes them; a belief redrawn whole
+    is moved first, to no effect), and their frames taken in rounds, the r-th frame of each
     estimate in round r (so each estimate weighs its frames in its own order); the estimates whose
     r-th frame is the same camera frame (navigation solution, gimbal state and camera) test their
     particles against its footprint in one :func:`~uav_tracker.negative_info.footprint_inside` and
     weigh them in one :func:`_weigh_misses` (every row's numbers its own: elementwise, or reduced
     over its own particles), each then resampled by its own belief.
     """
-    stacks: dict[tuple[tuple[int, ...], float, float], list[EstimateFrame]] = {}
+    stacks: dict[tuple[object, ...], list[EstimateFrame]] = {}
     for s in steps:
-        b, t_s = s.estimate.belief, s.tracks.t_s
-        b.anchor(s.redraw | ~b.anchored, s.tracks, t_s)
-        b.hypotheses(t_s)
-        stacks.setdefault((b.w.shape, b.cfg.p_detect, t_s), []).append(s)
-    for (shape, p_detect, t_s), group in stacks.items():
+        b = s.estimate.belief
+        same = (b.w.shape, b.cfg.p_detect, s.tracks.t_s, b.t_s, b.area, b.cfg.turn_interval_spread_s <= 0.0)
+        stacks.setdefault(same, []).append(s)
+    for group in stacks.values():
         beliefs = [s.estimate.belief for s in group]
+        b0, t_s = beliefs[0], group[0].tracks.t_s
+        shape, p_detect, t0_s = b0.w.shape, b0.cfg.p_detect, b0.t_s
+        moved = False
         if len(group) == 1:  # views of its own arrays, nothing copied
             b = beliefs[0]
             p, w, mass = b.p[None], b.w[None], b.mass[None]
         else:
             p, v, w, mass = (np.stack(a) for a in zip(*[(b.p, b.v, b.w, b.mass) for b in beliefs]))
+            dt = t_s - t0_s
+            if b0.cfg.turn_interval_spread_s <= 0.0 and math.isfinite(t0_s) and dt > 0.0:  # one move of all
+                draws = [b._turn_draws(dt) for b in beliefs]  # each belief's own
+                _move_on(p, v, dt, np.stack([d[0] for d in draws]), np.concatenate([d[1] for d in draws]), b0.area)
+                moved = True
             for i, b in enumerate(beliefs):
                 b.p, b.v, b.w, b.mass = p[i], v[i], w[i], mass[i]
+        for s, b in zip(group, beliefs):
+            if moved:
+                b._draw(s.redraw | ~b.anchored, s.tracks, t_s)
+            else:
+                b.anchor(s.redraw | ~b.anchored, s.tracks, t_s)
         for r in range(max(len(s.frames) for s in group)):
             by_frame: dict[tuple[int, int, CameraModel], list[tuple[int, NDArray[np.bool_]]]] = {}
             cams: dict[tuple[int, int, CameraModel], tuple[NavState, GimbalState, CameraModel]] = {}
