@@ -20,6 +20,7 @@ from uav_msgs_py.geometry.ground import (
     flat_ground_range,
     fov_footprint_ne,
     geolocate,
+    ground_offsets_ned,
     los_inertial,
 )
 from uav_msgs_py.geometry.pointing import (
@@ -299,3 +300,15 @@ def test_scalar_attitude_cache_gives_the_array_paths_matrix_read_only(angles):
     assert not second.flags.writeable
     with pytest.raises(ValueError):
         second[0, 0] = 1.0
+
+
+@pytest.mark.parametrize("shape", [(2,), (5, 2), (16, 2), (17, 2), (3, 300, 2), (4, 7, 9, 2), (0, 2)])
+def test_ground_offsets_are_the_points_less_the_uav_at_its_height_for_few_points_and_many(shape):
+    """Few points (one subtraction) and many (column by column): the same numbers, to the bit."""
+    rng = np.random.default_rng(5)
+    p_uav = rng.uniform(-100.0, 100.0, 3)
+    for pts in (rng.uniform(-300.0, 300.0, shape), rng.uniform(-300.0, 300.0, shape[:-1] + (4,))[..., ::2]):
+        rel = ground_offsets_ned(pts, p_uav)
+        assert rel.shape == shape[:-1] + (3,)
+        np.testing.assert_array_equal(rel[..., :2], pts - p_uav[:2])
+        assert np.all(rel[..., 2] == -p_uav[2])

@@ -21,6 +21,8 @@ FloatArray = NDArray[np.float64]
 #: The smallest downward component of a unit corner ray that still gives a footprint: a ray
 #: closer to the horizon would meet the ground kilometres away.
 FOOTPRINT_MIN_DOWN = 1e-3
+#: Up to this many points :func:`ground_offsets_ned` subtracts both coordinates in one call.
+_FEW_POINTS = 16
 
 
 class GeolocationError(ValueError):
@@ -39,7 +41,11 @@ def ground_offsets_ned(points_ne_m: ArrayLike, p_uav_ned_m: FloatArray) -> Float
     """
     p = np.asarray(points_ne_m, dtype=float)
     rel = np.empty(p.shape[:-1] + (3,))
-    rel[..., :2] = p - p_uav_ned_m[:2]
+    if p.size <= 2 * _FEW_POINTS:
+        rel[..., :2] = p - p_uav_ned_m[:2]
+    else:  # column by column: one long loop each (over a last axis of 2, numpy loops once per point)
+        np.subtract(p[..., 0], p_uav_ned_m[0], out=rel[..., 0])
+        np.subtract(p[..., 1], p_uav_ned_m[1], out=rel[..., 1])
     rel[..., 2] = -p_uav_ned_m[2]
     return rel
 
