@@ -291,12 +291,12 @@ def test_step_estimates_of_several_estimates_is_each_ones_step_frames(monkeypatc
         return [ParticleEstimate(ids, dataclasses.replace(model, particle_seed=s), 300.0, CAM) for s in (1, 2, 3)]
 
     alone, together = estimates(), estimates()
-    resampled = [0]  # rows whose effective sample size fell under K / 4, as _resample tests it
+    resampled = [0]  # rows resampled
     resample = ParticleBelief._resample
 
-    def counting(self: ParticleBelief, idx: np.ndarray, w: np.ndarray) -> None:
-        resampled[0] += int(np.count_nonzero(1.0 / (w**2).sum(axis=1) < 0.25 * w.shape[1]))
-        resample(self, idx, w)
+    def counting(self: ParticleBelief, low: np.ndarray) -> None:
+        resampled[0] += low.size
+        resample(self, low)
 
     monkeypatch.setattr(ParticleBelief, "_resample", counting)
     other = dataclasses.replace(NAV, p_ned_m=np.array([10.0, 5.0, -100.0]))

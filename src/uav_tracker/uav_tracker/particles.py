@@ -230,7 +230,7 @@ class ParticleBelief:
     def record_miss(self, rows: NDArray[np.bool_], inside_fraction: FloatArray) -> None:
         """Negative information for ``rows`` (not detected in a usable frame), fractions (n, K)."""
         w = _weigh_misses(self.w, self.mass, rows, inside_fraction[rows], self.cfg.p_detect)
-        self._resample(np.flatnonzero(rows), w)
+        self._resample(np.flatnonzero(rows)[_sparse(w)])
 
     def reseed(self, tracks: TrackArrays) -> NDArray[np.bool_]:
         """Redraw the particles of targets whose search is used up from their tracks' estimates.
@@ -249,16 +249,9 @@ class ParticleBelief:
             self.anchor(low, tracks, self.t_s)
         return low
 
-    def _resample(self, idx: NDArray[np.int64], w: FloatArray) -> None:
-        """Resample the rows ``idx`` whose effective sample size fell under a quarter of ``K``.
-
-        Args:
-            idx: the rows just weighted (r,).
-            w: their weights, ``self.w[idx]`` (r, K).
-        """
+    def _resample(self, low: NDArray[np.int64]) -> None:
+        """Resample (systematic) the rows ``low``: those whose weights :func:`_sparse` found sparse."""
         K = self.w.shape[1]
-        ess = 1.0 / (w**2).sum(axis=1)
-        low = idx[ess < 0.25 * K]
         if low.size == 0:
             return
         c = np.cumsum(self.w[low], axis=1)
@@ -275,6 +268,12 @@ class ParticleBelief:
         self.w[low] = 1.0 / K
         if self.cfg.particle_roughen_m > 0.0:  # regularisation: copies of one particle spread apart
             self.p[low] += self.cfg.particle_roughen_m * self.rng.standard_normal(self.p[low].shape)
+
+
+def _sparse(w: FloatArray) -> NDArray[np.bool_]:
+    """Which rows of weights (r, K) have an effective sample size under a quarter of ``K`` (to resample)."""
+    out: NDArray[np.bool_] = 1.0 / (w**2).sum(axis=1) < 0.25 * w.shape[1]
+    return out
 
 
 _NO_ANGLES = np.zeros(0)
@@ -506,11 +505,13 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
                 for i, unseen in members:
                     rows[i] = unseen
                 inside = footprint_inside(p[rows], *cams[key])
-                w_rows = _weigh_misses(w, mass, rows, inside, p_detect)
+                sparse = _sparse(_weigh_misses(w, mass, rows, inside, p_detect))
+                if not sparse.any():
+                    continue
                 start = 0
-                for i, unseen in members:
+                for i, unseen in members:  # each belief resamples its own (its own draws)
                     idx = np.flatnonzero(unseen)
-                    beliefs[i]._resample(idx, w_rows[start:start + idx.shape[0]])
+                    beliefs[i]._resample(idx[sparse[start:start + idx.shape[0]]])
                     start += idx.shape[0]
         for s in group:
             s.estimate.t_s = t_s
