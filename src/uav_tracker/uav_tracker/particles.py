@@ -422,7 +422,9 @@ class ParticleEstimate:
         """
         if rows.any():
             b = self.belief
-            X = np.concatenate([b.p, b.v], axis=2)  # (n, K, 4)
+            X = np.empty(b.p.shape[:2] + (4,))  # (n, K, 4): [p, v], column by column (long loops, not one per particle)
+            for j in range(2):
+                X[..., j], X[..., 2 + j] = b.p[..., j], b.v[..., j]
             mean = np.einsum("nk,nkd->nd", b.w, X)
             x[rows, :4] = mean[rows]
             if not covariance:

@@ -115,11 +115,12 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                 step = group[i].estimate_frame(seen_before, nows[i])
                 if step is not None:
                     estimates.append(step)
-        if estimates:  # every tracker's at once, then their tracks with it
+        if estimates:  # every tracker's at once, then their tracks (the stack's copies) with it
             step_estimates(estimates)
             for i, k in enumerate(ks):
-                if before[i] is not None:
-                    out[k] = group[i].bank.arrays()
+                published = out[k]
+                if before[i] is not None and published is not None:
+                    group[i].bank.publish_estimate(published.x, published.P)
     return [tr for tr in out if tr is not None]
 
 

@@ -174,21 +174,25 @@ class TrackBank:
                                 camera.with_fov_scale(cfg.particle_estimate_fov_scale))
 
     def arrays(self) -> TrackArrays:
-        """A snapshot of every track (copies: the caller may keep it).
+        """A snapshot of every track (copies: the caller may keep it), with :meth:`publish_estimate`."""
+        x, P = self.x.copy(), self.P.copy()
+        self.publish_estimate(x, P)
+        return TrackArrays(self.t_s, self.ids.copy(), x, P, self.last_seen_s.copy())
+
+    def publish_estimate(self, x: FloatArray, P: FloatArray) -> None:
+        """Put the particle estimate into copies ``x`` (n, 5) and ``P`` (n, 5, 5) of the bank's state, in place.
 
         With the particle estimate, the tracks unseen for longer than
         ``cfg.particle_estimate_after_s`` carry its mean (and covariance, with
         ``cfg.particle_estimate_covariance``)
         (:meth:`~uav_tracker.particles.ParticleEstimate.publish`) when it was stepped at the
-        bank's time (:meth:`miss_update` or :meth:`estimate_frame`'s step of this frame); otherwise every
-        track is the EKF's.
+        bank's time (:meth:`miss_update` or :meth:`estimate_frame`'s step of this frame); otherwise
+        nothing changes (every track is the EKF's).
         """
-        x, P = self.x.copy(), self.P.copy()
         pe = self._particles
         if pe is not None and pe.t_s == self.t_s:
             pe.publish(x, P, self.t_s - self.last_seen_s > self.cfg.particle_estimate_after_s,
                        self.cfg.particle_estimate_covariance)
-        return TrackArrays(self.t_s, self.ids.copy(), x, P, self.last_seen_s.copy())
 
     def predict_to(self, t_s: float, nav: NavState, derive_range: bool = True) -> None:
         """Eq. (11) from the bank's time to ``t_s`` (nothing to do when ``t_s`` is not later).
