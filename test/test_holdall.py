@@ -763,3 +763,24 @@ def test_particle_turns_and_reflections_are_their_previous_expressions_to_the_bi
         b._reflect()
         outward = (np.abs(p) >= 500.0) & (p * v > 0.0)  # and _reflect had
         np.testing.assert_array_equal(b.v, np.where(outward, -v, v))
+
+
+@pytest.mark.parametrize("h", [0.0, 2.0])
+def test_predicted_variance_takes_its_squared_norms_as_sums_over_the_last_axis_to_the_bit(h):
+    """The squared norms by columns are the numbers of ``(d**2).sum(axis=2)``, the sum the choice was made with."""
+    rng = np.random.default_rng(4)
+    A = rng.standard_normal((5, 5, 5))
+    P = A @ A.transpose(0, 2, 1)
+    pts, vel = 100.0 * rng.standard_normal((5, 300, 2)), 5.0 * rng.standard_normal((5, 300, 2))
+    wts = rng.random((5, 300))
+    wts /= wts.sum(axis=1, keepdims=True)
+    moved = pts + h * vel if h else pts
+    mean = (wts[:, :, None] * moved).sum(axis=1)
+    spread = (wts * ((moved - mean[:, None, :]) ** 2).sum(axis=2)).sum(axis=1)
+    if h == 0.0:
+        want = P[:, 0, 0] + P[:, 1, 1] + spread
+    else:
+        ekf = P[:, 0, 0] + P[:, 1, 1] + 2.0 * h * (P[:, 0, 2] + P[:, 1, 3]) + h * h * (P[:, 2, 2] + P[:, 3, 3])
+        v2 = (wts * (vel**2).sum(axis=2)).sum(axis=1)
+        want = ekf + spread + (1.0 / 30.0) * 2.0 * (1.0 - math.cos(math.pi / 2)) * v2 * h**3 / 3.0
+    np.testing.assert_array_equal(predicted_variance(P, pts, vel, wts, h, math.pi / 2, 1.0 / 30.0), want)

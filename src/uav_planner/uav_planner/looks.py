@@ -42,16 +42,23 @@ def predicted_variance(P: FloatArray, pts: FloatArray, vel: FloatArray | None, w
     h = float(horizon_s)
     moved = pts if vel is None or h == 0.0 else pts + h * vel
     mean = (wts[:, :, None] * moved).sum(axis=1)
-    spread = (wts * ((moved - mean[:, None, :]) ** 2).sum(axis=2)).sum(axis=1)
+    spread = (wts * _squared_norms(moved - mean[:, None, :])).sum(axis=1)
     Ppp = P[:, 0, 0] + P[:, 1, 1]
     if h == 0.0:  # the error now (the sum as the choice has always made it, to the bit)
         now: FloatArray = Ppp + spread
         return now
     Pvv = P[:, 2, 2] + P[:, 3, 3]
     ekf = Ppp + 2.0 * h * (P[:, 0, 2] + P[:, 1, 3]) + h * h * Pvv
-    v2 = (wts * (vel**2).sum(axis=2)).sum(axis=1) if vel is not None else Pvv
+    v2 = (wts * _squared_norms(vel)).sum(axis=1) if vel is not None else Pvv
     turns = turn_rate_per_s * 2.0 * (1.0 - math.cos(turn_angle_rad)) * v2 * h**3 / 3.0
     out: FloatArray = ekf + spread + turns
+    return out
+
+
+def _squared_norms(d: FloatArray) -> FloatArray:
+    """``(d**2).sum(axis=-1)`` of vectors (..., 2), its numbers (``d_0^2 + d_1^2``) by columns: one
+    long loop each, where a sum over a last axis of 2 loops once per vector."""
+    out: FloatArray = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
     return out
 
 

@@ -333,11 +333,16 @@ def _weigh_misses(w: FloatArray, mass: FloatArray, rows: NDArray[np.bool_],
         The rows' new weights (r, K) (a row whose every particle was ruled out keeps its old ones).
     """
     lik = 1.0 - p_detect * inside
-    wr = w[rows] * lik
+    before = w[rows]
+    wr = before * lik
     total = wr.sum(axis=1)
     mass[rows] *= total
     ok = total > 0.0
-    out: FloatArray = np.where(ok[:, None], wr / np.where(ok, total, 1.0)[:, None], w[rows])
+    out: FloatArray
+    if ok.all():  # (the where's below would pick these numbers)
+        out = wr / total[:, None]
+    else:
+        out = np.where(ok[:, None], wr / np.where(ok, total, 1.0)[:, None], before)
     w[rows] = out
     return out
 
