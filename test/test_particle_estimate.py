@@ -281,7 +281,8 @@ def test_holdall_v4_and_holdall_runs_repeat() -> None:
 def test_step_estimates_of_several_estimates_is_each_ones_step_frames(monkeypatch: pytest.MonkeyPatch) -> None:
     """Three estimates (different seeds) stepped together equal each stepped alone, to the bit: the
     same camera frames for two of them, another aircraft's frame in one's second round, a frame one
-    of them lacks, and the misses heavy enough to resample."""
+    of them lacks, the misses heavy enough to resample, and two frames in which one is stepped
+    apart (their stack is then made anew)."""
     ids = np.array([1, 2, 3])
     x, P = _tracks((0.0, 10.0), (5.0, -5.0), (40.0, 0.0))
     model = ParticleModel(search_particles=60, particle_seed=0, turn_rate_per_s=0.2, turn_angle_rad=math.pi / 2.0,
@@ -299,6 +300,7 @@ def test_step_estimates_of_several_estimates_is_each_ones_step_frames(monkeypatc
         resample(self, low)
 
     monkeypatch.setattr(ParticleBelief, "_resample", counting)
+    kept = []  # the stack each frame left the second estimate's belief views of
     other = dataclasses.replace(NAV, p_ned_m=np.array([10.0, 5.0, -100.0]))
     for k in range(15):
         t = 0.1 * k
@@ -314,10 +316,17 @@ def test_step_estimates_of_several_estimates_is_each_ones_step_frames(monkeypatc
         no_miss = np.array([False, False, k == 3])
         for e, f in zip(alone, frames):
             e.step_frames(tracks, redraw, no_miss, f)
-        step_estimates([EstimateFrame(e, tracks, redraw, no_miss, f) for e, f in zip(together, frames)])
+        steps = [EstimateFrame(e, tracks, redraw, no_miss, f) for e, f in zip(together, frames)]
+        if k in (7, 8):  # one stepped alone (7), then the pair (8): the stack of three is not theirs
+            alone_now = steps.pop(0 if k == 7 else 2)
+            alone_now.estimate.step_frames(alone_now.tracks, redraw, no_miss, alone_now.frames)
+        step_estimates(steps)
+        kept.append(together[1].belief.stack)
         for a, b in zip(alone, together):
             assert a.t_s == b.t_s == t
             for name in ("p", "v", "w", "mass", "anchored"):
                 np.testing.assert_array_equal(getattr(a.belief, name), getattr(b.belief, name))
+    assert kept[6] is kept[5] and kept[14] is kept[10]  # kept from frame to frame: the same memory
+    assert kept[7] is not kept[6] and kept[9] is not kept[8] is not kept[7]  # made anew for a new group
     assert resampled[0] > 0  # some row was resampled: the resampling's path is compared too
     assert not np.array_equal(alone[0].belief.p, alone[1].belief.p)  # the seeds differ

@@ -118,6 +118,7 @@ class ParticleBelief:
         self.mass = np.ones(n)
         self.anchored = np.zeros(n, dtype=bool)
         self.next_turn_s: FloatArray | None = None  # renewal turns: each particle's next turn time
+        self.stack: BeliefStack | None = None  # the stack step_estimates last left this belief views of
 
     def _intervals(self, shape: tuple[int, ...]) -> FloatArray:
         """Renewal turn intervals, uniform on the mean interval +- ``cfg.turn_interval_spread_s``."""
@@ -457,7 +458,8 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
 
     The same numbers as ``[s.estimate.step_frames(s.tracks, s.redraw, s.no_miss, s.frames) for s in
     steps]``: the estimates of the same shape, detection probability, area and times (the step's
-    and the belief's last) are stacked (their beliefs' arrays become views of the stack), moved in
+    and the belief's last) are stacked (their beliefs' arrays become views of the stack, kept for
+    the next call while they hold them: :func:`_stack_of`), moved in
     one move of all their particles (:func:`_move_on`: with Poisson turns, each belief's own turn
     draws; renewal turns, each belief's own move), each re-drawn by its own belief (its own random
     draws, after the move's, as :meth:`ParticleBelief.anchor` takes them; a belief redrawn whole
@@ -482,14 +484,12 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
             b = beliefs[0]
             p, w, mass = b.p[None], b.w[None], b.mass[None]
         else:
-            p, v, w, mass = (np.stack(a) for a in zip(*[(b.p, b.v, b.w, b.mass) for b in beliefs]))
+            p, v, w, mass = _stack_of(beliefs)
             dt = t_s - t0_s
             if b0.cfg.turn_interval_spread_s <= 0.0 and math.isfinite(t0_s) and dt > 0.0:  # one move of all
                 draws = [b._turn_draws(dt) for b in beliefs]  # each belief's own
                 _move_on(p, v, dt, np.stack([d[0] for d in draws]), np.concatenate([d[1] for d in draws]), b0.area)
                 moved = True
-            for i, b in enumerate(beliefs):
-                b.p, b.v, b.w, b.mass = p[i], v[i], w[i], mass[i]
         for s, b in zip(group, beliefs):
             if moved:
                 b._draw(s.redraw | ~b.anchored, s.tracks, t_s)
@@ -522,3 +522,34 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
                     start += idx.shape[0]
         for s in group:
             s.estimate.t_s = t_s
+
+
+@dataclass(frozen=True)
+class BeliefStack:
+    """Beliefs' ``p``, ``v``, ``w`` and ``mass`` stacked (T, ...), and the views of them each belief was left holding."""
+
+    beliefs: tuple[ParticleBelief, ...]
+    arrays: tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+    views: tuple[tuple[FloatArray, FloatArray, FloatArray, FloatArray], ...]
+
+
+def _stack_of(beliefs: Sequence[ParticleBelief]) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The beliefs' ``p``, ``v``, ``w``, ``mass`` stacked, every belief then holding views of them.
+
+    The last call's stack again when every belief still holds the views it left (the same
+    memory, so the same numbers: nothing is copied); otherwise a new stack.
+    """
+    kept = beliefs[0].stack
+    if kept is not None and kept.beliefs == tuple(beliefs) and all(
+            b.p is vp and b.v is vv and b.w is vw and b.mass is vm
+            for b, (vp, vv, vw, vm) in zip(beliefs, kept.views)):
+        return kept.arrays
+    p, v, w, mass = (np.stack(a) for a in zip(*[(b.p, b.v, b.w, b.mass) for b in beliefs]))
+    views = []
+    for i, b in enumerate(beliefs):
+        b.p, b.v, b.w, b.mass = p[i], v[i], w[i], mass[i]
+        views.append((b.p, b.v, b.w, b.mass))
+    stack = BeliefStack(tuple(beliefs), (p, v, w, mass), tuple(views))
+    for b in beliefs:
+        b.stack = stack
+    return stack.arrays
