@@ -17,6 +17,7 @@ from uav_tracker.particles import (
     ParticleBelief,
     ParticleEstimate,
     ParticleModel,
+    _factor_times,
     step_estimates,
 )
 from uav_tracker.track_bank import TrackBank
@@ -265,6 +266,15 @@ def test_the_moved_particle_belief_repeats_and_reads_any_config_of_its_attribute
         out.append((b.p.copy(), b.v.copy(), b.w.copy()))
     for o in out[1:]:
         assert all(np.array_equal(u, v) for u, v in zip(out[0], o))
+
+
+def test_the_draws_times_their_factors_row_by_row_are_einsums_to_the_bit() -> None:
+    rng = np.random.default_rng(4)
+    for r in (1, 2, 3, 5):
+        A = rng.standard_normal((r, 4, 4)) * rng.uniform(0.1, 100.0, size=(r, 1, 1))
+        L = np.linalg.cholesky(A @ A.transpose(0, 2, 1) + np.eye(4))
+        z = rng.standard_normal((r, 300, 4))
+        assert _factor_times(L, z).tobytes() == np.einsum("rij,rkj->rki", L, z).tobytes()
 
 
 def test_holdall_v4_and_holdall_runs_repeat() -> None:

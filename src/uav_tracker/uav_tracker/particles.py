@@ -153,7 +153,7 @@ class ParticleBelief:
             P = tracks.P[idx, :4, :4]
             L = linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + _JITTER)
             z = self.rng.standard_normal((r, K, 4))
-            x = tracks.x[idx, None, :4] + np.einsum("rij,rkj->rki", L, z)
+            x = tracks.x[idx, None, :4] + _factor_times(L, z)
             self.p[idx], self.v[idx] = x[..., :2], x[..., 2:4]
             self.w[idx] = 1.0 / K
             self.mass[idx] = 1.0
@@ -269,6 +269,22 @@ class ParticleBelief:
         self.w[low] = 1.0 / K
         if self.cfg.particle_roughen_m > 0.0:  # regularisation: copies of one particle spread apart
             self.p[low] += self.cfg.particle_roughen_m * self.rng.standard_normal(self.p[low].shape)
+
+
+def _factor_times(L: FloatArray, z: FloatArray) -> FloatArray:
+    """``np.einsum("rij,rkj->rki", L, z)``: each row's draws (r, K, 4) times its factor (r, 4, 4), row by row.
+
+    The same sums (einsum adds each row's terms in the same order whatever the rows beside it),
+    where einsum over several rows takes a slower loop than over one (two rows of 300 draws:
+    49 -> 23 us).
+    """
+    if L.shape[0] == 1:
+        one: FloatArray = np.einsum("rij,rkj->rki", L, z)
+        return one
+    out = np.empty(z.shape)
+    for q in range(L.shape[0]):
+        np.einsum("rij,rkj->rki", L[q:q + 1], z[q:q + 1], out=out[q:q + 1])
+    return out
 
 
 def _sparse(w: FloatArray) -> NDArray[np.bool_]:
