@@ -93,6 +93,17 @@ def test_eq7_inverts_eq1(az, el):
     assert el_c == pytest.approx(el, abs=1e-9)
 
 
+def test_eq7_of_one_line_of_sight_is_the_array_paths_to_the_bit():
+    """The math path of one line of sight (3,) gives the numbers of the array path (1, 3)."""
+    rng = np.random.default_rng(5)
+    los = rng.standard_normal((2000, 3)) * rng.uniform(1.0, 1000.0, (2000, 1))
+    az, el = gimbal_angles_from_los_body(los)
+    for k, lb in enumerate(los):
+        az1, el1 = gimbal_angles_from_los_body(lb)
+        assert (az1, el1) == (float(az[k]), float(el[k]))
+        assert math.copysign(1.0, az1) == math.copysign(1.0, float(az[k]))
+
+
 def test_eq5_image_centre_is_the_optical_axis():
     l_c = los_camera_from_pixels([0.0, 0.0], CAM.focal_px)
     np.testing.assert_array_equal(l_c, [0.0, 0.0, 1.0])

@@ -190,9 +190,11 @@ def pose_rotations(points_ne_m: FloatArray, nav: NavState) -> FloatArray:
         nav: the UAV's navigation solution (position and attitude).
     """
     R_i_b = R_inertial_to_body(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
-    az, el = gimbal_angles_from_los_body(ground_offsets_ned(points_ne_m, nav.p_ned_m) @ R_i_b.T)
-    if az.shape == (1,):  # one pose (the miss evidence's): the rotation's scalar path, the same numbers
-        return R_inertial_to_camera_via(R_i_b, float(az[0]), float(el[0]))[None]
+    los_b = ground_offsets_ned(points_ne_m, nav.p_ned_m) @ R_i_b.T
+    if los_b.shape == (1, 3):  # one pose (the miss evidence's): the angles' and the rotation's scalar paths, the same numbers
+        az1, el1 = gimbal_angles_from_los_body(los_b[0])
+        return R_inertial_to_camera_via(R_i_b, float(az1), float(el1))[None]
+    az, el = gimbal_angles_from_los_body(los_b)
     R_i_c: FloatArray = R_inertial_to_camera_via(R_i_b, az, el)
     return R_i_c
 
