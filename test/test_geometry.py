@@ -262,6 +262,8 @@ def test_a_few_pointing_angles_from_floats_equal_the_array_path_to_the_bit():
         assert np.array_equal(pointing_angles_few(a[:m].tolist(), b.tolist()), full[:m], equal_nan=True)
         assert np.array_equal(pointing_angle_rad(a[:m], b), full[:m], equal_nan=True)
     assert pointing_angle_rad(a[:17], b).tolist()[:4] == full[:4].tolist()
+    for k in range(16):  # one at a time (holdall's free steps): the same angles
+        assert np.array_equal(pointing_angles_few([a[k].tolist()], b.tolist()), full[k:k + 1], equal_nan=True)
 
 
 def test_pose_change_is_a_re_aim_above_a_quarter_fov():

@@ -343,16 +343,18 @@ class DwellingManager:
         if self.poi is None or not self.cfg.use_smooth_follow:
             return target_ned_m
         # the steps' points and their re-aim angles (:meth:`_reaim_angle`) with Python floats: the
-        # same operations as on arrays, ``poi + s (target - poi)`` per entry, the same numbers
+        # same operations as on arrays, ``poi + s (target - poi)`` per entry, the same numbers;
+        # the steps in order, each angle alone (the same angle however many are taken at once),
+        # up to the first free one (most often the whole way)
         q0, q1, q2 = self.poi.tolist()
         u0, u1, u2 = nav.p_ned_m.tolist()
         d0, d1 = float(target_ned_m[0]) - q0, float(target_ned_m[1]) - q1
-        cand = [(q0 + s * d0, q1 + s * d1) for s in self._APPROACH_STEPS_LIST]
-        angles = pointing_angles_few([(c0 - u0, c1 - u1, -u2) for c0, c1 in cand], (q0 - u0, q1 - u1, q2 - u2))
+        pointing = (q0 - u0, q1 - u1, q2 - u2)
         limit = self.cfg.follow_margin * self.ctx.slew_threshold_rad
-        for c, angle in zip(cand, angles.tolist()):
-            if angle <= limit:  # the largest free step
-                self._free_step = np.array([c[0], c[1], 0.0])
+        for s in self._APPROACH_STEPS_LIST:
+            c0, c1 = q0 + s * d0, q1 + s * d1
+            if float(pointing_angles_few([(c0 - u0, c1 - u1, -u2)], pointing)[0]) <= limit:  # the largest free step
+                self._free_step = np.array([c0, c1, 0.0])
                 return self._free_step
         return target_ned_m  # too far for small steps: a pose change
 
