@@ -765,27 +765,6 @@ def test_particle_turns_and_reflections_are_their_previous_expressions_to_the_bi
         np.testing.assert_array_equal(b.v, np.where(outward, -v, v))
 
 
-def test_idle_farthest_holds_the_farthest_target_when_no_look_is_worth_anything(ctx):
-    """Both targets under the floor: the first row without the option; the farther (150 m against
-    50 m) with it; a focus held within 20 m of the farthest is kept (no pose change for a near tie)."""
-    tracks = _tracks(5.0, [[50.0, 0.0], [0.0, 150.0]], np.zeros((2, 2)), [5.0, 5.0])
-    focus = {}
-    for far in (False, True):
-        m = DwellingManager(ctx, HoldAllConfig(idle_farthest=far, pair_poses=False, sweep_poses=False, use_search=False))
-        m.choose(tracks, _nav(5.0), 5.0)
-        focus[far] = m.focus
-    assert focus == {False: 0, True: 1}
-    m = DwellingManager(ctx, HoldAllConfig(idle_farthest=True, pair_poses=False, sweep_poses=False, use_search=False))
-    for t, p, held, chosen in ((5.0, [[140.0, 0.0], [0.0, 150.0]], None, 1),  # nothing held yet: the farthest
-                               (8.0, [[140.0, 0.0], [0.0, 150.0]], 0, 0),  # held, 10 m nearer: kept
-                               (11.0, [[50.0, 0.0], [0.0, 150.0]], 0, 1)):  # held, 100 m nearer: the farthest
-        m.blind_until_s = -math.inf  # a choice in every call (each pose change would blind it 2 s)
-        if held is not None:
-            m.focus = held
-        m.choose(_tracks(t, p, np.zeros((2, 2)), [t, t]), _nav(t), t)
-        assert m.focus == chosen
-
-
 def test_idle_pair_holds_two_close_targets_in_one_pose_and_not_two_far_ones(ctx):
     """Both targets under the floor: two 16 m apart are held by their midpoint's pose with the
     option (the focus one of them), one pose per target without it; two 200 m apart never."""

@@ -195,64 +195,11 @@ def test_team_holdall_lookahead2_soft5_runs_the_softened_search_per_aircraft(ctx
     assert (cfg.p_detect, cfg.miss_fov_scale) == (0.5, 0.8) != (base.p_detect, base.miss_fov_scale)
 
 
-def test_team_holdall_roundtrip_values_a_three_target_group_s_look_a_round_trip_on():
-    """+roundtrip: a three-target group's look is valued 2 pose changes (4 s) on, a two-target group's 2 s
-    on as the base's; a member whose error crosses the floor only 4 s on is looked at with it, not without."""
-    from uav_planner.policy import make_aircraft_policy
-    from uav_planner.team_policies import TeamHoldAll
-
-    ctx3 = planning_context(load_scenario("team3"))
-    p = np.array([[0.0, -200.0], [40.0, -230.0], [-40.0, -170.0], [10.0, 200.0], [-10.0, 215.0]])
-    n = p.shape[0]
-    x = np.column_stack([p, np.tile([5.0, 0.0], (n, 1)), np.full(n, 150.0)])
-    P = np.tile(np.diag([25.0, 25.0, 0.01, 0.01, 4.0]), (n, 1, 1))
-    P[1, 2, 2] = P[1, 3, 3] = 25.0  # id 11's velocity is poorly known: its error grows fast
-    tracks = TrackArrays(0.0, np.arange(10, 10 + n), x, P, np.zeros(n))
-    navs = [_nav(0.0, -200.0), _nav(0.0, 200.0)]
-    got = {}
-    for name in ("team-holdall+lookahead2+soft5+pest", "team-holdall+lookahead2+soft5+pest+roundtrip"):
-        for u in (0, 1):
-            pol = make_aircraft_policy(name, [ctx3, ctx3], u)
-            assert isinstance(pol, TeamHoldAll) and pol.name == name
-            pol.choose(tracks, navs, 0.0)
-            m = pol.policy.manager
-            mine = pol._mine(tracks, navs, 0.0).ids  # the manager's rows are its group's
-            got[name, u] = (len(mine), m.cfg.lookahead_s, int(mine[m.focus]))
-    assert got["team-holdall+lookahead2+soft5+pest", 0] == (3, 2.0, 10)  # every look under the floor 2 s on: the first
-    assert got["team-holdall+lookahead2+soft5+pest+roundtrip", 0] == (3, 4.0, 11)  # 4 s on id 11 is over it
-    assert got["team-holdall+lookahead2+soft5+pest", 1] == got["team-holdall+lookahead2+soft5+pest+roundtrip", 1] == (2, 2.0, 13)
-    with pytest.raises(ValueError, match="look-ahead"):
-        TeamHoldAll([ctx3, ctx3], 0, roundtrip_lookahead=True)  # holdall-v2: no look-ahead to extend
-
-
-def test_team_holdall_keep_carries_the_kept_members_particles_and_focus_into_a_new_group():
-    """+keep: after a group change the members kept go on with their particles (and the focus with
-    its target); without it every member's particles are drawn again from its track."""
+def test_team_holdall_idlepair_runs_holdall_v2_s_idle_pair_per_aircraft(ctx):
     from uav_planner.policy import make_aircraft_policy
 
-    ctx3 = planning_context(load_scenario("team3"))
-    p = np.array(_WEST + _EAST)
-    n = p.shape[0]
-    x = np.column_stack([p, np.tile([5.0, 0.0], (n, 1)), np.full(n, 150.0)])
-    P = np.tile(np.diag([100.0, 100.0, 1.0, 1.0, 4.0]), (n, 1, 1))
-
-    def tracks(t, ids):
-        rows = [i - 10 for i in ids]
-        return TrackArrays(t, np.array(ids), x[rows], P[rows], np.full(len(ids), 0.0))
-
-    navs = [_nav(0.0, -200.0), _nav(0.0, 200.0)]
-    got = {}
-    for name in ("team-holdall+lookahead2+soft5+pest", "team-holdall+lookahead2+soft5+pest+keep"):
-        pol = make_aircraft_policy(name, [ctx3, ctx3], 0)
-        m = pol.policy.manager
-        m.choose(tracks(1.0, [10, 11, 12]), navs[0], 1.0)  # the group's belief, drawn at 1 s
-        m.focus = 1  # id 11
-        before = m.belief.p.copy()
-        group = tracks(1.1, [11, 12, 13])  # 10 left the group, 13 joined
-        if pol.keep_belief:
-            pol._carry_belief(group)
-            assert m.belief.ids.tolist() == [11, 12, 13] and m.belief.anchored.tolist() == [True, True, False]
-            assert m.focus == 0  # id 11's new row
-        m.choose(group, navs[0], 1.1)
-        got[name] = np.abs(m.belief.p[:2] - before[1:]).max()  # ids 11, 12: one frame on (0.5 m) or drawn again
-    assert got["team-holdall+lookahead2+soft5+pest+keep"] < 1.0 < got["team-holdall+lookahead2+soft5+pest"]
+    pol = make_aircraft_policy("team-holdall+lookahead2+soft5+idlepair+pest", [ctx, ctx], 1)
+    base = make_aircraft_policy("team-holdall+lookahead2+soft5+pest", [ctx, ctx], 1)
+    assert pol.policy.manager.cfg.idle_pair and not base.policy.manager.cfg.idle_pair
+    assert pol.tracker_options == base.tracker_options and pol.tracker_options["particle_estimate_count"] == 300
+    assert pol.policy.manager.cfg.lookahead_s == base.policy.manager.cfg.lookahead_s == 2.0

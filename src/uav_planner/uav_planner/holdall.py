@@ -161,17 +161,11 @@ class HoldAllConfig:
         unfixed_weight: a target never fixed (no measurement since its cue) is worth its whole
             expected squared error (no look floor) times this, so the first looks go to the
             targets not found yet; 0 turns it off (the floor as for any target).
-        idle_farthest: when no look is worth anything, hold the candidate farthest from the UAV
-            (ground distance to its estimate) instead of the first one: the camera's run of frames
-            averages the far target's noisier fixes, and the re-looks go to the nearer ones, whose
-            one-frame fixes are better; the focus held is kept while it is within
-            :attr:`DwellingManager.IDLE_KEEP_M` of the farthest (no pose change for a near tie).
-            False: the first candidate (the lower row), as before.
         idle_pair: when no look is worth anything, hold the midpoint of the pair of candidates that
             one pose holds best, when it holds both (their summed coverage at least
             :attr:`DwellingManager.IDLE_PAIR_HELD`): two members of a group close together are then
-            measured in every frame, with no re-look of one away from the other; else as
-            ``idle_farthest`` says.  False: off, as before.
+            measured in every frame, with no re-look of one away from the other; else the first
+            candidate.  False: the first candidate (the lower row), as before.
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         loiter_belief: the loiter planner keeps the search belief's points in reach (the
             particles, weighted) instead of the tracks' estimates (:class:`LoiterPlanner`).
@@ -231,7 +225,6 @@ class HoldAllConfig:
     lookahead_s: float = 0.0
     relook_radius_m: float = 0.0
     unfixed_weight: float = 0.0
-    idle_farthest: bool = False
     idle_pair: bool = False
     loiter_belief: bool = False  # measured, does not pay on paper (README); holdall-v2+belief-loiter
     miss_fov_scale: float = 1.0
@@ -533,11 +526,7 @@ class DwellingManager:
             gain = np.where(unfixed, self.cfg.unfixed_weight * gain, gain)
         if not gain.any():  # no target is worth a look: every pose is worth 0, and the first is chosen
             pair = self._idle_pair(tracks, nav, cand, pts, wts) if self.cfg.idle_pair and cand.shape[0] > 1 else None
-            if pair is not None:
-                self.focus, self.pose_ne_m = pair
-            else:
-                self.focus, self.pose_ne_m = (self._idle_farthest(tracks, nav, cand) if self.cfg.idle_farthest
-                                              else int(cand[0])), None
+            self.focus, self.pose_ne_m = pair if pair is not None else (int(cand[0]), None)
             self.focus_since_s = t_s
             self.measured_frames = 0
             return
@@ -563,19 +552,6 @@ class DwellingManager:
             self.pose_ne_m = None
         self.focus_since_s = t_s
         self.measured_frames = 0
-
-    #: ``idle_farthest``'s hysteresis: the focus held stays while it is at most this much nearer than the farthest, m.
-    IDLE_KEEP_M = 20.0
-
-    def _idle_farthest(self, tracks: TrackArrays, nav: NavState, cand: NDArray[np.intp]) -> int:
-        """The row to hold when no look is worth anything: the candidate farthest from the UAV, or
-        the focus held while it is within :attr:`IDLE_KEEP_M` of it (``HoldAllConfig.idle_farthest``)."""
-        d = np.linalg.norm(tracks.x[cand, :2] - nav.p_ned_m[:2], axis=1)
-        far = int(np.argmax(d))
-        held = np.flatnonzero(cand == (-1 if self.focus is None else self.focus))
-        if held.shape[0] and d[held[0]] >= d[far] - self.IDLE_KEEP_M:
-            return int(cand[held[0]])
-        return int(cand[far])
 
     #: ``idle_pair``: a pair's pose is held when its two members' coverage sums to at least this.
     IDLE_PAIR_HELD = 1.8

@@ -133,9 +133,6 @@ _V2_VARIANTS.update({
     "soft5+eps003": {**_SOFT5, "exhausted_eps": 0.03},
     "soft5+p600": {**_SOFT5, "search_particles": 600},
     "lookahead2+soft5": {**_SOFT5, "lookahead_s": 2.0},
-    "lookahead3+soft5": {**_SOFT5, "lookahead_s": 3.0},
-    "lookahead4+soft5": {**_SOFT5, "lookahead_s": 4.0},
-    "lookahead2+soft5+idlefar": {**_SOFT5, "lookahead_s": 2.0, "idle_farthest": True},
     "lookahead2+soft5+idlepair": {**_SOFT5, "lookahead_s": 2.0, "idle_pair": True},
 })
 for _suffix, _switches in _V2_VARIANTS.items():

@@ -39,6 +39,10 @@
   (``+lookahead2+soft5``) whose aircraft's trackers keep the particle estimate of long-unseen
   tracks (300 particles per track, as ``holdall``'s), stepped over every camera frame a tracker
   applies on time (:mod:`uav_tracker.fusion`).
+* ``team-holdall+lookahead2+soft5+idlepair+pest``: ``team-holdall+lookahead2+soft5+pest`` whose
+  aircraft, when no look of their group is worth anything, hold the midpoint of two members that
+  one pose holds (``HoldAllConfig.idle_pair``) instead of the first member: a development variant
+  (better on ``team2``'s development seeds, not on ``team3``'s; README, "A team of UAVs").
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -47,7 +51,6 @@ perfect link every copy computes the same decision.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -56,7 +59,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry.states import NavState, TrackArrays, ids_key
-from uav_planner.holdall import DwellingManager, HoldAllConfig
 from uav_planner.holdall_variants import HOLDALL_V4_TRACKER
 from uav_planner.policy import (
     AircraftPolicy,
@@ -67,7 +69,6 @@ from uav_planner.policy import (
 )
 from uav_planner.team import TeamAssignment, TeamPathPlanner, team_assignment
 from uav_planner.team_gimbal import TeamDwgMpcManager
-from uav_tracker.particles import ParticleBelief
 
 
 class TeamAircraft(AircraftPolicy):
@@ -134,14 +135,6 @@ class TeamHoldAll(AircraftPolicy):
         tracker_extra: tracker options added to the base policy's (e.g. the negative
             information), under the name ``name``.
         name: the policy name (None: from ``share_in_reach`` and ``base`` as above).
-        roundtrip_lookahead: value a look by the error its target would have after the camera's
-            round trip through the rest of its group (:meth:`roundtrip_lookahead_s`: one pose
-            change per other member) instead of the base's fixed look-ahead (base
-            ``holdall-v2+lookahead<h>+<x>`` only: its look-ahead is the least).
-        keep_belief: when the assignment changes this aircraft's group, carry the search belief's
-            particles (their positions, velocities, weights and mass) of the targets it keeps,
-            and its focus, into the new group's belief (:meth:`_carry_belief`) instead of drawing
-            every member's particles again from its track.
 
     Attributes:
         policy: the aircraft's own ``holdall-v2`` (variant) policy.
@@ -150,18 +143,10 @@ class TeamHoldAll(AircraftPolicy):
 
     def __init__(self, ctxs: Sequence[PlanningContext], index: int, reassign_period_s: float | None = None,
                  share_in_reach: bool = False, base: str = "holdall-v2", tracker_extra: dict[str, Any] | None = None,
-                 name: str | None = None, roundtrip_lookahead: bool = False, keep_belief: bool = False) -> None:
+                 name: str | None = None) -> None:
         if base != "holdall-v2" and not base.startswith("holdall-v2+"):
             raise ValueError(f"team-holdall's base must be holdall-v2 or holdall-v2+<x>, not {base!r}")
         self.policy = make_policy(base, ctxs[index])
-        # with the round trip's look-ahead: the manager and its configuration by look-ahead (the base's first)
-        self._roundtrip: tuple[DwellingManager, dict[float, HoldAllConfig]] | None = None
-        if roundtrip_lookahead:
-            manager = self.policy.manager
-            if not isinstance(manager, DwellingManager) or manager.cfg.lookahead_s <= 0.0:
-                raise ValueError(f"the round trip's look-ahead needs a base with a look-ahead, not {base!r}")
-            self._roundtrip = (manager, {manager.cfg.lookahead_s: manager.cfg})
-        self.keep_belief = keep_belief
         if name is None:
             name = "team-holdall+share" if share_in_reach else "team-holdall" + base.removeprefix("holdall-v2")
         super().__init__(name, index, {**self.policy.tracker_options, **(tracker_extra or {})})
@@ -220,62 +205,9 @@ class TeamHoldAll(AircraftPolicy):
         self._last = (tracks, keep, mine, self.assignment)
         return mine
 
-    def roundtrip_lookahead_s(self, group_size: int) -> float:
-        """The look-ahead of a group of ``group_size`` targets: the camera's round trip.
-
-        A camera that leaves one member of its group comes back after a pose change to each of
-        the others, so the error a look saves is the error the member would have
-        ``(group_size - 1) slew_time_s`` on, not the base's fixed ``lookahead_s`` (never less
-        than that: a lone or two-target group keeps the base's; a three-target group looks
-        twice as far ahead on ``team3``'s 2 s slews).
-        """
-        base = 0.0 if self._roundtrip is None else next(iter(self._roundtrip[1]))
-        return max(base, (group_size - 1) * self.ctxs[self.index].slew_time_s)
-
-    def _set_lookahead(self, mine: TrackArrays) -> None:
-        """Give the manager the round trip's look-ahead of the group ``mine`` (with the option on)."""
-        if self._roundtrip is None:
-            return
-        manager, by = self._roundtrip
-        h = self.roundtrip_lookahead_s(mine.n)
-        cfg = by.get(h)
-        if cfg is None:
-            cfg = by[h] = dataclasses.replace(next(iter(by.values())), lookahead_s=h)
-        manager.cfg = cfg
-
-    def _carry_belief(self, mine: TrackArrays) -> None:
-        """Give the manager a search belief over the group ``mine`` that keeps the particles of the
-        members its last belief had (and its focus, by id), when the group's ids changed.
-
-        The members new to the group start unanchored (the manager draws them from their tracks
-        in this frame, as it draws every member of a belief it builds); the kept ones go on from
-        the last frame's particles with the last belief's random stream.
-        """
-        manager = self.policy.manager
-        old = getattr(manager, "belief", None)
-        if not isinstance(old, ParticleBelief) or not isinstance(manager, DwellingManager):
-            return
-        if old.ids.shape == mine.ids.shape and np.array_equal(old.ids, mine.ids):
-            return
-        new = ParticleBelief(mine.ids, manager.cfg, manager.ctx.area_half_width_m)
-        src = {int(i): r for r, i in enumerate(old.ids.tolist())}
-        pairs = [(r, src[i]) for r, i in enumerate(mine.ids.tolist()) if i in src]
-        if pairs:
-            to, fr = (np.array(x, dtype=np.int64) for x in zip(*pairs))
-            new.p[to], new.v[to], new.w[to] = old.p[fr], old.v[fr], old.w[fr]
-            new.mass[to], new.anchored[to] = old.mass[fr], old.anchored[fr]
-        new.t_s, new.rng = old.t_s, old.rng
-        focus_id = None if manager.focus is None else int(old.ids[manager.focus])
-        manager.belief = new
-        manager.focus = next((r for r, i in enumerate(mine.ids.tolist()) if i == focus_id), None)
-
     def choose(self, tracks: TrackArrays, navs: Sequence[NavState], t_s: float) -> FloatArray:
         """holdall's look, over the targets of this aircraft's group."""
-        mine = self._mine(tracks, navs, t_s)
-        self._set_lookahead(mine)
-        if self.keep_belief:
-            self._carry_belief(mine)
-        return self.policy.manager.choose(mine, navs[self.index], t_s)
+        return self.policy.manager.choose(self._mine(tracks, navs, t_s), navs[self.index], t_s)
 
     def plan(self, tracks: TrackArrays, navs: Sequence[NavState], poi_ned_m: FloatArray, t_s: float) -> FloatArray:
         """holdall's goal, over the targets of this aircraft's group."""
@@ -294,14 +226,12 @@ def team_holdall_share(ctxs: Sequence[PlanningContext], index: int) -> AircraftP
     return TeamHoldAll(ctxs, index, share_in_reach=True)
 
 
-def _team_on(base: str, tracker_extra: dict[str, Any] | None = None, name: str | None = None,
-             roundtrip_lookahead: bool = False,
-             keep_belief: bool = False) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
+def _team_on(base: str, tracker_extra: dict[str, Any] | None = None,
+             name: str | None = None) -> Callable[[Sequence[PlanningContext], int], AircraftPolicy]:
     """The ``team-holdall+<x>`` factory: ``team-holdall`` whose aircraft run ``holdall-v2+<x>`` (``base``),
-    their trackers with ``tracker_extra`` too (named ``name``), with the round trip's look-ahead or not."""
+    their trackers with ``tracker_extra`` too (named ``name``)."""
     def factory(ctxs: Sequence[PlanningContext], index: int) -> AircraftPolicy:
-        return TeamHoldAll(ctxs, index, base=base, tracker_extra=tracker_extra, name=name,
-                           roundtrip_lookahead=roundtrip_lookahead, keep_belief=keep_belief)
+        return TeamHoldAll(ctxs, index, base=base, tracker_extra=tracker_extra, name=name)
 
     return factory
 
@@ -317,19 +247,9 @@ for _x in ("belief-loiter", "lookahead2", "lookahead", "lookahead4", "lookahead6
 for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5")):
     _name = f"team-holdall{_x}+neginfo1"
     register_team(_name)(_team_on(_base, HOLDALL_V4_TRACKER, _name))
-# team-holdall (and +lookahead2+soft5) with the tracker's particle estimate of long-unseen tracks in every
-# aircraft's tracker (300 particles per track, stepped over every camera frame the tracker applies on time;
-# uav_tracker.fusion)
+# team-holdall (and +lookahead2+soft5, and that with the idle pair pose: holdall-v2's idle_pair) with the
+# tracker's particle estimate of long-unseen tracks in every aircraft's tracker (300 particles per track,
+# stepped over every camera frame the tracker applies on time; uav_tracker.fusion)
 for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5"),
-                  ("holdall-v2+lookahead3+soft5", "+lookahead3+soft5"), ("holdall-v2+lookahead4+soft5", "+lookahead4+soft5"),
-                  ("holdall-v2+lookahead2+soft5+idlefar", "+lookahead2+soft5+idlefar"),
                   ("holdall-v2+lookahead2+soft5+idlepair", "+lookahead2+soft5+idlepair")):
     register_team(f"team-holdall{_x}+pest")(_team_on(_base, {"particle_estimate_count": 300}, f"team-holdall{_x}+pest"))
-# the best team policy with the round trip's look-ahead: a look valued (group size - 1) pose changes on, 2 s at least
-register_team("team-holdall+lookahead2+soft5+pest+roundtrip")(_team_on(
-    "holdall-v2+lookahead2+soft5", {"particle_estimate_count": 300}, "team-holdall+lookahead2+soft5+pest+roundtrip",
-    roundtrip_lookahead=True))
-# the best team policy whose aircraft keep their search belief's particles when their group changes
-register_team("team-holdall+lookahead2+soft5+pest+keep")(_team_on(
-    "holdall-v2+lookahead2+soft5", {"particle_estimate_count": 300}, "team-holdall+lookahead2+soft5+pest+keep",
-    keep_belief=True))
