@@ -484,6 +484,20 @@ def test_a_target_never_fixed_gets_the_look_over_a_fixed_one_above_the_floor(ctx
     assert focus == {(0.0, -math.inf): 0, (1.0, -math.inf): 1, (1.0, 4.0): 0}
 
 
+def test_idle_pair_holds_two_close_targets_in_one_pose_and_not_two_far_ones(ctx):
+    """Both targets under the floor: two 16 m apart are held by their midpoint's pose with the
+    option (the focus one of them), one pose per target without it; two 200 m apart never."""
+    got = {}
+    for pair in (False, True):
+        for sep in (16.0, 200.0):
+            tracks = _tracks(5.0, [[80.0, -sep / 2], [80.0, sep / 2]], np.zeros((2, 2)), [5.0, 5.0])
+            m = DwellingManager(ctx, HoldAllConfig(idle_pair=pair, sweep_poses=False, use_search=False))
+            m.choose(tracks, _nav(5.0), 5.0)
+            got[pair, sep] = (m.focus, None if m.pose_ne_m is None else m.pose_ne_m.round(6).tolist())
+    assert got[False, 16.0] == got[False, 200.0] == got[True, 200.0] == (0, None)
+    assert got[True, 16.0][0] in (0, 1) and got[True, 16.0][1] == [80.0, 0.0]
+
+
 def test_particles_move_as_the_scenario_s_targets_do():
     """Straight lines without turns; the outward velocity reflected at the area's edge."""
     cfg = HoldAllConfig(turn_rate_per_s=0.0, search_particles=50)
@@ -763,17 +777,3 @@ def test_particle_turns_and_reflections_are_their_previous_expressions_to_the_bi
         b._reflect()
         outward = (np.abs(p) >= 500.0) & (p * v > 0.0)  # and _reflect had
         np.testing.assert_array_equal(b.v, np.where(outward, -v, v))
-
-
-def test_idle_pair_holds_two_close_targets_in_one_pose_and_not_two_far_ones(ctx):
-    """Both targets under the floor: two 16 m apart are held by their midpoint's pose with the
-    option (the focus one of them), one pose per target without it; two 200 m apart never."""
-    got = {}
-    for pair in (False, True):
-        for sep in (16.0, 200.0):
-            tracks = _tracks(5.0, [[80.0, -sep / 2], [80.0, sep / 2]], np.zeros((2, 2)), [5.0, 5.0])
-            m = DwellingManager(ctx, HoldAllConfig(idle_pair=pair, sweep_poses=False, use_search=False))
-            m.choose(tracks, _nav(5.0), 5.0)
-            got[pair, sep] = (m.focus, None if m.pose_ne_m is None else m.pose_ne_m.round(6).tolist())
-    assert got[False, 16.0] == got[False, 200.0] == got[True, 200.0] == (0, None)
-    assert got[True, 16.0][0] in (0, 1) and got[True, 16.0][1] == [80.0, 0.0]
