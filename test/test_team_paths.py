@@ -193,3 +193,13 @@ def test_team_holdall_lookahead2_soft5_runs_the_softened_search_per_aircraft(ctx
     base = make_aircraft_policy("team-holdall+lookahead2", [ctx, ctx], 0).policy.manager.cfg
     assert pol.policy.name == "holdall-v2+lookahead2+soft5" and cfg.lookahead_s == 2.0
     assert (cfg.p_detect, cfg.miss_fov_scale) == (0.5, 0.8) != (base.p_detect, base.miss_fov_scale)
+
+
+def test_team_holdall_idlepair_runs_holdall_v2_s_idle_pair_per_aircraft(ctx):
+    from uav_planner.policy import make_aircraft_policy
+
+    pol = make_aircraft_policy("team-holdall+lookahead2+soft5+idlepair+pest", [ctx, ctx], 1)
+    base = make_aircraft_policy("team-holdall+lookahead2+soft5+pest", [ctx, ctx], 1)
+    assert pol.policy.manager.cfg.idle_pair and not base.policy.manager.cfg.idle_pair
+    assert pol.tracker_options == base.tracker_options and pol.tracker_options["particle_estimate_count"] == 300
+    assert pol.policy.manager.cfg.lookahead_s == base.policy.manager.cfg.lookahead_s == 2.0

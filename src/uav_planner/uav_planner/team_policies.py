@@ -39,6 +39,10 @@
   (``+lookahead2+soft5``) whose aircraft's trackers keep the particle estimate of long-unseen
   tracks (300 particles per track, as ``holdall``'s), stepped over every camera frame a tracker
   applies on time (:mod:`uav_tracker.fusion`).
+* ``team-holdall+lookahead2+soft5+idlepair+pest``: ``team-holdall+lookahead2+soft5+pest`` whose
+  aircraft, when no look of their group is worth anything, hold the midpoint of two members that
+  one pose holds (``HoldAllConfig.idle_pair``) instead of the first member: a development variant
+  (better on ``team2``'s development seeds, not on ``team3``'s; README, "A team of UAVs").
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -243,8 +247,9 @@ for _x in ("belief-loiter", "lookahead2", "lookahead", "lookahead4", "lookahead6
 for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5")):
     _name = f"team-holdall{_x}+neginfo1"
     register_team(_name)(_team_on(_base, HOLDALL_V4_TRACKER, _name))
-# team-holdall (and +lookahead2+soft5) with the tracker's particle estimate of long-unseen tracks in every
-# aircraft's tracker (300 particles per track, stepped over every camera frame the tracker applies on time;
-# uav_tracker.fusion)
-for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5")):
+# team-holdall (and +lookahead2+soft5, and that with the idle pair pose: holdall-v2's idle_pair) with the
+# tracker's particle estimate of long-unseen tracks in every aircraft's tracker (300 particles per track,
+# stepped over every camera frame the tracker applies on time; uav_tracker.fusion)
+for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5"),
+                  ("holdall-v2+lookahead2+soft5+idlepair", "+lookahead2+soft5+idlepair")):
     register_team(f"team-holdall{_x}+pest")(_team_on(_base, {"particle_estimate_count": 300}, f"team-holdall{_x}+pest"))
