@@ -7,9 +7,11 @@ import math
 
 import numpy as np
 import pytest
+from particle_reference import step_frames_as_before
 
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, TrackArrays
+from uav_tracker import particles
 from uav_tracker.ekf_config import EkfConfig, without_negative_info
 from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.particles import (
@@ -288,11 +290,21 @@ def test_holdall_v4_and_holdall_runs_repeat() -> None:
             assert np.array_equal(getattr(a.sums, f.name), getattr(b.sums, f.name)), (planner, f.name)
 
 
+def _two_cameras(k: int) -> list[tuple[np.ndarray, NavState, GimbalState, CameraModel]]:
+    """Frame ``k`` at 10 Hz of two cameras, the rows each missed: over the origin, and another
+    aircraft's 10 m north, 5 m east (its camera of range 200 m)."""
+    t = 0.1 * k
+    other = dataclasses.replace(NAV, t_s=t, p_ned_m=np.array([10.0, 5.0, -100.0]))
+    gimbal = dataclasses.replace(DOWN, t_s=t)
+    return [(np.array([True, True, k % 3 != 0]), dataclasses.replace(NAV, t_s=t), gimbal, CAM),
+            (np.array([True, k % 2 == 0, True]), other, gimbal, dataclasses.replace(CAM, range_m=200.0))]
+
+
 def test_step_estimates_of_several_estimates_is_each_ones_step_frames(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Three estimates (different seeds) stepped together equal each stepped alone, to the bit: the
-    same camera frames for two of them, another aircraft's frame in one's second round, a frame one
-    of them lacks, the misses heavy enough to resample, and two frames in which one is stepped
-    apart (their stack is then made anew)."""
+    """Three estimates (different seeds) stepped together equal each stepped alone as before the
+    stack (:mod:`particle_reference`), to the bit: the same camera frames for two of them, another
+    aircraft's frame in one's second round, a frame one of them lacks, the misses heavy enough to
+    resample, and two frames in which one is stepped apart (their stack is then made anew)."""
     ids = np.array([1, 2, 3])
     x, P = _tracks((0.0, 10.0), (5.0, -5.0), (40.0, 0.0))
     model = ParticleModel(search_particles=60, particle_seed=0, turn_rate_per_s=0.2, turn_angle_rad=math.pi / 2.0,
@@ -311,21 +323,15 @@ def test_step_estimates_of_several_estimates_is_each_ones_step_frames(monkeypatc
 
     monkeypatch.setattr(ParticleBelief, "_resample", counting)
     kept = []  # the stack each frame left the second estimate's belief views of
-    other = dataclasses.replace(NAV, p_ned_m=np.array([10.0, 5.0, -100.0]))
     for k in range(15):
         t = 0.1 * k
         tracks = TrackArrays(t, ids, x, P, np.full(3, -np.inf))
-        navs = [dataclasses.replace(NAV, t_s=t), dataclasses.replace(other, t_s=t)]
-        gimbal = dataclasses.replace(DOWN, t_s=t)
-        missed = [np.array([True, True, k % 3 != 0]), np.array([True, k % 2 == 0, True])]
-        cam2 = dataclasses.replace(CAM, range_m=200.0)
-        frames = [[(missed[0], navs[0], gimbal, CAM), (missed[1], navs[1], gimbal, cam2)],
-                  [(missed[0], navs[0], gimbal, CAM), (missed[1], navs[1], gimbal, cam2)],
-                  [(missed[1], navs[1], gimbal, cam2)] if k % 4 else []]
+        two = _two_cameras(k)
+        frames = [two, two, [two[1]] if k % 4 else []]
         redraw = np.array([k % 5 == 0, False, False])
         no_miss = np.array([False, False, k == 3])
         for e, f in zip(alone, frames):
-            e.step_frames(tracks, redraw, no_miss, f)
+            step_frames_as_before(e, tracks, redraw, no_miss, f)
         steps = [EstimateFrame(e, tracks, redraw, no_miss, f) for e, f in zip(together, frames)]
         if k in (7, 8):  # one stepped alone (7), then the pair (8): the stack of three is not theirs
             alone_now = steps.pop(0 if k == 7 else 2)
@@ -340,3 +346,60 @@ def test_step_estimates_of_several_estimates_is_each_ones_step_frames(monkeypatc
     assert kept[7] is not kept[6] and kept[9] is not kept[8] is not kept[7]  # made anew for a new group
     assert resampled[0] > 0  # some row was resampled: the resampling's path is compared too
     assert not np.array_equal(alone[0].belief.p, alone[1].belief.p)  # the seeds differ
+
+
+def test_step_estimates_stacks_by_turn_model_particles_detection_and_area_to_the_bit(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Nine estimates stepped together equal each stepped as before the stack, to the bit: a pair
+    with renewal turns (a stack of its own that turns), a pair with the Poisson turns otherwise the
+    same (stacked apart), a pair of fewer particles (with the resampling's jitter), a pair of
+    detection probability 1 without an area, and one alone without an area.  Row 0 is a tight
+    cloud under the camera: with detection probability 1 every particle of it is ruled out (its
+    weights kept, its mass zero) in the same weighing as rows that keep some mass."""
+    ids = np.array([1, 2, 3])
+    x, P = _tracks((0.0, 0.0), (5.0, -5.0), (295.0, 0.0))  # row 2 at an edge (reflections)
+    P[0] = np.diag([1.0, 1.0, 0.01, 0.01, 4.0])
+    base = ParticleModel(search_particles=60, particle_seed=0, turn_rate_per_s=0.5, turn_angle_rad=math.pi / 2.0,
+                         p_detect=0.9)
+    kinds = [(dataclasses.replace(base, turn_interval_spread_s=1.0), 300.0)] * 2 + [(base, 300.0)] * 2 + \
+        [(dataclasses.replace(base, search_particles=40, particle_roughen_m=0.5), 300.0)] * 2 + \
+        [(dataclasses.replace(base, p_detect=1.0), None)] * 2 + [(dataclasses.replace(base, p_detect=0.8), None)]
+
+    def estimates() -> list[ParticleEstimate]:
+        return [ParticleEstimate(ids, dataclasses.replace(m, particle_seed=s), area, CAM)
+                for s, (m, area) in enumerate(kinds)]
+
+    alone, together = estimates(), estimates()
+    mixed = [0]  # stacked weighings of two beliefs' rows in which a row is ruled out and another is not
+    weigh = particles._weigh_misses
+
+    def watching(w, mass, rows, inside, p_detect):
+        total = (w[rows] * (1.0 - p_detect * inside)).sum(axis=1)
+        if rows.any(axis=-1).sum() == 2 and (total == 0.0).any() and (total > 0.0).any():
+            mixed[0] += 1
+        return weigh(w, mass, rows, inside, p_detect)
+
+    monkeypatch.setattr(particles, "_weigh_misses", watching)
+    for k in range(30):
+        t = 0.1 * k
+        tracks = TrackArrays(t, ids, x, P, np.full(3, -np.inf))
+        frames = _two_cameras(k)
+        redraw = np.array([k % 10 == 0, False, False])
+        no_miss = np.array([False, False, k == 3])
+        for e in alone:
+            step_frames_as_before(e, tracks, redraw, no_miss, frames)
+        step_estimates([EstimateFrame(e, tracks, redraw, no_miss, frames) for e in together])
+        for a, b in zip(alone, together):
+            assert a.t_s == b.t_s == t
+            for name in ("p", "v", "w", "mass", "anchored", "next_turn_s"):
+                np.testing.assert_array_equal(getattr(a.belief, name), getattr(b.belief, name))
+        stacks = [e.belief.stack for e in together]
+        for i in range(0, 8, 2):  # each pair its own stack (of two), none of the lone one
+            assert stacks[i] is stacks[i + 1] and stacks[i] is not None and len(stacks[i].beliefs) == 2
+            assert all(stacks[i] is not stacks[j] for j in range(0, 8, 2) if j != i)
+        assert stacks[8] is None
+    # the first turn times are at most 3 s (one interval from 0): a later one is a turn's next (taken)
+    assert (together[0].belief.next_turn_s > 3.0).any()
+    assert together[1].belief.next_turn_s is not None and together[2].belief.next_turn_s is None
+    assert mixed[0] > 0
+    assert (together[6].belief.mass[0] == 0.0) and (together[6].belief.mass[1:] > 0.0).all()

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from particle_reference import step_frames_as_before
 
 from uav_geoloc_sim.components import make_cues, make_team, make_track_bank, team_planning_contexts
 from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipeline
@@ -202,9 +203,19 @@ def test_step_team_with_the_negative_information_is_every_trackers_own_step(team
 
 @pytest.mark.parametrize(("lossy", "history"), [(True, (0, 0, 2)), (False, (0, 0, 0))], ids=["lossy", "perfect"])
 @pytest.mark.parametrize("neginfo", [False, True], ids=["plain", "neginfo"])
-def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_frames, lossy, history, neginfo):
+def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_frames, lossy, history, neginfo,
+                                                                        monkeypatch):
     """Each tracker's particle estimate is stepped once after the stack's frame over the cameras it
-    applied: the published tracks (the particles' mean for tracks unseen past after_s) to the bit."""
+    applied: the published tracks (the particles' mean for tracks unseen past after_s) to the bit.
+    A tracker's own step runs its estimate's step as before the stack (:mod:`particle_reference`),
+    so the stacked trackers' estimates are held to it."""
+
+    def step_estimate_as_before(self, seen_before, measurements):
+        step = self.estimate_frame(seen_before, measurements)
+        if step is not None:
+            step_frames_as_before(step.estimate, step.tracks, step.redraw, step.no_miss, step.frames)
+
+    monkeypatch.setattr(TeamTracker, "step_estimate", step_estimate_as_before)
     s, cues, frames = team3_frames
     policy = "team-holdall+neginfo1" if neginfo else "team-holdall"
     options = {**make_aircraft_policy(policy, team_planning_contexts(s), 0).tracker_options,
