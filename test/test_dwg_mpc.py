@@ -12,6 +12,12 @@ from uav_geoloc_sim.scenario import load_scenario
 from uav_geoloc_sim.sensor import gimbal_command_angles
 from uav_geoloc_sim.streams import make_streams
 from uav_msgs_py.geometry.camera import CameraModel
+from uav_msgs_py.geometry.ground import ground_offsets_ned
+from uav_msgs_py.geometry.rotations import (
+    R_inertial_to_body,
+    R_inertial_to_camera_via,
+    gimbal_angles_from_los_body,
+)
 from uav_msgs_py.geometry.states import NavState, TargetTruth, TrackArrays
 from uav_planner.dwg_mpc import (
     DwgMpcManager,
@@ -21,6 +27,7 @@ from uav_planner.dwg_mpc import (
     fov_membership,
     log_trace_criterion,
     measured_covariance,
+    pose_rotations,
     positive_definite,
     product_trace_criterion,
 )
@@ -300,3 +307,28 @@ def test_a_slightly_indefinite_track_covariance_still_gives_finite_costs(ctx):
     assert np.linalg.eigvalsh(repaired).min() > 0.0
     np.testing.assert_allclose(repaired[2], P, atol=0.2)  # a change of the size of the bad eigenvalue
     assert positive_definite(tracks.P) is tracks.P  # untouched when already positive definite
+
+
+def test_one_poses_rotation_is_the_array_paths_to_the_bit():
+    """One point (the angles' and the rotation's scalar paths) gives the array path's rotation of
+    its line of sight (1, 3): at random attitudes, straight below the UAV (a vertical line of sight
+    when level), a point not a number, and a UAV on the ground over a point (a zero line of sight:
+    the array path's NaNs, no division by zero).  (Not its row among many points: the line of
+    sight's product with the attitude of one row and of many may differ in the last bit.)"""
+    rng = np.random.default_rng(8)
+    nans = 0
+    for trial in range(21):
+        height = 0.0 if trial == 20 else rng.uniform(50.0, 150.0)
+        level = trial % 4 == 0
+        nav = _nav(p=(rng.uniform(-50.0, 50.0), rng.uniform(-50.0, 50.0), -height), yaw=rng.uniform(-3.0, 3.0),
+                   roll=0.0 if level else rng.uniform(-0.4, 0.4), pitch=0.0 if level else rng.uniform(-0.2, 0.2))
+        R_i_b = R_inertial_to_body(nav.roll_rad, nav.pitch_rad, nav.yaw_rad)
+        pts = np.vstack([rng.uniform(-300.0, 300.0, (50, 2)), nav.p_ned_m[:2], [np.nan, 0.0]])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for k in range(pts.shape[0]):
+                az, el = gimbal_angles_from_los_body(ground_offsets_ned(pts[k:k + 1], nav.p_ned_m) @ R_i_b.T)
+                want = R_inertial_to_camera_via(R_i_b, az, el)
+                got = pose_rotations(pts[k:k + 1], nav)
+                assert got.shape == (1, 3, 3) and got.tobytes() == want.tobytes(), (trial, k)
+                nans += bool(np.isnan(got).any())
+    assert nans == 21 + 1  # every trial's NaN point, and the zero line of sight

@@ -94,14 +94,23 @@ def test_eq7_inverts_eq1(az, el):
 
 
 def test_eq7_of_one_line_of_sight_is_the_array_paths_to_the_bit():
-    """The math path of one line of sight (3,) gives the numbers of the array path (1, 3)."""
+    """The math path of one line of sight (3,) gives the numbers of the array path (1, 3), at the
+    edges too: signed zero components, vertical, zero length (no division by zero), under- and
+    overflowing squares, infinite and not-a-number components (NaN, not a clamped angle)."""
     rng = np.random.default_rng(5)
     los = rng.standard_normal((2000, 3)) * rng.uniform(1.0, 1000.0, (2000, 1))
-    az, el = gimbal_angles_from_los_body(los)
-    for k, lb in enumerate(los):
-        az1, el1 = gimbal_angles_from_los_body(lb)
-        assert (az1, el1) == (float(az[k]), float(el[k]))
-        assert math.copysign(1.0, az1) == math.copysign(1.0, float(az[k]))
+    z, big, tiny = 0.0, 1e200, 1e-200
+    edges = [(z, z, 5.0), (-z, z, 5.0), (z, -z, -5.0), (-z, -z, 3.0), (z, z, -7.0), (3.0, -z, z), (-3.0, z, -z),
+             (-3.0, -z, z), (z, z, z), (-z, -z, -z), (z, -z, z), (tiny, tiny, tiny), (tiny, -tiny, z),
+             (big, big, big), (-big, z, big), (np.inf, 1.0, 1.0), (1.0, 1.0, -np.inf), (np.nan, 1.0, 1.0),
+             (1.0, np.nan, 1.0), (1.0, 1.0, np.nan), (np.nan, np.nan, np.nan)]
+    los = np.concatenate([los, np.array(edges)])
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # the array path's 0 / 0, inf / inf, big squares
+        az, el = gimbal_angles_from_los_body(los)
+        for k, lb in enumerate(los):
+            az1, el1 = gimbal_angles_from_los_body(lb)
+            assert np.array([az1, el1]).tobytes() == np.array([az[k], el[k]]).tobytes(), lb  # signs and NaNs too
+    assert math.isnan(float(gimbal_angles_from_los_body([1.0, 1.0, np.nan])[1]))
 
 
 def test_eq5_image_centre_is_the_optical_axis():

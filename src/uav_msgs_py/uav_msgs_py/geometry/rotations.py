@@ -235,12 +235,22 @@ def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArr
 
     Returns:
         ``(azimuth_rad, elevation_rad)``: ``atan2(l_y, l_x)`` and ``asin(l_z / |l|)``.
+
+    One line of sight (3,) of finite non-zero length takes the math module (without numpy's
+    per-call cost; Python floats): the same IEEE products, sum and division as the array path,
+    then the platform's C library's ``atan2`` and ``asin`` where the array path takes numpy's
+    ufuncs.  Those are the same numbers where numpy's ufuncs call the C library's (this
+    project's machine, x86-64 without AVX-512; a test compares them to the bit), not
+    necessarily where numpy dispatches its own SIMD routines (AVX-512 machines: Intel's SVML),
+    which may differ in the last bit.  A zero, infinite or not-a-number one takes the array path
+    (its NaN, and no division by zero).
     """
     lb = np.asarray(l_body, dtype=float)
     if lb.shape == (3,):  # one line of sight: the math module, without numpy's per-call cost
         x, y, z = float(lb[0]), float(lb[1]), float(lb[2])
         r = math.sqrt(x * x + y * y + z * z)
-        return math.atan2(y, x), math.asin(max(-1.0, min(1.0, z / r)))  # type: ignore[return-value]
+        if 0.0 < r < math.inf:  # (False for a NaN)
+            return math.atan2(y, x), math.asin(max(-1.0, min(1.0, z / r)))  # type: ignore[return-value]
     norm = np.sqrt(np.add.reduce(lb * lb, axis=-1))  # np.linalg.norm(lb, axis=-1)'s sum, without its wrapper
     az = np.arctan2(lb[..., 1], lb[..., 0])
     el = np.arcsin(np.minimum(np.maximum(lb[..., 2] / norm, -1.0), 1.0))  # np.clip's values, two ufunc calls
