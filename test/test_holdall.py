@@ -16,6 +16,7 @@ from uav_planner.looks import look_value, pair_midpoints, predicted_variance, re
 from uav_planner.policy import make_aircraft_policy, make_policy, policy_names
 from uav_planner.search import ParticleBelief, SearchBelief, turn_hypotheses
 from uav_planner.team_policies import TeamHoldAll
+from uav_tracker.particles import _reflect_at, _rotate
 
 #: the first release's pieces (one-turn hypotheses, one pose per target, no sweep, no look floor),
 #: for the tests of the pieces that it has and the current holdall keeps
@@ -769,13 +770,13 @@ def test_particle_turns_and_reflections_are_their_previous_expressions_to_the_bi
         p, v = b.p.copy(), b.v.copy()
         turn = rng.random((5, 300)) < 0.05
         ang = rng.choice([-1.0, 1.0], int(turn.sum())) * cfg.turn_angle_rad
-        b._turn(turn, ang)
+        _rotate(b.v, turn, ang)
         c, s = np.cos(ang), np.sin(ang)
         vn, ve = v[turn, 0], v[turn, 1]
-        v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # the expressions _turn had
+        v[turn] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # the expressions the belief's _turn had
         np.testing.assert_array_equal(b.v, v)
-        b._reflect()
-        outward = (np.abs(p) >= 500.0) & (p * v > 0.0)  # and _reflect had
+        _reflect_at(b.p, b.v, b.area)
+        outward = (np.abs(p) >= 500.0) & (p * v > 0.0)  # and its _reflect had
         np.testing.assert_array_equal(b.v, np.where(outward, -v, v))
 
 

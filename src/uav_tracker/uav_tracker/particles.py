@@ -188,14 +188,6 @@ class ParticleBelief:
         ang: FloatArray = np.where(self.rng.random(turns) < 0.5, -1.0, 1.0) * cfg.turn_angle_rad
         return turn, ang
 
-    def _turn(self, turn: NDArray[np.bool_], ang: FloatArray) -> None:
-        """Rotate the velocity of the particles ``turn`` (n, K) by ``ang`` (one angle each, rad)."""
-        _rotate(self.v, turn, ang)
-
-    def _reflect(self) -> None:
-        """Reflect the outward velocity component of the particles at the area's edges."""
-        _reflect_at(self.p, self.v, self.area)
-
     def _move_renewal(self, dt: float, draws_only: bool) -> None:
         """:meth:`_move` with turns at each particle's own renewal times (``turn_interval_spread_s``).
 
@@ -207,22 +199,19 @@ class ParticleBelief:
         sign) and draws its next interval, at most one turn per particle and move (a move is
         a frame, far shorter than the shortest interval).  A belief built anew (the manager
         rebuilds it when the track ids change) starts every clock again: an approximation of
-        the targets' own phases.
+        the targets' own phases.  The move itself is the Poisson move's (:func:`_move_on`).
         """
         t1 = self.t_s + dt
         if self.next_turn_s is None:
             self.next_turn_s = self.t_s + self._intervals(self.w.shape)  # the belief's first frame: every clock's start
-        if not draws_only:
-            self.p += dt * self.v
         turn = self.next_turn_s <= t1 + 1e-9
-        if turn.any():
-            k = int(turn.sum())
+        k = int(np.count_nonzero(turn))
+        ang: FloatArray = _NO_ANGLES
+        if k:
             self.next_turn_s[turn] += self._intervals((k,))
             ang = np.where(self.rng.random(k) < 0.5, -1.0, 1.0) * self.cfg.turn_angle_rad
-            if not draws_only:
-                self._turn(turn, ang)
         if not draws_only:
-            self._reflect()
+            _move_on(self.p, self.v, dt, turn, ang, self.area)
 
     def posterior(self) -> FloatArray:
         """The current normalised weights (n, K)."""
