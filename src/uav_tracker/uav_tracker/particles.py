@@ -501,8 +501,9 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
             else:
                 b.anchor(s.redraw | ~b.anchored, s.tracks, t_s)
         for r in range(max(len(s.frames) for s in group)):
-            by_frame: dict[tuple[int, int, CameraModel], list[tuple[int, NDArray[np.bool_]]]] = {}
-            cams: dict[tuple[int, int, CameraModel], tuple[NavState, GimbalState, CameraModel]] = {}
+            # per camera frame: its footprint's arguments, and its members (position in the group, rows missed)
+            by_frame: dict[tuple[int, int, CameraModel],
+                           tuple[tuple[NavState, GimbalState, CameraModel], list[tuple[int, NDArray[np.bool_]]]]] = {}
             for i, s in enumerate(group):
                 if r >= len(s.frames):
                     continue
@@ -510,13 +511,12 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
                 unseen = missed & ~s.no_miss
                 if gimbal.usable and unseen.any():
                     key = (id(nav), id(gimbal), camera)
-                    cams[key] = (nav, gimbal, camera)
-                    by_frame.setdefault(key, []).append((i, unseen))
-            for key, members in by_frame.items():
+                    by_frame.setdefault(key, ((nav, gimbal, camera), []))[1].append((i, unseen))
+            for cam, members in by_frame.values():
                 rows: NDArray[np.bool_] = np.zeros((len(group), shape[0]), dtype=np.bool_)
                 for i, unseen in members:
                     rows[i] = unseen
-                inside = footprint_inside(p[rows], *cams[key])
+                inside = footprint_inside(p[rows], *cam)
                 sparse = _sparse(_weigh_misses(w, mass, rows, inside, p_detect))
                 if not sparse.any():
                     continue

@@ -113,13 +113,14 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
             seen_before = before[i]
             if seen_before is not None:  # the particle estimate, as TeamTracker.step: over the frame's cameras
                 step = group[i].estimate_frame(seen_before, nows[i])
-                if step is not None:
-                    estimates.append(step)
+                assert step is not None  # (steps_estimate: the bank keeps one)
+                estimates.append(step)
         if estimates:  # every tracker's at once, then their tracks (the stack's copies) with it
             step_estimates(estimates)
             for i, k in enumerate(ks):
                 published = out[k]
-                if before[i] is not None and published is not None:
+                assert published is not None  # (set above for every k of the group)
+                if before[i] is not None:
                     group[i].bank.publish_estimate(published.x, published.P)
     return [tr for tr in out if tr is not None]
 
