@@ -48,7 +48,9 @@ are derived after the frame, as for the updates.
 
 **The particle estimate** (``EkfConfig.particle_estimate_count``, :mod:`uav_tracker.particles`).
 A team's tracker steps it once per frame, after the frame's updates and re-anchoring
-(:meth:`TeamTracker.estimate_frame`): the tracks that *left view* (measured in the tracker's
+(:meth:`TeamTracker.step_estimate`; :func:`~uav_tracker.team_step.step_team` steps its
+trackers' at once: :func:`~uav_tracker.particles.step_estimates` of their
+:meth:`TeamTracker.estimate_frame` steps): the tracks that *left view* (measured in the tracker's
 previous frame, by any camera or a late measurement, and not in this one) are re-drawn from the
 EKF (its prediction, with the frame's misses when the tracker takes the negative information:
 those rows then take no more of the frame's misses), every particle is moved once, and each
@@ -458,7 +460,8 @@ class TeamTracker:
         footprint (:meth:`~uav_tracker.track_bank.TrackBank.estimate_frame`; module docstring).
         With the negative information the rows drawn take none of this frame's misses (the EKF
         they are drawn from has them).  The tracker takes the frame's seen rows as the
-        previous frame's for the next one: run the step returned before the next frame.
+        previous frame's for the next one: run the step returned before the next frame (it
+        holds the bank's own state: nothing may change the bank before it runs).
         None without the particle estimate or for one aircraft (``reanchor=False``: its bank
         steps the estimate in ``miss_update``, as one UAV's).
 

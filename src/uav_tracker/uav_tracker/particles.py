@@ -303,7 +303,13 @@ def _move_on(p: FloatArray, v: FloatArray, dt: float, turn: NDArray[np.bool_], a
 
 
 def _rotate(v: FloatArray, turn: NDArray[np.bool_], ang: FloatArray) -> None:
-    """Rotate the velocities ``v`` (..., 2, C-contiguous, changed in place) of the particles ``turn`` by ``ang``."""
+    """Rotate the velocities ``v`` (..., 2, C-contiguous, changed in place) of the particles ``turn`` by ``ang``.
+
+    Raises:
+        ValueError: ``v`` is not C-contiguous (its flat view would be a copy, the rotation lost).
+            The beliefs' velocities are C-contiguous (their own arrays, or rows of a stack); the
+            belief's rotation before the stack (``_turn``) copied such an array and rebound it.
+    """
     if not v.flags.c_contiguous:  # the flat view below would be a copy
         raise ValueError("the velocities must be C-contiguous")
     c, s = np.cos(ang), np.sin(ang)
@@ -449,7 +455,12 @@ class ParticleEstimate:
 
 @dataclass(frozen=True)
 class EstimateFrame:
-    """One :meth:`ParticleEstimate.step_frames` call, its arguments held for :func:`step_estimates`."""
+    """One :meth:`ParticleEstimate.step_frames` call, its arguments held for :func:`step_estimates`.
+
+    The arrays are held, not copied: ``tracks`` may be a bank's own state
+    (:meth:`~uav_tracker.track_bank.TrackBank.estimate_frame`'s), read only when
+    :func:`step_estimates` runs, so whatever holds them must not change before it does.
+    """
 
     estimate: ParticleEstimate
     tracks: TrackArrays
@@ -462,10 +473,10 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
     """Every :meth:`ParticleEstimate.step_frames` of ``steps`` (distinct estimates), their misses weighed together.
 
     The same numbers as ``[s.estimate.step_frames(s.tracks, s.redraw, s.no_miss, s.frames) for s in
-    steps]``: the estimates of the same shape, detection probability, area and times (the step's
-    and the belief's last) are stacked (their beliefs' arrays become views of the stack, kept for
-    the next call while they hold them: :func:`_stack_of`), moved in
-    one move of all their particles (:func:`_move_on`: with Poisson turns, each belief's own turn
+    steps]``: the estimates of the same shape, detection probability, area, turn model (Poisson
+    or renewal) and times (the step's and the belief's last) are stacked (their beliefs' arrays
+    become views of the stack, kept for the next call while they hold them: :func:`_stack_of`),
+    moved in one move of all their particles (:func:`_move_on`: with Poisson turns, each belief's own turn
     draws; renewal turns, each belief's own move), each re-drawn by its own belief (its own random
     draws, after the move's, as :meth:`ParticleBelief.anchor` takes them; a belief redrawn whole
     is moved first, to no effect), and their frames taken in rounds, the r-th frame of each
@@ -475,6 +486,7 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
     weigh them in one :func:`_weigh_misses` (every row's numbers its own: elementwise, or reduced
     over its own particles), each then resampled by its own belief.
     """
+    assert len({id(s.estimate) for s in steps}) == len(steps), "an estimate stepped twice in one call"
     stacks: dict[tuple[object, ...], list[EstimateFrame]] = {}
     for s in steps:
         b = s.estimate.belief
@@ -549,6 +561,8 @@ def _stack_of(beliefs: Sequence[ParticleBelief]) -> tuple[FloatArray, FloatArray
             b.p is vp and b.v is vv and b.w is vw and b.mass is vm
             for b, (vp, vv, vw, vm) in zip(beliefs, kept.views)):
         return kept.arrays
+    # (a belief of an older stack left out of this one keeps holding views of that stack's arrays, and
+    # its ``stack`` the whole of them: kept alive until it is stacked again or its arrays replaced)
     p, v, w, mass = (np.stack(a) for a in zip(*[(b.p, b.v, b.w, b.mass) for b in beliefs]))
     views = []
     for i, b in enumerate(beliefs):

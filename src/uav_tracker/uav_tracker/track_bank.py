@@ -89,7 +89,9 @@ class TrackBank:
 
     With ``cfg.particle_estimate_count`` the bank also keeps a
     :class:`~uav_tracker.particles.ParticleEstimate` that :meth:`miss_update` steps (a team's
-    tracker: :meth:`estimate_frame`, once per frame over all its cameras), and
+    tracker's once per frame over all its cameras: :func:`~uav_tracker.particles.step_estimates`
+    of :meth:`estimate_frame`'s step, run by :meth:`TeamTracker.step_estimate
+    <uav_tracker.fusion.TeamTracker.step_estimate>` or :func:`~uav_tracker.team_step.step_team`), and
     :meth:`arrays` hands out its mean (and covariance) for the tracks unseen longer than
     ``cfg.particle_estimate_after_s`` (the EKF's own state is not changed by it).
     """
@@ -186,8 +188,9 @@ class TrackBank:
         ``cfg.particle_estimate_after_s`` carry its mean (and covariance, with
         ``cfg.particle_estimate_covariance``)
         (:meth:`~uav_tracker.particles.ParticleEstimate.publish`) when it was stepped at the
-        bank's time (:meth:`miss_update` or :meth:`estimate_frame`'s step of this frame); otherwise
-        nothing changes (every track is the EKF's).
+        bank's time (:meth:`miss_update`, or :meth:`estimate_frame`'s step of this frame run by
+        :func:`~uav_tracker.particles.step_estimates`); otherwise nothing changes (every track is
+        the EKF's).
         """
         pe = self._particles
         if pe is not None and pe.t_s == self.t_s:
@@ -290,7 +293,8 @@ class TrackBank:
             range_m: the slant range of the camera whose frame it is (another aircraft's, in a
                 team); None: the bank's own camera's.
             estimate: step the particle estimate with this frame (False: a team's tracker steps
-                it once after all of a frame's cameras, :meth:`estimate_frame`).
+                it once after all of a frame's cameras, :meth:`estimate_frame`'s step run by
+                :func:`~uav_tracker.particles.step_estimates`).
 
         Returns:
             How many tracks changed (counted in :attr:`misses` too).
@@ -318,7 +322,9 @@ class TrackBank:
         the ``redraw`` rows re-drawn from the EKF, every particle moved to the bank's time, then
         each frame's misses (the rows without a detection in it, less the ``no_miss`` ones)
         inside its camera's footprint: the estimate's camera (FOV scaled) at the frame's camera
-        range.  None without the particle estimate.
+        range.  None without the particle estimate.  The step holds the bank's own state
+        (:attr:`x`, :attr:`P`, :attr:`last_seen_s`, not copies), read when it runs: nothing may
+        change the bank before :func:`~uav_tracker.particles.step_estimates` takes it.
 
         Args:
             redraw: the rows to draw again from the EKF (n,).
