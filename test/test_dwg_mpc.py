@@ -309,12 +309,14 @@ def test_a_slightly_indefinite_track_covariance_still_gives_finite_costs(ctx):
     assert positive_definite(tracks.P) is tracks.P  # untouched when already positive definite
 
 
-def test_one_poses_rotation_is_the_array_paths_to_the_bit():
+def test_one_poses_rotation_is_the_array_paths():
     """One point (the angles' and the rotation's scalar paths) gives the array path's rotation of
     its line of sight (1, 3): at random attitudes, straight below the UAV (a vertical line of sight
     when level), a point not a number, and a UAV on the ground over a point (a zero line of sight:
     the array path's NaNs, no division by zero).  (Not its row among many points: the line of
-    sight's product with the attitude of one row and of many may differ in the last bit.)"""
+    sight's product with the attitude of one row and of many may differ in the last bit.)  To the
+    bit where numpy's ``arctan2`` / ``arcsin`` are the C library's (this project's machines); within
+    1e-15 so that a machine where numpy takes its own SIMD routines (AVX-512) passes too."""
     rng = np.random.default_rng(8)
     nans = 0
     for trial in range(21):
@@ -329,6 +331,7 @@ def test_one_poses_rotation_is_the_array_paths_to_the_bit():
                 az, el = gimbal_angles_from_los_body(ground_offsets_ned(pts[k:k + 1], nav.p_ned_m) @ R_i_b.T)
                 want = R_inertial_to_camera_via(R_i_b, az, el)
                 got = pose_rotations(pts[k:k + 1], nav)
-                assert got.shape == (1, 3, 3) and got.tobytes() == want.tobytes(), (trial, k)
+                assert got.shape == (1, 3, 3) and np.array_equal(np.isnan(got), np.isnan(want)), (trial, k)
+                np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-15)  # the bits on this machine (see below)
                 nans += bool(np.isnan(got).any())
     assert nans == 21 + 1  # every trial's NaN point, and the zero line of sight

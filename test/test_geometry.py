@@ -93,10 +93,14 @@ def test_eq7_inverts_eq1(az, el):
     assert el_c == pytest.approx(el, abs=1e-9)
 
 
-def test_eq7_of_one_line_of_sight_is_the_array_paths_to_the_bit():
+def test_eq7_of_one_line_of_sight_is_the_array_paths():
     """The math path of one line of sight (3,) gives the numbers of the array path (1, 3), at the
     edges too: signed zero components, vertical, zero length (no division by zero), under- and
-    overflowing squares, infinite and not-a-number components (NaN, not a clamped angle)."""
+    overflowing squares, infinite and not-a-number components (NaN, not a clamped angle).
+
+    To the bit where numpy's ``arctan2`` / ``arcsin`` are the C library's (this project's x86-64
+    machines without AVX-512); within one unit in the last place (signs and NaNs the same) so that
+    a machine where numpy takes its own SIMD routines (AVX-512: SVML) passes too."""
     rng = np.random.default_rng(5)
     los = rng.standard_normal((2000, 3)) * rng.uniform(1.0, 1000.0, (2000, 1))
     z, big, tiny = 0.0, 1e200, 1e-200
@@ -108,8 +112,10 @@ def test_eq7_of_one_line_of_sight_is_the_array_paths_to_the_bit():
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # the array path's 0 / 0, inf / inf, big squares
         az, el = gimbal_angles_from_los_body(los)
         for k, lb in enumerate(los):
-            az1, el1 = gimbal_angles_from_los_body(lb)
-            assert np.array([az1, el1]).tobytes() == np.array([az[k], el[k]]).tobytes(), lb  # signs and NaNs too
+            got, want = np.array(gimbal_angles_from_los_body(lb), dtype=float), np.array([az[k], el[k]])
+            assert np.array_equal(np.isnan(got), np.isnan(want)) and np.array_equal(np.signbit(got), np.signbit(want)), lb
+            finite = np.isfinite(want)
+            np.testing.assert_array_max_ulp(got[finite], want[finite], maxulp=1)
     assert math.isnan(float(gimbal_angles_from_los_body([1.0, 1.0, np.nan])[1]))
 
 

@@ -240,10 +240,10 @@ def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArr
     per-call cost; Python floats): the same IEEE products, sum and division as the array path,
     then the platform's C library's ``atan2`` and ``asin`` where the array path takes numpy's
     ufuncs.  Those are the same numbers where numpy's ufuncs call the C library's (this
-    project's machine, x86-64 without AVX-512; a test compares them to the bit), not
-    necessarily where numpy dispatches its own SIMD routines (AVX-512 machines: Intel's SVML),
-    which may differ in the last bit.  A zero, infinite or not-a-number one takes the array path
-    (its NaN, and no division by zero).
+    project's machines, x86-64 without AVX-512), not necessarily where numpy dispatches its own
+    SIMD routines (AVX-512 machines: Intel's SVML), which may differ in the last bit (the test
+    allows one unit in the last place).  A zero, infinite or not-a-number one takes the array
+    path (its NaN, and no division by zero).
     """
     lb = np.asarray(l_body, dtype=float)
     if lb.shape == (3,):  # one line of sight: the math module, without numpy's per-call cost
