@@ -4,9 +4,10 @@ the stacked path (:func:`uav_tracker.particles.step_estimates`) is compared with
 ``ParticleEstimate.step_frames`` of b31204b, written out on a belief's state with the expressions
 that commit had (its anchor, move, turn, reflection and miss weighing), so that a change shared
 by the stacked path and the one-estimate path (``step_frames`` runs ``step_estimates`` of one)
-fails the comparison.  Only the renewal intervals' draw (``_intervals``), the Cholesky factor and
-the systematic resampling (``_resample``, whose body is that commit's less the effective sample
-size, below) are taken from the code.
+fails the comparison.  Only the renewal intervals' draw (``_intervals``), the Cholesky factor
+(and its ``_JITTER``), the footprint test (``footprint_inside``) and the systematic resampling
+(``_resample``, whose body is that commit's less the effective sample size, below) are taken from
+the code: a change in those is not caught here.
 
 Not a test module (no ``test_`` prefix); test files import it by name (``test/`` is on the path).
 """

@@ -497,6 +497,11 @@ def test_idle_pair_holds_two_close_targets_in_one_pose_and_not_two_far_ones(ctx)
             got[pair, sep] = (m.focus, None if m.pose_ne_m is None else m.pose_ne_m.round(6).tolist())
     assert got[False, 16.0] == got[False, 200.0] == got[True, 200.0] == (0, None)
     assert got[True, 16.0][0] in (0, 1) and got[True, 16.0][1] == [80.0, 0.0]
+    # three targets, the close pair rows 1 and 2 (pairs in pair_midpoints' order, not the first pair)
+    tracks = _tracks(5.0, [[-150.0, 0.0], [80.0, -8.0], [80.0, 8.0]], np.zeros((3, 2)), [5.0, 5.0, 5.0])
+    m = DwellingManager(ctx, HoldAllConfig(idle_pair=True, sweep_poses=False, use_search=False))
+    m.choose(tracks, _nav(5.0), 5.0)
+    assert m.focus in (1, 2) and m.pose_ne_m is not None and m.pose_ne_m.round(6).tolist() == [80.0, 0.0]
 
 
 def test_particles_move_as_the_scenario_s_targets_do():

@@ -353,7 +353,8 @@ def test_step_estimates_stacks_by_turn_model_particles_detection_and_area_to_the
     """Nine estimates stepped together equal each stepped as before the stack, to the bit: a pair
     with renewal turns (a stack of its own that turns), a pair with the Poisson turns otherwise the
     same (stacked apart), a pair of fewer particles (with the resampling's jitter), a pair of
-    detection probability 1 without an area, and one alone without an area.  Row 0 is a tight
+    detection probability 1 without an area, and one alone without an area; one frame redraws
+    every row (the move's draws alone, the belief redrawn whole).  Row 0 is a tight
     cloud under the camera: with detection probability 1 every particle of it is ruled out (its
     weights kept, its mass zero) in the same weighing as rows that keep some mass."""
     ids = np.array([1, 2, 3])
@@ -384,7 +385,7 @@ def test_step_estimates_stacks_by_turn_model_particles_detection_and_area_to_the
         t = 0.1 * k
         tracks = TrackArrays(t, ids, x, P, np.full(3, -np.inf))
         frames = _two_cameras(k)
-        redraw = np.array([k % 10 == 0, False, False])
+        redraw = np.array([k % 10 == 0, False, False]) | (k == 12)  # at 1.2 s every row (anchor's whole redraw)
         no_miss = np.array([False, False, k == 3])
         for e in alone:
             step_frames_as_before(e, tracks, redraw, no_miss, frames)

@@ -163,9 +163,11 @@ class HoldAllConfig:
             targets not found yet; 0 turns it off (the floor as for any target).
         idle_pair: when no look is worth anything, hold the midpoint of the pair of candidates that
             one pose holds best, when it holds both (their summed coverage at least
-            :attr:`DwellingManager.IDLE_PAIR_HELD`): two members of a group close together are then
+            :attr:`DwellingManager.IDLE_PAIR_HELD`; the coverage as it is, not scaled down by
+            ``exhausted_eps`` as a look's is): two members of a group close together are then
             measured in every frame, with no re-look of one away from the other; else the first
-            candidate.  False: the first candidate (the lower row), as before.
+            candidate.  False: the first candidate (the most uncertain; the lowest row when every
+            target is a candidate), as before.
         use_dwell, use_slew_cost, use_search, use_loiter, use_maneuver: the ablation switches.
         loiter_belief: the loiter planner keeps the search belief's points in reach (the
             particles, weighted) instead of the tracks' estimates (:class:`LoiterPlanner`).
@@ -566,8 +568,9 @@ class DwellingManager:
         means = (wts[cand, :, None] * pts[cand]).sum(axis=1)
         mids = pair_midpoints(means)
         cov = self._coverage(mids, self._spread(pts, tracks.P_ne), wts, nav)[:, cand]  # (pairs, candidates)
-        i, j = np.triu_indices(cand.shape[0], k=1)
-        held = cov[np.arange(mids.shape[0]), i] + cov[np.arange(mids.shape[0]), j]
+        i, j = np.triu_indices(cand.shape[0], k=1)  # pair_midpoints' order of the pairs
+        pairs = np.arange(mids.shape[0])
+        held = cov[pairs, i] + cov[pairs, j]
         best = int(np.argmax(held))
         if held[best] < self.IDLE_PAIR_HELD:
             return None

@@ -42,7 +42,7 @@
 * ``team-holdall+lookahead2+soft5+idlepair+pest``: ``team-holdall+lookahead2+soft5+pest`` whose
   aircraft, when no look of their group is worth anything, hold the midpoint of two members that
   one pose holds (``HoldAllConfig.idle_pair``) instead of the first member: a development variant
-  (better on ``team2``'s development seeds, not on ``team3``'s; README, "A team of UAVs").
+  (better on ``team2``'s development seeds, level on ``team3``'s; README, "A team of UAVs").
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
