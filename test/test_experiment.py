@@ -325,7 +325,7 @@ def test_the_generalisation_scenarios_load_and_run(name):
 
 def test_holdall_takes_the_turn_model_from_the_scenario():
     from uav_geoloc_sim.components import planning_context
-    from uav_planner.holdall import HoldAllConfig, turn_velocity_decay_s
+    from uav_planner.holdall_config import HoldAllConfig, turn_velocity_decay_s
     from uav_planner.policy import make_policy
 
     assert HoldAllConfig.for_context(planning_context(load_scenario("paper"))) == HoldAllConfig()

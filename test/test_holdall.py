@@ -10,7 +10,8 @@ from uav_geoloc_sim.components import planning_context
 from uav_geoloc_sim.pipeline import run_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import NavState, TrackArrays
-from uav_planner.holdall import DwellingManager, HoldAllConfig
+from uav_planner.holdall import DwellingManager
+from uav_planner.holdall_config import HoldAllConfig
 from uav_planner.loiter import LoiterPlanner
 from uav_planner.looks import look_value, pair_midpoints, predicted_variance, relook_deadline_s
 from uav_planner.policy import make_aircraft_policy, make_policy, policy_names

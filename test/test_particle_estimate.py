@@ -248,7 +248,7 @@ def test_holdall_is_holdall_v4_with_the_particle_estimate_and_a_no_camera_yardst
 
 
 def test_the_moved_particle_belief_repeats_and_reads_any_config_of_its_attributes() -> None:
-    from uav_planner.holdall import HoldAllConfig
+    from uav_planner.holdall_config import HoldAllConfig
     from uav_planner.search import ParticleBelief as FromSearch
 
     assert FromSearch is ParticleBelief  # one place

@@ -3,7 +3,7 @@ with the particle estimate's covariance), the earlier releases' ``holdall-v1`` t
 ``holdall-v2``'s development variants ``holdall-v2+<x>`` and ``holdall-v3``'s with the tracker's negative
 information ``holdall-v3+neginfo<x>``.
 
-Each name is :mod:`uav_planner.holdall`'s manager with a :class:`~uav_planner.holdall.HoldAllConfig`
+Each name is :mod:`uav_planner.holdall`'s manager with a :class:`~uav_planner.holdall_config.HoldAllConfig`
 of its own switches, the loiter path (or the fly-to-point one without it) and the tracker options
 the configuration turns on.  Imported by :func:`uav_planner.policy.make_policy`'s registry.
 
@@ -15,7 +15,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from uav_planner.holdall import DwellingManager, HoldAllConfig
+from uav_planner.holdall import DwellingManager
+from uav_planner.holdall_config import HoldAllConfig
 from uav_planner.loiter import LoiterPlanner
 from uav_planner.policy import FlyToPoiPlanner, PlanningContext, Policy, register
 

@@ -8,7 +8,7 @@
   straight prediction and two lines of one-turn hypotheses (``search_particles=0``).
 
 Both are used by :class:`uav_planner.holdall.DwellingManager` through ``anchor``, ``hypotheses``,
-``posterior`` and ``record_miss``; their settings are :class:`uav_planner.holdall.HoldAllConfig`'s.
+``posterior`` and ``record_miss``; their settings are :class:`uav_planner.holdall_config.HoldAllConfig`'s.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from uav_msgs_py.geometry.states import TrackArrays
 from uav_tracker.particles import ParticleBelief
 
 if TYPE_CHECKING:
-    from uav_planner.holdall import HoldAllConfig
+    from uav_planner.holdall_config import HoldAllConfig
 
 FloatArray = NDArray[np.float64]
 

@@ -8,7 +8,7 @@ estimate of long-unseen targets (:class:`ParticleEstimate`, kept by
 :class:`uav_tracker.track_bank.TrackBank` with ``particle_estimate_count``; a team's trackers'
 estimates are stepped together, :func:`step_estimates`).
 The settings are any object with :class:`ParticleConfig`'s attributes
-(:class:`uav_planner.holdall.HoldAllConfig`, or :class:`ParticleModel`).
+(:class:`uav_planner.holdall_config.HoldAllConfig`, or :class:`ParticleModel`).
 
 Pure numpy, no ROS.
 """
