@@ -86,6 +86,10 @@ class RunResult:
         dropped_detections: detection ids outside the known targets, dropped by the scorer.
         oracles: the records of the run's oracles by name (:mod:`uav_geoloc_sim.oracle`), when
             they ran.
+        gps_errors_ned_m: a team run's aircraft's true GPS errors at its end (A, 3), by team index.
+        bias_estimates: a team run whose trackers estimate the GPS biases
+            (``EkfConfig.estimate_gps_bias``): every tracker's estimate at the end, ``(mean (3A,),
+            covariance (3A, 3A))``; empty otherwise.
     """
 
     scenario: str
@@ -103,6 +107,8 @@ class RunResult:
     oracles: dict[str, RunRecord] = field(default_factory=dict)
     per_uav: list[RunResult] = field(default_factory=list)
     comms: dict[str, int] = field(default_factory=dict)
+    gps_errors_ned_m: list[list[float]] = field(default_factory=list)
+    bias_estimates: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = field(default_factory=list)
 
     @classmethod
     def from_record(cls, scenario: str, seed: int, run: int, planner: str, duration_s: float, frames: int,
@@ -337,6 +343,8 @@ def run_team_pipeline(scenario: Scenario, seed: int, planner: str = "method2", r
                                 scored.record(), rejected, oracles.records() if oracles is not None else None)
     out.per_uav = per_uav
     out.comms = dict(link.stats, stale=sum(tk.stale for tk in trackers))
+    out.gps_errors_ned_m = [a.navigation.gps_error_ned_m.tolist() for a in team]
+    out.bias_estimates = [(tk.bias.mean.copy(), tk.bias.cov.copy()) for tk in trackers if tk.bias is not None]
     return out
 
 

@@ -43,6 +43,9 @@
   aircraft, when no look of their group is worth anything, hold the midpoint of two members that
   one pose holds (``HoldAllConfig.idle_pair``) instead of the first member: a development variant
   (better on ``team2``'s development seeds, level on ``team3``'s; README, "A team of UAVs").
+* ``team-holdall+lookahead2+soft5+pest+bias``: ``team-holdall+lookahead2+soft5+pest`` whose
+  aircraft's trackers estimate every aircraft's GPS bias from the tracks instead of considering it
+  (``EkfConfig.estimate_gps_bias``, :mod:`uav_tracker.bias_estimate`).
 
 Every aircraft builds its own copy and computes the team's decision from its own tracks and
 the navigation solutions it knows, then uses its own row (as a per-aircraft node does); with a
@@ -253,3 +256,8 @@ for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahea
 for _base, _x in (("holdall-v2", ""), ("holdall-v2+lookahead2+soft5", "+lookahead2+soft5"),
                   ("holdall-v2+lookahead2+soft5+idlepair", "+lookahead2+soft5+idlepair")):
     register_team(f"team-holdall{_x}+pest")(_team_on(_base, {"particle_estimate_count": 300}, f"team-holdall{_x}+pest"))
+# the best team policy whose aircraft's trackers estimate every aircraft's GPS bias from the tracks
+# instead of considering it (EkfConfig.estimate_gps_bias; uav_tracker.bias_estimate)
+register_team("team-holdall+lookahead2+soft5+pest+bias")(_team_on(
+    "holdall-v2+lookahead2+soft5", {"particle_estimate_count": 300, "estimate_gps_bias": True},
+    "team-holdall+lookahead2+soft5+pest+bias"))

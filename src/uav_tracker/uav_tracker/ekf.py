@@ -287,22 +287,24 @@ def edge_signs(x: FloatArray, half_width_m: float) -> FloatArray | None:
 
 
 def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
-                      los: FloatArray, R: FloatArray, terms: GroundTerms | None
+                      los: FloatArray, R: FloatArray, terms: GroundTerms | None, P_bb: FloatArray | None = None
                       ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_]]:
     """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig).
 
     The gate's S includes the consider bias when it is modelled (``P_xb`` and ``terms``, the
     ground point's :func:`~uav_tracker.consider.ground_terms`); a reset drops the velocity rows of
-    ``P_xb`` too (cross terms dropped).
+    ``P_xb`` too (cross terms dropped).  ``P_bb``: the bias covariance, when it is not the
+    consider bias's steady ``cfg.gps_bias_cov`` (a team's estimated biases:
+    :mod:`uav_tracker.bias_estimate`, whose ``terms`` carry the bias columns in place of ``T``).
 
     Returns:
         ``(P, P_xb, reset)``, ``reset`` the rows reset (m,) (the inputs are not changed).
     """
-    return _inflate_maneuvers(cfg, x, P, P_xb, z, los, R, terms)[:3]
+    return _inflate_maneuvers(cfg, x, P, P_xb, z, los, R, terms, P_bb)[:3]
 
 
 def _inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
-                       los: FloatArray, R: FloatArray, terms: GroundTerms | None
+                       los: FloatArray, R: FloatArray, terms: GroundTerms | None, P_bb: FloatArray | None = None
                        ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_], Innovation | None]:
     """:func:`inflate_maneuvers`, and last the gate's :func:`~uav_tracker.consider.ground_innovation`
     when no row was reset (the update's own then; None otherwise or without the consider bias)."""
@@ -315,7 +317,7 @@ def _inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: Float
         S = H @ P @ H.swapaxes(-1, -2) + R
     else:
         nu = terms[0]
-        innovation = ground_innovation(P, P_xb, terms, cfg.gps_bias_cov)
+        innovation = ground_innovation(P, P_xb, terms, cfg.gps_bias_cov if P_bb is None else P_bb)
         S = innovation[3]
         gate = chi2_3_gate_as_2(gate)
     nis = (nu[:, None, :] @ linalg.solve(S, nu[:, :, None]))[:, 0, 0]

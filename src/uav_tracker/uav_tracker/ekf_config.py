@@ -67,6 +67,11 @@ class EkfConfig:
             ground-point measurement with the range from the geometry (see the module
             docstring): P then includes the navigation error common to all tracks.
         gps_bias_tau_s: the Gauss-Markov time constant of that error, s; None: a constant bias.
+        estimate_gps_bias: False for the consider filter (the bias's estimate stays 0).  True: a
+            team's tracker (:class:`uav_tracker.fusion.TeamTracker` of two or more aircraft)
+            estimates every aircraft's bias from the tracks (:mod:`uav_tracker.bias_estimate`);
+            needs ``gps_bias_sigma_ned_m``; one aircraft alone ignores it.  Departs from the
+            paper (the team policy ``team-holdall+lookahead2+soft5+pest+bias``).
         negative_info_p_detect: None for the paper's EKF.  Otherwise a usable frame without a
             detection of a track moves the track out of the camera's footprint, with this
             per-frame detection probability inside it (:mod:`uav_tracker.negative_info`; the bank
@@ -132,6 +137,9 @@ class EkfConfig:
     gps_bias_tau_s: float | None = field(default=None, metadata=ros_param(
         "gps_bias_tau_s", "time constant of the Gauss-Markov GPS bias (off: a constant bias)", "s",
         1.0e-3, 1.0e6, optional=True))
+    estimate_gps_bias: bool = field(default=False, metadata=ros_param(
+        "estimate_gps_bias", "a team's tracker estimates every aircraft's GPS bias from the tracks (false: "
+        "the bias is considered, never estimated; needs gps_bias_sigma_ned_m)"))
     negative_info_p_detect: float | None = field(default=None, metadata=ros_param(
         "negative_info_p_detect", "detection probability inside the footprint of a usable frame's miss "
         "(off: no negative information, the paper's EKF)", "", 0.001, 0.999, optional=True))

@@ -105,6 +105,7 @@ from uav_msgs_py.geometry.states import (
     NavState,
     TrackArrays,
 )
+from uav_tracker.bias_estimate import TeamBias, estimated_rows_update
 from uav_tracker.consider import (
     KIN,
     horizontal_dot,
@@ -178,15 +179,22 @@ def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray) -> None:
     x[:, LR] = L
 
 
-def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, FloatArray]) -> None:
-    """The tracks' ``L`` from the own aircraft, and every other bias's ``L`` row ``J P_xk``."""
+def _anchor_own(bank: TrackBank, p_uav_ned_m: FloatArray, cross_bias: dict[int, FloatArray],
+                bias: TeamBias | None = None, own: int = 0) -> None:
+    """The tracks' ``L`` from the own aircraft, and every other bias's ``L`` row ``J P_xk``.
+
+    With the team's biases estimated (``bias``), from the own aircraft's corrected position with
+    its own block of their covariance (aircraft ``own``)."""
     if bank.ids.shape[0] == 0:
         return
     if bank.P_xb is None:
         reanchor_range(bank, p_uav_ned_m)
         return
-    u, _ = range_from_geometry(bank.x, bank.P, bank.P_xb, np.asarray(p_uav_ned_m, dtype=float),
-                               bank.cfg.gps_bias_cov)
+    p = np.asarray(p_uav_ned_m, dtype=float)
+    if bias is None:
+        u, _ = range_from_geometry(bank.x, bank.P, bank.P_xb, p, bank.cfg.gps_bias_cov)
+    else:
+        u, _ = range_from_geometry(bank.x, bank.P, bank.P_xb, p - bias.of(own), bias.cov_of(own))
     for C in cross_bias.values():
         C[:, LR] = horizontal_dot(u, C[:, XN:XE + 1])
 
@@ -206,6 +214,7 @@ class _BankState:
     nis_sum: float
     nis_count: int
     cross_bias: dict[int, FloatArray]
+    bias: TeamBias | None = None
 
 
 @dataclass
@@ -240,6 +249,12 @@ class TeamTracker:
             by team index (filled as aircraft are heard; empty without the consider bias).
         stack_cache: the stack :func:`uav_tracker.team_step.step_team`'s last frame left this
             tracker's bank a view of (None: none; only step_team reads it).
+        bias: every aircraft's GPS bias as estimated from the tracks (``EkfConfig.estimate_gps_bias``,
+            :mod:`uav_tracker.bias_estimate`; None: considered only, the default), sized by
+            ``camera_ranges_m`` (or grown as aircraft are heard).
+
+    Raises:
+        ValueError: ``estimate_gps_bias`` without the consider GPS bias (``gps_bias_sigma_ned_m``).
     """
 
     def __init__(self, bank: TrackBank, uav_index: int, history_frames: int = 0, reanchor: bool = True,
@@ -256,6 +271,12 @@ class TeamTracker:
         self._history: deque[_Frame] = deque()
         self.stack_cache: KeptStack | None = None  # the stack step_team's last frame left the bank a view of
         self._in_view: NDArray[np.bool_] | None = None  # the particle estimate's rows measured in the last frame
+        self.bias: TeamBias | None = None
+        if bank.cfg.estimate_gps_bias and reanchor:
+            if bank.P_xb is None:
+                raise ValueError("estimate_gps_bias needs the consider GPS bias (gps_bias_sigma_ned_m not all zero)")
+            size = len(self.camera_ranges_m) if self.camera_ranges_m is not None else self.uav_index + 1
+            self.bias = TeamBias(max(size, self.uav_index + 1), bank.cfg.gps_bias_cov, bank.cfg.gps_bias_tau_s)
 
     def camera_range_of(self, j: int) -> float | None:
         """Aircraft j's camera range for its frames' misses (None: the bank's own camera's)."""
@@ -266,7 +287,8 @@ class TeamTracker:
         b = self.bank
         return _BankState(b.t_s, b.x.copy(), b.P.copy(), None if b.P_xb is None else b.P_xb.copy(),
                           b.last_seen_s.copy(), b.rejected, b.maneuvers, b.misses, b.nis_sum, b.nis_count,
-                          {k: v.copy() for k, v in self.cross_bias.items()})
+                          {k: v.copy() for k, v in self.cross_bias.items()},
+                          None if self.bias is None else self.bias.copy())
 
     def _restore(self, state: _BankState) -> None:
         b = self.bank
@@ -276,6 +298,7 @@ class TeamTracker:
         b.rejected, b.maneuvers, b.misses = state.rejected, state.maneuvers, state.misses
         b.nis_sum, b.nis_count = state.nis_sum, state.nis_count
         self.cross_bias = {k: v.copy() for k, v in state.cross_bias.items()}
+        self.bias = None if state.bias is None else state.bias.copy()
 
     def _predict(self, t_s: float, nav: NavState) -> None:
         """The bank's prediction, and every other bias's cross covariance as the bank's own."""
@@ -285,6 +308,8 @@ class TeamTracker:
         # a team's tracker derives L after the frame's updates
         b.predict_to(t_s, nav, derive_range=not self.reanchor)
         self._predict_cross(t_s, dt, v0)
+        if self.bias is not None:
+            self.bias.predict(dt)
 
     def _predict_cross(self, t_s: float, dt: float, v0: FloatArray) -> None:
         """Every other bias's cross covariance predicted as the bank's own (after the bank's prediction)."""
@@ -325,7 +350,9 @@ class TeamTracker:
                 b.update(m.detections, m.nav, m.gimbal)
                 b.miss_update(m.detections, m.nav, m.gimbal, range_m=range_m, estimate=False)
                 continue
-            if detected:
+            if detected and self.bias is not None:
+                self._apply_estimated(m)
+            elif detected:
                 self._apply_consider(m)
             if misses:  # every bias's cross covariance through the miss's map; L after the frame
                 b.miss_update(m.detections, m.nav, m.gimbal, list(self.cross_bias.values()), derive_range=False,
@@ -355,6 +382,32 @@ class TeamTracker:
             Cr[:, KIN] = M @ Cr[:, KIN]
             Ck[rows] = Cr
 
+    def _apply_estimated(self, m: Measurement) -> None:
+        """One measurement of aircraft j with every aircraft's bias estimated
+        (:func:`~uav_tracker.bias_estimate.estimated_rows_update`): the tracks' cross covariances
+        with the team's biases side by side (own ``P_xb`` and ``cross_bias``), updated, and put back."""
+        b = self.bank
+        assert self.bias is not None and b.P_xb is not None
+        rows, los, rejected = b.select(m.detections, m.nav, m.gimbal, m.los_ned(b.focal_px))
+        b.rejected += rejected
+        if rows.shape[0] == 0:
+            return
+        bias = self.bias
+        bias.ensure(m.sender + 1)
+        n, A = b.x.shape[0], bias.n_uavs
+        C = np.zeros((n, b.x.shape[1], 3 * A))
+        for a in range(A):
+            block = b.P_xb if a == self.uav_index else self.cross_bias.get(a)
+            if block is not None:
+                C[:, :, 3 * a:3 * a + 3] = block
+        nis, reset = estimated_rows_update(b.cfg, b.x, b.P, C, bias, m.sender, m.nav, rows, los)
+        b.note_update(rows, nis, reset, m.nav.t_s)
+        for a in range(A):  # every aircraft's: the update correlates each track with every bias
+            if a == self.uav_index:
+                b.P_xb[:] = C[:, :, 3 * a:3 * a + 3]
+            else:
+                self.cross_bias[a] = C[:, :, 3 * a:3 * a + 3].copy()
+
     def _biases(self, j: int) -> tuple[FloatArray, list[FloatArray]]:
         """The cross covariance with aircraft j's bias (made on first hearing j) and with every other's."""
         assert self.bank.P_xb is not None
@@ -368,7 +421,7 @@ class TeamTracker:
     def stackable(self) -> bool:
         """Whether :func:`uav_tracker.team_step.step_team` may apply this tracker's frame with other
         trackers' (see there)."""
-        return self.reanchor and self.bank.P_xb is not None and self.history_frames == 0
+        return self.reanchor and self.bank.P_xb is not None and self.history_frames == 0 and self.bias is None
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
              heard: Iterable[Measurement] = ()) -> TrackArrays:
@@ -425,9 +478,9 @@ class TeamTracker:
                     replay = True
                 self._apply(e.measurements.values())
                 if self.reanchor and e.frame != frame:  # as the frame ended on time (the last: below)
-                    _anchor_own(self.bank, e.nav.p_ned_m, self.cross_bias)
+                    _anchor_own(self.bank, e.nav.p_ned_m, self.cross_bias, self.bias, self.uav_index)
         if self.reanchor:
-            _anchor_own(self.bank, nav.p_ned_m, self.cross_bias)
+            _anchor_own(self.bank, nav.p_ned_m, self.cross_bias, self.bias, self.uav_index)
         if seen_before is not None:
             self.step_estimate(seen_before, on_time)
         return self.bank.arrays()

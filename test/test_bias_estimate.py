@@ -1,0 +1,147 @@
+"""The team's GPS biases estimated from the tracks (uav_tracker.bias_estimate) against the Kalman
+filter over the whole stacked state (every track and every bias) written out, and in a team run."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from uav_geoloc_sim.components import ekf_config
+from uav_geoloc_sim.pipeline import run_team_pipeline
+from uav_geoloc_sim.scenario import load_scenario
+from uav_msgs_py.geometry.states import NavState
+from uav_tracker.bias_estimate import TeamBias, estimated_rows_update
+from uav_tracker.consider import ground_terms, predicted_los
+from uav_tracker.measurement import attitude_covariance, euler_error_axes, measurement_covariance_of
+
+N_TRACKS, N_UAVS = 4, 3
+W = 3 * N_UAVS  # the team's bias columns
+CFG = dataclasses.replace(ekf_config(load_scenario("team3")), maneuver_nis_gate=None, estimate_gps_bias=True)
+
+
+def _spd(rng: np.random.Generator, k: int, scale: float) -> np.ndarray:
+    a = rng.standard_normal((k, k))
+    return scale * (a @ a.T / k + np.eye(k))
+
+
+def _prior(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Tracks (n, 5) and biases whose errors are independent given the biases: ``e_k = A_k e_b + n_k``."""
+    x = np.zeros((N_TRACKS, 5))
+    x[:, :2] = rng.uniform(-150.0, 150.0, (N_TRACKS, 2))
+    x[:, 2:4] = rng.normal(0.0, 4.0, (N_TRACKS, 2))
+    x[:, 4] = 150.0
+    P_b = _spd(rng, W, 20.0)
+    A = rng.normal(0.0, 0.3, (N_TRACKS, 4, W))
+    P = np.zeros((N_TRACKS, 5, 5))
+    C = np.zeros((N_TRACKS, 5, W))
+    for k in range(N_TRACKS):
+        P[k, :4, :4] = _spd(rng, 4, 10.0) + A[k] @ P_b @ A[k].T
+        P[k, 4, 4] = 30.0
+        C[k, :4] = A[k] @ P_b
+    return x, P, C, rng.normal(0.0, 3.0, W), P_b, A
+
+
+def _joint(x: np.ndarray, P: np.ndarray, C: np.ndarray, beta: np.ndarray, P_b: np.ndarray, A: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """The stacked state ``[x_0 .. x_{n-1}, beta]`` (position and velocity rows) and its full covariance."""
+    n = x.shape[0]
+    mean = np.concatenate([x[:, :4].ravel(), beta])
+    cov = np.zeros((4 * n + W, 4 * n + W))
+    for k in range(n):
+        cov[4 * k:4 * k + 4, 4 * k:4 * k + 4] = P[k, :4, :4]
+        cov[4 * k:4 * k + 4, 4 * n:] = C[k, :4]
+        cov[4 * n:, 4 * k:4 * k + 4] = C[k, :4].T
+        for j in range(n):
+            if j != k:
+                cov[4 * k:4 * k + 4, 4 * j:4 * j + 4] = A[k] @ P_b @ A[j].T
+    cov[4 * n:, 4 * n:] = P_b
+    return mean, cov
+
+
+def _nav(rng: np.random.Generator) -> NavState:
+    p = np.array([rng.uniform(-200.0, 200.0), rng.uniform(-200.0, 200.0), -100.0])
+    return NavState(1.0, p, np.array([13.0, 0.0, 0.0]), 0.05, 0.0, rng.uniform(-3.0, 3.0))
+
+
+def _los_to(x: np.ndarray, nav: NavState, rng: np.random.Generator) -> np.ndarray:
+    d = np.array([x[0] - nav.p_ned_m[0], x[1] - nav.p_ned_m[1], -nav.p_ned_m[2]]) + rng.normal(0.0, 2.0, 3)
+    return d / np.linalg.norm(d)
+
+
+def _stacked_update(mean: np.ndarray, cov: np.ndarray, j: int, sender: int, nav: NavState, los: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """One ground-point measurement of track j by aircraft ``sender`` in the Kalman filter over the stack."""
+    n = N_TRACKS
+    xj = np.zeros((1, 5))
+    xj[0, :4] = mean[4 * j:4 * j + 4]
+    z = nav.p_ned_m - mean[4 * n + 3 * sender:4 * n + 3 * sender + 3]
+    los_pred, L_pred = predicted_los(xj, z)
+    sigma_att = attitude_covariance(euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), CFG)
+    R = measurement_covariance_of(L_pred, los_pred, sigma_att, CFG)
+    nu, _, T, R_g = ground_terms(xj, z, los[None], los_pred, R)
+    Hs = np.zeros((2, 4 * n + W))
+    Hs[0, 4 * j], Hs[1, 4 * j + 1] = 1.0, 1.0
+    Hs[:, 4 * n + 3 * sender:4 * n + 3 * sender + 3] = T[0]
+    S = Hs @ cov @ Hs.T + R_g[0]
+    K = cov @ Hs.T @ np.linalg.inv(S)
+    return mean + K @ nu[0], cov - K @ S @ K.T
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_estimated_update_is_the_kalman_filter_over_every_track_and_bias(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    x, P, C, beta, P_b, A = _prior(rng)
+    mean, cov = _joint(x, P, C, beta, P_b, A)
+    bias = TeamBias(N_UAVS, CFG.gps_bias_cov, None)
+    bias.mean, bias.cov = beta.copy(), P_b.copy()
+    # two frames: aircraft 2 measures tracks 0 and 3 (one after the other), then aircraft 0 track 1
+    for sender, rows in ((2, [0, 3]), (0, [1])):
+        nav = _nav(rng)
+        los = np.array([_los_to(x[j], nav, rng) for j in rows])
+        for i, j in enumerate(rows):  # the stacked filter row by row, each linearised where the last left it
+            mean, cov = _stacked_update(mean, cov, j, sender, nav, los[i])
+        estimated_rows_update(CFG, x, P, C, bias, sender, nav, np.array(rows), los)
+    n = N_TRACKS
+    np.testing.assert_allclose(bias.mean, mean[4 * n:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(bias.cov, cov[4 * n:, 4 * n:], rtol=0, atol=1e-9)
+    for k in range(n):
+        np.testing.assert_allclose(x[k, :4], mean[4 * k:4 * k + 4], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(P[k, :4, :4], cov[4 * k:4 * k + 4, 4 * k:4 * k + 4], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(C[k, :4], cov[4 * k:4 * k + 4, 4 * n:], rtol=0, atol=1e-9)
+        for j in range(n):  # the tracks' cross covariances are those the biases explain
+            if j != k:
+                explained = C[k, :4] @ np.linalg.solve(bias.cov, C[j, :4].T)
+                np.testing.assert_allclose(explained, cov[4 * k:4 * k + 4, 4 * j:4 * j + 4], rtol=0, atol=1e-8)
+    assert np.all(np.linalg.eigvalsh(bias.cov) > 0.0)
+    assert np.all(np.linalg.eigvalsh(P[:, :4, :4]) > 0.0)
+
+
+def test_a_new_aircraft_starts_at_the_steady_covariance_uncorrelated() -> None:
+    bias = TeamBias(1, CFG.gps_bias_cov, 1100.0)
+    bias.cov[:] = 0.5 * bias.cov
+    bias.ensure(3)
+    assert bias.n_uavs == 3 and bias.mean.shape == (9,)
+    np.testing.assert_array_equal(bias.cov_of(2), CFG.gps_bias_cov)
+    np.testing.assert_array_equal(bias.cov[:3, 3:], 0.0)
+    bias.predict(1100.0)  # one time constant: back toward the steady covariance, the mean toward 0
+    a2 = np.exp(-2.0)
+    np.testing.assert_allclose(bias.cov_of(0), (0.5 * a2 + 1.0 - a2) * CFG.gps_bias_cov)
+
+
+def test_a_team_run_estimates_every_aircrafts_bias() -> None:
+    """team3, 40 s: the trackers' estimates of the aircraft's down GPS errors are closer to the
+    truth than 0 (the consider filter's estimate), and every tracker's P_beta stays positive definite."""
+    s = load_scenario("team3")
+    errors_est, errors_zero = [], []
+    for run in range(3):
+        res = run_team_pipeline(s, 3, planner="team-holdall+lookahead2+soft5+pest+bias", run=run, duration_s=40.0,
+                                record=True)
+        assert res.bias_estimates, "the run reports its trackers' bias estimates"
+        truth = np.asarray(res.gps_errors_ned_m)  # (A, 3)
+        for est, cov in res.bias_estimates:
+            assert np.all(np.linalg.eigvalsh(cov) > 0.0)
+            errors_est.append(np.abs(est.reshape(-1, 3)[:, 2] - truth[:, 2]))
+            errors_zero.append(np.abs(truth[:, 2]))
+    assert np.mean(errors_est) < 0.6 * np.mean(errors_zero)
