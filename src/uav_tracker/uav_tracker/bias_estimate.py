@@ -60,7 +60,13 @@ from numpy.typing import NDArray
 
 from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.states import NavState
-from uav_tracker.consider import KIN, ground_innovation, ground_point_update_terms, ground_terms, predicted_los
+from uav_tracker.consider import (
+    KIN,
+    ground_innovation,
+    ground_point_update_terms,
+    ground_terms,
+    predicted_los,
+)
 from uav_tracker.ekf import inflate_maneuvers
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.measurement import attitude_covariance, euler_error_axes, measurement_covariance_of
