@@ -97,12 +97,14 @@ def test_the_team_graph_equals_the_team_pipeline(procs: list[Any], tmp_path: Pat
 
 
 @pytest.mark.parametrize(("scenario", "planner"), [("team3", "team-holdall"), ("team2", "team"),
-                                                   ("team2", "holdall")])
+                                                   ("team2", "holdall"),
+                                                   ("team2", "team-holdall+lookahead2+soft5+pest+bias")])
 def test_three_uavs_and_the_joint_policy_equal_the_pipeline(procs: list[Any], tmp_path: Path, scenario: str,
                                                             planner: str) -> None:
     """Three aircraft; ``team``, whose plan reads its joint choice (the planner node re-runs it);
-    and a policy per aircraft with the tracker's negative information (every tracker takes the
-    misses of its own and the delivered frames, those without a detection too)."""
+    a policy per aircraft with the tracker's negative information (every tracker takes the
+    misses of its own and the delivered frames, those without a detection too); and trackers that
+    estimate every aircraft's GPS bias (the tracker node's ``ekf.estimate_gps_bias``)."""
     summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
     p = graph_tests._run_all(procs, "--scenario", scenario, "--seed", "1", "--planner", planner,
                              "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz))

@@ -54,17 +54,20 @@ def _bank(s, cues, nav, k=0, options=None):
     return make_track_bank(s.for_uav(k), cues, nav, options)
 
 
-def _central_filter(s, cues, frames, options=None):
-    """One filter over every camera: predicted with aircraft 0's nav, every measurement applied."""
+def _central_filter(s, cues, frames, options=None, bias_out=None):
+    """One filter over every camera: predicted with aircraft 0's nav, every measurement applied
+    (its estimated biases, if any, left in ``bias_out[0]``)."""
     central = TeamTracker(_bank(s, cues, frames[0][1][0], 0, options), 0)
     out = []
     for f, (meas, navs) in enumerate(frames):
         tr = central.step(f, navs[0], None, meas)
         out.append((tr.x, tr.P, tr.last_seen_s))
+    if bias_out is not None:
+        bias_out[0] = central.bias
     return out
 
 
-def _central_bank(s, cues, frames, options):
+def _central_bank(s, cues, frames, options, bias_out=None):
     """One TrackBank over every camera (the paper's EKF): predicted with aircraft 0's nav; per
     camera in team order, L re-anchored on it, its update, its misses."""
     bank = _bank(s, cues, frames[0][1][0], 0, options)
@@ -86,20 +89,24 @@ PAPER_EKF = {"gps_bias_sigma_ned_m": (0.0, 0.0, 0.0)}
 BIAS_MODELS = [None, PAPER_EKF]
 #: the tracker's own negative information (a detection probability that moves the tracks far)
 NEGATIVE_INFO = {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 0.8}
+#: every aircraft's GPS bias estimated from the tracks (uav_tracker.bias_estimate)
+ESTIMATED_BIAS = {"estimate_gps_bias": True}
 
 
-@pytest.mark.parametrize("options", [*BIAS_MODELS, NEGATIVE_INFO, {**PAPER_EKF, **NEGATIVE_INFO}],
-                         ids=["consider", "paper-ekf", "consider+neginfo", "paper-ekf+neginfo"])
+@pytest.mark.parametrize("options", [*BIAS_MODELS, NEGATIVE_INFO, {**PAPER_EKF, **NEGATIVE_INFO}, ESTIMATED_BIAS],
+                         ids=["consider", "paper-ekf", "consider+neginfo", "paper-ekf+neginfo", "estimated-bias"])
 def test_full_comms_every_tracker_equals_one_central_filter(team2_frames, options):
     """With the negative information too: the central filter takes every camera's misses after its
-    update (the paper's EKF: one TrackBank doing just that, camera by camera)."""
+    update (the paper's EKF: one TrackBank doing just that, camera by camera).  With the biases
+    estimated, every tracker's estimate of them is the central filter's too."""
     s, cues, frames = team2_frames
     navs0 = frames[0][1]
     trackers = [TeamTracker(_bank(s, cues, navs0[k], k, options), k) for k in range(2)]
     paper_ekf = options is not None and "gps_bias_sigma_ned_m" in options
     neginfo = options is not None and "negative_info_p_detect" in options
     assert (trackers[0].bank.P_xb is None) == paper_ekf
-    central = (_central_bank if paper_ekf and neginfo else _central_filter)(s, cues, frames, options)
+    central_bias: list = [None]
+    central = (_central_bank if paper_ekf and neginfo else _central_filter)(s, cues, frames, options, central_bias)
     for f, (meas, navs) in enumerate(frames):
         outs = [tk.step(f, navs[k], meas[k], [m for m in meas if m.sender != k]) for k, tk in enumerate(trackers)]
         x, P, seen = central[f]
@@ -109,11 +116,18 @@ def test_full_comms_every_tracker_equals_one_central_filter(team2_frames, option
             np.testing.assert_array_equal(tr.last_seen_s, seen)
     assert np.isfinite(central[-1][2]).sum() >= 2  # the cameras saw targets: the check is not vacuous
     assert all((tk.bank.misses > 20) == neginfo for tk in trackers)
+    if options == ESTIMATED_BIAS:
+        ref = central_bias[0]
+        assert ref is not None and np.abs(ref.mean).max() > 0.5  # the biases moved: not vacuous
+        for tk in trackers:
+            assert tk.bias is not None
+            np.testing.assert_allclose(tk.bias.mean, ref.mean, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(tk.bias.cov, ref.cov, rtol=0, atol=1e-9)
     if not paper_ekf:
         assert sorted(trackers[0].cross_bias) == [1] and sorted(trackers[1].cross_bias) == [0]
-    # each tracker's L is the range from its own aircraft
+    # each tracker's L is the range from its own aircraft (its corrected position, the biases estimated)
     for k, tk in enumerate(trackers):
-        p = frames[-1][1][k].p_ned_m
+        p = frames[-1][1][k].p_ned_m - (0.0 if tk.bias is None else tk.bias.of(k))
         d = tk.bank.x[:, :2] - p[:2]
         np.testing.assert_allclose(tk.bank.x[:, 4], np.sqrt((d**2).sum(axis=1) + p[2] ** 2))
 
@@ -254,9 +268,11 @@ def test_step_team_applies_a_measurement_of_unknown_ids_as_each_tracker(team3_fr
     assert all(not tk.cross_bias[(k + 2) % 3].any() for k, tk in enumerate(alone))
 
 
-@pytest.mark.parametrize("options", [None, NEGATIVE_INFO], ids=["consider", "consider+neginfo"])
+@pytest.mark.parametrize("options", [None, NEGATIVE_INFO, ESTIMATED_BIAS],
+                         ids=["consider", "consider+neginfo", "estimated-bias"])
 def test_late_measurements_equal_the_in_sequence_filter(team2_frames, options):
-    """A late frame is re-run with its misses (the negative information) as on time."""
+    """A late frame is re-run with its misses (the negative information) as on time, and with
+    the biases estimated, with the biases as they were in its frame."""
     s, cues, frames = team2_frames
     lat = 3
     navs0 = frames[0][1]
@@ -271,7 +287,11 @@ def test_late_measurements_equal_the_in_sequence_filter(team2_frames, options):
     np.testing.assert_allclose(out_late.x, out_ref.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(out_late.P, out_ref.P, rtol=0, atol=1e-9)
     assert late.stale == 0
-    assert late.bank.misses == ref.bank.misses and (late.bank.misses > 20) == (options is not None)
+    assert late.bank.misses == ref.bank.misses and (late.bank.misses > 20) == (options == NEGATIVE_INFO)
+    if options == ESTIMATED_BIAS:
+        assert late.bias is not None and ref.bias is not None
+        np.testing.assert_allclose(late.bias.mean, ref.bias.mean, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(late.bias.cov, ref.bias.cov, rtol=0, atol=1e-9)
     # the replayed frames themselves (the range rows too) are the frames of a tracker that had
     # every measurement on time: each replayed frame ends re-anchored on the own aircraft
     on_time = TeamTracker(_bank(s, cues, navs0[0], 0, options), 0, history_frames=lat)
