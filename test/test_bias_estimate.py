@@ -8,12 +8,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from uav_geoloc_sim.components import ekf_config
+from uav_geoloc_sim.components import ekf_config, make_cues, make_team, make_track_bank
 from uav_geoloc_sim.pipeline import run_team_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import NavState
 from uav_tracker.bias_estimate import TeamBias, estimated_rows_update
 from uav_tracker.consider import ground_terms, predicted_los
+from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.measurement import attitude_covariance, euler_error_axes, measurement_covariance_of
 
 N_TRACKS, N_UAVS = 4, 3
@@ -145,3 +146,35 @@ def test_a_team_run_estimates_every_aircrafts_bias() -> None:
             errors_est.append(np.abs(est.reshape(-1, 3)[:, 2] - truth[:, 2]))
             errors_zero.append(np.abs(truth[:, 2]))
     assert np.mean(errors_est) < 0.6 * np.mean(errors_zero)
+
+
+def _team_tracker(options: dict) -> tuple[TeamTracker, Measurement]:
+    s = load_scenario("team2")
+    field, team, shared = make_team(s, 1, 0)
+    truths = [a.uav.truth() for a in team]
+    targets = field.truth()
+    navs = [a.navigation.sample(tr) for a, tr in zip(team, truths)]
+    cues = make_cues(s, targets, shared["cue"])
+    dets, gimbal = team[1].sensor.observe(truths[1], targets)
+    tracker = TeamTracker(make_track_bank(s.for_uav(0), cues, navs[0], options), 0, camera_ranges_m=[250.0, 250.0])
+    return tracker, Measurement(0, 1, dets, navs[1], gimbal)
+
+
+def test_a_footprint_is_cut_from_the_senders_corrected_position() -> None:
+    """With the biases estimated, a frame's misses and the particle estimate's footprints are cut
+    where the tracks are: the sender's navigation solution less its bias estimate."""
+    tracker, m = _team_tracker({"estimate_gps_bias": True})
+    assert tracker.nav_of(m).p_ned_m is not m.nav.p_ned_m
+    np.testing.assert_array_equal(tracker.nav_of(m).p_ned_m, m.nav.p_ned_m)  # the estimate starts at 0
+    assert tracker.bias is not None
+    tracker.bias.mean[3:6] = [1.0, -2.0, 3.0]
+    np.testing.assert_array_equal(tracker.nav_of(m).p_ned_m, m.nav.p_ned_m - [1.0, -2.0, 3.0])
+    assert tracker.nav_of(m).t_s == m.nav.t_s and tracker.nav_of(m).yaw_rad == m.nav.yaw_rad
+    consider, m = _team_tracker({})
+    assert consider.bias is None and consider.nav_of(m) is m.nav
+
+
+@pytest.mark.parametrize("sigma", [(0.0, 0.0, 0.0), (4.9, 4.9, 0.0)], ids=["none", "one-axis-zero"])
+def test_estimating_the_bias_needs_it_on_every_axis(sigma: tuple[float, float, float]) -> None:
+    with pytest.raises(ValueError, match="every axis"):
+        _team_tracker({"estimate_gps_bias": True, "gps_bias_sigma_ned_m": sigma})

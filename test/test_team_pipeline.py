@@ -93,8 +93,10 @@ NEGATIVE_INFO = {"negative_info_p_detect": 0.5, "negative_info_fov_scale": 0.8}
 ESTIMATED_BIAS = {"estimate_gps_bias": True}
 
 
-@pytest.mark.parametrize("options", [*BIAS_MODELS, NEGATIVE_INFO, {**PAPER_EKF, **NEGATIVE_INFO}, ESTIMATED_BIAS],
-                         ids=["consider", "paper-ekf", "consider+neginfo", "paper-ekf+neginfo", "estimated-bias"])
+@pytest.mark.parametrize("options", [*BIAS_MODELS, NEGATIVE_INFO, {**PAPER_EKF, **NEGATIVE_INFO}, ESTIMATED_BIAS,
+                                     {**ESTIMATED_BIAS, **NEGATIVE_INFO}],
+                         ids=["consider", "paper-ekf", "consider+neginfo", "paper-ekf+neginfo", "estimated-bias",
+                              "estimated-bias+neginfo"])
 def test_full_comms_every_tracker_equals_one_central_filter(team2_frames, options):
     """With the negative information too: the central filter takes every camera's misses after its
     update (the paper's EKF: one TrackBank doing just that, camera by camera).  With the biases
@@ -116,7 +118,7 @@ def test_full_comms_every_tracker_equals_one_central_filter(team2_frames, option
             np.testing.assert_array_equal(tr.last_seen_s, seen)
     assert np.isfinite(central[-1][2]).sum() >= 2  # the cameras saw targets: the check is not vacuous
     assert all((tk.bank.misses > 20) == neginfo for tk in trackers)
-    if options == ESTIMATED_BIAS:
+    if options is not None and "estimate_gps_bias" in options:
         ref = central_bias[0]
         assert ref is not None and np.abs(ref.mean).max() > 0.5  # the biases moved: not vacuous
         for tk in trackers:

@@ -195,8 +195,8 @@ class TeamOracles:
     detections of the frame (the central filter a perfect link gives every aircraft), anchored
     on aircraft 0.  The in-range oracle keeps each aircraft's detections within its camera's
     slant range.  Like the one-UAV oracle it applies no negative information (the policy's
-    ``negative_info_*`` options are dropped).  With one aircraft it is the one-UAV oracle of
-    :class:`Oracles`.
+    ``negative_info_*`` options are dropped); it estimates the GPS biases when the policy's tracker
+    does (``estimate_gps_bias``).  With one aircraft it is the one-UAV oracle of :class:`Oracles`.
 
     Args:
         scenario: the run's (team) scenario.

@@ -37,14 +37,26 @@ whole stacked state written out.
 
 **Between frames** each bias decays as its Gauss-Markov model says (:meth:`TeamBias.predict`:
 ``beta^ <- a beta^``, ``P_beta <- a^2 P_beta + (1 - a^2) P_steady`` per aircraft block), and the
-tracks' cross covariances as the consider filter predicts them (``a F C``).  ``A_k`` is then
-``F C_k a P_beta'^-1``: the driving noise of the biases is taken as independent of the tracks
-(exact for a constant bias; over a run of 100 s ``a`` stays above 0.91).
+tracks' cross covariances as the consider filter predicts them (``a F C``): every track's and the
+biases' marginals are exact, but the tracks' cross covariance the structure implies,
+``C_k P_beta^-1 C_j^T``, falls short of the filter's ``F P_kj F^T`` by about ``F A_k Q A_j^T F^T``
+per step (``Q = (1 - a^2) P_steady``, the biases' driving noise, which the structure cannot
+carry).  Exact for a constant bias (``gps_bias_tau_s`` None); over a 100 s run of ``tau`` 1,100 s
+the driving noise adds up to about 0.17 ``P_steady``, not small beside what the team has learnt
+of the biases, and not shown to be conservative: the runs' NEES (the README, "A team of UAVs")
+is the check.
 
 **Approximations**, beside the EKF's own (Jacobians at the predicted line of sight): a miss
-(negative information) moves the tracks and carries their cross covariances but does not move
-the biases; the range entries are derived from the own aircraft's corrected position with its
-own block of ``P_beta`` (:func:`uav_tracker.consider.range_from_geometry`); the ground point is
+(negative information, the particle estimate's footprints) is cut from the sender's corrected
+position (:meth:`uav_tracker.fusion.TeamTracker.nav_of`) and moves the tracks and carries their
+cross covariances but does not move the biases; the detections of one frame are applied as
+independent rows (they share the frame's attitude error, so ``P_beta`` may come out a little
+narrow); the decisions (gimbal and path) still aim from the navigation solutions as they are;
+``P_beta`` and the tracks' covariances are updated in the standard form (symmetrised), not
+Joseph's; the range entries are derived from the own aircraft's corrected position with its
+own block of ``P_beta`` (:func:`uav_tracker.consider.range_from_geometry`; the other biases'
+cross covariances' range rows are ``J C_k`` only, without ``u^T P_beta[own, k]``: nothing reads
+them); the ground point is
 cut from the corrected position with the measured line of sight, its projection ``T`` taken at
 the predicted one (their difference times the bias: second order).  Only a team's tracker
 (:class:`uav_tracker.fusion.TeamTracker`, ``EkfConfig.estimate_gps_bias``) estimates the biases:
@@ -212,7 +224,6 @@ def estimated_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, C: Float
     Returns:
         ``(nis, reset)`` per row (m,), as the bank's update notes them.
     """
-    width = bias.mean.shape[0]
     sigma_att = attitude_covariance(euler_error_axes(nav.roll_rad, nav.pitch_rad, nav.yaw_rad), cfg)
     nis, reset = np.zeros(rows.shape[0]), np.zeros(rows.shape[0], dtype=bool)
     everyone = np.arange(x.shape[0])
@@ -240,5 +251,4 @@ def estimated_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, C: Float
         bias.mean = bias.mean + d_beta
         cov = bias.cov - d_P
         bias.cov = 0.5 * (cov + cov.T)
-        assert bias.cov.shape == (width, width)
     return nis, reset

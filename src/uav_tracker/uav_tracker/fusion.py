@@ -24,7 +24,8 @@ ground estimate as one central filter over all cameras.
 **Every aircraft's GPS bias.**  The bank's consider GPS bias (``P_xb``) is the own aircraft's.
 The tracker keeps the cross covariance of the tracks with every other aircraft's bias too
 (:attr:`TeamTracker.cross_bias`, each aircraft's Gauss-Markov error independent of the others',
-with the same steady ``P_bb``): a measurement of aircraft j is applied by the bank with j's
+with the same steady ``P_bb``; a team may estimate them instead, ``EkfConfig.estimate_gps_bias``:
+:mod:`uav_tracker.bias_estimate`, :attr:`TeamTracker.bias`): a measurement of aircraft j is applied by the bank with j's
 cross covariance in place of its own (so the bank's consider update sees j's bias), and every
 other bias's cross covariance is carried through the update as ``(I - K H) P_xk`` with the
 gain K of that update (:func:`uav_tracker.ekf.consider_rows_update`, the bank's ground-point
@@ -84,6 +85,7 @@ tracker of a frame as one stack (the in-process pipeline); a tracker node runs
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Iterable, Sequence
@@ -240,7 +242,8 @@ class TeamTracker:
             frames' misses (None: every aircraft's as the bank's own camera's).
 
     Raises:
-        ValueError: ``history_frames`` negative.
+        ValueError: ``history_frames`` negative; ``estimate_gps_bias`` without the consider GPS
+            bias on every axis (``gps_bias_sigma_ned_m`` all positive).
 
     Attributes:
         bank: the track bank.
@@ -252,9 +255,6 @@ class TeamTracker:
         bias: every aircraft's GPS bias as estimated from the tracks (``EkfConfig.estimate_gps_bias``,
             :mod:`uav_tracker.bias_estimate`; None: considered only, the default), sized by
             ``camera_ranges_m`` (or grown as aircraft are heard).
-
-    Raises:
-        ValueError: ``estimate_gps_bias`` without the consider GPS bias (``gps_bias_sigma_ned_m``).
     """
 
     def __init__(self, bank: TrackBank, uav_index: int, history_frames: int = 0, reanchor: bool = True,
@@ -273,8 +273,10 @@ class TeamTracker:
         self._in_view: NDArray[np.bool_] | None = None  # the particle estimate's rows measured in the last frame
         self.bias: TeamBias | None = None
         if bank.cfg.estimate_gps_bias and reanchor:
-            if bank.P_xb is None:
-                raise ValueError("estimate_gps_bias needs the consider GPS bias (gps_bias_sigma_ned_m not all zero)")
+            var = bank.cfg.gps_bias_var_ned_m2
+            if bank.P_xb is None or var is None or not np.all(var > 0.0):
+                raise ValueError("estimate_gps_bias needs the consider GPS bias on every axis (gps_bias_sigma_ned_m "
+                                 f"all positive), got {bank.cfg.gps_bias_sigma_ned_m}")
             size = len(self.camera_ranges_m) if self.camera_ranges_m is not None else self.uav_index + 1
             self.bias = TeamBias(max(size, self.uav_index + 1), bank.cfg.gps_bias_cov, bank.cfg.gps_bias_tau_s)
 
@@ -355,7 +357,7 @@ class TeamTracker:
             elif detected:
                 self._apply_consider(m)
             if misses:  # every bias's cross covariance through the miss's map; L after the frame
-                b.miss_update(m.detections, m.nav, m.gimbal, list(self.cross_bias.values()), derive_range=False,
+                b.miss_update(m.detections, self.nav_of(m), m.gimbal, list(self.cross_bias.values()), derive_range=False,
                               range_m=range_m, estimate=False)
 
     def _apply_consider(self, m: Measurement) -> None:
@@ -407,6 +409,15 @@ class TeamTracker:
                 b.P_xb[:] = C[:, :, 3 * a:3 * a + 3]
             else:
                 self.cross_bias[a] = C[:, :, 3 * a:3 * a + 3].copy()
+
+    def nav_of(self, m: Measurement) -> NavState:
+        """The navigation solution a measurement's footprint is cut from: its own, or with the
+        team's biases estimated its position less the sender's bias estimate (where the tracks
+        are: the consider filter's tracks and footprints carry the same bias, these do not)."""
+        if self.bias is None:
+            return m.nav
+        self.bias.ensure(m.sender + 1)
+        return dataclasses.replace(m.nav, p_ned_m=m.nav.p_ned_m - self.bias.of(m.sender))
 
     def _biases(self, j: int) -> tuple[FloatArray, list[FloatArray]]:
         """The cross covariance with aircraft j's bias (made on first hearing j) and with every other's."""
@@ -526,7 +537,7 @@ class TeamTracker:
         if not self.steps_estimate:
             return None
         b = self.bank
-        frames = [(m.detections, m.nav, m.gimbal, self.camera_range_of(m.sender))
+        frames = [(m.detections, self.nav_of(m), m.gimbal, self.camera_range_of(m.sender))
                   for m in sorted(measurements, key=lambda m: m.sender) if m.gimbal.usable]
         seen = b.last_seen_s > seen_before  # (a replay's gate may move a row's last detection back: not seen)
         before = self._in_view if self._in_view is not None else np.zeros_like(seen)

@@ -59,8 +59,9 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     re-anchoring; with the negative information, each measurement's misses after its update,
     tracker by tracker on its rows of the stack; with the particle estimate, then every tracker's
     estimate at once, :func:`~uav_tracker.particles.step_estimates`).  Trackers without the consider bias, of one
-    aircraft, or keeping a history (the link's latency), and a group of one tracker or of empty
-    banks, run their own :meth:`TeamTracker.step`.
+    aircraft, keeping a history (the link's latency) or estimating the biases
+    (``EkfConfig.estimate_gps_bias``), and a group of one tracker or of empty banks, run their own
+    :meth:`TeamTracker.step`.
 
     Args:
         trackers: the team's trackers.
