@@ -12,7 +12,7 @@ from uav_geoloc_sim.components import ekf_config, make_cues, make_team, make_tra
 from uav_geoloc_sim.pipeline import run_team_pipeline
 from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import NavState
-from uav_tracker.bias_estimate import TeamBias, estimated_rows_update
+from uav_tracker.bias_estimate import SharedUpdates, TeamBias, estimated_rows_update
 from uav_tracker.consider import ground_terms, predicted_los
 from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.measurement import attitude_covariance, euler_error_axes, measurement_covariance_of
@@ -178,3 +178,40 @@ def test_a_footprint_is_cut_from_the_senders_corrected_position() -> None:
 def test_estimating_the_bias_needs_it_on_every_axis(sigma: tuple[float, float, float]) -> None:
     with pytest.raises(ValueError, match="every axis"):
         _team_tracker({"estimate_gps_bias": True, "gps_bias_sigma_ned_m": sigma})
+
+
+@pytest.mark.parametrize("gate", [None, 0.05], ids=["no-gate", "resets"])
+def test_shared_updates_are_each_callers_own_update_to_the_bit(gate: float | None) -> None:
+    """SharedUpdates computes an update once and writes it to a caller whose inputs are the same to
+    the bit (range entries aside, which it keeps as the update would: a reset row's velocity entries
+    zeroed); an input that differs in one bit is computed afresh."""
+    cfg = dataclasses.replace(CFG, maneuver_nis_gate=gate)
+    rng = np.random.default_rng(4)
+    x, P, C, beta, P_b, _ = _prior(rng)
+    P[:, 4, :4] = P[:, :4, 4] = rng.normal(0.0, 1.0, (N_TRACKS, 4))  # range entries the update leaves alone
+    C[:, 4] = rng.normal(0.0, 1.0, (N_TRACKS, W))
+    nav = _nav(rng)
+    rows = np.array([2, 0])
+    los = np.array([_los_to(x[j], nav, rng) for j in rows])
+    shared = SharedUpdates()
+    calls = []
+    for k in range(3):  # three callers, their range entries different (anchored on other aircraft)
+        xk, Pk, Ck = x.copy(), P.copy(), C.copy()
+        xk[:, 4] += k
+        Pk[:, 4, :4] += k
+        Pk[:, :4, 4] += k
+        Ck[:, 4] += k
+        own = TeamBias(N_UAVS, CFG.gps_bias_cov, None)
+        own.mean, own.cov = beta.copy(), P_b.copy()
+        if k == 2:  # one bit of a bias apart
+            own.mean[4] = np.nextafter(own.mean[4], np.inf)
+        ref = (xk.copy(), Pk.copy(), Ck.copy(), TeamBias(N_UAVS, CFG.gps_bias_cov, None))
+        ref[3].mean, ref[3].cov = own.mean.copy(), own.cov.copy()
+        want = estimated_rows_update(cfg, *ref, 1, nav, rows, los)
+        got = shared.update(cfg, xk, Pk, Ck, own, 1, nav, rows, los)
+        calls.append(shared.computed)
+        for a, b in zip((*want, ref[0], ref[1], ref[2], ref[3].mean, ref[3].cov),
+                        (*got, xk, Pk, Ck, own.mean, own.cov)):
+            np.testing.assert_array_equal(a, b)
+        assert gate is None or want[1].all()  # the gate reset every row: their zeroed entries are checked
+    assert calls == [1, 1, 2]  # the second caller shared the first's update, the third computed its own

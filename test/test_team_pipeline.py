@@ -14,6 +14,7 @@ from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipel
 from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
 from uav_msgs_py.geometry.states import NavState
 from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
+from uav_tracker import bias_estimate
 from uav_tracker.fusion import Measurement, TeamTracker, reanchor_range
 from uav_tracker.team_step import step_team
 
@@ -139,9 +140,10 @@ def team3_frames():
     return _camera_frames("team3", 120)
 
 
-def _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history=(0, 0, 0)):
+def _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history=(0, 0, 0), stacks=True):
     """Step two copies of a team's trackers, one by ``TeamTracker.step``, one by ``step_team``, and
-    compare everything to the bit.  ``links(f, meas)`` gives each tracker's heard list of frame f."""
+    compare everything to the bit.  ``links(f, meas)`` gives each tracker's heard list of frame f;
+    ``stacks``: whether trackers without history stack (not with the biases estimated)."""
     navs0 = frames[0][1]
 
     def trackers():
@@ -161,8 +163,13 @@ def _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links
         assert list(a.cross_bias) == list(b.cross_bias)
         for j, C in a.cross_bias.items():
             np.testing.assert_array_equal(C, b.cross_bias[j])
+        assert (a.bias is None) == (b.bias is None)
+        if a.bias is not None and b.bias is not None:
+            np.testing.assert_array_equal(a.bias.mean, b.bias.mean)
+            np.testing.assert_array_equal(a.bias.cov, b.bias.cov)
     assert sum(tk.bank.nis_count for tk in alone) > 50  # the cameras saw targets: the check is not vacuous
-    assert all((tk.stack_cache is not None) == (h == 0 and history.count(0) > 1) for tk, h in zip(together, history))
+    assert all((tk.stack_cache is not None) == (stacks and h == 0 and history.count(0) > 1)
+               for tk, h in zip(together, history))
     for a, b in zip(alone, together):
         assert a.bank.misses == b.bank.misses
     return alone
@@ -240,6 +247,39 @@ def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_f
     alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history)
     for tk in alone:  # the estimate is published: not the EKF's state for the long-unseen tracks
         assert tk.bank.keeps_estimate and not np.array_equal(tk.bank.arrays().x, tk.bank.x)
+
+
+@pytest.mark.parametrize(("lossy", "history", "gate"), [(True, (0, 0, 2), None), (False, (0, 0, 0), None),
+                                                      (False, (0, 0, 0), 1.0)], ids=["lossy", "perfect", "resets"])
+def test_step_team_shares_the_estimated_updates_to_the_bit(team3_frames, lossy, history, gate, monkeypatch):
+    """With the biases estimated each tracker steps alone, its updates through the frame's
+    SharedUpdates: every number as its own step's, over a lossy link (a late message, a tracker
+    with history) and a perfect one (the updates computed once for all three), with a maneuver
+    gate low enough to reset rows (their velocity entries of the range row zeroed as their own)."""
+    computed, applied = [0], [0]
+    update, shared_update = bias_estimate.estimated_rows_update, bias_estimate.SharedUpdates.update
+
+    def counted(*args):
+        computed[0] += 1
+        return update(*args)
+
+    def counted_shared(self, *args):
+        applied[0] += 1
+        return shared_update(self, *args)
+
+    monkeypatch.setattr(bias_estimate, "estimated_rows_update", counted)  # (the trackers alone: fusion's own)
+    monkeypatch.setattr(bias_estimate.SharedUpdates, "update", counted_shared)
+    s, cues, frames = team3_frames
+    options = make_aircraft_policy("team-holdall+lookahead2+soft5+pest+bias", team_planning_contexts(s), 0).tracker_options
+    if gate is not None:
+        options = {**options, "maneuver_nis_gate": gate}
+    links = _links(frames, lossy, np.random.default_rng(5))
+    alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history, stacks=False)
+    assert all(tk.bias is not None for tk in alone)
+    assert gate is None or all(tk.bank.maneuvers > 5 for tk in alone)
+    assert 0 < computed[0] < applied[0] if not lossy else 0 < computed[0] <= applied[0]
+    if not lossy:  # every tracker the same position and velocity estimates and biases: computed once
+        assert 3 * computed[0] == applied[0]
 
 
 def test_step_team_carries_the_other_biases_through_gate_resets(team3_frames):

@@ -71,7 +71,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry import linalg
-from uav_msgs_py.geometry.states import NavState
+from uav_msgs_py.geometry.states import LR, VE, VN, NavState
 from uav_tracker.consider import (
     KIN,
     ground_innovation,
@@ -79,7 +79,7 @@ from uav_tracker.consider import (
     ground_terms,
     predicted_los,
 )
-from uav_tracker.ekf import inflate_maneuvers
+from uav_tracker.ekf import _inflate_maneuvers
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.measurement import attitude_covariance, euler_error_axes, measurement_covariance_of
 
@@ -234,11 +234,14 @@ def estimated_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, C: Float
         R = measurement_covariance_of(L_pred, los_pred, sigma_att, cfg)
         nu, H, T, R_g = ground_terms(xj, z, los_ned[i:i + 1], los_pred, R)
         terms = (nu, H, bias_columns(T, sender, bias.n_uavs), R_g)
-        if cfg.maneuver_nis_gate is not None:
-            Pj, Cj_gated, bad = inflate_maneuvers(cfg, xj, Pj, Cj, z, los_ned[i:i + 1], R, terms, bias.cov)
+        innovation = None
+        if cfg.maneuver_nis_gate is not None:  # its innovation is the update's when it resets nothing
+            Pj, Cj_gated, bad, innovation = _inflate_maneuvers(cfg, xj, Pj, Cj, z, los_ned[i:i + 1], R, terms,
+                                                               bias.cov)
             assert Cj_gated is not None
             Cj, reset[i] = Cj_gated, bool(bad[0])
-        innovation = ground_innovation(Pj, Cj, terms, bias.cov)
+        if innovation is None:
+            innovation = ground_innovation(Pj, Cj, terms, bias.cov)
         S = innovation[3][0]
         K_b = bias_gain(Cj[0, KIN], terms[2][0], bias.cov, S)
         d_beta, d_P = K_b @ nu[0], K_b @ S @ K_b.T
@@ -252,3 +255,53 @@ def estimated_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, C: Float
         cov = bias.cov - d_P
         bias.cov = 0.5 * (cov + cov.T)
     return nis, reset
+
+
+def _kin_inputs(x: FloatArray, P: FloatArray, C: FloatArray, bias: TeamBias, rows: NDArray[np.intp],
+                los_ned: FloatArray) -> tuple[object, ...]:
+    """The bits :func:`estimated_rows_update` reads besides its configuration, sender and navigation
+    solution: the tracks' position and velocity block, the biases, the rows and their lines of sight
+    (each array's type, shape and bytes)."""
+    arrays = (x[:, KIN], P[:, KIN, KIN], C[:, KIN], bias.mean, bias.cov, rows, los_ned)
+    return tuple((a.dtype, a.shape, a.tobytes()) for a in arrays)
+
+
+class SharedUpdates:
+    """One frame's :func:`estimated_rows_update` of every measurement, for the trackers that apply it alike.
+
+    Over a perfect link the team's trackers apply the same measurements in the same order to the
+    same position and velocity estimates and biases (the range entries, anchored on each own
+    aircraft, differ, but the update neither reads them nor writes them but for a reset row's
+    velocity entries, which it sets to 0): the same numbers, once per tracker.  :meth:`update`
+    computes an update once and hands its result to every later call whose inputs are the same
+    to the bit (the tracks' position and velocity block, the team's biases, the rows, the lines of
+    sight, the configuration, the sender and the navigation solution object): a tracker's numbers
+    are always those it would have computed itself.  One per frame (it keeps what it computed).
+    """
+
+    def __init__(self) -> None:
+        self._done: list[tuple[EkfConfig, int, NavState, tuple[object, ...], tuple[FloatArray, ...],
+                               NDArray[np.bool_]]] = []
+
+    @property
+    def computed(self) -> int:
+        """How many updates it computed (the others were written from them)."""
+        return len(self._done)
+
+    def update(self, cfg: EkfConfig, x: FloatArray, P: FloatArray, C: FloatArray, bias: TeamBias, sender: int,
+               nav: NavState, rows: NDArray[np.intp], los_ned: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """:func:`estimated_rows_update` of these arguments (in place, the same returns), computed
+        or, when an earlier call read the same inputs, that call's result written."""
+        key = _kin_inputs(x, P, C, bias, rows, los_ned)
+        for cfg_d, sender_d, nav_d, key_d, (x_k, P_k, C_k, mean, cov, nis), reset in self._done:
+            if sender_d == sender and nav_d is nav and key_d == key and (cfg_d is cfg or cfg_d == cfg):
+                x[:, KIN], P[:, KIN, KIN], C[:, KIN] = x_k, P_k, C_k
+                r = rows[reset]  # the maneuver gate's resets dropped their velocity rows and columns
+                P[r, VN:VE + 1, LR] = 0.0
+                P[r, LR, VN:VE + 1] = 0.0
+                bias.mean, bias.cov = mean.copy(), cov.copy()
+                return nis.copy(), reset.copy()
+        nis, reset = estimated_rows_update(cfg, x, P, C, bias, sender, nav, rows, los_ned)
+        self._done.append((cfg, sender, nav, key, (x[:, KIN].copy(), P[:, KIN, KIN].copy(), C[:, KIN].copy(),
+                                                   bias.mean.copy(), bias.cov.copy(), nis.copy()), reset.copy()))
+        return nis, reset

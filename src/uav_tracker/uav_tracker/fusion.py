@@ -107,7 +107,7 @@ from uav_msgs_py.geometry.states import (
     NavState,
     TrackArrays,
 )
-from uav_tracker.bias_estimate import TeamBias, estimated_rows_update
+from uav_tracker.bias_estimate import SharedUpdates, TeamBias, estimated_rows_update
 from uav_tracker.consider import (
     KIN,
     horizontal_dot,
@@ -334,8 +334,8 @@ class TeamTracker:
                 C[:, VN:VE + 1, :] *= np.where(flipped, -1.0, 1.0)[:, :, None]
             self.cross_bias[k] = C
 
-    def _apply(self, measurements: Iterable[Measurement]) -> None:
-        """Each measurement in team order: its camera's update, then its camera's misses."""
+    def _apply(self, measurements: Iterable[Measurement], shared: SharedUpdates | None = None) -> None:
+        """Each measurement in team order: its camera's update, then its camera's misses (``shared``: as :meth:`step`)."""
         b = self.bank
         misses = b.applies_misses
         for m in sorted(measurements, key=lambda m: m.sender):
@@ -353,7 +353,7 @@ class TeamTracker:
                 b.miss_update(m.detections, m.nav, m.gimbal, range_m=range_m, estimate=False)
                 continue
             if detected and self.bias is not None:
-                self._apply_estimated(m)
+                self._apply_estimated(m, shared)
             elif detected:
                 self._apply_consider(m)
             if misses:  # every bias's cross covariance through the miss's map; L after the frame
@@ -384,10 +384,11 @@ class TeamTracker:
             Cr[:, KIN] = M @ Cr[:, KIN]
             Ck[rows] = Cr
 
-    def _apply_estimated(self, m: Measurement) -> None:
+    def _apply_estimated(self, m: Measurement, shared: SharedUpdates | None = None) -> None:
         """One measurement of aircraft j with every aircraft's bias estimated
         (:func:`~uav_tracker.bias_estimate.estimated_rows_update`): the tracks' cross covariances
-        with the team's biases side by side (own ``P_xb`` and ``cross_bias``), updated, and put back."""
+        with the team's biases side by side (own ``P_xb`` and ``cross_bias``), updated (through
+        ``shared`` when given), and put back."""
         b = self.bank
         assert self.bias is not None and b.P_xb is not None
         rows, los, rejected = b.select(m.detections, m.nav, m.gimbal, m.los_ned(b.focal_px))
@@ -402,7 +403,8 @@ class TeamTracker:
             block = b.P_xb if a == self.uav_index else self.cross_bias.get(a)
             if block is not None:
                 C[:, :, 3 * a:3 * a + 3] = block
-        nis, reset = estimated_rows_update(b.cfg, b.x, b.P, C, bias, m.sender, m.nav, rows, los)
+        update = estimated_rows_update if shared is None else shared.update
+        nis, reset = update(b.cfg, b.x, b.P, C, bias, m.sender, m.nav, rows, los)
         b.note_update(rows, nis, reset, m.nav.t_s)
         for a in range(A):  # every aircraft's: the update correlates each track with every bias
             if a == self.uav_index:
@@ -435,7 +437,7 @@ class TeamTracker:
         return self.reanchor and self.bank.P_xb is not None and self.history_frames == 0 and self.bias is None
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
-             heard: Iterable[Measurement] = ()) -> TrackArrays:
+             heard: Iterable[Measurement] = (), shared: SharedUpdates | None = None) -> TrackArrays:
         """Predict to this frame and apply its measurements and the late ones heard now.
 
         Args:
@@ -444,6 +446,10 @@ class TeamTracker:
             own: the own camera's measurement of the frame (None: none, e.g. no camera).
             heard: the other aircraft's measurements the link delivered this frame (of this
                 frame or, late, of earlier ones).
+            shared: the frame's estimated updates of the team's other trackers
+                (:class:`~uav_tracker.bias_estimate.SharedUpdates`, ``EkfConfig.estimate_gps_bias``;
+                :func:`~uav_tracker.team_step.step_team` passes one): an update whose inputs equal
+                one of them to the bit is taken from it (the same numbers).  None: none.
 
         Returns:
             The tracks after the frame (``L`` anchored on the own aircraft).
@@ -460,7 +466,7 @@ class TeamTracker:
         on_time: Iterable[Measurement] = now  # the frame's own measurements, as applied
         if self.history_frames == 0:
             self.stale += sum(len(v) for v in late.values())
-            self._apply(now)
+            self._apply(now, shared)
         else:
             entry = _Frame(frame, nav.t_s, nav, self._save(), {m.sender: m for m in now})
             on_time = entry.measurements.values()
@@ -487,7 +493,7 @@ class TeamTracker:
                 else:
                     self._restore(e.state)
                     replay = True
-                self._apply(e.measurements.values())
+                self._apply(e.measurements.values(), shared)
                 if self.reanchor and e.frame != frame:  # as the frame ended on time (the last: below)
                     _anchor_own(self.bank, e.nav.p_ned_m, self.cross_bias, self.bias, self.uav_index)
         if self.reanchor:

@@ -30,6 +30,7 @@ from uav_msgs_py.geometry.states import (
     TrackArrays,
     ids_key,
 )
+from uav_tracker.bias_estimate import SharedUpdates
 from uav_tracker.consider import (
     KIN,
     predict_cross,
@@ -61,7 +62,9 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     estimate at once, :func:`~uav_tracker.particles.step_estimates`).  Trackers without the consider bias, of one
     aircraft, keeping a history (the link's latency) or estimating the biases
     (``EkfConfig.estimate_gps_bias``), and a group of one tracker or of empty banks, run their own
-    :meth:`TeamTracker.step`.
+    :meth:`TeamTracker.step`, the trackers not stacked with one
+    :class:`~uav_tracker.bias_estimate.SharedUpdates` of the frame (an estimated update whose inputs
+    equal an earlier tracker's to the bit is computed once).
 
     Args:
         trackers: the team's trackers.
@@ -72,13 +75,14 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     """
     out: list[TrackArrays | None] = [None] * len(trackers)
     stacked: dict[tuple[object, float, float], list[int]] = {}
+    shared = SharedUpdates()  # the estimated updates of the frame, for the trackers that apply them alike
     for k, t in enumerate(trackers):
         if t.stackable():
             b = t.bank
             kind: object = (b.cfg, b.focal_px, ids_key(b.ids))
             stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
         else:
-            out[k] = t.step(frame, navs[k], own[k], heard[k])
+            out[k] = t.step(frame, navs[k], own[k], heard[k], shared)
     for (_, _, t_s), ks in stacked.items():
         group = [trackers[k] for k in ks]
         if len(group) == 1 or group[0].bank.ids.shape[0] == 0:  # nothing to stack
