@@ -251,11 +251,11 @@ def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_f
 
 @pytest.mark.parametrize(("lossy", "history", "gate"), [(True, (0, 0, 2), None), (False, (0, 0, 0), None),
                                                       (False, (0, 0, 0), 1.0)], ids=["lossy", "perfect", "resets"])
-def test_step_team_shares_the_estimated_updates_to_the_bit(team3_frames, lossy, history, gate, monkeypatch):
+def test_step_team_shares_the_estimated_work_to_the_bit(team3_frames, lossy, history, gate, monkeypatch):
     """With the biases estimated each tracker steps alone, its updates through the frame's
-    SharedUpdates: every number as its own step's, over a lossy link (a late message, a tracker
-    with history) and a perfect one (the updates computed once for all three), with a maneuver
-    gate low enough to reset rows (their velocity entries of the range row zeroed as their own)."""
+    SharedUpdates and its particle estimate stepped with the others' after the frame: every number
+    as its own step's, over a lossy link (a late message, a tracker with history) and a perfect one
+    (the updates computed once for all three), with a maneuver gate low enough to reset rows."""
     computed, applied = [0], [0]
     update, shared_update = bias_estimate.estimated_rows_update, bias_estimate.SharedUpdates.update
 
@@ -270,12 +270,16 @@ def test_step_team_shares_the_estimated_updates_to_the_bit(team3_frames, lossy, 
     monkeypatch.setattr(bias_estimate, "estimated_rows_update", counted)  # (the trackers alone: fusion's own)
     monkeypatch.setattr(bias_estimate.SharedUpdates, "update", counted_shared)
     s, cues, frames = team3_frames
-    options = make_aircraft_policy("team-holdall+lookahead2+soft5+pest+bias", team_planning_contexts(s), 0).tracker_options
+    options = {**make_aircraft_policy("team-holdall+lookahead2+soft5+pest+bias", team_planning_contexts(s), 0)
+               .tracker_options, "particle_estimate_after_s": 0.5}
+    assert options["estimate_gps_bias"] and options["particle_estimate_count"]
     if gate is not None:
         options = {**options, "maneuver_nis_gate": gate}
     links = _links(frames, lossy, np.random.default_rng(5))
     alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history, stacks=False)
     assert all(tk.bias is not None for tk in alone)
+    for tk in alone:  # the particle estimate (stepped with the others' after the frame) is published
+        assert tk.bank.keeps_estimate and not np.array_equal(tk.bank.arrays().x, tk.bank.x)
     assert gate is None or all(tk.bank.maneuvers > 5 for tk in alone)
     assert 0 < computed[0] < applied[0] if not lossy else 0 < computed[0] <= applied[0]
     if not lossy:  # every tracker the same position and velocity estimates and biases: computed once

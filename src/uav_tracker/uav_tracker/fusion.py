@@ -437,7 +437,8 @@ class TeamTracker:
         return self.reanchor and self.bank.P_xb is not None and self.history_frames == 0 and self.bias is None
 
     def step(self, frame: int, nav: NavState, own: Measurement | None,
-             heard: Iterable[Measurement] = (), shared: SharedUpdates | None = None) -> TrackArrays:
+             heard: Iterable[Measurement] = (), shared: SharedUpdates | None = None,
+             estimates: list[EstimateFrame] | None = None) -> TrackArrays:
         """Predict to this frame and apply its measurements and the late ones heard now.
 
         Args:
@@ -450,6 +451,11 @@ class TeamTracker:
                 (:class:`~uav_tracker.bias_estimate.SharedUpdates`, ``EkfConfig.estimate_gps_bias``;
                 :func:`~uav_tracker.team_step.step_team` passes one): an update whose inputs equal
                 one of them to the bit is taken from it (the same numbers).  None: none.
+            estimates: when given, the particle estimate's step of the frame
+                (:meth:`estimate_frame`) is appended to it, not run, and the tracks are returned
+                without the estimate: the caller runs it (with other trackers',
+                :func:`~uav_tracker.particles.step_estimates`) before anything changes the bank,
+                then puts it into the tracks (the bank's ``publish_estimate``).
 
         Returns:
             The tracks after the frame (``L`` anchored on the own aircraft).
@@ -498,6 +504,12 @@ class TeamTracker:
                     _anchor_own(self.bank, e.nav.p_ned_m, self.cross_bias, self.bias, self.uav_index)
         if self.reanchor:
             _anchor_own(self.bank, nav.p_ned_m, self.cross_bias, self.bias, self.uav_index)
+        if seen_before is not None and estimates is not None:
+            step = self.estimate_frame(seen_before, on_time)
+            assert step is not None  # (steps_estimate: the bank keeps one)
+            estimates.append(step)
+            b = self.bank
+            return TrackArrays(b.t_s, b.ids.copy(), b.x.copy(), b.P.copy(), b.last_seen_s.copy())
         if seen_before is not None:
             self.step_estimate(seen_before, on_time)
         return self.bank.arrays()

@@ -64,7 +64,8 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     (``EkfConfig.estimate_gps_bias``), and a group of one tracker or of empty banks, run their own
     :meth:`TeamTracker.step`, the trackers not stacked with one
     :class:`~uav_tracker.bias_estimate.SharedUpdates` of the frame (an estimated update whose inputs
-    equal an earlier tracker's to the bit is computed once).
+    equal an earlier tracker's to the bit is computed once) and their particle estimates then
+    stepped at once.
 
     Args:
         trackers: the team's trackers.
@@ -76,13 +77,24 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     out: list[TrackArrays | None] = [None] * len(trackers)
     stacked: dict[tuple[object, float, float], list[int]] = {}
     shared = SharedUpdates()  # the estimated updates of the frame, for the trackers that apply them alike
+    alone: list[int] = []  # the trackers stepped alone whose particle estimates' steps wait in `waiting`
+    waiting: list[EstimateFrame] = []
     for k, t in enumerate(trackers):
         if t.stackable():
             b = t.bank
             kind: object = (b.cfg, b.focal_px, ids_key(b.ids))
             stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
         else:
-            out[k] = t.step(frame, navs[k], own[k], heard[k], shared)
+            waits = len(waiting)
+            out[k] = t.step(frame, navs[k], own[k], heard[k], shared, waiting)
+            if len(waiting) > waits:
+                alone.append(k)
+    if waiting:  # their particle estimates at once, then their tracks with them (as their own steps)
+        step_estimates(waiting)
+        for k in alone:
+            published = out[k]
+            assert published is not None  # (set above)
+            trackers[k].bank.publish_estimate(published.x, published.P)
     for (_, _, t_s), ks in stacked.items():
         group = [trackers[k] for k in ks]
         if len(group) == 1 or group[0].bank.ids.shape[0] == 0:  # nothing to stack
