@@ -404,3 +404,58 @@ def test_step_estimates_stacks_by_turn_model_particles_detection_and_area_to_the
     assert together[1].belief.next_turn_s is not None and together[2].belief.next_turn_s is None
     assert mixed[0] > 0
     assert (together[6].belief.mass[0] == 0.0) and (together[6].belief.mass[1:] > 0.0).all()
+
+
+def test_estimates_that_step_alike_share_one_belief_and_take_their_own_when_they_part() -> None:
+    """Four estimates of one seed, each compared with itself stepped alone as before the stack
+    (:mod:`particle_reference`), to the bit, every frame: while their steps read the same they hold
+    one belief (stepped once; its moments published once per memo); the fourth's tracks differ
+    in a velocity from frame 6 (it takes its own copy; its numbers part from the others' when
+    the row is redrawn, at 7); the third steps alone at frame 9 (its own copy: the others' are unchanged by it),
+    shares again at 10 (it stepped as they did: the same state) and parts with other frames at
+    11-12 for good (its weights are others)."""
+    ids = np.array([1, 2, 3])
+    x, P = _tracks((0.0, 10.0), (5.0, -5.0), (40.0, 0.0))
+    x_off = x.copy()
+    x_off[1, 2] += 0.5
+    model = ParticleModel(search_particles=60, particle_seed=4, turn_rate_per_s=0.2, turn_angle_rad=math.pi / 2.0,
+                          p_detect=0.9)
+
+    def estimates() -> list[ParticleEstimate]:
+        return [ParticleEstimate(ids, model, 300.0, CAM) for _ in range(4)]
+
+    alone, together = estimates(), estimates()
+    for k in range(15):
+        t = 0.1 * k
+        tracks = TrackArrays(t, ids, x, P, np.full(3, -np.inf))
+        off = TrackArrays(t, ids, x_off if k >= 6 else x, P, np.full(3, -np.inf))
+        two = _two_cameras(k)
+        frames = [two, two, two[1:] if k in (11, 12) else two, two]
+        redraw = np.array([k % 5 == 0, k == 7, False])
+        no_miss = np.array([False, False, k == 3])
+        inputs = [tracks, tracks, tracks, off]
+        for e, tr, f in zip(alone, inputs, frames):
+            step_frames_as_before(e, tr, redraw, no_miss, f)
+        steps = [EstimateFrame(e, tr, redraw, no_miss, f) for e, tr, f in zip(together, inputs, frames)]
+        if k == 9:  # the third alone, then the others
+            lone = steps.pop(2)
+            lone.estimate.step_frames(lone.tracks, redraw, no_miss, lone.frames)
+        step_estimates(steps)
+        for a, b in zip(alone, together):
+            assert a.t_s == b.t_s == t
+            for name in ("p", "v", "w", "mass", "anchored"):
+                np.testing.assert_array_equal(getattr(a.belief, name), getattr(b.belief, name))
+        beliefs = [e.belief for e in together]
+        third = k < 9 or k == 10
+        assert beliefs[0] is beliefs[1] and (beliefs[2] is beliefs[0]) == third and (beliefs[3] is beliefs[0]) == (k < 6)
+        assert beliefs[0].holders == 2 + third + (k < 6)
+        memo: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+        for a, b in zip(alone, together):
+            xa, Pa, xb, Pb = x.copy(), P.copy(), x.copy(), P.copy()
+            rows = np.array([True, k % 2 == 0, True])
+            a.publish(xa, Pa, rows, True)
+            b.publish(xb, Pb, rows, True, memo)
+            assert np.array_equal(xa, xb) and np.array_equal(Pa, Pb)
+        assert len(memo) == len({id(b) for b in beliefs})
+    assert not np.array_equal(together[3].belief.p, together[0].belief.p)  # parted: the check is not vacuous
+    assert not np.array_equal(together[2].belief.w, together[0].belief.w)

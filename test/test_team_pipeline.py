@@ -14,7 +14,7 @@ from uav_geoloc_sim.pipeline import first_aircraft, run_pipeline, run_team_pipel
 from uav_geoloc_sim.scenario import CommsConfig, ScenarioError, load_scenario
 from uav_msgs_py.geometry.states import NavState
 from uav_planner.policy import SoloAircraft, make_aircraft_policy, policy_names, team_policy_names
-from uav_tracker import bias_estimate
+from uav_tracker import bias_estimate, particle_share, particles
 from uav_tracker.fusion import Measurement, TeamTracker, reanchor_range
 from uav_tracker.team_step import step_team
 
@@ -224,14 +224,32 @@ def test_step_team_with_the_negative_information_is_every_trackers_own_step(team
     assert all(tk.bank.misses > 20 for tk in alone)
 
 
-@pytest.mark.parametrize(("lossy", "history"), [(True, (0, 0, 2)), (False, (0, 0, 0))], ids=["lossy", "perfect"])
+@pytest.mark.parametrize(("link", "history"), [("lossy", (0, 0, 2)), ("perfect", (0, 0, 0)),
+                                              ("perfect-then-lossy", (0, 0, 0))],
+                         ids=["lossy", "perfect", "perfect-then-lossy"])
 @pytest.mark.parametrize("neginfo", [False, True], ids=["plain", "neginfo"])
-def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_frames, lossy, history, neginfo,
+def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_frames, link, history, neginfo,
                                                                         monkeypatch):
     """Each tracker's particle estimate is stepped once after the stack's frame over the cameras it
     applied: the published tracks (the particles' mean for tracks unseen past after_s) to the bit.
     A tracker's own step runs its estimate's step as before the stack (:mod:`particle_reference`),
-    so the stacked trackers' estimates are held to it."""
+    so the stacked trackers' estimates are held to it.  Over the perfect link the three estimates
+    share one belief (:mod:`uav_tracker.particle_share`); a link perfect for 60 frames and lossy
+    after parts them (each takes its own copy) with all three still stacked."""
+    shared, copies = [0], [0]
+    share, own_copy = particles.share_beliefs, particle_share.own_copy
+
+    def counting_share(steps):
+        run, alike = share(steps)
+        shared[0] += len(alike)
+        return run, alike
+
+    def counting_copy(b):
+        copies[0] += 1
+        return own_copy(b)
+
+    monkeypatch.setattr(particles, "share_beliefs", counting_share)
+    monkeypatch.setattr(particle_share, "own_copy", counting_copy)
 
     def step_estimate_as_before(self, seen_before, measurements):
         step = self.estimate_frame(seen_before, measurements)
@@ -243,10 +261,19 @@ def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_f
     policy = "team-holdall+neginfo1" if neginfo else "team-holdall"
     options = {**make_aircraft_policy(policy, team_planning_contexts(s), 0).tracker_options,
                "particle_estimate_count": 40, "particle_estimate_after_s": 0.5}
-    links = _links(frames, lossy, np.random.default_rng(3))
+    perfect, lossy = _links(frames, False, None), _links(frames, True, np.random.default_rng(3))
+
+    def links(f, meas):
+        return perfect(f, meas) if link == "perfect" or (link != "lossy" and f < 60) else lossy(f, meas)
+
     alone = _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history)
     for tk in alone:  # the estimate is published: not the EKF's state for the long-unseen tracks
         assert tk.bank.keeps_estimate and not np.array_equal(tk.bank.arrays().x, tk.bank.x)
+    if link == "perfect":  # every frame the other two estimates take the first one's step
+        assert shared[0] == 2 * len(frames) and copies[0] == 0
+    else:  # shared while the link delivered alike (the first frames, or 60), then parted
+        assert (shared[0] >= 2 * 60) == (link == "perfect-then-lossy") and shared[0] < 2 * len(frames)
+        assert copies[0] > 0
 
 
 @pytest.mark.parametrize(("lossy", "history", "gate"), [(True, (0, 0, 2), None), (False, (0, 0, 0), None),

@@ -27,6 +27,7 @@ from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import GimbalState, NavState, TrackArrays
 from uav_tracker.negative_info import footprint_inside
+from uav_tracker.particle_share import share_beliefs
 
 FloatArray = NDArray[np.float64]
 _JITTER = 1e-9 * np.eye(4)  # added to a covariance before its Cholesky factor
@@ -119,6 +120,7 @@ class ParticleBelief:
         self.anchored = np.zeros(n, dtype=bool)
         self.next_turn_s: FloatArray | None = None  # renewal turns: each particle's next turn time
         self.stack: BeliefStack | None = None  # the stack step_estimates last left this belief views of
+        self.holders = 1  # the particle estimates holding it (step_estimates shares it: uav_tracker.particle_share)
 
     def _intervals(self, shape: tuple[int, ...]) -> FloatArray:
         """Renewal turn intervals, uniform on the mean interval +- ``cfg.turn_interval_spread_s``."""
@@ -423,7 +425,8 @@ class ParticleEstimate:
         """
         step_estimates([EstimateFrame(self, tracks, redraw, no_miss, frames)])
 
-    def publish(self, x: FloatArray, P: FloatArray, rows: NDArray[np.bool_], covariance: bool) -> None:
+    def publish(self, x: FloatArray, P: FloatArray, rows: NDArray[np.bool_], covariance: bool,
+                memo: dict[int, tuple[FloatArray, FloatArray | None]] | None = None) -> None:
         """Put the particle estimate of ``rows`` into tracks' ``x`` (n, 5) and ``P`` (n, 5, 5), in place.
 
         ``x[:, :4]`` of those rows becomes the weighted particles' mean; with ``covariance``,
@@ -436,21 +439,38 @@ class ParticleEstimate:
             x, P: the tracks' states and covariances to publish, changed in place.
             rows: the tracks that take the particle estimate (n,).
             covariance: also put the particles' covariance in.
+            memo: every belief's moments taken so far (by ``id``), filled here: estimates that share
+                a belief (:mod:`uav_tracker.particle_share`) take them once.  Only for calls between
+                which no belief changes (the caller's).
         """
         if rows.any():
             b = self.belief
-            X = np.empty(b.p.shape[:2] + (4,))  # (n, K, 4): [p, v], column by column (long loops, not one per particle)
-            for j in range(2):
-                X[..., j], X[..., 2 + j] = b.p[..., j], b.v[..., j]
-            mean = np.einsum("nk,nkd->nd", b.w, X)
+            mean, C = (None, None) if memo is None else memo.get(id(b), (None, None))
+            if mean is None or (covariance and C is None):
+                mean, C = self._moments(covariance)
+                if memo is not None:
+                    memo[id(b)] = (mean, C)
             x[rows, :4] = mean[rows]
             if not covariance:
                 return
-            d = X - mean[:, None, :]
-            C = np.einsum("nk,nki,nkj->nij", b.w, d, d)
-            P[rows, :4, :4] = (0.5 * (C + C.transpose(0, 2, 1)) + _ESTIMATE_JITTER)[rows]
+            assert C is not None
+            P[rows, :4, :4] = C[rows]
             P[rows, :4, 4] = 0.0
             P[rows, 4, :4] = 0.0
+
+    def _moments(self, covariance: bool) -> tuple[FloatArray, FloatArray | None]:
+        """The weighted particles' mean (n, 4) of every track and, with ``covariance``, their
+        covariance (symmetric, plus the jitter) (n, 4, 4)."""
+        b = self.belief
+        X = np.empty(b.p.shape[:2] + (4,))  # (n, K, 4): [p, v], column by column (long loops, not one per particle)
+        for j in range(2):
+            X[..., j], X[..., 2 + j] = b.p[..., j], b.v[..., j]
+        mean: FloatArray = np.einsum("nk,nkd->nd", b.w, X)
+        if not covariance:
+            return mean, None
+        d = X - mean[:, None, :]
+        C = np.einsum("nk,nki,nkj->nij", b.w, d, d)
+        return mean, 0.5 * (C + C.transpose(0, 2, 1)) + _ESTIMATE_JITTER
 
 
 @dataclass(frozen=True)
@@ -484,11 +504,14 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
     r-th frame is the same camera frame (navigation solution, gimbal state and camera) test their
     particles against its footprint in one :func:`~uav_tracker.negative_info.footprint_inside` and
     weigh them in one :func:`_weigh_misses` (every row's numbers its own: elementwise, or reduced
-    over its own particles), each then resampled by its own belief.
+    over its own particles), each then resampled by its own belief.  Estimates whose steps read
+    the same inputs from the same state (a team's trackers over a perfect link) share one belief,
+    stepped once (:func:`uav_tracker.particle_share.share_beliefs`).
     """
     assert len({id(s.estimate) for s in steps}) == len(steps), "an estimate stepped twice in one call"
+    run, shared = share_beliefs(steps)
     stacks: dict[tuple[object, ...], list[EstimateFrame]] = {}
-    for s in steps:
+    for s in run:
         b = s.estimate.belief
         same = (b.w.shape, b.cfg.p_detect, s.tracks.t_s, b.t_s, b.area, b.cfg.turn_interval_spread_s <= 0.0)
         stacks.setdefault(same, []).append(s)
@@ -539,6 +562,8 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
                     start += idx.shape[0]
         for s in group:
             s.estimate.t_s = t_s
+    for s in shared:
+        s.estimate.t_s = s.tracks.t_s
 
 
 @dataclass(frozen=True)

@@ -134,11 +134,12 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                 estimates.append(step)
         if estimates:  # every tracker's at once, then their tracks (the stack's copies) with it
             step_estimates(estimates)
+            moments: dict[int, tuple[FloatArray, FloatArray | None]] = {}  # a shared belief's, taken once
             for i, k in enumerate(ks):
                 published = out[k]
                 assert published is not None  # (set above for every k of the group)
                 if before[i] is not None:
-                    group[i].bank.publish_estimate(published.x, published.P)
+                    group[i].bank.publish_estimate(published.x, published.P, moments)
     return [tr for tr in out if tr is not None]
 
 

@@ -181,7 +181,8 @@ class TrackBank:
         self.publish_estimate(x, P)
         return TrackArrays(self.t_s, self.ids.copy(), x, P, self.last_seen_s.copy())
 
-    def publish_estimate(self, x: FloatArray, P: FloatArray) -> None:
+    def publish_estimate(self, x: FloatArray, P: FloatArray,
+                         memo: dict[int, tuple[FloatArray, FloatArray | None]] | None = None) -> None:
         """Put the particle estimate into copies ``x`` (n, 5) and ``P`` (n, 5, 5) of the bank's state, in place.
 
         With the particle estimate, the tracks unseen for longer than
@@ -190,12 +191,13 @@ class TrackBank:
         (:meth:`~uav_tracker.particles.ParticleEstimate.publish`) when it was stepped at the
         bank's time (:meth:`miss_update`, or :meth:`estimate_frame`'s step of this frame run by
         :func:`~uav_tracker.particles.step_estimates`); otherwise nothing changes (every track is
-        the EKF's).
+        the EKF's).  ``memo``: as :meth:`~uav_tracker.particles.ParticleEstimate.publish`'s (banks whose
+        estimates share a belief take its moments once).
         """
         pe = self._particles
         if pe is not None and pe.t_s == self.t_s:
             pe.publish(x, P, self.t_s - self.last_seen_s > self.cfg.particle_estimate_after_s,
-                       self.cfg.particle_estimate_covariance)
+                       self.cfg.particle_estimate_covariance, memo)
 
     def predict_to(self, t_s: float, nav: NavState, derive_range: bool = True) -> None:
         """Eq. (11) from the bank's time to ``t_s`` (nothing to do when ``t_s`` is not later).
