@@ -224,18 +224,9 @@ def test_step_team_with_the_negative_information_is_every_trackers_own_step(team
     assert all(tk.bank.misses > 20 for tk in alone)
 
 
-@pytest.mark.parametrize(("link", "history"), [("lossy", (0, 0, 2)), ("perfect", (0, 0, 0)),
-                                              ("perfect-then-lossy", (0, 0, 0))],
-                         ids=["lossy", "perfect", "perfect-then-lossy"])
-@pytest.mark.parametrize("neginfo", [False, True], ids=["plain", "neginfo"])
-def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_frames, link, history, neginfo,
-                                                                        monkeypatch):
-    """Each tracker's particle estimate is stepped once after the stack's frame over the cameras it
-    applied: the published tracks (the particles' mean for tracks unseen past after_s) to the bit.
-    A tracker's own step runs its estimate's step as before the stack (:mod:`particle_reference`),
-    so the stacked trackers' estimates are held to it.  Over the perfect link the three estimates
-    share one belief (:mod:`uav_tracker.particle_share`); a link perfect for 60 frames and lossy
-    after parts them (each takes its own copy) with all three still stacked."""
+def _count_belief_sharing(monkeypatch):
+    """Counters, filled as the particle estimates run: the steps that took an earlier step's belief
+    (:func:`~uav_tracker.particle_share.share_beliefs`) and the beliefs copied for an estimate to step apart."""
     shared, copies = [0], [0]
     share, own_copy = particles.share_beliefs, particle_share.own_copy
 
@@ -250,6 +241,22 @@ def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_f
 
     monkeypatch.setattr(particles, "share_beliefs", counting_share)
     monkeypatch.setattr(particle_share, "own_copy", counting_copy)
+    return shared, copies
+
+
+@pytest.mark.parametrize(("link", "history"), [("lossy", (0, 0, 2)), ("perfect", (0, 0, 0)),
+                                              ("perfect-then-lossy", (0, 0, 0))],
+                         ids=["lossy", "perfect", "perfect-then-lossy"])
+@pytest.mark.parametrize("neginfo", [False, True], ids=["plain", "neginfo"])
+def test_step_team_with_the_particle_estimate_is_every_trackers_own_step(team3_frames, link, history, neginfo,
+                                                                        monkeypatch):
+    """Each tracker's particle estimate is stepped once after the stack's frame over the cameras it
+    applied: the published tracks (the particles' mean for tracks unseen past after_s) to the bit.
+    A tracker's own step runs its estimate's step as before the stack (:mod:`particle_reference`),
+    so the stacked trackers' estimates are held to it.  Over the perfect link the three estimates
+    share one belief (:mod:`uav_tracker.particle_share`); a link perfect for 60 frames and lossy
+    after parts them (each takes its own copy) with all three still stacked."""
+    shared, copies = _count_belief_sharing(monkeypatch)
 
     def step_estimate_as_before(self, seen_before, measurements):
         step = self.estimate_frame(seen_before, measurements)
@@ -282,7 +289,8 @@ def test_step_team_shares_the_estimated_work_to_the_bit(team3_frames, lossy, his
     """With the biases estimated each tracker steps alone, its updates through the frame's
     SharedUpdates and its particle estimate stepped with the others' after the frame: every number
     as its own step's, over a lossy link (a late message, a tracker with history) and a perfect one
-    (the updates computed once for all three), with a maneuver gate low enough to reset rows."""
+    (the updates computed once for all three, the particle estimates one belief: the frames'
+    corrected navigation solutions one object), with a maneuver gate low enough to reset rows."""
     computed, applied = [0], [0]
     update, shared_update = bias_estimate.estimated_rows_update, bias_estimate.SharedUpdates.update
 
@@ -296,6 +304,7 @@ def test_step_team_shares_the_estimated_work_to_the_bit(team3_frames, lossy, his
 
     monkeypatch.setattr(bias_estimate, "estimated_rows_update", counted)  # (the trackers alone: fusion's own)
     monkeypatch.setattr(bias_estimate.SharedUpdates, "update", counted_shared)
+    shared_beliefs, copies = _count_belief_sharing(monkeypatch)
     s, cues, frames = team3_frames
     options = {**make_aircraft_policy("team-holdall+lookahead2+soft5+pest+bias", team_planning_contexts(s), 0)
                .tracker_options, "particle_estimate_after_s": 0.5}
@@ -309,8 +318,11 @@ def test_step_team_shares_the_estimated_work_to_the_bit(team3_frames, lossy, his
         assert tk.bank.keeps_estimate and not np.array_equal(tk.bank.arrays().x, tk.bank.x)
     assert gate is None or all(tk.bank.maneuvers > 5 for tk in alone)
     assert 0 < computed[0] < applied[0] if not lossy else 0 < computed[0] <= applied[0]
-    if not lossy:  # every tracker the same position and velocity estimates and biases: computed once
+    if not lossy:  # every tracker the same estimates and biases: each update computed once, the beliefs one
         assert 3 * computed[0] == applied[0]
+        assert shared_beliefs[0] == 2 * len(frames) and copies[0] == 0
+    else:  # shared while the link delivered alike, then parted (own copies)
+        assert 0 < shared_beliefs[0] < 2 * len(frames) and copies[0] > 0
 
 
 def test_step_team_carries_the_other_biases_through_gate_resets(team3_frames):

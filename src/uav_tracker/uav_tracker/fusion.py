@@ -141,6 +141,7 @@ class Measurement:
     nav: NavState
     gimbal: GimbalState
     _los: dict[float, FloatArray] = field(default_factory=dict, init=False, repr=False, compare=False)
+    _corrected: dict[bytes, NavState] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def los_ned(self, focal_px: float) -> FloatArray:
         """The detections' unit lines of sight in NED (``los_inertial``), computed once per focal length.
@@ -415,11 +416,19 @@ class TeamTracker:
     def nav_of(self, m: Measurement) -> NavState:
         """The navigation solution a measurement's footprint is cut from: its own, or with the
         team's biases estimated its position less the sender's bias estimate (where the tracks
-        are: the consider filter's tracks and footprints carry the same bias, these do not)."""
+        are: the consider filter's tracks and footprints carry the same bias, these do not).
+        One object per bias estimate to the bit, kept by the measurement: trackers with the same
+        estimate read the same one (not to be changed; :mod:`uav_tracker.particle_share` shares
+        the particle estimates of steps whose frames have the same navigation solution objects)."""
         if self.bias is None:
             return m.nav
         self.bias.ensure(m.sender + 1)
-        return dataclasses.replace(m.nav, p_ned_m=m.nav.p_ned_m - self.bias.of(m.sender))
+        b = self.bias.of(m.sender)
+        nav = m._corrected.get(b.tobytes())
+        if nav is None:
+            nav = dataclasses.replace(m.nav, p_ned_m=m.nav.p_ned_m - b)
+            m._corrected[b.tobytes()] = nav
+        return nav
 
     def _biases(self, j: int) -> tuple[FloatArray, list[FloatArray]]:
         """The cross covariance with aircraft j's bias (made on first hearing j) and with every other's."""

@@ -91,10 +91,11 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                 alone.append(k)
     if waiting:  # their particle estimates at once, then their tracks with them (as their own steps)
         step_estimates(waiting)
+        taken: dict[int, tuple[FloatArray, FloatArray | None]] = {}  # a shared belief's moments, taken once
         for k in alone:
             published = out[k]
             assert published is not None  # (set above)
-            trackers[k].bank.publish_estimate(published.x, published.P)
+            trackers[k].bank.publish_estimate(published.x, published.P, taken)
     for (_, _, t_s), ks in stacked.items():
         group = [trackers[k] for k in ks]
         if len(group) == 1 or group[0].bank.ids.shape[0] == 0:  # nothing to stack
