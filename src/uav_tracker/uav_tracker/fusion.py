@@ -80,7 +80,9 @@ With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV t
 
 **A team in one process.**  :func:`uav_tracker.team_step.step_team` steps every aircraft's
 tracker of a frame as one stack (the in-process pipeline); a tracker node runs
-:meth:`TeamTracker.step`.
+:meth:`TeamTracker.step`.  Trackers that estimate the biases run their own step there, an
+estimated update whose inputs equal another tracker's to the bit taken from it
+(:class:`~uav_tracker.bias_estimate.SharedUpdates`), their particle estimates stepped together.
 """
 
 from __future__ import annotations
