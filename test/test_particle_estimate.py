@@ -14,6 +14,7 @@ from uav_msgs_py.geometry.states import Detections, GimbalState, NavState, Track
 from uav_tracker import particles
 from uav_tracker.ekf_config import EkfConfig, without_negative_info
 from uav_tracker.fusion import Measurement, TeamTracker
+from uav_tracker.particle_share import same_bits
 from uav_tracker.particles import (
     EstimateFrame,
     ParticleBelief,
@@ -406,6 +407,24 @@ def test_step_estimates_stacks_by_turn_model_particles_detection_and_area_to_the
     assert (together[6].belief.mass[0] == 0.0) and (together[6].belief.mass[1:] > 0.0).all()
 
 
+def _share_setting() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, ParticleModel]:
+    """Three tracks' ids, states and covariances, the states with the second's velocity off by 0.5 m/s, a model."""
+    ids = np.array([1, 2, 3])
+    x, P = _tracks((0.0, 10.0), (5.0, -5.0), (40.0, 0.0))
+    x_off = x.copy()
+    x_off[1, 2] += 0.5
+    model = ParticleModel(search_particles=60, particle_seed=4, turn_rate_per_s=0.2, turn_angle_rad=math.pi / 2.0,
+                          p_detect=0.9)
+    return ids, x, P, x_off, model
+
+
+def _assert_same_belief(a: ParticleEstimate, b: ParticleEstimate) -> None:
+    """Two estimates' beliefs hold the same numbers to the bit (bytes, dtype, shape) and generator state."""
+    for name in ("p", "v", "w", "mass", "anchored"):
+        assert same_bits(getattr(a.belief, name), getattr(b.belief, name)), name
+    assert a.belief.rng.bit_generator.state == b.belief.rng.bit_generator.state
+
+
 def test_estimates_that_step_alike_share_one_belief_and_take_their_own_when_they_part() -> None:
     """Four estimates of one seed, each compared with itself stepped alone as before the stack
     (:mod:`particle_reference`), to the bit, every frame: while their steps read the same they hold
@@ -414,12 +433,7 @@ def test_estimates_that_step_alike_share_one_belief_and_take_their_own_when_they
     the row is redrawn, at 7); the third steps alone at frame 9 (its own copy: the others' are unchanged by it),
     shares again at 10 (it stepped as they did: the same state) and parts with other frames at
     11-12 for good (its weights are others)."""
-    ids = np.array([1, 2, 3])
-    x, P = _tracks((0.0, 10.0), (5.0, -5.0), (40.0, 0.0))
-    x_off = x.copy()
-    x_off[1, 2] += 0.5
-    model = ParticleModel(search_particles=60, particle_seed=4, turn_rate_per_s=0.2, turn_angle_rad=math.pi / 2.0,
-                          p_detect=0.9)
+    ids, x, P, x_off, model = _share_setting()
 
     def estimates() -> list[ParticleEstimate]:
         return [ParticleEstimate(ids, model, 300.0, CAM) for _ in range(4)]
@@ -443,8 +457,7 @@ def test_estimates_that_step_alike_share_one_belief_and_take_their_own_when_they
         step_estimates(steps)
         for a, b in zip(alone, together):
             assert a.t_s == b.t_s == t
-            for name in ("p", "v", "w", "mass", "anchored"):
-                np.testing.assert_array_equal(getattr(a.belief, name), getattr(b.belief, name))
+            _assert_same_belief(a, b)
         beliefs = [e.belief for e in together]
         third = k < 9 or k == 10
         assert beliefs[0] is beliefs[1] and (beliefs[2] is beliefs[0]) == third and (beliefs[3] is beliefs[0]) == (k < 6)
@@ -455,7 +468,53 @@ def test_estimates_that_step_alike_share_one_belief_and_take_their_own_when_they
             rows = np.array([True, k % 2 == 0, True])
             a.publish(xa, Pa, rows, True)
             b.publish(xb, Pb, rows, True, memo)
-            assert np.array_equal(xa, xb) and np.array_equal(Pa, Pb)
+            assert same_bits(xa, xb) and same_bits(Pa, Pb)
         assert len(memo) == len({id(b) for b in beliefs})
     assert not np.array_equal(together[3].belief.p, together[0].belief.p)  # parted: the check is not vacuous
     assert not np.array_equal(together[2].belief.w, together[0].belief.w)
+
+
+def test_an_estimate_outside_the_call_keeps_a_belief_its_stepped_holders_leave() -> None:
+    """Three estimates share one belief; the next call steps two of them with other inputs (the
+    first leaves the belief for its own copy, the second takes it over), the third later, alone:
+    the second's step must not move the third's numbers (it still holds the belief: the second
+    takes its own copy too), each to the bit as it would step alone. And with four, the fourth
+    not stepped: two alike and a third with other tracks leave the fourth's belief unchanged."""
+    ids, x, P, x_off, model = _share_setting()
+    no_miss = np.zeros(3, dtype=bool)
+    E = [ParticleEstimate(ids, model, 300.0, CAM) for _ in range(3)]
+    alone = [ParticleEstimate(ids, model, 300.0, CAM) for _ in range(3)]
+    for k in range(3):
+        tracks = TrackArrays(0.1 * k, ids, x, P, np.full(3, -np.inf))
+        off = TrackArrays(0.1 * k, ids, x_off, P, np.full(3, -np.inf))
+        redraw = np.array([k == 0, k == 1, False])
+        inputs = [tracks, tracks, tracks] if k == 0 else [tracks, off, tracks]
+        two = _two_cameras(k)  # one frame's navigation objects, read by every step alike
+        for e, tr in zip(alone, inputs):
+            step_frames_as_before(e, tr, redraw, no_miss, two)
+        if k == 0:
+            step_estimates([EstimateFrame(e, tr, redraw, no_miss, two) for e, tr in zip(E, inputs)])
+            assert E[0].belief is E[1].belief is E[2].belief and E[0].belief.holders == 3
+        else:
+            step_estimates([EstimateFrame(e, tr, redraw, no_miss, two) for e, tr in zip(E[:2], inputs)])
+            step_estimates([EstimateFrame(E[2], inputs[2], redraw, no_miss, two)])
+            assert len({id(e.belief) for e in E}) == 3 and all(e.belief.holders == 1 for e in E)
+        for a, b in zip(alone, E):
+            _assert_same_belief(a, b)
+    assert not same_bits(E[1].belief.p, E[2].belief.p)  # the second's inputs differ: the check is not vacuous
+
+    F = [ParticleEstimate(ids, model, 300.0, CAM) for _ in range(4)]
+    tracks = TrackArrays(0.0, ids, x, P, np.full(3, -np.inf))
+    two = _two_cameras(0)
+    step_estimates([EstimateFrame(e, tracks, redraw, no_miss, two) for e in F])
+    kept = ParticleEstimate(ids, model, 300.0, CAM)
+    step_frames_as_before(kept, tracks, redraw, no_miss, two)
+    two = _two_cameras(1)
+    tracks = TrackArrays(0.1, ids, x, P, np.full(3, -np.inf))
+    off = TrackArrays(0.1, ids, x_off, P, np.full(3, -np.inf))
+    step_estimates([EstimateFrame(F[0], tracks, redraw, no_miss, two),
+                    EstimateFrame(F[1], tracks, redraw, no_miss, two),
+                    EstimateFrame(F[2], off, redraw, no_miss, two)])
+    assert F[0].belief is F[1].belief and F[2].belief is not F[3].belief and F[3].belief.holders == 1
+    assert F[3].t_s == 0.0
+    _assert_same_belief(kept, F[3])

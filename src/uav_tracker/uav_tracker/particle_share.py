@@ -83,6 +83,8 @@ def share_beliefs(steps: Sequence[EstimateFrame]) -> tuple[list[EstimateFrame], 
     held: dict[int, int] = {}  # per belief, the steps here that hold it
     for s in steps:
         held[id(s.estimate.belief)] = held.get(id(s.estimate.belief), 0) + 1
+    # per belief, the estimates not stepped here that hold it: counted before any step leaves it
+    outside = {id(s.estimate.belief): s.estimate.belief.holders - held[id(s.estimate.belief)] for s in steps}
     run: list[EstimateFrame] = []
     shared: list[EstimateFrame] = []
     for s in steps:
@@ -96,7 +98,7 @@ def share_beliefs(steps: Sequence[EstimateFrame]) -> tuple[list[EstimateFrame], 
                 e.belief.holders += 1
             shared.append(s)
             continue
-        if b.holders > 1 and (held[id(b)] < b.holders or any(r.estimate.belief is b for r in run)):
+        if b.holders > 1 and (outside[id(b)] > 0 or any(r.estimate.belief is b for r in run)):
             b.holders -= 1
             e.belief = own_copy(b)
         run.append(s)
