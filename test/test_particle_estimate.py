@@ -518,3 +518,31 @@ def test_an_estimate_outside_the_call_keeps_a_belief_its_stepped_holders_leave()
     assert F[0].belief is F[1].belief and F[2].belief is not F[3].belief and F[3].belief.holders == 1
     assert F[3].t_s == 0.0
     _assert_same_belief(kept, F[3])
+
+
+def test_a_step_shares_the_run_step_on_its_own_belief_and_parts_on_its_own_redraw_or_no_miss() -> None:
+    """Five estimates step with the same tracks and frames: the first of another seed (it holds
+    another state), the others alike but the fourth redraws a row at the second frame and the
+    fifth spares a missed row from it. The third shares the second's belief although the first
+    run step reads the same inputs; the fourth shares it at the first frame and takes its own
+    copy at the second, the fifth too; each estimate's numbers to the bit as stepped alone."""
+    ids, x, P, _, model = _share_setting()
+    models = [dataclasses.replace(model, particle_seed=5)] + [model] * 4
+    E = [ParticleEstimate(ids, m, 300.0, CAM) for m in models]
+    alone = [ParticleEstimate(ids, m, 300.0, CAM) for m in models]
+    for k in range(2):
+        tracks = TrackArrays(0.1 * k, ids, x, P, np.full(3, -np.inf))
+        two = _two_cameras(k)
+        plain = np.zeros(3, dtype=bool)
+        row = np.array([False, k == 1, False])
+        redraws = [plain, plain, plain, row, plain]
+        no_misses = [plain, plain, plain, plain, np.array([k == 1, False, False])]
+        for e, rd, nm in zip(alone, redraws, no_misses):
+            step_frames_as_before(e, tracks, rd, nm, two)
+        step_estimates([EstimateFrame(e, tracks, rd, nm, two) for e, rd, nm in zip(E, redraws, no_misses)])
+        for a, b in zip(alone, E):
+            _assert_same_belief(a, b)
+        b = E[1].belief
+        assert E[2].belief is b and E[0].belief is not b
+        assert (E[3].belief is b) == (E[4].belief is b) == (k == 0) and b.holders == 2 + 2 * (k == 0)
+    assert not same_bits(E[3].belief.p, E[1].belief.p) and not same_bits(E[4].belief.w, E[1].belief.w)

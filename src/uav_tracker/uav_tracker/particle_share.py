@@ -75,8 +75,9 @@ def share_beliefs(steps: Sequence[EstimateFrame]) -> tuple[list[EstimateFrame], 
     """The steps to run, each on a belief of its own in this call, and the steps whose estimate holds
     the belief of an earlier one of them that reads the same inputs (set here; they are not run).
 
-    A step whose inputs equal an earlier run step's, and whose belief is that step's or holds the
-    same state, shares it (its own belief, if another, is left to its other holders).  Any other
+    A step whose inputs equal an earlier run step's, and whose belief is that step's (looked for
+    first) or holds the same state, shares it (its own belief, if another, is left to its other
+    holders).  Any other
     step whose belief is shared with an estimate that is not stepped here, or with a run step,
     takes its own copy first.  (The estimates are distinct: :func:`step_estimates` checks.)
     """
@@ -90,8 +91,10 @@ def share_beliefs(steps: Sequence[EstimateFrame]) -> tuple[list[EstimateFrame], 
     for s in steps:
         e = s.estimate
         b = e.belief
-        lead = next((r for r in run if same_inputs(r, s)), None)
-        if lead is not None and (lead.estimate.belief is b or same_state(lead.estimate.belief, b)):
+        lead = next((r for r in run if r.estimate.belief is b and same_inputs(r, s)), None)
+        if lead is None:
+            lead = next((r for r in run if same_inputs(r, s) and same_state(r.estimate.belief, b)), None)
+        if lead is not None:
             if lead.estimate.belief is not b:
                 b.holders -= 1
                 e.belief = lead.estimate.belief
