@@ -16,6 +16,7 @@ from uav_tracker.bias_estimate import SharedUpdates, TeamBias, estimated_rows_up
 from uav_tracker.consider import ground_terms, predicted_los
 from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.measurement import attitude_covariance, euler_error_axes, measurement_covariance_of
+from uav_tracker.particle_share import same_bits
 
 N_TRACKS, N_UAVS = 4, 3
 W = 3 * N_UAVS  # the team's bias columns
@@ -182,9 +183,12 @@ def test_estimating_the_bias_needs_it_on_every_axis(sigma: tuple[float, float, f
 
 @pytest.mark.parametrize("gate", [None, 0.05], ids=["no-gate", "resets"])
 def test_shared_updates_are_each_callers_own_update_to_the_bit(gate: float | None) -> None:
-    """SharedUpdates computes an update once and writes it to a caller whose inputs are the same to
-    the bit (range entries aside, which it keeps as the update would: a reset row's velocity entries
-    zeroed); an input that differs in one bit is computed afresh."""
+    """SharedUpdates computes an update once and writes it to a caller whose inputs are the same
+    (the arrays to the bit, the sender, the navigation solution object, an equal configuration;
+    range entries aside, which it keeps as the update would: a reset row's velocity entries
+    zeroed); an input that differs (a bias one bit apart, another sender, a navigation solution of
+    equal values but another object, another maneuver gate, the rows reordered) is computed
+    afresh. Every caller's numbers equal to the bit (bytes) those it computes itself."""
     cfg = dataclasses.replace(CFG, maneuver_nis_gate=gate)
     rng = np.random.default_rng(4)
     x, P, C, beta, P_b, _ = _prior(rng)
@@ -193,9 +197,13 @@ def test_shared_updates_are_each_callers_own_update_to_the_bit(gate: float | Non
     nav = _nav(rng)
     rows = np.array([2, 0])
     los = np.array([_los_to(x[j], nav, rng) for j in rows])
+    other_gate = dataclasses.replace(cfg, maneuver_nis_gate=0.05 if gate is None else None)
+    changes: list[dict] = [{}, {}, {"bit": True}, {"sender": 2}, {"nav": dataclasses.replace(nav)},
+                           {"cfg": other_gate}, {"rows": rows[::-1].copy(), "los": los[::-1].copy()},
+                           {"cfg": dataclasses.replace(cfg)}]  # the last: an equal configuration
     shared = SharedUpdates()
     calls = []
-    for k in range(3):  # three callers, their range entries different (anchored on other aircraft)
+    for k, change in enumerate(changes):  # callers, their range entries different (anchored on other aircraft)
         xk, Pk, Ck = x.copy(), P.copy(), C.copy()
         xk[:, 4] += k
         Pk[:, 4, :4] += k
@@ -203,15 +211,17 @@ def test_shared_updates_are_each_callers_own_update_to_the_bit(gate: float | Non
         Ck[:, 4] += k
         own = TeamBias(N_UAVS, CFG.gps_bias_cov, None)
         own.mean, own.cov = beta.copy(), P_b.copy()
-        if k == 2:  # one bit of a bias apart
+        if change.get("bit"):  # one bit of a bias apart
             own.mean[4] = np.nextafter(own.mean[4], np.inf)
+        args = (change.get("sender", 1), change.get("nav", nav), change.get("rows", rows), change.get("los", los))
+        cfg_k = change.get("cfg", cfg)
         ref = (xk.copy(), Pk.copy(), Ck.copy(), TeamBias(N_UAVS, CFG.gps_bias_cov, None))
         ref[3].mean, ref[3].cov = own.mean.copy(), own.cov.copy()
-        want = estimated_rows_update(cfg, *ref, 1, nav, rows, los)
-        got = shared.update(cfg, xk, Pk, Ck, own, 1, nav, rows, los)
+        want = estimated_rows_update(cfg_k, *ref, *args)
+        got = shared.update(cfg_k, xk, Pk, Ck, own, *args)
         calls.append(shared.computed)
         for a, b in zip((*want, ref[0], ref[1], ref[2], ref[3].mean, ref[3].cov),
                         (*got, xk, Pk, Ck, own.mean, own.cov)):
-            np.testing.assert_array_equal(a, b)
-        assert gate is None or want[1].all()  # the gate reset every row: their zeroed entries are checked
-    assert calls == [1, 1, 2]  # the second caller shared the first's update, the third computed its own
+            assert same_bits(a, b)
+        assert gate is None or k == 5 or want[1].all()  # the gate reset every row: their zeroed entries are checked
+    assert calls == [1, 1, 2, 3, 4, 5, 6, 6]  # the second and last shared the first's update, the others computed

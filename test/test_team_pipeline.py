@@ -140,9 +140,14 @@ def team3_frames():
     return _camera_frames("team3", 120)
 
 
+def _assert_same_bits(a, b):
+    """Two arrays (or both None) equal to the bit: dtype, shape and bytes."""
+    assert (a is None and b is None) or particle_share.same_bits(np.asarray(a), np.asarray(b))
+
+
 def _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links, history=(0, 0, 0), stacks=True):
     """Step two copies of a team's trackers, one by ``TeamTracker.step``, one by ``step_team``, and
-    compare everything to the bit.  ``links(f, meas)`` gives each tracker's heard list of frame f;
+    compare everything to the bit (bytes, dtype and shape).  ``links(f, meas)`` gives each tracker's heard list of frame f;
     ``stacks``: whether trackers without history stack (not with the biases estimated)."""
     navs0 = frames[0][1]
 
@@ -155,18 +160,18 @@ def _assert_step_team_is_every_trackers_own_step(s, cues, frames, options, links
         outs = [tk.step(f, navs[k], meas[k], heard[k]) for k, tk in enumerate(alone)]
         for a, b in zip(outs, step_team(together, f, navs, meas, heard)):
             for name in ("x", "P", "last_seen_s"):
-                np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+                _assert_same_bits(getattr(a, name), getattr(b, name))
     for a, b in zip(alone, together):
         assert (a.stale, a.bank.rejected, a.bank.maneuvers, a.bank.nis_count, a.bank.nis_sum) == \
             (b.stale, b.bank.rejected, b.bank.maneuvers, b.bank.nis_count, b.bank.nis_sum)
-        np.testing.assert_array_equal(a.bank.P_xb, b.bank.P_xb)
+        _assert_same_bits(a.bank.P_xb, b.bank.P_xb)
         assert list(a.cross_bias) == list(b.cross_bias)
         for j, C in a.cross_bias.items():
-            np.testing.assert_array_equal(C, b.cross_bias[j])
+            _assert_same_bits(C, b.cross_bias[j])
         assert (a.bias is None) == (b.bias is None)
         if a.bias is not None and b.bias is not None:
-            np.testing.assert_array_equal(a.bias.mean, b.bias.mean)
-            np.testing.assert_array_equal(a.bias.cov, b.bias.cov)
+            _assert_same_bits(a.bias.mean, b.bias.mean)
+            _assert_same_bits(a.bias.cov, b.bias.cov)
     assert sum(tk.bank.nis_count for tk in alone) > 50  # the cameras saw targets: the check is not vacuous
     assert all((tk.stack_cache is not None) == (stacks and h == 0 and history.count(0) > 1)
                for tk, h in zip(together, history))
