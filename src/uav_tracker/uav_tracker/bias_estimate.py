@@ -267,16 +267,18 @@ def _kin_inputs(x: FloatArray, P: FloatArray, C: FloatArray, bias: TeamBias, row
 
 
 class SharedUpdates:
-    """One frame's :func:`estimated_rows_update` of every measurement, for the trackers that apply it alike.
+    """One :func:`~uav_tracker.team_step.step_team` call's :func:`estimated_rows_update` of every measurement, for the trackers that apply it alike.
 
     Over a perfect link the team's trackers apply the same measurements in the same order to the
     same position and velocity estimates and biases (the range entries, anchored on each own
     aircraft, differ, but the update neither reads them nor writes them but for a reset row's
     velocity entries, which it sets to 0): the same numbers, once per tracker.  :meth:`update`
     computes an update once and hands its result to every later call whose inputs are the same
-    to the bit (the tracks' position and velocity block, the team's biases, the rows, the lines of
-    sight, the configuration, the sender and the navigation solution object): a tracker's numbers
-    are always those it would have computed itself.  One per frame (it keeps what it computed).
+    (to the bit: the tracks' position and velocity block, the team's biases, the rows, the lines
+    of sight; equal: the configuration and the sender; the same object: the navigation solution):
+    a tracker's numbers are always those it would have computed itself.  One per
+    :func:`~uav_tracker.team_step.step_team` call (it keeps what it computed; the history replays
+    of that call's trackers go through it too).
     """
 
     def __init__(self) -> None:

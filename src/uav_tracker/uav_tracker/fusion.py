@@ -81,7 +81,7 @@ With ``reanchor=False`` (one aircraft) :meth:`TeamTracker.step` is the one-UAV t
 **A team in one process.**  :func:`uav_tracker.team_step.step_team` steps every aircraft's
 tracker of a frame as one stack (the in-process pipeline); a tracker node runs
 :meth:`TeamTracker.step`.  Trackers that estimate the biases run their own step there, an
-estimated update whose inputs equal another tracker's to the bit taken from it
+estimated update whose inputs are the same as another tracker's taken from it
 (:class:`~uav_tracker.bias_estimate.SharedUpdates`), their particle estimates stepped together.
 """
 
@@ -458,10 +458,11 @@ class TeamTracker:
             own: the own camera's measurement of the frame (None: none, e.g. no camera).
             heard: the other aircraft's measurements the link delivered this frame (of this
                 frame or, late, of earlier ones).
-            shared: the frame's estimated updates of the team's other trackers
-                (:class:`~uav_tracker.bias_estimate.SharedUpdates`, ``EkfConfig.estimate_gps_bias``;
-                :func:`~uav_tracker.team_step.step_team` passes one): an update whose inputs equal
-                one of them to the bit is taken from it (the same numbers).  None: none.
+            shared: the estimated updates of the team's other trackers in this
+                :func:`~uav_tracker.team_step.step_team` call, which passes one
+                (:class:`~uav_tracker.bias_estimate.SharedUpdates`, ``EkfConfig.estimate_gps_bias``):
+                an update whose inputs are the same as one of them is taken from it (the same
+                numbers).  None: none.
             estimates: when given, the particle estimate's step of the frame
                 (:meth:`estimate_frame`) is appended to it, not run, and the tracks are returned
                 without the estimate: the caller runs it (with other trackers',

@@ -35,8 +35,8 @@ def same_bits(a: NDArray[np.generic], b: NDArray[np.generic]) -> bool:
 
 
 def same_state(a: ParticleBelief, b: ParticleBelief) -> bool:
-    """Whether two beliefs hold the same state to the bit (settings, area, clock, generator, every array):
-    the same steps then give both the same numbers."""
+    """Whether two beliefs hold the same state: every array to the bit; the settings, area, clock and
+    generator state equal. The same steps then give both the same numbers."""
     if a.next_turn_s is None or b.next_turn_s is None:
         turns = a.next_turn_s is None and b.next_turn_s is None
     else:
@@ -48,9 +48,10 @@ def same_state(a: ParticleBelief, b: ParticleBelief) -> bool:
 
 
 def same_inputs(a: EstimateFrame, b: EstimateFrame) -> bool:
-    """Whether two steps read the same: the tracks' time and position/velocity block to the bit (the
-    only part of the tracks a step reads), the rows to redraw and to spare, and the frames (their
-    rows missed, the same navigation solution and gimbal state objects, equal cameras)."""
+    """Whether two steps read the same: the tracks' time (equal) and position/velocity block (to the
+    bit: the only part of the tracks a step reads), the rows to redraw and to spare (to the bit), and
+    the frames (their rows missed to the bit, the same navigation solution and gimbal state objects,
+    equal cameras)."""
     ta, tb = a.tracks, b.tracks
     return (ta.t_s == tb.t_s and same_bits(a.redraw, b.redraw) and same_bits(a.no_miss, b.no_miss)
             and len(a.frames) == len(b.frames)

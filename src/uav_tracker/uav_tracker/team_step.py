@@ -59,13 +59,13 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
     (:func:`_step_stack`: one prediction, each measurement one update of all its receivers, one
     re-anchoring; with the negative information, each measurement's misses after its update,
     tracker by tracker on its rows of the stack; with the particle estimate, then every tracker's
-    estimate at once, :func:`~uav_tracker.particles.step_estimates`).  Trackers without the consider bias, of one
-    aircraft, keeping a history (the link's latency) or estimating the biases
-    (``EkfConfig.estimate_gps_bias``), and a group of one tracker or of empty banks, run their own
-    :meth:`TeamTracker.step`, the trackers not stacked with one
-    :class:`~uav_tracker.bias_estimate.SharedUpdates` of the frame (an estimated update whose inputs
-    equal an earlier tracker's to the bit is computed once) and their particle estimates then
-    stepped at once.
+    estimate at once, :func:`~uav_tracker.particles.step_estimates`).  The trackers that may not
+    stack (without the consider bias, of one aircraft, keeping a history (the link's latency) or
+    estimating the biases, ``EkfConfig.estimate_gps_bias``) run their own :meth:`TeamTracker.step`
+    with one :class:`~uav_tracker.bias_estimate.SharedUpdates` of the call (an estimated update
+    whose inputs are the same as an earlier one's is computed once), their particle estimates'
+    steps put off and then run at once.  A group of one tracker or of empty banks runs its own
+    :meth:`TeamTracker.step` too, alone: nothing shared, nothing put off.
 
     Args:
         trackers: the team's trackers.
