@@ -158,6 +158,18 @@ class Measurement:
             self._los[focal_px] = los
         return los
 
+    def nav_less(self, bias: FloatArray) -> NavState:
+        """Its navigation solution with the position less ``bias`` (3,), made once per bias to the bit.
+
+        Every tracker that asks with the same bias estimate reads the same object (not to be changed).
+        """
+        key = bias.tobytes()
+        nav = self._corrected.get(key)
+        if nav is None:
+            nav = dataclasses.replace(self.nav, p_ned_m=self.nav.p_ned_m - bias)
+            self._corrected[key] = nav
+        return nav
+
 
 def reanchor_range(bank: TrackBank, p_uav_ned_m: FloatArray) -> None:
     """Re-anchor every track's range state ``L`` on the aircraft at ``p_uav_ned_m`` (paper's EKF).
@@ -419,18 +431,14 @@ class TeamTracker:
         """The navigation solution a measurement's footprint is cut from: its own, or with the
         team's biases estimated its position less the sender's bias estimate (where the tracks
         are: the consider filter's tracks and footprints carry the same bias, these do not).
-        One object per bias estimate to the bit, kept by the measurement: trackers with the same
-        estimate read the same one (not to be changed; :mod:`uav_tracker.particle_share` shares
-        the particle estimates of steps whose frames have the same navigation solution objects)."""
+        One object per bias estimate to the bit, kept by the measurement
+        (:meth:`Measurement.nav_less`): trackers with the same estimate read the same one (not to
+        be changed; :mod:`uav_tracker.particle_share` shares the particle estimates of steps whose
+        frames have the same navigation solution objects)."""
         if self.bias is None:
             return m.nav
         self.bias.ensure(m.sender + 1)
-        b = self.bias.of(m.sender)
-        nav = m._corrected.get(b.tobytes())
-        if nav is None:
-            nav = dataclasses.replace(m.nav, p_ned_m=m.nav.p_ned_m - b)
-            m._corrected[b.tobytes()] = nav
-        return nav
+        return m.nav_less(self.bias.of(m.sender))
 
     def _biases(self, j: int) -> tuple[FloatArray, list[FloatArray]]:
         """The cross covariance with aircraft j's bias (made on first hearing j) and with every other's."""
