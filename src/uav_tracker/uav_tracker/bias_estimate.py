@@ -79,7 +79,7 @@ from uav_tracker.consider import (
     ground_terms,
     predicted_los,
 )
-from uav_tracker.ekf import _inflate_maneuvers
+from uav_tracker.ekf import inflate_maneuvers
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.measurement import attitude_covariance, euler_error_axes, measurement_covariance_of
 
@@ -207,10 +207,12 @@ def estimated_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, C: Float
 
     Row by row (module docstring): the ground point cut from the sender's corrected position
     ``p - b^_sender``; the maneuver gate on the innovation with the estimated biases' covariance
-    (:func:`~uav_tracker.ekf.inflate_maneuvers`); the biases' update (:func:`bias_gain`), carried
-    to every other track (:func:`carry_to_others`); the row's own update
+    (:func:`~uav_tracker.ekf.inflate_maneuvers`, whose innovation the update takes when it reset
+    nothing); the biases' update (:func:`bias_gain`), carried to every other track
+    (:func:`carry_to_others`); the row's own update
     (:func:`~uav_tracker.consider.ground_point_update_terms` with ``H_b = E_a``, ``P_bb = P_beta``).
-    The range entries are left stale (derived after the frame).
+    The range entries are neither read nor written (stale, derived after the frame) but for a
+    reset row's velocity entries, zeroed with its velocity rows and columns.
 
     Args:
         cfg: the bank's filter configuration (with the consider GPS bias).
@@ -236,8 +238,8 @@ def estimated_rows_update(cfg: EkfConfig, x: FloatArray, P: FloatArray, C: Float
         terms = (nu, H, bias_columns(T, sender, bias.n_uavs), R_g)
         innovation = None
         if cfg.maneuver_nis_gate is not None:  # its innovation is the update's when it resets nothing
-            Pj, Cj_gated, bad, innovation = _inflate_maneuvers(cfg, xj, Pj, Cj, z, los_ned[i:i + 1], R, terms,
-                                                               bias.cov)
+            Pj, Cj_gated, bad, innovation = inflate_maneuvers(cfg, xj, Pj, Cj, z, los_ned[i:i + 1], R, terms,
+                                                              bias.cov)
             assert Cj_gated is not None
             Cj, reset[i] = Cj_gated, bool(bad[0])
         if innovation is None:

@@ -288,7 +288,7 @@ def edge_signs(x: FloatArray, half_width_m: float) -> FloatArray | None:
 
 def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
                       los: FloatArray, R: FloatArray, terms: GroundTerms | None, P_bb: FloatArray | None = None
-                      ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_]]:
+                      ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_], Innovation | None]:
     """Reset the velocity covariance of rows whose innovation fails the NIS gate (see EkfConfig).
 
     The gate's S includes the consider bias when it is modelled (``P_xb`` and ``terms``, the
@@ -298,16 +298,10 @@ def inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatA
     :mod:`uav_tracker.bias_estimate`, whose ``terms`` carry the bias columns in place of ``T``).
 
     Returns:
-        ``(P, P_xb, reset)``, ``reset`` the rows reset (m,) (the inputs are not changed).
+        ``(P, P_xb, reset, innovation)``, ``reset`` the rows reset (m,) (the inputs are not
+        changed), ``innovation`` the gate's :func:`~uav_tracker.consider.ground_innovation` when
+        no row was reset (the update's own then; None otherwise or without the consider bias).
     """
-    return _inflate_maneuvers(cfg, x, P, P_xb, z, los, R, terms, P_bb)[:3]
-
-
-def _inflate_maneuvers(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: FloatArray | None, z: FloatArray,
-                       los: FloatArray, R: FloatArray, terms: GroundTerms | None, P_bb: FloatArray | None = None
-                       ) -> tuple[FloatArray, FloatArray | None, NDArray[np.bool_], Innovation | None]:
-    """:func:`inflate_maneuvers`, and last the gate's :func:`~uav_tracker.consider.ground_innovation`
-    when no row was reset (the update's own then; None otherwise or without the consider bias)."""
     assert cfg.maneuver_nis_gate is not None
     innovation: Innovation | None = None
     gate = cfg.maneuver_nis_gate
@@ -392,7 +386,7 @@ def consider_rows_update_at(cfg: EkfConfig, x: FloatArray, P: FloatArray, P_xb: 
     P_xb_gated: FloatArray | None = P_xb
     innovation: Innovation | None = None
     if cfg.maneuver_nis_gate is not None:
-        P, P_xb_gated, reset, innovation = _inflate_maneuvers(cfg, x, P, P_xb, z, los_ned, R, terms)
+        P, P_xb_gated, reset, innovation = inflate_maneuvers(cfg, x, P, P_xb, z, los_ned, R, terms)
     assert P_xb_gated is not None
     x, P, P_xb, nis, M = ground_point_update_terms(x, P, P_xb_gated, terms, cfg.gps_bias_cov, innovation)
     return x, P, P_xb, nis, M, reset

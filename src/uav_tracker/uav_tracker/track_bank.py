@@ -256,7 +256,7 @@ class TrackBank:
                                                                                       nav.yaw_rad), self.cfg)
         reset = np.zeros(n_ok, dtype=bool)
         if self.cfg.maneuver_nis_gate is not None:
-            P, _, reset = inflate_maneuvers(self.cfg, x, P, None, nav.p_ned_m, los, R, None)
+            P, _, reset, _ = inflate_maneuvers(self.cfg, x, P, None, nav.p_ned_m, los, R, None)
             self.maneuvers += int(np.count_nonzero(reset))
         if n_ok <= SMALL_BATCH:  # few rows: fewer numpy calls beat fewer flops
             h, H = measurement_model(x, los)
