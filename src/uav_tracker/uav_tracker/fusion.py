@@ -528,8 +528,7 @@ class TeamTracker:
             step = self.estimate_frame(seen_before, on_time)
             assert step is not None  # (steps_estimate: the bank keeps one)
             estimates.append(step)
-            b = self.bank
-            return TrackArrays(b.t_s, b.ids.copy(), b.x.copy(), b.P.copy(), b.last_seen_s.copy())
+            return self.bank.arrays(publish=False)
         if seen_before is not None:
             self.step_estimate(seen_before, on_time)
         return self.bank.arrays()

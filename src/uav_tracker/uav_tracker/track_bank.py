@@ -175,10 +175,12 @@ class TrackBank:
         return ParticleEstimate(self.ids, model, cfg.area_half_width_m,
                                 camera.with_fov_scale(cfg.particle_estimate_fov_scale))
 
-    def arrays(self) -> TrackArrays:
-        """A snapshot of every track (copies: the caller may keep it), with :meth:`publish_estimate`."""
+    def arrays(self, publish: bool = True) -> TrackArrays:
+        """A snapshot of every track (copies: the caller may keep it), with :meth:`publish_estimate`
+        (``publish`` False: the EKF's, the particle estimate left to the caller)."""
         x, P = self.x.copy(), self.P.copy()
-        self.publish_estimate(x, P)
+        if publish:
+            self.publish_estimate(x, P)
         return TrackArrays(self.t_s, self.ids.copy(), x, P, self.last_seen_s.copy())
 
     def publish_estimate(self, x: FloatArray, P: FloatArray,
