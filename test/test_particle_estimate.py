@@ -17,6 +17,7 @@ from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.particle_share import same_bits
 from uav_tracker.particles import (
     EstimateFrame,
+    MomentsMemo,
     ParticleBelief,
     ParticleEstimate,
     ParticleModel,
@@ -462,7 +463,7 @@ def test_estimates_that_step_alike_share_one_belief_and_take_their_own_when_they
         third = k < 9 or k == 10
         assert beliefs[0] is beliefs[1] and (beliefs[2] is beliefs[0]) == third and (beliefs[3] is beliefs[0]) == (k < 6)
         assert beliefs[0].holders == 2 + third + (k < 6)
-        memo: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+        memo: MomentsMemo = {}
         for a, b in zip(alone, together):
             xa, Pa, xb, Pb = x.copy(), P.copy(), x.copy(), P.copy()
             rows = np.array([True, k % 2 == 0, True])

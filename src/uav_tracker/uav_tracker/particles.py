@@ -30,6 +30,7 @@ from uav_tracker.negative_info import footprint_inside
 from uav_tracker.particle_share import share_beliefs
 
 FloatArray = NDArray[np.float64]
+MomentsMemo = dict[int, tuple[FloatArray, FloatArray | None]]  # per belief (by id): its particles' mean, covariance
 _JITTER = 1e-9 * np.eye(4)  # added to a covariance before its Cholesky factor
 _JITTER.flags.writeable = False
 
@@ -426,7 +427,7 @@ class ParticleEstimate:
         step_estimates([EstimateFrame(self, tracks, redraw, no_miss, frames)])
 
     def publish(self, x: FloatArray, P: FloatArray, rows: NDArray[np.bool_], covariance: bool,
-                memo: dict[int, tuple[FloatArray, FloatArray | None]] | None = None) -> None:
+                memo: MomentsMemo | None = None) -> None:
         """Put the particle estimate of ``rows`` into tracks' ``x`` (n, 5) and ``P`` (n, 5, 5), in place.
 
         ``x[:, :4]`` of those rows becomes the weighted particles' mean; with ``covariance``,

@@ -44,7 +44,7 @@ from uav_tracker.ekf import (
 from uav_tracker.ekf_config import EkfConfig
 from uav_tracker.fusion import Measurement, TeamTracker
 from uav_tracker.measurement import attitude_covariance, euler_error_axes
-from uav_tracker.particles import EstimateFrame, step_estimates
+from uav_tracker.particles import EstimateFrame, MomentsMemo, step_estimates
 
 FloatArray = NDArray[np.float64]
 
@@ -91,7 +91,7 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                 alone.append(k)
     if waiting:  # their particle estimates at once, then their tracks with them (as their own steps)
         step_estimates(waiting)
-        taken: dict[int, tuple[FloatArray, FloatArray | None]] = {}  # a shared belief's moments, taken once
+        taken: MomentsMemo = {}  # a shared belief's moments, taken once
         for k in alone:
             published = out[k]
             assert published is not None  # (set above)
@@ -135,7 +135,7 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
                 estimates.append(step)
         if estimates:  # every tracker's at once, then their tracks (the stack's copies) with it
             step_estimates(estimates)
-            moments: dict[int, tuple[FloatArray, FloatArray | None]] = {}  # a shared belief's, taken once
+            moments: MomentsMemo = {}  # a shared belief's, taken once
             for i, k in enumerate(ks):
                 published = out[k]
                 assert published is not None  # (set above for every k of the group)

@@ -40,7 +40,7 @@ from uav_tracker.measurement import (
     measurement_model,
 )
 from uav_tracker.negative_info import miss_update, standard_samples
-from uav_tracker.particles import EstimateFrame, ParticleEstimate, ParticleModel
+from uav_tracker.particles import EstimateFrame, MomentsMemo, ParticleEstimate, ParticleModel
 
 FloatArray = NDArray[np.float64]
 
@@ -184,7 +184,7 @@ class TrackBank:
         return TrackArrays(self.t_s, self.ids.copy(), x, P, self.last_seen_s.copy())
 
     def publish_estimate(self, x: FloatArray, P: FloatArray,
-                         memo: dict[int, tuple[FloatArray, FloatArray | None]] | None = None) -> None:
+                         memo: MomentsMemo | None = None) -> None:
         """Put the particle estimate into copies ``x`` (n, 5) and ``P`` (n, 5, 5) of the bank's state, in place.
 
         With the particle estimate, the tracks unseen for longer than
