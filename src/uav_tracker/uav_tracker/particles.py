@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from uav_msgs_py.geometry import linalg
 from uav_msgs_py.geometry.camera import CameraModel
 from uav_msgs_py.geometry.states import GimbalState, NavState, TrackArrays
+from uav_tracker.belief_stack import BeliefStack, stack_of
 from uav_tracker.negative_info import footprint_inside
 from uav_tracker.particle_share import share_beliefs
 
@@ -496,7 +497,7 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
     The same numbers as ``[s.estimate.step_frames(s.tracks, s.redraw, s.no_miss, s.frames) for s in
     steps]``: the estimates of the same shape, detection probability, area, turn model (Poisson
     or renewal) and times (the step's and the belief's last) are stacked (their beliefs' arrays
-    become views of the stack, kept for the next call while they hold them: :func:`_stack_of`),
+    become views of the stack, kept for the next call while they hold them: :func:`~uav_tracker.belief_stack.stack_of`),
     moved in one move of all their particles (:func:`_move_on`: with Poisson turns, each belief's own turn
     draws; renewal turns, each belief's own move), each re-drawn by its own belief (its own random
     draws, after the move's, as :meth:`ParticleBelief.anchor` takes them; a belief redrawn whole
@@ -525,7 +526,7 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
             b = beliefs[0]
             p, w, mass = b.p[None], b.w[None], b.mass[None]
         else:
-            p, v, w, mass = _stack_of(beliefs)
+            p, v, w, mass = stack_of(beliefs)
             dt = t_s - t0_s
             if b0.cfg.turn_interval_spread_s <= 0.0 and math.isfinite(t0_s) and dt > 0.0:  # one move of all
                 draws = [b._turn_draws(dt) for b in beliefs]  # each belief's own
@@ -565,36 +566,3 @@ def step_estimates(steps: Sequence[EstimateFrame]) -> None:
             s.estimate.t_s = t_s
     for s in shared:
         s.estimate.t_s = s.tracks.t_s
-
-
-@dataclass(frozen=True)
-class BeliefStack:
-    """Beliefs' ``p``, ``v``, ``w`` and ``mass`` stacked (T, ...), and the views of them each belief was left holding."""
-
-    beliefs: tuple[ParticleBelief, ...]
-    arrays: tuple[FloatArray, FloatArray, FloatArray, FloatArray]
-    views: tuple[tuple[FloatArray, FloatArray, FloatArray, FloatArray], ...]
-
-
-def _stack_of(beliefs: Sequence[ParticleBelief]) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """The beliefs' ``p``, ``v``, ``w``, ``mass`` stacked, every belief then holding views of them.
-
-    The last call's stack again when every belief still holds the views it left (the same
-    memory, so the same numbers: nothing is copied); otherwise a new stack.
-    """
-    kept = beliefs[0].stack
-    if kept is not None and kept.beliefs == tuple(beliefs) and all(
-            b.p is vp and b.v is vv and b.w is vw and b.mass is vm
-            for b, (vp, vv, vw, vm) in zip(beliefs, kept.views)):
-        return kept.arrays
-    # (a belief of an older stack left out of this one keeps holding views of that stack's arrays, and
-    # its ``stack`` the whole of them: kept alive until it is stacked again or its arrays replaced)
-    p, v, w, mass = (np.stack(a) for a in zip(*[(b.p, b.v, b.w, b.mass) for b in beliefs]))
-    views = []
-    for i, b in enumerate(beliefs):
-        b.p, b.v, b.w, b.mass = p[i], v[i], w[i], mass[i]
-        views.append((b.p, b.v, b.w, b.mass))
-    stack = BeliefStack(tuple(beliefs), (p, v, w, mass), tuple(views))
-    for b in beliefs:
-        b.stack = stack
-    return stack.arrays
