@@ -6,7 +6,8 @@ Figures (each measured in this run):
   ``realtime_factor`` = fps / 10 Hz; target at least 5,000 fps (500x real time).
 * ``team3_fps``: frames per second of ``run_team_pipeline`` on ``team3`` (three aircraft, each its
   own sensor, team tracker and decisions), per policy (:data:`TEAM_POLICIES`: ``method2`` per
-  aircraft, ``team-holdall`` and the best team policy), :data:`TEAM_DURATION_S` after a short
+  aircraft, ``team-holdall``, the best team policy before this release's and the best team policy,
+whose trackers estimate the GPS biases), :data:`TEAM_DURATION_S` after a short
   warm-up, best of 3; issue 11's goal
   is at least 1,000 fps.  ``team3_fps_cpu`` is the same in frames per CPU-second of the process
   (``time.process_time``: what other work on a shared machine takes away counts less), and
@@ -51,7 +52,7 @@ def _pipeline_fps() -> float:
 TEAM_DURATION_S = 30.0
 TEAM_WARMUP_S = 3.0
 #: ``method2`` per aircraft, ``team-holdall`` and the best team policy (README, "A team of UAVs").
-TEAM_POLICIES = ("method2", "team-holdall", "team-holdall+lookahead2+soft5+pest")
+TEAM_POLICIES = ("method2", "team-holdall", "team-holdall+lookahead2+soft5+pest", "team-holdall+lookahead2+soft5+pest+bias")
 #: Issue 11's goal for the in-process team3 run, frames per second.
 TEAM_FPS_TARGET = 1000
 
