@@ -465,11 +465,12 @@ def _planners() -> list[str]:
 
 
 def _layouts() -> list[tuple[str, str]]:
-    """``(planner, --processes)``: every planner as separate processes; method2 and holdall also
-    one process per UAV and all in one process (bringup.container)."""
+    """``(planner, --processes)``: every planner as separate processes; holdall also one process
+    per UAV and all in one process (bringup.container).  (test_graph_team.py runs the team in
+    all three layouts; each graph start costs seconds of ``make test``.)"""
     planners = _planners()
-    return [(p, "per-node") for p in planners] + [(p, layout) for layout in ("per-uav", "one")
-                                                  for p in ("method2", "holdall") if p in planners]
+    return [(p, "per-node") for p in planners] + [("holdall", layout) for layout in ("per-uav", "one")
+                                                  if "holdall" in planners]
 
 
 @pytest.mark.parametrize(("planner", "processes"), _layouts())

@@ -97,38 +97,18 @@ def test_the_team_graph_equals_the_team_pipeline(procs: list[Any], tmp_path: Pat
 
 
 @pytest.mark.parametrize(("scenario", "planner"), [("team3", "team-holdall"), ("team2", "team"),
-                                                   ("team2", "holdall"),
                                                    ("team2", "team-holdall+lookahead2+soft5+pest+bias")])
 def test_three_uavs_and_the_joint_policy_equal_the_pipeline(procs: list[Any], tmp_path: Path, scenario: str,
                                                             planner: str) -> None:
     """Three aircraft; ``team``, whose plan reads its joint choice (the planner node re-runs it);
-    a policy per aircraft with the tracker's negative information (every tracker takes the
-    misses of its own and the delivered frames, those without a detection too); and trackers that
-    estimate every aircraft's GPS bias (the tracker node's ``ekf.estimate_gps_bias``)."""
+    and trackers that estimate every aircraft's GPS bias (the tracker node's
+    ``ekf.estimate_gps_bias``).  A policy per aircraft with the tracker's negative information:
+    :func:`test_a_uav_whose_link_drops_the_graph_equals_the_pipeline`."""
     summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
     p = graph_tests._run_all(procs, "--scenario", scenario, "--seed", "1", "--planner", planner,
                              "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz))
     assert p.wait(300.0) == 0, p.stderr
     _assert_equal_to_pipeline(summary, npz, _reference(planner, scenario))
-
-
-def test_a_team_of_two_camera_ranges_equals_the_pipeline(procs: list[Any], tmp_path: Path) -> None:
-    """team2 with uav1's camera range 180 m and ``holdall`` per aircraft: each tracker node takes
-    every sender's frames' misses at the sender's range (``team.camera_ranges_m``), as in process."""
-    from uav_geoloc_sim.pipeline import run_team_pipeline
-    from uav_geoloc_sim.scenario import load_scenario
-
-    text = (Path(__file__).resolve().parent.parent / "src/uav_geoloc_sim/uav_geoloc_sim/scenarios/team2.yaml").read_text()
-    assert text.count("    east_m: 125.0 ") == 1
-    scenario = tmp_path / "team2_ranges.yaml"
-    scenario.write_text(text.replace("    east_m: 125.0 ", "    camera: {range_m: 180.0}\n    east_m: 125.0 "))
-    summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
-    p = graph_tests._run_all(procs, "--scenario", str(scenario), "--seed", "1", "--planner", "holdall",
-                             "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz))
-    assert p.wait(300.0) == 0, p.stderr
-    ref = run_team_pipeline(load_scenario(scenario), 1, "holdall", duration_s=DURATION_S, record=True)
-    assert [a.camera.range_m for a in load_scenario(scenario).aircraft] == [250.0, 180.0]
-    _assert_equal_to_pipeline(summary, npz, ref)
 
 
 def test_a_team_policy_flies_one_uav_under_its_uav_option(procs: list[Any], tmp_path: Path) -> None:
@@ -233,19 +213,28 @@ def test_link_outages_parse_and_take_a_radio_down() -> None:
 
 
 def test_a_uav_whose_link_drops_the_graph_equals_the_pipeline(procs: list[Any], tmp_path: Path) -> None:
-    """``--link-down uav1:1-3``: nothing hangs, the others go on tracking, and the graph is still
-    run_team_pipeline with the same outage, frame by frame."""
+    """``--link-down uav1:1-3`` on team2 with uav1's camera range 180 m and ``holdall`` per
+    aircraft: nothing hangs, the others go on tracking, and the graph is still run_team_pipeline
+    with the same outage, frame by frame.  Each tracker node takes the misses of its own and of
+    every delivered frame (those without a detection too) at the sender's camera range
+    (``team.camera_ranges_m``), as in process.  (One run for the three: each graph start costs
+    seconds of ``make test``.)"""
     from uav_geoloc_sim.comms import parse_outages
     from uav_geoloc_sim.pipeline import run_team_pipeline
     from uav_geoloc_sim.scenario import load_scenario
 
+    text = (Path(__file__).resolve().parent.parent / "src/uav_geoloc_sim/uav_geoloc_sim/scenarios/team2.yaml").read_text()
+    assert text.count("    east_m: 125.0 ") == 1
+    scenario = tmp_path / "team2_ranges.yaml"
+    scenario.write_text(text.replace("    east_m: 125.0 ", "    camera: {range_m: 180.0}\n    east_m: 125.0 "))
+    assert [a.camera.range_m for a in load_scenario(scenario).aircraft] == [250.0, 180.0]
     summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
-    p = graph_tests._run_all(procs, "--scenario", "team2", "--seed", "1", "--planner", "team-holdall",
+    p = graph_tests._run_all(procs, "--scenario", str(scenario), "--seed", "1", "--planner", "holdall",
                              "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz),
                              "--link-down", "uav1:1-3")
     assert p.wait(300.0) == 0, p.stderr
     outages = parse_outages("uav1:1-3", ["uav0", "uav1"])
-    ref = run_team_pipeline(load_scenario("team2"), 1, "team-holdall", duration_s=DURATION_S, record=True,
+    ref = run_team_pipeline(load_scenario(scenario), 1, "holdall", duration_s=DURATION_S, record=True,
                             outages=outages)
     assert ref.comms["dropped"] > 0
     _assert_equal_to_pipeline(summary, npz, ref)

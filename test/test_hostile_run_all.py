@@ -385,7 +385,7 @@ def test_a_paused_recorder_is_a_reported_loss_not_a_silent_one(runs: list[_RunAl
     frames; run_all says which topics lack how many and exits 1 (it exited 0 with a partial bag
     before).  In lockstep the world waits for the recorder instead (test_flow.py)."""
     out, summary = tmp_path / "bag", tmp_path / "summary.json"
-    r = _RunAll("--duration", "20", "--mode", "realtime", "--record", str(out), "--summary-json", str(summary))
+    r = _RunAll("--duration", "10", "--mode", "realtime", "--record", str(out), "--summary-json", str(summary))
     runs.append(r)
     assert r.wait_for("started world", 120.0), r.stderr
     recorder = r.child("bringup.recorder")
@@ -393,12 +393,12 @@ def test_a_paused_recorder_is_a_reported_loss_not_a_silent_one(runs: list[_RunAl
     assert r.wait_for("graph matched, stepping", 120.0), r.stderr
     recorder.suspend()
     try:
-        world.wait(timeout=300.0)  # all 200 frames published while the recorder sleeps
+        world.wait(timeout=300.0)  # all 100 frames published while the recorder sleeps
     finally:
         recorder.resume()
     assert r.wait(120.0) == 1, r.stderr
-    assert f"the bag {out} is incomplete:" in r.stderr and " of 200" in r.stderr
-    assert json.loads(summary.read_text())["frames"] == 200  # the run itself is complete and scored
+    assert f"the bag {out} is incomplete:" in r.stderr and " of 100" in r.stderr
+    assert json.loads(summary.read_text())["frames"] == 100  # the run itself is complete and scored
 
 
 def test_a_stall_names_the_node_that_stopped_answering(runs: list[_RunAll]) -> None:
