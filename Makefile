@@ -16,7 +16,7 @@ PKG_FILES  := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/
 # tf2_msgs (TFMessage only): an ament_cmake interface package built into the venv (no wheel exists)
 TF2_MSGS   := src/tf2_msgs/package.xml src/tf2_msgs/CMakeLists.txt src/tf2_msgs/msg/TFMessage.msg
 TF2_BUILD  := $(VENV)/build/tf2_msgs
-LINT_PATHS := $(wildcard src bench test)
+LINT_PATHS := $(wildcard src bench test examples)
 
 # --- environment of every recipe (see README.md, "Set-up notes") ---
 # Fast DDS, the one RMW the wheels ship.

@@ -25,6 +25,8 @@ RADIUS_M, LEAD_RAD = 150.0, 0.6
 
 
 class CirclePlanner(Node):
+    """Sends a goal on the 150 m circle round the origin, a little ahead of the UAV, per tracks message."""
+
     def __init__(self) -> None:
         super().__init__("circle_planner", namespace=topics.uav_namespace())  # -r __ns:=/uav1 moves it
         self.nav = None
@@ -33,9 +35,11 @@ class CirclePlanner(Node):
         self.create_subscription(PointCloud2, topics.TRACKS, self.on_tracks, DATA_QOS)
 
     def on_nav(self, msg: Odometry) -> None:
+        """Keeps the latest navigation solution."""
         self.nav = nav_from_msg(msg)
 
     def on_tracks(self, msg: PointCloud2) -> None:
+        """One goal per tracks message, stamped like it (the lockstep world waits for it)."""
         n, e = (0.0, 0.0) if self.nav is None else self.nav.p_ned_m[:2]
         bearing = math.atan2(e, n) + LEAD_RAD  # a point ahead on the circle: fly round it
         goal = [RADIUS_M * math.cos(bearing), RADIUS_M * math.sin(bearing), 0.0]
@@ -43,6 +47,7 @@ class CirclePlanner(Node):
 
 
 def main() -> None:
+    """Runs the node until Ctrl-C or the graph's shutdown."""
     rclpy.init()
     node = CirclePlanner()
     try:
