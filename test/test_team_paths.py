@@ -8,6 +8,7 @@ from uav_geoloc_sim.scenario import load_scenario
 from uav_msgs_py.geometry.states import NavState, TrackArrays
 from uav_planner.paths import Method2Planner
 from uav_planner.team import (
+    SharedAssignments,
     TeamPathPlanner,
     assign_groups,
     farthest_point_seeds,
@@ -58,6 +59,28 @@ def test_two_aircraft_two_separated_clusters_each_gets_one_cluster(uavs, expecte
     tr = _tracks(_WEST + _EAST)
     a = team_assignment(tr, np.array(uavs), np.array([13.0, 13.0]), 1.0)
     assert [sorted(ids.tolist()) for ids in a.ids_of_uav] == [list(e) for e in expected]
+
+
+def test_shared_assignments_compute_once_per_inputs_and_equal_team_assignment():
+    tr = _tracks(_WEST + _EAST, v_ne=[[1.0, 0.5]] * 5)
+    uavs, speeds = np.array([[0.0, -100.0], [0.0, 100.0]]), np.array([13.0, 13.0])
+    shared = SharedAssignments(size=2)
+    a = shared.assignment(tr, uavs, speeds, 1.0)
+    own = team_assignment(tr, uavs, speeds, 1.0)
+    assert [x.tobytes() for x in a.ids_of_uav] == [x.tobytes() for x in own.ids_of_uav]
+    assert a.centroids_ne_m.tobytes() == own.centroids_ne_m.tobytes()
+    # another aircraft's copy of the same inputs: the same result, which none may change
+    same = TrackArrays(tr.t_s, tr.ids.copy(), tr.x.copy(), tr.P.copy(), tr.last_seen_s.copy())
+    assert shared.assignment(same, uavs.copy(), speeds.copy(), 1.0) is a
+    with pytest.raises(ValueError):
+        a.labels[0] = 1
+    # any input a bit off, or another previous assignment: computed anew
+    moved = tr.x.copy()
+    moved[0, 2] = np.nextafter(moved[0, 2], np.inf)
+    b = shared.assignment(TrackArrays(tr.t_s, tr.ids, moved, tr.P, tr.last_seen_s), uavs, speeds, 1.0)
+    assert b is not a
+    assert shared.assignment(tr, uavs, speeds, 1.0, previous=b) is not a
+    assert shared.assignment(tr, uavs[::-1].copy(), speeds, 1.0) is not a
 
 
 def test_kmeans_is_deterministic_and_recovers_separated_clusters():

@@ -209,6 +209,48 @@ def team_assignment(tracks: TrackArrays, uav_ne_m: FloatArray, speeds_mps: Float
     return TeamAssignment(labels, centroids, group, ids)
 
 
+def _bits(a: NDArray[Any]) -> tuple[str, tuple[int, ...], bytes]:
+    """An array's dtype, shape and bytes: equal for two arrays equal to the bit."""
+    return a.dtype.str, a.shape, a.tobytes()
+
+
+class SharedAssignments:
+    """The last few :func:`team_assignment` results by their inputs, to the bit.
+
+    Every aircraft of a team computes the team's assignment from its own tracks and the
+    navigation solutions it knows; over a perfect link those inputs are the same for every
+    aircraft (the ids, the position and velocity estimates, the aircraft's positions, the last
+    assignment's centroids), and so is the assignment.  :meth:`assignment` computes it once and
+    hands the same (read-only) result to every later call whose inputs are the same bits: an
+    aircraft's assignment is always the one it would have computed itself.
+
+    Args:
+        size: how many results are kept (the latest).
+    """
+
+    def __init__(self, size: int = 4) -> None:
+        self.size = int(size)
+        self._done: list[tuple[tuple[object, ...], TeamAssignment]] = []
+
+    def assignment(self, tracks: TrackArrays, uav_ne_m: FloatArray, speeds_mps: FloatArray, horizon_s: float,
+                   previous: TeamAssignment | None = None) -> TeamAssignment:
+        """:func:`team_assignment` of these arguments, computed or, for inputs an earlier call had, its result."""
+        key = (_bits(tracks.ids), _bits(tracks.x[:, 0:4]), _bits(np.asarray(uav_ne_m)), _bits(np.asarray(speeds_mps)),
+               float(horizon_s), None if previous is None else _bits(previous.centroids_ne_m))
+        for key_d, done in self._done:
+            if key_d == key:
+                return done
+        out = team_assignment(tracks, uav_ne_m, speeds_mps, horizon_s, previous)
+        for a in (out.labels, out.centroids_ne_m, out.group_of_uav, *out.ids_of_uav):
+            a.flags.writeable = False  # one result for several aircraft: none may change it
+        self._done = [*self._done[1 - self.size:], (key, out)] if self.size > 1 else [(key, out)]
+        return out
+
+
+#: The assignments of the in-process team (:class:`uav_planner.team_policies.TeamHoldAll`'s aircraft).
+SHARED_ASSIGNMENTS = SharedAssignments()
+
+
 def _subset(tracks: TrackArrays, ids: IntArray) -> TrackArrays:
     keep = np.isin(tracks.ids, ids)
     return TrackArrays(tracks.t_s, tracks.ids[keep], tracks.x[keep], tracks.P[keep], tracks.last_seen_s[keep])

@@ -70,7 +70,7 @@ from uav_planner.policy import (
     make_policy,
     register_team,
 )
-from uav_planner.team import TeamAssignment, TeamPathPlanner, team_assignment
+from uav_planner.team import SHARED_ASSIGNMENTS, TeamAssignment, TeamPathPlanner
 from uav_planner.team_gimbal import TeamDwgMpcManager
 
 
@@ -184,7 +184,8 @@ class TeamHoldAll(AircraftPolicy):
             return tracks
         if t_s >= self._next_s - 1e-9 or self.assignment is None:
             uav_ne = np.array([nav.p_ned_m[:2] for nav in navs])
-            self.assignment = team_assignment(tracks, uav_ne, self._speeds, self.period_s, self.assignment)
+            # the team's assignment: every aircraft computes it, one computation for the same inputs
+            self.assignment = SHARED_ASSIGNMENTS.assignment(tracks, uav_ne, self._speeds, self.period_s, self.assignment)
             self._next_s = t_s + self.period_s
         last = self._last
         if last is not None and last[0] is tracks and last[3] is self.assignment and self.reach_m is None:
