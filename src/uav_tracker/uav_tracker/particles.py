@@ -148,16 +148,23 @@ class ParticleBelief:
     def _draw(self, rows: NDArray[np.bool_], tracks: TrackArrays, t_s: float) -> None:
         """:meth:`anchor`'s draw of ``rows``' particles from their tracks, the belief moved to ``t_s``
         (or about to be redrawn whole: then unmoved or moved, the same)."""
-        # the rows redrawn: all of them by a slice (views, not fancy-indexed copies: the same numbers)
-        flat = np.flatnonzero(rows)
+        # the rows redrawn: a run of neighbouring rows (all of them, or one) by a slice (views, not
+        # fancy-indexed copies: the same numbers)
+        flat = rows.nonzero()[0]
         r = int(flat.size)
-        idx: slice | NDArray[np.int64] = slice(None) if r == rows.shape[0] else flat
+        idx: slice | NDArray[np.intp] = flat
+        if r and int(flat[-1]) - int(flat[0]) == r - 1:
+            idx = slice(int(flat[0]), int(flat[0]) + r)
         if r:
             K = self.p.shape[1]
             P = tracks.P[idx, :4, :4]
-            L = linalg.cholesky(0.5 * (P + P.transpose(0, 2, 1)) + _JITTER)
+            S = P + P.transpose(0, 2, 1)  # 0.5 (P + P^T) + jitter, in place
+            S *= 0.5
+            S += _JITTER
+            L = linalg.cholesky(S)
             z = self.rng.standard_normal((r, K, 4))
-            x = tracks.x[idx, None, :4] + _factor_times(L, z)
+            x = _factor_times(L, z)
+            x += tracks.x[idx, None, :4]  # the mean plus the draws (the same sums)
             self.p[idx], self.v[idx] = x[..., :2], x[..., 2:4]
             self.w[idx] = 1.0 / K
             self.mass[idx] = 1.0
