@@ -55,6 +55,10 @@ _SKEW_TAKE = np.array([0, 6, 2, 3, 0, 4, 5, 1, 0])
 
 def _skew(v: FloatArray) -> FloatArray:
     """``[v]_x``, the cross-product matrix, batched: ``[v]_x w = v x w``."""
+    if v.shape == (1, 3):  # one vector (a row of its own): its entries and their negations as Python floats, the same numbers
+        v0, v1, v2 = v[0].tolist()
+        one: FloatArray = np.array([[[0.0, -v2, v1], [v2, 0.0, -v0], [-v1, v0, 0.0]]])
+        return one
     u = np.concatenate([np.zeros(v.shape[:-1] + (1,)), v, -v], axis=-1)
     S: FloatArray = u[..., _SKEW_TAKE].reshape(v.shape[:-1] + (3, 3))
     return S
