@@ -139,8 +139,9 @@ class TeamBias:
         a = math.exp(-dt_s / self.tau_s)
         self.mean = a * self.mean
         cov = (a * a) * self.cov
+        driven = (1.0 - a * a) * self.steady  # every block's, the same numbers
         for k in range(self.n_uavs):
-            cov[3 * k:3 * k + 3, 3 * k:3 * k + 3] += (1.0 - a * a) * self.steady
+            cov[3 * k:3 * k + 3, 3 * k:3 * k + 3] += driven
         self.cov = cov
 
     def copy(self) -> TeamBias:
@@ -300,9 +301,10 @@ class SharedUpdates:
         for cfg_d, sender_d, nav_d, key_d, (x_k, P_k, C_k, mean, cov, nis), reset in self._done:
             if sender_d == sender and nav_d is nav and key_d == key and (cfg_d is cfg or cfg_d == cfg):
                 x[:, KIN], P[:, KIN, KIN], C[:, KIN] = x_k, P_k, C_k
-                r = rows[reset]  # the maneuver gate's resets dropped their velocity rows and columns
-                P[r, VN:VE + 1, LR] = 0.0
-                P[r, LR, VN:VE + 1] = 0.0
+                if reset.any():  # the maneuver gate's resets dropped their velocity rows and columns
+                    r = rows[reset]
+                    P[r, VN:VE + 1, LR] = 0.0
+                    P[r, LR, VN:VE + 1] = 0.0
                 bias.mean, bias.cov = mean.copy(), cov.copy()
                 return nis.copy(), reset.copy()
         nis, reset = estimated_rows_update(cfg, x, P, C, bias, sender, nav, rows, los_ned)
