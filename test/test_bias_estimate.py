@@ -11,7 +11,7 @@ import pytest
 from uav_geoloc_sim.components import ekf_config, make_cues, make_team, make_track_bank
 from uav_geoloc_sim.pipeline import run_team_pipeline
 from uav_geoloc_sim.scenario import load_scenario
-from uav_msgs_py.geometry.states import NavState
+from uav_msgs_py.geometry.states import Detections, NavState
 from uav_tracker.bias_estimate import SharedUpdates, TeamBias, estimated_rows_update
 from uav_tracker.consider import ground_terms, predicted_los
 from uav_tracker.fusion import Measurement, TeamTracker
@@ -173,6 +173,21 @@ def test_a_footprint_is_cut_from_the_senders_corrected_position() -> None:
     assert tracker.nav_of(m).t_s == m.nav.t_s and tracker.nav_of(m).yaw_rad == m.nav.yaw_rad
     consider, m = _team_tracker({})
     assert consider.bias is None and consider.nav_of(m) is m.nav
+
+
+def test_a_measurement_is_selected_once_per_track_ids() -> None:
+    """Every tracker whose bank has the same ids reads one selection of a measurement, the bank's own."""
+    tracker, m = _team_tracker({"estimate_gps_bias": True})
+    other, _ = _team_tracker({})
+    b = tracker.bank
+    # a frame of uav1 that sees the first track at the image centre (and an unknown id)
+    dets = Detections(m.nav.t_s, np.array([b.ids[0], 10**6]), np.zeros((2, 2)))
+    m = Measurement(0, 1, dets, m.nav, dataclasses.replace(m.gimbal, usable=True))
+    rows, los, rejected = m.selected_by(b)
+    want = b.select(m.detections, m.nav, m.gimbal, m.los_ned(b.focal_px))
+    assert rows.tolist() == [0] and rejected == 1
+    assert same_bits(rows, want[0]) and same_bits(los, want[1]) and rejected == want[2]
+    assert m.selected_by(other.bank)[0] is rows
 
 
 @pytest.mark.parametrize("sigma", [(0.0, 0.0, 0.0), (4.9, 4.9, 0.0)], ids=["none", "one-axis-zero"])

@@ -108,6 +108,7 @@ from uav_msgs_py.geometry.states import (
     GimbalState,
     NavState,
     TrackArrays,
+    ids_key,
 )
 from uav_tracker.bias_estimate import SharedUpdates, TeamBias, estimated_rows_update
 from uav_tracker.consider import (
@@ -144,6 +145,8 @@ class Measurement:
     gimbal: GimbalState
     _los: dict[float, FloatArray] = field(default_factory=dict, init=False, repr=False, compare=False)
     _corrected: dict[bytes, NavState] = field(default_factory=dict, init=False, repr=False, compare=False)
+    _selected: dict[tuple[bytes, float], tuple[NDArray[np.int64], FloatArray, int]] = field(
+        default_factory=dict, init=False, repr=False, compare=False)
 
     def los_ned(self, focal_px: float) -> FloatArray:
         """The detections' unit lines of sight in NED (``los_inertial``), computed once per focal length.
@@ -157,6 +160,19 @@ class Measurement:
                                gimbal.azimuth_rad, gimbal.elevation_rad)
             self._los[focal_px] = los
         return los
+
+    def selected_by(self, bank: TrackBank) -> tuple[NDArray[np.int64], FloatArray, int]:
+        """``bank.select`` of its detections (rows, lines of sight, rejected), made once per track ids
+        and focal length: what a bank selects depends on nothing else of it.
+
+        Every tracker whose bank has the same ids reads the same arrays (not to be changed).
+        """
+        key = (ids_key(bank.ids), bank.focal_px)
+        out = self._selected.get(key)
+        if out is None:
+            out = bank.select(self.detections, self.nav, self.gimbal, self.los_ned(bank.focal_px))
+            self._selected[key] = out
+        return out
 
     def nav_less(self, bias: FloatArray) -> NavState:
         """Its navigation solution with the position less ``bias`` (3,), made once per bias to the bit.
@@ -383,7 +399,7 @@ class TeamTracker:
         is carried through the update as ``(I - K H) P_xk``.
         """
         b = self.bank
-        rows, los, rejected = b.select(m.detections, m.nav, m.gimbal, m.los_ned(b.focal_px))
+        rows, los, rejected = m.selected_by(b)
         bias, others = self._biases(m.sender)
         b.rejected += rejected
         if rows.shape[0] == 0:
@@ -406,7 +422,7 @@ class TeamTracker:
         ``shared`` when given), and put back."""
         b = self.bank
         assert self.bias is not None and b.P_xb is not None
-        rows, los, rejected = b.select(m.detections, m.nav, m.gimbal, m.los_ned(b.focal_px))
+        rows, los, rejected = m.selected_by(b)
         b.rejected += rejected
         if rows.shape[0] == 0:
             return
