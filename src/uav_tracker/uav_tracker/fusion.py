@@ -162,11 +162,9 @@ class Measurement:
         return los
 
     def selected_by(self, bank: TrackBank) -> tuple[NDArray[np.int64], FloatArray, int]:
-        """``bank.select`` of its detections (rows, lines of sight, rejected), made once per track ids
-        and focal length: what a bank selects depends on nothing else of it.
-
-        Every tracker whose bank has the same ids reads the same arrays (not to be changed).
-        """
+        """``bank.select`` of its detections (rows, lines of sight, rejected), made once per track ids and
+        focal length (what a bank selects depends on nothing else of it): every tracker whose bank has
+        the same ids reads the same arrays (not to be changed)."""
         key = (ids_key(bank.ids), bank.focal_px)
         out = self._selected.get(key)
         if out is None:
