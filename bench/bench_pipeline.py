@@ -5,9 +5,11 @@ Figures (each measured in this run):
 * ``pipeline_fps``: frames per second of ``run_pipeline`` on ``paper`` (100 s, best of 3), and
   ``realtime_factor`` = fps / 10 Hz; target at least 5,000 fps (500x real time).
 * ``team3_fps``: frames per second of ``run_team_pipeline`` on ``team3`` (three aircraft, each its
-  own sensor, team tracker and decisions), per policy (:data:`TEAM_POLICIES`: ``method2`` per
-  aircraft, ``team-holdall``, the best team policy before this release's and the best team policy,
-whose trackers estimate the GPS biases), :data:`TEAM_DURATION_S` after a short
+  own sensor, team tracker and decisions), per policy (:data:`TEAM_POLICIES`: ``none``, the
+  floor: the world, the sensors, the link, the trackers predicting and the scoring, no camera
+  and no decision; ``method2`` per aircraft, ``team-holdall``, the best team policy before this
+  release's and the best team policy, whose trackers estimate the GPS biases),
+  :data:`TEAM_DURATION_S` after a short
   warm-up, best of 3; issue 11's goal
   is at least 1,000 fps.  ``team3_fps_cpu`` is the same in frames per CPU-second of the process
   (``time.process_time``: what other work on a shared machine takes away counts less), and
@@ -51,8 +53,10 @@ def _pipeline_fps() -> float:
 #: The team runs' length, s (and their warm-up's).
 TEAM_DURATION_S = 30.0
 TEAM_WARMUP_S = 3.0
-#: ``method2`` per aircraft, ``team-holdall`` and the best team policy (README, "A team of UAVs").
-TEAM_POLICIES = ("method2", "team-holdall", "team-holdall+lookahead2+soft5+pest", "team-holdall+lookahead2+soft5+pest+bias")
+#: The floor (``none``), ``method2`` per aircraft, ``team-holdall`` and the best team policies
+#: (README, "A team of UAVs").
+TEAM_POLICIES = ("none", "method2", "team-holdall", "team-holdall+lookahead2+soft5+pest",
+                 "team-holdall+lookahead2+soft5+pest+bias")
 #: Issue 11's goal for the in-process team3 run, frames per second.
 TEAM_FPS_TARGET = 1000
 
