@@ -14,6 +14,7 @@ from uav_msgs_py.geometry.camera import (
     los_body_from_camera,
     los_camera_from_pixels,
     pixels_from_camera_point,
+    seen_in_view,
 )
 from uav_msgs_py.geometry.ground import (
     GeolocationError,
@@ -144,6 +145,21 @@ def test_in_view_edges_and_range():
     pts = np.array([[0.0, 0.0, 100.0], [0.99 * t * 100, 0.0, 100.0], [1.01 * t * 100, 0.0, 100.0],
                     [0.0, 0.0, -100.0], [0.0, 0.0, 251.0], [0.0, 0.99 * t * 100, 100.0]])
     np.testing.assert_array_equal(in_view(pts, CAM), [True, True, False, False, False, True])
+
+
+def test_seen_in_view_is_in_view_or_none_when_nothing_is_seen():
+    """The few points' test on Python floats and the array test agree to the point, boundaries included."""
+    rng = np.random.default_rng(2)
+    t = math.tan(CAM.half_fov_rad)
+    for m in (1, 5, 16, 17, 40):
+        for _ in range(50):
+            z = rng.choice([-50.0, 0.0, 100.0, 200.0, 260.0], size=m)
+            pts = np.stack([rng.choice([-1.0, 0.5, 1.0, 1.5], size=m) * t * z, rng.uniform(-1.5, 1.5, m) * t * z, z], axis=1)
+            ok = in_view(pts, CAM)
+            array_test = in_view(np.concatenate([pts, np.zeros((20, 3))]), CAM)[:m]  # more than a few points
+            np.testing.assert_array_equal(ok, array_test)
+            seen = seen_in_view(pts, CAM)
+            assert (seen is None) == (not ok.any()) and (seen is None or np.array_equal(seen, ok))
 
 
 def _random_pointing(rng):

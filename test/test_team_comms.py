@@ -41,6 +41,18 @@ def test_perfect_link_delivers_everything_at_once_and_never_to_the_sender():
     assert heard_by_each(heard[0], 2) == each[:2] and heard_by(heard[0], 5) == heard_by(heard[0], -1) == {}
 
 
+@pytest.mark.parametrize("latency", [0, 2])
+def test_the_perfect_links_shortcut_delivers_what_the_masks_would(latency):
+    """Unlimited range and no drop skip the masks: the deliveries, counts and draws of a range no pair exceeds."""
+    out = []
+    for cfg in (CommsConfig(latency_frames=latency), CommsConfig(range_m=1e7, latency_frames=latency)):
+        model = CommsModel(cfg, 3, np.random.default_rng(4))
+        sends = [dict(_all_send(3, f), nav=[f, None, f]) for f in range(6)]
+        heard = [model.step(f, _P3, sends[f], np.array([True, f != 3, True]) if f >= 3 else None) for f in range(6)]
+        out.append((heard, dict(model.stats), model.rng.random()))
+    assert out[0] == out[1] and out[0][1]["delivered"] > 0
+
+
 def test_deterministic_under_a_seed_and_independent_of_the_traffic():
     cfg = CommsConfig(drop_probability=0.3)
     _, a = _run(cfg, 50, seed=11)

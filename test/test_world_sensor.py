@@ -7,7 +7,7 @@ import pytest
 
 from uav_geoloc_sim.components import make_sensor, make_world
 from uav_geoloc_sim.scenario import load_scenario
-from uav_geoloc_sim.sensor import gimbal_command_angles, optical_axis_inertial
+from uav_geoloc_sim.sensor import gimbal_command_angles, gimbal_p_control, optical_axis_inertial
 from uav_geoloc_sim.world import course_command, roll_command
 from uav_planner.policy import ground_point
 
@@ -63,12 +63,52 @@ def test_command_angles_point_the_axis_at_the_point(paper):
     np.testing.assert_allclose(axis, los, atol=1e-12)
 
 
+def test_gimbal_step_is_eq6_of_both_angles_to_the_bit(paper):
+    """CameraGimbal.step writes gimbal_p_control out (its factor once): the same angles."""
+    world, rngs = make_world(paper, seed=6)
+    sensor = make_sensor(paper, rngs)
+    rng = np.random.default_rng(1)
+    for k in range(200):
+        truth = world.uav.truth()
+        if k % 20 == 0:
+            sensor.command(np.array([*rng.uniform(-300.0, 300.0, 2), 0.0]), truth)
+        az_c, el_c = gimbal_command_angles(sensor.poi_ned_m, truth)
+        k_g = paper.gimbal.gain_per_s
+        az = gimbal_p_control(sensor.azimuth_rad, az_c, k_g, paper.dt_s, wrap=True)
+        el = gimbal_p_control(sensor.elevation_rad, el_c, k_g, paper.dt_s, wrap=False)
+        sensor.step(truth, paper.dt_s)
+        assert (sensor.azimuth_rad, sensor.elevation_rad) == (az, el)
+        world.uav.step(np.array([100.0, 50.0, 0.0]), paper.dt_s)
+
+
 def test_course_and_roll_commands():
     assert course_command(0.0, 0.0, 0.0, 10.0) == pytest.approx(math.pi / 2)  # goal due east
     bank = math.radians(45)
     assert roll_command(math.pi, 0.0, 1.0, bank) == pytest.approx(bank) or roll_command(math.pi, 0.0, 1.0, bank) == pytest.approx(-bank)
     assert roll_command(0.1, 0.0, 1.0, bank) == pytest.approx(0.1)
     assert roll_command(-3.0, 3.0, 1.0, bank) == pytest.approx(min(bank, 2 * math.pi - 6.0))
+
+
+def test_uav_step_is_its_sub_steps_of_the_course_and_roll_commands_to_the_bit(paper):
+    """UavKinematics.step writes the commands out: the same numbers as the sub-steps with the functions."""
+    world, _ = make_world(paper, seed=5)
+    uav, cfg = world.uav, paper.uav
+    bank, h = math.radians(cfg.bank_limit_deg), paper.dt_s / uav.substeps
+    rng = np.random.default_rng(3)
+    for k in range(300):
+        goal = None if k % 7 == 3 else np.array([*rng.uniform(-400.0, 400.0, 2), 0.0])
+        s = uav.state
+        pn, pe, psi, phi = s.p_n_m, s.p_e_m, s.yaw_rad, s.roll_rad
+        for _ in range(uav.substeps):
+            phi_c = 0.0 if goal is None else roll_command(course_command(pn, pe, goal[0], goal[1]), psi,
+                                                          cfg.course_gain, bank)
+            pn += h * cfg.speed_mps * math.cos(psi)
+            pe += h * cfg.speed_mps * math.sin(psi)
+            psi += h * 9.81 * math.tan(phi) / cfg.speed_mps
+            phi += h * cfg.roll_gain_per_s * (phi_c - phi)
+        uav.step(goal, paper.dt_s)
+        assert (uav.state.p_n_m, uav.state.p_e_m, uav.state.roll_rad) == (pn, pe, phi)
+        assert uav.state.yaw_rad == (psi + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def test_uav_flies_at_constant_speed_and_altitude_and_respects_the_bank_limit(paper):

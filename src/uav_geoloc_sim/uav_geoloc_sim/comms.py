@@ -127,6 +127,11 @@ class CommsModel:
         self.stats = {"sent": 0, "delivered": 0, "dropped": 0, "out_of_range": 0}
         self._queue: deque[tuple[int, Delivery]] = deque()
         self._last_frame: int | None = None
+        self._kind_set = frozenset(self.kinds)
+        # every other aircraft of each sender, and whether the link delivers every message sent
+        # whatever its draws (unlimited range, no drop: ``u >= 0`` for every u in [0, 1))
+        self._others = [[j for j in range(self.n_uavs) if j != i] for i in range(self.n_uavs)]
+        self._perfect = math.isinf(cfg.range_m) and cfg.drop_probability <= 0.0
 
     @property
     def pending(self) -> int:
@@ -162,19 +167,26 @@ class CommsModel:
         p = np.asarray(p_ned_m, dtype=float)
         if p.shape != (n, 3):
             raise ValueError(f"positions must have shape ({n}, 3), got {p.shape}")
-        unknown = set(outgoing) - set(self.kinds)
-        if unknown:
+        if not self._kind_set.issuperset(outgoing):
+            unknown = set(outgoing) - self._kind_set
             raise ValueError(f"unknown message kinds {sorted(unknown)}; the link carries {self.kinds}")
         u = self.rng.random((len(self.kinds), n, n))
-        in_range = link_in_range(p, self.cfg.range_m)
-        ok = delivery_mask(in_range, u, self.cfg.drop_probability,
-                           None if link_up is None else np.asarray(link_up, dtype=bool))
+        up = None if link_up is None else np.asarray(link_up, dtype=bool)
+        # a perfect link with every radio up: every message reaches every other aircraft (the
+        # masks below would be all true off the diagonal), so they are not built
+        perfect = self._perfect and up is None
+        in_range_l: list[list[bool]] = []
+        ok_l: list[list[list[bool]]] = []
+        if not perfect:
+            in_range = link_in_range(p, self.cfg.range_m)
+            ok = delivery_mask(in_range, u, self.cfg.drop_probability, up)
+            in_range_l, ok_l = in_range.tolist(), ok.tolist()  # Python lists: cheaper to read one by one
         sent_frame = int(frame)
         due = sent_frame + self.cfg.latency_frames
-        in_range_l, ok_l = in_range.tolist(), ok.tolist()  # Python lists: cheaper to read one by one
         # due now with nothing in flight (no latency): heard at once, in the order sent
         out: list[Delivery] = []
         now: list[Delivery] | None = out if due <= sent_frame and not self._queue else None
+        queue = self._queue
         sent = out_of_range = dropped = 0
         for k, kind in enumerate(self.kinds):
             msgs = outgoing.get(kind)
@@ -182,11 +194,18 @@ class CommsModel:
                 continue
             if len(msgs) != n:
                 raise ValueError(f"outgoing[{kind!r}] needs one entry per aircraft ({n}), got {len(msgs)}")
-            ok_k = ok_l[k]
             for i, payload in enumerate(msgs):
                 if payload is None:
                     continue
-                in_range_i, ok_i = in_range_l[i], ok_k[i]
+                if perfect:
+                    others = self._others[i]
+                    sent += len(others)
+                    if now is not None:
+                        now += [Delivery(sent_frame, kind, i, j, payload) for j in others]
+                    else:
+                        queue += [(due, Delivery(sent_frame, kind, i, j, payload)) for j in others]
+                    continue
+                in_range_i, ok_i = in_range_l[i], ok_l[k][i]
                 for j in range(n):
                     if j == i:
                         continue
@@ -198,7 +217,7 @@ class CommsModel:
                     elif now is not None:
                         now.append(Delivery(sent_frame, kind, i, j, payload))
                     else:
-                        self._queue.append((due, Delivery(sent_frame, kind, i, j, payload)))
+                        queue.append((due, Delivery(sent_frame, kind, i, j, payload)))
         stats = self.stats
         stats["sent"] += sent
         stats["out_of_range"] += out_of_range

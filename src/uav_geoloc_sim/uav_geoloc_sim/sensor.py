@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_geoloc_sim.scenario import GimbalConfig
-from uav_msgs_py.geometry.camera import CameraModel, in_view, pixels_from_camera_point
+from uav_msgs_py.geometry.camera import CameraModel, pixels_from_camera_point, seen_in_view
 from uav_msgs_py.geometry.pointing import is_pose_change, pose_change_threshold_rad
 from uav_msgs_py.geometry.rotations import (
     R_inertial_to_body,
@@ -109,6 +109,7 @@ class CameraGimbal:
         self.poi_ned_m: FloatArray | None = None
         self.busy_until_s = -math.inf
         self._threshold_rad = pose_change_threshold_rad(camera.fov_rad, cfg.slew_threshold_fov_fraction)
+        self._p_factors: dict[tuple[float, float], float] = {}  # gimbal_p_control's 1 - exp(-k dt), by (k, dt)
 
     def usable(self, t_s: float) -> bool:
         """Whether a frame taken at ``t_s`` is usable (no pose change under way)."""
@@ -151,9 +152,13 @@ class CameraGimbal:
         if self.poi_ned_m is None:
             return
         az_c, el_c = gimbal_command_angles(self.poi_ned_m, truth)
-        k = self.cfg.gain_per_s
-        self.azimuth_rad = gimbal_p_control(self.azimuth_rad, az_c, k, dt_s, wrap=True)
-        self.elevation_rad = gimbal_p_control(self.elevation_rad, el_c, k, dt_s, wrap=False)
+        # gimbal_p_control of both angles (the azimuth the shortest way round), its factor once per step size
+        key = (self.cfg.gain_per_s, dt_s)
+        f = self._p_factors.get(key)
+        if f is None:
+            f = self._p_factors[key] = 1.0 - math.exp(-key[0] * dt_s)
+        self.azimuth_rad += ((az_c - self.azimuth_rad + math.pi) % (2.0 * math.pi) - math.pi) * f
+        self.elevation_rad += (el_c - self.elevation_rad) * f
 
     def observe(self, truth: NavState, targets: TargetTruth) -> tuple[Detections, GimbalState]:
         """Detections of the targets in view (with pixel noise) and the encoder reading.
@@ -167,9 +172,9 @@ class CameraGimbal:
             gimbal state then says ``usable=False``).
         """
         t = truth.t_s
-        usable = self.usable(t)
-        enc = self.encoder_sigma_rad * self.encoder_rng.standard_normal(2)
-        gimbal = GimbalState(t, self.azimuth_rad + float(enc[0]), self.elevation_rad + float(enc[1]), usable)
+        usable = t >= self.busy_until_s - 1e-9  # self.usable(t)
+        enc_az, enc_el = (self.encoder_sigma_rad * self.encoder_rng.standard_normal(2)).tolist()
+        gimbal = GimbalState(t, self.azimuth_rad + enc_az, self.elevation_rad + enc_el, usable)
         if not usable or targets.ids.shape[0] == 0:
             return Detections(t, np.zeros(0, dtype=np.int64), np.zeros((0, 2))), gimbal
         R_i_c = R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad,
@@ -177,8 +182,8 @@ class CameraGimbal:
         # camera coordinates of the targets: R_i^c (p_target - p_uav), p_target on the ground
         p_cam = targets.p_ne_m @ R_i_c[:, :2].T
         p_cam -= R_i_c @ truth.p_ned_m
-        seen = in_view(p_cam, self.camera)
-        if not seen.any():  # most frames: no target in view (no pixel noise drawn either way)
+        seen = seen_in_view(p_cam, self.camera)
+        if seen is None:  # most frames: no target in view (no pixel noise drawn either way)
             return Detections(t, targets.ids[:0].copy(), np.zeros((0, 2))), gimbal
         eps = pixels_from_camera_point(p_cam[seen], self.camera.focal_px)
         eps = eps + self.camera.pixel_sigma_px * self.pixel_rng.standard_normal(eps.shape)

@@ -140,22 +140,37 @@ class UavKinematics:
         return NavState(self.t_s, np.array([s.p_n_m, s.p_e_m, s.p_d_m]), v, s.roll_rad, 0.0, s.yaw_rad)
 
     def step(self, goal_ned_m: FloatArray | None, dt_s: float) -> None:
-        """Fly for ``dt_s`` toward ``goal_ned_m`` (or straight on with wings level when None)."""
+        """Fly for ``dt_s`` toward ``goal_ned_m`` (or straight on with wings level when None).
+
+        Each sub-step is :func:`course_command` and :func:`roll_command` written out (ten
+        sub-steps a frame: the calls cost more than the arithmetic), the same operations in the
+        same order (test_world_sensor checks it to the bit).
+        """
         s, cfg = self.state, self.cfg
         h = dt_s / self.substeps
-        va, k_phi, k_c = cfg.speed_mps, cfg.roll_gain_per_s, cfg.course_gain
+        va = cfg.speed_mps
+        # the products of h the sub-steps start with ((h va) cos psi, ((h g) tan phi) / va, (h k_phi) (...))
+        h_va, h_g, h_k = h * va, h * GRAVITY_MPS2, h * cfg.roll_gain_per_s
+        k_c, bank, two_pi, pi = cfg.course_gain, self._bank, 2.0 * math.pi, math.pi
         pn, pe, psi, phi = s.p_n_m, s.p_e_m, s.yaw_rad, s.roll_rad
-        gn = ge = 0.0
-        if goal_ned_m is not None:
+        cos, sin, tan, atan2 = math.cos, math.sin, math.tan, math.atan2
+        if goal_ned_m is None:
+            for _ in range(self.substeps):
+                pn += h_va * cos(psi)
+                pe += h_va * sin(psi)
+                psi += h_g * tan(phi) / va
+                phi += h_k * (0.0 - phi)
+        else:
             gn, ge = float(goal_ned_m[0]), float(goal_ned_m[1])
-        for _ in range(self.substeps):
-            phi_c = 0.0 if goal_ned_m is None else roll_command(
-                course_command(pn, pe, gn, ge), psi, k_c, self._bank)
-            pn += h * va * math.cos(psi)
-            pe += h * va * math.sin(psi)
-            psi += h * GRAVITY_MPS2 * math.tan(phi) / va
-            phi += h * k_phi * (phi_c - phi)
-        psi = (psi + math.pi) % (2.0 * math.pi) - math.pi
+            for _ in range(self.substeps):
+                c = k_c * ((atan2(ge - pe, gn - pn) - psi + pi) % two_pi - pi)  # roll_command(course_command(...))
+                c = c if c < bank else bank  # min(bank, c)
+                phi_c = c if c > -bank else -bank  # max(-bank, ...)
+                pn += h_va * cos(psi)
+                pe += h_va * sin(psi)
+                psi += h_g * tan(phi) / va
+                phi += h_k * (phi_c - phi)
+        psi = (psi + pi) % two_pi - pi
         self.state = UavState(pn, pe, s.p_d_m, psi, phi)
         self.t_s = advance_time_s(self.t_s, dt_s)
 

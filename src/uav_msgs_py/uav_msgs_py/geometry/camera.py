@@ -117,13 +117,9 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
         Whether each point is seen, shape (...).
     """
     p = np.asarray(p_cam, dtype=float)
-    t = math.tan(camera.half_fov_rad)
-    t_y = t * camera.height_px / camera.width_px
-    r2 = camera.range_m**2
     if p.size <= _FEW_POINTS * 3:  # a few points (a camera's targets): Python floats, the same IEEE tests
-        flags = [abs(x) <= t * z and abs(y) <= t_y * z and z > 0.0 and (x * x + y * y) + z * z <= r2
-                 for x, y, z in p.reshape(-1, 3).tolist()]
-        return np.array(flags, dtype=bool).reshape(p.shape[:-1])
+        return np.array(in_view_flags(p.reshape(-1, 3).tolist(), camera), dtype=bool).reshape(p.shape[:-1])
+    t, t_y, r2 = _view_bounds(camera)
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
     # two work arrays reused for every product (fresh temporaries cost more than the arithmetic)
     tz = t * z
@@ -143,6 +139,32 @@ def in_view(p_cam: ArrayLike, camera: CameraModel) -> NDArray[np.bool_]:
     a += tz
     ok &= a <= r2
     return ok
+
+
+def in_view_flags(points: list[list[float]], camera: CameraModel) -> list[bool]:
+    """:func:`in_view` of a few points given as Python floats (``p.tolist()`` of (m, 3)), as a list.
+
+    The same IEEE tests one point at a time, without numpy's per-call cost (a sensor that sees
+    nothing, most frames, needs no array at all).
+    """
+    t, t_y, r2 = _view_bounds(camera)
+    return [abs(x) <= t * z and abs(y) <= t_y * z and z > 0.0 and (x * x + y * y) + z * z <= r2
+            for x, y, z in points]
+
+
+def seen_in_view(p_cam: FloatArray, camera: CameraModel) -> NDArray[np.bool_] | None:
+    """:func:`in_view` of points (m, 3), or None when none is seen (for a few points, then no array is made)."""
+    if p_cam.shape[0] <= _FEW_POINTS:
+        flags = in_view_flags(p_cam.tolist(), camera)
+        return np.array(flags, dtype=bool) if True in flags else None
+    ok = in_view(p_cam, camera)
+    return ok if ok.any() else None
+
+
+def _view_bounds(camera: CameraModel) -> tuple[float, float, float]:
+    """The tangents of the half FOV across and along the image, and the squared range."""
+    t = math.tan(camera.half_fov_rad)
+    return t, t * camera.height_px / camera.width_px, camera.range_m**2
 
 
 def los_body_from_camera(l_cam: ArrayLike, azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
