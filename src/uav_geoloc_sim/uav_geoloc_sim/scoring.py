@@ -134,7 +134,8 @@ class ErrorSums:
         self.blind_frames += not usable
         self.frames += 1
 
-    def accumulate(self, d: FloatArray, detected: BoolArray, P_ne: FloatArray | None = None) -> None:
+    def accumulate(self, d: FloatArray, detected: BoolArray, P_ne: FloatArray | None = None,
+                   any_detected: bool = True) -> None:
         """The per-target sums of one frame (what :meth:`add` adds but its frame counts), element by element.
 
         Args:
@@ -142,24 +143,32 @@ class ErrorSums:
                 (:class:`StackedBuilders` keeps several records' sums in one (B, n) array).
             detected: detections (..., n).
             P_ne: as :meth:`add`'s, (..., n, 2, 2).
+            any_detected: False when ``detected`` is all False: the sums it adds to are left alone.
         """
-        self.abs_n += np.abs(d[..., 0])
-        self.abs_e += np.abs(d[..., 1])
-        sq = d[..., 0] ** 2 + d[..., 1] ** 2
+        a = np.abs(d)
+        self.abs_n += a[..., 0]
+        self.abs_e += a[..., 1]
+        d2 = d * d  # (d ** 2's squares)
+        sq = d2[..., 0] + d2[..., 1]
         self.sq += sq
         self.held += sq < HELD_RADIUS_M**2
-        self.detected += detected
-        advance_unseen(self.unseen_frames, detected)
+        if any_detected:
+            self.detected += detected
+            advance_unseen(self.unseen_frames, detected)
+            self.ever_detected |= detected
+        else:
+            self.unseen_frames += 1
         np.maximum(self.longest_unseen_frames, self.unseen_frames, out=self.longest_unseen_frames)
-        self.ever_detected |= detected
         if P_ne is not None:
             nees = position_nees(d, P_ne)
             ok = np.isfinite(nees)
             measured = ok & self.ever_detected & (self.unseen_frames <= self.measured_window_frames)
             self.nees_all += np.where(ok, nees, 0.0)
             self.nees_all_frames += ok
-            self.nees_measured += np.where(measured, nees, 0.0)
-            self.nees_measured_frames += measured
+            # nothing measured: adding zeros changes no sum (one from +0.0 is never -0.0)
+            if measured.any():
+                self.nees_measured += np.where(measured, nees, 0.0)
+                self.nees_measured_frames += measured
 
 
 def position_nees(d_ne: FloatArray, P_ne: FloatArray) -> FloatArray:
@@ -424,15 +433,18 @@ class StackedBuilders:
                 b.add_decoded(t_s, tr, targets, ids, u, uav, poi, goal)
             return
         detected = np.zeros((len(self.builders), known.known.size), dtype=bool)
+        any_detected = False
         for i, (b, ids, u) in enumerate(zip(self.builders, detection_ids, usable, strict=True)):
             if np.size(ids) == 0:
                 continue  # most frames: nothing detected, nothing dropped
             det_idx, det_ok = known.lookup(ids)
             b.dropped_detections += int(det_ok.size - np.count_nonzero(det_ok))
             detected[i, det_idx] = bool(u)
+            any_detected = True
         x = np.array([tr.x for tr in tracks])  # np.stack's array (the same shapes), with less per-call cost
         P = np.array([tr.P for tr in tracks])
-        self._sums.accumulate(x[:, :, :2] - np.asarray(targets.p_ne_m, dtype=np.float64), detected, P[:, :, :2, :2])
+        self._sums.accumulate(x[:, :, :2] - np.asarray(targets.p_ne_m, dtype=np.float64), detected, P[:, :, :2, :2],
+                              any_detected)
         for b, u in zip(self.builders, usable):
             b.sums.blind_frames += not u
             b.sums.frames += 1
