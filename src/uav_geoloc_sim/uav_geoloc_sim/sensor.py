@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from uav_geoloc_sim.scenario import GimbalConfig
 from uav_msgs_py.geometry.camera import CameraModel, pixels_from_camera_point, seen_in_view
-from uav_msgs_py.geometry.pointing import is_pose_change, pose_change_threshold_rad
+from uav_msgs_py.geometry.pointing import pointing_angle_pair, pose_change_threshold_rad
 from uav_msgs_py.geometry.rotations import (
     R_inertial_to_body,
     R_inertial_to_camera,
@@ -85,7 +85,7 @@ class CameraGimbal:
 
     A new point of interest whose line of sight is more than ``slew_threshold_fov_fraction`` of
     the FOV away from the previous point of interest (at start-up: from the optical axis),
-    seen from the UAV, starts a pose change (:func:`uav_msgs_py.geometry.pointing.is_pose_change`):
+    seen from the UAV, starts a pose change (:func:`uav_msgs_py.geometry.pointing.is_pose_change`'s rule):
     for ``slew_time_s`` the frames are unusable (no detections).  Smaller re-aims (following a
     target) are free.
 
@@ -133,11 +133,15 @@ class CameraGimbal:
         poi = np.asarray(poi_ned_m, dtype=float)
         prev = self.poi_ned_m
         self.poi_ned_m = poi
+        # is_pose_change of the two lines of sight, in Python floats (the same differences and angle)
+        u0, u1, u2 = truth.p_ned_m.tolist()
+        n0, n1, n2 = poi.tolist()
         if prev is None:
-            old = optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad)
+            old = optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad).tolist()
         else:
-            old = prev - truth.p_ned_m
-        if is_pose_change(poi - truth.p_ned_m, old, self._threshold_rad):
+            o0, o1, o2 = prev.tolist()
+            old = [o0 - u0, o1 - u1, o2 - u2]
+        if pointing_angle_pair([n0 - u0, n1 - u1, n2 - u2], old) > self._threshold_rad:
             self.busy_until_s = truth.t_s + self.cfg.slew_time_s
             return True
         return False

@@ -201,12 +201,12 @@ class NavigationSource:
         while truth.t_s >= self._next_fix_s - 1e-9:
             self.gps_error_ned_m = self._decay * self.gps_error_ned_m + self._sigma * self.rng.standard_normal(3)
             self._next_fix_s += self._period_s
-        d_att = self._att_sigma * self.rng.standard_normal(3)
+        d_roll, d_pitch, d_yaw = (self._att_sigma * self.rng.standard_normal(3)).tolist()
         return NavState(
             truth.t_s,
             truth.p_ned_m + self.gps_error_ned_m,
             truth.v_ned_mps.copy(),
-            truth.roll_rad + float(d_att[0]),
-            truth.pitch_rad + float(d_att[1]),
-            (truth.yaw_rad + float(d_att[2]) + math.pi) % (2.0 * math.pi) - math.pi,
+            truth.roll_rad + d_roll,
+            truth.pitch_rad + d_pitch,
+            (truth.yaw_rad + d_yaw + math.pi) % (2.0 * math.pi) - math.pi,
         )

@@ -75,15 +75,23 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
         Every tracker's tracks after the frame, in the order of ``trackers``.
     """
     out: list[TrackArrays | None] = [None] * len(trackers)
-    stacked: dict[tuple[object, float, float], list[int]] = {}
+    # (kind, bank time, nav time) -> the trackers of the group, in order; a list searched by
+    # equality, not a dict: a tuple's == takes its identical members (every bank's one config)
+    # as equal without the frozen config's hash of every field, which a dict would take each frame
+    stacked: list[tuple[tuple[object, float, float], list[int]]] = []
     shared = SharedUpdates()  # the estimated updates of the frame, for the trackers that apply them alike
     alone: list[int] = []  # the trackers stepped alone whose particle estimates' steps wait in `waiting`
     waiting: list[EstimateFrame] = []
     for k, t in enumerate(trackers):
         if t.stackable():
             b = t.bank
-            kind: object = (b.cfg, b.focal_px, ids_key(b.ids))
-            stacked.setdefault((kind, b.t_s, navs[k].t_s), []).append(k)
+            key = ((b.cfg, b.focal_px, ids_key(b.ids)), b.t_s, navs[k].t_s)
+            for group_key, ks in stacked:
+                if group_key == key:
+                    ks.append(k)
+                    break
+            else:
+                stacked.append((key, [k]))
         else:
             waits = len(waiting)
             out[k] = t.step(frame, navs[k], own[k], heard[k], shared, waiting)
@@ -96,7 +104,7 @@ def step_team(trackers: Sequence[TeamTracker], frame: int, navs: Sequence[NavSta
             published = out[k]
             assert published is not None  # (set above)
             trackers[k].bank.publish_estimate(published.x, published.P, taken)
-    for (_, _, t_s), ks in stacked.items():
+    for (_, _, t_s), ks in stacked:
         group = [trackers[k] for k in ks]
         if len(group) == 1 or group[0].bank.ids.shape[0] == 0:  # nothing to stack
             for k in ks:
@@ -187,17 +195,17 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
         x = np.concatenate([t.bank.x for t in group])
         P = np.concatenate([t.bank.P for t in group])
         seen_s = np.concatenate([t.bank.last_seen_s for t in group])
-    tt = np.arange(T)
+    own_idx = _own_index(own_of)  # B[own_idx]: every tracker's block of its own aircraft's bias
     dt = t_s - b0.t_s
     p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)  # read only
     if dt > 0.0:
         v0 = x[:, VN:VE + 1].copy()
         v = np.repeat(np.array([nav.v_ned_mps for nav in navs], dtype=float), n, axis=0)
         # a team's tracker derives L after the frame's updates
-        x, P, P_own = predict_rows(cfg, b0._Q, x, P, B[tt, own_of].reshape(T * n, STATE_DIM, 3), seen_s, t_s, dt,
+        x, P, P_own = predict_rows(cfg, b0._Q, x, P, B[own_idx].reshape(T * n, STATE_DIM, 3), seen_s, t_s, dt,
                                    p, v, derive_range=False)
         assert P_own is not None
-        B[tt, own_of] = P_own.reshape(T, n, STATE_DIM, 3)
+        B[own_idx] = P_own.reshape(T, n, STATE_DIM, 3)
         pt, pa = _pairs(heard)
         if pt.shape[0]:  # every other bias's cross covariance, as TeamTracker._predict_cross
             G = predict_cross(B[pt, pa].reshape(-1, STATE_DIM, 3), dt, cfg.gps_bias_decay(dt))
@@ -217,6 +225,7 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
     pending: list[_Pending] = []  # measurements on disjoint rows: one update for all of them
     taken: set[int] = set()
     misses = b0.applies_misses
+    heard_before = sum(len(h) for h in heard)
     for m, receivers in order:
         j = m.sender
         rows, los, rejected = b0.select(m.detections, m.nav, m.gimbal, m.los_ned(b0.focal_px))
@@ -243,10 +252,11 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
                                              m.nav, m.gimbal, range_m=group[i].camera_range_of(j))
     _apply_pending(cfg, pending, x3, P3, B, seen3, group)
     # the tracks' L from the own aircraft, and every other bias's L row (as _anchor_own)
-    P_own = B[tt, own_of].reshape(T * n, STATE_DIM, 3)
+    P_own = B[own_idx].reshape(T * n, STATE_DIM, 3)
     u, _ = range_from_geometry(x, P, P_own, p, cfg.gps_bias_cov)
-    B[tt, own_of] = P_own.reshape(T, n, STATE_DIM, 3)
-    pt, pa = _pairs(heard)
+    B[own_idx] = P_own.reshape(T, n, STATE_DIM, 3)
+    if dt <= 0.0 or sum(len(h) for h in heard) != heard_before:  # (heard only grows)
+        pt, pa = _pairs(heard)
     if pt.shape[0]:
         G = B[pt, pa]
         u3 = u.reshape(T, n, 3)[pt]
@@ -404,6 +414,21 @@ def _pending_index(pending: Sequence[_Pending]) -> tuple[NDArray[np.int64], NDAr
         start += len(q.receivers) * n_r
     t_a, j_a, r_a, ts_a, as_a, rs_a, ms_a = (np.array(c, dtype=np.int64) for c in (t, j, r, ts, as_, rs, ms))
     return t_a, j_a, r_a, ts_a, as_a, rs_a, ms_a
+
+
+def _own_index(own_of: list[int]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """``(arange(T), own_of)``: the index of a stack's own-bias blocks (kept by the aircraft, read-only)."""
+    key = tuple(own_of)
+    idx = _OWN_INDEX.get(key)
+    if idx is None:
+        idx = (np.arange(len(own_of)), np.array(own_of, dtype=np.int64))
+        for a in idx:
+            a.flags.writeable = False
+        _OWN_INDEX[key] = idx
+    return idx
+
+
+_OWN_INDEX: dict[tuple[int, ...], tuple[NDArray[np.int64], NDArray[np.int64]]] = {}
 
 
 def _pairs(heard: Sequence[Sequence[int]]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:

@@ -42,10 +42,7 @@ def pointing_angle_rad(los_a: ArrayLike, los_b: ArrayLike) -> FloatArray:
     a = np.asarray(los_a, dtype=float)
     b = np.asarray(los_b, dtype=float)
     if a.shape == (3,) and b.shape == (3,):  # one pair (the per-frame path): math, no arrays
-        a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-        b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-        cx, cy, cz = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-        return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), a0 * b0 + a1 * b1 + a2 * b2)  # type: ignore[return-value]
+        return pointing_angle_pair(a.tolist(), b.tolist())  # type: ignore[return-value]
     if b.shape == (3,) and a.ndim == 2 and a.shape[1] == 3 and a.shape[0] <= _FEW_PAIRS:
         return pointing_angles_few(a.tolist(), b.tolist())
     # by components (np.cross and einsum cost more per call than the arithmetic); the sums of
@@ -59,6 +56,21 @@ def pointing_angle_rad(los_a: ArrayLike, los_b: ArrayLike) -> FloatArray:
     dot = (u0 * w0 + u2 * w2) + u1 * w1
     angle_rad: FloatArray = np.arctan2(np.sqrt((cx * cx + cz * cz) + cy * cy), dot)
     return angle_rad
+
+
+def pointing_angle_pair(los_a: Sequence[float], los_b: Sequence[float]) -> float:
+    """:func:`pointing_angle_rad` of one pair of lines of sight given as three Python floats each, in math.
+
+    Args:
+        los_a, los_b: the two lines of sight, three floats each.
+
+    Returns:
+        The angle between them, rad.
+    """
+    a0, a1, a2 = los_a
+    b0, b1, b2 = los_b
+    cx, cy, cz = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    return math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), a0 * b0 + a1 * b1 + a2 * b2)
 
 
 def pointing_angles_few(los_a: Sequence[Sequence[float]], los_b: Sequence[float]) -> FloatArray:

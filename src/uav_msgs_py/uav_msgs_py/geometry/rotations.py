@@ -247,7 +247,7 @@ def gimbal_angles_from_los_body(l_body: ArrayLike) -> tuple[FloatArray, FloatArr
     """
     lb = np.asarray(l_body, dtype=float)
     if lb.shape == (3,):  # one line of sight: the math module, without numpy's per-call cost
-        x, y, z = float(lb[0]), float(lb[1]), float(lb[2])
+        x, y, z = lb.tolist()
         r = math.sqrt(x * x + y * y + z * z)
         if 0.0 < r < math.inf:  # (False for a NaN)
             return math.atan2(y, x), math.asin(max(-1.0, min(1.0, z / r)))  # type: ignore[return-value]
