@@ -177,8 +177,9 @@ class CameraGimbal:
         """
         t = truth.t_s
         usable = t >= self.busy_until_s - 1e-9  # self.usable(t)
-        enc_az, enc_el = (self.encoder_sigma_rad * self.encoder_rng.standard_normal(2)).tolist()
-        gimbal = GimbalState(t, self.azimuth_rad + enc_az, self.elevation_rad + enc_el, usable)
+        e_az, e_el = self.encoder_rng.standard_normal(2).tolist()
+        sigma = self.encoder_sigma_rad
+        gimbal = GimbalState(t, self.azimuth_rad + float(sigma * e_az), self.elevation_rad + float(sigma * e_el), usable)
         if not usable or targets.ids.shape[0] == 0:
             return Detections(t, np.zeros(0, dtype=np.int64), np.zeros((0, 2))), gimbal
         R_i_c = R_inertial_to_camera(truth.roll_rad, truth.pitch_rad, truth.yaw_rad,

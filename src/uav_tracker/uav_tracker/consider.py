@@ -282,8 +282,8 @@ def predicted_los(x: FloatArray, z_uav_ned_m: FloatArray) -> tuple[FloatArray, F
         ``(u, L)``, shapes (n, 3) and (n,).
     """
     u = np.empty((x.shape[0], 3))
-    u[:, :2] = x[:, :2] - z_uav_ned_m[..., :2]
-    u[:, 2] = -z_uav_ned_m[..., 2]
+    np.subtract(x[:, :2], z_uav_ned_m[..., :2], out=u[:, :2])
+    np.negative(z_uav_ned_m[..., 2], out=u[:, 2])
     L = np.sqrt(np.add.reduce(u * u, axis=1))  # np.linalg.norm(u, axis=1)'s sum, without its wrapper
     u /= L[:, None]
     return u, L
@@ -296,7 +296,8 @@ def predict_cross(P_xb: FloatArray, dt_s: float, decay: float) -> FloatArray:
     enters it only through its own decay ``b' = a b + w`` (``a = exp(-dt / tau)``, ``P_bb`` steady).
     """
     out = P_xb.copy()
-    out[:, XN:XE + 1] += dt_s * P_xb[:, VN:VE + 1]
+    pos = out[:, XN:XE + 1]
+    np.add(pos, dt_s * P_xb[:, VN:VE + 1], out=pos)
     out *= decay
     return out
 
@@ -336,7 +337,7 @@ def range_from_geometry(x: FloatArray, P: FloatArray, P_xb: FloatArray, z_uav_ne
     P[:, LR, KIN] = row
     P[:, KIN, LR] = row
     P[:, LR, LR] = var
-    P_xb[:, LR] = horizontal_dot(u, P_xb[:, XN:XE + 1]) + u @ P_bb
+    np.add(horizontal_dot(u, P_xb[:, XN:XE + 1]), u @ P_bb, out=P_xb[:, LR])
     return u, L
 
 

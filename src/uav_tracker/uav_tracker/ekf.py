@@ -166,13 +166,17 @@ def predict_kinematics(x: FloatArray, P: FloatArray, dt_s: float, Q: FloatArray)
     Returns:
         New ``(x, P)`` (the inputs are not changed).
     """
+    # each ``v dt + p`` computed into its place (out=: no temporary, no copy back)
     x_new = x.copy()
-    x_new[:, XN:XE + 1] = x[:, VN:VE + 1] * dt_s + x[:, XN:XE + 1]
+    pos = x_new[:, XN:XE + 1]
+    np.add(np.multiply(x[:, VN:VE + 1], dt_s, out=pos), x[:, XN:XE + 1], out=pos)
     x_new[:, VN:VE + 1] += 0.0
     FP = P[:, KIN, KIN] + 0.0  # F P = P + dt A P: the position rows gain dt times the velocity rows
-    FP[:, XN:XE + 1] = P[:, VN:VE + 1, KIN] * dt_s + P[:, XN:XE + 1, KIN]
+    pos = FP[:, XN:XE + 1]
+    np.add(np.multiply(P[:, VN:VE + 1, KIN], dt_s, out=pos), P[:, XN:XE + 1, KIN], out=pos)
     FPFt = FP + 0.0  # (F P) F^T: the same on the columns
-    FPFt[:, :, XN:XE + 1] = FP[:, :, VN:VE + 1] * dt_s + FP[:, :, XN:XE + 1]
+    pos = FPFt[:, :, XN:XE + 1]
+    np.add(np.multiply(FP[:, :, VN:VE + 1], dt_s, out=pos), FP[:, :, XN:XE + 1], out=pos)
     FPFt += (dt_s * Q)[KIN, KIN]
     FPFt += FPFt.swapaxes(-1, -2)
     FPFt *= 0.5

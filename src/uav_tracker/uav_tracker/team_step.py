@@ -199,11 +199,11 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
     dt = t_s - b0.t_s
     p = np.repeat(np.array([nav.p_ned_m for nav in navs], dtype=float), n, axis=0)  # read only
     if dt > 0.0:
-        v0 = x[:, VN:VE + 1].copy()
-        v = np.repeat(np.array([nav.v_ned_mps for nav in navs], dtype=float), n, axis=0)
-        # a team's tracker derives L after the frame's updates
+        v0 = x[:, VN:VE + 1]  # (predict_rows changes no input)
+        # a team's tracker derives L after the frame's updates (so the UAV's velocity, Eq. (11)'s
+        # range rate, is not read: p stands in for it)
         x, P, P_own = predict_rows(cfg, b0._Q, x, P, B[own_idx].reshape(T * n, STATE_DIM, 3), seen_s, t_s, dt,
-                                   p, v, derive_range=False)
+                                   p, p, derive_range=False)
         assert P_own is not None
         B[own_idx] = P_own.reshape(T, n, STATE_DIM, 3)
         pt, pa = _pairs(heard)
