@@ -141,6 +141,35 @@ def test_targets_move_piecewise_linearly_at_constant_speed_and_stay_in_the_block
     assert turns >= 5 * 300 / 40  # at least one turn per 40 s per target
 
 
+def test_target_steps_look_for_turns_and_reflections_only_when_due_and_change_no_bit(paper):
+    """TargetField.step's shortcuts (the earliest turn, the largest |p|) against every test every frame."""
+    for seed in (4, 5):
+        world, _ = make_world(paper, seed=seed)
+        field, ref = world.targets, make_world(paper, seed=seed)[0].targets
+        a, turns, reflections = paper.targets.area_half_width_m, 0, 0
+        for _ in range(4000):
+            field.step(paper.dt_s)
+            ref.p_ne_m = ref.p_ne_m + paper.dt_s * ref.v_ne_mps  # the step with its tests every frame
+            ref.t_s = round((ref.t_s + paper.dt_s) * 1e9) / 1e9
+            turning = ref.next_turn_s <= ref.t_s + 1e-9
+            if turning.any():
+                turns += 1
+                k = int(turning.sum())
+                ang = math.radians(paper.targets.turn_angle_deg) * ref.rng.choice((-1.0, 1.0), size=k)
+                c, s = np.cos(ang), np.sin(ang)
+                vn, ve = ref.v_ne_mps[turning, 0], ref.v_ne_mps[turning, 1]
+                ref.v_ne_mps[turning] = np.array([c * vn - s * ve, s * vn + c * ve]).T
+                ref.next_turn_s[turning] = ref.t_s + ref.rng.uniform(paper.targets.turn_interval_min_s,
+                                                                     paper.targets.turn_interval_max_s, size=k)
+            outward = (np.abs(ref.p_ne_m) >= a) & (ref.p_ne_m * ref.v_ne_mps > 0.0)
+            if outward.any():
+                reflections += 1
+                ref.v_ne_mps = np.where(outward, -ref.v_ne_mps, ref.v_ne_mps)
+            for name in ("p_ne_m", "v_ne_mps", "next_turn_s"):
+                np.testing.assert_array_equal(getattr(field, name), getattr(ref, name))
+        assert turns > 0 and reflections > 0 and field.rng.random() == ref.rng.random()
+
+
 def test_same_seed_same_world_and_streams_are_independent(paper):
     w1, _ = make_world(paper, seed=8)
     w2, _ = make_world(paper, seed=8)

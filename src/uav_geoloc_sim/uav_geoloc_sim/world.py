@@ -64,18 +64,23 @@ class TargetField:
         """Advance every target by ``dt_s`` (straight lines; turns and edge reflections after)."""
         self.p_ne_m = self.p_ne_m + dt_s * self.v_ne_mps
         self.t_s = advance_time_s(self.t_s, dt_s)
-        turning = self.next_turn_s <= self.t_s + 1e-9
-        if turning.any():
-            k = int(turning.sum())
-            ang = self._turn * self.rng.choice((-1.0, 1.0), size=k)
-            c, s = np.cos(ang), np.sin(ang)
-            vn, ve = self.v_ne_mps[turning, 0], self.v_ne_mps[turning, 1]
-            self.v_ne_mps[turning] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
-            self.next_turn_s[turning] = self.t_s + self._draw_intervals(k)
+        # turns and reflections are looked for only when one may be due: the earliest turn time
+        # reached, a target at the edge (most frames neither; a NaN takes the full test, as before)
+        if self.next_turn_s.size and not self.next_turn_s.min() > self.t_s + 1e-9:
+            turning = self.next_turn_s <= self.t_s + 1e-9
+            if turning.any():
+                k = int(turning.sum())
+                ang = self._turn * self.rng.choice((-1.0, 1.0), size=k)
+                c, s = np.cos(ang), np.sin(ang)
+                vn, ve = self.v_ne_mps[turning, 0], self.v_ne_mps[turning, 1]
+                self.v_ne_mps[turning] = np.array([c * vn - s * ve, s * vn + c * ve]).T  # np.stack(..., axis=1)'s values
+                self.next_turn_s[turning] = self.t_s + self._draw_intervals(k)
         a = self.cfg.area_half_width_m
-        outward = (np.abs(self.p_ne_m) >= a) & (self.p_ne_m * self.v_ne_mps > 0.0)
-        if outward.any():
-            self.v_ne_mps = np.where(outward, -self.v_ne_mps, self.v_ne_mps)
+        at_edge = np.abs(self.p_ne_m)
+        if at_edge.size and not at_edge.max() < a:
+            outward = (at_edge >= a) & (self.p_ne_m * self.v_ne_mps > 0.0)
+            if outward.any():
+                self.v_ne_mps = np.where(outward, -self.v_ne_mps, self.v_ne_mps)
 
 
 @dataclass

@@ -110,9 +110,9 @@ def _R_inertial_to_body_scalar(roll: float, pitch: float, yaw: float) -> FloatAr
     cf, sf = math.cos(roll), math.sin(roll)
     ct, st = math.cos(pitch), math.sin(pitch)
     cp, sp = math.cos(yaw), math.sin(yaw)
-    R = np.array([[ct * cp, ct * sp, -st],
-                  [sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct],
-                  [cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct]])
+    R = np.array([ct * cp, ct * sp, -st,  # (a flat list reshaped: less per-call cost than nested rows)
+                  sf * st * cp - cf * sp, sf * st * sp + cf * cp, sf * ct,
+                  cf * st * cp + sf * sp, cf * st * sp - sf * cp, cf * ct]).reshape(3, 3)
     R.flags.writeable = False
     if len(_BODY_CACHE) >= _BODY_CACHE_SIZE:
         _BODY_CACHE.clear()
@@ -163,7 +163,7 @@ def _R_body_to_gimbal_scalar(azimuth: float, elevation: float) -> FloatArray:
     """Eq. (1) for one gimbal pose, with the math module (the per-frame path)."""
     ca, sa = math.cos(azimuth), math.sin(azimuth)
     ce, se = math.cos(elevation), math.sin(elevation)
-    return np.array([[ce * ca, ce * sa, se], [-sa, ca, 0.0], [-se * ca, -se * sa, ce]])
+    return np.array([ce * ca, ce * sa, se, -sa, ca, 0.0, -se * ca, -se * sa, ce]).reshape(3, 3)
 
 
 def R_gimbal_to_body(azimuth: ArrayLike, elevation: ArrayLike) -> FloatArray:
