@@ -182,6 +182,21 @@ def test_position_nees_of_hand_computed_errors():
     assert np.isnan(bad).all()  # not positive definite: left out, never a division by zero
 
 
+def test_position_nees_is_the_formula_term_by_term_to_the_bit():
+    """The written-out products (one for both squared terms) give the formula's numbers, stacked or not."""
+    rng = np.random.default_rng(5)
+    d = rng.normal(0.0, 10.0, (4, 6, 2))
+    P = rng.normal(0.0, 5.0, (4, 6, 5, 5))[:, :, :2, :2]  # a view of a larger stack; some not positive definite
+    a, b, c = P[..., 0, 0], 0.5 * (P[..., 0, 1] + P[..., 1, 0]), P[..., 1, 1]
+    dn, de = d[..., 0], d[..., 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        formula = np.where((a * c - b * b > 0.0) & (a > 0.0),
+                           (c * dn * dn - 2.0 * b * dn * de + a * de * de) / (a * c - b * b), math.nan)
+    np.testing.assert_array_equal(scoring.position_nees(d, P), formula)
+    np.testing.assert_array_equal(scoring.position_nees(d[1], P[1]), formula[1])
+    assert np.isnan(formula).any() and np.isfinite(formula).any()
+
+
 def _P(var: float, n: int = 2) -> np.ndarray:
     P = np.zeros((n, 5, 5))
     P[:, [0, 1, 2, 3, 4], [0, 1, 2, 3, 4]] = var

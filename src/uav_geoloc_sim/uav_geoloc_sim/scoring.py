@@ -183,9 +183,9 @@ def position_nees(d_ne: FloatArray, P_ne: FloatArray) -> FloatArray:
     """
     a, b, c = P_ne[..., 0, 0], 0.5 * (P_ne[..., 0, 1] + P_ne[..., 1, 0]), P_ne[..., 1, 1]
     det = a * c - b * b
-    dn, de = d_ne[..., 0], d_ne[..., 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        nees = (c * dn * dn - 2.0 * b * dn * de + a * de * de) / det
+    with np.errstate(divide="ignore", invalid="ignore"):  # (c dn) dn and (a de) de in one product, then:
+        sq = np.diagonal(P_ne, axis1=-2, axis2=-1)[..., ::-1] * d_ne * d_ne
+        nees = (sq[..., 0] - 2.0 * b * d_ne[..., 0] * d_ne[..., 1] + sq[..., 1]) / det
     return np.where((det > 0.0) & (a > 0.0), nees, math.nan)
 
 
