@@ -64,7 +64,7 @@ def test_command_angles_point_the_axis_at_the_point(paper):
 
 
 def test_gimbal_step_is_eq6_of_both_angles_to_the_bit(paper):
-    """CameraGimbal.step writes gimbal_p_control out (its factor once): the same angles."""
+    """CameraGimbal.step is Eq. (6), gimbal_p_control, of both angles (the azimuth the shortest way round)."""
     world, rngs = make_world(paper, seed=6)
     sensor = make_sensor(paper, rngs)
     rng = np.random.default_rng(1)

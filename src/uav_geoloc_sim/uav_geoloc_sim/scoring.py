@@ -143,7 +143,7 @@ class ErrorSums:
                 (:class:`StackedBuilders` keeps several records' sums in one (B, n) array).
             detected: detections (..., n).
             P_ne: as :meth:`add`'s, (..., n, 2, 2).
-            any_detected: False when ``detected`` is all False: the sums it adds to are left alone.
+            any_detected: False only when ``detected`` is all False (unchecked): the sums it adds to are left alone.
         """
         a = np.abs(d)
         self.abs_n += a[..., 0]

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from uav_geoloc_sim.scenario import GimbalConfig
 from uav_msgs_py.geometry.camera import CameraModel, pixels_from_camera_point, seen_in_view
-from uav_msgs_py.geometry.pointing import pointing_angle_pair, pose_change_threshold_rad
+from uav_msgs_py.geometry.pointing import is_pose_change, pose_change_threshold_rad
 from uav_msgs_py.geometry.rotations import (
     R_inertial_to_body,
     R_inertial_to_camera,
@@ -85,7 +85,7 @@ class CameraGimbal:
 
     A new point of interest whose line of sight is more than ``slew_threshold_fov_fraction`` of
     the FOV away from the previous point of interest (at start-up: from the optical axis),
-    seen from the UAV, starts a pose change (:func:`uav_msgs_py.geometry.pointing.is_pose_change`'s rule):
+    seen from the UAV, starts a pose change (:func:`uav_msgs_py.geometry.pointing.is_pose_change`):
     for ``slew_time_s`` the frames are unusable (no detections).  Smaller re-aims (following a
     target) are free.
 
@@ -109,7 +109,6 @@ class CameraGimbal:
         self.poi_ned_m: FloatArray | None = None
         self.busy_until_s = -math.inf
         self._threshold_rad = pose_change_threshold_rad(camera.fov_rad, cfg.slew_threshold_fov_fraction)
-        self._p_factors: dict[tuple[float, float], float] = {}  # gimbal_p_control's 1 - exp(-k dt), by (k, dt)
 
     def usable(self, t_s: float) -> bool:
         """Whether a frame taken at ``t_s`` is usable (no pose change under way)."""
@@ -133,15 +132,11 @@ class CameraGimbal:
         poi = np.asarray(poi_ned_m, dtype=float)
         prev = self.poi_ned_m
         self.poi_ned_m = poi
-        # is_pose_change of the two lines of sight, in Python floats (the same differences and angle)
-        u0, u1, u2 = truth.p_ned_m.tolist()
-        n0, n1, n2 = poi.tolist()
         if prev is None:
-            old = optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad).tolist()
+            old = optical_axis_inertial(truth, self.azimuth_rad, self.elevation_rad)
         else:
-            o0, o1, o2 = prev.tolist()
-            old = [o0 - u0, o1 - u1, o2 - u2]
-        if pointing_angle_pair([n0 - u0, n1 - u1, n2 - u2], old) > self._threshold_rad:
+            old = prev - truth.p_ned_m
+        if is_pose_change(poi - truth.p_ned_m, old, self._threshold_rad):
             self.busy_until_s = truth.t_s + self.cfg.slew_time_s
             return True
         return False
@@ -156,13 +151,9 @@ class CameraGimbal:
         if self.poi_ned_m is None:
             return
         az_c, el_c = gimbal_command_angles(self.poi_ned_m, truth)
-        # gimbal_p_control of both angles (the azimuth the shortest way round), its factor once per step size
-        key = (self.cfg.gain_per_s, dt_s)
-        f = self._p_factors.get(key)
-        if f is None:
-            f = self._p_factors[key] = 1.0 - math.exp(-key[0] * dt_s)
-        self.azimuth_rad += ((az_c - self.azimuth_rad + math.pi) % (2.0 * math.pi) - math.pi) * f
-        self.elevation_rad += (el_c - self.elevation_rad) * f
+        k = self.cfg.gain_per_s
+        self.azimuth_rad = gimbal_p_control(self.azimuth_rad, az_c, k, dt_s, wrap=True)
+        self.elevation_rad = gimbal_p_control(self.elevation_rad, el_c, k, dt_s, wrap=False)
 
     def observe(self, truth: NavState, targets: TargetTruth) -> tuple[Detections, GimbalState]:
         """Detections of the targets in view (with pixel noise) and the encoder reading.
@@ -176,7 +167,7 @@ class CameraGimbal:
             gimbal state then says ``usable=False``).
         """
         t = truth.t_s
-        usable = t >= self.busy_until_s - 1e-9  # self.usable(t)
+        usable = self.usable(t)
         e_az, e_el = self.encoder_rng.standard_normal(2).tolist()
         sigma = self.encoder_sigma_rad
         gimbal = GimbalState(t, self.azimuth_rad + float(sigma * e_az), self.elevation_rad + float(sigma * e_el), usable)

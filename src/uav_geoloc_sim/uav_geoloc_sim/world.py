@@ -147,8 +147,8 @@ class UavKinematics:
     def step(self, goal_ned_m: FloatArray | None, dt_s: float) -> None:
         """Fly for ``dt_s`` toward ``goal_ned_m`` (or straight on with wings level when None).
 
-        Each sub-step is :func:`course_command` and :func:`roll_command` written out (ten
-        sub-steps a frame: the calls cost more than the arithmetic), the same operations in the
+        Each sub-step is :func:`course_command` and :func:`roll_command` written out
+        (``substeps`` a frame, ten by default: the calls cost more than the arithmetic), the same operations in the
         same order (test_world_sensor checks it to the bit).
         """
         s, cfg = self.state, self.cfg

@@ -225,10 +225,12 @@ class SharedAssignments:
     aircraft's assignment is always the one it would have computed itself.
 
     Args:
-        size: how many results are kept (the latest).
+        size: how many results are kept (the latest), at least 1.
     """
 
     def __init__(self, size: int = 4) -> None:
+        if int(size) < 1:
+            raise ValueError(f"SharedAssignments keeps at least one result, not {size}")
         self.size = int(size)
         self._done: list[tuple[tuple[object, ...], TeamAssignment]] = []
 

@@ -412,7 +412,8 @@ def predict_rows(cfg: EkfConfig, Q: FloatArray, x: FloatArray, P: FloatArray, P_
             (m, 5, 3) or None.
         last_seen_s: the rows' times of their last update (m,).
         t_s: the time predicted to; dt: the step from the rows' time (positive).
-        p, v: the UAV's navigation position and velocity, (3,) or one per row (m, 3).
+        p, v: the UAV's navigation position and velocity, (3,) or one per row (m, 3); ``v`` is read
+            only where the range rows are derived (not with ``P_xb`` and ``derive_range=False``).
         derive_range: as :meth:`uav_tracker.track_bank.TrackBank.predict_to`'s; False with the
             consider bias leaves the range entries as they were (:func:`predict_kinematics`).
 

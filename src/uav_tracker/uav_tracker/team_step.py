@@ -255,7 +255,7 @@ def _step_stack(group: Sequence[TeamTracker], t_s: float, navs: Sequence[NavStat
     P_own = B[own_idx].reshape(T * n, STATE_DIM, 3)
     u, _ = range_from_geometry(x, P, P_own, p, cfg.gps_bias_cov)
     B[own_idx] = P_own.reshape(T, n, STATE_DIM, 3)
-    if dt <= 0.0 or sum(len(h) for h in heard) != heard_before:  # (heard only grows)
+    if not dt > 0.0 or sum(len(h) for h in heard) != heard_before:  # (heard only grows; the complement of the prediction's test)
         pt, pa = _pairs(heard)
     if pt.shape[0]:
         G = B[pt, pa]
