@@ -212,7 +212,7 @@ class _Watch:
 
 
 #: Frames of the paused-consumer runs (``paper`` at 10 Hz).
-PAUSED_RUN_FRAMES = 1000
+PAUSED_RUN_FRAMES = 2000
 
 
 @pytest.mark.parametrize("module", ["bringup.recorder", "uav_geoloc_sim.tf_node"])
@@ -233,8 +233,9 @@ def test_a_paused_consumer_makes_the_world_wait_and_nothing_is_lost(runs: list[_
     with domain_id() as d, private_graph(d) as (ctx, ex, nodes):
         watch = _Watch(ctx, nodes, graph.ack_topic(role), load_scenario("paper").dt_s)
         ex.add_node(watch.node)
-        # 1,000 frames: long enough that the consumer is suspended far from the run's end (it is
-        # suspended once the watch heard it, a few frames in; the window is 20 frames), where the
+        # 2,000 frames: long enough that the consumer is suspended far from the run's end (it is
+        # suspended once the watch heard it, a few frames in (discovery may take seconds on a busy
+        # machine); the window is 20 frames), where the
         # world could never get a whole window past its last acknowledgement
         r = _RunAll("--duration", str(PAUSED_RUN_FRAMES / 10), "--record", str(out), "--summary-json",
                     str(summary), "--log-dir", str(logs), "--stall-timeout", "600", domain=d)

@@ -212,13 +212,14 @@ def test_link_outages_parse_and_take_a_radio_down() -> None:
             parse_outages(bad, ["uav0", "uav1"])
 
 
-def test_a_uav_whose_link_drops_the_graph_equals_the_pipeline(procs: list[Any], tmp_path: Path) -> None:
-    """``--link-down uav1:1-3`` on team2 with uav1's camera range 180 m and ``holdall`` per
-    aircraft: nothing hangs, the others go on tracking, and the graph is still run_team_pipeline
-    with the same outage, frame by frame.  Each tracker node takes the misses of its own and of
-    every delivered frame (those without a detection too) at the sender's camera range
-    (``team.camera_ranges_m``), as in process.  (One run for the three: each graph start costs
-    seconds of ``make test``.)"""
+@pytest.mark.parametrize("planner", ["holdall", "team-holdall"])
+def test_a_uav_whose_link_drops_the_graph_equals_the_pipeline(procs: list[Any], tmp_path: Path, planner: str) -> None:
+    """``--link-down uav1:1-3`` on team2 with uav1's camera range 180 m: nothing hangs, the others
+    go on tracking, and the graph is still run_team_pipeline with the same outage, frame by frame.
+    ``holdall`` per aircraft: each tracker node takes the misses of its own and of every delivered
+    frame (those without a detection too) at the sender's camera range (``team.camera_ranges_m``),
+    as in process; ``team-holdall``: the team policy's planner nodes with the navigation solutions
+    the outage leaves them.  (One run for each: each graph start costs seconds of ``make test``.)"""
     from uav_geoloc_sim.comms import parse_outages
     from uav_geoloc_sim.pipeline import run_team_pipeline
     from uav_geoloc_sim.scenario import load_scenario
@@ -229,12 +230,12 @@ def test_a_uav_whose_link_drops_the_graph_equals_the_pipeline(procs: list[Any], 
     scenario.write_text(text.replace("    east_m: 125.0 ", "    camera: {range_m: 180.0}\n    east_m: 125.0 "))
     assert [a.camera.range_m for a in load_scenario(scenario).aircraft] == [250.0, 180.0]
     summary, npz = tmp_path / "summary.json", tmp_path / "frames.npz"
-    p = graph_tests._run_all(procs, "--scenario", str(scenario), "--seed", "1", "--planner", "holdall",
+    p = graph_tests._run_all(procs, "--scenario", str(scenario), "--seed", "1", "--planner", planner,
                              "--duration", str(DURATION_S), "--summary-json", str(summary), "--dump-npz", str(npz),
                              "--link-down", "uav1:1-3")
     assert p.wait(300.0) == 0, p.stderr
     outages = parse_outages("uav1:1-3", ["uav0", "uav1"])
-    ref = run_team_pipeline(load_scenario(scenario), 1, "holdall", duration_s=DURATION_S, record=True,
+    ref = run_team_pipeline(load_scenario(scenario), 1, planner, duration_s=DURATION_S, record=True,
                             outages=outages)
     assert ref.comms["dropped"] > 0
     _assert_equal_to_pipeline(summary, npz, ref)
