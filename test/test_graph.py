@@ -460,8 +460,8 @@ def _planners() -> list[str]:
     # particle estimate: its ekf.particle_estimate_* and turn model), none that a policy without camera
     # reaches the sensor node (camera_enabled), holdall-v2+belief-loiter that a path planner reading the
     # manager's belief steps its own copy of the manager, holdall-v4 the tracker without the particle estimate
-    return ["baseline"] + [p for p in ("method1", "method2", "holdall", "none", "holdall-v2+belief-loiter",
-                                       "holdall-v4") if p in policy_names()]
+    return [p for p in ("method1", "method2", "holdall", "none", "holdall-v2+belief-loiter", "holdall-v4")
+            if p in policy_names()]
 
 
 def _layouts() -> list[tuple[str, str]]:
@@ -477,7 +477,7 @@ def _layouts() -> list[tuple[str, str]]:
 def test_lockstep_graph_equals_the_in_process_pipeline(procs: list[_Proc], tmp_path: Path, planner: str,
                                                        processes: str) -> None:
     """20 s of paper, seed 1: the same estimates as run_pipeline, frame by frame (1e-9), in
-    each process layout."""
+    each process layout (``baseline``: the recorded run below)."""
     from uav_geoloc_sim.pipeline import run_pipeline
     from uav_geoloc_sim.scenario import load_scenario
 
@@ -485,7 +485,12 @@ def test_lockstep_graph_equals_the_in_process_pipeline(procs: list[_Proc], tmp_p
     p = _run_all(procs, "--scenario", "paper", "--seed", "1", "--planner", planner, "--duration", "20",
                  "--summary-json", str(summary), "--dump-npz", str(npz), "--processes", processes)
     assert p.wait(120.0) == 0, p.stderr
-    ref = run_pipeline(load_scenario("paper"), 1, planner, duration_s=20.0, record=True)
+    _assert_equals_the_pipeline(p, summary, npz, run_pipeline(load_scenario("paper"), 1, planner, duration_s=20.0,
+                                                              record=True))
+
+
+def _assert_equals_the_pipeline(p: _Proc, summary: Path, npz: Path, ref: Any) -> None:
+    """The run's summary and frames (``--summary-json``, ``--dump-npz``) against ``run_pipeline``'s ``ref``."""
     assert ref.history is not None
     got = json.loads(summary.read_text())
     want = ref.to_json_dict()
@@ -505,15 +510,17 @@ def test_lockstep_graph_equals_the_in_process_pipeline(procs: list[_Proc], tmp_p
 
 
 def test_the_bag_of_a_lockstep_run_holds_every_topic_once_per_frame(procs: list[_Proc], tmp_path: Path) -> None:
-    """20 s of paper, seed 1, recorded: one message per frame on every per-frame topic."""
+    """20 s of paper, seed 1, ``baseline``, recorded: one message per frame on every per-frame
+    topic, and the same estimates as run_pipeline, frame by frame (1e-9), in the bag and in the
+    run's summary and frames (the lockstep test's checks for ``baseline``: one graph run for both)."""
     from uav_geoloc_sim import bag
     from uav_geoloc_sim.pipeline import run_pipeline
     from uav_geoloc_sim.scenario import load_scenario
     from uav_msgs_py.graph import topic_names
 
-    out = tmp_path / "bag"
+    out, summary, npz = tmp_path / "bag", tmp_path / "summary.json", tmp_path / "frames.npz"
     p = _run_all(procs, "--scenario", "paper", "--seed", "1", "--planner", "baseline", "--duration", "20",
-                 "--record", str(out))
+                 "--record", str(out), "--summary-json", str(summary), "--dump-npz", str(npz))
     assert p.wait(120.0) == 0, p.stderr
     assert bag.is_closed(out)
     counts = bag.topic_counts(out)
@@ -530,6 +537,7 @@ def test_the_bag_of_a_lockstep_run_holds_every_topic_once_per_frame(procs: list[
     ref = run_pipeline(load_scenario("paper"), 1, "baseline", duration_s=20.0, record=True)
     assert ref.history is not None
     np.testing.assert_allclose(run.x_est, ref.history.x_est, rtol=0, atol=1e-9)
+    _assert_equals_the_pipeline(p, summary, npz, ref)
 
 
 def test_killing_the_tracker_stops_the_run_naming_it(procs: list[_Proc], tmp_path: Path) -> None:
