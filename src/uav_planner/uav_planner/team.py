@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from uav_msgs_py.geometry.states import NavState, TrackArrays
+from uav_msgs_py.geometry.states import NavState, TrackArrays, bits_key
 from uav_planner.paths import Method2Planner
 from uav_planner.policy import PlanningContext
 
@@ -209,11 +209,6 @@ def team_assignment(tracks: TrackArrays, uav_ne_m: FloatArray, speeds_mps: Float
     return TeamAssignment(labels, centroids, group, ids)
 
 
-def _bits(a: NDArray[Any]) -> tuple[str, tuple[int, ...], bytes]:
-    """An array's dtype, shape and bytes: equal for two arrays equal to the bit."""
-    return a.dtype.str, a.shape, a.tobytes()
-
-
 class SharedAssignments:
     """The last few :func:`team_assignment` results by their inputs, to the bit.
 
@@ -237,8 +232,8 @@ class SharedAssignments:
     def assignment(self, tracks: TrackArrays, uav_ne_m: FloatArray, speeds_mps: FloatArray, horizon_s: float,
                    previous: TeamAssignment | None = None) -> TeamAssignment:
         """:func:`team_assignment` of these arguments, computed or, for inputs an earlier call had, its result."""
-        key = (_bits(tracks.ids), _bits(tracks.x[:, 0:4]), _bits(np.asarray(uav_ne_m)), _bits(np.asarray(speeds_mps)),
-               float(horizon_s), None if previous is None else _bits(previous.centroids_ne_m))
+        key = (bits_key(tracks.ids), bits_key(tracks.x[:, 0:4]), bits_key(np.asarray(uav_ne_m)),
+               bits_key(np.asarray(speeds_mps)), float(horizon_s), None if previous is None else bits_key(previous.centroids_ne_m))
         for key_d, done in self._done:
             if key_d == key:
                 return done

@@ -71,7 +71,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uav_msgs_py.geometry import linalg
-from uav_msgs_py.geometry.states import LR, VE, VN, NavState
+from uav_msgs_py.geometry.states import LR, VE, VN, NavState, bits_key
 from uav_tracker.consider import (
     KIN,
     ground_innovation,
@@ -264,9 +264,9 @@ def _kin_inputs(x: FloatArray, P: FloatArray, C: FloatArray, bias: TeamBias, row
                 los_ned: FloatArray) -> tuple[object, ...]:
     """The bits :func:`estimated_rows_update` reads besides its configuration, sender and navigation
     solution: the tracks' position and velocity block, the biases, the rows and their lines of sight
-    (each array's type, shape and bytes)."""
+    (each array's :func:`~uav_msgs_py.geometry.states.bits_key`)."""
     arrays = (x[:, KIN], P[:, KIN, KIN], C[:, KIN], bias.mean, bias.cov, rows, los_ned)
-    return tuple((a.dtype, a.shape, a.tobytes()) for a in arrays)
+    return tuple(bits_key(a) for a in arrays)
 
 
 class SharedUpdates:

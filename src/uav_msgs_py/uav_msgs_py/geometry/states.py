@@ -8,6 +8,7 @@ edge.  They import nothing from ROS.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +22,11 @@ def ids_key(ids: NDArray[np.integer]) -> bytes:
     """A track id array as a cache key: its dtype (a fixed-length code) and its bytes, so equal
     keys are equal arrays of one dtype (and equal bytes of another dtype are another key)."""
     return ids.dtype.str.encode() + ids.tobytes()
+
+
+def bits_key(a: NDArray[Any]) -> tuple[str, tuple[int, ...], bytes]:
+    """An array as a cache key: its dtype, shape and bytes, equal for two arrays equal to the bit."""
+    return a.dtype.str, a.shape, a.tobytes()
 
 
 @dataclass(frozen=True)
